@@ -1,0 +1,63 @@
+"""Pseudo link (Fig. 4, eq. 5) and the club head.
+
+The pseudo link runs from the shoulder to the club head (robot-model "Conventions", R2):
+
+    l^2   = l1^2 + l2^2 + 2 l1 l2 cos th2
+    alpha = atan2(l2 sin th2, l1 + l2 cos th2)
+    theta = th1 + alpha                                                    (5)
+    k     = d alpha / d th2 = l2 (l2 + l1 cos th2) / l^2                   (R2: not l1)
+    dtheta = dth1 + k dth2
+    ddtheta = ddth1 + k ddth2 - a3,   a3 = (l1^2 - l2^2) l1 l2 dth2^2 sin th2 / l^4
+
+Impact is theta crossing 0 upward, where the head is straight below the shoulder.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def pseudo_length_sq(th2: float, p) -> float:
+    """l^2 [m2], squared length of the pseudo link."""
+    return p.l1 * p.l1 + p.l2 * p.l2 + 2.0 * p.l1 * p.l2 * math.cos(th2)
+
+
+def alpha(th2: float, p) -> float:
+    """Angle of the pseudo link relative to the arm [rad]."""
+    return math.atan2(p.l2 * math.sin(th2), p.l1 + p.l2 * math.cos(th2))
+
+
+def dalpha(th2: float, p) -> float:
+    """k = d alpha / d th2 [1] (robot-model R2)."""
+    return p.l2 * (p.l2 + p.l1 * math.cos(th2)) / pseudo_length_sq(th2, p)
+
+
+def a3_term(th2: float, dth2: float, p) -> float:
+    """a3 of eq. (11) [rad/s2]: minus the velocity-product part of ddtheta."""
+    l_sq = pseudo_length_sq(th2, p)
+    return ((p.l1 * p.l1 - p.l2 * p.l2) * p.l1 * p.l2 * dth2 * dth2 * math.sin(th2)
+            / (l_sq * l_sq))
+
+
+def pseudo_link(th1: float, th2: float, dth1: float, dth2: float, p) -> tuple[float, float]:
+    """Output map Y(x) of eq. (5): ``(theta [rad], dtheta [rad/s])``."""
+    return th1 + alpha(th2, p), dth1 + dalpha(th2, p) * dth2
+
+
+def club_head(th1, th2, dth1, dth2, p) -> tuple[float, float, float, float]:
+    """Club-head position and velocity ``(x [m], y [m], vx [m/s], vy [m/s])``.
+
+    Origin at the shoulder, x horizontal (positive in the downswing direction at impact),
+    y up.
+    """
+    s1, c1 = math.sin(th1), math.cos(th1)
+    s12, c12 = math.sin(th1 + th2), math.cos(th1 + th2)
+    w12 = dth1 + dth2
+    return (p.l1 * s1 + p.l2 * s12, -p.l1 * c1 - p.l2 * c12,
+            p.l1 * c1 * dth1 + p.l2 * c12 * w12, p.l1 * s1 * dth1 + p.l2 * s12 * w12)
+
+
+def head_speed(th1, th2, dth1, dth2, p) -> float:
+    """Club-head speed |v| [m/s]."""
+    _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
+    return math.hypot(vx, vy)

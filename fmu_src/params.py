@@ -1,0 +1,197 @@
+"""The one parameter table of golfrig.
+
+Every physical and controller parameter is declared once here, with its unit,
+description, default, bounds and source. The table drives
+
+* the FMU variable declarations and start values (``plant_fmu/``, ``controller_fmu/``),
+* the post-build ``modelDescription.xml`` units and ``min``/``max`` (``build_fmus.py``),
+* validation of user input (:func:`make_params`), and
+* the parameter tables in the README and ``golfrig --help``.
+
+Sources: "paper" is Sakai et al., *Motion Planning for a High-speed Manipulator with
+Mechanical Joint Stops based on Target Dynamics and PCH System*; "robot-model R<n>" is the
+numbered reading in ``docs/robot-model.md`` (this project's copy of the reasoning).
+
+Values are stored in SI units (angles in rad). The parameter sets are immutable
+``namedtuple`` instances, so the hot path reads them as plain attributes and two FMU
+instances in one interpreter cannot share a mutable parameter object.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from dataclasses import dataclass
+
+DEG = math.pi / 180.0
+
+
+class ParameterError(ValueError):
+    """A parameter or input value outside its allowed range.
+
+    The message names the variable, the value and the allowed range.
+    """
+
+    def __init__(self, name: str, value, lo: float, hi: float, unit: str = ""):
+        self.name, self.value, self.lo, self.hi, self.unit = name, value, lo, hi, unit
+        u = f" {unit}" if unit and unit != "1" else ""
+        super().__init__(f"{name} = {value!r}{u} is outside the allowed range [{lo}, {hi}]{u}")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One row of the parameter table."""
+
+    name: str
+    unit: str  # SI unit string as written into modelDescription.xml ("1" for dimensionless)
+    default: float
+    min: float
+    max: float
+    description: str
+    source: str
+
+    def check(self, value) -> float:
+        """Return ``value`` as float, or raise :class:`ParameterError`."""
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(self.name, value, self.min, self.max, self.unit) from None
+        if not (self.min <= v <= self.max):  # also rejects NaN
+            raise ParameterError(self.name, value, self.min, self.max, self.unit)
+        return v
+
+
+_P = Param
+INF = math.inf
+
+#: Plant: the robot arm, its joint stops and its actuators (robot-model.md, "Plant parameters").
+PLANT_TABLE: tuple[Param, ...] = (
+    _P("l1", "m", 0.55, 0.05, 5.0, "arm length, shoulder to wrist", "robot-model R1"),
+    _P("l2", "m", 0.50, 0.05, 5.0, "club length, wrist to club head", "robot-model R1"),
+    _P("m1", "kg", 3.47, 1e-3, 100.0, "arm mass", "robot-model (plausible)"),
+    _P("lc1", "m", 0.274, 0.0, 5.0, "shoulder to arm centre of mass", "robot-model (plausible)"),
+    _P("I1", "kg.m2", 0.031, 0.0, 100.0, "arm inertia about its centre of mass",
+       "robot-model (plausible)"),
+    _P("m2", "kg", 0.329, 1e-3, 100.0, "gripper + club mass", "robot-model (plausible)"),
+    _P("lc2", "m", 0.310, 0.0, 5.0, "wrist to club centre of mass", "robot-model (plausible)"),
+    _P("I2", "kg.m2", 0.0203, 1e-6, 100.0,
+       "gripper + club inertia about its centre of mass (incl. wrist rotor)",
+       "robot-model (plausible)"),
+    _P("d1", "N.m.s/rad", 0.064, 0.0, 100.0, "shoulder viscous friction", "robot-model"),
+    _P("d2", "N.m.s/rad", 0.082, 0.0, 100.0, "wrist viscous friction", "robot-model"),
+    _P("g", "m/s2", 9.81, 0.0, 20.0, "gravitational acceleration", "standard"),
+    _P("sigma", "rad", 2.81 * DEG, 0.05 * DEG, 90 * DEG,
+       "joint-stop angle scale sigma of eq. (2)", "robot-model R5"),
+    _P("cw_theta_lim", "rad", -120 * DEG, -math.pi, 0.0,
+       "clockwise stop start angle theta_stlim", "paper eq. (2)"),
+    _P("cw_b0", "N.m", -0.002708, -10.0, 0.0, "clockwise stop b0", "paper eq. (2)"),
+    _P("cw_b1", "1", 1.904, 0.0, 100.0, "clockwise stop b1", "paper eq. (2)"),
+    _P("ccw_theta_lim", "rad", 120 * DEG, 0.0, math.pi,
+       "counter-clockwise stop start angle theta_stlim", "paper eq. (2)"),
+    _P("ccw_b0", "N.m", 0.001315, 0.0, 10.0, "counter-clockwise stop b0", "paper eq. (2)"),
+    _P("ccw_b1", "1", -2.035, -100.0, 0.0, "counter-clockwise stop b1", "paper eq. (2)"),
+    _P("c_stop", "N.m.s/rad", 0.0, 0.0, 100.0,
+       "shock-absorber damping inside the stop regions (not in eq. 2)", "robot-model R5"),
+    _P("tau1_max", "N.m", 100.0, 0.0, 1e4, "shoulder motor torque limit", "paper II.C"),
+    _P("tau2_max", "N.m", 10.0, 0.0, 1e4, "wrist motor torque limit", "paper II.C"),
+    _P("theta1_min", "rad", -190 * DEG, -4 * math.pi, 0.0,
+       "shoulder range, lower end (reported, not enforced)", "paper II.C"),
+    _P("theta1_max", "rad", 210 * DEG, 0.0, 4 * math.pi,
+       "shoulder range, upper end (reported, not enforced)", "paper II.C"),
+)
+
+#: Plant start state and integrator settings (plant FMU only).
+PLANT_SETUP_TABLE: tuple[Param, ...] = (
+    _P("theta1_0", "rad", 0.0, -4 * math.pi, 4 * math.pi, "initial shoulder angle",
+       "address posture"),
+    _P("theta2_0", "rad", 0.0, -math.pi, math.pi, "initial wrist angle", "address posture"),
+    _P("dtheta1_0", "rad/s", -0.01, -100.0, 100.0,
+       "initial shoulder speed (the push that starts the swing)", "robot-model R8"),
+    _P("dtheta2_0", "rad/s", 0.0, -100.0, 100.0, "initial wrist speed", "address posture"),
+    _P("h_int_max", "s", 2.5e-4, 1e-6, 1e-2,
+       "largest RK4 substep of the plant's internal integrator", "golfrig (accuracy test)"),
+)
+
+#: Controller gains and targets (paper section IV unless stated).
+CONTROLLER_TABLE: tuple[Param, ...] = (
+    _P("omega", "rad/s", 5.18, 0.01, 100.0, "target-dynamics natural frequency", "paper IV"),
+    _P("K_e", "s/rad2", 0.04, 0.0, 100.0, "pre-impact energy gain of eq. (6)", "paper IV"),
+    _P("K_ef", "s/rad2", 0.7604, 0.0, 100.0, "post-impact energy gain of eq. (18)",
+       "paper IV"),
+    _P("K_H", "N.m.s2/rad3", -0.1448, -100.0, 100.0, "pre-impact PCH gain of eq. (15)",
+       "paper IV"),
+    _P("K_Hf", "N.m.s2/rad3", 0.2327, -100.0, 100.0, "post-impact PCH gain of eq. (20)",
+       "paper IV"),
+    _P("theta_f", "rad", 4.1061, 0.1, 3 * math.pi, "desired finish pseudo-link angle",
+       "paper IV"),
+    _P("q", "1/rad", 2.5, 0.0, 100.0, "finish smoothing rate of theta_f(1-exp(-q theta))",
+       "paper IV"),
+    _P("v_x", "m/s", 27.0, 0.1, 100.0, "requested club-head hitting speed", "paper IV"),
+    _P("a", "1/s2", 0.0, -1e4, 1e4, "cubic coefficient of E_f* (eq. 17)", "paper IV"),
+    _P("b", "1/s2", 5.7847, -1e4, 1e4,
+       "quadratic coefficient of E_f* (eq. 17); derived unless abc_given", "paper IV"),
+    _P("c", "rad/s2", 1.7611, -1e4, 1e4, "linear coefficient of E_f* (eq. 17)", "paper IV"),
+    _P("abc_given", "1", 0.0, 0.0, 1.0,
+       "1: use a, b, c as given; 0: derive b from the constraint of (17)", "golfrig"),
+    _P("mode", "1", 1.0, 0.0, 1.0, "0 = literal paper law, 1 = planned (with golfrig's fixes)",
+       "golfrig"),
+    _P("E_margin", "1", 1.0, 0.5, 2.0,
+       "planned mode: factor on the target energy E_i* (offline-corrected)", "golfrig fix 1"),
+    _P("K_post", "1/s2", 0.0, 0.0, 1e4,
+       "planned mode: posture stiffness of the null-space wrist term", "golfrig fix 2"),
+    _P("D_post", "1/s", 0.0, 0.0, 1e3,
+       "planned mode: posture damping of the null-space wrist term", "golfrig fix 2"),
+    _P("theta2_post", "rad", 120 * DEG, -math.pi, math.pi,
+       "planned mode: wrist angle the null-space term steers to after impact",
+       "golfrig fix 2"),
+)
+
+PlantParams = namedtuple("PlantParams", [p.name for p in PLANT_TABLE])
+PlantParams.__doc__ = "Immutable plant parameter set (SI units); see :data:`PLANT_TABLE`."
+PlantSetup = namedtuple("PlantSetup", [p.name for p in PLANT_SETUP_TABLE])
+PlantSetup.__doc__ = "Plant start state and integrator settings; see :data:`PLANT_SETUP_TABLE`."
+ControllerParams = namedtuple("ControllerParams", [p.name for p in CONTROLLER_TABLE])
+ControllerParams.__doc__ = "Immutable controller parameter set; see :data:`CONTROLLER_TABLE`."
+
+TABLES = {PlantParams: PLANT_TABLE, PlantSetup: PLANT_SETUP_TABLE,
+          ControllerParams: CONTROLLER_TABLE}
+BY_NAME: dict[str, Param] = {p.name: p for t in TABLES.values() for p in t}
+
+#: The heavier robot variant of robot-model.md ("heavy club").
+HEAVY_CLUB = dict(m1=6.98, lc1=0.161, I1=0.170, m2=0.855, lc2=0.447, I2=0.0277,
+                  d1=0.219, d2=0.0615, sigma=6.0 * DEG)
+
+
+def make_params(cls, **overrides):
+    """Build a validated parameter set of type ``cls`` from defaults plus ``overrides``.
+
+    Raises :class:`ParameterError` for an out-of-range value and ``TypeError`` for an
+    unknown name.
+    """
+    table = TABLES[cls]
+    names = {p.name for p in table}
+    unknown = set(overrides) - names
+    if unknown:
+        raise TypeError(f"unknown {cls.__name__} parameter(s): {sorted(unknown)}; "
+                        f"known: {sorted(names)}")
+    return cls(*(p.check(overrides.get(p.name, p.default)) for p in table))
+
+
+def plant_params(**overrides) -> PlantParams:
+    """Validated :class:`PlantParams`; ``variant="heavy"`` selects :data:`HEAVY_CLUB`."""
+    variant = overrides.pop("variant", "light")
+    if variant not in ("light", "heavy"):
+        raise ParameterError("variant", variant, "light", "heavy")
+    base = dict(HEAVY_CLUB) if variant == "heavy" else {}
+    base.update(overrides)
+    return make_params(PlantParams, **base)
+
+
+def controller_params(**overrides) -> ControllerParams:
+    """Validated :class:`ControllerParams`."""
+    return make_params(ControllerParams, **overrides)
+
+
+def plant_setup(**overrides) -> PlantSetup:
+    """Validated :class:`PlantSetup`."""
+    return make_params(PlantSetup, **overrides)
