@@ -1,0 +1,1 @@
+"""golfrig rigs: co-simulation master, references, planner, analyses, scenarios and the CLI."""
