@@ -44,7 +44,7 @@ import math
 from collections import namedtuple
 
 from .dynamics import bias, inverse_mass_matrix
-from .kinematics import a3_term, dalpha, pseudo_link
+from .kinematics import a3_term, alpha, alpha_inverse, dalpha, pseudo_link
 from .stops import stop_energy, stop_torque
 
 ControlOutput = namedtuple(
@@ -81,20 +81,22 @@ def finish_energy(omega: float, theta_f: float) -> float:
     return 0.5 * omega * omega * theta_f * theta_f
 
 
-def derive_b(E_i: float, omega: float, theta_f: float, a: float, c: float) -> float:
+def derive_b(E_i: float, E_fin: float, theta_f: float, a: float, c: float) -> float:
     """The quadratic coefficient b of (17) from its constraint.
 
     Rule: ``a`` and ``c`` are inputs (paper: a = 0, c = 1.7611) and ``b`` makes
-    ``E_i* - a theta_f^3 - b theta_f^2 - c theta_f = omega^2 theta_f^2 / 2`` hold exactly.
+    ``E_i* - a theta_f^3 - b theta_f^2 - c theta_f = E_fin`` hold exactly, with the finish
+    level ``E_fin`` = omega^2 theta_f^2 / 2 (R1; minus ``dE_finish`` in planned mode).
     """
-    return (E_i - finish_energy(omega, theta_f) - a * theta_f ** 3 - c * theta_f) / theta_f ** 2
+    return (E_i - E_fin - a * theta_f ** 3 - c * theta_f) / theta_f ** 2
 
 
-def target_energy_post(theta: float, E_i: float, a: float, b: float, c: float,
-                       omega: float, theta_f: float) -> tuple[float, float]:
-    """E_f*(theta) of (17) and its derivative dE_f*/dtheta (zero once held, R7)."""
+def target_energy_post(theta: float, poly, theta_f: float) -> tuple[float, float]:
+    """E_f*(theta) of (17) and its derivative dE_f*/dtheta; held at E_fin for
+    theta >= theta_f (R7). ``poly = (E_i, a, b, c, E_fin)`` from :func:`polynomial`."""
+    E_i, a, b, c, E_fin = poly
     if theta >= theta_f:
-        return finish_energy(omega, theta_f), 0.0
+        return E_fin, 0.0
     return (E_i - ((a * theta + b) * theta + c) * theta,
             -((3.0 * a * theta + 2.0 * b) * theta + c))
 
@@ -120,11 +122,40 @@ def null_space_torque(u: float, a2: float, detinv: float) -> float:
     return -a2 * u / detinv
 
 
-def polynomial(pc, pm) -> tuple[float, float, float, float]:
-    """``(E_i*, a, b, c)`` in force for controller parameters ``pc`` and model ``pm``."""
-    E_i = impact_energy(pc.v_x, pm) * (pc.E_margin if pc.mode >= 0.5 else 1.0)
-    b = pc.b if pc.abc_given >= 0.5 else derive_b(E_i, pc.omega, pc.theta_f, pc.a, pc.c)
-    return E_i, pc.a, b, pc.c
+def posture_acceleration(theta: float, th2: float, dth2: float, phase: int, dtheta: float,
+                         pc, pm):
+    """Planned-mode wrist acceleration target u [rad/s2] of fix 2, or ``None`` (off).
+
+    Backswing (phase 0, dtheta < 0): PD with ``K_pre``, ``D_pre`` to the wrist angle whose
+    alpha keeps the shoulder at ``theta1_min + theta1_margin`` (alpha_ref = theta - that,
+    never positive), cocking no deeper than ``theta2_pre`` (into the clockwise stop).
+    Downswing (phase 0, dtheta >= 0): off, the paper's tau1 and a free release.
+    Follow-through (phase 1): PD to ``theta2_post`` with ``K_post``, ``D_post`` (the finish
+    posture).
+    """
+    if phase == 0:
+        if dtheta >= 0.0 or (pc.K_pre == 0.0 and pc.D_pre == 0.0):
+            return None
+        alpha_ref = max(min(0.0, theta - (pm.theta1_min + pc.theta1_margin)),
+                        alpha(pc.theta2_pre, pm))
+        return -pc.K_pre * (th2 - alpha_inverse(alpha_ref, pm)) - pc.D_pre * dth2
+    if pc.K_post == 0.0 and pc.D_post == 0.0:
+        return None
+    return -pc.K_post * (th2 - pc.theta2_post) - pc.D_post * dth2
+
+
+def polynomial(pc, pm) -> tuple[float, float, float, float, float]:
+    """``(E_i*, a, b, c, E_fin)`` in force for controller parameters ``pc`` and model ``pm``.
+
+    Literal mode: E_i* of (10), E_fin = omega^2 theta_f^2 / 2. Planned mode: E_i* times
+    ``E_margin`` (fix 1) and E_fin lowered by ``dE_finish`` (fix 3). ``b`` is derived by
+    :func:`derive_b` unless ``abc_given``.
+    """
+    planned = pc.mode >= 0.5
+    E_i = impact_energy(pc.v_x, pm) * (pc.E_margin if planned else 1.0)
+    E_fin = finish_energy(pc.omega, pc.theta_f) - (pc.dE_finish if planned else 0.0)
+    b = pc.b if pc.abc_given >= 0.5 else derive_b(E_i, E_fin, pc.theta_f, pc.a, pc.c)
+    return E_i, pc.a, b, pc.c, E_fin
 
 
 def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
@@ -144,7 +175,7 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
     ModelError
         if a1 is too small for the compensation (22) (robot-model R11).
     """
-    E_i, a, b, c = poly if poly is not None else polynomial(pc, pm)
+    poly = poly if poly is not None else polynomial(pc, pm)
     w2 = pc.omega * pc.omega
     theta, dtheta = pseudo_link(th1, th2, dth1, dth2, pm)
     E = pseudo_energy(theta, dtheta, th2, pc.omega, pm)
@@ -155,22 +186,26 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
 
     if theta < 0.0:  # R7: memoryless switch on the sign of theta
         phase = 0
-        E_star = E_i
+        E_star = poly[0]
         err = E - E_star
         v = -w2 * theta - pc.K_e * err * dtheta
         tau1 = -pc.K_H * err * (dth1 - dth2) + w2 * theta
     else:
         phase = 1
-        E_star, dE_star = target_energy_post(theta, E_i, a, b, c, pc.omega, pc.theta_f)
+        E_star, dE_star = target_energy_post(theta, poly, pc.theta_f)
         err = E - E_star
         v = (-w2 * (theta - pc.theta_f * (1.0 - math.exp(-pc.q * theta)))
              - pc.K_ef * err * dtheta)
         tau1 = -pc.K_Hf * err * (dth1 - dth2) + w2 * theta - dE_star
-        if planned and (pc.K_post > 0.0 or pc.D_post > 0.0):
-            u = -pc.K_post * (th2 - pc.theta2_post) - pc.D_post * dth2
-            tau1 += null_space_torque(u, a2, detinv)
 
-    tau2 = (v + a1 * n1 + a2 * n2 + a3_term(th2, dth2, pm) - a1 * tau1) / a2 - tau_st
+    rhs_law = v + a1 * n1 + a2 * n2 + a3_term(th2, dth2, pm)  # = a1 tau1 + a2 (tau2 + tau_st)
+    if planned:
+        u = posture_acceleration(theta, th2, dth2, phase, dtheta, pc, pm)
+        if u is not None:  # fix 2: set ddth2 = u along the null space of the output
+            n11, n12, n22 = inverse_mass_matrix(th2, pm)
+            ddth2 = n12 * (tau1 - n1) + n22 * ((rhs_law - a1 * tau1) / a2 - n2)
+            tau1 += null_space_torque(u - ddth2, a2, detinv)
+    tau2 = (rhs_law - a1 * tau1) / a2 - tau_st
 
     tau2_over = 0.0
     comp = 0.0

@@ -27,6 +27,17 @@ def alpha(th2: float, p) -> float:
     return math.atan2(p.l2 * math.sin(th2), p.l1 + p.l2 * math.cos(th2))
 
 
+def alpha_inverse(alpha_: float, p) -> float:
+    """Wrist angle th2 [rad] in (-pi, pi) with alpha(th2) = ``alpha_`` (the branch through 0).
+
+    From l1 sin(alpha) = l2 sin(th2 - alpha); ``alpha_`` is clipped to the reachable range
+    |alpha| <= asin(l2/l1) when l2 < l1.
+    """
+    s = p.l1 * math.sin(alpha_) / p.l2
+    s = max(-1.0, min(1.0, s))
+    return alpha_ + math.asin(s)
+
+
 def dalpha(th2: float, p) -> float:
     """k = d alpha / d th2 [1] (robot-model R2)."""
     return p.l2 * (p.l2 + p.l1 * math.cos(th2)) / pseudo_length_sq(th2, p)
