@@ -1,11 +1,12 @@
 """The plant's internal integrator: classical RK4 on fixed substeps.
 
 Over one communication step of length ``h`` the motor torques are held (zero-order hold)
-and the state is advanced with ``n = ceil(h / h_int_max)`` RK4 substeps. The joint stops
-are stiff (at 1 kN.m the wrist's stop frequency is about 900 rad/s), so the substep is
-bounded by ``h_int_max`` (default 0.25 ms, ``omega*h`` <= 0.23, well inside RK4's
-stability region). Accuracy against ``solve_ivp`` (rtol 1e-10) is tested in
-``tests/test_integrator.py``: the 4th-order error over a full swing is stated there.
+and the state is advanced with ``n = ceil(h / h_int_max)`` RK4 substeps. The default
+``h_int_max`` is 1 ms, one substep per 1 ms macro step: the stiffest contact of the swing
+(~500 N.m in the clockwise stop, ~620 rad/s) gives omega*h ~ 0.6, well inside RK4's
+stability limit 2.8, and against 0.25 ms substeps the joint angles of the paper's swing
+differ by < 1e-4 rad and the impact speed by < 1e-4 m/s (tests/test_integrator.py and
+the lead's measurement in docs/model.md). Use a smaller ``h_int_max`` for stiffer stops.
 """
 
 from __future__ import annotations

@@ -108,7 +108,7 @@ PLANT_SETUP_TABLE: tuple[Param, ...] = (
     _P("dtheta1_0", "rad/s", -0.01, -100.0, 100.0,
        "initial shoulder speed (the push that starts the swing)", "robot-model R8"),
     _P("dtheta2_0", "rad/s", 0.0, -100.0, 100.0, "initial wrist speed", "address posture"),
-    _P("h_int_max", "s", 2.5e-4, 1e-6, 1e-2,
+    _P("h_int_max", "s", 1e-3, 1e-6, 1e-2,
        "largest RK4 substep of the plant's internal integrator", "golfrig (accuracy test)"),
 )
 

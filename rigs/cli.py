@@ -1,0 +1,194 @@
+"""The ``golfrig`` command line.
+
+    golfrig swing        the paper's swing through the plant and controller FMUs (main job)
+    golfrig build        build the FMUs (build_fmus.py)
+    golfrig stability    linearised stability of the post-impact dynamics and the loop
+    golfrig check-plant  check a vendor plant FMU against golfrig's plant contract
+    golfrig hw-emulator  run the real-time robot emulator for hardware-in-the-loop tests
+
+Every subcommand has ``--help``. Exit status: 0 success, 1 the run failed or missed a
+target, 2 bad usage or input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from fmu_src.params import BY_NAME, CONTROLLER_TABLE, ParameterError
+
+DEFAULT_OUT = Path("out/swing")
+DEFAULT_FMU_DIR = Path("build/fmus")
+
+
+def _gain(text: str):
+    """Parse ``NAME=VALUE`` for --gain."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--gain expects NAME=VALUE, got {text!r}")
+    name, value = text.split("=", 1)
+    names = {p.name for p in CONTROLLER_TABLE}
+    if name not in names:
+        raise argparse.ArgumentTypeError(f"unknown gain {name!r}; known: {sorted(names)}")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--gain {name}: {value!r} is not a number") from None
+
+
+def _gain_help() -> str:
+    rows = [f"{p.name} [{p.unit}] = {p.default:g} ({p.description})" for p in CONTROLLER_TABLE
+            if p.name not in ("v_x", "theta_f", "mode")]
+    return "controller parameter override NAME=VALUE (repeatable). Defaults: " + "; ".join(rows)
+
+
+def ensure_fmus(fmu_dir: Path, force=False, log=print) -> dict:
+    """Build the FMUs if missing or stale (``build_fmus.build``); return name -> path."""
+    import build_fmus
+
+    return build_fmus.build(out_dir=fmu_dir, force=force)
+
+
+def cmd_build(args) -> int:
+    paths = ensure_fmus(Path(args.out), force=args.force)
+    for name, p in paths.items():
+        print(f"{name}: {p}")
+    return 0
+
+
+def cmd_swing(args) -> int:
+    from .scenarios import paper_scenario, progress_printer, run_swing
+
+    try:
+        sc = paper_scenario(args.mode, v_x=args.v_x, theta_f=args.theta_f,
+                            gains=dict(args.gain or []), variant=args.variant, h=args.h,
+                            t_end=args.t_end)
+    except (ParameterError, ValueError, TypeError) as e:
+        print(f"golfrig swing: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    fmus = ensure_fmus(Path(args.fmu_dir), force=args.rebuild)
+    mapping = None
+    realtime = False
+    plant = fmus["plant"]
+    if args.plant == "hil":
+        plant = fmus.get("hil_stub")
+        if plant is None:
+            print("golfrig swing: no HIL stub FMU was built", file=sys.stderr)
+            return 2
+        realtime = True
+    elif args.plant != "golfrig":
+        plant = Path(args.plant)
+        if not plant.is_file():
+            print(f"golfrig swing: --plant {plant}: no such file", file=sys.stderr)
+            return 2
+        if args.mapping:
+            from .mapping import load_mapping
+            mapping = load_mapping(args.mapping)
+    print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} "
+          f"rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, plant = {plant}")
+    rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
+                    mapping=mapping, realtime=realtime,
+                    progress=None if args.quiet else progress_printer())
+    print()
+    print(rep.table)
+    try:
+        from .stability import post_impact_verdict
+        print(post_impact_verdict(sc.pc, sc.pm))
+    except Exception as e:  # noqa: BLE001 - the report line is informative only
+        print(f"post-impact stability: not available ({e})")
+    rt = rep.scenario.t_end / rep.wall if rep.wall > 0 else math.nan
+    print(f"co-simulation wall time {rep.wall:.2f} s (real-time factor {rt:.1f})")
+    if rep.result.realtime:
+        print("real-time pacing: " + json.dumps(rep.result.realtime))
+    if rep.result.csv:
+        print(f"results: {rep.result.csv}")
+    for p in rep.figures:
+        print(f"figure:  {p}")
+    (out / "metrics.json").parent.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(
+        dict(mode=sc.mode, plan=sc.plan, metrics=rep.metrics.as_dict(),
+             error=rep.result.error), indent=2, default=float))
+    if rep.result.error:
+        print(f"golfrig swing: the {rep.result.failed} FMU failed: {rep.result.error}",
+              file=sys.stderr)
+        print(f"  the {len(rep.result.data)} rows computed so far are in {rep.result.csv}",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="golfrig", description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Run 'golfrig <command> --help' for a command's options.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser(
+        "swing", help="run the paper's swing through the two FMUs",
+        description="Plan (planned mode), co-simulate the plant and controller FMUs with "
+        "fmpy, print the swing table and write swing.csv, metrics.json and the figures "
+        "of the paper's Figs. 6-11 to --out. Builds the FMUs first if missing or stale.")
+    s.add_argument("--mode", choices=("planned", "literal"), default="planned",
+                   help="planned (default): the paper's law plus golfrig's documented fixes; "
+                   "literal: the paper's law exactly")
+    s.add_argument("--v-x", type=float, default=None, metavar="M/S",
+                   help=f"requested hitting speed (default {BY_NAME['v_x'].default} m/s)")
+    s.add_argument("--theta-f", type=float, default=None, metavar="RAD",
+                   help=f"finish pseudo-link angle (default {BY_NAME['theta_f'].default} rad)")
+    s.add_argument("--gain", type=_gain, action="append", metavar="NAME=VALUE",
+                   help=_gain_help())
+    s.add_argument("--variant", choices=("light", "heavy"), default="light",
+                   help="plant parameter set: light club (default) or heavy club")
+    s.add_argument("--h", type=float, default=1e-3, metavar="S",
+                   help="macro (communication) step (default 0.001 s)")
+    s.add_argument("--t-end", type=float, default=6.0, metavar="S",
+                   help="stop time (default 6 s)")
+    s.add_argument("--out", default=str(DEFAULT_OUT),
+                   help=f"output folder (default {DEFAULT_OUT})")
+    s.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
+                   help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
+    s.add_argument("--plant", default="golfrig",
+                   help="'golfrig' (default), 'hil' (the HIL stub against a running "
+                   "'golfrig hw-emulator'), or a vendor plant FMU path (with --mapping)")
+    s.add_argument("--mapping", default=None, help="SSP .ssd mapping for a vendor plant")
+    s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.set_defaults(func=cmd_swing)
+
+    b = sub.add_parser("build", help="build the plant and controller FMUs",
+                       description="Build the FMUs with build_fmus.py.")
+    b.add_argument("--out", default=str(DEFAULT_FMU_DIR),
+                   help=f"output folder (default {DEFAULT_FMU_DIR})")
+    b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.set_defaults(func=cmd_build)
+
+    for mod in ("stability", "check_plant", "hil.emulator"):
+        try:
+            m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
+        except ImportError:
+            continue
+        if hasattr(m, "register_cli"):
+            m.register_cli(sub)
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ParameterError as e:
+        print(f"golfrig {args.command}: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("golfrig: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

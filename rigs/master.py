@@ -1,0 +1,400 @@
+"""The co-simulation master: a plant FMU and a controller FMU on fmpy's low-level API.
+
+Coupling (Gauss-Seidel, controller first), for k = 0, 1, ..., N with t_k = t0 + k*h:
+
+1. read the plant's outputs y_k (joint state at t_k; the plant's outputs depend on its
+   state only, so no algebraic loop),
+2. set them as the controller's inputs and read its commands u_k (direct feedthrough: the
+   law of the sampled state),
+3. set u_k as the plant's inputs, then ``doStep(t_k, h)`` on the plant and the controller,
+   so u_k is held over [t_k, t_k + h) (zero-order hold; no extra delay).
+
+Row k of the result has y_k, u_k and the torques the plant applied over the step
+(:mod:`rigs.results`). Connections are made by variable name (value references are looked
+up in each model description); a vendor plant's names, units, signs and offsets go through
+a ``mapping`` (:mod:`rigs.mapping`; ``None`` = golfrig's own names).
+
+A plant that cannot handle variable step sizes and declares a DefaultExperiment step is
+stepped at that step, several times per macro step; the macro step must be a multiple.
+
+On an FMU error (fmpy raises for fmi2Discard/fmi2Error/fmi2Fatal) the master stops calling
+that FMU at once (after a fatal status a further call may crash the process), terminates
+and frees the other one, keeps every row computed so far, writes them to the CSV and
+reports the FMU's own log message in ``CosimResult.error``.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from ctypes import byref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+
+from fmu_src.params import PlantParams, make_params
+from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
+from fmu_src.stops import stop_energy
+
+from .results import to_array, write_csv
+
+_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+class MasterError(RuntimeError):
+    """A problem with the set-up of a co-simulation (before any step ran)."""
+
+
+@dataclass
+class CosimResult:
+    """What :func:`cosimulate` returns."""
+
+    data: np.ndarray                 # rigs.results structured array, time first
+    error: str | None = None         # None, or the failing FMU's own message
+    failed: str | None = None        # "plant" or "controller" when ``error``
+    log: list = field(default_factory=list)   # FMU log lines "[plant] STATUS category: msg"
+    meta: dict = field(default_factory=dict)
+    csv: Path | None = None
+    realtime: dict | None = None     # pacing statistics in real-time mode
+
+
+def _identity_link(name):
+    from .mapping import Link  # the mapping helper owns Link
+
+    return Link(name, 1.0, 0.0)
+
+
+class Slave:
+    """One FMU instance (FMI 2.0 or 3.0 co-simulation) with name-based access."""
+
+    def __init__(self, path, role: str, log: list, logging_on=True):
+        self.path = Path(path)
+        self.role = role
+        self.md = read_model_description(str(self.path), validate=False)
+        if self.md.coSimulation is None:
+            raise MasterError(f"{role} FMU {self.path.name} has no co-simulation interface")
+        self.fmi3 = self.md.fmiVersion.startswith("3")
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.tmp = tempfile.mkdtemp(prefix=f"golfrig_{role}_")
+        self.dir = extract(str(self.path), unzipdir=self.tmp)
+        self.log = log
+        cs = self.md.coSimulation
+        kw = dict(guid=self.md.guid, unzipDirectory=self.dir,
+                  modelIdentifier=cs.modelIdentifier, instanceName=role)
+        if self.fmi3:
+            from fmpy.fmi3 import FMU3Slave
+            self.fmu = FMU3Slave(**kw)
+            self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
+        else:
+            from fmpy.fmi1 import calloc, free
+            from fmpy.fmi2 import (
+                FMU2Slave,
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            try:
+                from fmpy.logging import addLoggerProxy
+                addLoggerProxy(byref(cb))
+            except Exception:  # noqa: BLE001 - formatting proxy is optional
+                pass
+            self._cb = cb  # keep alive
+            self.fmu = FMU2Slave(**kw)
+            self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+        self.alive = True
+        variable = getattr(cs, "canHandleVariableCommunicationStepSize", True)
+        de = self.md.defaultExperiment
+        self.fixed_step = (float(de.stepSize) if (not variable and de is not None
+                                                  and de.stepSize) else None)
+
+    def _record(self, status, category, message):
+        msg = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        cat = category.decode() if isinstance(category, bytes) else str(category)
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.log.append(f"[{self.role}] {label} {cat}: {msg}")
+
+    def _log2(self, env, instance, status, category, message):
+        self._record(status, category, message)
+
+    def _log3(self, env, status, category, message):
+        self._record(status, category, message)
+
+    def has(self, name) -> bool:
+        return name in self.vars
+
+    def vr(self, name) -> int:
+        try:
+            return self.vars[name].valueReference
+        except KeyError:
+            raise MasterError(f"{self.role} FMU {self.path.name} has no variable '{name}'; "
+                              f"it has: {sorted(self.vars)[:40]}") from None
+
+    def set(self, name, value):
+        v = self.vars.get(name)
+        if v is None:
+            raise MasterError(f"{self.role} FMU has no variable '{name}'")
+        t = v.type
+        if t in ("Real", "Float64", "Float32"):
+            (self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal)([v.valueReference],
+                                                                   [float(value)])
+        elif t in ("Integer", "Int32", "Int64", "Enumeration"):
+            (self.fmu.setInt32 if self.fmi3 else self.fmu.setInteger)([v.valueReference],
+                                                                     [int(value)])
+        elif t == "Boolean":
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+        else:
+            raise MasterError(f"cannot set {self.role}.{name} of type {t}")
+
+    def getter(self, names):
+        """A fast reader of ``names``: returns a callable giving a list of floats."""
+        reals, ints, bools = [], [], []
+        order = []
+        for n in names:
+            v = self.vars[n]
+            if v.type in ("Real", "Float64", "Float32"):
+                order.append((0, len(reals)))
+                reals.append(v.valueReference)
+            elif v.type in ("Integer", "Int32", "Int64", "Enumeration"):
+                order.append((1, len(ints)))
+                ints.append(v.valueReference)
+            elif v.type == "Boolean":
+                order.append((2, len(bools)))
+                bools.append(v.valueReference)
+            else:
+                raise MasterError(f"{self.role}.{n} has unsupported type {v.type}")
+        f = self.fmu
+        gr = f.getFloat64 if self.fmi3 else f.getReal
+        gi = f.getInt32 if self.fmi3 else f.getInteger
+        gb = f.getBoolean
+
+        def get():
+            vals = (gr(reals) if reals else [], gi(ints) if ints else [],
+                    gb(bools) if bools else [])
+            return [float(vals[kind][i]) for kind, i in order]
+        return get
+
+    def setter(self, names):
+        """A fast writer of Real ``names``: returns a callable taking a list of floats."""
+        vrs = []
+        for n in names:
+            v = self.vars.get(n)
+            if v is None:
+                raise MasterError(f"{self.role} FMU has no variable '{n}'")
+            if v.type not in ("Real", "Float64", "Float32"):
+                raise MasterError(f"{self.role}.{n} must be Real, is {v.type}")
+            vrs.append(v.valueReference)
+        s = self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal
+        return lambda values: s(vrs, values)
+
+    def initialize(self, t0, t_end):
+        if self.fmi3:
+            self.fmu.enterInitializationMode(startTime=t0, stopTime=t_end)
+            self.fmu.exitInitializationMode()
+        else:
+            self.fmu.setupExperiment(startTime=t0, stopTime=t_end)
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
+
+    def do_step(self, t, h):
+        if self.fixed_step is None:
+            self.fmu.doStep(t, h)
+            return
+        n = int(round(h / self.fixed_step))
+        for j in range(n):
+            self.fmu.doStep(t + j * self.fixed_step, self.fixed_step)
+
+    def close(self, terminate=True):
+        """Terminate and free the instance unless it failed (then only drop the library)."""
+        try:
+            if self.alive and terminate:
+                self.fmu.terminate()
+            if self.alive:
+                self.fmu.freeInstance()
+        except Exception:  # noqa: BLE001 - a failing FMU must not hide the first error
+            pass
+        finally:
+            self.alive = False
+            shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _last_error(log, role, exc) -> str:
+    mine = [ln for ln in log if ln.startswith(f"[{role}]")
+            and (" ERROR " in ln or " FATAL " in ln or " DISCARD " in ln)]
+    return (mine[-1] if mine else f"[{role}] {exc}") + f" ({exc})"
+
+
+def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=None,
+               controller_params=None, mapping=None, realtime=False, out_csv=None,
+               progress=None, logging_on=True) -> CosimResult:
+    """Co-simulate ``plant`` and ``controller`` FMUs (paths) and return the result.
+
+    Parameters
+    ----------
+    plant, controller : path-like      FMUs (FMI 2.0 or 3.0 co-simulation)
+    t_end, t0, h : float [s]           stop time, start time, macro step
+    plant_params : dict, optional      plant variable name -> value (golfrig names; a
+                                       vendor's are set through ``mapping.parameters``)
+    controller_params : dict, optional controller variable name -> value (e.g. ``v_x``,
+                                       ``model.l1``)
+    mapping : rigs.mapping.Mapping, optional   vendor plant mapping
+    realtime : bool                    pace macro steps against the wall clock
+    out_csv : path-like, optional      CSV written at the end, also after a failure
+    progress : callable(k, n), optional
+    """
+    if not (math.isfinite(h) and h > 0.0):
+        raise MasterError(f"h = {h!r} s: the macro step must be finite and > 0")
+    if not (math.isfinite(t_end) and t_end > t0):
+        raise MasterError(f"t_end = {t_end!r} s must be finite and > t0 = {t0!r} s")
+    n_steps = int(round((t_end - t0) / h))
+    log: list = []
+    slaves = {}
+    rows: list = []
+    error = failed = None
+    pacer = None
+    try:
+        slaves["plant"] = P = Slave(plant, "plant", log, logging_on)
+        slaves["controller"] = C = Slave(controller, "controller", log, logging_on)
+        if P.fixed_step is not None:
+            ratio = h / P.fixed_step
+            if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+                raise MasterError(
+                    f"h = {h} s: the plant only steps at multiples of its fixed step "
+                    f"{P.fixed_step} s (canHandleVariableCommunicationStepSize=false); "
+                    f"choose h = n * {P.fixed_step}")
+        # parameters
+        for name, value in (controller_params or {}).items():
+            C.set(name, value)
+        for name, value in (plant_params or {}).items():
+            P.set(name, value)
+        if mapping is not None:
+            for name, value in mapping.parameters.items():
+                P.set(name, value)
+        ins = {s.name: (mapping.inputs.get(s.name) if mapping else None) or _identity_link(s.name)
+               for s in (CONTROLLER_OUTPUTS[0], CONTROLLER_OUTPUTS[1])}
+        outs = {}
+        for s in CONTROLLER_INPUTS:
+            link = (mapping.outputs.get(s.name) if mapping else None) or _identity_link(s.name)
+            outs[s.name] = link
+        optional = {}
+        for name in ("tau_st", "v_head", "v_head_x", "tau1_applied", "tau2_applied"):
+            link = (mapping.outputs.get(name) if mapping else None) or _identity_link(name)
+            if P.has(link.name):
+                optional[name] = link
+        for link in list(outs.values()) + list(ins.values()):
+            P.vr(link.name)  # fail early, with the FMU's variable list, on a bad name
+
+        # the controller's model of the plant (R12), for derived diagnostics
+        model = {}
+        for name in PlantParams._fields:
+            v = C.vars.get(MODEL_PREFIX + name)
+            if v is not None and v.start is not None:
+                model[name] = float(v.start)
+        model.update({k[len(MODEL_PREFIX):]: v for k, v in (controller_params or {}).items()
+                      if k.startswith(MODEL_PREFIX)})
+        pm = make_params(PlantParams, **model)
+
+        P.initialize(t0, t_end)
+        C.initialize(t0, t_end)
+
+        out_names = [outs[s.name].name for s in CONTROLLER_INPUTS]
+        out_lin = [(outs[s.name].scale, outs[s.name].offset) for s in CONTROLLER_INPUTS]
+        opt_names = list(optional)
+        get_y = P.getter(out_names + [optional[n].name for n in opt_names])
+        opt_lin = [(optional[n].scale, optional[n].offset) for n in opt_names]
+        set_c = C.setter([s.name for s in CONTROLLER_INPUTS])
+        ctrl_out = [s.name for s in CONTROLLER_OUTPUTS]
+        get_u = C.getter(ctrl_out)
+        in_lin = [ins["tau1"], ins["tau2"]]
+        set_p = P.setter([link.name for link in in_lin])
+        i_tau1, i_tau2 = ctrl_out.index("tau1"), ctrl_out.index("tau2")
+        i_th, i_dth = ctrl_out.index("theta"), ctrl_out.index("dtheta")
+        i_E, i_Es = ctrl_out.index("E"), ctrl_out.index("E_star")
+        i_ph, i_comp = ctrl_out.index("phase"), ctrl_out.index("comp_active")
+        i_over = ctrl_out.index("tau2_over")
+        get_applied = None
+        if "tau1_applied" in optional and "tau2_applied" in optional:
+            get_applied = P.getter([optional["tau1_applied"].name,
+                                    optional["tau2_applied"].name])
+            app_lin = [(optional[n].scale, optional[n].offset)
+                       for n in ("tau1_applied", "tau2_applied")]
+
+        if realtime:
+            from .realtime import Pacer
+            pacer = Pacer(h)
+
+        from fmu_src.kinematics import club_head
+        from fmu_src.stops import stop_torque
+
+        role = "plant"
+        for k in range(n_steps + 1):
+            t = t0 + k * h
+            if pacer is not None:
+                pacer.wait_until(k)
+            role = "plant"
+            raw = get_y()
+            y = [s * v + o for v, (s, o) in zip(raw[:4], out_lin)]
+            extra = {n: s * v + o for n, v, (s, o) in zip(opt_names, raw[4:], opt_lin)}
+            if not all(math.isfinite(v) for v in y):
+                raise FloatingPointError(f"plant output not finite at t = {t:.6g} s: {y}")
+            role = "controller"
+            set_c(y)
+            u = get_u()
+            tau1c, tau2c = u[i_tau1], u[i_tau2]
+            if k < n_steps:
+                role = "plant"
+                set_p([in_lin[0].scale * tau1c + in_lin[0].offset,
+                       in_lin[1].scale * tau2c + in_lin[1].offset])
+                P.do_step(t, h)
+                if get_applied is not None:
+                    a = get_applied()
+                    tau1a = app_lin[0][0] * a[0] + app_lin[0][1]
+                    tau2a = app_lin[1][0] * a[1] + app_lin[1][1]
+                else:
+                    tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)
+                    tau2a = min(max(tau2c, -pm.tau2_max), pm.tau2_max)
+                role = "controller"
+                C.do_step(t, h)
+            else:
+                tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)  # not applied: the end
+                tau2a = min(max(tau2c, -pm.tau2_max), pm.tau2_max)
+            th1, th2, w1, w2 = y
+            if "v_head" in extra and "v_head_x" in extra:
+                vh, vhx = extra["v_head"], extra["v_head_x"]
+            else:  # derived from the controller's model
+                _, _, vx, vy = club_head(th1, th2, w1, w2, pm)
+                vh, vhx = math.hypot(vx, vy), vx
+            tst = extra["tau_st"] if "tau_st" in extra else stop_torque(th2, w2, pm)
+            rows.append((t, th1, th2, w1, w2, tau1c, tau2c, tau1a, tau2a, tst,
+                         u[i_th], u[i_dth], u[i_E], u[i_Es], stop_energy(th2, pm),
+                         u[i_ph], u[i_comp], u[i_over], vh, vhx))
+            if progress is not None:
+                progress(k, n_steps)
+    except MasterError:
+        for s in slaves.values():
+            s.close()
+        raise
+    except Exception as exc:  # noqa: BLE001 - an FMU failure: keep the results
+        failed = role
+        error = _last_error(log, role, exc)
+        if role in slaves:
+            slaves[role].alive = False  # never call a failed instance again
+    finally:
+        for s in slaves.values():
+            s.close()
+    data = to_array(rows)
+    meta = dict(plant=str(plant), controller=str(controller), h=h, t0=t0, t_end=t_end,
+                steps_done=max(len(rows) - 1, 0), error=error or "")
+    res = CosimResult(data=data, error=error, failed=failed, log=log, meta=meta)
+    if pacer is not None:
+        res.realtime = pacer.stats()
+    if out_csv is not None:
+        res.csv = write_csv(out_csv, data, meta)
+    return res

@@ -1,0 +1,130 @@
+"""Scenarios: the paper's swing in its two modes, and the function that runs one.
+
+``literal``: the paper's law, gains and readings exactly (robot-model R1–R12), ``mode=0``.
+``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
+finish damping (parameter defaults in :mod:`fmu_src.params`) and the energy margin found
+offline by :func:`rigs.planner.plan_energy_margin` for the requested v_x.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmu_src.params import controller_params, plant_params, plant_setup
+from fmu_src.signals import MODEL_PREFIX
+
+from .master import cosimulate
+from .metrics import format_table, swing_metrics
+from .planner import plan_energy_margin
+
+MODES = ("literal", "planned")
+
+
+@dataclass
+class Scenario:
+    """Everything a swing needs: validated parameter sets and the run length."""
+
+    mode: str
+    pc: object            # ControllerParams
+    pm: object            # PlantParams (true plant = controller's model, R12)
+    setup: object         # PlantSetup
+    t_end: float = 6.0    # s
+    h: float = 1e-3       # s, macro step
+    plan: dict = field(default_factory=dict)
+
+
+def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, variant="light",
+                   h=1e-3, t_end=6.0, plant=None) -> Scenario:
+    """The paper's 27 m/s swing (section IV) with optional overrides.
+
+    ``gains``: controller parameter overrides by name (e.g. ``{"K_ef": 0.7}``); ``plant``:
+    plant parameter overrides. Raises ``ParameterError`` naming a bad value and its range.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r}; choose one of {MODES}")
+    over = dict(gains or {})
+    if v_x is not None:
+        over["v_x"] = v_x
+    if theta_f is not None:
+        over["theta_f"] = theta_f
+    over["mode"] = 1.0 if mode == "planned" else 0.0
+    pc = controller_params(**over)
+    pm = plant_params(variant=variant, **(plant or {}))
+    return Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h)
+
+
+def plan(sc: Scenario, log=print) -> Scenario:
+    """Planned mode: find E_margin offline (sampled reference, the rig's macro step)."""
+    if sc.mode != "planned" or "E_margin" in sc.plan:
+        return sc
+    t0 = time.perf_counter()
+    r = plan_energy_margin(sc.pc, sc.pm, sc.setup, h=sc.h)
+    sc.pc = sc.pc._replace(E_margin=r.E_margin)
+    sc.plan = dict(E_margin=r.E_margin, vx_planned=r.vx_impact, iterations=r.iterations,
+                   converged=r.converged, seconds=time.perf_counter() - t0)
+    log(f"planner: E_margin = {r.E_margin:.5f} (simulated v_x at impact {r.vx_impact:.3f} m/s,"
+        f" {r.iterations} runs, converged={r.converged})")
+    return sc
+
+
+def fmu_parameters(sc: Scenario) -> tuple[dict, dict]:
+    """``(plant_params, controller_params)`` dicts by FMU variable name."""
+    plant = dict(sc.pm._asdict())
+    ctrl = dict(sc.pc._asdict())
+    ctrl.update({MODEL_PREFIX + k: v for k, v in sc.pm._asdict().items()})
+    return plant, ctrl
+
+
+def progress_printer(stream=sys.stderr, every=0.1):
+    """A ``progress(k, n)`` callback printing every ``every`` of the run."""
+    state = {"next": 0.0, "t0": time.perf_counter()}
+
+    def progress(k, n):
+        f = k / n if n else 1.0
+        if f + 1e-12 >= state["next"]:
+            el = time.perf_counter() - state["t0"]
+            stream.write(f"\r  co-simulation {100 * f:5.1f} %  ({el:.1f} s)")
+            state["next"] += every
+            if k >= n:
+                stream.write("\n")
+            stream.flush()
+    return progress
+
+
+@dataclass
+class SwingReport:
+    scenario: Scenario
+    result: object        # rigs.master.CosimResult
+    metrics: object       # rigs.metrics.SwingMetrics
+    table: str
+    figures: list
+    wall: float           # s, co-simulation wall time
+
+
+def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=True,
+              mapping=None, plant_params_override=None, realtime=False, progress=None,
+              log=print) -> SwingReport:
+    """Plan (planned mode), co-simulate, measure, write CSV and figures."""
+    plan(sc, log)
+    pp, cp = fmu_parameters(sc)
+    if mapping is not None or plant_params_override is not None:
+        pp = dict(plant_params_override or {})
+    out = Path(out_dir) if out_dir is not None else None
+    t0 = time.perf_counter()
+    res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
+                     controller_params=cp, mapping=mapping, realtime=realtime,
+                     out_csv=(out / "swing.csv") if out else None, progress=progress)
+    wall = time.perf_counter() - t0
+    m = swing_metrics(res.data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
+    table = format_table(m, sc.pc.theta_f, sc.pc.v_x, (sc.pm.theta1_min, sc.pm.theta1_max))
+    figs = []
+    if plots and out is not None and len(res.data) > 1:
+        from .plots import swing_figures
+        figs = swing_figures(res.data, out, theta_f=sc.pc.theta_f, tau1_max=sc.pm.tau1_max,
+                             tau2_max=sc.pm.tau2_max, theta1_min=sc.pm.theta1_min,
+                             theta1_max=sc.pm.theta1_max, t_impact=m.t_impact,
+                             title=f"golfrig swing, {sc.mode} mode, v_x = {sc.pc.v_x} m/s")
+    return SwingReport(sc, res, m, table, figs, wall)
