@@ -1,0 +1,483 @@
+"""Build golfrig's two FMI 2.0 co-simulation FMUs (pythonfmu 0.7.0) and post-process them.
+
+Usage::
+
+    python build_fmus.py                      # build into build/fmus/ if stale
+    python build_fmus.py --force -o out/fmus  # rebuild into another folder
+    python build_fmus.py --crosscheck tests/crosscheck   # (re)write the cross-check set
+
+Output: ``<out>/GolfrigPlant.fmu`` and ``<out>/GolfrigController.fmu`` (default
+``build/fmus/``, gitignored). Importable: :func:`build` returns ``{"plant": Path,
+"controller": Path}``.
+
+Each FMU bundles the ``fmu_src`` package. Its content hash (sha256 over the sorted relative
+paths and contents of every bundled file) is written to ``resources/fmu_src.sha256``, to the
+modelDescription's ``version`` (``<golfrig version>+fmu_src.<first 12 hex>``) and to its
+``description``; :func:`build` fails loudly (:class:`HashMismatchError`) if the two FMUs
+bundle different ``fmu_src``. An FMU is rebuilt when it is missing, any source is newer than
+it, or its recorded hash differs from the current ``fmu_src`` (:func:`is_stale`).
+
+Post-processing of ``modelDescription.xml`` (pythonfmu writes none of this):
+
+* ``UnitDefinitions`` with SI ``BaseUnit`` exponents for every unit used, ``unit`` on every
+  Real variable, ``min``/``max`` and exact (``repr``) start values from the parameter table;
+* a ``DefaultExperiment`` (0 to 6 s, step 1 ms);
+* ``ModelStructure``: each output's ``dependencies`` (plant: ``""``, the outputs depend on
+  the state only; controller: its four inputs, direct feedthrough) and ``InitialUnknowns``
+  for every output (initial = calculated) with the parameters/inputs its initial value
+  depends on (declared by each class, ``INITIAL_DEPENDENCIES``);
+* capability flags: ``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` true (the classes
+  save their whole state, see :mod:`fmu_src.fmi_glue`), ``needsExecutionTool`` true (a
+  Python interpreter is needed on the target; ``fmu_src`` itself imports only ``math``).
+
+Each built FMU must pass ``fmpy validate`` with no message. If ``native/build_native.py``
+exposes ``install_shim(fmu_path)``, it is applied to each FMU in one clearly marked place
+of :func:`build_one`, after the last edit of ``modelDescription.xml`` and before
+validation; ``--no-shim`` builds plain pythonfmu FMUs. ``resources/golfrig_build.txt``
+records the hash and whether the shim was applied.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.util
+import math
+import re
+import shutil
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+from xml.dom.minidom import parseString
+from xml.etree import ElementTree as ET
+
+ROOT = Path(__file__).resolve().parent
+FMU_SRC = ROOT / "fmu_src"
+DEFAULT_OUT = ROOT / "build" / "fmus"
+HASH_ENTRY = "resources/fmu_src.sha256"
+BUILD_ENTRY = "resources/golfrig_build.txt"
+#: name -> (entry script, model class); the keys are the FMU names of fmu_src.signals.
+FMUS = {
+    "plant": (ROOT / "plant_fmu" / "golfrig_plant.py", "GolfrigPlant"),
+    "controller": (ROOT / "controller_fmu" / "golfrig_controller.py", "GolfrigController"),
+}
+DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "6.0", "stepSize": "0.001"}
+CAPABILITIES = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
+                "canHandleVariableCommunicationStepSize": True, "needsExecutionTool": True}
+
+#: SI decomposition (kg, m, s, rad) of the symbols the parameter table and signals use.
+_SYMBOLS = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1},
+            "N": {"kg": 1, "m": 1, "s": -2}}
+
+
+class BuildError(RuntimeError):
+    """A build or post-processing step failed (e.g. ``fmpy validate`` found problems)."""
+
+
+class HashMismatchError(BuildError):
+    """The FMUs bundle different ``fmu_src`` packages (or one's recorded hash is wrong)."""
+
+
+# ---------------------------------------------------------------------------- hashing
+def _digest(files) -> str:
+    """sha256 over ``(relative posix path, content)`` pairs, sorted by path."""
+    h = hashlib.sha256()
+    for rel, data in sorted(files):
+        h.update(rel.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
+    return h.hexdigest()
+
+
+def source_hash(src: Path = FMU_SRC) -> str:
+    """Hash of the ``fmu_src`` files pythonfmu bundles (everything outside ``__pycache__``)."""
+    return _digest((f.relative_to(src.parent).as_posix(), f.read_bytes())
+                   for f in src.rglob("*") if f.is_file() and "__pycache__" not in f.parts)
+
+
+def bundled_hash(fmu: Path) -> str:
+    """Hash of the ``fmu_src`` files inside ``fmu``, computed like :func:`source_hash`."""
+    with zipfile.ZipFile(fmu) as z:
+        return _digest((n[len("resources/"):], z.read(n)) for n in z.namelist()
+                       if n.startswith("resources/fmu_src/") and not n.endswith("/"))
+
+
+def recorded_hash(fmu: Path) -> str:
+    """The hash written into ``fmu`` at build time (``resources/fmu_src.sha256``)."""
+    with zipfile.ZipFile(fmu) as z:
+        return z.read(HASH_ENTRY).decode().split()[0]
+
+
+def check_hashes(fmus: dict[str, Path]) -> str:
+    """Return the common ``fmu_src`` hash of ``fmus`` or raise :class:`HashMismatchError`."""
+    found = {}
+    for name, fmu in fmus.items():
+        actual, recorded = bundled_hash(fmu), recorded_hash(fmu)
+        if actual != recorded:
+            raise HashMismatchError(f"{fmu}: bundled fmu_src hashes to {actual} but the FMU "
+                                    f"records {recorded}; rebuild with --force")
+        found[name] = actual
+    if len(set(found.values())) > 1:
+        raise HashMismatchError("the FMUs bundle different fmu_src packages: " + ", ".join(
+            f"{n} ({fmus[n].name}) = {h}" for n, h in found.items())
+            + "; rebuild both with `python build_fmus.py --force`")
+    return next(iter(found.values()))
+
+
+# ---------------------------------------------------------------------------- staleness
+def sources(name: str) -> list[Path]:
+    """Files whose change makes FMU ``name`` stale."""
+    files = [FMUS[name][0], Path(__file__).resolve()]
+    files += [f for f in FMU_SRC.rglob("*") if f.is_file() and "__pycache__" not in f.parts]
+    native = ROOT / "native"
+    if native.is_dir():
+        files += [f for f in native.iterdir() if f.suffix in (".py", ".c", ".h")]
+    return files
+
+
+def is_stale(fmu: Path, source_files, src_hash: str, shimmed: bool | None = None) -> bool:
+    """True if ``fmu`` is missing, older than any of ``source_files``, records another
+    ``fmu_src`` hash or (if ``shimmed`` is given) was built with/without the shim otherwise."""
+    fmu = Path(fmu)
+    if not fmu.is_file():
+        return True
+    built = fmu.stat().st_mtime
+    if any(Path(f).stat().st_mtime > built for f in source_files):
+        return True
+    try:
+        return recorded_hash(fmu) != src_hash or (
+            shimmed is not None and is_shimmed(fmu) != shimmed)
+    except (KeyError, OSError, zipfile.BadZipFile):
+        return True
+
+
+# ---------------------------------------------------------------------------- units
+def base_unit(unit: str) -> dict[str, int]:
+    """SI exponents of a unit string like ``"N.m.s2/rad3"`` (``"1"``: dimensionless)."""
+    exps: dict[str, int] = {}
+    num, _, den = unit.partition("/")
+    for sign, part in ((1, num), (-1, den)):
+        for factor in filter(None, part.split(".")):
+            if factor == "1":
+                continue
+            m = re.fullmatch(r"([A-Za-z]+)(-?\d*)", factor)
+            if m is None or m.group(1) not in _SYMBOLS:
+                raise BuildError(f"unit {unit!r}: cannot decompose {factor!r} into SI units")
+            power = sign * int(m.group(2) or 1)
+            for base, e in _SYMBOLS[m.group(1)].items():
+                exps[base] = exps.get(base, 0) + e * power
+    return {k: v for k, v in exps.items() if v}
+
+
+# ---------------------------------------------------------------------------- post-processing
+def _load_class(name: str):
+    """The model class of FMU ``name``, imported under a private module name."""
+    script, cls_name = FMUS[name]
+    return getattr(_import_file(f"_golfrig_build_{script.stem}", script), cls_name)
+
+
+def _import_file(module_name: str, path: Path):
+    """Import ``path`` as module ``module_name`` (registered: dataclasses need that)."""
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(module_name, None)
+        raise
+    return module
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def postprocess(xml: bytes, cls, src_hash: str) -> bytes:
+    """Return the completed ``modelDescription.xml`` for model class ``cls``."""
+    root = ET.fromstring(xml)
+    iface = cls(instance_name="build").interface()
+    from fmu_src import __version__
+
+    root.set("version", f"{__version__}+fmu_src.{src_hash[:12]}")
+    root.set("description", f"{root.get('description', cls.__name__)}; fmu_src sha256 "
+                            f"{src_hash}")
+    cs = root.find("CoSimulation")
+    for key, value in CAPABILITIES.items():
+        cs.set(key, str(value).lower())
+
+    for tag in ("UnitDefinitions", "DefaultExperiment"):
+        for old in root.findall(tag):
+            root.remove(old)
+    units = sorted({d["unit"] for d in iface.values() if d["unit"]})
+    defs = ET.Element("UnitDefinitions")
+    for u in units:
+        ET.SubElement(ET.SubElement(defs, "Unit", name=u), "BaseUnit",
+                      {k: str(v) for k, v in base_unit(u).items()})
+    root.insert(list(root).index(cs) + 1, defs)
+    anchor = root.find("LogCategories")
+    anchor = defs if anchor is None else anchor
+    root.insert(list(root).index(anchor) + 1, ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+
+    variables = root.find("ModelVariables").findall("ScalarVariable")
+    index = {sv.get("name"): i for i, sv in enumerate(variables, 1)}
+    by_causality: dict[str, list[str]] = {}
+    for sv in variables:
+        name, info = sv.get("name"), iface[sv.get("name")]
+        by_causality.setdefault(sv.get("causality"), []).append(name)
+        real = sv.find("Real")
+        if real is None:
+            continue
+        real.set("unit", info["unit"])
+        if "min" in info:
+            for key in ("min", "max"):
+                if math.isfinite(info[key]):
+                    real.set(key, _fmt(info[key]))
+            real.set("start", _fmt(info["start"]))
+        if not sv.get("description", "").endswith(f"[{info['unit']}]"):
+            raise BuildError(f"{cls.__name__}.{name}: description lacks its unit")
+
+    inputs, params = by_causality.get("input", []), by_causality.get("parameter", [])
+
+    def deps(names) -> str:
+        expanded = set()
+        for n in names:
+            expanded.update(params if n == "*" else [n])
+        return " ".join(str(i) for i in sorted(index[n] for n in expanded))
+
+    structure = root.find("ModelStructure")
+    structure.clear()
+    out_el = ET.SubElement(structure, "Outputs")
+    init_el = ET.SubElement(structure, "InitialUnknowns")
+    for name in by_causality.get("output", []):
+        ET.SubElement(out_el, "Unknown", index=str(index[name]),
+                      dependencies=deps(inputs if cls.OUTPUTS_DEPEND_ON_INPUTS else ()))
+        ET.SubElement(init_el, "Unknown", index=str(index[name]),
+                      dependencies=deps(cls.INITIAL_DEPENDENCIES[name]))
+    for el in root.iter():  # drop pythonfmu's indentation before pretty-printing again
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        el.tail = None
+    return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(
+        indent="  ", encoding="UTF-8")
+
+
+def _rewrite(fmu: Path, xml: bytes, src_hash: str, shimmed: bool) -> None:
+    """Replace ``modelDescription.xml``, add ``resources/fmu_src.sha256`` and the build
+    record ``resources/golfrig_build.txt`` in ``fmu``."""
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            if item.filename not in ("modelDescription.xml", HASH_ENTRY, BUILD_ENTRY):
+                dst.writestr(item, src.read(item.filename))
+        dst.writestr("modelDescription.xml", xml)
+        dst.writestr(HASH_ENTRY, f"{src_hash}  fmu_src\n")
+        dst.writestr(BUILD_ENTRY, f"fmu_src_sha256 = {src_hash}\nshim = {str(shimmed).lower()}\n")
+    tmp.replace(fmu)
+
+
+def _shim_installer():
+    """``install_shim`` of ``native/build_native.py`` (another helper's), or None."""
+    script = ROOT / "native" / "build_native.py"
+    if not script.is_file():
+        return None
+    return getattr(_import_file("_golfrig_build_native", script), "install_shim", None)
+
+
+def is_shimmed(fmu: Path) -> bool:
+    """Whether ``fmu`` was built with the native shim (from its build record)."""
+    with zipfile.ZipFile(fmu) as z:
+        return "shim = true" in z.read(BUILD_ENTRY).decode()
+
+
+def validate(fmu: Path) -> list[str]:
+    """``fmpy validate`` problems of ``fmu`` (empty list: valid)."""
+    from fmpy.validation import validate_fmu
+
+    return validate_fmu(str(fmu))
+
+
+def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Path:
+    """Build, post-process, (shim) and validate FMU ``name`` into ``out_dir``."""
+    from pythonfmu.builder import FmuBuilder
+
+    script, cls_name = FMUS[name]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    saved_path = list(sys.path)
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))  # the scripts import fmu_src
+    try:
+        with tempfile.TemporaryDirectory(prefix="golfrig_build_") as tmp:
+            built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=[FMU_SRC],
+                                              **CAPABILITIES))
+            fmu = out_dir / f"{cls_name}.fmu"
+            shutil.copyfile(built, fmu)
+    finally:
+        # pythonfmu imports the script under its own name and prepends its folder; drop
+        # both so that a later in-process load of the FMU runs the *bundled* script.
+        sys.modules.pop(script.stem, None)
+        sys.path[:] = saved_path
+    with zipfile.ZipFile(fmu) as z:
+        xml = z.read("modelDescription.xml")
+    install = _shim_installer() if shim else None
+    _rewrite(fmu, postprocess(xml, _load_class(name), src_hash), src_hash, install is not None)
+    if bundled_hash(fmu) != src_hash:
+        raise HashMismatchError(f"{fmu}: fmu_src changed during the build; rebuild")
+    # ---- THE ONE PLACE where the native C shim is applied (native/build_native.py,
+    # another helper's): it replaces the binary, so it runs after the last edit of
+    # modelDescription.xml. Its errors propagate: a half-shimmed FMU is a failed build.
+    if install is not None:
+        install(fmu)
+    problems = validate(fmu)
+    if problems:
+        raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
+    return fmu
+
+
+def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True,
+          verbose: bool = False) -> dict[str, Path]:
+    """Build both FMUs into ``out_dir`` (only the stale ones unless ``force``).
+
+    Returns ``{"plant": Path, "controller": Path}``. Raises :class:`HashMismatchError` if
+    the two FMUs bundle different ``fmu_src``, :class:`BuildError` for invalid FMUs.
+    """
+    out_dir = Path(out_dir)
+    src_hash = source_hash()
+    want_shim = shim and _shim_installer() is not None
+    fmus = {}
+    for name, (_, cls_name) in FMUS.items():
+        fmu = out_dir / f"{cls_name}.fmu"
+        if force or is_stale(fmu, sources(name), src_hash, want_shim):
+            t0 = time.perf_counter()
+            build_one(name, out_dir, src_hash, shim=shim)
+            if verbose:
+                print(f"built {fmu} in {time.perf_counter() - t0:.2f} s")
+        elif verbose:
+            print(f"up to date: {fmu}")
+        fmus[name] = fmu
+    check_hashes(fmus)
+    return fmus
+
+
+# ---------------------------------------------------------------------------- cross-check
+#: Cross-check experiments (FMI cross-check layout, see tests/crosscheck/README.md).
+CROSSCHECK = {"start": 0.0, "stop": 1.0, "step": 0.002}
+
+
+def _grid():
+    c = CROSSCHECK
+    n = round((c["stop"] - c["start"]) / c["step"])
+    return [c["start"] + k * c["step"] for k in range(n + 1)]  # t_k = t0 + k h
+
+
+def plant_crosscheck_input(t: float) -> tuple[float, float]:
+    """Fixed torque sequence [N.m]: both motors are driven past their limits (saturation)
+    and the wrist into its stops."""
+    return (105.0 * math.sin(2.0 * math.pi * t / 0.25),
+            12.0 * math.sin(2.0 * math.pi * t / 0.5 + 0.3))
+
+
+def controller_crosscheck_input(t: float) -> tuple[float, float, float, float]:
+    """Fixed joint-state trajectory ``(theta1, theta2 [rad], dtheta1, dtheta2 [rad/s])``:
+    the pseudo link sweeps through impact (both laws) and the wrist into both stops."""
+    w = 3.0 * math.pi
+    return (-2.5 + 5.5 * t, 2.3 * math.sin(w * t), 5.5, 2.3 * w * math.cos(w * t))
+
+
+def crosscheck_reference(name: str):
+    """``(input_names, inputs, output_names, outputs)`` rows on the cross-check grid.
+
+    Computed from :mod:`fmu_src` directly, with the sampling of an FMI CS master such as
+    ``fmpy.simulate_fmu``: inputs u_k set at t_k and held over [t_k, t_k+1], h_k = t_k+1 - t_k,
+    the row at t_k+1 read after the step, the row at t_0 after initialization.
+    """
+    from fmu_src.control import control_law, polynomial
+    from fmu_src.dynamics import saturate
+    from fmu_src.integrate import rk4, substeps
+    from fmu_src.kinematics import club_head, head_speed
+    from fmu_src.params import controller_params, plant_params, plant_setup
+    from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, PLANT_INPUTS, PLANT_OUTPUTS
+    from fmu_src.stops import stop_torque
+
+    grid = _grid()
+    p = plant_params()
+    if name == "plant":
+        s = plant_setup()
+        u = [plant_crosscheck_input(t) for t in grid]
+        x, applied = (s.theta1_0, s.theta2_0, s.dtheta1_0, s.dtheta2_0), (0.0, 0.0, False)
+
+        def row():
+            th1, th2, w1, w2 = x
+            return (*x, stop_torque(th2, w2, p), head_speed(*x, p), club_head(*x, p)[2],
+                    applied[0], applied[1], float(applied[2]))
+
+        rows = [row()]
+        for k in range(len(grid) - 1):
+            h = grid[k + 1] - grid[k]
+            applied = saturate(*u[k], p)
+            x = rk4(x, applied[0], applied[1], p, h, substeps(h, s.h_int_max))
+            rows.append(row())
+        return [i.name for i in PLANT_INPUTS], u, [o.name for o in PLANT_OUTPUTS], rows
+    pc = controller_params()
+    poly = polynomial(pc, p)
+    u = [controller_crosscheck_input(t) for t in grid]
+    laws = [control_law(*uk, pc, p, poly) for uk in u]
+    names = [o.name for o in CONTROLLER_OUTPUTS]
+    rows = [tuple(float(getattr(laws[max(k - 1, 0)], n)) for n in names)
+            for k in range(len(grid))]
+    return [i.name for i in CONTROLLER_INPUTS], u, names, rows
+
+
+def _write_csv(path: Path, names, grid, rows) -> None:
+    lines = [",".join(f'"{n}"' for n in ["time", *names])]
+    lines += [",".join(repr(float(v)) for v in (t, *r)) for t, r in zip(grid, rows)]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def write_crosscheck(out: Path) -> dict[str, Path]:
+    """Write ``<Model>/<Model>_in.csv``, ``_ref.csv`` and ``_ref.opt`` for both FMUs."""
+    out, grid, written = Path(out), _grid(), {}
+    for name, (_, model) in FMUS.items():
+        in_names, u, out_names, rows = crosscheck_reference(name)
+        folder = out / model
+        folder.mkdir(parents=True, exist_ok=True)
+        _write_csv(folder / f"{model}_in.csv", in_names, grid, u)
+        _write_csv(folder / f"{model}_ref.csv", out_names, grid, rows)
+        c = CROSSCHECK
+        (folder / f"{model}_ref.opt").write_text(
+            f"StartTime, {c['start']!r}\nStopTime, {c['stop']!r}\nStepSize, {c['step']!r}\n"
+            f"RelTol, 1e-06\n")
+        written[name] = folder
+    return written
+
+
+# ---------------------------------------------------------------------------- CLI
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        description="Build golfrig's plant and controller FMUs (FMI 2.0 CS, pythonfmu) "
+                    "and post-process their modelDescription.xml.")
+    parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output folder (default: {DEFAULT_OUT.relative_to(ROOT)})")
+    parser.add_argument("-f", "--force", action="store_true", help="rebuild even if up to date")
+    parser.add_argument("--no-shim", action="store_true",
+                        help="do not apply native/build_native.py's install_shim")
+    parser.add_argument("--crosscheck", type=Path, metavar="DIR",
+                        help="write the cross-check reference set into DIR and exit")
+    args = parser.parse_args(argv)
+    if args.crosscheck is not None:
+        for name, folder in write_crosscheck(args.crosscheck).items():
+            print(f"{name}: wrote {folder}")
+        return 0
+    t0 = time.perf_counter()
+    try:
+        fmus = build(args.out, args.force, shim=not args.no_shim, verbose=True)
+    except BuildError as exc:
+        print(f"build_fmus: FAILED: {exc}", file=sys.stderr)
+        return 1
+    print(f"fmu_src sha256 {recorded_hash(fmus['plant'])}; "
+          f"{time.perf_counter() - t0:.2f} s in total")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

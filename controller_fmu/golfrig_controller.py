@@ -1,0 +1,45 @@
+"""Controller FMU of golfrig: the target-dynamics + PCH energy controller (paper III-IV).
+
+Direct feedthrough: the outputs are :func:`fmu_src.control.control_law` of the *current*
+inputs (the measured joint state), evaluated lazily when an output is read after an input
+or parameter changed. A Gauss-Seidel master therefore reads the plant's y_k, sets them
+here, reads u_k and sets it on the plant before stepping both. The controller's copy of the
+plant model is the ``model.<name>`` parameter set (robot-model R12); the energy polynomial
+:func:`fmu_src.control.polynomial` is computed once per parameter change. ``do_step`` only
+checks that the law can be evaluated for the current inputs. Built by ``build_fmus.py``.
+"""
+
+from fmu_src import fmi_glue
+from fmu_src.control import control_law, polynomial
+from fmu_src.params import CONTROLLER_TABLE, PLANT_TABLE, ControllerParams, PlantParams
+from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
+
+_INPUTS = tuple(s.name for s in CONTROLLER_INPUTS)
+_GEOMETRY = (MODEL_PREFIX + "l1", MODEL_PREFIX + "l2")
+
+
+class GolfrigController(fmi_glue.GlueSlave):
+    """Energy controller of eqs. (15), (20), (22) with its own plant model."""
+
+    OUTPUTS_DEPEND_ON_INPUTS = True
+    INITIAL_DEPENDENCIES = {
+        s.name: _INPUTS + (_GEOMETRY if s.name in ("theta", "dtheta", "phase") else ("*",))
+        for s in CONTROLLER_OUTPUTS
+    }
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = "golfrig controller: target dynamics + PCH energy control"
+        self.register_parameters(CONTROLLER_TABLE)
+        self.register_parameters(PLANT_TABLE, prefix=MODEL_PREFIX)
+        self.register_inputs(CONTROLLER_INPUTS)
+        self.register_outputs(CONTROLLER_OUTPUTS)
+
+    def _compute_outputs(self):
+        pc = self.params(ControllerParams)
+        pm = self.params(PlantParams, MODEL_PREFIX)
+        poly = self.memo("polynomial", polynomial, pc, pm)
+        return control_law(*self.inputs(), pc, pm, poly)._asdict()
+
+    def _step(self, current_time, step_size):
+        self.require_outputs()  # a law that fails for the current inputs fails the step

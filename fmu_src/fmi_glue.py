@@ -1,0 +1,457 @@
+"""FMI glue shared by golfrig's two FMU classes (bundled into both FMUs with ``fmu_src``).
+
+The FMU classes (``plant_fmu/golfrig_plant.py``, ``controller_fmu/golfrig_controller.py``)
+only declare their variables and delegate to :mod:`fmu_src`; everything FMI-specific that
+both need lives here, in :class:`GlueSlave`:
+
+* registration of parameters from a :mod:`fmu_src.params` table and of inputs/outputs from a
+  :mod:`fmu_src.signals` list, with the unit in every description (``"arm length [m]"``);
+* the immutable parameter namedtuples, rebuilt (and validated again) only after a parameter
+  changed, plus a per-instance memo for values derived from the parameters;
+* lazily computed outputs (recomputed when an output is read after an input, a parameter or
+  the state changed);
+* defensive checks, FMU-state save/restore, and the error policy below.
+
+Every piece of state is an attribute of the instance: two FMUs (or two instances) in one
+interpreter share nothing mutable.
+
+Error policy, and what plain pythonfmu 0.7.0 makes of it
+---------------------------------------------------------
+pythonfmu's C wrapper (``PySlaveInstance``) turns *any* Python exception into ``fmi2Fatal``
+and, while doing so, drops its references to the Python instance, its class and its log
+queue (``cleanPyObject``) without forgetting the pointers: the instance lives on only through
+its own reference cycles, and later calls touch memory Python may free. A queued log message
+also makes the wrapper lose the exception text ("unknown error"). So nothing here lets an
+exception escape to the wrapper. Instead:
+
+================================  =============================================  ============
+case                              what the Python side does                      status [1]
+================================  =============================================  ============
+parameter outside its table       value rejected, old value kept, Error message  setReal: OK
+bounds (or fixed parameter set    naming variable, value and allowed range;      next doStep:
+after initialization)             the next doStep is refused once (unless a      Discard
+                                  valid value of that variable is set first)
+NaN/inf input                     same as above (allowed range (-inf, inf))      same
+write to an output, unknown or    same, with the valid references listed         same
+mistyped value reference
+step size h <= 0, NaN or inf      state unchanged, Error message                 doStep:
+(or non-finite current time,                                                     Discard
+doStep before initialization)
+exception inside the model        caught, state unchanged, Error message with    doStep:
+during doStep (also a non-finite  the exception type and text                    Discard
+state after the step)
+exception or non-finite value     outputs read as NaN, Error message; the next   getReal: OK,
+while computing the outputs                                                      doStep:
+(controller law, e.g. R11)                                                       Discard
+================================  =============================================  ============
+
+[1] status through plain pythonfmu, measured with fmpy ``FMU2Slave`` and ``loggingOn=True``
+(``tests/test_build.py``). Error messages are logged with status ``fmi2Error`` and category
+``logStatusError``; pythonfmu delivers them only when logging is on. A ``False`` from
+``do_step`` is ``fmi2Discard``; pythonfmu also latches ``fmi2Terminated = true`` and reports
+``fmi2LastSuccessfulTime`` = the step's start. A later valid ``doStep`` still works.
+
+Contract for a C shim in front of this (``native/``): an ``fmi2Error`` message logged during
+a call means the Python side refused that call and kept its state, so the shim may return
+``fmi2Error`` for it. The checks here hold on their own without a shim.
+
+Messages are FMI logger *format* strings, so a literal ``%`` is written as ``%%``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import abstractmethod
+from functools import partial
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
+
+from .params import TABLES, ParameterError, make_params
+
+_KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_NULL = {Real: math.nan, Integer: 0, Boolean: False, String: ""}
+_CONVERT = {Real: float, Integer: int, Boolean: bool, String: str}
+
+
+def describe(text: str, unit: str) -> str:
+    """Description with its unit appended: ``"arm mass [kg]"`` (no bracket without a unit)."""
+    return f"{text} [{unit}]" if unit else text
+
+
+def _freeze(value):
+    """Lists (from a JSON round trip of an FMU state) back to tuples, recursively."""
+    if isinstance(value, list):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+class GlueSlave(Fmi2Slave):
+    """Base class of golfrig's FMU classes: variables, checks, lazy outputs, FMU state.
+
+    A subclass registers its variables in ``__init__`` and implements
+    :meth:`_compute_outputs` (outputs from the current state, inputs and parameters),
+    :meth:`_step` (advance one communication step; raise to refuse it) and, optionally,
+    :meth:`_initialize` (called at ``exitInitializationMode``).
+
+    Class attributes read by the runtime *and* by ``build_fmus.py``:
+
+    OUTPUTS_DEPEND_ON_INPUTS : bool
+        Direct feedthrough. If true, setting an input invalidates the outputs and the
+        modelDescription lists the inputs as each output's dependencies; if false the
+        outputs depend on the state only (``dependencies=""``).
+    INITIAL_DEPENDENCIES : dict[str, tuple[str, ...]]
+        For each output, the parameters (and inputs) its initial value depends on, for
+        ``<InitialUnknowns>``; ``"*"`` stands for every parameter.
+    STATE_ATTRS : tuple[str, ...]
+        Names of the extra instance attributes (beyond parameters, inputs, time and step
+        count) that make up the FMU state.
+    """
+
+    OUTPUTS_DEPEND_ON_INPUTS: bool = True
+    INITIAL_DEPENDENCIES: dict[str, tuple[str, ...]] = {}
+    STATE_ATTRS: tuple[str, ...] = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.author = "golfrig"
+        self.license = "MIT"
+        self._values: dict[str, object] = {}   # every parameter and input, by FMI name
+        self._rows = {}                         # parameter name -> (Param row, fixed)
+        self._units: dict[str, str] = {}        # every variable's unit, by FMI name
+        self._input_names: tuple[str, ...] = ()
+        self._output_names: tuple[str, ...] = ()
+        self._output_kinds: tuple[type, ...] = ()
+        self._rejected: dict[str, str] = {}     # variable -> message of a pending rejection
+        self._cache: dict = {}                  # parameter-derived values (see memo)
+        self._out = None                        # cached output tuple, None = stale
+        self._out_error = None                  # message if computing the outputs failed
+        self._initialized = False
+        self._time = 0.0                        # end of the last successful step [s]
+        self._n_steps = 0                       # successful doStep calls
+
+    # ----------------------------------------------------------------- registration
+    def register_parameters(self, table, prefix: str = "", fixed=()) -> None:
+        """Register every row of ``table`` as a parameter ``prefix + row.name``.
+
+        Rows named in ``fixed`` get variability ``fixed`` (settable only before
+        ``exitInitializationMode``), the others ``tunable``. Start values are the defaults.
+        """
+        for row in table:
+            name = prefix + row.name
+            is_fixed = row.name in fixed
+            self._values[name] = row.default
+            self._rows[name] = (row, is_fixed)
+            self._units[name] = row.unit
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.parameter,
+                variability=Fmi2Variability.fixed if is_fixed else Fmi2Variability.tunable,
+                description=describe(row.description, row.unit),
+                getter=partial(self._values.__getitem__, name),
+                setter=partial(self._set_parameter, name)), nested=False)
+
+    def register_inputs(self, signals) -> None:
+        """Register real inputs (start value 0) from a :mod:`fmu_src.signals` list."""
+        for s in signals:
+            self._values[s.name] = 0.0
+            self._units[s.name] = s.unit
+            self.register_variable(_KIND[s.type](
+                s.name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                description=describe(s.description, s.unit),
+                getter=partial(self._values.__getitem__, s.name),
+                setter=partial(self._set_input, s.name)), nested=False)
+        self._input_names += tuple(s.name for s in signals)
+
+    def register_outputs(self, signals) -> None:
+        """Register outputs (initial = calculated); reads go through :meth:`outputs`."""
+        start = len(self._output_names)
+        for i, s in enumerate(signals, start):
+            kind = _KIND[s.type]
+            self._units[s.name] = s.unit
+            self.register_variable(kind(
+                s.name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated,
+                variability=(Fmi2Variability.continuous if kind is Real
+                             else Fmi2Variability.discrete),
+                description=describe(s.description, s.unit),
+                getter=partial(self._output, i),
+                setter=partial(self._set_output, s.name)), nested=False)
+        self._output_names += tuple(s.name for s in signals)
+        self._output_kinds += tuple(_KIND[s.type] for s in signals)
+
+    # ----------------------------------------------------------------- access
+    def interface(self) -> dict[str, dict]:
+        """Per registered variable: ``unit`` and, for parameters, ``min``, ``max``, ``start``.
+
+        ``build_fmus.py`` writes these into ``modelDescription.xml``.
+        """
+        info = {}
+        for var in self.vars.values():
+            d = {"unit": self._units[var.name]}
+            if var.name in self._rows:
+                row = self._rows[var.name][0]
+                d.update(min=row.min, max=row.max, start=row.default)
+            info[var.name] = d
+        return info
+
+    def params(self, cls, prefix: str = ""):
+        """The validated parameter namedtuple ``cls`` from the ``prefix``-ed parameters."""
+        key = (cls, prefix)
+        p = self._cache.get(key)
+        if p is None:
+            p = self._cache[key] = make_params(
+                cls, **{r.name: self._values[prefix + r.name] for r in TABLES[cls]})
+        return p
+
+    def memo(self, key, fn, *args):
+        """``fn(*args)``, computed once until a parameter changes (e.g. the polynomial)."""
+        try:
+            return self._cache[key]
+        except KeyError:
+            value = self._cache[key] = fn(*args)
+            return value
+
+    def value(self, name: str):
+        """Current value of a parameter or input."""
+        return self._values[name]
+
+    def inputs(self) -> tuple:
+        """Current input values in registration order."""
+        v = self._values
+        return tuple(v[n] for n in self._input_names)
+
+    def outputs(self) -> tuple:
+        """Output values in registration order, recomputed if stale.
+
+        A failure (exception, non-finite Real) is logged once per recomputation; the
+        outputs then read NaN and the next ``doStep`` is refused.
+        """
+        if self._out is None:
+            err = None
+            try:
+                d = self._compute_outputs()
+                out = tuple(d[n] for n in self._output_names)
+                for name, kind, v in zip(self._output_names, self._output_kinds, out):
+                    if kind is Real and not math.isfinite(v):
+                        err = (f"output {name} = {v!r} {self._units[name]} is not finite "
+                               f"(allowed range (-inf, inf)) for inputs "
+                               f"{dict(zip(self._input_names, self.inputs()))}")
+                        break
+            except Exception as exc:  # never let an exception reach pythonfmu's wrapper
+                out = tuple(_NULL[k] for k in self._output_kinds)
+                err = f"computing the outputs failed: {type(exc).__name__}: {exc}"
+            if err:
+                self._error(err)
+            self._out, self._out_error = out, err
+        return self._out
+
+    def require_outputs(self) -> tuple:
+        """:meth:`outputs`, raising ``RuntimeError`` if they could not be computed."""
+        out = self.outputs()
+        if self._out_error:
+            raise RuntimeError(self._out_error)
+        return out
+
+    @staticmethod
+    def check_finite(names, values, units) -> None:
+        """Raise ``ValueError`` naming the first non-finite value of ``values``."""
+        for name, v, unit in zip(names, values, units):
+            if not math.isfinite(v):
+                raise ValueError(f"{name} = {v!r} {unit} is not finite "
+                                 f"(allowed range (-inf, inf)); the step was not committed")
+
+    # ----------------------------------------------------------------- subclass hooks
+    @abstractmethod
+    def _compute_outputs(self):
+        """Mapping output name -> value for the current state, inputs and parameters."""
+
+    @abstractmethod
+    def _step(self, current_time: float, step_size: float) -> None:
+        """Advance one step; raise to refuse it (the state must then be unchanged)."""
+
+    def _initialize(self) -> None:
+        """Set up the state at ``exitInitializationMode`` (default: nothing)."""
+
+    # ----------------------------------------------------------------- logging, setters
+    def _error(self, msg: str) -> None:
+        self.log(msg.replace("%", "%%"), Fmi2Status.error)
+
+    def _reject(self, name: str, msg: str) -> None:
+        self._rejected[name] = msg
+        self._error(msg)
+
+    def _accept(self, name: str, value) -> None:
+        self._rejected.pop(name, None)
+        self._values[name] = value
+
+    def _set_parameter(self, name: str, value) -> None:
+        row, fixed = self._rows[name]
+        unit = f" {row.unit}" if row.unit != "1" else ""
+        old = self._values[name]
+        if fixed and self._initialized:
+            self._reject(name, f"{name} is a fixed parameter: it can be set only before "
+                               f"exitInitializationMode; {value!r}{unit} rejected, value kept "
+                               f"at {old!r}{unit}")
+            return
+        try:
+            v = float(value)
+            ok = row.min <= v <= row.max  # also false for NaN
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            self._reject(name, f"{ParameterError(name, value, row.min, row.max, row.unit)}; "
+                               f"value kept at {old!r}{unit}")
+            return
+        self._accept(name, v)
+        self._cache.clear()
+        self._out = None
+
+    def _set_input(self, name: str, value) -> None:
+        unit = self._units[name]
+        try:
+            v = float(value)
+            ok = math.isfinite(v)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            self._reject(name, f"input {name} = {value!r} {unit} is not finite: allowed range "
+                               f"(-inf, inf) {unit}; value kept at {self._values[name]!r} {unit}")
+            return
+        self._accept(name, v)
+        if self.OUTPUTS_DEPEND_ON_INPUTS:
+            self._out = None
+
+    def _set_output(self, name: str, value) -> None:
+        self._reject(name, f"{name} is an output of {self.modelName}: it cannot be set "
+                           f"({value!r} rejected; allowed: parameters and inputs)")
+
+    def _output(self, i: int):
+        return self.outputs()[i]
+
+    # ----------------------------------------------------------------- FMI calls
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        if isinstance(start_time, (int, float)) and math.isfinite(start_time):
+            self._time = float(start_time)
+        else:
+            self._error(f"setupExperiment: start time = {start_time!r} s is not finite "
+                        f"(allowed range (-inf, inf) s); kept {self._time!r} s")
+
+    def exit_initialization_mode(self):
+        try:
+            self._initialize()
+        except Exception as exc:
+            self._error(f"exitInitializationMode failed: {type(exc).__name__}: {exc}")
+            return
+        self._initialized = True
+        self._out = None
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal."""
+        problem = None
+        if not self._initialized:
+            problem = "doStep called before a successful exitInitializationMode"
+        elif self._rejected:
+            problem = ("doStep refused once for the value(s) rejected since the last step "
+                       "(the old values are kept): " + " | ".join(self._rejected.values()))
+            self._rejected.clear()
+        elif not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
+                  and step_size > 0.0):
+            problem = (f"step size h = {step_size!r} s is outside the allowed range (0, inf) s;"
+                       f" state unchanged at t = {current_time!r} s")
+        elif not (isinstance(current_time, (int, float)) and math.isfinite(current_time)):
+            problem = (f"current time t = {current_time!r} s is not finite (allowed range "
+                       f"(-inf, inf) s); state unchanged")
+        if problem is None:
+            try:
+                self._step(current_time, step_size)
+            except Exception as exc:  # never let an exception reach pythonfmu's wrapper
+                problem = (f"doStep(t = {current_time!r} s, h = {step_size!r} s) failed, state "
+                           f"unchanged: {type(exc).__name__}: {exc}")
+        if problem is not None:
+            self._error(problem)
+            return False
+        self._n_steps += 1
+        self._time = current_time + step_size  # the master's grid point t_k + h
+        self._out = None
+        return True
+
+    # value access: never raise (an exception would be fmi2Fatal, see module docstring)
+    def _get(self, vrs, kind):
+        conv, out = _CONVERT[kind], []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if isinstance(var, kind):
+                out.append(conv(var.getter()))
+            else:
+                self._error(self._bad_reference("get", vr, kind))
+                out.append(_NULL[kind])
+        return out
+
+    def _set(self, vrs, values, kind):
+        for vr, value in zip(vrs, values):
+            var = self.vars.get(vr)
+            if isinstance(var, kind):
+                var.setter(value)
+            else:
+                self._reject(f"valueReference {vr}", self._bad_reference("set", vr, kind, value))
+
+    def _bad_reference(self, op, vr, kind, value=None) -> str:
+        valid = [r for r, v in self.vars.items() if isinstance(v, kind)]
+        what = f" = {value!r}" if op == "set" else ""
+        return (f"{op}{kind.__name__}: valueReference {vr!r}{what} is not a {kind.__name__} "
+                f"variable of {self.modelName}; allowed references: {valid}")
+
+    def get_real(self, vrs):
+        return self._get(vrs, Real)
+
+    def get_integer(self, vrs):
+        return self._get(vrs, Integer)
+
+    def get_boolean(self, vrs):
+        return self._get(vrs, Boolean)
+
+    def get_string(self, vrs):
+        return self._get(vrs, String)
+
+    def set_real(self, vrs, values):
+        self._set(vrs, values, Real)
+
+    def set_integer(self, vrs, values):
+        self._set(vrs, values, Integer)
+
+    def set_boolean(self, vrs, values):
+        self._set(vrs, values, Boolean)
+
+    def set_string(self, vrs, values):
+        self._set(vrs, values, String)
+
+    # ----------------------------------------------------------------- FMU state
+    def _get_fmu_state(self):
+        """Everything that defines the instance's future: parameters, inputs, pending
+        rejections, time, step count, initialization flag and ``STATE_ATTRS``.
+
+        Caches (parameter tuples, memo, outputs) are not saved: they are pure functions of
+        the saved values and are recomputed, bit-identically, after a restore.
+        """
+        return {"model": self.modelName, "values": dict(self._values),
+                "rejected": dict(self._rejected), "initialized": self._initialized,
+                "time": self._time, "n_steps": self._n_steps,
+                "attrs": {a: getattr(self, a) for a in self.STATE_ATTRS}}
+
+    def _set_fmu_state(self, state):
+        try:
+            if state["model"] != self.modelName:
+                raise ValueError(f"the state belongs to {state['model']!r}")
+            values = {k: state["values"][k] for k in self._values}
+            attrs = {a: _freeze(state["attrs"][a]) for a in self.STATE_ATTRS}
+            flags = (dict(state["rejected"]), bool(state["initialized"]),
+                     float(state["time"]), int(state["n_steps"]))
+        except Exception as exc:
+            self._error(f"setFMUstate: not a valid {self.modelName} state, instance left "
+                        f"unchanged: {type(exc).__name__}: {exc}")
+            return
+        self._values.update(values)  # in place: the getters hold this dict
+        self._rejected, self._initialized, self._time, self._n_steps = flags
+        for a, v in attrs.items():
+            setattr(self, a, v)
+        self._cache.clear()
+        self._out = self._out_error = None

@@ -1,0 +1,75 @@
+"""Plant FMU of golfrig: the two-link golf robot with joint stops and saturating motors.
+
+Inputs are the motor torque commands, held over each communication step (zero-order hold);
+``do_step`` saturates them (:func:`fmu_src.dynamics.saturate`) and advances the state with
+:func:`fmu_src.integrate.rk4` on ``substeps(h, h_int_max)`` substeps. The outputs depend on
+the state only (no direct feedthrough): the joint state, the stop torque of eq. (2), the
+club-head speed and the torques actually applied in the last step. Checks, logging and the
+FMU state are in :mod:`fmu_src.fmi_glue`. Built by ``build_fmus.py``.
+"""
+
+from fmu_src import fmi_glue
+from fmu_src.dynamics import saturate
+from fmu_src.integrate import rk4, substeps
+from fmu_src.kinematics import club_head, head_speed
+from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
+from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
+from fmu_src.stops import stop_torque
+
+_START = ("theta1_0", "theta2_0", "dtheta1_0", "dtheta2_0")
+_STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
+_STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
+MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (25 s at h_int_max = 0.25 ms)
+
+
+class GolfrigPlant(fmi_glue.GlueSlave):
+    """Two-link arm of eq. (1) with wrist stops (2); see docs/robot-model.md."""
+
+    OUTPUTS_DEPEND_ON_INPUTS = False
+    _STOP = ("sigma", "cw_theta_lim", "cw_b0", "cw_b1", "ccw_theta_lim", "ccw_b0", "ccw_b1",
+             "c_stop")
+    INITIAL_DEPENDENCIES = {
+        "theta1": ("theta1_0",), "theta2": ("theta2_0",),
+        "dtheta1": ("dtheta1_0",), "dtheta2": ("dtheta2_0",),
+        "tau_st": ("theta2_0", "dtheta2_0") + _STOP,
+        "v_head": _START + ("l1", "l2"), "v_head_x": _START + ("l1", "l2"),
+        "tau1_applied": (), "tau2_applied": (), "saturated": (),
+    }
+    STATE_ATTRS = ("_x", "_applied")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = "golfrig plant: two-link golf robot with joint stops (Sakai et al.)"
+        self.register_parameters(PLANT_TABLE)
+        self.register_parameters(PLANT_SETUP_TABLE, fixed=_START)
+        self.register_inputs(PLANT_INPUTS)
+        self.register_outputs(PLANT_OUTPUTS)
+        self._x = None                    # (theta1, theta2, dtheta1, dtheta2) once initialized
+        self._applied = (0.0, 0.0, False)  # torques applied in the last step, saturated flag
+
+    def _initialize(self):
+        self._x = tuple(getattr(self.params(PlantSetup), n) for n in _START)
+        self._applied = (0.0, 0.0, False)
+
+    def _step(self, current_time, step_size):
+        p = self.params(PlantParams)
+        n = substeps(step_size, self.params(PlantSetup).h_int_max)
+        if n > MAX_SUBSTEPS:
+            raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
+                             f"h_int_max; the limit is {MAX_SUBSTEPS}")
+        tau1, tau2, sat = saturate(self.value("tau1"), self.value("tau2"), p)
+        x = rk4(self._x, tau1, tau2, p, step_size, n)
+        self.check_finite(_STATE, x, _STATE_UNITS)
+        self._x, self._applied = x, (tau1, tau2, sat)
+
+    def _compute_outputs(self):
+        p = self.params(PlantParams)
+        x = self._x if self._x is not None else tuple(
+            getattr(self.params(PlantSetup), n) for n in _START)
+        th1, th2, dth1, dth2 = x
+        out = dict(zip(_STATE, x))
+        out["tau_st"] = stop_torque(th2, dth2, p)
+        out["v_head"] = head_speed(th1, th2, dth1, dth2, p)
+        out["v_head_x"] = club_head(th1, th2, dth1, dth2, p)[2]
+        out["tau1_applied"], out["tau2_applied"], out["saturated"] = self._applied
+        return out

@@ -1,0 +1,81 @@
+"""Shared pytest fixtures: the built FMUs (once per session) and an fmpy slave factory.
+
+``built_fmus``  -> {"plant": Path, "controller": Path}, built by ``build_fmus.build`` into a
+                   session temp dir (with the native shim if ``native/`` provides one).
+``plain_fmus``  -> the same FMUs without the shim (plain pythonfmu binaries).
+``fmu_slave``   -> factory ``fmu_slave(path, log=None) -> (FMU2Slave, {name: vr})``; the
+                   slave is instantiated with ``loggingOn=True`` and a logger appending
+                   ``(status, message)`` to ``log``; it is terminated and freed at teardown.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from ctypes import byref
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import build_fmus  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory) -> dict[str, Path]:
+    return build_fmus.build(tmp_path_factory.mktemp("fmus"), force=True)
+
+
+@pytest.fixture(scope="session")
+def plain_fmus(tmp_path_factory) -> dict[str, Path]:
+    return build_fmus.build(tmp_path_factory.mktemp("fmus_plain"), force=True, shim=False)
+
+
+@pytest.fixture
+def fmu_slave():
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        calloc,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+        free,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    # fmpy's varargs logger proxy keeps one Python logger for the whole process, so one
+    # callback struct serves every instance and dispatches on the instance name.
+    opened, sinks = [], {}
+
+    def logger(env, name, status, category, message):
+        sinks.get(name.decode(), []).append((status, message.decode()))
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))
+
+    def open_slave(path: Path, log: list | None = None):
+        md = read_model_description(str(path))
+        name = f"{md.modelName}_{len(opened)}"
+        sinks[name] = [] if log is None else log
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        slave.instantiate(callbacks=cb, loggingOn=True)
+        opened.append(slave)
+        return slave, {v.name: v.valueReference for v in md.modelVariables}
+
+    yield open_slave
+    for slave in opened:
+        for call in (slave.terminate, slave.freeInstance):
+            try:
+                call()
+            except Exception:  # an instance that already failed: keep tearing down
+                pass
+        shutil.rmtree(slave.unzipDirectory, ignore_errors=True)
