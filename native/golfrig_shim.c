@@ -1,0 +1,1257 @@
+/*
+ * golfrig_shim.c -- the real binary of a golfrig (pythonfmu) FMU on Linux.
+ *
+ * Why: pythonfmu's binary leaves every Py* symbol undefined and does not name libpython as a
+ * dependency, so a host that is not a Python process cannot load it, and Python's extension
+ * modules need libpython's symbols in the *global* scope (docs/fmi-notes: "Loading outside
+ * Python fails").  This library is installed as binaries/linux64/<modelIdentifier>.so by
+ * native/build_native.py; pythonfmu's own library is kept beside it as
+ * <modelIdentifier>_pythonfmu.so ("the inner library").
+ *
+ * What it does, in call order:
+ *
+ * 1. Loading (first fmi2Instantiate).  If the process already has Python (fmpy, libcosimpy:
+ *    Py_IsInitialized is found in the global scope) nothing is loaded and Python is not
+ *    initialised again.  Otherwise libpython is dlopen'ed with RTLD_GLOBAL, from
+ *    $GOLFRIG_PYTHON_LIB if set (then only from there), else from the path and soname recorded
+ *    at build time in resources/golfrig_python.txt.  If Python is not yet initialised, the
+ *    shim initialises it with the build's interpreter as program name ($GOLFRIG_PYTHON_EXE
+ *    overrides; a venv's pyvenv.cfg is then found and its site-packages added by `site`),
+ *    $GOLFRIG_PYTHONHOME as home if set, the recorded site directories appended to sys.path,
+ *    and no signal handlers (Py_InitializeEx(0): the host keeps its own SIGINT).  It then
+ *    releases the GIL, which pythonfmu takes per call.  Python is never finalised.
+ *    Then the inner library is dlopen'ed (RTLD_LOCAL) and its fmi2* functions resolved.
+ *    Any failure is logged through the host's logger and fmi2Instantiate returns NULL.
+ *
+ * 2. Validation, from a table generated at build time from modelDescription.xml
+ *    (golfrig_model.h: value reference, type, causality, variability, initial, min, max,
+ *    unit, name).  A rejected call changes nothing, returns fmi2Error and logs a message that
+ *    names the variable, the value and the allowed range.  Checked: unknown value references;
+ *    setting an output, calculated parameter, independent variable or constant; a fixed
+ *    parameter after initialisation; non-finite Reals; values outside [min, max]; Booleans
+ *    other than 0/1; NULL arrays; calls in the wrong FMI state; fmi2DoStep with a step size
+ *    that is not finite and > 0, a communication point that is not the end of the previous
+ *    step, or a step past the stop time.
+ *
+ * 3. Error containment.  When the inner library returns fmi2Error or fmi2Fatal (a Python
+ *    exception), the shim returns fmi2Error, marks the inner instance as dead and never calls
+ *    it again (pythonfmu has already released its Python objects; further calls, including
+ *    fmi2FreeInstance, may crash).  Until fmi2Reset or fmi2FreeInstance, every call except
+ *    fmi2GetStatus is refused.  After fmi2Reset the instance is a fresh one: a live inner
+ *    instance is reset by pythonfmu (which builds a new Python object of the slave class:
+ *    start values, nothing carried over), a dead one is abandoned (never freed: a few kB
+ *    per fatal error) and a new inner instance is made with the original arguments.
+ *
+ * 4. Leak reduction.  pythonfmu leaks ~10 kB per instantiate/free pair (measured; its reset
+ *    leaks ~0.1 kB), so fmi2FreeInstance resets a live inner instance and parks it (up to
+ *    GR_POOL_MAX per FMU), and fmi2Instantiate with the same instance name, resource
+ *    location and visibility reuses it.  The shim pins itself in memory (RTLD_NODELETE) so
+ *    that the pool survives a host's dlclose/dlopen; pythonfmu's library and Python stay
+ *    loaded anyway.  As with a reset, the slave's module is not re-executed on reuse:
+ *    module-level state would carry over (golfrig's FMUs have none).
+ *
+ * 5. Calls that pythonfmu cannot serve (directional derivatives, input/output derivatives,
+ *    asynchronous steps) are answered here with fmi2Error and a message; the status
+ *    inquiries are answered from the shim's own bookkeeping.  FMU states are forwarded and
+ *    wrapped with the shim's state and time, so a restored state also restores the expected
+ *    communication point.
+ *
+ * Messages go to the host's logger with the instance name: errors always (category
+ * logStatusError), other messages only while logging is on and, if fmi2SetDebugLogging named
+ * categories, only those (logAll passes everything).  The inner instance always logs, to the
+ * shim, which filters: pythonfmu with logging off would drop the Python exception's text.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <float.h>
+#include <limits.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <wchar.h>
+
+#include "golfrig_fmi2.h"
+
+#define GR_EXPORT __attribute__((visibility("default")))
+
+/* ---------------------------------------------------------------- variable table */
+
+enum { GR_REAL, GR_INTEGER, GR_BOOLEAN, GR_STRING };
+enum { GR_PARAMETER, GR_CALCULATED_PARAMETER, GR_INPUT, GR_OUTPUT, GR_LOCAL, GR_INDEPENDENT };
+enum { GR_CONSTANT, GR_FIXED, GR_TUNABLE, GR_DISCRETE, GR_CONTINUOUS };
+enum { GR_INITIAL_NONE, GR_EXACT, GR_APPROX, GR_CALCULATED };
+
+typedef struct {
+    fmi2ValueReference vr;
+    int type, causality, variability, initial;
+    double min, max;             /* -inf/+inf (Real) or INT_MIN/INT_MAX (Integer) if absent */
+    const char *min_str, *max_str; /* bounds as written in modelDescription.xml */
+    const char *unit;            /* "" if none */
+    const char *name;
+} gr_var;
+
+/* Generated by native/build_native.py: GR_MODEL_IDENTIFIER, GR_GUID, GR_VARS, GR_NVARS. */
+#include "golfrig_model.h"
+
+static const char *const GR_TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
+static const char *const GR_CAUSALITY_NAMES[] = {"parameter", "calculatedParameter", "input",
+                                                 "output",    "local",               "independent"};
+
+/* ---------------------------------------------------------------- the inner library */
+
+typedef struct {
+    fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String,
+                                 const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
+    void (*FreeInstance)(fmi2Component);
+    fmi2Status (*SetupExperiment)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean,
+                                  fmi2Real);
+    fmi2Status (*EnterInitializationMode)(fmi2Component);
+    fmi2Status (*ExitInitializationMode)(fmi2Component);
+    fmi2Status (*Terminate)(fmi2Component);
+    fmi2Status (*Reset)(fmi2Component);
+    fmi2Status (*GetReal)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]);
+    fmi2Status (*GetInteger)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Integer[]);
+    fmi2Status (*GetBoolean)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Boolean[]);
+    fmi2Status (*GetString)(fmi2Component, const fmi2ValueReference[], size_t, fmi2String[]);
+    fmi2Status (*SetReal)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Real[]);
+    fmi2Status (*SetInteger)(fmi2Component, const fmi2ValueReference[], size_t,
+                             const fmi2Integer[]);
+    fmi2Status (*SetBoolean)(fmi2Component, const fmi2ValueReference[], size_t,
+                             const fmi2Boolean[]);
+    fmi2Status (*SetString)(fmi2Component, const fmi2ValueReference[], size_t,
+                            const fmi2String[]);
+    fmi2Status (*GetFMUstate)(fmi2Component, fmi2FMUstate *);
+    fmi2Status (*SetFMUstate)(fmi2Component, fmi2FMUstate);
+    fmi2Status (*FreeFMUstate)(fmi2Component, fmi2FMUstate *);
+    fmi2Status (*SerializedFMUstateSize)(fmi2Component, fmi2FMUstate, size_t *);
+    fmi2Status (*SerializeFMUstate)(fmi2Component, fmi2FMUstate, fmi2Byte[], size_t);
+    fmi2Status (*DeSerializeFMUstate)(fmi2Component, const fmi2Byte[], size_t, fmi2FMUstate *);
+    fmi2Status (*DoStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
+} gr_inner_api;
+
+/* The few Python C-API functions the shim calls, by dlsym (PyObject* as void*). */
+typedef struct {
+    int (*IsInitialized)(void);
+    void (*InitializeEx)(int);
+    void (*SetProgramName)(const wchar_t *); /* deprecated in 3.11, may be absent later */
+    void (*SetPythonHome)(const wchar_t *);
+    wchar_t *(*DecodeLocale)(const char *, size_t *);
+    void *(*SaveThread)(void);
+    void *(*ImportModule)(const char *);
+    void *(*GetAttrString)(void *, const char *);
+    void *(*DecodeFSDefault)(const char *);
+    int (*SequenceContains)(void *, void *);
+    int (*ListAppend)(void *, void *);
+    void (*DecRef)(void *);
+    void (*ErrClear)(void);
+} gr_python_api;
+
+#define GR_MAX_PATHS 32
+#define GR_MAX_CATEGORIES 16
+#define GR_MSG 2048
+
+typedef struct {
+    char executable[PATH_MAX], libpython[PATH_MAX], soname[256], home[PATH_MAX];
+    char stdlib[PATH_MAX]; /* directory holding os.py, checked before Py_InitializeEx */
+    char paths[GR_MAX_PATHS][PATH_MAX];
+    int npaths;
+    int found; /* the file was read */
+} gr_config;
+
+static pthread_mutex_t gr_load_lock = PTHREAD_MUTEX_INITIALIZER;
+static int gr_loaded;          /* inner library resolved: never unloaded */
+static gr_inner_api gr_inner;
+static char gr_load_note[GR_MSG]; /* how Python was found (logged when logging is on) */
+
+/* ---------------------------------------------------------------- instances */
+
+enum {
+    ST_INSTANTIATED = 1,
+    ST_INIT = 2,
+    ST_STEP = 4,
+    ST_TERMINATED = 8,
+    ST_FAILED = 16
+};
+#define ST_ANY_LIVE (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_TERMINATED)
+
+/* An inner (pythonfmu) instance and what it was made with.  The inner instance gets the
+   slot, never a host pointer, as its logger environment, and libc's memory functions, so it
+   can outlive the gr_inst that made it: fmi2FreeInstance parks it (after an inner fmi2Reset,
+   which gives it a fresh Python object) and fmi2Instantiate with the same name, resource
+   location and visibility takes it back.  pythonfmu 0.7.0 leaks ~10 kB per
+   instantiate/free pair (the slave class is rebuilt and never released) but ~0.1 kB per
+   reset. */
+typedef struct gr_slot {
+    fmi2Component inner;
+    struct gr_inst *owner; /* NULL while parked or abandoned */
+    char *name, *resources;
+    fmi2Boolean visible;
+    fmi2CallbackFunctions cb;
+} gr_slot;
+
+#define GR_POOL_MAX 4
+static gr_slot *gr_pool[GR_POOL_MAX]; /* parked slots, guarded by gr_load_lock */
+
+typedef struct gr_inst {
+    gr_slot *slot;       /* NULL only if (re-)instantiation failed */
+    fmi2Component inner; /* slot->inner */
+    int inner_dead;      /* inner returned fmi2Error/fmi2Fatal: never call it again */
+    int py_error;        /* the inner instance logged an error during the current call */
+    int state;
+    char *name, *guid, *resources;
+    fmi2Type type;
+    fmi2Boolean visible, logging_on;
+    fmi2CallbackFunctions cb; /* copy of the host's callbacks */
+    char categories[GR_MAX_CATEGORIES][64]; /* from fmi2SetDebugLogging; none = all */
+    size_t ncategories;
+    double t_expected;        /* end of the last step = next communication point [s] */
+    int time_known;
+    int stop_defined;
+    double t_stop; /* [s] */
+    fmi2Status last_step_status;
+    int terminated_by_slave; /* the Python do_step returned False */
+    char failure[GR_MSG];    /* why the instance is in ST_FAILED */
+} gr_inst;
+
+typedef struct {
+    uint32_t magic;
+    int state, time_known;
+    double t_expected;
+    fmi2FMUstate inner;
+} gr_state_box;
+
+#define GR_STATE_MAGIC 0x47525331u /* "GRS1" */
+#define GR_STATE_HEADER 24        /* magic, state, time_known, pad, t_expected */
+
+/* ---------------------------------------------------------------- logging */
+
+static void gr_emit_text(const fmi2CallbackFunctions *cb, const char *instance,
+                         fmi2Status status, const char *category, const char *msg) {
+    char esc[2 * GR_MSG];
+    /* The logger's message is a printf format: double every '%'. */
+    size_t j = 0;
+    for (size_t i = 0; msg[i] != '\0' && j + 2 < sizeof esc; i++) {
+        if (msg[i] == '%') esc[j++] = '%';
+        esc[j++] = msg[i];
+    }
+    esc[j] = '\0';
+    if (instance == NULL) instance = GR_MODEL_IDENTIFIER;
+    if (cb != NULL && cb->logger != NULL)
+        cb->logger(cb->componentEnvironment, instance, status, category, esc);
+    else
+        fprintf(stderr, "[%s] %s: %s\n", category, instance, msg);
+}
+
+static void gr_emit(const fmi2CallbackFunctions *cb, const char *instance, fmi2Status status,
+                    const char *category, const char *fmt, va_list ap) {
+    char msg[GR_MSG];
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    gr_emit_text(cb, instance, status, category, msg);
+}
+
+static fmi2Status gr_error(gr_inst *g, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static fmi2Status gr_error(gr_inst *g, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    gr_emit(g ? &g->cb : NULL, g ? g->name : NULL, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
+    return fmi2Error;
+}
+
+/* Non-error messages pass while logging is on and their category was asked for. */
+static int gr_wanted(const gr_inst *g, const char *category) {
+    if (!g->logging_on) return 0;
+    if (g->ncategories == 0) return 1;
+    for (size_t i = 0; i < g->ncategories; i++)
+        if (strcmp(g->categories[i], "logAll") == 0 ||
+            (category != NULL && strcmp(g->categories[i], category) == 0))
+            return 1;
+    return 0;
+}
+
+static void gr_info(gr_inst *g, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void gr_info(gr_inst *g, const char *fmt, ...) {
+    if (!gr_wanted(g, "logAll")) return;
+    va_list ap;
+    va_start(ap, fmt);
+    gr_emit(&g->cb, g->name, fmi2OK, "logAll", fmt, ap);
+    va_end(ap);
+}
+
+static void gr_cb_error(const fmi2CallbackFunctions *cb, const char *name, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+static void gr_cb_error(const fmi2CallbackFunctions *cb, const char *name, const char *fmt,
+                        ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    gr_emit(cb, name, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
+}
+
+/* The logger the inner (pythonfmu) instance calls.  The inner instance always runs with
+   logging on, because pythonfmu 0.7.0 drops even its fatal messages (the Python exception)
+   otherwise; the filtering happens here: errors always reach the host (a fatal one as
+   fmi2Error, the status the shim returns), the rest only as fmi2SetDebugLogging asked.
+   pythonfmu passes messages without format arguments, so the text is taken literally (a
+   '%' in a Python exception would otherwise be read as a format directive). */
+static void gr_inner_logger(fmi2ComponentEnvironment env, fmi2String instanceName,
+                            fmi2Status status, fmi2String category, fmi2String message, ...) {
+    const gr_slot *slot = env;
+    gr_inst *g = slot ? slot->owner : NULL;
+    (void)instanceName;
+    if (message == NULL) return;
+    if (g == NULL) { /* parked or abandoned: no host to tell but stderr */
+        if (status >= fmi2Error) fprintf(stderr, "[%s] %s\n", GR_MODEL_IDENTIFIER, message);
+        return;
+    }
+    if (status >= fmi2Error) g->py_error = 1;
+    if (status < fmi2Error && !gr_wanted(g, category)) return;
+    if (status == fmi2Fatal) status = fmi2Error;
+    const char *cat = (category != NULL && category[0] != '\0') ? category
+                      : status >= fmi2Error ? "logStatusError" : "logAll";
+    gr_emit_text(&g->cb, g->name, status, cat, message);
+}
+
+static const char *gr_state_name(int st) {
+    switch (st) {
+    case ST_INSTANTIATED: return "instantiated";
+    case ST_INIT: return "initializationMode";
+    case ST_STEP: return "stepComplete";
+    case ST_TERMINATED: return "terminated";
+    default: return "error";
+    }
+}
+
+static const char *gr_status_name(fmi2Status s) {
+    static const char *const names[] = {"fmi2OK",    "fmi2Warning", "fmi2Discard",
+                                        "fmi2Error", "fmi2Fatal",   "fmi2Pending"};
+    return (s >= fmi2OK && s <= fmi2Pending) ? names[s] : "unknown status";
+}
+
+/* ---------------------------------------------------------------- loading Python */
+
+static void gr_trim(char *s) {
+    size_t n = strlen(s);
+    while (n > 0 && (s[n - 1] == '\n' || s[n - 1] == '\r' || s[n - 1] == ' ')) s[--n] = '\0';
+}
+
+static void gr_copy(char *dst, size_t cap, const char *src) { snprintf(dst, cap, "%s", src); }
+
+/* Reads resources/golfrig_python.txt: "key=value" lines, '#' comments. */
+static void gr_read_config(const char *fmu_root, gr_config *cfg) {
+    char file[PATH_MAX + 64], line[PATH_MAX + 32];
+    memset(cfg, 0, sizeof *cfg);
+    snprintf(file, sizeof file, "%s/resources/golfrig_python.txt", fmu_root);
+    FILE *f = fopen(file, "r");
+    if (f == NULL) return;
+    cfg->found = 1;
+    while (fgets(line, sizeof line, f) != NULL) {
+        gr_trim(line);
+        char *eq = strchr(line, '=');
+        if (line[0] == '#' || eq == NULL) continue;
+        *eq = '\0';
+        const char *key = line, *val = eq + 1;
+        if (strcmp(key, "executable") == 0) gr_copy(cfg->executable, PATH_MAX, val);
+        else if (strcmp(key, "libpython") == 0) gr_copy(cfg->libpython, PATH_MAX, val);
+        else if (strcmp(key, "soname") == 0) gr_copy(cfg->soname, sizeof cfg->soname, val);
+        else if (strcmp(key, "home") == 0) gr_copy(cfg->home, PATH_MAX, val);
+        else if (strcmp(key, "stdlib") == 0) gr_copy(cfg->stdlib, PATH_MAX, val);
+        else if (strcmp(key, "path") == 0 && cfg->npaths < GR_MAX_PATHS)
+            gr_copy(cfg->paths[cfg->npaths++], PATH_MAX, val);
+    }
+    fclose(f);
+}
+
+static int gr_is_file(const char *p) {
+    struct stat st;
+    return p[0] != '\0' && stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+#define GR_SYM(handle, field, name) (*(void **)(&(field)) = dlsym((handle), (name)))
+
+/* Initialises the interpreter (only called when no one else did). Returns 0 or -1 + err. */
+static int gr_init_python(gr_python_api *py, const gr_config *cfg, char *err, size_t cap) {
+    const char *exe = getenv("GOLFRIG_PYTHON_EXE");
+    const char *home = getenv("GOLFRIG_PYTHONHOME");
+    if (exe == NULL || exe[0] == '\0') exe = cfg->executable;
+    if (home == NULL || home[0] == '\0') home = cfg->home;
+
+    /* Py_InitializeEx aborts the whole process when it cannot find the standard library,
+       so check the cheap preconditions first and fail with a message instead. */
+    if (exe[0] != '\0' && !gr_is_file(exe)) {
+        snprintf(err, cap,
+                 "the Python interpreter %s (recorded at build time, or $GOLFRIG_PYTHON_EXE) "
+                 "does not exist; set GOLFRIG_PYTHON_EXE to a python3 of the same version",
+                 exe);
+        return -1;
+    }
+    if (home[0] == '\0' && cfg->stdlib[0] != '\0') {
+        char osfile[PATH_MAX + 8];
+        snprintf(osfile, sizeof osfile, "%s/os.py", cfg->stdlib);
+        if (!gr_is_file(osfile)) {
+            snprintf(err, cap,
+                     "the Python standard library %s (recorded at build time) is missing; "
+                     "set GOLFRIG_PYTHONHOME to the prefix of a Python of the same version",
+                     cfg->stdlib);
+            return -1;
+        }
+    }
+    /* Strings handed to Py_SetProgramName/Py_SetPythonHome must outlive the interpreter:
+       they are deliberately never freed. */
+    if (exe[0] != '\0' && py->SetProgramName != NULL && py->DecodeLocale != NULL) {
+        wchar_t *w = py->DecodeLocale(exe, NULL);
+        if (w != NULL) py->SetProgramName(w);
+    }
+    if (home[0] != '\0' && py->SetPythonHome != NULL && py->DecodeLocale != NULL) {
+        wchar_t *w = py->DecodeLocale(home, NULL);
+        if (w != NULL) py->SetPythonHome(w);
+    }
+    py->InitializeEx(0); /* 0: leave the host's signal handlers alone */
+
+    /* This thread holds the GIL now: append the recorded site directories to sys.path. */
+    int added = 0;
+    void *sys = py->ImportModule("sys");
+    void *path = sys ? py->GetAttrString(sys, "path") : NULL;
+    for (int i = 0; path != NULL && i < cfg->npaths; i++) {
+        void *s = py->DecodeFSDefault(cfg->paths[i]);
+        if (s == NULL) continue;
+        if (py->SequenceContains(path, s) == 0 && py->ListAppend(path, s) == 0) added++;
+        py->DecRef(s);
+    }
+    if (path) py->DecRef(path);
+    if (sys) py->DecRef(sys);
+    py->ErrClear();
+    py->SaveThread(); /* release the GIL: pythonfmu takes it with PyGILState_Ensure */
+    snprintf(gr_load_note + strlen(gr_load_note), sizeof gr_load_note - strlen(gr_load_note),
+             "; initialised Python (program name %s%s%s), %d recorded site director%s "
+             "added to sys.path",
+             exe[0] ? exe : "(default)", home[0] ? ", home " : "", home, added,
+             added == 1 ? "y" : "ies");
+    return 0;
+}
+
+/* Makes libpython's symbols global, initialises Python if needed. Returns 0 or -1 + err. */
+static int gr_load_python(const gr_config *cfg, char *err, size_t cap) {
+    gr_python_api py;
+    memset(&py, 0, sizeof py);
+    void *h = RTLD_DEFAULT;
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) {
+        snprintf(gr_load_note, sizeof gr_load_note, "Python already in this process");
+    } else {
+        const char *env = getenv("GOLFRIG_PYTHON_LIB");
+        const char *cands[2] = {NULL, NULL};
+        if (env != NULL && env[0] != '\0') {
+            cands[0] = env; /* an explicit choice: no fallback behind the user's back */
+        } else {
+            cands[0] = cfg->libpython[0] ? cfg->libpython : NULL;
+            cands[1] = cfg->soname[0] ? cfg->soname : NULL;
+        }
+        char tried[GR_MSG] = "";
+        h = NULL;
+        for (int i = 0; i < 2 && h == NULL; i++) {
+            if (cands[i] == NULL) continue;
+            h = dlopen(cands[i], RTLD_NOW | RTLD_GLOBAL);
+            if (h == NULL) {
+                const char *e = dlerror();
+                size_t n = strlen(tried);
+                snprintf(tried + n, sizeof tried - n, "%s%s (%s)", n ? "; " : "", cands[i],
+                         e ? e : "?");
+            } else {
+                snprintf(gr_load_note, sizeof gr_load_note, "loaded %s with RTLD_GLOBAL",
+                         cands[i]);
+            }
+        }
+        if (h == NULL) {
+            snprintf(err, cap,
+                     "no Python library found: tried %s. %s Set GOLFRIG_PYTHON_LIB to a shared "
+                     "libpython3 (e.g. the LDLIBRARY in LIBDIR of `python3 -m sysconfig`) of the "
+                     "Python version the FMU was built with",
+                     tried[0] ? tried : "nothing",
+                     cfg->found ? "" : "resources/golfrig_python.txt is missing.");
+            return -1;
+        }
+    }
+    GR_SYM(h, py.IsInitialized, "Py_IsInitialized");
+    GR_SYM(h, py.InitializeEx, "Py_InitializeEx");
+    GR_SYM(h, py.SetProgramName, "Py_SetProgramName");
+    GR_SYM(h, py.SetPythonHome, "Py_SetPythonHome");
+    GR_SYM(h, py.DecodeLocale, "Py_DecodeLocale");
+    GR_SYM(h, py.SaveThread, "PyEval_SaveThread");
+    GR_SYM(h, py.ImportModule, "PyImport_ImportModule");
+    GR_SYM(h, py.GetAttrString, "PyObject_GetAttrString");
+    GR_SYM(h, py.DecodeFSDefault, "PyUnicode_DecodeFSDefault");
+    GR_SYM(h, py.SequenceContains, "PySequence_Contains");
+    GR_SYM(h, py.ListAppend, "PyList_Append");
+    GR_SYM(h, py.DecRef, "Py_DecRef");
+    GR_SYM(h, py.ErrClear, "PyErr_Clear");
+    if (!py.IsInitialized || !py.InitializeEx || !py.SaveThread || !py.ImportModule ||
+        !py.GetAttrString || !py.DecodeFSDefault || !py.SequenceContains || !py.ListAppend ||
+        !py.DecRef || !py.ErrClear) {
+        snprintf(err, cap, "the Python library lacks the C-API functions the shim needs (%s)",
+                 gr_load_note);
+        return -1;
+    }
+    if (py.IsInitialized()) return 0; /* someone (the host, another FMU) already did it */
+    return gr_init_python(&py, cfg, err, cap);
+}
+
+/* Loads Python and the inner library once per process. Returns 0 or -1 + err. */
+static int gr_load(char *err, size_t cap) {
+    pthread_mutex_lock(&gr_load_lock);
+    if (gr_loaded) {
+        pthread_mutex_unlock(&gr_load_lock);
+        return 0;
+    }
+    int rc = -1;
+    Dl_info info;
+    char self[PATH_MAX], dir[PATH_MAX], root[PATH_MAX + 8], inner[PATH_MAX + 64];
+    if (dladdr((void *)&gr_loaded, &info) == 0 || info.dli_fname == NULL ||
+        realpath(info.dli_fname, self) == NULL) {
+        snprintf(err, cap, "cannot find the path of the FMU's own binary (dladdr failed)");
+        goto out;
+    }
+    /* Stay loaded after the host's dlclose: the pool and the inner library outlive it. */
+    dlopen(self, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+    gr_copy(dir, sizeof dir, self);
+    char *slash = strrchr(dir, '/');
+    if (slash != NULL) *slash = '\0';
+    snprintf(root, sizeof root, "%s/../..", dir); /* binaries/linux64/ -> FMU root */
+
+    gr_config *cfg = calloc(1, sizeof *cfg);
+    if (cfg == NULL) {
+        snprintf(err, cap, "out of memory");
+        goto out;
+    }
+    gr_read_config(root, cfg);
+    int py_rc = gr_load_python(cfg, err, cap);
+    free(cfg);
+    if (py_rc != 0) goto out;
+
+    snprintf(inner, sizeof inner, "%s/%s_pythonfmu.so", dir, GR_MODEL_IDENTIFIER);
+    void *h = dlopen(inner, RTLD_NOW | RTLD_LOCAL);
+    if (h == NULL) {
+        const char *e = dlerror();
+        snprintf(err, cap, "cannot load the pythonfmu library %s: %s", inner, e ? e : "?");
+        goto out;
+    }
+    const char *missing = NULL;
+#define GR_INNER(member)                                                                       \
+    if (!GR_SYM(h, gr_inner.member, "fmi2" #member) && missing == NULL) missing = "fmi2" #member;
+    GR_INNER(Instantiate) GR_INNER(FreeInstance)
+    GR_INNER(SetupExperiment) GR_INNER(EnterInitializationMode) GR_INNER(ExitInitializationMode)
+    GR_INNER(Terminate) GR_INNER(Reset) GR_INNER(GetReal) GR_INNER(GetInteger) GR_INNER(GetBoolean)
+    GR_INNER(GetString) GR_INNER(SetReal) GR_INNER(SetInteger) GR_INNER(SetBoolean)
+    GR_INNER(SetString) GR_INNER(GetFMUstate) GR_INNER(SetFMUstate) GR_INNER(FreeFMUstate)
+    GR_INNER(SerializedFMUstateSize) GR_INNER(SerializeFMUstate) GR_INNER(DeSerializeFMUstate)
+    GR_INNER(DoStep)
+#undef GR_INNER
+    if (missing != NULL) {
+        snprintf(err, cap, "the pythonfmu library %s does not export %s", inner, missing);
+        goto out; /* h stays loaded: harmless, and dlclose of pythonfmu may finalise Python */
+    }
+    gr_loaded = 1;
+    rc = 0;
+out:
+    pthread_mutex_unlock(&gr_load_lock);
+    return rc;
+}
+
+/* ---------------------------------------------------------------- helpers */
+
+static char *gr_strdup(const char *s) { return s ? strdup(s) : NULL; }
+
+static const gr_var *gr_find(int type, fmi2ValueReference vr) {
+    for (int i = 0; i < GR_NVARS; i++)
+        if (GR_VARS[i].type == type && GR_VARS[i].vr == vr) return &GR_VARS[i];
+    return NULL;
+}
+
+/* Refuses a call unless the instance is in one of `allowed` states. */
+static int gr_guard(gr_inst *g, const char *fn, int allowed) {
+    if (g == NULL) {
+        gr_cb_error(NULL, NULL, "%s called with a NULL instance", fn);
+        return -1;
+    }
+    if (g->state & allowed) return 0;
+    if (g->state == ST_FAILED)
+        gr_error(g, "%s refused: the instance is in the error state (%s); only fmi2Reset, "
+                    "fmi2FreeInstance and fmi2GetStatus are accepted",
+                 fn, g->failure);
+    else
+        gr_error(g, "%s is not allowed in state %s", fn, gr_state_name(g->state));
+    return -1;
+}
+
+/* Translates an inner status.  An inner fmi2Error/fmi2Fatal kills the inner instance (the
+   pythonfmu wrapper has dropped its Python objects); an error *logged* by the Python side
+   with a non-error status (golfrig's fmu_src.fmi_glue refuses a call that way and keeps its
+   state) stops the instance too, but its inner instance stays usable for fmi2Reset. */
+static fmi2Status gr_result(gr_inst *g, const char *fn, fmi2Status s) {
+    const int logged = g->py_error;
+    g->py_error = 0;
+    if (s == fmi2OK || s == fmi2Warning || s == fmi2Discard) {
+        if (!logged) return s;
+        g->state = ST_FAILED;
+        snprintf(g->failure, sizeof g->failure, "the Python layer logged an error in %s", fn);
+        return gr_error(g, "%s: the Python layer (pythonfmu) logged the error above and "
+                           "returned %s, reported here as fmi2Error; the instance is stopped "
+                           "and refuses further calls until fmi2Reset or fmi2FreeInstance",
+                        fn, gr_status_name(s));
+    }
+    g->inner_dead = 1;
+    g->state = ST_FAILED;
+    snprintf(g->failure, sizeof g->failure, "the Python layer returned %s from %s",
+             gr_status_name(s), fn);
+    return gr_error(g, "%s: the Python layer (pythonfmu) returned %s, reported here as "
+                       "fmi2Error; the instance is stopped and refuses further calls until "
+                       "fmi2Reset or fmi2FreeInstance",
+                    fn, gr_status_name(s));
+}
+
+static int gr_check_array(gr_inst *g, const char *fn, const void *vr, size_t nvr,
+                          const void *values) {
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        gr_error(g, "%s: vr or value array is NULL with nvr = %zu", fn, nvr);
+        return -1;
+    }
+    return 0;
+}
+
+static const gr_var *gr_lookup(gr_inst *g, const char *fn, int type, fmi2ValueReference vr) {
+    const gr_var *v = gr_find(type, vr);
+    if (v == NULL) gr_error(g, "%s: %s has no %s variable with value reference %u", fn,
+                            GR_MODEL_IDENTIFIER, GR_TYPE_NAMES[type], vr);
+    return v;
+}
+
+/* May variable v be set now? (FMI 2.0 CS, section 4.2.4 state table.) */
+static int gr_settable(gr_inst *g, const char *fn, const gr_var *v) {
+    int before_init_end = (g->state & (ST_INSTANTIATED | ST_INIT)) != 0;
+    const char *why = NULL;
+    if (v->causality == GR_OUTPUT || v->causality == GR_CALCULATED_PARAMETER ||
+        v->causality == GR_INDEPENDENT)
+        why = "only inputs and parameters can be set";
+    else if (v->variability == GR_CONSTANT)
+        why = "it is a constant";
+    else if (v->causality == GR_PARAMETER && v->variability == GR_FIXED && !before_init_end)
+        why = "a fixed parameter can only be set before fmi2ExitInitializationMode";
+    else if (v->causality == GR_LOCAL && !(before_init_end && (v->initial == GR_EXACT ||
+                                                               v->initial == GR_APPROX)))
+        why = "a local variable can only be set before fmi2ExitInitializationMode and only "
+              "if its initial is exact or approx";
+    if (why == NULL) return 0;
+    gr_error(g, "%s: %s (value reference %u, causality %s) cannot be set in state %s: %s", fn,
+             v->name, v->vr, GR_CAUSALITY_NAMES[v->causality], gr_state_name(g->state), why);
+    return -1;
+}
+
+static int gr_check_number(gr_inst *g, const char *fn, const gr_var *v, double x) {
+    const char *sep = v->unit[0] ? " " : "";
+    if (!isfinite(x)) {
+        gr_error(g, "%s: %s = %.17g%s%s is not a finite number; allowed range [%s, %s]%s%s",
+                 fn, v->name, x, sep, v->unit, v->min_str, v->max_str, sep, v->unit);
+        return -1;
+    }
+    if (x < v->min || x > v->max) {
+        gr_error(g, "%s: %s = %.17g%s%s is outside the allowed range [%s, %s]%s%s", fn,
+                 v->name, x, sep, v->unit, v->min_str, v->max_str, sep, v->unit);
+        return -1;
+    }
+    return 0;
+}
+
+static int gr_same(const char *a, const char *b) {
+    return (a == NULL || b == NULL) ? a == b : strcmp(a, b) == 0;
+}
+
+/* Gives g an inner instance: a parked one made with the same arguments, else a new one.
+   The inner instance always logs (see gr_inner_logger).  Returns 0 or -1. */
+static int gr_attach(gr_inst *g) {
+    gr_slot *slot = NULL;
+    pthread_mutex_lock(&gr_load_lock);
+    for (int i = 0; i < GR_POOL_MAX && slot == NULL; i++) {
+        gr_slot *p = gr_pool[i];
+        if (p && p->visible == g->visible && gr_same(p->name, g->name) &&
+            gr_same(p->resources, g->resources)) {
+            slot = p;
+            gr_pool[i] = NULL;
+        }
+    }
+    pthread_mutex_unlock(&gr_load_lock);
+    if (slot == NULL) {
+        slot = calloc(1, sizeof *slot);
+        if (slot == NULL) return -1;
+        slot->name = gr_strdup(g->name);
+        slot->resources = gr_strdup(g->resources);
+        slot->visible = g->visible;
+        slot->cb.logger = gr_inner_logger;
+        slot->cb.allocateMemory = calloc;
+        slot->cb.freeMemory = free;
+        slot->cb.componentEnvironment = slot;
+        slot->owner = g;
+        slot->inner = gr_inner.Instantiate(slot->name, fmi2CoSimulation, GR_GUID,
+                                           slot->resources, &slot->cb, slot->visible, fmi2True);
+        if (slot->inner == NULL) {
+            free(slot->name);
+            free(slot->resources);
+            free(slot);
+            return -1;
+        }
+    }
+    slot->owner = g;
+    g->slot = slot;
+    g->inner = slot->inner;
+    g->inner_dead = 0;
+    g->py_error = 0; /* messages of pythonfmu's own instantiation were shown already */
+    return 0;
+}
+
+/* Takes the inner instance away from g.  keep: reset it and park it for reuse, if it is alive
+   and the pool has room; otherwise it is freed, or abandoned if dead (never called again). */
+static void gr_detach(gr_inst *g, int keep) {
+    gr_slot *slot = g->slot;
+    g->slot = NULL;
+    g->inner = NULL;
+    if (slot == NULL) return;
+    if (g->inner_dead) { /* pythonfmu already released its Python objects: do not touch */
+        slot->owner = NULL;
+        return; /* the slot stays allocated: the dead inner instance still points to it */
+    }
+    if (keep) {
+        fmi2Status s = gr_inner.Reset(slot->inner); /* fresh Python object, same class */
+        if (s >= fmi2Error || g->py_error) {
+            slot->owner = NULL;
+            return;
+        }
+        slot->owner = NULL;
+        pthread_mutex_lock(&gr_load_lock);
+        for (int i = 0; i < GR_POOL_MAX && slot != NULL; i++)
+            if (gr_pool[i] == NULL) {
+                gr_pool[i] = slot;
+                slot = NULL;
+            }
+        pthread_mutex_unlock(&gr_load_lock);
+        if (slot == NULL) return;
+    }
+    slot->owner = NULL;
+    gr_inner.FreeInstance(slot->inner);
+    free(slot->name);
+    free(slot->resources);
+    free(slot);
+}
+
+static void gr_free_strings(gr_inst *g) {
+    free(g->name);
+    free(g->guid);
+    free(g->resources);
+}
+
+/* ---------------------------------------------------------------- FMI: inquiry, logging */
+
+GR_EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
+GR_EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+
+GR_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn,
+                                         size_t nCategories, const fmi2String categories[]) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2SetDebugLogging", ST_ANY_LIVE)) return fmi2Error;
+    if (nCategories > 0 && categories == NULL)
+        return gr_error(g, "fmi2SetDebugLogging: categories is NULL with nCategories = %zu",
+                        nCategories);
+    if (nCategories > GR_MAX_CATEGORIES)
+        return gr_error(g, "fmi2SetDebugLogging: nCategories = %zu, at most %d are supported",
+                        nCategories, GR_MAX_CATEGORIES);
+    for (size_t i = 0; i < nCategories; i++)
+        if (categories[i] == NULL)
+            return gr_error(g, "fmi2SetDebugLogging: categories[%zu] is NULL", i);
+    /* Filtering is done here (gr_wanted): the inner instance keeps logging everything. */
+    g->logging_on = loggingOn ? fmi2True : fmi2False;
+    g->ncategories = nCategories;
+    for (size_t i = 0; i < nCategories; i++)
+        gr_copy(g->categories[i], sizeof g->categories[i], categories[i]);
+    return fmi2OK;
+}
+
+/* ---------------------------------------------------------------- FMI: life cycle */
+
+GR_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                                        fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                                        const fmi2CallbackFunctions *functions,
+                                        fmi2Boolean visible, fmi2Boolean loggingOn) {
+    char err[GR_MSG];
+    const char *name = instanceName ? instanceName : GR_MODEL_IDENTIFIER;
+    if (functions == NULL) {
+        gr_cb_error(NULL, name, "fmi2Instantiate: the callback functions are NULL");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        gr_cb_error(functions, name, "fmi2Instantiate: fmuType = %d, but %s supports only "
+                    "fmi2CoSimulation (1)", (int)fmuType, GR_MODEL_IDENTIFIER);
+        return NULL;
+    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, GR_GUID) != 0) {
+        gr_cb_error(functions, name, "fmi2Instantiate: GUID \"%s\" does not match this FMU's "
+                    "GUID \"%s\"", fmuGUID ? fmuGUID : "(null)", GR_GUID);
+        return NULL;
+    }
+    if (gr_load(err, sizeof err) != 0) {
+        gr_cb_error(functions, name, "fmi2Instantiate: %s", err);
+        return NULL;
+    }
+    gr_inst *g = calloc(1, sizeof *g);
+    if (g == NULL) {
+        gr_cb_error(functions, name, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    g->name = gr_strdup(name);
+    g->guid = gr_strdup(fmuGUID);
+    g->resources = gr_strdup(fmuResourceLocation);
+    g->type = fmuType;
+    g->visible = visible;
+    g->logging_on = loggingOn ? fmi2True : fmi2False;
+    g->cb = *functions;
+    g->state = ST_INSTANTIATED;
+    g->last_step_status = fmi2OK;
+    if (gr_attach(g) != 0) {
+        gr_cb_error(functions, name, "fmi2Instantiate: pythonfmu could not instantiate %s "
+                    "(see its messages above; %s)", GR_MODEL_IDENTIFIER, gr_load_note);
+        gr_free_strings(g);
+        free(g);
+        return NULL;
+    }
+    gr_info(g, "golfrig shim: %s", gr_load_note);
+    return g;
+}
+
+GR_EXPORT void fmi2FreeInstance(fmi2Component c) {
+    gr_inst *g = c;
+    if (g == NULL) return;
+    gr_detach(g, 1);
+    gr_free_strings(g);
+    free(g);
+}
+
+GR_EXPORT fmi2Status fmi2Reset(fmi2Component c) {
+    gr_inst *g = c;
+    if (g == NULL) return gr_error(NULL, "fmi2Reset called with a NULL instance");
+    /* A reset instance is a fresh one: pythonfmu's own reset builds a new Python object of the
+       slave class (measured: same start values, ~0.1 kB leak instead of ~10 kB for a new
+       instance).  A dead inner instance is abandoned and a new one made. */
+    int fresh = 0;
+    if (g->slot != NULL && !g->inner_dead) {
+        fresh = gr_inner.Reset(g->inner) <= fmi2Warning && !g->py_error;
+        g->py_error = 0;
+        if (!fresh) g->inner_dead = 1;
+    }
+    if (!fresh) {
+        gr_detach(g, 0);
+        fresh = gr_attach(g) == 0;
+    }
+    g->time_known = 0;
+    g->stop_defined = 0;
+    g->last_step_status = fmi2OK;
+    g->terminated_by_slave = 0;
+    if (!fresh) {
+        g->state = ST_FAILED;
+        g->inner_dead = 1; /* no inner instance: nothing may be forwarded */
+        snprintf(g->failure, sizeof g->failure, "fmi2Reset could not re-instantiate");
+        return gr_error(g, "fmi2Reset: pythonfmu could not instantiate %s again",
+                        GR_MODEL_IDENTIFIER);
+    }
+    g->state = ST_INSTANTIATED;
+    g->failure[0] = '\0';
+    return fmi2OK;
+}
+
+GR_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                                         fmi2Real tolerance, fmi2Real startTime,
+                                         fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SetupExperiment";
+    if (gr_guard(g, fn, ST_INSTANTIATED)) return fmi2Error;
+    if (!isfinite(startTime))
+        return gr_error(g, "%s: startTime = %.17g s is not a finite number", fn, startTime);
+    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0))
+        return gr_error(g, "%s: tolerance = %.17g must be finite and > 0", fn, tolerance);
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
+        return gr_error(g, "%s: stopTime = %.17g s must be finite and >= startTime = %.17g s",
+                        fn, stopTime, startTime);
+    fmi2Status s = gr_result(g, fn, gr_inner.SetupExperiment(g->inner, toleranceDefined,
+                                                             tolerance, startTime,
+                                                             stopTimeDefined, stopTime));
+    if (s <= fmi2Warning) {
+        g->t_expected = startTime;
+        g->time_known = 1;
+        g->stop_defined = stopTimeDefined ? 1 : 0;
+        g->t_stop = stopTime;
+    }
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
+    fmi2Status s = gr_result(g, "fmi2EnterInitializationMode",
+                             gr_inner.EnterInitializationMode(g->inner));
+    if (s <= fmi2Warning) g->state = ST_INIT;
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2ExitInitializationMode", ST_INIT)) return fmi2Error;
+    fmi2Status s = gr_result(g, "fmi2ExitInitializationMode",
+                             gr_inner.ExitInitializationMode(g->inner));
+    if (s <= fmi2Warning) g->state = ST_STEP;
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2Terminate", ST_STEP)) return fmi2Error;
+    fmi2Status s = gr_result(g, "fmi2Terminate", gr_inner.Terminate(g->inner));
+    if (s <= fmi2Discard) g->state = ST_TERMINATED;
+    return s;
+}
+
+/* ---------------------------------------------------------------- FMI: get */
+
+#define GR_GETTER(Type, ctype, typecode)                                                       \
+    GR_EXPORT fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[],         \
+                                       size_t nvr, ctype value[]) {                            \
+        gr_inst *g = c;                                                                        \
+        const char *fn = "fmi2Get" #Type;                                                      \
+        if (gr_guard(g, fn, ST_ANY_LIVE) || gr_check_array(g, fn, vr, nvr, value))             \
+            return fmi2Error;                                                                  \
+        for (size_t i = 0; i < nvr; i++)                                                       \
+            if (gr_lookup(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
+        return gr_result(g, fn, gr_inner.Get##Type(g->inner, vr, nvr, value));                 \
+    }
+
+GR_GETTER(Real, fmi2Real, GR_REAL)
+GR_GETTER(Integer, fmi2Integer, GR_INTEGER)
+GR_GETTER(Boolean, fmi2Boolean, GR_BOOLEAN)
+GR_GETTER(String, fmi2String, GR_STRING)
+
+/* ---------------------------------------------------------------- FMI: set */
+
+#define GR_SET_ALLOWED (ST_INSTANTIATED | ST_INIT | ST_STEP)
+
+GR_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                 const fmi2Real value[]) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SetReal";
+    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
+        return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const gr_var *v = gr_lookup(g, fn, GR_REAL, vr[i]);
+        if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, value[i]))
+            return fmi2Error;
+    }
+    return gr_result(g, fn, gr_inner.SetReal(g->inner, vr, nvr, value));
+}
+
+GR_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                    const fmi2Integer value[]) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SetInteger";
+    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
+        return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const gr_var *v = gr_lookup(g, fn, GR_INTEGER, vr[i]);
+        if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, (double)value[i]))
+            return fmi2Error;
+    }
+    return gr_result(g, fn, gr_inner.SetInteger(g->inner, vr, nvr, value));
+}
+
+GR_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                    const fmi2Boolean value[]) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SetBoolean";
+    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
+        return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const gr_var *v = gr_lookup(g, fn, GR_BOOLEAN, vr[i]);
+        if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
+        if (value[i] != fmi2True && value[i] != fmi2False)
+            return gr_error(g, "%s: %s = %d is not a Boolean; allowed values fmi2False (0) and "
+                               "fmi2True (1)",
+                            fn, v->name, value[i]);
+    }
+    return gr_result(g, fn, gr_inner.SetBoolean(g->inner, vr, nvr, value));
+}
+
+GR_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                   const fmi2String value[]) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SetString";
+    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
+        return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const gr_var *v = gr_lookup(g, fn, GR_STRING, vr[i]);
+        if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
+        if (value[i] == NULL) return gr_error(g, "%s: %s = NULL is not a string", fn, v->name);
+    }
+    return gr_result(g, fn, gr_inner.SetString(g->inner, vr, nvr, value));
+}
+
+/* ---------------------------------------------------------------- FMI: FMU state */
+
+static gr_state_box *gr_box(gr_inst *g, const char *fn, fmi2FMUstate s) {
+    gr_state_box *b = s;
+    if (b == NULL || b->magic != GR_STATE_MAGIC) {
+        gr_error(g, "%s: the FMU state is NULL or was not made by this FMU", fn);
+        return NULL;
+    }
+    return b;
+}
+
+GR_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    gr_inst *g = c;
+    const char *fn = "fmi2GetFMUstate";
+    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
+    if (FMUstate == NULL) return gr_error(g, "%s: FMUstate is NULL", fn);
+    gr_state_box *b = *FMUstate;
+    if (b != NULL && gr_box(g, fn, b) == NULL) return fmi2Error;
+    if (b == NULL && (b = calloc(1, sizeof *b)) == NULL) return gr_error(g, "%s: out of memory", fn);
+    if (b->inner != NULL) { /* overwrite an existing state: drop the old Python object */
+        fmi2Status s = gr_result(g, fn, gr_inner.FreeFMUstate(g->inner, &b->inner));
+        if (s > fmi2Warning) return s;
+        b->inner = NULL;
+    }
+    fmi2Status s = gr_result(g, fn, gr_inner.GetFMUstate(g->inner, &b->inner));
+    if (s > fmi2Warning) {
+        if (*FMUstate == NULL) free(b);
+        return s;
+    }
+    b->magic = GR_STATE_MAGIC;
+    b->state = g->state;
+    b->time_known = g->time_known;
+    b->t_expected = g->t_expected;
+    *FMUstate = b;
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SetFMUstate";
+    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
+    gr_state_box *b = gr_box(g, fn, FMUstate);
+    if (b == NULL) return fmi2Error;
+    fmi2Status s = gr_result(g, fn, gr_inner.SetFMUstate(g->inner, b->inner));
+    if (s <= fmi2Warning) {
+        g->state = b->state;
+        g->time_known = b->time_known;
+        g->t_expected = b->t_expected;
+    }
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    gr_inst *g = c;
+    const char *fn = "fmi2FreeFMUstate";
+    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
+    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
+    gr_state_box *b = gr_box(g, fn, *FMUstate);
+    if (b == NULL) return fmi2Error;
+    fmi2Status s = gr_result(g, fn, gr_inner.FreeFMUstate(g->inner, &b->inner));
+    b->magic = 0;
+    free(b);
+    *FMUstate = NULL;
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate,
+                                                size_t *size) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SerializedFMUstateSize";
+    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
+    gr_state_box *b = gr_box(g, fn, FMUstate);
+    if (b == NULL) return fmi2Error;
+    if (size == NULL) return gr_error(g, "%s: size is NULL", fn);
+    size_t n = 0;
+    fmi2Status s = gr_result(g, fn, gr_inner.SerializedFMUstateSize(g->inner, b->inner, &n));
+    if (s <= fmi2Warning) *size = n + GR_STATE_HEADER;
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
+                                           fmi2Byte serializedState[], size_t size) {
+    gr_inst *g = c;
+    const char *fn = "fmi2SerializeFMUstate";
+    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
+    gr_state_box *b = gr_box(g, fn, FMUstate);
+    if (b == NULL) return fmi2Error;
+    if (serializedState == NULL || size < GR_STATE_HEADER)
+        return gr_error(g, "%s: buffer is NULL or smaller than %d bytes (size = %zu)", fn,
+                        GR_STATE_HEADER, size);
+    int32_t hdr[3] = {(int32_t)GR_STATE_MAGIC, b->state, b->time_known};
+    memcpy(serializedState, hdr, 12);
+    memset(serializedState + 12, 0, 4);
+    memcpy(serializedState + 16, &b->t_expected, 8);
+    return gr_result(g, fn, gr_inner.SerializeFMUstate(g->inner, b->inner,
+                                                       serializedState + GR_STATE_HEADER,
+                                                       size - GR_STATE_HEADER));
+}
+
+GR_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                             size_t size, fmi2FMUstate *FMUstate) {
+    gr_inst *g = c;
+    const char *fn = "fmi2DeSerializeFMUstate";
+    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
+    int32_t hdr[3] = {0, 0, 0};
+    if (serializedState != NULL && size >= GR_STATE_HEADER) memcpy(hdr, serializedState, 12);
+    if (FMUstate == NULL || (uint32_t)hdr[0] != GR_STATE_MAGIC ||
+        !(hdr[1] & ST_ANY_LIVE))
+        return gr_error(g, "%s: the %zu bytes are not a state serialized by this FMU", fn, size);
+    gr_state_box *b = calloc(1, sizeof *b);
+    if (b == NULL) return gr_error(g, "%s: out of memory", fn);
+    fmi2Status s = gr_result(g, fn, gr_inner.DeSerializeFMUstate(
+                                        g->inner, serializedState + GR_STATE_HEADER,
+                                        size - GR_STATE_HEADER, &b->inner));
+    if (s > fmi2Warning) {
+        free(b);
+        return s;
+    }
+    b->magic = GR_STATE_MAGIC;
+    b->state = hdr[1];
+    b->time_known = hdr[2];
+    memcpy(&b->t_expected, serializedState + 16, 8);
+    *FMUstate = b;
+    return s;
+}
+
+/* ---------------------------------------------------------------- FMI: not provided */
+
+GR_EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
+                                                  const fmi2ValueReference vUnknown_ref[],
+                                                  size_t nUnknown,
+                                                  const fmi2ValueReference vKnown_ref[],
+                                                  size_t nKnown, const fmi2Real dvKnown[],
+                                                  fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown,
+        (void)dvUnknown;
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2GetDirectionalDerivative", ST_ANY_LIVE)) return fmi2Error;
+    return gr_error(g, "fmi2GetDirectionalDerivative: not provided by %s "
+                       "(providesDirectionalDerivative is false)", GR_MODEL_IDENTIFIER);
+}
+
+GR_EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                 size_t nvr, const fmi2Integer order[],
+                                                 const fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2SetRealInputDerivatives", ST_ANY_LIVE)) return fmi2Error;
+    return gr_error(g, "fmi2SetRealInputDerivatives: not provided by %s "
+                       "(canInterpolateInputs is false)", GR_MODEL_IDENTIFIER);
+}
+
+GR_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                  size_t nvr, const fmi2Integer order[],
+                                                  fmi2Real value[]) {
+    (void)vr, (void)nvr, (void)order, (void)value;
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2GetRealOutputDerivatives", ST_ANY_LIVE)) return fmi2Error;
+    return gr_error(g, "fmi2GetRealOutputDerivatives: not provided by %s "
+                       "(maxOutputDerivativeOrder is 0)", GR_MODEL_IDENTIFIER);
+}
+
+GR_EXPORT fmi2Status fmi2CancelStep(fmi2Component c) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2CancelStep", ST_ANY_LIVE)) return fmi2Error;
+    return gr_error(g, "fmi2CancelStep: %s never returns fmi2Pending from fmi2DoStep, so "
+                       "there is no step to cancel", GR_MODEL_IDENTIFIER);
+}
+
+/* ---------------------------------------------------------------- FMI: stepping */
+
+GR_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                                fmi2Real communicationStepSize,
+                                fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    gr_inst *g = c;
+    const char *fn = "fmi2DoStep";
+    const double t = currentCommunicationPoint, h = communicationStepSize;
+    if (gr_guard(g, fn, ST_STEP)) return fmi2Error;
+    if (!(isfinite(h) && h > 0))
+        return gr_error(g, "%s: communicationStepSize = %.17g s must be finite and > 0", fn, h);
+    if (!isfinite(t))
+        return gr_error(g, "%s: currentCommunicationPoint = %.17g s is not a finite number", fn,
+                        t);
+    if (g->time_known) {
+        /* Masters count t_k = t0 + k h: allow their round-off, never a skipped step. */
+        double tol = 1e-6 * h + 16 * DBL_EPSILON * fmax(fabs(t), fabs(g->t_expected));
+        if (fabs(t - g->t_expected) > tol)
+            return gr_error(g, "%s: currentCommunicationPoint = %.17g s does not match the end "
+                               "of the previous step, %.17g s (allowed difference %.3g s)",
+                            fn, t, g->t_expected, tol);
+        if (g->stop_defined && t + h > g->t_stop + tol)
+            return gr_error(g, "%s: the step [%.17g, %.17g] s passes the stop time %.17g s "
+                               "given in fmi2SetupExperiment",
+                            fn, t, t + h, g->t_stop);
+    }
+    fmi2Status s = gr_inner.DoStep(g->inner, t, h, noSetFMUStatePriorToCurrentPoint);
+    g->last_step_status = s;
+    s = gr_result(g, fn, s);
+    if (s <= fmi2Discard) {
+        g->t_expected = t + h;
+        g->time_known = 1;
+        if (s == fmi2Discard) {
+            g->terminated_by_slave = 1;
+            gr_info(g, "%s: the model asked to end the simulation at t = %.17g s", fn, t + h);
+        }
+    }
+    return s;
+}
+
+GR_EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s,
+                                   fmi2Status *value) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2GetStatus", ST_ANY_LIVE | ST_FAILED)) return fmi2Error;
+    if (value == NULL) return gr_error(g, "fmi2GetStatus: value is NULL");
+    if (s != fmi2DoStepStatus) return fmi2Discard; /* no other kind is fmi2Status-valued here */
+    *value = g->state == ST_FAILED ? fmi2Error : g->last_step_status;
+    return fmi2OK;
+}
+
+GR_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s,
+                                       fmi2Real *value) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2GetRealStatus", ST_ANY_LIVE)) return fmi2Error;
+    if (value == NULL) return gr_error(g, "fmi2GetRealStatus: value is NULL");
+    if (s != fmi2LastSuccessfulTime || !g->time_known) return fmi2Discard;
+    *value = g->t_expected;
+    return fmi2OK;
+}
+
+GR_EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
+                                          fmi2Integer *value) {
+    (void)s, (void)value;
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2GetIntegerStatus", ST_ANY_LIVE)) return fmi2Error;
+    return fmi2Discard; /* FMI 2.0 defines no Integer-valued status */
+}
+
+GR_EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
+                                          fmi2Boolean *value) {
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2GetBooleanStatus", ST_ANY_LIVE)) return fmi2Error;
+    if (value == NULL) return gr_error(g, "fmi2GetBooleanStatus: value is NULL");
+    if (s != fmi2Terminated) return fmi2Discard;
+    *value = g->terminated_by_slave ? fmi2True : fmi2False;
+    return fmi2OK;
+}
+
+GR_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
+                                         fmi2String *value) {
+    (void)s, (void)value;
+    gr_inst *g = c;
+    if (gr_guard(g, "fmi2GetStringStatus", ST_ANY_LIVE)) return fmi2Error;
+    return fmi2Discard; /* fmi2PendingStatus: this FMU is never pending */
+}
