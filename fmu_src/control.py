@@ -1,11 +1,11 @@
 """The energy controller: target dynamics + PCH energy control (paper section III).
 
-Pseudo energy (14), with the stop energy in normalised units (robot-model R3)::
+Pseudo energy (14), with the stop energy in normalised units (model R3)::
 
     E = dtheta^2/2 + omega^2 theta^2/2 + E_st
 
 Target levels: before impact E_i* = v_x^2 / (2 L^2), L = l1 + l2 (10); after impact the
-smoothed level (17) with the finish value omega^2 theta_f^2 / 2 (robot-model R1)::
+smoothed level (17) with the finish value omega^2 theta_f^2 / 2 (model R1)::
 
     E_f*(theta) = E_i* - a theta^3 - b theta^2 - c theta    (0 <= theta < theta_f)
     E_f*(theta) = omega^2 theta_f^2 / 2                       (theta >= theta_f, R7)
@@ -21,7 +21,7 @@ a2 (tau2 + tau_st - N2) - a3 is made equal to the target dynamics ``v``::
     both:                   tau2 = (v + a1 N1 + a2 N2 + a3 - a1 tau1) / a2 - tau_st
 
 (R6: the "gravity item" is d(E - E*)/dth1.) Torque limitation and compensation (22), in
-the order of robot-model R9: if |tau2| > tau2_max, tau2over = tau2 - sign(tau2) tau2_max,
+the order of model R9: if |tau2| > tau2_max, tau2over = tau2 - sign(tau2) tau2_max,
 tau1' = tau1 + a2 tau2over / a1, tau2' = sign(tau2) tau2_max; then tau1' is clipped to
 ±tau1_max (the only step that changes ddtheta).
 
@@ -66,7 +66,7 @@ class ModelError(ValueError):
     """The controller's plant model violates an assumption of the law (e.g. a1 <= 0)."""
 
 
-#: Smallest |a1| [1/(kg.m2)] for which the compensation (22) is attempted (robot-model R11).
+#: Smallest |a1| [1/(kg.m2)] for which the compensation (22) is attempted (model R11).
 A1_MIN = 1e-6
 
 
@@ -77,7 +77,7 @@ def impact_energy(v_x: float, pm) -> float:
 
 
 def finish_energy(omega: float, theta_f: float) -> float:
-    """Pseudo potential energy at the finish, omega^2 theta_f^2 / 2 (robot-model R1)."""
+    """Pseudo potential energy at the finish, omega^2 theta_f^2 / 2 (model R1)."""
     return 0.5 * omega * omega * theta_f * theta_f
 
 
@@ -173,7 +173,7 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
     Raises
     ------
     ModelError
-        if a1 is too small for the compensation (22) (robot-model R11).
+        if a1 is too small for the compensation (22) (model R11).
     """
     poly = poly if poly is not None else polynomial(pc, pm)
     w2 = pc.omega * pc.omega
@@ -213,7 +213,7 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
         if a1 < A1_MIN:
             raise ModelError(
                 f"a1 = {a1!r} 1/(kg.m2) at theta2 = {th2!r} rad: the torque compensation (22) "
-                f"needs a1 > {A1_MIN} (robot-model R11: add inertia at the wrist)")
+                f"needs a1 > {A1_MIN} (model R11: add inertia at the wrist)")
         lim = math.copysign(pm.tau2_max, tau2)
         tau2_over = tau2 - lim
         tau1 = tau1 + a2 * tau2_over / a1

@@ -1,6 +1,6 @@
 """Two-link arm dynamics, eq. (1) of the paper, as named pieces.
 
-Conventions (docs/robot-model.md): angles from the downward vertical, counter-clockwise
+Conventions (docs/model.md): angles from the downward vertical, counter-clockwise
 positive; ``th1`` is the shoulder (arm) angle, ``th2`` the wrist angle relative to the arm.
 
     M(th2) ddq + N(q, dq) = tau,     tau = [tau1, tau2 + tau_st]          (1)

@@ -1,6 +1,6 @@
 """Pseudo link (Fig. 4, eq. 5) and the club head.
 
-The pseudo link runs from the shoulder to the club head (robot-model "Conventions", R2):
+The pseudo link runs from the shoulder to the club head (docs/model.md "Conventions", R2):
 
     l^2   = l1^2 + l2^2 + 2 l1 l2 cos th2
     alpha = atan2(l2 sin th2, l1 + l2 cos th2)
@@ -39,7 +39,7 @@ def alpha_inverse(alpha_: float, p) -> float:
 
 
 def dalpha(th2: float, p) -> float:
-    """k = d alpha / d th2 [1] (robot-model R2)."""
+    """k = d alpha / d th2 [1] (model R2)."""
     return p.l2 * (p.l2 + p.l1 * math.cos(th2)) / pseudo_length_sq(th2, p)
 
 

@@ -9,8 +9,8 @@ description, default, bounds and source. The table drives
 * the parameter tables in the README and ``golfrig --help``.
 
 Sources: "paper" is Sakai et al., *Motion Planning for a High-speed Manipulator with
-Mechanical Joint Stops based on Target Dynamics and PCH System*; "robot-model R<n>" is the
-numbered reading in ``docs/robot-model.md`` (this project's copy of the reasoning).
+Mechanical Joint Stops based on Target Dynamics and PCH System*; "model R<n>" is the
+numbered reading in ``docs/model.md``.
 
 Values are stored in SI units (angles in rad). The parameter sets are immutable
 ``namedtuple`` instances, so the hot path reads them as plain attributes and two FMU
@@ -64,24 +64,24 @@ class Param:
 _P = Param
 INF = math.inf
 
-#: Plant: the robot arm, its joint stops and its actuators (robot-model.md, "Plant parameters").
+#: Plant: the robot arm, its joint stops and its actuators (docs/model.md, "Plant parameters").
 PLANT_TABLE: tuple[Param, ...] = (
-    _P("l1", "m", 0.55, 0.05, 5.0, "arm length, shoulder to wrist", "robot-model R1"),
-    _P("l2", "m", 0.50, 0.05, 5.0, "club length, wrist to club head", "robot-model R1"),
-    _P("m1", "kg", 3.47, 1e-3, 100.0, "arm mass", "robot-model (plausible)"),
-    _P("lc1", "m", 0.274, 0.0, 5.0, "shoulder to arm centre of mass", "robot-model (plausible)"),
+    _P("l1", "m", 0.55, 0.05, 5.0, "arm length, shoulder to wrist", "model R1"),
+    _P("l2", "m", 0.50, 0.05, 5.0, "club length, wrist to club head", "model R1"),
+    _P("m1", "kg", 3.47, 1e-3, 100.0, "arm mass", "docs/model.md (plausible)"),
+    _P("lc1", "m", 0.274, 0.0, 5.0, "shoulder to arm centre of mass", "docs/model.md (plausible)"),
     _P("I1", "kg.m2", 0.031, 0.0, 100.0, "arm inertia about its centre of mass",
-       "robot-model (plausible)"),
-    _P("m2", "kg", 0.329, 1e-3, 100.0, "gripper + club mass", "robot-model (plausible)"),
-    _P("lc2", "m", 0.310, 0.0, 5.0, "wrist to club centre of mass", "robot-model (plausible)"),
+       "docs/model.md (plausible)"),
+    _P("m2", "kg", 0.329, 1e-3, 100.0, "gripper + club mass", "docs/model.md (plausible)"),
+    _P("lc2", "m", 0.310, 0.0, 5.0, "wrist to club centre of mass", "docs/model.md (plausible)"),
     _P("I2", "kg.m2", 0.0203, 1e-6, 100.0,
        "gripper + club inertia about its centre of mass (incl. wrist rotor)",
-       "robot-model (plausible)"),
-    _P("d1", "N.m.s/rad", 0.064, 0.0, 100.0, "shoulder viscous friction", "robot-model"),
-    _P("d2", "N.m.s/rad", 0.082, 0.0, 100.0, "wrist viscous friction", "robot-model"),
+       "docs/model.md (plausible)"),
+    _P("d1", "N.m.s/rad", 0.064, 0.0, 100.0, "shoulder viscous friction", "docs/model.md"),
+    _P("d2", "N.m.s/rad", 0.082, 0.0, 100.0, "wrist viscous friction", "docs/model.md"),
     _P("g", "m/s2", 9.81, 0.0, 20.0, "gravitational acceleration", "standard"),
     _P("sigma", "rad", 2.81 * DEG, 0.05 * DEG, 90 * DEG,
-       "joint-stop angle scale sigma of eq. (2)", "robot-model R5"),
+       "joint-stop angle scale sigma of eq. (2)", "model R5"),
     _P("cw_theta_lim", "rad", -120 * DEG, -math.pi, 0.0,
        "clockwise stop start angle theta_stlim", "paper eq. (2)"),
     _P("cw_b0", "N.m", -0.002708, -10.0, 0.0, "clockwise stop b0", "paper eq. (2)"),
@@ -91,7 +91,7 @@ PLANT_TABLE: tuple[Param, ...] = (
     _P("ccw_b0", "N.m", 0.001315, 0.0, 10.0, "counter-clockwise stop b0", "paper eq. (2)"),
     _P("ccw_b1", "1", -2.035, -100.0, 0.0, "counter-clockwise stop b1", "paper eq. (2)"),
     _P("c_stop", "N.m.s/rad", 0.0, 0.0, 100.0,
-       "shock-absorber damping inside the stop regions (not in eq. 2)", "robot-model R5"),
+       "shock-absorber damping inside the stop regions (not in eq. 2)", "model R5"),
     _P("tau1_max", "N.m", 100.0, 0.0, 1e4, "shoulder motor torque limit", "paper II.C"),
     _P("tau2_max", "N.m", 10.0, 0.0, 1e4, "wrist motor torque limit", "paper II.C"),
     _P("theta1_min", "rad", -190 * DEG, -4 * math.pi, 0.0,
@@ -106,7 +106,7 @@ PLANT_SETUP_TABLE: tuple[Param, ...] = (
        "address posture"),
     _P("theta2_0", "rad", 0.0, -math.pi, math.pi, "initial wrist angle", "address posture"),
     _P("dtheta1_0", "rad/s", -0.01, -100.0, 100.0,
-       "initial shoulder speed (the push that starts the swing)", "robot-model R8"),
+       "initial shoulder speed (the push that starts the swing)", "model R8"),
     _P("dtheta2_0", "rad/s", 0.0, -100.0, 100.0, "initial wrist speed", "address posture"),
     _P("h_int_max", "s", 1e-3, 1e-6, 1e-2,
        "largest RK4 substep of the plant's internal integrator", "golfrig (accuracy test)"),
@@ -172,7 +172,7 @@ TABLES = {PlantParams: PLANT_TABLE, PlantSetup: PLANT_SETUP_TABLE,
           ControllerParams: CONTROLLER_TABLE}
 BY_NAME: dict[str, Param] = {p.name: p for t in TABLES.values() for p in t}
 
-#: The heavier robot variant of robot-model.md ("heavy club").
+#: The heavier robot variant of docs/model.md ("heavy club").
 HEAVY_CLUB = dict(m1=6.98, lc1=0.161, I1=0.170, m2=0.855, lc2=0.447, I2=0.0277,
                   d1=0.219, d2=0.0615, sigma=6.0 * DEG)
 

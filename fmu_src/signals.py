@@ -58,5 +58,5 @@ CONNECTIONS = (
     (("plant", "dtheta2"), ("controller", "dtheta2")),
 )
 
-#: Prefix of the controller's model parameters (robot-model R12).
+#: Prefix of the controller's model parameters (model R12).
 MODEL_PREFIX = "model."

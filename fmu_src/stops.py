@@ -4,9 +4,9 @@
 
 Clockwise stop (th2 < th_stlim = -120°): b0 < 0, th_s < 0, so tau_st > 0 pushes the club
 counter-clockwise; counter-clockwise stop (th2 > +120°): b0 > 0, b1 < 0, tau_st < 0
-(robot-model R4). Inside ±120° the torque is zero.
+(model R4). Inside ±120° the torque is zero.
 
-Stored energy (robot-model R3: the paper's (12)–(13) print exp(b0 th_s) and a wrong sign):
+Stored energy (model R3: the paper's (12)–(13) print exp(b0 th_s) and a wrong sign):
 
     E_st = -∫_0^th_s tau_st dth_s = -b0 th_s - (b0/b1) (exp(-b1 th_s) - 1)   >= 0
 
@@ -14,7 +14,7 @@ in the stop's normalised units (per unit th_s), which is how E_st enters the pse
 (14). The physical stored energy is ``sigma * E_st`` [J].
 
 The paper's shock absorber is not in eq. (2); ``c_stop`` adds an optional viscous torque
-``-c_stop * dth2`` inside the stop regions (robot-model R5, default 0).
+``-c_stop * dth2`` inside the stop regions (model R5, default 0).
 """
 
 from __future__ import annotations

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import shutil
 import tempfile
+from collections import namedtuple
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,10 +62,11 @@ class CosimResult:
     realtime: dict | None = None     # pacing statistics in real-time mode
 
 
-def _identity_link(name):
-    from .mapping import Link  # the mapping helper owns Link
+_Identity = namedtuple("_Identity", "name scale offset")  # same fields as rigs.mapping.Link
 
-    return Link(name, 1.0, 0.0)
+
+def _identity_link(name):
+    return _Identity(name, 1.0, 0.0)
 
 
 class Slave:
@@ -259,9 +261,12 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     rows: list = []
     error = failed = None
     pacer = None
+    role = "plant"
     try:
         slaves["plant"] = P = Slave(plant, "plant", log, logging_on)
+        role = "controller"
         slaves["controller"] = C = Slave(controller, "controller", log, logging_on)
+        role = "plant"
         if P.fixed_step is not None:
             ratio = h / P.fixed_step
             if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -319,12 +324,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         i_E, i_Es = ctrl_out.index("E"), ctrl_out.index("E_star")
         i_ph, i_comp = ctrl_out.index("phase"), ctrl_out.index("comp_active")
         i_over = ctrl_out.index("tau2_over")
-        get_applied = None
-        if "tau1_applied" in optional and "tau2_applied" in optional:
-            get_applied = P.getter([optional["tau1_applied"].name,
-                                    optional["tau2_applied"].name])
-            app_lin = [(optional[n].scale, optional[n].offset)
-                       for n in ("tau1_applied", "tau2_applied")]
+        has_applied = "tau1_applied" in opt_names and "tau2_applied" in opt_names
 
         if realtime:
             from .realtime import Pacer
@@ -333,38 +333,26 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         from fmu_src.kinematics import club_head
         from fmu_src.stops import stop_torque
 
-        role = "plant"
         for k in range(n_steps + 1):
             t = t0 + k * h
             if pacer is not None:
                 pacer.wait_until(k)
             role = "plant"
-            raw = get_y()
+            raw = get_y()  # y_k, and the torques the plant applied over the last step
             y = [s * v + o for v, (s, o) in zip(raw[:4], out_lin)]
             extra = {n: s * v + o for n, v, (s, o) in zip(opt_names, raw[4:], opt_lin)}
             if not all(math.isfinite(v) for v in y):
                 raise FloatingPointError(f"plant output not finite at t = {t:.6g} s: {y}")
+            if has_applied and rows:
+                rows[-1][7], rows[-1][8] = extra["tau1_applied"], extra["tau2_applied"]
             role = "controller"
             set_c(y)
             u = get_u()
             tau1c, tau2c = u[i_tau1], u[i_tau2]
-            if k < n_steps:
-                role = "plant"
-                set_p([in_lin[0].scale * tau1c + in_lin[0].offset,
-                       in_lin[1].scale * tau2c + in_lin[1].offset])
-                P.do_step(t, h)
-                if get_applied is not None:
-                    a = get_applied()
-                    tau1a = app_lin[0][0] * a[0] + app_lin[0][1]
-                    tau2a = app_lin[1][0] * a[1] + app_lin[1][1]
-                else:
-                    tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)
-                    tau2a = min(max(tau2c, -pm.tau2_max), pm.tau2_max)
-                role = "controller"
-                C.do_step(t, h)
-            else:
-                tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)  # not applied: the end
-                tau2a = min(max(tau2c, -pm.tau2_max), pm.tau2_max)
+            # applied torques: the plant's own outputs, read with y_{k+1}; until then (and
+            # for a plant without them, and at the last row) the clip of the command
+            tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)
+            tau2a = min(max(tau2c, -pm.tau2_max), pm.tau2_max)
             th1, th2, w1, w2 = y
             if "v_head" in extra and "v_head_x" in extra:
                 vh, vhx = extra["v_head"], extra["v_head_x"]
@@ -372,9 +360,16 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                 _, _, vx, vy = club_head(th1, th2, w1, w2, pm)
                 vh, vhx = math.hypot(vx, vy), vx
             tst = extra["tau_st"] if "tau_st" in extra else stop_torque(th2, w2, pm)
-            rows.append((t, th1, th2, w1, w2, tau1c, tau2c, tau1a, tau2a, tst,
+            rows.append([t, th1, th2, w1, w2, tau1c, tau2c, tau1a, tau2a, tst,
                          u[i_th], u[i_dth], u[i_E], u[i_Es], stop_energy(th2, pm),
-                         u[i_ph], u[i_comp], u[i_over], vh, vhx))
+                         u[i_ph], u[i_comp], u[i_over], vh, vhx])
+            if k < n_steps:
+                role = "plant"
+                set_p([in_lin[0].scale * tau1c + in_lin[0].offset,
+                       in_lin[1].scale * tau2c + in_lin[1].offset])
+                P.do_step(t, h)
+                role = "controller"
+                C.do_step(t, h)
             if progress is not None:
                 progress(k, n_steps)
     except MasterError:
@@ -389,7 +384,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     finally:
         for s in slaves.values():
             s.close()
-    data = to_array(rows)
+    data = to_array([tuple(r) for r in rows])
     meta = dict(plant=str(plant), controller=str(controller), h=h, t0=t0, t_end=t_end,
                 steps_done=max(len(rows) - 1, 0), error=error or "")
     res = CosimResult(data=data, error=error, failed=failed, log=log, meta=meta)

@@ -1,7 +1,7 @@
 """Swing metrics computed from a :mod:`rigs.results` array (any rig).
 
 Impact is the first upward zero crossing of the pseudo-link angle theta after the start
-(robot-model "Conventions"); values at impact are linearly interpolated between the two
+(docs/model.md "Conventions"); values at impact are linearly interpolated between the two
 communication points around the crossing. The downswing runs from the top of the last
 backswing (the most negative theta before impact) to impact.
 """

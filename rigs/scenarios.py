@@ -1,6 +1,6 @@
 """Scenarios: the paper's swing in its two modes, and the function that runs one.
 
-``literal``: the paper's law, gains and readings exactly (robot-model R1–R12), ``mode=0``.
+``literal``: the paper's law, gains and readings exactly (model R1–R12), ``mode=0``.
 ``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
 finish damping (parameter defaults in :mod:`fmu_src.params`) and the energy margin found
 offline by :func:`rigs.planner.plan_energy_margin` for the requested v_x.

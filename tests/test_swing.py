@@ -1,0 +1,153 @@
+"""The paper's swing through the two built FMUs, co-simulated by fmpy (issue 2).
+
+Uses the session fixture ``built_fmus`` (tests/conftest.py): the plant and controller FMUs
+built once by build_fmus.py into a temporary folder.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fmu_src.params import DEG
+from rigs.master import cosimulate
+from rigs.metrics import swing_metrics
+from rigs.reference import simulate_continuous, simulate_sampled
+from rigs.results import read_csv
+from rigs.scenarios import fmu_parameters, paper_scenario, plan, run_swing
+
+T_END = 4.0  # s: the planned swing settles by ~3 s (impact ~1.2 s)
+
+
+def _run(built_fmus, sc, tmp_path=None):
+    return run_swing(sc, built_fmus["plant"], built_fmus["controller"], tmp_path, plots=False,
+                     log=lambda *_: None)
+
+
+@pytest.fixture(scope="module")
+def literal(built_fmus):
+    return _run(built_fmus, paper_scenario("literal", t_end=T_END))
+
+
+@pytest.fixture(scope="module")
+def planned27(built_fmus):
+    return _run(built_fmus, paper_scenario("planned", t_end=T_END))
+
+
+def _limits_hold(d, sc):
+    # the applied torques never exceed the motor limits (1e-9: float round-off of the clip)
+    assert np.max(np.abs(d["tau1"])) <= sc.pm.tau1_max + 1e-9
+    assert np.max(np.abs(d["tau2"])) <= sc.pm.tau2_max + 1e-9
+    # the controller's own commands respect them too (R9: clip after compensation)
+    assert np.max(np.abs(d["tau1_cmd"])) <= sc.pm.tau1_max + 1e-9
+    assert np.max(np.abs(d["tau2_cmd"])) <= sc.pm.tau2_max + 1e-9
+
+
+def test_literal_reproduction(literal):
+    rep = literal
+    m, d, sc = rep.metrics, rep.result.data, rep.scenario
+    assert rep.result.error is None
+    # docs/model.md "open problems": a little under 27 m/s, within 5 % (both motors saturate)
+    assert 0.95 * 27.0 < m.vx_impact < 27.0
+    # and the literal law leaves the shoulder's range (documented, not a target)
+    assert m.theta1_min < sc.pm.theta1_min or m.theta1_max > sc.pm.theta1_max
+    _limits_hold(d, sc)
+    # Fig. 6: both motors reach their limits in the downswing (share > 10 %)
+    assert m.sat1_share > 0.1 and m.sat2_share > 0.1
+
+
+def test_planned_27(planned27):
+    rep = planned27
+    m, d, sc = rep.metrics, rep.result.data, rep.scenario
+    assert rep.result.error is None
+    assert abs(m.vx_impact / 27.0 - 1.0) < 0.01  # issue 2: +-1 % of the requested v_x
+    # the finish: |theta - theta_f| < 0.05 rad and both speeds < 0.05 rad/s before the end
+    assert math.isfinite(m.t_settled) and m.t_settled < sc.t_end
+    assert abs(m.theta_err) < 0.05
+    _limits_hold(d, sc)
+    # finish posture of docs/model.md: arm up, wrist at +120 deg (1 deg: posture PD offset)
+    assert abs(d["theta2"][-1] - 120 * DEG) < 1 * DEG
+    assert abs(d["theta1"][-1] - math.pi) < 1 * DEG
+    # the follow-through stays inside the shoulder's upper limit
+    assert m.theta1_max < sc.pm.theta1_max
+    # Fig. 7: the clockwise stop peaks before impact (top of the backswing)
+    assert m.stop_cw_peak > 0 and m.t_stop_cw_peak < m.t_impact
+
+
+@pytest.mark.parametrize("v_x", [20.0, 30.0])
+def test_planned_other_speeds(built_fmus, v_x):
+    rep = _run(built_fmus, paper_scenario("planned", v_x=v_x, t_end=T_END))
+    m = rep.metrics
+    assert rep.result.error is None
+    assert abs(m.vx_impact / v_x - 1.0) < 0.01  # issue 2: same gains, +-1 %
+    assert math.isfinite(m.t_settled) and abs(m.theta_err) < 0.05  # finish reached
+    _limits_hold(rep.result.data, rep.scenario)
+
+
+def test_cosim_equals_sampled_reference(built_fmus, planned27):
+    # the sampled reference has the rig's exact timing: any gap is a wiring bug
+    sc = planned27.scenario
+    ref = simulate_sampled(sc.pc, sc.pm, sc.setup, h=sc.h, t_end=sc.t_end)
+    d = planned27.result.data
+    assert len(ref) == len(d)
+    for name in ("theta1", "theta2", "dtheta1", "dtheta2", "tau1", "tau2", "E", "theta"):
+        # 1e-9: the same float operations in the same order; only JSON-free float transfer
+        assert np.max(np.abs(d[name] - ref[name])) < 1e-9, name
+
+
+def test_cosim_vs_continuous_reference(planned27):
+    sc = planned27.scenario
+    cont = simulate_continuous(sc.pc, sc.pm, sc.setup, t_end=1.6)
+    mc = swing_metrics(cont, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
+    # issue 2: impact speed within 0.5 % (the 1 ms zero-order hold is the only difference)
+    assert abs(planned27.metrics.vx_impact / mc.vx_impact - 1.0) < 0.005
+
+
+def test_results_csv_written(built_fmus, tmp_path):
+    sc = paper_scenario("literal", t_end=0.5)
+    rep = _run(built_fmus, sc, tmp_path)
+    back = read_csv(tmp_path / "swing.csv")
+    assert back.dtype.names[0] == "time"  # time first, as fmpy's results
+    assert len(back) == 501  # t_k = k h for k = 0..500
+    assert np.max(np.abs(back["theta1"] - rep.result.data["theta1"])) == 0.0  # repr round-trip
+
+
+def test_fmu_failure_keeps_results(built_fmus, tmp_path):
+    # a stop scale at its lower bound with a 20 ms step makes the plant's state blow up in
+    # the first stop contact; the master must stop, keep the rows and report the FMU's text
+    sc = paper_scenario("literal", t_end=3.0, h=0.02)
+    pp, cp = fmu_parameters(sc)
+    pp.update(sigma=0.05 * DEG, h_int_max=0.01)
+    res = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=3.0, h=0.02,
+                     plant_params=pp, controller_params=cp, out_csv=tmp_path / "f.csv")
+    assert res.error is not None and res.failed == "plant"
+    assert "not finite" in res.error or "failed" in res.error
+    assert 1 < len(res.data) < 151  # some rows, not all
+    assert len(read_csv(tmp_path / "f.csv")) == len(res.data)  # written despite the failure
+
+
+def test_planner_converges_for_heavy_variant():
+    sc = plan(paper_scenario("planned", variant="heavy", t_end=2.0), log=lambda *_: None)
+    # the offline correction works on the heavy plant too (+-1 %)
+    assert sc.plan["converged"] and abs(sc.plan["vx_planned"] / 27.0 - 1) < 0.01
+
+
+def test_cli_swing_subprocess(built_fmus, tmp_path):
+    fmu_dir = built_fmus["plant"].parent
+    out = tmp_path / "swing"
+    r = subprocess.run([sys.executable, "-m", "rigs.cli", "swing", "--t-end", "1.5",
+                        "--out", str(out), "--fmu-dir", str(fmu_dir), "--quiet"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "club-head speed at impact" in r.stdout and "error to theta_f" in r.stdout
+    for name in ("swing.csv", "metrics.json", "fig6_torques.png", "fig10_energy.png"):
+        assert (out / name).is_file(), name
+    bad = subprocess.run([sys.executable, "-m", "rigs.cli", "swing", "--v-x", "-3",
+                          "--fmu-dir", str(fmu_dir)], capture_output=True, text=True,
+                         timeout=120)
+    # a bad value gives exit 2 and a message naming the variable, the value and the range
+    assert bad.returncode == 2 and "v_x" in bad.stderr and "-3" in bad.stderr
