@@ -399,3 +399,46 @@ def test_python_exception_is_contained(raising_fmu):
     assert p.call("doStep", 0.0, H) == (OK, [])
     assert p.real(["y"]) == [2.0 * H]  # y = u h exactly (one multiplication)
     p.close()
+
+
+def test_fmu_state_restores_the_communication_point(plant_probe):
+    p, vr = plant_probe, plant_probe.fmu.vr
+    p.s.setReal([vr["tau1"], vr["tau2"]], [80.0, 4.0])
+    p.s.doStep(0.0, H)
+    saved = p.s.getFMUstate()
+    p.s.doStep(H, H)
+    y2 = p.real(PLANT_REAL_OUTPUTS)
+    blob = p.s.serializeFMUstate(saved)
+    p.s.setFMUstate(saved)
+    assert p.call("doStep", H, H) == (OK, [])  # the state's time is t = h again
+    assert p.real(PLANT_REAL_OUTPUTS) == y2  # a replay repeats the same arithmetic
+    restored = p.s.deSerializeFMUstate(blob)
+    p.s.setFMUstate(restored)
+    status, msgs = p.call("doStep", 2 * H, H)  # the time after the step, not the state's
+    _one_error(status, msgs, ["does not match the end of the previous step, 0.001 s"])
+    assert p.call("doStep", H, H) == (OK, [])
+    assert p.real(PLANT_REAL_OUTPUTS) == y2  # the serialized state holds the same state
+    p.s.freeFMUstate(saved)
+    p.s.freeFMUstate(restored)
+
+
+def test_install_shim_again_keeps_pythonfmu_library(raising_fmu, tmp_path):
+    fmu = next(raising_fmu.dir.parent.glob("*.fmu"))
+    lib = f"binaries/linux64/{raising_fmu.id}"
+    with zipfile.ZipFile(fmu) as z:
+        inner = z.read(f"{lib}_pythonfmu.so")
+    again = tmp_path / fmu.name
+    again.write_bytes(fmu.read_bytes())
+    install_shim(again)
+    with zipfile.ZipFile(again) as z:
+        names = z.namelist()
+        assert z.read(f"{lib}_pythonfmu.so") == inner  # the original is never wrapped twice
+    assert names.count(f"{lib}.so") == 1 and names.count(f"{lib}_pythonfmu.so") == 1
+
+
+def test_no_compiler_is_a_clear_error(monkeypatch):
+    from native.build_native import NativeBuildError, find_compiler
+
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.raises(NativeBuildError, match="no C compiler found .*/nonexistent/cc"):
+        find_compiler()
