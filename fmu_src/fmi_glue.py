@@ -63,11 +63,24 @@ from __future__ import annotations
 import math
 from abc import abstractmethod
 from functools import partial
+from importlib import import_module
+from operator import itemgetter
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 from .params import TABLES, ParameterError, make_params
+
+#: Every FMU in one interpreter shares one ``fmu_src`` package object, imported from the
+#: resources of whichever golfrig FMU was loaded first, and an importer may delete that
+#: FMU's files before the next FMU imports (fmpy's simulate_fmu does): the second FMU then
+#: failed with "No module named 'fmu_src.control'". Every golfrig FMU script imports this
+#: module first (``from fmu_src import fmi_glue`` sorts first), so it loads every fmu_src
+#: module any golfrig FMU uses. tests/test_build.py checks this list against the scripts.
+FMU_MODULES = ("control", "dynamics", "integrate", "kinematics", "params", "signals", "stops")
+for _name in FMU_MODULES:
+    import_module(f"{__package__}.{_name}")
+del _name
 
 _KIND = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _NULL = {Real: math.nan, Integer: 0, Boolean: False, String: ""}
@@ -122,6 +135,8 @@ class GlueSlave(Fmi2Slave):
         self._input_names: tuple[str, ...] = ()
         self._output_names: tuple[str, ...] = ()
         self._output_kinds: tuple[type, ...] = ()
+        self._real_outputs: tuple[int, ...] = ()  # indices of the Real outputs
+        self._pick_reals = lambda out: ()
         self._rejected: dict[str, str] = {}     # variable -> message of a pending rejection
         self._cache: dict = {}                  # parameter-derived values (see memo)
         self._out = None                        # cached output tuple, None = stale
@@ -177,6 +192,10 @@ class GlueSlave(Fmi2Slave):
                 setter=partial(self._set_output, s.name)), nested=False)
         self._output_names += tuple(s.name for s in signals)
         self._output_kinds += tuple(_KIND[s.type] for s in signals)
+        self._real_outputs = tuple(i for i, k in enumerate(self._output_kinds) if k is Real)
+        reals = self._real_outputs
+        self._pick_reals = (itemgetter(*reals) if len(reals) > 1
+                            else lambda out: tuple(out[i] for i in reals))
 
     # ----------------------------------------------------------------- access
     def interface(self) -> dict[str, dict]:
@@ -228,14 +247,13 @@ class GlueSlave(Fmi2Slave):
         if self._out is None:
             err = None
             try:
-                d = self._compute_outputs()
-                out = tuple(d[n] for n in self._output_names)
-                for name, kind, v in zip(self._output_names, self._output_kinds, out):
-                    if kind is Real and not math.isfinite(v):
-                        err = (f"output {name} = {v!r} {self._units[name]} is not finite "
-                               f"(allowed range (-inf, inf)) for inputs "
-                               f"{dict(zip(self._input_names, self.inputs()))}")
-                        break
+                out = tuple(map(self._compute_outputs().__getitem__, self._output_names))
+                if not all(map(math.isfinite, self._pick_reals(out))):
+                    i = next(i for i in self._real_outputs if not math.isfinite(out[i]))
+                    name = self._output_names[i]
+                    err = (f"output {name} = {out[i]!r} {self._units[name]} is not finite "
+                           f"(allowed range (-inf, inf)) for inputs "
+                           f"{dict(zip(self._input_names, self.inputs()))}")
             except Exception as exc:  # never let an exception reach pythonfmu's wrapper
                 out = tuple(_NULL[k] for k in self._output_kinds)
                 err = f"computing the outputs failed: {type(exc).__name__}: {exc}"

@@ -4,6 +4,7 @@ refusal of bad input, and FMU-state replay. Fixtures ``built_fmus``/``plain_fmus
 
 from __future__ import annotations
 
+import ast
 import math
 import os
 import shutil
@@ -105,6 +106,35 @@ def test_cli_help():
     run = subprocess.run([sys.executable, str(build_fmus.ROOT / "build_fmus.py"), "--help"],
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 0 and "--crosscheck" in run.stdout and "--force" in run.stdout
+
+
+# ----------------------------------------------------------------------------- one interpreter
+def test_glue_loads_every_fmu_src_module_the_scripts_use():
+    from fmu_src import fmi_glue
+
+    for script, _ in build_fmus.FMUS.values():
+        tree = ast.parse(script.read_text())
+        imports = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+        used = {n.module.split(".")[1] for n in imports
+                if isinstance(n, ast.ImportFrom) and n.module.startswith("fmu_src.")}
+        assert used <= set(fmi_glue.FMU_MODULES), (script.name, used)
+        first = next(n for n in imports if getattr(n, "module", "").startswith("fmu_src"))
+        assert first.module == "fmu_src" and first.names[0].name == "fmi_glue", script.name
+
+
+@pytest.mark.parametrize("order", [("plant", "controller"), ("controller", "plant")])
+def test_fmpy_simulates_both_fmus_in_one_clean_process(built_fmus, tmp_path, order):
+    """Outside the project (no fmu_src on sys.path) fmpy extracts, runs and deletes each FMU
+    in turn; the second must still find every fmu_src module it needs."""
+    code = ("import sys; from fmpy import simulate_fmu\n"
+            "for f in sys.argv[1:]:\n"
+            "    r = simulate_fmu(f, stop_time=0.2)\n"
+            "    print(len(r))\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    run = subprocess.run([sys.executable, "-c", code, *(str(built_fmus[n]) for n in order)],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.split() == ["201", "201"]  # 0.2 s at the DefaultExperiment step 1 ms
 
 
 # ----------------------------------------------------------------------------- hashes
