@@ -297,8 +297,9 @@ static void gr_cb_error(const fmi2CallbackFunctions *cb, const char *name, const
    logging on, because pythonfmu 0.7.0 drops even its fatal messages (the Python exception)
    otherwise; the filtering happens here: errors always reach the host (a fatal one as
    fmi2Error, the status the shim returns), the rest only as fmi2SetDebugLogging asked.
-   pythonfmu passes messages without format arguments, so the text is taken literally (a
-   '%' in a Python exception would otherwise be read as a format directive). */
+   pythonfmu passes its messages as format strings without arguments: "%%" is read as '%'
+   (golfrig's Python side escapes that way) and any other '%' literally (a Python exception's
+   text is not escaped and would otherwise be read as a format directive). */
 static void gr_inner_logger(fmi2ComponentEnvironment env, fmi2String instanceName,
                             fmi2Status status, fmi2String category, fmi2String message, ...) {
     const gr_slot *slot = env;
@@ -314,7 +315,14 @@ static void gr_inner_logger(fmi2ComponentEnvironment env, fmi2String instanceNam
     if (status == fmi2Fatal) status = fmi2Error;
     const char *cat = (category != NULL && category[0] != '\0') ? category
                       : status >= fmi2Error ? "logStatusError" : "logAll";
-    gr_emit_text(&g->cb, g->name, status, cat, message);
+    char text[GR_MSG];
+    size_t j = 0;
+    for (size_t i = 0; message[i] != '\0' && j + 1 < sizeof text; i++) {
+        if (message[i] == '%' && message[i + 1] == '%') i++;
+        text[j++] = message[i];
+    }
+    text[j] = '\0';
+    gr_emit_text(&g->cb, g->name, status, cat, text);
 }
 
 static const char *gr_state_name(int st) {
@@ -468,11 +476,11 @@ static int gr_load_python(const gr_config *cfg, char *err, size_t cap) {
         }
         if (h == NULL) {
             snprintf(err, cap,
-                     "no Python library found: tried %s. %s Set GOLFRIG_PYTHON_LIB to a shared "
+                     "no Python library found: tried %s.%s Set GOLFRIG_PYTHON_LIB to a shared "
                      "libpython3 (e.g. the LDLIBRARY in LIBDIR of `python3 -m sysconfig`) of the "
                      "Python version the FMU was built with",
                      tried[0] ? tried : "nothing",
-                     cfg->found ? "" : "resources/golfrig_python.txt is missing.");
+                     cfg->found ? "" : " resources/golfrig_python.txt is missing.");
             return -1;
         }
     }
@@ -650,16 +658,28 @@ static int gr_settable(gr_inst *g, const char *fn, const gr_var *v) {
     return -1;
 }
 
+/* The shortest of %.15g, %.16g, %.17g that reads back as x (as Python's repr). */
+static const char *gr_num(char *buf, size_t cap, double x) {
+    for (int prec = 15; prec <= 17; prec++) {
+        snprintf(buf, cap, "%.*g", prec, x);
+        if (!isfinite(x) || strtod(buf, NULL) == x) break;
+    }
+    return buf;
+}
+
 static int gr_check_number(gr_inst *g, const char *fn, const gr_var *v, double x) {
     const char *sep = v->unit[0] ? " " : "";
+    char num[32];
     if (!isfinite(x)) {
-        gr_error(g, "%s: %s = %.17g%s%s is not a finite number; allowed range [%s, %s]%s%s",
-                 fn, v->name, x, sep, v->unit, v->min_str, v->max_str, sep, v->unit);
+        gr_error(g, "%s: %s = %s%s%s is not a finite number; allowed range [%s, %s]%s%s",
+                 fn, v->name, gr_num(num, sizeof num, x), sep, v->unit, v->min_str, v->max_str,
+                 sep, v->unit);
         return -1;
     }
     if (x < v->min || x > v->max) {
-        gr_error(g, "%s: %s = %.17g%s%s is outside the allowed range [%s, %s]%s%s", fn,
-                 v->name, x, sep, v->unit, v->min_str, v->max_str, sep, v->unit);
+        gr_error(g, "%s: %s = %s%s%s is outside the allowed range [%s, %s]%s%s", fn,
+                 v->name, gr_num(num, sizeof num, x), sep, v->unit, v->min_str, v->max_str,
+                 sep, v->unit);
         return -1;
     }
     return 0;

@@ -231,8 +231,7 @@ BAD_SET_REAL = [
                         "allowed range [-inf, inf] N.m"]),
     ("tau2", math.inf, ["fmi2SetReal: tau2 = inf N.m is not a finite number"]),
     ("l1", 10.0, ["fmi2SetReal: l1 = 10 m is outside the allowed range [0.05, 5.0] m"]),
-    ("g", -9.81, ["fmi2SetReal: g = -9.8100000000000005 m/s2 is outside the allowed range "
-                  "[0.0, 20.0] m/s2"]),
+    ("g", -9.81, ["fmi2SetReal: g = -9.81 m/s2 is outside the allowed range [0.0, 20.0] m/s2"]),
     ("theta1_0", 0.1, ["fmi2SetReal: theta1_0", "fixed parameter can only be set before "
                        "fmi2ExitInitializationMode"]),
 ]
