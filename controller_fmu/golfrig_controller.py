@@ -4,7 +4,7 @@ Direct feedthrough: the outputs are :func:`fmu_src.control.control_law` of the *
 inputs (the measured joint state), evaluated lazily when an output is read after an input
 or parameter changed. A Gauss-Seidel master therefore reads the plant's y_k, sets them
 here, reads u_k and sets it on the plant before stepping both. The controller's copy of the
-plant model is the ``model.<name>`` parameter set (robot-model R12); the energy polynomial
+plant model is the ``model.<name>`` parameter set (docs/model.md R12); the energy polynomial
 :func:`fmu_src.control.polynomial` is computed once per parameter change. ``do_step`` only
 checks that the law can be evaluated for the current inputs. Built by ``build_fmus.py``.
 """

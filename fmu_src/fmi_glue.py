@@ -42,7 +42,7 @@ during doStep (also a non-finite  the exception type and text                   
 state after the step)
 exception or non-finite value     outputs read as NaN, Error message; the next   getReal: OK,
 while computing the outputs                                                      doStep:
-(controller law, e.g. R11)                                                       Discard
+(controller law, e.g. model R11)                                                       Discard
 ================================  =============================================  ============
 
 [1] status through plain pythonfmu, measured with fmpy ``FMU2Slave`` and ``loggingOn=True``

@@ -23,7 +23,7 @@ MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (25 s at h_int_max = 0.2
 
 
 class GolfrigPlant(fmi_glue.GlueSlave):
-    """Two-link arm of eq. (1) with wrist stops (2); see docs/robot-model.md."""
+    """Two-link arm of eq. (1) with wrist stops (2); see docs/model.md."""
 
     OUTPUTS_DEPEND_ON_INPUTS = False
     _STOP = ("sigma", "cw_theta_lim", "cw_b0", "cw_b1", "ccw_theta_lim", "ccw_b0", "ccw_b1",

@@ -172,6 +172,16 @@ def test_hash_mismatch_fails_loudly(built_fmus, tmp_path):
         build_fmus.check_hashes({"controller": ctrl})
 
 
+def test_build_fails_loudly_on_an_up_to_date_but_altered_fmu(built_fmus, tmp_path):
+    fmus = {n: Path(shutil.copy(p, tmp_path / p.name)) for n, p in built_fmus.items()}
+    with zipfile.ZipFile(fmus["plant"]) as z:
+        stops = z.read("resources/fmu_src/stops.py")
+    # same recorded hash and newer than every source: not stale, so build() reuses it ...
+    _replace_entry(fmus["plant"], "resources/fmu_src/stops.py", stops + b"\n# altered\n")
+    with pytest.raises(build_fmus.HashMismatchError, match="GolfrigPlant"):
+        build_fmus.build(tmp_path)  # ... and must refuse the pair
+
+
 def test_staleness(built_fmus, tmp_path):
     fmu = built_fmus["plant"]
     h = build_fmus.source_hash()
