@@ -26,15 +26,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from fmu_src.signals import CONNECTIONS  # noqa: E402
-from rigs.master import cosimulate  # noqa: E402
+from rigs.master import Slave, cosimulate  # noqa: E402
 from rigs.metrics import impact  # noqa: E402
 
 H = 1e-3  # macro step [s]
@@ -82,47 +80,34 @@ def libcosim_swing(fmus, h=H) -> np.ndarray:
     return out
 
 
-class _Slave:
-    def __init__(self, path, name):
-        md = read_model_description(str(path))
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.s.instantiate()
-        self.s.setupExperiment(startTime=0.0)
-        self.s.enterInitializationMode()
-        self.s.exitInitializationMode()
-
-    def get(self, names):
-        return self.s.getReal([self.vr[n] for n in names])
-
-    def set(self, names, values):
-        self.s.setReal([self.vr[n] for n in names], values)
-
-    def close(self):
-        self.s.terminate()
-        self.s.fmi2FreeInstance(self.s.component)
-
-
 def fmpy_jacobi_swing(fmus, h=H) -> np.ndarray:
-    """The same as :func:`libcosim_swing`, with libcosim's coupling written on fmpy."""
-    P, C = _Slave(fmus["plant"], "plant"), _Slave(fmus["controller"], "controller")
+    """The same as :func:`libcosim_swing`, with libcosim's coupling written on fmpy (on the
+    master's own :class:`rigs.master.Slave`)."""
+    log: list = []
+    P = Slave(fmus["plant"], "plant", log, logging_on=False)
+    C = Slave(fmus["controller"], "controller", log, logging_on=False)
     to_c, to_p = _links("controller"), _links("plant")
-    y = P.get([a for a, _ in to_c])
-    C.set([b for _, b in to_c], y)
-    u = C.get([a for a, _ in to_p])  # initial transfer: law(x_0)
+    get_y, set_y = P.getter([a for a, _ in to_c]), C.setter([b for _, b in to_c])
+    get_u, set_u = C.getter([a for a, _ in to_p]), P.setter([b for _, b in to_p])
+    get_v, get_theta = P.getter(["v_head"]), C.getter(["theta"])
+    P.initialize(0.0, T_END)
+    C.initialize(0.0, T_END)
+    y = get_y()
+    set_y(y)
+    u = get_u()  # initial transfer: law(x_0)
     rows, n = [], int(round(T_END / h))
     for k in range(n):
-        v = P.get(["v_head"])[0]  # v_head(x_k)
-        P.set([b for _, b in to_p], u)
-        C.set([b for _, b in to_c], y)
-        P.s.doStep(k * h, h)
-        C.s.doStep(k * h, h)
-        rows.append((k * h, C.get(["theta"])[0], v))  # theta(x_k)
-        u = C.get([a for a, _ in to_p])  # law(x_k), applied over the next step
-        y = P.get([a for a, _ in to_c])  # x_{k+1}
+        v = get_v()[0]  # v_head(x_k)
+        set_u(u)
+        set_y(y)
+        P.do_step(k * h, h)
+        C.do_step(k * h, h)
+        rows.append((k * h, get_theta()[0], v))  # theta(x_k)
+        u = get_u()  # law(x_k), applied over the next step
+        y = get_y()  # x_{k+1}
     P.close()
     C.close()
+    assert not any(" ERROR " in ln for ln in log), log  # no FMU refused a call
     return np.array(rows[1:n], dtype=SERIES)
 
 
