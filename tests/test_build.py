@@ -206,40 +206,47 @@ BAD_SETS = [  # variable, value, words every refusal message must contain
 ]
 
 
+@pytest.mark.parametrize("kind", ["built_fmus", "plain_fmus"])
 @pytest.mark.parametrize("name, value, words", BAD_SETS)
-def test_bad_set_refused_and_never_used(built_fmus, fmu_slave, name, value, words):
+def test_bad_set_refused_and_never_used(request, fmu_slave, kind, name, value, words):
     """With or without the shim: the set or the next step fails, with a message naming
     variable, value and range, and the model never sees the bad value."""
+    fmu = request.getfixturevalue(kind)["plant"]
     log = []
-    bad, vr = _start(fmu_slave(built_fmus["plant"], log), dtheta1_0=0.4)
-    twin, _ = _start(fmu_slave(built_fmus["plant"]), dtheta1_0=0.4)
+    bad, vr = _start(fmu_slave(fmu, log), dtheta1_0=0.4)
+    twin, _ = _start(fmu_slave(fmu), dtheta1_0=0.4)
     h = 1e-3
     for s in (bad, twin):
         s.setReal([vr["tau1"], vr["tau2"]], [4.0, 1.0])
         s.doStep(0.0, h)
     log.clear()
     set_status = _status(bad.setReal, [vr[name]], [value])
-    step_status = _status(bad.doStep, h, h)
-    assert set_status >= fmi2Error or step_status in (fmi2Discard, fmi2Error)
+    errors = [m for st, m in log if st >= fmi2Error]
+    if set_status >= fmi2Error:  # refused at once (shim); FMI 2.0: stop using the instance
+        assert any(all(w in m for w in words) for m in errors), errors
+        return
+    assert set_status == fmi2OK and _status(bad.doStep, h, h) == fmi2Discard
     errors = [m for st, m in log if st >= fmi2Error]
     assert any(all(w in m for w in words) for m in errors), errors
-    if step_status != fmi2OK:
-        assert _status(bad.doStep, h, h) == fmi2OK  # refused once, then the old values
+    assert _status(bad.doStep, h, h) == fmi2OK  # refused once, then the old values
     twin.doStep(h, h)
     names = [vr[n] for n in STATE + ("tau1_applied", "tau2_applied")]
     assert bad.getReal(names) == twin.getReal(names)  # bit-identical to the clean twin
 
 
+@pytest.mark.parametrize("kind", ["built_fmus", "plain_fmus"])
 @pytest.mark.parametrize("h", [0.0, -1e-3, math.nan])
-def test_bad_step_size_refused(built_fmus, fmu_slave, h):
+def test_bad_step_size_refused(request, fmu_slave, kind, h):
     log = []
-    slave, vr = _start(fmu_slave(built_fmus["plant"], log), dtheta1_0=0.4)
+    slave, vr = _start(fmu_slave(request.getfixturevalue(kind)["plant"], log), dtheta1_0=0.4)
     before = slave.getReal([vr[n] for n in STATE])
-    assert _status(slave.doStep, 0.0, h) in (fmi2Discard, fmi2Error)
+    status = _status(slave.doStep, 0.0, h)
+    assert status in (fmi2Discard, fmi2Error)
     errors = [m for st, m in log if st >= fmi2Error]
     assert any(f"{h:g}" in m or repr(h) in m for m in errors), errors
-    assert slave.getReal([vr[n] for n in STATE]) == before  # state unchanged (exact)
-    assert _status(slave.doStep, 0.0, 1e-3) == fmi2OK
+    if status == fmi2Discard:  # the step was refused, the instance stays usable
+        assert slave.getReal([vr[n] for n in STATE]) == before  # state unchanged (exact)
+        assert _status(slave.doStep, 0.0, 1e-3) == fmi2OK
 
 
 def test_plain_pythonfmu_statuses(plain_fmus, fmu_slave):
