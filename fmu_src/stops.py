@@ -59,7 +59,7 @@ def stop_energy(th2: float, p) -> float:
     if r is None:
         return 0.0
     th_s, b0, b1 = r
-    return -b0 * th_s - (b0 / b1) * (math.exp(min(-b1 * th_s, _EXP_CAP)) - 1.0)
+    return -b0 * th_s - (b0 / b1) * math.expm1(min(-b1 * th_s, _EXP_CAP))
 
 
 def stop_energy_phys(th2: float, p) -> float:

@@ -86,7 +86,11 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
         rows.append(record(t, x, out, t1, t2, pp))
         if k == n_steps:
             break
-        x = rk4(x, t1, t2, pp, h, nsub)
+        try:
+            x = rk4(x, t1, t2, pp, h, nsub)
+        except (ValueError, OverflowError) as exc:  # an RK4 stage left the finite floats
+            raise SimulationError(f"state diverged in the step from t = {t:.6g} s: {exc}",
+                                  to_array(rows)) from exc
         if not all(math.isfinite(v) for v in x):
             raise SimulationError(f"state not finite at t = {t + h:.6g} s: {x}",
                                   to_array(rows))
@@ -118,7 +122,7 @@ def simulate_continuous(pc, pm, setup, *, t_end=6.0, rtol=1e-10, atol=1e-10, x0=
     n_out = int(round(t_end / dt_out))
     t_eval = [k * dt_out for k in range(n_out + 1)]
     y = list(start_state(setup) if x0 is None else x0)
-    t, ts, ys = 0.0, [], []
+    t, ts, ys = 0.0, [0.0], [list(y)]
     while t < t_end - 1e-12:
         sol = solve_ivp(f, (t, t_end), y, method="DOP853", rtol=rtol, atol=atol,
                         max_step=max_step, events=crossing, dense_output=True)
