@@ -1,6 +1,6 @@
 """The co-simulation master: a plant FMU and a controller FMU on fmpy's low-level API.
 
-Coupling (Gauss-Seidel, controller first), for k = 0, 1, ..., N with t_k = t0 + k*h:
+Coupling, for k = 0, 1, ..., N with t_k = t0 + k*h (``coupling="gauss-seidel"``, default):
 
 1. read the plant's outputs y_k (joint state at t_k; the plant's outputs depend on its
    state only, so no algebraic loop),
@@ -8,6 +8,11 @@ Coupling (Gauss-Seidel, controller first), for k = 0, 1, ..., N with t_k = t0 + 
    law of the sampled state),
 3. set u_k as the plant's inputs, then ``doStep(t_k, h)`` on the plant and the controller,
    so u_k is held over [t_k, t_k + h) (zero-order hold; no extra delay).
+
+``coupling="jacobi"`` is the scheme of masters that step all FMUs side by side and then
+exchange outputs (libcosim's fixed-step algorithm, SSP runners): the plant applies
+u_{k-1} over step k (u_0 over steps 0 and 1), one step of input delay. The result's
+``tau1_cmd``/``tau2_cmd`` are then the commands the plant received in each step.
 
 Row k of the result has y_k, u_k and the torques the plant applied over the step
 (:mod:`rigs.results`). Connections are made by variable name (value references are looked
@@ -42,6 +47,7 @@ from fmu_src.stops import stop_energy
 
 from .results import to_array, write_csv
 
+COUPLINGS = ("gauss-seidel", "jacobi")
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
 
@@ -235,7 +241,7 @@ def _last_error(log, role, exc) -> str:
 
 def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=None,
                controller_params=None, mapping=None, realtime=False, out_csv=None,
-               progress=None, logging_on=True) -> CosimResult:
+               progress=None, logging_on=True, coupling="gauss-seidel") -> CosimResult:
     """Co-simulate ``plant`` and ``controller`` FMUs (paths) and return the result.
 
     Parameters
@@ -250,7 +256,11 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     realtime : bool                    pace macro steps against the wall clock
     out_csv : path-like, optional      CSV written at the end, also after a failure
     progress : callable(k, n), optional
+    coupling : "gauss-seidel" (default: no delay) or "jacobi" (one step of input delay)
     """
+    if coupling not in COUPLINGS:
+        raise MasterError(f"coupling = {coupling!r}; choose one of {COUPLINGS}")
+    jacobi = coupling == "jacobi"
     if not (math.isfinite(h) and h > 0.0):
         raise MasterError(f"h = {h!r} s: the macro step must be finite and > 0")
     if not (math.isfinite(t_end) and t_end > t0):
@@ -349,6 +359,10 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             set_c(y)
             u = get_u()
             tau1c, tau2c = u[i_tau1], u[i_tau2]
+            if jacobi:  # the plant gets the command computed one step earlier
+                if k == 0:
+                    held = (tau1c, tau2c)
+                (tau1c, tau2c), held = held, (tau1c, tau2c)
             # applied torques: the plant's own outputs, read with y_{k+1}; until then (and
             # for a plant without them, and at the last row) the clip of the command
             tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)

@@ -11,12 +11,12 @@ reads the plant first and applies law(x_k) over step k: no delay.
 Compared on one 2 s swing, by the club-head speed at impact (theta first crossing 0 upward
 after t > 0.1 s):
 
-* with an fmpy ``FMU2Slave`` loop written with libcosim's exact timing: the two masters must
-  agree to round-off (any gap is a coupling or marshalling bug), and the impact speed within
-  0.5 % (the acceptance bound);
-* with golfrig's master: they differ by the effect of the one-step delay alone, a first-order
-  coupling error, so the gap must shrink about in proportion to h (checked at 1 and 0.5 ms)
-  and be within 0.5 % at h = 0.5 ms.
+* with golfrig's master in ``coupling="jacobi"`` mode (libcosim's exact timing): the two
+  masters must agree to round-off (any gap is a coupling or marshalling bug), and the
+  impact speed within 0.5 % (the acceptance bound);
+* with golfrig's master in its default Gauss-Seidel mode: they differ by the effect of the
+  one-step delay alone, a first-order coupling error, so the gap must shrink about in
+  proportion to h (checked at 1 and 0.5 ms) and be within 0.5 % at h = 0.5 ms.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from fmu_src.signals import CONNECTIONS  # noqa: E402
-from rigs.master import Slave, cosimulate  # noqa: E402
+from rigs.master import cosimulate  # noqa: E402
 from rigs.metrics import impact  # noqa: E402
 
 H = 1e-3  # macro step [s]
@@ -80,37 +80,6 @@ def libcosim_swing(fmus, h=H) -> np.ndarray:
     return out
 
 
-def fmpy_jacobi_swing(fmus, h=H) -> np.ndarray:
-    """The same as :func:`libcosim_swing`, with libcosim's coupling written on fmpy (on the
-    master's own :class:`rigs.master.Slave`)."""
-    log: list = []
-    P = Slave(fmus["plant"], "plant", log, logging_on=False)
-    C = Slave(fmus["controller"], "controller", log, logging_on=False)
-    to_c, to_p = _links("controller"), _links("plant")
-    get_y, set_y = P.getter([a for a, _ in to_c]), C.setter([b for _, b in to_c])
-    get_u, set_u = C.getter([a for a, _ in to_p]), P.setter([b for _, b in to_p])
-    get_v, get_theta = P.getter(["v_head"]), C.getter(["theta"])
-    P.initialize(0.0, T_END)
-    C.initialize(0.0, T_END)
-    y = get_y()
-    set_y(y)
-    u = get_u()  # initial transfer: law(x_0)
-    rows, n = [], int(round(T_END / h))
-    for k in range(n):
-        v = get_v()[0]  # v_head(x_k)
-        set_u(u)
-        set_y(y)
-        P.do_step(k * h, h)
-        C.do_step(k * h, h)
-        rows.append((k * h, get_theta()[0], v))  # theta(x_k)
-        u = get_u()  # law(x_k), applied over the next step
-        y = get_y()  # x_{k+1}
-    P.close()
-    C.close()
-    assert not any(" ERROR " in ln for ln in log), log  # no FMU refused a call
-    return np.array(rows[1:n], dtype=SERIES)
-
-
 def impact_speed(series) -> float:
     """Club-head speed [m/s] at the first upward crossing of theta = 0 after T_SEARCH."""
     s = series[series["time"] > T_SEARCH]
@@ -131,16 +100,19 @@ def master_impact_speed(fmus, h) -> float:
     return impact_speed(res.data)
 
 
-def test_libcosim_equals_fmpy_with_the_same_timing(built_fmus, libcosim_run):
-    ref = fmpy_jacobi_swing(built_fmus)
-    assert np.array_equal(libcosim_run["time"], ref["time"])
+def test_libcosim_equals_golfrig_master_in_jacobi_mode(built_fmus, libcosim_run):
+    res = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=T_END, h=H,
+                     logging_on=False, coupling="jacobi")
+    assert res.error is None, res.error
+    ref = res.data[1:len(libcosim_run) + 1]  # rows t_j = j h, j = 1 .. N-1
+    assert np.allclose(libcosim_run["time"], ref["time"], rtol=0, atol=1e-12)
     # same coupling and arithmetic; the FMUs are autonomous, so libcosim's integer-ns clock
     # cannot matter: only round-off (amplified over the swing) may separate them
     assert np.max(np.abs(libcosim_run["theta"] - ref["theta"])) <= 1e-8
     assert np.max(np.abs(libcosim_run["v_head"] - ref["v_head"])) <= 1e-8
     v_lc, v_ref = impact_speed(libcosim_run), impact_speed(ref)
     assert v_lc > 10.0  # a real swing (the paper's target is 27 m/s)
-    assert abs(v_lc - v_ref) <= 0.005 * v_ref  # acceptance bound; round-off expected
+    assert abs(v_lc - v_ref) <= 0.005 * v_ref  # issue 3 acceptance bound (0.5 %)
 
 
 def test_libcosim_differs_from_golfrig_master_by_the_one_step_delay(built_fmus,
