@@ -210,6 +210,8 @@ def test_checker_catches_wrong_causality_and_bad_parameters(vendor, tmp_path):
     text = path.read_text().replace('startConnector="head.speed" endConnector="v_head"',
                                     'startConnector="init.shoulder_angle_deg" '
                                     'endConnector="v_head"')
+    text = text.replace('startConnector="wrist.stop_torque_Nm"',  # a Boolean for a Real
+                        'startConnector="drive.saturated"')
     text = text.replace(
         '</ssv:Parameters>',
         '<ssv:Parameter name="init.bogus"><ssv:Real value="1"/></ssv:Parameter>'
@@ -223,6 +225,7 @@ def test_checker_catches_wrong_causality_and_bad_parameters(vendor, tmp_path):
         by[(f.signal, f.severity)] = by.get((f.signal, f.severity), "") + f.message + "\n"
     assert "causality parameter" in by[("v_head", "warning")]  # optional: a warning
     assert "variability fixed" in by[("v_head", "warning")]
+    assert "is Boolean; the contract signal is Real" in by[("tau_st", "warning")]
     assert "does not have" in by[("init.bogus", "error")]
     assert "outside its range" in by[("arm.mass", "error")]
     assert "does not convert" in by[("stop.sigma_deg", "warning")]
