@@ -135,6 +135,8 @@ class GlueSlave(Fmi2Slave):
         self._input_names: tuple[str, ...] = ()
         self._output_names: tuple[str, ...] = ()
         self._output_kinds: tuple[type, ...] = ()
+        self._out_pos: dict = {}        # kind -> {value reference: output position}
+        self._real_input_vr: dict = {}  # value reference -> Real input name
         self._real_outputs: tuple[int, ...] = ()  # indices of the Real outputs
         self._pick_reals = lambda out: ()
         self._rejected: dict[str, str] = {}     # variable -> message of a pending rejection
@@ -175,6 +177,8 @@ class GlueSlave(Fmi2Slave):
                 description=describe(s.description, s.unit),
                 getter=partial(self._values.__getitem__, s.name),
                 setter=partial(self._set_input, s.name)), nested=False)
+            if _KIND[s.type] is Real:
+                self._real_input_vr[len(self.vars) - 1] = s.name
         self._input_names += tuple(s.name for s in signals)
 
     def register_outputs(self, signals) -> None:
@@ -190,6 +194,7 @@ class GlueSlave(Fmi2Slave):
                 description=describe(s.description, s.unit),
                 getter=partial(self._output, i),
                 setter=partial(self._set_output, s.name)), nested=False)
+            self._out_pos.setdefault(kind, {})[len(self.vars) - 1] = i
         self._output_names += tuple(s.name for s in signals)
         self._output_kinds += tuple(_KIND[s.type] for s in signals)
         self._real_outputs = tuple(i for i, k in enumerate(self._output_kinds) if k is Real)
@@ -394,6 +399,15 @@ class GlueSlave(Fmi2Slave):
 
     # value access: never raise (an exception would be fmi2Fatal, see module docstring)
     def _get(self, vrs, kind):
+        pos_of = self._out_pos.get(kind)
+        if pos_of is not None:  # fast path of the per-step calls: outputs only
+            try:
+                pos = [pos_of[vr] for vr in vrs]
+            except (KeyError, TypeError):
+                pos = None
+            if pos is not None:
+                out, conv = self.outputs(), _CONVERT[kind]
+                return [conv(out[i]) for i in pos]
         conv, out = _CONVERT[kind], []
         for vr in vrs:
             var = self.vars.get(vr)
@@ -405,6 +419,18 @@ class GlueSlave(Fmi2Slave):
         return out
 
     def _set(self, vrs, values, kind):
+        if kind is Real:  # fast path of the per-step calls: finite floats to Real inputs
+            names = self._real_input_vr
+            try:
+                batch = [(names[vr], float(v)) for vr, v in zip(vrs, values, strict=True)]
+            except (KeyError, TypeError, ValueError):
+                batch = None
+            if batch is not None and all(math.isfinite(v) for _, v in batch):
+                for name, v in batch:
+                    self._accept(name, v)
+                if self.OUTPUTS_DEPEND_ON_INPUTS:
+                    self._out = None
+                return
         for vr, value in zip(vrs, values):
             var = self.vars.get(vr)
             if isinstance(var, kind):
