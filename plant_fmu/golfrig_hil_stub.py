@@ -10,9 +10,9 @@ ReplayLink`). Own parameters and health outputs: :data:`rigs.hil.link.STUB_PARAM
 :data:`~rigs.hil.link.HEALTH_OUTPUTS`. A link failure refuses the step (fmi2Discard) with
 the reason logged (:mod:`fmu_src.fmi_glue` error policy).
 
-Capabilities (set at build time, see ``BUILD_OPTIONS``): the robot cannot roll back or take a
+Capabilities (set at build time, :mod:`rigs.hil.build`): the robot cannot roll back or take a
 variable step, and the local UDP port allows one instance per process. The FMU state calls
-are refused even if a master ignores the flags. Bundle ``fmu_src`` *and* ``rigs``.
+are refused even if a master ignores the flags. The FMU bundles ``fmu_src`` *and* ``rigs``.
 """
 
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
@@ -29,9 +29,6 @@ from rigs.hil.link import (
     ReplayLink,
 )
 
-#: Options for ``pythonfmu.FmuBuilder.build_FMU`` (with project files fmu_src and rigs).
-BUILD_OPTIONS = dict(canGetAndSetFMUstate=False, canHandleVariableCommunicationStepSize=False,
-                     canBeInstantiatedOnlyOncePerProcess=True)
 _KIND = {"Real": (Real, float), "Integer": (Integer, int), "String": (String, str)}
 
 

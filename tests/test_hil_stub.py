@@ -12,11 +12,9 @@ from __future__ import annotations
 import csv
 import math
 import socket
-import sys
 import threading
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
@@ -27,13 +25,12 @@ from fmu_src.integrate import rk4, substeps
 from fmu_src.params import plant_params, plant_setup
 from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
 from rigs.hil import wire
+from rigs.hil.build import build_stub
 from rigs.hil.emulator import read_log, spawn_emulator
 from rigs.hil.faults import spawn_proxy
 from rigs.hil.link import HEALTH_OUTPUTS, STUB_PARAMETERS
 from rigs.hil.procs import stop_process
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "plant_fmu" / "golfrig_hil_stub.py"
 H = 1e-3
 STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 REALS = [s.name for s in PLANT_OUTPUTS if s.type == "Real"] + ["sample_age", "rtt"]
@@ -44,22 +41,8 @@ PARAM_TYPES = {v.name: v.type for v in STUB_PARAMETERS}
 
 @pytest.fixture(scope="module")
 def stub_fmu(tmp_path_factory):
-    """The stub built with pythonfmu's FmuBuilder (project files fmu_src and rigs) and the
-    capability flags of its BUILD_OPTIONS."""
-    from pythonfmu import FmuBuilder
-
-    saved = list(sys.path)
-    try:
-        sys.path.insert(0, str(SCRIPT.parent))
-        from golfrig_hil_stub import BUILD_OPTIONS
-
-        return Path(FmuBuilder.build_FMU(SCRIPT, dest=tmp_path_factory.mktemp("stub"),
-                                         project_files=[ROOT / "fmu_src", ROOT / "rigs"],
-                                         **BUILD_OPTIONS))
-    finally:
-        # in-process loads of the FMU must run the bundled script, not a cached import
-        sys.modules.pop("golfrig_hil_stub", None)
-        sys.path[:] = saved
+    """The stub built by :func:`rigs.hil.build.build_stub` (plain pythonfmu)."""
+    return build_stub(tmp_path_factory.mktemp("stub"))
 
 
 class Hil:

@@ -8,6 +8,7 @@ import math
 import socket
 import struct
 import zlib
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -78,6 +79,13 @@ def test_frame_layout_is_the_documented_one():
     assert struct.unpack_from("<2d", data, 30) == (1.5, -2.5)
     assert struct.unpack_from("<I", data, 46)[0] == zlib.crc32(data[:46])
     assert wire.MAX_FRAME == 30 + wire.STATE_PAYLOAD.size + 4
+
+
+def test_the_documented_test_vector_is_what_the_encoder_writes():
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "hil-wire-format.md").read_text()
+    block = doc.split("### Test vector")[1].split("```")[1]
+    # docs/hil-wire-format.md must describe the bytes this code puts on the wire
+    assert bytes.fromhex(block) == wire.encode_command(1, 1000, 0, 1.5, -2.0)
 
 
 def test_non_finite_command_is_refused_at_encode():
