@@ -71,6 +71,75 @@ class CosimResult:
 _Identity = namedtuple("_Identity", "name scale offset")  # same fields as rigs.mapping.Link
 
 
+class _LogDispatch:
+    """The one FMI 2.0 logger of the process, routing messages by instance name.
+
+    fmpy formats the FMI logger's varargs in a native proxy (``fmpy.logging``) that keeps
+    a single, process-global pointer to the Python logger of the last callbacks struct
+    passed to ``addLoggerProxy``. A logger per co-simulation would leave that pointer
+    dangling once the co-simulation is freed (any later fmpy FMU that logs would call
+    freed memory) and would tag every FMU's messages with the last one's name. So the
+    master registers one dispatcher, once, and keeps it for the life of the process:
+    each :class:`Slave` gets a unique instance name and a sink; unknown names go to
+    fmpy's own printer. This is the only module-level state of the rigs; it holds no
+    simulation data (slaves are weakly referenced).
+    """
+
+    def __init__(self):
+        import weakref
+
+        from fmpy.fmi1 import calloc, free, printLogMessage
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        self.sinks = weakref.WeakValueDictionary()  # instance name -> Slave
+        self.fallback = printLogMessage
+        self.count = 0
+        self.fn = fmi2CallbackLoggerTYPE(self._log)  # kept alive with the dispatcher
+        cb = fmi2CallbackFunctions()
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.callbacks = cb
+        self.arm()
+
+    def arm(self):
+        """(Re-)point fmpy's process-global proxy at this dispatcher: other code (fmpy's
+        ``simulate_fmu``, a test fixture) may have pointed it elsewhere since."""
+        self.callbacks.logger = self.fn
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(byref(self.callbacks))
+        except Exception:  # noqa: BLE001 - without the proxy messages are not formatted
+            pass
+
+    def _log(self, env, instance, status, category, message):
+        name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else ""
+        slave = self.sinks.get(name)
+        if slave is None:
+            self.fallback(env, instance, status, category, message)
+        else:
+            slave._record(status, category, message)
+
+    def register(self, slave) -> str:
+        self.arm()
+        self.count += 1
+        name = f"{slave.role}#{self.count}"
+        self.sinks[name] = slave
+        return name
+
+
+_DISPATCH: list = []  # the process's one _LogDispatch, created on first use
+
+
+def _log_dispatch() -> _LogDispatch:
+    if not _DISPATCH:
+        _DISPATCH.append(_LogDispatch())
+    return _DISPATCH[0]
+
+
 def _identity_link(name):
     return _Identity(name, 1.0, 0.0)
 
@@ -97,26 +166,11 @@ class Slave:
             self.fmu = FMU3Slave(**kw)
             self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
         else:
-            from fmpy.fmi1 import calloc, free
-            from fmpy.fmi2 import (
-                FMU2Slave,
-                fmi2CallbackAllocateMemoryTYPE,
-                fmi2CallbackFreeMemoryTYPE,
-                fmi2CallbackFunctions,
-                fmi2CallbackLoggerTYPE,
-            )
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            try:
-                from fmpy.logging import addLoggerProxy
-                addLoggerProxy(byref(cb))
-            except Exception:  # noqa: BLE001 - formatting proxy is optional
-                pass
-            self._cb = cb  # keep alive
+            from fmpy.fmi2 import FMU2Slave
+            dispatch = _log_dispatch()
+            kw["instanceName"] = dispatch.register(self)
             self.fmu = FMU2Slave(**kw)
-            self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+            self.fmu.instantiate(callbacks=dispatch.callbacks, loggingOn=logging_on)
         self.alive = True
         variable = getattr(cs, "canHandleVariableCommunicationStepSize", True)
         de = self.md.defaultExperiment
@@ -128,9 +182,6 @@ class Slave:
         cat = category.decode() if isinstance(category, bytes) else str(category)
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         self.log.append(f"[{self.role}] {label} {cat}: {msg}")
-
-    def _log2(self, env, instance, status, category, message):
-        self._record(status, category, message)
 
     def _log3(self, env, status, category, message):
         self._record(status, category, message)
@@ -236,7 +287,10 @@ class Slave:
 def _last_error(log, role, exc) -> str:
     mine = [ln for ln in log if ln.startswith(f"[{role}]")
             and (" ERROR " in ln or " FATAL " in ln or " DISCARD " in ln)]
-    return (mine[-1] if mine else f"[{role}] {exc}") + f" ({exc})"
+    if not mine:
+        return f"[{role}] {exc}"
+    # the first message is the FMU's own reason; later ones are follow-ups (e.g. the shim)
+    return mine[0] + (f" | then: {mine[-1]}" if len(mine) > 1 else "") + f" ({exc})"
 
 
 def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=None,
