@@ -7,6 +7,7 @@ real UDP sockets on 127.0.0.1 (every socket has a timeout, every loop a count).
 import math
 import socket
 import struct
+import time
 import zlib
 from pathlib import Path
 
@@ -289,6 +290,27 @@ def test_proxy_reorders_and_drops_foreign_senders():
     assert summary["foreign"] == 200 and summary["to_server"]["received"] == 200
     assert len(got) == 200  # nothing lost, only reordered
     assert rx.rejected["stale"] >= 1  # overtaken frames arrive late and are stale
+
+
+def test_proxy_delay_and_jitter_hold_every_datagram_back():
+    delay, jitter = 0.02, 0.01
+    ends = Ends("--delay", delay, "--jitter", jitter, "--seed", 3)
+    try:
+        sent = {}
+        for k in range(1, 21):
+            sent[k] = time.monotonic()
+            ends.client.sendto(cmd(k), ("127.0.0.1", ends.pl))
+        got = []
+        ends.server.settimeout(1.0)
+        for _ in range(20):
+            data, _ = ends.server.recvfrom(4096)
+            got.append((wire.decode(data).seq, time.monotonic()))
+    finally:
+        summary = ends.close()
+    assert sorted(k for k, _ in got) == list(range(1, 21))
+    # causality, not speed: nothing can arrive before its fixed delay has passed
+    assert all(t - sent[k] >= delay for k, t in got)
+    assert summary["to_server"]["forwarded"] == 20
 
 
 def test_fault_config_validation():

@@ -30,9 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -317,22 +315,8 @@ def run_cli(args) -> int:
     except (ValueError, OSError) as exc:
         print(f"hw-emulator: {exc}", file=sys.stderr)
         return 2
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):
-        stop["flag"] = True
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        print(json.dumps(dict(event="ready", bind=cfg.bind, port=emu.sock.getsockname()[1],
-                              peer=list(cfg.peer), period=cfg.period)), flush=True)
-        summary = emu.run(lambda: stop["flag"])
-    finally:
-        emu.close()
-        for s, h in old.items():
-            signal.signal(s, h)
-    print(json.dumps(summary), flush=True)
-    return 0
+    return procs.serve(dict(bind=cfg.bind, port=emu.sock.getsockname()[1],
+                            peer=list(cfg.peer), period=cfg.period), emu.run, emu.close)
 
 
 def register_cli(subparsers) -> None:

@@ -25,11 +25,9 @@ from __future__ import annotations
 
 import argparse
 import heapq
-import json
 import math
 import random
 import select
-import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -206,22 +204,9 @@ def run_cli(args) -> int:
     except (ValueError, OSError) as exc:
         print(f"hw-faults: {exc}", file=sys.stderr)
         return 2
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):
-        stop["flag"] = True
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        print(json.dumps(dict(event="ready", listen=args.listen, upstream=args.upstream)),
-              flush=True)
-        summary = proxy.run(args.duration, args.max_packets, lambda: stop["flag"])
-    finally:
-        proxy.close()
-        for s, h in old.items():
-            signal.signal(s, h)
-    print(json.dumps(summary), flush=True)
-    return 0
+    return procs.serve(dict(listen=args.listen, upstream=args.upstream),
+                       lambda stop: proxy.run(args.duration, args.max_packets, stop),
+                       proxy.close)
 
 
 def register_cli(subparsers) -> None:

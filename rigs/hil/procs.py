@@ -1,6 +1,10 @@
-"""Start and stop golfrig's HIL helper processes (emulator, fault proxy) for tests and
-benchmarks: ``python -m <module>`` with the project on ``PYTHONPATH``, a JSON ``ready`` line
-awaited with a timeout, SIGTERM then kill, the last JSON line (the summary) returned.
+"""golfrig's HIL helper processes (emulator, fault proxy): both sides of their protocol.
+
+Inside a helper, :func:`serve` prints a JSON ``ready`` line, runs the loop until it ends or
+SIGTERM/SIGINT asks it to stop, and prints the JSON summary. For tests and benchmarks,
+:func:`spawn_module` starts ``python -m <module>`` with the project on ``PYTHONPATH`` and
+waits (with a timeout) for that ready line; :func:`stop_process` sends SIGTERM, kills if
+needed and returns the summary.
 """
 
 from __future__ import annotations
@@ -8,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import select
+import signal
 import subprocess
 import sys
 import time
@@ -64,3 +69,23 @@ def stop_process(proc: subprocess.Popen, timeout: float = 10.0):
         except ValueError:
             continue
     return err
+
+
+def serve(ready: dict, run, close) -> int:
+    """Print ``ready`` as JSON, call ``run(should_stop) -> summary dict`` until it returns
+    (``should_stop()`` turns true on SIGTERM or SIGINT), ``close()``, print the summary."""
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):
+        stop["flag"] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        print(json.dumps(dict(ready, event="ready")), flush=True)
+        summary = run(lambda: stop["flag"])
+    finally:
+        close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    print(json.dumps(summary), flush=True)
+    return 0
