@@ -1037,6 +1037,8 @@ def _grid_arg(vals, flag):
         raise ValueError(f"{flag} expects NAME LO HI N, got {vals}") from None
     if not 2 <= n <= 400:
         raise ValueError(f"{flag} N = {n} is outside the allowed range [2, 400]")
+    if name not in ControllerParams._fields and name not in PlantParams._fields:
+        raise ValueError(f"{flag} NAME = {name!r} is not a controller or plant parameter")
     return name, (lo, hi, n)
 
 
@@ -1053,9 +1055,9 @@ def run_cli(args) -> int:
     except (ValueError, ParameterError, TypeError) as exc:
         print(f"golfrig stability: {exc}")
         return 2
-    print(f"golfrig stability: mode {args.mode}, gains "
-          + ", ".join(f"{k}={v:g}" for k, v in gains.items()) if gains else
-          f"golfrig stability: mode {args.mode}, table defaults")
+    given = ", ".join(f"{k}={v:g}" for k, v in gains.items())
+    print(f"golfrig stability: mode {args.mode}, "
+          + (f"gains {given}" if gains else "table defaults"))
     try:
         rep = analyse_target(pc, pm)
     except (ParameterError, ValueError) as exc:
