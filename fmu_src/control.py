@@ -101,6 +101,17 @@ def target_energy_post(theta: float, poly, theta_f: float) -> tuple[float, float
             -((3.0 * a * theta + 2.0 * b) * theta + c))
 
 
+def target_acceleration(theta: float, dtheta: float, E: float, E_star: float, phase: int,
+                        pc) -> float:
+    """The target dynamics' ddtheta [rad/s2]: eq. (6) before impact (phase 0), eq. (18)
+    after (phase 1), for pseudo energy ``E`` and target ``E_star`` [rad2/s2]."""
+    w2 = pc.omega * pc.omega
+    if phase == 0:
+        return -w2 * theta - pc.K_e * (E - E_star) * dtheta
+    return (-w2 * (theta - pc.theta_f * (1.0 - math.exp(-pc.q * theta)))
+            - pc.K_ef * (E - E_star) * dtheta)
+
+
 def pseudo_energy(theta: float, dtheta: float, th2: float, omega: float, pm) -> float:
     """E of eq. (14) [rad2/s2]; E_st in normalised units (R3)."""
     return 0.5 * dtheta * dtheta + 0.5 * omega * omega * theta * theta + stop_energy(th2, pm)
@@ -188,14 +199,13 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
         phase = 0
         E_star = poly[0]
         err = E - E_star
-        v = -w2 * theta - pc.K_e * err * dtheta
+        v = target_acceleration(theta, dtheta, E, E_star, 0, pc)
         tau1 = -pc.K_H * err * (dth1 - dth2) + w2 * theta
     else:
         phase = 1
         E_star, dE_star = target_energy_post(theta, poly, pc.theta_f)
         err = E - E_star
-        v = (-w2 * (theta - pc.theta_f * (1.0 - math.exp(-pc.q * theta)))
-             - pc.K_ef * err * dtheta)
+        v = target_acceleration(theta, dtheta, E, E_star, 1, pc)
         tau1 = -pc.K_Hf * err * (dth1 - dth2) + w2 * theta - dE_star
 
     rhs_law = v + a1 * n1 + a2 * n2 + a3_term(th2, dth2, pm)  # = a1 tau1 + a2 (tau2 + tau_st)

@@ -55,7 +55,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, fsolve
 
-from fmu_src.control import control_law, polynomial, pseudo_energy, target_energy_post
+from fmu_src.control import (
+    control_law,
+    polynomial,
+    pseudo_energy,
+    target_acceleration,
+    target_energy_post,
+)
 from fmu_src.dynamics import accelerations, rhs, saturate
 from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import alpha, pseudo_link
@@ -101,10 +107,7 @@ def target_rhs(t, x, u, params):
     poly = polynomial(pc, pm)
     E_star, _ = target_energy_post(theta, poly, pc.theta_f)
     E = pseudo_energy(theta, dtheta, params.get("theta2", 0.0), pc.omega, pm)
-    w2 = pc.omega * pc.omega
-    ddtheta = (-w2 * (theta - pc.theta_f * (1.0 - math.exp(-pc.q * theta)))   # eq. (18)
-               - pc.K_ef * (E - E_star) * dtheta)
-    return np.array([dtheta, ddtheta])
+    return np.array([dtheta, target_acceleration(theta, dtheta, E, E_star, 1, pc)])  # (18)
 
 
 def target_system(pc, pm, theta2: float = 0.0) -> control.NonlinearIOSystem:
