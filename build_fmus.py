@@ -62,10 +62,25 @@ BUILD_ENTRY = "resources/golfrig_build.txt"
 FMUS = {
     "plant": (ROOT / "plant_fmu" / "golfrig_plant.py", "GolfrigPlant"),
     "controller": (ROOT / "controller_fmu" / "golfrig_controller.py", "GolfrigController"),
+    "hil_stub": (ROOT / "plant_fmu" / "golfrig_hil_stub.py", "GolfrigHilStub"),
 }
 DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "6.0", "stepSize": "0.001"}
 CAPABILITIES = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                 "canHandleVariableCommunicationStepSize": True, "needsExecutionTool": True}
+#: Per-FMU departures from CAPABILITIES and extra bundled packages. The HIL stub talks to
+#: hardware: no FMU state, no variable step size, one instance per process (its UDP port),
+#: and it imports rigs.hil (the wire format and link) at run time.
+CAPABILITY_OVERRIDES = {
+    "hil_stub": {"canGetAndSetFMUstate": False, "canSerializeFMUstate": False,
+                 "canHandleVariableCommunicationStepSize": False,
+                 "canBeInstantiatedOnlyOncePerProcess": True},
+}
+EXTRA_PROJECT_FILES = {"hil_stub": (ROOT / "rigs",)}
+
+
+def capabilities(name: str) -> dict:
+    """The capability flags FMU ``name`` is built with."""
+    return {**CAPABILITIES, **CAPABILITY_OVERRIDES.get(name, {})}
 
 #: SI decomposition (kg, m, s, rad) of the symbols the parameter table and signals use.
 _SYMBOLS = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "rad": {"rad": 1},
@@ -128,7 +143,8 @@ def check_hashes(fmus: dict[str, Path]) -> str:
 def sources(name: str) -> list[Path]:
     """Files whose change makes FMU ``name`` stale."""
     files = [FMUS[name][0], Path(__file__).resolve()]
-    files += [f for f in FMU_SRC.rglob("*") if f.is_file() and "__pycache__" not in f.parts]
+    for tree in (FMU_SRC,) + EXTRA_PROJECT_FILES.get(name, ()):
+        files += [f for f in tree.rglob("*.py") if "__pycache__" not in f.parts]
     native = ROOT / "native"
     if native.is_dir():
         files += [f for f in native.iterdir() if f.suffix in (".py", ".c", ".h")]
@@ -193,8 +209,9 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
-def postprocess(xml: bytes, cls, src_hash: str) -> bytes:
-    """Return the completed ``modelDescription.xml`` for model class ``cls``."""
+def postprocess(xml: bytes, cls, src_hash: str, caps: dict | None = None) -> bytes:
+    """Return the completed ``modelDescription.xml`` for model class ``cls`` (capability
+    flags ``caps``, default :data:`CAPABILITIES`)."""
     root = ET.fromstring(xml)
     iface = cls(instance_name="build").interface()
     from fmu_src import __version__
@@ -203,7 +220,7 @@ def postprocess(xml: bytes, cls, src_hash: str) -> bytes:
     root.set("description", f"{root.get('description', cls.__name__)}; fmu_src sha256 "
                             f"{src_hash}")
     cs = root.find("CoSimulation")
-    for key, value in CAPABILITIES.items():
+    for key, value in (CAPABILITIES if caps is None else caps).items():
         cs.set(key, str(value).lower())
 
     for tag in ("UnitDefinitions", "DefaultExperiment"):
@@ -308,8 +325,9 @@ def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Pat
         sys.path.insert(0, str(ROOT))  # the scripts import fmu_src
     try:
         with tempfile.TemporaryDirectory(prefix="golfrig_build_") as tmp:
-            built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=[FMU_SRC],
-                                              **CAPABILITIES))
+            project = [FMU_SRC, *EXTRA_PROJECT_FILES.get(name, ())]
+            built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=project,
+                                              **capabilities(name)))
             fmu = out_dir / f"{cls_name}.fmu"
             shutil.copyfile(built, fmu)
     finally:
@@ -320,7 +338,8 @@ def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Pat
     with zipfile.ZipFile(fmu) as z:
         xml = z.read("modelDescription.xml")
     install = _shim_installer() if shim else None
-    _rewrite(fmu, postprocess(xml, _load_class(name), src_hash), src_hash, install is not None)
+    _rewrite(fmu, postprocess(xml, _load_class(name), src_hash, capabilities(name)), src_hash,
+             install is not None)
     if bundled_hash(fmu) != src_hash:
         raise HashMismatchError(f"{fmu}: fmu_src changed during the build; rebuild")
     # ---- THE ONE PLACE where the native C shim is applied (native/build_native.py,
@@ -336,10 +355,11 @@ def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Pat
 
 def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True,
           verbose: bool = False) -> dict[str, Path]:
-    """Build both FMUs into ``out_dir`` (only the stale ones unless ``force``).
+    """Build the FMUs of :data:`FMUS` into ``out_dir`` (only the stale ones unless ``force``).
 
-    Returns ``{"plant": Path, "controller": Path}``. Raises :class:`HashMismatchError` if
-    the two FMUs bundle different ``fmu_src``, :class:`BuildError` for invalid FMUs.
+    Returns ``{"plant": Path, "controller": Path, "hil_stub": Path}``. Raises
+    :class:`HashMismatchError` if the FMUs bundle different ``fmu_src``,
+    :class:`BuildError` for invalid FMUs.
     """
     out_dir = Path(out_dir)
     src_hash = source_hash()
@@ -434,10 +454,15 @@ def _write_csv(path: Path, names, grid, rows) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+CROSSCHECK_FMUS = ("plant", "controller")
+
+
 def write_crosscheck(out: Path) -> dict[str, Path]:
-    """Write ``<Model>/<Model>_in.csv``, ``_ref.csv`` and ``_ref.opt`` for both FMUs."""
+    """Write ``<Model>/<Model>_in.csv``, ``_ref.csv`` and ``_ref.opt`` for the plant and the
+    controller (the HIL stub has no reference: its outputs come from hardware)."""
     out, grid, written = Path(out), _grid(), {}
-    for name, (_, model) in FMUS.items():
+    for name in CROSSCHECK_FMUS:
+        model = FMUS[name][1]
         in_names, u, out_names, rows = crosscheck_reference(name)
         folder = out / model
         folder.mkdir(parents=True, exist_ok=True)

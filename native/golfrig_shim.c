@@ -37,7 +37,8 @@
  *    exception), the shim returns fmi2Error, marks the inner instance as dead and never calls
  *    it again (pythonfmu has already released its Python objects; further calls, including
  *    fmi2FreeInstance, may crash).  Until fmi2Reset or fmi2FreeInstance, every call except
- *    fmi2GetStatus is refused.  After fmi2Reset the instance is a fresh one: a live inner
+ *    fmi2GetStatus is refused; when the error was a call the Python layer refused (its
+ *    instance is alive), fmi2Get* stay allowed too, as FMI 2.0 allows in the error state.  After fmi2Reset the instance is a fresh one: a live inner
  *    instance is reset by pythonfmu (which builds a new Python object of the slave class:
  *    start values, nothing carried over), a dead one is abandoned (never freed: a few kB
  *    per fatal error) and a new inner instance is made with the original arguments.
@@ -946,7 +947,10 @@ GR_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
                                        size_t nvr, ctype value[]) {                            \
         gr_inst *g = c;                                                                        \
         const char *fn = "fmi2Get" #Type;                                                      \
-        if (gr_guard(g, fn, ST_ANY_LIVE) || gr_check_array(g, fn, vr, nvr, value))             \
+        /* FMI 2.0 lets a master read values in the error state (diagnostics); allowed   \
+           while the inner instance is alive (a refused call, not a Python exception) */ \
+        const int diag = g != NULL && g->state == ST_FAILED && !g->inner_dead;             \
+        if ((!diag && gr_guard(g, fn, ST_ANY_LIVE)) || gr_check_array(g, fn, vr, nvr, value)) \
             return fmi2Error;                                                                  \
         for (size_t i = 0; i < nvr; i++)                                                       \
             if (gr_lookup(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \

@@ -73,12 +73,26 @@ def cmd_swing(args) -> int:
     mapping = None
     realtime = False
     plant = fmus["plant"]
+    stub_params = None
+    emulator = None
     if args.plant == "hil":
         plant = fmus.get("hil_stub")
         if plant is None:
             print("golfrig swing: no HIL stub FMU was built", file=sys.stderr)
             return 2
         realtime = True
+        from .hil import wire
+        if args.hil_endpoint:
+            host, port = wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
+            stub_params = dict(endpoint_host=host, endpoint_port=port,
+                               local_port=args.hil_local_port)
+        else:  # a robot emulator on loopback, for this run only
+            from .hil.emulator import spawn_emulator
+            port, local = wire.free_udp_ports(2)
+            emulator = spawn_emulator(port, local, "--variant", args.variant,
+                                      "--watchdog", args.hil_watchdog, duration=sc.t_end + 60)
+            stub_params = dict(endpoint_port=port, local_port=local)
+            print(f"golfrig swing: robot emulator on 127.0.0.1:{port} (stub on {local})")
     elif args.plant != "golfrig":
         plant = Path(args.plant)
         if not plant.is_file():
@@ -89,9 +103,16 @@ def cmd_swing(args) -> int:
             mapping = load_mapping(args.mapping)
     print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} "
           f"rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, plant = {plant}")
-    rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
-                    mapping=mapping, realtime=realtime,
-                    progress=None if args.quiet else progress_printer())
+    try:
+        rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
+                        mapping=mapping, realtime=realtime, plant_params_override=stub_params,
+                        progress=None if args.quiet else progress_printer())
+    finally:
+        if emulator is not None:
+            from .hil.procs import stop_process
+            summary = stop_process(emulator)
+            text = json.dumps(summary) if isinstance(summary, dict) else summary
+            print(f"robot emulator: {text}")
     print()
     print(rep.table)
     try:
@@ -103,6 +124,8 @@ def cmd_swing(args) -> int:
     print(f"co-simulation wall time {rep.wall:.2f} s (real-time factor {rt:.1f})")
     if rep.result.realtime:
         print("real-time pacing: " + json.dumps(rep.result.realtime))
+    if rep.result.plant_extra is not None and len(rep.result.plant_extra):
+        print(link_health(rep.result.plant_extra))
     if rep.result.csv:
         print(f"results: {rep.result.csv}")
     for p in rep.figures:
@@ -118,6 +141,28 @@ def cmd_swing(args) -> int:
               file=sys.stderr)
         return 1
     return 0
+
+
+def link_health(extra) -> str:
+    """One table of the HIL link's health from the stub's recorded outputs."""
+    import numpy as np
+
+    last = extra[-1]
+    rows = [("link OK, share of steps", f"{100 * float(np.mean(extra['link_ok'])):.1f}", "%")]
+    for name, label in (("frames_lost", "state frames lost"),
+                        ("deadline_overruns", "steps without a fresh state (overruns)"),
+                        ("frames_rejected", "frames rejected (malformed/stale/foreign)")):
+        if name in extra.dtype.names:
+            rows.append((label, f"{int(last[name])}", ""))
+    for name, label in (("rtt", "round-trip latency median / max"),
+                        ("sample_age", "sample age median / max")):
+        if name in extra.dtype.names:
+            v = extra[name][1:] * 1e3
+            rows.append((label, f"{np.median(v):.3f} / {np.max(v):.3f}", "ms"))
+    if "safe_state" in extra.dtype.names:
+        rows.append(("robot in its safe state at the end", str(bool(last["safe_state"])), ""))
+    w = max(len(r[0]) for r in rows)
+    return "HIL link health:\n" + "\n".join(f"  {a:<{w}}  {b} {c}" for a, b, c in rows)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -155,6 +200,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="'golfrig' (default), 'hil' (the HIL stub against a running "
                    "'golfrig hw-emulator'), or a vendor plant FMU path (with --mapping)")
     s.add_argument("--mapping", default=None, help="SSP .ssd mapping for a vendor plant")
+    s.add_argument("--hil-endpoint", default=None, metavar="HOST:PORT",
+                   help="with --plant hil: the robot (or a running 'golfrig hw-emulator'); "
+                   "default: start an emulator on 127.0.0.1 for this run")
+    s.add_argument("--hil-watchdog", type=float, default=0.05, metavar="S",
+                   help="with --plant hil and no --hil-endpoint: the emulator's command "
+                   "watchdog (default 0.05 s)")
+    s.add_argument("--hil-local-port", type=int, default=47001, metavar="PORT",
+                   help="with --hil-endpoint: the stub's local UDP port, the robot's "
+                   "configured peer (default 47001)")
     s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress line")
@@ -167,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
 
-    for mod in ("stability", "check_plant", "hil.emulator"):
+    for mod in ("stability", "check_plant", "hil.emulator", "hil.faults"):
         try:
             m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
         except ImportError:

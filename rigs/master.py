@@ -22,6 +22,15 @@ a ``mapping`` (:mod:`rigs.mapping`; ``None`` = golfrig's own names).
 A plant that cannot handle variable step sizes and declares a DefaultExperiment step is
 stepped at that step, several times per macro step; the macro step must be a multiple.
 
+Hardware in the loop: a plant with a ``link_ok`` output is a link to hardware (the HIL
+stub, ``plant_fmu/golfrig_hil_stub.py``). The master then refuses a macro step other than
+the plant's own period (no step-size change) and, as always, never rolls back (it uses no
+FMU state). The hardware is the loop's clock: each plant ``doStep`` returns at the robot's
+tick, so in real-time mode the pacer does not wait: it is anchored at the first step's
+return and records, for each later step, how late its command left against the tick grid
+(``Pacer.mark``). The stub's health outputs are
+recorded in ``CosimResult.plant_extra``.
+
 On an FMU error (fmpy raises for fmi2Discard/fmi2Error/fmi2Fatal) the master stops calling
 that FMU at once (after a fatal status a further call may crash the process), terminates
 and frees the other one, keeps every row computed so far, writes them to the CSV and
@@ -30,6 +39,7 @@ reports the FMU's own log message in ``CosimResult.error``.
 
 from __future__ import annotations
 
+import gc
 import math
 import shutil
 import tempfile
@@ -48,6 +58,9 @@ from fmu_src.stops import stop_energy
 from .results import to_array, write_csv
 
 COUPLINGS = ("gauss-seidel", "jacobi")
+#: Health outputs of a hardware link (the HIL stub's), recorded when the plant has them.
+HEALTH_NAMES = ("link_ok", "sample_age", "seq", "frames_lost", "deadline_overruns", "rtt",
+                "frames_rejected", "safe_state")
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
 
@@ -66,6 +79,7 @@ class CosimResult:
     meta: dict = field(default_factory=dict)
     csv: Path | None = None
     realtime: dict | None = None     # pacing statistics in real-time mode
+    plant_extra: np.ndarray | None = None  # extra plant outputs (HIL health), time first
 
 
 _Identity = namedtuple("_Identity", "name scale offset")  # same fields as rigs.mapping.Link
@@ -209,6 +223,8 @@ class Slave:
                                                                      [int(value)])
         elif t == "Boolean":
             self.fmu.setBoolean([v.valueReference], [bool(value)])
+        elif t == "String":
+            self.fmu.setString([v.valueReference], [str(value)])
         else:
             raise MasterError(f"cannot set {self.role}.{name} of type {t}")
 
@@ -326,6 +342,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     error = failed = None
     pacer = None
     role = "plant"
+    health: list = []
+    extra_rows: list = []
+    gc_was_enabled = False
     try:
         slaves["plant"] = P = Slave(plant, "plant", log, logging_on)
         role = "controller"
@@ -338,6 +357,12 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                     f"h = {h} s: the plant only steps at multiples of its fixed step "
                     f"{P.fixed_step} s (canHandleVariableCommunicationStepSize=false); "
                     f"choose h = n * {P.fixed_step}")
+        hil = P.has("link_ok")
+        if hil and (P.fixed_step is None or abs(h - P.fixed_step) > 1e-12):
+            raise MasterError(f"h = {h} s: a hardware link steps only at its own period "
+                              f"({P.fixed_step} s); the master does not change it")
+        health = [n for n in HEALTH_NAMES if P.has(n)] if hil else []
+        get_health = P.getter(health) if health else None
         # parameters
         for name, value in (controller_params or {}).items():
             C.set(name, value)
@@ -393,13 +418,18 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         if realtime:
             from .realtime import Pacer
             pacer = Pacer(h)
+            # a full garbage collection can stall the loop for tens of ms (a hardware
+            # watchdog trips at 50 ms): collect now, none during the real-time loop
+            gc.collect()
+            gc_was_enabled = gc.isenabled()
+            gc.disable()
 
         from fmu_src.kinematics import club_head
         from fmu_src.stops import stop_torque
 
         for k in range(n_steps + 1):
             t = t0 + k * h
-            if pacer is not None:
+            if pacer is not None and not hil:
                 pacer.wait_until(k)
             role = "plant"
             raw = get_y()  # y_k, and the torques the plant applied over the last step
@@ -431,11 +461,17 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             rows.append([t, th1, th2, w1, w2, tau1c, tau2c, tau1a, tau2a, tst,
                          u[i_th], u[i_dth], u[i_E], u[i_Es], stop_energy(th2, pm),
                          u[i_ph], u[i_comp], u[i_over], vh, vhx])
+            if get_health is not None:
+                extra_rows.append((t, *get_health()))
             if k < n_steps:
                 role = "plant"
                 set_p([in_lin[0].scale * tau1c + in_lin[0].offset,
                        in_lin[1].scale * tau2c + in_lin[1].offset])
+                if pacer is not None and hil and k >= 1:
+                    pacer.mark(k)  # command k against the robot tick it is meant for
                 P.do_step(t, h)
+                if pacer is not None and hil and k == 0:
+                    pacer.start()  # the robot's first tick is the time origin
                 role = "controller"
                 C.do_step(t, h)
             if progress is not None:
@@ -450,6 +486,8 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         if role in slaves:
             slaves[role].alive = False  # never call a failed instance again
     finally:
+        if gc_was_enabled:
+            gc.enable()
         for s in slaves.values():
             s.close()
     data = to_array([tuple(r) for r in rows])
@@ -458,6 +496,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     res = CosimResult(data=data, error=error, failed=failed, log=log, meta=meta)
     if pacer is not None:
         res.realtime = pacer.stats()
+    if health:
+        res.plant_extra = np.array(extra_rows, dtype=[("time", "f8")] + [(n, "f8")
+                                                                        for n in health])
     if out_csv is not None:
         res.csv = write_csv(out_csv, data, meta)
     return res

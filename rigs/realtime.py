@@ -91,6 +91,25 @@ class Pacer:
             self._late_ns.append(late)
         return late * 1e-9
 
+    def mark(self, k: int) -> float:
+        """Record step ``k`` against its deadline without waiting; return the lateness [s].
+
+        For a loop clocked by hardware (the HIL stub's ``doStep`` returns at the robot's
+        tick): ``deadline_k`` is the tick the step's command is meant for, an on-time step
+        has lateness 0 (its slack is not recorded) and a late one counts as missed.
+        """
+        late = time.monotonic_ns() - self.deadline_ns(k)
+        if late > 0:
+            self.missed += 1
+        else:
+            late = 0
+        self.steps += 1
+        if late > self.max_late_ns:
+            self.max_late_ns = late
+        if len(self._late_ns) < self.max_records:
+            self._late_ns.append(late)
+        return late * 1e-9
+
     def stats(self) -> dict:
         """Lateness statistics of the steps so far.
 

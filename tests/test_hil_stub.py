@@ -106,7 +106,10 @@ def hil(fmu_slave, stub_fmu, *emu_args, proxy=None, emu_log=None, **params):
         h = Hil(slave, vr, log)
         h.procs = procs
         yield h
-        slave.terminate()  # disarm before the processes go (their summaries count it)
+        try:
+            slave.terminate()  # disarm before the processes go (their summaries count it)
+        except FMICallException:
+            pass  # an instance in the error state: FMI 2.0 allows no fmi2Terminate there
         time.sleep(0.01)
     finally:
         for name in ("proxy", "emulator"):

@@ -6,6 +6,7 @@ built once by build_fmus.py into a temporary folder.
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -69,9 +70,10 @@ def test_planned_27(planned27):
     assert math.isfinite(m.t_settled) and m.t_settled < sc.t_end
     assert abs(m.theta_err) < 0.05
     _limits_hold(d, sc)
-    # finish posture of docs/model.md: arm up, wrist at +120 deg (1 deg: posture PD offset)
-    assert abs(d["theta2"][-1] - 120 * DEG) < 1 * DEG
-    assert abs(d["theta1"][-1] - math.pi) < 1 * DEG
+    # finish posture "arm up, wrist at +120 deg" (docs/model.md); 1.5 deg: the wrist target
+    # theta2_post is 1 deg inside the free range, the arm takes up the difference in alpha
+    assert abs(d["theta2"][-1] - 120 * DEG) < 1.5 * DEG
+    assert abs(d["theta1"][-1] - math.pi) < 1.5 * DEG
     # the follow-through stays inside the shoulder's upper limit
     assert m.theta1_max < sc.pm.theta1_max
     # Fig. 7: the clockwise stop peaks before impact (top of the backswing)
@@ -151,3 +153,19 @@ def test_cli_swing_subprocess(built_fmus, tmp_path):
                          timeout=120)
     # a bad value gives exit 2 and a message naming the variable, the value and the range
     assert bad.returncode == 2 and "v_x" in bad.stderr and "-3" in bad.stderr
+
+
+def test_cli_swing_against_the_robot_emulator(built_fmus, tmp_path):
+    # issue 6: the same swing table plus the link's health, end to end on loopback; the
+    # emulator's watchdog is relaxed to 0.5 s so a loaded CI machine cannot trip it
+    fmu_dir = built_fmus["plant"].parent
+    r = subprocess.run([sys.executable, "-m", "rigs.cli", "swing", "--plant", "hil",
+                        "--t-end", "1.6", "--hil-watchdog", "0.5", "--out", str(tmp_path),
+                        "--fmu-dir", str(fmu_dir), "--quiet", "--no-plots"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "HIL link health" in r.stdout and "real-time pacing" in r.stdout
+    m = json.loads((tmp_path / "metrics.json").read_text())["metrics"]
+    # the robot applies each command one period late (sampled hardware): the impact speed
+    # stays within 3 % of the requested 27 m/s (measured: -0.9 %)
+    assert abs(m["vx_impact"] / 27.0 - 1.0) < 0.03

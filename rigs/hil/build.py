@@ -1,37 +1,22 @@
-"""How the HIL stub FMU is built: script, class, bundled packages, capability flags.
+"""How the HIL stub FMU is built: by ``build_fmus.py``, the project's one FMU builder.
 
-``build_fmus.py`` (the project's FMU builder) should list the stub with these values; until
-it does, :func:`build_stub` builds a plain pythonfmu FMU (no post-processing) for tests and
-benchmarks. The stub imports :mod:`rigs.hil` at run time, so it bundles ``rigs`` next to
-``fmu_src``, and its capability flags differ from the plant's: no FMU state, no variable
-step size, one instance per process (its UDP port).
+``build_fmus.FMUS["hil_stub"]`` names the script and class, ``build_fmus.capabilities``
+gives its honest flags (no FMU state, no variable step size, one instance per process: its
+UDP port) and it bundles ``rigs`` next to ``fmu_src`` (the stub imports :mod:`rigs.hil`).
+:func:`build_stub` is kept for the tests and benchmarks that want only the stub.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from rigs.hil.procs import PROJECT_ROOT
 
-SCRIPT = PROJECT_ROOT / "plant_fmu" / "golfrig_hil_stub.py"
-MODEL_CLASS = "GolfrigHilStub"
-PROJECT_FILES = (PROJECT_ROOT / "fmu_src", PROJECT_ROOT / "rigs")
-CAPABILITIES = dict(canGetAndSetFMUstate=False, canSerializeFMUstate=False,
-                    canHandleVariableCommunicationStepSize=False,
-                    canBeInstantiatedOnlyOncePerProcess=True, needsExecutionTool=True)
+def build_stub(dest, shim: bool = False) -> Path:
+    """Build (post-processed, validated) ``GolfrigHilStub.fmu`` into ``dest``.
 
+    ``shim=False`` (default) keeps pythonfmu's own binary, so tests see the Python layer's
+    statuses and messages; ``build_fmus.build()`` ships the stub with the C shim.
+    """
+    import build_fmus
 
-def build_stub(dest) -> Path:
-    """Build ``GolfrigHilStub.fmu`` into the folder ``dest``; return its path."""
-    from pythonfmu import FmuBuilder
-
-    saved = list(sys.path)
-    try:
-        return Path(FmuBuilder.build_FMU(SCRIPT, dest=Path(dest), project_files=PROJECT_FILES,
-                                         **CAPABILITIES))
-    finally:
-        # pythonfmu imported the script under its own name and prepended its folder: drop
-        # both so that an in-process load of the FMU runs the bundled script
-        sys.modules.pop(SCRIPT.stem, None)
-        sys.path[:] = saved
+    return build_fmus.build_one("hil_stub", Path(dest), build_fmus.source_hash(), shim=shim)
