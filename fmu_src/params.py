@@ -156,9 +156,9 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode: posture stiffness of the null-space wrist term", "golfrig fix 2"),
     _P("D_post", "1/s", 20.0, 0.0, 1e3,
        "planned mode: posture damping of the null-space wrist term", "golfrig fix 2"),
-    _P("theta2_post", "rad", 120 * DEG, -math.pi, math.pi,
-       "planned mode: wrist angle the null-space term steers to after impact",
-       "golfrig fix 2"),
+    _P("theta2_post", "rad", 119 * DEG, -math.pi, math.pi,
+       "planned mode: wrist angle the null-space term steers to after impact (1 deg inside "
+       "the free range: the rest point is off the stop's kink)", "golfrig fix 2"),
 )
 
 PlantParams = namedtuple("PlantParams", [p.name for p in PLANT_TABLE])
