@@ -83,7 +83,9 @@ class Pacer:
             now = time.monotonic_ns()
             while now < deadline:  # spin for the last ~spin seconds
                 now = time.monotonic_ns()
-        late = now - deadline
+        return self._record(now - deadline)
+
+    def _record(self, late: int) -> float:
         self.steps += 1
         if late > self.max_late_ns:
             self.max_late_ns = late
@@ -101,14 +103,7 @@ class Pacer:
         late = time.monotonic_ns() - self.deadline_ns(k)
         if late > 0:
             self.missed += 1
-        else:
-            late = 0
-        self.steps += 1
-        if late > self.max_late_ns:
-            self.max_late_ns = late
-        if len(self._late_ns) < self.max_records:
-            self._late_ns.append(late)
-        return late * 1e-9
+        return self._record(max(late, 0))
 
     def stats(self) -> dict:
         """Lateness statistics of the steps so far.

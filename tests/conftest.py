@@ -79,3 +79,22 @@ def fmu_slave():
             except Exception:  # an instance that already failed: keep tearing down
                 pass
         shutil.rmtree(slave.unzipDirectory, ignore_errors=True)
+
+
+def _vendor_builder():
+    """tests/fixtures/build_vendor.py, imported by path (it is not a package module)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent / "fixtures" / "build_vendor.py"
+    spec = importlib.util.spec_from_file_location("golfrig_build_vendor", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="session")
+def vendor(tmp_path_factory):
+    """The foreign C plant: {2: AcmeArm.fmu (FMI 2.0), 3: AcmeArm3.fmu (FMI 3.0)}, compiled
+    once per session."""
+    out = tmp_path_factory.getbasetemp() / "vendor_fmus"
+    return {v: _vendor_builder().build_vendor(out, v) for v in (2, 3)}

@@ -8,7 +8,6 @@ suggestions follow from the vendor's documented conventions (arm_model.h), not f
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import math
 import re
 import subprocess
@@ -31,22 +30,6 @@ FIX = HERE / "fixtures" / "vendor_plant"
 ACME, ACME_UNITS, ACME_FLIPPED = (FIX / "acme_arm.ssd", FIX / "acme_arm_units.ssd",
                                   FIX / "acme_arm_flipped.ssd")
 DEG = math.pi / 180.0
-
-
-def _builder():
-    spec = importlib.util.spec_from_file_location("golfrig_build_vendor",
-                                                  HERE / "fixtures" / "build_vendor.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-@pytest.fixture(scope="module")
-def vendor(tmp_path_factory):
-    """{2: AcmeArm.fmu, 3: AcmeArm3.fmu}, compiled once per session (cached by GUID)."""
-    b = _builder()
-    out = tmp_path_factory.getbasetemp() / "vendor_fmus"
-    return {v: b.build_vendor(out, v) for v in (2, 3)}
 
 
 # ----------------------------------------------------------------------- the contract

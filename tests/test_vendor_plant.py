@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
 from ctypes import byref
 from pathlib import Path
@@ -49,22 +48,6 @@ VENDOR_PARAMS = {
     "stop.ccw_b1": ("ccw_b1", 1.0), "stop.damping": ("c_stop", 1.0),
     "drive.shoulder_limit_Nm": ("tau1_max", 1.0), "drive.wrist_limit_Nm": ("tau2_max", 1.0),
 }
-
-
-def _builder():
-    spec = importlib.util.spec_from_file_location("golfrig_build_vendor",
-                                                  HERE / "fixtures" / "build_vendor.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-@pytest.fixture(scope="module")
-def vendor(tmp_path_factory):
-    """{2: AcmeArm.fmu, 3: AcmeArm3.fmu}, compiled once per session (cached by GUID)."""
-    b = _builder()
-    out = tmp_path_factory.getbasetemp() / "vendor_fmus"
-    return {v: b.build_vendor(out, v) for v in (2, 3)}
 
 
 @pytest.fixture(scope="module")
