@@ -8,10 +8,12 @@ club-head speed and the torques actually applied in the last step. Checks, loggi
 FMU state are in :mod:`fmu_src.fmi_glue`. Built by ``build_fmus.py``.
 """
 
+import math
+
 from fmu_src import fmi_glue
 from fmu_src.dynamics import saturate
 from fmu_src.integrate import rk4, substeps
-from fmu_src.kinematics import club_head, head_speed
+from fmu_src.kinematics import club_head
 from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
 from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
 from fmu_src.stops import stop_torque
@@ -19,7 +21,7 @@ from fmu_src.stops import stop_torque
 _START = ("theta1_0", "theta2_0", "dtheta1_0", "dtheta2_0")
 _STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 _STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
-MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (25 s at h_int_max = 0.25 ms)
+MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (100 s at the default h_int_max)
 
 
 class GolfrigPlant(fmi_glue.GlueSlave):
@@ -69,7 +71,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         th1, th2, dth1, dth2 = x
         out = dict(zip(_STATE, x))
         out["tau_st"] = stop_torque(th2, dth2, p)
-        out["v_head"] = head_speed(th1, th2, dth1, dth2, p)
-        out["v_head_x"] = club_head(th1, th2, dth1, dth2, p)[2]
+        _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
+        out["v_head"], out["v_head_x"] = math.hypot(vx, vy), vx
         out["tau1_applied"], out["tau2_applied"], out["saturated"] = self._applied
         return out

@@ -50,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 
 from fmu_src.params import PlantParams, make_params
 from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
@@ -246,14 +247,47 @@ class Slave:
             else:
                 raise MasterError(f"{self.role}.{n} has unsupported type {v.type}")
         f = self.fmu
-        gr = f.getFloat64 if self.fmi3 else f.getReal
-        gi = f.getInt32 if self.fmi3 else f.getInteger
-        gb = f.getBoolean
+        if self.fmi3:
+            gr, gi, gb = f.getFloat64, f.getInt32, f.getBoolean
+        else:
+            gr, gi, gb = (self._raw_get("Real", reals), self._raw_get("Integer", ints),
+                          self._raw_get("Boolean", bools))
 
         def get():
             vals = (gr(reals) if reals else [], gi(ints) if ints else [],
                     gb(bools) if bools else [])
             return [float(vals[kind][i]) for kind, i in order]
+        return get
+
+    # FMI 2.0 fast path: fmpy's getReal/setReal/doStep build new ctypes arrays and go
+    # through a Python status wrapper on every call (measured: ~40 % of a co-simulation
+    # step). These call the same ctypes functions fmpy bound from the FMU's library, with
+    # arrays allocated once, and raise fmpy's own FMICallException on a status above
+    # fmi2Warning, exactly as fmpy does.
+    def _raw(self, fname):
+        fn = getattr(self.fmu, "_functions", {}).get(fname)
+        if fn is None or getattr(self.fmu, "fmiCallLogger", None) is not None:
+            return None  # no bound function or an FMI call logger wants every call
+        return fn
+
+    def _raw_get(self, kind, vrs):
+        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
+
+        public = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
+                  "Boolean": self.fmu.getBoolean}[kind]
+        fn = self._raw(f"fmi2Get{kind}")
+        if fn is None or not vrs:
+            return public
+        ctype = {"Real": fmi2Real, "Integer": fmi2Integer, "Boolean": fmi2Boolean}[kind]
+        n = len(vrs)
+        vr_arr, val = (fmi2ValueReference * n)(*vrs), (ctype * n)()
+        comp, name = self.fmu.component, f"fmi2Get{kind}"
+
+        def get(_vrs):
+            status = fn(comp, vr_arr, n, val)
+            if status > 1:
+                raise FMICallException(function=name, status=status)
+            return val[:]
         return get
 
     def setter(self, names):
@@ -267,7 +301,20 @@ class Slave:
                 raise MasterError(f"{self.role}.{n} must be Real, is {v.type}")
             vrs.append(v.valueReference)
         s = self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal
-        return lambda values: s(vrs, values)
+        fn = None if self.fmi3 else self._raw("fmi2SetReal")
+        if fn is None or not vrs:
+            return lambda values: s(vrs, values)
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        n = len(vrs)
+        vr_arr, val, comp = (fmi2ValueReference * n)(*vrs), (fmi2Real * n)(), self.fmu.component
+
+        def set_(values):
+            val[:] = values
+            status = fn(comp, vr_arr, n, val)
+            if status > 1:
+                raise FMICallException(function="fmi2SetReal", status=status)
+        return set_
 
     def initialize(self, t0, t_end):
         if self.fmi3:
@@ -280,11 +327,20 @@ class Slave:
 
     def do_step(self, t, h):
         if self.fixed_step is None:
-            self.fmu.doStep(t, h)
+            self._step(t, h)
             return
         n = int(round(h / self.fixed_step))
         for j in range(n):
-            self.fmu.doStep(t + j * self.fixed_step, self.fixed_step)
+            self._step(t + j * self.fixed_step, self.fixed_step)
+
+    def _step(self, t, h):
+        fn = None if self.fmi3 else self._raw("fmi2DoStep")
+        if fn is None:
+            self.fmu.doStep(t, h)
+            return
+        status = fn(self.fmu.component, t, h, 1)
+        if status > 1:
+            raise FMICallException(function="fmi2DoStep", status=status)
 
     def close(self, terminate=True):
         """Terminate and free the instance unless it failed (then only drop the library)."""
