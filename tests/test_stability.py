@@ -213,3 +213,33 @@ def test_cli_stability_subcommand(tmp_path):
     bad = subprocess.run(cmd[:6] + ["--gains", "K_ef=-1", "--no-plot"], cwd=ROOT,
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "K_ef" in bad.stdout + bad.stderr
+
+
+@pytest.mark.parametrize("coupling", ["gauss-seidel", "jacobi"])
+def test_cosimulated_fmus_around_the_largest_stable_step(built_fmus, pm, planned_loop,
+                                                         coupling):
+    """Issue 4: the built FMUs through the master, started next to the finish rest point,
+    decay just below the predicted largest stable macro step and grow just above it."""
+    from rigs.master import cosimulate
+    from rigs.scenarios import fmu_parameters, paper_scenario
+
+    pc, cl = planned_loop
+    lim = S.largest_stable_step(cl.A, cl.B, cl.K, coupling)
+    sc = paper_scenario("planned", gains=PLANNED)
+    plant, ctrl = fmu_parameters(sc)
+    x0 = cl.eq.x + np.array([1e-4, 1e-4, 0.0, 0.0])
+    plant.update(theta1_0=x0[0], theta2_0=x0[1], dtheta1_0=0.0, dtheta2_0=0.0)
+    growth = {}
+    for side, h in (("below", lim.h_limit / 1.25), ("above", lim.h_limit * 1.25)):
+        n = int(min(400, max(30, math.ceil(6.0 / abs(math.log(S.spectral_radius(
+            S.sampled_matrix(cl.A, cl.B, cl.K, h, coupling))))))))
+        res = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=n * h, h=h,
+                         plant_params=plant, controller_params=ctrl, coupling=coupling,
+                         logging_on=False)
+        d = res.data
+        dev = np.hypot(d["theta1"] - cl.eq.x[0], d["theta2"] - cl.eq.x[1])
+        if res.error is not None:  # grew until the plant refused: that is growth too
+            assert side == "above", res.error
+        growth[side] = S.growth_rate(d["time"], dev)
+    # the sign of the measured trend is the verdict of the sampled linearisation
+    assert growth["below"] < 0 < growth["above"], growth
