@@ -167,7 +167,10 @@ def link_health(extra) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="golfrig", description=__doc__.split("\n\n")[0],
+        prog="golfrig",
+        description="golfrig: the Sakai et al. golf-swing planner as FMI 2.0 co-simulation "
+        "FMUs, with a co-simulation master, references, stability analysis, vendor-plant "
+        "checks and a hardware-in-the-loop link. Main job: 'golfrig swing'.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Run 'golfrig <command> --help' for a command's options.")
     sub = ap.add_subparsers(dest="command", required=True)

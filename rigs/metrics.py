@@ -113,7 +113,11 @@ def swing_metrics(data: np.ndarray, theta_f: float, tau1_max: float, tau2_max: f
 def format_table(m: SwingMetrics, theta_f: float, v_x: float, theta1_range) -> str:
     """The swing report as an aligned text table with units."""
     lo, hi = theta1_range
-    rows = [
+    if not math.isfinite(m.t_impact):
+        rows = [("time of impact", "no impact (theta never crossed 0 upward)", "")]
+    else:
+        rows = []
+    rows += [
         ("time of impact", f"{m.t_impact:.4f}", "s"),
         ("club-head speed at impact |v|", f"{m.v_impact:.3f}", "m/s"),
         ("horizontal speed at impact v_x", f"{m.vx_impact:.3f}", "m/s"),
@@ -123,14 +127,17 @@ def format_table(m: SwingMetrics, theta_f: float, v_x: float, theta1_range) -> s
         ("  error to theta_f", f"{m.theta_err:+.4f}", "rad"),
         ("residual speeds dtheta1, dtheta2", f"{m.dtheta1_end:+.4f}, {m.dtheta2_end:+.4f}",
          "rad/s"),
-        ("settled (|theta-theta_f|<0.05, speeds<0.05) from", f"{m.t_settled:.3f}", "s"),
+        ("settled (|theta-theta_f|<0.05, speeds<0.05) from",
+         f"{m.t_settled:.3f}" if math.isfinite(m.t_settled) else "not within the run", "s"),
         ("peak |tau1|, |tau2|", f"{m.tau1_peak:.2f}, {m.tau2_peak:.2f}", "N.m"),
         ("downswing share saturated: shoulder, wrist",
          f"{100 * m.sat1_share:.1f}, {100 * m.sat2_share:.1f}", "%"),
         ("peak CW stop torque (pushes club CCW), at",
-         f"{m.stop_cw_peak:.2f} at {m.t_stop_cw_peak:.3f}", "N.m, s"),
+         f"{m.stop_cw_peak:.2f} at {m.t_stop_cw_peak:.3f}" if m.stop_cw_peak > 0
+         else "no contact", "N.m, s"),
         ("peak CCW stop torque (brakes), at",
-         f"{m.stop_ccw_peak:.2f} at {m.t_stop_ccw_peak:.3f}", "N.m, s"),
+         f"{m.stop_ccw_peak:.2f} at {m.t_stop_ccw_peak:.3f}" if m.stop_ccw_peak < 0
+         else "no contact", "N.m, s"),
         ("shoulder range used", f"{m.theta1_min * DEG:.1f} .. {m.theta1_max * DEG:.1f}",
          f"deg (allowed {lo * DEG:.0f} .. {hi * DEG:.0f})"),
         ("wrist range used", f"{m.theta2_min * DEG:.1f} .. {m.theta2_max * DEG:.1f}", "deg"),

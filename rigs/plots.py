@@ -20,14 +20,15 @@ def _axes_defs(d, theta_f, limits):
     return [
         ("fig6_torques", "Input torques (Fig. 6)", "torque [N·m]",
          [(t, d["tau1"], "τ1 shoulder"), (t, d["tau2"], "τ2 wrist")],
-         [(t1max, "τ1 limit"), (-t1max, None), (t2max, "τ2 limit"), (-t2max, None)]),
+         [(t1max, "τ1 limit", "C0"), (-t1max, None, "C0"), (t2max, "τ2 limit", "C1"),
+          (-t2max, None, "C1")]),
         ("fig7_stop_torque", "Passive torque of the joint stops (Fig. 7)", "τ_st [N·m]",
          [(t, d["tau_st"], "τ_st (>0: clockwise stop, <0: counter-clockwise)")], []),
         ("fig8_joint_angles", "Joint angles (Fig. 8)", "angle [deg]",
          [(t, d["theta1"] * DEG, "θ1 shoulder"), (t, d["theta2"] * DEG, "θ2 wrist"),
           (t, d["theta"] * DEG, "θ pseudo link")],
-         [(th1min * DEG, "shoulder range"), (th1max * DEG, None), (theta_f * DEG, "θ_f"),
-          (120, "stops ±120°"), (-120, None)]),
+         [(th1min * DEG, "shoulder range", "C0"), (th1max * DEG, None, "C0"),
+          (120, "stops ±120°", "C1"), (-120, None, "C1"), (theta_f * DEG, "θ_f", "C2")]),
         ("fig9_velocities", "Angular velocities (Fig. 9)", "speed [rad/s]",
          [(t, d["dtheta1"], "dθ1/dt"), (t, d["dtheta2"], "dθ2/dt")], []),
         ("fig10_energy", "Pseudo energy (Fig. 10)", "E [rad²/s²]",
@@ -54,8 +55,8 @@ def swing_figures(data: np.ndarray, out_dir, *, theta_f: float, tau1_max: float,
     def draw(ax, name, ttl, ylabel, curves, hlines):
         for x, y, label in curves:
             ax.plot(x, y, label=label, lw=1.2)
-        for i, (yv, label) in enumerate(hlines):
-            ax.axhline(yv, color=f"C{3 + i // 2}", ls="--", lw=0.8, label=label)
+        for yv, label, color in hlines:  # a limit drawn in its curve's colour
+            ax.axhline(yv, color=color, ls="--", lw=0.8, alpha=0.7, label=label)
         if t_impact is not None and np.isfinite(t_impact):
             ax.axvline(t_impact, color="k", ls=":", lw=0.8, label="impact")
         ax.set_title(ttl, fontsize=10)

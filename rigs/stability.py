@@ -1123,8 +1123,10 @@ def register_cli(subparsers) -> argparse.ArgumentParser:
                     "(Gauss-Seidel and Jacobi) and plot a stability map.")
     p.add_argument("--mode", choices=("literal", "planned"), default="planned",
                    help="controller mode (default planned)")
-    p.add_argument("--gains", nargs="*", default=[], metavar="NAME=VALUE",
-                   help="override controller or plant parameters, e.g. K_ef=0.5 q=3")
+    p.add_argument("--gains", "--gain", nargs="*", action="extend", default=[],
+                   metavar="NAME=VALUE",
+                   help="override controller or plant parameters, e.g. --gains K_ef=0.5 q=3 "
+                   "or, as in 'golfrig swing', --gain K_ef=0.5 --gain q=3")
     p.add_argument("--grid-x", nargs=4, default=["K_ef", "0", "2", "41"],
                    metavar=("NAME", "LO", "HI", "N"), help="map x axis (default K_ef 0 2 41)")
     p.add_argument("--grid-y", nargs=4, default=["q", "0.5", "5", "41"],
