@@ -9,7 +9,7 @@ Usage::
 Cases (each one a fresh emulator process, plus a fault proxy when there is loss):
 
 * ``sim``: :func:`rigs.reference.simulate_sampled` (no transport delay) and the same loop
-  with the command one period late (the HIL link's nominal delay, robot-model plant);
+  with the command one period late (the HIL link's nominal delay, docs/model.md plant);
 * ``nominal``: the HIL loop on loopback, no faults;
 * ``loss1``, ``loss5``, ``loss20``: 1 %, 5 %, 20 % packet loss in both directions, stub
   ``on_timeout = 0`` (hold the last sample);

@@ -580,7 +580,7 @@ def _probe(rep: Report, fmu_path, m, resolved, h):
                     f"{_fmt_factor(link.offset)}); otherwise bind its initial-angle parameter")
         elif name.startswith("dtheta") and abs(diff) > RATE_TOL:
             rep.add("warning", name, f"starts at {x0[i]:.6g} {unit}, golfrig's plant at "
-                    f"{want:g} {unit} (the start push of robot-model R8)",
+                    f"{want:g} {unit} (the start push of model R8)",
                     "bind the FMU's initial-rate parameter in the mapping's ParameterBindings")
     golf = _golfrig_runs(x0, h)
     ratios = response_ratios(vendor, golf)
@@ -600,7 +600,7 @@ def _probe(rep: Report, fmu_path, m, resolved, h):
     if misfit > 0.1:
         rep.add("error", "probe", f"the pulse responses differ from golfrig's plant in a way "
                 f"that is not a sign or unit error per signal (ratios {table})",
-                "compare the FMU's equations and parameters with docs/robot-model.md")
+                "compare the FMU's equations and parameters with docs/model.md")
         return
     for name, f in factors.items():
         if f == 1.0:

@@ -9,12 +9,12 @@ here). What this module adds:
 
 * which signals are **required** (exactly the ones the master connects,
   :data:`fmu_src.signals.CONNECTIONS`) and which are **optional** diagnostics;
-* the **sign convention and zero position** of each signal (robot-model "Conventions");
+* the **sign convention and zero position** of each signal (docs/model.md "Conventions");
 * the **capability flags** the master relies on, with the severity of a violation;
 * the SI definitions of the contract's units, so a mapping or a checker can convert a
   vendor's units (``deg``, ``kN.m``, ...) to the contract's.
 
-Conventions (docs/robot-model.md): angles from the downward vertical, counter-clockwise
+Conventions (docs/model.md): angles from the downward vertical, counter-clockwise
 positive; theta1 is the shoulder (arm) angle, theta2 the wrist angle *relative to the
 arm*; theta1 = theta2 = 0 is the address posture (arm and club hanging straight down).
 Torques are counter-clockwise positive on the joint they drive.
@@ -135,7 +135,7 @@ def required(role: str = "plant", causality: str | None = None) -> tuple:
                  and (causality is None or s.causality == causality))
 
 
-#: Where the plant starts (the address posture and the push of robot-model R8), from
+#: Where the plant starts (the address posture and the push of model R8), from
 #: golfrig's plant-setup table. A swapped plant must start in the same state; its mapping
 #: binds the vendor's initial-state parameters accordingly.
 START_STATE = MappingProxyType(

@@ -59,7 +59,7 @@ def test_acme_mapping_follows_the_vendor_conventions():
             assert got[name].name == vname
             assert got[name].scale == pytest.approx(scale, rel=1e-15)
             assert got[name].offset == pytest.approx(offset, rel=1e-15, abs=1e-15)
-    # the start push of robot-model R8 (-0.01 rad/s) in the vendor's deg/s
+    # the start push of model R8 (-0.01 rad/s) in the vendor's deg/s
     assert m.parameters["init.shoulder_rate_degps"] * DEG == pytest.approx(
         contract.START_STATE["dtheta1"], rel=1e-15)  # one rounding of the decimal
     assert m.parameter_units == {"init.shoulder_rate_degps": "deg/s"}

@@ -415,7 +415,7 @@ def test_law_coefficients_give_ddtheta(variant, th1, th2, dth1, dth2, tau1, tau2
     n1, n2 = bias(th1, th2, dth1, dth2, p)
     tau_st = stop_torque(th2, dth2, p)
     r1, r2 = tau1 - n1, tau2 + tau_st - n2
-    model = a1 * r1 + a2 * r2 - a3_term(th2, dth2, p)  # robot-model R2, eq. (11)
+    model = a1 * r1 + a2 * r2 - a3_term(th2, dth2, p)  # model R2, eq. (11)
     # alpha'' by central difference of dalpha (step 1e-6): ~1e-10 times dth2^2 <= 400
     assert abs(dd_theta - model) <= 1e-7 * (scale + abs(a1 * r1) + abs(a2 * r2) + 1.0)
 
@@ -601,7 +601,7 @@ def test_model_error_for_club_mass_far_out():
     pc = controller_params(mode=0.0)
     th2 = 0.0
     a1, _, _ = law_coefficients(th2, pm)
-    assert a1 <= A1_MIN  # the premise of the check (robot-model R11)
+    assert a1 <= A1_MIN  # the premise of the check (model R11)
     x = (-0.5, th2, 8.0, -8.0)
     need = control_law(*x, pc, wide_limits(pm))
     assert abs(need.tau2) > pm.tau2_max  # compensation is needed at the real limit

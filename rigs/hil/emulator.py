@@ -288,7 +288,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--duration", type=float, default=60.0, help="run limit [s]")
     ap.add_argument("--spin", type=float, default=DEFAULT_SPIN, help="pacer spin window [s]")
     ap.add_argument("--variant", choices=("light", "heavy"), default="light",
-                    help="plant parameter set (docs/robot-model.md)")
+                    help="plant parameter set (docs/model.md)")
     ap.add_argument("--param", action="append", metavar="NAME=VALUE",
                     help="plant parameter override (repeatable), SI units")
     ap.add_argument("--setup", action="append", metavar="NAME=VALUE",
