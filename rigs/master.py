@@ -189,8 +189,12 @@ class Slave:
         self.alive = True
         variable = getattr(cs, "canHandleVariableCommunicationStepSize", True)
         de = self.md.defaultExperiment
-        self.fixed_step = (float(de.stepSize) if (not variable and de is not None
-                                                  and de.stepSize) else None)
+        # a plant that cannot vary its step: FMI 3.0 states it as fixedInternalStepSize,
+        # FMI 2.0 only through the DefaultExperiment's stepSize
+        step = getattr(cs, "fixedInternalStepSize", None) if self.fmi3 else None
+        if step is None and de is not None:
+            step = de.stepSize
+        self.fixed_step = float(step) if (not variable and step) else None
 
     def _record(self, status, category, message):
         msg = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
