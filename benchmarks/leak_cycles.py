@@ -93,6 +93,8 @@ def main(argv=None) -> int:
         growth = {}
         for variant, fmus in variants.items():
             for name, fmu in fmus.items():
+                if name not in ("plant", "controller"):
+                    continue  # the HIL stub needs a robot to initialise
                 r = run_child(fmu, args.cycles, args.warmup)
                 g = r["after"] - r["before"]
                 growth[(variant, name)] = g
