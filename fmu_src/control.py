@@ -35,6 +35,11 @@ Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/planner.md):
   Because tau2 is computed *after* tau1 from the implicit law, tau2 absorbs
   ``-(a1/a2) dtau1`` and ddtheta is unchanged (see :func:`null_space_torque`).
 
+* fix 4, the start posture: at theta = 0 exactly the paper's switch picks the post-impact
+  law (20). A swing starts there, moving backward, so planned mode uses (15) when
+  theta = 0 and dtheta <= 0 (with (20) the first 1 ms step gave a push 11 times R8's and
+  an impact ~20 ms early; literal mode keeps the paper's switch as printed).
+
 The controller knows the plant model (R12): ``pm`` is a PlantParams of its model.
 """
 
@@ -195,7 +200,10 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
     tau_st = stop_torque(th2, dth2, pm)
     planned = pc.mode >= 0.5
 
-    if theta < 0.0:  # R7: memoryless switch on the sign of theta
+    # R7: memoryless switch on the sign of theta; at theta = 0 the paper's "otherwise" is
+    # (20). Planned mode (fix 4) reads theta = 0 moving backward (dtheta <= 0, the start
+    # posture) as before impact: the first step of a swing from rest gets (15), not (20).
+    if theta < 0.0 or (planned and theta == 0.0 and dtheta <= 0.0):
         phase = 0
         E_star = poly[0]
         err = E - E_star

@@ -435,7 +435,7 @@ def target_v(x, pc, pm):
     planned = pc.mode >= 0.5
     L = pm.l1 + pm.l2
     E_i = pc.v_x ** 2 / (2.0 * L * L) * (pc.E_margin if planned else 1.0)  # eq. (10), fix 1
-    if theta < 0.0:
+    if theta < 0.0 or (planned and theta == 0.0 and dtheta <= 0.0):  # R7, fix 4
         v = -w2 * theta - pc.K_e * (E - E_i) * dtheta  # eq. (6)/(15)
         return v, 0, abs(w2 * theta) + abs(pc.K_e * (E + E_i) * dtheta)
     E_fin = 0.5 * w2 * pc.theta_f ** 2 - (pc.dE_finish if planned else 0.0)  # R1, fix 3
@@ -460,7 +460,7 @@ def test_control_law_imposes_the_target_dynamics(variant, mode, th1, th2, dth1, 
     out = control_law(*x, pc, pm)
     assert out.comp_active == 0.0 and abs(out.tau1_unlimited) <= pm.tau1_max  # no limit
     v, phase, v_scale = target_v(x, pc, pm)
-    assert out.phase == phase  # R7: switch on the sign of theta
+    assert out.phase == phase  # R7: switch on the sign of theta (fix 4 at theta = 0)
     dd, _, _, scale = ddtheta_of(x, out.tau1, out.tau2, pm)
     a1, a2, _ = law_coefficients(th2, pm)
     # the law is solved exactly; the check's own error is alpha'' by finite difference
