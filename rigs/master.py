@@ -56,7 +56,7 @@ from fmu_src.params import PlantParams, make_params
 from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
 from fmu_src.stops import stop_energy
 
-from .results import to_array, write_csv
+from .results import step_count, to_array, write_csv
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 #: Health outputs of a hardware link (the HIL stub's), recorded when the plant has them.
@@ -171,21 +171,27 @@ class Slave:
         self.fmi3 = self.md.fmiVersion.startswith("3")
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.tmp = tempfile.mkdtemp(prefix=f"golfrig_{role}_")
-        self.dir = extract(str(self.path), unzipdir=self.tmp)
         self.log = log
+        self.alive = False
+        self.terminate_ok = True  # False after fmi2Error: FMI 2.0 then allows only free/reset
         cs = self.md.coSimulation
-        kw = dict(guid=self.md.guid, unzipDirectory=self.dir,
-                  modelIdentifier=cs.modelIdentifier, instanceName=role)
-        if self.fmi3:
-            from fmpy.fmi3 import FMU3Slave
-            self.fmu = FMU3Slave(**kw)
-            self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
-        else:
-            from fmpy.fmi2 import FMU2Slave
-            dispatch = _log_dispatch()
-            kw["instanceName"] = dispatch.register(self)
-            self.fmu = FMU2Slave(**kw)
-            self.fmu.instantiate(callbacks=dispatch.callbacks, loggingOn=logging_on)
+        try:
+            self.dir = extract(str(self.path), unzipdir=self.tmp)
+            kw = dict(guid=self.md.guid, unzipDirectory=self.dir,
+                      modelIdentifier=cs.modelIdentifier, instanceName=role)
+            if self.fmi3:
+                from fmpy.fmi3 import FMU3Slave
+                self.fmu = FMU3Slave(**kw)
+                self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
+            else:
+                from fmpy.fmi2 import FMU2Slave
+                dispatch = _log_dispatch()
+                kw["instanceName"] = dispatch.register(self)
+                self.fmu = FMU2Slave(**kw)
+                self.fmu.instantiate(callbacks=dispatch.callbacks, loggingOn=logging_on)
+        except Exception:
+            shutil.rmtree(self.tmp, ignore_errors=True)  # nothing left behind on failure
+            raise
         self.alive = True
         variable = getattr(cs, "canHandleVariableCommunicationStepSize", True)
         de = self.md.defaultExperiment
@@ -346,10 +352,21 @@ class Slave:
         if status > 1:
             raise FMICallException(function="fmi2DoStep", status=status)
 
+    def failed(self, exc) -> None:
+        """Record a failed call: after fmi2Fatal (or a non-FMI failure of the call) the
+        instance is never called again; after fmi2Error it may only be freed; after
+        fmi2Discard it may be terminated and freed (FMI 2.0 state machine). Freeing matters:
+        a HIL stub disarms the robot and releases its UDP port when freed."""
+        status = getattr(exc, "status", None)
+        if status == 3:
+            self.terminate_ok = False
+        elif status == 4 or (status is None and not isinstance(exc, FloatingPointError)):
+            self.alive = False  # fatal, or an unknown failure inside the call
+
     def close(self, terminate=True):
-        """Terminate and free the instance unless it failed (then only drop the library)."""
+        """Terminate (when allowed) and free the instance, then delete its unzipped files."""
         try:
-            if self.alive and terminate:
+            if self.alive and terminate and self.terminate_ok:
                 self.fmu.terminate()
             if self.alive:
                 self.fmu.freeInstance()
@@ -395,7 +412,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         raise MasterError(f"h = {h!r} s: the macro step must be finite and > 0")
     if not (math.isfinite(t_end) and t_end > t0):
         raise MasterError(f"t_end = {t_end!r} s must be finite and > t0 = {t0!r} s")
-    n_steps = int(round((t_end - t0) / h))
+    n_steps = step_count(t0, t_end, h)
     log: list = []
     slaves = {}
     rows: list = []
@@ -405,6 +422,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     health: list = []
     extra_rows: list = []
     gc_was_enabled = False
+    done = 0  # completed macro steps (both FMUs stepped)
     try:
         slaves["plant"] = P = Slave(plant, "plant", log, logging_on)
         role = "controller"
@@ -534,6 +552,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                     pacer.start()  # the robot's first tick is the time origin
                 role = "controller"
                 C.do_step(t, h)
+                done += 1
             if progress is not None:
                 progress(k, n_steps)
     except MasterError:
@@ -544,7 +563,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         failed = role
         error = _last_error(log, role, exc)
         if role in slaves:
-            slaves[role].alive = False  # never call a failed instance again
+            slaves[role].failed(exc)
     finally:
         if gc_was_enabled:
             gc.enable()
@@ -552,7 +571,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             s.close()
     data = to_array([tuple(r) for r in rows])
     meta = dict(plant=str(plant), controller=str(controller), h=h, t0=t0, t_end=t_end,
-                steps_done=max(len(rows) - 1, 0), error=error or "")
+                steps_done=done, error=error or "")
     res = CosimResult(data=data, error=error, failed=failed, log=log, meta=meta)
     if pacer is not None:
         res.realtime = pacer.stats()

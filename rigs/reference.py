@@ -26,7 +26,7 @@ from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import club_head
 from fmu_src.stops import stop_energy, stop_torque
 
-from .results import to_array
+from .results import step_count, to_array
 
 
 class SimulationError(RuntimeError):
@@ -74,7 +74,7 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
         when the state stops being finite; ``.partial`` has the rows up to then.
     """
     pp = pm if plant is None else plant
-    n_steps = int(round((t_end - t0) / h))
+    n_steps = step_count(t0, t_end, h)
     nsub = substeps(h, setup.h_int_max)
     poly = polynomial(pc, pm)
     x = start_state(setup) if x0 is None else tuple(x0)
@@ -119,7 +119,7 @@ def simulate_continuous(pc, pm, setup, *, t_end=6.0, rtol=1e-10, atol=1e-10, x0=
         return control_law(y[0], y[1], y[2], y[3], pc, pm, poly).theta
 
     crossing.terminal = True
-    n_out = int(round(t_end / dt_out))
+    n_out = step_count(0.0, t_end, dt_out)
     t_eval = [k * dt_out for k in range(n_out + 1)]
     y = list(start_state(setup) if x0 is None else x0)
     t, ts, ys = 0.0, [0.0], [list(y)]

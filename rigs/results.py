@@ -42,6 +42,15 @@ UNITS = {c[0]: c[1] for c in COLUMNS}
 DTYPE = np.dtype([(n, "f8") for n in NAMES])
 
 
+def step_count(t0: float, t_end: float, h: float) -> int:
+    """Number of macro steps of length ``h`` [s] from ``t0`` that end at or before ``t_end``.
+
+    Rounded down (to 1e-9 of a step, for round-off): the last step never passes the stop
+    time an FMU was told in setupExperiment.
+    """
+    return int(math.floor((t_end - t0) / h + 1e-9))
+
+
 def to_array(rows) -> np.ndarray:
     """Structured array from a list of row tuples in :data:`NAMES` order."""
     if not rows:
