@@ -6,8 +6,9 @@
     golfrig check-plant  check a vendor plant FMU against golfrig's plant contract
     golfrig hw-emulator  run the real-time robot emulator for hardware-in-the-loop tests
 
-Every subcommand has ``--help``. Exit status: 0 success, 1 the run failed or missed a
-target, 2 bad usage or input.
+Every subcommand has ``--help``. Exit status: 0 success; 1 the run failed (an FMU error)
+or, in planned mode, the offline planner did not reach the requested v_x; 2 bad usage or
+input (a message names the value and its allowed range).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from pathlib import Path
 
 from fmu_src.params import BY_NAME, CONTROLLER_TABLE, ParameterError
 
+from .master import MasterError
+
 DEFAULT_OUT = Path("out/swing")
 DEFAULT_FMU_DIR = Path("build/fmus")
 
@@ -29,7 +32,9 @@ def _gain(text: str):
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"--gain expects NAME=VALUE, got {text!r}")
     name, value = text.split("=", 1)
-    names = {p.name for p in CONTROLLER_TABLE}
+    names = {p.name for p in CONTROLLER_TABLE} - {"mode"}
+    if name == "mode":
+        raise argparse.ArgumentTypeError("set the mode with --mode, not --gain mode=...")
     if name not in names:
         raise argparse.ArgumentTypeError(f"unknown gain {name!r}; known: {sorted(names)}")
     try:
@@ -101,12 +106,20 @@ def cmd_swing(args) -> int:
         if args.mapping:
             from .mapping import load_mapping
             mapping = load_mapping(args.mapping)
+        else:  # a foreign plant is used under its own names: set none of golfrig's
+            stub_params = {}
     print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} "
           f"rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, plant = {plant}")
     try:
         rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
                         mapping=mapping, realtime=realtime, plant_params_override=stub_params,
                         progress=None if args.quiet else progress_printer())
+    except MasterError as e:
+        print(f"golfrig swing: {e}", file=sys.stderr)
+        if args.plant not in ("golfrig", "hil") and not args.mapping:
+            print("  a plant with other names needs an SSP mapping (--mapping FILE); "
+                  f"'golfrig check-plant {args.plant}' lists what to map", file=sys.stderr)
+        return 2
     finally:
         if emulator is not None:
             from .hil.procs import stop_process
@@ -115,6 +128,10 @@ def cmd_swing(args) -> int:
             print(f"robot emulator: {text}")
     print()
     print(rep.table)
+    if rep.metrics is None:
+        print(f"golfrig swing: the {rep.result.failed} FMU failed: {rep.result.error}",
+              file=sys.stderr)
+        return 1
     try:
         from .stability import post_impact_verdict
         print(post_impact_verdict(sc.pc, sc.pm))
@@ -139,6 +156,11 @@ def cmd_swing(args) -> int:
               file=sys.stderr)
         print(f"  the {len(rep.result.data)} rows computed so far are in {rep.result.csv}",
               file=sys.stderr)
+        return 1
+    if sc.mode == "planned" and not sc.plan.get("converged", True):
+        print(f"golfrig swing: the planner did not reach v_x = {sc.pc.v_x} m/s (best "
+              f"{sc.plan['vx_planned']:.3f} m/s with E_margin = {sc.pc.E_margin:.4f}); try "
+              f"a smaller --h or other gains", file=sys.stderr)
         return 1
     return 0
 

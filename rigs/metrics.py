@@ -116,13 +116,14 @@ def format_table(m: SwingMetrics, theta_f: float, v_x: float, theta1_range) -> s
     if not math.isfinite(m.t_impact):
         rows = [("time of impact", "no impact (theta never crossed 0 upward)", "")]
     else:
-        rows = []
+        rows = [
+            ("time of impact", f"{m.t_impact:.4f}", "s"),
+            ("club-head speed at impact |v|", f"{m.v_impact:.3f}", "m/s"),
+            ("horizontal speed at impact v_x", f"{m.vx_impact:.3f}", "m/s"),
+            ("  error to requested v_x", f"{100 * (m.vx_impact / v_x - 1):+.2f}", "%"),
+            ("wrist angle at impact", f"{m.theta2_impact * DEG:.2f}", "deg"),
+        ]
     rows += [
-        ("time of impact", f"{m.t_impact:.4f}", "s"),
-        ("club-head speed at impact |v|", f"{m.v_impact:.3f}", "m/s"),
-        ("horizontal speed at impact v_x", f"{m.vx_impact:.3f}", "m/s"),
-        ("  error to requested v_x", f"{100 * (m.vx_impact / v_x - 1):+.2f}", "%"),
-        ("wrist angle at impact", f"{m.theta2_impact * DEG:.2f}", "deg"),
         ("theta at the end", f"{m.theta_end:.4f}", "rad"),
         ("  error to theta_f", f"{m.theta_err:+.4f}", "rad"),
         ("residual speeds dtheta1, dtheta2", f"{m.dtheta1_end:+.4f}, {m.dtheta2_end:+.4f}",

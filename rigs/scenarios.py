@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fmu_src.params import controller_params, plant_params, plant_setup
+from fmu_src.params import Param, controller_params, plant_params, plant_setup
 from fmu_src.signals import MODEL_PREFIX
 
 from .master import cosimulate
@@ -21,6 +21,12 @@ from .metrics import format_table, swing_metrics
 from .planner import plan_energy_margin
 
 MODES = ("literal", "planned")
+
+#: The run's own settings, checked like every parameter (name, value and range on error).
+RUN_TABLE = (
+    Param("h", "s", 1e-3, 1e-5, 0.1, "macro (communication) step", "golfrig"),
+    Param("t_end", "s", 6.0, 1e-3, 600.0, "stop time", "golfrig"),
+)
 
 
 @dataclass
@@ -45,7 +51,11 @@ def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, varian
     """
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r}; choose one of {MODES}")
+    h, t_end = (row.check(v) for row, v in zip(RUN_TABLE, (h, t_end)))
     over = dict(gains or {})
+    if "mode" in over and float(over["mode"]) != (1.0 if mode == "planned" else 0.0):
+        raise ValueError(f"gain mode = {over['mode']!r} contradicts mode = {mode!r}: set the "
+                         f"mode with mode='literal'/'planned' (--mode)")
     if v_x is not None:
         over["v_x"] = v_x
     if theta_f is not None:
@@ -53,7 +63,10 @@ def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, varian
     over["mode"] = 1.0 if mode == "planned" else 0.0
     pc = controller_params(**over)
     pm = plant_params(variant=variant, **(plant or {}))
-    return Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h)
+    sc = Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h)
+    if "E_margin" in over:  # given by the user: the planner keeps it
+        sc.plan = dict(E_margin=pc.E_margin, given=True, converged=True)
+    return sc
 
 
 def plan(sc: Scenario, log=print) -> Scenario:
@@ -101,7 +114,7 @@ def progress_printer(stream=sys.stderr, every=0.1):
 class SwingReport:
     scenario: Scenario
     result: object        # rigs.master.CosimResult
-    metrics: object       # rigs.metrics.SwingMetrics
+    metrics: object       # rigs.metrics.SwingMetrics, None when fewer than 2 rows ran
     table: str
     figures: list
     wall: float           # s, co-simulation wall time
@@ -121,10 +134,13 @@ def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=Tr
                      controller_params=cp, mapping=mapping, realtime=realtime,
                      out_csv=(out / "swing.csv") if out else None, progress=progress)
     wall = time.perf_counter() - t0
+    if len(res.data) < 2:  # the run failed before its first step: nothing to measure
+        return SwingReport(sc, res, None, "no swing: the co-simulation stopped before its "
+                           "first step", [], wall)
     m = swing_metrics(res.data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
     table = format_table(m, sc.pc.theta_f, sc.pc.v_x, (sc.pm.theta1_min, sc.pm.theta1_max))
     figs = []
-    if plots and out is not None and len(res.data) > 1:
+    if plots and out is not None:
         from .plots import swing_figures
         figs = swing_figures(res.data, out, theta_f=sc.pc.theta_f, tau1_max=sc.pm.tau1_max,
                              tau2_max=sc.pm.tau2_max, theta1_min=sc.pm.theta1_min,

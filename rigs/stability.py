@@ -129,8 +129,10 @@ def target_equilibrium(pc) -> float:
     if not qf > 1.0:
         raise ParameterError("q", pc.q, 1.0 / pc.theta_f, math.inf, "1/rad")
 
-    def g(th):
-        return th - pc.theta_f * (1.0 - math.exp(-pc.q * th))
+    w2 = pc.omega * pc.omega
+
+    def g(th):  # the spring of (18), at rest: theta - theta_f (1 - exp(-q theta))
+        return -target_acceleration(th, 0.0, 0.0, 0.0, 1, pc) / w2
 
     lo = math.log(qf) / pc.q
     if g(pc.theta_f) <= 0.0:  # exp underflowed: the root is theta_f to round-off
@@ -245,7 +247,7 @@ def analyse_target(pc, pm, theta2: float = 0.0) -> TargetReport:
     poly = polynomial(pc, pm)
     E_star, dE_star = target_energy_post(th, poly, pc.theta_f)
     eigs = np.linalg.eigvals(A_an)
-    w_eff_sq = pc.omega ** 2 * (1.0 - pc.theta_f * pc.q * math.exp(-pc.q * th))
+    w_eff_sq = -A_an[1][0]  # the stiffness of (18) at rest (its energy term is zero there)
     return TargetReport(theta_f=pc.theta_f, theta_eq=th,
                         E_eq=pseudo_energy(th, 0.0, theta2, pc.omega, pm), E_star_eq=E_star,
                         dE_star_eq=dE_star, A=A_lin, A_analytic=A_an, A_fd=A_fd,
@@ -1056,16 +1058,16 @@ def run_cli(args) -> int:
         if not (args.h > 0 and math.isfinite(args.h)):
             raise ValueError(f"--h = {args.h} s must be a finite positive macro step")
     except (ValueError, ParameterError, TypeError) as exc:
-        print(f"golfrig stability: {exc}")
+        print(f"golfrig stability: {exc}", file=sys.stderr)
         return 2
     given = ", ".join(f"{k}={v:g}" for k, v in gains.items())
     print(f"golfrig stability: mode {args.mode}, "
           + (f"gains {given}" if gains else "table defaults"))
     try:
         rep = analyse_target(pc, pm)
-    except (ParameterError, ValueError) as exc:
-        print(f"target dynamics: {exc}")
-        return 1
+    except (ParameterError, ValueError) as exc:  # gains outside the analysable range
+        print(f"golfrig stability: target dynamics: {exc}", file=sys.stderr)
+        return 2
     print(format_target(rep))
     if not args.no_check:
         ck = crosscheck_target(pc, pm)
