@@ -63,7 +63,7 @@ def empty_loop_floor(tmp: Path, n: int, repeat: int) -> float:
     md = read_model_description(str(fmu))
     slaves = []
     for name in ("p", "c"):
-        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp / name)),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         s.instantiate()
         s.setupExperiment(startTime=0.0)

@@ -30,8 +30,10 @@ printed, never asserted (the machine is shared: timing varies run to run).
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import math
+import shutil
 import sys
 import tempfile
 import time
@@ -220,6 +222,7 @@ def main(argv=None) -> int:
     import build_fmus
 
     work = Path(tempfile.mkdtemp(prefix="golfrig_hil_bench_"))
+    atexit.register(shutil.rmtree, work, True)  # the logs go with the run, also on failure
     ctrl_path = build_fmus.build()["controller"]
     stub_path = build_stub(work)
 

@@ -182,6 +182,7 @@ def test_checker_catches_a_unit_error_statically_and_in_the_probe(vendor, tmp_pa
     probed = check_plant(vendor[2], path, probe=True)
     theta2 = [f for f in probed.of("error") if f.signal == "theta2" and "x golfrig" in f.message]
     assert theta2 and "rad read as deg" in theta2[0].message, probed.format()
+    # the probe's pulse-response ratio of two RK4 runs: 1e-3 is far below the 57x it detects
     assert probed.probe["factors"]["theta2"] == pytest.approx(180 / math.pi, rel=1e-3)
 
 

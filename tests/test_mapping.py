@@ -57,6 +57,7 @@ def test_acme_mapping_follows_the_vendor_conventions():
         for name, (vname, scale, offset) in want.items():
             # 1e-15 relative: the file's decimals are the doubles of pi/180 and pi
             assert got[name].name == vname
+            # factors parsed from decimal text: equal to the float the test wrote, to 1 ulp
             assert got[name].scale == pytest.approx(scale, rel=1e-15)
             assert got[name].offset == pytest.approx(offset, rel=1e-15, abs=1e-15)
     # the start push of model R8 (-0.01 rad/s) in the vendor's deg/s
@@ -76,6 +77,7 @@ def test_unit_conversion_equals_explicit_factors():
             # SSP: unit conversion first, then the LinearTransformation; same doubles up to
             # one rounding of the composed factor
             assert a[name].name == b[name].name
+            # a write/read round trip of repr() floats is exact up to 1 ulp
             assert a[name].scale == pytest.approx(b[name].scale, rel=2e-16)
             assert a[name].offset == pytest.approx(b[name].offset, rel=2e-16, abs=1e-300)
 

@@ -88,6 +88,7 @@ def test_target_rhs_is_the_acceleration_the_law_imposes(pm, mode):
         ddtheta = dd1 + dalpha(th2, big) * dd2 - a3_term(th2, dth2, big)
         f = S.target_rhs(0.0, (out.theta, out.dtheta), None,
                          {"pc": pc, "pm": big, "theta2": th2})
+        # the first state derivative is dtheta itself: equal up to the float of one sum
         assert out.theta > 0 and out.dtheta == pytest.approx(f[0], abs=1e-15)
         # the same arithmetic in a different order: agreement to round-off
         assert ddtheta == pytest.approx(f[1], rel=1e-9, abs=1e-9)

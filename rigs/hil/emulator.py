@@ -220,7 +220,10 @@ class Emulator:
                             tau1, tau2, int(sat), status, cmd_seq))
             # 5. advance
             if not holding:
-                x = rk4(x, tau1, tau2, p, h, n_sub)
+                try:
+                    x = rk4(x, tau1, tau2, p, h, n_sub)
+                except (ValueError, OverflowError):  # an RK4 stage left the finite floats
+                    x = (math.nan,) * 4
                 step += 1
                 if not all(math.isfinite(v) for v in x):
                     counts["faults"] += 1
