@@ -316,13 +316,9 @@ class GlueSlave(Fmi2Slave):
                                f"at {old!r}{unit}")
             return
         try:
-            v = float(value)
-            ok = row.min <= v <= row.max  # also false for NaN
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            self._reject(name, f"{ParameterError(name, value, row.min, row.max, row.unit)}; "
-                               f"value kept at {old!r}{unit}")
+            v = row.check(value)  # the table's bounds (NaN is outside them)
+        except ParameterError as exc:
+            self._reject(name, f"{exc}; value kept at {old!r}{unit}")
             return
         self._accept(name, v)
         self._cache.clear()
