@@ -449,19 +449,17 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         if mapping is not None:
             for name, value in mapping.parameters.items():
                 P.set(name, value)
-        ins = {s.name: (mapping.inputs.get(s.name) if mapping else None) or _identity_link(s.name)
-               for s in (CONTROLLER_OUTPUTS[0], CONTROLLER_OUTPUTS[1])}
-        outs = {}
-        for s in CONTROLLER_INPUTS:
-            link = (mapping.outputs.get(s.name) if mapping else None) or _identity_link(s.name)
-            outs[s.name] = link
-        optional = {}
-        for name in ("tau_st", "v_head", "v_head_x", "tau1_applied", "tau2_applied"):
-            link = (mapping.outputs.get(name) if mapping else None) or _identity_link(name)
-            if P.has(link.name):
-                optional[name] = link
-        for link in list(outs.values()) + list(ins.values()):
-            P.vr(link.name)  # fail early, with the FMU's variable list, on a bad name
+        def link(side, name):  # the vendor's variable for a contract signal, or our own
+            found = getattr(mapping, side).get(name) if mapping is not None else None
+            return found or _identity_link(name)
+
+        ins = {name: link("inputs", name) for name in ("tau1", "tau2")}
+        outs = {s.name: link("outputs", s.name) for s in CONTROLLER_INPUTS}
+        optional = {name: link("outputs", name)
+                    for name in ("tau_st", "v_head", "v_head_x", "tau1_applied", "tau2_applied")
+                    if P.has(link("outputs", name).name)}
+        for lk in list(outs.values()) + list(ins.values()):
+            P.vr(lk.name)  # fail early, with the FMU's variable list, on a bad name
 
         # the controller's model of the plant (R12), for derived diagnostics
         model = {}
@@ -485,7 +483,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         ctrl_out = [s.name for s in CONTROLLER_OUTPUTS]
         get_u = C.getter(ctrl_out)
         in_lin = [ins["tau1"], ins["tau2"]]
-        set_p = P.setter([link.name for link in in_lin])
+        set_p = P.setter([lk.name for lk in in_lin])
         i_tau1, i_tau2 = ctrl_out.index("tau1"), ctrl_out.index("tau2")
         i_th, i_dth = ctrl_out.index("theta"), ctrl_out.index("dtheta")
         i_E, i_Es = ctrl_out.index("E"), ctrl_out.index("E_star")
