@@ -45,8 +45,11 @@
  *
  * 4. Leak reduction.  pythonfmu leaks ~10 kB per instantiate/free pair (measured; its reset
  *    leaks ~0.1 kB), so fmi2FreeInstance resets a live inner instance and parks it (up to
- *    GR_POOL_MAX per FMU), and fmi2Instantiate with the same instance name, resource
- *    location and visibility reuses it.  The shim pins itself in memory (RTLD_NODELETE) so
+ *    GR_POOL_MAX per FMU), and fmi2Instantiate with the same resource location and
+ *    visibility reuses it, whatever the instance name (the name is per-instantiate data: the
+ *    shim logs under the host's name, the parked Python object keeps its first one).  The
+ *    resource location repeats only when the host loads the FMU from the same folder each
+ *    time (rigs.fmu_cache unzips each FMU once per process).  The shim pins itself in memory (RTLD_NODELETE) so
  *    that the pool survives a host's dlclose/dlopen; pythonfmu's library and Python stay
  *    loaded anyway.  As with a reset, the slave's module is not re-executed on reuse:
  *    module-level state would carry over (golfrig's FMUs have none).
@@ -183,8 +186,8 @@ enum {
 /* An inner (pythonfmu) instance and what it was made with.  The inner instance gets the
    slot, never a host pointer, as its logger environment, and libc's memory functions, so it
    can outlive the gr_inst that made it: fmi2FreeInstance parks it (after an inner fmi2Reset,
-   which gives it a fresh Python object) and fmi2Instantiate with the same name, resource
-   location and visibility takes it back.  pythonfmu 0.7.0 leaks ~10 kB per
+   which gives it a fresh Python object) and fmi2Instantiate with the same resource location
+   and visibility takes it back (under any instance name).  pythonfmu 0.7.0 leaks ~10 kB per
    instantiate/free pair (the slave class is rebuilt and never released) but ~0.1 kB per
    reset. */
 typedef struct gr_slot {
@@ -690,15 +693,18 @@ static int gr_same(const char *a, const char *b) {
     return (a == NULL || b == NULL) ? a == b : strcmp(a, b) == 0;
 }
 
-/* Gives g an inner instance: a parked one made with the same arguments, else a new one.
-   The inner instance always logs (see gr_inner_logger).  Returns 0 or -1. */
+/* Gives g an inner instance: a parked one made with the same resource location and
+   visibility, else a new one.  The instance name is not compared: it is per-instantiate data
+   that only the shim uses (every message goes out under g->name, see gr_inner_logger;
+   golfrig's Python slaves never read pythonfmu's instance_name), and a master that gives
+   each instance a unique name must still get the parked one.  The inner instance always logs
+   (see gr_inner_logger).  Returns 0 or -1. */
 static int gr_attach(gr_inst *g) {
     gr_slot *slot = NULL;
     pthread_mutex_lock(&gr_load_lock);
     for (int i = 0; i < GR_POOL_MAX && slot == NULL; i++) {
         gr_slot *p = gr_pool[i];
-        if (p && p->visible == g->visible && gr_same(p->name, g->name) &&
-            gr_same(p->resources, g->resources)) {
+        if (p && p->visible == g->visible && gr_same(p->resources, g->resources)) {
             slot = p;
             gr_pool[i] = NULL;
         }
