@@ -41,21 +41,19 @@ from __future__ import annotations
 
 import gc
 import math
-import shutil
-import tempfile
 from collections import namedtuple
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from fmu_src.params import PlantParams, make_params
 from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
 from fmu_src.stops import stop_energy
 
+from .fmu_cache import FmuCache, default_cache
 from .results import step_count, to_array, write_csv
 
 COUPLINGS = ("gauss-seidel", "jacobi")
@@ -162,35 +160,41 @@ def _identity_link(name):
 class Slave:
     """One FMU instance (FMI 2.0 or 3.0 co-simulation) with name-based access."""
 
-    def __init__(self, path, role: str, log: list, logging_on=True):
+    def __init__(self, path, role: str, log: list, logging_on=True, cache=None):
         self.path = Path(path)
         self.role = role
-        self.md = read_model_description(str(self.path), validate=False)
+        self.log = log
+        self.alive = False
+        self.terminate_ok = True  # False after fmi2Error: FMI 2.0 then allows only free/reset
+        # unzipped once per process (or per caller-owned cache): the same folder each run,
+        # so the binary is loaded once and the shim can reuse its parked instances
+        extracted = (cache if cache is not None else default_cache()).get(self.path)
+        self.md = extracted.md
+        self.dir = extracted.dir
         if self.md.coSimulation is None:
             raise MasterError(f"{role} FMU {self.path.name} has no co-simulation interface")
         self.fmi3 = self.md.fmiVersion.startswith("3")
         self.vars = {v.name: v for v in self.md.modelVariables}
-        self.tmp = tempfile.mkdtemp(prefix=f"golfrig_{role}_")
-        self.log = log
-        self.alive = False
-        self.terminate_ok = True  # False after fmi2Error: FMI 2.0 then allows only free/reset
         cs = self.md.coSimulation
+        kw = dict(guid=self.md.guid, unzipDirectory=self.dir,
+                  modelIdentifier=cs.modelIdentifier, instanceName=role)
+        if self.fmi3:
+            from fmpy.fmi3 import FMU3Slave
+            self.fmu = FMU3Slave(**kw)
+            instantiate = dict(loggingOn=logging_on, logMessage=self._log3)
+        else:
+            from fmpy.fmi2 import FMU2Slave
+            dispatch = _log_dispatch()
+            kw["instanceName"] = dispatch.register(self)
+            self.fmu = FMU2Slave(**kw)
+            instantiate = dict(callbacks=dispatch.callbacks, loggingOn=logging_on)
         try:
-            self.dir = extract(str(self.path), unzipdir=self.tmp)
-            kw = dict(guid=self.md.guid, unzipDirectory=self.dir,
-                      modelIdentifier=cs.modelIdentifier, instanceName=role)
-            if self.fmi3:
-                from fmpy.fmi3 import FMU3Slave
-                self.fmu = FMU3Slave(**kw)
-                self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
-            else:
-                from fmpy.fmi2 import FMU2Slave
-                dispatch = _log_dispatch()
-                kw["instanceName"] = dispatch.register(self)
-                self.fmu = FMU2Slave(**kw)
-                self.fmu.instantiate(callbacks=dispatch.callbacks, loggingOn=logging_on)
+            self.fmu.instantiate(**instantiate)
         except Exception:
-            shutil.rmtree(self.tmp, ignore_errors=True)  # nothing left behind on failure
+            try:
+                self.fmu.freeLibrary()  # nothing left loaded twice on failure
+            except Exception:  # noqa: BLE001 - the instantiate error is the one to report
+                pass
             raise
         self.alive = True
         variable = getattr(cs, "canHandleVariableCommunicationStepSize", True)
@@ -364,7 +368,8 @@ class Slave:
             self.alive = False  # fatal, or an unknown failure inside the call
 
     def close(self, terminate=True):
-        """Terminate (when allowed) and free the instance, then delete its unzipped files."""
+        """Terminate (when allowed) and free the instance. Its unzipped files belong to the
+        :class:`~rigs.fmu_cache.FmuCache` and stay for the next instance."""
         try:
             if self.alive and terminate and self.terminate_ok:
                 self.fmu.terminate()
@@ -374,7 +379,6 @@ class Slave:
             pass
         finally:
             self.alive = False
-            shutil.rmtree(self.tmp, ignore_errors=True)
 
 
 def _last_error(log, role, exc) -> str:
@@ -388,7 +392,8 @@ def _last_error(log, role, exc) -> str:
 
 def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=None,
                controller_params=None, mapping=None, realtime=False, out_csv=None,
-               progress=None, logging_on=True, coupling="gauss-seidel") -> CosimResult:
+               progress=None, logging_on=True, coupling="gauss-seidel",
+               fmu_cache: FmuCache | None = None) -> CosimResult:
     """Co-simulate ``plant`` and ``controller`` FMUs (paths) and return the result.
 
     Parameters
@@ -404,6 +409,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     out_csv : path-like, optional      CSV written at the end, also after a failure
     progress : callable(k, n), optional
     coupling : "gauss-seidel" (default: no delay) or "jacobi" (one step of input delay)
+    fmu_cache : rigs.fmu_cache.FmuCache, optional
+                                       where the FMUs are unzipped (once each); default:
+                                       the process's :func:`rigs.fmu_cache.default_cache`
     """
     if coupling not in COUPLINGS:
         raise MasterError(f"coupling = {coupling!r}; choose one of {COUPLINGS}")
@@ -424,9 +432,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     gc_was_enabled = False
     done = 0  # completed macro steps (both FMUs stepped)
     try:
-        slaves["plant"] = P = Slave(plant, "plant", log, logging_on)
+        slaves["plant"] = P = Slave(plant, "plant", log, logging_on, fmu_cache)
         role = "controller"
-        slaves["controller"] = C = Slave(controller, "controller", log, logging_on)
+        slaves["controller"] = C = Slave(controller, "controller", log, logging_on, fmu_cache)
         role = "plant"
         if P.fixed_step is not None:
             ratio = h / P.fixed_step
