@@ -1,0 +1,120 @@
+"""Many swings in one process: memory and memory maps stay flat (issue 9, item 1).
+
+Each co-simulation used to unzip the FMUs into a new folder and load a new copy of their
+binaries, which stayed mapped: ~0.9 MB of RSS and 26 memory maps per swing, until the
+kernel's map limit aborted the process after ~2,500 swings. Now each FMU is unzipped once
+per process (rigs.fmu_cache) and the shim hands its parked instances to the next
+fmi2Instantiate whatever the instance name. ``benchmarks/soak.py`` runs 10,000 swings;
+this test runs 300 and bounds the growth.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+
+import numpy as np
+
+from rigs.fmu_cache import FmuCache
+from rigs.master import Slave, cosimulate
+from rigs.scenarios import fmu_parameters, paper_scenario
+
+H = 1e-3
+T_END = 0.02  # s: 20 macro steps are enough to make every FMI call of a swing
+WARMUP = 30   # swings before the baseline (first loads, allocator and shim pool warm-up)
+SWINGS = 300
+
+
+def _rss() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def _maps() -> int:
+    with open("/proc/self/maps") as f:
+        return sum(1 for _ in f)
+
+
+def _params():
+    sc = paper_scenario("planned", h=H, t_end=T_END)
+    sc.pc = sc.pc._replace(E_margin=1.011)  # fixed: no planner run needed
+    return fmu_parameters(sc)
+
+
+def test_300_swings_keep_rss_and_map_count_flat(built_fmus):
+    pp, cp = _params()
+
+    def swing():
+        r = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=T_END, h=H,
+                       plant_params=pp, controller_params=cp)
+        assert r.error is None, r.error
+        return r.data
+
+    first = swing()
+    for _ in range(WARMUP - 1):
+        swing()
+    rss0, maps0 = _rss(), _maps()
+    for _ in range(SWINGS):
+        last = swing()
+    d_rss, d_maps = _rss() - rss0, _maps() - maps0
+    # the same swing gives the same rows, bit for bit (no state carried over by the
+    # reused, reset instances)
+    assert last.tobytes() == first.tobytes()
+    # the old leak was 26 maps per swing (7,800 here); 20 leaves room for the allocator
+    # mapping a new arena or two (measured: 0 after the warm-up)
+    assert d_maps < 20, f"{d_maps} new memory maps after {SWINGS} swings"
+    # the old leak was ~900 kB per swing (270 MB here); without the shim's instance reuse
+    # pythonfmu alone leaks ~25 kB per swing (7.5 MB here); 3 MB separates the two and
+    # leaves room for allocator noise (measured: 0.2-0.7 MB over 2,000-10,000 swings)
+    assert d_rss < 3e6, f"RSS grew {d_rss / 1e6:.2f} MB over {SWINGS} swings"
+
+
+def test_cache_unzips_each_fmu_once_and_again_when_it_changes(built_fmus, tmp_path):
+    pp, cp = _params()
+    with FmuCache(tmp_path / "cache") as cache:
+        for _ in range(3):
+            r = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=T_END, h=H,
+                           plant_params=pp, controller_params=cp, fmu_cache=cache)
+            assert r.error is None, r.error
+        assert cache.extractions == 2  # plant and controller, once each
+        # a changed file is unzipped anew (the old folder is kept for live instances)
+        copy = tmp_path / "plant_copy.fmu"
+        copy.write_bytes(built_fmus["plant"].read_bytes())
+        assert cache.get(copy).dir == cache.get(built_fmus["plant"]).dir  # same bytes
+        with zipfile.ZipFile(copy, "a") as z:  # the same FMU plus one file: other bytes
+            z.writestr("documentation/changed.txt", "rebuilt")
+        assert cache.get(copy).dir != cache.get(built_fmus["plant"]).dir
+        assert cache.extractions == 3
+        root = cache.root
+    assert not root.exists()  # close() removes every extracted folder
+
+
+def test_two_live_instances_of_one_fmu_are_independent(built_fmus):
+    # two plants from the same unzipped folder at once (the second cannot take the first's
+    # pooled instance): each must follow its own start state, as a plant run alone does
+    log: list = []
+
+    def run(slaves, n=50):
+        outs = []
+        for s, th in slaves:
+            s.set("theta1_0", th)
+            s.set("tau1", 0.0)
+            s.set("tau2", 0.0)
+            s.initialize(0.0, 1.0)
+        getters = [s.getter(["theta1", "theta2", "dtheta1", "dtheta2"]) for s, _ in slaves]
+        for k in range(n):
+            for s, _ in slaves:
+                s.do_step(k * H, H)
+        outs = [np.array(g()) for g in getters]
+        for s, _ in slaves:
+            s.close()
+        return outs
+
+    a, b = (Slave(built_fmus["plant"], "plant", log) for _ in range(2))
+    out_a, out_b = run([(a, 0.3), (b, -0.6)])
+    alone_b, = run([(Slave(built_fmus["plant"], "plant", log), -0.6)])
+    assert not any(" ERROR " in ln or " FATAL " in ln for ln in log), log
+    assert out_a[0] != out_b[0]  # different start angles, different states
+    # the same operations on the same start state: bit-identical, with or without a
+    # second instance alive beside it
+    assert out_b.tobytes() == alone_b.tobytes()
