@@ -34,7 +34,14 @@ recorded in ``CosimResult.plant_extra``.
 On an FMU error (fmpy raises for fmi2Discard/fmi2Error/fmi2Fatal) the master stops calling
 that FMU at once (after a fatal status a further call may crash the process), terminates
 and frees the other one, keeps every row computed so far, writes them to the CSV and
-reports the FMU's own log message in ``CosimResult.error``.
+reports the FMU's own log message in ``CosimResult.error``. A ``should_stop`` hook (e.g. a
+flag set by a SIGINT/SIGTERM handler) is asked before each step; when it says stop, the
+run ends the same way, with ``CosimResult.interrupted`` set and no FMU blamed.
+
+Memory: the result table (n_steps + 1 rows) is allocated once and filled in place, so a
+long run's memory is the table's (160 B per row) and nothing per step; each FMU is unzipped
+once per process (:mod:`rigs.fmu_cache`) and loaded from the same folder every run, so
+thousands of runs in one process do not pile up copies of the FMU binaries.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from __future__ import annotations
 import gc
 import math
 from collections import namedtuple
+from collections.abc import Callable
 from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,7 +62,7 @@ from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
 from fmu_src.stops import stop_energy
 
 from .fmu_cache import FmuCache, default_cache
-from .results import step_count, to_array, write_csv
+from .results import DTYPE, step_count, write_csv
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 #: Health outputs of a hardware link (the HIL stub's), recorded when the plant has them.
@@ -72,13 +80,16 @@ class CosimResult:
     """What :func:`cosimulate` returns."""
 
     data: np.ndarray                 # rigs.results structured array, time first
-    error: str | None = None         # None, or the failing FMU's own message
-    failed: str | None = None        # "plant" or "controller" when ``error``
+    error: str | None = None         # None, the failing FMU's own message, or "interrupted
+                                     # at t = ... s" (``should_stop``)
+    failed: str | None = None        # "plant", "controller" (or "master": should_stop
+                                     # raised) on a failure; None when interrupted
     log: list = field(default_factory=list)   # FMU log lines "[plant] STATUS category: msg"
     meta: dict = field(default_factory=dict)
     csv: Path | None = None
     realtime: dict | None = None     # pacing statistics in real-time mode
     plant_extra: np.ndarray | None = None  # extra plant outputs (HIL health), time first
+    interrupted: bool = False        # stopped early by ``should_stop``
 
 
 _Identity = namedtuple("_Identity", "name scale offset")  # same fields as rigs.mapping.Link
@@ -393,6 +404,7 @@ def _last_error(log, role, exc) -> str:
 def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=None,
                controller_params=None, mapping=None, realtime=False, out_csv=None,
                progress=None, logging_on=True, coupling="gauss-seidel",
+               should_stop: Callable[[], bool] | None = None,
                fmu_cache: FmuCache | None = None) -> CosimResult:
     """Co-simulate ``plant`` and ``controller`` FMUs (paths) and return the result.
 
@@ -409,6 +421,13 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     out_csv : path-like, optional      CSV written at the end, also after a failure
     progress : callable(k, n), optional
     coupling : "gauss-seidel" (default: no delay) or "jacobi" (one step of input delay)
+    should_stop : callable() -> bool, optional
+                                       asked once per macro step, before the step (e.g. a
+                                       flag a SIGINT/SIGTERM handler sets); True stops the
+                                       run cleanly: no further FMU call but terminate and
+                                       free, the rows so far kept (and written to
+                                       ``out_csv``), ``interrupted = True``, ``error =
+                                       "interrupted at t = ... s"``, ``failed = None``
     fmu_cache : rigs.fmu_cache.FmuCache, optional
                                        where the FMUs are unzipped (once each); default:
                                        the process's :func:`rigs.fmu_cache.default_cache`
@@ -423,12 +442,17 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     n_steps = step_count(t0, t_end, h)
     log: list = []
     slaves = {}
-    rows: list = []
+    # the result table, allocated once (pages are touched only as rows are written) and
+    # written row by row through a 2-D float view: no per-step lists kept
+    data = np.zeros(n_steps + 1, dtype=DTYPE)
+    buf = data.view(np.float64).reshape(n_steps + 1, len(DTYPE.names))
+    written = 0  # rows of ``data`` filled
     error = failed = None
+    interrupted = False
     pacer = None
     role = "plant"
     health: list = []
-    extra_rows: list = []
+    extra = hbuf = None
     gc_was_enabled = False
     done = 0  # completed macro steps (both FMUs stepped)
     try:
@@ -449,6 +473,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                               f"({P.fixed_step} s); the master does not change it")
         health = [n for n in HEALTH_NAMES if P.has(n)] if hil else []
         get_health = P.getter(health) if health else None
+        if health:
+            extra = np.zeros(n_steps + 1, dtype=[("time", "f8")] + [(n, "f8") for n in health])
+            hbuf = extra.view(np.float64).reshape(n_steps + 1, 1 + len(health))
         # parameters
         for name, value in (controller_params or {}).items():
             C.set(name, value)
@@ -511,18 +538,34 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         from fmu_src.kinematics import club_head
         from fmu_src.stops import stop_torque
 
+        # the plant's optional outputs, by position in raw[4:] (None: not provided)
+        def opt(name):
+            return opt_names.index(name) if name in opt_names else None
+
+        j_st, j_vh, j_vhx = opt("tau_st"), opt("v_head"), opt("v_head_x")
+        j_a1, j_a2 = opt("tau1_applied"), opt("tau2_applied")
+        head_from_plant = j_vh is not None and j_vhx is not None
+        identity_y = all(lin == (1.0, 0.0) for lin in out_lin + opt_lin)
+        in_s1, in_o1 = in_lin[0].scale, in_lin[0].offset
+        in_s2, in_o2 = in_lin[1].scale, in_lin[1].offset
+        stop = should_stop
+
         for k in range(n_steps + 1):
             t = t0 + k * h
             if pacer is not None and not hil:
                 pacer.wait_until(k)
             role = "plant"
             raw = get_y()  # y_k, and the torques the plant applied over the last step
-            y = [s * v + o for v, (s, o) in zip(raw[:4], out_lin)]
-            extra = {n: s * v + o for n, v, (s, o) in zip(opt_names, raw[4:], opt_lin)}
+            if identity_y:  # golfrig's own plant: no unit or sign conversion
+                y, ex = raw[:4], raw[4:]
+            else:
+                y = [s * v + o for v, (s, o) in zip(raw[:4], out_lin)]
+                ex = [s * v + o for v, (s, o) in zip(raw[4:], opt_lin)]
             if not all(math.isfinite(v) for v in y):
                 raise FloatingPointError(f"plant output not finite at t = {t:.6g} s: {y}")
-            if has_applied and rows:
-                rows[-1][7], rows[-1][8] = extra["tau1_applied"], extra["tau2_applied"]
+            if has_applied and k:  # row k-1's applied torques arrive with y_k
+                buf[k - 1, 7] = ex[j_a1]
+                buf[k - 1, 8] = ex[j_a2]
             role = "controller"
             set_c(y)
             u = get_u()
@@ -536,21 +579,27 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)
             tau2a = min(max(tau2c, -pm.tau2_max), pm.tau2_max)
             th1, th2, w1, w2 = y
-            if "v_head" in extra and "v_head_x" in extra:
-                vh, vhx = extra["v_head"], extra["v_head_x"]
+            if head_from_plant:
+                vh, vhx = ex[j_vh], ex[j_vhx]
             else:  # derived from the controller's model
                 _, _, vx, vy = club_head(th1, th2, w1, w2, pm)
                 vh, vhx = math.hypot(vx, vy), vx
-            tst = extra["tau_st"] if "tau_st" in extra else stop_torque(th2, w2, pm)
-            rows.append([t, th1, th2, w1, w2, tau1c, tau2c, tau1a, tau2a, tst,
-                         u[i_th], u[i_dth], u[i_E], u[i_Es], stop_energy(th2, pm),
-                         u[i_ph], u[i_comp], u[i_over], vh, vhx])
+            tst = ex[j_st] if j_st is not None else stop_torque(th2, w2, pm)
+            buf[k] = (t, th1, th2, w1, w2, tau1c, tau2c, tau1a, tau2a, tst,
+                      u[i_th], u[i_dth], u[i_E], u[i_Es], stop_energy(th2, pm),
+                      u[i_ph], u[i_comp], u[i_over], vh, vhx)
             if get_health is not None:
-                extra_rows.append((t, *get_health()))
+                hbuf[k, 0] = t
+                hbuf[k, 1:] = get_health()
+            written = k + 1
             if k < n_steps:
+                role = "master"
+                if stop is not None and stop():
+                    interrupted = True
+                    error = f"interrupted at t = {t:.6g} s"
+                    break
                 role = "plant"
-                set_p([in_lin[0].scale * tau1c + in_lin[0].offset,
-                       in_lin[1].scale * tau2c + in_lin[1].offset])
+                set_p([in_s1 * tau1c + in_o1, in_s2 * tau2c + in_o2])
                 if pacer is not None and hil and k >= 1:
                     pacer.mark(k)  # command k against the robot tick it is meant for
                 P.do_step(t, h)
@@ -575,15 +624,16 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             gc.enable()
         for s in slaves.values():
             s.close()
-    data = to_array([tuple(r) for r in rows])
+    # the rows done, without keeping the unused part of the preallocated table alive
+    data = data if written == len(data) else data[:written].copy()
     meta = dict(plant=str(plant), controller=str(controller), h=h, t0=t0, t_end=t_end,
                 steps_done=done, error=error or "")
-    res = CosimResult(data=data, error=error, failed=failed, log=log, meta=meta)
+    res = CosimResult(data=data, error=error, failed=failed, log=log, meta=meta,
+                      interrupted=interrupted)
     if pacer is not None:
         res.realtime = pacer.stats()
     if health:
-        res.plant_extra = np.array(extra_rows, dtype=[("time", "f8")] + [(n, "f8")
-                                                                        for n in health])
+        res.plant_extra = extra if written == len(extra) else extra[:written].copy()
     if out_csv is not None:
         res.csv = write_csv(out_csv, data, meta)
     return res

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -58,19 +60,58 @@ def to_array(rows) -> np.ndarray:
     return np.rec.fromrecords(rows, dtype=DTYPE).view(np.ndarray)
 
 
+def _umask() -> int:
+    """The process's file-creation mask, read without changing it (Linux), else 0o022."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o022
+
+
 def write_csv(path, data: np.ndarray, meta: dict | None = None) -> Path:
     """Write ``data`` as CSV with a header row ``name [unit]``; ``meta`` as ``# k = v``
-    comment lines first. Returns the path."""
+    comment lines first. Returns the path.
+
+    Atomic: the file is written to a temp file in the same folder, flushed to disk and
+    renamed over ``path`` (``os.replace``), so a reader (or a second run writing the same
+    path at the same time) sees either the old file or one complete new one, never a mix or
+    a truncated file; the last writer wins. A failed write leaves ``path`` untouched.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
-        for k, v in (meta or {}).items():
-            f.write(f"# {k} = {v}\n")
-        w = csv.writer(f)
-        names = data.dtype.names
-        w.writerow([f"{n} [{UNITS.get(n, '')}]" for n in names])
-        for row in data:
-            w.writerow([repr(float(v)) if math.isfinite(v) else str(v) for v in row])
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())  # as open() would have made it, not mkstemp's 0600
+        with os.fdopen(fd, "w", newline="") as f:
+            for k, v in (meta or {}).items():
+                f.write(f"# {k} = {v}\n")
+            w = csv.writer(f)
+            names = data.dtype.names
+            w.writerow([f"{n} [{UNITS.get(n, '')}]" for n in names])
+            for row in data.tolist():  # rows of Python numbers
+                w.writerow([repr(float(v)) if math.isfinite(v) else str(float(v))
+                            for v in row])
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    try:  # make the rename itself durable (best effort: not every filesystem allows it)
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass
     return path
 
 
