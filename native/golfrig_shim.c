@@ -20,7 +20,9 @@
  *    $GOLFRIG_PYTHONHOME as home if set, the recorded site directories appended to sys.path,
  *    and no signal handlers (Py_InitializeEx(0): the host keeps its own SIGINT).  It then
  *    releases the GIL, which pythonfmu takes per call.  Python is never finalised.
- *    Then the inner library is dlopen'ed (RTLD_LOCAL) and its fmi2* functions resolved.
+ *    Then the inner library is dlopen'ed (RTLD_LOCAL) and its fmi2* functions resolved, and
+ *    an exit handler is registered that releases pythonfmu's interpreter state once
+ *    (pythonfmu 0.7.0 releases it twice at exit and corrupts the heap: see gr_at_exit).
  *    Any failure is logged through the host's logger and fmi2Instantiate returns NULL.
  *
  * 2. Validation, from a table generated at build time from modelDescription.xml
@@ -512,6 +514,25 @@ static int gr_load_python(const gr_config *cfg, char *err, size_t cap) {
     return gr_init_python(&py, cfg, err, cap);
 }
 
+/* pythonfmu 0.7.0 releases its process-wide PyState twice at exit: the C++ destructor of
+   its global std::shared_ptr (an exit handler registered when the library is loaded) frees
+   the control block without clearing the pointer, then the library's destructor function
+   finalizePythonInterpreter() resets the same shared_ptr and decrements a counter inside
+   the freed block (valgrind: "Invalid read of size 4 ... inside a block of size 128 free'd"
+   in _dl_fini).  Whether that write lands on heap metadata depends on the allocator's
+   state, hence the intermittent "corrupted double-linked list" / "corrupted unsorted
+   chunks" abort at exit (rc 134).  The shim registers its own exit handler after loading
+   the inner library, so it runs first (exit handlers run in reverse order), and calls
+   finalizePythonInterpreter() once: one release, the pointer cleared, and the two later
+   releases then find nothing to do. */
+static void (*gr_inner_finalize)(void);
+
+static void gr_at_exit(void) {
+    void (*fin)(void) = gr_inner_finalize;
+    gr_inner_finalize = NULL;
+    if (fin != NULL) fin();
+}
+
 /* Loads Python and the inner library once per process. Returns 0 or -1 + err. */
 static int gr_load(char *err, size_t cap) {
     pthread_mutex_lock(&gr_load_lock);
@@ -566,6 +587,8 @@ static int gr_load(char *err, size_t cap) {
         snprintf(err, cap, "the pythonfmu library %s does not export %s", inner, missing);
         goto out; /* h stays loaded: harmless, and dlclose of pythonfmu may finalise Python */
     }
+    if (GR_SYM(h, gr_inner_finalize, "finalizePythonInterpreter") != NULL)
+        atexit(gr_at_exit); /* after the inner library's own exit handlers: runs before them */
     gr_loaded = 1;
     rc = 0;
 out:

@@ -278,6 +278,9 @@ class Slave:
             gr, gi, gb = (self._raw_get("Real", reals), self._raw_get("Integer", ints),
                           self._raw_get("Boolean", bools))
 
+        if not ints and not bools:  # Reals only (the plant's outputs): floats as read
+            return lambda: gr(reals)
+
         def get():
             vals = (gr(reals) if reals else [], gi(ints) if ints else [],
                     gb(bools) if bools else [])
@@ -379,17 +382,42 @@ class Slave:
             self.alive = False  # fatal, or an unknown failure inside the call
 
     def close(self, terminate=True):
-        """Terminate (when allowed) and free the instance. Its unzipped files belong to the
-        :class:`~rigs.fmu_cache.FmuCache` and stay for the next instance."""
+        """Terminate (when allowed) and free the instance, then unload the binary. Its
+        unzipped files belong to the :class:`~rigs.fmu_cache.FmuCache` and stay for the
+        next instance."""
         try:
             if self.alive and terminate and self.terminate_ok:
                 self.fmu.terminate()
-            if self.alive:
+            if self.alive and self.fmi3:
                 self.fmu.freeInstance()
+            elif self.alive:
+                self.fmu.fmi2FreeInstance(self.fmu.component)
+                self._release_pythonfmu_state()
+                self.fmu.freeLibrary()
+            elif not self.fmi3:  # never called again (fatal): the binary stays loaded
+                self._release_pythonfmu_state()
         except Exception:  # noqa: BLE001 - a failing FMU must not hide the first error
             pass
         finally:
             self.alive = False
+
+    def _release_pythonfmu_state(self):
+        """Work around a double release in a plain pythonfmu 0.7.0 binary.
+
+        Its global ``std::shared_ptr<PyState>`` is freed by a C++ exit handler when the
+        library is unloaded (dlclose, or process exit) and then released again by the
+        library's destructor function ``finalizePythonInterpreter``, which writes into the
+        freed block: intermittent heap corruption, seen as glibc's "corrupted double-linked
+        list" abort (valgrind: "Invalid read ... inside a block of size 128 free'd" in
+        ``_dl_fini``). Calling ``finalizePythonInterpreter`` once before the unload
+        releases the state (its idle worker thread stops; in a Python host it owns no
+        interpreter) and clears the pointer, so both later releases find nothing; a next
+        instance simply makes a new one. A shimmed binary does this itself and does not
+        export the symbol, so nothing happens for it here."""
+        fin = getattr(getattr(self.fmu, "dll", None), "finalizePythonInterpreter", None)
+        if fin is not None:
+            fin.restype, fin.argtypes = None, []
+            fin()
 
 
 def _last_error(log, role, exc) -> str:
@@ -549,6 +577,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         in_s1, in_o1 = in_lin[0].scale, in_lin[0].offset
         in_s2, in_o2 = in_lin[1].scale, in_lin[1].offset
         stop = should_stop
+        isfinite = math.isfinite
 
         for k in range(n_steps + 1):
             t = t0 + k * h
@@ -561,7 +590,8 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             else:
                 y = [s * v + o for v, (s, o) in zip(raw[:4], out_lin)]
                 ex = [s * v + o for v, (s, o) in zip(raw[4:], opt_lin)]
-            if not all(math.isfinite(v) for v in y):
+            th1, th2, w1, w2 = y
+            if not (isfinite(th1) and isfinite(th2) and isfinite(w1) and isfinite(w2)):
                 raise FloatingPointError(f"plant output not finite at t = {t:.6g} s: {y}")
             if has_applied and k:  # row k-1's applied torques arrive with y_k
                 buf[k - 1, 7] = ex[j_a1]
@@ -578,7 +608,6 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             # for a plant without them, and at the last row) the clip of the command
             tau1a = min(max(tau1c, -pm.tau1_max), pm.tau1_max)
             tau2a = min(max(tau2c, -pm.tau2_max), pm.tau2_max)
-            th1, th2, w1, w2 = y
             if head_from_plant:
                 vh, vhx = ex[j_vh], ex[j_vhx]
             else:  # derived from the controller's model
