@@ -169,7 +169,12 @@ def _identity_link(name):
 
 
 class Slave:
-    """One FMU instance (FMI 2.0 or 3.0 co-simulation) with name-based access."""
+    """One FMU instance (FMI 2.0 or 3.0 co-simulation) with name-based access.
+
+    The FMU is loaded from its folder in ``cache`` (a :class:`~rigs.fmu_cache.FmuCache`;
+    default: the process's), so every instance of one FMU file shares one unzipped copy
+    and one loaded binary; :meth:`close` frees the instance and leaves the folder.
+    """
 
     def __init__(self, path, role: str, log: list, logging_on=True, cache=None):
         self.path = Path(path)
