@@ -20,7 +20,9 @@
  *    $GOLFRIG_PYTHONHOME as home if set, the recorded site directories appended to sys.path,
  *    and no signal handlers (Py_InitializeEx(0): the host keeps its own SIGINT).  It then
  *    releases the GIL, which pythonfmu takes per call.  Python is never finalised.
- *    Then the inner library is dlopen'ed (RTLD_LOCAL) and its fmi2* functions resolved.
+ *    Then the inner library is dlopen'ed (RTLD_LOCAL) and its fmi2* functions resolved, and
+ *    an exit handler is registered that releases pythonfmu's interpreter state once
+ *    (pythonfmu 0.7.0 releases it twice at exit and corrupts the heap: see gr_at_exit).
  *    Any failure is logged through the host's logger and fmi2Instantiate returns NULL.
  *
  * 2. Validation, from a table generated at build time from modelDescription.xml
@@ -45,8 +47,11 @@
  *
  * 4. Leak reduction.  pythonfmu leaks ~10 kB per instantiate/free pair (measured; its reset
  *    leaks ~0.1 kB), so fmi2FreeInstance resets a live inner instance and parks it (up to
- *    GR_POOL_MAX per FMU), and fmi2Instantiate with the same instance name, resource
- *    location and visibility reuses it.  The shim pins itself in memory (RTLD_NODELETE) so
+ *    GR_POOL_MAX per FMU), and fmi2Instantiate with the same resource location and
+ *    visibility reuses it, whatever the instance name (the name is per-instantiate data: the
+ *    shim logs under the host's name, the parked Python object keeps its first one).  The
+ *    resource location repeats only when the host loads the FMU from the same folder each
+ *    time (rigs.fmu_cache unzips each FMU once per process).  The shim pins itself in memory (RTLD_NODELETE) so
  *    that the pool survives a host's dlclose/dlopen; pythonfmu's library and Python stay
  *    loaded anyway.  As with a reset, the slave's module is not re-executed on reuse:
  *    module-level state would carry over (golfrig's FMUs have none).
@@ -183,8 +188,8 @@ enum {
 /* An inner (pythonfmu) instance and what it was made with.  The inner instance gets the
    slot, never a host pointer, as its logger environment, and libc's memory functions, so it
    can outlive the gr_inst that made it: fmi2FreeInstance parks it (after an inner fmi2Reset,
-   which gives it a fresh Python object) and fmi2Instantiate with the same name, resource
-   location and visibility takes it back.  pythonfmu 0.7.0 leaks ~10 kB per
+   which gives it a fresh Python object) and fmi2Instantiate with the same resource location
+   and visibility takes it back (under any instance name).  pythonfmu 0.7.0 leaks ~10 kB per
    instantiate/free pair (the slave class is rebuilt and never released) but ~0.1 kB per
    reset. */
 typedef struct gr_slot {
@@ -509,6 +514,25 @@ static int gr_load_python(const gr_config *cfg, char *err, size_t cap) {
     return gr_init_python(&py, cfg, err, cap);
 }
 
+/* pythonfmu 0.7.0 releases its process-wide PyState twice at exit: the C++ destructor of
+   its global std::shared_ptr (an exit handler registered when the library is loaded) frees
+   the control block without clearing the pointer, then the library's destructor function
+   finalizePythonInterpreter() resets the same shared_ptr and decrements a counter inside
+   the freed block (valgrind: "Invalid read of size 4 ... inside a block of size 128 free'd"
+   in _dl_fini).  Whether that write lands on heap metadata depends on the allocator's
+   state, hence the intermittent "corrupted double-linked list" / "corrupted unsorted
+   chunks" abort at exit (rc 134).  The shim registers its own exit handler after loading
+   the inner library, so it runs first (exit handlers run in reverse order), and calls
+   finalizePythonInterpreter() once: one release, the pointer cleared, and the two later
+   releases then find nothing to do. */
+static void (*gr_inner_finalize)(void);
+
+static void gr_at_exit(void) {
+    void (*fin)(void) = gr_inner_finalize;
+    gr_inner_finalize = NULL;
+    if (fin != NULL) fin();
+}
+
 /* Loads Python and the inner library once per process. Returns 0 or -1 + err. */
 static int gr_load(char *err, size_t cap) {
     pthread_mutex_lock(&gr_load_lock);
@@ -563,6 +587,8 @@ static int gr_load(char *err, size_t cap) {
         snprintf(err, cap, "the pythonfmu library %s does not export %s", inner, missing);
         goto out; /* h stays loaded: harmless, and dlclose of pythonfmu may finalise Python */
     }
+    if (GR_SYM(h, gr_inner_finalize, "finalizePythonInterpreter") != NULL)
+        atexit(gr_at_exit); /* after the inner library's own exit handlers: runs before them */
     gr_loaded = 1;
     rc = 0;
 out:
@@ -690,15 +716,18 @@ static int gr_same(const char *a, const char *b) {
     return (a == NULL || b == NULL) ? a == b : strcmp(a, b) == 0;
 }
 
-/* Gives g an inner instance: a parked one made with the same arguments, else a new one.
-   The inner instance always logs (see gr_inner_logger).  Returns 0 or -1. */
+/* Gives g an inner instance: a parked one made with the same resource location and
+   visibility, else a new one.  The instance name is not compared: it is per-instantiate data
+   that only the shim uses (every message goes out under g->name, see gr_inner_logger;
+   golfrig's Python slaves never read pythonfmu's instance_name), and a master that gives
+   each instance a unique name must still get the parked one.  The inner instance always logs
+   (see gr_inner_logger).  Returns 0 or -1. */
 static int gr_attach(gr_inst *g) {
     gr_slot *slot = NULL;
     pthread_mutex_lock(&gr_load_lock);
     for (int i = 0; i < GR_POOL_MAX && slot == NULL; i++) {
         gr_slot *p = gr_pool[i];
-        if (p && p->visible == g->visible && gr_same(p->name, g->name) &&
-            gr_same(p->resources, g->resources)) {
+        if (p && p->visible == g->visible && gr_same(p->resources, g->resources)) {
             slot = p;
             gr_pool[i] = NULL;
         }
