@@ -2,7 +2,8 @@
 
 Fig. 6 input torques, Fig. 7 stop torque, Fig. 8 joint angles, Fig. 9 angular velocities,
 Fig. 10 pseudo energy against its target, Fig. 11 stop elastic energy. Each is written as
-its own PNG (Agg backend, no display needed) and all six as one overview sheet.
+its own PNG (Agg backend, no display needed) and all six as one overview sheet; each file
+is written atomically (:func:`rigs.atomic.atomic_path`).
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from .atomic import atomic_path
 
 DEG = 180.0 / np.pi
 
@@ -70,7 +73,8 @@ def swing_figures(data: np.ndarray, out_dir, *, theta_f: float, tau1_max: float,
         draw(ax, name, ttl, ylabel, curves, hlines)
         fig.tight_layout()
         p = out / f"{name}.png"
-        fig.savefig(p, dpi=110)
+        with atomic_path(p) as tmp:  # a concurrent reader never sees half a PNG
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
         paths.append(p)
     fig, axes = plt.subplots(3, 2, figsize=(13, 11))
@@ -80,7 +84,8 @@ def swing_figures(data: np.ndarray, out_dir, *, theta_f: float, tau1_max: float,
         fig.suptitle(title)
     fig.tight_layout()
     p = out / "swing_overview.png"
-    fig.savefig(p, dpi=90)
+    with atomic_path(p) as tmp:
+        fig.savefig(tmp, dpi=90)
     plt.close(fig)
     paths.append(p)
     return paths
