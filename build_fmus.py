@@ -6,9 +6,11 @@ Usage::
     python build_fmus.py --force -o out/fmus  # rebuild into another folder
     python build_fmus.py --crosscheck tests/crosscheck   # (re)write the cross-check set
 
-Output: ``<out>/GolfrigPlant.fmu`` and ``<out>/GolfrigController.fmu`` (default
-``build/fmus/``, gitignored). Importable: :func:`build` returns ``{"plant": Path,
-"controller": Path}``.
+Output: ``<out>/GolfrigPlant.fmu``, ``<out>/GolfrigController.fmu`` and
+``<out>/GolfrigHilStub.fmu`` (default ``build/fmus/``, gitignored). Each is written under a
+temporary name and moved into place when finished; builders into one folder take turns
+(a lock on ``<out>/.build.lock``), so two builds at once cannot corrupt an FMU.
+Importable: :func:`build` returns ``{"plant": Path, "controller": Path, "hil_stub": Path}``.
 
 Each FMU bundles the ``fmu_src`` package. Its content hash (sha256 over the sorted relative
 paths and contents of every bundled file) is written to ``resources/fmu_src.sha256``, to the
@@ -58,6 +60,8 @@ FMU_SRC = ROOT / "fmu_src"
 DEFAULT_OUT = ROOT / "build" / "fmus"
 HASH_ENTRY = "resources/fmu_src.sha256"
 BUILD_ENTRY = "resources/golfrig_build.txt"
+#: Advisory lock file of a build folder (concurrent builders queue on it).
+BUILD_LOCK = ".build.lock"
 #: name -> (entry script, model class); the keys are the FMU names of fmu_src.signals.
 FMUS = {
     "plant": (ROOT / "plant_fmu" / "golfrig_plant.py", "GolfrigPlant"),
@@ -315,11 +319,27 @@ def validate(fmu: Path) -> list[str]:
 
 
 def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Path:
-    """Build, post-process, (shim) and validate FMU ``name`` into ``out_dir``."""
-    from pythonfmu.builder import FmuBuilder
+    """Build, post-process, (shim) and validate FMU ``name`` into ``out_dir``.
+
+    Every step works on a temporary name in ``out_dir``; only the finished, validated FMU
+    is moved onto ``<out_dir>/<Model>.fmu`` (``os.replace``): a reader (a running
+    co-simulation) sees the old FMU or the new one, and a failed build leaves the old one.
+    """
+    from rigs.atomic import atomic_path
 
     script, cls_name = FMUS[name]
     out_dir.mkdir(parents=True, exist_ok=True)
+    final = out_dir / f"{cls_name}.fmu"
+    with atomic_path(final) as fmu:
+        _build_into(name, fmu, src_hash, shim)
+    return final
+
+
+def _build_into(name: str, fmu: Path, src_hash: str, shim: bool) -> None:
+    """The steps of :func:`build_one`, on the (temporary) path ``fmu``."""
+    from pythonfmu.builder import FmuBuilder
+
+    script, cls_name = FMUS[name]
     saved_path = list(sys.path)
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))  # the scripts import fmu_src
@@ -328,7 +348,6 @@ def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Pat
             project = [FMU_SRC, *EXTRA_PROJECT_FILES.get(name, ())]
             built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=project,
                                               **capabilities(name)))
-            fmu = out_dir / f"{cls_name}.fmu"
             shutil.copyfile(built, fmu)
     finally:
         # pythonfmu imports the script under its own name and prepends its folder; drop
@@ -350,7 +369,6 @@ def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Pat
     problems = validate(fmu)
     if problems:
         raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
-    return fmu
 
 
 def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True,
@@ -360,22 +378,31 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
     Returns ``{"plant": Path, "controller": Path, "hil_stub": Path}``. Raises
     :class:`HashMismatchError` if the FMUs bundle different ``fmu_src``,
     :class:`BuildError` for invalid FMUs.
+
+    Concurrent builders into one ``out_dir`` queue on an advisory lock
+    (``fcntl.flock`` on ``<out_dir>/.build.lock``): the second waits for the first and then
+    finds the FMUs up to date (staleness is decided under the lock). Each FMU is written
+    to a temporary name and moved into place (:func:`build_one`).
     """
+    from rigs.atomic import folder_lock
+
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     src_hash = source_hash()
     want_shim = shim and _shim_installer() is not None
     fmus = {}
-    for name, (_, cls_name) in FMUS.items():
-        fmu = out_dir / f"{cls_name}.fmu"
-        if force or is_stale(fmu, sources(name), src_hash, want_shim):
-            t0 = time.perf_counter()
-            build_one(name, out_dir, src_hash, shim=shim)
-            if verbose:
-                print(f"built {fmu} in {time.perf_counter() - t0:.2f} s")
-        elif verbose:
-            print(f"up to date: {fmu}")
-        fmus[name] = fmu
-    check_hashes(fmus)
+    with folder_lock(out_dir, "--out", wait=True, name=BUILD_LOCK):
+        for name, (_, cls_name) in FMUS.items():
+            fmu = out_dir / f"{cls_name}.fmu"
+            if force or is_stale(fmu, sources(name), src_hash, want_shim):
+                t0 = time.perf_counter()
+                build_one(name, out_dir, src_hash, shim=shim)
+                if verbose:
+                    print(f"built {fmu} in {time.perf_counter() - t0:.2f} s")
+            elif verbose:
+                print(f"up to date: {fmu}")
+            fmus[name] = fmu
+        check_hashes(fmus)
     return fmus
 
 
@@ -493,6 +520,12 @@ def main(argv=None) -> int:
         for name, folder in write_crosscheck(args.crosscheck).items():
             print(f"{name}: wrote {folder}")
         return 0
+    from rigs.atomic import OutputError, writable_dir
+    try:
+        writable_dir(args.out, "--out")
+    except OutputError as exc:
+        print(f"build_fmus: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     try:
         fmus = build(args.out, args.force, shim=not args.no_shim, verbose=True)
