@@ -4,10 +4,16 @@
 ``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
 finish damping (parameter defaults in :mod:`fmu_src.params`) and the energy margin found
 offline by :func:`rigs.planner.plan_energy_margin` for the requested v_x.
+
+Two plant parameter sets: ``Scenario.pm`` is the plant FMU's (the robot), ``Scenario.model``
+the controller's copy (its ``model.<name>`` parameters, docs/model.md R12). They are equal
+unless a deliberate mismatch is asked for (``paper_scenario(model=...)``, ``golfrig swing
+--model-param``); the planner plans on the model, as a real controller could only do.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from dataclasses import dataclass, field
@@ -35,23 +41,35 @@ class Scenario:
 
     mode: str
     pc: object            # ControllerParams
-    pm: object            # PlantParams (true plant = controller's model, R12)
+    pm: object            # PlantParams of the plant FMU (the robot)
     setup: object         # PlantSetup
     t_end: float = 6.0    # s
     h: float = 1e-3       # s, macro step
     plan: dict = field(default_factory=dict)
+    model: object = None  # PlantParams of the controller's model (R12); None: equal to pm
+
+    def __post_init__(self):
+        if self.model is None:
+            self.model = self.pm
 
 
 def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, variant="light",
-                   h=1e-3, t_end=6.0, plant=None) -> Scenario:
+                   h=1e-3, t_end=6.0, plant=None, model=None) -> Scenario:
     """The paper's 27 m/s swing (section IV) with optional overrides.
 
     ``gains``: controller parameter overrides by name (e.g. ``{"K_ef": 0.7}``); ``plant``:
-    plant parameter overrides. Raises ``ParameterError`` naming a bad value and its range.
+    plant parameter overrides (names of :data:`fmu_src.params.PLANT_TABLE`) for the plant
+    FMU *and* the controller's model; ``model``: overrides for the controller's model only,
+    on top of ``plant`` (a deliberate plant/model mismatch). Raises ``ParameterError``
+    naming a bad value and its range, ``TypeError`` for an unknown name, ``ValueError`` for
+    a run shorter than one macro step.
     """
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r}; choose one of {MODES}")
     h, t_end = (row.check(v) for row, v in zip(RUN_TABLE, (h, t_end)))
+    if t_end < h:
+        raise ValueError(f"t_end = {t_end!r} s is shorter than one macro step h = {h!r} s: "
+                         f"the allowed range is [h, {RUN_TABLE[1].max}] s")
     over = dict(gains or {})
     if "mode" in over and float(over["mode"]) != (1.0 if mode == "planned" else 0.0):
         raise ValueError(f"gain mode = {over['mode']!r} contradicts mode = {mode!r}: set the "
@@ -63,18 +81,20 @@ def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, varian
     over["mode"] = 1.0 if mode == "planned" else 0.0
     pc = controller_params(**over)
     pm = plant_params(variant=variant, **(plant or {}))
-    sc = Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h)
+    pmodel = plant_params(variant=variant, **{**(plant or {}), **(model or {})})
+    sc = Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h, model=pmodel)
     if "E_margin" in over:  # given by the user: the planner keeps it
         sc.plan = dict(E_margin=pc.E_margin, given=True, converged=True)
     return sc
 
 
 def plan(sc: Scenario, log=print) -> Scenario:
-    """Planned mode: find E_margin offline (sampled reference, the rig's macro step)."""
+    """Planned mode: find E_margin offline (sampled reference, the rig's macro step), on
+    the controller's model ``sc.model`` (what the controller knows of the robot)."""
     if sc.mode != "planned" or "E_margin" in sc.plan:
         return sc
     t0 = time.perf_counter()
-    r = plan_energy_margin(sc.pc, sc.pm, sc.setup, h=sc.h)
+    r = plan_energy_margin(sc.pc, sc.model, sc.setup, h=sc.h)
     sc.pc = sc.pc._replace(E_margin=r.E_margin)
     sc.plan = dict(E_margin=r.E_margin, vx_planned=r.vx_impact, iterations=r.iterations,
                    converged=r.converged, seconds=time.perf_counter() - t0)
@@ -84,10 +104,12 @@ def plan(sc: Scenario, log=print) -> Scenario:
 
 
 def fmu_parameters(sc: Scenario) -> tuple[dict, dict]:
-    """``(plant_params, controller_params)`` dicts by FMU variable name."""
+    """``(plant_params, controller_params)`` dicts by FMU variable name: the plant set
+    ``sc.pm`` for the plant FMU, the controller's gains plus its model ``sc.model`` as
+    ``model.<name>``."""
     plant = dict(sc.pm._asdict())
     ctrl = dict(sc.pc._asdict())
-    ctrl.update({MODEL_PREFIX + k: v for k, v in sc.pm._asdict().items()})
+    ctrl.update({MODEL_PREFIX + k: v for k, v in sc.model._asdict().items()})
     return plant, ctrl
 
 
@@ -122,18 +144,31 @@ class SwingReport:
 
 def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=True,
               mapping=None, plant_params_override=None, realtime=False, progress=None,
-              log=print) -> SwingReport:
-    """Plan (planned mode), co-simulate, measure, write CSV and figures."""
+              log=print, should_stop=None) -> SwingReport:
+    """Plan (planned mode), co-simulate, measure, write CSV and figures.
+
+    ``should_stop``: callable ``() -> bool`` passed to :func:`rigs.master.cosimulate`; when
+    it turns true the co-simulation stops at its next step (rows so far kept and written)
+    and no metrics or figures are made. If it has a ``deferred()`` context manager
+    (:class:`rigs.interrupts.StopRequest`), the co-simulation runs inside it, so a signal
+    during the co-simulation only sets the flag.
+    """
     plan(sc, log)
     pp, cp = fmu_parameters(sc)
     if mapping is not None or plant_params_override is not None:
         pp = dict(plant_params_override or {})
     out = Path(out_dir) if out_dir is not None else None
+    deferred = getattr(should_stop, "deferred", contextlib.nullcontext)
     t0 = time.perf_counter()
-    res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
-                     controller_params=cp, mapping=mapping, realtime=realtime,
-                     out_csv=(out / "swing.csv") if out else None, progress=progress)
+    with deferred():
+        res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
+                         controller_params=cp, mapping=mapping, realtime=realtime,
+                         out_csv=(out / "swing.csv") if out else None, progress=progress,
+                         should_stop=should_stop)
     wall = time.perf_counter() - t0
+    if getattr(res, "interrupted", False) or (should_stop is not None and should_stop()):
+        return SwingReport(sc, res, None, f"no swing table: {res.error or 'interrupted'}",
+                           [], wall)
     if len(res.data) < 2:  # the run failed before its first step: nothing to measure
         return SwingReport(sc, res, None, "no swing: the co-simulation stopped before its "
                            "first step", [], wall)
