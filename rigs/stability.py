@@ -68,6 +68,7 @@ from fmu_src.kinematics import alpha, pseudo_link
 from fmu_src.params import (
     BY_NAME,
     ControllerParams,
+    Param,
     ParameterError,
     PlantParams,
     controller_params,
@@ -75,6 +76,8 @@ from fmu_src.params import (
     plant_setup,
 )
 from fmu_src.stops import stop_energy, stop_torque_elastic
+
+from .atomic import atomic_path, writable_dir
 
 #: Real parts within this band [1/s] are reported as "marginal" (round-off of the FD).
 MARGIN_TOL = 1e-9
@@ -777,8 +780,8 @@ def plot_stability_map(m: StabilityMap, path) -> Path:
         ax.set_facecolor("0.8")
         ax.legend(loc="best")
         fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
+        with atomic_path(path) as tmp:  # a reader never sees half a PNG
+            fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)
     return path
@@ -1044,7 +1047,23 @@ def _grid_arg(vals, flag):
         raise ValueError(f"{flag} N = {n} is outside the allowed range [2, 400]")
     if name not in ControllerParams._fields and name not in PlantParams._fields:
         raise ValueError(f"{flag} NAME = {name!r} is not a controller or plant parameter")
+    for what, v in (("LO", lo), ("HI", hi)):
+        if not math.isfinite(v):
+            raise ValueError(f"{flag} {name} {what} = {v!r} must be a finite number")
+    if not lo < hi:
+        raise ValueError(f"{flag} {name}: LO = {lo!r} must be below HI = {hi!r}")
     return name, (lo, hi, n)
+
+
+#: The macro step of ``golfrig stability --h``: from the rig's smallest step to the top of
+#: the step-limit search (above it the zero-order hold's matrix exponential overflows).
+STEP = Param("h", "s", 1e-3, 1e-5, H_RANGE[1], "macro step of the sampled-loop analysis",
+             "golfrig")
+
+
+def _oscillates(rep: TargetReport) -> bool:
+    """Whether the linearised (18) has an oscillating mode (what the cross-check fits)."""
+    return bool(np.any(np.abs(rep.eigenvalues.imag) > 0.0))
 
 
 def run_cli(args) -> int:
@@ -1055,19 +1074,30 @@ def run_cli(args) -> int:
         pc, pm = with_values(pc0, plant_params(), **gains)
         gx, rx = _grid_arg(args.grid_x, "--grid-x")
         gy, ry = _grid_arg(args.grid_y, "--grid-y")
-        if not (args.h > 0 and math.isfinite(args.h)):
-            raise ValueError(f"--h = {args.h} s must be a finite positive macro step")
+        try:
+            STEP.check(args.h)
+        except ParameterError as e:
+            raise ValueError(f"--h: {e}") from None
+        if not args.no_plot:  # before any work, not when the map is done
+            writable_dir(args.out, "--out")
     except (ValueError, ParameterError, TypeError) as exc:
         print(f"golfrig stability: {exc}", file=sys.stderr)
         return 2
     given = ", ".join(f"{k}={v:g}" for k, v in gains.items())
-    print(f"golfrig stability: mode {args.mode}, "
-          + (f"gains {given}" if gains else "table defaults"))
     try:
         rep = analyse_target(pc, pm)
     except (ParameterError, ValueError) as exc:  # gains outside the analysable range
         print(f"golfrig stability: target dynamics: {exc}", file=sys.stderr)
         return 2
+    if not args.no_check and not _oscillates(rep):
+        poles = ", ".join(f"{z.real:.4g}" for z in rep.eigenvalues)
+        print(f"golfrig stability: --gains {given or '(defaults)'}: the linearised target "
+              f"dynamics (18) do not oscillate (real poles {poles} 1/s), so the simulation "
+              "cross-check has no oscillation to fit; the cross-check needs complex poles. "
+              "Rerun with --no-check for the analysis alone", file=sys.stderr)
+        return 2
+    print(f"golfrig stability: mode {args.mode}, "
+          + (f"gains {given}" if gains else "table defaults"))
     print(format_target(rep))
     if not args.no_check:
         ck = crosscheck_target(pc, pm)
@@ -1135,8 +1165,11 @@ def register_cli(subparsers) -> argparse.ArgumentParser:
                    metavar=("NAME", "LO", "HI", "N"), help="map y axis (default q 0.5 5 41)")
     p.add_argument("--metric", choices=("target", "sampled"), default="target",
                    help="map margin: max real part of (18) or spectral radius at --h")
-    p.add_argument("--h", type=float, default=1e-3, help="macro step [s] (default 1e-3)")
-    p.add_argument("--out", default="build/stability", help="output directory for the PNG")
+    p.add_argument("--h", type=float, default=1e-3,
+                   help=f"macro step [s] (default 1e-3, allowed [{STEP.min:g}, {STEP.max:g}])")
+    p.add_argument("--out", default="build/stability",
+                   help="output directory for the PNG (checked writable first; the PNG is "
+                   "written atomically)")
     p.add_argument("--no-plot", action="store_true", help="skip the map")
     p.add_argument("--no-check", action="store_true", help="skip the simulation cross-checks")
     p.set_defaults(func=run_cli)
