@@ -243,8 +243,11 @@ class Emulator:
 
 
 def write_log(path, rows) -> None:
-    """Write the per-tick log (:data:`LOG_FIELDS`) as CSV; it is also a stub replay file."""
-    with open(path, "w", newline="") as fh:
+    """Write the per-tick log (:data:`LOG_FIELDS`) as CSV; it is also a stub replay file.
+    Atomic (:func:`rigs.atomic.atomic_path`): a reader sees the old log or the whole new one."""
+    from rigs.atomic import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(LOG_FIELDS)
         w.writerows(rows)
@@ -296,11 +299,17 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="plant parameter override (repeatable), SI units")
     ap.add_argument("--setup", action="append", metavar="NAME=VALUE",
                     help="start state / integrator override (repeatable), SI units")
-    ap.add_argument("--log", default=None, help="write a per-tick CSV log (replayable)")
+    ap.add_argument("--log", default=None,
+                    help="write a per-tick CSV log (replayable) when the run ends; checked "
+                    "writable at start (exit 2 if not)")
 
 
 def config_from_args(args) -> EmulatorConfig:
-    """Build a validated :class:`EmulatorConfig` from parsed arguments."""
+    """Build a validated :class:`EmulatorConfig` from parsed arguments (``--log`` is checked
+    writable here, before the run, not when it ends)."""
+    if args.log:
+        from rigs.atomic import writable_file
+        writable_file(args.log, "--log")
     plant = plant_params(variant=args.variant, **_overrides(args.param, PLANT_TABLE, "--param"))
     setup = plant_setup(**_overrides(args.setup, PLANT_SETUP_TABLE, "--setup"))
     return EmulatorConfig(bind=args.bind, port=args.port,
