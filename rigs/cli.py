@@ -8,7 +8,10 @@
 
 Every subcommand has ``--help``. Exit status: 0 success; 1 the run failed (an FMU error)
 or, in planned mode, the offline planner did not reach the requested v_x; 2 bad usage or
-input (a message names the value and its allowed range).
+input (a message names the option, the value and its allowed range), including an output
+path that cannot be written (checked before any work) and an output folder another run
+holds (:mod:`rigs.atomic`); 130 SIGINT, 143 SIGTERM. ``swing`` stops an interrupted
+co-simulation at its next step and keeps the rows so far (:mod:`rigs.interrupts`).
 """
 
 from __future__ import annotations
@@ -19,8 +22,10 @@ import math
 import sys
 from pathlib import Path
 
-from fmu_src.params import BY_NAME, CONTROLLER_TABLE, ParameterError
+from fmu_src.params import BY_NAME, CONTROLLER_TABLE, PLANT_TABLE, ParameterError
 
+from .atomic import OutputBusy, OutputError, atomic_write_text, folder_lock, writable_dir
+from .interrupts import StopRequest, Terminated, exit_code, signal_name
 from .master import MasterError
 
 DEFAULT_OUT = Path("out/swing")
@@ -43,10 +48,37 @@ def _gain(text: str):
         raise argparse.ArgumentTypeError(f"--gain {name}: {value!r} is not a number") from None
 
 
+def _plant_param(option: str):
+    """Parser of ``NAME=VALUE`` for --param / --model-param: NAME of the plant table, VALUE
+    inside its range (checked by the table's own ``Param.check``)."""
+    names = {p.name: p for p in PLANT_TABLE}
+
+    def parse(text: str):
+        name, sep, value = text.partition("=")
+        if not sep:
+            raise argparse.ArgumentTypeError(f"{option} expects NAME=VALUE, got {text!r}")
+        if name not in names:
+            raise argparse.ArgumentTypeError(  # argparse prefixes "argument <option>:"
+                f"{name!r} is not a plant parameter; known: {sorted(names)}")
+        try:
+            return name, names[name].check(value)
+        except ParameterError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    return parse
+
+
 def _gain_help() -> str:
     rows = [f"{p.name} [{p.unit}] = {p.default:g} ({p.description})" for p in CONTROLLER_TABLE
             if p.name not in ("v_x", "theta_f", "mode")]
     return "controller parameter override NAME=VALUE (repeatable). Defaults: " + "; ".join(rows)
+
+
+def _param_help() -> str:
+    rows = [f"{p.name} [{p.unit}] = {p.default:g} in [{p.min:g}, {p.max:g}]"
+            for p in PLANT_TABLE]
+    return ("plant parameter NAME=VALUE (repeatable) for the plant FMU (or the emulated robot "
+            "with --plant hil) and the controller's model alike; on top of --variant. "
+            "Light-club defaults and ranges: " + "; ".join(rows))
 
 
 def ensure_fmus(fmu_dir: Path, force=False, log=print) -> dict:
@@ -57,25 +89,87 @@ def ensure_fmus(fmu_dir: Path, force=False, log=print) -> dict:
 
 
 def cmd_build(args) -> int:
-    paths = ensure_fmus(Path(args.out), force=args.force)
+    try:
+        out = writable_dir(args.out, "--out")
+    except OutputError as e:
+        print(f"golfrig build: {e}", file=sys.stderr)
+        return 2
+    paths = ensure_fmus(out, force=args.force)
     for name, p in paths.items():
         print(f"{name}: {p}")
     return 0
 
 
-def cmd_swing(args) -> int:
-    from .scenarios import paper_scenario, progress_printer, run_swing
+def scenario_from_args(args):
+    """The :class:`rigs.scenarios.Scenario` of ``golfrig swing``'s options (raises
+    ``ParameterError``/``ValueError``/``TypeError`` naming a bad value)."""
+    from .scenarios import paper_scenario
 
+    return paper_scenario(args.mode, v_x=args.v_x, theta_f=args.theta_f,
+                          gains=dict(args.gain or []), variant=args.variant, h=args.h,
+                          t_end=args.t_end, plant=dict(args.param or []),
+                          model=dict(args.model_param or []))
+
+
+def _check_plant_options(args) -> None:
+    """The plant and HIL options, checked before any work (ValueError names the option)."""
+    from .hil import wire
+
+    if args.plant == "hil":
+        if args.hil_endpoint:
+            wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
+            wire.check_port(args.hil_local_port, "--hil-local-port")
+            if args.param:
+                raise ValueError("--param cannot change a real robot (--hil-endpoint); set "
+                                 "the controller's model with --model-param")
+        else:
+            from .hil.emulator import EmulatorConfig
+            try:
+                EmulatorConfig(watchdog=args.hil_watchdog)  # the emulator's own range
+            except ValueError as e:
+                raise ValueError(f"--hil-watchdog: {e}") from None
+    elif args.plant != "golfrig":
+        if not Path(args.plant).is_file():
+            raise ValueError(f"--plant {args.plant}: no such file")
+        if args.param:
+            raise ValueError("--param sets golfrig's own plant parameters; a vendor plant "
+                             "(--plant FILE) takes its parameters from its mapping; set the "
+                             "controller's model with --model-param")
+    if args.mapping and args.plant in ("golfrig", "hil"):
+        raise ValueError(f"--mapping {args.mapping}: a mapping is for a vendor plant "
+                         f"(--plant FILE), not for --plant {args.plant}")
+
+
+def cmd_swing(args) -> int:
+    # 1. every option, the output folder and the mapping, before any work
     try:
-        sc = paper_scenario(args.mode, v_x=args.v_x, theta_f=args.theta_f,
-                            gains=dict(args.gain or []), variant=args.variant, h=args.h,
-                            t_end=args.t_end)
+        sc = scenario_from_args(args)
+        _check_plant_options(args)
+        mapping = None
+        if args.mapping:
+            from .mapping import load_mapping
+            try:
+                mapping = load_mapping(args.mapping)
+            except ValueError as e:
+                raise ValueError(f"--mapping {e}") from None
+        out = writable_dir(args.out, "--out")
+        fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
     except (ParameterError, ValueError, TypeError) as e:
         print(f"golfrig swing: {e}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    fmus = ensure_fmus(Path(args.fmu_dir), force=args.rebuild)
-    mapping = None
+    # 2. one run per output folder; SIGINT/SIGTERM stop the co-simulation cleanly
+    try:
+        with folder_lock(out, "--out"), StopRequest().installed() as stop:
+            return _swing(args, sc, out, fmu_dir, mapping, stop)
+    except OutputBusy as e:
+        print(f"golfrig swing: {e}", file=sys.stderr)
+        return 2
+
+
+def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
+    from .scenarios import progress_printer, run_swing
+
+    fmus = ensure_fmus(fmu_dir, force=args.rebuild)
     realtime = False
     plant = fmus["plant"]
     stub_params = None
@@ -91,71 +185,103 @@ def cmd_swing(args) -> int:
             host, port = wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
             stub_params = dict(endpoint_host=host, endpoint_port=port,
                                local_port=args.hil_local_port)
-        else:  # a robot emulator on loopback, for this run only
-            from .hil.emulator import spawn_emulator
-            port, local = wire.free_udp_ports(2)
-            emulator = spawn_emulator(port, local, "--variant", args.variant,
-                                      "--watchdog", args.hil_watchdog, duration=sc.t_end + 60)
-            stub_params = dict(endpoint_port=port, local_port=local)
-            print(f"golfrig swing: robot emulator on 127.0.0.1:{port} (stub on {local})")
     elif args.plant != "golfrig":
         plant = Path(args.plant)
-        if not plant.is_file():
-            print(f"golfrig swing: --plant {plant}: no such file", file=sys.stderr)
-            return 2
-        if args.mapping:
-            from .mapping import load_mapping
-            mapping = load_mapping(args.mapping)
-        else:  # a foreign plant is used under its own names: set none of golfrig's
+        if mapping is None:  # a foreign plant is used under its own names: set none of ours
             stub_params = {}
-    print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} "
-          f"rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, plant = {plant}")
     try:
-        rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
-                        mapping=mapping, realtime=realtime, plant_params_override=stub_params,
-                        progress=None if args.quiet else progress_printer())
-    except MasterError as e:
-        print(f"golfrig swing: {e}", file=sys.stderr)
-        if args.plant not in ("golfrig", "hil") and not args.mapping:
-            print("  a plant with other names needs an SSP mapping (--mapping FILE); "
-                  f"'golfrig check-plant {args.plant}' lists what to map", file=sys.stderr)
-        return 2
+        if args.plant == "hil" and not args.hil_endpoint:
+            # a robot emulator on loopback for this run only, emulating the plant set
+            from .hil.emulator import spawn_emulator
+            port, local = wire.free_udp_ports(2)
+            given = [a for name, v in (args.param or []) for a in ("--param", f"{name}={v!r}")]
+            try:
+                emulator = spawn_emulator(port, local, "--variant", args.variant,
+                                          "--watchdog", args.hil_watchdog, *given,
+                                          duration=sc.t_end + 60)
+            except RuntimeError as e:
+                print(f"golfrig swing: the robot emulator did not start: {e}", file=sys.stderr)
+                return 1
+            stub_params = dict(endpoint_port=port, local_port=local)
+            print(f"golfrig swing: robot emulator (pid {emulator.pid}) on 127.0.0.1:{port} "
+                  f"(stub on {local})")
+        print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = "
+              f"{sc.pc.theta_f} rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, "
+              f"plant = {plant}")
+        if sc.model != sc.pm:
+            diff = {k: v for k, v in sc.model._asdict().items() if getattr(sc.pm, k) != v}
+            print("golfrig swing: the controller's model differs from the plant in "
+                  + ", ".join(f"{k} = {v:g} (plant {getattr(sc.pm, k):g})"
+                              for k, v in diff.items()))
+        try:
+            rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
+                            mapping=mapping, realtime=realtime,
+                            plant_params_override=stub_params,
+                            progress=None if args.quiet else progress_printer(),
+                            should_stop=stop)
+        except MasterError as e:
+            print(f"golfrig swing: {e}", file=sys.stderr)
+            if args.plant not in ("golfrig", "hil") and not args.mapping:
+                print("  a plant with other names needs an SSP mapping (--mapping FILE); "
+                      f"'golfrig check-plant {args.plant}' lists what to map", file=sys.stderr)
+            return 2
     finally:
         if emulator is not None:
             from .hil.procs import stop_process
             summary = stop_process(emulator)
             text = json.dumps(summary) if isinstance(summary, dict) else summary
             print(f"robot emulator: {text}")
+    return _report(args, sc, out, rep, stop)
+
+
+def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
+    own_plant = args.plant == "golfrig" or (args.plant == "hil" and not args.hil_endpoint)
+    atomic_write_text(out / "metrics.json", json.dumps(dict(
+        mode=sc.mode, plan=sc.plan,
+        metrics=rep.metrics.as_dict() if rep.metrics is not None else None,
+        error=rep.result.error, plant=sc.pm._asdict() if own_plant else None,
+        model=sc.model._asdict(), **extra), indent=2, default=float))
+
+
+def _report(args, sc, out: Path, rep, stop) -> int:
+    """Print the swing's table and verdicts, write metrics.json; return the exit status."""
+    res = rep.result
+    if stop():
+        name = signal_name(stop.signum)
+        _write_metrics(out, sc, rep, args, interrupted=name)
+        print(f"golfrig swing: {name}: {res.error or 'stopped after the co-simulation'}; the "
+              f"{len(res.data)} rows computed so far are in {res.csv}", file=sys.stderr)
+        return exit_code(stop.signum)
     print()
     print(rep.table)
     if rep.metrics is None:
-        print(f"golfrig swing: the {rep.result.failed} FMU failed: {rep.result.error}",
-              file=sys.stderr)
+        why = (f"the {res.failed} FMU failed: {res.error}" if res.error else
+               f"only {len(res.data)} communication point(s) were computed")
+        print(f"golfrig swing: no swing to measure: {why}", file=sys.stderr)
         return 1
     try:
         from .stability import post_impact_verdict
-        print(post_impact_verdict(sc.pc, sc.pm))
+        line = post_impact_verdict(sc.pc, sc.pm)
+        if sc.model != sc.pm:
+            line += " [analysed with the plant's parameters in the law; the model mismatch " \
+                    "is not linearised]"
+        print(line)
     except Exception as e:  # noqa: BLE001 - the report line is informative only
         print(f"post-impact stability: not available ({e})")
     rt = rep.scenario.t_end / rep.wall if rep.wall > 0 else math.nan
     print(f"co-simulation wall time {rep.wall:.2f} s (real-time factor {rt:.1f})")
-    if rep.result.realtime:
-        print("real-time pacing: " + json.dumps(rep.result.realtime))
-    if rep.result.plant_extra is not None and len(rep.result.plant_extra):
-        print(link_health(rep.result.plant_extra))
-    if rep.result.csv:
-        print(f"results: {rep.result.csv}")
+    if res.realtime:
+        print("real-time pacing: " + json.dumps(res.realtime))
+    if res.plant_extra is not None and len(res.plant_extra):
+        print(link_health(res.plant_extra))
+    if res.csv:
+        print(f"results: {res.csv}")
     for p in rep.figures:
         print(f"figure:  {p}")
-    (out / "metrics.json").parent.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(
-        dict(mode=sc.mode, plan=sc.plan, metrics=rep.metrics.as_dict(),
-             error=rep.result.error), indent=2, default=float))
-    if rep.result.error:
-        print(f"golfrig swing: the {rep.result.failed} FMU failed: {rep.result.error}",
-              file=sys.stderr)
-        print(f"  the {len(rep.result.data)} rows computed so far are in {rep.result.csv}",
-              file=sys.stderr)
+    _write_metrics(out, sc, rep, args)
+    if res.error:
+        print(f"golfrig swing: the {res.failed} FMU failed: {res.error}", file=sys.stderr)
+        print(f"  the {len(res.data)} rows computed so far are in {res.csv}", file=sys.stderr)
         return 1
     if sc.mode == "planned" and not sc.plan.get("converged", True):
         print(f"golfrig swing: the planner did not reach v_x = {sc.pc.v_x} m/s (best "
@@ -201,7 +327,14 @@ def build_parser() -> argparse.ArgumentParser:
         "swing", help="run the paper's swing through the two FMUs",
         description="Plan (planned mode), co-simulate the plant and controller FMUs with "
         "fmpy, print the swing table and write swing.csv, metrics.json and the figures "
-        "of the paper's Figs. 6-11 to --out. Builds the FMUs first if missing or stale.")
+        "of the paper's Figs. 6-11 to --out. Builds the FMUs first if missing or stale. "
+        "--out and --fmu-dir are checked writable before any work; each file is written "
+        "atomically, and a second run into an --out in use is refused (exit 2).",
+        epilog="Exit status: 0 success; 1 the run failed (an FMU error, or the planner did "
+        "not reach v_x); 2 bad usage or input, an unwritable --out/--fmu-dir or an --out "
+        "in use by another run; 130 SIGINT, 143 SIGTERM (the co-simulation stops at its "
+        "next step, the rows so far are kept in swing.csv, a robot emulator started for "
+        "the run is stopped and temporary folders are removed).")
     s.add_argument("--mode", choices=("planned", "literal"), default="planned",
                    help="planned (default): the paper's law plus golfrig's documented fixes; "
                    "literal: the paper's law exactly")
@@ -213,6 +346,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help=_gain_help())
     s.add_argument("--variant", choices=("light", "heavy"), default="light",
                    help="plant parameter set: light club (default) or heavy club")
+    s.add_argument("--param", type=_plant_param("--param"), action="append",
+                   metavar="NAME=VALUE", help=_param_help())
+    s.add_argument("--model-param", type=_plant_param("--model-param"), action="append",
+                   metavar="NAME=VALUE",
+                   help="plant parameter NAME=VALUE (repeatable) for the controller's model "
+                   "only, on top of --variant and --param: a deliberate plant/model "
+                   "mismatch; the planner plans on the model. Same names and ranges as "
+                   "--param")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",
@@ -242,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="build the plant and controller FMUs",
                        description="Build the FMUs with build_fmus.py.")
     b.add_argument("--out", default=str(DEFAULT_FMU_DIR),
-                   help=f"output folder (default {DEFAULT_FMU_DIR})")
+                   help=f"output folder (default {DEFAULT_FMU_DIR}); checked writable first")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
 
@@ -265,8 +406,11 @@ def main(argv=None) -> int:
         print(f"golfrig {args.command}: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("golfrig: interrupted", file=sys.stderr)
+        print(f"golfrig {args.command}: interrupted (SIGINT)", file=sys.stderr)
         return 130
+    except Terminated as e:
+        print(f"golfrig {args.command}: terminated ({signal_name(e.signum)})", file=sys.stderr)
+        return int(e.code)
 
 
 if __name__ == "__main__":
