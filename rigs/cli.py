@@ -180,8 +180,8 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             print("golfrig swing: no HIL stub FMU was built", file=sys.stderr)
             return 2
         realtime = True
-        from .hil import wire
         if args.hil_endpoint:
+            from .hil import wire
             host, port = wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
             stub_params = dict(endpoint_host=host, endpoint_port=port,
                                local_port=args.hil_local_port)
@@ -189,30 +189,21 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         plant = Path(args.plant)
         if mapping is None:  # a foreign plant is used under its own names: set none of ours
             stub_params = {}
+    print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = "
+          f"{sc.pc.theta_f} rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, "
+          f"plant = {plant}", flush=True)
+    if sc.model != sc.pm:
+        diff = {k: v for k, v in sc.model._asdict().items() if getattr(sc.pm, k) != v}
+        print("golfrig swing: the controller's model differs from the plant in "
+              + ", ".join(f"{k} = {v:g} (plant {getattr(sc.pm, k):g})"
+                          for k, v in diff.items()))
+    if not _plan(args, sc):
+        return 1
     try:
         if args.plant == "hil" and not args.hil_endpoint:
-            # a robot emulator on loopback for this run only, emulating the plant set
-            from .hil.emulator import spawn_emulator
-            port, local = wire.free_udp_ports(2)
-            given = [a for name, v in (args.param or []) for a in ("--param", f"{name}={v!r}")]
-            try:
-                emulator = spawn_emulator(port, local, "--variant", args.variant,
-                                          "--watchdog", args.hil_watchdog, *given,
-                                          duration=sc.t_end + 60)
-            except RuntimeError as e:
-                print(f"golfrig swing: the robot emulator did not start: {e}", file=sys.stderr)
+            emulator, stub_params = _start_emulator(args, sc)
+            if emulator is None:
                 return 1
-            stub_params = dict(endpoint_port=port, local_port=local)
-            print(f"golfrig swing: robot emulator (pid {emulator.pid}) on 127.0.0.1:{port} "
-                  f"(stub on {local})")
-        print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = "
-              f"{sc.pc.theta_f} rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, "
-              f"plant = {plant}")
-        if sc.model != sc.pm:
-            diff = {k: v for k, v in sc.model._asdict().items() if getattr(sc.pm, k) != v}
-            print("golfrig swing: the controller's model differs from the plant in "
-                  + ", ".join(f"{k} = {v:g} (plant {getattr(sc.pm, k):g})"
-                              for k, v in diff.items()))
         try:
             rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
                             mapping=mapping, realtime=realtime,
@@ -232,6 +223,44 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             text = json.dumps(summary) if isinstance(summary, dict) else summary
             print(f"robot emulator: {text}")
     return _report(args, sc, out, rep, stop)
+
+
+def _plan(args, sc) -> bool:
+    """Planned mode's offline step, before any helper process starts (an emulator would
+    sit waiting meanwhile). False (message printed) when the law cannot run on the model."""
+    from fmu_src.control import ModelError
+
+    from .scenarios import plan
+
+    try:
+        plan(sc)
+    except (ModelError, ArithmeticError) as e:
+        given = [f"--param {n}={v:g}" for n, v in args.param or []]
+        given += [f"--model-param {n}={v:g}" for n, v in args.model_param or []]
+        print(f"golfrig swing: the planner cannot plan this swing: {e} (robot: --variant "
+              f"{args.variant}{''.join(' ' + g for g in given)})", file=sys.stderr)
+        return False
+    return True
+
+
+def _start_emulator(args, sc):
+    """A robot emulator on loopback for this run only, emulating the plant set (--variant,
+    --param). Returns ``(process, stub parameters)``; ``(None, None)`` if it did not start."""
+    from .hil import wire
+    from .hil.emulator import spawn_emulator
+
+    port, local = wire.free_udp_ports(2)
+    given = [a for name, v in (args.param or []) for a in ("--param", f"{name}={v!r}")]
+    try:
+        emulator = spawn_emulator(port, local, "--variant", args.variant,
+                                  "--watchdog", args.hil_watchdog, *given,
+                                  duration=sc.t_end + 60)
+    except RuntimeError as e:
+        print(f"golfrig swing: the robot emulator did not start: {e}", file=sys.stderr)
+        return None, None
+    print(f"golfrig swing: robot emulator (pid {emulator.pid}) on 127.0.0.1:{port} "
+          f"(stub on {local})", flush=True)
+    return emulator, dict(endpoint_port=port, local_port=local)
 
 
 def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
@@ -359,9 +388,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",
                    help="stop time (default 6 s)")
     s.add_argument("--out", default=str(DEFAULT_OUT),
-                   help=f"output folder (default {DEFAULT_OUT})")
+                   help=f"output folder (default {DEFAULT_OUT}); created and checked "
+                   "writable before any work, locked by one run at a time")
     s.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
-                   help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
+                   help=f"where the FMUs are built (default {DEFAULT_FMU_DIR}); checked "
+                   "writable first")
     s.add_argument("--plant", default="golfrig",
                    help="'golfrig' (default), 'hil' (the HIL stub against a running "
                    "'golfrig hw-emulator'), or a vendor plant FMU path (with --mapping)")
@@ -371,7 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "default: start an emulator on 127.0.0.1 for this run")
     s.add_argument("--hil-watchdog", type=float, default=0.05, metavar="S",
                    help="with --plant hil and no --hil-endpoint: the emulator's command "
-                   "watchdog (default 0.05 s)")
+                   "watchdog (default 0.05 s, allowed [0.0001, 60] s)")
     s.add_argument("--hil-local-port", type=int, default=47001, metavar="PORT",
                    help="with --hil-endpoint: the stub's local UDP port, the robot's "
                    "configured peer (default 47001)")

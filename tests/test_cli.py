@@ -250,6 +250,29 @@ def test_signal_mid_cosimulation_stops_cleanly(built_fmus, tmp_path, capsys, sig
     assert not [p.name for p in tmpdir.iterdir() if p.name.startswith("golfrig_")]
 
 
+def test_sigterm_while_planning_exits_143(built_fmus, tmp_path):
+    # outside the co-simulation the signal stops the run at once (no FMU is running)
+    tmpdir, out = tmp_path / "tmp", tmp_path / "out"
+    tmpdir.mkdir()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rigs.cli", "swing", "--t-end", "3", "--fmu-dir",
+         str(built_fmus["plant"].parent), "--out", str(out), "--no-plots"], cwd=ROOT,
+        env=dict(os.environ, TMPDIR=str(tmpdir)), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True)
+    seen: list = []
+    try:
+        _wait_for(proc.stdout, r"planned mode", proc, seen)  # printed just before planning
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143 and "terminated (SIGTERM)" in stderr, stderr[-3000:]
+    assert "planner:" not in stdout and "Traceback" not in stderr  # stopped while planning
+    assert not (out / "swing.csv").exists()
+    assert not [p.name for p in tmpdir.iterdir() if p.name.startswith("golfrig_")]
+
+
 def test_sigterm_with_the_robot_emulator_stops_it(built_fmus, tmp_path):
     proc, out, tmpdir = _start_swing(built_fmus, tmp_path, "--plant", "hil",
                                      "--hil-watchdog", "0.5")
@@ -317,6 +340,17 @@ def test_scenario_api_plant_and_model():
         paper_scenario("literal", model={"arm": 1.0})
     with pytest.raises(ValueError, match=r"l2 = 9\.0 m is outside the allowed range"):
         paper_scenario("literal", plant={"l2": 9.0})
+
+
+def test_a_robot_the_law_cannot_run_is_a_named_failure(built_fmus, capsys, tmp_path):
+    # m2 = 0.4 kg (light club 0.329) makes a1 of (22) negative near theta2 = 0 (measured
+    # -0.087 1/(kg.m2)), so the law cannot run: planned mode says so and names the robot
+    # (l2 = 0.5 m is the default, given to show every --param is echoed), no traceback
+    rc, _, err = _run_main(capsys, "swing", "--param", "m2=0.4", "--param", "l2=0.5",
+                           "--fmu-dir", built_fmus["plant"].parent, "--out", tmp_path,
+                           "--quiet", "--no-plots")
+    assert rc == 1 and "planner cannot plan" in err and "a1 = " in err, err
+    assert "--param m2=0.4 --param l2=0.5" in err and "Traceback" not in err
 
 
 def test_param_values_reach_the_fmu_variables(built_fmus, fmu_slave):
