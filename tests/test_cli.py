@@ -163,7 +163,8 @@ def test_a_second_lock_on_one_folder_is_refused_with_the_holder(tmp_path):
 
 def test_concurrent_builds_into_one_folder_both_succeed(tmp_path):
     out = tmp_path / "fmus"
-    cmd = [sys.executable, "-m", "rigs.cli", "build", "--out", str(out)]
+    # --force: both really build, so without the lock they overlap on every FMU
+    cmd = [sys.executable, "-m", "rigs.cli", "build", "--out", str(out), "--force"]
     procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True) for _ in range(2)]
     results = [p.communicate(timeout=600) for p in procs]
