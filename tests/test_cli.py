@@ -101,6 +101,17 @@ def test_stability_usage_errors_name_the_value(capsys, tmp_path, argv, names):
     assert all(n in err for n in names) and "Traceback" not in err, err
 
 
+@pytest.mark.parametrize("argv, names", [
+    (["--spin", "nan"], ["spin = nan s", "[0, period = 0.001] s"]),  # was a Pacer traceback
+    (["--bind", "foo"], ["bind = 'foo'", "IPv4"]),  # was "Expected 4 octets in 'foo'"
+])
+def test_emulator_usage_errors_name_the_option(capsys, argv, names):
+    # checked before the socket is bound (a short --duration in case it were not)
+    rc, _, err = _run_main(capsys, "hw-emulator", "--duration", "0.1", "--port", "47391",
+                           *argv)
+    assert rc == 2 and all(n in err for n in names) and "Traceback" not in err, err
+
+
 # ------------------------------------------------------------------ item 4: bad outputs
 
 def _a_file(tmp_path):

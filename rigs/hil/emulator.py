@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import ipaddress
 import math
 import sys
 import time
@@ -81,6 +82,11 @@ class EmulatorConfig:
     log: str | None = None
 
     def __post_init__(self):
+        try:
+            ipaddress.IPv4Address(self.bind)
+        except ValueError:
+            raise ValueError(f"bind = {self.bind!r} must be an IPv4 address, e.g. "
+                             "127.0.0.1") from None
         wire.check_port(self.port, "port")
         wire.parse_endpoint(f"{self.peer[0]}:{self.peer[1]}", "peer")
         for name, lo, hi in (("period", 1e-5, 1.0), ("watchdog", 1e-4, 60.0),
@@ -88,6 +94,9 @@ class EmulatorConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and lo <= v <= hi):
                 raise ValueError(f"{name} = {v!r} s is outside the allowed range [{lo}, {hi}] s")
+        if not (isinstance(self.spin, (int, float)) and 0.0 <= self.spin <= self.period):
+            raise ValueError(f"spin = {self.spin!r} s is outside the allowed range "
+                             f"[0, period = {self.period}] s")
         if len(self.brake_damping) != 2 or not all(0.0 <= d <= 1e4 for d in self.brake_damping):
             raise ValueError(f"brake_damping = {self.brake_damping!r} N.m.s/rad must be two "
                              f"values in [0, 10000]")
