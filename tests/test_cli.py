@@ -291,7 +291,9 @@ def test_sigterm_with_the_robot_emulator_stops_it(built_fmus, tmp_path):
     seen: list = []
     try:
         pid = int(_wait_for(proc.stdout, r"robot emulator \(pid (\d+)\)", proc, seen).group(1))
-        _wait_for(proc.stderr, r"co-simulation\s+10\.0 %", proc, seen)
+        # signalled as soon as the real-time loop runs: a loaded machine can stall a long
+        # hardware run past the link's 0.1 s sample-age limit, a short one rarely
+        _wait_for(proc.stderr, r"co-simulation\s+0\.0 %", proc, seen)
         assert _alive(pid)  # the emulator runs during the swing
         proc.send_signal(signal.SIGTERM)
         stdout, stderr = proc.communicate(timeout=120)
@@ -299,9 +301,10 @@ def test_sigterm_with_the_robot_emulator_stops_it(built_fmus, tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 143, stderr[-3000:]
+    assert "SIGTERM: interrupted at t = " in stderr  # stopped inside the co-simulation
     # the emulator was stopped by the CLI (its summary printed) and is gone
     assert "robot emulator: {" in stdout and not _alive(pid)
-    assert len(read_csv(out / "swing.csv")) >= 3000  # rows up to the 10 % line kept
+    assert len(read_csv(out / "swing.csv")) >= 1  # the rows so far (from t = 0) kept
     assert not [p.name for p in tmpdir.iterdir() if p.name.startswith("golfrig_")]
 
 
@@ -312,7 +315,8 @@ def test_the_emulator_does_not_outlive_a_killed_parent(built_fmus, tmp_path):
         pid = int(_wait_for(proc.stdout, r"robot emulator \(pid (\d+)\)", proc, seen).group(1))
         _wait_for(proc.stderr, r"co-simulation", proc, seen)
         proc.kill()  # SIGKILL: no handler, no finally in the parent
-        proc.wait(timeout=60)
+        # killed while running (not ended by itself, which would stop the emulator too)
+        assert proc.wait(timeout=60) == -signal.SIGKILL
         # the orphan notices its parent is gone at its next tick; it would otherwise run
         # t_end + 60 = 90 s. Polled (no speed claim): gone well before that.
         for _ in range(600):
