@@ -6,16 +6,55 @@
 ``fmu_slave``   -> factory ``fmu_slave(path, log=None) -> (FMU2Slave, {name: vr})``; the
                    slave is instantiated with ``loggingOn=True`` and a logger appending
                    ``(status, message)`` to ``log``; it is terminated and freed at teardown.
+
+Hypothesis profiles (selected here, before any test module is imported):
+
+``ci``      derandomized (each property test draws the same examples on every machine, so
+            a fresh CI machine cannot fail by chance), 100 examples, no deadline (2 shared
+            cores), no example database. Selected when ``CI`` is set (``.ci/run`` sets it).
+``sweep``   random examples, no deadline, no example database: for
+            ``scripts/hypothesis_seeds.py``, which passes ``--hypothesis-seed=N`` (a seed is
+            ignored under ``derandomize``, and a database would replay old failures).
+``default`` hypothesis' own defaults (local runs).
+
+``HYPOTHESIS_PROFILE=<name>`` overrides the choice.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import sys
 from ctypes import byref
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+HYPOTHESIS_PROFILES = ("ci", "sweep", "default")
+# Explicit parents: hypothesis itself loads a built-in "ci" profile when it detects CI, and
+# a profile registered without a parent inherits whatever is loaded at that moment.
+_BASE = settings.get_profile("default")
+settings.register_profile("ci", parent=_BASE, derandomize=True, max_examples=100,
+                          deadline=None, database=None, print_blob=True)
+settings.register_profile("sweep", parent=_BASE, derandomize=False, deadline=None,
+                          database=None, print_blob=True)
+
+
+def hypothesis_profile(environ) -> str:
+    """The profile for an environment: ``HYPOTHESIS_PROFILE`` if set, else ``ci`` if ``CI``
+    is set to anything but ""/"0"/"false", else ``default``."""
+    name = environ.get("HYPOTHESIS_PROFILE", "").strip()
+    if name:
+        if name not in HYPOTHESIS_PROFILES:
+            raise pytest.UsageError(f"HYPOTHESIS_PROFILE = {name!r} is not a profile; "
+                                    f"allowed: {', '.join(HYPOTHESIS_PROFILES)}")
+        return name
+    ci = environ.get("CI", "").strip().lower()
+    return "ci" if ci not in ("", "0", "false", "no") else "default"
+
+
+settings.load_profile(hypothesis_profile(os.environ))
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:

@@ -13,7 +13,12 @@ same expression twice.
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
+import conftest
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
@@ -53,6 +58,7 @@ from fmu_src.kinematics import (
 from fmu_src.params import DEG, controller_params, plant_params, plant_setup
 from fmu_src.stops import stop_energy, stop_energy_phys, stop_torque, stop_torque_elastic
 
+ROOT = Path(__file__).resolve().parents[1]
 PI = math.pi
 EPS = 2.220446049250313e-16  # IEEE double machine epsilon
 SETTINGS = settings(max_examples=100, deadline=None)
@@ -337,11 +343,13 @@ lengths = real(0.2, 1.2)
        dth2=real(-20.0, 20.0))
 def test_pseudo_link_points_at_the_club_head(l1, l2, th1, th2, dth1, dth2):
     p = plant_params(l1=l1, l2=l2)
-    theta, dtheta = pseudo_link(th1, th2, dth1, dth2, p)
-    x, y, vx, vy = club_head(th1, th2, dth1, dth2, p)
     ell_sq = pseudo_length_sq(th2, p)
     ell = math.sqrt(ell_sq)
-    assume(ell > 1e-3)  # the head is not on the shoulder (l1 = l2, th2 = pi)
+    # before pseudo_link, which divides by l^2: the head is not on the shoulder (l1 = l2,
+    # th2 = pi; there the pseudo link has no direction)
+    assume(ell > 1e-3)
+    theta, dtheta = pseudo_link(th1, th2, dth1, dth2, p)
+    x, y, vx, vy = club_head(th1, th2, dth1, dth2, p)
     # head at distance l from the shoulder, at angle theta from the downward vertical
     assert abs(x - ell * math.sin(theta)) <= 1e-13  # round-off on ~1 m coordinates
     assert abs(y + ell * math.cos(theta)) <= 1e-13  # same
@@ -617,3 +625,35 @@ def test_default_plants_have_positive_a1(variant):
     p = plant_params(variant=variant)
     a1_min = min(law_coefficients(k * PI / 360.0, p)[0] for k in range(-360, 361))
     assert a1_min > 100 * A1_MIN  # R11: both plants keep a clear margin over the guard
+
+
+# ---------------------------------------------------------------- 11. hypothesis profile
+
+_PROFILE_PROBE = ("import sys; sys.path.insert(0, 'tests'); import conftest; "
+                  "from hypothesis import settings; s = settings.default; "
+                  "print(s.derandomize, s.deadline, s.database, s.max_examples)")
+
+
+@pytest.mark.parametrize("env, expected", [
+    ({"CI": "true"}, "True None None 100"),            # CI: fixed examples, no deadline
+    ({"CI": "true", "HYPOTHESIS_PROFILE": "sweep"}, "False None None 100"),  # seed sweeps
+])
+def test_ci_environment_loads_the_derandomised_profile(env, expected):
+    # a fresh interpreter, as on a CI machine: the profile follows the environment alone
+    clean = {k: v for k, v in os.environ.items() if k not in ("CI", "HYPOTHESIS_PROFILE")}
+    out = subprocess.run([sys.executable, "-c", _PROFILE_PROBE], env={**clean, **env},
+                         cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert out.split() == expected.split()  # derandomize, deadline, database, max_examples
+
+
+def test_this_session_runs_the_profile_its_environment_selects():
+    # under .ci/run (CI=true) every property test above ran derandomised
+    assert settings._current_profile == conftest.hypothesis_profile(os.environ)
+    assert settings.default.derandomize == (settings._current_profile == "ci")  # as named
+    run = (ROOT / ".ci" / "run").read_text()
+    assert 'export CI="${CI:-true}"' in run and "export HYPOTHESIS_PROFILE=ci" in run
+
+
+def test_unknown_profile_name_is_a_usage_error():
+    with pytest.raises(pytest.UsageError, match="'fast' is not a profile; allowed: ci"):
+        conftest.hypothesis_profile({"HYPOTHESIS_PROFILE": "fast"})
