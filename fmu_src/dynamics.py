@@ -24,6 +24,31 @@ import math
 
 from .stops import stop_energy_phys, stop_torque
 
+#: Physical bounds of a plant state (checked by the plant FMU on every committed step and
+#: at the start): no joint of the robot turns faster than DTHETA_MAX (the paper's swing peaks
+#: near 60 rad/s at the wrist), and no stop torque beyond TAU_ST_MAX is physical (the
+#: stiffest contact of the swing is ~500 N.m; the exponential law of eq. (2) reaches 1e5 N.m
+#: ~25 deg into a stop and 1e16 N.m at 60 deg). Beyond them the model has left its domain and
+#: a run would otherwise go on with numbers like theta2 = 7e78 rad.
+DTHETA_MAX = 1e4  # [rad/s]
+TAU_ST_MAX = 1e5  # [N.m]
+
+
+def physical_bound_violation(x, tau_st: float) -> str | None:
+    """Why the state ``x = (th1, th2, dth1, dth2)`` with stop torque ``tau_st`` [N.m] is beyond
+    the physical bounds (non-finite, |dth| > DTHETA_MAX, |tau_st| > TAU_ST_MAX), or None."""
+    names = ("theta1 [rad]", "theta2 [rad]", "dtheta1 [rad/s]", "dtheta2 [rad/s]")
+    for name, v in zip(names, x):
+        if not math.isfinite(v):
+            return f"{name} = {v!r} is not finite"
+    for name, v in zip(names[2:], x[2:]):
+        if abs(v) > DTHETA_MAX:
+            return f"{name} = {v!r} is beyond the physical bound |dtheta| <= {DTHETA_MAX!r}"
+    if not abs(tau_st) <= TAU_ST_MAX:  # also NaN
+        return (f"stop torque tau_st [N.m] = {tau_st!r} at theta2 = {x[1]!r} rad is beyond the "
+                f"physical bound |tau_st| <= {TAU_ST_MAX!r} (eq. 2 far inside a joint stop)")
+    return None
+
 
 def mass_matrix(th2: float, p) -> tuple[float, float, float]:
     """Inertia matrix M of eq. (1) as ``(M11, M12, M22)`` [kg.m2]; M21 = M12."""

@@ -6,14 +6,20 @@ Inputs are the motor torque commands, held over each communication step (zero-or
 the state only (no direct feedthrough): the joint state, the stop torque of eq. (2), the
 club-head speed and the torques actually applied in the last step. Checks, logging and the
 FMU state are in :mod:`fmu_src.fmi_glue`. Built by ``build_fmus.py``.
+
+Refused (the glue logs the message; doStep/exitInitializationMode fail): a start posture
+whose stop torque is beyond :data:`fmu_src.dynamics.TAU_ST_MAX` or whose pseudo link is
+shorter than ``L_START_MIN`` (l1 = l2, theta2_0 = ±pi: the head on the shoulder, where the
+controller's law is singular); a step whose new state is beyond the physical bounds of
+:func:`fmu_src.dynamics.physical_bound_violation` (state unchanged).
 """
 
 import math
 
 from fmu_src import fmi_glue
-from fmu_src.dynamics import saturate
+from fmu_src.dynamics import physical_bound_violation, saturate
 from fmu_src.integrate import rk4, substeps
-from fmu_src.kinematics import club_head
+from fmu_src.kinematics import club_head, pseudo_length_sq
 from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
 from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
 from fmu_src.stops import stop_torque
@@ -22,6 +28,7 @@ _START = ("theta1_0", "theta2_0", "dtheta1_0", "dtheta2_0")
 _STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 _STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
 MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (100 s at the default h_int_max)
+L_START_MIN = 1e-3  # [m] shortest pseudo link of a start posture (head 1 mm from the shoulder)
 
 
 class GolfrigPlant(fmi_glue.GlueSlave):
@@ -50,7 +57,21 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._applied = (0.0, 0.0, False)  # torques applied in the last step, saturated flag
 
     def _initialize(self):
-        self._x = tuple(getattr(self.params(PlantSetup), n) for n in _START)
+        p = self.params(PlantParams)
+        x = tuple(getattr(self.params(PlantSetup), n) for n in _START)
+        ell = math.sqrt(max(pseudo_length_sq(x[1], p), 0.0))
+        if ell < L_START_MIN:
+            raise ValueError(
+                f"start posture: pseudo-link length l = {ell!r} m < {L_START_MIN!r} m with "
+                f"l1 = {p.l1!r} m, l2 = {p.l2!r} m, theta2_0 = {x[1]!r} rad (l1 = l2 and "
+                f"theta2_0 = ±pi put the club head on the shoulder, where the pseudo link has "
+                f"no direction); change theta2_0 or make l1 != l2")
+        problem = physical_bound_violation(x, stop_torque(x[1], x[3], p))
+        if problem:
+            raise ValueError(f"start posture theta2_0 = {x[1]!r} rad, dtheta2_0 = {x[3]!r} "
+                             f"rad/s: {problem}; start closer to the free range "
+                             f"[{p.cw_theta_lim!r}, {p.ccw_theta_lim!r}] rad")
+        self._x = x
         self._applied = (0.0, 0.0, False)
 
     def _step(self, current_time, step_size):
@@ -62,7 +83,23 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         tau1, tau2, sat = saturate(self.value("tau1"), self.value("tau2"), p)
         x = rk4(self._x, tau1, tau2, p, step_size, n)
         self.check_finite(_STATE, x, _STATE_UNITS)
+        problem = physical_bound_violation(x, stop_torque(x[1], x[3], p))
+        if problem:
+            raise ValueError(f"the step from theta2 = {self._x[1]!r} rad, dtheta2 = "
+                             f"{self._x[3]!r} rad/s left the physical bounds: {problem}; the "
+                             f"step was not committed")
         self._x, self._applied = x, (tau1, tau2, sat)
+
+    def _check_state_attrs(self, attrs):
+        x, applied = attrs["_x"], attrs["_applied"]
+        if x is not None and not (isinstance(x, tuple) and len(x) == 4 and all(
+                isinstance(v, float) and math.isfinite(v) for v in x)):
+            return f"_x = {x!r} is not None or 4 finite floats (theta1, theta2, dtheta1, dtheta2)"
+        if not (isinstance(applied, tuple) and len(applied) == 3
+                and all(isinstance(v, float) for v in applied[:2])
+                and isinstance(applied[2], bool)):
+            return f"_applied = {applied!r} is not (tau1 [N.m], tau2 [N.m], saturated)"
+        return None
 
     def _compute_outputs(self):
         p = self.params(PlantParams)
