@@ -227,7 +227,7 @@ typedef struct {
 } gr_state_box;
 
 #define GR_STATE_MAGIC 0x47525331u /* "GRS1" */
-#define GR_STATE_HEADER 24        /* magic, state, time_known, pad, t_expected */
+#define GR_STATE_HEADER 32 /* serialized: see "FMI: FMU state" (gr_put_header) */
 
 /* ---------------------------------------------------------------- logging */
 
@@ -1027,6 +1027,26 @@ GR_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[
 
 /* ---------------------------------------------------------------- FMI: FMU state */
 
+/* A serialized state is GR_STATE_HEADER bytes of the shim's own, then the inner (pythonfmu)
+   state, which golfrig's Python side frames again (magic, version, length, CRC-32 and a
+   field-by-field check: fmu_src/fmi_glue.py).  The shim's header, little endian:
+       0  uint32 magic "GRS2"          4  int32 FMI state        8  int32 time_known
+      12  uint32 CRC-32 of the payload 16  double t_expected [s] 24  uint64 payload length
+   fmi2DeSerializeFMUstate checks all of it before any byte reaches Python: pythonfmu 0.7.0
+   turns a Python exception on garbage into fmi2Fatal and passes the exception's text (with
+   the bytes in it) to the logger as a printf format (a "%n" in it crashed the process). */
+#define GR_SER_MAGIC 0x47525332u /* "GRS2" */
+
+/* CRC-32 (IEEE 802.3, reflected 0xEDB88320: zlib's crc32, which the Python side uses). */
+static uint32_t gr_crc32(const unsigned char *p, size_t n) {
+    uint32_t c = 0xFFFFFFFFu;
+    for (size_t i = 0; i < n; i++) {
+        c ^= p[i];
+        for (int k = 0; k < 8; k++) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+    }
+    return c ^ 0xFFFFFFFFu;
+}
+
 static gr_state_box *gr_box(gr_inst *g, const char *fn, fmi2FMUstate s) {
     gr_state_box *b = s;
     if (b == NULL || b->magic != GR_STATE_MAGIC) {
@@ -1112,16 +1132,70 @@ GR_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstat
     if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
     gr_state_box *b = gr_box(g, fn, FMUstate);
     if (b == NULL) return fmi2Error;
-    if (serializedState == NULL || size < GR_STATE_HEADER)
-        return gr_error(g, "%s: buffer is NULL or smaller than %d bytes (size = %zu)", fn,
-                        GR_STATE_HEADER, size);
-    int32_t hdr[3] = {(int32_t)GR_STATE_MAGIC, b->state, b->time_known};
-    memcpy(serializedState, hdr, 12);
-    memset(serializedState + 12, 0, 4);
+    size_t n = 0;
+    fmi2Status s = gr_result(g, fn, gr_inner.SerializedFMUstateSize(g->inner, b->inner, &n));
+    if (s > fmi2Warning) return s;
+    if (serializedState == NULL || size < n + GR_STATE_HEADER)
+        return gr_error(g, "%s: buffer is NULL or smaller than fmi2SerializedFMUstateSize, %zu "
+                           "bytes (size = %zu)", fn, n + GR_STATE_HEADER, size);
+    unsigned char *payload = (unsigned char *)serializedState + GR_STATE_HEADER;
+    s = gr_result(g, fn, gr_inner.SerializeFMUstate(g->inner, b->inner, (fmi2Byte *)payload, n));
+    if (s > fmi2Warning) return s;
+    uint32_t u32[2] = {GR_SER_MAGIC, 0};
+    int32_t i32[2] = {b->state, b->time_known};
+    uint32_t crc = gr_crc32(payload, n);
+    uint64_t len = n;
+    memcpy(serializedState, &u32[0], 4);
+    memcpy(serializedState + 4, i32, 8);
+    memcpy(serializedState + 12, &crc, 4);
     memcpy(serializedState + 16, &b->t_expected, 8);
-    return gr_result(g, fn, gr_inner.SerializeFMUstate(g->inner, b->inner,
-                                                       serializedState + GR_STATE_HEADER,
-                                                       size - GR_STATE_HEADER));
+    memcpy(serializedState + 24, &len, 8);
+    memset(payload + n, 0, size - GR_STATE_HEADER - n); /* a larger buffer: defined bytes */
+    return s;
+}
+
+/* Why `bytes` are not a state this FMU serialized (NULL if they are): header and CRC. */
+static const char *gr_bad_state_bytes(const fmi2Byte bytes[], size_t size, char *why,
+                                      size_t cap) {
+    uint32_t magic, crc;
+    int32_t st[2];
+    uint64_t len;
+    double t;
+    if (bytes == NULL) return "the byte array is NULL";
+    if (size < GR_STATE_HEADER) {
+        snprintf(why, cap, "%zu bytes is shorter than the %d-byte header", size,
+                 GR_STATE_HEADER);
+        return why;
+    }
+    memcpy(&magic, bytes, 4);
+    memcpy(st, bytes + 4, 8);
+    memcpy(&crc, bytes + 12, 4);
+    memcpy(&t, bytes + 16, 8);
+    memcpy(&len, bytes + 24, 8);
+    if (magic != GR_SER_MAGIC) {
+        snprintf(why, cap, "the magic number is 0x%08x, not 0x%08x (\"GRS2\")", magic,
+                 GR_SER_MAGIC);
+        return why;
+    }
+    if (!(st[0] == ST_INSTANTIATED || st[0] == ST_INIT || st[0] == ST_STEP ||
+          st[0] == ST_TERMINATED) || (st[1] != 0 && st[1] != 1) ||
+        (st[1] == 1 && !isfinite(t))) {
+        snprintf(why, cap, "the header's FMI state %d, time flag %d or time %g is not valid",
+                 (int)st[0], (int)st[1], t);
+        return why;
+    }
+    if (len > size - GR_STATE_HEADER) {
+        snprintf(why, cap, "the header announces a %llu-byte payload, %zu bytes follow it "
+                           "(truncated)", (unsigned long long)len, size - GR_STATE_HEADER);
+        return why;
+    }
+    uint32_t actual = gr_crc32((const unsigned char *)bytes + GR_STATE_HEADER, (size_t)len);
+    if (actual != crc) {
+        snprintf(why, cap, "the payload's CRC-32 is 0x%08x, the header says 0x%08x "
+                           "(corrupted)", actual, crc);
+        return why;
+    }
+    return NULL;
 }
 
 GR_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
@@ -1129,23 +1203,28 @@ GR_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte ser
     gr_inst *g = c;
     const char *fn = "fmi2DeSerializeFMUstate";
     if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    int32_t hdr[3] = {0, 0, 0};
-    if (serializedState != NULL && size >= GR_STATE_HEADER) memcpy(hdr, serializedState, 12);
-    if (FMUstate == NULL || (uint32_t)hdr[0] != GR_STATE_MAGIC ||
-        !(hdr[1] & ST_ANY_LIVE))
-        return gr_error(g, "%s: the %zu bytes are not a state serialized by this FMU", fn, size);
+    if (FMUstate == NULL) return gr_error(g, "%s: FMUstate is NULL", fn);
+    char why[160];
+    const char *bad = gr_bad_state_bytes(serializedState, size, why, sizeof why);
+    if (bad != NULL)
+        return gr_error(g, "%s: the %zu bytes are not a state serialized by this FMU: %s; "
+                           "nothing restored, the instance is unchanged", fn, size, bad);
     gr_state_box *b = calloc(1, sizeof *b);
     if (b == NULL) return gr_error(g, "%s: out of memory", fn);
+    uint64_t len;
+    int32_t st[2];
+    memcpy(st, serializedState + 4, 8);
+    memcpy(&len, serializedState + 24, 8);
     fmi2Status s = gr_result(g, fn, gr_inner.DeSerializeFMUstate(
                                         g->inner, serializedState + GR_STATE_HEADER,
-                                        size - GR_STATE_HEADER, &b->inner));
+                                        (size_t)len, &b->inner));
     if (s > fmi2Warning) {
         free(b);
         return s;
     }
     b->magic = GR_STATE_MAGIC;
-    b->state = hdr[1];
-    b->time_known = hdr[2];
+    b->state = st[0];
+    b->time_known = st[1];
     memcpy(&b->t_expected, serializedState + 16, 8);
     *FMUstate = b;
     return s;
