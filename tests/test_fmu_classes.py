@@ -9,6 +9,8 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import random
+import zlib
 from pathlib import Path
 
 import pytest
@@ -237,16 +239,57 @@ def test_bad_step_size_rejected(h):
     assert plant.s._get_fmu_state() == kept  # state and time unchanged (exact)
 
 
-def test_exception_in_plant_model_fails_the_step_cleanly():
-    # an extreme CCW stop (b0 = 10 N.m, b1 = -100, sigma = 0.05 deg) started 6 deg inside
-    # it: the state overflows within one step
-    plant = Handle(GolfrigPlant, ccw_b0=10.0, ccw_b1=-100.0, sigma=0.05 * math.pi / 180,
-                   theta2_0=2.2)
+EXTREME_STOP = dict(ccw_b0=10.0, ccw_b1=-100.0, sigma=0.05 * math.pi / 180)  # 0.05 deg scale
+
+
+def test_step_beyond_physical_bounds_fails_cleanly():
+    # an extreme CCW stop entered at 100 rad/s from 2 deg outside it: one 1 ms step goes
+    # 3.7 deg deep, where eq. (2) gives ~1e87 N.m and the speeds explode
+    plant = Handle(GolfrigPlant, theta2_0=2.0, dtheta2_0=100.0, **EXTREME_STOP)
     kept = plant.s._get_fmu_state()
     assert not plant.s.do_step(0.0, 1e-3)
-    assert "state unchanged" in plant.last_log().msg and "not finite" in plant.last_log().msg
-    assert plant.s._get_fmu_state() == kept
-    assert plant.get("theta2") == [2.2]
+    msg = plant.last_log().msg
+    assert "state unchanged" in msg and "beyond the physical bound |dtheta| <= 10000.0" in msg
+    assert plant.last_log().status == Fmi2Status.error  # logged as an error, not info
+    assert plant.s._get_fmu_state() == kept  # nothing committed
+    assert plant.get("theta2", "dtheta2") == [2.0, 100.0]  # the outputs stay the start state
+
+
+def test_start_deep_in_a_stop_is_refused():
+    # 6 deg inside the extreme stop: the start's stop torque alone is ~1e87 N.m
+    plant = Handle(GolfrigPlant, theta2_0=2.2, **EXTREME_STOP)
+    msg = plant.last_log().msg
+    assert "exitInitializationMode failed" in msg and "theta2_0 = 2.2 rad" in msg
+    assert "|tau_st| <= 100000.0" in msg  # names the bound it broke
+    assert not plant.s.do_step(0.0, 1e-3)  # never initialised: every step refused
+    assert "before a successful exitInitializationMode" in plant.last_log().msg
+
+
+def test_singular_start_posture_is_refused():
+    # l1 = l2 and theta2_0 = pi: the head on the shoulder (issue 9: it used to start with
+    # tau_st = -9.8e15 N.m and step to theta2 = 6.8e78 rad with status OK)
+    plant = Handle(GolfrigPlant, l1=1.0, l2=1.0, theta2_0=math.pi)
+    msg = plant.last_log().msg
+    assert "l1 = 1.0 m, l2 = 1.0 m, theta2_0 = 3.141592653589793 rad" in msg  # names all three
+    assert "pseudo-link length l = 0.0 m" in msg  # and the cause
+    assert not plant.s.do_step(0.0, 1e-3)
+    assert all(math.isfinite(v) for v in plant.get(*STATE))  # outputs stay finite
+
+
+def test_controller_names_the_singular_posture():
+    # the controller's law at l = 0 divided by zero ("float division by zero"); now the
+    # failure names l1, l2 and theta2, and the outputs read NaN rather than garbage
+    ctrl = Handle(GolfrigController, **_model_kwargs(l1=1.0, l2=1.0))
+    ctrl.s.set_real([ctrl.vr[n] for n in STATE], [0.0, math.pi, -0.01, 0.0])
+    out = ctrl.get("tau1", "tau2")
+    msg = ctrl.last_log().msg
+    assert "SingularPostureError" in msg and "l1 = 1.0 m, l2 = 1.0 m" in msg
+    assert "theta2 = 3.141592653589793 rad" in msg
+    assert all(math.isnan(v) for v in out)  # documented: failed outputs read NaN
+    assert not ctrl.s.do_step(0.0, 1e-3) and "SingularPostureError" in ctrl.last_log().msg
+    ctrl.s.set_real([ctrl.vr["theta2"]], [0.0])  # a regular posture: the instance recovers
+    assert ctrl.s.do_step(0.0, 1e-3)
+    assert all(math.isfinite(v) for v in ctrl.get("tau1", "tau2"))  # a regular law again
 
 
 def test_exception_in_control_law_is_logged_and_fails_the_step():
@@ -329,3 +372,58 @@ def test_restoring_a_foreign_state_is_refused():
     plant.s._set_fmu_state(ctrl.s._get_fmu_state())
     assert "GolfrigController" in plant.last_log().msg
     assert plant.s._get_fmu_state() == kept
+
+
+def _blob(payload: bytes, **header) -> bytes:
+    """A serialized state with ``payload`` and a header that is valid unless overridden."""
+    from fmu_src import fmi_glue as g
+    fields = dict(magic=g.STATE_MAGIC, version=g.STATE_VERSION, reserved=0,
+                  length=len(payload), crc=zlib.crc32(payload))
+    fields.update(header)
+    return g.STATE_HEADER.pack(*fields.values()) + payload
+
+
+def _garbage_states(valid: bytes) -> dict[str, tuple[bytes, str]]:
+    """Name -> (bytes, words of the reason) for each way a state can be wrong."""
+    payload = valid[20:]
+    evil = payload.replace(b'"model":"GolfrigPlant"', b'"model":"%s%n%s%n"')
+    return {
+        "random": (bytes(random.Random(9).getrandbits(8) for _ in range(300)), "magic"),
+        "empty": (b"", "shorter than the 20-byte header"),
+        "truncated": (valid[: len(valid) // 2], "truncated or padded"),
+        "padded": (valid + b"\0", "truncated or padded"),
+        "corrupted payload": (valid[:-3] + b"XYZ", "CRC-32"),
+        "percent, bad CRC": (valid[:20] + (b"%s%n" * len(payload))[: len(payload)], "CRC-32"),
+        "other version": (_blob(payload, version=7), "format version 7"),
+        "percent, valid CRC": (_blob(evil), "the state belongs to '%s%n%s%n'"),
+        "nested JSON": (_blob(b"[" * 100_000), "RecursionError"),
+        "not UTF-8": (_blob(b"\xff%s%n"), "UnicodeDecodeError"),
+        "JSON list": (_blob(b"[1, 2]"), "JSON list"),
+        "bad value": (_blob(payload.replace(b'"l1":0.55', b'"l1":"x"')), "values['l1']"),
+        "out of range": (_blob(payload.replace(b'"l1":0.55', b'"l1":-7.0')),
+                         "l1 = -7.0 m is outside the allowed range"),
+        "bad _x": (_blob(payload.replace(b'"_x":[', b'"_x":[[1],')), "_x = "),
+    }
+
+
+def test_garbage_state_bytes_are_refused_and_the_instance_stays_usable():
+    from fmu_src.fmi_glue import InvalidState
+    plant = Handle(GolfrigPlant)
+    assert plant.s.do_step(0.0, 1e-3)
+    valid = GolfrigPlant._fmu_state_to_bytes(plant.s._get_fmu_state())
+    assert b'"model":"GolfrigPlant"' in valid and b'"l1":0.55' in valid  # the cases' anchors
+    kept = plant.s._get_fmu_state()
+    for name, (data, words) in _garbage_states(valid).items():
+        state = GolfrigPlant._fmu_state_from_bytes(data)  # must not raise (pythonfmu: fatal)
+        plant.s.log_queue.clear()
+        plant.s._set_fmu_state(state)
+        assert isinstance(state, InvalidState) or name in ("percent, valid CRC", "bad value",
+                                                           "out of range", "bad _x"), name
+        msg = plant.last_log().msg
+        assert plant.last_log().status == Fmi2Status.error, name  # an error, not info
+        assert "instance left unchanged" in msg and words.replace("%", "%%") in msg, (name, msg)
+        assert plant.s._get_fmu_state() == kept, name  # nothing restored
+    assert plant.s.do_step(1e-3, 1e-3)  # still usable
+    restored = GolfrigPlant._fmu_state_from_bytes(valid)
+    plant.s._set_fmu_state(restored)  # and a valid state still restores
+    assert plant.s._get_fmu_state()["n_steps"] == 1 and not isinstance(restored, InvalidState)
