@@ -17,7 +17,7 @@ controller's law is singular); a step whose new state is beyond the physical bou
 import math
 
 from fmu_src import fmi_glue
-from fmu_src.dynamics import physical_bound_violation, saturate
+from fmu_src.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation, saturate
 from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import club_head, pseudo_length_sq
 from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
@@ -82,12 +82,15 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"h_int_max; the limit is {MAX_SUBSTEPS}")
         tau1, tau2, sat = saturate(self.value("tau1"), self.value("tau2"), p)
         x = rk4(self._x, tau1, tau2, p, step_size, n)
-        self.check_finite(_STATE, x, _STATE_UNITS)
-        problem = physical_bound_violation(x, stop_torque(x[1], x[3], p))
-        if problem:
+        th1, th2, dth1, dth2 = x
+        tau_st = stop_torque(th2, dth2, p)
+        if not (abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX  # false for NaN too
+                and abs(tau_st) <= TAU_ST_MAX and math.isfinite(th1 + th2)):
+            self.check_finite(_STATE, x, _STATE_UNITS)
             raise ValueError(f"the step from theta2 = {self._x[1]!r} rad, dtheta2 = "
-                             f"{self._x[3]!r} rad/s left the physical bounds: {problem}; the "
-                             f"step was not committed")
+                             f"{self._x[3]!r} rad/s left the physical bounds: "
+                             f"{physical_bound_violation(x, tau_st)}; the step was not "
+                             f"committed")
         self._x, self._applied = x, (tau1, tau2, sat)
 
     def _check_state_attrs(self, attrs):
