@@ -25,11 +25,12 @@ import math
 from .stops import stop_energy_phys, stop_torque
 
 #: Physical bounds of a plant state (checked by the plant FMU on every committed step and
-#: at the start): no joint of the robot turns faster than DTHETA_MAX (the paper's swing peaks
-#: near 60 rad/s at the wrist), and no stop torque beyond TAU_ST_MAX is physical (the
-#: stiffest contact of the swing is ~500 N.m; the exponential law of eq. (2) reaches 1e5 N.m
-#: ~25 deg into a stop and 1e16 N.m at 60 deg). Beyond them the model has left its domain and
-#: a run would otherwise go on with numbers like theta2 = 7e78 rad.
+#: at the start): no joint of the robot turns faster than DTHETA_MAX, and no stop torque
+#: beyond TAU_ST_MAX is physical. The default 27 m/s swing peaks at 31 rad/s (shoulder) and
+#: 141 N.m of stop torque (rigs.reference.simulate_sampled with the default tables); the
+#: stiffest contact in integrate.py's accuracy study is ~500 N.m; the exponential law of
+#: eq. (2) reaches 1e5 N.m ~25 deg into a stop and 1e16 N.m at 60 deg. Beyond the bounds the
+#: model has left its domain, and a run went on with numbers like theta2 = 7e78 rad.
 DTHETA_MAX = 1e4  # [rad/s]
 TAU_ST_MAX = 1e5  # [N.m]
 
