@@ -1085,7 +1085,12 @@ GR_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 GR_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     gr_inst *g = c;
     const char *fn = "fmi2SetFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
+    /* FMI 2.0 (fmi2Error): "it can be tried to restart the simulation from a formerly stored
+       FMU state by calling fmi2SetFMUstate".  Allowed in the error state while the inner
+       instance is alive (the Python side refused a call and kept its state); after a Python
+       exception (inner_dead) only fmi2Reset and fmi2FreeInstance remain. */
+    const int recover = g != NULL && g->state == ST_FAILED && !g->inner_dead && g->slot != NULL;
+    if (!recover && gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
     gr_state_box *b = gr_box(g, fn, FMUstate);
     if (b == NULL) return fmi2Error;
     fmi2Status s = gr_result(g, fn, gr_inner.SetFMUstate(g->inner, b->inner));
@@ -1093,6 +1098,11 @@ GR_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
         g->state = b->state;
         g->time_known = b->time_known;
         g->t_expected = b->t_expected;
+        if (recover) { /* the refused call is undone: so is its status */
+            g->failure[0] = '\0';
+            g->last_step_status = fmi2OK;
+            g->terminated_by_slave = 0;
+        }
     }
     return s;
 }

@@ -70,6 +70,7 @@ def test_singular_posture_is_named_by_the_controller(request, fmu_slave, build):
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     s.exitInitializationMode()  # inputs still 0: a regular posture
+    saved = s.getFMUstate()
     s.setReal([vr[n] for n in STATE], [0.0, math.pi, -0.01, 0.0])  # the head on the shoulder
     status, out = _status(s.getReal, [vr["tau1"], vr["tau2"]])
     msg = _errors(log)[0]
@@ -82,10 +83,11 @@ def test_singular_posture_is_named_by_the_controller(request, fmu_slave, build):
     status, _ = _status(s.doStep, 0.0, 1e-3)
     assert status == (ERROR if build == "shim" else DISCARD)
     assert FATAL not in [st for st, _ in log]  # the instance is not dropped
-    if build == "plain":  # not locked either: a regular posture steps again
-        s.setReal([vr["theta2"]], [0.0])
-        assert _status(s.doStep, 0.0, 1e-3)[0] == OK
-        assert all(math.isfinite(v) for v in s.getReal([vr["tau1"], vr["tau2"]]))
+    # not locked: FMI 2.0's restart after fmi2Error, from a state stored before it
+    assert _status(s.setFMUstate, saved)[0] == OK
+    assert _status(s.doStep, 0.0, 1e-3)[0] == OK
+    assert all(math.isfinite(v) for v in s.getReal([vr["tau1"], vr["tau2"]]))  # regular law
+    s.freeFMUstate(saved)
 
 
 @pytest.mark.parametrize("build", ["shim", "plain"])
