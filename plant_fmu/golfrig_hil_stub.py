@@ -7,8 +7,11 @@ any other change; the plant's physical parameters are the robot's and are not va
 state; each ``doStep`` sends the torque inputs and returns the freshest measured state
 (:class:`rigs.hil.link.HilLink`), or plays back ``replay_file`` (:class:`~rigs.hil.link.
 ReplayLink`). Own parameters and health outputs: :data:`rigs.hil.link.STUB_PARAMETERS`,
-:data:`~rigs.hil.link.HEALTH_OUTPUTS`. A link failure refuses the step (fmi2Discard) with
-the reason logged (:mod:`fmu_src.fmi_glue` error policy).
+:data:`~rigs.hil.link.HEALTH_OUTPUTS`. A link failure refuses the step with the reason logged
+as an fmi2Error message (:mod:`fmu_src.fmi_glue` error policy: fmi2Discard through plain
+pythonfmu, fmi2Error through the C shim ``build_fmus.build()`` ships). One such failure is
+the latency limit (``max_rtt``, ``max_late_steps``): it also disarms the robot (safe state,
+brakes) and counts in ``latency_trips``; every later step is refused.
 
 Capabilities (set at build time, :mod:`rigs.hil.build`): the robot cannot roll back or take a
 variable step, and the local UDP port allows one instance per process. The FMU state calls

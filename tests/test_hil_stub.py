@@ -33,8 +33,8 @@ from rigs.hil.procs import stop_process
 
 H = 1e-3
 STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
-REALS = [s.name for s in PLANT_OUTPUTS if s.type == "Real"] + ["sample_age", "rtt"]
-INTS = ["seq", "frames_lost", "deadline_overruns", "frames_rejected"]
+REALS = [s.name for s in PLANT_OUTPUTS if s.type == "Real"] + ["sample_age", "rtt", "latency"]
+INTS = ["seq", "frames_lost", "deadline_overruns", "frames_rejected", "latency_trips"]
 BOOLS = ["saturated", "link_ok", "safe_state"]
 PARAM_TYPES = {v.name: v.type for v in STUB_PARAMETERS}
 
@@ -183,7 +183,8 @@ def test_open_loop_matches_rk4_under_the_delayed_commands(fmu_slave, stub_fmu, t
         t = k * H
         return 20.0 * math.sin(2 * math.pi * t / 0.4), 2.0 * math.sin(2 * math.pi * t / 0.3)
 
-    with hil(fmu_slave, stub_fmu, "--watchdog", "1.0", emu_log=log) as h:
+    # max_rtt = 1 s: this test is about the states and torques, not the latency limit
+    with hil(fmu_slave, stub_fmu, "--watchdog", "1.0", emu_log=log, max_rtt=1.0) as h:
         first = h.outputs()
         outs = [h.step(*torque(k)) for k in range(n)]
     setup, p = plant_setup(), plant_params()
@@ -249,7 +250,8 @@ def test_packet_loss_is_counted_and_the_on_timeout_policy_applied(fmu_slave, stu
     proxy = ("--loss", 0.9, "--direction", "to_client", "--seed", 5)
     failed = None
     with hil(fmu_slave, stub_fmu, "--watchdog", "1.0", proxy=proxy, emu_log=log,
-             on_timeout=policy, max_misses=2, recv_timeout=1.5e-3, max_sample_age=1.0) as h:
+             on_timeout=policy, max_misses=2, recv_timeout=1.5e-3, max_sample_age=1.0,
+             max_rtt=10.0) as h:  # 90 % loss is far beyond the latency limit: not tested here
         first = h.outputs()
         outs = []
         for _ in range(400):
@@ -281,7 +283,9 @@ def test_faulty_link_still_yields_only_real_states(fmu_slave, stub_fmu, tmp_path
     log = tmp_path / "emu.csv"
     proxy = ("--loss", 0.05, "--corrupt", 0.05, "--duplicate", 0.05, "--reorder", 0.05,
              "--seed", 11)
-    with hil(fmu_slave, stub_fmu, "--watchdog", "1.0", proxy=proxy, emu_log=log) as h:
+    # max_rtt = 1 s: this test is about frame validation, not the latency limit
+    with hil(fmu_slave, stub_fmu, "--watchdog", "1.0", proxy=proxy, emu_log=log,
+             max_rtt=1.0) as h:
         first = h.outputs()
         outs = [h.step(5.0 * math.sin(k * 0.01), 0.5) for k in range(300)]
     c, row = log_rows_by_seq(log)

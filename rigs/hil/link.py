@@ -15,6 +15,13 @@
   zero torque until the link is on time again; ``ERROR``: fail after ``max_misses``
   consecutive misses). Whatever the policy, a sample older than ``max_sample_age`` or a
   robot that reports its safe state fails the step (:class:`LinkError`).
+* Latency limit: the step's loop ``latency`` (now minus the echoed send time of the newest
+  command the returned sample reflects = ``rtt + sample_age``) may exceed ``max_rtt`` on at
+  most ``max_late_steps`` consecutive steps. The next one *trips* the link: the robot is
+  disarmed at once (its safe state: brake torque, as after a watchdog trip), the step fails
+  with a message naming the latency and the limit, ``latency_trips`` counts it and every
+  later step fails too. The default ``max_rtt`` is derived from the delay margin of the
+  sampled closed loop (:mod:`rigs.hil.latency`, docs/hil-wire-format.md "Latency limit").
 * :meth:`HilLink.close` sends a disarm frame (the robot brakes) and closes the socket.
 
 :class:`ReplayLink` has the same interface and plays back a CSV of recorded states (an
@@ -25,7 +32,8 @@ Health (:class:`Health`): ``link_ok`` (the sample reached step ``j`` in time),
 number), ``frames_lost`` (sequence gaps since the arm), ``deadline_overruns`` (misses),
 ``rtt`` [s] (now minus the echoed timestamp of our last command the robot had accepted:
 network round trip plus the robot's wait for its next tick, up to one period),
-``frames_rejected``, ``safe_state``.
+``frames_rejected``, ``safe_state``, ``latency`` [s] (see above), ``latency_trips``
+(0, or 1 once the latency limit tripped).
 """
 
 from __future__ import annotations
@@ -46,6 +54,13 @@ ON_TIMEOUT_NAMES = {HOLD: "hold last sample", ZERO: "zero torque", ERROR: "error
 ARM_RESEND = 0.02
 #: Most datagrams read per wait (bounds one exchange under a flood).
 MAX_DRAIN = 256
+#: Default loop-latency limit [s]: the largest loop delay (5 periods of 1 ms) the sampled
+#: swing tolerates within its spec; the finish alone would tolerate 72 (derivation and
+#: figures: rigs/hil/latency.py, docs/hil-wire-format.md; tests/test_hil_latency.py
+#: recomputes it).
+DEFAULT_MAX_RTT = 5e-3
+#: Default number of consecutive steps over ``max_rtt`` tolerated before the link trips.
+DEFAULT_MAX_LATE_STEPS = 10
 
 StubVar = namedtuple("StubVar", "name type unit description default")
 
@@ -61,6 +76,11 @@ STUB_PARAMETERS = (
             3e-3),
     StubVar("max_sample_age", "Real", "s", "oldest sample doStep may return before failing",
             0.1),
+    StubVar("max_rtt", "Real", "s", "loop latency limit (rtt + sample_age); more than "
+            "max_late_steps consecutive steps over it disarm the robot and fail the step",
+            DEFAULT_MAX_RTT),
+    StubVar("max_late_steps", "Integer", "", "consecutive steps over max_rtt tolerated",
+            DEFAULT_MAX_LATE_STEPS),
     StubVar("on_timeout", "Integer", "", "after a miss: 0 hold last sample, 1 zero torque "
             "until on time, 2 error after max_misses", HOLD),
     StubVar("max_misses", "Integer", "", "consecutive misses tolerated with on_timeout = 2", 3),
@@ -82,6 +102,10 @@ HEALTH_OUTPUTS = (
     StubVar("frames_rejected", "Integer", "", "malformed, stale, duplicate or foreign frames",
             0),
     StubVar("safe_state", "Boolean", "", "the robot reports its safe state", False),
+    StubVar("latency", "Real", "s", "loop latency: now - echoed send time of the newest "
+            "command the sample reflects (rtt + sample_age)", 0.0),
+    StubVar("latency_trips", "Integer", "", "1 once the latency limit tripped (robot "
+            "disarmed), else 0", 0),
 )
 
 
@@ -100,6 +124,8 @@ class LinkConfig:
     period: float = 1e-3
     recv_timeout: float = 3e-3
     max_sample_age: float = 0.1
+    max_rtt: float = DEFAULT_MAX_RTT
+    max_late_steps: int = DEFAULT_MAX_LATE_STEPS
     on_timeout: int = HOLD
     max_misses: int = 3
     arm_timeout: float = 2.0
@@ -110,7 +136,8 @@ class LinkConfig:
         wire.parse_endpoint(f"{self.local_host}:{max(1, self.local_port)}", "local address")
         wire.check_port(self.local_port, "local_port", allow_zero=True)
         for name, lo, hi in (("period", 1e-5, 1.0), ("recv_timeout", 0.0, 10.0),
-                             ("max_sample_age", 1e-5, 60.0), ("arm_timeout", 1e-3, 60.0)):
+                             ("max_sample_age", 1e-5, 60.0), ("max_rtt", 1e-4, 60.0),
+                             ("arm_timeout", 1e-3, 60.0)):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and lo <= v <= hi):
                 raise ValueError(f"{name} = {v!r} s is outside the allowed range [{lo}, {hi}] s")
@@ -120,18 +147,23 @@ class LinkConfig:
         if not (isinstance(self.max_misses, int) and 1 <= self.max_misses <= 10**6):
             raise ValueError(f"max_misses = {self.max_misses!r} is outside the allowed range "
                              f"[1, 1000000]")
+        if not (isinstance(self.max_late_steps, int) and 0 <= self.max_late_steps <= 10**6):
+            raise ValueError(f"max_late_steps = {self.max_late_steps!r} is outside the allowed "
+                             f"range [0, 1000000]")
 
 
 class Health:
     """Link health of the last step (see the module docstring for each field)."""
 
     __slots__ = ("link_ok", "sample_age", "seq", "frames_lost", "deadline_overruns", "rtt",
-                 "frames_rejected", "safe_state", "misses")
+                 "frames_rejected", "safe_state", "misses", "latency", "latency_trips",
+                 "late_steps")
 
     def __init__(self):
         self.link_ok, self.sample_age, self.seq, self.frames_lost = False, 0.0, 0, 0
         self.deadline_overruns, self.rtt, self.frames_rejected = 0, 0.0, 0
         self.safe_state, self.misses = False, 0
+        self.latency, self.latency_trips, self.late_steps = 0.0, 0, 0
 
 
 class HilLink:
@@ -146,6 +178,8 @@ class HilLink:
         self.arm_seq = 0
         self.state: wire.State | None = None
         self.t_recv = 0
+        self.t_echo = 0  # echoed send time of the newest command the sample reflects [ns]
+        self.trip_reason = ""
         self.lost0 = 0
         self.n_exchanges = 0
         self.sample_seq = 0
@@ -207,6 +241,7 @@ class HilLink:
                 self._take(f, t)
                 self.lost0 = self.rx.lost
                 self._update_health(True, t)
+                self.health.late_steps = 0  # the limit counts doSteps, not the arm
                 return self.state
         raise LinkError(f"no robot acknowledged the arm frame at {cfg.endpoint_host}:"
                         f"{cfg.endpoint_port} within arm_timeout = {cfg.arm_timeout} s "
@@ -220,6 +255,9 @@ class HilLink:
         ``t_next`` (the FMU time at the end of the step) is not needed by a live link.
         """
         cfg, hl = self.cfg, self.health
+        if self.trip_reason:
+            raise LinkError(f"the link tripped earlier and the robot was disarmed: "
+                            f"{self.trip_reason}")
         if not (math.isfinite(tau1) and math.isfinite(tau2)):
             raise LinkError(f"torque command (tau1, tau2) = ({tau1!r}, {tau2!r}) N.m is not "
                             f"finite; nothing was sent")
@@ -246,6 +284,8 @@ class HilLink:
             raise LinkError(f"{hl.misses} consecutive steps without a state frame within "
                             f"recv_timeout = {cfg.recv_timeout} s (max_misses = "
                             f"{cfg.max_misses}, on_timeout = 2)")
+        if hl.late_steps > cfg.max_late_steps:
+            self._trip()
         if hl.sample_age > cfg.max_sample_age:
             raise LinkError(f"sample_age = {hl.sample_age:.4g} s exceeds max_sample_age = "
                             f"{cfg.max_sample_age} s: the link to {cfg.endpoint_host}:"
@@ -256,10 +296,26 @@ class HilLink:
                             f"0x{self.state.status:02x}); it needs a new arm (re-initialise)")
         return self.state
 
+    def _trip(self) -> None:
+        """Latency limit exceeded: disarm the robot now (safe state), latch, fail the step."""
+        cfg, hl = self.cfg, self.health
+        hl.latency_trips += 1
+        self.trip_reason = (
+            f"loop latency = {hl.latency * 1e3:.1f} ms (rtt = {hl.rtt * 1e3:.1f} ms + "
+            f"sample_age = {hl.sample_age * 1e3:.1f} ms) exceeded the limit max_rtt = "
+            f"{cfg.max_rtt * 1e3:g} ms on {hl.late_steps} consecutive steps (max_late_steps = "
+            f"{cfg.max_late_steps}) at step {self.n_exchanges}")
+        frame = wire.encode_arm(self._next_seq(), time.monotonic_ns(), self.rx.peer_t_send,
+                                False)
+        for _ in range(3):  # as in close(): three copies of one disarm frame
+            self._send(frame)
+        raise LinkError(self.trip_reason + "; the robot was disarmed (safe state, brakes)")
+
     def _take(self, f, t_recv: int) -> None:
         """Make frame ``f`` (received at ``t_recv`` [ns]) the current sample."""
         self.state, self.t_recv, self.sample_seq = f.payload, t_recv, f.seq
         if f.t_echo:
+            self.t_echo = f.t_echo
             self.health.rtt = (t_recv - f.t_echo) * 1e-9
 
     def _update_health(self, on_time: bool, now_ns: int) -> None:
@@ -267,6 +323,8 @@ class HilLink:
         hl.link_ok = on_time
         hl.misses = 0 if on_time else hl.misses + 1
         hl.sample_age = (now_ns - self.t_recv) * 1e-9
+        hl.latency = (now_ns - (self.t_echo or self.t_recv)) * 1e-9
+        hl.late_steps = hl.late_steps + 1 if hl.latency > self.cfg.max_rtt else 0
         hl.seq = self.sample_seq
         hl.frames_lost = self.rx.lost - self.lost0
         hl.frames_rejected = self.rx.rejected_total
