@@ -100,6 +100,17 @@ def assert_disarmed_by_the_trip(summary, c, t_terminate_ns):
         assert (c["tau1_applied"][i], c["tau2_applied"][i]) == brake(c, i)
 
 
+def rule_trip(latencies, limit=DEFAULT_MAX_RTT, n=DEFAULT_MAX_LATE_STEPS):
+    """Index of the first step on which the stub's rule trips: the (n+1)-th consecutive
+    latency over ``limit``; None if it never does."""
+    run = 0
+    for k, v in enumerate(latencies):
+        run = run + 1 if v > limit else 0
+        if run > n:
+            return k
+    return None
+
+
 def test_a_60_ms_delay_trips_the_limit_and_disarms_the_robot(fmu_slave, stub_fmu, tmp_path):
     log = tmp_path / "emu.csv"
     # --watchdog 1.0: only the stub's trip can make the robot safe within this test
@@ -118,14 +129,17 @@ def test_a_60_ms_delay_trips_the_limit_and_disarms_the_robot(fmu_slave, stub_fmu
         time.sleep(0.4)  # the disarm crosses the 60 ms proxy; the brakes act
         t_terminate = time.monotonic_ns()
     msg = h.messages()
-    # every step's latency is >= 120 ms (the arm's echo), so the trip comes on the first
-    # step after max_late_steps over the limit: a rule, not a timing
-    assert failed == DEFAULT_MAX_LATE_STEPS
-    assert all(o["latency"] > 0.12 for o in outs)  # two 60 ms legs
+    lats = [o["latency"] for o in outs] + [tripped["latency"]]
+    # the trip comes exactly where the rule says, from the latencies the stub reported
+    assert failed is not None and rule_trip(lats) == failed
+    # two 60 ms legs: no sample reflects a command before the trip, so the latency grows
+    # by one recv_timeout (3 ms) a step; only step 1 can be under the 5 ms limit
+    assert failed <= DEFAULT_MAX_LATE_STEPS + 1
+    assert all(b > a for a, b in zip(lats, lats[1:]))
     assert f"exceeded the limit max_rtt = {DEFAULT_MAX_RTT * 1e3:g} ms" in msg
     assert "loop latency = " in msg and "the robot was disarmed" in msg
     assert "tripped earlier" in msg
-    assert tripped["latency_trips"] == 1 and tripped["latency"] > 0.12
+    assert tripped["latency_trips"] == 1 and tripped["latency"] > DEFAULT_MAX_RTT
     assert_disarmed_by_the_trip(h.summaries["emulator"], read_log(log), t_terminate)
 
 
@@ -144,10 +158,10 @@ def test_jitter_of_20_ms_trips_the_limit(fmu_slave, stub_fmu, tmp_path):
         time.sleep(0.2)
         t_terminate = time.monotonic_ns()
     # U(0, 20 ms) on each leg: the loop latency is ~10 ms on average, twice the limit, so
-    # 11 consecutive steps over it come within the first second of the run
+    # 21 consecutive steps over it come within the first seconds of the run
     assert failed is not None, "no trip in 3000 steps"
-    # the trip follows exactly max_late_steps recorded steps over the limit
-    assert all(o["latency"] > DEFAULT_MAX_RTT for o in outs[-DEFAULT_MAX_LATE_STEPS:])
+    # the trip comes exactly where the rule says, from the latencies the stub reported
+    assert rule_trip([o["latency"] for o in outs] + [tripped["latency"]]) == failed
     assert tripped["latency_trips"] == 1 and "exceeded the limit max_rtt" in h.messages()
     assert_disarmed_by_the_trip(h.summaries["emulator"], read_log(log), t_terminate)
 
@@ -155,14 +169,15 @@ def test_jitter_of_20_ms_trips_the_limit(fmu_slave, stub_fmu, tmp_path):
 def test_clean_loopback_does_not_trip(fmu_slave, stub_fmu):
     with hil(fmu_slave, stub_fmu, "--watchdog", "1.0") as h:
         outs = [h.step(5.0 * math.sin(k * 0.01), 0.5) for k in range(500)]
-    # loopback latency is about one period (the robot's hold) against a 5 ms limit on 11
-    # consecutive steps: only a stall of this process could trip it, and then this run's
-    # recorded latencies would show it
+    # loopback latency is about one period (the robot's hold) against a 5 ms limit on 21
+    # consecutive steps: only a stall of this process of ~20 ms could trip it
     assert outs[-1]["latency_trips"] == 0
     for o in outs:
-        # the latency output is rtt + sample_age of the same sample (one clock, ns ints)
-        assert o["latency"] == pytest.approx(o["rtt"] + o["sample_age"], abs=1e-8)
-        assert o["latency"] > 0.0
+        # latency <= rtt + sample_age of the same sample (one clock, ns ints): equal once the
+        # sample reflects a command, smaller while it still echoes the arm
+        assert 0.0 < o["latency"] <= o["rtt"] + o["sample_age"] + 1e-8
+    last = outs[-1]  # a steady link: the sample reflects a recent command
+    assert last["latency"] == pytest.approx(last["rtt"] + last["sample_age"], abs=1e-8)
 
 
 def test_a_bad_limit_is_named():
@@ -212,8 +227,10 @@ def test_master_run_through_a_delay_fails_its_verdict(built_fmus):
                 stop_process(procs[name])
     assert res.failed == "plant" and "exceeded the limit max_rtt" in res.error
     assert "status 3" in res.error  # fmi2Error (0 OK, 1 Warning, 2 Discard, 3 Error)
-    # rows up to the trip: the arm state plus max_late_steps steps
-    assert len(res.data) == DEFAULT_MAX_LATE_STEPS + 1 == len(res.plant_extra)
+    # rows up to the trip: the arm state plus the max_late_steps steps over the limit, and
+    # step 1 if it was under it (it waits one recv_timeout, 3 ms, for the robot's tick)
+    assert DEFAULT_MAX_LATE_STEPS + 1 <= len(res.data) <= DEFAULT_MAX_LATE_STEPS + 2
+    assert len(res.data) == len(res.plant_extra)
     ok, lines = link_verdict(res.plant_extra, error=res.error)
     assert not ok and "tripped the latency limit" in " ".join(lines)
 

@@ -16,7 +16,8 @@
   consecutive misses). Whatever the policy, a sample older than ``max_sample_age`` or a
   robot that reports its safe state fails the step (:class:`LinkError`).
 * Latency limit: the step's loop ``latency`` (now minus the echoed send time of the newest
-  command the returned sample reflects = ``rtt + sample_age``) may exceed ``max_rtt`` on at
+  command the returned sample reflects = ``rtt + sample_age``; before a sample reflects the
+  first command, the time since that command left) may exceed ``max_rtt`` on at
   most ``max_late_steps`` consecutive steps. The next one *trips* the link: the robot is
   disarmed at once (its safe state: brake torque, as after a watchdog trip), the step fails
   with a message naming the latency and the limit, ``latency_trips`` counts it and every
@@ -60,7 +61,7 @@ MAX_DRAIN = 256
 #: recomputes it).
 DEFAULT_MAX_RTT = 5e-3
 #: Default number of consecutive steps over ``max_rtt`` tolerated before the link trips.
-DEFAULT_MAX_LATE_STEPS = 10
+DEFAULT_MAX_LATE_STEPS = 20
 
 StubVar = namedtuple("StubVar", "name type unit description default")
 
@@ -178,7 +179,8 @@ class HilLink:
         self.arm_seq = 0
         self.state: wire.State | None = None
         self.t_recv = 0
-        self.t_echo = 0  # echoed send time of the newest command the sample reflects [ns]
+        self.t_echo = 0  # echoed send time of the newest frame the sample reflects [ns]
+        self.t_cmd0 = 0  # send time of the first command [ns]
         self.trip_reason = ""
         self.lost0 = 0
         self.n_exchanges = 0
@@ -266,6 +268,7 @@ class HilLink:
         now = time.monotonic_ns()
         self._send(wire.encode_command(self._next_seq(), now, self.rx.peer_t_send, tau1, tau2))
         self.n_exchanges += 1
+        self.t_cmd0 = self.t_cmd0 or now
         target = self.n_exchanges  # robot step at the end of this communication step
 
         def done(f):
@@ -323,7 +326,9 @@ class HilLink:
         hl.link_ok = on_time
         hl.misses = 0 if on_time else hl.misses + 1
         hl.sample_age = (now_ns - self.t_recv) * 1e-9
-        hl.latency = (now_ns - (self.t_echo or self.t_recv)) * 1e-9
+        # until a sample reflects the first command (it echoes the arm), the latency is the
+        # time since that command left: a lower bound, not the wait since the arm
+        hl.latency = (now_ns - max(self.t_echo or self.t_recv, self.t_cmd0)) * 1e-9
         hl.late_steps = hl.late_steps + 1 if hl.latency > self.cfg.max_rtt else 0
         hl.seq = self.sample_seq
         hl.frames_lost = self.rx.lost - self.lost0
