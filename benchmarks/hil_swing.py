@@ -17,7 +17,13 @@ Cases (each one a fresh emulator process, plus a fault proxy when there is loss)
   safe state, and how fast the brakes slow the arm (viscous brakes do not hold it against
   gravity: it then creeps down at about G1/D1);
 * ``master``: the nominal case once more, through the lead's ``rigs.master.cosimulate``
-  with ``realtime=True``.
+  with ``realtime=True``;
+* ``delay10``, ``delay60``, ``jitter20``: the ``master`` path (what ``golfrig swing --plant
+  hil`` runs) through a fault proxy adding 10 ms or 60 ms each way, or U(0, 20 ms) each way;
+  each prints the impact speed against ``master``'s, whether and when the stub's latency
+  limit (``max_rtt``, :mod:`rigs.hil.latency`) tripped, and the link verdict
+  (:func:`rigs.hil.verdict.link_verdict`). ``--max-rtt 10`` (a large value) shows the
+  swing without the limit.
 
 The HIL loop is this script's own minimal real-time master: :class:`rigs.realtime.Pacer` at
 1 kHz, Gauss-Seidel order (stub outputs y_k -> controller -> torques -> stub.doStep ->
@@ -47,22 +53,25 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from fmu_src.control import control_law, polynomial  # noqa: E402
-from fmu_src.dynamics import saturate  # noqa: E402
-from fmu_src.integrate import rk4, substeps  # noqa: E402
 from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS  # noqa: E402
 from fmu_src.stops import stop_energy  # noqa: E402
 from rigs.hil import wire  # noqa: E402
 from rigs.hil.build import build_stub  # noqa: E402
 from rigs.hil.emulator import read_log, spawn_emulator  # noqa: E402
 from rigs.hil.faults import spawn_proxy  # noqa: E402
+from rigs.hil.latency import LINK_PERIODS, simulate_with_delay  # noqa: E402
 from rigs.hil.procs import stop_process  # noqa: E402
+from rigs.hil.verdict import link_verdict  # noqa: E402
 from rigs.metrics import swing_metrics  # noqa: E402
-from rigs.reference import record, simulate_sampled, start_state  # noqa: E402
+from rigs.reference import simulate_sampled  # noqa: E402
 from rigs.results import to_array  # noqa: E402
 from rigs.scenarios import fmu_parameters, paper_scenario, plan  # noqa: E402
 
-CASES = ("sim", "nominal", "loss1", "loss5", "loss20", "stop", "master")
+CASES = ("sim", "nominal", "loss1", "loss5", "loss20", "stop", "master", "delay10", "delay60",
+         "jitter20")
+#: Fault-proxy arguments of the latency cases.
+LATENCY_CASES = {"delay10": ("--delay", 0.01), "delay60": ("--delay", 0.06),
+                 "jitter20": ("--jitter", 0.02)}
 STATE = [s.name for s in CONTROLLER_INPUTS]
 EXTRA = ["tau_st", "v_head", "v_head_x", "tau1_applied", "tau2_applied", "sample_age", "rtt"]
 HEALTH_INT = ["seq", "frames_lost", "deadline_overruns", "frames_rejected"]
@@ -72,18 +81,7 @@ CTRL = [s.name for s in CONTROLLER_OUTPUTS if s.type == "Real"]
 def simulate_delayed(sc, t_end):
     """The sampled reference with the HIL link's nominal timing: the command computed from
     x_{k-1} acts over [t_k, t_k + h) (u_0 from x_0), so rows match a HIL loop that keeps up."""
-    pc, pm, setup, h = sc.pc, sc.pm, sc.setup, sc.h
-    n, m = int(round(t_end / h)), substeps(h, setup.h_int_max)
-    poly = polynomial(pc, pm)
-    x = start_state(setup)
-    rows, held = [], None
-    for k in range(n + 1):
-        out = control_law(*x, pc, pm, poly)
-        t1, t2, _ = saturate(out.tau1, out.tau2, pm) if held is None else held
-        rows.append(record(k * h, x, out, t1, t2, pm))
-        held = saturate(out.tau1, out.tau2, pm)
-        x = rk4(x, t1, t2, pm, h, m)
-    return to_array(rows)
+    return simulate_with_delay(sc.pc, sc.pm, sc.setup, sc.h, t_end, LINK_PERIODS)
 
 
 class Fmu:
@@ -194,6 +192,29 @@ def hil_run(sc, stub_path, ctrl_path, t_end, *, loss=0.0, stop_at=None, policy=0
     return out
 
 
+def master_run(sc, stub_path, ctrl_path, t_end, proxy_args=(), max_rtt=None):
+    """One swing through ``rigs.master.cosimulate`` (``realtime=True``, as ``golfrig swing
+    --plant hil``), via a fault proxy with ``proxy_args`` when given."""
+    from rigs.master import cosimulate
+
+    pe, ps, pl, pu = wire.free_udp_ports(4)
+    procs = {}
+    try:
+        if proxy_args:
+            procs["emulator"] = spawn_emulator(pe, pu, duration=t_end + 20)
+            procs["proxy"] = spawn_proxy(pl, ps, pu, pe, *proxy_args, duration=t_end + 20)
+        else:
+            procs["emulator"] = spawn_emulator(pe, ps, duration=t_end + 20)
+        params = dict(endpoint_port=pl if proxy_args else pe, local_port=ps)
+        if max_rtt is not None:
+            params["max_rtt"] = max_rtt
+        res = cosimulate(stub_path, ctrl_path, t_end=t_end, h=sc.h, realtime=True,
+                         plant_params=params, controller_params=fmu_parameters(sc)[1])
+    finally:
+        summaries = {k: stop_process(p) for k, p in reversed(list(procs.items()))}
+    return dict(result=res, summaries=summaries)
+
+
 def metrics(data, sc):
     m = swing_metrics(data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
     return dict(v_impact=m.v_impact, t_impact=m.t_impact, finish_err=abs(m.theta_err))
@@ -208,6 +229,9 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=6.0, help="swing length [s]")
     ap.add_argument("--cases", default=",".join(CASES), help=f"subset of {CASES}")
     ap.add_argument("--json", default=None, help="also write the numbers as JSON here")
+    ap.add_argument("--max-rtt", type=float, default=None,
+                    help="the stub's max_rtt [s] in the master and latency cases (default: "
+                         "the stub's own default, rigs.hil.link.DEFAULT_MAX_RTT)")
     args = ap.parse_args(argv)
     cases = args.cases.split(",")
     sc = plan(paper_scenario("planned", t_end=args.t_end), log=lambda s: print(s))
@@ -316,27 +340,38 @@ def main(argv=None) -> int:
         results["stop"] = row
         print("stop:", json.dumps(row))
 
-    if "master" in cases:
-        from rigs.master import cosimulate
-
-        pe, ps = wire.free_udp_ports(2)
-        proc = spawn_emulator(pe, ps, duration=T + 20)
-        try:
-            res = cosimulate(stub_path, ctrl_path, t_end=T, h=sc.h, realtime=True,
-                             plant_params=dict(endpoint_port=pe, local_port=ps),
-                             controller_params=fmu_parameters(sc)[1])
-        finally:
-            summary = stop_process(proc)
+    base_v = None
+    for name in ("master", *LATENCY_CASES):
+        if name not in cases:
+            continue
+        r = master_run(sc, stub_path, ctrl_path, T, LATENCY_CASES.get(name, ()),
+                       args.max_rtt)
+        res = r["result"]
+        m = metrics(res.data, sc) if len(res.data) > 1 else {}
+        if name == "master":
+            base_v = m.get("v_impact")
         rt = res.realtime or {}
-        row = dict(metrics(res.data, sc) if len(res.data) > 1 else {}, error=res.error,
-                   steps=len(res.data) - 1,
+        row = dict(m, error=res.error, steps=len(res.data) - 1,
                    master_lateness_ms=dict(median=fmt_ms(rt.get("median", math.nan)),
                                            p99=fmt_ms(rt.get("p99", math.nan)),
                                            missed=rt.get("missed")),
-                   emulator_missed_ticks=summary["lateness"]["missed"]
-                   if isinstance(summary, dict) else None)
-        results["master"] = row
-        print("master:", json.dumps(row))
+                   emulator_missed_ticks=r["summaries"]["emulator"]["lateness"]["missed"]
+                   if isinstance(r["summaries"].get("emulator"), dict) else None)
+        if base_v and m.get("v_impact"):
+            row["speed_change_vs_master_pct"] = round(100 * (m["v_impact"] / base_v - 1), 1)
+        ex = res.plant_extra
+        if ex is not None and len(ex) > 1:
+            rtts = sorted(ex["rtt"][1:])
+            row.update(rtt_median_ms=fmt_ms(rtts[len(rtts) // 2]), rtt_max_ms=fmt_ms(rtts[-1]),
+                       link_ok_pct=round(100 * float(ex["link_ok"].mean()), 1),
+                       deadline_overruns=int(ex["deadline_overruns"][-1]))
+            passed, lines = link_verdict(ex, dict(max_rtt=args.max_rtt), error=res.error)
+            row["verdict"] = "PASS" if passed else "FAIL"
+            row["verdict_lines"] = lines
+        row["tripped_at_s"] = (float(res.data["time"][-1])
+                               if res.error and "latency" in res.error else None)
+        results[name] = row
+        print(f"{name}:", json.dumps(row))
 
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2, default=str))

@@ -204,6 +204,11 @@ def test_verdict_fails_at_max_late_steps_consecutive_steps_over_the_limit():
     assert any("from t = 0.004 s" in x for x in lines)  # where the 3rd late step was
     ok, _ = link_verdict(extra_rows([1e-3]), lim, error="... exceeded the limit max_rtt = 5 ms")
     assert not ok  # the stub's trip (its step is never recorded) fails the run too
+    ok, lines = link_verdict(extra_rows([1e-3]), lim, error="LinkError: sample_age = 0.2 s "
+                             "exceeds max_sample_age = 0.1 s")
+    assert not ok and lines[0] == "HIL link verdict: FAIL (the link failed)"  # a dead link
+    ok, _ = link_verdict(extra_rows([1e-3]), lim, error="[controller] ERROR ...")
+    assert ok  # a controller failure is not the link's
 
 
 def test_master_run_through_a_delay_fails_its_verdict(built_fmus):

@@ -303,9 +303,12 @@ class HilLink:
         """Latency limit exceeded: disarm the robot now (safe state), latch, fail the step."""
         cfg, hl = self.cfg, self.health
         hl.latency_trips += 1
+        if self.t_echo >= self.t_cmd0:
+            parts = f"rtt = {hl.rtt * 1e3:.1f} ms + sample_age = {hl.sample_age * 1e3:.1f} ms"
+        else:
+            parts = "no state reflects a command yet: the time since the first one left"
         self.trip_reason = (
-            f"loop latency = {hl.latency * 1e3:.1f} ms (rtt = {hl.rtt * 1e3:.1f} ms + "
-            f"sample_age = {hl.sample_age * 1e3:.1f} ms) exceeded the limit max_rtt = "
+            f"loop latency = {hl.latency * 1e3:.1f} ms ({parts}) exceeded the limit max_rtt = "
             f"{cfg.max_rtt * 1e3:g} ms on {hl.late_steps} consecutive steps (max_late_steps = "
             f"{cfg.max_late_steps}) at step {self.n_exchanges}")
         frame = wire.encode_arm(self._next_seq(), time.monotonic_ns(), self.rx.peer_t_send,

@@ -7,7 +7,13 @@ output, when recorded, is the same number), and the link FAILS when
 * the latency exceeded ``max_rtt`` on ``max_late_steps`` consecutive recorded steps (the
   stub trips on the next one; the failing step itself is never recorded), or
 * the stub reported a trip (``latency_trips`` > 0, when recorded), or
-* the run's error is the stub's latency trip (``error`` text naming ``max_rtt``).
+* the run's error is the stub's latency trip (``error`` text naming ``max_rtt``), or any
+  other failure of the link (a ``LinkError``: sample older than ``max_sample_age``, robot
+  in its safe state, ``max_misses``).
+
+Before the first command is echoed, ``rtt + sample_age`` also counts the time from the arm
+to the first step; the stub's ``latency`` does not (it counts from the first command), so
+a recorded ``latency`` column is preferred.
 
 Row 0 (the arm acknowledgement, before the first command) is not a step and is skipped.
 """
@@ -74,7 +80,9 @@ def link_verdict(plant_extra, limits=None, error=None) -> tuple[bool, list[str]]
     names = plant_extra.dtype.names if plant_extra is not None else ()
     trips = int(plant_extra["latency_trips"][-1]) if lat and "latency_trips" in names else 0
     tripped = bool(error) and "max_rtt" in str(error)
-    failed = tripped or trips > 0 or (bool(lat) and longest >= max(1, max_late))
+    link_error = bool(error) and not tripped and "LinkError" in str(error)
+    failed = (tripped or link_error or trips > 0
+              or (bool(lat) and longest >= max(1, max_late)))
     lines = []
     if lat:
         srt = sorted(lat)
@@ -86,9 +94,12 @@ def link_verdict(plant_extra, limits=None, error=None) -> tuple[bool, list[str]]
                      f"run {longest}")
     if tripped:
         lines.append(f"the stub tripped the latency limit and disarmed the robot: {error}")
+    elif link_error:
+        lines.append(f"the link failed: {error}")
     elif failed:
         at = f" from t = {t_first:.3f} s" if t_first is not None else ""
         lines.append(f"the link was degraded beyond the limit{at}")
-    head = "HIL link verdict: " + ("FAIL (loop latency beyond the limit derived from the "
-                                   "sampled loop's delay margin)" if failed else "PASS")
+    why = ("the link failed" if link_error and not (trips or longest >= max(1, max_late))
+           else "loop latency beyond the limit derived from the sampled loop's delay margin")
+    head = "HIL link verdict: " + (f"FAIL ({why})" if failed else "PASS")
     return (not failed), [head, *lines]
