@@ -25,6 +25,9 @@ defaults): the finish margin says why a 121 ms loop never settles, the swing pha
 the limit. :func:`derive_max_rtt` takes the largest delay inside the spec, ``(edge - 1)``
 periods, as ``max_rtt`` (the edge itself divided by the safety factor edge/(edge-1); the
 frozen-time margins of (2) are of the same order and are printed as a cross-check).
+``max_late_steps`` (20) is checked the same way (:func:`burst_effect`): one burst of that
+many steps at twice the limit (10 periods) keeps the swing in its spec wherever it starts
+(worst -4.7 % at 1.15 s), a 50-step burst does not (-9.3 %).
 ``python -m rigs.hil.latency`` prints the derivation; ``rigs.hil.link.DEFAULT_MAX_RTT``
 holds its result and ``tests/test_hil_latency.py`` recomputes it.
 """
@@ -42,6 +45,7 @@ from fmu_src.control import control_law, polynomial
 from fmu_src.dynamics import saturate
 from fmu_src.integrate import rk4, substeps
 from rigs import stability
+from rigs.hil.link import DEFAULT_MAX_LATE_STEPS
 from rigs.metrics import swing_metrics
 from rigs.reference import record, start_state
 from rigs.results import to_array
@@ -106,20 +110,29 @@ def _frozen(x, pc, pm, poly):
     return J[:, :4], J[:, 4:], K
 
 
-def simulate_with_delay(pc, pm, setup, h: float, t_end: float, n: int) -> np.ndarray:
+def simulate_with_delay(pc, pm, setup, h: float, t_end: float, n: int,
+                        burst=None) -> np.ndarray:
     """The sampled swing (law on ``x_k``, saturation, ZOH, ``fmu_src.integrate.rk4``) with the
     command computed from ``x_k`` applied over ``[t_{k+n}, t_{k+n+1})`` (the first command
-    until then); rows as :func:`rigs.reference.simulate_sampled`."""
-    if not (isinstance(n, int) and n >= 0):
-        raise ValueError(f"delay n = {n!r} periods must be an integer >= 0")
+    until then); rows as :func:`rigs.reference.simulate_sampled`.
+
+    ``burst = (k0, length, n_burst)``: the delay is ``n_burst`` periods on steps
+    ``k0 <= k < k0 + length`` instead of ``n`` (a latency burst of the link).
+    """
+    k0, length, nb = burst if burst is not None else (0, 0, n)
+    for v, what in ((n, "delay n"), (nb, "burst delay")):
+        if not (isinstance(v, int) and v >= 0):
+            raise ValueError(f"{what} = {v!r} periods must be an integer >= 0")
+    keep = max(n, nb) + 1
     m, poly = substeps(h, setup.h_int_max), polynomial(pc, pm)
     x = start_state(setup)
     rows, line = [], []
     for k in range(int(round(t_end / h)) + 1):
         out = control_law(*x, pc, pm, poly)
         line.append(saturate(out.tau1, out.tau2, pm))
-        t1, t2, _ = line[max(0, len(line) - 1 - n)]
-        if len(line) > n + 1:
+        d = nb if k0 <= k < k0 + length else n
+        t1, t2, _ = line[max(0, len(line) - 1 - d)]
+        if len(line) > keep:
             line.pop(0)
         rows.append(record(k * h, x, out, t1, t2, pm))
         x = rk4(x, t1, t2, pm, h, m)
@@ -159,6 +172,24 @@ def swing_delay_edge(pc, pm, setup, h: float, t_end: float, n_max: int = 30):
     return None, table
 
 
+def burst_effect(pc, pm, setup, h: float, t_end: float, length: int, n_burst: int,
+                 every: float = 0.025, t_max: float = 1.4):
+    """Worst effect of one latency burst (``n_burst`` periods for ``length`` steps on top of
+    the link's own :data:`LINK_PERIODS`) started every ``every`` [s] up to ``t_max``:
+    ``(worst start [s], speed change [1], largest finish error [rad])``."""
+    base = swing_metrics(simulate_with_delay(pc, pm, setup, h, t_end, LINK_PERIODS),
+                         pc.theta_f, pm.tau1_max, pm.tau2_max).v_impact
+    worst = (0.0, 0.0, 0.0)
+    for k0 in range(0, round(t_max / h) + 1, max(1, round(every / h))):
+        m = swing_metrics(simulate_with_delay(pc, pm, setup, h, t_end, LINK_PERIODS,
+                                              (k0, length, n_burst)),
+                          pc.theta_f, pm.tau1_max, pm.tau2_max)
+        dv = m.v_impact / base - 1.0
+        worst = ((k0 * h, dv, worst[2]) if abs(dv) > abs(worst[1]) else worst)
+        worst = (worst[0], worst[1], max(worst[2], abs(m.theta_err)))
+    return worst
+
+
 @dataclass
 class LatencyBudget:
     """The derivation of ``max_rtt`` (see the module docstring)."""
@@ -168,6 +199,7 @@ class LatencyBudget:
     frozen: list                # [(t [s], margin [periods])] along the swing
     edge: int | None            # periods (nonlinear sampled swing leaves its spec)
     table: list = field(default_factory=list)
+    bursts: list = field(default_factory=list)  # [(length, n_burst, worst start, dv, err)]
 
     @property
     def max_rtt(self) -> float:
@@ -192,12 +224,19 @@ class LatencyBudget:
         out.append(f"edge (speed off by > {100 * SPEC_SPEED:g} % or finish error > "
                    f"{SPEC_FINISH} rad): {self.edge} periods -> max_rtt = (edge - 1) h = "
                    f"{self.max_rtt * 1e3:g} ms")
+        for length, nb, t0, dv, e in self.bursts:
+            out.append(f"burst of {length} steps at {nb} periods (worst start t = {t0:.3f} s): "
+                       f"speed {100 * dv:+.1f} %, finish error <= {e:.4f} rad -> "
+                       f"{'inside' if abs(dv) <= SPEC_SPEED and e <= SPEC_FINISH else 'outside'}"
+                       f" the spec")
         return out
 
 
-def derive_max_rtt(sc=None, t_end: float | None = None, frozen: bool = True) -> LatencyBudget:
+def derive_max_rtt(sc=None, t_end: float | None = None, frozen: bool = True,
+                   bursts=()) -> LatencyBudget:
     """The :class:`LatencyBudget` of scenario ``sc`` (default: the planned paper scenario,
-    as ``golfrig swing`` runs it)."""
+    as ``golfrig swing`` runs it); ``bursts``: burst lengths [steps] to try at twice the
+    derived limit (:func:`burst_effect`)."""
     from rigs.scenarios import paper_scenario, plan
 
     if sc is None:
@@ -205,7 +244,12 @@ def derive_max_rtt(sc=None, t_end: float | None = None, frozen: bool = True) -> 
     T = sc.t_end if t_end is None else t_end
     edge, table = swing_delay_edge(sc.pc, sc.pm, sc.setup, sc.h, T)
     fr = frozen_delay_margins(sc.pc, sc.pm, sc.setup, sc.h) if frozen else []
-    return LatencyBudget(sc.h, finish_delay_margin(sc.pc, sc.pm, sc.h), fr, edge, table)
+    b = LatencyBudget(sc.h, finish_delay_margin(sc.pc, sc.pm, sc.h), fr, edge, table)
+    nb = 2 * (edge - 1) if edge else 0
+    for length in bursts:
+        b.bursts.append((length, nb, *burst_effect(sc.pc, sc.pm, sc.setup, sc.h, T, length,
+                                                   nb)))
+    return b
 
 
 def main(argv=None) -> int:
@@ -213,8 +257,11 @@ def main(argv=None) -> int:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--no-frozen", action="store_true",
                     help="skip the frozen-time margins along the swing (slow part)")
+    ap.add_argument("--bursts", type=int, nargs="*", default=[DEFAULT_MAX_LATE_STEPS, 50],
+                    metavar="STEPS", help="latency-burst lengths to try at twice max_rtt "
+                    "(default: max_late_steps and 50)")
     args = ap.parse_args(argv)
-    print("\n".join(derive_max_rtt(frozen=not args.no_frozen).lines()))
+    print("\n".join(derive_max_rtt(frozen=not args.no_frozen, bursts=args.bursts).lines()))
     return 0
 
 
