@@ -80,6 +80,26 @@ def test_default_limit_is_the_derived_latency_budget():
     assert abs(last[2]) > latency.SPEC_SPEED or last[3] > latency.SPEC_FINISH
 
 
+def test_a_burst_of_max_late_steps_at_twice_the_limit_keeps_the_swing_in_spec():
+    from rigs.metrics import swing_metrics
+    from rigs.scenarios import paper_scenario, plan
+
+    sc = plan(paper_scenario("planned"), log=lambda s: None)
+    n_burst = round(2 * DEFAULT_MAX_RTT / H)
+
+    def speed_change(length):  # one burst from 1.15 s, the worst start of the 25 ms scan
+        runs = [latency.simulate_with_delay(sc.pc, sc.pm, sc.setup, H, 2.0, 1, burst)
+                for burst in (None, (1150, length, n_burst))]
+        v = [swing_metrics(r, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max).v_impact
+             for r in runs]
+        return v[1] / v[0] - 1.0
+
+    # the tolerated burst (max_late_steps) stays inside the 5 % speed spec, 2.5 times as
+    # long does not: the tolerance is not generous by an order of magnitude
+    assert abs(speed_change(DEFAULT_MAX_LATE_STEPS)) <= latency.SPEC_SPEED
+    assert abs(speed_change(round(2.5 * DEFAULT_MAX_LATE_STEPS))) > latency.SPEC_SPEED
+
+
 # ------------------------------------------------------------------ the stub's trip
 
 def brake(c, i):
