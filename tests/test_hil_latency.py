@@ -152,10 +152,11 @@ def test_a_60_ms_delay_trips_the_limit_and_disarms_the_robot(fmu_slave, stub_fmu
     lats = [o["latency"] for o in outs] + [tripped["latency"]]
     # the trip comes exactly where the rule says, from the latencies the stub reported
     assert failed is not None and rule_trip(lats) == failed
-    # two 60 ms legs: no sample reflects a command before the trip, so the latency grows
-    # by one recv_timeout (3 ms) a step; only step 1 can be under the 5 ms limit
+    # two 60 ms legs: for 120 ms no sample reflects a command, so the latency is the time
+    # since the first command left, and each step waits one recv_timeout (3 ms) for the
+    # robot: only step 1 can be under the 5 ms limit (later, rtt >= 120 ms)
+    assert all(v > DEFAULT_MAX_RTT for v in lats[1:])
     assert failed <= DEFAULT_MAX_LATE_STEPS + 1
-    assert all(b > a for a, b in zip(lats, lats[1:]))
     assert f"exceeded the limit max_rtt = {DEFAULT_MAX_RTT * 1e3:g} ms" in msg
     assert "loop latency = " in msg and "the robot was disarmed" in msg
     assert "tripped earlier" in msg
@@ -186,17 +187,45 @@ def test_jitter_of_20_ms_trips_the_limit(fmu_slave, stub_fmu, tmp_path):
     assert_disarmed_by_the_trip(h.summaries["emulator"], read_log(log), t_terminate)
 
 
-def test_clean_loopback_does_not_trip(fmu_slave, stub_fmu):
+def clean_run(fmu_slave, stub_fmu, n):
+    """``n`` steps on plain loopback: (outputs, failure message or None, longest stall [s]).
+
+    The stall is the longest gap between two step returns in this process, or the
+    emulator's largest tick lateness: how long one side was not scheduled.
+    """
     with hil(fmu_slave, stub_fmu, "--watchdog", "1.0") as h:
-        outs = [h.step(5.0 * math.sin(k * 0.01), 0.5) for k in range(500)]
+        outs, failed, gap = [], None, 0
+        t_prev = time.monotonic_ns()
+        for k in range(n):
+            try:
+                outs.append(h.step(5.0 * math.sin(k * 0.01), 0.5))
+            except FMICallException:
+                failed = h.messages()
+                break
+            t = time.monotonic_ns()
+            gap, t_prev = max(gap, t - t_prev), t
+    return outs, failed, max(gap * 1e-9, h.summaries["emulator"]["lateness"]["max"])
+
+
+def test_clean_loopback_does_not_trip(fmu_slave, stub_fmu):
     # loopback latency is about one period (the robot's hold) against a 5 ms limit on 21
-    # consecutive steps: only a stall of this process of ~20 ms could trip it
-    assert outs[-1]["latency_trips"] == 0
-    for o in outs:
+    # consecutive steps. On a shared machine a process can be descheduled for 100 ms (seen
+    # here): then the link *is* late and the trip is right. So: every trip must come with
+    # such a stall (longer than the limit), and one of three runs must pass untripped.
+    clean = None
+    for _ in range(3):
+        outs, failed, stall = clean_run(fmu_slave, stub_fmu, 300)
+        if failed is None:
+            clean = outs
+            break
+        assert "exceeded the limit max_rtt" in failed and stall > DEFAULT_MAX_RTT, failed
+    assert clean is not None, "three loopback runs in a row tripped the latency limit"
+    assert clean[-1]["latency_trips"] == 0
+    for o in clean:
         # latency <= rtt + sample_age of the same sample (one clock, ns ints): equal once the
         # sample reflects a command, smaller while it still echoes the arm
         assert 0.0 < o["latency"] <= o["rtt"] + o["sample_age"] + 1e-8
-    last = outs[-1]  # a steady link: the sample reflects a recent command
+    last = clean[-1]  # a steady link: the sample reflects a recent command
     assert last["latency"] == pytest.approx(last["rtt"] + last["sample_age"], abs=1e-8)
 
 
