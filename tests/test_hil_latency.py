@@ -258,6 +258,8 @@ def test_verdict_fails_at_max_late_steps_consecutive_steps_over_the_limit():
     assert not ok and lines[0] == "HIL link verdict: FAIL (the link failed)"  # a dead link
     ok, _ = link_verdict(extra_rows([1e-3]), lim, error="[controller] ERROR ...")
     assert ok  # a controller failure is not the link's
+    with pytest.raises(ValueError, match=r"max_rtt = 0.0 s must be a finite positive"):
+        link_verdict(extra_rows([1e-3]), dict(max_rtt=0.0))
 
 
 def test_master_run_through_a_delay_fails_its_verdict(built_fmus):

@@ -57,7 +57,7 @@ def link_verdict(plant_extra, limits=None, error=None) -> tuple[bool, list[str]]
         Human-readable lines, the first one ``"HIL link verdict: PASS|FAIL ..."``.
     """
     limits = dict(limits or {})
-    max_rtt = float(limits.get("max_rtt", DEFAULT_MAX_RTT) or DEFAULT_MAX_RTT)
+    max_rtt = float(limits.get("max_rtt", DEFAULT_MAX_RTT))
     max_late = int(limits.get("max_late_steps", DEFAULT_MAX_LATE_STEPS))
     if not (math.isfinite(max_rtt) and max_rtt > 0.0):
         raise ValueError(f"max_rtt = {max_rtt!r} s must be a finite positive limit")
