@@ -25,6 +25,7 @@ from pathlib import Path
 from fmu_src.params import BY_NAME, CONTROLLER_TABLE, PLANT_TABLE, ParameterError
 
 from .atomic import OutputBusy, OutputError, atomic_write_text, folder_lock, writable_dir
+from .hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
 from .interrupts import StopRequest, Terminated, exit_code, signal_name
 from .master import MasterError
 
@@ -116,6 +117,11 @@ def _check_plant_options(args) -> None:
     from .hil import wire
 
     if args.plant == "hil":
+        from .hil.link import LinkConfig
+        try:
+            LinkConfig(**_link_limits(args))  # names the limit and its range
+        except ValueError as e:
+            raise ValueError(f"--hil-max-rtt/--hil-max-late-steps: {e}") from None
         if args.hil_endpoint:
             wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
             wire.check_port(args.hil_local_port, "--hil-local-port")
@@ -184,7 +190,7 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             from .hil import wire
             host, port = wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
             stub_params = dict(endpoint_host=host, endpoint_port=port,
-                               local_port=args.hil_local_port)
+                               local_port=args.hil_local_port, **_link_limits(args))
     elif args.plant != "golfrig":
         plant = Path(args.plant)
         if mapping is None:  # a foreign plant is used under its own names: set none of ours
@@ -260,7 +266,12 @@ def _start_emulator(args, sc):
         return None, None
     print(f"golfrig swing: robot emulator (pid {emulator.pid}) on 127.0.0.1:{port} "
           f"(stub on {local})", flush=True)
-    return emulator, dict(endpoint_port=port, local_port=local)
+    return emulator, dict(endpoint_port=port, local_port=local, **_link_limits(args))
+
+
+def _link_limits(args) -> dict:
+    """The HIL stub's loop-latency limit (``max_rtt``, ``max_late_steps``) from the options."""
+    return dict(max_rtt=args.hil_max_rtt, max_late_steps=args.hil_max_late_steps)
 
 
 def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
@@ -301,8 +312,12 @@ def _report(args, sc, out: Path, rep, stop) -> int:
     print(f"co-simulation wall time {rep.wall:.2f} s (real-time factor {rt:.1f})")
     if res.realtime:
         print("real-time pacing: " + json.dumps(res.realtime))
+    link_passed = True
     if res.plant_extra is not None and len(res.plant_extra):
+        from .hil.verdict import link_verdict
         print(link_health(res.plant_extra))
+        link_passed, lines = link_verdict(res.plant_extra, _link_limits(args), res.error)
+        print("\n".join(lines))
     if res.csv:
         print(f"results: {res.csv}")
     for p in rep.figures:
@@ -316,6 +331,9 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         print(f"golfrig swing: the planner did not reach v_x = {sc.pc.v_x} m/s (best "
               f"{sc.plan['vx_planned']:.3f} m/s with E_margin = {sc.pc.E_margin:.4f}); try "
               f"a smaller --h or other gains", file=sys.stderr)
+        return 1
+    if not link_passed:
+        print("golfrig swing: the HIL link failed its verdict (see above)", file=sys.stderr)
         return 1
     return 0
 
@@ -406,6 +424,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--hil-local-port", type=int, default=47001, metavar="PORT",
                    help="with --hil-endpoint: the stub's local UDP port, the robot's "
                    "configured peer (default 47001)")
+    s.add_argument("--hil-max-rtt", type=float, default=DEFAULT_MAX_RTT, metavar="S",
+                   help="with --plant hil: the loop-latency limit (rtt + sample age); more "
+                   "than --hil-max-late-steps consecutive steps over it disarm the robot and "
+                   f"fail the run (default {DEFAULT_MAX_RTT:g} s, derived in "
+                   "docs/hil-wire-format.md; allowed [0.0001, 60] s)")
+    s.add_argument("--hil-max-late-steps", type=int, default=DEFAULT_MAX_LATE_STEPS,
+                   metavar="N", help="with --plant hil: consecutive steps over --hil-max-rtt "
+                   f"tolerated (default {DEFAULT_MAX_LATE_STEPS})")
     s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress line")

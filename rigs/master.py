@@ -67,7 +67,7 @@ from .results import DTYPE, step_count, write_csv
 COUPLINGS = ("gauss-seidel", "jacobi")
 #: Health outputs of a hardware link (the HIL stub's), recorded when the plant has them.
 HEALTH_NAMES = ("link_ok", "sample_age", "seq", "frames_lost", "deadline_overruns", "rtt",
-                "frames_rejected", "safe_state")
+                "frames_rejected", "safe_state", "latency", "latency_trips")
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
 

@@ -57,6 +57,9 @@ def _vendor_file(tmp_path):
     (["--plant", "hil", "--hil-endpoint", "foo"], ["--hil-endpoint", "'foo'", "IPV4:PORT"]),
     (["--plant", "hil", "--hil-watchdog", "0"], ["--hil-watchdog", "0.0 s", "[0.0001, 60.0]"]),
     (["--plant", "hil", "--hil-watchdog", "nan"], ["--hil-watchdog", "nan", "[0.0001, 60.0]"]),
+    (["--plant", "hil", "--hil-max-rtt", "0"], ["--hil-max-rtt", "max_rtt = 0.0 s", "[0.0001, 60.0]"]),
+    (["--plant", "hil", "--hil-max-late-steps", "-1"], ["--hil-max-late-steps", "max_late_steps = -1",
+                                                   "[0, 1000000]"]),
     (["--param", "l1=9"], ["--param", "l1 = '9' m", "[0.05, 5.0]"]),
     (["--param", "arm=1"], ["--param", "'arm' is not a plant parameter", "l1"]),
     (["--model-param", "d1=nan"], ["--model-param", "d1 = 'nan'", "[0.0, 100.0]"]),
@@ -287,7 +290,7 @@ def test_sigterm_while_planning_exits_143(built_fmus, tmp_path):
 
 def test_sigterm_with_the_robot_emulator_stops_it(built_fmus, tmp_path):
     proc, out, tmpdir = _start_swing(built_fmus, tmp_path, "--plant", "hil",
-                                     "--hil-watchdog", "0.5")
+                                     "--hil-watchdog", "0.5", "--hil-max-rtt", "0.05")
     seen: list = []
     try:
         pid = int(_wait_for(proc.stdout, r"robot emulator \(pid (\d+)\)", proc, seen).group(1))
@@ -309,7 +312,8 @@ def test_sigterm_with_the_robot_emulator_stops_it(built_fmus, tmp_path):
 
 
 def test_the_emulator_does_not_outlive_a_killed_parent(built_fmus, tmp_path):
-    proc, _, _ = _start_swing(built_fmus, tmp_path, "--plant", "hil", "--hil-watchdog", "0.5")
+    proc, _, _ = _start_swing(built_fmus, tmp_path, "--plant", "hil", "--hil-watchdog", "0.5",
+                              "--hil-max-rtt", "0.05")
     seen: list = []
     try:
         pid = int(_wait_for(proc.stdout, r"robot emulator \(pid (\d+)\)", proc, seen).group(1))

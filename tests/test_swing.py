@@ -166,14 +166,17 @@ def test_cli_swing_subprocess(built_fmus, tmp_path):
 
 def test_cli_swing_against_the_robot_emulator(built_fmus, tmp_path):
     # issue 6: the same swing table plus the link's health, end to end on loopback; the
-    # emulator's watchdog is relaxed to 0.5 s so a loaded CI machine cannot trip it
+    # emulator's watchdog and the link's latency limit are relaxed to 0.5 s / 50 ms so a
+    # loaded CI machine cannot trip them (the limits have their own tests)
     fmu_dir = built_fmus["plant"].parent
     r = subprocess.run([sys.executable, "-m", "rigs.cli", "swing", "--plant", "hil",
-                        "--t-end", "1.6", "--hil-watchdog", "0.5", "--out", str(tmp_path),
+                        "--t-end", "1.6", "--hil-watchdog", "0.5", "--hil-max-rtt", "0.05",
+                        "--out", str(tmp_path),
                         "--fmu-dir", str(fmu_dir), "--quiet", "--no-plots"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "HIL link health" in r.stdout and "real-time pacing" in r.stdout
+    assert "HIL link verdict: PASS" in r.stdout  # the verdict is printed and passes
     m = json.loads((tmp_path / "metrics.json").read_text())["metrics"]
     # the robot applies each command one period late (sampled hardware): the impact speed
     # stays within 3 % of the requested 27 m/s (measured: -0.9 %)
