@@ -6,7 +6,12 @@ or parameter changed. A Gauss-Seidel master therefore reads the plant's y_k, set
 here, reads u_k and sets it on the plant before stepping both. The controller's copy of the
 plant model is the ``model.<name>`` parameter set (docs/model.md R12); the energy polynomial
 :func:`fmu_src.control.polynomial` is computed once per parameter change. ``do_step`` only
-checks that the law can be evaluated for the current inputs. Built by ``build_fmus.py``.
+checks that the law can be evaluated for the current inputs and commits the torques it
+commanded: planned mode bounds the next command's change by the model's slew limits
+(``model.tau1_rate_max``, ``model.tau2_rate_max``; fix 5), so the previous command and the
+step since then are controller state (``STATE_ATTRS``, saved by get/setFMUstate). Before
+the first step there is no previous command (magnitude limits only). Built by
+``build_fmus.py``.
 """
 
 from fmu_src import fmi_glue
@@ -16,6 +21,8 @@ from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
 
 _INPUTS = tuple(s.name for s in CONTROLLER_INPUTS)
 _GEOMETRY = (MODEL_PREFIX + "l1", MODEL_PREFIX + "l2")
+_NAMES = tuple(s.name for s in CONTROLLER_OUTPUTS)
+_I_TAU1, _I_TAU2 = _NAMES.index("tau1"), _NAMES.index("tau2")
 
 
 class GolfrigController(fmi_glue.GlueSlave):
@@ -27,6 +34,8 @@ class GolfrigController(fmi_glue.GlueSlave):
         for s in CONTROLLER_OUTPUTS
     }
 
+    STATE_ATTRS = ("_prev",)
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.description = "golfrig controller: target dynamics + PCH energy control"
@@ -34,12 +43,17 @@ class GolfrigController(fmi_glue.GlueSlave):
         self.register_parameters(PLANT_TABLE, prefix=MODEL_PREFIX)
         self.register_inputs(CONTROLLER_INPUTS)
         self.register_outputs(CONTROLLER_OUTPUTS)
+        self._prev = None  # (tau1, tau2, dt) commanded at the last step, or None
+
+    def _initialize(self):
+        self._prev = None
 
     def _compute_outputs(self):
         pc = self.params(ControllerParams)
         pm = self.params(PlantParams, MODEL_PREFIX)
         poly = self.memo("polynomial", polynomial, pc, pm)
-        return control_law(*self.inputs(), pc, pm, poly)._asdict()
+        return control_law(*self.inputs(), pc, pm, poly, self._prev)._asdict()
 
     def _step(self, current_time, step_size):
-        self.require_outputs()  # a law that fails for the current inputs fails the step
+        out = self.require_outputs()  # a law that fails for the current inputs fails the step
+        self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))

@@ -25,20 +25,35 @@ the order of model R9: if |tau2| > tau2_max, tau2over = tau2 - sign(tau2) tau2_m
 tau1' = tau1 + a2 tau2over / a1, tau2' = sign(tau2) tau2_max; then tau1' is clipped to
 ±tau1_max (the only step that changes ddtheta).
 
-Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/planner.md):
+Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/model.md):
 
-* fix 1, target energy margin: E_i* is multiplied by ``E_margin`` (found offline by
-  :func:`rigs.planner.plan_energy_margin` so the simulated impact speed equals v_x);
-  the post-impact polynomial starts at the same level, so E* stays continuous at theta=0.
+* fix 1, target energy margin: the pre-impact E_i* is multiplied by ``E_margin`` (found
+  offline by :func:`rigs.planner.plan_energy_margin` so the simulated impact speed equals
+  v_x). The post-impact polynomial starts at ``E_post_margin`` times E_i* (default 1:
+  the energy the arm really has at impact). Starting it at the margined level, as
+  before, left E - E_f* ~ -(E_margin - 1) E_i* right after impact, and the energy term
+  then *accelerated* the follow-through (K_ef * 40 * 25 ~ 760 rad/s2 on the heavy club
+  at E_margin = 1.2) until the arm overshot theta_f by 2.5 rad.
 * fix 2, posture term in the null space of the output: ``dtau1 = -a2 u / det(M^-1)``
   with ``u = -K_post (th2 - theta2_post) - D_post dth2`` a desired wrist acceleration.
   Because tau2 is computed *after* tau1 from the implicit law, tau2 absorbs
   ``-(a1/a2) dtau1`` and ddtheta is unchanged (see :func:`null_space_torque`).
 
-* fix 4, the start posture: at theta = 0 exactly the paper's switch picks the post-impact
-  law (20). A swing starts there, moving backward, so planned mode uses (15) when
-  theta = 0 and dtheta <= 0 (with (20) the first 1 ms step gave a push 11 times R8's and
-  an impact ~20 ms early; literal mode keeps the paper's switch as printed).
+* fix 4, the start posture: at theta = 0 exactly the paper's "otherwise" picks the
+  post-impact law (20). The law is continuous-time and a swing starts there moving
+  backward, so theta is negative at once: both modes use (15) when theta = 0 and
+  dtheta <= 0 (with (20) the first 1 ms step gave a push 11 times R8's and an impact
+  ~20 ms early). This is the printed law's continuous-time meaning (model R7).
+* fix 5, torque allocation (planned mode): the law gives the value R of
+  a1 tau1 + a2 tau2 that makes ddtheta equal its target, and a preferred tau1 (PCH term
+  plus posture term). :func:`allocate` picks (tau1, tau2) inside the box of the magnitude
+  limits and the slew limits ``tau1_rate_max``, ``tau2_rate_max`` around the previous
+  command (:func:`slew_box`): first |a1 tau1 + a2 tau2 - R| as small as the box allows,
+  then tau1 closest to the preferred one (along the null space). This replaces (22) and
+  the clip of R9 in planned mode; without slew limits and with a1 > 0 it equals them.
+  Literal mode keeps (22) exactly and ignores the slew limits.
+
+Literal mode (``mode = 0``) uses the paper's printed a, b, c (``abc_given`` is implied).
 
 The controller knows the plant model (R12): ``pm`` is a PlantParams of its model.
 """
@@ -54,16 +69,22 @@ from .stops import stop_energy, stop_torque
 
 ControlOutput = namedtuple(
     "ControlOutput",
-    "tau1 tau2 theta dtheta E E_star phase comp_active tau2_over tau1_unlimited")
+    "tau1 tau2 theta dtheta E E_star phase comp_active tau2_over tau1_unlimited "
+    "ddtheta_err")
 ControlOutput.__doc__ = """Result of :func:`control_law`.
 
 tau1, tau2 : commanded motor torques after compensation and limits [N.m]
 theta, dtheta : pseudo-link angle [rad] and speed [rad/s] (eq. 5)
 E, E_star : pseudo energy (14) and its current target (10)/(17) [rad2/s2]
 phase : 0 before impact (law 15), 1 after (law 20)
-comp_active : 1.0 when the torque compensation (22) moved torque to the shoulder
-tau2_over : the part of tau2 beyond its limit that was moved [N.m]
-tau1_unlimited : tau1' before the shoulder clip [N.m]
+comp_active : 1.0 when the torque compensation (22) moved torque to the shoulder (literal
+    mode) or the allocation moved the law's torques (planned mode, fix 5)
+tau2_over : the part of tau2 beyond its limit that was moved (literal); the law's tau2
+    minus the allocated one (planned) [N.m]
+tau1_unlimited : tau1' before the shoulder clip (literal); the law's tau1 before the
+    allocation (planned) [N.m]
+ddtheta_err : the achieved minus the target pseudo-link acceleration of (6)/(18) caused by
+    the limits [rad/s2] (0 whenever the limits allow the target)
 """
 
 
@@ -98,8 +119,9 @@ def derive_b(E_i: float, E_fin: float, theta_f: float, a: float, c: float) -> fl
 
 def target_energy_post(theta: float, poly, theta_f: float) -> tuple[float, float]:
     """E_f*(theta) of (17) and its derivative dE_f*/dtheta; held at E_fin for
-    theta >= theta_f (R7). ``poly = (E_i, a, b, c, E_fin)`` from :func:`polynomial`."""
-    E_i, a, b, c, E_fin = poly
+    theta >= theta_f (R7). ``poly = (E_post, a, b, c, E_fin, ...)`` from
+    :func:`polynomial`."""
+    E_i, a, b, c, E_fin = poly[:5]
     if theta >= theta_f:
         return E_fin, 0.0
     return (E_i - ((a * theta + b) * theta + c) * theta,
@@ -160,22 +182,93 @@ def posture_acceleration(theta: float, th2: float, dth2: float, phase: int, dthe
     return -pc.K_post * (th2 - pc.theta2_post) - pc.D_post * dth2
 
 
-def polynomial(pc, pm) -> tuple[float, float, float, float, float]:
-    """``(E_i*, a, b, c, E_fin)`` in force for controller parameters ``pc`` and model ``pm``.
+def polynomial(pc, pm) -> tuple[float, float, float, float, float, float]:
+    """``(E_post, a, b, c, E_fin, E_pre)`` in force for controller parameters ``pc`` and
+    model ``pm``: E_post is where the polynomial (17) starts at theta = 0, E_pre the
+    pre-impact target of (15).
 
-    Literal mode: E_i* of (10), E_fin = omega^2 theta_f^2 / 2. Planned mode: E_i* times
-    ``E_margin`` (fix 1) and E_fin lowered by ``dE_finish`` (fix 3). ``b`` is derived by
-    :func:`derive_b` unless ``abc_given``.
+    Literal mode: E_pre = E_post = E_i* of (10), the paper's printed a, b, c (b = 5.7847
+    by default) and E_fin = omega^2 theta_f^2 / 2; the constraint of (17) then holds only
+    at L = 1.0494 m (at 1.05 m E_f* steps down by 0.35 rad2/s2 at theta_f). Planned mode:
+    E_pre = E_i* times ``E_margin`` (fix 1), E_post = E_i* times ``E_post_margin`` (the
+    energy the arm really has at impact, fix 1) and E_fin lowered by ``dE_finish``
+    (fix 3), with ``b`` derived by :func:`derive_b` so E_f* is continuous at theta_f,
+    unless ``abc_given``.
     """
     planned = pc.mode >= 0.5
-    E_i = impact_energy(pc.v_x, pm) * (pc.E_margin if planned else 1.0)
+    E_i = impact_energy(pc.v_x, pm)
+    E_pre = E_i * (pc.E_margin if planned else 1.0)
+    E_post = E_i * (pc.E_post_margin if planned else 1.0)
     E_fin = finish_energy(pc.omega, pc.theta_f) - (pc.dE_finish if planned else 0.0)
-    b = pc.b if pc.abc_given >= 0.5 else derive_b(E_i, E_fin, pc.theta_f, pc.a, pc.c)
-    return E_i, pc.a, b, pc.c, E_fin
+    given = pc.abc_given >= 0.5 or not planned
+    b = pc.b if given else derive_b(E_post, E_fin, pc.theta_f, pc.a, pc.c)
+    return E_post, pc.a, b, pc.c, E_fin, E_pre
+
+
+def slew_box(prev, pm):
+    """Box ``(lo1, hi1, lo2, hi2)`` [N.m] of the torques a drive can apply next.
+
+    ``prev = (tau1, tau2, dt)``: the torques commanded at the previous communication point
+    and the time ``dt`` [s] since then; ``None`` (no previous command): the magnitude
+    limits only. A motor moves at most ``tau*_rate_max * dt`` from its previous torque.
+    """
+    t1m, t2m = pm.tau1_max, pm.tau2_max
+    if prev is None:
+        return -t1m, t1m, -t2m, t2m
+    p1, p2, dt = prev
+    r1, r2 = pm.tau1_rate_max * dt, pm.tau2_rate_max * dt
+    lo1, hi1 = max(-t1m, p1 - r1), min(t1m, p1 + r1)
+    lo2, hi2 = max(-t2m, p2 - r2), min(t2m, p2 + r2)
+    if lo1 > hi1:  # a previous torque beyond today's limit: the nearest reachable value
+        lo1 = hi1 = min(max(p1, -t1m), t1m)
+    if lo2 > hi2:
+        lo2 = hi2 = min(max(p2, -t2m), t2m)
+    return lo1, hi1, lo2, hi2
+
+
+def allocate(R: float, a1: float, a2: float, pref1: float, pref2: float, box):
+    """Torques ``(tau1, tau2)`` in ``box`` with a1 tau1 + a2 tau2 as close to ``R`` as
+    the box allows (priority on the target acceleration), then tau1 closest to ``pref1``.
+
+    ``R`` [rad/s2] is the value of ``a1 tau1 + a2 tau2`` that makes ddtheta equal the
+    target of (6)/(18). On the line ``a1 tau1 + a2 tau2 = R`` a change of tau1 is a move
+    along the null space of the output (fix 2), so "tau1 closest to the preferred torque"
+    is "wrist acceleration closest to the posture target". ``(pref1, pref2)`` is the law's
+    unconstrained choice; ``pref2`` is used only when the line does not fix tau2
+    (a2 = 0). There is no division by a1: any sign of a1 is fine (model R11 does not
+    apply). Without a rate limit and with a1 > 0 this is the paper's (22) followed by the
+    shoulder clip of R9, computed as one projection.
+    """
+    lo1, hi1, lo2, hi2 = box
+    # the range of a1 tau1 + a2 tau2 over the box, and the corners that attain it
+    c1_hi, c1_lo = (hi1, lo1) if a1 >= 0.0 else (lo1, hi1)
+    c2_hi, c2_lo = (hi2, lo2) if a2 >= 0.0 else (lo2, hi2)
+    s_max = a1 * c1_hi + a2 * c2_hi
+    s_min = a1 * c1_lo + a2 * c2_lo
+    if R >= s_max or R <= s_min:  # out of reach: the best corner (an edge if a = 0)
+        t1, t2 = (c1_hi, c2_hi) if R >= s_max else (c1_lo, c2_lo)
+        if a1 == 0.0:
+            t1 = min(max(pref1, lo1), hi1)
+        if a2 == 0.0:
+            t2 = min(max(pref2, lo2), hi2)
+        return t1, t2
+    if a2 == 0.0:  # the line fixes tau1 only
+        return min(max(R / a1, lo1), hi1), min(max(pref2, lo2), hi2)
+    # the tau1 interval where tau2 = (R - a1 tau1) / a2 stays inside [lo2, hi2]
+    if a1 == 0.0:
+        i_lo, i_hi = lo1, hi1
+    else:
+        u, w = (R - a2 * lo2) / a1, (R - a2 * hi2) / a1
+        i_lo, i_hi = max(lo1, min(u, w)), min(hi1, max(u, w))
+    if i_lo > i_hi:  # round-off at a corner of the box
+        i_lo = i_hi = 0.5 * (i_lo + i_hi)
+    t1 = min(max(pref1, i_lo), i_hi)
+    t2 = min(max((R - a1 * t1) / a2, lo2), hi2)
+    return t1, t2
 
 
 def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
-                poly=None) -> ControlOutput:
+                poly=None, prev=None) -> ControlOutput:
     """Torque commands of the energy controller, eqs. (15), (20), (22).
 
     Parameters
@@ -185,11 +278,16 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
     pc : ControllerParams         gains and targets
     pm : PlantParams              the controller's model of the plant
     poly : tuple, optional        ``polynomial(pc, pm)``, precomputed by the caller
+    prev : tuple, optional        planned mode: ``(tau1, tau2, dt)``, the torques commanded
+                                  at the previous communication point and the time since
+                                  then [N.m, N.m, s]; the slew limits ``tau*_rate_max``
+                                  bound the change from them (fix 5). ``None``: no previous
+                                  command (the first step), magnitude limits only.
 
     Raises
     ------
     ModelError
-        if a1 is too small for the compensation (22) (model R11).
+        literal mode: if a1 is too small for the compensation (22) (model R11).
     """
     poly = poly if poly is not None else polynomial(pc, pm)
     w2 = pc.omega * pc.omega
@@ -200,12 +298,12 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
     tau_st = stop_torque(th2, dth2, pm)
     planned = pc.mode >= 0.5
 
-    # R7: memoryless switch on the sign of theta; at theta = 0 the paper's "otherwise" is
-    # (20). Planned mode (fix 4) reads theta = 0 moving backward (dtheta <= 0, the start
-    # posture) as before impact: the first step of a swing from rest gets (15), not (20).
-    if theta < 0.0 or (planned and theta == 0.0 and dtheta <= 0.0):
+    # R7: memoryless switch on the sign of theta. The law is continuous-time: at the start
+    # (theta = 0 moving backward, dtheta <= 0) theta is negative at once, so that instant
+    # belongs to (15) in both modes (fix 4, model R7); any other theta >= 0 gets (20).
+    if theta < 0.0 or (theta == 0.0 and dtheta <= 0.0):
         phase = 0
-        E_star = poly[0]
+        E_star = poly[5]
         err = E - E_star
         v = target_acceleration(theta, dtheta, E, E_star, 0, pc)
         tau1 = -pc.K_H * err * (dth1 - dth2) + w2 * theta
@@ -223,6 +321,18 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
             n11, n12, n22 = inverse_mass_matrix(th2, pm)
             ddth2 = n12 * (tau1 - n1) + n22 * ((rhs_law - a1 * tau1) / a2 - n2)
             tau1 += null_space_torque(u - ddth2, a2, detinv)
+        # fix 5: allocate inside the magnitude and slew box, theta'' first
+        R = rhs_law - a2 * tau_st  # the a1 tau1 + a2 tau2 that gives ddtheta = v
+        tau2 = (R - a1 * tau1) / a2
+        pref1 = tau1
+        if prev is not None and u is None and pc.alloc_hold > 0.0:
+            # no posture target (the downswing): along the null space, stay near the last
+            # command instead of the PCH torque (the least torque change)
+            pref1 += pc.alloc_hold * (prev[0] - tau1)
+        t1, t2 = allocate(R, a1, a2, pref1, tau2, slew_box(prev, pm))
+        moved = t1 != tau1 or t2 != tau2
+        return ControlOutput(t1, t2, theta, dtheta, E, E_star, phase, 1.0 if moved else 0.0,
+                             tau2 - t2, tau1, (a1 * t1 + a2 * t2) - R)
     tau2 = (rhs_law - a1 * tau1) / a2 - tau_st
 
     tau2_over = 0.0
@@ -240,4 +350,4 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
     tau1_unlimited = tau1
     tau1 = min(max(tau1, -pm.tau1_max), pm.tau1_max)
     return ControlOutput(tau1, tau2, theta, dtheta, E, E_star, phase, comp, tau2_over,
-                         tau1_unlimited)
+                         tau1_unlimited, a1 * (tau1 - tau1_unlimited))

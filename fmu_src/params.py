@@ -94,6 +94,14 @@ PLANT_TABLE: tuple[Param, ...] = (
        "shock-absorber damping inside the stop regions (not in eq. 2)", "model R5"),
     _P("tau1_max", "N.m", 100.0, 0.0, 1e4, "shoulder motor torque limit", "paper II.C"),
     _P("tau2_max", "N.m", 10.0, 0.0, 1e4, "wrist motor torque limit", "paper II.C"),
+    _P("tau1_rate_max", "N.m/s", 2e4, 1e-3, 1e9,
+       "shoulder drive slew-rate limit (default: a full +-100 N.m reversal in 10 ms); "
+       "honoured by the planned-mode allocation, not enforced by the plant",
+       "golfrig fix 5 (issue 10)"),
+    _P("tau2_rate_max", "N.m/s", 2e3, 1e-3, 1e9,
+       "wrist drive slew-rate limit (default: a full +-10 N.m reversal in 10 ms); "
+       "honoured by the planned-mode allocation, not enforced by the plant",
+       "golfrig fix 5 (issue 10)"),
     _P("theta1_min", "rad", -190 * DEG, -4 * math.pi, 0.0,
        "shoulder range, lower end (reported, not enforced)", "paper II.C"),
     _P("theta1_max", "rad", 210 * DEG, 0.0, 4 * math.pi,
@@ -137,6 +145,9 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "golfrig"),
     _P("E_margin", "1", 1.0, 0.5, 2.0,
        "planned mode: factor on the target energy E_i* (offline-corrected)", "golfrig fix 1"),
+    _P("E_post_margin", "1", 1.0, 0.5, 2.0,
+       "planned mode: factor on E_i* where the post-impact polynomial (17) starts (1: the "
+       "energy reached at impact, not the margined pre-impact target)", "golfrig fix 1"),
     _P("dE_finish", "rad2/s2", 5.0, 0.0, 100.0,
        "planned mode: finish level below omega^2 theta_f^2/2; damps the finish by "
        "K_ef*dE_finish", "golfrig fix 3"),
@@ -156,6 +167,10 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode: posture stiffness of the null-space wrist term", "golfrig fix 2"),
     _P("D_post", "1/s", 20.0, 0.0, 1e3,
        "planned mode: posture damping of the null-space wrist term", "golfrig fix 2"),
+    _P("alloc_hold", "1", 0.8, 0.0, 1.0,
+       "planned mode: where no posture target is set (the downswing), the allocation's "
+       "preferred shoulder torque moves this share from the PCH torque to the last command "
+       "(1: least torque change along the null space)", "golfrig fix 5"),
     _P("theta2_post", "rad", 119 * DEG, -math.pi, math.pi,
        "planned mode: wrist angle the null-space term steers to after impact (1 deg inside "
        "the free range: the rest point is off the stop's kink)", "golfrig fix 2"),

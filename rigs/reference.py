@@ -79,9 +79,11 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     poly = polynomial(pc, pm)
     x = start_state(setup) if x0 is None else tuple(x0)
     rows = []
+    prev = None  # the controller's state: its last command and the step since (fix 5)
     for k in range(n_steps + 1):
         t = t0 + k * h
-        out = control_law(*x, pc, pm, poly)
+        out = control_law(*x, pc, pm, poly, prev)
+        prev = (out.tau1, out.tau2, h)
         t1, t2, _ = saturate(out.tau1, out.tau2, pp)
         rows.append(record(t, x, out, t1, t2, pp))
         if k == n_steps:
@@ -102,6 +104,10 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
 def simulate_continuous(pc, pm, setup, *, t_end=6.0, rtol=1e-10, atol=1e-10, x0=None,
                         plant=None, max_step=1e-3, dt_out=1e-3) -> np.ndarray:
     """Continuous reference: the law evaluated inside ``solve_ivp`` (DOP853).
+
+    The slew limits of planned mode (fix 5) bound the change between two communication
+    points, a sampled notion: the continuous law has no previous command and uses the
+    magnitude limits only.
 
     The law switches when theta crosses 0 (R7); integration restarts at each crossing so
     the integrator never steps over the switch. Output is sampled every ``dt_out`` [s].

@@ -251,7 +251,8 @@ def test_exception_in_plant_model_fails_the_step_cleanly():
 
 def test_exception_in_control_law_is_logged_and_fails_the_step():
     # club mass far from the wrist, no wrist inertia: a1 < 0, the compensation (22) fails
-    ctrl = Handle(GolfrigController, **_model_kwargs(I2=1e-6, lc2=0.4, m2=2.0))
+    # (literal mode; planned mode allocates without dividing by a1, fix 5)
+    ctrl = Handle(GolfrigController, mode=0.0, **_model_kwargs(I2=1e-6, lc2=0.4, m2=2.0))
     ctrl.set(theta1=-1.0, dtheta2=30.0)
     tau = ctrl.get("tau1", "tau2")
     assert all(math.isnan(v) for v in tau)  # not a silent value: NaN and an error message

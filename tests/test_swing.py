@@ -101,20 +101,24 @@ def test_cosim_equals_sampled_reference(built_fmus, planned27):
         assert np.max(np.abs(d[name] - ref[name])) < 1e-9, name
 
 
-def test_cosim_vs_continuous_reference(literal, planned27):
+def test_cosim_vs_continuous_reference(literal):
     # the gap to the continuous law is the zero-order hold of the macro step: first order
-    def gap(sc, d):
-        cont = simulate_continuous(sc.pc, sc.pm, sc.setup, t_end=1.6)
-        mc = swing_metrics(cont, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
-        m = swing_metrics(d, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
+    def gap(sc, d, pc, pm):
+        cont = simulate_continuous(pc, pm, sc.setup, t_end=1.6)
+        mc = swing_metrics(cont, pc.theta_f, pm.tau1_max, pm.tau2_max)
+        m = swing_metrics(d, pc.theta_f, pm.tau1_max, pm.tau2_max)
         return abs(m.vx_impact / mc.vx_impact - 1.0)
-    # literal mode at the default 1 ms: issue 2's bound, 0.5 % (measured 0.14 %)
-    assert gap(literal.scenario, literal.result.data) < 0.005
-    sc = planned27.scenario
-    g1 = gap(sc, planned27.result.data)
-    g05 = gap(sc, simulate_sampled(sc.pc, sc.pm, sc.setup, h=sc.h / 2, t_end=1.6))
-    # planned mode: the gap halves with h (0.65 leaves room for O(h^2) terms) and is inside
-    # 0.5 % at h = 0.5 ms (measured 0.60 % at 1 ms, 0.30 % at 0.5 ms: docs/model.md)
+    sc = literal.scenario
+    # literal mode at the default 1 ms: issue 2's bound, 0.5 % (measured 0.18 %)
+    assert gap(sc, literal.result.data, sc.pc, sc.pm) < 0.005
+    # planned mode without its sampled state (slew limits, hold preference: fix 5), which
+    # the continuous law cannot have: the gap halves with h (0.65 leaves room for O(h^2)
+    # terms) and is inside 0.5 % at h = 0.5 ms (measured 0.80 % at 1 ms, 0.40 % at 0.5 ms)
+    sc = plan(paper_scenario("planned", t_end=1.6), log=lambda *_: None)
+    pm = sc.pm._replace(tau1_rate_max=1e9, tau2_rate_max=1e9)
+    pc = sc.pc._replace(alloc_hold=0.0)
+    g1 = gap(sc, simulate_sampled(pc, pm, sc.setup, h=1e-3, t_end=1.6), pc, pm)
+    g05 = gap(sc, simulate_sampled(pc, pm, sc.setup, h=5e-4, t_end=1.6), pc, pm)
     assert g05 <= 0.65 * g1 and g05 < 0.005
 
 

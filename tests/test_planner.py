@@ -1,0 +1,87 @@
+"""Planned mode's torque allocation (fix 5) and the family of robots (issue 10).
+
+Pure Python, no FMUs: the allocation keeps the target acceleration of (6)/(18) whenever the
+magnitude and slew box allows it, stays inside that box always, and the sampled reference
+carries the controller's previous command so the slew limits hold every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from fmu_src.control import allocate, control_law, law_coefficients, slew_box
+from fmu_src.params import DEG, controller_params, plant_params, plant_setup
+from rigs.family import draw_family
+from rigs.reference import simulate_sampled
+
+SETTINGS = settings(max_examples=150, deadline=None)
+
+
+def real(lo, hi):
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False)
+
+
+@SETTINGS
+@given(variant=st.sampled_from(("light", "heavy")), th1=real(-4.0, 4.5),
+       th2=real(-140 * DEG, 140 * DEG), dth1=real(-20.0, 20.0), dth2=real(-25.0, 25.0),
+       p1=real(-100.0, 100.0), p2=real(-10.0, 10.0), dt=real(1e-4, 5e-3))
+def test_allocation_keeps_ddtheta_on_target_when_the_box_allows(variant, th1, th2, dth1,
+                                                                dth2, p1, p2, dt):
+    pm, pc = plant_params(variant=variant), controller_params(alloc_hold=0.0)
+    prev = (p1, p2, dt)
+    lo1, hi1, lo2, hi2 = slew_box(prev, pm)
+    a1, a2, _ = law_coefficients(th2, pm)
+    free = control_law(th1, th2, dth1, dth2, pc, pm._replace(
+        tau1_max=1e4, tau2_max=1e4, tau1_rate_max=1e9, tau2_rate_max=1e9))
+    R = a1 * free.tau1 + a2 * free.tau2  # what the target acceleration needs
+    s = sorted((a1 * x + a2 * y) for x in (lo1, hi1) for y in (lo2, hi2))
+    margin = 1e-9 * (abs(a1) * 100.0 + abs(a2) * 10.0)
+    assume(s[0] + margin < R < s[-1] - margin)  # the box can give the target
+    out = control_law(th1, th2, dth1, dth2, pc, pm, prev=prev)
+    # the target acceleration is met: round-off of a1 tau1 + a2 tau2 (~1e-13 of its terms)
+    assert abs(out.ddtheta_err) <= 1e-9 * (abs(a1) * 100.0 + abs(a2) * 10.0 + abs(R))
+    assert abs(a1 * out.tau1 + a2 * out.tau2 - R) <= 1e-9 * (abs(a1) * 100 + abs(a2) * 10
+                                                            + abs(R))
+
+
+@SETTINGS
+@given(R=real(-2000.0, 2000.0), a1=real(-2.0, 2.0), a2=real(0.5, 12.0),
+       pref1=real(-300.0, 300.0), c1=real(-100.0, 100.0), c2=real(-10.0, 10.0),
+       w1=real(0.0, 40.0), w2=real(0.0, 4.0))
+def test_allocation_stays_in_its_box_and_is_best_inside_it(R, a1, a2, pref1, c1, c2, w1, w2):
+    box = (max(-100.0, c1 - w1), min(100.0, c1 + w1), max(-10.0, c2 - w2), min(10.0, c2 + w2))
+    t1, t2 = allocate(R, a1, a2, pref1, 0.0, box)
+    # never outside the box (exact: the result is clipped to it)
+    assert box[0] <= t1 <= box[1] and box[2] <= t2 <= box[3]
+    # no corner of the box comes closer to R (1e-9: round-off of the products)
+    best = min(abs(a1 * x + a2 * y - R) for x in box[:2] for y in box[2:])
+    got = abs(a1 * t1 + a2 * t2 - R)
+    inside = min(a1 * x + a2 * y for x in box[:2] for y in box[2:]) <= R <= max(
+        a1 * x + a2 * y for x in box[:2] for y in box[2:])
+    assert got <= (1e-9 * (abs(R) + 1000.0) if inside else best + 1e-9 * (abs(R) + 1000.0))
+
+
+def test_sampled_swing_keeps_the_slew_limits_every_step():
+    # fix 5 on both named robots: the change of each applied torque between two 1 ms steps
+    # stays within rate_max * h (1e-9: round-off of prev +- rate * h)
+    for variant in ("light", "heavy"):
+        pm, pc, setup = plant_params(variant=variant), controller_params(), plant_setup()
+        d = simulate_sampled(pc, pm, setup, h=1e-3, t_end=2.0)
+        assert np.max(np.abs(np.diff(d["tau1"]))) <= pm.tau1_rate_max * 1e-3 + 1e-9
+        assert np.max(np.abs(np.diff(d["tau2"]))) <= pm.tau2_rate_max * 1e-3 + 1e-9
+        # and the limits are active (the test is not vacuous): 20 N.m steps occur
+        assert np.max(np.abs(np.diff(d["tau1"]))) > 0.99 * pm.tau1_rate_max * 1e-3
+
+
+def test_family_is_reproducible_and_in_its_documented_ranges():
+    a, b = draw_family(12, seed=3), draw_family(12, seed=3)
+    assert a == b  # a fixed seed gives the same robots (exact)
+    for p in a:
+        pm = plant_params(**p)  # every member is a valid plant of the table
+        assert abs(pm.l1 + pm.l2 - 1.05) < 1e-12  # the finish constraint of (17), R1
+        assert 0.75 - 1e-12 <= pm.l2 / pm.l1 <= 1.4 + 1e-12  # the documented split range
+        assert math.isfinite(law_coefficients(0.0, pm)[0])
