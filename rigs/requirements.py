@@ -1,0 +1,163 @@
+"""Verdicts on a swing: one PASS/FAIL per requirement (issue 10, item 5).
+
+:func:`evaluate` reads a :mod:`rigs.results` array (any rig: co-simulation, references,
+hardware in the loop) with the controller parameters ``pc`` and the plant model ``pm``
+and returns one :data:`Verdict` per requirement of :class:`SwingSpec`:
+
+======================  ================================================================
+name                    passes when
+======================  ================================================================
+``speed``               |v_x at impact / v_x requested - 1| <= ``speed_rel`` (0.5 %)
+``finish``              settled (|theta - theta_f| < ``settle_theta``, both joint speeds
+                        < ``settle_speed``) from a time <= ``settle_by`` and until the end
+``torque_limits``       every applied |tau1| <= tau1_max, |tau2| <= tau2_max (pm's)
+``slew``                every step's change of each applied torque <= tau*_rate_max * h
+``shoulder_range``      theta1_min <= theta1 <= theta1_max every sample (pm's range)
+``stop_peak``           the largest |joint-stop torque| <= ``stop_peak_max`` (300 N.m)
+======================  ================================================================
+
+``margin`` is positive when the requirement holds (limit minus value, or value minus
+limit for a lower bound), in ``unit``. The family sweep (``benchmarks/family_sweep.py``)
+decides success with exactly this function.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from dataclasses import dataclass
+
+import numpy as np
+
+from .metrics import impact, settle_time
+
+Verdict = namedtuple("Verdict", "name passed value limit margin unit text")
+Verdict.__doc__ = """One requirement's outcome: ``passed`` (bool), the measured ``value``
+and the ``limit`` it is compared with, ``margin`` (> 0 when passed) in ``unit``, and a
+one-line ``text`` saying what was measured."""
+
+DEG = 180.0 / math.pi
+
+
+@dataclass(frozen=True)
+class SwingSpec:
+    """Thresholds of the swing requirements (defaults: issue 10's acceptance)."""
+
+    speed_rel: float = 5e-3        # 1, |v_x error| at impact (0.5 %)
+    settle_theta: float = 0.05     # rad, |theta - theta_f| when settled
+    settle_speed: float = 0.05     # rad/s, both joint speeds when settled
+    settle_by: float = 4.0         # s, settled from this time at the latest, to the end
+    torque_tol: float = 1e-9       # N.m, round-off allowed on the torque limits
+    slew_tol: float = 1e-9         # N.m per step, round-off allowed on the slew limits
+    stop_peak_max: float = 300.0   # N.m, largest joint-stop torque (either stop)
+    check_slew: bool = True        # False for literal mode (the paper's law has no slew)
+
+
+def _speed(data, pc, spec):
+    hit = impact(data)
+    if hit is None:
+        return Verdict("speed", False, math.nan, spec.speed_rel * 100.0, -math.inf, "%",
+                       "no impact: theta never crossed 0 upward")
+    k, w = hit
+    vx = float(data["v_head_x"][k] + w * (data["v_head_x"][k + 1] - data["v_head_x"][k]))
+    err = 100.0 * (vx / pc.v_x - 1.0)
+    lim = 100.0 * spec.speed_rel
+    return Verdict("speed", abs(err) <= lim, err, lim, lim - abs(err), "%",
+                   f"v_x at impact {vx:.3f} m/s for {pc.v_x:g} m/s requested "
+                   f"({err:+.2f} %)")
+
+
+def _finish(data, pc, spec):
+    t_s = settle_time(data, pc.theta_f, spec.settle_theta, spec.settle_speed)
+    t_end = float(data["time"][-1])
+    if not math.isfinite(t_s):
+        err = float(data["theta"][-1] - pc.theta_f)
+        return Verdict("finish", False, math.nan, spec.settle_by, -math.inf, "s",
+                       f"not settled at the end (t = {t_end:g} s): theta - theta_f = "
+                       f"{err:+.3f} rad, speeds {data['dtheta1'][-1]:+.3f}, "
+                       f"{data['dtheta2'][-1]:+.3f} rad/s")
+    ok = t_s <= spec.settle_by and t_end >= spec.settle_by
+    why = "" if t_end >= spec.settle_by else f"; the run ends at {t_end:g} s, before it"
+    return Verdict("finish", ok, t_s, spec.settle_by, spec.settle_by - t_s, "s",
+                   f"settled on theta_f from {t_s:.3f} s to the end{why}")
+
+
+def _torque(data, pm, spec):
+    r1 = float(np.max(np.abs(data["tau1"]))) - pm.tau1_max
+    r2 = float(np.max(np.abs(data["tau2"]))) - pm.tau2_max
+    worst = max(r1, r2)
+    return Verdict("torque_limits", worst <= spec.torque_tol, worst, 0.0, -worst, "N.m",
+                   f"peak |tau1| - tau1_max = {r1:+.3g}, peak |tau2| - tau2_max = {r2:+.3g}")
+
+
+def _slew(data, pm, spec):
+    h = float(np.median(np.diff(data["time"]))) if len(data) > 1 else math.nan
+    if len(data) < 2:
+        return Verdict("slew", True, 0.0, 0.0, 0.0, "N.m/s", "fewer than two samples")
+    d1 = float(np.max(np.abs(np.diff(data["tau1"]))))
+    d2 = float(np.max(np.abs(np.diff(data["tau2"]))))
+    use1, use2 = d1 / (pm.tau1_rate_max * h), d2 / (pm.tau2_rate_max * h)
+    ok = (d1 <= pm.tau1_rate_max * h + spec.slew_tol
+          and d2 <= pm.tau2_rate_max * h + spec.slew_tol)
+    worst = max(use1, use2)
+    return Verdict("slew", ok, worst, 1.0, 1.0 - worst, "1 (of the limit)",
+                   f"peak slew {d1 / h:.4g} N.m/s (shoulder, limit {pm.tau1_rate_max:g}), "
+                   f"{d2 / h:.4g} N.m/s (wrist, limit {pm.tau2_rate_max:g})")
+
+
+def _range(data, pm):
+    lo, hi = float(np.min(data["theta1"])), float(np.max(data["theta1"]))
+    m = min(lo - pm.theta1_min, pm.theta1_max - hi) * DEG
+    return Verdict("shoulder_range", m >= 0.0, (lo * DEG, hi * DEG),
+                   (pm.theta1_min * DEG, pm.theta1_max * DEG), m, "deg",
+                   f"shoulder used {lo * DEG:.1f} .. {hi * DEG:.1f} deg, allowed "
+                   f"{pm.theta1_min * DEG:.0f} .. {pm.theta1_max * DEG:.0f}")
+
+
+def _stop(data, spec):
+    peak = float(np.max(np.abs(data["tau_st"])))
+    return Verdict("stop_peak", peak <= spec.stop_peak_max, peak, spec.stop_peak_max,
+                   spec.stop_peak_max - peak, "N.m", f"largest joint-stop torque {peak:.1f} N.m")
+
+
+def evaluate(data, pc, pm, spec: SwingSpec = SwingSpec()) -> list:
+    """One :data:`Verdict` per requirement, in the order of the module's table.
+
+    ``data``: a :mod:`rigs.results` array; ``pc``: ControllerParams (v_x, theta_f);
+    ``pm``: PlantParams with the limits and the shoulder range. An empty array fails
+    every requirement.
+    """
+    if len(data) == 0:
+        return [Verdict(n, False, math.nan, math.nan, -math.inf, "", "no samples")
+                for n in ("speed", "finish", "torque_limits", "slew", "shoulder_range",
+                          "stop_peak")]
+    out = [_speed(data, pc, spec), _finish(data, pc, spec), _torque(data, pm, spec)]
+    if spec.check_slew:
+        out.append(_slew(data, pm, spec))
+    return out + [_range(data, pm), _stop(data, spec)]
+
+
+def passed(verdicts) -> bool:
+    """True when every verdict passed."""
+    return all(v.passed for v in verdicts)
+
+
+def failures(verdicts) -> list:
+    """The names of the failed requirements."""
+    return [v.name for v in verdicts if not v.passed]
+
+
+def _fmt(x, unit):
+    if isinstance(x, tuple):
+        return " .. ".join(_fmt(v, unit) for v in x)
+    return "n/a" if not math.isfinite(x) else f"{x:.4g}"
+
+
+def format_verdicts(verdicts) -> str:
+    """One line per verdict: PASS/FAIL, name, value, limit, margin with units, and text."""
+    rows = [("PASS" if v.passed else "FAIL", v.name, _fmt(v.value, v.unit),
+             _fmt(v.limit, v.unit), _fmt(v.margin, v.unit), v.unit, v.text) for v in verdicts]
+    w = [max(len(r[i]) for r in rows) for i in range(6)]
+    return "\n".join(
+        f"{r[0]:<4}  {r[1]:<{w[1]}}  value {r[2]:>{w[2]}}  limit {r[3]:>{w[3]}}  "
+        f"margin {r[4]:>{w[4]}} {r[5]:<{w[5]}}  {r[6]}" for r in rows)

@@ -1,0 +1,79 @@
+"""rigs.requirements on constructed result arrays: each requirement passes on a swing that
+meets it and fails, by its own name, on one that does not."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fmu_src.params import DEG, controller_params, plant_params
+from rigs.requirements import SwingSpec, evaluate, failures, format_verdicts, passed
+from rigs.results import DTYPE
+
+H = 1e-3
+
+
+def good_swing(pc, pm, n=5001):
+    """A constructed swing: impact at 1 s at exactly v_x, settled on theta_f from 2 s."""
+    d = np.zeros(n, dtype=DTYPE)
+    t = np.arange(n) * H
+    d["time"] = t
+    d["theta"] = np.where(t < 2.0, 4.0 * (t - 1.0), pc.theta_f)
+    d["theta"][t >= 2.0] = pc.theta_f
+    d["v_head_x"] = pc.v_x
+    d["dtheta1"] = np.where(t < 2.0, 1.0, 0.0)
+    d["theta1"] = np.clip(d["theta"], -3.0, 3.0)
+    d["tau1"] = 50.0 * np.sin(2.0 * math.pi * t)  # peak slew 314 N.m/s, far below 2e4
+    d["tau2"] = 5.0
+    d["tau_st"] = 0.0
+    return d
+
+
+@pytest.fixture
+def setup():
+    return controller_params(), plant_params()
+
+
+def test_constructed_good_swing_passes_everything(setup):
+    pc, pm = setup
+    v = evaluate(good_swing(pc, pm), pc, pm)
+    assert passed(v), format_verdicts(v)  # every requirement holds by construction
+    assert [x.name for x in v] == ["speed", "finish", "torque_limits", "slew",
+                                   "shoulder_range", "stop_peak"]
+    assert all(x.margin > 0 for x in v)  # a pass has a positive margin
+
+
+@pytest.mark.parametrize("name, spoil", [
+    ("speed", lambda d, pc, pm: d["v_head_x"].__imul__(1.006)),           # +0.6 % > 0.5 %
+    ("finish", lambda d, pc, pm: d["theta"].__setitem__(slice(-1, None), 1.0)),
+    ("torque_limits", lambda d, pc, pm: d["tau2"].__setitem__(slice(None), 10.5)),
+    ("slew", lambda d, pc, pm: d["tau1"].__setitem__(3000, d["tau1"][3000] + 25.0)),
+    ("shoulder_range", lambda d, pc, pm: d["theta1"].__setitem__(50, -195.0 * DEG)),
+    ("stop_peak", lambda d, pc, pm: d["tau_st"].__setitem__(700, -301.0)),
+])
+def test_each_violation_fails_by_its_name(setup, name, spoil):
+    pc, pm = setup
+    d = good_swing(pc, pm)
+    spoil(d, pc, pm)
+    v = evaluate(d, pc, pm)
+    assert failures(v) == [name]  # exactly the spoiled requirement fails
+    bad = next(x for x in v if x.name == name)
+    assert bad.margin < 0 or not math.isfinite(bad.margin)  # a fail has no positive margin
+    line = next(ln for ln in format_verdicts(v).splitlines() if name in ln)
+    assert line.startswith("FAIL")  # the report names it
+
+
+def test_late_settling_and_no_impact_fail(setup):
+    pc, pm = setup
+    d = good_swing(pc, pm)
+    d["dtheta2"][d["time"] < 4.2] = 1.0  # still moving at 4.2 s: settled after 4 s
+    v = {x.name: x for x in evaluate(d, pc, pm)}
+    assert not v["finish"].passed and abs(v["finish"].value - 4.2) < 1.5 * H
+    d = good_swing(pc, pm)
+    d["theta"] = -1.0  # never crosses 0 upward
+    v = {x.name: x for x in evaluate(d, pc, pm)}
+    assert not v["speed"].passed and "no impact" in v["speed"].text
+    # literal mode is not held to the slew limits (the paper's law has none)
+    assert "slew" not in [x.name for x in evaluate(d, pc, pm, SwingSpec(check_slew=False))]
