@@ -118,12 +118,21 @@ def derive_b(E_i: float, E_fin: float, theta_f: float, a: float, c: float) -> fl
 
 
 def target_energy_post(theta: float, poly, theta_f: float) -> tuple[float, float]:
-    """E_f*(theta) of (17) and its derivative dE_f*/dtheta; held at E_fin for
-    theta >= theta_f (R7). ``poly = (E_post, a, b, c, E_fin, ...)`` from
-    :func:`polynomial`."""
+    """E_f*(theta) of (17) and its derivative dE_f*/dtheta, for ``poly = (E_post, a, b, c,
+    E_fin, E_pre, w2_over)`` from :func:`polynomial`.
+
+    Beyond the finish (theta >= theta_f) the level is held at E_fin (R7, literal mode:
+    ``w2_over = 0``) or, in planned mode (fix 6, ``w2_over = omega^2``), follows the pseudo
+    potential: E_fin + omega^2 (theta^2 - theta_f^2) / 2. Held, an overshoot past theta_f
+    leaves E - E_f* ~ omega^2 (theta^2 - theta_f^2) / 2, and the energy term of (18) then
+    acts as a damper of K_ef times that (~200 1/s at 2.4 rad past theta_f): the arm creeps
+    back at 0.25 rad/s and needs ~10 s. Following, the error stays the kinetic part plus
+    dE_finish, a plain damped return. Both are continuous at theta_f.
+    """
     E_i, a, b, c, E_fin = poly[:5]
     if theta >= theta_f:
-        return E_fin, 0.0
+        w2 = poly[6] if len(poly) > 6 else 0.0
+        return E_fin + 0.5 * w2 * (theta * theta - theta_f * theta_f), w2 * theta
     return (E_i - ((a * theta + b) * theta + c) * theta,
             -((3.0 * a * theta + 2.0 * b) * theta + c))
 
@@ -131,12 +140,27 @@ def target_energy_post(theta: float, poly, theta_f: float) -> tuple[float, float
 def target_acceleration(theta: float, dtheta: float, E: float, E_star: float, phase: int,
                         pc) -> float:
     """The target dynamics' ddtheta [rad/s2]: eq. (6) before impact (phase 0), eq. (18)
-    after (phase 1), for pseudo energy ``E`` and target ``E_star`` [rad2/s2]."""
+    after (phase 1), for pseudo energy ``E`` and target ``E_star`` [rad2/s2].
+
+    Planned mode, after impact (fix 6): the energy error in (18) is taken as at least
+    ``err_floor_share * dE_finish``, so the energy term always damps (at least 3.8 1/s at
+    the defaults) and never pumps. As printed, an arm that comes back below theta_f meets
+    E < E_f* (E_f* rises toward theta = 0 while E falls) and the term accelerates it
+    further back until it falls below theta = 0 (measured on the light club once the
+    overshoot past theta_f returns, and on the heavy club). Continuous in dtheta (the
+    term is proportional to it); at rest the error is dE_finish - 0.02, above the floor
+    (share < 1), so the linearised finish is unchanged. The spring term
+    still pulls theta to theta_f when the arm arrives short of energy.
+    """
     w2 = pc.omega * pc.omega
     if phase == 0:
         return -w2 * theta - pc.K_e * (E - E_star) * dtheta
+    err = E - E_star
+    floor = pc.err_floor_share * pc.dE_finish
+    if pc.mode >= 0.5 and err < floor:
+        err = floor
     return (-w2 * (theta - pc.theta_f * (1.0 - math.exp(-pc.q * theta)))
-            - pc.K_ef * (E - E_star) * dtheta)
+            - pc.K_ef * err * dtheta)
 
 
 def pseudo_energy(theta: float, dtheta: float, th2: float, omega: float, pm) -> float:
@@ -182,10 +206,11 @@ def posture_acceleration(theta: float, th2: float, dth2: float, phase: int, dthe
     return -pc.K_post * (th2 - pc.theta2_post) - pc.D_post * dth2
 
 
-def polynomial(pc, pm) -> tuple[float, float, float, float, float, float]:
-    """``(E_post, a, b, c, E_fin, E_pre)`` in force for controller parameters ``pc`` and
-    model ``pm``: E_post is where the polynomial (17) starts at theta = 0, E_pre the
-    pre-impact target of (15).
+def polynomial(pc, pm) -> tuple[float, float, float, float, float, float, float]:
+    """``(E_post, a, b, c, E_fin, E_pre, w2_over)`` in force for controller parameters ``pc``
+    and model ``pm``: E_post is where the polynomial (17) starts at theta = 0, E_pre the
+    pre-impact target of (15), w2_over the slope of E_f* past theta_f (0: held, literal;
+    omega^2 in planned mode, fix 6; see :func:`target_energy_post`).
 
     Literal mode: E_pre = E_post = E_i* of (10), the paper's printed a, b, c (b = 5.7847
     by default) and E_fin = omega^2 theta_f^2 / 2; the constraint of (17) then holds only
@@ -202,7 +227,8 @@ def polynomial(pc, pm) -> tuple[float, float, float, float, float, float]:
     E_fin = finish_energy(pc.omega, pc.theta_f) - (pc.dE_finish if planned else 0.0)
     given = pc.abc_given >= 0.5 or not planned
     b = pc.b if given else derive_b(E_post, E_fin, pc.theta_f, pc.a, pc.c)
-    return E_post, pc.a, b, pc.c, E_fin, E_pre
+    w2_over = pc.omega * pc.omega if planned else 0.0
+    return E_post, pc.a, b, pc.c, E_fin, E_pre, w2_over
 
 
 def slew_box(prev, pm):

@@ -148,9 +148,14 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
     _P("E_post_margin", "1", 1.0, 0.5, 2.0,
        "planned mode: factor on E_i* where the post-impact polynomial (17) starts (1: the "
        "energy reached at impact, not the margined pre-impact target)", "golfrig fix 1"),
-    _P("dE_finish", "rad2/s2", 5.0, 0.0, 100.0,
+    _P("dE_finish", "rad2/s2", 10.0, 0.0, 100.0,
        "planned mode: finish level below omega^2 theta_f^2/2; damps the finish by "
        "K_ef*dE_finish", "golfrig fix 3"),
+    _P("err_floor_share", "1", 0.5, 0.0, 0.99,
+       "planned mode: after impact the energy error of (18) is taken as at least this share "
+       "of dE_finish, so the energy term damps (K_ef*share*dE_finish) and never pumps; "
+       "below 1 the floor stays under the rest value dE_finish - 0.02 and the linearised "
+       "finish is unchanged", "golfrig fix 6"),
     _P("K_pre", "1/s2", 1600.0, 0.0, 1e4,
        "planned mode: posture stiffness of the null-space wrist term in the backswing",
        "golfrig fix 2"),

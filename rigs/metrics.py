@@ -73,6 +73,49 @@ def settle_time(data, theta_f, tol_theta=0.05, tol_w=0.05) -> float:
     return float(data["time"][k])
 
 
+def energy_tracking(data: np.ndarray, window: float = 0.5) -> float:
+    """Mean |E - E*| / E* over the first ``window`` [s] after impact (paper Fig. 10: "E
+    tracks E_f* accurately" in the first half of the follow-through); ``nan`` without an
+    impact. Samples from the first one at or after the crossing to ``t_impact + window``.
+    """
+    hit = impact(data)
+    if hit is None:
+        return math.nan
+    k, w = hit
+    t_i = _at(data, "time", k, w)
+    t = data["time"]
+    sel = (t >= t_i) & (t <= t_i + window)
+    if not np.any(sel):
+        return math.nan
+    E, Es = data["E"][sel], data["E_star"][sel]
+    return float(np.mean(np.abs(E - Es) / np.abs(Es)))
+
+
+def torque_smoothness(data: np.ndarray, tau_max: float, column: str = "tau1") -> dict:
+    """Downswing smoothness of an applied torque (issue 10): from the top of the backswing
+    to impact, ``reversals`` (sign changes), ``full_reversals`` (swings from within 1 % of
+    one limit to within 1 % of the other), ``total_variation`` [N.m] and ``peak_slew``
+    [N.m/s] (largest change between two samples over their time step)."""
+    hit = impact(data)
+    k_imp = len(data) - 1 if hit is None else hit[0] + 1
+    k_top = int(np.argmin(data["theta"][:k_imp + 1])) if k_imp > 0 else 0
+    tau = data[column][k_top:k_imp + 1]
+    t = data["time"][k_top:k_imp + 1]
+    nz = np.sign(tau)
+    nz = nz[nz != 0]
+    full, last = 0, 0
+    for v in tau:
+        side = 1 if v >= 0.99 * tau_max else (-1 if v <= -0.99 * tau_max else 0)
+        if side:
+            full += int(last == -side)
+            last = side
+    dt = np.diff(t)
+    slew = np.abs(np.diff(tau)) / np.where(dt > 0, dt, np.inf)
+    return dict(reversals=int(np.sum(nz[1:] != nz[:-1])), full_reversals=full,
+                total_variation=float(np.sum(np.abs(np.diff(tau)))),
+                peak_slew=float(np.max(slew)) if len(slew) else 0.0)
+
+
 def swing_metrics(data: np.ndarray, theta_f: float, tau1_max: float, tau2_max: float,
                   tol_theta=0.05, tol_w=0.05) -> SwingMetrics:
     """Compute :class:`SwingMetrics`; ``tau*_max`` [N.m] define saturation (within 1e-9)."""

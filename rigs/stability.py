@@ -144,13 +144,19 @@ def target_jacobian(theta: float, dtheta: float, pc, pm, theta2: float = 0.0) ->
     """Analytic Jacobian d f / d (theta, dtheta) of (18) [[0, 1], [1/s2, 1/s]].
 
     Uses dE/dtheta = omega^2 theta, dE/ddtheta = dtheta and dE_f*/dtheta from
-    :func:`fmu_src.control.target_energy_post` (valid off the kink at theta_f).
+    :func:`fmu_src.control.target_energy_post` (valid off the kink at theta_f); in
+    planned mode the energy error below its floor ``err_floor_share * dE_finish`` is the
+    floor (fix 6 of
+    :func:`fmu_src.control.target_acceleration`).
     """
     poly = polynomial(pc, pm)
     E_star, dE_star = target_energy_post(theta, poly, pc.theta_f)
     E = pseudo_energy(theta, dtheta, theta2, pc.omega, pm)
     w2 = pc.omega * pc.omega
     stiff = -w2 * (1.0 - pc.theta_f * pc.q * math.exp(-pc.q * theta))
+    floor = pc.err_floor_share * pc.dE_finish
+    if pc.mode >= 0.5 and E - E_star < floor:  # planned fix 6: the error's floor
+        return np.array([[0.0, 1.0], [stiff, -pc.K_ef * floor]])
     j10 = stiff - pc.K_ef * (w2 * theta - dE_star) * dtheta
     j11 = -pc.K_ef * (E - E_star) - pc.K_ef * dtheta * dtheta
     return np.array([[0.0, 1.0], [j10, j11]])

@@ -444,8 +444,13 @@ def target_v(x, pc, pm):
     b = (E_i - E_fin - pc.a * tf ** 3 - pc.c * tf) / tf ** 2  # constraint of (17)
     b = b if planned else pc.b  # literal mode: the paper's printed b (issue 10)
     E_f = E_i - pc.a * theta ** 3 - b * theta ** 2 - pc.c * theta if theta < tf else E_fin
+    if theta >= tf and planned:  # fix 6: past theta_f E_f* follows the pseudo potential
+        E_f = E_fin + 0.5 * w2 * (theta ** 2 - tf ** 2)
+    err = E - E_f
+    if planned:  # fix 6: the energy error has a floor, the term never pumps
+        err = max(err, pc.err_floor_share * pc.dE_finish)
     pull = tf * (1.0 - math.exp(-pc.q * theta))
-    v = -w2 * (theta - pull) - pc.K_ef * (E - E_f) * dtheta  # eq. (18)
+    v = -w2 * (theta - pull) - pc.K_ef * err * dtheta  # eq. (18)
     return v, 1, w2 * (abs(theta) + abs(pull)) + abs(pc.K_ef * (abs(E) + abs(E_f)) * dtheta)
 
 

@@ -159,8 +159,10 @@ def test_simulated_target_decay_and_frequency_match_dominant_pole(pm, mode):
     ck = S.crosscheck_target(pc, pm)
     assert not ck["fell_back"] and ck["max_dev"] < S.analyse_target(pc, pm).kink_distance
     # perturbation 1e-5 rad: nonlinear terms shift the rate by O(K_ef * 160 * 1e-5)^2 and
-    # the DOP853 run (rtol 1e-12) plus parabola/line interpolation add < 1e-6
-    assert ck["rate_sim"] == pytest.approx(ck["rate_lin"], abs=1e-4)
+    # the DOP853 run (rtol 1e-12) plus parabola/line interpolation add < 1e-6; at the
+    # planned finish's 3.8 1/s the envelope falls to the fit's floor within ~4 s, so its
+    # few peaks leave 2e-4 relative (measured 1.3e-4)
+    assert ck["rate_sim"] == pytest.approx(ck["rate_lin"], abs=1e-4, rel=2e-4)
     assert ck["freq_sim"] == pytest.approx(ck["freq_lin"], rel=1e-5)
 
 
@@ -175,12 +177,12 @@ def test_simulated_sampled_loop_matches_discrete_target_pole(pm, planned_loop):
 
 
 def test_stability_map_margin_is_the_energy_damping(pm, tmp_path):
-    pc = controller_params(mode=1.0)
+    pc = controller_params(mode=1.0, dE_finish=5.0)  # underdamped over the whole map
     m = S.stability_map(pc, pm, "K_ef", (0.0, 1.5, 4), "q", (1.5, 4.0, 3))
     assert m.margin.shape == (3, 4) and m.point == (pc.K_ef, pc.q)
     for j, q in enumerate(m.ys):
         for i, k in enumerate(m.xs):
-            rep = S.analyse_target(controller_params(mode=1.0, K_ef=k, q=q), pm)
+            rep = S.analyse_target(controller_params(mode=1.0, dE_finish=5.0, K_ef=k, q=q), pm)
             # underdamped at these gains: Re = -K_ef (E - E_f*)/2 exactly (2x2 Jacobian)
             assert m.margin[j, i] == pytest.approx(-k * rep.energy_error / 2, abs=1e-12)
     png = S.plot_stability_map(m, tmp_path / "map.png")
