@@ -1,12 +1,22 @@
-"""Offline planning step of golfrig's planned mode (fix 1: the target energy margin).
+"""Offline planning of golfrig's planned mode, for the plant model it is given.
 
 Both motors saturate in the downswing, so the arm reaches a little less energy than the
 target dynamics ask for and the impact speed falls a few percent short of v_x
 (docs/model.md, "open problems"). The paper plans its trajectories offline; so does
-golfrig: :func:`plan_energy_margin` searches the factor ``E_margin`` on E_i* (a scan to
-the first bracket, then Brent's method, on the sampled reference with the rig's macro
-step) until the simulated horizontal club-head speed at impact equals the requested
-``v_x``.
+golfrig, on the sampled reference (the co-simulation's exact maths and timing, pure
+Python):
+
+* :func:`plan_energy_margin` searches the factor ``E_margin`` on E_i* (a scan to the
+  first bracket, then Brent's method) until the simulated horizontal club-head speed at
+  impact equals the requested ``v_x``;
+* :func:`plan_swing` wraps it: for each finish level ``dE_finish`` of a short ladder
+  (the finish damping K_ef * dE_finish against the energy tracking of Fig. 10) it plans
+  ``E_margin``, simulates the whole swing and judges it with
+  :func:`rigs.requirements.evaluate`; it returns the first plan that meets every
+  requirement (shoulder range included), else the first that meets all but the shoulder
+  range, else the one with the fewest failures, with its verdicts;
+* :func:`speed_frontier` bisects v_x for the highest speed whose plan meets every
+  requirement, shoulder range included (issue 10 item 3).
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ from fmu_src.params import BY_NAME
 
 from .metrics import impact
 from .reference import SimulationError, simulate_sampled
+from .requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
 
 
 @dataclass
@@ -104,3 +115,93 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
     best = min(finite, key=lambda mv: abs(mv[1] - target)) if finite else (1.0, math.nan)
     ok = math.isfinite(best[1]) and abs(best[1] / target - 1.0) < rel_tol
     return PlanResult(best[0], best[1], len(hist), ok, hist)
+
+
+#: Finish levels [rad2/s2] :func:`plan_swing` tries, in order (the table default first).
+FINISH_LADDER = (10.0, 15.0, 5.0, 20.0)
+
+
+@dataclass
+class SwingPlan:
+    """Outcome of :func:`plan_swing`."""
+
+    params: dict           # the plan parameters found, by controller parameter name
+    verdicts: list         # rigs.requirements.Verdict of the planned swing (sampled ref.)
+    passed: bool           # every requirement met
+    failed: list           # names of the failed requirements
+    runs: int              # sampled-reference runs used (energy-margin search included)
+    tried: list            # [(params, failed names)] per candidate, in order
+
+
+def _sampled(pc, pm, setup, h, t_end):
+    try:
+        return simulate_sampled(pc, pm, setup, h=h, t_end=t_end)
+    except SimulationError as e:
+        return e.partial
+
+
+def _short_below(verdicts, pm) -> bool:
+    """True when the shoulder passed below its lower limit (the backswing side)."""
+    v = next(x for x in verdicts if x.name == "shoulder_range")
+    return isinstance(v.value, tuple) and v.value[0] < v.limit[0]
+
+
+def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
+               ladder=FINISH_LADDER, t_end=None) -> SwingPlan:
+    """Plan ``E_margin`` and the finish level ``dE_finish`` for plant model ``pm``.
+
+    For each ``dE_finish`` of ``ladder``: plan ``E_margin`` (:func:`plan_energy_margin`),
+    run the swing on the sampled reference to ``t_end`` (default ``spec.settle_by`` +
+    0.5 s, so "staying settled" is seen) and judge it with
+    :func:`rigs.requirements.evaluate`. Returns the first candidate meeting every
+    requirement; else the first meeting all but ``shoulder_range``; else the candidate
+    with the fewest failed requirements. ``pc`` gives every other parameter.
+    """
+    t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    tried, runs, best = [], 0, None
+    for dE in ladder:
+        c = pc._replace(mode=1.0, dE_finish=dE)
+        r = plan_energy_margin(c, pm, setup, h=h)
+        runs += r.iterations + 1
+        c = c._replace(E_margin=r.E_margin)
+        v = evaluate(_sampled(c, pm, setup, h, t_end), c, pm, spec)
+        bad = failures(v)
+        params = dict(E_margin=r.E_margin, dE_finish=dE)
+        tried.append((params, bad))
+        rank = (len([b for b in bad if b != "shoulder_range"]), len(bad))
+        if best is None or rank < best[0]:
+            best = (rank, params, v, bad)
+        if not bad:
+            break
+        if bad == ["shoulder_range"] and _short_below(v, pm):
+            break  # the backswing leaves the range: the finish level cannot change that
+    _, params, v, bad = best
+    return SwingPlan(params, v, not bad, bad, runs, tried)
+
+
+def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=10.0,
+                   hi=30.0, tol=0.25, ladder=FINISH_LADDER):
+    """Highest v_x [m/s] in [lo, hi] whose :func:`plan_swing` meets every requirement,
+    shoulder range included, by bisection to ``tol`` [m/s] (assumes feasibility is lost
+    once, going up). Returns ``(v_x, plan)``; ``(nan, plan at lo)`` if even ``lo``
+    fails, ``(hi, plan)`` if ``hi`` passes.
+    """
+    def ok(v):
+        p = plan_swing(pc._replace(v_x=v), pm, setup, h=h, spec=spec, ladder=ladder)
+        return p.passed, p
+
+    good, p_lo = ok(lo)
+    if not good:
+        return math.nan, p_lo
+    good, p_hi = ok(hi)
+    if good:
+        return hi, p_hi
+    a, b, best = lo, hi, p_lo
+    while b - a > tol:
+        m = 0.5 * (a + b)
+        good, p = ok(m)
+        if good:
+            a, best = m, p
+        else:
+            b = m
+    return a, best

@@ -53,6 +53,10 @@ class SwingSpec:
     check_slew: bool = True        # False for literal mode (the paper's law has no slew)
 
 
+#: The default thresholds (issue 10's acceptance).
+DEFAULT_SPEC = SwingSpec()
+
+
 def _speed(data, pc, spec):
     hit = impact(data)
     if hit is None:
@@ -120,7 +124,7 @@ def _stop(data, spec):
                    spec.stop_peak_max - peak, "N.m", f"largest joint-stop torque {peak:.1f} N.m")
 
 
-def evaluate(data, pc, pm, spec: SwingSpec = SwingSpec()) -> list:
+def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC) -> list:
     """One :data:`Verdict` per requirement, in the order of the module's table.
 
     ``data``: a :mod:`rigs.results` array; ``pc``: ControllerParams (v_x, theta_f);

@@ -1,0 +1,191 @@
+"""Benchmark (not a test): planned mode on the documented family of robots (issue 10).
+
+For each robot of ``rigs.family.draw_family(members, seed)`` and each requested v_x, the
+offline planner (:func:`rigs.planner.plan_swing`, on the sampled reference) finds the plan
+parameters; the plan is then confirmed through the built FMUs (``rigs.master.cosimulate``
+at a 1 ms macro step) and judged with :func:`rigs.requirements.evaluate`, the one
+mechanism that decides success. Prints
+
+* the success rate per v_x: issue 10 item 2's requirements (speed 0.5 %, settled by 4 s
+  and staying settled, torque limits, slew limits, stop peak <= 300 N.m), and all of them
+  with the shoulder range (item 3);
+* every failure with its reason (the verdict texts);
+* the feasibility frontier per named variant (highest v_x meeting every requirement,
+  shoulder range included, by bisection on the sampled reference);
+* torque smoothness in the downswing for light and heavy at 27 m/s through the FMUs
+  (reversals, full +-limit reversals, total variation, peak slew; literal for contrast);
+* the Fig. 10 figure: mean |E - E*|/E* over the first 0.5 s after impact.
+
+Usage:
+    python benchmarks/family_sweep.py --fast            # 6 robots, 2 speeds, ~3 min
+    python benchmarks/family_sweep.py                   # 40 robots x 4 speeds (full)
+    python benchmarks/family_sweep.py --members 48 --seed 7 --no-frontier
+Progress goes to stderr; the tables to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import build_fmus  # noqa: E402
+from fmu_src.params import controller_params, plant_params, plant_setup  # noqa: E402
+from fmu_src.signals import MODEL_PREFIX  # noqa: E402
+from rigs.family import draw_family  # noqa: E402
+from rigs.master import cosimulate  # noqa: E402
+from rigs.metrics import energy_tracking, torque_smoothness  # noqa: E402
+from rigs.planner import plan_swing, speed_frontier  # noqa: E402
+from rigs.requirements import DEFAULT_SPEC, SwingSpec, evaluate  # noqa: E402
+
+ITEM2 = ("speed", "finish", "torque_limits", "slew", "stop_peak")
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def fmu_swing(fmus, pc, pm, setup, t_end, h=1e-3):
+    ctrl = dict(pc._asdict())
+    ctrl.update({MODEL_PREFIX + k: v for k, v in pm._asdict().items()})
+    plant = dict(pm._asdict())
+    plant.update(setup._asdict())
+    res = cosimulate(fmus["plant"], fmus["controller"], t_end=t_end, h=h,
+                     plant_params=plant, controller_params=ctrl)
+    return res.data, res.error
+
+
+def sweep(fmus, members, speeds, spec, use_fmu):
+    rows = []
+    setup = plant_setup()
+    t_end = spec.settle_by + 0.5
+    n = len(members) * len(speeds)
+    t0 = time.perf_counter()
+    for i, mem in enumerate(members):
+        pm = plant_params(**mem)
+        for v_x in speeds:
+            pc = controller_params(v_x=v_x)
+            plan = plan_swing(pc, pm, setup, spec=spec)
+            pc = pc._replace(**plan.params)
+            if use_fmu:
+                data, err = fmu_swing(fmus, pc, pm, setup, t_end)
+                verdicts = evaluate(data, pc, pm, spec)
+            else:
+                err, verdicts = None, plan.verdicts
+            bad = [v for v in verdicts if not v.passed]
+            rows.append(dict(member=i, base=mem["variant"], ratio=mem["l2"] / mem["l1"],
+                             v_x=v_x, plan=plan.params, verdicts=verdicts, error=err,
+                             item2=not [v for v in bad if v.name in ITEM2],
+                             all=not bad))
+            k = len(rows)
+            log(f"  [{k}/{n}] robot {i} ({mem['variant']}, l2/l1 = "
+                f"{mem['l2'] / mem['l1']:.2f}) v_x = {v_x:g}: "
+                f"{'ok' if rows[-1]['item2'] else 'FAIL ' + ','.join(v.name for v in bad)}"
+                f"  ({time.perf_counter() - t0:.0f} s)")
+    return rows
+
+
+def print_table(rows, speeds, n_members):
+    print(f"\nSuccess rate over {n_members} robots (through the FMUs, 1 ms):")
+    print(f"{'v_x [m/s]':>10}  {'item 2 (speed, finish, limits, slew, stop)':>44}  "
+          f"{'all incl. shoulder range':>26}")
+    for v in speeds:
+        sel = [r for r in rows if r["v_x"] == v]
+        a = sum(r["item2"] for r in sel)
+        b = sum(r["all"] for r in sel)
+        print(f"{v:>10g}  {a:>30d}/{len(sel)} = {100 * a / len(sel):5.1f} %  "
+              f"{b:>12d}/{len(sel)} = {100 * b / len(sel):5.1f} %")
+    a = sum(r["item2"] for r in rows)
+    b = sum(r["all"] for r in rows)
+    print(f"{'all':>10}  {a:>30d}/{len(rows)} = {100 * a / len(rows):5.1f} %  "
+          f"{b:>12d}/{len(rows)} = {100 * b / len(rows):5.1f} %")
+    print("\nFailures of item 2 (robot, base, l2/l1, v_x: requirement: reason):")
+    for r in rows:
+        if r["item2"]:
+            continue
+        for v in r["verdicts"]:
+            if not v.passed and v.name in ITEM2:
+                print(f"  robot {r['member']:2d} {r['base']:5s} {r['ratio']:.2f} "
+                      f"{r['v_x']:4g} m/s: {v.name}: {v.text}")
+        if r["error"]:
+            print(f"      co-simulation error: {r['error']}")
+    names = {}
+    for r in rows:
+        for v in r["verdicts"]:
+            if not v.passed:
+                names[v.name] = names.get(v.name, 0) + 1
+    print("failed requirement counts (all swings):", names)
+
+
+def smoothness(fmus, spec):
+    print("\nDownswing torque smoothness at 27 m/s (through the FMUs, 1 ms):")
+    print(f"{'robot, mode':>16} {'tau1 rev.':>9} {'full':>5} {'TV [N.m]':>9} "
+          f"{'peak slew [N.m/s]':>18} {'tau2 TV':>8} {'Fig.10 [%]':>10} {'verdicts':>9}")
+    setup = plant_setup()
+    for variant in ("light", "heavy"):
+        pm = plant_params(variant=variant)
+        for mode in ("planned", "literal"):
+            pc = controller_params(v_x=27.0, mode=1.0 if mode == "planned" else 0.0)
+            if mode == "planned":
+                pc = pc._replace(**plan_swing(pc, pm, setup, spec=spec).params)
+            data, _ = fmu_swing(fmus, pc, pm, setup, spec.settle_by + 0.5)
+            s1 = torque_smoothness(data, pm.tau1_max, "tau1")
+            s2 = torque_smoothness(data, pm.tau2_max, "tau2")
+            sp = spec if mode == "planned" else SwingSpec(check_slew=False)
+            bad = [v.name for v in evaluate(data, pc, pm, sp) if not v.passed]
+            print(f"{variant + ', ' + mode:>16} {s1['reversals']:>9d} "
+                  f"{s1['full_reversals']:>5d} {s1['total_variation']:>9.0f} "
+                  f"{s1['peak_slew']:>18.0f} {s2['total_variation']:>8.1f} "
+                  f"{100 * energy_tracking(data):>10.1f} "
+                  f"{'all pass' if not bad else ','.join(bad):>9}")
+
+
+def frontier(spec, tol):
+    print("\nFeasibility frontier (highest v_x meeting every requirement incl. the shoulder"
+          " range, sampled reference):")
+    setup = plant_setup()
+    for variant in ("light", "heavy"):
+        pm = plant_params(variant=variant)
+        t0 = time.perf_counter()
+        v, plan = speed_frontier(controller_params(), pm, setup, spec=spec, tol=tol)
+        txt = (f"{v:.2f} m/s" if math.isfinite(v) else "none in [10, 30] m/s")
+        why = "" if plan.passed else f" (at 10 m/s fails: {', '.join(plan.failed)})"
+        print(f"  {variant:5s}: {txt}{why}  [{time.perf_counter() - t0:.0f} s]")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--members", type=int, default=40, help="robots drawn (default 40)")
+    ap.add_argument("--seed", type=int, default=2026, help="family seed (default 2026)")
+    ap.add_argument("--speeds", type=float, nargs="+", default=[20.0, 25.0, 27.0, 30.0])
+    ap.add_argument("--fast", action="store_true", help="6 robots at 20 and 27 m/s")
+    ap.add_argument("--no-fmu", action="store_true",
+                    help="judge the sampled reference instead of the FMUs (equal to "
+                         "round-off; faster)")
+    ap.add_argument("--no-frontier", action="store_true")
+    ap.add_argument("--frontier-tol", type=float, default=0.25, help="m/s")
+    args = ap.parse_args(argv)
+    if args.fast:
+        args.members, args.speeds = 6, [20.0, 27.0]
+    spec = DEFAULT_SPEC
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="golfrig-family-") as tmp:
+        fmus = build_fmus.build(Path(tmp))
+        members = draw_family(args.members, seed=args.seed)
+        log(f"family: {len(members)} robots, seed {args.seed}; speeds {args.speeds}")
+        rows = sweep(fmus, members, args.speeds, spec, not args.no_fmu)
+        print_table(rows, args.speeds, len(members))
+        smoothness(fmus, spec)
+    if not args.no_frontier:
+        frontier(spec, args.frontier_tol)
+    print(f"\nwall time {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
