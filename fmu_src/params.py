@@ -172,7 +172,7 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode: posture stiffness of the null-space wrist term", "golfrig fix 2"),
     _P("D_post", "1/s", 20.0, 0.0, 1e3,
        "planned mode: posture damping of the null-space wrist term", "golfrig fix 2"),
-    _P("alloc_hold", "1", 0.8, 0.0, 1.0,
+    _P("alloc_hold", "1", 0.9, 0.0, 1.0,
        "planned mode: where no posture target is set (the downswing), the allocation's "
        "preferred shoulder torque moves this share from the PCH torque to the last command "
        "(1: least torque change along the null space)", "golfrig fix 5"),
