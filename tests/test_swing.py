@@ -18,6 +18,7 @@ from fmu_src.params import DEG
 from rigs.master import cosimulate
 from rigs.metrics import swing_metrics
 from rigs.reference import simulate_continuous, simulate_sampled
+from rigs.requirements import SwingSpec, evaluate, failures, format_verdicts
 from rigs.results import read_csv
 from rigs.scenarios import fmu_parameters, paper_scenario, plan, run_swing
 
@@ -78,6 +79,12 @@ def test_planned_27(planned27):
     assert m.theta1_max < sc.pm.theta1_max
     # Fig. 7: the clockwise stop peaks before impact (top of the backswing)
     assert m.stop_cw_peak > 0 and m.t_stop_cw_peak < m.t_impact
+    # fix 5: every step's change of the applied torques stays within the drive's slew
+    # limit times h (1e-9: round-off of prev +- rate * h), and the limit is reached
+    steps = (np.abs(np.diff(d["tau1"])), np.abs(np.diff(d["tau2"])))
+    assert np.max(steps[0]) <= sc.pm.tau1_rate_max * sc.h + 1e-9
+    assert np.max(steps[1]) <= sc.pm.tau2_rate_max * sc.h + 1e-9
+    assert np.max(steps[0]) > 0.99 * sc.pm.tau1_rate_max * sc.h  # not vacuous
 
 
 @pytest.mark.parametrize("v_x", [20.0, 30.0])
@@ -139,7 +146,9 @@ def test_fmu_failure_keeps_results(built_fmus, tmp_path):
     pp.update(sigma=0.05 * DEG, h_int_max=0.01)
     res = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=3.0, h=0.02,
                      plant_params=pp, controller_params=cp, out_csv=tmp_path / "f.csv")
-    assert res.error is not None and res.failed == "plant"
+    # whichever FMU meets the blow-up first reports it: the plant's RK4 or the controller's
+    # law evaluated on the huge (still finite) state the plant hands it
+    assert res.error is not None and res.failed in ("plant", "controller")
     assert "not finite" in res.error or "failed" in res.error
     assert 1 < len(res.data) < 151  # some rows, not all
     assert len(read_csv(tmp_path / "f.csv")) == len(res.data)  # written despite the failure
@@ -182,3 +191,27 @@ def test_cli_swing_against_the_robot_emulator(built_fmus, tmp_path):
     # the robot applies each command one period late (sampled hardware): the impact speed
     # stays within 3 % of the requested 27 m/s (measured: -0.9 %)
     assert abs(m["vx_impact"] / 27.0 - 1.0) < 0.03
+
+
+def test_heavy_club_at_27_passes_the_requirements_through_the_fmus(built_fmus):
+    # issue 10: the heavy club's finish used to end 1.38 rad off theta_f; with fixes 5-6
+    # and the planner it meets speed (0.5 %), finish (settled by 4 s, staying), torque and
+    # slew limits and the 300 N.m stop peak at a 1 ms step through the FMUs
+    sc = plan(paper_scenario("planned", variant="heavy", t_end=4.5), log=lambda *_: None)
+    rep = _run(built_fmus, sc)
+    v = evaluate(rep.result.data, sc.pc, sc.pm)
+    assert rep.result.error is None
+    assert [n for n in failures(v)] == ["shoulder_range"], format_verdicts(v)
+    # the shoulder range is out of reach for l1 > l2 at 27 m/s (docs/model.md, frontier):
+    # reported as a failed requirement, not hidden
+    rng = next(x for x in v if x.name == "shoulder_range")
+    assert rng.value[0] < -190.0 and "shoulder used" in rng.text
+
+
+def test_literal_mode_is_not_judged_on_slew(literal):
+    # the paper's law has no slew limit (fix 5 is planned mode's); its own verdicts exist
+    sc, d = literal.scenario, literal.result.data
+    names = [x.name for x in evaluate(d, sc.pc, sc.pm, SwingSpec(check_slew=False))]
+    assert "slew" not in names and "speed" in names
+    # and it does reverse faster than the drive could follow (why fix 5 exists)
+    assert np.max(np.abs(np.diff(d["tau1"]))) > sc.pm.tau1_rate_max * sc.h
