@@ -85,3 +85,43 @@ def test_family_is_reproducible_and_in_its_documented_ranges():
         assert abs(pm.l1 + pm.l2 - 1.05) < 1e-12  # the finish constraint of (17), R1
         assert 0.75 - 1e-12 <= pm.l2 / pm.l1 <= 1.4 + 1e-12  # the documented split range
         assert math.isfinite(law_coefficients(0.0, pm)[0])
+
+
+def _controller_class():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "controller_fmu" / "golfrig_controller.py"
+    spec = importlib.util.spec_from_file_location("_inprocess_ctrl_state", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.GolfrigController
+
+
+def test_controller_fmu_state_carries_the_previous_command_exactly():
+    # the slew box depends on the last command (fix 5): an FMU state saved and restored as
+    # JSON (what pythonfmu does) must replay the same commands bit for bit (0 tolerance)
+    import json
+    ctrl = _controller_class()(instance_name="c")
+    vr = {v.name: r for r, v in ctrl.vars.items()}
+    ctrl.setup_experiment(0.0)
+    ctrl.enter_initialization_mode()
+    ctrl.exit_initialization_mode()
+    x_in = [vr[n] for n in ("theta1", "theta2", "dtheta1", "dtheta2")]
+    u_out = [vr["tau1"], vr["tau2"]]
+
+    def run(k0, n):
+        out = []
+        for k in range(k0, k0 + n):  # a fast synthetic swing: the slew limit is active
+            ctrl.set_real(x_in, [-2.0 + 0.05 * k, 0.3 * math.sin(k), 12.0, -20.0 * math.cos(k)])
+            out.append(tuple(ctrl.get_real(u_out)))
+            assert ctrl.do_step(k * 1e-3, 1e-3)
+        return out
+
+    first = run(0, 5)
+    saved = json.loads(json.dumps(ctrl._get_fmu_state()))
+    after = run(5, 4)
+    ctrl._set_fmu_state(saved)
+    assert run(5, 4) == after  # the restored controller replays exactly
+    steps = [abs(b[0] - a[0]) for a, b in zip(first + after, (first + after)[1:])]
+    assert max(steps) <= 2e4 * 1e-3 + 1e-9  # and the replayed commands are slew-limited
+    assert max(steps) > 19.9  # at the limit (the synthetic inputs ask for more)
