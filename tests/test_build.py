@@ -259,7 +259,8 @@ def test_plain_pythonfmu_statuses(plain_fmus, fmu_slave):
     assert _status(p.doStep, 0.0, -1e-3) == fmi2Discard
     assert _status(p.doStep, 0.0, 1e-3) == fmi2OK               # still usable
     c, vc = _start(fmu_slave(plain_fmus["controller"], log),
-                   **{"model.I2": 1e-6, "model.lc2": 0.4, "model.m2": 2.0})  # a1 < 0 (R11)
+                   **{"model.I2": 1e-6, "model.lc2": 0.4, "model.m2": 2.0,  # a1 < 0 (R11)
+                      "mode": 0.0})  # literal: (22) divides by a1; planned mode allocates
     c.setReal([vc["theta1"], vc["dtheta2"]], [-1.0, 30.0])
     log.clear()
     tau = c.getReal([vc["tau1"]])
