@@ -52,6 +52,9 @@ Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/model.md):
   then tau1 closest to the preferred one (along the null space). This replaces (22) and
   the clip of R9 in planned mode; without slew limits and with a1 > 0 it equals them.
   Literal mode keeps (22) exactly and ignores the slew limits.
+* fix 6, a finish that only damps (planned mode, after impact): the energy error of (18)
+  is at least ``err_floor_share * dE_finish`` (:func:`target_acceleration`), and past
+  theta_f the finish level follows the pseudo potential (:func:`target_energy_post`).
 
 Literal mode (``mode = 0``) uses the paper's printed a, b, c (``abc_given`` is implied).
 
