@@ -147,15 +147,17 @@ def smoothness(fmus, spec):
 
 def frontier(spec, tol):
     print("\nFeasibility frontier (highest v_x meeting every requirement incl. the shoulder"
-          " range, sampled reference):")
+          " range; scan 15..30 m/s by 1 m/s, then bisection; sampled reference):")
     setup = plant_setup()
     for variant in ("light", "heavy"):
         pm = plant_params(variant=variant)
         t0 = time.perf_counter()
-        v, plan = speed_frontier(controller_params(), pm, setup, spec=spec, tol=tol)
-        txt = (f"{v:.2f} m/s" if math.isfinite(v) else "none in [10, 30] m/s")
-        why = "" if plan.passed else f" (at 10 m/s fails: {', '.join(plan.failed)})"
-        print(f"  {variant:5s}: {txt}{why}  [{time.perf_counter() - t0:.0f} s]")
+        v, plan, scanned = speed_frontier(controller_params(), pm, setup, spec=spec,
+                                          tol=tol)
+        txt = f"{v:.2f} m/s" if math.isfinite(v) else "none in 15..30 m/s"
+        print(f"  {variant:5s}: {txt}  [{time.perf_counter() - t0:.0f} s]")
+        for vx, bad in scanned:
+            print(f"      {vx:6.2f} m/s: {'pass' if not bad else 'fails ' + ', '.join(bad)}")
 
 
 def main(argv=None):
@@ -168,12 +170,16 @@ def main(argv=None):
                     help="judge the sampled reference instead of the FMUs (equal to "
                          "round-off; faster)")
     ap.add_argument("--no-frontier", action="store_true")
+    ap.add_argument("--frontier-only", action="store_true", help="only the frontier")
     ap.add_argument("--frontier-tol", type=float, default=0.25, help="m/s")
     args = ap.parse_args(argv)
     if args.fast:
         args.members, args.speeds = 6, [20.0, 27.0]
     spec = DEFAULT_SPEC
     t0 = time.perf_counter()
+    if args.frontier_only:
+        frontier(spec, args.frontier_tol)
+        return 0
     with tempfile.TemporaryDirectory(prefix="golfrig-family-") as tmp:
         fmus = build_fmus.build(Path(tmp))
         members = draw_family(args.members, seed=args.seed)

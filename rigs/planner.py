@@ -179,29 +179,40 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     return SwingPlan(params, v, not bad, bad, runs, tried)
 
 
-def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=10.0,
-                   hi=30.0, tol=0.25, ladder=FINISH_LADDER):
+def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=15.0,
+                   hi=30.0, scan=1.0, tol=0.25, ladder=FINISH_LADDER):
     """Highest v_x [m/s] in [lo, hi] whose :func:`plan_swing` meets every requirement,
-    shoulder range included, by bisection to ``tol`` [m/s] (assumes feasibility is lost
-    once, going up). Returns ``(v_x, plan)``; ``(nan, plan at lo)`` if even ``lo``
-    fails, ``(hi, plan)`` if ``hi`` passes.
-    """
-    def ok(v):
-        p = plan_swing(pc._replace(v_x=v), pm, setup, h=h, spec=spec, ladder=ladder)
-        return p.passed, p
+    shoulder range included (issue 10 item 3).
 
-    good, p_lo = ok(lo)
-    if not good:
-        return math.nan, p_lo
-    good, p_hi = ok(hi)
-    if good:
-        return hi, p_hi
-    a, b, best = lo, hi, p_lo
+    Scans v_x from ``lo`` to ``hi`` in steps of ``scan`` (feasibility need not be
+    monotonic: a speed that fails may lie between two that pass), then bisects between
+    the highest passing speed and the next scanned one to ``tol``. Returns
+    ``(v_x, plan, scanned)`` with ``scanned = [(v_x, failed names)]``; ``v_x`` is nan
+    (and ``plan`` the one at ``lo``) when no scanned speed passes.
+    """
+    def run(v):
+        return plan_swing(pc._replace(v_x=v), pm, setup, h=h, spec=spec, ladder=ladder)
+
+    n = int(math.floor((hi - lo) / scan + 1e-9))
+    speeds = [lo + k * scan for k in range(n + 1)]
+    scanned, best, k_best, first = [], None, None, None
+    for k, v in enumerate(speeds):
+        p = run(v)
+        first = first or p
+        scanned.append((v, p.failed))
+        if p.passed:
+            best, k_best = p, k
+    if best is None:
+        return math.nan, first, scanned
+    if k_best == len(speeds) - 1:
+        return speeds[-1], best, scanned
+    a, b = speeds[k_best], speeds[k_best + 1]
     while b - a > tol:
         m = 0.5 * (a + b)
-        good, p = ok(m)
-        if good:
+        p = run(m)
+        scanned.append((m, p.failed))
+        if p.passed:
             a, best = m, p
         else:
             b = m
-    return a, best
+    return a, best, sorted(scanned)
