@@ -337,11 +337,11 @@ lengths = real(0.2, 1.2)
        dth2=real(-20.0, 20.0))
 def test_pseudo_link_points_at_the_club_head(l1, l2, th1, th2, dth1, dth2):
     p = plant_params(l1=l1, l2=l2)
-    theta, dtheta = pseudo_link(th1, th2, dth1, dth2, p)
-    x, y, vx, vy = club_head(th1, th2, dth1, dth2, p)
     ell_sq = pseudo_length_sq(th2, p)
     ell = math.sqrt(ell_sq)
     assume(ell > 1e-3)  # the head is not on the shoulder (l1 = l2, th2 = pi)
+    theta, dtheta = pseudo_link(th1, th2, dth1, dth2, p)  # divides by l^2: after assume
+    x, y, vx, vy = club_head(th1, th2, dth1, dth2, p)
     # head at distance l from the shoulder, at angle theta from the downward vertical
     assert abs(x - ell * math.sin(theta)) <= 1e-13  # round-off on ~1 m coordinates
     assert abs(y + ell * math.cos(theta)) <= 1e-13  # same
