@@ -354,10 +354,11 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
         R = rhs_law - a2 * tau_st  # the a1 tau1 + a2 tau2 that gives ddtheta = v
         tau2 = (R - a1 * tau1) / a2
         pref1 = tau1
-        if prev is not None and u is None and pc.alloc_hold > 0.0:
+        if prev is not None and u is None and pc.alloc_hold_T > 0.0:
             # no posture target (the downswing): along the null space, stay near the last
-            # command instead of the PCH torque (the least torque change)
-            pref1 += pc.alloc_hold * (prev[0] - tau1)
+            # command instead of the PCH torque (the least torque change), with a memory
+            # of time constant alloc_hold_T, so the preference does not depend on h
+            pref1 += math.exp(-prev[2] / pc.alloc_hold_T) * (prev[0] - tau1)
         t1, t2 = allocate(R, a1, a2, pref1, tau2, slew_box(prev, pm))
         moved = t1 != tau1 or t2 != tau2
         return ControlOutput(t1, t2, theta, dtheta, E, E_star, phase, 1.0 if moved else 0.0,

@@ -172,10 +172,11 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode: posture stiffness of the null-space wrist term", "golfrig fix 2"),
     _P("D_post", "1/s", 20.0, 0.0, 1e3,
        "planned mode: posture damping of the null-space wrist term", "golfrig fix 2"),
-    _P("alloc_hold", "1", 0.9, 0.0, 1.0,
+    _P("alloc_hold_T", "s", 0.0, 0.0, 10.0,
        "planned mode: where no posture target is set (the downswing), the allocation's "
-       "preferred shoulder torque moves this share from the PCH torque to the last command "
-       "(1: least torque change along the null space)", "golfrig fix 5"),
+       "preferred shoulder torque is the last command weighted exp(-h/alloc_hold_T) and the "
+       "PCH torque the rest (the least torque change; 0 = off; 9.5 ms: 0.9 per 1 ms step)",
+       "golfrig fix 5"),
     _P("theta2_post", "rad", 119 * DEG, -math.pi, math.pi,
        "planned mode: wrist angle the null-space term steers to after impact (1 deg inside "
        "the free range: the rest point is off the stop's kink)", "golfrig fix 2"),

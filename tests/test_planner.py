@@ -31,7 +31,7 @@ def real(lo, hi):
        p1=real(-100.0, 100.0), p2=real(-10.0, 10.0), dt=real(1e-4, 5e-3))
 def test_allocation_keeps_ddtheta_on_target_when_the_box_allows(variant, th1, th2, dth1,
                                                                 dth2, p1, p2, dt):
-    pm, pc = plant_params(variant=variant), controller_params(alloc_hold=0.0)
+    pm, pc = plant_params(variant=variant), controller_params(alloc_hold_T=0.0)
     prev = (p1, p2, dt)
     lo1, hi1, lo2, hi2 = slew_box(prev, pm)
     a1, a2, _ = law_coefficients(th2, pm)

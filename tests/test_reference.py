@@ -27,7 +27,7 @@ def _metrics(data, pc, pm):
 def _stateless(pm, pc):
     """The law without its sampled state (fix 5): slew limits and the hold preference off.
     The continuous reference has no previous command, so this is what it evaluates."""
-    return (pm._replace(tau1_rate_max=1e9, tau2_rate_max=1e9), pc._replace(alloc_hold=0.0))
+    return (pm._replace(tau1_rate_max=1e9, tau2_rate_max=1e9), pc._replace(alloc_hold_T=0.0))
 
 
 @pytest.mark.parametrize("mode", (0.0, 1.0), ids=("literal", "planned"))

@@ -123,7 +123,7 @@ def test_cosim_vs_continuous_reference(literal):
     # terms) and is inside 0.5 % at h = 0.5 ms (measured 0.80 % at 1 ms, 0.40 % at 0.5 ms)
     sc = plan(paper_scenario("planned", t_end=1.6), log=lambda *_: None)
     pm = sc.pm._replace(tau1_rate_max=1e9, tau2_rate_max=1e9)
-    pc = sc.pc._replace(alloc_hold=0.0)
+    pc = sc.pc._replace(alloc_hold_T=0.0)
     g1 = gap(sc, simulate_sampled(pc, pm, sc.setup, h=1e-3, t_end=1.6), pc, pm)
     g05 = gap(sc, simulate_sampled(pc, pm, sc.setup, h=5e-4, t_end=1.6), pc, pm)
     assert g05 <= 0.65 * g1 and g05 < 0.005
