@@ -120,7 +120,7 @@ def test_cosim_vs_continuous_reference(literal):
     assert gap(sc, literal.result.data, sc.pc, sc.pm) < 0.005
     # planned mode without its sampled state (slew limits, hold preference: fix 5), which
     # the continuous law cannot have: the gap halves with h (0.65 leaves room for O(h^2)
-    # terms) and is inside 0.5 % at h = 0.5 ms (measured 0.80 % at 1 ms, 0.40 % at 0.5 ms)
+    # terms) and is inside 0.5 % at h = 0.5 ms (measured 0.62 % at 1 ms, 0.38 % at 0.5 ms)
     sc = plan(paper_scenario("planned", t_end=1.6), log=lambda *_: None)
     pm = sc.pm._replace(tau1_rate_max=1e9, tau2_rate_max=1e9)
     pc = sc.pc._replace(alloc_hold_T=0.0)
