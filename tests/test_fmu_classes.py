@@ -294,7 +294,8 @@ def test_controller_names_the_singular_posture():
 
 def test_exception_in_control_law_is_logged_and_fails_the_step():
     # club mass far from the wrist, no wrist inertia: a1 < 0, the compensation (22) fails
-    ctrl = Handle(GolfrigController, **_model_kwargs(I2=1e-6, lc2=0.4, m2=2.0))
+    # (literal mode; planned mode allocates without dividing by a1, fix 5)
+    ctrl = Handle(GolfrigController, mode=0.0, **_model_kwargs(I2=1e-6, lc2=0.4, m2=2.0))
     ctrl.set(theta1=-1.0, dtheta2=30.0)
     tau = ctrl.get("tau1", "tau2")
     assert all(math.isnan(v) for v in tau)  # not a silent value: NaN and an error message
