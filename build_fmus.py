@@ -468,7 +468,14 @@ def crosscheck_reference(name: str):
     pc = controller_params()
     poly = polynomial(pc, p)
     u = [controller_crosscheck_input(t) for t in grid]
-    laws = [control_law(*uk, pc, p, poly) for uk in u]
+    # the controller's state: the command of the previous communication point bounds the
+    # next one through the slew limits (planned mode, fix 5)
+    laws, prev = [], None
+    for k, uk in enumerate(u):
+        law = control_law(*uk, pc, p, poly, prev)
+        laws.append(law)
+        if k + 1 < len(grid):
+            prev = (law.tau1, law.tau2, grid[k + 1] - grid[k])
     names = [o.name for o in CONTROLLER_OUTPUTS]
     rows = [tuple(float(getattr(laws[max(k - 1, 0)], n)) for n in names)
             for k in range(len(grid))]
