@@ -77,7 +77,7 @@ def sweep(fmus, members, speeds, spec, use_fmu):
                 verdicts = evaluate(data, pc, pm, spec)
             else:
                 err, verdicts = None, plan.verdicts
-            bad = [v for v in verdicts if not v.passed]
+            bad = [v for v in verdicts if v.passed is False]
             rows.append(dict(member=i, base=mem["variant"], ratio=mem["l2"] / mem["l1"],
                              v_x=v_x, plan=plan.params, verdicts=verdicts, error=err,
                              item2=not [v for v in bad if v.name in ITEM2],
@@ -109,7 +109,7 @@ def print_table(rows, speeds, n_members):
         if r["item2"]:
             continue
         for v in r["verdicts"]:
-            if not v.passed and v.name in ITEM2:
+            if v.passed is False and v.name in ITEM2:
                 print(f"  robot {r['member']:2d} {r['base']:5s} {r['ratio']:.2f} "
                       f"{r['v_x']:4g} m/s: {v.name}: {v.text}")
         if r["error"]:
@@ -117,7 +117,7 @@ def print_table(rows, speeds, n_members):
     names = {}
     for r in rows:
         for v in r["verdicts"]:
-            if not v.passed:
+            if v.passed is False:
                 names[v.name] = names.get(v.name, 0) + 1
     print("failed requirement counts (all swings):", names)
 
@@ -137,7 +137,7 @@ def smoothness(fmus, spec):
             s1 = torque_smoothness(data, pm.tau1_max, "tau1")
             s2 = torque_smoothness(data, pm.tau2_max, "tau2")
             sp = spec if mode == "planned" else SwingSpec(check_slew=False)
-            bad = [v.name for v in evaluate(data, pc, pm, sp) if not v.passed]
+            bad = [v.name for v in evaluate(data, pc, pm, sp) if v.passed is False]
             print(f"{variant + ', ' + mode:>16} {s1['reversals']:>9d} "
                   f"{s1['full_reversals']:>5d} {s1['total_variation']:>9.0f} "
                   f"{s1['peak_slew']:>18.0f} {s2['total_variation']:>8.1f} "

@@ -6,11 +6,13 @@
     golfrig check-plant  check a vendor plant FMU against golfrig's plant contract
     golfrig hw-emulator  run the real-time robot emulator for hardware-in-the-loop tests
 
-Every subcommand has ``--help``. Exit status: 0 success; 1 the run failed (an FMU error)
-or, in planned mode, the offline planner did not reach the requested v_x; 2 bad usage or
-input (a message names the option, the value and its allowed range), including an output
-path that cannot be written (checked before any work) and an output folder another run
-holds (:mod:`rigs.atomic`); 130 SIGINT, 143 SIGTERM. ``swing`` stops an interrupted
+Every subcommand has ``--help``. Exit status: 0 success (``swing``: every requirement of
+:mod:`rigs.requirements` met); 1 the run failed (an FMU error, or a robot the law cannot
+run on); 2 bad usage or input (a message names the option, the value and its allowed
+range), including an output path that cannot be written (checked before any work) and an
+output folder another run holds (:mod:`rigs.atomic`); 3 ``swing`` ran to its end but
+failed a requirement (each printed PASS/FAIL with its value, limit and margin; a HIL
+link's latency verdict counts too); 130 SIGINT, 143 SIGTERM. ``swing`` stops an interrupted
 co-simulation at its next step and keeps the rows so far (:mod:`rigs.interrupts`).
 """
 
@@ -28,6 +30,10 @@ from .atomic import OutputBusy, OutputError, atomic_write_text, folder_lock, wri
 from .hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
 from .interrupts import StopRequest, Terminated, exit_code, signal_name
 from .master import MasterError
+from .requirements import failures, format_verdicts
+
+#: Exit status of a swing that ran to its end but failed one or more requirements.
+EXIT_REQUIREMENTS = 3
 
 DEFAULT_OUT = Path("out/swing")
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -280,7 +286,8 @@ def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
         mode=sc.mode, plan=sc.plan,
         metrics=rep.metrics.as_dict() if rep.metrics is not None else None,
         error=rep.result.error, plant=sc.pm._asdict() if own_plant else None,
-        model=sc.model._asdict(), **extra), indent=2, default=float))
+        model=sc.model._asdict(),
+        requirements=[v._asdict() for v in rep.verdicts], **extra), indent=2, default=float))
 
 
 def _report(args, sc, out: Path, rep, stop) -> int:
@@ -327,14 +334,19 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         print(f"golfrig swing: the {res.failed} FMU failed: {res.error}", file=sys.stderr)
         print(f"  the {len(res.data)} rows computed so far are in {res.csv}", file=sys.stderr)
         return 1
+    print()
+    print("requirements (rigs.requirements; N/A: the run cannot judge it):")
+    print(format_verdicts(rep.verdicts))
+    failed = failures(rep.verdicts) + ([] if link_passed else ["hil_link"])
     if sc.mode == "planned" and not sc.plan.get("converged", True):
         print(f"golfrig swing: the planner did not reach v_x = {sc.pc.v_x} m/s (best "
               f"{sc.plan['vx_planned']:.3f} m/s with E_margin = {sc.pc.E_margin:.4f}); try "
               f"a smaller --h or other gains", file=sys.stderr)
-        return 1
-    if not link_passed:
-        print("golfrig swing: the HIL link failed its verdict (see above)", file=sys.stderr)
-        return 1
+    if failed:
+        print(f"golfrig swing: FAIL: the swing did not meet: {', '.join(failed)} "
+              f"(exit {EXIT_REQUIREMENTS})", file=sys.stderr)
+        return EXIT_REQUIREMENTS
+    print("golfrig swing: PASS: every requirement met")
     return 0
 
 

@@ -146,18 +146,18 @@ def _short_below(verdicts, pm) -> bool:
     return isinstance(v.value, tuple) and v.value[0] < v.limit[0]
 
 
-def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
-               ladder=FINISH_LADDER, t_end=None) -> SwingPlan:
-    """Plan ``E_margin`` and the finish level ``dE_finish`` for plant model ``pm``.
+#: Target-dynamics frequencies omega [rad/s] :func:`plan_swing` tries after the given one
+#: when the backswing leaves the shoulder range: the backswing's amplitude is about
+#: dtheta_impact / omega, so a faster oscillator reaches the same hitting speed from a
+#: shorter backswing (measured on the light club at 27 m/s: the shoulder's lowest angle
+#: -224 deg at the paper's 5.18, -235 at 6, -219 at 7, -117 at 8, where every requirement
+#: holds). The order is the smallest change of the paper's gain first.
+OMEGA_LADDER = (6.0, 7.0, 8.0, 9.0, 10.0)
 
-    For each ``dE_finish`` of ``ladder``: plan ``E_margin`` (:func:`plan_energy_margin`),
-    run the swing on the sampled reference to ``t_end`` (default ``spec.settle_by`` +
-    0.5 s, so "staying settled" is seen) and judge it with
-    :func:`rigs.requirements.evaluate`. Returns the first candidate meeting every
-    requirement; else the first meeting all but ``shoulder_range``; else the candidate
-    with the fewest failed requirements. ``pc`` gives every other parameter.
-    """
-    t_end = spec.settle_by + 0.5 if t_end is None else t_end
+
+def _plan_finish(pc, pm, setup, h, spec, ladder, t_end):
+    """The finish-level search of :func:`plan_swing` at the gains of ``pc``: returns
+    ``(best, runs, tried)`` with ``best = (rank, params, verdicts, failed)``."""
     tried, runs, best = [], 0, None
     for dE in ladder:
         c = pc._replace(mode=1.0, dE_finish=dE)
@@ -166,7 +166,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         c = c._replace(E_margin=r.E_margin)
         v = evaluate(_sampled(c, pm, setup, h, t_end), c, pm, spec)
         bad = failures(v)
-        params = dict(E_margin=r.E_margin, dE_finish=dE)
+        params = dict(E_margin=r.E_margin, dE_finish=dE, omega=pc.omega)
         tried.append((params, bad))
         rank = (len([b for b in bad if b != "shoulder_range"]), len(bad))
         if best is None or rank < best[0]:
@@ -175,6 +175,36 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
             break
         if bad == ["shoulder_range"] and _short_below(v, pm):
             break  # the backswing leaves the range: the finish level cannot change that
+    return best, runs, tried
+
+
+def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
+               ladder=FINISH_LADDER, omegas=OMEGA_LADDER, t_end=None) -> SwingPlan:
+    """Plan ``E_margin``, the finish level ``dE_finish`` and, when the backswing leaves the
+    shoulder range, the target-dynamics frequency ``omega`` for plant model ``pm``.
+
+    For each ``dE_finish`` of ``ladder``: plan ``E_margin`` (:func:`plan_energy_margin`),
+    run the swing on the sampled reference to ``t_end`` (default ``spec.settle_by`` +
+    0.5 s, so "staying settled" is seen) and judge it with
+    :func:`rigs.requirements.evaluate`. If the best candidate at ``pc.omega`` leaves the
+    shoulder range below (the backswing), the same search runs at each ``omega`` of
+    ``omegas`` above ``pc.omega`` in turn (:data:`OMEGA_LADDER`; ``()``: keep the given
+    omega), until one passes or the backswing stays inside the range. Returns the first
+    candidate meeting every requirement; else the one with the fewest failed requirements
+    other than ``shoulder_range``, then the fewest in all (earliest first). ``pc`` gives
+    every other parameter.
+    """
+    t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    tried, runs, best = [], 0, None
+    for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
+        cand, n, t = _plan_finish(pc._replace(omega=w), pm, setup, h, spec, ladder, t_end)
+        runs += n
+        tried += t
+        if best is None or cand[0] < best[0]:
+            best = cand
+        _, _, v, bad = cand
+        if not bad or "shoulder_range" not in bad or not _short_below(v, pm):
+            break
     _, params, v, bad = best
     return SwingPlan(params, v, not bad, bad, runs, tried)
 

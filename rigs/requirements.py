@@ -32,7 +32,8 @@ import numpy as np
 from .metrics import impact, settle_time
 
 Verdict = namedtuple("Verdict", "name passed value limit margin unit text")
-Verdict.__doc__ = """One requirement's outcome: ``passed`` (bool), the measured ``value``
+Verdict.__doc__ = """One requirement's outcome: ``passed`` (True, False, or None when the
+run cannot judge it, e.g. a finish after the run's end), the measured ``value``
 and the ``limit`` it is compared with, ``margin`` (> 0 when passed) in ``unit``, and a
 one-line ``text`` saying what was measured."""
 
@@ -74,16 +75,22 @@ def _speed(data, pc, spec):
 def _finish(data, pc, spec):
     t_s = settle_time(data, pc.theta_f, spec.settle_theta, spec.settle_speed)
     t_end = float(data["time"][-1])
+    if not math.isfinite(t_s) and t_end < spec.settle_by:
+        return Verdict("finish", None, math.nan, spec.settle_by, math.nan, "s",
+                       f"not judged: the run ends at {t_end:g} s, before settle_by = "
+                       f"{spec.settle_by:g} s")
     if not math.isfinite(t_s):
         err = float(data["theta"][-1] - pc.theta_f)
         return Verdict("finish", False, math.nan, spec.settle_by, -math.inf, "s",
                        f"not settled at the end (t = {t_end:g} s): theta - theta_f = "
                        f"{err:+.3f} rad, speeds {data['dtheta1'][-1]:+.3f}, "
                        f"{data['dtheta2'][-1]:+.3f} rad/s")
-    ok = t_s <= spec.settle_by and t_end >= spec.settle_by
-    why = "" if t_end >= spec.settle_by else f"; the run ends at {t_end:g} s, before it"
-    return Verdict("finish", ok, t_s, spec.settle_by, spec.settle_by - t_s, "s",
-                   f"settled on theta_f from {t_s:.3f} s to the end{why}")
+    if t_end < spec.settle_by:  # too short to show it stays settled: not judged
+        return Verdict("finish", None, t_s, spec.settle_by, math.nan, "s",
+                       f"not judged: the run ends at {t_end:g} s, before settle_by = "
+                       f"{spec.settle_by:g} s (settled from {t_s:.3f} s)")
+    return Verdict("finish", t_s <= spec.settle_by, t_s, spec.settle_by,
+                   spec.settle_by - t_s, "s", f"settled on theta_f from {t_s:.3f} s to the end")
 
 
 def _torque(data, pm, spec):
@@ -142,13 +149,14 @@ def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC) -> list:
 
 
 def passed(verdicts) -> bool:
-    """True when every verdict passed."""
-    return all(v.passed for v in verdicts)
+    """True when no verdict failed (a requirement not judged, ``passed is None``, does not
+    fail: e.g. the finish of a run that ends before ``settle_by``)."""
+    return all(v.passed is not False for v in verdicts)
 
 
 def failures(verdicts) -> list:
-    """The names of the failed requirements."""
-    return [v.name for v in verdicts if not v.passed]
+    """The names of the failed requirements (not those left unjudged)."""
+    return [v.name for v in verdicts if v.passed is False]
 
 
 def _fmt(x, unit):
@@ -159,7 +167,7 @@ def _fmt(x, unit):
 
 def format_verdicts(verdicts) -> str:
     """One line per verdict: PASS/FAIL, name, value, limit, margin with units, and text."""
-    rows = [("PASS" if v.passed else "FAIL", v.name, _fmt(v.value, v.unit),
+    rows = [({True: "PASS", False: "FAIL"}.get(v.passed, "N/A"), v.name, _fmt(v.value, v.unit),
              _fmt(v.limit, v.unit), _fmt(v.margin, v.unit), v.unit, v.text) for v in verdicts]
     w = [max(len(r[i]) for r in rows) for i in range(6)]
     return "\n".join(

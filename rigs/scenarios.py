@@ -2,8 +2,10 @@
 
 ``literal``: the paper's law, gains and readings exactly (model R1–R12), ``mode=0``.
 ``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
-finish damping (parameter defaults in :mod:`fmu_src.params`) and the energy margin found
-offline by :func:`rigs.planner.plan_energy_margin` for the requested v_x.
+finish damping (parameter defaults in :mod:`fmu_src.params`), the torque allocation within
+the slew limits, and the energy margin and finish level found offline by
+:func:`rigs.planner.plan_swing` for the requested v_x. Every run is judged by the
+requirements of :mod:`rigs.requirements` (``SwingReport.verdicts``).
 
 Two plant parameter sets: ``Scenario.pm`` is the plant FMU's (the robot), ``Scenario.model``
 the controller's copy (its ``model.<name>`` parameters, docs/model.md R12). They are equal
@@ -24,7 +26,7 @@ from fmu_src.signals import MODEL_PREFIX
 
 from .master import cosimulate
 from .metrics import format_table, swing_metrics
-from .planner import plan_energy_margin
+from .planner import FINISH_LADDER, OMEGA_LADDER, plan_swing
 
 MODES = ("literal", "planned")
 
@@ -47,6 +49,7 @@ class Scenario:
     h: float = 1e-3       # s, macro step
     plan: dict = field(default_factory=dict)
     model: object = None  # PlantParams of the controller's model (R12); None: equal to pm
+    given: tuple = ()     # controller parameters the user set: the planner keeps them
 
     def __post_init__(self):
         if self.model is None:
@@ -82,24 +85,43 @@ def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, varian
     pc = controller_params(**over)
     pm = plant_params(variant=variant, **(plant or {}))
     pmodel = plant_params(variant=variant, **{**(plant or {}), **(model or {})})
-    sc = Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h, model=pmodel)
+    sc = Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h, model=pmodel,
+                  given=tuple(sorted(over)))
     if "E_margin" in over:  # given by the user: the planner keeps it
         sc.plan = dict(E_margin=pc.E_margin, given=True, converged=True)
     return sc
 
 
+def swing_spec(sc: Scenario):
+    """The requirements a swing of ``sc`` is judged by (:class:`rigs.requirements.SwingSpec`
+    defaults; the slew limits only in planned mode: the paper's law has none)."""
+    from .requirements import SwingSpec
+
+    return SwingSpec(check_slew=sc.mode == "planned")
+
+
 def plan(sc: Scenario, log=print) -> Scenario:
-    """Planned mode: find E_margin offline (sampled reference, the rig's macro step), on
-    the controller's model ``sc.model`` (what the controller knows of the robot)."""
+    """Planned mode's offline step on the controller's model ``sc.model`` (what the
+    controller knows of the robot), at the rig's macro step: :func:`rigs.planner.plan_swing`
+    finds ``E_margin``, the finish level ``dE_finish`` and, if the backswing would leave the
+    shoulder range, the target-dynamics frequency ``omega`` (each unless given as a gain), and
+    judges the planned swing by the run's requirements (:func:`swing_spec`)."""
     if sc.mode != "planned" or "E_margin" in sc.plan:
         return sc
     t0 = time.perf_counter()
-    r = plan_energy_margin(sc.pc, sc.model, sc.setup, h=sc.h)
-    sc.pc = sc.pc._replace(E_margin=r.E_margin)
-    sc.plan = dict(E_margin=r.E_margin, vx_planned=r.vx_impact, iterations=r.iterations,
-                   converged=r.converged, seconds=time.perf_counter() - t0)
-    log(f"planner: E_margin = {r.E_margin:.5f} (simulated v_x at impact {r.vx_impact:.3f} m/s,"
-        f" {r.iterations} runs, converged={r.converged})")
+    ladder = (sc.pc.dE_finish,) if "dE_finish" in sc.given else FINISH_LADDER
+    omegas = () if "omega" in sc.given else OMEGA_LADDER
+    r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
+                   omegas=omegas)
+    sc.pc = sc.pc._replace(**r.params)
+    speed = next(v for v in r.verdicts if v.name == "speed")
+    vx = sc.pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
+    sc.plan = dict(**r.params, vx_planned=vx, iterations=r.runs, converged=speed.passed,
+                   planned_failures=r.failed, seconds=time.perf_counter() - t0)
+    log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
+        f"omega = {sc.pc.omega:g} rad/s "
+        f"(simulated v_x at impact {vx:.3f} m/s, {r.runs} runs; planned swing "
+        + ("meets every requirement)" if r.passed else f"fails: {', '.join(r.failed)})"))
     return sc
 
 
@@ -140,6 +162,7 @@ class SwingReport:
     table: str
     figures: list
     wall: float           # s, co-simulation wall time
+    verdicts: list = field(default_factory=list)  # rigs.requirements.Verdict, one each
 
 
 def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=True,
@@ -181,4 +204,7 @@ def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=Tr
                              tau2_max=sc.pm.tau2_max, theta1_min=sc.pm.theta1_min,
                              theta1_max=sc.pm.theta1_max, t_impact=m.t_impact,
                              title=f"golfrig swing, {sc.mode} mode, v_x = {sc.pc.v_x} m/s")
-    return SwingReport(sc, res, m, table, figs, wall)
+    from .requirements import evaluate
+
+    return SwingReport(sc, res, m, table, figs, wall,
+                       evaluate(res.data, sc.pc, sc.pm, swing_spec(sc)))

@@ -365,13 +365,19 @@ def test_scenario_api_plant_and_model():
 
 def test_a_robot_the_law_cannot_run_is_a_named_failure(built_fmus, capsys, tmp_path):
     # m2 = 0.4 kg (light club 0.329) makes a1 of (22) negative near theta2 = 0 (measured
-    # -0.087 1/(kg.m2)), so the law cannot run: planned mode says so and names the robot
-    # (l2 = 0.5 m is the default, given to show every --param is echoed), no traceback
-    rc, _, err = _run_main(capsys, "swing", "--param", "m2=0.4", "--param", "l2=0.5",
-                           "--fmu-dir", built_fmus["plant"].parent, "--out", tmp_path,
-                           "--quiet", "--no-plots")
-    assert rc == 1 and "planner cannot plan" in err and "a1 = " in err, err
-    assert "--param m2=0.4 --param l2=0.5" in err and "Traceback" not in err
+    # -0.087 1/(kg.m2)): the paper's compensation (22) divides by a1, so literal mode stops
+    # with a named error (exit 1) and keeps the rows; planned mode's allocation (fix 5) has
+    # no division by a1 and runs the same robot to a verdict (l2 = 0.5 m is the default,
+    # given to show the options reach the run)
+    common = ["--param", "m2=0.4", "--param", "l2=0.5", "--fmu-dir",
+              built_fmus["plant"].parent, "--quiet", "--no-plots"]
+    rc, _, err = _run_main(capsys, "swing", "--mode", "literal", *common,
+                           "--out", tmp_path / "literal")
+    assert rc == 1 and "ModelError: a1 = " in err and "rows computed so far" in err, err
+    assert "Traceback" not in err
+    rc, out, err = _run_main(capsys, "swing", *common, "--out", tmp_path / "planned")
+    assert rc in (0, 3) and "Traceback" not in err, err  # a verdict, not a failure
+    assert "speed" in out and ("PASS" in out or "FAIL" in out)
 
 
 def test_param_values_reach_the_fmu_variables(built_fmus, fmu_slave):
