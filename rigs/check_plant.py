@@ -421,6 +421,7 @@ def _vendor_runs(fmu_path, m, resolved, h, log):
     n_total = round(PROBE_TIME / h)
     n_pulse = round(PULSE_TIME / h)
     outs = [s.name for s in C.required("plant", "output")]
+    outs += [n for n in ("tau1_applied", "tau2_applied") if n in resolved]
     runs = {}
     for case, tau in (("base", (0.0, 0.0)), ("tau1", (PULSE_TORQUE, 0.0)),
                       ("tau2", (0.0, PULSE_TORQUE))):
@@ -455,12 +456,13 @@ def _vendor_runs(fmu_path, m, resolved, h, log):
     return runs
 
 
-def _golfrig_runs(x0, h):
+def _golfrig_runs(x0, h, p=None):
+    """golfrig's plant (``fmu_src``, parameters ``p``, default light club) from ``x0``."""
     from fmu_src.dynamics import saturate
     from fmu_src.integrate import rk4, substeps
     from fmu_src.params import plant_params, plant_setup
 
-    p = plant_params()
+    p = plant_params() if p is None else p
     nsub = substeps(h, plant_setup().h_int_max)
     n_total = round(PROBE_TIME / h)
     n_pulse = round(PULSE_TIME / h)
@@ -550,7 +552,85 @@ def _describe_factor(f: float) -> str:
     return ""
 
 
-def _probe(rep: Report, fmu_path, m, resolved, h):
+def _assess(vendor, x0, h, p) -> tuple:
+    """(ratios, factors, misfit, key) of the vendor's runs against golfrig's plant ``p``;
+    ``key`` orders explanations: fits at all, parameter-like factors, other factors."""
+    ratios = response_ratios(vendor, _golfrig_runs(x0, h, p))
+    if not ratios:
+        return ratios, {}, 0.0, (True, 0, 0)
+    if max(abs(v[0] - 1.0) for v in ratios.values()) <= RATIO_TOL:
+        return ratios, {}, 0.0, (False, 0, 0)
+    factors, misfit = explain(ratios)
+    bad = [f for f in factors.values() if f != 1.0]
+    param_like = sum(1 for f in bad if PARAM_BAND[0] <= f <= PARAM_BAND[1])
+    return ratios, factors, misfit, (misfit > 0.1, param_like, len(bad))
+
+
+def _param_diff(a, b) -> list:
+    """Names of the plant parameters where ``a`` and ``b`` differ (relative 1e-9)."""
+    return [k for k, v in a._asdict().items()
+            if abs(getattr(b, k) - v) > 1e-9 * max(abs(v), 1e-300)]
+
+
+def _fmt_params(p, names) -> str:
+    return ", ".join(f"{n} = {getattr(p, n):.6g}" for n in names)
+
+
+def _start_candidate(by_name, joint: str, link, want: float):
+    """A vendor parameter that looks like the initial rate of ``joint`` ("1"/"2"), and the
+    vendor value giving golfrig's start rate ``want`` through ``link``."""
+    best = None
+    for v in by_name.values():
+        if v.causality != "parameter" or _kind(v.type) != "Real":
+            continue
+        low = v.name.lower()
+        if not any(w in low for w in ("init", "start", "_0", "initial")):
+            continue
+        if not any(w in low for w in ("rate", "speed", "vel", "omega", "dtheta", "dq")):
+            continue
+        score = _score("x" + joint, v.name)
+        if score > 0 and (best is None or score > best[0]):
+            best = (score, v)
+    if best is None:
+        return None
+    return best[1].name, (want - link.offset) / link.scale
+
+
+def _applied(rep: Report, m, resolved, vendor, n_state, factors):
+    """tau*_applied, if mapped: during a pulse it must read the pulse torque times the
+    input's own factor (an input error is reported on the input; after row 0, an applied
+    torque arrives with the next output). Factors go to ``rep.probe["applied"]``."""
+    j = n_state
+    rep.probe["applied"] = {}
+    for name, case in (("tau1_applied", "tau1"), ("tau2_applied", "tau2")):
+        if name not in resolved:
+            continue
+        got = vendor[case][1][j] / factors.get(case, 1.0)
+        j += 1
+        f = got / PULSE_TORQUE
+        rep.probe["applied"][name] = f
+        if abs(f - 1.0) <= RATIO_TOL:
+            continue
+        link = resolved[name][1]
+        line = f" (mapping line {m.lines[name]})" if m is not None and name in m.lines else ""
+        if abs(f) < 1e-12:
+            rep.add("error", name, f"reads {got:g} N.m while the plant applies a "
+                    f"{PULSE_TORQUE:g} N.m {case} pulse", f"map {name} to the torque the "
+                    "plant applied, or leave it out (the master then reports the command)")
+        elif f < 0 and abs(abs(f) - 1.0) <= RATIO_TOL:
+            rep.add("error", name, f"sign flip: reads {got:.6g} N.m during a +{PULSE_TORQUE:g}"
+                    f" N.m {case} pulse", f"negate the factor of the {name} connection{line}: "
+                    f"{_fmt_factor(-link.scale)}")
+        else:
+            rep.add("error", name, f"reads {got:.6g} N.m during a {PULSE_TORQUE:g} N.m {case} "
+                    f"pulse ({f:.4g} x)", f"set the factor of the {name} connection{line} to "
+                    f"{_fmt_factor(link.scale / f)}")
+
+
+def _probe(rep: Report, fmu_path, m, resolved, h, reference=None, ref_text="",
+           by_name=None):
+    from fmu_src.params import plant_params
+
     log: list = []
     try:
         vendor = _vendor_runs(fmu_path, m, resolved, h, log)
@@ -562,46 +642,63 @@ def _probe(rep: Report, fmu_path, m, resolved, h):
         rep.add("error", "probe", "the FMU's mapped outputs are not finite during the probe")
         return
     outs = [s.name for s in C.required("plant", "output")]
+    full = vendor
+    vendor = {k: [row[:len(outs)] for row in rows] for k, rows in vendor.items()}
     x0 = vendor["base"][0]
-    rep.probe = {"start": dict(zip(outs, x0)), "h": h}
-    for i, name in enumerate(outs):
-        want = C.START_STATE[name]
-        diff = x0[i] - want
-        unit = C.signal(name).unit
-        if name.startswith("theta") and abs(diff) > POSTURE_TOL:
-            hint = (" (the vendor's angle is probably measured from the upward vertical)"
-                    if abs(abs(diff) - math.pi) < 0.05 and name == "theta1" else "")
-            link = resolved[name][1]
-            rep.add("error", name, f"zero-position mismatch: reads {x0[i]:.6g} {unit} at t = 0 "
-                    f"where golfrig's plant starts at {want:g} {unit} (address posture, "
-                    f"hanging down){hint}",
-                    f"if the FMU starts in the address posture, set the offset of the {name} "
-                    f"connection to {_fmt_factor(link.offset - diff)} (now "
-                    f"{_fmt_factor(link.offset)}); otherwise bind its initial-angle parameter")
-        elif name.startswith("dtheta") and abs(diff) > RATE_TOL:
-            rep.add("warning", name, f"starts at {x0[i]:.6g} {unit}, golfrig's plant at "
-                    f"{want:g} {unit} (the start push of model R8)",
-                    "bind the FMU's initial-rate parameter in the mapping's ParameterBindings")
-    golf = _golfrig_runs(x0, h)
-    ratios = response_ratios(vendor, golf)
-    rep.probe["ratios"] = {f"{k[0]}->{k[1]}": v[0] for k, v in ratios.items()}
+    rep.probe = {}
+    rep.probe.update({"start": dict(zip(outs, x0)), "h": h})
+    given = reference is not None
+    ref = reference if given else plant_params()
+    ref_text = ref_text or ("the parameters given" if given else
+                            "golfrig's light club (no reference given: --variant, --param "
+                            "or the mapping's golfrig parameters)")
+    rep.probe["reference"] = ref._asdict()
+    # golfrig starts from the address posture when the vendor's angle reading is off (a
+    # mapping error does not move the arm), else from what the vendor reports
+    xg = tuple(C.START_STATE[n] if n.startswith("theta") and abs(x - C.START_STATE[n]) >
+               POSTURE_TOL else x for n, x in zip(outs, x0))
+    ratios, factors, misfit, key = _assess(vendor, xg, h, ref)
     if not ratios:
         rep.add("error", "probe", "golfrig's plant shows no response to the pulses (internal)")
         return
-    worst = max(abs(v[0] - 1.0) for v in ratios.values())
-    if worst <= RATIO_TOL:
-        rep.add("info", "probe", f"pulse responses agree with golfrig's plant: ratios within "
-                f"{100 * worst:.2g} % of 1 (tolerance {100 * RATIO_TOL:g} %)")
-        rep.probe["factors"] = {}
-        return
-    factors, misfit = explain(ratios)
+    if key[0] or key[1]:  # not explained by signs and units: other parameters?
+        from fmu_src.params import plant_params as pp
+        best = None
+        for variant in ("light", "heavy"):
+            alt = pp(variant=variant)
+            if not _param_diff(alt, ref):
+                continue
+            got = _assess(vendor, xg, h, alt)
+            if got[3] < key and (best is None or got[3] < best[1][3]):
+                best = (variant, got, alt)
+        if best is not None:
+            variant, (ratios, factors, misfit, key), alt = best
+            diff = _param_diff(alt, ref)
+            rep.add("error" if given else "warning", "parameters",
+                    f"the pulse responses do not match {ref_text} but match golfrig's "
+                    f"{variant} club, which differs in {_fmt_params(alt, diff)}",
+                    f"compare with --variant {variant} (golfrig swing --variant {variant}), "
+                    f"or bind these as golfrig parameters in the mapping "
+                    f"(docs/plant-contract.md)")
+            ref = alt
+            rep.probe["reference"] = ref._asdict()
+            rep.probe["estimated_variant"] = variant
+    rep.probe["ratios"] = {f"{k[0]}->{k[1]}": v[0] for k, v in ratios.items()}
     rep.probe["factors"], rep.probe["misfit"] = dict(factors), misfit
+    if not factors:
+        worst = max(abs(v[0] - 1.0) for v in ratios.values())
+        rep.add("info", "probe", f"pulse responses agree with golfrig's plant ("
+                f"{'the reference' if given else 'light club'}"
+                f"{', estimated' if 'estimated_variant' in rep.probe else ''}): ratios within "
+                f"{100 * worst:.2g} % of 1 (tolerance {100 * RATIO_TOL:g} %)")
     table = ", ".join(f"{k[0]}->{k[1]} {v[0]:.3g}" for k, v in ratios.items())
-    if misfit > 0.1:
-        rep.add("error", "probe", f"the pulse responses differ from golfrig's plant in a way "
-                f"that is not a sign or unit error per signal (ratios {table})",
-                "compare the FMU's equations and parameters with docs/model.md")
-        return
+    if factors and misfit > 0.1:
+        rep.add("error", "probe", f"the pulse responses differ from golfrig's plant with "
+                f"{ref_text} in a way that is not a sign or unit error per signal (ratios "
+                f"{table})", "compare the FMU's equations and parameters with docs/model.md; "
+                "give check-plant the vendor's parameters (--variant, --param, or golfrig "
+                "parameters bound in the mapping)")
+        factors = {}
     for name, f in factors.items():
         if f == 1.0:
             continue
@@ -616,19 +713,68 @@ def _probe(rep: Report, fmu_path, m, resolved, h):
                     f"negate the factor of the {name} connection{line}: "
                     f"{_fmt_factor(-link.scale)}")
         elif 0 < f and PARAM_BAND[0] <= f <= PARAM_BAND[1]:
-            rep.add("warning", name, f"{what} is {f:.3f} x golfrig's: the FMU's parameters "
-                    "probably differ from golfrig's defaults",
-                    "compare its parameters with fmu_src.params (or bind them in the mapping)")
+            rep.add("error" if given else "warning", name,
+                    f"{what} is {f:.3f} x golfrig's with {ref_text}: the FMU's parameters "
+                    "probably differ", "give check-plant the vendor's parameters (--variant, "
+                    "--param, or golfrig parameters bound in the mapping)")
         else:
             named = _describe_factor(f)
+            if named:  # snap to the named conversion (the probe measures it to ~1e-4)
+                ref_f = next(r for r, t in _NAMED if t == named)
+                newf = _fmt_factor(link.scale / math.copysign(ref_f, f))
             rep.add("error", name, f"{what} is {f:.4g} x golfrig's"
                     + (f" ({named})" if named else "") + (" and reversed" if f < 0 else ""),
                     f"set the factor of the {name} connection{line} to {newf}")
+    _applied(rep, m, resolved, full, len(outs), factors)
+    # the start state, read through the corrected factors
+    corrected = {}
+    for i, name in enumerate(outs):
+        link = resolved[name][1]
+        f = factors.get(name, 1.0)
+        f = f if (f < 0 and abs(abs(f) - 1.0) <= RATIO_TOL) or not (
+            PARAM_BAND[0] <= f <= PARAM_BAND[1]) else 1.0
+        scale = link.scale / f
+        raw = (x0[i] - link.offset) / link.scale
+        corrected[name] = (scale, raw)
+        want = C.START_STATE[name]
+        diff = x0[i] - want
+        unit = C.signal(name).unit
+        if name.startswith("theta") and abs(diff) > POSTURE_TOL:
+            fixed = scale * raw + link.offset
+            if abs(fixed - want) <= POSTURE_TOL:
+                rep.add("info", name, f"reads {x0[i]:.6g} {unit} at t = 0; with the factor "
+                        f"fixed above it reads {fixed:.6g} {unit} (address posture)")
+                continue
+            new_offset = want - scale * raw
+            hint = ""
+            if name == "theta1" and abs(abs(new_offset - link.offset) - math.pi) < 0.05:
+                hint = " (the vendor's angle is probably measured from the upward vertical)"
+            elif name == "theta1" and abs(abs(new_offset - link.offset) - math.pi / 2) < 0.05:
+                hint = " (the vendor's angle is probably measured from the horizontal)"
+            rep.add("error", name, f"zero-position mismatch: reads {x0[i]:.6g} {unit} at t = 0 "
+                    f"where golfrig's plant starts at {want:g} {unit} (address posture, "
+                    f"hanging down){hint}",
+                    f"if the FMU starts in the address posture, set the offset of the {name} "
+                    f"connection to {_fmt_factor(new_offset)} (now "
+                    f"{_fmt_factor(link.offset)}); otherwise bind its initial-angle parameter")
+        elif name.startswith("dtheta") and abs(scale * raw + link.offset - want) > RATE_TOL:
+            cand = _start_candidate(by_name or {}, name[-1], Link(link.name, scale,
+                                                                   link.offset), want)
+            fix = (f"bind the FMU's parameter '{cand[0]}' = {cand[1]:.16g} in the mapping's "
+                   "ParameterBindings" if cand else
+                   "bind the FMU's initial-rate parameter in the mapping's ParameterBindings "
+                   f"so that {name} starts at {want:g} {unit}")
+            rep.add("error", name, f"missing start push: starts at {x0[i]:.6g} {unit}, "
+                    f"golfrig's plant at {want:g} {unit} (the start push of model R8; "
+                    "without it the arm stays at rest and the controller has nothing to "
+                    "pump)", fix)
+    rep.probe["corrected"] = corrected
 
 
 # ----------------------------------------------------------------------------- entry
 
-def check_plant(fmu_path, mapping=None, probe: bool = False, h: float = 1e-3) -> Report:
+def check_plant(fmu_path, mapping=None, probe: bool = False, h: float = 1e-3,
+                reference=None, reference_text: str = "") -> Report:
     """Check an FMU against golfrig's plant contract.
 
     Parameters
@@ -637,6 +783,10 @@ def check_plant(fmu_path, mapping=None, probe: bool = False, h: float = 1e-3) ->
     mapping : Mapping or path, optional   an .ssd mapping (``None``: golfrig's names)
     probe : bool                     also run the open-loop pulse probe
     h : float [s]                    the master's macro step the FMU will be stepped at
+    reference : PlantParams, optional  the robot the probe compares with (default: the
+                                     golfrig parameters the mapping binds, else golfrig's
+                                     light club, and then the checker estimates the variant)
+    reference_text : str             how the messages name ``reference``
 
     Raises
     ------
@@ -684,7 +834,17 @@ def check_plant(fmu_path, mapping=None, probe: bool = False, h: float = 1e-3) ->
             rep.add("info", "probe", "not run: fix the errors above first (every required "
                     "signal must resolve and the FMU must be steppable)")
         else:
-            _probe(rep, fmu_path, mapping, resolved, h)
+            ref_text = ""
+            if reference is None and mapping is not None and mapping.model:
+                from fmu_src.params import plant_params
+                reference = plant_params(**mapping.model)
+                ref_text = ("the mapping's golfrig parameters ("
+                            + ", ".join(f"{k} = {v:.6g}" for k, v in mapping.model.items())
+                            + ")")
+            elif reference is not None:
+                ref_text = reference_text or "the parameters given"
+            _probe(rep, fmu_path, mapping, resolved, h, reference, ref_text,
+                   {v.name: v for v in md.modelVariables})
     return rep
 
 
@@ -692,13 +852,62 @@ def cmd_check_plant(args) -> int:
     """``golfrig check-plant`` (returns the exit status)."""
     import sys
 
+    from fmu_src.params import ParameterError
+
     try:
-        rep = check_plant(args.fmu, mapping=args.mapping, probe=args.probe, h=args.step)
-    except (PlantFileError, MappingError, ValueError) as e:
+        reference, text = reference_from_args(args.variant, args.param)
+        mapping = args.mapping
+        if args.write_mapping:
+            from .mapping import write_mapping
+            draft, notes = draft_mapping(args.fmu, mapping=args.mapping, h=args.step,
+                                         reference=reference)
+            write_mapping(draft, args.write_mapping, source=Path(args.fmu).name,
+                          name="golfrig-draft-mapping")
+            mapping = args.write_mapping
+        rep = check_plant(args.fmu, mapping=mapping, probe=args.probe or bool(
+            args.write_mapping), h=args.step, reference=reference, reference_text=text)
+    except (PlantFileError, MappingError, ValueError, ParameterError) as e:
         print(f"golfrig check-plant: {e}", file=sys.stderr)
         return 2
+    if args.write_mapping:
+        print(f"draft mapping written: {args.write_mapping} (review it; the check below is "
+              "of the draft)")
+        for n in notes:
+            print(f"  {n}")
     print(rep.format(show_info=not args.quiet))
     return rep.exit_status(strict=args.strict)
+
+
+def reference_from_args(variant=None, params=None):
+    """``(PlantParams or None, text)``: the robot given by ``--variant``/``--param``."""
+    from fmu_src.params import plant_params
+
+    params = dict(params or [])
+    if variant is None and not params:
+        return None, ""
+    p = plant_params(variant=variant or "light", **params)
+    text = " ".join([f"--variant {variant or 'light'}"]
+                    + [f"--param {k}={v:g}" for k, v in params.items()])
+    return p, text
+
+
+def _plant_param_arg(text: str):
+    """``NAME=VALUE`` of a golfrig plant parameter (argparse type of --param)."""
+    import argparse
+
+    from fmu_src.params import PLANT_TABLE, ParameterError
+
+    names = {p.name: p for p in PLANT_TABLE}
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--param expects NAME=VALUE, got {text!r}")
+    if name not in names:
+        raise argparse.ArgumentTypeError(f"{name!r} is not a plant parameter; known: "
+                                         f"{sorted(names)}")
+    try:
+        return name, names[name].check(value)
+    except ParameterError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def register_cli(subparsers) -> None:
@@ -714,6 +923,228 @@ def register_cli(subparsers) -> None:
                    "and compare posture, signs and magnitudes with golfrig's plant")
     p.add_argument("--step", type=float, default=1e-3, metavar="H",
                    help="the master's macro step [s] (default 0.001)")
+    p.add_argument("--variant", choices=("light", "heavy"), default=None,
+                   help="the golfrig robot the probe compares with (default: the golfrig "
+                   "parameters the mapping binds, else light, and the probe estimates it)")
+    p.add_argument("--param", action="append", metavar="NAME=VALUE",
+                   type=_plant_param_arg, help="a golfrig plant parameter of the reference "
+                   "robot (repeatable, on top of --variant)")
+    p.add_argument("--write-mapping", metavar="SSD", help="write the best mapping the "
+                   "checker can infer (names, units, signs and offsets from the probe, start "
+                   "push, optional outputs) to this .ssd file; exit 0 if it passes the check")
     p.add_argument("--strict", action="store_true", help="exit 1 on warnings too")
     p.add_argument("--quiet", action="store_true", help="hide info findings")
     p.set_defaults(func=cmd_check_plant)
+
+
+# ----------------------------------------------------------------------------- draft mapping
+
+#: Words that name a contract signal's quantity in a vendor's variable names, and words that
+#: rule it out (the joint words of :data:`_JOINT_WORDS` are scored by :func:`_score`).
+_SIGNAL_WORDS = {
+    "tau1": (("torque", "tau", "moment", "cmd", "drive"), ("applied", "actual", "stop", "limit")),
+    "tau2": (("torque", "tau", "moment", "cmd", "drive"), ("applied", "actual", "stop", "limit")),
+    "theta1": (("angle", "pos", "theta", "q"), ("rate", "vel", "speed", "init", "start")),
+    "theta2": (("angle", "pos", "theta", "q"), ("rate", "vel", "speed", "init", "start")),
+    "dtheta1": (("rate", "vel", "speed", "omega", "dtheta", "dq"), ("init", "start", "head")),
+    "dtheta2": (("rate", "vel", "speed", "omega", "dtheta", "dq"), ("init", "start", "head")),
+    "tau_st": (("stop", "limit_torque", "endstop", "hardstop"), ("applied", "cmd")),
+    "v_head": (("head", "tcp", "tip"), ("_x", ".x", "horiz")),
+    "v_head_x": (("head_x", "head.x", "tcp_x", "vx", "horiz"), ()),
+    "tau1_applied": (("applied", "actual", "measured"), ("stop", "limit")),
+    "tau2_applied": (("applied", "actual", "measured"), ("stop", "limit")),
+    "saturated": (("sat", "limited", "clip", "limit"), ()),
+}
+
+#: golfrig plant parameter -> (joint "1"/"2"/"", words naming it in a vendor's parameters)
+_PARAM_WORDS = {
+    "l1": ("1", ("length",)), "l2": ("2", ("length",)), "m1": ("1", ("mass",)),
+    "m2": ("2", ("mass",)), "lc1": ("1", ("com", "cog", "centre", "center")),
+    "lc2": ("2", ("com", "cog", "centre", "center")), "I1": ("1", ("inertia",)),
+    "I2": ("2", ("inertia",)), "d1": ("1", ("damping", "friction")),
+    "d2": ("2", ("damping", "friction")), "g": ("", ("gravity",)), "sigma": ("", ("sigma",)),
+}
+
+
+def _draft_score(sig, v) -> int:
+    low = v.name.lower()
+    want, avoid = _SIGNAL_WORDS.get(sig.name, ((), ()))
+    score = _score(sig.name, v.name)
+    score += 3 * sum(1 for w in want if w in low)
+    score -= 4 * sum(1 for w in avoid if w in low)
+    return score
+
+
+def _draft_pick(sig, variables, defs, used):
+    """(variable, (a, b) unit conversion or None) for contract signal ``sig``, or None."""
+    best = None
+    for v in variables:
+        if v.causality != sig.causality or v.name in used:
+            continue
+        kind = _kind(v.type)
+        if sig.type == "Boolean" and kind not in ("Boolean", "Integer"):
+            continue
+        if sig.type != "Boolean" and kind != sig.type:
+            continue
+        conv = None
+        if sig.type == "Real":
+            try:
+                conv = (_conv(_unit_of(v), sig.unit, defs) if sig.causality == "output"
+                        else _conv(sig.unit, _unit_of(v), defs))
+            except C.UnitError:
+                continue
+        score = _draft_score(sig, v) + (1 if conv is not None else 0)
+        if sig.name.startswith("tau") and "applied" not in sig.name and "tau_st" != sig.name:
+            pass
+        if best is None or score > best[0]:
+            best = (score, v, conv)
+    if best is None or (not C.signal(sig.name).required and best[0] < 3):
+        return None  # an optional output only when its name says so
+    return best[1], best[2]
+
+
+def _draft_params(names, variables, defs):
+    """Links golfrig plant parameter -> vendor parameter for ``names``, by name and unit."""
+    from fmu_src.params import BY_NAME
+
+    out, missing = {}, []
+    params = [v for v in variables if v.causality == "parameter" and _kind(v.type) == "Real"]
+    for n in names:
+        joint, words = _PARAM_WORDS.get(n, (None, ()))
+        best = None
+        for v in params:
+            low = v.name.lower()
+            if not any(w in low for w in words) or any(w in low for w in ("init", "start")):
+                continue
+            score = _score("x" + joint, v.name) if joint else 0
+            if joint and score <= 0:
+                continue
+            try:
+                conv = _conv(BY_NAME[n].unit, _unit_of(v), defs)
+            except C.UnitError:
+                continue
+            if best is None or score > best[0]:
+                best = (score, v, conv or (1.0, 0.0))
+        if best is None:
+            missing.append(n)
+        else:
+            out[n] = Link(best[1].name, best[2][0], best[2][1])
+    return out, missing
+
+
+def draft_mapping(fmu_path, mapping=None, h: float = 1e-3, reference=None,
+                  iterations: int = 3):
+    """The best :class:`Mapping` the checker can infer for ``fmu_path``, and notes.
+
+    Names and units from the model description (contract words and joint words in the
+    variable names, unit dimensions), then signs, offsets, the start push and (when the
+    probe matches a golfrig variant other than ``reference``) golfrig parameters bound to
+    the vendor's parameters, from the probe; repeated until the probe finds nothing to fix
+    (at most ``iterations`` probes). Starts from ``mapping`` if given.
+    """
+    import dataclasses
+
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path), validate=False)
+    defs = _unit_defs(md)
+    variables = list(md.modelVariables)
+    notes = []
+    if mapping is not None and not isinstance(mapping, Mapping):
+        mapping = load_mapping(mapping)
+    if mapping is None:
+        inputs, outputs, used = {}, {}, set()
+        for s in C.PLANT:
+            pick = _draft_pick(s, variables, defs, used)
+            if pick is None:
+                if s.required:
+                    notes.append(f"{s.name}: no {s.type} {s.causality} found; map it by hand")
+                continue
+            v, conv = pick
+            used.add(v.name)
+            a, b = conv if conv is not None else (1.0, 0.0)
+            if conv is None and s.type == "Real":
+                notes.append(f"{s.name} <- '{v.name}': unit unknown, factor 1 assumed")
+            (inputs if s.causality == "input" else outputs)[s.name] = Link(v.name, a, b)
+        mapping = Mapping(inputs=inputs, outputs=outputs, source=Path(fmu_path).name)
+        if not all(s.name in inputs or s.name in outputs for s in C.PLANT if s.required):
+            return mapping, notes
+    for _ in range(iterations):
+        rep = check_plant(fmu_path, mapping, probe=True, h=h, reference=reference)
+        if rep.probe is None:
+            notes.append("the probe did not run: " + "; ".join(
+                f.message for f in rep.of("error")))
+            break
+        changed = False
+        factors = rep.probe.get("factors", {})
+        corrected = rep.probe.get("corrected", {})
+        inputs, outputs = dict(mapping.inputs), dict(mapping.outputs)
+        for name, f in factors.items():
+            if f == 1.0 or (f > 0 and PARAM_BAND[0] <= f <= PARAM_BAND[1]):
+                continue
+            named = _describe_factor(f)
+            g = (math.copysign(next(r for r, t in _NAMED if t == named), f) if named else
+                 (-1.0 if abs(abs(f) - 1.0) <= RATIO_TOL else f))
+            side = inputs if name in inputs else outputs
+            lk = side[name]
+            side[name] = Link(lk.name, lk.scale / g, lk.offset / g if name in inputs
+                              else lk.offset)
+            changed = True
+            # a sign flip of a joint's angle or rate is a sign flip of the joint's convention:
+            # apply it to the joint's other outputs only when the probe says so (it does)
+        for name, f in rep.probe.get("applied", {}).items():
+            if abs(f - 1.0) > RATIO_TOL and abs(f) > 1e-12:
+                lk = outputs[name]
+                g = -1.0 if abs(abs(f) - 1.0) <= RATIO_TOL else f
+                outputs[name] = Link(lk.name, lk.scale / g, lk.offset / g)
+                changed = True
+        if "tau_st" in outputs and "theta2" in factors and factors["theta2"] < 0:
+            lk = outputs["tau_st"]  # the stop torque acts on the club: the wrist's convention
+            outputs["tau_st"] = Link(lk.name, -lk.scale, -lk.offset)
+            notes.append("tau_st: negated with the wrist angle's sign (not probed: the probe "
+                         "stays inside the free range)")
+        params = dict(mapping.parameters)
+        model, model_links = dict(mapping.model), dict(mapping.model_links)
+        for name, (scale, raw) in corrected.items():
+            want = C.START_STATE[name]
+            lk = outputs[name]
+            if name.startswith("theta") and abs(scale * raw + lk.offset - want) > POSTURE_TOL:
+                outputs[name] = Link(lk.name, lk.scale, want - lk.scale * raw)
+                notes.append(f"{name}: offset {want - lk.scale * raw:.6g} so that the start "
+                             "reads the address posture (check the FMU starts there)")
+                changed = True
+            elif name.startswith("dtheta") and abs(scale * raw + lk.offset - want) > RATE_TOL:
+                cand = _start_candidate({v.name: v for v in variables}, name[-1], lk, want)
+                if cand and cand[0] not in params:
+                    params[cand[0]] = cand[1]
+                    notes.append(f"{name}: start push bound as '{cand[0]}' = {cand[1]:.6g}")
+                    changed = True
+                elif not cand:
+                    notes.append(f"{name}: starts at {scale * raw + lk.offset:.6g}, golfrig at "
+                                 f"{want:g}: no initial-rate parameter found; bind it by hand")
+        variant = rep.probe.get("estimated_variant")
+        if variant is not None and not model:
+            from fmu_src.params import plant_params
+            ref = reference if reference is not None else plant_params()
+            alt = plant_params(variant=variant)
+            names = _param_diff(alt, ref)
+            links, missing = _draft_params(names, variables, defs)
+            if missing:
+                notes.append(f"the probe matches golfrig's {variant} club, but no vendor "
+                             f"parameter was found for {', '.join(missing)}: run with "
+                             f"--variant {variant}")
+            else:
+                for n in names:
+                    model[n] = getattr(alt, n)
+                    model_links[n] = links[n]
+                    params[links[n].name] = links[n].scale * model[n] + links[n].offset
+                notes.append(f"the probe matches golfrig's {variant} club: bound "
+                             + ", ".join(f"{n} -> '{links[n].name}'" for n in names))
+                changed = True
+        mapping = dataclasses.replace(mapping, inputs=inputs, outputs=outputs,
+                                      parameters=params, model=model, model_links=model_links,
+                                      lines={})
+        if not changed:
+            break
+    return mapping, notes
+

@@ -53,6 +53,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from fmu_src.params import PLANT_TABLE as _PLANT_TABLE
+
 from . import contract as _contract
 
 Link = namedtuple("Link", "name scale offset")
@@ -106,6 +108,8 @@ class Mapping:
     unit_unresolved: tuple = ()       # contract signals whose vendor unit was not declared
     parameter_units: dict = field(default_factory=dict)  # vendor parameter -> ssv unit
     lines: dict = field(default_factory=dict)        # contract signal -> line of its connection
+    model: dict = field(default_factory=dict)        # golfrig plant parameter -> value
+    model_links: dict = field(default_factory=dict)  # golfrig plant parameter -> Link (vendor)
 
     def link(self, name: str) -> Link | None:
         """The Link of contract signal ``name`` (input or output), or ``None``."""
@@ -401,6 +405,12 @@ def load_mapping(path, role: str = "plant") -> Mapping:
     sys_conns = _connectors(r, system)
     for name, (node, kind, typ, unit) in sys_conns.items():
         s = sigs.get(name)
+        if kind == "parameter":
+            if role != "plant" or name not in {p.name for p in _PLANT_TABLE}:
+                raise r.error(f"parameter connector '{name}' is not a golfrig plant "
+                              f"parameter; known: {', '.join(p.name for p in _PLANT_TABLE)}",
+                              node)
+            continue
         if s is None:
             raise r.error(f"unknown contract signal '{name}'; {role} signals: "
                           f"{', '.join(sigs)}", node)
@@ -437,11 +447,26 @@ def load_mapping(path, role: str = "plant") -> Mapping:
     params: dict = {}
     param_units: dict = {}
     _bindings(r, comp, params, param_units)
-    _bindings(r, system, params, param_units, owner=cname)
+    sys_params: dict = {}
+    _bindings(r, system, sys_params, param_units)
+    model: dict = {}
+    model_names = {p.name for p in _PLANT_TABLE} if role == "plant" else set()
+    for name, value in sys_params.items():
+        if name.startswith(cname + "."):
+            if name[len(cname) + 1:] in params:
+                raise r.error(f"parameter '{name[len(cname) + 1:]}' bound twice", system)
+            params[name[len(cname) + 1:]] = value
+        elif name in model_names and name in sys_conns and sys_conns[name][1] == "parameter":
+            model[name] = value
+        else:
+            raise r.error(f"system-level parameter '{name}' must be named "
+                          f"'{cname}.<variable>' or be a golfrig plant parameter declared as "
+                          f"a system connector of kind 'parameter'", system)
 
     # connections
     inputs, outputs, lines, unresolved = {}, {}, {}, []
     driven: dict = {}
+    model_links: dict = {}
     conns = r.one(system, SSD, "Connections", required=False)
     for cx in (conns.all(SSD, "Connection") if conns is not None else ()):
         ends = []
@@ -457,6 +482,9 @@ def load_mapping(path, role: str = "plant") -> Mapping:
         if comp_end[0][0] != cname:
             raise r.error(f"element {comp_end[0][0]!r} is not the component ({cname!r})", cx)
         cname_sig, vname = sys_end[0][1], comp_end[0][1]
+        if cname_sig in sys_conns and sys_conns[cname_sig][1] == "parameter":
+            _model_link(r, cx, cname_sig, vname, comp_conns, cname, model_links)
+            continue
         if cname_sig not in sigs:
             raise r.error(f"unknown contract signal '{cname_sig}'; {role} signals: "
                           f"{', '.join(sigs)}", cx)
@@ -521,6 +549,15 @@ def load_mapping(path, role: str = "plant") -> Mapping:
         (inputs if s.causality == "input" else outputs)[cname_sig] = link
         lines[cname_sig] = cx.line
 
+    for name, value in model.items():
+        link = model_links.get(name)
+        if link is None:
+            raise r.error(f"golfrig parameter '{name}' is bound but not connected to a "
+                          f"parameter of component {cname!r}", system)
+        if link.name in params:
+            raise r.error(f"'{link.name}' is bound directly and through golfrig parameter "
+                          f"'{name}'", system)
+        params[link.name] = link.scale * value + link.offset
     missing = [s.name for s in sigs.values() if s.required and s.name not in lines]
     if missing:
         raise r.error(f"required contract signal(s) not connected: {', '.join(missing)}",
@@ -530,7 +567,33 @@ def load_mapping(path, role: str = "plant") -> Mapping:
                    vendor_units={k: v[3] for k, v in comp_conns.items() if v[3] is not None},
                    vendor_types={k: v[2] for k, v in comp_conns.items() if v[2] is not None},
                    unit_unresolved=tuple(unresolved), parameter_units=param_units,
-                   lines=lines)
+                   lines=lines, model=model, model_links=model_links)
+
+
+def _model_link(r, cx, name, vname, comp_conns, cname, model_links):
+    """A system parameter connector (a golfrig plant parameter) -> a vendor parameter:
+    ``vendor = factor * golfrig + offset`` (no unit conversion: give it in the factor)."""
+    if vname not in comp_conns:
+        raise r.error(f"component connector '{vname}' is not declared in the "
+                      f"ssd:Connectors of component {cname!r}", cx)
+    if comp_conns[vname][1] != "parameter":
+        raise r.error(f"golfrig parameter '{name}' is connected to '{vname}' of kind "
+                      f"{comp_conns[vname][1]!r}; connect it to a parameter", cx)
+    if name in model_links:
+        raise r.error(f"golfrig parameter '{name}' is connected twice", cx)
+    trans = [c for c in cx.children if c.ns == SSC and c.tag.endswith("Transformation")]
+    factor, offset = 1.0, 0.0
+    if len(trans) > 1:
+        raise r.error("more than one transformation on one connection", cx)
+    if trans:
+        if trans[0].tag != "LinearTransformation":
+            raise r.error(f"ssc:{trans[0].tag} is not read by golfrig (LinearTransformation "
+                          "only)", trans[0])
+        factor = r.number(trans[0], "factor", 1.0)
+        offset = r.number(trans[0], "offset", 0.0)
+        if factor == 0.0:
+            raise r.error("factor = 0 would drop the parameter", trans[0])
+    model_links[name] = Link(vname, factor, offset)
 
 
 # ------------------------------------------------------------------ writing
@@ -569,7 +632,22 @@ def dump_mapping(m: Mapping, *, source: str | None = None, name: str = "golfrig-
         s = sigs[n]
         typ = f'<ssc:Real unit={q(s.unit)}/>' if s.type == "Real" else f'<ssc:{s.type}/>'
         out.append(f'      <ssd:Connector name={q(n)} kind="{kind}">{typ}</ssd:Connector>')
-    out += ['    </ssd:Connectors>', '    <ssd:Elements>',
+    from fmu_src.params import BY_NAME
+    for n in m.model:
+        out.append(f'      <ssd:Connector name={q(n)} kind="parameter">'
+                   f'<ssc:Real unit={q(BY_NAME[n].unit)}/></ssd:Connector>')
+    out.append('    </ssd:Connectors>')
+    if m.model:
+        out += ['    <ssd:ParameterBindings>', '      <ssd:ParameterBinding>',
+                '        <ssd:ParameterValues>',
+                '          <ssv:ParameterSet version="1.0" name="golfrig_parameters">',
+                '            <ssv:Parameters>']
+        out += [f'              <ssv:Parameter name={q(n)}><ssv:Real value="{_num(v)}"/>'
+                '</ssv:Parameter>' for n, v in m.model.items()]
+        out += ['            </ssv:Parameters>', '          </ssv:ParameterSet>',
+                '        </ssd:ParameterValues>', '      </ssd:ParameterBinding>',
+                '    </ssd:ParameterBindings>']
+    out += ['    <ssd:Elements>',
             f'      <ssd:Component name={q(m.component)} '
             f'source={q(source or m.source or "vendor.fmu")}>', '        <ssd:Connectors>']
     seen = set()
@@ -580,13 +658,18 @@ def dump_mapping(m: Mapping, *, source: str | None = None, name: str = "golfrig-
         typ = sigs[n].type
         out.append(f'          <ssd:Connector name={q(lk.name)} kind="{kind}">'
                    f'<ssc:{typ}/></ssd:Connector>')
+    through_model = {m.model_links[n].name for n in m.model}
+    for n in m.model:
+        out.append(f'          <ssd:Connector name={q(m.model_links[n].name)} '
+                   'kind="parameter"><ssc:Real/></ssd:Connector>')
     out.append('        </ssd:Connectors>')
-    if m.parameters:
+    direct = {k: v for k, v in m.parameters.items() if k not in through_model}
+    if direct:
         out += ['        <ssd:ParameterBindings>', '          <ssd:ParameterBinding>',
                 '            <ssd:ParameterValues>',
                 '              <ssv:ParameterSet version="1.0" name="vendor_parameters">',
                 '                <ssv:Parameters>']
-        for pname, value in m.parameters.items():
+        for pname, value in direct.items():
             if isinstance(value, bool):
                 v = f'<ssv:Boolean value="{"true" if value else "false"}"/>'
             elif isinstance(value, int):
@@ -611,6 +694,13 @@ def dump_mapping(m: Mapping, *, source: str | None = None, name: str = "golfrig-
             out.append('      </ssd:Connection>')
         else:
             out.append(f'      <ssd:Connection {ends}/>')
+    for n in m.model:
+        lk = m.model_links[n]
+        out.append(f'      <ssd:Connection startConnector={q(n)} endElement={q(m.component)} '
+                   f'endConnector={q(lk.name)}>')
+        out.append(f'        <ssc:LinearTransformation factor="{_num(lk.scale)}" '
+                   f'offset="{_num(lk.offset)}"/>')
+        out.append('      </ssd:Connection>')
     out += ['    </ssd:Connections>', '  </ssd:System>']
     used = sorted({sigs[n].unit for n, _, _ in links if sigs[n].type == "Real"})
     if used:
