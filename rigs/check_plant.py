@@ -1148,3 +1148,79 @@ def draft_mapping(fmu_path, mapping=None, h: float = 1e-3, reference=None,
             break
     return mapping, notes
 
+
+
+# ----------------------------------------------------------------------------- golfrig swing
+
+def vendor_scenario(sc, args, mapping):
+    """``(scenario, note)``: ``sc`` with the golfrig parameters the mapping binds as both
+    golfrig's idea of the plant and (under ``--model-param``) the controller's model;
+    ``note`` names every model parameter that changed ("" if none)."""
+    from .scenarios import paper_scenario
+
+    if mapping is None or not mapping.model:
+        return sc, ""
+    model_param = dict(getattr(args, "model_param", None) or [])
+    new = paper_scenario(args.mode, v_x=args.v_x, theta_f=args.theta_f,
+                         gains=dict(args.gain or []), variant=args.variant, h=args.h,
+                         t_end=args.t_end, plant=dict(mapping.model), model=model_param)
+    changed = _param_diff(new.model, sc.model)
+    note = ("the controller's model takes the golfrig parameters of the mapping: "
+            + ", ".join(f"{n} = {getattr(new.model, n):.6g} (--variant {args.variant}: "
+                        f"{getattr(sc.model, n):.6g})" for n in changed)) if changed else ""
+    return new, note
+
+
+def describe_links(mapping) -> dict:
+    """The resolved links of a plant mapping, for ``--show-mapping`` and metrics.json."""
+    if mapping is None:
+        return {"mapping": None, "links": "golfrig's own names, unscaled"}
+    links = {}
+    for name, lk in list(mapping.inputs.items()) + list(mapping.outputs.items()):
+        rule = ("vendor = {s} * contract + {o}" if name in mapping.inputs
+                else "contract = {s} * vendor + {o}")
+        links[name] = dict(vendor=lk.name, scale=lk.scale, offset=lk.offset,
+                           rule=rule.format(s=_fmt_factor(lk.scale), o=_fmt_factor(lk.offset)))
+    return {"mapping": mapping.path, "links": links,
+            "vendor_parameters": dict(mapping.parameters),
+            "golfrig_parameters": dict(mapping.model)}
+
+
+def format_links(info: dict) -> str:
+    if info["mapping"] is None:
+        return "plant links: " + info["links"]
+    lines = [f"plant links ({info['mapping']}):"]
+    for name, d in info["links"].items():
+        arrow = "->" if name in ("tau1", "tau2") else "<-"
+        lines.append(f"  {name:13s}{arrow} {d['vendor']:28s} {d['rule']}")
+    for k, v in info["vendor_parameters"].items():
+        lines.append(f"  parameter    {k} = {v!r}")
+    return "\n".join(lines)
+
+
+def swing_precheck(plant, mapping, sc, reference_text: str) -> Report:
+    """The static check and the probe of ``golfrig swing --plant FMU``, compared with the
+    scenario's plant parameters ``sc.pm`` at the run's step ``sc.h``."""
+    return check_plant(plant, mapping, probe=True, h=sc.h, reference=sc.pm,
+                       reference_text=reference_text)
+
+
+def torque_row(table: str, mapping) -> str:
+    """The swing ``table`` of a vendor plant with its torque row saying what it measures.
+
+    The master's ``tau1``/``tau2`` columns are the plant's own ``tau*_applied`` outputs
+    when the mapping provides them, else the command clipped at golfrig's limits (what a
+    plant with golfrig's limits and a correct mapping would apply)."""
+    provided = (mapping is not None and "tau1_applied" in mapping.outputs
+                and "tau2_applied" in mapping.outputs)
+    old = "peak |tau1|, |tau2|"
+    new = ("peak |tau1|,|tau2| applied by the plant" if provided else
+           "peak |tau1|,|tau2| commanded (clipped)")
+    out = []
+    for line in table.split("\n"):
+        if line.startswith(old):
+            rest = line[len(old):]
+            pad = len(new) - len(old)
+            line = new + (rest[pad:] if rest[:pad].strip() == "" else "  " + rest.lstrip())
+        out.append(line)
+    return "\n".join(out)

@@ -195,6 +195,28 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         plant = Path(args.plant)
         if mapping is None:  # a foreign plant is used under its own names: set none of ours
             stub_params = {}
+        from .check_plant import describe_links, format_links, swing_precheck, vendor_scenario
+        sc, note = vendor_scenario(sc, args, mapping)
+        if note:
+            print(f"golfrig swing: {note}")
+        links = describe_links(mapping)
+        if args.show_mapping:
+            print(format_links(links))
+        if args.no_check:
+            print("golfrig swing: --no-check: the plant is not checked against the contract")
+            links["check"] = "skipped (--no-check)"
+        else:
+            ref = ("the mapping's golfrig parameters" if mapping is not None and mapping.model
+                   else f"--variant {args.variant}")
+            check = swing_precheck(plant, mapping, sc, ref)
+            if not check.ok:
+                print(check.format(show_info=False), file=sys.stderr)
+                print(f"golfrig swing: the plant {plant} fails the contract check (above); "
+                      "nothing was co-simulated. Fix the mapping (golfrig check-plant "
+                      "--write-mapping drafts one) or run with --no-check", file=sys.stderr)
+                return 1
+            links["check"] = {"errors": 0, "warnings": [f.message for f in
+                                                        check.of("warning")]}
     print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = "
           f"{sc.pc.theta_f} rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, "
           f"plant = {plant}", flush=True)
@@ -228,7 +250,15 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             summary = stop_process(emulator)
             text = json.dumps(summary) if isinstance(summary, dict) else summary
             print(f"robot emulator: {text}")
-    return _report(args, sc, out, rep, stop)
+    if args.plant not in ("golfrig", "hil") and rep.metrics is not None:
+        from .check_plant import torque_row
+        rep.table = torque_row(rep.table, mapping)
+    status = _report(args, sc, out, rep, stop)
+    if args.plant not in ("golfrig", "hil") and (out / "metrics.json").is_file():
+        meta = json.loads((out / "metrics.json").read_text())
+        meta["plant_links"] = links
+        atomic_write_text(out / "metrics.json", json.dumps(meta, indent=2, default=float))
+    return status
 
 
 def _plan(args, sc) -> bool:
@@ -415,6 +445,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="'golfrig' (default), 'hil' (the HIL stub against a running "
                    "'golfrig hw-emulator'), or a vendor plant FMU path (with --mapping)")
     s.add_argument("--mapping", default=None, help="SSP .ssd mapping for a vendor plant")
+    s.add_argument("--no-check", action="store_true", help="vendor plant: skip the contract "
+                   "check and the short open-loop probe run before the co-simulation (by "
+                   "default a plant that fails `golfrig check-plant --probe` stops the run, "
+                   "exit 1)")
+    s.add_argument("--show-mapping", action="store_true", help="vendor plant: print the "
+                   "resolved links (also written to metrics.json as plant_links)")
     s.add_argument("--hil-endpoint", default=None, metavar="HOST:PORT",
                    help="with --plant hil: the robot (or a running 'golfrig hw-emulator'); "
                    "default: start an emulator on 127.0.0.1 for this run")
