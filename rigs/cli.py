@@ -141,6 +141,12 @@ def _check_plant_options(args) -> None:
             raise ValueError("--param sets golfrig's own plant parameters; a vendor plant "
                              "(--plant FILE) takes its parameters from its mapping; set the "
                              "controller's model with --model-param")
+    if args.ssp:
+        if args.plant == "hil":
+            raise ValueError(f"--ssp {args.ssp}: a HIL run cannot be packaged (its plant is a "
+                             "robot behind a UDP link); use --plant golfrig or --plant FILE")
+        from .atomic import writable_file
+        writable_file(args.ssp, "--ssp")  # OutputError is a ValueError naming the option
     if args.mapping and args.plant in ("golfrig", "hil"):
         raise ValueError(f"--mapping {args.mapping}: a mapping is for a vendor plant "
                          f"(--plant FILE), not for --plant {args.plant}")
@@ -227,6 +233,17 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
                           for k, v in diff.items()))
     if not _plan(args, sc):
         return 1
+    if args.ssp:
+        from .ssp_export import SspError, swing_ssp
+        try:
+            path = swing_ssp(args.ssp, sc, plant, fmus["controller"], mapping,
+                             plant_params=stub_params)
+        except SspError as e:
+            print(f"golfrig swing: --ssp {args.ssp}: {e}", file=sys.stderr)
+            return 2
+        print(f"golfrig swing: SSP package {path} (the two FMUs, the connections, the run's "
+              f"parameters with E_margin = {sc.pc.E_margin:.6g}; an SSP tool steps it at "
+              f"h = {sc.h:g} s)")
     try:
         if args.plant == "hil" and not args.hil_endpoint:
             emulator, stub_params = _start_emulator(args, sc)
@@ -449,6 +466,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "check and the short open-loop probe run before the co-simulation (by "
                    "default a plant that fails `golfrig check-plant --probe` stops the run, "
                    "exit 1)")
+    s.add_argument("--ssp", metavar="FILE", default=None, help="also write the run as an "
+                   "SSP 1.0 package (.ssp: both FMUs, the connections, the run's parameters "
+                   "with the planned E_margin) that other SSP tools open; written after "
+                   "planning, before the co-simulation (not with --plant hil)")
     s.add_argument("--show-mapping", action="store_true", help="vendor plant: print the "
                    "resolved links (also written to metrics.json as plant_links)")
     s.add_argument("--hil-endpoint", default=None, metavar="HOST:PORT",
