@@ -236,7 +236,7 @@ def python_config_text() -> str:
     lines = [
         "# golfrig: the Python this FMU was built with (written by native/build_native.py).",
         "# The FMU's binary reads it when the host process has no Python of its own.",
-        "# Override with GOLFRIG_PYTHON_LIB, GOLFRIG_PYTHON_EXE, GOLFRIG_PYTHONHOME.",
+        "# Used after GOLFRIG_PYTHON (an interpreter) and a matching python on PATH.",
         f"version={sys.version_info.major}.{sys.version_info.minor}",
         f"executable={sys.executable}",
         f"libpython={libpython}",

@@ -12,12 +12,16 @@
  *
  * 1. Loading (first fmi2Instantiate).  If the process already has Python (fmpy, libcosimpy:
  *    Py_IsInitialized is found in the global scope) nothing is loaded and Python is not
- *    initialised again.  Otherwise libpython is dlopen'ed with RTLD_GLOBAL, from
- *    $GOLFRIG_PYTHON_LIB if set (then only from there), else from the path and soname recorded
- *    at build time in resources/golfrig_python.txt.  If Python is not yet initialised, the
- *    shim initialises it with the build's interpreter as program name ($GOLFRIG_PYTHON_EXE
- *    overrides; a venv's pyvenv.cfg is then found and its site-packages added by `site`),
- *    $GOLFRIG_PYTHONHOME as home if set, the recorded site directories appended to sys.path,
+ *    initialised again.  Otherwise the shim finds a Python of the FMU's minor version
+ *    (resources/golfrig_python.txt "version="): $GOLFRIG_PYTHON (an interpreter, asked once
+ *    with `python -I -c` for its version, shared libpython, home and standard library; an
+ *    explicit choice, no fallback), else the first python<version>/python3/python on $PATH
+ *    that matches, else the build-time record (libpython path and soname, interpreter,
+ *    standard library, site directories); $GOLFRIG_PYTHON_LIB still names a library
+ *    directly.  libpython is dlopen'ed with RTLD_GLOBAL and, if Python is not yet
+ *    initialised, the shim initialises it with the chosen interpreter as program name (a
+ *    venv's pyvenv.cfg is then found and its site-packages added by `site`) and its home,
+ *    the recorded site directories appended to sys.path when the record was used,
  *    and no signal handlers (Py_InitializeEx(0): the host keeps its own SIGINT).  It then
  *    releases the GIL, which pythonfmu takes per call.  Python is never finalised.
  *    Then the inner library is dlopen'ed (RTLD_LOCAL) and its fmi2* functions resolved, and
@@ -78,8 +82,15 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <spawn.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <wchar.h>
+
+extern char **environ;
 
 #include "golfrig_fmi2.h"
 
@@ -164,6 +175,7 @@ typedef struct {
 typedef struct {
     char executable[PATH_MAX], libpython[PATH_MAX], soname[256], home[PATH_MAX];
     char stdlib[PATH_MAX]; /* directory holding os.py, checked before Py_InitializeEx */
+    char version[32];      /* "3.11": the Python minor version the FMU was built with */
     char paths[GR_MAX_PATHS][PATH_MAX];
     int npaths;
     int found; /* the file was read */
@@ -375,6 +387,7 @@ static void gr_read_config(const char *fmu_root, gr_config *cfg) {
         else if (strcmp(key, "soname") == 0) gr_copy(cfg->soname, sizeof cfg->soname, val);
         else if (strcmp(key, "home") == 0) gr_copy(cfg->home, PATH_MAX, val);
         else if (strcmp(key, "stdlib") == 0) gr_copy(cfg->stdlib, PATH_MAX, val);
+        else if (strcmp(key, "version") == 0) gr_copy(cfg->version, sizeof cfg->version, val);
         else if (strcmp(key, "path") == 0 && cfg->npaths < GR_MAX_PATHS)
             gr_copy(cfg->paths[cfg->npaths++], PATH_MAX, val);
     }
@@ -388,30 +401,37 @@ static int gr_is_file(const char *p) {
 
 #define GR_SYM(handle, field, name) (*(void **)(&(field)) = dlsym((handle), (name)))
 
+/* The Python the shim starts: program name, home, standard library (checked before
+   Py_InitializeEx, which aborts the process without one) and whether the recorded site
+   directories are appended to sys.path (only for the build-time record). */
+typedef struct {
+    char exe[PATH_MAX], home[PATH_MAX], stdlib[PATH_MAX];
+    int use_paths;
+    const char *origin; /* "$GOLFRIG_PYTHON", "PATH", "the build-time record", ... */
+} gr_choice;
+
 /* Initialises the interpreter (only called when no one else did). Returns 0 or -1 + err. */
-static int gr_init_python(gr_python_api *py, const gr_config *cfg, char *err, size_t cap) {
-    const char *exe = getenv("GOLFRIG_PYTHON_EXE");
-    const char *home = getenv("GOLFRIG_PYTHONHOME");
-    if (exe == NULL || exe[0] == '\0') exe = cfg->executable;
-    if (home == NULL || home[0] == '\0') home = cfg->home;
+static int gr_init_python(gr_python_api *py, const gr_config *cfg, const gr_choice *ch,
+                          char *err, size_t cap) {
+    const char *exe = ch->exe, *home = ch->home;
 
     /* Py_InitializeEx aborts the whole process when it cannot find the standard library,
        so check the cheap preconditions first and fail with a message instead. */
     if (exe[0] != '\0' && !gr_is_file(exe)) {
         snprintf(err, cap,
-                 "the Python interpreter %s (recorded at build time, or $GOLFRIG_PYTHON_EXE) "
-                 "does not exist; set GOLFRIG_PYTHON_EXE to a python3 of the same version",
-                 exe);
+                 "the Python interpreter %s (%s) does not exist; set GOLFRIG_PYTHON to a "
+                 "python%s with a shared libpython",
+                 exe, ch->origin, cfg->version[0] ? cfg->version : "3");
         return -1;
     }
-    if (home[0] == '\0' && cfg->stdlib[0] != '\0') {
+    if (ch->stdlib[0] != '\0') {
         char osfile[PATH_MAX + 8];
-        snprintf(osfile, sizeof osfile, "%s/os.py", cfg->stdlib);
+        snprintf(osfile, sizeof osfile, "%s/os.py", ch->stdlib);
         if (!gr_is_file(osfile)) {
             snprintf(err, cap,
-                     "the Python standard library %s (recorded at build time) is missing; "
-                     "set GOLFRIG_PYTHONHOME to the prefix of a Python of the same version",
-                     cfg->stdlib);
+                     "the Python standard library %s (%s) is missing; set GOLFRIG_PYTHON to a "
+                     "python%s with its standard library",
+                     ch->stdlib, ch->origin, cfg->version[0] ? cfg->version : "3");
             return -1;
         }
     }
@@ -431,7 +451,7 @@ static int gr_init_python(gr_python_api *py, const gr_config *cfg, char *err, si
     int added = 0;
     void *sys = py->ImportModule("sys");
     void *path = sys ? py->GetAttrString(sys, "path") : NULL;
-    for (int i = 0; path != NULL && i < cfg->npaths; i++) {
+    for (int i = 0; ch->use_paths && path != NULL && i < cfg->npaths; i++) {
         void *s = py->DecodeFSDefault(cfg->paths[i]);
         if (s == NULL) continue;
         if (py->SequenceContains(path, s) == 0 && py->ListAppend(path, s) == 0) added++;
@@ -442,52 +462,266 @@ static int gr_init_python(gr_python_api *py, const gr_config *cfg, char *err, si
     py->ErrClear();
     py->SaveThread(); /* release the GIL: pythonfmu takes it with PyGILState_Ensure */
     snprintf(gr_load_note + strlen(gr_load_note), sizeof gr_load_note - strlen(gr_load_note),
-             "; initialised Python (program name %s%s%s), %d recorded site director%s "
-             "added to sys.path",
-             exe[0] ? exe : "(default)", home[0] ? ", home " : "", home, added,
+             "; initialised Python (program name %s%s%s, from %s), %d recorded site "
+             "director%s added to sys.path",
+             exe[0] ? exe : "(default)", home[0] ? ", home " : "", home, ch->origin, added,
              added == 1 ? "y" : "ies");
     return 0;
 }
 
-/* Makes libpython's symbols global, initialises Python if needed. Returns 0 or -1 + err. */
+/* What an interpreter says about itself (``python -I -c GR_QUERY``: isolated, so no
+   PYTHON* variable or user site changes the answer). */
+static const char GR_QUERY[] =
+    "import sys, sysconfig as s\n"
+    "v = s.get_config_var\n"
+    "print('version=%d.%d' % sys.version_info[:2])\n"
+    "print('executable=' + sys.executable)\n"
+    "print('home=' + sys.base_prefix)\n"
+    "print('stdlib=' + s.get_path('stdlib'))\n"
+    "print('libdir=' + (v('LIBDIR') or ''))\n"
+    "print('soname=' + (v('INSTSONAME') or ''))\n"
+    "print('shared=%d' % (v('Py_ENABLE_SHARED') or 0))\n";
+
+typedef struct {
+    char version[32], executable[PATH_MAX], home[PATH_MAX], stdlib[PATH_MAX];
+    char libdir[PATH_MAX], soname[256];
+    int shared;
+} gr_answer;
+
+/* Runs ``exe -I -c GR_QUERY`` (posix_spawn: no shell, safe in a threaded host). Returns 0,
+   or -1 with why. */
+static int gr_query(const char *exe, gr_answer *a, char *why, size_t cap) {
+    int fd[2];
+    memset(a, 0, sizeof *a);
+    if (pipe(fd) != 0) {
+        snprintf(why, cap, "cannot make a pipe (%s)", strerror(errno));
+        return -1;
+    }
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, fd[1], 1);
+    posix_spawn_file_actions_addclose(&fa, fd[0]);
+    posix_spawn_file_actions_addclose(&fa, fd[1]);
+    posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+    posix_spawn_file_actions_addopen(&fa, 2, "/dev/null", O_WRONLY, 0);
+    char *argv[] = {(char *)exe, (char *)"-I", (char *)"-c", (char *)GR_QUERY, NULL};
+    pid_t pid;
+    int rc = posix_spawn(&pid, exe, &fa, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&fa);
+    close(fd[1]);
+    if (rc != 0) {
+        close(fd[0]);
+        snprintf(why, cap, "cannot run it (%s)", strerror(rc));
+        return -1;
+    }
+    char buf[4 * PATH_MAX + 512];
+    size_t n = 0;
+    for (;;) {
+        ssize_t r = read(fd[0], buf + n, sizeof buf - 1 - n);
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0) break;
+        n += (size_t)r;
+        if (n == sizeof buf - 1) break;
+    }
+    buf[n] = '\0';
+    close(fd[0]);
+    int status = 0;
+    while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    } /* ECHILD (a host ignoring SIGCHLD): the output decides */
+    for (char *line = strtok(buf, "\n"); line != NULL; line = strtok(NULL, "\n")) {
+        char *eq = strchr(line, '=');
+        if (eq == NULL) continue;
+        *eq = '\0';
+        const char *k = line, *val = eq + 1;
+        if (strcmp(k, "version") == 0) gr_copy(a->version, sizeof a->version, val);
+        else if (strcmp(k, "executable") == 0) gr_copy(a->executable, PATH_MAX, val);
+        else if (strcmp(k, "home") == 0) gr_copy(a->home, PATH_MAX, val);
+        else if (strcmp(k, "stdlib") == 0) gr_copy(a->stdlib, PATH_MAX, val);
+        else if (strcmp(k, "libdir") == 0) gr_copy(a->libdir, PATH_MAX, val);
+        else if (strcmp(k, "soname") == 0) gr_copy(a->soname, sizeof a->soname, val);
+        else if (strcmp(k, "shared") == 0) a->shared = atoi(val);
+    }
+    if (a->version[0] == '\0') {
+        snprintf(why, cap, "it did not answer as a Python 3 interpreter");
+        return -1;
+    }
+    return 0;
+}
+
+/* Appends "; <text>" to the list of what was tried. */
+static void gr_tried(char *tried, size_t cap, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+static void gr_tried(char *tried, size_t cap, const char *fmt, ...) {
+    size_t n = strlen(tried);
+    if (n + 3 >= cap) return;
+    if (n) {
+        snprintf(tried + n, cap - n, "; ");
+        n += 2;
+    }
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(tried + n, cap - n, fmt, ap);
+    va_end(ap);
+}
+
+/* An interpreter as the Python to load: asks it, checks the version against the FMU's,
+   the shared library and the standard library, and dlopens its libpython (RTLD_GLOBAL).
+   Returns the handle (and fills ch), or NULL with the reason appended to tried. */
+static void *gr_candidate(const char *exe, const char *origin, const gr_config *cfg,
+                          gr_choice *ch, char *tried, size_t cap) {
+    gr_answer a;
+    char why[512];
+    if (!gr_is_file(exe) || access(exe, X_OK) != 0) {
+        gr_tried(tried, cap, "%s %s: not an executable file", origin, exe);
+        return NULL;
+    }
+    if (gr_query(exe, &a, why, sizeof why) != 0) {
+        gr_tried(tried, cap, "%s %s: %s", origin, exe, why);
+        return NULL;
+    }
+    if (cfg->version[0] != '\0' && strcmp(a.version, cfg->version) != 0) {
+        gr_tried(tried, cap, "%s %s: Python %s, the FMU needs %s", origin, exe, a.version,
+                 cfg->version);
+        return NULL;
+    }
+    if (!a.shared || a.soname[0] == '\0') {
+        gr_tried(tried, cap, "%s %s: built without a shared libpython (Py_ENABLE_SHARED = 0)",
+                 origin, exe);
+        return NULL;
+    }
+    char osfile[PATH_MAX + 8];
+    snprintf(osfile, sizeof osfile, "%s/os.py", a.stdlib);
+    if (!gr_is_file(osfile)) {
+        gr_tried(tried, cap, "%s %s: its standard library %s is missing", origin, exe, a.stdlib);
+        return NULL;
+    }
+    char lib[2 * PATH_MAX + 2];
+    snprintf(lib, sizeof lib, "%s/%s", a.libdir, a.soname);
+    const char *name = gr_is_file(lib) ? lib : a.soname; /* else the loader's search path */
+    void *h = dlopen(name, RTLD_NOW | RTLD_GLOBAL);
+    if (h == NULL) {
+        const char *e = dlerror();
+        gr_tried(tried, cap, "%s %s: cannot load %s (%s)", origin, exe, name, e ? e : "?");
+        return NULL;
+    }
+    gr_copy(ch->exe, sizeof ch->exe, a.executable[0] ? a.executable : exe);
+    gr_copy(ch->home, sizeof ch->home, a.home);
+    gr_copy(ch->stdlib, sizeof ch->stdlib, a.stdlib);
+    ch->use_paths = 0; /* the record's site directories are the build machine's */
+    ch->origin = origin;
+    snprintf(gr_load_note, sizeof gr_load_note, "Python %s from %s %s: loaded %s with "
+             "RTLD_GLOBAL", a.version, origin, exe, name);
+    return h;
+}
+
+/* The interpreters on $PATH named python<version>, python3, python (first match of each
+   directory in order, duplicates by real path skipped). Returns the handle or NULL. */
+static void *gr_search_path(const gr_config *cfg, gr_choice *ch, char *tried, size_t cap) {
+    const char *env = getenv("PATH");
+    if (env == NULL || env[0] == '\0') {
+        gr_tried(tried, cap, "PATH: empty");
+        return NULL;
+    }
+    char names[3][48];
+    int nn = 0;
+    if (cfg->version[0] != '\0') snprintf(names[nn++], sizeof names[0], "python%s",
+                                          cfg->version);
+    snprintf(names[nn++], sizeof names[0], "python3");
+    snprintf(names[nn++], sizeof names[0], "python");
+    static char seen[16][PATH_MAX]; /* guarded by gr_load_lock */
+    int nseen = 0, any = 0;
+    char *copy = strdup(env);
+    if (copy == NULL) return NULL;
+    void *h = NULL;
+    for (char *save = NULL, *dir = strtok_r(copy, ":", &save); dir != NULL && h == NULL;
+         dir = strtok_r(NULL, ":", &save)) {
+        for (int i = 0; i < nn && h == NULL; i++) {
+            char exe[PATH_MAX + 64], real[PATH_MAX];
+            snprintf(exe, sizeof exe, "%s/%s", dir[0] ? dir : ".", names[i]);
+            if (!gr_is_file(exe) || realpath(exe, real) == NULL) continue;
+            int dup = 0;
+            for (int j = 0; j < nseen; j++) dup |= strcmp(seen[j], real) == 0;
+            if (dup) continue;
+            if (nseen < 16) gr_copy(seen[nseen++], PATH_MAX, real);
+            any = 1;
+            h = gr_candidate(exe, "PATH", cfg, ch, tried, cap);
+        }
+    }
+    free(copy);
+    if (!any) gr_tried(tried, cap, "PATH: no %s, python3 or python", nn == 3 ? names[0] : "");
+    return h;
+}
+
+/* Makes libpython's symbols global, initialises Python if needed. Returns 0 or -1 + err.
+   Where Python comes from, in order: $GOLFRIG_PYTHON_LIB (an explicit library: only
+   there, with $GOLFRIG_PYTHON_EXE/$GOLFRIG_PYTHONHOME or the record), else
+   $GOLFRIG_PYTHON (an interpreter: only that one), else the first interpreter on $PATH
+   of the FMU's Python version, else the build-time record. */
 static int gr_load_python(const gr_config *cfg, char *err, size_t cap) {
     gr_python_api py;
+    gr_choice ch;
     memset(&py, 0, sizeof py);
+    memset(&ch, 0, sizeof ch);
     void *h = RTLD_DEFAULT;
+    char tried[GR_MSG] = "";
+    const char *need = cfg->version[0] ? cfg->version : "3";
     if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL) {
         snprintf(gr_load_note, sizeof gr_load_note, "Python already in this process");
     } else {
-        const char *env = getenv("GOLFRIG_PYTHON_LIB");
-        const char *cands[2] = {NULL, NULL};
-        if (env != NULL && env[0] != '\0') {
-            cands[0] = env; /* an explicit choice: no fallback behind the user's back */
-        } else {
-            cands[0] = cfg->libpython[0] ? cfg->libpython : NULL;
-            cands[1] = cfg->soname[0] ? cfg->soname : NULL;
-        }
-        char tried[GR_MSG] = "";
+        const char *lib = getenv("GOLFRIG_PYTHON_LIB");
+        const char *exe = getenv("GOLFRIG_PYTHON");
         h = NULL;
-        for (int i = 0; i < 2 && h == NULL; i++) {
-            if (cands[i] == NULL) continue;
-            h = dlopen(cands[i], RTLD_NOW | RTLD_GLOBAL);
+        if (lib != NULL && lib[0] != '\0') {
+            /* an explicit library: no fallback behind the user's back */
+            h = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
             if (h == NULL) {
                 const char *e = dlerror();
-                size_t n = strlen(tried);
-                snprintf(tried + n, sizeof tried - n, "%s%s (%s)", n ? "; " : "", cands[i],
-                         e ? e : "?");
-            } else {
-                snprintf(gr_load_note, sizeof gr_load_note, "loaded %s with RTLD_GLOBAL",
-                         cands[i]);
+                snprintf(err, cap, "no Python library found: tried %s (%s), $GOLFRIG_PYTHON_LIB. "
+                         "Set GOLFRIG_PYTHON_LIB to a shared libpython%s, or unset it and set "
+                         "GOLFRIG_PYTHON to a python%s interpreter", lib, e ? e : "?", need,
+                         need);
+                return -1;
+            }
+            snprintf(gr_load_note, sizeof gr_load_note, "loaded $GOLFRIG_PYTHON_LIB %s with "
+                     "RTLD_GLOBAL", lib);
+        } else if (exe != NULL && exe[0] != '\0') {
+            h = gr_candidate(exe, "$GOLFRIG_PYTHON", cfg, &ch, tried, sizeof tried);
+            if (h == NULL) {
+                snprintf(err, cap, "no matching Python: tried %s. Set GOLFRIG_PYTHON to a "
+                         "python%s interpreter with a shared libpython", tried, need);
+                return -1;
+            }
+        } else {
+            gr_tried(tried, sizeof tried, "$GOLFRIG_PYTHON: not set");
+            h = gr_search_path(cfg, &ch, tried, sizeof tried);
+            const char *cands[2] = {cfg->libpython[0] ? cfg->libpython : NULL,
+                                    cfg->soname[0] ? cfg->soname : NULL};
+            for (int i = 0; i < 2 && h == NULL; i++) {
+                if (cands[i] == NULL) continue;
+                h = dlopen(cands[i], RTLD_NOW | RTLD_GLOBAL);
+                if (h == NULL) {
+                    const char *e = dlerror();
+                    gr_tried(tried, sizeof tried, "the build-time record: %s (%s)", cands[i],
+                             e ? e : "?");
+                } else {
+                    snprintf(gr_load_note, sizeof gr_load_note, "loaded %s (the build-time "
+                             "record) with RTLD_GLOBAL", cands[i]);
+                }
+            }
+            if (h == NULL) {
+                snprintf(err, cap, "no matching Python found: tried %s.%s Set GOLFRIG_PYTHON "
+                         "to a python%s interpreter with a shared libpython", tried,
+                         cfg->found ? "" : " resources/golfrig_python.txt is missing.", need);
+                return -1;
             }
         }
-        if (h == NULL) {
-            snprintf(err, cap,
-                     "no Python library found: tried %s.%s Set GOLFRIG_PYTHON_LIB to a shared "
-                     "libpython3 (e.g. the LDLIBRARY in LIBDIR of `python3 -m sysconfig`) of the "
-                     "Python version the FMU was built with",
-                     tried[0] ? tried : "nothing",
-                     cfg->found ? "" : " resources/golfrig_python.txt is missing.");
-            return -1;
+        if (ch.origin == NULL) { /* a library chosen directly: the record's interpreter */
+            const char *e = getenv("GOLFRIG_PYTHON_EXE"), *hm = getenv("GOLFRIG_PYTHONHOME");
+            gr_copy(ch.exe, sizeof ch.exe, e && e[0] ? e : cfg->executable);
+            gr_copy(ch.home, sizeof ch.home, hm && hm[0] ? hm : cfg->home);
+            if (ch.home[0] == '\0') gr_copy(ch.stdlib, sizeof ch.stdlib, cfg->stdlib);
+            ch.use_paths = 1;
+            ch.origin = lib && lib[0] ? "$GOLFRIG_PYTHON_LIB" : "the build-time record";
         }
     }
     GR_SYM(h, py.IsInitialized, "Py_IsInitialized");
@@ -511,7 +745,14 @@ static int gr_load_python(const gr_config *cfg, char *err, size_t cap) {
         return -1;
     }
     if (py.IsInitialized()) return 0; /* someone (the host, another FMU) already did it */
-    return gr_init_python(&py, cfg, err, cap);
+    if (gr_init_python(&py, cfg, &ch, err, cap) != 0) {
+        if (tried[0] != '\0') {
+            size_t n = strlen(err);
+            snprintf(err + n, cap - n, " (before: %s)", tried);
+        }
+        return -1;
+    }
+    return 0;
 }
 
 /* pythonfmu 0.7.0 releases its process-wide PyState twice at exit: the C++ destructor of
