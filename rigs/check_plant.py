@@ -566,6 +566,51 @@ def _assess(vendor, x0, h, p) -> tuple:
     return ratios, factors, misfit, (misfit > 0.1, param_like, len(bad))
 
 
+#: Parameters the probe can estimate one at a time (the pulse responses depend on them).
+ESTIMATED = ("l1", "l2", "m1", "lc1", "I1", "m2", "lc2", "I2", "d1", "d2")
+
+
+def _worst(vendor, xg, h, p) -> float:
+    """Largest |ratio - 1| of the vendor's pulse responses against golfrig's plant ``p``."""
+    ratios = response_ratios(vendor, _golfrig_runs(xg, h, p))
+    return max((abs(v[0] - 1.0) for v in ratios.values()), default=math.inf)
+
+
+def estimate_parameters(vendor, xg, h, ref, names=ESTIMATED) -> list:
+    """Single golfrig parameters that, changed alone, make the probe agree with the vendor:
+    ``[(name, value, worst ratio error)]``, best first. A golden-section search per
+    parameter over [ref/4, 4 ref] (log scale, 24 evaluations, ~0.1 s each parameter)."""
+    found = []
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    for name in names:
+        v0 = getattr(ref, name)
+        if not v0 > 0:
+            continue
+
+        def f(u, name=name, v0=v0):
+            try:
+                return _worst(vendor, xg, h, ref._replace(**{name: v0 * math.exp(u)}))
+            except (ArithmeticError, ValueError):
+                return math.inf
+
+        a, b = -math.log(4.0), math.log(4.0)
+        c, d = b - g * (b - a), a + g * (b - a)
+        fc, fd = f(c), f(d)
+        for _ in range(24):
+            if fc < fd:
+                b, d, fd = d, c, fc
+                c = b - g * (b - a)
+                fc = f(c)
+            else:
+                a, c, fc = c, d, fd
+                d = a + g * (b - a)
+                fd = f(d)
+        u, w = (c, fc) if fc < fd else (d, fd)
+        if w <= RATIO_TOL:
+            found.append((name, v0 * math.exp(u), w))
+    return sorted(found, key=lambda t: t[2])
+
+
 def _param_diff(a, b) -> list:
     """Names of the plant parameters where ``a`` and ``b`` differ (relative 1e-9)."""
     return [k for k, v in a._asdict().items()
@@ -674,15 +719,27 @@ def _probe(rep: Report, fmu_path, m, resolved, h, reference=None, ref_text="",
         if best is not None:
             variant, (ratios, factors, misfit, key), alt = best
             diff = _param_diff(alt, ref)
+            verb = "come closest to" if key[0] or key[1] else "match"
             rep.add("error" if given else "warning", "parameters",
-                    f"the pulse responses do not match {ref_text} but match golfrig's "
+                    f"the pulse responses do not match {ref_text} but {verb} golfrig's "
                     f"{variant} club, which differs in {_fmt_params(alt, diff)}",
                     f"compare with --variant {variant} (golfrig swing --variant {variant}), "
                     f"or bind these as golfrig parameters in the mapping "
                     f"(docs/plant-contract.md)")
-            ref = alt
+            ref, ref_text = alt, f"golfrig's {variant} club"
             rep.probe["reference"] = ref._asdict()
             rep.probe["estimated_variant"] = variant
+    if key[0] or key[1]:  # still not explained: which single parameter would explain it?
+        est = estimate_parameters(vendor, xg, h, ref)
+        rep.probe["estimated"] = {n: v for n, v, _ in est}
+        if est:
+            rep.add("error" if given else "warning", "parameters",
+                    f"the pulse responses do not match {ref_text}; they match golfrig's "
+                    "plant with one parameter changed: " + " or ".join(
+                        f"{n} = {v:.4g} (not {getattr(ref, n):.4g})" for n, v, _ in est[:3]),
+                    "check that parameter of the FMU and give check-plant the vendor's value "
+                    "(--param NAME=VALUE, or bind it as a golfrig parameter in the mapping)")
+            return
     rep.probe["ratios"] = {f"{k[0]}->{k[1]}": v[0] for k, v in ratios.items()}
     rep.probe["factors"], rep.probe["misfit"] = dict(factors), misfit
     if not factors:

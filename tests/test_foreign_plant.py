@@ -245,3 +245,18 @@ def test_swing_no_check_runs_a_failing_mapping(zenith, built_fmus, tmp_path, cap
     assert (out / "swing.csv").is_file()  # it co-simulated (and swung wrongly)
     meta = json.loads((out / "metrics.json").read_text())
     assert meta["plant_links"]["check"] == "skipped (--no-check)"
+
+
+def test_probe_names_the_parameter_that_disagrees(zenith, tmp_path):
+    """A plant that matches neither variant: ZenithArm with its club's centre of mass at
+    0.5 m (heavy club: 0.447 m), bound directly on the FMU; compared with the heavy club
+    the probe finds the one parameter that explains the responses."""
+    old = '<ssv:Parameter name="start.arm_rate">'
+    text = _no_reference().replace(old, '<ssv:Parameter name="club.com"><ssv:Real '
+                                   'value="0.5"/></ssv:Parameter>\n' + old, 1)
+    path = _write(tmp_path, "lc2", text)
+    rep = check_plant(zenith, path, probe=True, reference=plant_params(variant="heavy"))
+    (err,) = rep.of("error")
+    assert err.signal == "parameters" and "lc2 = 0.5 (not 0.447)" in err.message, rep.format()
+    # the golden-section search ends well inside the 5 % ratio tolerance: 1e-4 relative
+    assert rep.probe["estimated"]["lc2"] == pytest.approx(0.5, rel=1e-4)
