@@ -915,6 +915,8 @@ def cmd_check_plant(args) -> int:
         reference, text = reference_from_args(args.variant, args.param)
         mapping = args.mapping
         if args.write_mapping:
+            from .atomic import writable_file
+            writable_file(args.write_mapping, "--write-mapping")  # before any work
             from .mapping import write_mapping
             draft, notes = draft_mapping(args.fmu, mapping=args.mapping, h=args.step,
                                          reference=reference)

@@ -260,3 +260,11 @@ def test_probe_names_the_parameter_that_disagrees(zenith, tmp_path):
     assert err.signal == "parameters" and "lc2 = 0.5 (not 0.447)" in err.message, rep.format()
     # the golden-section search ends well inside the 5 % ratio tolerance: 1e-4 relative
     assert rep.probe["estimated"]["lc2"] == pytest.approx(0.5, rel=1e-4)
+
+
+def test_write_mapping_to_an_unwritable_place_is_a_usage_error(zenith, tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    rc, _, err = _run_main(capsys, "check-plant", zenith, "--write-mapping",
+                           blocker / "draft.ssd")
+    assert rc == 2 and "--write-mapping" in err  # checked before the probe, no traceback
