@@ -6,11 +6,15 @@ Usage::
     python build_fmus.py --force -o out/fmus  # rebuild into another folder
     python build_fmus.py --crosscheck tests/crosscheck   # (re)write the cross-check set
 
-Output: ``<out>/GolfrigPlant.fmu``, ``<out>/GolfrigController.fmu`` and
-``<out>/GolfrigHilStub.fmu`` (default ``build/fmus/``, gitignored). Each is written under a
+Output: ``<out>/GolfrigPlant.fmu``, ``<out>/GolfrigController.fmu``,
+``<out>/GolfrigTracking.fmu`` and ``<out>/GolfrigHilStub.fmu`` (default ``build/fmus/``,
+gitignored). The tracking FMU carries the default plan (the planned 27 m/s swing on the
+default model, :func:`rigs.plan_file.make_plan`) as ``resources/golfrig_plan.csv``,
+generated at build time. Each is written under a
 temporary name and moved into place when finished; builders into one folder take turns
 (a lock on ``<out>/.build.lock``), so two builds at once cannot corrupt an FMU.
-Importable: :func:`build` returns ``{"plant": Path, "controller": Path, "hil_stub": Path}``.
+Importable: :func:`build` returns ``{"plant": Path, "controller": Path, "tracking": Path,
+"hil_stub": Path}``.
 
 Each FMU bundles the ``fmu_src`` package. Its content hash (sha256 over the sorted relative
 paths and contents of every bundled file) is written to ``resources/fmu_src.sha256``, to the
@@ -66,6 +70,7 @@ BUILD_LOCK = ".build.lock"
 FMUS = {
     "plant": (ROOT / "plant_fmu" / "golfrig_plant.py", "GolfrigPlant"),
     "controller": (ROOT / "controller_fmu" / "golfrig_controller.py", "GolfrigController"),
+    "tracking": (ROOT / "controller_fmu" / "golfrig_tracking.py", "GolfrigTracking"),
     "hil_stub": (ROOT / "plant_fmu" / "golfrig_hil_stub.py", "GolfrigHilStub"),
 }
 DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "6.0", "stepSize": "0.001"}
@@ -80,6 +85,19 @@ CAPABILITY_OVERRIDES = {
                  "canBeInstantiatedOnlyOncePerProcess": True},
 }
 EXTRA_PROJECT_FILES = {"hil_stub": (ROOT / "rigs",)}
+#: Files generated into an FMU's resources at build time: name -> (file name, writer(path)).
+#: A change of these sources makes the FMU stale too.
+GENERATED_RESOURCES = {"tracking": ("golfrig_plan.csv", "_write_default_plan")}
+GENERATED_SOURCES = {"tracking": tuple(ROOT / "rigs" / f for f in (
+    "plan_file.py", "planner.py", "reference.py", "scenarios.py", "metrics.py"))}
+
+
+def _write_default_plan(path: Path) -> None:
+    """The tracking FMU's default plan: the paper's planned swing on the default model."""
+    from rigs.plan_file import make_plan, write_plan
+    from rigs.scenarios import paper_scenario
+
+    write_plan(path, make_plan(paper_scenario(), log=lambda *a: None)[0])
 
 
 def capabilities(name: str) -> dict:
@@ -146,7 +164,7 @@ def check_hashes(fmus: dict[str, Path]) -> str:
 # ---------------------------------------------------------------------------- staleness
 def sources(name: str) -> list[Path]:
     """Files whose change makes FMU ``name`` stale."""
-    files = [FMUS[name][0], Path(__file__).resolve()]
+    files = [FMUS[name][0], Path(__file__).resolve(), *GENERATED_SOURCES.get(name, ())]
     for tree in (FMU_SRC,) + EXTRA_PROJECT_FILES.get(name, ()):
         files += [f for f in tree.rglob("*.py") if "__pycache__" not in f.parts]
     native = ROOT / "native"
@@ -346,6 +364,12 @@ def _build_into(name: str, fmu: Path, src_hash: str, shim: bool) -> None:
     try:
         with tempfile.TemporaryDirectory(prefix="golfrig_build_") as tmp:
             project = [FMU_SRC, *EXTRA_PROJECT_FILES.get(name, ())]
+            if name in GENERATED_RESOURCES:  # e.g. the tracking FMU's default plan
+                file_name, writer = GENERATED_RESOURCES[name]
+                generated = Path(tmp) / "generated" / file_name
+                generated.parent.mkdir()
+                globals()[writer](generated)
+                project.append(generated)
             built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=project,
                                               **capabilities(name)))
             shutil.copyfile(built, fmu)
@@ -375,7 +399,8 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
           verbose: bool = False) -> dict[str, Path]:
     """Build the FMUs of :data:`FMUS` into ``out_dir`` (only the stale ones unless ``force``).
 
-    Returns ``{"plant": Path, "controller": Path, "hil_stub": Path}``. Raises
+    Returns ``{"plant": Path, "controller": Path, "tracking": Path, "hil_stub": Path}``.
+    Raises
     :class:`HashMismatchError` if the FMUs bundle different ``fmu_src``,
     :class:`BuildError` for invalid FMUs.
 
@@ -506,7 +531,7 @@ def write_crosscheck(out: Path) -> dict[str, Path]:
 # ---------------------------------------------------------------------------- CLI
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
-        description="Build golfrig's plant and controller FMUs (FMI 2.0 CS, pythonfmu) "
+        description="Build golfrig's plant, controller and tracking FMUs (FMI 2.0 CS, pythonfmu) "
                     "and post-process their modelDescription.xml.")
     parser.add_argument("-o", "--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default: {DEFAULT_OUT.relative_to(ROOT)})")

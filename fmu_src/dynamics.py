@@ -16,6 +16,24 @@ with, for link i of mass m_i, centre of mass lc_i from its joint and inertia I_i
 
 All functions take plain floats and a :class:`fmu_src.params.PlantParams` and use ``math``
 only: they are the hot path of the plant FMU, the controller FMU and the references.
+
+Non-ideal robot (issue 11; every parameter defaults to "off", and then the code paths below
+are skipped, so the default run is bit-identical to the ideal plant):
+
+* dry friction per joint i, added to N_i (regularised so a fixed-step RK4 can integrate it)::
+
+      F_i = (tau_ci + max(tau_si - tau_ci, 0) exp(-(dth_i / w_stribeck)^2)) tanh(dth_i / w_stick)
+
+  tau_ci is the Coulomb level, tau_si the breakaway (static) level near rest. ``w_stick``
+  (default 0.01 rad/s) turns the sign into a steep slope: a joint "sticks" by creeping at
+  less than w_stick under a load below tau_si. With the default 1 ms RK4 substep the slope
+  (tau_s/w_stick = 50 N.m.s/rad on the wrist, inverse inertia up to ~32 1/(kg.m2)) gives
+  h*lambda ~ 1.6, inside RK4's stability limit 2.8; use a smaller h_int_max for larger
+  tau_s2 or smaller w_stick.
+* first-order motor lag, T dtau_a/dt = tau_cmd - tau_a (:func:`motor_lag`), per RK4 substep
+  integrated exactly; the joints see the substep's mean torque (the exact impulse).
+* encoder quantisation of the *measured* angles, 2 pi / encoder_counts per count
+  (:func:`quantise`); the state itself is not quantised.
 """
 
 from __future__ import annotations
@@ -99,12 +117,48 @@ def saturate(tau1: float, tau2: float, p) -> tuple[float, float, bool]:
     return t1, t2, (t1 != tau1) or (t2 != tau2)
 
 
+def has_dry_friction(p) -> bool:
+    """Whether any dry-friction level of ``p`` is non-zero."""
+    return p.tau_c1 > 0.0 or p.tau_c2 > 0.0 or p.tau_s1 > 0.0 or p.tau_s2 > 0.0
+
+
+def dry_friction(dth1: float, dth2: float, p) -> tuple[float, float]:
+    """Regularised Coulomb + static friction torques ``(F1, F2)`` [N.m] (opposing motion
+    when added to N); see the module docstring."""
+    out = []
+    for w, tc, ts in ((dth1, p.tau_c1, p.tau_s1), (dth2, p.tau_c2, p.tau_s2)):
+        r = w / p.w_stribeck
+        level = tc + max(ts - tc, 0.0) * math.exp(-r * r)
+        out.append(level * math.tanh(w / p.w_stick))
+    return out[0], out[1]
+
+
+def motor_lag(tau_a: float, tau_cmd: float, dt: float, T: float) -> tuple[float, float]:
+    """First-order lag ``T dtau_a/dt = tau_cmd - tau_a`` over ``dt`` [s] with the command
+    held: ``(tau_a at the end, mean of tau_a over dt)`` [N.m], both exact."""
+    e = math.exp(-dt / T)
+    return tau_cmd + (tau_a - tau_cmd) * e, tau_cmd + (tau_a - tau_cmd) * (T / dt) * (1.0 - e)
+
+
+def quantise(theta: float, counts: float) -> float:
+    """Angle [rad] as an encoder of ``counts`` per turn reads it (nearest count); ``counts
+    = 0``: the angle itself."""
+    if counts <= 0.0:
+        return theta
+    q = 2.0 * math.pi / counts
+    return round(theta / q) * q
+
+
 def accelerations(th1, th2, dth1, dth2, tau1, tau2, p) -> tuple[float, float]:
     """Joint accelerations ``ddq = M^-1 (tau - N)`` [rad/s2] of eq. (4), joint stop included.
 
-    ``tau1``, ``tau2`` are the motor torques actually applied (already saturated).
+    ``tau1``, ``tau2`` are the motor torques actually applied (already saturated). Dry
+    friction (:func:`dry_friction`) is added to N only when the plant has some.
     """
     n1, n2 = bias(th1, th2, dth1, dth2, p)
+    if has_dry_friction(p):
+        f1, f2 = dry_friction(dth1, dth2, p)
+        n1, n2 = n1 + f1, n2 + f2
     r1 = tau1 - n1
     r2 = tau2 + stop_torque(th2, dth2, p) - n2
     i11, i12, i22 = inverse_mass_matrix(th2, p)
@@ -142,4 +196,7 @@ def power_balance(x, tau1, tau2, p) -> float:
     _, th2, dth1, dth2 = x
     in_stop = th2 < p.cw_theta_lim or th2 > p.ccw_theta_lim
     loss = p.d1 * dth1 * dth1 + p.d2 * dth2 * dth2 + (p.c_stop * dth2 * dth2 if in_stop else 0.0)
+    if has_dry_friction(p):
+        f1, f2 = dry_friction(dth1, dth2, p)
+        loss += f1 * dth1 + f2 * dth2
     return tau1 * dth1 + tau2 * dth2 - loss

@@ -91,7 +91,8 @@ from .params import TABLES, ParameterError, make_params
 #: failed with "No module named 'fmu_src.control'". Every golfrig FMU script imports this
 #: module first (``from fmu_src import fmi_glue`` sorts first), so it loads every fmu_src
 #: module any golfrig FMU uses. tests/test_build.py checks this list against the scripts.
-FMU_MODULES = ("control", "dynamics", "integrate", "kinematics", "params", "signals", "stops")
+FMU_MODULES = ("control", "dynamics", "integrate", "kinematics", "params", "signals", "stops",
+               "tracking")
 for _name in FMU_MODULES:
     import_module(f"{__package__}.{_name}")
 del _name

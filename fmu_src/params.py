@@ -98,6 +98,28 @@ PLANT_TABLE: tuple[Param, ...] = (
        "shoulder range, lower end (reported, not enforced)", "paper II.C"),
     _P("theta1_max", "rad", 210 * DEG, 0.0, 4 * math.pi,
        "shoulder range, upper end (reported, not enforced)", "paper II.C"),
+    # -- a robot that is not the model (issue 11): every row's default switches it off, so
+    #    the paper's simulation is unchanged; see fmu_src.dynamics "Non-ideal robot".
+    _P("tau_c1", "N.m", 0.0, 0.0, 1e3, "shoulder Coulomb (kinetic dry) friction",
+       "golfrig (paper IV-A: unmodelled static friction)"),
+    _P("tau_c2", "N.m", 0.0, 0.0, 1e3, "wrist Coulomb (kinetic dry) friction",
+       "golfrig (paper IV-A: unmodelled static friction)"),
+    _P("tau_s1", "N.m", 0.0, 0.0, 1e3,
+       "shoulder static (breakaway) friction; acts where it exceeds tau_c1 (Stribeck)",
+       "golfrig (paper IV-A: unmodelled static friction)"),
+    _P("tau_s2", "N.m", 0.0, 0.0, 1e3,
+       "wrist static (breakaway) friction; acts where it exceeds tau_c2 (Stribeck)",
+       "golfrig (paper IV-A: unmodelled static friction)"),
+    _P("w_stribeck", "rad/s", 0.1, 1e-4, 100.0,
+       "Stribeck speed: static friction decays to Coulomb as exp(-(dtheta/w_stribeck)^2)",
+       "golfrig"),
+    _P("w_stick", "rad/s", 0.01, 1e-4, 10.0,
+       "regularisation speed of the dry-friction sign, tanh(dtheta/w_stick)", "golfrig"),
+    _P("motor_lag", "s", 0.0, 0.0, 1.0,
+       "first-order motor torque lag (current-loop time constant), both motors; 0 = none",
+       "golfrig"),
+    _P("encoder_counts", "1", 0.0, 0.0, 2.0 ** 32,
+       "encoder counts per turn quantising the measured angles; 0 = ideal", "golfrig"),
 )
 
 #: Plant start state and integrator settings (plant FMU only).
@@ -210,3 +232,32 @@ def controller_params(**overrides) -> ControllerParams:
 def plant_setup(**overrides) -> PlantSetup:
     """Validated :class:`PlantSetup`."""
     return make_params(PlantSetup, **overrides)
+
+
+#: Feedforward + PD tracking controller (paper IV-B, issue 11; fmu_src.tracking). The PD
+#: defaults are the tuning rule :func:`fmu_src.tracking.pd_gains` (bandwidth
+#: ``fmu_src.tracking.BANDWIDTH`` = 30 rad/s, damping ratio ``ZETA`` = 1, inertia of the
+#: default model at the finish wrist angle theta2_post), rounded to 4 digits;
+#: ``golfrig stability --controller tracking`` prints the rule and the sampled loop's poles.
+TRACKING_TABLE: tuple[Param, ...] = (
+    _P("Kp1", "N.m/rad", 349.7, 0.0, 1e5, "shoulder PD stiffness",
+       "tuning rule (fmu_src.tracking.pd_gains)"),
+    _P("Kd1", "N.m.s/rad", 23.31, 0.0, 1e4, "shoulder PD damping",
+       "tuning rule (fmu_src.tracking.pd_gains)"),
+    _P("Kp2", "N.m/rad", 46.73, 0.0, 1e5, "wrist PD stiffness",
+       "tuning rule (fmu_src.tracking.pd_gains)"),
+    _P("Kd2", "N.m.s/rad", 3.115, 0.0, 1e4, "wrist PD damping",
+       "tuning rule (fmu_src.tracking.pd_gains)"),
+    _P("tau1_max", "N.m", 100.0, 0.0, 1e4, "shoulder command limit (the motor's)", "paper II.C"),
+    _P("tau2_max", "N.m", 10.0, 0.0, 1e4, "wrist command limit (the motor's)", "paper II.C"),
+    _P("omega", "rad/s", 5.18, 0.01, 100.0,
+       "omega of the pseudo energy (14) in the E and E_star diagnostics", "paper IV"),
+)
+TrackingParams = namedtuple("TrackingParams", [p.name for p in TRACKING_TABLE])
+TrackingParams.__doc__ = "Immutable tracking-controller parameter set; see :data:`TRACKING_TABLE`."
+TABLES[TrackingParams] = TRACKING_TABLE  # registered once, at import (make_params)
+
+
+def tracking_params(**overrides) -> TrackingParams:
+    """Validated :class:`TrackingParams`."""
+    return make_params(TrackingParams, **overrides)

@@ -7,6 +7,13 @@ the state only (no direct feedthrough): the joint state, the stop torque of eq. 
 club-head speed and the torques actually applied in the last step. Checks, logging and the
 FMU state are in :mod:`fmu_src.fmi_glue`. Built by ``build_fmus.py``.
 
+A robot that is not the model (all off by default, and then this is the ideal plant
+bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
+``motor_lag`` (state ``_lag``, the lagged torques; the joints see each substep's mean torque,
+:func:`fmu_src.dynamics.motor_lag`) and encoder quantisation ``encoder_counts`` of the
+``theta1``/``theta2`` outputs (:func:`fmu_src.dynamics.quantise`). ``tau*_applied`` are the
+mean torques that acted over the last step.
+
 Refused (the glue logs the message; doStep/exitInitializationMode fail): a start posture
 whose stop torque is beyond :data:`fmu_src.dynamics.TAU_ST_MAX` or whose pseudo link is
 shorter than ``L_START_MIN`` (l1 = l2, theta2_0 = ±pi: the head on the shoulder, where the
@@ -17,7 +24,14 @@ controller's law is singular); a step whose new state is beyond the physical bou
 import math
 
 from fmu_src import fmi_glue
-from fmu_src.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation, saturate
+from fmu_src.dynamics import (
+    DTHETA_MAX,
+    TAU_ST_MAX,
+    motor_lag,
+    physical_bound_violation,
+    quantise,
+    saturate,
+)
 from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import club_head, pseudo_length_sq
 from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
@@ -38,13 +52,13 @@ class GolfrigPlant(fmi_glue.GlueSlave):
     _STOP = ("sigma", "cw_theta_lim", "cw_b0", "cw_b1", "ccw_theta_lim", "ccw_b0", "ccw_b1",
              "c_stop")
     INITIAL_DEPENDENCIES = {
-        "theta1": ("theta1_0",), "theta2": ("theta2_0",),
+        "theta1": ("theta1_0", "encoder_counts"), "theta2": ("theta2_0", "encoder_counts"),
         "dtheta1": ("dtheta1_0",), "dtheta2": ("dtheta2_0",),
         "tau_st": ("theta2_0", "dtheta2_0") + _STOP,
         "v_head": _START + ("l1", "l2"), "v_head_x": _START + ("l1", "l2"),
         "tau1_applied": (), "tau2_applied": (), "saturated": (),
     }
-    STATE_ATTRS = ("_x", "_applied")
+    STATE_ATTRS = ("_x", "_applied", "_lag")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -55,6 +69,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self.register_outputs(PLANT_OUTPUTS)
         self._x = None                    # (theta1, theta2, dtheta1, dtheta2) once initialized
         self._applied = (0.0, 0.0, False)  # torques applied in the last step, saturated flag
+        self._lag = (0.0, 0.0)            # lagged motor torques [N.m] (motor_lag > 0)
 
     def _initialize(self):
         p = self.params(PlantParams)
@@ -73,6 +88,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"[{p.cw_theta_lim!r}, {p.ccw_theta_lim!r}] rad")
         self._x = x
         self._applied = (0.0, 0.0, False)
+        self._lag = (0.0, 0.0)
 
     def _step(self, current_time, step_size):
         p = self.params(PlantParams)
@@ -81,7 +97,17 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
                              f"h_int_max; the limit is {MAX_SUBSTEPS}")
         tau1, tau2, sat = saturate(self.value("tau1"), self.value("tau2"), p)
-        x = rk4(self._x, tau1, tau2, p, step_size, n)
+        lag = self._lag
+        if p.motor_lag > 0.0:  # per substep: exact lag, the joints get its mean torque
+            x, dt, a1, a2, s1, s2 = self._x, step_size / n, lag[0], lag[1], 0.0, 0.0
+            for _ in range(n):
+                a1, m1 = motor_lag(a1, tau1, dt, p.motor_lag)
+                a2, m2 = motor_lag(a2, tau2, dt, p.motor_lag)
+                x = rk4(x, m1, m2, p, dt, 1)
+                s1, s2 = s1 + m1, s2 + m2
+            lag, tau1, tau2 = (a1, a2), s1 / n, s2 / n
+        else:
+            x = rk4(self._x, tau1, tau2, p, step_size, n)
         th1, th2, dth1, dth2 = x
         tau_st = stop_torque(th2, dth2, p)
         if not (abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX  # false for NaN too
@@ -91,7 +117,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"{self._x[3]!r} rad/s left the physical bounds: "
                              f"{physical_bound_violation(x, tau_st)}; the step was not "
                              f"committed")
-        self._x, self._applied = x, (tau1, tau2, sat)
+        self._x, self._applied, self._lag = x, (tau1, tau2, sat), lag
 
     def _check_state_attrs(self, attrs):
         x, applied = attrs["_x"], attrs["_applied"]
@@ -102,6 +128,10 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                 and all(isinstance(v, float) for v in applied[:2])
                 and isinstance(applied[2], bool)):
             return f"_applied = {applied!r} is not (tau1 [N.m], tau2 [N.m], saturated)"
+        lag = attrs["_lag"]
+        if not (isinstance(lag, tuple) and len(lag) == 2 and all(
+                isinstance(v, float) and math.isfinite(v) for v in lag)):
+            return f"_lag = {lag!r} is not 2 finite floats (lagged tau1, tau2 [N.m])"
         return None
 
     def _compute_outputs(self):
@@ -110,6 +140,9 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             getattr(self.params(PlantSetup), n) for n in _START)
         th1, th2, dth1, dth2 = x
         out = dict(zip(_STATE, x))
+        if p.encoder_counts > 0.0:  # the encoders' reading of the angles
+            out["theta1"] = quantise(th1, p.encoder_counts)
+            out["theta2"] = quantise(th2, p.encoder_counts)
         out["tau_st"] = stop_torque(th2, dth2, p)
         _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
         out["v_head"], out["v_head_x"] = math.hypot(vx, vy), vx

@@ -69,7 +69,9 @@ def test_model_description_units_bounds_dependencies(built_fmus, name):
     initial = {u.variable.name: {d.name for d in u.dependencies} for u in md.initialUnknowns}
     assert set(initial) == {o.variable.name for o in md.outputs}
     if name == "plant":
-        assert initial["theta1"] == {"theta1_0"} and initial["tau1_applied"] == set()
+        # the measured angle: the start angle as the encoder reads it
+        assert initial["theta1"] == {"theta1_0", "encoder_counts"}
+        assert initial["tau1_applied"] == set()
     else:
         assert initial["theta"] == {"theta1", "theta2", "dtheta1", "dtheta2",
                                     "model.l1", "model.l2"}
