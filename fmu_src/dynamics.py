@@ -140,6 +140,24 @@ def motor_lag(tau_a: float, tau_cmd: float, dt: float, T: float) -> tuple[float,
     return tau_cmd + (tau_a - tau_cmd) * e, tau_cmd + (tau_a - tau_cmd) * (T / dt) * (1.0 - e)
 
 
+def lagged_rk4(x, lag, tau1: float, tau2: float, p, h: float, n: int):
+    """Advance state ``x`` and lagged motor torques ``lag = (tau_a1, tau_a2)`` [N.m] by ``h``
+    [s] in ``n`` RK4 substeps with the commands ``tau1``, ``tau2`` held (``p.motor_lag >
+    0``): per substep the lag is exact and the joints get its mean torque. Returns
+    ``(x, lag, (mean tau1, mean tau2) over h)``."""
+    from .integrate import rk4  # integrate imports this module: import at call time
+
+    dt, T = h / n, p.motor_lag
+    a1, a2 = lag
+    s1 = s2 = 0.0
+    for _ in range(n):
+        a1, m1 = motor_lag(a1, tau1, dt, T)
+        a2, m2 = motor_lag(a2, tau2, dt, T)
+        x = rk4(x, m1, m2, p, dt, 1)
+        s1, s2 = s1 + m1, s2 + m2
+    return x, (a1, a2), (s1 / n, s2 / n)
+
+
 def quantise(theta: float, counts: float) -> float:
     """Angle [rad] as an encoder of ``counts`` per turn reads it (nearest count); ``counts
     = 0``: the angle itself."""

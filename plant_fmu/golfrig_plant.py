@@ -10,7 +10,7 @@ FMU state are in :mod:`fmu_src.fmi_glue`. Built by ``build_fmus.py``.
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
 ``motor_lag`` (state ``_lag``, the lagged torques; the joints see each substep's mean torque,
-:func:`fmu_src.dynamics.motor_lag`) and encoder quantisation ``encoder_counts`` of the
+:func:`fmu_src.dynamics.lagged_rk4`) and encoder quantisation ``encoder_counts`` of the
 ``theta1``/``theta2`` outputs (:func:`fmu_src.dynamics.quantise`). ``tau*_applied`` are the
 mean torques that acted over the last step.
 
@@ -27,7 +27,7 @@ from fmu_src import fmi_glue
 from fmu_src.dynamics import (
     DTHETA_MAX,
     TAU_ST_MAX,
-    motor_lag,
+    lagged_rk4,
     physical_bound_violation,
     quantise,
     saturate,
@@ -98,14 +98,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"h_int_max; the limit is {MAX_SUBSTEPS}")
         tau1, tau2, sat = saturate(self.value("tau1"), self.value("tau2"), p)
         lag = self._lag
-        if p.motor_lag > 0.0:  # per substep: exact lag, the joints get its mean torque
-            x, dt, a1, a2, s1, s2 = self._x, step_size / n, lag[0], lag[1], 0.0, 0.0
-            for _ in range(n):
-                a1, m1 = motor_lag(a1, tau1, dt, p.motor_lag)
-                a2, m2 = motor_lag(a2, tau2, dt, p.motor_lag)
-                x = rk4(x, m1, m2, p, dt, 1)
-                s1, s2 = s1 + m1, s2 + m2
-            lag, tau1, tau2 = (a1, a2), s1 / n, s2 / n
+        if p.motor_lag > 0.0:  # the lagged motors; the applied torques are the step's means
+            x, lag, (tau1, tau2) = lagged_rk4(self._x, lag, tau1, tau2, p, step_size, n)
         else:
             x = rk4(self._x, tau1, tau2, p, step_size, n)
         th1, th2, dth1, dth2 = x

@@ -1068,6 +1068,9 @@ def _oscillates(rep: TargetReport) -> bool:
 
 def run_cli(args) -> int:
     """``golfrig stability``: print the report, write the map. Returns the exit status."""
+    if args.controller == "tracking":  # the feedforward + PD loop (rigs.tracking_stability)
+        from .tracking_stability import run_cli as run_tracking
+        return run_tracking(args)
     try:
         gains = _parse_gains(args.gains)
         pc0 = controller_params(mode=0.0 if args.mode == "literal" else 1.0)
@@ -1153,6 +1156,12 @@ def register_cli(subparsers) -> argparse.ArgumentParser:
         description="Linearise the post-impact target dynamics (18) and the closed loop "
                     "about the finish, report poles, the largest stable macro step "
                     "(Gauss-Seidel and Jacobi) and plot a stability map.")
+    p.add_argument("--controller", choices=("energy", "tracking"), default="energy",
+                   help="energy (default): the energy controller; tracking: the feedforward "
+                   "+ PD loop at the finish (its --gains are Kp1, Kd1, Kp2, Kd2; "
+                   "--motor-lag; no map)")
+    p.add_argument("--motor-lag", type=float, default=2e-3, metavar="S",
+                   help="with --controller tracking: motor lag [s] (default 0.002)")
     p.add_argument("--mode", choices=("literal", "planned"), default="planned",
                    help="controller mode (default planned)")
     p.add_argument("--gains", "--gain", nargs="*", action="extend", default=[],

@@ -196,3 +196,25 @@ def test_plan_file_parameter_replaces_the_resource(built_fmus, fmu_slave, tmp_pa
     # on the plan with zero error: the command is the file's feedforward
     assert s.getReal([vr["tau1"], vr["tau2"]]) == [3.0, 0.5]
     assert math.isfinite(s.getReal([vr["E"]])[0])
+
+
+# ------------------------------------------------------------------------ PD stability
+def test_pd_stability_prediction_matches_simulation():
+    from rigs.tracking_stability import analyse, finish_posture, simulate_finish
+
+    pc, pm, tp = controller_params(), plant_params(), tracking_params()
+    q, T = finish_posture(pc, pm), 2e-3
+    rep = analyse(tp, pm, q, T, H)
+    assert rep.rho < 1.0 and rep.h_limit is not None and rep.h_limit > 5 * H
+    errs, lin = simulate_finish(tp, pm, q, T, H, 300)
+    # 1 mrad start error: the nonlinear loop follows the linear recursion to ~1e-3 relative
+    assert float(abs(errs - lin).max() / abs(errs).max()) < 1e-2
+    # and decays as the spectral radius says: |e_300| ~ rho^300 |e_0| within a factor 10
+    ratio = abs(errs[-1][:2]).max() / abs(errs[0][:2]).max()
+    assert rep.rho ** 300 / 10 < ratio < rep.rho ** 300 * 10
+    # either side of the predicted largest stable step: decays below it, grows above it
+    for factor, grows in ((0.8, False), (1.25, True)):
+        h = rep.h_limit * factor
+        e, _ = simulate_finish(tp, pm, q, T, h, 60)
+        end = abs(e[-1][:2]).max() > abs(e[0][:2]).max()
+        assert end == grows, (factor, h)
