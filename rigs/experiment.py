@@ -17,6 +17,7 @@ CLI: ``golfrig plan`` and ``golfrig experiment`` (:func:`register_cli`).
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -35,6 +36,7 @@ from fmu_src.params import (
 from fmu_src.signals import MODEL_PREFIX
 from fmu_src.tracking import reference, tracking_law
 
+from .hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
 from .metrics import swing_metrics
 
 #: The robot's departures from the model (issue 11 defaults), checked like parameters.
@@ -190,14 +192,16 @@ def tracking_fmu_parameters(sc, plan_path, gains: dict | None = None) -> dict:
 
 def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=None,
                    plan_path=None, plant=None, mapping=None, plots=True, log=print,
-                   should_stop=None) -> ExperimentReport:
+                   should_stop=None, plant_params=None, realtime=False) -> ExperimentReport:
     """Plan, build the robot, co-simulate the tracking FMU against it, measure, draw.
 
     ``fmus``: :func:`build_fmus.build`'s dict; ``mm``: :func:`mismatch` (default: the
     issue's); ``gains``: tracking parameter overrides; ``plan_path``: use this plan file
     (its header must name the model it was made on; the scenario's model is used for the
     diagnostics); ``plant``/``mapping``: a vendor plant FMU and its SSP mapping (then the
-    robot mismatch is the vendor's own and ``mm`` is not applied).
+    robot mismatch is the vendor's own and ``mm`` is not applied); ``plant_params``: the
+    parameters of such a plant (e.g. the HIL stub's link settings) and ``realtime`` for
+    hardware in the loop.
     """
     from .master import cosimulate
     from .plan_file import make_plan, plan_from_result, read_plan, write_plan
@@ -218,11 +222,12 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
             log("experiment: the given plan's time grid differs from the scenario's run; "
                 "the plan's own impact is taken from the scenario's run")
     robot = robot_overrides(sc.model, mm) if plant is None else {}
-    pp = {**sc.model._asdict(), **robot} if plant is None else {}
+    pp = {**sc.model._asdict(), **robot} if plant is None else dict(plant_params or {})
     cp = tracking_fmu_parameters(sc, plan_path, gains)
     res = cosimulate(plant or fmus["plant"], fmus["tracking"], t_end=sc.t_end, h=sc.h,
                      plant_params=pp, controller_params=cp, mapping=mapping,
-                     out_csv=out / "experiment.csv", should_stop=should_stop)
+                     out_csv=out / "experiment.csv", should_stop=should_stop,
+                     realtime=realtime)
     if len(res.data) < 2 or res.error:
         return ExperimentReport(plan, plan_data, res, None, robot, [])
     tp = tracking_params(**(gains or {}))
@@ -363,18 +368,16 @@ def cmd_experiment(args) -> int:
         gains = _pairs(args.gain, TRACKING_TABLE, "--gain")
         tracking_params(**gains)
         mapping = None
-        if args.plant == "hil":
-            raise ValueError("--plant hil: not supported by 'golfrig experiment' yet (the "
-                             "tracking FMU runs on the HIL stub through the master; use "
-                             "--plant golfrig or a vendor FMU)")
-        if args.plant != "golfrig":
+        if args.plant == "hil" and args.mapping:
+            raise ValueError("--mapping is for a vendor plant (--plant FILE)")
+        if args.plant not in ("golfrig", "hil"):
             if not Path(args.plant).is_file():
                 raise ValueError(f"--plant {args.plant}: no such file")
             if not args.mapping:
                 raise ValueError("--plant FILE needs --mapping SSD (the vendor's names)")
             from .mapping import load_mapping
             mapping = load_mapping(args.mapping)
-        elif args.mapping:
+        elif args.mapping and args.plant == "golfrig":
             raise ValueError("--mapping is for a vendor plant (--plant FILE)")
         if args.plan is not None and not Path(args.plan).is_file():
             raise ValueError(f"--plan {args.plan}: no such file")
@@ -389,13 +392,26 @@ def cmd_experiment(args) -> int:
     try:
         with folder_lock(out, "--out"):
             fmus = ensure_fmus(fmu_dir)
+            emulator = None
             try:
+                plant, stub = (None if args.plant == "golfrig" else args.plant), None
+                if args.plant == "hil":
+                    emulator, stub = _start_robot_emulator(args, sc, mm)
+                    if emulator is None:
+                        return 1
+                    plant = fmus["hil_stub"]
                 rep = run_experiment(sc, fmus, out, mm=mm, gains=gains, plan_path=args.plan,
-                                     plant=None if args.plant == "golfrig" else args.plant,
-                                     mapping=mapping, plots=not args.no_plots)
+                                     plant=plant, mapping=mapping, plots=not args.no_plots,
+                                     plant_params=stub, realtime=args.plant == "hil")
+                if args.plant == "hil":
+                    rep.robot = robot_overrides(sc.model, mm)
             except PlanError as e:
                 print(f"golfrig experiment: --plan: {e}", file=sys.stderr)
                 return 2
+            finally:
+                if emulator is not None:
+                    from .hil.procs import stop_process
+                    print(f"robot emulator: {stop_process(emulator)}")
             print("golfrig experiment: robot = model with " + (", ".join(
                 f"{k} = {v:g}" for k, v in rep.robot.items()) or "the vendor plant"))
             if rep.metrics is None:
@@ -414,6 +430,23 @@ def cmd_experiment(args) -> int:
         print(f"golfrig experiment: {e}", file=sys.stderr)
         return 2
     return 0
+
+
+def _start_robot_emulator(args, sc, mm):
+    """``golfrig hw-emulator`` for this run, emulating the mismatched robot (the club mass
+    and inertia and the dry friction; the emulator has no motor lag or encoder model)."""
+    from .cli import _start_emulator
+
+    robot = robot_overrides(sc.model, mm)
+    params = [(k, v) for k, v in {**sc.model._asdict(), **robot}.items()
+              if k not in ("motor_lag", "encoder_counts")]
+    if mm["motor_lag"] > 0 or mm["encoder_counts"] > 0:
+        print("golfrig experiment: --plant hil: the robot emulator models the club and the "
+              "friction; the motor lag and the encoders are the hardware's own")
+    ns = argparse.Namespace(param=params, variant=args.variant, hil_watchdog=0.05,
+                            hil_max_rtt=args.hil_max_rtt,
+                            hil_max_late_steps=DEFAULT_MAX_LATE_STEPS)
+    return _start_emulator(ns, sc)
 
 
 def register_cli(subparsers) -> None:
@@ -457,7 +490,12 @@ def register_cli(subparsers) -> None:
     e.add_argument("--plan", default=None, metavar="FILE",
                    help="track this plan file instead of planning")
     e.add_argument("--plant", default="golfrig",
-                   help="'golfrig' (default) or a vendor plant FMU (with --mapping)")
+                   help="'golfrig' (default), 'hil' (the HIL stub against a robot emulator "
+                   "of the mismatched robot, started for the run, in real time) or a vendor "
+                   "plant FMU (with --mapping)")
+    e.add_argument("--hil-max-rtt", type=float, default=DEFAULT_MAX_RTT, metavar="S",
+                   help=f"with --plant hil: the loop-latency limit (default "
+                   f"{DEFAULT_MAX_RTT:g} s)")
     e.add_argument("--mapping", default=None, help="SSP .ssd mapping of a vendor plant")
     e.add_argument("--out", default="out/experiment", help="output folder")
     e.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built")

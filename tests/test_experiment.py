@@ -174,3 +174,15 @@ def test_lag_puts_the_impact_later(built_fmus, tmp_path, scenario):
              mm=mismatch(**{**NO_MISMATCH, "motor_lag": 2e-3})).metrics
     # every torque arrives ~T late: the swing runs behind the plan (here > 1 ms)
     assert m.t_impact > m.t_impact_plan + 1e-3
+
+
+def test_experiment_on_a_vendor_plant(built_fmus, vendor, tmp_path, scenario):
+    from rigs.mapping import load_mapping
+
+    ssd = ROOT / "tests" / "fixtures" / "vendor_plant" / "acme_arm.ssd"
+    rep = _run(built_fmus, tmp_path, scenario, plant=vendor[2], mapping=load_mapping(ssd))
+    m = rep.metrics
+    # the vendor's arm is golfrig's model integrated at 0.25 ms: the tracking FMU through the
+    # mapping reproduces the plan within the no-mismatch acceptance
+    assert abs(m.vx_error) <= 2e-3 and m.rms_err1 <= 0.01 and m.rms_err2 <= 0.01
+    assert rep.robot == {}  # no golfrig mismatch is applied to a vendor plant
