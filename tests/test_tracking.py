@@ -218,3 +218,28 @@ def test_pd_stability_prediction_matches_simulation():
         e, _ = simulate_finish(tp, pm, q, T, h, 60)
         end = abs(e[-1][:2]).max() > abs(e[0][:2]).max()
         assert end == grows, (factor, h)
+
+
+def test_tracking_fmu_state_replays(built_fmus, fmu_slave):
+    s, vr = fmu_slave(built_fmus["tracking"])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    names = [vr[n] for n in ("theta1", "theta2", "dtheta1", "dtheta2")]
+
+    def steps(k0, n):
+        out = []
+        for k in range(k0, k0 + n):
+            s.setReal(names, [0.01 * k, 0.0, 0.1, 0.0])
+            s.doStep(k * H, H)
+            out.append(tuple(s.getReal([vr["tau1"], vr["tau2"], vr["theta1_ref"]])))
+        return out
+
+    steps(0, 900)  # into the downswing, where the reference moves fast
+    state = s.getFMUstate()
+    blob = s.serializeFMUstate(state)
+    first = steps(900, 20)
+    s.setFMUstate(state)
+    assert steps(900, 20) == first  # the time (the plan's position) is part of the state
+    s.setFMUstate(s.deSerializeFMUstate(blob))
+    assert steps(900, 20) == first  # and survives serialization
