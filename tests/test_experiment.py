@@ -186,3 +186,40 @@ def test_experiment_on_a_vendor_plant(built_fmus, vendor, tmp_path, scenario):
     # mapping reproduces the plan within the no-mismatch acceptance
     assert abs(m.vx_error) <= 2e-3 and m.rms_err1 <= 0.01 and m.rms_err2 <= 0.01
     assert rep.robot == {}  # no golfrig mismatch is applied to a vendor plant
+
+
+def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
+    import subprocess
+    import sys
+
+    from rigs.plan_file import read_plan
+
+    def golfrig(*args):
+        return subprocess.run([sys.executable, "-m", "rigs.cli", *args], capture_output=True,
+                              text=True, timeout=300)
+
+    r = golfrig("plan", "--t-end", "1.5", "--out", str(tmp_path / "p.csv"))
+    assert r.returncode == 0, r.stderr
+    assert len(read_plan(tmp_path / "p.csv").t) == 1501  # 1.5 s at 1 ms, both ends
+    fmu_dir = str(built_fmus["plant"].parent)
+    r = golfrig("experiment", "--t-end", "2", "--out", str(tmp_path / "e"), "--fmu-dir",
+                fmu_dir)
+    assert r.returncode == 0, r.stderr
+    assert "downswing angle error RMS" in r.stdout and "settled" in r.stdout
+    for name in ("plan.csv", "experiment.csv", "experiment.json", "fig13_input_torques.png",
+                 "fig14_joint_angles.png", "fig15_joint_speeds.png"):
+        assert (tmp_path / "e" / name).is_file(), name
+    # usage errors: exit 2, the option, the value and the range named, no traceback
+    for args, words in ((("--mass-error", "20"), ("--mass-error", "20", "[-0.9, 10.0]")),
+                        (("--static-friction", "-1", "0"), ("tau_s1", "-1")),
+                        (("--gain", "Kp1=-3"), ("Kp1", "-3")),
+                        (("--plant", "hil", "--mapping", "x.ssd"), ("--mapping",))):
+        bad = golfrig("experiment", "--out", str(tmp_path / "bad"), "--fmu-dir", fmu_dir,
+                      *args)
+        assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
+        assert all(w in bad.stderr for w in words), (args, bad.stderr)
+    r = golfrig("stability", "--controller", "tracking", "--no-check")
+    assert r.returncode == 0, r.stderr
+    assert "largest stable macro step" in r.stdout and "spectral radius" in r.stdout
+    bad = golfrig("stability", "--controller", "tracking", "--gains", "K_ef=1")
+    assert bad.returncode == 2 and "K_ef" in bad.stderr  # not a tracking gain
