@@ -34,7 +34,7 @@ from fmu_src.params import (
     tracking_params,
 )
 from fmu_src.signals import MODEL_PREFIX
-from fmu_src.tracking import reference, tracking_law
+from fmu_src.tracking import PlanError, reference, tracking_law
 
 from .hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
 from .metrics import swing_metrics
@@ -356,7 +356,10 @@ def _mismatch_from_args(args) -> dict:
     try:
         return mismatch(**base)
     except ParameterError as e:
-        raise ValueError(f"--{e.name.replace('_', '-')}: {e}") from None
+        option = {"tau_s1": "--static-friction", "tau_s2": "--static-friction",
+                  "tau_c1": "--coulomb-friction", "tau_c2": "--coulomb-friction"}.get(
+                      e.name, "--" + e.name.replace("_", "-"))
+        raise ValueError(f"{option}: {e}") from None
 
 
 def cmd_experiment(args) -> int:
@@ -379,15 +382,18 @@ def cmd_experiment(args) -> int:
             mapping = load_mapping(args.mapping)
         elif args.mapping and args.plant == "golfrig":
             raise ValueError("--mapping is for a vendor plant (--plant FILE)")
-        if args.plan is not None and not Path(args.plan).is_file():
-            raise ValueError(f"--plan {args.plan}: no such file")
+        if args.plan is not None:  # read and checked before any work
+            from .plan_file import read_plan
+            read_plan(args.plan)
         out = writable_dir(args.out, "--out")
         fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
+    except PlanError as e:
+        print(f"golfrig experiment: --plan: {e}", file=sys.stderr)
+        return 2
     except (ParameterError, ValueError, TypeError, OutputError) as e:
         print(f"golfrig experiment: {e}", file=sys.stderr)
         return 2
     from .cli import ensure_fmus
-    from .plan_file import PlanError
 
     try:
         with folder_lock(out, "--out"):

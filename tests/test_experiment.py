@@ -210,8 +210,11 @@ def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
                  "fig14_joint_angles.png", "fig15_joint_speeds.png"):
         assert (tmp_path / "e" / name).is_file(), name
     # usage errors: exit 2, the option, the value and the range named, no traceback
+    (tmp_path / "bad.csv").write_text("time,tau1\n")
     for args, words in ((("--mass-error", "20"), ("--mass-error", "20", "[-0.9, 10.0]")),
-                        (("--static-friction", "-1", "0"), ("tau_s1", "-1")),
+                        (("--static-friction", "-1", "0"),
+                         ("--static-friction", "tau_s1", "-1")),
+                        (("--plan", str(tmp_path / "bad.csv")), ("--plan", "line 1")),
                         (("--gain", "Kp1=-3"), ("Kp1", "-3")),
                         (("--plant", "hil", "--mapping", "x.ssd"), ("--mapping",))):
         bad = golfrig("experiment", "--out", str(tmp_path / "bad"), "--fmu-dir", fmu_dir,
