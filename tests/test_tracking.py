@@ -243,3 +243,26 @@ def test_tracking_fmu_state_replays(built_fmus, fmu_slave):
     assert steps(900, 20) == first  # the time (the plan's position) is part of the state
     s.setFMUstate(s.deSerializeFMUstate(blob))
     assert steps(900, 20) == first  # and survives serialization
+
+
+def test_tracking_model_description(built_fmus):
+    from fmpy import read_model_description
+
+    from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
+
+    md = read_model_description(str(built_fmus["tracking"]))
+    units = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        if v.type == "Real":  # units everywhere, in the attribute and the description
+            assert v.unit in units and v.description.endswith(f"[{v.unit}]"), v.name
+    by_name = {v.name: v for v in md.modelVariables}
+    # the energy controller's contract: the master and a mapping take it unchanged
+    for s in CONTROLLER_INPUTS:
+        assert by_name[s.name].causality == "input"
+    for s in CONTROLLER_OUTPUTS:
+        assert by_name[s.name].causality == "output" and by_name[s.name].type == s.type
+    plan_file = by_name["plan_file"]
+    assert (plan_file.type, plan_file.causality, plan_file.variability) == (
+        "String", "parameter", "fixed")
+    deps = {d.name for o in md.outputs if o.variable.name == "tau1" for d in o.dependencies}
+    assert deps == {s.name for s in CONTROLLER_INPUTS}  # direct feedthrough of the state
