@@ -150,9 +150,6 @@ def test_default_mismatch_finish(built_fmus, tmp_path, scenario):
     assert 0.0 < m.sat_share_down <= 1.0  # the plan saturates the motors in the downswing
 
 
-@pytest.mark.xfail(strict=True, reason="measured +4.7 % (club +10 % with the wrist motor "
-                   "saturated 86 % of the downswing: PD has no authority there); the issue "
-                   "asks for 3 %")
 def test_default_mismatch_hitting_speed(built_fmus, tmp_path, scenario):
     m = _run(built_fmus, tmp_path, scenario).metrics
     assert abs(m.vx_error) <= 0.03  # acceptance: within 3 % of the planned hitting speed

@@ -22,7 +22,7 @@ import pytest
 
 from fmu_src.params import plant_params
 from rigs.check_plant import check_plant
-from rigs.cli import main
+from rigs.cli import EXIT_REQUIREMENTS, main
 from rigs.mapping import load_mapping
 
 HERE = Path(__file__).resolve().parent
@@ -221,7 +221,8 @@ def test_swing_on_the_heavy_vendor_plant_uses_its_parameters(zenith, built_fmus,
                                                              capsys):
     rc, stdout, err, out = _swing(capsys, built_fmus, tmp_path, zenith, ZENITH,
                                   "--show-mapping")
-    assert rc == 0, err
+    # the heavy club fails only its shoulder range (docs/model.md): exit 3, a verdict
+    assert rc in (0, EXIT_REQUIREMENTS), err
     assert "controller's model takes the golfrig parameters of the mapping: m1 = 6.98" in stdout
     assert "theta1       <- arm.angle" in stdout and "+ 1.5708" in stdout  # --show-mapping
     assert "peak |tau1|,|tau2| applied by the plant" in stdout
@@ -231,7 +232,8 @@ def test_swing_on_the_heavy_vendor_plant_uses_its_parameters(zenith, built_fmus,
     assert meta["plant_links"]["check"]["errors"] == 0
     rc, _, err = _run_main(capsys, "swing", "--variant", "heavy", "--out", tmp_path / "own",
                            "--fmu-dir", built_fmus["plant"].parent, "--quiet", "--no-plots")
-    assert rc == 0, err
+    # the heavy club fails only its shoulder range (docs/model.md): exit 3, a verdict
+    assert rc in (0, EXIT_REQUIREMENTS), err
     own = json.loads((tmp_path / "own" / "metrics.json").read_text())
     # same equations; golfrig's plant takes 1 ms RK4 steps, the vendor 0.25 ms: ~1e-6 m/s
     assert meta["metrics"]["v_impact"] == pytest.approx(own["metrics"]["v_impact"], abs=1e-4)

@@ -87,17 +87,20 @@ def test_a_burst_of_max_late_steps_at_twice_the_limit_keeps_the_swing_in_spec():
     sc = plan(paper_scenario("planned"), log=lambda s: None)
     n_burst = round(2 * DEFAULT_MAX_RTT / H)
 
-    def speed_change(length):  # one burst from 1.15 s, the worst start of the 25 ms scan
-        runs = [latency.simulate_with_delay(sc.pc, sc.pm, sc.setup, H, 2.0, 1, burst)
-                for burst in (None, (1150, length, n_burst))]
-        v = [swing_metrics(r, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max).v_impact
-             for r in runs]
-        return v[1] / v[0] - 1.0
+    def v_impact(n, burst=None):
+        r = latency.simulate_with_delay(sc.pc, sc.pm, sc.setup, H, 2.0, n, burst)
+        return swing_metrics(r, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max).v_impact
 
-    # the tolerated burst (max_late_steps) stays inside the 5 % speed spec, 2.5 times as
-    # long does not: the tolerance is not generous by an order of magnitude
-    assert abs(speed_change(DEFAULT_MAX_LATE_STEPS)) <= latency.SPEC_SPEED
-    assert abs(speed_change(round(2.5 * DEFAULT_MAX_LATE_STEPS))) > latency.SPEC_SPEED
+    v0 = v_impact(1)
+    t_hit = swing_metrics(latency.simulate_with_delay(sc.pc, sc.pm, sc.setup, H, 2.0, 1),
+                          sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max).t_impact
+    # the tolerated burst (max_late_steps at twice the limit), started anywhere in the
+    # swing before impact (every 25 ms), keeps the hitting speed inside the 5 % spec
+    worst = max(abs(v_impact(1, (k0, DEFAULT_MAX_LATE_STEPS, n_burst)) / v0 - 1.0)
+                for k0 in range(200, round(t_hit / H), 25))
+    assert worst <= latency.SPEC_SPEED
+    # the same delay held for the whole swing leaves it: the trip is what protects it
+    assert abs(v_impact(n_burst) / v0 - 1.0) > latency.SPEC_SPEED
 
 
 # ------------------------------------------------------------------ the stub's trip

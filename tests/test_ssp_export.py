@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.ssp.ssd import read_ssd, read_ssv
 
-from rigs.cli import main
+from rigs.cli import EXIT_REQUIREMENTS, main
 from rigs.mapping import load_mapping
 from rigs.master import cosimulate
 from rigs.metrics import impact
@@ -85,9 +85,16 @@ def _swing_ssp(capsys, built_fmus, tmp_path, *extra):
                                 "--fmu-dir", built_fmus["plant"].parent, "--quiet",
                                 "--no-plots", *extra)])
     stdout, err = capsys.readouterr()
-    assert rc == 0, err
+    # the package is written whatever the swing's verdict (the heavy club fails its
+    # shoulder range: exit 3, rigs.cli.EXIT_REQUIREMENTS)
+    assert rc in (0, EXIT_REQUIREMENTS), err
     assert f"SSP package {ssp}" in stdout
     return ssp, json.loads((out / "metrics.json").read_text())
+
+
+def _planned(meta) -> dict:
+    """The plan parameters the run's planner found (rigs.planner.plan_swing)."""
+    return {k: meta["plan"][k] for k in ("E_margin", "dE_finish", "omega")}
 
 
 def _ssv(ssp, comp) -> dict:
@@ -107,7 +114,7 @@ def test_package_is_valid_and_carries_the_plan(built_fmus, tmp_path, capsys):
     assert ctrl["E_margin"] == meta["plan"]["E_margin"]  # the planned value, exact
     assert ctrl["E_margin"] != 1.0  # not the FMU's default
     sc = paper_scenario("planned", t_end=T_END)
-    sc.pc = sc.pc._replace(E_margin=meta["plan"]["E_margin"])
+    sc.pc = sc.pc._replace(**_planned(meta))
     pp, cp = fmu_parameters(sc)
     assert plant == pp and ctrl == cp  # every parameter of the run, nothing else
 
@@ -117,7 +124,7 @@ def test_libcosim_runs_the_package_to_golfrigs_jacobi_numbers(built_fmus, tmp_pa
     v, em, m2 = _libcosim(ssp)
     assert em == meta["plan"]["E_margin"] and m2 == 0.329  # the bindings were applied
     sc = paper_scenario("planned", t_end=T_END)
-    sc.pc = sc.pc._replace(E_margin=em)
+    sc.pc = sc.pc._replace(**_planned(meta))
     # the same FMUs with the same timing: only round-off may differ (measured ~6e-14)
     assert abs(v - _master(sc, built_fmus, built_fmus["plant"])) < 1e-9
 
@@ -134,7 +141,7 @@ def test_libcosim_runs_the_vendor_package_through_the_mapping(built_fmus, tmp_pa
     v, em, m2 = _libcosim(ssp, v_name="head.speed")
     assert m2 == 0.855  # the controller's model is the mapping's heavy club
     sc = paper_scenario("planned", t_end=T_END, variant="heavy")
-    sc.pc = sc.pc._replace(E_margin=em)
+    sc.pc = sc.pc._replace(**_planned(meta))
     assert em == meta["plan"]["E_margin"]
     # the transformations are exact in both; the degree interface rounds the same way
     assert abs(v - _master(sc, built_fmus, zen, load_mapping(ZENITH))) < 1e-9
@@ -162,12 +169,13 @@ def test_fmpy_runs_the_package_within_its_zero_start(built_fmus, tmp_path, capsy
         return _impact(r["time"][1:], r["controller.theta"][1:], r["plant.v_head"][:-1])
 
     sc = paper_scenario("planned", t_end=T_END)
-    sc.pc = sc.pc._replace(E_margin=meta["plan"]["E_margin"])
+    sc.pc = sc.pc._replace(**_planned(meta))
     ref = _master(sc, built_fmus, built_fmus["plant"])
     with_plan = run(ParameterSet(parameters=params))
     without = run(None)
-    # the zero start moves the impact speed by ~7e-3 m/s (measured); 0.1 % bounds it
-    assert abs(with_plan - ref) < 1e-3 * ref
+    # the zero start moves the impact speed by ~3e-2 m/s (measured 0.11 %: the slew-limited
+    # allocation starts from a zero previous command, the law's own state); 0.3 % bounds it
+    assert abs(with_plan - ref) < 3e-3 * ref
     assert abs(without - ref) > 10 * abs(with_plan - ref)  # the plan is what matters
     assert math.isfinite(without)
 

@@ -127,8 +127,10 @@ def simulate_with_delay(pc, pm, setup, h: float, t_end: float, n: int,
     m, poly = substeps(h, setup.h_int_max), polynomial(pc, pm)
     x = start_state(setup)
     rows, line = [], []
+    prev = None  # the controller's own state: its last command (fix 5's slew limits)
     for k in range(int(round(t_end / h)) + 1):
-        out = control_law(*x, pc, pm, poly)
+        out = control_law(*x, pc, pm, poly, prev)
+        prev = (out.tau1, out.tau2, h)
         line.append(saturate(out.tau1, out.tau2, pm))
         d = nb if k0 <= k < k0 + length else n
         t1, t2, _ = line[max(0, len(line) - 1 - d)]
