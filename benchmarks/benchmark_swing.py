@@ -1,21 +1,38 @@
-"""Benchmark: the co-simulated swing's real-time factor and its cost against the references.
+"""Benchmark: what a co-simulated swing costs, against what it must cost, in one run.
 
-Prints ratios measured in one run (machines here are shared and noisy; never assert them):
+Prints, from rounds interleaved in one run (medians; this 2-core machine is shared and
+noisy, so only ratios measured together mean anything; nothing here is asserted):
 
-    real-time factor = simulated time / wall time of ``rigs.master.cosimulate``
-    cosim / sampled  = wall time of the co-simulation / the monolithic sampled reference
-    cosim / solve_ivp = ... / the continuous solve_ivp reference
+* **co-simulation**: ``rigs.master.cosimulate`` on golfrig's two FMUs (the 6 s planned
+  swing, E_margin fixed, h = 1 ms): µs per macro step of the stepping loop, the real-time
+  factor (simulated time / wall time of the whole ``cosimulate`` call, setup included) and
+  the setup cost per swing (load, instantiate, parameters, initialization, result table);
+* **baseline** (``--baseline DIR``, e.g. an export of main): the same swing with that
+  tree's code and FMUs, in a helper process driven round by round, and whether its
+  results equal ours (impact speed and finish to 1e-12, every column of the table);
+* **floor**: two *empty* pythonfmu FMUs (built here, no shim, no model) called with the
+  same raw FMI calls per step as the master makes (fmi2GetReal 9 values, fmi2SetReal 4,
+  fmi2GetReal 7, fmi2GetInteger 1, fmi2GetBoolean 1, fmi2SetReal 2, 2 x fmi2DoStep), and
+  the same through fmpy's public ``FMU2Slave`` methods;
+* **maths alone**: the control law and the plant's RK4 step (plus saturation, stop torque
+  and head speed) of ``fmu_src`` called in a plain Python loop, no FMI;
+* **campaign**: planned swings per second (planner included, no CSV or figures) with
+  :func:`rigs.throughput.run_many` on 1 and 2 processes.
 
-Target (issue 2): real-time factor >= 20 at a 1 ms macro step on the 2-core machine.
-The last line measures the floor of any pythonfmu co-simulation here: two *empty*
-pythonfmu FMUs making the same FMI calls per step through fmpy.
-Usage: python benchmarks/benchmark_swing.py [--h 1e-3] [--t-end 6] [--repeat 3]
+Targets (issue 13): real-time factor >= 40 (Python maths), co-simulation <= 2.5 x the raw
+floor, >= 8 planned swings/s on 2 processes.
+
+Usage: python benchmarks/benchmark_swing.py [--rounds 5] [--baseline DIR] [--swings 16]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -23,25 +40,52 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import numpy as np  # noqa: E402
+
 import build_fmus  # noqa: E402
 from rigs.master import cosimulate  # noqa: E402
-from rigs.reference import simulate_continuous, simulate_sampled  # noqa: E402
 from rigs.scenarios import fmu_parameters, paper_scenario  # noqa: E402
 
-_EMPTY_SLAVE = """
+N_Y, N_U = 9, 7  # Real outputs the master reads from the plant / the controller per step
+
+_EMPTY_PLANT = f"""
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class GolfrigEmptyPlant(Fmi2Slave):
+    # the plant's per-step interface ({N_Y} Real outputs, 2 Real inputs) and no model
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        for i in range({N_Y}):
+            setattr(self, f"y{{i}}", 0.0)
+            self.register_variable(Real(f"y{{i}}", causality=Fmi2Causality.output))
+        for i in range(2):
+            setattr(self, f"u{{i}}", 0.0)
+            self.register_variable(Real(f"u{{i}}", causality=Fmi2Causality.input))
+
+    def do_step(self, t, h):
+        return True
+"""
+
+_EMPTY_CONTROLLER = f"""
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
 
-class GolfrigEmptySlave(Fmi2Slave):
-    # the same interface shape as golfrig's FMUs, and no model at all
+class GolfrigEmptyController(Fmi2Slave):
+    # the controller's per-step interface (4 Real inputs, {N_U} Real, 1 Integer, 1 Boolean
+    # outputs) and no model
     def __init__(self, **kw):
         super().__init__(**kw)
-        self.x, self.u, self.i, self.b = 0.0, 0.0, 0, False
-        self.register_variable(Real("x", causality=Fmi2Causality.output))
-        self.register_variable(Real("u", causality=Fmi2Causality.input))
-        self.register_variable(Integer("i", causality=Fmi2Causality.output,
+        for i in range(4):
+            setattr(self, f"x{{i}}", 0.0)
+            self.register_variable(Real(f"x{{i}}", causality=Fmi2Causality.input))
+        for i in range({N_U}):
+            setattr(self, f"y{{i}}", 0.0)
+            self.register_variable(Real(f"y{{i}}", causality=Fmi2Causality.output))
+        self.phase, self.flag = 0, False
+        self.register_variable(Integer("phase", causality=Fmi2Causality.output,
                                        variability=Fmi2Variability.discrete))
-        self.register_variable(Boolean("b", causality=Fmi2Causality.output,
+        self.register_variable(Boolean("flag", causality=Fmi2Causality.output,
                                        variability=Fmi2Variability.discrete))
 
     def do_step(self, t, h):
@@ -49,85 +93,308 @@ class GolfrigEmptySlave(Fmi2Slave):
 """
 
 
-def empty_loop_floor(tmp: Path, n: int, repeat: int) -> float:
-    """Wall time [s] of the master's 8 FMI calls per step on two *empty* pythonfmu FMUs
-    through fmpy's public API: the floor of any pythonfmu co-simulation on this machine."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
+# ---------------------------------------------------------------- the empty-FMU floor
+class _Empty:
+    """One instance of an empty FMU with the raw ctypes functions fmpy bound."""
+
+    def __init__(self, fmu: Path, tmp: Path, name: str):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(fmu))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.s = FMU2Slave(guid=md.guid, modelIdentifier=md.coSimulation.modelIdentifier,
+                           unzipDirectory=extract(str(fmu), unzipdir=str(tmp / name)),
+                           instanceName=name)
+        self.s.instantiate()
+        self.s.setupExperiment(startTime=0.0)
+        self.s.enterInitializationMode()
+        self.s.exitInitializationMode()
+        self.f = self.s._functions
+        self.c = self.s.component
+
+    def close(self):
+        self.s.terminate()
+        self.s.freeInstance()
+
+
+def build_empty(tmp: Path) -> tuple[Path, Path]:
     from pythonfmu import FmuBuilder
 
-    script = tmp / "golfrig_empty_slave.py"
-    script.write_text(_EMPTY_SLAVE)
-    fmu = FmuBuilder.build_FMU(script, dest=tmp / "empty")
-    sys.modules.pop(script.stem, None)
-    md = read_model_description(str(fmu))
-    slaves = []
-    for name in ("p", "c"):
-        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), unzipdir=str(tmp / name)),
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        s.enterInitializationMode()
-        s.exitInitializationMode()
-        slaves.append(s)
-    p, c = slaves
-
-    def loop():
-        for k in range(n):
-            y = p.getReal([0])
-            c.setReal([1], y)
-            u = c.getReal([0])
-            c.getInteger([2])
-            c.getBoolean([3])
-            p.setReal([1], u)
-            p.doStep(k * 1e-3, 1e-3)
-            c.doStep(k * 1e-3, 1e-3)
-    w = timed(loop, repeat)
-    for s in slaves:
-        s.terminate()
-        s.freeInstance()
-    return w
+    out = []
+    for text, stem in ((_EMPTY_PLANT, "golfrig_empty_plant"),
+                       (_EMPTY_CONTROLLER, "golfrig_empty_controller")):
+        script = tmp / f"{stem}.py"
+        script.write_text(text)
+        out.append(Path(FmuBuilder.build_FMU(script, dest=tmp / "empty")))
+        sys.modules.pop(stem, None)
+    return out[0], out[1]
 
 
-def timed(fn, repeat):
-    walls = []
-    for _ in range(repeat):
+def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
+    """Wall time [s] of n steps of the master's 8 raw FMI calls on the empty FMUs."""
+    from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
+
+    def vrs(fmu, names):
+        return (fmi2ValueReference * len(names))(*(fmu.vr[x] for x in names))
+
+    y_vr = vrs(p, [f"y{i}" for i in range(N_Y)])
+    pu_vr = vrs(p, ["u0", "u1"])
+    cx_vr = vrs(c, [f"x{i}" for i in range(4)])
+    cy_vr = vrs(c, [f"y{i}" for i in range(N_U)])
+    ci_vr, cb_vr = vrs(c, ["phase"]), vrs(c, ["flag"])
+    y, u = (fmi2Real * N_Y)(), (fmi2Real * N_U)()
+    ph, fl = (fmi2Integer * 1)(), (fmi2Boolean * 1)()
+    pget, pset, pstep = p.f["fmi2GetReal"], p.f["fmi2SetReal"], p.f["fmi2DoStep"]
+    cget, cset, cstep = c.f["fmi2GetReal"], c.f["fmi2SetReal"], c.f["fmi2DoStep"]
+    cgeti, cgetb = c.f["fmi2GetInteger"], c.f["fmi2GetBoolean"]
+    pc, cc = p.c, c.c
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        pget(pc, y_vr, N_Y, y)
+        cset(cc, cx_vr, 4, y)
+        cget(cc, cy_vr, N_U, u)
+        cgeti(cc, ci_vr, 1, ph)
+        cgetb(cc, cb_vr, 1, fl)
+        pset(pc, pu_vr, 2, u)
+        pstep(pc, t, h, 1)
+        cstep(cc, t, h, 1)
+    return time.perf_counter() - t0
+
+
+def floor_public(p: _Empty, c: _Empty, n: int, h: float) -> float:
+    """The same calls through fmpy's public FMU2Slave methods."""
+    yv = [p.vr[f"y{i}"] for i in range(N_Y)]
+    pu, cx = [p.vr["u0"], p.vr["u1"]], [c.vr[f"x{i}"] for i in range(4)]
+    cy = [c.vr[f"y{i}"] for i in range(N_U)]
+    ci, cb = [c.vr["phase"]], [c.vr["flag"]]
+    P, C = p.s, c.s
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        y = P.getReal(yv)
+        C.setReal(cx, y[:4])
+        u = C.getReal(cy)
+        C.getInteger(ci)
+        C.getBoolean(cb)
+        P.setReal(pu, u[:2])
+        P.doStep(t, h)
+        C.doStep(t, h)
+    return time.perf_counter() - t0
+
+
+# ---------------------------------------------------------------- the maths alone
+def maths_alone(sc, n: int, h: float) -> dict:
+    """Wall times [s] of n steps of the FMUs' per-step maths in plain Python: the control
+    law alone, the plant step alone (saturate + RK4 + stop torque + head speed) and both."""
+    from fmu_src.control import control_law, polynomial
+    from fmu_src.dynamics import saturate
+    from fmu_src.integrate import rk4, substeps
+    from fmu_src.kinematics import club_head
+    from fmu_src.stops import stop_torque
+
+    pc, pm, st = sc.pc, sc.pm, sc.setup
+    poly = polynomial(pc, sc.model)
+    m = substeps(h, st.h_int_max)
+    x0 = (st.theta1_0, st.theta2_0, st.dtheta1_0, st.dtheta2_0)
+
+    def swing(law=True, plant=True):
+        x = x0
+        tau1 = tau2 = 0.0
+        for _ in range(n):
+            if law:
+                u = control_law(*x, pc, sc.model, poly)
+                tau1, tau2 = u.tau1, u.tau2
+            if plant:
+                a1, a2, _ = saturate(tau1, tau2, pm)
+                x = rk4(x, a1, a2, pm, h, m)
+                stop_torque(x[1], x[3], pm)
+                _, _, vx, vy = club_head(*x, pm)
+                math.hypot(vx, vy)
+        return x
+
+    xs = swing()  # the coupled swing, for the law's inputs in the timed parts below
+    del xs
+    out = {}
+    for key, kw in (("both", {}), ("law", dict(plant=False)), ("plant", dict(law=False))):
         t0 = time.perf_counter()
-        fn()
-        walls.append(time.perf_counter() - t0)
-    return statistics.median(walls)
+        swing(**kw)
+        out[key] = time.perf_counter() - t0
+    return out
+
+
+# ---------------------------------------------------------------- baseline helper
+_BASELINE = r"""
+import json, sys, tempfile, time
+from pathlib import Path
+root = sys.argv[1]
+sys.path.insert(0, root)
+import numpy as np
+import build_fmus, rigs
+from rigs.master import cosimulate
+from rigs.scenarios import fmu_parameters, paper_scenario
+assert rigs.__file__.startswith(root), rigs.__file__
+tmp = Path(tempfile.mkdtemp(prefix="golfrig_baseline_"))
+fmus = build_fmus.build(out_dir=tmp)
+sc = paper_scenario("planned", h=float(sys.argv[2]), t_end=float(sys.argv[3]))
+sc.pc = sc.pc._replace(E_margin=1.011)
+pp, cp = fmu_parameters(sc)
+print(json.dumps({"ready": True}), flush=True)
+for line in sys.stdin:
+    t0 = time.perf_counter()
+    r = cosimulate(fmus["plant"], fmus["controller"], t_end=sc.t_end, h=sc.h,
+                   plant_params=pp, controller_params=cp)
+    wall = time.perf_counter() - t0
+    out = str(tmp / "data.npy")
+    np.save(out, r.data)
+    print(json.dumps({"wall": wall, "data": out, "error": r.error}), flush=True)
+"""
+
+
+class Baseline:
+    """Another tree's master and FMUs in a helper process (both FMUs' ``fmu_src`` would
+    share one interpreter with ours: docs/fmi-notes), one swing per :meth:`run`."""
+
+    def __init__(self, root: Path, h: float, t_end: float):
+        self.p = subprocess.Popen([sys.executable, "-c", _BASELINE, str(root), repr(h),
+                                   repr(t_end)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  text=True, cwd=str(root))
+        json.loads(self.p.stdout.readline())
+
+    def run(self) -> dict:
+        self.p.stdin.write("run\n")
+        self.p.stdin.flush()
+        return json.loads(self.p.stdout.readline())
+
+    def close(self):
+        self.p.stdin.close()
+        self.p.wait(timeout=30)
+
+
+def compare(ours: np.ndarray, theirs: np.ndarray, theta_f: float, pm) -> dict:
+    """Largest differences between two result tables: impact speed, finish angle, and the
+    whole table (every column, every row)."""
+    from rigs.metrics import swing_metrics
+
+    a = swing_metrics(ours, theta_f, pm.tau1_max, pm.tau2_max)
+    b = swing_metrics(theirs, theta_f, pm.tau1_max, pm.tau2_max)
+    cols = [max(float(np.max(np.abs(ours[n] - theirs[n]))), 0.0) for n in ours.dtype.names]
+    return dict(d_impact=abs(a.v_impact - b.v_impact), d_vx=abs(a.vx_impact - b.vx_impact),
+                d_finish=abs(a.theta_end - b.theta_end),
+                d_table=max(cols), same_rows=len(ours) == len(theirs))
+
+
+# ---------------------------------------------------------------- campaign
+def campaign(fmus, swings: int, processes: int) -> tuple[float, list]:
+    from rigs.throughput import run_many
+
+    scs = [paper_scenario("planned", v_x=24.0 + 6.0 * i / max(swings - 1, 1))
+           for i in range(swings)]
+    t0 = time.perf_counter()
+    res = run_many(scs, processes, plant_fmu=fmus["plant"], controller_fmu=fmus["controller"])
+    return time.perf_counter() - t0, res
+
+
+def med(xs):
+    return statistics.median(xs) if xs else math.nan
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--h", type=float, default=1e-3, help="macro step [s] (default 1e-3)")
     ap.add_argument("--t-end", type=float, default=6.0, help="simulated time [s] (default 6)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per case, median (default 3)")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds (default 5)")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="a tree (e.g. an export of main) whose master + FMUs to compare")
+    ap.add_argument("--swings", type=int, default=16,
+                    help="planned swings per campaign measurement (default 16; 0: skip)")
     a = ap.parse_args(argv)
-    with tempfile.TemporaryDirectory() as tmp:
-        fmus = build_fmus.build(out_dir=Path(tmp))
-        sc = paper_scenario("planned", h=a.h, t_end=a.t_end)
-        sc.pc = sc.pc._replace(E_margin=1.011)  # fixed: the planner is not what is timed
-        pp, cp = fmu_parameters(sc)
-        w_co = timed(lambda: cosimulate(fmus["plant"], fmus["controller"], t_end=a.t_end,
-                                        h=a.h, plant_params=pp, controller_params=cp),
-                     a.repeat)
-        w_s = timed(lambda: simulate_sampled(sc.pc, sc.pm, sc.setup, h=a.h, t_end=a.t_end),
-                    a.repeat)
-        w_c = timed(lambda: simulate_continuous(sc.pc, sc.pm, sc.setup, t_end=a.t_end), 1)
-        n = int(round(a.t_end / a.h))
-        w_e = empty_loop_floor(Path(tmp), n, a.repeat)
-    print(f"macro step {a.h * 1e3:g} ms, {n} steps, {a.t_end} s simulated, median of "
-          f"{a.repeat}")
-    print(f"co-simulation (2 FMUs, fmpy):  {w_co:7.3f} s  {1e6 * w_co / n:7.1f} us/step  "
-          f"real-time factor {a.t_end / w_co:6.1f}  (target >= 20)")
-    print(f"sampled reference (no FMI):    {w_s:7.3f} s  {1e6 * w_s / n:7.1f} us/step  "
-          f"real-time factor {a.t_end / w_s:6.1f}")
-    print(f"continuous reference (DOP853): {w_c:7.3f} s")
-    print(f"floor: 2 empty pythonfmu FMUs: {w_e:7.3f} s  {1e6 * w_e / n:7.1f} us/step  "
-          f"real-time factor {a.t_end / w_e:6.1f}  (same 8 FMI calls a step, no model)")
-    print(f"ratio cosim / sampled reference   = {w_co / w_s:5.2f}")
-    print(f"ratio cosim / continuous reference = {w_co / w_c:5.2f}")
+    n = int(round(a.t_end / a.h))
+    print(f"load before: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
+          f"{os.getloadavg()[2]:.2f} (1/5/15 min), {os.cpu_count()} cores")
+    tmp = Path(tempfile.mkdtemp(prefix="golfrig_bench_"))
+    fmus = build_fmus.build(out_dir=tmp / "fmus")
+    sc = paper_scenario("planned", h=a.h, t_end=a.t_end)
+    sc.pc = sc.pc._replace(E_margin=1.011)  # fixed: the planner is timed in the campaign
+    pp, cp = fmu_parameters(sc)
+    ep, ec = build_empty(tmp)
+    base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
+    w = {k: [] for k in ("cosim", "loop", "setup", "base", "raw", "public", "both", "law",
+                         "plant")}
+    diffs = []
+
+    def swing():
+        t0 = time.perf_counter()
+        r = cosimulate(fmus["plant"], fmus["controller"], t_end=a.t_end, h=a.h,
+                       plant_params=pp, controller_params=cp)
+        wall = time.perf_counter() - t0
+        if r.error:
+            raise SystemExit(f"co-simulation failed: {r.error}")
+        return r, wall
+
+    swing()  # warm-up: unzip, first instantiation, imports
+    for _ in range(a.rounds):
+        r, wall = swing()
+        w["cosim"].append(wall)
+        sec = r.meta.get("seconds") or {}
+        w["loop"].append(sec.get("loop", wall))
+        w["setup"].append(sec.get("setup", math.nan))
+        if base is not None:
+            b = base.run()
+            w["base"].append(b["wall"])
+            diffs.append(compare(r.data, np.load(b["data"]), sc.pc.theta_f, sc.pm))
+        p, c = _Empty(ep, tmp, "p"), _Empty(ec, tmp, "c")
+        w["raw"].append(floor_raw(p, c, n, a.h))
+        w["public"].append(floor_public(p, c, n, a.h))
+        p.close()
+        c.close()
+        for k, v in maths_alone(sc, n, a.h).items():
+            w[k].append(v)
+    if base is not None:
+        base.close()
+    m = {k: med(v) for k, v in w.items()}
+
+    def us(x):
+        return 1e6 * x / n
+
+    print(f"macro step {a.h * 1e3:g} ms, {n} steps, {a.t_end:g} s simulated; medians of "
+          f"{a.rounds} interleaved rounds")
+    print(f"{'configuration':52s} {'us/step':>8s} {'RTF':>7s}")
+    rows = [("co-simulation, whole cosimulate() call", m["cosim"]),
+            ("co-simulation, stepping loop only", m["loop"])]
+    if base is not None:
+        rows.append((f"baseline {a.baseline}: whole cosimulate() call", m["base"]))
+    rows += [("floor: 2 empty pythonfmu FMUs, raw FMI calls", m["raw"]),
+             ("2 empty pythonfmu FMUs, fmpy public API", m["public"]),
+             ("maths alone, Python: control law + plant step", m["both"]),
+             ("  control law alone", m["law"]),
+             ("  plant step alone (saturate, RK4, stop torque, head)", m["plant"])]
+    for label, x in rows:
+        print(f"{label:52s} {us(x):8.1f} {a.t_end / x:7.1f}")
+    print(f"setup per swing (load, instantiate, parameters, init): {1e3 * m['setup']:.2f} ms")
+    print(f"ratio co-simulation loop / raw floor = {m['loop'] / m['raw']:.2f} (target <= 2.5);"
+          f" whole call / raw floor = {m['cosim'] / m['raw']:.2f}")
+    print(f"real-time factor of the whole call = {a.t_end / m['cosim']:.1f} (target >= 40)")
+    if base is not None:
+        print(f"speed-up against the baseline (whole call) = {m['base'] / m['cosim']:.2f}")
+        worst = {k: max(d[k] for d in diffs) for k in diffs[0] if k != "same_rows"}
+        print(f"results against the baseline (largest over rounds): impact speed "
+              f"{worst['d_impact']:.3g} m/s, v_x {worst['d_vx']:.3g} m/s, finish theta "
+              f"{worst['d_finish']:.3g} rad, any table "
+              f"entry {worst['d_table']:.3g}; same row count: "
+              f"{all(d['same_rows'] for d in diffs)}")
+    if a.swings > 0:
+        for procs in (1, 2):
+            wall, res = campaign(fmus, a.swings, procs)
+            bad = [x for x in res if x["error"] or not x["plan"].get("converged")]
+            per = med([x["seconds_plan"] for x in res]), med([x["seconds_cosim"] for x in res])
+            print(f"campaign, {procs} process(es): {a.swings} planned swings in {wall:.2f} s = "
+                  f"{a.swings / wall:.2f} swings/s (target >= 8 on 2); per swing: plan "
+                  f"{1e3 * per[0]:.0f} ms, co-simulation {1e3 * per[1]:.0f} ms; "
+                  f"failed or unconverged: {len(bad)}")
+    print(f"load after: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
+          f"{os.getloadavg()[2]:.2f}")
     return 0
 
 

@@ -1,0 +1,77 @@
+"""Campaign throughput: many planned swings in one process, and on several processes.
+
+:func:`run_many` plans (planned mode) and co-simulates each scenario with the project's
+master and FMUs, without figures or CSV, and returns one plain dict of results per
+scenario, in order. Within a process every swing loads the FMUs from the same unzipped
+folder (:mod:`rigs.fmu_cache`) and the shim reuses its parked pythonfmu instances, so a
+swing after the first costs no unzip and no new Python instance. With ``processes > 1``
+the scenarios are split into that many contiguous chunks, each run by one fresh
+(``spawn``) worker process: a forked child of a process that already runs pythonfmu FMUs
+would inherit their interpreter state and threads mid-flight.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import time
+from pathlib import Path
+
+
+def _quiet(*_args, **_kw):
+    return None
+
+
+def run_one(sc, plant_fmu, controller_fmu) -> dict:
+    """Plan (planned mode) and co-simulate ``sc``; a dict of the swing's metrics, the plan,
+    the seconds spent planning and co-simulating, and ``error`` (None on success)."""
+    from .master import cosimulate
+    from .metrics import swing_metrics
+    from .scenarios import fmu_parameters, plan
+
+    t0 = time.perf_counter()
+    plan(sc, log=_quiet)
+    t1 = time.perf_counter()
+    pp, cp = fmu_parameters(sc)
+    res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
+                     controller_params=cp)
+    t2 = time.perf_counter()
+    out = dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=dict(sc.plan), error=res.error,
+               rows=len(res.data), seconds_plan=t1 - t0, seconds_cosim=t2 - t1)
+    if res.error is None and len(res.data) >= 2:
+        m = swing_metrics(res.data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
+        out.update(m.as_dict())
+    return out
+
+
+def _run_chunk(args) -> list[dict]:
+    scenarios, plant_fmu, controller_fmu = args
+    return [run_one(sc, plant_fmu, controller_fmu) for sc in scenarios]
+
+
+def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=None
+             ) -> list[dict]:
+    """Plan and co-simulate every scenario (:class:`rigs.scenarios.Scenario`); one dict per
+    scenario, in order (see :func:`run_one`). ``plant_fmu``/``controller_fmu``: FMU paths
+    (default: ``build_fmus.build()``'s, built if missing or stale). ``processes``: worker
+    processes (1 = this process, no pool); at most one per scenario."""
+    scenarios = list(scenarios)
+    if not isinstance(processes, int) or isinstance(processes, bool) or processes < 1:
+        raise ValueError(f"processes = {processes!r}; allowed: an integer >= 1")
+    if plant_fmu is None or controller_fmu is None:
+        import build_fmus
+        fmus = build_fmus.build()
+        plant_fmu = plant_fmu or fmus["plant"]
+        controller_fmu = controller_fmu or fmus["controller"]
+    plant_fmu, controller_fmu = str(Path(plant_fmu)), str(Path(controller_fmu))
+    if not scenarios:
+        return []
+    processes = min(processes, len(scenarios))
+    if processes == 1:
+        return _run_chunk((scenarios, plant_fmu, controller_fmu))
+    size = math.ceil(len(scenarios) / processes)
+    chunks = [(scenarios[i:i + size], plant_fmu, controller_fmu)
+              for i in range(0, len(scenarios), size)]
+    with multiprocessing.get_context("spawn").Pool(len(chunks)) as pool:
+        parts = pool.map(_run_chunk, chunks, chunksize=1)
+    return [r for part in parts for r in part]
