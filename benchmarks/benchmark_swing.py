@@ -337,7 +337,7 @@ def main(argv=None) -> int:
     for _ in range(a.rounds):
         r, wall = swing()
         w["cosim"].append(wall)
-        sec = r.meta.get("seconds") or {}
+        sec = getattr(r, "seconds", None) or {}
         w["loop"].append(sec.get("loop", wall))
         w["setup"].append(sec.get("setup", math.nan))
         if base is not None:

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import gc
 import math
+import time
 from collections import namedtuple
 from collections.abc import Callable
 from ctypes import byref
@@ -90,6 +91,9 @@ class CosimResult:
     realtime: dict | None = None     # pacing statistics in real-time mode
     plant_extra: np.ndarray | None = None  # extra plant outputs (HIL health), time first
     interrupted: bool = False        # stopped early by ``should_stop``
+    seconds: dict = field(default_factory=dict)  # wall time [s]: setup (load, instantiate,
+                                     # parameters, initialization), loop (the steps), finish
+                                     # (result table, terminate, free), csv (writing it)
 
 
 _Identity = namedtuple("_Identity", "name scale offset")  # same fields as rigs.mapping.Link
@@ -424,6 +428,100 @@ class Slave:
             fin.restype, fin.argtypes = None, []
             fin()
 
+class _FastTables:
+    """What the lean loop of :func:`cosimulate` needs, made before its first step: the raw
+    fmi2* functions, value-reference and value arrays allocated once, and raw tables (one
+    row per macro step) that the loop copies each call's fixed array into; :meth:`fill`
+    turns them into the result table after the loop.
+
+    Used for golfrig's own interface (no mapping), FMI 2.0, Gauss-Seidel, no HIL, no
+    real-time pacing, a plant with every optional output (golfrig's): per step 8 FMI calls
+    (plant getReal of 9, controller setReal of 4 straight from the plant's array, getReal
+    of 7, getInteger, getBoolean, plant setReal of 2 straight from the controller's array,
+    2 doStep) and no conversion to Python lists.
+    """
+
+    OPTIONAL = ("tau_st", "v_head", "v_head_x", "tau1_applied", "tau2_applied")
+
+    @classmethod
+    def make(cls, P, C, n_steps, out_names, optional, opt_names):
+        """The tables, or None when the lean loop does not apply to these FMUs."""
+        if P.fmi3 or C.fmi3 or P.fixed_step is not None or C.fixed_step is not None:
+            return None
+        if any(n not in opt_names for n in cls.OPTIONAL):
+            return None
+        reals = [s.name for s in CONTROLLER_OUTPUTS if s.type == "Real"]
+        ints = [s.name for s in CONTROLLER_OUTPUTS if s.type == "Integer"]
+        bools = [s.name for s in CONTROLLER_OUTPUTS if s.type == "Boolean"]
+        if reals[:2] != ["tau1", "tau2"] or ints != ["phase"] or bools != ["comp_active"]:
+            return None
+        kinds = {"Real": ("Real", "Float64"), "Integer": ("Integer",), "Boolean": ("Boolean",)}
+        for names, kind in ((reals, "Real"), (ints, "Integer"), (bools, "Boolean")):
+            if any(C.vars[n].type not in kinds[kind] for n in names):
+                return None
+        fns = {}
+        for role, slave, names in (("p", P, ("GetReal", "SetReal", "DoStep")),
+                                   ("c", C, ("GetReal", "SetReal", "DoStep", "GetInteger",
+                                             "GetBoolean"))):
+            for name in names:
+                fn = slave._raw(f"fmi2{name}")
+                if fn is None:
+                    return None
+                fns[role + name] = fn
+        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
+
+        def vrs(slave, names):
+            return (fmi2ValueReference * len(names))(*(slave.vr(n) for n in names))
+
+        t = cls()
+        y_names = list(out_names) + [optional[n].name for n in cls.OPTIONAL]
+        t.ny, t.nu = len(y_names), len(reals)
+        t.y_vr, t.pu_vr = vrs(P, y_names), vrs(P, ["tau1", "tau2"])
+        t.cx_vr = vrs(C, [s.name for s in CONTROLLER_INPUTS])
+        t.cu_vr, t.ci_vr, t.cb_vr = vrs(C, reals), vrs(C, ints), vrs(C, bools)
+        t.y, t.u = (fmi2Real * t.ny)(), (fmi2Real * t.nu)()
+        t.ph, t.ca = (fmi2Integer * 1)(), (fmi2Boolean * 1)()
+        t.yv = np.frombuffer(t.y, dtype=np.float64)
+        t.uv = np.frombuffer(t.u, dtype=np.float64)
+        t.Y = np.empty((n_steps + 1, t.ny))
+        t.U = np.empty((n_steps + 1, t.nu))
+        t.PH = np.empty(n_steps + 1, dtype=np.int64)
+        t.CA = np.empty(n_steps + 1, dtype=np.int64)
+        t.u_pos = {n: i for i, n in enumerate(reals)}
+        t.n_y = 0  # rows of Y read (and checked finite)
+        t.pget, t.pset, t.pstep = fns["pGetReal"], fns["pSetReal"], fns["pDoStep"]
+        t.cget, t.cset, t.cstep = fns["cGetReal"], fns["cSetReal"], fns["cDoStep"]
+        t.cgeti, t.cgetb = fns["cGetInteger"], fns["cGetBoolean"]
+        return t
+
+    def fill(self, data, written, t0, h, pm) -> None:
+        """Rows ``[0, written)`` of the result table from the raw tables: the same values,
+        bit for bit, as the per-row formulas of the general loop."""
+        if written <= 0:
+            return
+        w, Y, U, up = written, self.Y, self.U, self.u_pos
+        k = np.arange(w, dtype=np.float64)
+        data["time"][:w] = t0 + k * h
+        for j, name in enumerate(("theta1", "theta2", "dtheta1", "dtheta2", "tau_st",
+                                  "v_head", "v_head_x")):
+            data[name][:w] = Y[:w, j]
+        data["tau1_cmd"][:w] = U[:w, up["tau1"]]
+        data["tau2_cmd"][:w] = U[:w, up["tau2"]]
+        for name in ("theta", "dtheta", "E", "E_star", "tau2_over"):
+            data[name][:w] = U[:w, up[name]]
+        data["phase"][:w] = self.PH[:w]
+        data["comp_active"][:w] = self.CA[:w] != 0
+        # applied torques: the plant's own, read with y_{k+1}; the clip of the command for
+        # the rows after the last y read
+        for col, cmd, lim, j in (("tau1", "tau1", pm.tau1_max, 7),
+                                 ("tau2", "tau2", pm.tau2_max, 8)):
+            a = np.minimum(np.maximum(U[:w, up[cmd]], -lim), lim)
+            m = min(self.n_y - 1, w)
+            if m > 0:
+                a[:m] = Y[1:m + 1, j]
+            data[col][:w] = a
+        data["E_st"][:w] = [stop_energy(v, pm) for v in Y[:w, 1].tolist()]
+
 
 def _last_error(log, role, exc) -> str:
     mine = [ln for ln in log if ln.startswith(f"[{role}]")
@@ -473,6 +571,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     if not (math.isfinite(t_end) and t_end > t0):
         raise MasterError(f"t_end = {t_end!r} s must be finite and > t0 = {t0!r} s")
     n_steps = step_count(t0, t_end, h)
+    w_start = time.perf_counter()
+    w_loop = w_end = None
+    fast = None  # the lean loop's raw tables, when it runs (see _FastTables)
     log: list = []
     slaves = {}
     # the result table, allocated once (pages are touched only as rows are written) and
@@ -583,8 +684,71 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         in_s2, in_o2 = in_lin[1].scale, in_lin[1].offset
         stop = should_stop
         isfinite = math.isfinite
+        fast = _FastTables.make(P, C, n_steps, out_names, optional, opt_names) \
+            if (not jacobi and not hil and pacer is None and mapping is None) else None
+        w_loop = time.perf_counter()
 
-        for k in range(n_steps + 1):
+        if fast is not None:  # the lean loop: raw FMI calls into fixed arrays, no conversion
+            y, u, ph, ca, Y, U, PH, CA = fast.y, fast.u, fast.ph, fast.ca, fast.Y, fast.U, \
+                fast.PH, fast.CA
+            yv, uv = fast.yv, fast.uv
+            pget, pset, pstep = fast.pget, fast.pset, fast.pstep
+            cset, cget, cgeti, cgetb, cstep = fast.cset, fast.cget, fast.cgeti, fast.cgetb, \
+                fast.cstep
+            pc, cc = P.fmu.component, C.fmu.component
+            y_vr, ny, pu_vr = fast.y_vr, fast.ny, fast.pu_vr
+            cx_vr, cu_vr, nu, ci_vr, cb_vr = fast.cx_vr, fast.cu_vr, fast.nu, fast.ci_vr, \
+                fast.cb_vr
+            for k in range(n_steps + 1):
+                t = t0 + k * h
+                role = "plant"
+                st = pget(pc, y_vr, ny, y)  # y_k and the torques applied over the last step
+                if st > 1:
+                    raise FMICallException(function="fmi2GetReal", status=st)
+                if not isfinite(y[0] + y[1] + y[2] + y[3]) and not all(map(isfinite, y[:4])):
+                    raise FloatingPointError(f"plant output not finite at t = {t:.6g} s: "
+                                             f"{y[:4]}")
+                Y[k] = yv
+                fast.n_y = k + 1
+                role = "controller"
+                st = cset(cc, cx_vr, 4, y)  # the joint state: the first 4 plant outputs
+                if st > 1:
+                    raise FMICallException(function="fmi2SetReal", status=st)
+                st = cget(cc, cu_vr, nu, u)
+                if st > 1:
+                    raise FMICallException(function="fmi2GetReal", status=st)
+                st = cgeti(cc, ci_vr, 1, ph)
+                if st > 1:
+                    raise FMICallException(function="fmi2GetInteger", status=st)
+                st = cgetb(cc, cb_vr, 1, ca)
+                if st > 1:
+                    raise FMICallException(function="fmi2GetBoolean", status=st)
+                U[k] = uv
+                PH[k] = ph[0]
+                CA[k] = ca[0]
+                written = k + 1
+                if k < n_steps:
+                    role = "master"
+                    if stop is not None and stop():
+                        interrupted = True
+                        error = f"interrupted at t = {t:.6g} s"
+                        break
+                    role = "plant"
+                    st = pset(pc, pu_vr, 2, u)  # u_k: tau1, tau2 are the first 2 commands
+                    if st > 1:
+                        raise FMICallException(function="fmi2SetReal", status=st)
+                    st = pstep(pc, t, h, 1)
+                    if st > 1:
+                        raise FMICallException(function="fmi2DoStep", status=st)
+                    role = "controller"
+                    st = cstep(cc, t, h, 1)
+                    if st > 1:
+                        raise FMICallException(function="fmi2DoStep", status=st)
+                    done += 1
+                if progress is not None:
+                    progress(k, n_steps)
+
+        for k in range(n_steps + 1) if fast is None else ():
             t = t0 + k * h
             if pacer is not None and not hil:
                 pacer.wait_until(k)
@@ -654,10 +818,13 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         if role in slaves:
             slaves[role].failed(exc)
     finally:
+        w_end = time.perf_counter()
         if gc_was_enabled:
             gc.enable()
         for s in slaves.values():
             s.close()
+    if fast is not None:
+        fast.fill(data, written, t0, h, pm)
     # the rows done, without keeping the unused part of the preallocated table alive
     data = data if written == len(data) else data[:written].copy()
     meta = dict(plant=str(plant), controller=str(controller), h=h, t0=t0, t_end=t_end,
@@ -668,6 +835,11 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         res.realtime = pacer.stats()
     if health:
         res.plant_extra = extra if written == len(extra) else extra[:written].copy()
+    w_fin = time.perf_counter()
     if out_csv is not None:
         res.csv = write_csv(out_csv, data, meta)
+    w_csv = time.perf_counter()
+    w_loop = w_loop if w_loop is not None else w_end
+    res.seconds = dict(setup=w_loop - w_start, loop=w_end - w_loop, finish=w_fin - w_end,
+                       csv=w_csv - w_fin)
     return res
