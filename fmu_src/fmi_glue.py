@@ -71,9 +71,12 @@ Messages are FMI logger *format* strings, so a literal ``%`` is written as ``%%`
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
+import os
 import struct
+import sys
 import zlib
 from abc import abstractmethod
 from functools import partial
@@ -177,6 +180,36 @@ def state_from_bytes(data):
         return InvalidState(invalid=f"the payload does not decode: {type(exc).__name__}")
 
 
+def shim_in_front(resources, model_identifier: str) -> bool:
+    """Whether golfrig's C shim (``native/``) is the FMI front end of an instance of
+    ``model_identifier`` whose resources folder is ``resources``: the FMU's build record
+    says it was shimmed, pythonfmu's own library lies beside the shim as
+    ``<id>_pythonfmu.so``, and the shim, ``binaries/linux64/<id>.so`` of the same folder,
+    is loaded in this process (``dlopen`` with ``RTLD_NOLOAD``: nothing is loaded here) and
+    is not pythonfmu's library (it does not export ``finalizePythonInterpreter``). Then
+    every call reaching the Python side went through the shim's checks of value
+    references, types, finiteness, ranges and the FMI state. Never raises; False when in
+    doubt (the Python side then keeps every check)."""
+    if not resources or not sys.platform.startswith("linux") or not model_identifier:
+        return False
+    try:
+        res = os.fspath(resources)
+        if res.startswith("file://"):
+            res = res[len("file://"):]
+        res = os.path.normpath(res)
+        lib_dir = os.path.join(os.path.dirname(res), "binaries", "linux64")
+        shim = os.path.join(lib_dir, f"{model_identifier}.so")
+        if not os.path.isfile(os.path.join(lib_dir, f"{model_identifier}_pythonfmu.so")):
+            return False
+        with open(os.path.join(res, "golfrig_build.txt"), encoding="utf-8") as f:
+            if "shim = true" not in f.read():
+                return False
+        lib = ctypes.CDLL(shim, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # OSError: not loaded
+        return hasattr(lib, "fmi2DoStep") and not hasattr(lib, "finalizePythonInterpreter")
+    except Exception:  # noqa: BLE001 - never let an exception reach pythonfmu's wrapper
+        return False
+
+
 class GlueSlave(Fmi2Slave):
     """Base class of golfrig's FMU classes: variables, checks, lazy outputs, FMU state.
 
@@ -224,6 +257,12 @@ class GlueSlave(Fmi2Slave):
         self._initialized = False
         self._time = 0.0                        # end of the last successful step [s]
         self._n_steps = 0                       # successful doStep calls
+        self._pick_inputs = lambda values: ()
+        self._get_plans: dict = {}  # (kind, value references) -> (picker, conversion)
+        self._set_plans: dict = {}  # Real value references -> input names
+        # the C shim checks every call before the Python side sees it (see shim_in_front):
+        # then the hot path (input setters, doStep) does not check again
+        self._shim = shim_in_front(self.resources, type(self).__name__)
 
     # ----------------------------------------------------------------- registration
     def register_parameters(self, table, prefix: str = "", fixed=()) -> None:
@@ -258,6 +297,9 @@ class GlueSlave(Fmi2Slave):
             if _KIND[s.type] is Real:
                 self._real_input_vr[len(self.vars) - 1] = s.name
         self._input_names += tuple(s.name for s in signals)
+        names = self._input_names
+        self._pick_inputs = (itemgetter(*names) if len(names) > 1
+                             else lambda values: tuple(values[n] for n in names))
 
     def register_outputs(self, signals) -> None:
         """Register outputs (initial = calculated); reads go through :meth:`outputs`."""
@@ -318,8 +360,7 @@ class GlueSlave(Fmi2Slave):
 
     def inputs(self) -> tuple:
         """Current input values in registration order."""
-        v = self._values
-        return tuple(v[n] for n in self._input_names)
+        return self._pick_inputs(self._values)
 
     def outputs(self) -> tuple:
         """Output values in registration order, recomputed if stale.
@@ -449,7 +490,23 @@ class GlueSlave(Fmi2Slave):
         self._initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal."""
+        """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal.
+
+        With the C shim in front (:func:`shim_in_front`) the step size and communication
+        point were checked there (finite, h > 0, t = the end of the last step), so only
+        this side's own refusals (not initialized, a pending rejection) are looked at.
+        """
+        if self._shim and self._initialized and not self._rejected:
+            try:
+                self._step(current_time, step_size)
+            except Exception as exc:  # never let an exception reach pythonfmu's wrapper
+                self._error(f"doStep(t = {current_time!r} s, h = {step_size!r} s) failed, "
+                            f"state unchanged: {type(exc).__name__}: {exc}")
+                return False
+            self._n_steps += 1
+            self._time = current_time + step_size
+            self._out = None
+            return True
         problem = None
         if not self._initialized:
             problem = "doStep called before a successful exitInitializationMode"
@@ -479,16 +536,40 @@ class GlueSlave(Fmi2Slave):
         return True
 
     # value access: never raise (an exception would be fmi2Fatal, see module docstring)
-    def _get(self, vrs, kind):
+    def _get_plan(self, vrs, kind):
+        """``(picker, conversion)`` for reading the outputs ``vrs`` of ``kind`` from the
+        output tuple, or None if one of them is not such an output (made once per list of
+        references; the master reads the same lists every step)."""
         pos_of = self._out_pos.get(kind)
-        if pos_of is not None:  # fast path of the per-step calls: outputs only
-            try:
-                pos = [pos_of[vr] for vr in vrs]
-            except (KeyError, TypeError):
-                pos = None
-            if pos is not None:
-                out, conv = self.outputs(), _CONVERT[kind]
-                return [conv(out[i]) for i in pos]
+        if pos_of is None:
+            return None
+        try:
+            pos = [pos_of[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return None
+        if not pos:
+            return None
+        if len(pos) == 1:
+            i = pos[0]
+
+            def pick(out):
+                return (out[i],)
+        else:
+            pick = itemgetter(*pos)
+        # Real outputs are finite numbers (checked in outputs()); pythonfmu converts them
+        return pick, (None if kind is Real else _CONVERT[kind])
+
+    def _get(self, vrs, kind):
+        key = (kind, tuple(vrs))
+        plan = self._get_plans.get(key)
+        if plan is None:
+            plan = self._get_plan(vrs, kind)
+            if plan is not None:
+                self._get_plans[key] = plan
+        if plan is not None:  # fast path of the per-step calls: outputs only
+            out = self._out if self._out is not None else self.outputs()
+            pick, conv = plan
+            return list(pick(out)) if conv is None else list(map(conv, pick(out)))
         conv, out = _CONVERT[kind], []
         for vr in vrs:
             var = self.vars.get(vr)
@@ -499,19 +580,46 @@ class GlueSlave(Fmi2Slave):
                 out.append(_NULL[kind])
         return out
 
+    def _set_plan(self, vrs):
+        """Input names of the Real value references ``vrs``, or None if one is not a Real
+        input (made once per list of references)."""
+        try:
+            names = tuple(self._real_input_vr[vr] for vr in vrs)
+        except (KeyError, TypeError):
+            return None
+        return names or None
+
     def _set(self, vrs, values, kind):
-        if kind is Real:  # fast path of the per-step calls: finite floats to Real inputs
-            names = self._real_input_vr
-            try:
-                batch = [(names[vr], float(v)) for vr, v in zip(vrs, values, strict=True)]
-            except (KeyError, TypeError, ValueError):
-                batch = None
-            if batch is not None and all(math.isfinite(v) for _, v in batch):
-                for name, v in batch:
-                    self._accept(name, v)
-                if self.OUTPUTS_DEPEND_ON_INPUTS:
-                    self._out = None
-                return
+        if kind is Real:  # fast path of the per-step calls: floats to Real inputs
+            key = tuple(vrs)
+            names = self._set_plans.get(key)
+            if names is None:
+                names = self._set_plan(key)
+                if names is not None:
+                    self._set_plans[key] = names
+            if names is not None and len(names) == len(values):
+                vals = self._values
+                if self._shim:  # the shim let only finite Reals through
+                    for name, v in zip(names, values):
+                        vals[name] = v
+                    done = True
+                else:
+                    try:
+                        batch = [float(v) for v in values]
+                    except (TypeError, ValueError):
+                        batch = None
+                    done = batch is not None and all(map(math.isfinite, batch))
+                    if done:
+                        for name, v in zip(names, batch):
+                            vals[name] = v
+                if done:
+                    rejected = self._rejected
+                    if rejected:  # a valid value of a rejected input clears its rejection
+                        for name in names:
+                            rejected.pop(name, None)
+                    if self.OUTPUTS_DEPEND_ON_INPUTS:
+                        self._out = None
+                    return
         for vr, value in zip(vrs, values):
             var = self.vars.get(vr)
             if isinstance(var, kind):

@@ -1,0 +1,93 @@
+"""The thin FMI path (issue 13) computes what the checked path computes.
+
+* The Python side trusts the C shim only when the shim is really its front end.
+* A swing through the shimmed FMUs (Python-side input and step checks skipped) equals a
+  swing through plain pythonfmu FMUs (every Python-side check on), bit for bit.
+* The master's lean loop fills the same table as its general loop, bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import extract
+
+from fmu_src.fmi_glue import shim_in_front
+from rigs import master
+from rigs.fmu_cache import FmuCache
+from rigs.master import Slave, cosimulate
+from rigs.scenarios import fmu_parameters, paper_scenario
+
+
+def _swing(fmus, cache, t_end=1.5):
+    sc = paper_scenario("planned", t_end=t_end)
+    sc.pc = sc.pc._replace(E_margin=1.011)
+    pp, cp = fmu_parameters(sc)
+    r = cosimulate(fmus["plant"], fmus["controller"], t_end=t_end, plant_params=pp,
+                   controller_params=cp, fmu_cache=cache)
+    assert r.error is None, r.error
+    return r.data
+
+
+def test_shim_detected_only_when_loaded(built_fmus, plain_fmus, tmp_path):
+    cache = FmuCache(tmp_path / "cache")
+    # a folder whose shim no one loaded: not trusted (the files alone prove nothing)
+    fresh = extract(str(built_fmus["plant"]), unzipdir=str(tmp_path / "fresh"))
+    assert not shim_in_front(f"{fresh}/resources", "GolfrigPlant")
+    s = Slave(built_fmus["plant"], "plant", [], cache=cache)
+    try:
+        res = f"{s.dir}/resources"
+        assert shim_in_front(res, "GolfrigPlant")           # the shim is loaded from here
+        assert shim_in_front(f"file://{res}", "GolfrigPlant")  # also given as a file URI
+        assert not shim_in_front(res, "GolfrigController")  # another model's binary
+    finally:
+        s.close()
+    p = Slave(plain_fmus["plant"], "plant", [], cache=cache)
+    try:  # plain pythonfmu binary loaded: no shim, the Python side keeps every check
+        assert not shim_in_front(f"{p.dir}/resources", "GolfrigPlant")
+    finally:
+        p.close()
+    assert not shim_in_front(None, "GolfrigPlant")
+
+
+def test_thin_path_equals_checked_path(built_fmus, plain_fmus, tmp_path):
+    # same maths, only the checks differ: any difference is a bug of the thin path
+    shimmed = _swing(built_fmus, FmuCache(tmp_path / "a"))
+    plain = _swing(plain_fmus, FmuCache(tmp_path / "b"))
+    assert shimmed.dtype == plain.dtype and len(shimmed) == len(plain) == 1501
+    for name in shimmed.dtype.names:
+        np.testing.assert_array_equal(shimmed[name], plain[name], err_msg=name)
+
+
+def test_lean_loop_equals_general_loop(built_fmus, tmp_path, monkeypatch):
+    cache = FmuCache(tmp_path / "c")
+    lean = _swing(built_fmus, cache)
+    monkeypatch.setattr(master._FastTables, "make", classmethod(lambda cls, *a: None))
+    general = _swing(built_fmus, cache)
+    assert len(lean) == len(general) == 1501
+    for name in lean.dtype.names:  # bit for bit: the table is the same computation
+        np.testing.assert_array_equal(lean[name], general[name], err_msg=name)
+
+
+@pytest.mark.parametrize("stop_at", [0, 7])
+def test_lean_loop_interrupted_keeps_rows(built_fmus, tmp_path, stop_at):
+    calls = []
+
+    def stop():
+        calls.append(1)
+        return len(calls) > stop_at
+
+    sc = paper_scenario("planned", t_end=0.1)
+    sc.pc = sc.pc._replace(E_margin=1.011)
+    pp, cp = fmu_parameters(sc)
+    r = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=0.1, plant_params=pp,
+                   controller_params=cp, should_stop=stop, fmu_cache=FmuCache(tmp_path / "d"))
+    # stop asked before step stop_at: rows 0..stop_at were read, stop_at steps done
+    assert r.interrupted and len(r.data) == stop_at + 1
+    assert r.meta["steps_done"] == stop_at
+    np.testing.assert_allclose(r.data["time"], np.arange(stop_at + 1) * 1e-3, rtol=0,
+                               atol=1e-15)  # t_k = k*h, the rows in order
+    # the last row's applied torques are the clip of its command (no y_{k+1} read)
+    m1, m2 = sc.pm.tau1_max, sc.pm.tau2_max
+    assert r.data["tau1"][-1] == min(max(r.data["tau1_cmd"][-1], -m1), m1)
+    assert r.data["tau2"][-1] == min(max(r.data["tau2_cmd"][-1], -m2), m2)
