@@ -309,7 +309,12 @@ def _report(args, sc, out: Path, rep, stop) -> int:
     except Exception as e:  # noqa: BLE001 - the report line is informative only
         print(f"post-impact stability: not available ({e})")
     rt = rep.scenario.t_end / rep.wall if rep.wall > 0 else math.nan
-    print(f"co-simulation wall time {rep.wall:.2f} s (real-time factor {rt:.1f})")
+    sec = getattr(res, "seconds", None) or {}
+    steps = max(int(res.meta.get("steps_done", 0) or 0), 1)
+    print(f"co-simulation wall time {rep.wall:.3f} s (real-time factor {rt:.1f}; "
+          f"setup {1e3 * sec.get('setup', math.nan):.1f} ms, "
+          f"{1e6 * sec.get('loop', math.nan) / steps:.1f} us per macro step); "
+          f"writing the CSV {rep.io:.3f} s")
     if res.realtime:
         print("real-time pacing: " + json.dumps(res.realtime))
     link_passed = True

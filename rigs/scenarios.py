@@ -139,7 +139,8 @@ class SwingReport:
     metrics: object       # rigs.metrics.SwingMetrics, None when fewer than 2 rows ran
     table: str
     figures: list
-    wall: float           # s, co-simulation wall time
+    wall: float           # s, co-simulation wall time (cosimulate without writing the CSV)
+    io: float = 0.0       # s, writing the CSV (inside cosimulate, timed apart)
 
 
 def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=True,
@@ -166,12 +167,14 @@ def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=Tr
                          out_csv=(out / "swing.csv") if out else None, progress=progress,
                          should_stop=should_stop)
     wall = time.perf_counter() - t0
+    io = getattr(res, "seconds", {}).get("csv", 0.0)
+    wall -= io  # the co-simulation's own time; the CSV write is reported as I/O
     if getattr(res, "interrupted", False) or (should_stop is not None and should_stop()):
         return SwingReport(sc, res, None, f"no swing table: {res.error or 'interrupted'}",
-                           [], wall)
+                           [], wall, io)
     if len(res.data) < 2:  # the run failed before its first step: nothing to measure
         return SwingReport(sc, res, None, "no swing: the co-simulation stopped before its "
-                           "first step", [], wall)
+                           "first step", [], wall, io)
     m = swing_metrics(res.data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
     table = format_table(m, sc.pc.theta_f, sc.pc.v_x, (sc.pm.theta1_min, sc.pm.theta1_max))
     figs = []
@@ -181,4 +184,4 @@ def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=Tr
                              tau2_max=sc.pm.tau2_max, theta1_min=sc.pm.theta1_min,
                              theta1_max=sc.pm.theta1_max, t_impact=m.t_impact,
                              title=f"golfrig swing, {sc.mode} mode, v_x = {sc.pc.v_x} m/s")
-    return SwingReport(sc, res, m, table, figs, wall)
+    return SwingReport(sc, res, m, table, figs, wall, io)
