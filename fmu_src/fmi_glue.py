@@ -258,6 +258,7 @@ class GlueSlave(Fmi2Slave):
         self._time = 0.0                        # end of the last successful step [s]
         self._n_steps = 0                       # successful doStep calls
         self._pick_inputs = lambda values: ()
+        self._pick_outputs = lambda res: ()
         self._get_plans: dict = {}  # (kind, value references) -> (picker, conversion)
         self._set_plans: dict = {}  # Real value references -> input names
         # the C shim checks every call before the Python side sees it (see shim_in_front):
@@ -321,6 +322,9 @@ class GlueSlave(Fmi2Slave):
         reals = self._real_outputs
         self._pick_reals = (itemgetter(*reals) if len(reals) > 1
                             else lambda out: tuple(out[i] for i in reals))
+        names = self._output_names
+        self._pick_outputs = (itemgetter(*names) if len(names) > 1
+                              else lambda res: tuple(res[n] for n in names))
 
     # ----------------------------------------------------------------- access
     def interface(self) -> dict[str, dict]:
@@ -371,8 +375,15 @@ class GlueSlave(Fmi2Slave):
         if self._out is None:
             err = None
             try:
-                out = tuple(map(self._compute_outputs().__getitem__, self._output_names))
-                if not all(map(math.isfinite, self._pick_reals(out))):
+                res = self._compute_outputs()
+                out = res if type(res) is tuple else self._pick_outputs(res)
+                if len(out) != len(self._output_names):
+                    raise ValueError(f"{len(out)} outputs computed, "
+                                     f"{len(self._output_names)} registered")
+                # the sum of finite numbers is finite unless it overflows: check one by one
+                # only then (or when one is not finite)
+                if not math.isfinite(sum(self._pick_reals(out))) \
+                        and not all(map(math.isfinite, self._pick_reals(out))):
                     i = next(i for i in self._real_outputs if not math.isfinite(out[i]))
                     name = self._output_names[i]
                     err = (f"output {name} = {out[i]!r} {self._units[name]} is not finite "
@@ -404,7 +415,8 @@ class GlueSlave(Fmi2Slave):
     # ----------------------------------------------------------------- subclass hooks
     @abstractmethod
     def _compute_outputs(self):
-        """Mapping output name -> value for the current state, inputs and parameters."""
+        """Mapping output name -> value for the current state, inputs and parameters, or
+        a plain tuple of the values in registration order (no mapping to build)."""
 
     @abstractmethod
     def _step(self, current_time: float, step_size: float) -> None:
@@ -633,8 +645,12 @@ class GlueSlave(Fmi2Slave):
         return (f"{op}{kind.__name__}: valueReference {vr!r}{what} is not a {kind.__name__} "
                 f"variable of {self.modelName}; allowed references: {valid}")
 
+    # the per-step calls: a plan made once per list of references, then no further lookups
     def get_real(self, vrs):
-        return self._get(vrs, Real)
+        plan = self._get_plans.get((Real, tuple(vrs)))
+        if plan is None:
+            return self._get(vrs, Real)
+        return list(plan[0](self._out if self._out is not None else self.outputs()))
 
     def get_integer(self, vrs):
         return self._get(vrs, Integer)
@@ -646,6 +662,15 @@ class GlueSlave(Fmi2Slave):
         return self._get(vrs, String)
 
     def set_real(self, vrs, values):
+        if self._shim and not self._rejected:  # shim-checked finite Reals: just store them
+            names = self._set_plans.get(tuple(vrs))
+            if names is not None and len(names) == len(values):
+                vals = self._values
+                for name, v in zip(names, values):
+                    vals[name] = v
+                if self.OUTPUTS_DEPEND_ON_INPUTS:
+                    self._out = None
+                return
         self._set(vrs, values, Real)
 
     def set_integer(self, vrs, values):
