@@ -25,6 +25,12 @@ from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
 from fmu_src.stops import stop_torque
 
 _START = ("theta1_0", "theta2_0", "dtheta1_0", "dtheta2_0")
+#: the order of the tuple _compute_outputs returns (checked against PLANT_OUTPUTS below)
+_OUTPUT_ORDER = ("theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head", "v_head_x",
+                 "tau1_applied", "tau2_applied", "saturated")
+if tuple(s.name for s in PLANT_OUTPUTS) != _OUTPUT_ORDER:
+    raise ImportError(f"PLANT_OUTPUTS {[s.name for s in PLANT_OUTPUTS]} is not the order "
+                      f"{list(_OUTPUT_ORDER)} GolfrigPlant._compute_outputs returns")
 _STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 _STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
 MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (100 s at the default h_int_max)
@@ -55,6 +61,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self.register_outputs(PLANT_OUTPUTS)
         self._x = None                    # (theta1, theta2, dtheta1, dtheta2) once initialized
         self._applied = (0.0, 0.0, False)  # torques applied in the last step, saturated flag
+        self._stop = (None, 0.0)           # (state, its stop torque) of the last step: derived
 
     def _initialize(self):
         p = self.params(PlantParams)
@@ -92,6 +99,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"{physical_bound_violation(x, tau_st)}; the step was not "
                              f"committed")
         self._x, self._applied = x, (tau1, tau2, sat)
+        self._stop = (x, tau_st)  # the outputs' tau_st of this very state (not recomputed)
 
     def _check_state_attrs(self, attrs):
         x, applied = attrs["_x"], attrs["_applied"]
@@ -109,9 +117,9 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         x = self._x if self._x is not None else tuple(
             getattr(self.params(PlantSetup), n) for n in _START)
         th1, th2, dth1, dth2 = x
-        out = dict(zip(_STATE, x))
-        out["tau_st"] = stop_torque(th2, dth2, p)
+        state, tau_st = self._stop
+        if state is not x:  # a restored or initial state: not the one the last step made
+            tau_st = stop_torque(th2, dth2, p)
         _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
-        out["v_head"], out["v_head_x"] = math.hypot(vx, vy), vx
-        out["tau1_applied"], out["tau2_applied"], out["saturated"] = self._applied
-        return out
+        # a tuple in PLANT_OUTPUTS order (no mapping built per step)
+        return (th1, th2, dth1, dth2, tau_st, math.hypot(vx, vy), vx) + self._applied
