@@ -653,10 +653,16 @@ class GlueSlave(Fmi2Slave):
         return list(plan[0](self._out if self._out is not None else self.outputs()))
 
     def get_integer(self, vrs):
-        return self._get(vrs, Integer)
+        plan = self._get_plans.get((Integer, tuple(vrs)))
+        if plan is None:
+            return self._get(vrs, Integer)
+        return list(map(int, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_boolean(self, vrs):
-        return self._get(vrs, Boolean)
+        plan = self._get_plans.get((Boolean, tuple(vrs)))
+        if plan is None:
+            return self._get(vrs, Boolean)
+        return list(map(bool, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_string(self, vrs):
         return self._get(vrs, String)
