@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 
@@ -23,23 +24,34 @@ def _quiet(*_args, **_kw):
 
 
 def run_one(sc, plant_fmu, controller_fmu) -> dict:
-    """Plan (planned mode) and co-simulate ``sc``; a dict of the swing's metrics, the plan,
-    the seconds spent planning and co-simulating, and ``error`` (None on success)."""
+    """Plan (planned mode) and co-simulate ``sc``; a dict of the swing's metrics
+    (:class:`rigs.metrics.SwingMetrics` fields, when the swing ran), ``v_x``, ``E_margin``,
+    ``plan``, ``rows``, ``seconds_plan``, ``seconds_cosim`` and ``error`` (None on success,
+    else the planner's or the co-simulation's message: never raises for one swing)."""
     from .master import cosimulate
     from .metrics import swing_metrics
     from .scenarios import fmu_parameters, plan
 
     t0 = time.perf_counter()
-    plan(sc, log=_quiet)
+    try:
+        plan(sc, log=_quiet)
+    except Exception as exc:  # noqa: BLE001 - one failed member must not end the campaign
+        return dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=dict(sc.plan),
+                    error=f"planner: {type(exc).__name__}: {exc}", rows=0,
+                    seconds_plan=time.perf_counter() - t0, seconds_cosim=0.0)
     t1 = time.perf_counter()
     pp, cp = fmu_parameters(sc)
-    res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
-                     controller_params=cp)
+    try:
+        res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
+                         controller_params=cp)
+        error, data = res.error, res.data
+    except Exception as exc:  # noqa: BLE001 - e.g. MasterError for a bad set-up
+        error, data = f"co-simulation: {type(exc).__name__}: {exc}", ()
     t2 = time.perf_counter()
-    out = dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=dict(sc.plan), error=res.error,
-               rows=len(res.data), seconds_plan=t1 - t0, seconds_cosim=t2 - t1)
-    if res.error is None and len(res.data) >= 2:
-        m = swing_metrics(res.data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
+    out = dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=dict(sc.plan), error=error,
+               rows=len(data), seconds_plan=t1 - t0, seconds_cosim=t2 - t1)
+    if error is None and len(data) >= 2:
+        m = swing_metrics(data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
         out.update(m.as_dict())
     return out
 
@@ -72,6 +84,9 @@ def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=No
     size = math.ceil(len(scenarios) / processes)
     chunks = [(scenarios[i:i + size], plant_fmu, controller_fmu)
               for i in range(0, len(scenarios), size)]
-    with multiprocessing.get_context("spawn").Pool(len(chunks)) as pool:
-        parts = pool.map(_run_chunk, chunks, chunksize=1)
+    # concurrent.futures, not multiprocessing.Pool: a worker that dies (e.g. cannot import
+    # the caller's __main__) raises BrokenProcessPool here instead of being respawned forever
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=len(chunks), mp_context=ctx) as pool:
+        parts = list(pool.map(_run_chunk, chunks))
     return [r for part in parts for r in part]

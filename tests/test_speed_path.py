@@ -91,3 +91,23 @@ def test_lean_loop_interrupted_keeps_rows(built_fmus, tmp_path, stop_at):
     m1, m2 = sc.pm.tau1_max, sc.pm.tau2_max
     assert r.data["tau1"][-1] == min(max(r.data["tau1_cmd"][-1], -m1), m1)
     assert r.data["tau2"][-1] == min(max(r.data["tau2_cmd"][-1], -m2), m2)
+
+
+def test_run_many_same_swings_on_two_processes(built_fmus):
+    from rigs.throughput import run_many
+
+    def scenarios():
+        return [paper_scenario("planned", v_x=v, t_end=1.5) for v in (25.0, 27.0)]
+
+    kw = dict(plant_fmu=built_fmus["plant"], controller_fmu=built_fmus["controller"])
+    one = run_many(scenarios(), 1, **kw)
+    two = run_many(scenarios(), 2, **kw)
+    assert [r["v_x"] for r in two] == [25.0, 27.0]  # results in the scenarios' order
+    for a, b in zip(one, two):
+        assert a["error"] is None and b["error"] is None
+        # the same planned swing in another process: same plan and impact, bit for bit
+        assert a["E_margin"] == b["E_margin"] and a["vx_impact"] == b["vx_impact"]
+        # the planner met its tolerance (2e-3 relative) for the requested speed
+        assert abs(a["vx_impact"] / a["v_x"] - 1.0) < 5e-3
+    with pytest.raises(ValueError, match="processes = 0"):
+        run_many(scenarios(), 0, **kw)
