@@ -66,6 +66,16 @@ Contract for a C shim in front of this (``native/``): an ``fmi2Error`` message l
 a call means the Python side refused that call and kept its state, so the shim may return
 ``fmi2Error`` for it. The checks here hold on their own without a shim.
 
+Each check once, where it is cheapest (issue 13): at instantiate the instance asks
+:func:`shim_in_front` whether the shim is its front end. If so, the per-step calls skip
+what the shim has already checked: ``setReal`` of inputs stores the (finite, in-range)
+values as they come, ``doStep`` does not look at the step size and communication point
+again (its own refusals, not initialized or a pending rejection, stay). Everything else
+(parameters, unknown references, outputs' finiteness, FMU state) is checked as before, and
+without the shim (plain pythonfmu build) every check above runs: the same statuses and
+messages either way. Reads and writes of a list of value references are planned once
+(positions, names) and then need one dict lookup per call.
+
 Messages are FMI logger *format* strings, so a literal ``%`` is written as ``%%``.
 """
 
