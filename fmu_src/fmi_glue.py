@@ -66,14 +66,27 @@ Contract for a C shim in front of this (``native/``): an ``fmi2Error`` message l
 a call means the Python side refused that call and kept its state, so the shim may return
 ``fmi2Error`` for it. The checks here hold on their own without a shim.
 
+Each check once, where it is cheapest (issue 13): at instantiate the instance asks
+:func:`shim_in_front` whether the shim is its front end. If so, the per-step calls skip
+what the shim has already checked: ``setReal`` of inputs stores the (finite, in-range)
+values as they come, ``doStep`` does not look at the step size and communication point
+again (its own refusals, not initialized or a pending rejection, stay). Everything else
+(parameters, unknown references, outputs' finiteness, FMU state) is checked as before, and
+without the shim (plain pythonfmu build) every check above runs: the same statuses and
+messages either way. Reads and writes of a list of value references are planned once
+(positions, names) and then need one dict lookup per call.
+
 Messages are FMI logger *format* strings, so a literal ``%`` is written as ``%%``.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
+import os
 import struct
+import sys
 import zlib
 from abc import abstractmethod
 from functools import partial
@@ -178,6 +191,36 @@ def state_from_bytes(data):
         return InvalidState(invalid=f"the payload does not decode: {type(exc).__name__}")
 
 
+def shim_in_front(resources, model_identifier: str) -> bool:
+    """Whether golfrig's C shim (``native/``) is the FMI front end of an instance of
+    ``model_identifier`` whose resources folder is ``resources``: the FMU's build record
+    says it was shimmed, pythonfmu's own library lies beside the shim as
+    ``<id>_pythonfmu.so``, and the shim, ``binaries/linux64/<id>.so`` of the same folder,
+    is loaded in this process (``dlopen`` with ``RTLD_NOLOAD``: nothing is loaded here) and
+    is not pythonfmu's library (it does not export ``finalizePythonInterpreter``). Then
+    every call reaching the Python side went through the shim's checks of value
+    references, types, finiteness, ranges and the FMI state. Never raises; False when in
+    doubt (the Python side then keeps every check)."""
+    if not resources or not sys.platform.startswith("linux") or not model_identifier:
+        return False
+    try:
+        res = os.fspath(resources)
+        if res.startswith("file://"):
+            res = res[len("file://"):]
+        res = os.path.normpath(res)
+        lib_dir = os.path.join(os.path.dirname(res), "binaries", "linux64")
+        shim = os.path.join(lib_dir, f"{model_identifier}.so")
+        if not os.path.isfile(os.path.join(lib_dir, f"{model_identifier}_pythonfmu.so")):
+            return False
+        with open(os.path.join(res, "golfrig_build.txt"), encoding="utf-8") as f:
+            if "shim = true" not in f.read():
+                return False
+        lib = ctypes.CDLL(shim, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # OSError: not loaded
+        return hasattr(lib, "fmi2DoStep") and not hasattr(lib, "finalizePythonInterpreter")
+    except Exception:  # noqa: BLE001 - never let an exception reach pythonfmu's wrapper
+        return False
+
+
 class GlueSlave(Fmi2Slave):
     """Base class of golfrig's FMU classes: variables, checks, lazy outputs, FMU state.
 
@@ -225,6 +268,13 @@ class GlueSlave(Fmi2Slave):
         self._initialized = False
         self._time = 0.0                        # end of the last successful step [s]
         self._n_steps = 0                       # successful doStep calls
+        self._pick_inputs = lambda values: ()
+        self._pick_outputs = lambda res: ()
+        self._get_plans: dict = {}  # (kind, value references) -> (picker, conversion)
+        self._set_plans: dict = {}  # Real value references -> input names
+        # the C shim checks every call before the Python side sees it (see shim_in_front):
+        # then the hot path (input setters, doStep) does not check again
+        self._shim = shim_in_front(self.resources, type(self).__name__)
 
     # ----------------------------------------------------------------- registration
     def register_parameters(self, table, prefix: str = "", fixed=()) -> None:
@@ -259,6 +309,9 @@ class GlueSlave(Fmi2Slave):
             if _KIND[s.type] is Real:
                 self._real_input_vr[len(self.vars) - 1] = s.name
         self._input_names += tuple(s.name for s in signals)
+        names = self._input_names
+        self._pick_inputs = (itemgetter(*names) if len(names) > 1
+                             else lambda values: tuple(values[n] for n in names))
 
     def register_outputs(self, signals) -> None:
         """Register outputs (initial = calculated); reads go through :meth:`outputs`."""
@@ -280,6 +333,9 @@ class GlueSlave(Fmi2Slave):
         reals = self._real_outputs
         self._pick_reals = (itemgetter(*reals) if len(reals) > 1
                             else lambda out: tuple(out[i] for i in reals))
+        names = self._output_names
+        self._pick_outputs = (itemgetter(*names) if len(names) > 1
+                              else lambda res: tuple(res[n] for n in names))
 
     # ----------------------------------------------------------------- access
     def interface(self) -> dict[str, dict]:
@@ -319,8 +375,7 @@ class GlueSlave(Fmi2Slave):
 
     def inputs(self) -> tuple:
         """Current input values in registration order."""
-        v = self._values
-        return tuple(v[n] for n in self._input_names)
+        return self._pick_inputs(self._values)
 
     def outputs(self) -> tuple:
         """Output values in registration order, recomputed if stale.
@@ -331,8 +386,15 @@ class GlueSlave(Fmi2Slave):
         if self._out is None:
             err = None
             try:
-                out = tuple(map(self._compute_outputs().__getitem__, self._output_names))
-                if not all(map(math.isfinite, self._pick_reals(out))):
+                res = self._compute_outputs()
+                out = res if type(res) is tuple else self._pick_outputs(res)
+                if len(out) != len(self._output_names):
+                    raise ValueError(f"{len(out)} outputs computed, "
+                                     f"{len(self._output_names)} registered")
+                # the sum of finite numbers is finite unless it overflows: check one by one
+                # only then (or when one is not finite)
+                if not math.isfinite(sum(self._pick_reals(out))) \
+                        and not all(map(math.isfinite, self._pick_reals(out))):
                     i = next(i for i in self._real_outputs if not math.isfinite(out[i]))
                     name = self._output_names[i]
                     err = (f"output {name} = {out[i]!r} {self._units[name]} is not finite "
@@ -364,7 +426,8 @@ class GlueSlave(Fmi2Slave):
     # ----------------------------------------------------------------- subclass hooks
     @abstractmethod
     def _compute_outputs(self):
-        """Mapping output name -> value for the current state, inputs and parameters."""
+        """Mapping output name -> value for the current state, inputs and parameters, or
+        a plain tuple of the values in registration order (no mapping to build)."""
 
     @abstractmethod
     def _step(self, current_time: float, step_size: float) -> None:
@@ -450,7 +513,23 @@ class GlueSlave(Fmi2Slave):
         self._initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal."""
+        """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal.
+
+        With the C shim in front (:func:`shim_in_front`) the step size and communication
+        point were checked there (finite, h > 0, t = the end of the last step), so only
+        this side's own refusals (not initialized, a pending rejection) are looked at.
+        """
+        if self._shim and self._initialized and not self._rejected:
+            try:
+                self._step(current_time, step_size)
+            except Exception as exc:  # never let an exception reach pythonfmu's wrapper
+                self._error(f"doStep(t = {current_time!r} s, h = {step_size!r} s) failed, "
+                            f"state unchanged: {type(exc).__name__}: {exc}")
+                return False
+            self._n_steps += 1
+            self._time = current_time + step_size
+            self._out = None
+            return True
         problem = None
         if not self._initialized:
             problem = "doStep called before a successful exitInitializationMode"
@@ -480,16 +559,40 @@ class GlueSlave(Fmi2Slave):
         return True
 
     # value access: never raise (an exception would be fmi2Fatal, see module docstring)
-    def _get(self, vrs, kind):
+    def _get_plan(self, vrs, kind):
+        """``(picker, conversion)`` for reading the outputs ``vrs`` of ``kind`` from the
+        output tuple, or None if one of them is not such an output (made once per list of
+        references; the master reads the same lists every step)."""
         pos_of = self._out_pos.get(kind)
-        if pos_of is not None:  # fast path of the per-step calls: outputs only
-            try:
-                pos = [pos_of[vr] for vr in vrs]
-            except (KeyError, TypeError):
-                pos = None
-            if pos is not None:
-                out, conv = self.outputs(), _CONVERT[kind]
-                return [conv(out[i]) for i in pos]
+        if pos_of is None:
+            return None
+        try:
+            pos = [pos_of[vr] for vr in vrs]
+        except (KeyError, TypeError):
+            return None
+        if not pos:
+            return None
+        if len(pos) == 1:
+            i = pos[0]
+
+            def pick(out):
+                return (out[i],)
+        else:
+            pick = itemgetter(*pos)
+        # Real outputs are finite numbers (checked in outputs()); pythonfmu converts them
+        return pick, (None if kind is Real else _CONVERT[kind])
+
+    def _get(self, vrs, kind):
+        key = (kind, tuple(vrs))
+        plan = self._get_plans.get(key)
+        if plan is None:
+            plan = self._get_plan(vrs, kind)
+            if plan is not None:
+                self._get_plans[key] = plan
+        if plan is not None:  # fast path of the per-step calls: outputs only
+            out = self._out if self._out is not None else self.outputs()
+            pick, conv = plan
+            return list(pick(out)) if conv is None else list(map(conv, pick(out)))
         conv, out = _CONVERT[kind], []
         for vr in vrs:
             var = self.vars.get(vr)
@@ -500,19 +603,46 @@ class GlueSlave(Fmi2Slave):
                 out.append(_NULL[kind])
         return out
 
+    def _set_plan(self, vrs):
+        """Input names of the Real value references ``vrs``, or None if one is not a Real
+        input (made once per list of references)."""
+        try:
+            names = tuple(self._real_input_vr[vr] for vr in vrs)
+        except (KeyError, TypeError):
+            return None
+        return names or None
+
     def _set(self, vrs, values, kind):
-        if kind is Real:  # fast path of the per-step calls: finite floats to Real inputs
-            names = self._real_input_vr
-            try:
-                batch = [(names[vr], float(v)) for vr, v in zip(vrs, values, strict=True)]
-            except (KeyError, TypeError, ValueError):
-                batch = None
-            if batch is not None and all(math.isfinite(v) for _, v in batch):
-                for name, v in batch:
-                    self._accept(name, v)
-                if self.OUTPUTS_DEPEND_ON_INPUTS:
-                    self._out = None
-                return
+        if kind is Real:  # fast path of the per-step calls: floats to Real inputs
+            key = tuple(vrs)
+            names = self._set_plans.get(key)
+            if names is None:
+                names = self._set_plan(key)
+                if names is not None:
+                    self._set_plans[key] = names
+            if names is not None and len(names) == len(values):
+                vals = self._values
+                if self._shim:  # the shim let only finite Reals through
+                    for name, v in zip(names, values):
+                        vals[name] = v
+                    done = True
+                else:
+                    try:
+                        batch = [float(v) for v in values]
+                    except (TypeError, ValueError):
+                        batch = None
+                    done = batch is not None and all(map(math.isfinite, batch))
+                    if done:
+                        for name, v in zip(names, batch):
+                            vals[name] = v
+                if done:
+                    rejected = self._rejected
+                    if rejected:  # a valid value of a rejected input clears its rejection
+                        for name in names:
+                            rejected.pop(name, None)
+                    if self.OUTPUTS_DEPEND_ON_INPUTS:
+                        self._out = None
+                    return
         for vr, value in zip(vrs, values):
             var = self.vars.get(vr)
             if isinstance(var, kind):
@@ -526,19 +656,38 @@ class GlueSlave(Fmi2Slave):
         return (f"{op}{kind.__name__}: valueReference {vr!r}{what} is not a {kind.__name__} "
                 f"variable of {self.modelName}; allowed references: {valid}")
 
+    # the per-step calls: a plan made once per list of references, then no further lookups
     def get_real(self, vrs):
-        return self._get(vrs, Real)
+        plan = self._get_plans.get((Real, tuple(vrs)))
+        if plan is None:
+            return self._get(vrs, Real)
+        return list(plan[0](self._out if self._out is not None else self.outputs()))
 
     def get_integer(self, vrs):
-        return self._get(vrs, Integer)
+        plan = self._get_plans.get((Integer, tuple(vrs)))
+        if plan is None:
+            return self._get(vrs, Integer)
+        return list(map(int, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_boolean(self, vrs):
-        return self._get(vrs, Boolean)
+        plan = self._get_plans.get((Boolean, tuple(vrs)))
+        if plan is None:
+            return self._get(vrs, Boolean)
+        return list(map(bool, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_string(self, vrs):
         return self._get(vrs, String)
 
     def set_real(self, vrs, values):
+        if self._shim and not self._rejected:  # shim-checked finite Reals: just store them
+            names = self._set_plans.get(tuple(vrs))
+            if names is not None and len(names) == len(values):
+                vals = self._values
+                for name, v in zip(names, values):
+                    vals[name] = v
+                if self.OUTPUTS_DEPEND_ON_INPUTS:
+                    self._out = None
+                return
         self._set(vrs, values, Real)
 
     def set_integer(self, vrs, values):
