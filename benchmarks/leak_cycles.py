@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -32,22 +31,16 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET_MB = 2.0  # growth allowed per 1000 cycles [MB]
 
 
-def rss_bytes() -> int:
-    """Resident set size of this process [B]."""
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def map_count() -> int:
-    """Number of memory mappings of this process."""
-    with open("/proc/self/maps") as f:
-        return sum(1 for _ in f)
 
 
 def measure(fmu: str, cycles: int, warmup: int, same_name: bool = False) -> dict:
     """Run the cycles in this process; return RSS [B] and map count before/after."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
+
+    from rigs.procstat import map_count, rss_bytes
 
     unzipped = extract(fmu)
     md = read_model_description(unzipped)

@@ -20,7 +20,6 @@ assertion in the suite; ``tests/test_soak.py`` bounds a short run).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -30,21 +29,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import build_fmus  # noqa: E402
 from rigs.master import cosimulate  # noqa: E402
+from rigs.procstat import map_count, rss_bytes  # noqa: E402
 from rigs.scenarios import fmu_parameters, paper_scenario  # noqa: E402
 
 TARGET_MB = 20.0  # RSS growth allowed after the warm-up [MB]
 
 
-def rss_bytes() -> int:
-    """Resident set size of this process [B]."""
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def map_count() -> int:
-    """Number of memory mappings of this process (lines of /proc/self/maps)."""
-    with open("/proc/self/maps") as f:
-        return sum(1 for _ in f)
 
 
 def map_limit() -> int | None:

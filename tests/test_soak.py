@@ -10,13 +10,13 @@ this test runs 300 and bounds the growth.
 
 from __future__ import annotations
 
-import os
 import zipfile
 
 import numpy as np
 
 from rigs.fmu_cache import FmuCache
 from rigs.master import Slave, cosimulate
+from rigs.procstat import map_count, rss_bytes
 from rigs.scenarios import fmu_parameters, paper_scenario
 
 H = 1e-3
@@ -25,14 +25,8 @@ WARMUP = 30   # swings before the baseline (first loads, allocator and shim pool
 SWINGS = 300
 
 
-def _rss() -> int:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def _maps() -> int:
-    with open("/proc/self/maps") as f:
-        return sum(1 for _ in f)
 
 
 def _params():
@@ -53,10 +47,10 @@ def test_300_swings_keep_rss_and_map_count_flat(built_fmus):
     first = swing()
     for _ in range(WARMUP - 1):
         swing()
-    rss0, maps0 = _rss(), _maps()
+    rss0, maps0 = rss_bytes(), map_count()
     for _ in range(SWINGS):
         last = swing()
-    d_rss, d_maps = _rss() - rss0, _maps() - maps0
+    d_rss, d_maps = rss_bytes() - rss0, map_count() - maps0
     # the same swing gives the same rows, bit for bit (no state carried over by the
     # reused, reset instances)
     assert last.tobytes() == first.tobytes()
