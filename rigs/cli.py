@@ -29,7 +29,7 @@ from fmu_src.params import BY_NAME, CONTROLLER_TABLE, PLANT_TABLE, ParameterErro
 from .atomic import OutputBusy, OutputError, atomic_write_text, folder_lock, writable_dir
 from .hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
 from .interrupts import StopRequest, Terminated, exit_code, signal_name
-from .master import MasterError
+from .master import COUPLINGS, MasterError
 from .requirements import failures, format_verdicts
 
 #: Exit status of a swing that ran to its end but failed one or more requirements.
@@ -122,6 +122,9 @@ def _check_plant_options(args) -> None:
     """The plant and HIL options, checked before any work (ValueError names the option)."""
     from .hil import wire
 
+    if args.plant == "hil" and args.coupling != "gauss-seidel":
+        raise ValueError(f"--coupling {args.coupling}: a hardware link steps at the robot's "
+                         f"tick with the command of the state it returned (gauss-seidel)")
     if args.plant == "hil":
         from .hil.link import LinkConfig
         try:
@@ -260,7 +263,7 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
                             mapping=mapping, realtime=realtime,
                             plant_params_override=stub_params,
                             progress=None if args.quiet else progress_printer(),
-                            should_stop=stop)
+                            should_stop=stop, coupling=args.coupling)
         except MasterError as e:
             print(f"golfrig swing: {e}", file=sys.stderr)
             if args.plant not in ("golfrig", "hil") and not args.mapping:
@@ -483,6 +486,12 @@ def build_parser() -> argparse.ArgumentParser:
                    "check and the short open-loop probe run before the co-simulation (by "
                    "default a plant that fails `golfrig check-plant --probe` stops the run, "
                    "exit 1)")
+    s.add_argument("--coupling", choices=COUPLINGS, default="gauss-seidel",
+                   help="the master's coupling order: gauss-seidel (default: the plant gets "
+                   "the command of the state it just output) or jacobi (every FMU steps on "
+                   "the others' last outputs, one step of input delay: what SSP tools and "
+                   "libcosim run, so a --ssp package reproduces a jacobi run's numbers); "
+                   "the planner plans for gauss-seidel")
     s.add_argument("--ssp", metavar="FILE", default=None, help="also write the run as an "
                    "SSP 1.0 package (.ssp: both FMUs, the connections, the run's parameters "
                    "with the planned E_margin) that other SSP tools open; written after "

@@ -168,8 +168,11 @@ class SwingReport:
 
 def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=True,
               mapping=None, plant_params_override=None, realtime=False, progress=None,
-              log=print, should_stop=None) -> SwingReport:
+              log=print, should_stop=None, coupling="gauss-seidel") -> SwingReport:
     """Plan (planned mode), co-simulate, measure, write CSV and figures.
+
+    ``coupling``: the master's coupling order (:data:`rigs.master.COUPLINGS`; "jacobi" is
+    what SSP tools and libcosim run: one step of input delay).
 
     ``should_stop``: callable ``() -> bool`` passed to :func:`rigs.master.cosimulate`; when
     it turns true the co-simulation stops at its next step (rows so far kept and written)
@@ -188,7 +191,7 @@ def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=Tr
         res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
                          controller_params=cp, mapping=mapping, realtime=realtime,
                          out_csv=(out / "swing.csv") if out else None, progress=progress,
-                         should_stop=should_stop)
+                         should_stop=should_stop, coupling=coupling)
     wall = time.perf_counter() - t0
     io = getattr(res, "seconds", {}).get("csv", 0.0)
     wall -= io  # the co-simulation's own time; the CSV write is reported as I/O

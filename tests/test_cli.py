@@ -61,6 +61,7 @@ def _vendor_file(tmp_path):
      ["--hil-max-rtt", "max_rtt = 0.0 s", "[0.0001, 60.0]"]),
     (["--plant", "hil", "--hil-max-late-steps", "-1"],
      ["--hil-max-late-steps", "max_late_steps = -1", "[0, 1000000]"]),
+    (["--plant", "hil", "--coupling", "jacobi"], ["--coupling jacobi", "gauss-seidel"]),
     (["--param", "l1=9"], ["--param", "l1 = '9' m", "[0.05, 5.0]"]),
     (["--param", "arm=1"], ["--param", "'arm' is not a plant parameter", "l1"]),
     (["--model-param", "d1=nan"], ["--model-param", "d1 = 'nan'", "[0.0, 100.0]"]),

@@ -28,6 +28,7 @@ from rigs.cli import EXIT_REQUIREMENTS, main
 from rigs.mapping import load_mapping
 from rigs.master import cosimulate
 from rigs.metrics import impact
+from rigs.results import read_csv
 from rigs.scenarios import fmu_parameters, paper_scenario
 
 HERE = Path(__file__).resolve().parent
@@ -187,3 +188,15 @@ def test_ssp_option_errors(built_fmus, tmp_path, capsys):
     rc = main(["swing", "--ssp", str(tmp_path), "--out", str(tmp_path / "o"), "--fmu-dir",
                str(built_fmus["plant"].parent)])
     assert rc == 2 and "is a folder" in capsys.readouterr().err
+
+
+def test_libcosim_runs_the_package_to_the_swings_own_numbers(built_fmus, tmp_path, capsys):
+    # issue 12: `golfrig swing --coupling jacobi --ssp` writes the package of the very run
+    # it makes; an SSP tool (libcosim) steps all FMUs side by side, as that run does
+    ssp, meta = _swing_ssp(capsys, built_fmus, tmp_path, "--coupling", "jacobi")
+    d = read_csv(tmp_path / "out" / "swing.csv")
+    v_swing = _impact(d["time"], d["theta"], d["v_head"])
+    v, em, _ = _libcosim(ssp)
+    assert em == meta["plan"]["E_margin"]
+    # same FMUs, same coupling and timing: only round-off may differ (measured ~6e-14)
+    assert abs(v - v_swing) < 1e-9
