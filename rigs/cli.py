@@ -98,12 +98,22 @@ def ensure_fmus(fmu_dir: Path, force=False, log=print) -> dict:
 def cmd_build(args) -> int:
     try:
         out = writable_dir(args.out, "--out")
-    except OutputError as e:
+        if args.ssp:
+            from .atomic import writable_file
+            from .scenarios import paper_scenario
+            writable_file(args.ssp, "--ssp")
+            sc = paper_scenario("planned", v_x=args.v_x, variant=args.variant)
+    except (OutputError, ParameterError, ValueError) as e:
         print(f"golfrig build: {e}", file=sys.stderr)
         return 2
     paths = ensure_fmus(out, force=args.force)
     for name, p in paths.items():
         print(f"{name}: {p}")
+    if args.ssp:  # the plan travels with the FMUs (issue 12)
+        from .scenarios import plan
+        from .ssp_export import swing_ssp
+        plan(sc)
+        print(f"SSP package: {swing_ssp(args.ssp, sc, paths['plant'], paths['controller'])}")
     return 0
 
 
@@ -525,6 +535,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default=str(DEFAULT_FMU_DIR),
                    help=f"output folder (default {DEFAULT_FMU_DIR}); checked writable first")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--ssp", metavar="FILE", default=None, help="also plan the planned swing "
+                   "(--v-x, --variant) and write it as an SSP 1.0 package (both FMUs, the "
+                   "connections, every parameter with the plan), as 'golfrig swing --ssp' does")
+    b.add_argument("--v-x", type=float, default=None, metavar="M/S",
+                   help=f"with --ssp: hitting speed (default {BY_NAME['v_x'].default} m/s)")
+    b.add_argument("--variant", choices=("light", "heavy"), default="light",
+                   help="with --ssp: the robot (default light)")
     b.set_defaults(func=cmd_build)
 
     for mod in ("stability", "check_plant", "hil.emulator", "hil.faults", "experiment"):

@@ -200,3 +200,18 @@ def test_libcosim_runs_the_package_to_the_swings_own_numbers(built_fmus, tmp_pat
     assert em == meta["plan"]["E_margin"]
     # same FMUs, same coupling and timing: only round-off may differ (measured ~6e-14)
     assert abs(v - v_swing) < 1e-9
+
+
+def test_build_writes_the_planned_package(built_fmus, tmp_path, capsys):
+    # issue 12 item 4: `golfrig build --ssp` plans the default swing and packages it with the
+    # FMUs: the same parameter sets as `golfrig swing --ssp` of that scenario
+    ssp = tmp_path / "build.ssp"
+    rc = main(["build", "--out", str(built_fmus["plant"].parent), "--ssp", str(ssp)])
+    capsys.readouterr()
+    assert rc == 0 and ssp.is_file()
+    sc = paper_scenario("planned")
+    ctrl = _ssv(ssp, "controller")
+    sc.pc = sc.pc._replace(**{k: ctrl[k] for k in ("E_margin", "dE_finish", "omega")})
+    pp, cp = fmu_parameters(sc)
+    assert _ssv(ssp, "plant") == pp and ctrl == cp  # every parameter of the planned run
+    assert ctrl["E_margin"] != 1.0  # planned, not the FMU's default
