@@ -136,6 +136,12 @@ def _check_plant_options(args) -> None:
         raise ValueError(f"--coupling {args.coupling}: a hardware link steps at the robot's "
                          f"tick with the command of the state it returned (gauss-seidel)")
     if args.plant == "hil":
+        unmodelled = [n for n, v in args.param or [] if n in ("motor_lag", "encoder_counts")
+                      and v != 0.0]
+        if unmodelled:  # the emulator's loop is plain RK4 on the robot's dynamics
+            raise ValueError(f"--param {unmodelled[0]}: the robot emulator does not model "
+                             f"the motor lag or the encoders (its loop is plain RK4); run "
+                             f"them on golfrig's plant (--plant golfrig)")
         from .hil.link import LinkConfig
         try:
             LinkConfig(**_link_limits(args))  # names the limit and its range

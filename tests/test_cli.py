@@ -62,6 +62,7 @@ def _vendor_file(tmp_path):
     (["--plant", "hil", "--hil-max-late-steps", "-1"],
      ["--hil-max-late-steps", "max_late_steps = -1", "[0, 1000000]"]),
     (["--plant", "hil", "--coupling", "jacobi"], ["--coupling jacobi", "gauss-seidel"]),
+    (["--plant", "hil", "--param", "motor_lag=0.002"], ["--param motor_lag", "emulator"]),
     (["--param", "l1=9"], ["--param", "l1 = '9' m", "[0.05, 5.0]"]),
     (["--param", "arm=1"], ["--param", "'arm' is not a plant parameter", "l1"]),
     (["--model-param", "d1=nan"], ["--model-param", "d1 = 'nan'", "[0.0, 100.0]"]),
