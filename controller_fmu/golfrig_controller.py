@@ -15,8 +15,10 @@ step without new inputs (or parameters) are the committed command of that step, 
 law applied again with it as the previous command. Built by ``build_fmus.py``.
 """
 
+import math
+
 from fmu_src import fmi_glue
-from fmu_src.control import ControlOutput, control_law, polynomial
+from fmu_src.control import control_law, polynomial
 from fmu_src.params import CONTROLLER_TABLE, PLANT_TABLE, ControllerParams, PlantParams
 from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
 
@@ -35,7 +37,7 @@ class GolfrigController(fmi_glue.GlueSlave):
         for s in CONTROLLER_OUTPUTS
     }
 
-    STATE_ATTRS = ("_prev", "_last", "_pending")
+    STATE_ATTRS = ("_prev", "_last", "_fresh")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -45,28 +47,42 @@ class GolfrigController(fmi_glue.GlueSlave):
         self.register_inputs(CONTROLLER_INPUTS)
         self.register_outputs(CONTROLLER_OUTPUTS)
         self._prev = None  # (tau1, tau2, dt) commanded at the last step, or None
-        self._last = None  # (inputs, pc, pm, law output) of the last committed command
-        self._pending = None  # the same for the outputs computed most recently
+        self._last = None  # the outputs (CONTROLLER_OUTPUTS order) committed at the last step
 
     def _initialize(self):
-        self._prev = self._last = self._pending = None
+        self._prev = self._last = None
 
     def _compute_outputs(self):
+        if not self._fresh and self._last is not None:
+            # no input or parameter set since the last step: the command stays the one
+            # committed (a master that reads the outputs right after doStep, e.g. libcosim,
+            # sees the command of the step, not the law applied a second time); a repeated
+            # measurement that is set again is a new sample and gets the law (fix 5's ramp)
+            return dict(zip(_NAMES, self._last))
         pc = self.params(ControllerParams)
         pm = self.params(PlantParams, MODEL_PREFIX)
-        x = self.inputs()
-        last = self._last
-        if last is not None and last[0] == x and last[1] == pc and last[2] == pm:
-            # no new measurement since the last step: the command stays the one committed
-            # (a master that reads the outputs right after doStep, e.g. libcosim, sees the
-            # command of the step, not the law applied a second time to the same inputs)
-            return dict(zip(ControlOutput._fields, last[3]))
         poly = self.memo("polynomial", polynomial, pc, pm)
-        out = control_law(*x, pc, pm, poly, self._prev)
-        self._pending = (x, tuple(pc), tuple(pm), tuple(out))
-        return out._asdict()
+        return control_law(*self.inputs(), pc, pm, poly, self._prev)._asdict()
 
     def _step(self, current_time, step_size):
         out = self.require_outputs()  # a law that fails for the current inputs fails the step
         self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))
-        self._last = self._pending
+        self._last = tuple(float(v) for v in out)  # exactly the outputs it returned
+        self._fresh = False
+
+    def _check_state_attrs(self, attrs):
+        prev, last, fresh = attrs["_prev"], attrs["_last"], attrs["_fresh"]
+        if prev is not None and not (
+                isinstance(prev, tuple) and len(prev) == 3
+                and all(isinstance(v, float) and math.isfinite(v) for v in prev)
+                and prev[2] > 0.0):
+            return (f"_prev = {prev!r} is not None or (tau1 [N.m], tau2 [N.m], dt [s] > 0) "
+                    f"as finite floats")
+        if last is not None and not (
+                isinstance(last, tuple) and len(last) == len(_NAMES)
+                and all(isinstance(v, float) and math.isfinite(v) for v in last)):
+            return (f"_last = {last!r} is not None or {len(_NAMES)} finite floats (the "
+                    f"committed outputs {_NAMES})")
+        if not isinstance(fresh, bool):
+            return f"_fresh = {fresh!r} is not a bool"
+        return None

@@ -264,6 +264,7 @@ class GlueSlave(Fmi2Slave):
         self._rejected: dict[str, str] = {}     # variable -> message of a pending rejection
         self._cache: dict = {}                  # parameter-derived values (see memo)
         self._out = None                        # cached output tuple, None = stale
+        self._fresh = True                      # an input or parameter set since the last step
         self._out_error = None                  # message if computing the outputs failed
         self._initialized = False
         self._time = 0.0                        # end of the last successful step [s]
@@ -467,6 +468,7 @@ class GlueSlave(Fmi2Slave):
         self._accept(name, v)
         self._cache.clear()
         self._out = None
+        self._fresh = True
 
     def _set_input(self, name: str, value) -> None:
         unit = self._units[name]
@@ -480,6 +482,7 @@ class GlueSlave(Fmi2Slave):
                                f"(-inf, inf) {unit}; value kept at {self._values[name]!r} {unit}")
             return
         self._accept(name, v)
+        self._fresh = True
         if self.OUTPUTS_DEPEND_ON_INPUTS:
             self._out = None
 
@@ -640,6 +643,7 @@ class GlueSlave(Fmi2Slave):
                     if rejected:  # a valid value of a rejected input clears its rejection
                         for name in names:
                             rejected.pop(name, None)
+                    self._fresh = True
                     if self.OUTPUTS_DEPEND_ON_INPUTS:
                         self._out = None
                     return
@@ -685,6 +689,7 @@ class GlueSlave(Fmi2Slave):
                 vals = self._values
                 for name, v in zip(names, values):
                     vals[name] = v
+                self._fresh = True
                 if self.OUTPUTS_DEPEND_ON_INPUTS:
                     self._out = None
                 return

@@ -76,7 +76,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._x = None                    # (theta1, theta2, dtheta1, dtheta2) once initialized
         self._applied = (0.0, 0.0, False)  # torques applied in the last step, saturated flag
         self._lag = (0.0, 0.0)            # lagged motor torques [N.m] (motor_lag > 0)
-        self._stop = (None, 0.0)           # (state, its stop torque) of the last step: derived
+        self._stop = (None, None, 0.0)     # (state, params, its stop torque) of the last step
 
     def _initialize(self):
         p = self.params(PlantParams)
@@ -119,7 +119,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"{physical_bound_violation(x, tau_st)}; the step was not "
                              f"committed")
         self._x, self._applied, self._lag = x, (tau1, tau2, sat), lag
-        self._stop = (x, tau_st)  # the outputs' tau_st of this very state (not recomputed)
+        self._stop = (x, p, tau_st)  # the outputs' tau_st of this state with these parameters
 
     def _check_state_attrs(self, attrs):
         x, applied = attrs["_x"], attrs["_applied"]
@@ -141,8 +141,9 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         x = self._x if self._x is not None else tuple(
             getattr(self.params(PlantSetup), n) for n in _START)
         th1, th2, dth1, dth2 = x
-        state, tau_st = self._stop
-        if state is not x:  # a restored or initial state: not the one the last step made
+        state, sp, tau_st = self._stop
+        if state is not x or sp is not p:  # a restored or initial state, or a parameter set
+            # since the step (the glue rebuilds the parameter set then)
             tau_st = stop_torque(th2, dth2, p)
         _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
         m1, m2 = th1, th2

@@ -447,7 +447,7 @@ def _vendor_runs(fmu_path, m, resolved, h, log):
             runs[case] = rows
         except Exception as exc:  # noqa: BLE001 - an FMU failure is a finding
             if slave is not None:
-                slave.alive = False  # never call a failed instance again
+                slave.failed(exc)  # freed unless fatal (FMI 2.0), never stepped again
             msg = [ln for ln in log if " ERROR " in ln or " FATAL " in ln or " DISCARD " in ln]
             raise RuntimeError(f"{case} run: {msg[-1] if msg else exc}") from exc
         finally:

@@ -460,11 +460,13 @@ def build_parser() -> argparse.ArgumentParser:
         "of the paper's Figs. 6-11 to --out. Builds the FMUs first if missing or stale. "
         "--out and --fmu-dir are checked writable before any work; each file is written "
         "atomically, and a second run into an --out in use is refused (exit 2).",
-        epilog="Exit status: 0 success; 1 the run failed (an FMU error, or the planner did "
-        "not reach v_x); 2 bad usage or input, an unwritable --out/--fmu-dir or an --out "
-        "in use by another run; 130 SIGINT, 143 SIGTERM (the co-simulation stops at its "
-        "next step, the rows so far are kept in swing.csv, a robot emulator started for "
-        "the run is stopped and temporary folders are removed).")
+        epilog="Exit status: 0 every requirement met; 1 the run failed (an FMU error, a "
+        "vendor plant that fails its pre-check, or a robot the law cannot run on); 2 bad "
+        "usage or input, an unwritable --out/--fmu-dir or an --out in use by another run; "
+        "3 the swing ran but failed a requirement (PASS/FAIL lines); 130 SIGINT, 143 "
+        "SIGTERM (the co-simulation stops at its next step, the rows so far are kept in "
+        "swing.csv, a robot emulator started for the run is stopped and temporary folders "
+        "are removed).")
     s.add_argument("--mode", choices=("planned", "literal"), default="planned",
                    help="planned (default): the paper's law plus golfrig's documented fixes; "
                    "literal: the paper's law exactly")

@@ -29,6 +29,7 @@ as read-only by everything that uses them.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import hashlib
 import os
 import shutil
@@ -76,6 +77,7 @@ class FmuCache:
 
     def __init__(self, root=None):
         self._root_arg = None if root is None else Path(root)
+        self._made_root = False  # close() removes the caller-given root only if it made it
         self._root: Path | None = None
         self._lock = threading.Lock()
         self._by_stat: dict[tuple, ExtractedFmu] = {}
@@ -105,7 +107,8 @@ class FmuCache:
                 if self._root is None:
                     if self._root_arg is None:
                         self._root = Path(tempfile.mkdtemp(prefix=ROOT_PREFIX))
-                    else:
+                    else:  # the caller's folder: close() removes only what it made
+                        self._made_root = not self._root_arg.exists()
                         self._root_arg.mkdir(parents=True, exist_ok=True)
                         self._root = self._root_arg
                 folder = tempfile.mkdtemp(prefix=f"{path.stem}_", dir=self._root)
@@ -131,10 +134,21 @@ class FmuCache:
             if os.getpid() != self._pid:
                 return  # a forked child: the folders belong to the parent
             root, self._root = self._root, None
+            made = [Path(e.dir) for e in self._by_hash.values()]
             self._by_stat.clear()
             self._by_hash.clear()
-        if root is not None:
+        if root is None:
+            return
+        if self._root_arg is None:  # a temp folder of its own: all of it
             shutil.rmtree(root, ignore_errors=True)
+            return
+        for d in made:  # a caller's folder: only the extraction folders made in it
+            folder = d if d.parent == root else next(
+                (p for p in d.parents if p.parent == root), d)
+            shutil.rmtree(folder, ignore_errors=True)
+        if self._made_root:
+            with contextlib.suppress(OSError):  # left in place if anything else is there
+                root.rmdir()
 
     def _after_fork(self) -> None:
         self._lock = threading.Lock()  # the parent's lock may have been held at fork time

@@ -619,9 +619,11 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         if health:
             extra = np.zeros(n_steps + 1, dtype=[("time", "f8")] + [(n, "f8") for n in health])
             hbuf = extra.view(np.float64).reshape(n_steps + 1, 1 + len(health))
-        # parameters
+        # parameters (role: who is blamed, and stopped, if a call fails)
+        role = "controller"
         for name, value in (controller_params or {}).items():
             C.set(name, value)
+        role = "plant"
         for name, value in (plant_params or {}).items():
             P.set(name, value)
         if mapping is not None:
@@ -650,7 +652,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         pm = make_params(PlantParams, **model)
 
         P.initialize(t0, t_end)
+        role = "controller"
         C.initialize(t0, t_end)
+        role = "plant"
 
         out_names = [outs[s.name].name for s in CONTROLLER_INPUTS]
         out_lin = [(outs[s.name].scale, outs[s.name].offset) for s in CONTROLLER_INPUTS]

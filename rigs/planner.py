@@ -12,9 +12,11 @@ Python):
 * :func:`plan_swing` wraps it: for each finish level ``dE_finish`` of a short ladder
   (the finish damping K_ef * dE_finish against the energy tracking of Fig. 10) it plans
   ``E_margin``, simulates the whole swing and judges it with
-  :func:`rigs.requirements.evaluate`; it returns the first plan that meets every
-  requirement (shoulder range included), else the first that meets all but the shoulder
-  range, else the one with the fewest failures, with its verdicts;
+  :func:`rigs.requirements.evaluate`; when the backswing leaves the shoulder range it
+  repeats that at a faster target oscillator ``omega`` (:data:`OMEGA_LADDER`: a shorter
+  backswing for the same hitting speed); it returns the first plan that meets every
+  requirement (shoulder range included), else the one with the fewest failures other
+  than the shoulder range, then the fewest in all, with its verdicts;
 * :func:`speed_frontier` bisects v_x for the highest speed whose plan meets every
   requirement, shoulder range included (issue 10 item 3).
 """

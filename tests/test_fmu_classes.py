@@ -428,3 +428,46 @@ def test_garbage_state_bytes_are_refused_and_the_instance_stays_usable():
     restored = GolfrigPlant._fmu_state_from_bytes(valid)
     plant.s._set_fmu_state(restored)  # and a valid state still restores
     assert plant.s._get_fmu_state()["n_steps"] == 1 and not isinstance(restored, InvalidState)
+
+
+# ----------------------------------------------------------- review findings (session 2)
+def test_a_repeated_measurement_set_again_keeps_the_slew_ramp():
+    # a plant that reports the same state twice (a held HIL sample, a robot at rest) is a
+    # new sample each time it is set: the law runs again with its previous command, so the
+    # slew-limited command keeps ramping exactly as the sampled reference's does (fix 5)
+    ctrl = Handle(GolfrigController, **_model_kwargs(tau1_rate_max=100.0, tau2_rate_max=100.0))
+    pc = controller_params()
+    pm = plant_params(tau1_rate_max=100.0, tau2_rate_max=100.0)
+    poly = polynomial(pc, pm)
+    xa, xb = (-0.5, -0.3, -2.0, 1.0), (-0.6, -0.2, -2.5, 1.5)
+    prev, h = None, 1e-3
+    for k, x in enumerate([xa, xb, xb, xb]):
+        ctrl.set(**dict(zip(STATE, x)))
+        got = ctrl.get("tau1", "tau2")
+        law = control_law(*x, pc, pm, poly, prev)
+        assert got == [law.tau1, law.tau2], k  # the same function, the same state: exact
+        assert ctrl.s.do_step(k * h, h)
+        prev = (law.tau1, law.tau2, h)
+    # read again after the step without setting anything: the committed command
+    assert ctrl.get("tau1", "tau2") == [prev[0], prev[1]]
+
+
+def test_stop_torque_output_follows_a_stop_parameter_set_between_steps():
+    plant = Handle(GolfrigPlant, theta2_0=2.2, dtheta2_0=1.0)  # inside the CCW stop
+    assert plant.s.do_step(0.0, 1e-3)
+    plant.set(c_stop=5.0, ccw_b0=0.005)  # tunable: the output must use the new values
+    x = plant.get(*STATE)
+    want = stop_torque(x[1], x[3], plant_params(c_stop=5.0, ccw_b0=0.005))
+    assert plant.get("tau_st") == [want]  # the same function of the same state: exact
+
+
+def test_a_restored_controller_state_with_a_bad_previous_command_is_refused():
+    ctrl = Handle(GolfrigController)
+    ctrl.set(**dict(zip(STATE, (-0.5, -0.3, -2.0, 1.0))))
+    assert ctrl.s.do_step(0.0, 1e-3)
+    good = ctrl.s._get_fmu_state()
+    bad = json.loads(json.dumps(good))
+    bad["attrs"]["_prev"] = ["not", "a", "command"]
+    ctrl.s._set_fmu_state(bad)
+    assert "_prev" in ctrl.last_log().msg  # refused, naming the attribute
+    assert ctrl.s._get_fmu_state() == good  # and the instance left unchanged

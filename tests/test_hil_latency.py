@@ -247,13 +247,15 @@ def extra_rows(latencies, t0=0.0):
     return np.array(rows, dtype=[("time", "f8"), ("rtt", "f8"), ("sample_age", "f8")])
 
 
-def test_verdict_fails_at_max_late_steps_consecutive_steps_over_the_limit():
+def test_verdict_fails_beyond_max_late_steps_consecutive_steps_over_the_limit():
+    # the stub's own rule: up to max_late_steps consecutive late steps are tolerated, the
+    # next one trips the link (rigs/hil/link.py), so the verdict fails exactly there too
     lim = dict(max_rtt=5e-3, max_late_steps=3)
-    ok, lines = link_verdict(extra_rows([1e-3, 6e-3, 6e-3, 1e-3, 6e-3]), lim)
-    assert ok and lines[0] == "HIL link verdict: PASS"  # runs of 2 and 1 < 3
-    ok, lines = link_verdict(extra_rows([1e-3, 6e-3, 6e-3, 6e-3, 1e-3]), lim)
-    assert not ok and lines[0].startswith("HIL link verdict: FAIL")  # a run of 3
-    assert any("from t = 0.004 s" in x for x in lines)  # where the 3rd late step was
+    ok, lines = link_verdict(extra_rows([1e-3, 6e-3, 6e-3, 6e-3, 1e-3, 6e-3]), lim)
+    assert ok and lines[0] == "HIL link verdict: PASS"  # runs of 3 and 1: tolerated
+    ok, lines = link_verdict(extra_rows([1e-3, 6e-3, 6e-3, 6e-3, 6e-3, 1e-3]), lim)
+    assert not ok and lines[0].startswith("HIL link verdict: FAIL")  # a run of 4 > 3
+    assert any("from t = 0.005 s" in x for x in lines)  # where the 4th late step was
     ok, _ = link_verdict(extra_rows([1e-3]), lim, error="... exceeded the limit max_rtt = 5 ms")
     assert not ok  # the stub's trip (its step is never recorded) fails the run too
     ok, lines = link_verdict(extra_rows([1e-3]), lim, error="LinkError: sample_age = 0.2 s "

@@ -139,3 +139,12 @@ def test_write_csv_failure_leaves_the_old_file(tmp_path):
         raise AssertionError("the failing write did not raise")
     assert path.read_bytes() == before  # the complete old result survives
     assert [p.name for p in tmp_path.iterdir()] == ["swing.csv"]  # the temp file is gone
+
+
+def test_a_controller_refusing_a_parameter_is_blamed_not_the_plant(built_fmus):
+    # the controller's own message names the bad value; the master reports that FMU (it
+    # used to say "plant" for every set-up call and mark the plant as failed)
+    res = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=0.01, h=1e-3,
+                     controller_params={"v_x": -5.0})
+    assert res.failed == "controller", (res.failed, res.error)
+    assert "v_x = -5" in res.error and "[controller]" in res.error

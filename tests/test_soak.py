@@ -80,7 +80,15 @@ def test_cache_unzips_each_fmu_once_and_again_when_it_changes(built_fmus, tmp_pa
         assert cache.get(copy).dir != cache.get(built_fmus["plant"]).dir
         assert cache.extractions == 3
         root = cache.root
-    assert not root.exists()  # close() removes every extracted folder
+    assert not root.exists()  # close() removes every extracted folder (and the root it made)
+    # a folder the caller already had keeps everything but the extractions
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "important.txt").write_text("keep")
+    with FmuCache(mine) as cache:
+        cache.get(built_fmus["plant"])
+        assert len(list(mine.iterdir())) == 2
+    assert [p.name for p in mine.iterdir()] == ["important.txt"]
 
 
 def test_two_live_instances_of_one_fmu_are_independent(built_fmus):

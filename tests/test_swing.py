@@ -182,11 +182,12 @@ def test_cli_swing_subprocess(built_fmus, tmp_path):
 
 def test_cli_swing_against_the_robot_emulator(built_fmus, tmp_path):
     # issue 6: the same swing table plus the link's health, end to end on loopback; the
-    # emulator's watchdog and the link's latency limit are relaxed to 0.5 s / 50 ms so a
-    # loaded CI machine cannot trip them (the limits have their own tests)
+    # emulator's watchdog and the link's latency limit are relaxed to 0.5 s so a loaded
+    # machine's stalls cannot trip them (measured: an 85 ms stall at a load of 5; the limits
+    # have their own tests)
     fmu_dir = built_fmus["plant"].parent
     r = subprocess.run([sys.executable, "-m", "rigs.cli", "swing", "--plant", "hil",
-                        "--t-end", "1.6", "--hil-watchdog", "0.5", "--hil-max-rtt", "0.05",
+                        "--t-end", "1.6", "--hil-watchdog", "0.5", "--hil-max-rtt", "0.5",
                         "--out", str(tmp_path),
                         "--fmu-dir", str(fmu_dir), "--quiet", "--no-plots"],
                        capture_output=True, text=True, timeout=300)

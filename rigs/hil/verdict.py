@@ -4,8 +4,8 @@
 the master recorded: a step's loop latency is ``rtt + sample_age`` (the stub's ``latency``
 output, when recorded, is the same number), and the link FAILS when
 
-* the latency exceeded ``max_rtt`` on ``max_late_steps`` consecutive recorded steps (the
-  stub trips on the next one; the failing step itself is never recorded), or
+* the latency exceeded ``max_rtt`` on more than ``max_late_steps`` consecutive recorded
+  steps (the stub's own rule: it tolerates ``max_late_steps`` and trips on the next), or
 * the stub reported a trip (``latency_trips`` > 0, when recorded), or
 * the run's error is the stub's latency trip (``error`` text naming ``max_rtt``), or any
   other failure of the link (a ``LinkError``: sample older than ``max_sample_age``, robot
@@ -73,7 +73,7 @@ def link_verdict(plant_extra, limits=None, error=None) -> tuple[bool, list[str]]
             run += 1
             if run > longest:
                 longest = run
-            if run >= max(1, max_late) and t_first is None:
+            if run > max_late and t_first is None:
                 t_first = float(t)
         else:
             run = 0
@@ -82,7 +82,7 @@ def link_verdict(plant_extra, limits=None, error=None) -> tuple[bool, list[str]]
     tripped = bool(error) and "max_rtt" in str(error)
     link_error = bool(error) and not tripped and "LinkError" in str(error)
     failed = (tripped or link_error or trips > 0
-              or (bool(lat) and longest >= max(1, max_late)))
+              or (bool(lat) and longest > max_late))
     lines = []
     if lat:
         srt = sorted(lat)
