@@ -527,7 +527,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.set_defaults(func=cmd_build)
 
-    for mod in ("stability", "check_plant", "hil.emulator", "hil.faults", "experiment"):
+    for mod in ("stability", "check_plant", "hil.emulator", "hil.faults", "experiment",
+                "campaign"):
         try:
             m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
         except ImportError:

@@ -1,0 +1,171 @@
+"""golfrig campaign (rigs.campaign): a tiny campaign end to end through the real FMUs, its
+table against the same cases run one by one with the scenario API, resume, bad files."""
+
+from __future__ import annotations
+
+import csv
+import math
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from rigs import campaign
+from rigs.cli import main
+from rigs.requirements import SwingSpec, evaluate, failures
+from rigs.scenarios import paper_scenario, run_swing
+
+TINY = """\
+format_version = 1
+name = "tiny"
+
+[base]
+mode = "planned"
+h = 0.001
+t_end = 2.0
+
+[axes]
+v_x = [20.0, 22.0]
+
+[requirements]
+stop_peak_max = 300.0
+speed_rel = {speed_rel}
+"""
+
+
+def _write(tmp_path, text, name="c.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _rows(path):
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _quiet(*_a, **_k):
+    return None
+
+
+def test_tiny_campaign_matches_one_by_one_and_resumes(tmp_path, built_fmus, capsys):
+    # speed_rel = 1e-6 makes the speed requirement fail (no planner hits v_x to 1 ppm):
+    # the campaign must report that failure as exit 3 with the requirement's text
+    src = _write(tmp_path, TINY.format(speed_rel=1e-6))
+    out = tmp_path / "out"
+    argv = ["campaign", str(src), "--out", str(out), "--processes", "2",
+            "--fmu-dir", str(built_fmus["plant"].parent)]
+    assert main(argv) == campaign.EXIT_FAILED  # ran, and a requirement failed
+    rows = _rows(out / campaign.RESULTS)
+    assert [r["v_x"] for r in rows] == ["20.0", "22.0"]  # file order, one row per case
+    for r in rows:
+        sc = paper_scenario("planned", v_x=float(r["v_x"]), h=1e-3, t_end=2.0)
+        rep = run_swing(sc, built_fmus["plant"], built_fmus["controller"], None, plots=False,
+                        log=_quiet)
+        assert rep.verdicts, rep.table
+        # the swing's own verdicts, re-judged with the campaign's [requirements] overrides
+        verdicts = evaluate(rep.result.data, sc.pc, sc.pm,
+                            SwingSpec(speed_rel=1e-6, stop_peak_max=300.0))
+        assert [v.value for v in verdicts] == [v.value for v in rep.verdicts]  # same swing
+        for v in verdicts:
+            # same planner, same FMUs, same master: the numbers must be identical (not close)
+            assert r[f"{v.name}.value"] == campaign._num(v.value), v.name
+            assert r[f"{v.name}.margin"] == campaign._num(v.margin), v.name
+            want = {True: "PASS", False: "FAIL"}.get(v.passed, "N/A")
+            assert r[f"{v.name}.verdict"] == want, v.name
+        assert r["finish.verdict"] == "N/A"  # the 2 s run ends before settle_by: not judged
+        assert failures(verdicts) == ["speed"]  # only the 1 ppm speed band fails
+        assert r["verdict"] == "FAIL" and r["failed"].startswith("speed: v_x at impact")
+    suite = ET.parse(out / campaign.JUNIT).getroot()
+    assert suite.get("tests") == "2" and suite.get("failures") == "2"
+    cases = suite.findall("testcase")
+    assert [c.get("name") for c in cases] == [r["case"] for r in rows]
+    for c in cases:  # each failure carries the failed requirement's text
+        assert c.find("failure").text.startswith("speed: v_x at impact")
+    report = (out / campaign.REPORT).read_text()
+    assert "| speed | 2 | 0 | 0.0 % |" in report  # pass rate of the failing requirement
+
+    # resume: a re-run computes nothing and says so; the table is unchanged
+    before = (out / campaign.RESULTS).read_text()
+    capsys.readouterr()
+    assert main(argv) == campaign.EXIT_FAILED
+    text = capsys.readouterr()
+    assert "resuming: 2 of 2 cases already" in text.out
+    assert "[1/" not in text.err  # no case ran
+    assert (out / campaign.RESULTS).read_text() == before
+
+    # an interrupted run's table (one row kept, the last line cut short) resumes to the same
+    lines = before.splitlines(keepends=True)
+    (out / campaign.RESULTS).write_text(lines[0] + lines[1] + lines[2][:40])
+    assert main(argv[:-4] + ["--processes", "1"] + argv[-2:]) == campaign.EXIT_FAILED
+    text = capsys.readouterr()
+    assert "resuming: 1 of 2 cases already" in text.out and "[1/1] cases done" in text.err
+    after = _rows(out / campaign.RESULTS)
+    keep = ("case", "verdict", "failed") + tuple(
+        f"{q}.{f}" for q in campaign.REQUIREMENTS for f in ("verdict", "value", "margin"))
+    # the re-run case is deterministic: the same numbers as the uninterrupted run
+    assert [{k: r[k] for k in keep} for r in after] == [{k: r[k] for k in keep} for r in rows]
+
+
+def test_passing_campaign_exits_0(tmp_path, built_fmus):
+    # a 50 % speed band is met by any planned swing that hits at all
+    src = _write(tmp_path, TINY.format(speed_rel=0.5).replace("[20.0, 22.0]", "[20.0]"))
+    out = tmp_path / "out"
+    assert main(["campaign", str(src), "--out", str(out), "--fmu-dir",
+                 str(built_fmus["plant"].parent)]) == campaign.EXIT_OK
+    (row,) = _rows(out / campaign.RESULTS)
+    assert row["verdict"] == "PASS" and abs(float(row["speed.value"])) <= 50.0
+
+
+BAD = [  # (file text, words the message must hold, line number it must name)
+    ("format_version = 1\n[axes]\nv_x = [20.0 25.0]\nvariant = [\"light\"]\n",
+     ["not valid TOML", "line 3"], None),
+    ("format_version = 2\n", ["format_version", "reads format_version = 1"], 1),
+    ("format_version = 1\n[axes]\nv_x = [20.0]\n\"plant.m9\" = [1.0]\n",
+     ["axes.plant.m9", "unknown plant parameter 'm9'"], 4),
+    ("format_version = 1\n[axes]\nspeed = [20.0]\n", ["axes.speed", "unknown parameter"], 3),
+    ("format_version = 1\n\n[axes]\nv_x = {start = 27.0, stop = 20.0, step = 1.0}\n",
+     ["axes.v_x", "impossible range", "stop = 20.0 < start = 27.0"], 4),
+    ("format_version = 1\n[axes]\nv_x = {start = 20.0, stop = 27.0, step = 0.0}\n",
+     ["axes.v_x", "step = 0.0"], 3),
+    ("format_version = 1\n[axes]\nv_x = [20.0, 900.0]\n", ["axes.v_x", "v_x", "900"], 3),
+    ("format_version = 1\n[base]\nt_end = 1.0\n[base.gains]\nK_zz = 1.0\n",
+     ["base.gains.K_zz", "unknown gains parameter"], 5),
+    ("format_version = 1\n[requirements]\nspeed_rel = -1.0\n",
+     ["requirements.speed_rel", "-1.0", ">= 0"], 3),
+    ("format_version = 1\n[requirements]\nspeed_band = 0.1\n",
+     ["requirements.speed_band", "unknown requirement setting"], 3),
+    ("format_version = 1\n[draws]\nn = 3\nseed = 1\nv_x = {dist = \"uniform\", low = 25.0, "
+     "high = 20.0}\n", ["draws.v_x", "impossible range"], 5),
+]
+
+
+@pytest.mark.parametrize("text,words,line", BAD)
+def test_bad_file_is_refused_before_any_case_with_key_and_line(tmp_path, capsys, text, words,
+                                                               line):
+    src = _write(tmp_path, text)
+    out = tmp_path / "out"
+    # exit 2 and a message naming the key (and its line); no FMU is needed to refuse it
+    assert main(["campaign", str(src), "--out", str(out), "--fmu-dir",
+                 str(tmp_path / "nofmus")]) == campaign.EXIT_USAGE
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err, err
+    if line is not None:
+        assert f"{src}:{line}:" in err, err
+    assert not (out / campaign.RESULTS).exists()  # nothing ran
+    assert not (tmp_path / "nofmus").exists() or not any((tmp_path / "nofmus").iterdir())
+
+
+def test_grid_and_draws_expand_reproducibly(tmp_path):
+    text = ("format_version = 1\n[base]\nt_end = 1.0\n[axes]\n"
+            "v_x = {start = 20.0, stop = 21.0, step = 0.5}\nvariant = [\"light\", \"heavy\"]\n"
+            "[draws]\nn = 2\nseed = 7\n\"plant.m2\" = {dist = \"normal\", mean = 0.5, "
+            "sd = 0.01}\n")
+    a = campaign.load_campaign(_write(tmp_path, text))
+    b = campaign.load_campaign(_write(tmp_path, text, "d.toml"))
+    assert len(a.cases) == 3 * 2 * 2  # grid crossed with the draws (zipped)
+    assert [c.key for c in a.cases] == [c.key for c in b.cases]  # seeded: reproducible
+    m2 = {c.values["plant.m2"] for c in a.cases}
+    assert len(m2) == 2 and all(abs(v - 0.5) < 0.1 for v in m2)  # 10 sd: a broken draw
+    assert all(c.scenario.pm.m2 == c.values["plant.m2"] for c in a.cases)  # reaches the plant
+    assert math.isclose(a.cases[-1].scenario.pc.v_x, 21.0)  # range stop included
