@@ -474,12 +474,17 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu, co
                 record(run_case(c, plant_fmu, controller_fmu))
         else:  # one case per task, spawned workers (see rigs.throughput on fork)
             ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
+            pool = ProcessPoolExecutor(max_workers=processes, mp_context=ctx)
+            try:
                 futs = [pool.submit(_run_chunk, ([c], plant_fmu, controller_fmu))
                         for c in todo]
                 for fu in as_completed(futs):
                     for r in fu.result():
                         record(r)
+            except BaseException:  # SIGINT: drop the queued cases, keep the rows written
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown()
     wall = time.perf_counter() - t0
     rows = [by_key[c.key] for c in camp.cases]  # file order, whatever the finishing order
     _write_csv(path, cols, rows)
@@ -512,6 +517,10 @@ def cmd_campaign(args) -> int:
                   f"results in {out}", flush=True)
             s = run_campaign(camp, out, args.processes, plant_fmu=fmus["plant"],
                              controller_fmu=fmus["controller"])
+    except KeyboardInterrupt:
+        print(f"golfrig campaign: interrupted (SIGINT); the finished cases are kept in "
+              f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)
+        return 130
     except OutputBusy as e:
         print(f"golfrig campaign: {e}", file=sys.stderr)
         return EXIT_USAGE

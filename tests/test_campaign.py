@@ -169,3 +169,44 @@ def test_grid_and_draws_expand_reproducibly(tmp_path):
     assert len(m2) == 2 and all(abs(v - 0.5) < 0.1 for v in m2)  # 10 sd: a broken draw
     assert all(c.scenario.pm.m2 == c.values["plant.m2"] for c in a.cases)  # reaches the plant
     assert math.isclose(a.cases[-1].scenario.pc.v_x, 21.0)  # range stop included
+
+
+def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fmus):
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = _write(tmp_path, TINY.format(speed_rel=5e-3).replace(
+        "[20.0, 22.0]", "[20.0, 21.0, 22.0, 23.0]"))
+    fmu_dir = str(built_fmus["plant"].parent)
+    root = Path(__file__).resolve().parents[1]
+
+    def cmd(out):
+        return [sys.executable, "-m", "rigs.cli", "campaign", str(src), "--out", str(out),
+                "--fmu-dir", fmu_dir]
+
+    p = subprocess.Popen(cmd(tmp_path / "cut"), cwd=root, stderr=subprocess.PIPE, text=True)
+    err = []
+    for line in p.stderr:  # interrupt as soon as the first case is recorded
+        err.append(line)
+        if "[1/4] cases done" in line:
+            p.send_signal(signal.SIGINT)
+            break
+    rest = p.communicate(timeout=120)[1]
+    assert p.returncode == 130, "".join(err) + rest  # the project's SIGINT status
+    assert "run the same command again to resume" in rest
+    kept = _rows(tmp_path / "cut" / campaign.RESULTS)
+    assert 1 <= len(kept) < 4  # the finished case(s) kept, the rest not run
+    again = subprocess.run(cmd(tmp_path / "cut"), cwd=root, capture_output=True, text=True,
+                           timeout=300)
+    assert f"resuming: {len(kept)} of 4 cases already" in again.stdout, again.stdout
+    assert f"[{4 - len(kept)}/{4 - len(kept)}] cases done" in again.stderr  # only the rest ran
+    whole = subprocess.run(cmd(tmp_path / "whole"), cwd=root, capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == whole.returncode
+    keep = ("case", "verdict", "failed") + tuple(
+        f"{q}.{f}" for q in campaign.REQUIREMENTS for f in ("verdict", "value", "margin"))
+    cut = [{k: r[k] for k in keep} for r in _rows(tmp_path / "cut" / campaign.RESULTS)]
+    full = [{k: r[k] for k in keep} for r in _rows(tmp_path / "whole" / campaign.RESULTS)]
+    assert cut == full  # deterministic cases: the resumed table is the uninterrupted one
