@@ -210,3 +210,19 @@ def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fm
     cut = [{k: r[k] for k in keep} for r in _rows(tmp_path / "cut" / campaign.RESULTS)]
     full = [{k: r[k] for k in keep} for r in _rows(tmp_path / "whole" / campaign.RESULTS)]
     assert cut == full  # deterministic cases: the resumed table is the uninterrupted one
+
+
+def test_documented_example_and_shipped_campaign_load():
+    import re
+    import tempfile
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    block = re.search(r"```toml\n(.*?)```", (root / "docs" / "campaign.md").read_text(),
+                      re.S).group(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        doc = campaign.load_campaign(_write(Path(tmp), block))
+    # 3 speeds x 2 clubs x 5 gains (0.5..0.9 step 0.1, stop included) x 20 draws
+    assert len(doc.cases) == 600 and doc.cases[0].spec.check_slew is True
+    shipped = campaign.load_campaign(root / "campaigns" / "speed_variant.toml")
+    assert len(shipped.cases) == 6 and {c.scenario.t_end for c in shipped.cases} == {4.5}
