@@ -226,3 +226,18 @@ def test_documented_example_and_shipped_campaign_load():
     assert len(doc.cases) == 600 and doc.cases[0].spec.check_slew is True
     shipped = campaign.load_campaign(root / "campaigns" / "speed_variant.toml")
     assert len(shipped.cases) == 6 and {c.scenario.t_end for c in shipped.cases} == {4.5}
+
+
+def test_a_case_that_cannot_run_becomes_an_error_verdict_and_the_campaign_goes_on(tmp_path,
+                                                                                 built_fmus):
+    camp = campaign.load_campaign(_write(tmp_path, TINY.format(speed_rel=5e-3)))
+    missing = tmp_path / "missing.fmu"  # a controller FMU that is not there: every case errs
+    s = campaign.run_campaign(camp, tmp_path / "out", 1, plant_fmu=built_fmus["plant"],
+                              controller_fmu=missing, log=_quiet)
+    assert (s["cases"], s["failed"], s["passed"]) == (2, 2, 0)  # both ran, neither passed
+    rows = _rows(tmp_path / "out" / campaign.RESULTS)
+    assert [r["verdict"] for r in rows] == ["ERROR", "ERROR"]  # the second ran after the first
+    assert all("missing.fmu" in r["error"] for r in rows)  # the error names the bad file
+    suite = ET.parse(tmp_path / "out" / campaign.JUNIT).getroot()
+    assert suite.get("errors") == "2" and len(suite.findall("testcase/error")) == 2
+    assert "2 error" in (tmp_path / "out" / campaign.REPORT).read_text()
