@@ -552,7 +552,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --ssp: the robot (default light)")
     b.set_defaults(func=cmd_build)
 
-    for mod in ("stability", "check_plant", "hil.emulator", "hil.faults", "experiment"):
+    for mod in ("stability", "check_plant", "hil.emulator", "hil.faults", "experiment",
+                "campaign"):
         try:
             m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
         except ImportError:
