@@ -5,6 +5,10 @@
     golfrig stability    linearised stability of the post-impact dynamics and the loop
     golfrig check-plant  check a vendor plant FMU against golfrig's plant contract
     golfrig hw-emulator  run the real-time robot emulator for hardware-in-the-loop tests
+    golfrig hw-faults    a UDP fault proxy (loss, delay, jitter) between stub and robot
+    golfrig plan         the planned swing on the model, written as a plan file
+    golfrig experiment   the paper's IV-B: the plan as feedforward + PD on another robot
+    golfrig campaign     many cases from a TOML file: verdicts, results CSV, JUnit, report
 
 Every subcommand has ``--help``. Exit status: 0 success (``swing``: every requirement of
 :mod:`rigs.requirements` met); 1 the run failed (an FMU error, or a robot the law cannot
