@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import math
 
-from .dynamics import rhs
+from .dynamics import lagged_rk4, quantise, rhs, saturate
+from .kinematics import club_head
+from .stops import stop_torque
 
 
 def substeps(h: float, h_int_max: float) -> int:
@@ -40,3 +42,32 @@ def rk4(x, tau1: float, tau2: float, p, h: float, n: int):
         x2 += s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
         x3 += s * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
     return x0, x1, x2, x3
+
+
+def plant_step(x, lag, tau1_cmd: float, tau2_cmd: float, p, h: float, n: int):
+    """One communication step of the plant: the commands ``tau1_cmd``, ``tau2_cmd`` [N.m]
+    saturated (:func:`fmu_src.dynamics.saturate`) and held over ``h`` [s], the state ``x``
+    advanced in ``n`` RK4 substeps, through the motor lag when ``p.motor_lag > 0``
+    (:func:`fmu_src.dynamics.lagged_rk4`; ``lag`` = the lagged torques, unchanged
+    otherwise). Returns ``(x, lag, (tau1, tau2, saturated))`` with the torques that acted
+    (the step's means under the lag). The native FMU and the compiled core are generated
+    from this function (``native/codegen.py``)."""
+    tau1, tau2, sat = saturate(tau1_cmd, tau2_cmd, p)
+    if p.motor_lag > 0.0:
+        x, lag, (tau1, tau2) = lagged_rk4(x, lag, tau1, tau2, p, h, n)
+    else:
+        x = rk4(x, tau1, tau2, p, h, n)
+    return x, lag, (tau1, tau2, sat)
+
+
+def plant_outputs(x, p):
+    """The plant's Real outputs of state ``x`` except the applied torques: ``(theta1,
+    theta2, dtheta1, dtheta2, tau_st, v_head, v_head_x)``; the angles as the encoders read
+    them (:func:`fmu_src.dynamics.quantise`, ``p.encoder_counts > 0``)."""
+    th1, th2, dth1, dth2 = x
+    tau_st = stop_torque(th2, dth2, p)
+    _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
+    m1, m2 = th1, th2
+    if p.encoder_counts > 0.0:  # the encoders' reading of the angles (state untouched)
+        m1, m2 = quantise(th1, p.encoder_counts), quantise(th2, p.encoder_counts)
+    return m1, m2, dth1, dth2, tau_st, math.hypot(vx, vy), vx
