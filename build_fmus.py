@@ -8,7 +8,9 @@ Usage::
 
 Output: ``<out>/GolfrigPlant.fmu``, ``<out>/GolfrigController.fmu``,
 ``<out>/GolfrigTracking.fmu`` and ``<out>/GolfrigHilStub.fmu`` (default ``build/fmus/``,
-gitignored). The tracking FMU carries the default plan (the planned 27 m/s swing on the
+gitignored); with ``--native`` also ``GolfrigPlantNative.fmu`` and
+``GolfrigControllerNative.fmu``, the plant and controller as native source-code FMUs
+(``native/README.md``). The tracking FMU carries the default plan (the planned 27 m/s swing on the
 default model, :func:`rigs.plan_file.make_plan`) as ``resources/golfrig_plan.csv``,
 generated at build time. Each is written under a
 temporary name and moved into place when finished; builders into one folder take turns
@@ -395,11 +397,53 @@ def _build_into(name: str, fmu: Path, src_hash: str, shim: bool) -> None:
         raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
 
 
+def native_sources() -> list[Path]:
+    """What a native FMU is made from: the generator, the C sources and ``fmu_src``."""
+    native = ROOT / "native"
+    return sorted([*native.glob("*.c"), *native.glob("*.h"), native / "codegen.py",
+                   native / "native_fmu.py", native / "build_native.py",
+                   *FMU_SRC.rglob("*.py"), FMUS["plant"][0]])
+
+
+def build_native_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
+                      verbose: bool = False) -> dict[str, Path]:
+    """The native source-code FMUs (``native/native_fmu.py``) from the built pythonfmu
+    plant and controller: ``{"plant_native": Path, "controller_native": Path}``, rebuilt
+    when missing, older than a source (or the pythonfmu FMUs) or ``force``, then
+    validated (``fmpy validate``)."""
+    from native.build_native import NativeBuildError
+    from native.codegen import CodegenError
+    from native.native_fmu import NATIVE, build_native
+
+    paths = {f"{k}_native": out_dir / f"{mid}.fmu" for k, (mid, _) in NATIVE.items()}
+    newest = max(p.stat().st_mtime for p in
+                 [*native_sources(), fmus["plant"], fmus["controller"]])
+    if force or any(not p.exists() or p.stat().st_mtime < newest for p in paths.values()):
+        t0 = time.perf_counter()
+        try:
+            built = build_native(out_dir, {"plant": fmus["plant"],
+                                           "controller": fmus["controller"]})
+        except (NativeBuildError, CodegenError) as exc:
+            raise BuildError(f"native FMUs: {exc}") from exc
+        for fmu in built.values():
+            problems = validate(fmu)
+            if problems:
+                raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
+            if verbose:
+                print(f"built {fmu} (native) in {time.perf_counter() - t0:.2f} s")
+    elif verbose:
+        for p in paths.values():
+            print(f"up to date: {p}")
+    return paths
+
+
 def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True,
-          verbose: bool = False) -> dict[str, Path]:
+          native: bool = False, verbose: bool = False) -> dict[str, Path]:
     """Build the FMUs of :data:`FMUS` into ``out_dir`` (only the stale ones unless ``force``).
 
-    Returns ``{"plant": Path, "controller": Path, "tracking": Path, "hil_stub": Path}``.
+    Returns ``{"plant": Path, "controller": Path, "tracking": Path, "hil_stub": Path}``,
+    with ``native`` also ``"plant_native"`` and ``"controller_native"``: the same plant and
+    controller as native source-code FMUs (no Python at run time; :func:`build_native_fmus`).
     Raises
     :class:`HashMismatchError` if the FMUs bundle different ``fmu_src``,
     :class:`BuildError` for invalid FMUs.
@@ -428,6 +472,8 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
                 print(f"up to date: {fmu}")
             fmus[name] = fmu
         check_hashes(fmus)
+        if native:
+            fmus.update(build_native_fmus(out_dir, fmus, force, verbose))
     return fmus
 
 
@@ -545,6 +591,10 @@ def main(argv=None) -> int:
     parser.add_argument("-f", "--force", action="store_true", help="rebuild even if up to date")
     parser.add_argument("--no-shim", action="store_true",
                         help="do not apply native/build_native.py's install_shim")
+    parser.add_argument("--native", action="store_true",
+                        help="also build GolfrigPlantNative.fmu and GolfrigControllerNative.fmu: "
+                             "source-code FMUs with C generated from fmu_src (native/), no "
+                             "Python at run time")
     parser.add_argument("--crosscheck", type=Path, metavar="DIR",
                         help="write the cross-check reference set into DIR and exit")
     args = parser.parse_args(argv)
@@ -560,7 +610,8 @@ def main(argv=None) -> int:
         return 2
     t0 = time.perf_counter()
     try:
-        fmus = build(args.out, args.force, shim=not args.no_shim, verbose=True)
+        fmus = build(args.out, args.force, shim=not args.no_shim, native=args.native,
+                     verbose=True)
     except BuildError as exc:
         print(f"build_fmus: FAILED: {exc}", file=sys.stderr)
         return 1

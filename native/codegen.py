@@ -530,7 +530,7 @@ class FuncTranslator:
         for n in [m for st in node.body for m in ast.walk(st)] + list(a.args):
             if isinstance(n, (ast.Name, ast.arg)):
                 ident = n.id if isinstance(n, ast.Name) else n.arg
-                if ident in C_KEYWORDS or re.match(r"^(_t\d+|_i\d+|gr_.*|golfrig_.*)$", ident):
+                if ident in C_KEYWORDS or re.match(r"^(_[tim]\d+|gr_.*|golfrig_.*)$", ident):
                     self.fail(n, f"the name {ident!r} (reserved in the generated C)")
         for name, t in zip(args, self.inst.argtypes):
             self.scope.vars[name] = t
@@ -810,8 +810,15 @@ class FuncTranslator:
         if not (isinstance(e, ast.Call) and isinstance(e.func, ast.Name) and len(e.args) == 1
                 and not e.keywords):
             self.fail(s, "raise of anything but ExceptionClass(message)")
+        # the message first (its own evaluation may raise instead, as in Python)
+        self.g.tmp += 1
+        m = f"_m{self.g.tmp}"
+        self.emit(f"golfrig_str {m};")
+        self.emit(f"{m}.n = 0;")
+        self.emit(f"{m}.s[0] = '\\0';")
+        self.string_into(f"&{m}", e.args[0])
         self.emit(f'gr_raise(gr_e, "{e.func.id}");')
-        self.string_into("&gr_e->msg", e.args[0])
+        self.emit(f"gr_e->msg = {m};")
         self.emit("@@FAIL@@;")
         return True
 

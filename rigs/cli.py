@@ -92,11 +92,12 @@ def _param_help() -> str:
             "Light-club defaults and ranges: " + "; ".join(rows))
 
 
-def ensure_fmus(fmu_dir: Path, force=False, log=print) -> dict:
-    """Build the FMUs if missing or stale (``build_fmus.build``); return name -> path."""
+def ensure_fmus(fmu_dir: Path, force=False, log=print, native=False) -> dict:
+    """Build the FMUs if missing or stale (``build_fmus.build``); return name -> path
+    (``native``: also the native source-code plant and controller)."""
     import build_fmus
 
-    return build_fmus.build(out_dir=fmu_dir, force=force)
+    return build_fmus.build(out_dir=fmu_dir, force=force, native=native)
 
 
 def cmd_build(args) -> int:
@@ -110,7 +111,7 @@ def cmd_build(args) -> int:
     except (OutputError, ParameterError, ValueError) as e:
         print(f"golfrig build: {e}", file=sys.stderr)
         return 2
-    paths = ensure_fmus(out, force=args.force)
+    paths = ensure_fmus(out, force=args.force, native=args.native)
     for name, p in paths.items():
         print(f"{name}: {p}")
     if args.ssp:  # the plan travels with the FMUs (issue 12)
@@ -547,6 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default=str(DEFAULT_FMU_DIR),
                    help=f"output folder (default {DEFAULT_FMU_DIR}); checked writable first")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    b.add_argument("--native", action="store_true",
+                   help="also build GolfrigPlantNative.fmu and GolfrigControllerNative.fmu "
+                        "(C generated from fmu_src, no Python at run time; native/README.md)")
     b.add_argument("--ssp", metavar="FILE", default=None, help="also plan the planned swing "
                    "(--v-x, --variant) and write it as an SSP 1.0 package (both FMUs, the "
                    "connections, every parameter with the plan), as 'golfrig swing --ssp' does")
