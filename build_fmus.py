@@ -90,6 +90,9 @@ EXTRA_PROJECT_FILES = {"hil_stub": (ROOT / "rigs",)}
 #: Files generated into an FMU's resources at build time: name -> (file name, writer(path)).
 #: A change of these sources makes the FMU stale too.
 GENERATED_RESOURCES = {"tracking": ("golfrig_plan.csv", "_write_default_plan")}
+#: FMUs that ship the compiled core (resources/golfrig_ccore/linux64/golfrig_ccore.so, from
+#: native/native_fmu.build_ccore; loaded by fmu_src/ccore.py, which falls back to Python).
+CCORE_FMUS = ("plant", "controller")
 GENERATED_SOURCES = {"tracking": tuple(ROOT / "rigs" / f for f in (
     "plan_file.py", "planner.py", "reference.py", "scenarios.py", "metrics.py"))}
 
@@ -372,6 +375,12 @@ def _build_into(name: str, fmu: Path, src_hash: str, shim: bool) -> None:
                 generated.parent.mkdir()
                 globals()[writer](generated)
                 project.append(generated)
+            if name in CCORE_FMUS:  # the compiled core, generated from fmu_src
+                from native.native_fmu import build_ccore
+
+                lib = Path(tmp) / "golfrig_ccore"
+                build_ccore(lib / "linux64" / "golfrig_ccore.so")
+                project.append(lib)
             built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=project,
                                               **capabilities(name)))
             shutil.copyfile(built, fmu)

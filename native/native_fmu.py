@@ -199,6 +199,22 @@ def compile_sources(sources: Path, out: Path, cc: str | None = None, win64: bool
     return out
 
 
+def build_ccore(out: Path, cc: str | None = None) -> Path:
+    """Compile the compiled core of the pythonfmu FMUs (``fmu_src/ccore.py`` loads it):
+    ``golfrig_gen.c`` generated from ``fmu_src`` and ``native/golfrig_ccore.c``, as the
+    shared library ``out``."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="golfrig_ccore_") as tmp:
+        src = Path(tmp)
+        h, c = codegen.generate()
+        (src / "golfrig_gen.h").write_text(h, encoding="utf-8")
+        (src / "golfrig_gen.c").write_text(c, encoding="utf-8")
+        _run([cc or find_compiler(), *CFLAGS, *LINUX_FLAGS, f"-I{src}", src / "golfrig_gen.c",
+              NATIVE_DIR / "golfrig_ccore.c", "-o", out, "-lm"])
+    return out
+
+
 def build_native(out_dir: Path, python_fmus: dict[str, Path], *, win64: bool | None = None,
                  ) -> dict[str, Path]:
     """Build the native FMUs into ``out_dir`` from the pythonfmu FMUs ``{"plant": Path,
