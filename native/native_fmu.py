@@ -54,7 +54,7 @@ C_FILES = ("golfrig_native.c", "golfrig_gen.c")
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
 LINUX_FLAGS = ("-fPIC", "-shared", "-fvisibility=hidden", "-Wl,-z,defs")
 WIN64_CC = "x86_64-w64-mingw32-gcc"
-WIN64_FLAGS = ("-shared", "-static-libgcc")
+WIN64_FLAGS = ("-shared", "-static-libgcc", "-s")
 
 #: kind -> (the FMU's name in build_fmus, model identifier, is plant)
 NATIVE = {"plant": ("GolfrigPlantNative", True), "controller": ("GolfrigControllerNative", False)}

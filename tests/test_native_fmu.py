@@ -377,7 +377,7 @@ def test_garbage_state_bytes_are_refused_with_a_reason(plant_probe):
     assert p.call("doStep", H, H) == (OK, [])  # the instance is unchanged and usable
 
 
-def test_no_leak_over_10000_instantiate_free_cycles(native_unzipped):
+def test_no_leak_over_10000_instantiate_step_free_cycles(native_unzipped):
     fmu = native_unzipped["controller"]
     p = Probe(fmu, name="leak")
 
@@ -385,6 +385,8 @@ def test_no_leak_over_10000_instantiate_free_cycles(native_unzipped):
         for _ in range(n):  # fmpy's freeInstance would also unload the library
             p.s.fmi2FreeInstance(p.s.component)
             p.s.instantiate(callbacks=p.cb, loggingOn=False)
+            p.init()
+            p.s.doStep(0.0, H)
 
     cycles(1000)  # warm up (allocator pools, fmpy's own first-call costs)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # [kB] on Linux
