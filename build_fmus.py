@@ -10,9 +10,12 @@ Output: ``<out>/GolfrigPlant.fmu``, ``<out>/GolfrigController.fmu``,
 ``<out>/GolfrigTracking.fmu`` and ``<out>/GolfrigHilStub.fmu`` (default ``build/fmus/``,
 gitignored); with ``--native`` also ``GolfrigPlantNative.fmu`` and
 ``GolfrigControllerNative.fmu``, the plant and controller as native source-code FMUs
-(``native/README.md``). The tracking FMU carries the default plan (the planned 27 m/s swing on the
-default model, :func:`rigs.plan_file.make_plan`) as ``resources/golfrig_plan.csv``,
-generated at build time. Each is written under a
+(``native/README.md``). The plant and controller FMUs also ship the compiled core
+``resources/golfrig_ccore/linux64/golfrig_ccore.so`` (C generated from ``fmu_src``,
+loaded by :mod:`fmu_src.ccore`; left out when no C compiler is found). The tracking
+FMU carries the default plan (the planned 27 m/s swing on the default model,
+:func:`rigs.plan_file.make_plan`) as ``resources/golfrig_plan.csv``, generated at build
+time. Each is written under a
 temporary name and moved into place when finished; builders into one folder take turns
 (a lock on ``<out>/.build.lock``), so two builds at once cannot corrupt an FMU.
 Importable: :func:`build` returns ``{"plant": Path, "controller": Path, "tracking": Path,
@@ -320,6 +323,18 @@ def _rewrite(fmu: Path, xml: bytes, src_hash: str, shimmed: bool) -> None:
     tmp.replace(fmu)
 
 
+def _have_compiler() -> bool:
+    """Whether a C compiler is there for the compiled core (without one the FMUs ship
+    none and fmu_src.ccore.load() returns None: the Python maths, as before)."""
+    from native.build_native import NativeBuildError, find_compiler
+
+    try:
+        find_compiler()
+    except NativeBuildError:
+        return False
+    return True
+
+
 def _shim_installer():
     """``install_shim`` of ``native/build_native.py`` (another helper's), or None."""
     script = ROOT / "native" / "build_native.py"
@@ -375,8 +390,8 @@ def _build_into(name: str, fmu: Path, src_hash: str, shim: bool) -> None:
                 generated.parent.mkdir()
                 globals()[writer](generated)
                 project.append(generated)
-            if name in CCORE_FMUS:  # the compiled core, generated from fmu_src
-                from native.native_fmu import build_ccore
+            if name in CCORE_FMUS and _have_compiler():  # the compiled core (optional:
+                from native.native_fmu import build_ccore  # fmu_src.ccore falls back)
 
                 lib = Path(tmp) / "golfrig_ccore"
                 build_ccore(lib / "linux64" / "golfrig_ccore.so")

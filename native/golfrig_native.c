@@ -82,7 +82,8 @@ typedef struct gr_inst {
     int out_valid, out_failed, poly_valid;
     double out[GR_NOUT_MAX];
     golfrig_Tddddddd_ poly;
-    golfrig_str msg; /* the model's message of the current call */
+    golfrig_str msg;     /* the model's message of the current call */
+    golfrig_str out_msg; /* why the cached outputs could not be computed */
 } gr_inst;
 
 #include "golfrig_checks.h"
@@ -167,7 +168,7 @@ GR_MAYBE_UNUSED static golfrig_Tdddd_ gr_t4(const double x[4]) {
 }
 
 /* The outputs, computed if stale; 0 or -1 (then the outputs are NaN, the reason is in
-   g->msg and was logged once, as fmi_glue.GlueSlave.outputs does). */
+   g->out_msg and was logged once, when computed, as fmi_glue.GlueSlave.outputs does). */
 static int gr_outputs(gr_inst *g) {
     if (g->out_valid) return g->out_failed ? -1 : 0;
     golfrig_err e;
@@ -235,6 +236,7 @@ static int gr_outputs(gr_inst *g) {
     if (e.raised) {
         g->out_failed = 1;
         for (int i = 0; i < GR_NOUT; i++) g->out[i] = NAN;
+        g->out_msg = g->msg;
         gr_model_error(g);
         return -1;
     }
@@ -425,7 +427,7 @@ GR_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 #endif
     g->out_valid = 0;
     if (gr_outputs(g) != 0) { /* the initial outputs must be computable (finite) too */
-        golfrig_str why = g->msg;
+        golfrig_str why = g->out_msg;
         gr_msg_begin(g);
         golfrig_str_cat(&g->msg, "exitInitializationMode failed: the initial outputs cannot "
                                  "be computed: ");
@@ -661,11 +663,9 @@ static int gr_step(gr_inst *g, double t, double h) {
 #else
     /* controller_fmu/golfrig_controller.py GolfrigController._step */
     (void)e;
-    const int was_valid = g->out_valid;
     if (gr_outputs(g) != 0) { /* require_outputs: a law that fails fails the step */
-        golfrig_str why = g->msg;
+        golfrig_str why = g->out_msg;
         gr_msg_begin(g);
-        if (was_valid) gr_msg_begin(g);
         golfrig_str_cat(s, "doStep(t = ");
         golfrig_str_repr(s, t);
         golfrig_str_cat(s, " s, h = ");
