@@ -12,7 +12,10 @@ together mean anything; nothing is asserted):
   makes, straight through fmpy's ctypes functions (no master bookkeeping): the floor the
   master's own Python adds to;
 * **C host**: ``native/c_host.c`` stepping the native plant 6000 times with no Python at
-  all (µs per step, from the process's wall time minus an empty run).
+  all (µs per step, from the process's wall time minus an empty run);
+* **C master**: the same Gauss-Seidel loop as the master's (the same FMI calls per step)
+  in a small C program (``LOOP_C`` below, compiled here) on the native pair: what the FMUs
+  cost without any Python, as a tool like a HIL target would run them.
 
 Target (issue 15): RTF >= 200 at 1 ms through the project's master.
 
@@ -132,6 +135,101 @@ def c_host_step_us(plant_fmu: Path, tmp: Path) -> float:
     return (min(run(N) for _ in range(3)) - min(run(1) for _ in range(3))) / (N - 1) * 1e6
 
 
+LOOP_C = r"""
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "golfrig_fmi2.h"
+typedef void *(*inst_t)(const char *, int, const char *, const char *,
+                        const fmi2CallbackFunctions *, int, int);
+typedef int (*f0_t)(void *);
+typedef int (*setup_t)(void *, int, double, double, int, double);
+typedef int (*real_t)(void *, const unsigned *, size_t, double *);
+typedef int (*int_t)(void *, const unsigned *, size_t, int *);
+typedef int (*step_t)(void *, double, double, int);
+static void logger(void *e, const char *n, int s, const char *c, const char *m, ...) {
+    (void)e; (void)s; (void)c; fprintf(stderr, "%s: %s\n", n, m);
+}
+typedef struct { void *c; real_t get, set; int_t geti, getb; step_t step; } fmu;
+static fmu load(const char *lib, const char *guid) {
+    fmu f;
+    void *h = dlopen(lib, RTLD_NOW | RTLD_LOCAL);
+    if (!h) { fprintf(stderr, "%s\n", dlerror()); exit(2); }
+    static fmi2CallbackFunctions cb = {(fmi2CallbackLogger)logger, calloc, free, NULL, NULL};
+    f.c = ((inst_t)dlsym(h, "fmi2Instantiate"))("i", 1, guid, "", &cb, 0, 0);
+    ((setup_t)dlsym(h, "fmi2SetupExperiment"))(f.c, 0, 0.0, 0.0, 0, 0.0);
+    ((f0_t)dlsym(h, "fmi2EnterInitializationMode"))(f.c);
+    ((f0_t)dlsym(h, "fmi2ExitInitializationMode"))(f.c);
+    f.get = (real_t)dlsym(h, "fmi2GetReal");
+    f.set = (real_t)dlsym(h, "fmi2SetReal");
+    f.geti = (int_t)dlsym(h, "fmi2GetInteger");
+    f.getb = (int_t)dlsym(h, "fmi2GetBoolean");
+    f.step = (step_t)dlsym(h, "fmi2DoStep");
+    return f;
+}
+int main(int argc, char **argv) {
+    /* plant.so plant_guid ctrl.so ctrl_guid n h; then 9+1 plant vrs, 4 ctrl in, 7+2 ctrl out,
+       2 plant in (25 value references) */
+    fmu p = load(argv[1], argv[2]), c = load(argv[3], argv[4]);
+    int n = atoi(argv[5]);
+    double h = atof(argv[6]), y[9], u[7];
+    unsigned v[25];
+    int ph, ca, sat;
+    for (int i = 0; i < 25; i++) v[i] = (unsigned)atoi(argv[7 + i]);
+    struct timespec t0, t1;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    for (int k = 0; k < n; k++) {
+        double t = k * h;
+        if (p.get(p.c, v, 9, y) || p.getb(p.c, v + 9, 1, &sat) || c.set(c.c, v + 10, 4, y) ||
+            c.get(c.c, v + 14, 7, u) || c.geti(c.c, v + 21, 1, &ph) ||
+            c.getb(c.c, v + 22, 1, &ca) || p.set(p.c, v + 23, 2, u) ||
+            p.step(p.c, t, h, 1) || c.step(c.c, t, h, 1)) {
+            fprintf(stderr, "call failed at step %d\n", k);
+            return 1;
+        }
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t1);
+    printf("%.9f %.17g\n", (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec), y[5]);
+    return 0;
+}
+"""
+
+
+def c_master_step_us(plant_fmu: Path, ctrl_fmu: Path, tmp: Path) -> float:
+    """µs per step of the Gauss-Seidel loop in C on the native pair (no Python)."""
+    from fmpy import read_model_description
+
+    from native.build_native import NATIVE_DIR, find_compiler
+
+    src = tmp / "loop.c"
+    src.write_text(LOOP_C)
+    exe = tmp / "loop"
+    subprocess.run([find_compiler(), "-std=gnu99", "-O2", f"-I{NATIVE_DIR}", str(src), "-o",
+                    str(exe), "-ldl"], check=True)
+    libs, guids, vrs = [], [], []
+    for f in (plant_fmu, ctrl_fmu):
+        d = tmp / f"loop_{f.stem}"
+        with zipfile.ZipFile(f) as z:
+            z.extractall(d)
+        md = read_model_description(str(d))
+        libs.append(str(d / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"))
+        guids.append(md.guid)
+        vrs.append({v.name: v.valueReference for v in md.modelVariables})
+    vp, vc = vrs
+    y = ["theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head", "v_head_x",
+         "tau1_applied", "tau2_applied"]
+    u = ["tau1", "tau2", "theta", "dtheta", "E", "E_star", "tau2_over"]
+    refs = ([vp[n] for n in y] + [vp["saturated"]] + [vc[n] for n in y[:4]]
+            + [vc[n] for n in u] + [vc["phase"], vc["comp_active"], vp["tau1"], vp["tau2"]])
+    times = []
+    for _ in range(5):
+        out = subprocess.run([str(exe), libs[0], guids[0], libs[1], guids[1], str(N), repr(H),
+                              *map(str, refs)], capture_output=True, text=True, check=True)
+        times.append(float(out.stdout.split()[0]))
+    return statistics.median(times) / N * 1e6
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -158,6 +256,7 @@ def main(argv=None) -> int:
                     for n in data["native"].dtype.names)
         raw = statistics.median(raw_calls(*pairs["native"], tmp) for _ in range(3))
         host = c_host_step_us(f["plant_native"], tmp)
+        c_loop = c_master_step_us(*pairs["native"], tmp)
     print(f"6 s planned swing, h = {H * 1e3:g} ms, {N} macro steps, {args.rounds} rounds "
           f"(medians)")
     print(f"{'FMUs':<10} {'us/step (loop)':>15} {'RTF (cosimulate)':>17} {'RTF (loop)':>11}")
@@ -174,6 +273,8 @@ def main(argv=None) -> int:
     print(f"raw FMI calls of the master's step on the native pair (ctypes, no master): "
           f"{raw:.1f} us/step, RTF {T_END / (raw * 1e-6 * N):.0f}")
     print(f"native plant alone in the plain C host: {host:.2f} us/step")
+    print(f"native pair in a C Gauss-Seidel loop (the master's calls, no Python): "
+          f"{c_loop:.2f} us/step, RTF {T_END / (c_loop * 1e-6 * N):.0f}")
     rtf = T_END / nat_wall
     print(f"target RTF >= 200 through the master: {'met' if rtf >= 200 else 'NOT met'} "
           f"(RTF {rtf:.0f}; the master's own per-step Python is "

@@ -102,6 +102,19 @@ typedef struct {
 
 /* ---------------------------------------------------------------- values */
 
+/* Index of (type, value reference) in GR_VARS, or -1: a table lookup (golfrig_model.h)
+   instead of golfrig_checks.h's scan, which the shim keeps. */
+static int gr_index(int type, fmi2ValueReference vr) {
+    return vr <= GR_VR_MAX ? GR_VR_INDEX[type][vr] : -1;
+}
+
+/* gr_lookup with the table: NULL (and the shim's message) for an unknown reference. */
+static const gr_var *gr_lookup_fast(gr_inst *g, const char *fn, int type,
+                                    fmi2ValueReference vr) {
+    const int k = gr_index(type, vr);
+    return k >= 0 ? &GR_VARS[k] : gr_lookup(g, fn, type, vr);
+}
+
 static double *gr_slot(gr_model *m, int k) {
     const gr_bind *b = &GR_BIND[k];
     switch (b->kind) {
@@ -456,11 +469,10 @@ static fmi2Status gr_get(gr_inst *g, const char *fn, int type, const fmi2ValueRe
     if ((!diag && gr_guard(g, fn, ST_ANY_LIVE)) || gr_check_array(g, fn, vr, nvr, value))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
-        if (gr_lookup(g, fn, type, vr[i]) == NULL) return fmi2Error;
+        if (gr_lookup_fast(g, fn, type, vr[i]) == NULL) return fmi2Error;
     int failed = 0;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_find(type, vr[i]);
-        const int k = (int)(v - GR_VARS);
+        const int k = gr_index(type, vr[i]);
         double x;
         if (GR_BIND[k].kind == GR_B_OUTPUT) {
             const int was_valid = g->out_valid;
@@ -515,13 +527,13 @@ GR_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[],
     if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_lookup(g, fn, GR_REAL, vr[i]);
+        const gr_var *v = gr_lookup_fast(g, fn, GR_REAL, vr[i]);
         if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, value[i]))
             return fmi2Error;
     }
     int parameter = 0;
     for (size_t i = 0; i < nvr; i++) {
-        const int k = (int)(gr_find(GR_REAL, vr[i]) - GR_VARS);
+        const int k = gr_index(GR_REAL, vr[i]);
         *gr_slot(&g->m, k) = value[i];
         parameter |= GR_BIND[k].kind != GR_B_INPUT;
     }
@@ -536,7 +548,7 @@ GR_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr
     if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_lookup(g, fn, GR_INTEGER, vr[i]);
+        const gr_var *v = gr_lookup_fast(g, fn, GR_INTEGER, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
     }
     return fmi2OK; /* every Integer variable is an output: refused above */
@@ -549,7 +561,7 @@ GR_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr
     if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
         return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_lookup(g, fn, GR_BOOLEAN, vr[i]);
+        const gr_var *v = gr_lookup_fast(g, fn, GR_BOOLEAN, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
     }
     return fmi2OK; /* every Boolean variable is an output: refused above */
