@@ -1,17 +1,20 @@
-"""Test campaigns: many swings, one verdict per requirement per case (issue 14, first slice).
+"""Test campaigns: many swings, one verdict per requirement per case (issue 14).
 
-A campaign file (TOML, ``format_version = 1``; see ``docs/campaign.md``) names a base
-scenario, the axes to vary and the requirement thresholds (:class:`rigs.requirements.SwingSpec`
-overrides). :func:`load_campaign` checks the whole file and builds every case's
-:class:`rigs.scenarios.Scenario` before any case runs; a bad file raises
-:class:`CampaignError` naming the key and its line. :func:`run_campaign` runs the cases on
-local worker processes (``spawn``), appends one row per finished case to ``results.csv``
+A campaign file (TOML, ``format_version = 1``; ``docs/campaign.md``) names the FMUs (the
+golfrig plant or a HIL robot emulator on loopback; the energy or the tracking
+controller), a base scenario, the axes to vary (grid lists and ranges, seeded random
+draws, the planner's family of robots, plant/model/gain/mismatch/HIL-fault settings) and
+the requirements (:class:`rigs.requirements.SwingSpec` thresholds and tolerance tubes,
+:class:`rigs.requirements.Funnel`). :func:`load_campaign` checks the whole file, every
+case's scenario and every FMU it names before any case runs; a bad file raises
+:class:`CampaignError` naming the key and its line.
+
+:func:`run_campaign` runs the cases (:mod:`rigs.campaign_run`: this process, local worker
+processes, or a Dask scheduler), appends one row per finished case to ``results.csv``
 (so an interrupted campaign resumes: a re-run skips the cases already in it, keyed by
-their parameters), and writes ``junit.xml`` and ``report.md`` from the whole table.
-
-The verdicts are :func:`rigs.requirements.evaluate`'s, the same mechanism as ``golfrig
-swing``'s. Not in this slice: ``--scheduler`` (Dask), vendor/HIL plants, reference-tube
-requirements, figures in the report.
+their axis values, and says so) and writes ``junit.xml`` and ``report.md`` with its figures
+from the whole table (:mod:`rigs.campaign_report`). The verdicts are
+:func:`rigs.requirements.evaluate`'s: the same mechanism as ``golfrig swing``'s.
 """
 
 from __future__ import annotations
@@ -21,31 +24,60 @@ import dataclasses
 import itertools
 import json
 import math
-import multiprocessing
 import random
 import re
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from xml.sax.saxutils import escape, quoteattr
+
+from .campaign_report import (
+    FIGURES,
+    JUNIT,
+    REPORT,
+    RESULTS,
+    columns,
+    failure_figure,
+    fmt_value,
+    num,
+    read_results,
+    result_row,
+    write_csv,
+    write_junit,
+    write_report,
+)
 
 try:
     import tomllib
 except ImportError:  # Python 3.10
     import tomli as tomllib
 
+__all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "JUNIT", "REPORT", "FIGURES",
+           "CampaignError", "Case", "Campaign", "load_campaign", "run_campaign", "columns",
+           "read_results", "result_row", "num", "fmt_value"]
+
 FORMAT_VERSION = 1
-#: Requirement names in the order of :func:`rigs.requirements.evaluate`.
+#: The swing requirements, in the order of :func:`rigs.requirements.evaluate` (funnels and,
+#: on a HIL plant, ``hil_link`` follow).
 REQUIREMENTS = ("speed", "finish", "torque_limits", "slew", "shoulder_range", "stop_peak")
 #: Exit status: every case passed / bad file or usage / some case failed or errored.
 EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
-RESULTS, JUNIT, REPORT = "results.csv", "junit.xml", "report.md"
+_num = num  # the name the first slice's tests and benchmark use
 
-_BASE_KEYS = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "gains", "plant", "model"}
-_SCALAR_AXES = {"mode", "v_x", "theta_f", "variant", "h", "t_end"}
-_GROUPS = ("gains", "plant", "model")
-_TOP_KEYS = {"format_version", "name", "base", "axes", "draws", "requirements"}
+_BASE_KEYS = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller", "gains",
+              "plant", "model", "mismatch", "hil"}
+_SCALAR_AXES = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller"}
+_GROUPS = ("gains", "plant", "model", "mismatch", "hil")
+_TOP_KEYS = {"format_version", "name", "fmus", "base", "axes", "draws", "family",
+             "requirements", "funnel"}
+_FMU_KEYS = {"plant", "controller", "plant_fmu", "controller_fmu", "tracking_fmu",
+             "hil_stub_fmu"}
+CONTROLLERS = ("energy", "tracking")
+PLANTS = ("golfrig", "hil")
+#: HIL settings (group ``hil``): fault proxy rates and times, its seed, the link limits.
+_HIL_KEYS = ("loss", "delay", "jitter", "corrupt", "duplicate", "reorder", "seed",
+             "max_rtt", "max_late_steps")
+_FUNNEL_KEYS = {"name", "signal", "reference", "column", "atol_t", "atol", "rtol",
+                "t_start", "t_stop"}
 
 
 class CampaignError(ValueError):
@@ -58,6 +90,8 @@ class Case:
     values: dict      # axis name -> value
     scenario: object  # rigs.scenarios.Scenario (unplanned)
     spec: object      # rigs.requirements.SwingSpec
+    index: int = 0    # position in the campaign (figure folder caseNNNN)
+    run: dict = dataclasses.field(default_factory=dict)  # plant, controller, mismatch, hil
 
 
 @dataclasses.dataclass
@@ -66,6 +100,9 @@ class Campaign:
     name: str
     axes: tuple       # axis names, in column order
     cases: list       # Case
+    requirements: tuple = REQUIREMENTS  # verdict names, in column order
+    fmus: dict = dataclasses.field(default_factory=dict)  # name -> path given by the file
+    needs: tuple = ("plant", "controller")  # the FMUs the cases run
 
 
 def _line_of(text: str, table: str | None, key: str) -> int | None:
@@ -73,7 +110,7 @@ def _line_of(text: str, table: str | None, key: str) -> int | None:
     lines = text.splitlines()
     start = 0
     if table:
-        hdr = re.compile(r"^\s*\[\s*" + re.escape(table) + r"\s*\]")
+        hdr = re.compile(r"^\s*\[\[?\s*" + re.escape(table) + r"\s*\]")
         start = next((i + 1 for i, s in enumerate(lines) if hdr.match(s)), None)
         if start is None:
             return None
@@ -87,7 +124,7 @@ def _line_of(text: str, table: str | None, key: str) -> int | None:
 
 
 def _err(path, text, table, key, msg) -> CampaignError:
-    line = _line_of(text, table, key.split(".")[-1] if table != "axes" and table != "draws"
+    line = _line_of(text, table, key.split(".")[-1] if table not in ("axes", "draws")
                     else key)
     where = f"{path}:{line}" if line else str(path)
     name = f"{table}.{key}" if table else key
@@ -97,9 +134,12 @@ def _err(path, text, table, key, msg) -> CampaignError:
 def _known_params():
     from fmu_src.params import CONTROLLER_TABLE, PLANT_TABLE
 
+    from .experiment import MISMATCH
+
     gains = {p.name for p in CONTROLLER_TABLE} - {"mode", "v_x", "theta_f"}
     plant = {p.name for p in PLANT_TABLE}
-    return {"gains": gains, "plant": plant, "model": plant}
+    return {"gains": gains, "plant": plant, "model": plant,
+            "mismatch": set(MISMATCH) | {"tau_c1", "tau_c2"}, "hil": set(_HIL_KEYS)}
 
 
 def _check_axis_name(name, known):
@@ -111,7 +151,7 @@ def _check_axis_name(name, known):
             return f"unknown {group} parameter {p!r}; known: {sorted(known[group])}"
         return None
     return (f"unknown parameter {name!r}; allowed: {sorted(_SCALAR_AXES)} or "
-            f"gains.NAME, plant.NAME, model.NAME")
+            + ", ".join(f"{g}.NAME" for g in _GROUPS))
 
 
 def _number(v, what):
@@ -143,7 +183,7 @@ def _axis_values(spec) -> list:
     raise ValueError(f"{spec!r}: an axis is a list of values or a table {{start, stop, step}}")
 
 
-def _draws(d: dict) -> tuple[list, dict]:
+def _draws(d: dict) -> list:
     """``[draws]``: ``n``, ``seed`` and per parameter ``{dist = "uniform", low, high}`` or
     ``{dist = "normal", mean, sd}``: n cases of independent draws (zipped, not crossed)."""
     n, seed = d.get("n"), d.get("seed")
@@ -152,9 +192,8 @@ def _draws(d: dict) -> tuple[list, dict]:
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise CampaignError(("seed", f"seed = {seed!r}: an integer seed is required"))
     rng = random.Random(seed)
-    names = [k for k in d if k not in ("n", "seed")]
     cols = {}
-    for name in names:
+    for name in (k for k in d if k not in ("n", "seed")):
         s = d[name]
         if not isinstance(s, dict) or "dist" not in s:
             raise CampaignError((name, "a draw is {dist = \"uniform\", low, high} or "
@@ -175,20 +214,129 @@ def _draws(d: dict) -> tuple[list, dict]:
                                  "uniform {low, high} or normal {mean, sd}")
         except ValueError as e:
             raise CampaignError((name, str(e))) from None
-    rows = []
-    for _ in range(n):  # one draw per parameter per case, in file order: reproducible
-        rows.append({k: (rng.uniform(a, b) if dist == "uniform" else rng.gauss(a, b))
-                     for k, (dist, a, b) in cols.items()})
-    return rows, cols
+    # one draw per parameter per case, in file order: reproducible
+    return [{k: (rng.uniform(a, b) if dist == "uniform" else rng.gauss(a, b))
+             for k, (dist, a, b) in cols.items()} for _ in range(n)]
 
 
-def _fmt_value(v) -> str:
-    return repr(float(v)) if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
+def _family(d: dict) -> list:
+    """``[family]``: ``members`` robots of :func:`rigs.family.draw_family` (``seed``,
+    default 2026), as an axis ``member`` (its index) whose value sets the plant."""
+    from .family import draw_family
+
+    n, seed = d.get("members"), d.get("seed", 2026)
+    extra = set(d) - {"members", "seed"}
+    if extra:
+        raise CampaignError((sorted(extra)[0], "unknown key; allowed: members, seed"))
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100000:
+        raise CampaignError(("members", f"members = {n!r}: allowed an integer in [1, 100000]"))
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise CampaignError(("seed", f"seed = {seed!r}: an integer seed is required"))
+    return draw_family(n, seed)
 
 
-def _scenario(base: dict, values: dict):
-    from .scenarios import paper_scenario
+def _read_reference(path: Path, column: str):
+    """(times, values) of ``column`` in a golfrig results CSV (``swing.csv``) or any CSV
+    with a ``time`` column and that column (headers may carry `` [unit]``)."""
+    with path.open(newline="", encoding="utf-8") as f:
+        rows = [r for r in csv.reader(ln for ln in f if not ln.startswith("#")) if r]
+    if len(rows) < 3:
+        raise ValueError(f"{path}: fewer than two data rows")
+    names = [h.split(" [")[0].strip() for h in rows[0]]
+    for need in ("time", column):
+        if need not in names:
+            raise ValueError(f"{path}: no column {need!r}; columns: {names}")
+    i, j = names.index("time"), names.index(column)
+    try:
+        t = tuple(float(r[i]) for r in rows[1:])
+        v = tuple(float(r[j]) for r in rows[1:])
+    except (ValueError, IndexError) as e:
+        raise ValueError(f"{path}: not a number table: {e}") from None
+    return t, v
 
+
+def _funnels(path, text, doc) -> tuple:
+    """``[[funnel]]`` tables: tolerance tubes (:class:`rigs.requirements.Funnel`)."""
+    from .requirements import Funnel
+
+    items = doc.get("funnel", [])
+    if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
+        raise _err(path, text, None, "funnel", "a tube is a [[funnel]] table")
+    out, names = [], set(REQUIREMENTS) | {"hil_link"}
+    for f in items:
+        bad = set(f) - _FUNNEL_KEYS
+        if bad:
+            raise _err(path, text, "funnel", sorted(bad)[0],
+                       f"unknown key; allowed: {sorted(_FUNNEL_KEYS)}")
+        for k in ("name", "signal", "reference"):
+            if not isinstance(f.get(k), str) or not f.get(k):
+                raise _err(path, text, "funnel", k, f"{k} is required (a string)")
+        name = f["name"]
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) or name in names:
+            raise _err(path, text, "funnel", "name", f"{name!r}: a new identifier, not "
+                       f"one of {sorted(names)}")
+        names.add(name)
+        ref = (path.parent / f["reference"]).resolve()
+        try:
+            t, v = _read_reference(ref, f.get("column", f["signal"]))
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            raise _err(path, text, "funnel", "reference", f"cannot read the reference: "
+                       f"{e}") from None
+        from .results import UNITS
+        try:
+            kw = {k: _number(f[k], k) for k in ("atol_t", "atol", "rtol", "t_start", "t_stop")
+                  if k in f}
+            out.append(Funnel(name, f["signal"], t, v, unit=UNITS.get(f["signal"], ""), **kw))
+        except ValueError as e:
+            key = next((k for k in ("signal", "atol_t", "atol", "rtol", "t_stop")
+                        if k in str(e)), "name")
+            raise _err(path, text, "funnel", key, str(e)) from None
+    return tuple(out)
+
+
+def _fmus(path, text, doc) -> tuple[str, str, dict]:
+    """``[fmus]``: the plant (golfrig | hil), the controller (energy | tracking) and
+    optional FMU files (relative to the campaign file; default: the built ones)."""
+    f = doc.get("fmus", {})
+    if not isinstance(f, dict):
+        raise _err(path, text, None, "fmus", "must be a table")
+    for k in f:
+        if k not in _FMU_KEYS:
+            raise _err(path, text, "fmus", k, f"unknown key; allowed: {sorted(_FMU_KEYS)}")
+    plant, ctrl = f.get("plant", "golfrig"), f.get("controller", "energy")
+    if plant not in PLANTS:
+        raise _err(path, text, "fmus", "plant", f"{plant!r}: allowed {list(PLANTS)} (a "
+                   f"vendor plant FMU is not supported in a campaign yet)")
+    if ctrl not in CONTROLLERS:
+        raise _err(path, text, "fmus", "controller", f"{ctrl!r}: allowed {list(CONTROLLERS)}")
+    files = {}
+    for k in ("plant_fmu", "controller_fmu", "tracking_fmu", "hil_stub_fmu"):
+        if k in f:
+            p = (path.parent / str(f[k])).resolve()
+            msg = fmu_problem(p)
+            if msg:
+                raise _err(path, text, "fmus", k, msg)
+            files[k[:-4]] = p
+    return plant, ctrl, files
+
+
+def fmu_problem(p) -> str | None:
+    """Why the FMU file ``p`` cannot be used (None if fmpy reads its model description)."""
+    from fmpy import read_model_description
+
+    p = Path(p)
+    if not p.is_file():
+        return f"{p}: no such FMU file"
+    try:
+        md = read_model_description(str(p))
+    except Exception as e:  # noqa: BLE001 - fmpy raises several kinds for a bad archive
+        return f"{p}: unreadable FMU ({type(e).__name__}: {e})"
+    if md.coSimulation is None:
+        return f"{p}: not a co-simulation FMU"
+    return None
+
+
+def _groups_of(base: dict, values: dict) -> tuple[dict, dict]:
     kw = {k: v for k, v in base.items() if k not in _GROUPS}
     groups = {g: dict(base.get(g, {})) for g in _GROUPS}
     for name, v in values.items():
@@ -197,9 +345,54 @@ def _scenario(base: dict, values: dict):
         else:
             g, _, p = name.partition(".")
             groups[g][p] = v
+    return kw, groups
+
+
+def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str):
+    """The case's Scenario and its run settings (plant, controller, mismatch, hil)."""
+    from fmu_src.params import plant_params
+
+    from .experiment import NO_MISMATCH, mismatch, robot_overrides
+    from .hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT, LinkConfig
+    from .scenarios import paper_scenario
+
+    kw, groups = _groups_of(base, values)
+    controller = kw.pop("controller")
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller = {controller!r}; allowed {list(CONTROLLERS)}")
+    plant = dict(groups["plant"])
+    if member is not None:
+        m = dict(member)
+        kw["variant"] = m.pop("variant")
+        plant = {**m, **plant}
     mode = kw.pop("mode", "planned")
-    return paper_scenario(mode, gains=groups["gains"], plant=groups["plant"],
-                          model=groups["model"], **kw)
+    sc = paper_scenario(mode, gains=groups["gains"], plant=plant, model=groups["model"], **kw)
+    mm = None
+    if groups["mismatch"] or controller == "tracking":
+        mm = mismatch(**{**NO_MISMATCH, **groups["mismatch"]})
+        robot = robot_overrides(sc.model, mm)  # the robot: the model with the mismatch
+        sc.pm = plant_params(variant=kw.get("variant", "light"),
+                             **{**sc.model._asdict(), **robot})
+    hil = None
+    if plant_kind == "hil":
+        from .hil.faults import FaultConfig
+
+        hil = dict(max_rtt=DEFAULT_MAX_RTT, max_late_steps=DEFAULT_MAX_LATE_STEPS, seed=1,
+                   **groups["hil"])
+        hil["max_late_steps"] = int(hil["max_late_steps"])
+        LinkConfig(max_rtt=float(hil["max_rtt"]), max_late_steps=hil["max_late_steps"])
+        FaultConfig(**{k: hil[k] for k in hil if k not in ("max_rtt", "max_late_steps")
+                       } | {"seed": int(hil["seed"])})
+        if controller != "energy":
+            raise ValueError("the tracking controller is not run on a HIL plant in a "
+                             "campaign; use controller = \"energy\"")
+        if mm is not None:
+            raise ValueError("mismatch.* on a HIL plant: the emulated robot takes plant.* "
+                             "parameters")
+    elif groups["hil"]:
+        raise ValueError(f"hil.{sorted(groups['hil'])[0]} needs [fmus] plant = \"hil\"")
+    return sc, dict(plant=plant_kind, controller=controller, mismatch=mm, hil=hil,
+                    variant=kw.get("variant", "light"))
 
 
 def load_campaign(path) -> Campaign:
@@ -226,8 +419,9 @@ def load_campaign(path) -> Campaign:
         raise _err(path, text, None, "format_version",
                    f"{doc.get('format_version')!r}: this golfrig reads format_version = "
                    f"{FORMAT_VERSION}")
+    plant_kind, controller, files = _fmus(path, text, doc)
     known = _known_params()
-    base = doc.get("base", {})
+    base = dict(doc.get("base", {}))
     for k, v in base.items():
         if k not in _BASE_KEYS:
             raise _err(path, text, "base", k, f"unknown key; allowed: {sorted(_BASE_KEYS)}")
@@ -238,6 +432,7 @@ def load_campaign(path) -> Campaign:
                 if p not in known[k]:
                     raise _err(path, text, f"base.{k}", p, f"unknown {k} parameter; known: "
                                f"{sorted(known[k])}")
+    base.setdefault("controller", controller)
     axes = doc.get("axes", {})
     grid = {}
     for name, s in axes.items():
@@ -248,6 +443,17 @@ def load_campaign(path) -> Campaign:
             grid[name] = _axis_values(s)
         except ValueError as e:
             raise _err(path, text, "axes", name, str(e)) from None
+    members = None
+    if "family" in doc:
+        if "variant" in grid or "variant" in doc.get("draws", {}):
+            raise _err(path, text, "family", "members", "a family member sets the variant: "
+                       "do not also vary variant")
+        try:
+            members = _family(doc["family"])
+        except CampaignError as e:
+            key, msg = e.args[0]
+            raise _err(path, text, "family", key, msg) from None
+        grid = {"member": list(range(len(members))), **grid}
     draw_rows = [{}]
     if "draws" in doc:
         d = doc["draws"]
@@ -258,187 +464,114 @@ def load_campaign(path) -> Campaign:
             if msg or name in grid:
                 raise _err(path, text, "draws", name, msg or "also a grid axis in [axes]")
         try:
-            draw_rows, _ = _draws(d)
+            draw_rows = _draws(d)
         except CampaignError as e:
             key, msg = e.args[0]
             raise _err(path, text, "draws", key, msg) from None
-    fields = {f.name for f in dataclasses.fields(SwingSpec)}
+    fields = {f.name for f in dataclasses.fields(SwingSpec)} - {"funnels"}
     req = doc.get("requirements", {})
     for k, v in req.items():
         if k not in fields:
             raise _err(path, text, "requirements", k,
                        f"unknown requirement setting; allowed: {sorted(fields)}")
         ok = isinstance(v, bool) if k == "check_slew" else (
-            not isinstance(v, bool) and isinstance(v, (int, float)) and v >= 0)
+            not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+            and v >= 0)
         if not ok:
             raise _err(path, text, "requirements", k, f"{v!r}: allowed "
                        + ("true or false" if k == "check_slew" else "a number >= 0"))
-    names = list(grid) + [k for k in draw_rows[0]]
+    funnels = _funnels(path, text, doc)
+    names = list(grid) + list(draw_rows[0])
     cases, seen = [], set()
     for combo in itertools.product(*grid.values()):
         for drawn in draw_rows:
             values = dict(zip(grid, combo), **drawn)
-            key = ";".join(f"{k}={_fmt_value(values[k])}" for k in names)
+            key = ";".join(f"{k}={fmt_value(values[k])}" for k in names)
             if key in seen:
                 continue
             seen.add(key)
+            axis_values = {k: v for k, v in values.items() if k != "member"}
+            member = members[values["member"]] if members is not None else None
             try:
-                sc = _scenario(base, values)
+                sc, run = _scenario(base, axis_values, member, plant_kind)
             except (ParameterError, ValueError, TypeError) as e:
                 bad = next((k for k in names if k.split(".")[-1] in str(e)), None)
-                table, k = ("axes" if bad in grid else "draws", bad) if bad else ("base", "")
-                raise _err(path, text, table if bad else None, k or "base",
+                table = ("axes" if bad in grid else "draws") if bad else None
+                raise _err(path, text, table, bad or "base",
                            f"case {key or '(base)'}: {e}") from None
-            spec = dataclasses.replace(swing_spec(sc), **req)
-            cases.append(Case(key, values, sc, spec))
-    return Campaign(path, str(doc.get("name", path.stem)), tuple(names), cases)
+            spec = dataclasses.replace(swing_spec(sc), **req, funnels=funnels)
+            cases.append(Case(key, values, sc, spec, len(cases), run))
+    reqs = REQUIREMENTS + (("hil_link",) if plant_kind == "hil" else ()) + tuple(
+        f.name for f in funnels)
+    needs = {("energy", "golfrig"): ("plant", "controller"),
+             ("tracking", "golfrig"): ("plant", "tracking"),
+             ("energy", "hil"): ("hil_stub", "controller")}
+    kinds = {(c.run["controller"], c.run["plant"]) for c in cases}
+    need = tuple(sorted({n for k in kinds for n in needs[k]}))
+    return Campaign(path, str(doc.get("name", path.stem)), tuple(names), cases, reqs, files,
+                    need)
 
 
-def run_case(case: Case, plant_fmu, controller_fmu) -> dict:
-    """Plan and co-simulate one case, judge it; never raises: an error becomes the case's
-    verdict. Returns ``key``, ``values``, ``error``, ``seconds`` and ``verdicts``
-    (``Verdict._asdict()`` each)."""
-    from .master import cosimulate
-    from .requirements import evaluate
-    from .scenarios import fmu_parameters, plan
-
-    t0 = time.perf_counter()
-    sc = case.scenario
-    out = dict(key=case.key, values=case.values, error=None, verdicts=[])
-    try:
-        plan(sc, log=lambda *a, **k: None)
-        pp, cp = fmu_parameters(sc)
-        res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
-                         controller_params=cp)
-        if res.error:
-            out["error"] = f"co-simulation: {res.error}"
-        elif len(res.data) < 2:
-            out["error"] = "co-simulation: stopped before its first step"
-        else:
-            out["verdicts"] = [v._asdict() for v in evaluate(res.data, sc.pc, sc.pm,
-                                                             case.spec)]
-    except Exception as e:  # noqa: BLE001 - one failed case must not end the campaign
-        out["error"] = f"{type(e).__name__}: {e}"
-    out["seconds"] = time.perf_counter() - t0
-    return out
+def check_fmus(fmus: dict) -> None:
+    """Every FMU the campaign runs is readable (fmpy reads its model description), checked
+    before any case runs; raises :class:`CampaignError` naming the FMU and the reason."""
+    for name, p in fmus.items():
+        msg = fmu_problem(p)
+        if msg:
+            raise CampaignError(f"the {name} FMU: {msg}")
 
 
-def _run_chunk(args):
-    cases, plant, ctrl = args
-    return [run_case(c, plant, ctrl) for c in cases]
+class Progress:
+    """The progress line: a bar, cases done, failures so far, elapsed time, ETA. A terminal
+    gets one updating line; a log file one line per finished case."""
+
+    def __init__(self, total: int, stream, width: int = 24):
+        self.total, self.stream, self.width = total, stream, width
+        self.done = self.failed = 0
+        self.t0 = time.perf_counter()
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def update(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += bool(failed)
+        el = time.perf_counter() - self.t0
+        eta = el / self.done * (self.total - self.done)
+        fill = int(round(self.width * self.done / max(self.total, 1)))
+        bar = "#" * fill + "." * (self.width - fill)
+        line = (f"  [{self.done}/{self.total}] cases done |{bar}| {self.failed} failed so "
+                f"far, {el:.1f} s elapsed, ETA {eta:.1f} s")
+        end = "\n" if not self.tty or self.done == self.total else ""
+        self.stream.write(("\r" if self.tty else "") + line + end)
+        self.stream.flush()
 
 
-def columns(axes) -> list:
-    cols = ["case", *axes, "verdict", "error", "failed", "seconds"]
-    for r in REQUIREMENTS:
-        cols += [f"{r}.verdict", f"{r}.value", f"{r}.limit", f"{r}.margin"]
-    return cols
-
-
-def _num(v) -> str:
-    if isinstance(v, (tuple, list)):
-        return " .. ".join(_num(x) for x in v)
-    return repr(float(v))
-
-
-def result_row(r: dict) -> dict:
-    """The CSV row of one :func:`run_case` result (floats as ``repr``: exact round trip)."""
-    vs = r["verdicts"]
-    bad = [v for v in vs if v["passed"] is False]
-    row = dict(case=r["key"], **{k: _fmt_value(v) for k, v in r["values"].items()},
-               verdict="ERROR" if r["error"] else ("FAIL" if bad else "PASS"),
-               error=r["error"] or "", seconds=f"{r['seconds']:.3f}",
-               failed=" | ".join(f"{v['name']}: {v['text']}" for v in bad))
-    for v in vs:
-        n = v["name"]
-        row[f"{n}.verdict"] = {True: "PASS", False: "FAIL"}.get(v["passed"], "N/A")
-        row[f"{n}.value"], row[f"{n}.limit"] = _num(v["value"]), _num(v["limit"])
-        row[f"{n}.margin"] = _num(v["margin"])
-    return row
-
-
-def read_results(path: Path, cols) -> list:
-    """The complete rows of an existing results file (a row cut short by an interruption,
-    or a file of other columns, is not kept: its case runs again)."""
-    if not path.is_file():
-        return []
-    with path.open(newline="", encoding="utf-8") as f:
-        rd = csv.DictReader(f)
-        if rd.fieldnames != cols:
-            return None
-        return [row for row in rd if row.get(cols[-1]) is not None]
-
-
-def _write_csv(path: Path, cols, rows):
-    import io
-
-    from .atomic import atomic_write_text
-
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
-
-
-def write_junit(path: Path, name: str, rows) -> None:
-    from .atomic import atomic_write_text
-
-    fails = sum(r["verdict"] == "FAIL" for r in rows)
-    errs = sum(r["verdict"] == "ERROR" for r in rows)
-    out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f'<testsuite name={quoteattr(name)} tests="{len(rows)}" failures="{fails}" '
-           f'errors="{errs}">']
-    for r in rows:
-        t = r.get("seconds") or "0"
-        out.append(f'  <testcase classname={quoteattr(name)} name={quoteattr(r["case"])} '
-                   f'time="{t}">')
-        if r["verdict"] == "FAIL":
-            out.append(f'    <failure message={quoteattr(r["failed"])}>'
-                       f'{escape(r["failed"])}</failure>')
-        elif r["verdict"] == "ERROR":
-            out.append(f'    <error message={quoteattr(r["error"])}>{escape(r["error"])}'
-                       '</error>')
-        out.append("  </testcase>")
-    out.append("</testsuite>")
-    atomic_write_text(path, "\n".join(out) + "\n")
-
-
-def write_report(path: Path, name: str, rows, worst: int = 5) -> None:
-    """Markdown: counts, pass rate per requirement (judged cases), the worst cases by
-    margin per requirement, and the errors."""
-    from .atomic import atomic_write_text
-
-    n = len(rows)
-    ok = sum(r["verdict"] == "PASS" for r in rows)
-    lines = [f"# Campaign {name}", "",
-             f"{n} cases: {ok} pass, {sum(r['verdict'] == 'FAIL' for r in rows)} fail, "
-             f"{sum(r['verdict'] == 'ERROR' for r in rows)} error.", "",
-             "| requirement | judged | pass | pass rate | worst margin | worst case |",
-             "|---|---|---|---|---|---|"]
-    for q in REQUIREMENTS:
-        judged = [r for r in rows if r.get(f"{q}.verdict") in ("PASS", "FAIL")]
-        if not judged:
-            continue
-        p = sum(r[f"{q}.verdict"] == "PASS" for r in judged)
-        w = min(judged, key=lambda r: float(r[f"{q}.margin"]))
-        lines.append(f"| {q} | {len(judged)} | {p} | {100 * p / len(judged):.1f} % | "
-                     f"{float(w[f'{q}.margin']):.4g} | `{w['case']}` |")
-    bad = [r for r in rows if r["verdict"] != "PASS"]
-    if bad:
-        lines += ["", f"## Failed cases (first {worst * 4})", ""]
-        lines += [f"- `{r['case']}`: {r['verdict']}: {r['failed'] or r['error']}"
-                  for r in bad[:worst * 4]]
-    atomic_write_text(path, "\n".join(lines) + "\n")
-
-
-def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu, controller_fmu,
-                 log=print, stream=None) -> dict:
+def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=None,
+                 controller_fmu=None, fmus: dict | None = None, scheduler: str | None = None,
+                 log=print, stream=None, figures: bool = True) -> dict:
     """Run the cases not yet in ``out/results.csv``, append each as it finishes, then write
-    ``junit.xml`` and ``report.md`` from the whole table. Returns counts and timings."""
+    ``junit.xml``, ``report.md`` and the figures from the whole table.
+
+    ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``, ``hil_stub``; the
+    campaign file's own FMU files take precedence); ``plant_fmu``/``controller_fmu`` are
+    the first slice's shorthand. ``scheduler``: a Dask scheduler address (then
+    ``processes`` is not used). Every needed FMU is checked readable before any case runs.
+    Returns counts and timings (and, with a scheduler, ``workers`` and ``executions``)."""
+    from .campaign_run import run_dask, run_local
+
     out = Path(out)
     stream = stream or sys.stderr  # looked up per call: the progress follows a redirection
-    cols = columns(camp.axes)
+    fmus = dict(fmus or {})
+    if plant_fmu is not None:
+        fmus["plant"] = plant_fmu
+    if controller_fmu is not None:
+        fmus["controller"] = controller_fmu
+    fmus.update(camp.fmus)
+    missing = [n for n in camp.needs if n not in fmus]
+    if missing:
+        raise CampaignError(f"no {', '.join(missing)} FMU given for this campaign")
+    fmus = {n: Path(fmus[n]) for n in camp.needs}
+    check_fmus(fmus)
+    cols = columns(camp.axes, camp.requirements)
     path = out / RESULTS
     done = read_results(path, cols)
     if done is None:
@@ -447,52 +580,41 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu, co
     todo = [c for c in camp.cases if c.key not in by_key]
     if done:
         log(f"golfrig campaign: resuming: {len(camp.cases) - len(todo)} of {len(camp.cases)} "
-            f"cases already in {path}, skipped; {len(todo)} to run")
-    _write_csv(path, cols, [by_key[c.key] for c in camp.cases if c.key in by_key])
-    t0, fails, k = time.perf_counter(), 0, 0
-    plant_fmu, controller_fmu = str(plant_fmu), str(controller_fmu)
+            f"cases already in {path}, skipped (not recomputed); {len(todo)} to run")
+    write_csv(path, cols, [by_key[c.key] for c in camp.cases if c.key in by_key])
+    by_index = {c.index: c for c in camp.cases}
+    bar = Progress(len(todo), stream)
+    t0 = time.perf_counter()
+    info = {}
     with path.open("a", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=cols, lineterminator="\n")
 
         def record(r):
-            nonlocal fails, k
-            row = result_row(r)
+            data = r.pop("data", None)
+            fig = ""
+            if figures and data is not None:
+                try:
+                    fig = failure_figure(out, r["index"], data, by_index[r["index"]].scenario)
+                except Exception as e:  # noqa: BLE001 - a figure must not lose the row
+                    log(f"golfrig campaign: no figure for {r['key']}: {e}")
+            row = result_row(r, fig)
             w.writerow(row)
             f.flush()
             by_key[row["case"]] = row
-            k += 1
-            fails += row["verdict"] != "PASS"
-            el = time.perf_counter() - t0
-            eta = el / k * (len(todo) - k)
-            stream.write(f"  [{k}/{len(todo)}] cases done, {fails} failed so far, "
-                         f"{el:.1f} s elapsed, ETA {eta:.1f} s\n")
-            stream.flush()
+            bar.update(row["verdict"] != "PASS")
 
-        processes = max(1, min(processes, len(todo) or 1))
-        if processes == 1:
-            for c in todo:
-                record(run_case(c, plant_fmu, controller_fmu))
-        else:  # one case per task, spawned workers (see rigs.throughput on fork)
-            ctx = multiprocessing.get_context("spawn")
-            pool = ProcessPoolExecutor(max_workers=processes, mp_context=ctx)
-            try:
-                futs = [pool.submit(_run_chunk, ([c], plant_fmu, controller_fmu))
-                        for c in todo]
-                for fu in as_completed(futs):
-                    for r in fu.result():
-                        record(r)
-            except BaseException:  # SIGINT: drop the queued cases, keep the rows written
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
-            pool.shutdown()
+        if todo and scheduler:
+            info = run_dask(todo, fmus, scheduler, record, log=log)
+        elif todo:
+            run_local(todo, fmus, max(1, min(processes, len(todo))), record)
     wall = time.perf_counter() - t0
     rows = [by_key[c.key] for c in camp.cases]  # file order, whatever the finishing order
-    _write_csv(path, cols, rows)
+    write_csv(path, cols, rows)
     write_junit(out / JUNIT, camp.name, rows)
-    write_report(out / REPORT, camp.name, rows)
+    write_report(out, camp.name, camp.axes, camp.requirements, rows)
     return dict(cases=len(rows), ran=len(todo), skipped=len(rows) - len(todo),
                 passed=sum(r["verdict"] == "PASS" for r in rows),
-                failed=sum(r["verdict"] != "PASS" for r in rows), seconds=wall)
+                failed=sum(r["verdict"] != "PASS" for r in rows), seconds=wall, **info)
 
 
 def cmd_campaign(args) -> int:
@@ -501,6 +623,10 @@ def cmd_campaign(args) -> int:
     try:
         if not isinstance(args.processes, int) or args.processes < 1:
             raise CampaignError(f"--processes {args.processes}: allowed an integer >= 1")
+        if args.scheduler is not None and not re.fullmatch(r"[a-z+]+://\S+|\S+:\d+",
+                                                           args.scheduler):
+            raise CampaignError(f"--scheduler {args.scheduler!r}: a Dask scheduler address, "
+                                "e.g. tcp://10.0.0.5:8786")
         camp = load_campaign(args.file)
         out = writable_dir(args.out, "--out")
         fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
@@ -512,46 +638,55 @@ def cmd_campaign(args) -> int:
     try:
         with folder_lock(out, "--out"):
             fmus = ensure_fmus(fmu_dir)
+            where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
+                     f"{args.processes} local process(es)")
             print(f"golfrig campaign: {camp.name}: {len(camp.cases)} cases over "
-                  f"{', '.join(camp.axes) or 'no axes'}; {args.processes} process(es); "
-                  f"results in {out}", flush=True)
-            s = run_campaign(camp, out, args.processes, plant_fmu=fmus["plant"],
-                             controller_fmu=fmus["controller"])
+                  f"{', '.join(camp.axes) or 'no axes'}; {where}; results in {out}",
+                  flush=True)
+            s = run_campaign(camp, out, args.processes, fmus=fmus, scheduler=args.scheduler,
+                             figures=not args.no_figures)
     except KeyboardInterrupt:
         print(f"golfrig campaign: interrupted (SIGINT); the finished cases are kept in "
               f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)
         return 130
-    except OutputBusy as e:
+    except (OutputBusy, CampaignError) as e:
         print(f"golfrig campaign: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except CampaignError as e:
+    except OSError as e:  # e.g. no scheduler at that address
         print(f"golfrig campaign: {e}", file=sys.stderr)
         return EXIT_USAGE
     rate = s["ran"] / s["seconds"] if s["seconds"] > 0 and s["ran"] else math.nan
     print(f"golfrig campaign: {s['passed']}/{s['cases']} cases pass ({s['ran']} run, "
           f"{s['skipped']} skipped as already done; {rate:.3g} cases/s); "
           f"{out / RESULTS}, {out / JUNIT}, {out / REPORT}")
-    print(json.dumps(s))
+    print(json.dumps({k: v for k, v in s.items() if k != "executions"}))
     return EXIT_OK if s["failed"] == 0 else EXIT_FAILED
 
 
 def register_cli(sub) -> None:
     p = sub.add_parser(
         "campaign", help="run a test campaign (TOML file): many swings, verdicts, reports",
-        description="Expand the campaign file's axes into cases, check every case before "
-        "any runs, run them on local processes (progress: cases done, failures so far, "
-        "ETA) and write results.csv (one row per case: axis values, every requirement's "
-        "verdict, value, limit and margin), junit.xml and report.md to --out. A case that "
+        description="Expand the campaign file's axes into cases, check every case and FMU "
+        "before any runs, run them on this machine (--processes) or on a Dask scheduler "
+        "(--scheduler) with a progress bar (cases done, failures so far, ETA) and write "
+        "results.csv (one row per case: axis values, every requirement's verdict, value, "
+        "limit and margin), junit.xml and report.md with figures to --out. A case that "
         "errors becomes an ERROR verdict; the campaign goes on. Re-running into the same "
-        "--out skips the cases already in results.csv (keyed by their parameters). "
-        "Format: docs/campaign.md. Not yet: --scheduler (Dask).",
+        "--out skips the cases already in results.csv (keyed by their parameters) and says "
+        "so. Format: docs/campaign.md.",
         epilog="Exit status: 0 every case passed; 2 a bad campaign file (the message names "
-        "the key and the line) or a bad option/--out; 3 some case failed a requirement or "
-        "errored; 130 SIGINT (finished cases are kept in results.csv).")
+        "the key and the line), an unreadable FMU, a bad option/--out or no scheduler at "
+        "--scheduler; 3 some case failed a requirement or errored; 130 SIGINT (finished "
+        "cases are kept in results.csv).")
     p.add_argument("file", help="campaign file (TOML, format_version = 1)")
     p.add_argument("--out", required=True, help="output folder (checked writable first)")
     p.add_argument("--processes", type=int, default=1, metavar="N",
                    help="local worker processes (default 1: this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on this Dask distributed scheduler (e.g. tcp://host:8786); the "
+                   "FMUs are shipped to its workers, which need golfrig installed")
     p.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built "
                    "(default build/fmus)")
+    p.add_argument("--no-figures", action="store_true", help="no swing figure per failed "
+                   "case (the report's margin plots are still drawn)")
     p.set_defaults(func=cmd_campaign)

@@ -14,11 +14,23 @@ name                    passes when
 ``slew``                every step's change of each applied torque <= tau*_rate_max * h
 ``shoulder_range``      theta1_min <= theta1 <= theta1_max every sample (pm's range)
 ``stop_peak``           the largest |joint-stop torque| <= ``stop_peak_max`` (300 N.m)
+``<funnel name>``       one per :class:`Funnel` of ``SwingSpec.funnels`` (none by default):
+                        a signal stays inside the tolerance tube ("funnel") around a
+                        reference trajectory, with a time and a value tolerance
 ======================  ================================================================
 
 ``margin`` is positive when the requirement holds (limit minus value, or value minus
 limit for a lower bound), in ``unit``. The family sweep (``benchmarks/family_sweep.py``)
-decides success with exactly this function.
+decides success with exactly this function, and so do ``golfrig swing`` (through
+:func:`rigs.scenarios.run_swing`) and ``golfrig campaign``.
+
+The funnel comparison is the one of the Modelica regression tools: pyfunnel (LBNL's
+``funnel`` library, the comparison Buildings/BuildingsPy use) builds the tube around the
+reference from an absolute time tolerance and absolute/relative value tolerances and
+returns the test signal's distance outside it at each of its samples; :func:`funnel_verdict`
+turns that into a Verdict (value: the largest distance outside the tube, limit 0; margin:
+the smallest distance to the tube's boundary while inside, minus the largest excursion
+when outside).
 """
 
 from __future__ import annotations
@@ -52,6 +64,56 @@ class SwingSpec:
     slew_tol: float = 1e-9         # N.m per step, round-off allowed on the slew limits
     stop_peak_max: float = 300.0   # N.m, largest joint-stop torque (either stop)
     check_slew: bool = True        # False for literal mode (the paper's law has no slew)
+    funnels: tuple = ()            # Funnel requirements (tolerance tubes), judged in order
+
+
+@dataclass(frozen=True)
+class Funnel:
+    """A tolerance tube around a reference trajectory of one result column.
+
+    ``time``/``values``: the reference (increasing times, s; values in the signal's unit);
+    ``atol_t``: the time tolerance (s, the tube's half width along t); ``atol``: the value
+    tolerance (signal unit); ``rtol``: a value tolerance relative to the reference's range
+    (max - min), added as pyfunnel's ``rtoly``; ``t_start``/``t_stop``: judge only this
+    window of the run (default: the overlap of the run and the reference)."""
+
+    name: str
+    signal: str
+    time: tuple
+    values: tuple
+    atol_t: float = 0.0
+    atol: float = 0.0
+    rtol: float = 0.0
+    t_start: float | None = None
+    t_stop: float | None = None
+    unit: str = ""
+
+    def __post_init__(self):
+        from .results import NAMES
+
+        if self.signal not in NAMES:
+            raise ValueError(f"funnel {self.name!r}: signal = {self.signal!r} is not a result "
+                             f"column; known: {list(NAMES)}")
+        if len(self.time) != len(self.values) or len(self.time) < 2:
+            raise ValueError(f"funnel {self.name!r}: the reference needs >= 2 (time, value) "
+                             f"pairs of equal length; got {len(self.time)} times and "
+                             f"{len(self.values)} values")
+        t = np.asarray(self.time, dtype=float)
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(self.values))):
+            raise ValueError(f"funnel {self.name!r}: the reference holds a non-finite value")
+        if np.any(np.diff(t) <= 0.0):
+            raise ValueError(f"funnel {self.name!r}: the reference times must increase")
+        for k in ("atol_t", "atol", "rtol"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"funnel {self.name!r}: {k} = {v!r}; allowed a number >= 0")
+        if self.atol == 0.0 and self.rtol == 0.0:
+            raise ValueError(f"funnel {self.name!r}: atol = rtol = 0 is a tube of no width; "
+                             f"give atol > 0 or rtol > 0")
+        a, b = self.t_start, self.t_stop
+        if a is not None and b is not None and b <= a:
+            raise ValueError(f"funnel {self.name!r}: impossible window t_stop = {b!r} <= "
+                             f"t_start = {a!r}")
 
 
 #: The default thresholds (issue 10's acceptance).
@@ -131,21 +193,84 @@ def _stop(data, spec):
                    spec.stop_peak_max - peak, "N.m", f"largest joint-stop torque {peak:.1f} N.m")
 
 
+def _tube(x, y, xr, yr, f: Funnel):
+    """pyfunnel's errors (distance outside the tube at each test sample) and the tube's
+    lower and upper bounds interpolated at the test samples."""
+    import tempfile
+
+    import pyfunnel
+
+    with tempfile.TemporaryDirectory(prefix="golfrig-funnel-") as d:
+        status = pyfunnel.compareAndReport([float(v) for v in xr], [float(v) for v in yr],
+                                           [float(v) for v in x], [float(v) for v in y],
+                                           outputDirectory=d, atolx=f.atol_t, atoly=f.atol,
+                                           rtoly=f.rtol)
+        if status != 0:
+            raise RuntimeError(f"pyfunnel status {status}")
+
+        def load(name):
+            a = np.loadtxt(f"{d}/{name}.csv", delimiter=",", skiprows=1, ndmin=2)
+            return a[:, 0], a[:, 1]
+        ex, err = load("errors")
+        lx, ly = load("lowerBound")
+        ux, uy = load("upperBound")
+    return np.interp(x, ex, err), np.interp(x, lx, ly), np.interp(x, ux, uy)
+
+
+def funnel_verdict(data, f: Funnel) -> Verdict:
+    """The :class:`Funnel` requirement ``f`` on a result array (see the module docstring)."""
+    t = np.asarray(data["time"], dtype=float)
+    y = np.asarray(data[f.signal], dtype=float)
+    tr = np.asarray(f.time, dtype=float)
+    yr = np.asarray(f.values, dtype=float)
+    lo = max(t[0], tr[0], -math.inf if f.t_start is None else f.t_start)
+    hi = min(t[-1], tr[-1], math.inf if f.t_stop is None else f.t_stop)
+    keep = (t >= lo - 1e-12) & (t <= hi + 1e-12)
+    if keep.sum() < 2:
+        return Verdict(f.name, None, math.nan, 0.0, math.nan, f.unit,
+                       f"not judged: the run ({t[0]:g} .. {t[-1]:g} s) and the reference / "
+                       f"window ({lo:g} .. {hi:g} s) share fewer than two samples")
+    x, y = t[keep], y[keep]
+    if not np.all(np.isfinite(y)):
+        return Verdict(f.name, False, math.nan, 0.0, -math.inf, f.unit,
+                       f"{f.signal} is not finite in the window")
+    # the reference over the same span (pyfunnel compares equal x ranges): its own
+    # samples inside, interpolated at the test's first and last time
+    inner = (tr > x[0]) & (tr < x[-1])
+    xr = np.concatenate(([x[0]], tr[inner], [x[-1]]))
+    yrr = np.concatenate(([np.interp(x[0], tr, yr)], yr[inner], [np.interp(x[-1], tr, yr)]))
+    err, low, up = _tube(x, y, xr, yrr, f)
+    worst = float(np.max(err))
+    k = int(np.argmax(err))
+    if worst > 0.0:
+        return Verdict(f.name, False, worst, 0.0, -worst, f.unit,
+                       f"{f.signal} leaves the tube by {worst:.4g} {f.unit} at t = "
+                       f"{x[k]:.4g} s (atol_t {f.atol_t:g} s, atol {f.atol:g}, rtol "
+                       f"{f.rtol:g})".replace("  ", " "))
+    room = np.minimum(up - y, y - low)
+    j = int(np.argmin(room))
+    m = float(room[j])
+    return Verdict(f.name, True, 0.0, 0.0, m, f.unit,
+                   f"{f.signal} inside the tube over {x[0]:g} .. {x[-1]:g} s, closest to its "
+                   f"edge ({m:.4g} {f.unit}) at t = {x[j]:.4g} s")
+
+
 def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC) -> list:
     """One :data:`Verdict` per requirement, in the order of the module's table.
 
     ``data``: a :mod:`rigs.results` array; ``pc``: ControllerParams (v_x, theta_f);
-    ``pm``: PlantParams with the limits and the shoulder range. An empty array fails
-    every requirement.
+    ``pm``: PlantParams with the limits and the shoulder range; ``spec.funnels`` adds one
+    tube verdict each, after the others. An empty array fails every requirement.
     """
     if len(data) == 0:
         return [Verdict(n, False, math.nan, math.nan, -math.inf, "", "no samples")
                 for n in ("speed", "finish", "torque_limits", "slew", "shoulder_range",
-                          "stop_peak")]
+                          "stop_peak") + tuple(f.name for f in spec.funnels)]
     out = [_speed(data, pc, spec), _finish(data, pc, spec), _torque(data, pm, spec)]
     if spec.check_slew:
         out.append(_slew(data, pm, spec))
-    return out + [_range(data, pm), _stop(data, spec)]
+    return (out + [_range(data, pm), _stop(data, spec)]
+            + [funnel_verdict(data, f) for f in spec.funnels])
 
 
 def passed(verdicts) -> bool:
