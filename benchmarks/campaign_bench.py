@@ -1,22 +1,32 @@
-"""Benchmark (not a test): ``golfrig campaign`` throughput on 1 and 2 local processes.
+"""Benchmark (not a test): ``golfrig campaign`` throughput, locally and on Dask.
 
-Runs one campaign (planned mode, light club, ``--cases`` speeds from 20 m/s in 0.5 m/s
-steps, ``--t-end`` s) into a fresh folder with 1 process and again with 2, and prints
-cases per second for each, their ratio, and the campaign's overhead per case on one
-process: its wall time minus the sum of the cases' own plan + co-simulation times
-(``seconds`` of each row), divided by the number of cases (file checking, CSV appends,
-progress, JUnit and report). Both runs must give the same table (checked, printed).
+Runs one campaign (planned mode, light club, ``--cases`` speeds from 22 m/s in 0.5 m/s
+steps, omega and dE_finish given so the planner searches E_margin only, ``--t-end`` s)
+into a fresh folder on
+
+* 1 and 2 local processes (``--processes``), and
+* a Dask ``LocalCluster`` of 1 and 2 worker processes (``--scheduler`` with its address:
+  the cluster path, FMUs shipped as bytes), the cluster started before the clock starts,
+
+and prints cases per second for each and the overhead per case: the campaign's wall time
+minus the sum of the cases' own plan + co-simulation times (``seconds`` of each row),
+divided by the number of cases (for 1 process / 1 worker, where the cases run one after
+the other). The scheduler's overhead per case is the 1-worker Dask overhead minus the
+1-process local one (task submission, FMU shipping and unpacking, result transfer, the
+worker's own first FMU load). Every run must give the same table (checked, printed).
 
 Usage:
-    python benchmarks/campaign_bench.py              # 8 cases, t_end 4.5 s
-    python benchmarks/campaign_bench.py --cases 4 --t-end 2
+    python benchmarks/campaign_bench.py              # 8 cases, t_end 2 s
+    python benchmarks/campaign_bench.py --cases 4 --t-end 1.5 --no-dask
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -28,36 +38,63 @@ KEEP = ("case", "verdict") + tuple(f"{q}.{f}" for q in campaign.REQUIREMENTS
                                    for f in ("verdict", "value", "margin"))
 
 
+def _run(src, out, fmus, **kw):
+    camp = campaign.load_campaign(src)  # fresh, unplanned scenarios
+    with open(os.devnull, "w") as null:  # no progress lines in the benchmark's output
+        s = campaign.run_campaign(camp, out, fmus=fmus, log=lambda *_: None, figures=False,
+                                  stream=null, **kw)
+    rows = campaign.read_results(out / campaign.RESULTS,
+                                 campaign.columns(camp.axes, camp.requirements))
+    return s, sum(float(r["seconds"]) for r in rows), [{k: r[k] for k in KEEP} for r in rows]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=8)
-    ap.add_argument("--t-end", type=float, default=4.5)
+    ap.add_argument("--t-end", type=float, default=2.0)
+    ap.add_argument("--no-dask", action="store_true", help="local processes only")
     a = ap.parse_args()
     fmus = build_fmus.build()
+    fmus = dict(plant=fmus["plant"], controller=fmus["controller"])
+    runs, tables = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "bench.toml"
-        stop = 20.0 + 0.5 * (a.cases - 1)
+        stop = 22.0 + 0.5 * (a.cases - 1)
         src.write_text(f"format_version = 1\nname = \"bench\"\n[base]\nt_end = {a.t_end}\n"
-                       f"[axes]\nv_x = {{start = 20.0, stop = {stop}, step = 0.5}}\n")
-        camp = campaign.load_campaign(src)
-        runs, tables = {}, {}
+                       f"[base.gains]\nomega = 7.0\ndE_finish = 10.0\n"
+                       f"[axes]\nv_x = {{start = 22.0, stop = {stop}, step = 0.5}}\n")
         for n in (1, 2):
-            out = Path(tmp) / f"out{n}"
-            camp = campaign.load_campaign(src)  # fresh, unplanned scenarios
-            s = campaign.run_campaign(camp, out, n, plant_fmu=fmus["plant"],
-                                      controller_fmu=fmus["controller"], log=lambda *_: None)
-            rows = campaign.read_results(out / campaign.RESULTS, campaign.columns(camp.axes))
-            runs[n] = (s, sum(float(r["seconds"]) for r in rows))
-            tables[n] = [{k: r[k] for k in KEEP} for r in rows]
-    for n, (s, own) in runs.items():
-        print(f"{n} process(es): {s['cases']} cases in {s['seconds']:.2f} s = "
-              f"{s['cases'] / s['seconds']:.3f} cases/s (cases' own time {own:.2f} s)")
-    s1, own1 = runs[1]
-    print(f"speed-up 2 vs 1 process: {runs[1][0]['seconds'] / runs[2][0]['seconds']:.2f}x")
-    print(f"campaign overhead per case (1 process): "
-          f"{1e3 * (s1['seconds'] - own1) / s1['cases']:.1f} ms")
-    print(f"same table on 1 and 2 processes: {tables[1] == tables[2]}")
-    return 0 if tables[1] == tables[2] else 1
+            s, own, tables[f"local {n}"] = _run(src, Path(tmp) / f"local{n}", fmus,
+                                                processes=n)
+            runs[f"local {n}"] = (s["seconds"], own, s["cases"])
+        if not a.no_dask:
+            from distributed import Client, LocalCluster
+
+            for n in (1, 2):
+                t0 = time.perf_counter()
+                with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=50) as cl:
+                    with Client(cl.scheduler_address) as c:
+                        c.wait_for_workers(n)
+                    up = time.perf_counter() - t0
+                    s, own, tables[f"dask {n}"] = _run(src, Path(tmp) / f"dask{n}", fmus,
+                                                       scheduler=cl.scheduler_address)
+                runs[f"dask {n}"] = (s["seconds"], own, s["cases"])
+                print(f"(LocalCluster of {n} worker(s) up in {up:.2f} s, not counted)")
+    for name, (wall, own, n) in runs.items():
+        print(f"{name:8s}: {n} cases in {wall:6.2f} s = {n / wall:.3f} cases/s "
+              f"(cases' own time {own:.2f} s)")
+    print(f"speed-up 2 vs 1 local process: {runs['local 1'][0] / runs['local 2'][0]:.2f}x")
+    over = {k: (w - own) / n for k, (w, own, n) in runs.items()}
+    print(f"campaign overhead per case, 1 local process: {1e3 * over['local 1']:.1f} ms")
+    if "dask 1" in runs:
+        print(f"speed-up 2 vs 1 Dask worker: {runs['dask 1'][0] / runs['dask 2'][0]:.2f}x")
+        print(f"campaign overhead per case, 1 Dask worker: {1e3 * over['dask 1']:.1f} ms; "
+              f"scheduler overhead per case (Dask 1 worker - local 1 process): "
+              f"{1e3 * (over['dask 1'] - over['local 1']):.1f} ms")
+    same = all(t == tables["local 1"] for t in tables.values())
+    print(f"same table on every run: {same}")
+    return 0 if same else 1
 
 
 if __name__ == "__main__":

@@ -377,12 +377,14 @@ def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str):
     if plant_kind == "hil":
         from .hil.faults import FaultConfig
 
-        hil = dict(max_rtt=DEFAULT_MAX_RTT, max_late_steps=DEFAULT_MAX_LATE_STEPS, seed=1,
-                   **groups["hil"])
-        hil["max_late_steps"] = int(hil["max_late_steps"])
+        hil = {"max_rtt": DEFAULT_MAX_RTT, "max_late_steps": DEFAULT_MAX_LATE_STEPS,
+               "seed": 1, **groups["hil"]}
+        for k in ("max_late_steps", "seed"):
+            if float(hil[k]) != int(hil[k]):
+                raise ValueError(f"hil.{k} = {hil[k]!r}: allowed an integer")
+            hil[k] = int(hil[k])
         LinkConfig(max_rtt=float(hil["max_rtt"]), max_late_steps=hil["max_late_steps"])
-        FaultConfig(**{k: hil[k] for k in hil if k not in ("max_rtt", "max_late_steps")
-                       } | {"seed": int(hil["seed"])})
+        FaultConfig(**{k: v for k, v in hil.items() if k not in ("max_rtt", "max_late_steps")})
         if controller != "energy":
             raise ValueError("the tracking controller is not run on a HIL plant in a "
                              "campaign; use controller = \"energy\"")

@@ -142,7 +142,8 @@ def margin_figure(path: Path, req: str, axes, rows) -> Path | None:
         ax.set_xlabel(a)
         ax.set_ylabel(f"{req} margin")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     title = f"{req}: margin (> 0 passes)"
     if unit_less:
         title += f"; {len(unit_less)} case(s) with an infinite margin not drawn"

@@ -166,8 +166,11 @@ def run_local(cases, fmus: dict, processes: int, record) -> None:
         futs = [pool.submit(_local_task, (c, fmus)) for c in cases]
         for fu in as_completed(futs):
             record(fu.result())
-    except BaseException:
+    except BaseException:  # SIGINT: drop the queued cases and stop the running ones now
+        procs = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:  # our own workers; without this the exit waits for their cases
+            p.terminate()
         raise
     pool.shutdown()
 

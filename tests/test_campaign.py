@@ -221,9 +221,13 @@ def test_documented_example_and_shipped_campaign_load():
     block = re.search(r"```toml\n(.*?)```", (root / "docs" / "campaign.md").read_text(),
                       re.S).group(1)
     with tempfile.TemporaryDirectory() as tmp:
+        # the block's funnel reads ref.csv next to the file: a 0..6 s theta reference
+        (Path(tmp) / "ref.csv").write_text("time [s],theta [rad]\n0.0,-1.0\n6.0,4.1\n")
         doc = campaign.load_campaign(_write(Path(tmp), block))
     # 3 speeds x 2 clubs x 5 gains (0.5..0.9 step 0.1, stop included) x 20 draws
     assert len(doc.cases) == 600 and doc.cases[0].spec.check_slew is True
+    assert doc.requirements[-1] == "tube_theta"  # the documented funnel is a requirement
+    assert doc.cases[0].spec.funnels[0].atol_t == 0.01
     shipped = campaign.load_campaign(root / "campaigns" / "speed_variant.toml")
     assert len(shipped.cases) == 6 and {c.scenario.t_end for c in shipped.cases} == {4.5}
 
@@ -231,13 +235,78 @@ def test_documented_example_and_shipped_campaign_load():
 def test_a_case_that_cannot_run_becomes_an_error_verdict_and_the_campaign_goes_on(tmp_path,
                                                                                  built_fmus):
     camp = campaign.load_campaign(_write(tmp_path, TINY.format(speed_rel=5e-3)))
-    missing = tmp_path / "missing.fmu"  # a controller FMU that is not there: every case errs
+    # a readable co-simulation FMU that is not a controller (the plant itself): it passes
+    # the check before the run, and every case then fails in the master
     s = campaign.run_campaign(camp, tmp_path / "out", 1, plant_fmu=built_fmus["plant"],
-                              controller_fmu=missing, log=_quiet)
+                              controller_fmu=built_fmus["plant"], log=_quiet)
     assert (s["cases"], s["failed"], s["passed"]) == (2, 2, 0)  # both ran, neither passed
     rows = _rows(tmp_path / "out" / campaign.RESULTS)
     assert [r["verdict"] for r in rows] == ["ERROR", "ERROR"]  # the second ran after the first
-    assert all("missing.fmu" in r["error"] for r in rows)  # the error names the bad file
+    assert all(r["error"].startswith("MasterError") for r in rows), rows[0]["error"]
     suite = ET.parse(tmp_path / "out" / campaign.JUNIT).getroot()
     assert suite.get("errors") == "2" and len(suite.findall("testcase/error")) == 2
     assert "2 error" in (tmp_path / "out" / campaign.REPORT).read_text()
+
+
+def test_unreadable_fmu_is_refused_before_any_case(tmp_path, built_fmus, capsys):
+    bad = tmp_path / "broken.fmu"
+    bad.write_bytes(b"not a zip archive")
+    # named in the file: refused while loading, with the key and its line
+    src = _write(tmp_path, TINY.format(speed_rel=5e-3).replace(
+        "[base]", '[fmus]\ncontroller_fmu = "broken.fmu"\n\n[base]'))
+    out = tmp_path / "out"
+    assert main(["campaign", str(src), "--out", str(out), "--fmu-dir",
+                 str(built_fmus["plant"].parent)]) == campaign.EXIT_USAGE
+    err = capsys.readouterr().err
+    assert f"{src}:5: fmus.controller_fmu" in err and "unreadable FMU" in err, err
+    assert not (out / campaign.RESULTS).exists()  # nothing ran
+    # given to run_campaign: refused before any case runs
+    camp = campaign.load_campaign(_write(tmp_path, TINY.format(speed_rel=5e-3), "d.toml"))
+    with pytest.raises(campaign.CampaignError, match="the controller FMU: .*unreadable FMU"):
+        campaign.run_campaign(camp, tmp_path / "out2", 1, plant_fmu=built_fmus["plant"],
+                              controller_fmu=bad, log=_quiet)
+    assert not (tmp_path / "out2" / campaign.RESULTS).exists()
+
+
+def test_funnel_from_the_file_judges_the_swing_against_its_reference(tmp_path, built_fmus):
+    from rigs.results import write_csv
+
+    # the reference: the same planned swing run once by the scenario API, its theta
+    sc = paper_scenario("planned", v_x=22.0, h=1e-3, t_end=1.0)
+    rep = run_swing(sc, built_fmus["plant"], built_fmus["controller"], None, plots=False,
+                    log=_quiet)
+    write_csv(tmp_path / "ref.csv", rep.result.data)
+    text = (TINY.format(speed_rel=0.5).replace("t_end = 2.0", "t_end = 1.0")
+            .replace("[20.0, 22.0]", "[22.0, 26.0]")
+            + '\n[[funnel]]\nname = "tube_theta"\nsignal = "theta"\nreference = "ref.csv"\n'
+              'atol_t = 0.005\natol = 0.02\n')
+    camp = campaign.load_campaign(_write(tmp_path, text))
+    assert camp.requirements[-1] == "tube_theta"
+    s = campaign.run_campaign(camp, tmp_path / "out", 1, plant_fmu=built_fmus["plant"],
+                              controller_fmu=built_fmus["controller"], log=_quiet)
+    rows = {r["v_x"]: r for r in _rows(tmp_path / "out" / campaign.RESULTS)}
+    # its own reference: inside the tube, margin about the value tolerance (0.02 rad)
+    assert rows["22.0"]["tube_theta.verdict"] == "PASS"
+    assert 0.0 < float(rows["22.0"]["tube_theta.margin"]) <= 0.02 + 1e-12
+    # 4 m/s faster swings leave a 0.02 rad tube around the 22 m/s one
+    assert rows["26.0"]["tube_theta.verdict"] == "FAIL"
+    assert float(rows["26.0"]["tube_theta.value"]) > 0.0
+    assert rows["26.0"]["verdict"] == "FAIL" and "tube_theta" in rows["26.0"]["failed"]
+    # the failed case's swing figure and the tube's margin figure are in the report
+    report = (tmp_path / "out" / campaign.REPORT).read_text()
+    assert rows["26.0"]["figure"] and (tmp_path / "out" / rows["26.0"]["figure"]).is_file()
+    assert f"]({rows['26.0']['figure']})" in report
+    assert (tmp_path / "out" / "figures" / "margin_tube_theta.png").is_file()
+    assert "| tube_theta | 2 | 1 | 50.0 % |" in report
+    assert s["cases"] == 2
+
+
+def test_shipped_campaigns_load():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    sizes = {}
+    for p in sorted((root / "campaigns").glob("*.toml")):
+        sizes[p.stem] = len(campaign.load_campaign(p).cases)  # every shipped file is valid
+    assert sizes["family_sweep"] >= 200  # the acceptance's campaign of >= 200 cases
+    assert {"robustness_sweep", "hil_faults", "speed_variant"} <= set(sizes)

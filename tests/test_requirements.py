@@ -77,3 +77,56 @@ def test_late_settling_and_no_impact_fail(setup):
     assert not v["speed"].passed and "no impact" in v["speed"].text
     # literal mode is not held to the slew limits (the paper's law has none)
     assert "slew" not in [x.name for x in evaluate(d, pc, pm, SwingSpec(check_slew=False))]
+
+
+def _tube(d, **kw):
+    from rigs.requirements import Funnel
+
+    t = d["time"][::10]
+    return Funnel("tube_theta", "theta", tuple(t), tuple(d["theta"][::10]), unit="rad", **kw)
+
+
+def test_funnel_inside_and_outside_its_tube(setup):
+    pc, pm = setup
+    d = good_swing(pc, pm)
+    spec = SwingSpec(funnels=(_tube(d, atol_t=0.01, atol=0.02),))
+    v = evaluate(d, pc, pm, spec)
+    assert [x.name for x in v][-2:] == ["stop_peak", "tube_theta"]  # after the others
+    tube = v[-1]
+    # its own reference: inside; the closest approach to the edge is the value tolerance
+    # where theta is flat (the time tolerance only widens the tube where theta moves)
+    assert tube.passed and tube.value == 0.0 and abs(tube.margin - 0.02) < 1e-9
+    d["theta"][(d["time"] > 2.5) & (d["time"] < 2.6)] += 0.05  # a 0.05 rad bump, flat part
+    tube = evaluate(d, pc, pm, spec)[-1]
+    # outside by the bump less the tube's half width (flat there: no time widening)
+    assert tube.passed is False and abs(tube.value - 0.03) < 1e-9 and tube.margin < 0
+    assert "leaves the tube" in tube.text
+    assert failures(evaluate(d, pc, pm, spec)) == ["tube_theta"]
+
+
+def test_funnel_time_tolerance_absorbs_a_small_delay(setup):
+    pc, pm = setup
+    d = good_swing(pc, pm)
+    ref = _tube(d, atol_t=0.012, atol=1e-3, t_stop=1.9)  # the ramp, before the finish step
+    late = d.copy()
+    late["theta"] = np.interp(d["time"] - 0.01, d["time"], d["theta"])  # 10 ms late
+    # a 10 ms delay of the 4 rad/s ramp is 0.04 rad: inside a 12 ms time tolerance, far
+    # outside the 1 mrad value tolerance alone
+    assert evaluate(late, pc, pm, SwingSpec(funnels=(ref,)))[-1].passed
+    tight = _tube(d, atol_t=0.0, atol=1e-3, t_stop=1.9)
+    assert evaluate(late, pc, pm, SwingSpec(funnels=(tight,)))[-1].passed is False
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(signal="thetta"), "signal = 'thetta' is not a result column"),
+    (dict(atol=-1.0), "atol = -1.0"),
+    (dict(atol=0.0, rtol=0.0), "no width"),
+    (dict(t_start=2.0, t_stop=1.0), "impossible window"),
+    (dict(time=(0.0, 0.0), values=(1.0, 1.0)), "times must increase"),
+])
+def test_funnel_bad_settings_name_the_setting(kw, words):
+    from rigs.requirements import Funnel
+
+    base = dict(name="tube", signal="theta", time=(0.0, 1.0), values=(0.0, 1.0), atol=0.1)
+    with pytest.raises(ValueError, match=words):
+        Funnel(**{**base, **kw})

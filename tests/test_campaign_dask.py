@@ -1,0 +1,75 @@
+"""golfrig campaign --scheduler: the same campaign on a Dask LocalCluster started here (its
+scheduler address given explicitly, the FMUs shipped to the workers as bytes) gives the
+local run's table exactly, and a worker killed mid-campaign loses no case."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+
+import pytest
+
+from rigs import campaign
+
+distributed = pytest.importorskip("distributed")  # a project dependency (pyproject.toml)
+
+TEXT = """\
+format_version = 1
+name = "dask"
+[base]
+t_end = 1.2
+[axes]
+v_x = [22.0, 24.0, 26.0, 28.0]
+"""
+
+# every column but the timings, the figure path (same here) and the worker-dependent ones
+KEEP = ("case", "v_x", "verdict", "error", "failed", "figure") + tuple(
+    f"{q}.{f}" for q in campaign.REQUIREMENTS for f in ("verdict", "value", "limit", "margin"))
+
+
+def _table(path):
+    with path.open(newline="") as f:
+        return [{k: r[k] for k in KEEP} for r in csv.DictReader(f)]
+
+
+class KillOnFirstCase:
+    """A progress stream that SIGKILLs one worker process when the first case is done: the
+    other cases are then in flight or queued, so the killed worker's case is lost."""
+
+    def __init__(self, pids):
+        self.pids, self.killed, self.lines = list(pids), None, []
+
+    def write(self, text):
+        self.lines.append(text)
+        if self.killed is None and "[1/" in text:
+            self.killed = self.pids[0]
+            os.kill(self.killed, signal.SIGKILL)
+
+    def flush(self):
+        pass
+
+
+def test_dask_localcluster_equals_local_run_and_survives_a_killed_worker(tmp_path,
+                                                                          built_fmus):
+    src = tmp_path / "c.toml"
+    src.write_text(TEXT)
+    fmus = dict(plant=built_fmus["plant"], controller=built_fmus["controller"])
+    local = campaign.run_campaign(campaign.load_campaign(src), tmp_path / "local", 1,
+                                  fmus=fmus, log=lambda *_: None, figures=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=50) as cluster, \
+            distributed.Client(cluster.scheduler_address) as client:
+        pids = client.run(os.getpid)  # the worker processes: one is killed mid-campaign
+        killer = KillOnFirstCase(pids.values())
+        s = campaign.run_campaign(campaign.load_campaign(src), tmp_path / "dask",
+                                  scheduler=cluster.scheduler_address, fmus=fmus,
+                                  log=lambda *_: None, stream=killer, figures=False)
+    assert killer.killed is not None  # a worker really died during the campaign
+    # no case lost: every case has its row, re-run elsewhere if it was on the dead worker
+    assert (s["cases"], s["ran"]) == (4, 4) and sum(s["executions"].values()) == 4
+    assert s["workers"] == 2 and local["cases"] == 4
+    # same planner, FMUs and master on the workers: identical numbers, not close ones
+    assert _table(tmp_path / "dask" / campaign.RESULTS) == _table(
+        tmp_path / "local" / campaign.RESULTS)
+    assert "[4/4] cases done" in "".join(killer.lines)  # the campaign finished
