@@ -391,6 +391,10 @@ def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str):
         if mm is not None:
             raise ValueError("mismatch.* on a HIL plant: the emulated robot takes plant.* "
                              "parameters")
+        for k in ("motor_lag", "encoder_counts"):  # as golfrig swing --plant hil refuses
+            if getattr(sc.pm, k) != 0.0:
+                raise ValueError(f"plant.{k} = {getattr(sc.pm, k)!r}: the robot emulator "
+                                 f"does not model it (its loop is plain RK4)")
     elif groups["hil"]:
         raise ValueError(f"hil.{sorted(groups['hil'])[0]} needs [fmus] plant = \"hil\"")
     return sc, dict(plant=plant_kind, controller=controller, mismatch=mm, hil=hil,

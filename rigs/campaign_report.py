@@ -129,7 +129,8 @@ def margin_figure(path: Path, req: str, axes, rows) -> Path | None:
     if not judged:
         return None
     xs = numeric_axes(axes, judged) or ["case index"]
-    fig, axs = plt.subplots(1, len(xs), figsize=(4.2 * len(xs), 3.4), squeeze=False)
+    fig, axs = plt.subplots(1, len(xs), figsize=(max(5.5, 4.2 * len(xs)), 3.6),
+                            squeeze=False)
     unit_less = [r for r in judged if not math.isfinite(_float(r[f"{req}.margin"]))]
     for ax, a in zip(axs.flat, xs):
         for verdict, colour in (("PASS", "C2"), ("FAIL", "C3")):
@@ -146,7 +147,7 @@ def margin_figure(path: Path, req: str, axes, rows) -> Path | None:
             ax.legend(fontsize=7)
     title = f"{req}: margin (> 0 passes)"
     if unit_less:
-        title += f"; {len(unit_less)} case(s) with an infinite margin not drawn"
+        title += f"\n{len(unit_less)} case(s) with an infinite margin not drawn"
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     with atomic_path(path) as tmp:

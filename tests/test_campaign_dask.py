@@ -18,9 +18,12 @@ TEXT = """\
 format_version = 1
 name = "dask"
 [base]
-t_end = 1.2
+t_end = 1.0
+[base.gains]
+omega = 7.0        # given: the planner searches E_margin only (a short test)
+dE_finish = 10.0
 [axes]
-v_x = [22.0, 24.0, 26.0, 28.0]
+v_x = [22.0, 25.0, 28.0]
 """
 
 # every column but the timings, the figure path (same here) and the worker-dependent ones
@@ -67,9 +70,9 @@ def test_dask_localcluster_equals_local_run_and_survives_a_killed_worker(tmp_pat
                                   log=lambda *_: None, stream=killer, figures=False)
     assert killer.killed is not None  # a worker really died during the campaign
     # no case lost: every case has its row, re-run elsewhere if it was on the dead worker
-    assert (s["cases"], s["ran"]) == (4, 4) and sum(s["executions"].values()) == 4
-    assert s["workers"] == 2 and local["cases"] == 4
+    assert (s["cases"], s["ran"]) == (3, 3) and sum(s["executions"].values()) == 3
+    assert s["workers"] == 2 and local["cases"] == 3
     # same planner, FMUs and master on the workers: identical numbers, not close ones
     assert _table(tmp_path / "dask" / campaign.RESULTS) == _table(
         tmp_path / "local" / campaign.RESULTS)
-    assert "[4/4] cases done" in "".join(killer.lines)  # the campaign finished
+    assert "[3/3] cases done" in "".join(killer.lines)  # the campaign finished
