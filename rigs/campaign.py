@@ -585,8 +585,10 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     by_key = {r["case"]: r for r in done}
     todo = [c for c in camp.cases if c.key not in by_key]
     if done:
-        log(f"golfrig campaign: resuming: {len(camp.cases) - len(todo)} of {len(camp.cases)} "
-            f"cases already in {path}, skipped (not recomputed); {len(todo)} to run")
+        skipped = [c.key for c in camp.cases if c.key in by_key]
+        shown = ", ".join(skipped[:3]) + (", ..." if len(skipped) > 3 else "")
+        log(f"golfrig campaign: resuming: {len(skipped)} of {len(camp.cases)} cases already "
+            f"in {path}, skipped (not recomputed: {shown}); {len(todo)} to run")
     write_csv(path, cols, [by_key[c.key] for c in camp.cases if c.key in by_key])
     by_index = {c.index: c for c in camp.cases}
     bar = Progress(len(todo), stream)
