@@ -12,12 +12,19 @@ noisy, so only ratios measured together mean anything; nothing here is asserted)
   results equal ours (impact speed and finish to 1e-12, every column of the table);
 * **floor**: two *empty* pythonfmu FMUs (built here, no shim, no model) called with the
   same raw FMI calls per step as the master makes (fmi2GetReal 9 values, fmi2SetReal 4,
-  fmi2GetReal 7, fmi2GetInteger 1, fmi2GetBoolean 1, fmi2SetReal 2, 2 x fmi2DoStep), and
-  the same through fmpy's public ``FMU2Slave`` methods;
+  fmi2GetReal 7, fmi2GetInteger 1, fmi2GetBoolean 1, fmi2SetReal 2, 2 x fmi2DoStep), made
+  the way the master's lean loop makes them (library symbols without ctypes argtypes,
+  straight into preallocated rows); for comparison the same calls through the ctypes
+  functions fmpy bound (with argtypes) and through fmpy's public ``FMU2Slave`` methods;
 * **maths alone**: the control law and the plant's RK4 step (plus saturation, stop torque
-  and head speed) of ``fmu_src`` called in a plain Python loop, no FMI;
+  and head speed) of ``fmu_src`` called in a plain Python loop, no FMI; the same with the
+  compiled core (``fmu_src/ccore.py``, issue 13 item 2) when it exists and loads, else
+  "n/a" and why;
+* **planner inner simulation**: one 2.5 s run of the sampled reference
+  (:func:`rigs.reference.simulate_sampled`), the unit the planner repeats 46-78 times;
 * **campaign**: planned swings per second (planner included, no CSV or figures) with
-  :func:`rigs.throughput.run_many` on 1 and 2 processes.
+  :func:`rigs.throughput.run_many` on 1 and 2 processes, with the median plan and
+  co-simulation time per swing and the planner's reference runs.
 
 Targets (issue 13): real-time factor >= 40 (Python maths), co-simulation <= 2.5 x the raw
 floor, >= 8 planned swings/s on 2 processes.
@@ -131,18 +138,66 @@ def build_empty(tmp: Path) -> tuple[Path, Path]:
     return out[0], out[1]
 
 
-def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
-    """Wall time [s] of n steps of the master's 8 raw FMI calls on the empty FMUs."""
+def _floor_arrays(p: _Empty, c: _Empty, n: int):
     from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real, fmi2ValueReference
 
     def vrs(fmu, names):
         return (fmi2ValueReference * len(names))(*(fmu.vr[x] for x in names))
 
-    y_vr = vrs(p, [f"y{i}" for i in range(N_Y)])
-    pu_vr = vrs(p, ["u0", "u1"])
-    cx_vr = vrs(c, [f"x{i}" for i in range(4)])
-    cy_vr = vrs(c, [f"y{i}" for i in range(N_U)])
-    ci_vr, cb_vr = vrs(c, ["phase"]), vrs(c, ["flag"])
+    return dict(y_vr=vrs(p, [f"y{i}" for i in range(N_Y)]), pu_vr=vrs(p, ["u0", "u1"]),
+                cx_vr=vrs(c, [f"x{i}" for i in range(4)]),
+                cy_vr=vrs(c, [f"y{i}" for i in range(N_U)]),
+                ci_vr=vrs(c, ["phase"]), cb_vr=vrs(c, ["flag"]),
+                Y=(fmi2Real * ((n + 1) * N_Y))(), U=(fmi2Real * ((n + 1) * N_U))(),
+                PH=(fmi2Integer * (n + 1))(), CA=(fmi2Boolean * (n + 1))())
+
+
+def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
+    """Wall time [s] of n steps of the master's 8 raw FMI calls on the empty FMUs, made
+    the way the master's lean loop makes them (rigs.master._FastTables): the libraries'
+    own fmi2* symbols without ctypes argtypes, each reading call writing into row k of a
+    preallocated table and each setReal reading from it."""
+    from ctypes import byref, c_double, c_int, c_size_t, c_void_p
+
+    def sym(e, name):
+        fn = e.s.dll[name]
+        fn.restype = c_int
+        return fn
+
+    a = _floor_arrays(p, c, n)
+    y_vr, pu_vr, cx_vr, cy_vr, ci_vr, cb_vr = (a[k] for k in ("y_vr", "pu_vr", "cx_vr",
+                                                             "cy_vr", "ci_vr", "cb_vr"))
+    Y, U, PH, CA = a["Y"], a["U"], a["PH"], a["CA"]
+    sy, su, si = 8 * N_Y, 8 * N_U, 4
+    pget, pset, pstep = (sym(p, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
+    cget, cset, cstep = (sym(c, f) for f in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
+    cgeti, cgetb = sym(c, "fmi2GetInteger"), sym(c, "fmi2GetBoolean")
+    pc, cc = c_void_p(p.c), c_void_p(c.c)
+    ny, nu, nx, n2, n1 = (c_size_t(v) for v in (N_Y, N_U, 4, 2, 1))
+    ch = c_double(h)
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = c_double(k * h)
+        yk, uk = byref(Y, k * sy), byref(U, k * su)
+        pget(pc, y_vr, ny, yk)
+        cset(cc, cx_vr, nx, yk)
+        cget(cc, cy_vr, nu, uk)
+        cgeti(cc, ci_vr, n1, byref(PH, k * si))
+        cgetb(cc, cb_vr, n1, byref(CA, k * si))
+        pset(pc, pu_vr, n2, uk)
+        pstep(pc, t, ch, 1)
+        cstep(cc, t, ch, 1)
+    return time.perf_counter() - t0
+
+
+def floor_bound(p: _Empty, c: _Empty, n: int, h: float) -> float:
+    """The same 8 calls through the ctypes functions fmpy bound (with argtypes) and fixed
+    value arrays: how the master called the FMUs before (issue 13's "raw FMI calls")."""
+    from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real
+
+    a = _floor_arrays(p, c, 0)
+    y_vr, pu_vr, cx_vr, cy_vr, ci_vr, cb_vr = (a[k] for k in ("y_vr", "pu_vr", "cx_vr",
+                                                             "cy_vr", "ci_vr", "cb_vr"))
     y, u = (fmi2Real * N_Y)(), (fmi2Real * N_U)()
     ph, fl = (fmi2Integer * 1)(), (fmi2Boolean * 1)()
     pget, pset, pstep = p.f["fmi2GetReal"], p.f["fmi2SetReal"], p.f["fmi2DoStep"]
@@ -185,27 +240,54 @@ def floor_public(p: _Empty, c: _Empty, n: int, h: float) -> float:
 
 
 # ---------------------------------------------------------------- the maths alone
-def maths_alone(sc, n: int, h: float) -> dict:
-    """Wall times [s] of n steps of the FMUs' per-step maths in plain Python: the control
-    law alone, the plant step alone (saturate + RK4 + stop torque + head speed) and both."""
-    from fmu_src.control import control_law, polynomial
+def compiled_core():
+    """``(module, None)`` for the compiled maths, or ``(None, why not)``: the module is
+    ``fmu_src.ccore`` (issue 13 item 2, built by another change) when it exists, loads and
+    offers ``control_law`` and ``rk4`` with the signatures of the Python ones."""
+    try:
+        from fmu_src import ccore
+    except ImportError as exc:
+        return None, f"n/a (no fmu_src/ccore.py: {exc})"
+    except Exception as exc:  # noqa: BLE001 - a broken core is reported, not fatal
+        return None, f"n/a (fmu_src/ccore.py does not load: {type(exc).__name__}: {exc})"
+    avail = getattr(ccore, "available", None)
+    try:
+        if callable(avail) and not avail():
+            return None, "n/a (fmu_src/ccore.py: its library is not available)"
+    except Exception as exc:  # noqa: BLE001
+        return None, f"n/a (fmu_src/ccore.py: {type(exc).__name__}: {exc})"
+    if not (callable(getattr(ccore, "control_law", None))
+            and callable(getattr(ccore, "rk4", None))):
+        return None, "n/a (fmu_src/ccore.py has no control_law and rk4)"
+    return ccore, None
+
+
+def maths_alone(sc, n: int, h: float, core=None) -> dict:
+    """Wall times [s] of n steps of the FMUs' per-step maths in a plain loop, no FMI: the
+    control law alone, the plant step alone (saturate + RK4 + stop torque + head speed)
+    and both; ``core``: a module whose ``control_law``/``rk4`` replace the Python ones (the
+    compiled core), else fmu_src's Python."""
+    from fmu_src import control, integrate
     from fmu_src.dynamics import saturate
-    from fmu_src.integrate import rk4, substeps
     from fmu_src.kinematics import club_head
     from fmu_src.stops import stop_torque
 
+    law = (core or control).control_law
+    rk4 = (core or integrate).rk4
     pc, pm, st = sc.pc, sc.pm, sc.setup
-    poly = polynomial(pc, sc.model)
-    m = substeps(h, st.h_int_max)
+    poly = control.polynomial(pc, sc.model)
+    m = integrate.substeps(h, st.h_int_max)
     x0 = (st.theta1_0, st.theta2_0, st.dtheta1_0, st.dtheta2_0)
 
-    def swing(law=True, plant=True):
+    def swing(law_on=True, plant=True):
         x = x0
         tau1 = tau2 = 0.0
+        prev = None
         for _ in range(n):
-            if law:
-                u = control_law(*x, pc, sc.model, poly)
-                tau1, tau2 = u.tau1, u.tau2
+            if law_on:
+                u = law(*x, pc, sc.model, poly, prev)
+                tau1, tau2 = u[0], u[1]
+                prev = (tau1, tau2, h)
             if plant:
                 a1, a2, _ = saturate(tau1, tau2, pm)
                 x = rk4(x, a1, a2, pm, h, m)
@@ -214,14 +296,25 @@ def maths_alone(sc, n: int, h: float) -> dict:
                 math.hypot(vx, vy)
         return x
 
-    xs = swing()  # the coupled swing, for the law's inputs in the timed parts below
-    del xs
+    swing()  # warm-up
     out = {}
-    for key, kw in (("both", {}), ("law", dict(plant=False)), ("plant", dict(law=False))):
+    for key, kw in (("both", {}), ("law", dict(plant=False)), ("plant", dict(law_on=False))):
         t0 = time.perf_counter()
         swing(**kw)
         out[key] = time.perf_counter() - t0
     return out
+
+
+def reference_run(sc, t_end: float = 2.5) -> float:
+    """Wall time [s] of one planner inner simulation: the sampled reference
+    (:func:`rigs.reference.simulate_sampled`) of the planned swing to ``t_end`` (the
+    planner's impact-speed horizon)."""
+    from rigs.reference import simulate_sampled
+
+    pc = sc.pc._replace(mode=1.0)
+    t0 = time.perf_counter()
+    simulate_sampled(pc, sc.model, sc.setup, h=sc.h, t_end=t_end)
+    return time.perf_counter() - t0
 
 
 # ---------------------------------------------------------------- baseline helper
@@ -319,9 +412,10 @@ def main(argv=None) -> int:
     sc.pc = sc.pc._replace(E_margin=1.011)  # fixed: the planner is timed in the campaign
     pp, cp = fmu_parameters(sc)
     ep, ec = build_empty(tmp)
+    core, core_why = compiled_core()
     base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
-    w = {k: [] for k in ("cosim", "loop", "setup", "base", "raw", "public", "both", "law",
-                         "plant")}
+    w = {k: [] for k in ("cosim", "loop", "setup", "base", "raw", "bound", "public", "both",
+                         "law", "plant", "c_both", "c_law", "c_plant", "ref")}
     diffs = []
 
     def swing():
@@ -346,11 +440,16 @@ def main(argv=None) -> int:
             diffs.append(compare(r.data, np.load(b["data"]), sc.pc.theta_f, sc.pm))
         p, c = _Empty(ep, tmp, "p"), _Empty(ec, tmp, "c")
         w["raw"].append(floor_raw(p, c, n, a.h))
+        w["bound"].append(floor_bound(p, c, n, a.h))
         w["public"].append(floor_public(p, c, n, a.h))
         p.close()
         c.close()
         for k, v in maths_alone(sc, n, a.h).items():
             w[k].append(v)
+        if core is not None:
+            for k, v in maths_alone(sc, n, a.h, core).items():
+                w["c_" + k].append(v)
+        w["ref"].append(reference_run(sc))
     if base is not None:
         base.close()
     m = {k: med(v) for k, v in w.items()}
@@ -360,22 +459,34 @@ def main(argv=None) -> int:
 
     print(f"macro step {a.h * 1e3:g} ms, {n} steps, {a.t_end:g} s simulated; medians of "
           f"{a.rounds} interleaved rounds")
-    print(f"{'configuration':52s} {'us/step':>8s} {'RTF':>7s}")
+    print(f"{'configuration':58s} {'us/step':>8s} {'RTF':>7s}")
     rows = [("co-simulation, whole cosimulate() call", m["cosim"]),
             ("co-simulation, stepping loop only", m["loop"])]
     if base is not None:
         rows.append((f"baseline {a.baseline}: whole cosimulate() call", m["base"]))
-    rows += [("floor: 2 empty pythonfmu FMUs, raw FMI calls", m["raw"]),
-             ("2 empty pythonfmu FMUs, fmpy public API", m["public"]),
+    rows += [("floor: 2 empty pythonfmu FMUs, raw calls as the master", m["raw"]),
+             ("2 empty FMUs, raw calls through fmpy's bound functions", m["bound"]),
+             ("2 empty FMUs, fmpy public API", m["public"]),
              ("maths alone, Python: control law + plant step", m["both"]),
              ("  control law alone", m["law"]),
              ("  plant step alone (saturate, RK4, stop torque, head)", m["plant"])]
     for label, x in rows:
-        print(f"{label:52s} {us(x):8.1f} {a.t_end / x:7.1f}")
+        print(f"{label:58s} {us(x):8.1f} {a.t_end / x:7.1f}")
+    if core is not None:
+        for label, key in (("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
+                           ("  control law alone", "c_law"), ("  plant step alone", "c_plant")):
+            print(f"{label:58s} {us(m[key]):8.1f} {a.t_end / m[key]:7.1f}")
+    else:
+        print(f"{'maths alone, compiled':58s} {core_why}")
     print(f"setup per swing (load, instantiate, parameters, init): {1e3 * m['setup']:.2f} ms")
     print(f"ratio co-simulation loop / raw floor = {m['loop'] / m['raw']:.2f} (target <= 2.5);"
-          f" whole call / raw floor = {m['cosim'] / m['raw']:.2f}")
+          f" whole call / raw floor = {m['cosim'] / m['raw']:.2f}; loop / floor through "
+          f"fmpy's bound functions = {m['loop'] / m['bound']:.2f}")
+    print(f"loop minus floor minus Python maths = {us(m['loop'] - m['raw'] - m['both']):.1f} "
+          f"us/step (golfrig's glue, the shim, the master's bookkeeping)")
     print(f"real-time factor of the whole call = {a.t_end / m['cosim']:.1f} (target >= 40)")
+    print(f"planner inner simulation (sampled reference, 2.5 s): {1e3 * m['ref']:.1f} ms "
+          f"= {1e6 * m['ref'] / 2500 * (1e-3 / a.h):.1f} us/step")
     if base is not None:
         print(f"speed-up against the baseline (whole call) = {m['base'] / m['cosim']:.2f}")
         worst = {k: max(d[k] for d in diffs) for k in diffs[0] if k != "same_rows"}
@@ -389,10 +500,11 @@ def main(argv=None) -> int:
             wall, res = campaign(fmus, a.swings, procs)
             bad = [x for x in res if x["error"] or not x["plan"].get("converged")]
             per = med([x["seconds_plan"] for x in res]), med([x["seconds_cosim"] for x in res])
+            runs = med([x["plan"].get("iterations", math.nan) for x in res])
             print(f"campaign, {procs} process(es): {a.swings} planned swings in {wall:.2f} s = "
-                  f"{a.swings / wall:.2f} swings/s (target >= 8 on 2); per swing: plan "
-                  f"{1e3 * per[0]:.0f} ms, co-simulation {1e3 * per[1]:.0f} ms; "
-                  f"failed or unconverged: {len(bad)}")
+                  f"{a.swings / wall:.2f} swings/s (target >= 8 on 2); per swing (median): "
+                  f"plan {1e3 * per[0]:.0f} ms ({runs:.0f} reference runs), co-simulation "
+                  f"{1e3 * per[1]:.0f} ms; failed or unconverged: {len(bad)}")
     print(f"load after: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
           f"{os.getloadavg()[2]:.2f}")
     return 0

@@ -18,7 +18,7 @@ law applied again with it as the previous command. Built by ``build_fmus.py``.
 import math
 
 from fmu_src import fmi_glue
-from fmu_src.control import control_law, polynomial
+from fmu_src.control import ControlOutput, control_law, polynomial
 from fmu_src.params import CONTROLLER_TABLE, PLANT_TABLE, ControllerParams, PlantParams
 from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
 
@@ -26,6 +26,12 @@ _INPUTS = tuple(s.name for s in CONTROLLER_INPUTS)
 _GEOMETRY = (MODEL_PREFIX + "l1", MODEL_PREFIX + "l2")
 _NAMES = tuple(s.name for s in CONTROLLER_OUTPUTS)
 _I_TAU1, _I_TAU2 = _NAMES.index("tau1"), _NAMES.index("tau2")
+_N_OUT = len(_NAMES)
+#: control_law's result starts with the outputs in CONTROLLER_OUTPUTS order, so its first
+#: fields are the output tuple as they are (no mapping built per step)
+if ControlOutput._fields[:_N_OUT] != _NAMES:
+    raise ImportError(f"ControlOutput {ControlOutput._fields} does not start with the "
+                      f"CONTROLLER_OUTPUTS order {_NAMES} GolfrigController returns")
 
 
 class GolfrigController(fmi_glue.GlueSlave):
@@ -58,16 +64,18 @@ class GolfrigController(fmi_glue.GlueSlave):
             # committed (a master that reads the outputs right after doStep, e.g. libcosim,
             # sees the command of the step, not the law applied a second time); a repeated
             # measurement that is set again is a new sample and gets the law (fix 5's ramp)
-            return dict(zip(_NAMES, self._last))
-        pc = self.params(ControllerParams)
-        pm = self.params(PlantParams, MODEL_PREFIX)
-        poly = self.memo("polynomial", polynomial, pc, pm)
-        return control_law(*self.inputs(), pc, pm, poly, self._prev)._asdict()
+            return self._last
+        law = self._cache.get("law")  # (gains, model, polynomial) until a parameter is set
+        if law is None:
+            pc = self.params(ControllerParams)
+            pm = self.params(PlantParams, MODEL_PREFIX)
+            law = self._cache["law"] = (pc, pm, self.memo("polynomial", polynomial, pc, pm))
+        return control_law(*self.inputs(), *law, self._prev)[:_N_OUT]
 
     def _step(self, current_time, step_size):
         out = self.require_outputs()  # a law that fails for the current inputs fails the step
         self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))
-        self._last = tuple(float(v) for v in out)  # exactly the outputs it returned
+        self._last = tuple(map(float, out))  # exactly the outputs it returned
         self._fresh = False
 
     def _check_state_attrs(self, attrs):

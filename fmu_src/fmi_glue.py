@@ -273,6 +273,9 @@ class GlueSlave(Fmi2Slave):
         self._pick_outputs = lambda res: ()
         self._get_plans: dict = {}  # (kind, value references) -> (picker, conversion)
         self._set_plans: dict = {}  # Real value references -> input names
+        # (value references, picker/names) of the last planned call of each kind
+        self._last_get_real = self._last_get_integer = self._last_get_boolean = (None, None)
+        self._last_set_real = (None, None)
         # the C shim checks every call before the Python side sees it (see shim_in_front):
         # then the hot path (input setters, doStep) does not check again
         self._shim = shim_in_front(self.resources, type(self).__name__)
@@ -660,23 +663,40 @@ class GlueSlave(Fmi2Slave):
         return (f"{op}{kind.__name__}: valueReference {vr!r}{what} is not a {kind.__name__} "
                 f"variable of {self.modelName}; allowed references: {valid}")
 
-    # the per-step calls: a plan made once per list of references, then no further lookups
+    # the per-step calls: a plan made once per list of references, then no further lookups;
+    # the list a call gave last is compared first (a master reads and writes the same lists
+    # every step), which needs neither a tuple nor a hash of it
     def get_real(self, vrs):
+        last = self._last_get_real
+        if vrs == last[0]:
+            out = self._out
+            return list(last[1](out if out is not None else self.outputs()))
         plan = self._get_plans.get((Real, tuple(vrs)))
         if plan is None:
             return self._get(vrs, Real)
+        self._last_get_real = (list(vrs), plan[0])
         return list(plan[0](self._out if self._out is not None else self.outputs()))
 
     def get_integer(self, vrs):
+        last = self._last_get_integer
+        if vrs == last[0]:
+            out = self._out
+            return list(map(int, last[1](out if out is not None else self.outputs())))
         plan = self._get_plans.get((Integer, tuple(vrs)))
         if plan is None:
             return self._get(vrs, Integer)
+        self._last_get_integer = (list(vrs), plan[0])
         return list(map(int, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_boolean(self, vrs):
+        last = self._last_get_boolean
+        if vrs == last[0]:
+            out = self._out
+            return list(map(bool, last[1](out if out is not None else self.outputs())))
         plan = self._get_plans.get((Boolean, tuple(vrs)))
         if plan is None:
             return self._get(vrs, Boolean)
+        self._last_get_boolean = (list(vrs), plan[0])
         return list(map(bool, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_string(self, vrs):
@@ -684,11 +704,15 @@ class GlueSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         if self._shim and not self._rejected:  # shim-checked finite Reals: just store them
-            names = self._set_plans.get(tuple(vrs))
+            last = self._last_set_real
+            if vrs == last[0]:
+                names = last[1]
+            else:
+                names = self._set_plans.get(tuple(vrs))
+                if names is not None:
+                    self._last_set_real = (list(vrs), names)
             if names is not None and len(names) == len(values):
-                vals = self._values
-                for name, v in zip(names, values):
-                    vals[name] = v
+                self._values.update(zip(names, values))
                 self._fresh = True
                 if self.OUTPUTS_DEPEND_ON_INPUTS:
                     self._out = None

@@ -98,12 +98,19 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._lag = (0.0, 0.0)
 
     def _step(self, current_time, step_size):
-        p = self.params(PlantParams)
-        n = substeps(step_size, self.params(PlantSetup).h_int_max)
-        if n > MAX_SUBSTEPS:
-            raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
-                             f"h_int_max; the limit is {MAX_SUBSTEPS}")
-        tau1, tau2, sat = saturate(self.value("tau1"), self.value("tau2"), p)
+        # (h, parameters, substeps) of the last step: one lookup per step; the glue clears
+        # its cache whenever a parameter (or the FMU state) is set
+        plan = self._cache.get("step")
+        if plan is None or plan[0] != step_size:
+            p = self.params(PlantParams)
+            n = substeps(step_size, self.params(PlantSetup).h_int_max)
+            if n > MAX_SUBSTEPS:
+                raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
+                                 f"h_int_max; the limit is {MAX_SUBSTEPS}")
+            plan = self._cache["step"] = (step_size, p, n)
+        _, p, n = plan
+        values = self._values
+        tau1, tau2, sat = saturate(values["tau1"], values["tau2"], p)
         lag = self._lag
         if p.motor_lag > 0.0:  # the lagged motors; the applied torques are the step's means
             x, lag, (tau1, tau2) = lagged_rk4(self._x, lag, tau1, tau2, p, step_size, n)

@@ -55,6 +55,7 @@ thousands of runs in one process do not pile up copies of the FMU binaries.
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import math
 import time
@@ -438,19 +439,43 @@ class Slave:
             fin()
 
 class _FastTables:
-    """What the lean loop of :func:`cosimulate` needs, made before its first step: the raw
-    fmi2* functions, value-reference and value arrays allocated once, and raw tables (one
-    row per macro step) that the loop copies each call's fixed array into; :meth:`fill`
-    turns them into the result table after the loop.
+    """What the lean loop of :func:`cosimulate` needs, made before its first step: the
+    fmi2* functions of the FMUs' libraries, value-reference arrays and raw tables (one row
+    per macro step) allocated once; :meth:`fill` turns the raw tables into the result
+    table after the loop.
 
     Used for golfrig's own interface (no mapping), FMI 2.0, Gauss-Seidel, no HIL, no
     real-time pacing, a plant with every optional output (golfrig's): per step 8 FMI calls
-    (plant getReal of 9, controller setReal of 4 straight from the plant's array, getReal
-    of 7, getInteger, getBoolean, plant setReal of 2 straight from the controller's array,
-    2 doStep) and no conversion to Python lists.
+    and nothing else. Each reading call writes straight into row k of its raw table (the
+    plant's getReal of 9 into ``Y``, the controller's getReal of 7 into ``U``, getInteger
+    into ``PH``, getBoolean into ``CA``); the controller's setReal of 4 reads the plant's
+    joint state from row k of ``Y``, the plant's setReal of 2 the commands from row k of
+    ``U``: no copy, no conversion, no Python float per value.
+
+    Why the functions are the library's own, not fmpy's bound ones: fmpy declares
+    ``argtypes`` on every fmi2* function, and ctypes then converts each argument through
+    ``from_param`` on every call, ~0.5 µs of a 1.5 µs call (measured). These are the same
+    symbols of the same loaded library, looked up without ``argtypes``; every argument is
+    a ctypes object of the exact C type (the instance pointer, ``c_size_t`` counts,
+    ``c_double`` times, arrays and ``byref`` pointers into them) or a small Python int
+    for an ``int``, which ctypes passes as is.
     """
 
     OPTIONAL = ("tau_st", "v_head", "v_head_x", "tau1_applied", "tau2_applied")
+
+    @staticmethod
+    def _symbol(slave, name):
+        """``fmi2<name>`` of ``slave``'s loaded library without argtypes (restype int: the
+        fmi2Status), or None (no library, or an FMI call logger wants every call)."""
+        if slave._raw(f"fmi2{name}") is None:
+            return None
+        dll = getattr(slave.fmu, "dll", None)
+        try:
+            fn = dll[f"fmi2{name}"]  # a new function object: fmpy's keeps its argtypes
+        except (AttributeError, KeyError, TypeError):
+            return None
+        fn.restype = ctypes.c_int
+        return fn
 
     @classmethod
     def make(cls, P, C, n_steps, out_names, optional, opt_names):
@@ -473,7 +498,7 @@ class _FastTables:
                                    ("c", C, ("GetReal", "SetReal", "DoStep", "GetInteger",
                                              "GetBoolean"))):
             for name in names:
-                fn = slave._raw(f"fmi2{name}")
+                fn = cls._symbol(slave, name)
                 if fn is None:
                     return None
                 fns[role + name] = fn
@@ -488,14 +513,18 @@ class _FastTables:
         t.y_vr, t.pu_vr = vrs(P, y_names), vrs(P, ["tau1", "tau2"])
         t.cx_vr = vrs(C, [s.name for s in CONTROLLER_INPUTS])
         t.cu_vr, t.ci_vr, t.cb_vr = vrs(C, reals), vrs(C, ints), vrs(C, bools)
-        t.y, t.u = (fmi2Real * t.ny)(), (fmi2Real * t.nu)()
-        t.ph, t.ca = (fmi2Integer * 1)(), (fmi2Boolean * 1)()
-        t.yv = np.frombuffer(t.y, dtype=np.float64)
-        t.uv = np.frombuffer(t.u, dtype=np.float64)
-        t.Y = np.empty((n_steps + 1, t.ny))
-        t.U = np.empty((n_steps + 1, t.nu))
-        t.PH = np.empty(n_steps + 1, dtype=np.int64)
-        t.CA = np.empty(n_steps + 1, dtype=np.int64)
+        t.n = {k: ctypes.c_size_t(v) for k, v in (("y", t.ny), ("u", t.nu), ("x", 4),
+                                                   ("p", 2), ("1", 1))}
+        rows = n_steps + 1
+        # the raw tables, written in place by the FMUs (ctypes zero-fills them once)
+        t.Yc, t.Uc = (fmi2Real * (rows * t.ny))(), (fmi2Real * (rows * t.nu))()
+        t.PHc, t.CAc = (fmi2Integer * rows)(), (fmi2Boolean * rows)()
+        t.Y = np.frombuffer(t.Yc, dtype=np.float64).reshape(rows, t.ny)
+        t.U = np.frombuffer(t.Uc, dtype=np.float64).reshape(rows, t.nu)
+        t.PH = np.frombuffer(t.PHc, dtype=np.dtype(fmi2Integer))
+        t.CA = np.frombuffer(t.CAc, dtype=np.dtype(fmi2Boolean))
+        t.sizes = (ctypes.sizeof(fmi2Real) * t.ny, ctypes.sizeof(fmi2Real) * t.nu,
+                   ctypes.sizeof(fmi2Integer), ctypes.sizeof(fmi2Boolean))
         t.u_pos = {n: i for i, n in enumerate(reals)}
         t.n_y = 0  # rows of Y read (and checked finite)
         t.pget, t.pset, t.pstep = fns["pGetReal"], fns["pSetReal"], fns["pDoStep"]
@@ -701,44 +730,50 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             if (not jacobi and not hil and pacer is None and mapping is None) else None
         w_loop = time.perf_counter()
 
-        if fast is not None:  # the lean loop: raw FMI calls into fixed arrays, no conversion
-            y, u, ph, ca, Y, U, PH, CA = fast.y, fast.u, fast.ph, fast.ca, fast.Y, fast.U, \
-                fast.PH, fast.CA
-            yv, uv = fast.yv, fast.uv
+        if fast is not None:  # the lean loop: 8 FMI calls, each into or from row k
+            # it allocates no container per step that outlives the step, so the cyclic
+            # collector would only scan the FMUs' short-lived tuples (~1 % of the loop)
+            if not gc_was_enabled and gc.isenabled():
+                gc_was_enabled = True
+                gc.disable()
+            Yc, Uc, PHc, CAc = fast.Yc, fast.Uc, fast.PHc, fast.CAc
+            sy, su, sph, sca = fast.sizes
             pget, pset, pstep = fast.pget, fast.pset, fast.pstep
             cset, cget, cgeti, cgetb, cstep = fast.cset, fast.cget, fast.cgeti, fast.cgetb, \
                 fast.cstep
-            pc, cc = P.fmu.component, C.fmu.component
-            y_vr, ny, pu_vr = fast.y_vr, fast.ny, fast.pu_vr
-            cx_vr, cu_vr, nu, ci_vr, cb_vr = fast.cx_vr, fast.cu_vr, fast.nu, fast.ci_vr, \
-                fast.cb_vr
+            pc, cc = ctypes.c_void_p(P.fmu.component), ctypes.c_void_p(C.fmu.component)
+            y_vr, pu_vr, cx_vr = fast.y_vr, fast.pu_vr, fast.cx_vr
+            cu_vr, ci_vr, cb_vr = fast.cu_vr, fast.ci_vr, fast.cb_vr
+            ny = fast.ny
+            c_double, c_h = ctypes.c_double, ctypes.c_double(h)
+            c_y, c_u, c_x, c_p, c_1 = (fast.n[k] for k in ("y", "u", "x", "p", "1"))
             for k in range(n_steps + 1):
                 t = t0 + k * h
                 role = "plant"
-                st = pget(pc, y_vr, ny, y)  # y_k and the torques applied over the last step
+                yk = byref(Yc, k * sy)  # row k of Y: y_k and the torques of the last step
+                st = pget(pc, y_vr, c_y, yk)
                 if st > 1:
                     raise FMICallException(function="fmi2GetReal", status=st)
-                if not isfinite(y[0] + y[1] + y[2] + y[3]) and not all(map(isfinite, y[:4])):
+                j = k * ny
+                if not isfinite(Yc[j] + Yc[j + 1] + Yc[j + 2] + Yc[j + 3]) \
+                        and not all(map(isfinite, Yc[j:j + 4])):
                     raise FloatingPointError(f"plant output not finite at t = {t:.6g} s: "
-                                             f"{y[:4]}")
-                Y[k] = yv
+                                             f"{Yc[j:j + 4]}")
                 fast.n_y = k + 1
                 role = "controller"
-                st = cset(cc, cx_vr, 4, y)  # the joint state: the first 4 plant outputs
+                st = cset(cc, cx_vr, c_x, yk)  # the joint state: the first 4 plant outputs
                 if st > 1:
                     raise FMICallException(function="fmi2SetReal", status=st)
-                st = cget(cc, cu_vr, nu, u)
+                uk = byref(Uc, k * su)
+                st = cget(cc, cu_vr, c_u, uk)
                 if st > 1:
                     raise FMICallException(function="fmi2GetReal", status=st)
-                st = cgeti(cc, ci_vr, 1, ph)
+                st = cgeti(cc, ci_vr, c_1, byref(PHc, k * sph))
                 if st > 1:
                     raise FMICallException(function="fmi2GetInteger", status=st)
-                st = cgetb(cc, cb_vr, 1, ca)
+                st = cgetb(cc, cb_vr, c_1, byref(CAc, k * sca))
                 if st > 1:
                     raise FMICallException(function="fmi2GetBoolean", status=st)
-                U[k] = uv
-                PH[k] = ph[0]
-                CA[k] = ca[0]
                 written = k + 1
                 if k < n_steps:
                     role = "master"
@@ -747,14 +782,15 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                         error = f"interrupted at t = {t:.6g} s"
                         break
                     role = "plant"
-                    st = pset(pc, pu_vr, 2, u)  # u_k: tau1, tau2 are the first 2 commands
+                    st = pset(pc, pu_vr, c_p, uk)  # u_k: tau1, tau2 are the first 2 commands
                     if st > 1:
                         raise FMICallException(function="fmi2SetReal", status=st)
-                    st = pstep(pc, t, h, 1)
+                    tk = c_double(t)
+                    st = pstep(pc, tk, c_h, 1)
                     if st > 1:
                         raise FMICallException(function="fmi2DoStep", status=st)
                     role = "controller"
-                    st = cstep(cc, t, h, 1)
+                    st = cstep(cc, tk, c_h, 1)
                     if st > 1:
                         raise FMICallException(function="fmi2DoStep", status=st)
                     done += 1

@@ -26,7 +26,7 @@ from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import club_head
 from fmu_src.stops import stop_energy, stop_torque
 
-from .results import step_count, to_array
+from .results import DTYPE, step_count, to_array
 
 
 class SimulationError(RuntimeError):
@@ -54,7 +54,7 @@ def start_state(setup):
 
 
 def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant=None,
-                     progress=None) -> np.ndarray:
+                     progress=None, stop=None) -> np.ndarray:
     """Sampled monolithic reference with the co-simulation's timing.
 
     Parameters
@@ -67,11 +67,22 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     x0 : tuple, optional           start state; default from ``setup``
     plant : PlantParams, optional  the true plant (default: ``pm``, a perfect model)
     progress : callable(k, n), optional
+    stop : callable(row) -> bool, optional
+                                   asked after each row (a tuple in
+                                   :data:`rigs.results.NAMES` order); True ends the run
+                                   there, with that row the last (e.g. the planner, once
+                                   the impact it looks for is in the table). The rows are
+                                   those of the full run, bit for bit.
 
     Raises
     ------
     SimulationError
         when the state stops being finite; ``.partial`` has the rows up to then.
+
+    Speed (the planner runs this dozens of times per plan): the loop binds every function
+    it calls once, unpacks the law's result instead of reading its fields by name, checks
+    finiteness with one sum, and builds the table with one float conversion of all rows;
+    each row is the same tuple :func:`record` makes, so the result is the same bit for bit.
     """
     pp = pm if plant is None else plant
     n_steps = step_count(t0, t_end, h)
@@ -79,26 +90,47 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     poly = polynomial(pc, pm)
     x = start_state(setup) if x0 is None else tuple(x0)
     rows = []
+    append = rows.append
+    law, sat, step, head, st_torque, st_energy = (control_law, saturate, rk4, club_head,
+                                                  stop_torque, stop_energy)
+    hypot, isfinite = math.hypot, math.isfinite
     prev = None  # the controller's state: its last command and the step since (fix 5)
     for k in range(n_steps + 1):
         t = t0 + k * h
-        out = control_law(*x, pc, pm, poly, prev)
-        prev = (out.tau1, out.tau2, h)
-        t1, t2, _ = saturate(out.tau1, out.tau2, pp)
-        rows.append(record(t, x, out, t1, t2, pp))
-        if k == n_steps:
+        th1, th2, dth1, dth2 = x
+        (tau1, tau2, theta, dtheta, E, E_star, phase, comp, over, _,
+         _) = law(th1, th2, dth1, dth2, pc, pm, poly, prev)
+        prev = (tau1, tau2, h)
+        t1, t2, _ = sat(tau1, tau2, pp)
+        _, _, vx, vy = head(th1, th2, dth1, dth2, pp)  # the row of record(), inline
+        row = (t, th1, th2, dth1, dth2, tau1, tau2, t1, t2, st_torque(th2, dth2, pp),
+               theta, dtheta, E, E_star, st_energy(th2, pp), phase, comp, over,
+               hypot(vx, vy), vx)
+        append(row)
+        if k == n_steps or (stop is not None and stop(row)):
             break
         try:
-            x = rk4(x, t1, t2, pp, h, nsub)
+            x = step(x, t1, t2, pp, h, nsub)
         except (ValueError, OverflowError) as exc:  # an RK4 stage left the finite floats
             raise SimulationError(f"state diverged in the step from t = {t:.6g} s: {exc}",
                                   to_array(rows)) from exc
-        if not all(math.isfinite(v) for v in x):
+        if not isfinite(x[0] + x[1] + x[2] + x[3]) and not all(map(isfinite, x)):
             raise SimulationError(f"state not finite at t = {t + h:.6g} s: {x}",
                                   to_array(rows))
         if progress is not None:
             progress(k + 1, n_steps)
-    return to_array(rows)
+    return _table(rows)
+
+
+def _table(rows) -> np.ndarray:
+    """:func:`rigs.results.to_array` of ``rows`` (tuples of floats and ints in
+    :data:`rigs.results.NAMES` order, every column float64): one conversion of the whole
+    list to a float array, viewed as the structured table; the same values bit for bit
+    (a Python int or float becomes the same float64 either way)."""
+    n = len(rows)
+    if n == 0 or len(rows[0]) != len(DTYPE.names):
+        return to_array(rows)
+    return np.array(rows, dtype=np.float64).view(DTYPE).reshape(n)
 
 
 def simulate_continuous(pc, pm, setup, *, t_end=6.0, rtol=1e-10, atol=1e-10, x0=None,

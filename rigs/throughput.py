@@ -5,14 +5,17 @@ master and FMUs, without figures or CSV, and returns one plain dict of results p
 scenario, in order. Within a process every swing loads the FMUs from the same unzipped
 folder (:mod:`rigs.fmu_cache`) and the shim reuses its parked pythonfmu instances, so a
 swing after the first costs no unzip and no new Python instance. With ``processes > 1``
-the scenarios are split into that many contiguous chunks, each run by one fresh
-(``spawn``) worker process: a forked child of a process that already runs pythonfmu FMUs
-would inherit their interpreter state and threads mid-flight.
+that many fresh (``spawn``) worker processes take the scenarios one at a time, each the
+next one left when it is done (a forked child of a process that already runs pythonfmu
+FMUs would inherit their interpreter state and threads mid-flight).
+
+Where a planned swing's time goes (``benchmarks/benchmark_swing.py``): the planner's
+sampled-reference runs (:mod:`rigs.planner`, 46-78 runs of 2.5-4.5 s simulated per
+swing), then the co-simulation; set-up (FMU load, instantiate) is a few ms.
 """
 
 from __future__ import annotations
 
-import math
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -56,9 +59,9 @@ def run_one(sc, plant_fmu, controller_fmu) -> dict:
     return out
 
 
-def _run_chunk(args) -> list[dict]:
-    scenarios, plant_fmu, controller_fmu = args
-    return [run_one(sc, plant_fmu, controller_fmu) for sc in scenarios]
+def _run_task(args) -> dict:
+    sc, plant_fmu, controller_fmu = args
+    return run_one(sc, plant_fmu, controller_fmu)
 
 
 def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=None
@@ -66,7 +69,12 @@ def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=No
     """Plan and co-simulate every scenario (:class:`rigs.scenarios.Scenario`); one dict per
     scenario, in order (see :func:`run_one`). ``plant_fmu``/``controller_fmu``: FMU paths
     (default: ``build_fmus.build()``'s, built if missing or stale). ``processes``: worker
-    processes (1 = this process, no pool); at most one per scenario."""
+    processes (1 = this process, no pool); at most one per scenario.
+
+    With several processes each worker takes the next scenario when it is done with one
+    (one task per scenario, not a fixed share): a plan's cost varies several-fold with the
+    scenario (measured: 46 to 78 reference runs between 24 and 30 m/s), and a fixed split
+    left one core idle while the other finished the expensive end of a sweep."""
     scenarios = list(scenarios)
     if not isinstance(processes, int) or isinstance(processes, bool) or processes < 1:
         raise ValueError(f"processes = {processes!r}; allowed: an integer >= 1")
@@ -79,14 +87,11 @@ def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=No
     if not scenarios:
         return []
     processes = min(processes, len(scenarios))
+    tasks = [(sc, plant_fmu, controller_fmu) for sc in scenarios]
     if processes == 1:
-        return _run_chunk((scenarios, plant_fmu, controller_fmu))
-    size = math.ceil(len(scenarios) / processes)
-    chunks = [(scenarios[i:i + size], plant_fmu, controller_fmu)
-              for i in range(0, len(scenarios), size)]
+        return [_run_task(t) for t in tasks]
     # concurrent.futures, not multiprocessing.Pool: a worker that dies (e.g. cannot import
     # the caller's __main__) raises BrokenProcessPool here instead of being respawned forever
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=len(chunks), mp_context=ctx) as pool:
-        parts = list(pool.map(_run_chunk, chunks))
-    return [r for part in parts for r in part]
+    with ProcessPoolExecutor(max_workers=processes, mp_context=ctx) as pool:
+        return list(pool.map(_run_task, tasks, chunksize=1))  # in the scenarios' order

@@ -111,3 +111,42 @@ def test_run_many_same_swings_on_two_processes(built_fmus):
         assert abs(a["vx_impact"] / a["v_x"] - 1.0) < 5e-3
     with pytest.raises(ValueError, match="processes = 0"):
         run_many(scenarios(), 0, **kw)
+
+
+def test_reference_stop_gives_the_full_runs_first_rows():
+    # the planner's early stop (rigs.reference.simulate_sampled(stop=...)) must not change
+    # a single row it keeps: the rows are the same computation, only fewer of them
+    from rigs.reference import simulate_sampled
+
+    sc = paper_scenario("planned")
+    pc = sc.pc._replace(mode=1.0, E_margin=1.15)
+    full = simulate_sampled(pc, sc.model, sc.setup, t_end=2.0)
+    names = list(full.dtype.names)
+    i_th, i_t = names.index("theta"), names.index("time")
+    seen = []
+
+    def after_impact(row):  # first upward crossing of theta = 0 after the start
+        hit = bool(seen) and seen[-1] < 0.0 <= row[i_th] and row[i_t] > 0.0
+        seen.append(row[i_th])
+        return hit
+
+    short = simulate_sampled(pc, sc.model, sc.setup, t_end=2.0, stop=after_impact)
+    assert 100 < len(short) < len(full)  # the swing hits the ball well before 2 s
+    assert short["theta"][-2] < 0.0 <= short["theta"][-1]
+    assert short.dtype == full.dtype and short.tobytes() == full[:len(short)].tobytes()
+
+
+def test_reference_table_is_to_array_bit_for_bit():
+    # simulate_sampled builds its table in one float conversion instead of
+    # rigs.results.to_array: ints (phase) and floats must come out as the same float64
+    from rigs.reference import _table
+    from rigs.results import DTYPE, to_array
+
+    rng = np.random.default_rng(3)
+    rows = [tuple(float(v) for v in rng.normal(size=len(DTYPE.names) - 1)) + (int(k % 2),)
+            for k in range(50)]
+    rows = [r[:15] + (r[-1],) + r[15:-1] for r in rows]  # phase (an int) in its column
+    a, b = _table(rows), to_array(rows)
+    assert a.dtype == b.dtype == DTYPE and a.shape == b.shape == (50,)
+    assert a.tobytes() == b.tobytes()
+    assert _table([]).shape == (0,) and _table([]).dtype == DTYPE
