@@ -1,7 +1,10 @@
 """Benchmark: what a co-simulated swing costs, against what it must cost, in one run.
 
 Prints, from rounds interleaved in one run (medians; this 2-core machine is shared and
-noisy, so only ratios measured together mean anything; nothing here is asserted):
+noisy, so only ratios measured together mean anything; nothing here is asserted). Each
+row has the wall time and the CPU time of this process (``time.process_time``): on a
+loaded machine the wall time includes the time other jobs had the core, the CPU time
+only the time this one ran (the real-time factor a free core would give):
 
 * **co-simulation**: ``rigs.master.cosimulate`` on golfrig's two FMUs (the 6 s planned
   swing, E_margin fixed, h = 1 ms): µs per macro step of the stepping loop, the real-time
@@ -175,7 +178,7 @@ def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
     pc, cc = c_void_p(p.c), c_void_p(c.c)
     ny, nu, nx, n2, n1 = (c_size_t(v) for v in (N_Y, N_U, 4, 2, 1))
     ch = c_double(h)
-    t0 = time.perf_counter()
+    t0 = clock()
     for k in range(n):
         t = c_double(k * h)
         yk, uk = byref(Y, k * sy), byref(U, k * su)
@@ -187,7 +190,7 @@ def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
         pset(pc, pu_vr, n2, uk)
         pstep(pc, t, ch, 1)
         cstep(cc, t, ch, 1)
-    return time.perf_counter() - t0
+    return since(t0)
 
 
 def floor_bound(p: _Empty, c: _Empty, n: int, h: float) -> float:
@@ -204,7 +207,7 @@ def floor_bound(p: _Empty, c: _Empty, n: int, h: float) -> float:
     cget, cset, cstep = c.f["fmi2GetReal"], c.f["fmi2SetReal"], c.f["fmi2DoStep"]
     cgeti, cgetb = c.f["fmi2GetInteger"], c.f["fmi2GetBoolean"]
     pc, cc = p.c, c.c
-    t0 = time.perf_counter()
+    t0 = clock()
     for k in range(n):
         t = k * h
         pget(pc, y_vr, N_Y, y)
@@ -215,7 +218,7 @@ def floor_bound(p: _Empty, c: _Empty, n: int, h: float) -> float:
         pset(pc, pu_vr, 2, u)
         pstep(pc, t, h, 1)
         cstep(cc, t, h, 1)
-    return time.perf_counter() - t0
+    return since(t0)
 
 
 def floor_public(p: _Empty, c: _Empty, n: int, h: float) -> float:
@@ -225,7 +228,7 @@ def floor_public(p: _Empty, c: _Empty, n: int, h: float) -> float:
     cy = [c.vr[f"y{i}"] for i in range(N_U)]
     ci, cb = [c.vr["phase"]], [c.vr["flag"]]
     P, C = p.s, c.s
-    t0 = time.perf_counter()
+    t0 = clock()
     for k in range(n):
         t = k * h
         y = P.getReal(yv)
@@ -236,7 +239,7 @@ def floor_public(p: _Empty, c: _Empty, n: int, h: float) -> float:
         P.setReal(pu, u[:2])
         P.doStep(t, h)
         C.doStep(t, h)
-    return time.perf_counter() - t0
+    return since(t0)
 
 
 # ---------------------------------------------------------------- the maths alone
@@ -299,9 +302,9 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
     swing()  # warm-up
     out = {}
     for key, kw in (("both", {}), ("law", dict(plant=False)), ("plant", dict(law_on=False))):
-        t0 = time.perf_counter()
+        t0 = clock()
         swing(**kw)
-        out[key] = time.perf_counter() - t0
+        out[key] = since(t0)
     return out
 
 
@@ -312,9 +315,9 @@ def reference_run(sc, t_end: float = 2.5) -> float:
     from rigs.reference import simulate_sampled
 
     pc = sc.pc._replace(mode=1.0)
-    t0 = time.perf_counter()
+    t0 = clock()
     simulate_sampled(pc, sc.model, sc.setup, h=sc.h, t_end=t_end)
-    return time.perf_counter() - t0
+    return since(t0)
 
 
 # ---------------------------------------------------------------- baseline helper
@@ -335,13 +338,13 @@ sc.pc = sc.pc._replace(E_margin=1.011)
 pp, cp = fmu_parameters(sc)
 print(json.dumps({"ready": True}), flush=True)
 for line in sys.stdin:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = cosimulate(fmus["plant"], fmus["controller"], t_end=sc.t_end, h=sc.h,
                    plant_params=pp, controller_params=cp)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out = str(tmp / "data.npy")
     np.save(out, r.data)
-    print(json.dumps({"wall": wall, "data": out, "error": r.error}), flush=True)
+    print(json.dumps({"wall": wall, "cpu": cpu, "data": out, "error": r.error}), flush=True)
 """
 
 
@@ -389,6 +392,18 @@ def campaign(fmus, swings: int, processes: int) -> tuple[float, list]:
     return time.perf_counter() - t0, res
 
 
+def clock() -> tuple[float, float]:
+    """(wall, CPU) time now [s]: the CPU time of this process counts only the time it ran,
+    so it stays meaningful on a machine other jobs load."""
+    return time.perf_counter(), time.process_time()
+
+
+def since(t0) -> tuple[float, float]:
+    """(wall, CPU) seconds since ``t0 = clock()``."""
+    w, c = clock()
+    return w - t0[0], c - t0[1]
+
+
 def med(xs):
     return statistics.median(xs) if xs else math.nan
 
@@ -419,10 +434,10 @@ def main(argv=None) -> int:
     diffs = []
 
     def swing():
-        t0 = time.perf_counter()
+        t0 = clock()
         r = cosimulate(fmus["plant"], fmus["controller"], t_end=a.t_end, h=a.h,
                        plant_params=pp, controller_params=cp)
-        wall = time.perf_counter() - t0
+        wall = since(t0)
         if r.error:
             raise SystemExit(f"co-simulation failed: {r.error}")
         return r, wall
@@ -432,11 +447,11 @@ def main(argv=None) -> int:
         r, wall = swing()
         w["cosim"].append(wall)
         sec = getattr(r, "seconds", None) or {}
-        w["loop"].append(sec.get("loop", wall))
-        w["setup"].append(sec.get("setup", math.nan))
+        w["loop"].append((sec.get("loop", wall[0]), math.nan))  # wall only
+        w["setup"].append((sec.get("setup", math.nan), math.nan))
         if base is not None:
             b = base.run()
-            w["base"].append(b["wall"])
+            w["base"].append((b["wall"], b.get("cpu", math.nan)))
             diffs.append(compare(r.data, np.load(b["data"]), sc.pc.theta_f, sc.pm))
         p, c = _Empty(ep, tmp, "p"), _Empty(ec, tmp, "c")
         w["raw"].append(floor_raw(p, c, n, a.h))
@@ -452,43 +467,50 @@ def main(argv=None) -> int:
         w["ref"].append(reference_run(sc))
     if base is not None:
         base.close()
-    m = {k: med(v) for k, v in w.items()}
+    m = {k: med([x[0] for x in v]) for k, v in w.items()}  # wall
+    mc = {k: med([x[1] for x in v]) for k, v in w.items()}  # CPU
 
     def us(x):
         return 1e6 * x / n
 
     print(f"macro step {a.h * 1e3:g} ms, {n} steps, {a.t_end:g} s simulated; medians of "
           f"{a.rounds} interleaved rounds")
-    print(f"{'configuration':58s} {'us/step':>8s} {'RTF':>7s}")
-    rows = [("co-simulation, whole cosimulate() call", m["cosim"]),
-            ("co-simulation, stepping loop only", m["loop"])]
+    print(f"{'configuration':58s} {'us/step':>8s} {'RTF':>7s} {'CPU us':>8s} {'CPU RTF':>8s}")
+    rows = [("co-simulation, whole cosimulate() call", "cosim"),
+            ("co-simulation, stepping loop only", "loop")]
     if base is not None:
-        rows.append((f"baseline {a.baseline}: whole cosimulate() call", m["base"]))
-    rows += [("floor: 2 empty pythonfmu FMUs, raw calls as the master", m["raw"]),
-             ("2 empty FMUs, raw calls through fmpy's bound functions", m["bound"]),
-             ("2 empty FMUs, fmpy public API", m["public"]),
-             ("maths alone, Python: control law + plant step", m["both"]),
-             ("  control law alone", m["law"]),
-             ("  plant step alone (saturate, RK4, stop torque, head)", m["plant"])]
-    for label, x in rows:
-        print(f"{label:58s} {us(x):8.1f} {a.t_end / x:7.1f}")
+        rows.append((f"baseline {a.baseline}: whole cosimulate() call", "base"))
+    rows += [("floor: 2 empty pythonfmu FMUs, raw calls as the master", "raw"),
+             ("2 empty FMUs, raw calls through fmpy's bound functions", "bound"),
+             ("2 empty FMUs, fmpy public API", "public"),
+             ("maths alone, Python: control law + plant step", "both"),
+             ("  control law alone", "law"),
+             ("  plant step alone (saturate, RK4, stop torque, head)", "plant")]
     if core is not None:
-        for label, key in (("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
-                           ("  control law alone", "c_law"), ("  plant step alone", "c_plant")):
-            print(f"{label:58s} {us(m[key]):8.1f} {a.t_end / m[key]:7.1f}")
-    else:
+        rows += [("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
+                 ("  control law alone", "c_law"), ("  plant step alone", "c_plant")]
+    for label, key in rows:
+        x, c = m[key], mc[key]
+        cpu = f"{us(c):8.1f} {a.t_end / c:8.1f}" if math.isfinite(c) else f"{'-':>8s} {'-':>8s}"
+        print(f"{label:58s} {us(x):8.1f} {a.t_end / x:7.1f} {cpu}")
+    if core is None:
         print(f"{'maths alone, compiled':58s} {core_why}")
     print(f"setup per swing (load, instantiate, parameters, init): {1e3 * m['setup']:.2f} ms")
     print(f"ratio co-simulation loop / raw floor = {m['loop'] / m['raw']:.2f} (target <= 2.5);"
-          f" whole call / raw floor = {m['cosim'] / m['raw']:.2f}; loop / floor through "
-          f"fmpy's bound functions = {m['loop'] / m['bound']:.2f}")
-    print(f"loop minus floor minus Python maths = {us(m['loop'] - m['raw'] - m['both']):.1f} "
-          f"us/step (golfrig's glue, the shim, the master's bookkeeping)")
-    print(f"real-time factor of the whole call = {a.t_end / m['cosim']:.1f} (target >= 40)")
+          f" whole call / raw floor = {m['cosim'] / m['raw']:.2f} (CPU time: "
+          f"{mc['cosim'] / mc['raw']:.2f}); loop / floor through fmpy's bound functions = "
+          f"{m['loop'] / m['bound']:.2f}")
+    print(f"whole call minus floor minus Python maths = "
+          f"{us(m['cosim'] - m['raw'] - m['both']):.1f} us/step (CPU time: "
+          f"{us(mc['cosim'] - mc['raw'] - mc['both']):.1f}): golfrig's glue, the shim, the "
+          f"master's bookkeeping")
+    print(f"real-time factor of the whole call = {a.t_end / m['cosim']:.1f} (target >= 40; "
+          f"CPU time: {a.t_end / mc['cosim']:.1f})")
     print(f"planner inner simulation (sampled reference, 2.5 s): {1e3 * m['ref']:.1f} ms "
-          f"= {1e6 * m['ref'] / 2500 * (1e-3 / a.h):.1f} us/step")
+          f"(CPU {1e3 * mc['ref']:.1f} ms) = {1e6 * m['ref'] / round(2.5 / a.h):.1f} us/step")
     if base is not None:
-        print(f"speed-up against the baseline (whole call) = {m['base'] / m['cosim']:.2f}")
+        print(f"speed-up against the baseline (whole call) = {m['base'] / m['cosim']:.2f} "
+              f"(CPU time: {mc['base'] / mc['cosim']:.2f})")
         worst = {k: max(d[k] for d in diffs) for k in diffs[0] if k != "same_rows"}
         print(f"results against the baseline (largest over rounds): impact speed "
               f"{worst['d_impact']:.3g} m/s, v_x {worst['d_vx']:.3g} m/s, finish theta "
