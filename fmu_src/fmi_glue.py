@@ -74,7 +74,8 @@ again (its own refusals, not initialized or a pending rejection, stay). Everythi
 (parameters, unknown references, outputs' finiteness, FMU state) is checked as before, and
 without the shim (plain pythonfmu build) every check above runs: the same statuses and
 messages either way. Reads and writes of a list of value references are planned once
-(positions, names) and then need one dict lookup per call.
+(positions, names); a call with the same list as the last call of its kind (a master's
+every step) then needs a list comparison, no tuple, hash or dict lookup.
 
 Messages are FMI logger *format* strings, so a literal ``%`` is written as ``%%``.
 """

@@ -144,7 +144,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         return None
 
     def _compute_outputs(self):
-        p = self.params(PlantParams)
+        plan = self._cache.get("step")  # its parameter set is params(PlantParams) until a
+        p = plan[1] if plan is not None else self.params(PlantParams)  # parameter is set
         x = self._x if self._x is not None else tuple(
             getattr(self.params(PlantSetup), n) for n in _START)
         th1, th2, dth1, dth2 = x

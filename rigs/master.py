@@ -39,15 +39,18 @@ flag set by a SIGINT/SIGTERM handler) is asked before each step; when it says st
 run ends the same way, with ``CosimResult.interrupted`` set and no FMU blamed.
 
 Speed: for golfrig's own FMUs (no mapping, FMI 2.0, Gauss-Seidel, no HIL, no real-time
-pacing) the loop is a lean one (:class:`_FastTables`): 8 raw FMI calls per step into
-ctypes arrays allocated once (the plant's joint state goes to the controller, and the
-controller's torques to the plant, straight from those arrays), each array copied into a
-raw table row, and the result table computed from the raw tables after the loop, with
-the same values bit for bit as the general loop. ``CosimResult.seconds`` has the wall
-times of setup, loop, finish and CSV.
+pacing) the loop is a lean one (:class:`_FastTables`): 8 raw FMI calls per step through
+the libraries' own symbols (no ctypes argument conversion), each output read straight
+into row k of a raw table allocated once (the plant's joint state goes to the
+controller, and the controller's torques to the plant, straight from those rows), no
+Python float per value and no allocation per step beyond four ``byref`` row pointers and
+the step's time as a ``c_double``, and the result table computed from the raw tables
+after the loop, with the same values bit for bit as the general loop. The cyclic garbage
+collector is paused during that loop. ``CosimResult.seconds`` has the wall times of
+setup, loop, finish and CSV.
 
 Memory: the result table (n_steps + 1 rows) is allocated once and filled in place, so a
-long run's memory is the table's (160 B per row; the lean loop's raw tables add 144 B per
+long run's memory is the table's (160 B per row; the lean loop's raw tables add 136 B per
 row until the run ends) and nothing per step; each FMU is unzipped
 once per process (:mod:`rigs.fmu_cache`) and loaded from the same folder every run, so
 thousands of runs in one process do not pile up copies of the FMU binaries.
