@@ -74,7 +74,7 @@ def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=No
     With several processes each worker takes the next scenario when it is done with one
     (one task per scenario, not a fixed share): a plan's cost varies several-fold with the
     scenario (measured: 46 to 78 reference runs between 24 and 30 m/s), and a fixed split
-    left one core idle while the other finished the expensive end of a sweep."""
+    of a sweep gives one worker its expensive end while the other runs out of work."""
     scenarios = list(scenarios)
     if not isinstance(processes, int) or isinstance(processes, bool) or processes < 1:
         raise ValueError(f"processes = {processes!r}; allowed: an integer >= 1")
