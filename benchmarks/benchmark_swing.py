@@ -23,6 +23,9 @@ only the time this one ran (the real-time factor a free core would give):
   and head speed) of ``fmu_src`` called in a plain Python loop, no FMI; the same with the
   compiled core (``fmu_src/ccore.py``, issue 13 item 2) when it exists and loads, else
   "n/a" and why;
+* **FMU classes in-process**: the master's 8 calls per step as Python method calls on
+  golfrig's two FMU classes in this process (thin path), no FMI library: the FMUs' Python
+  side (glue + maths) without pythonfmu's C++, the shim and ctypes;
 * **planner inner simulation**: one 2.5 s run of the sampled reference
   (:func:`rigs.reference.simulate_sampled`), the unit the planner repeats 46-78 times;
 * **campaign**: planned swings per second (planner included, no CSV or figures) with
@@ -308,6 +311,54 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
     return out
 
 
+def classes_in_process(sc, n: int, h: float):
+    """Wall and CPU time of n steps of golfrig's two FMU classes called in this process,
+    no FMI library between: the 8 calls the master makes per step, as Python method calls
+    on instances set up as the shim in front leaves them (``_shim``: the thin path). This
+    is the FMUs' Python side (glue + maths) without pythonfmu's C++, the shim and ctypes."""
+    root = Path(__file__).resolve().parents[1]
+    for sub in ("plant_fmu", "controller_fmu"):
+        if str(root / sub) not in sys.path:
+            sys.path.insert(0, str(root / sub))
+    from golfrig_controller import GolfrigController
+    from golfrig_plant import GolfrigPlant
+
+    from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
+
+    pp, cp = fmu_parameters(sc)
+
+    def make(cls, params):
+        s = cls(instance_name="bench")
+        vr = {v.name: r for r, v in s.vars.items()}
+        s.setup_experiment(0.0)
+        s.enter_initialization_mode()
+        s.set_real([vr[k] for k in params], [float(v) for v in params.values()])
+        s.exit_initialization_mode()
+        s._shim = True  # as with the shim in front (it checked every call already)
+        return s, vr
+
+    P, pv = make(GolfrigPlant, pp)
+    C, cv = make(GolfrigController, cp)
+    yv = [pv[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head",
+                          "v_head_x", "tau1_applied", "tau2_applied")]
+    cx = [cv[x.name] for x in CONTROLLER_INPUTS]
+    cu = [cv[x.name] for x in CONTROLLER_OUTPUTS if x.type == "Real"]
+    ci, cb, pu = [cv["phase"]], [cv["comp_active"]], [pv["tau1"], pv["tau2"]]
+    t0 = clock()
+    for k in range(n):
+        t = k * h
+        y = P.get_real(yv)
+        C.set_real(cx, y[:4])
+        u = C.get_real(cu)
+        C.get_integer(ci)
+        C.get_boolean(cb)
+        P.set_real(pu, u[:2])
+        if not (P.do_step(t, h) and C.do_step(t, h)):
+            raise SystemExit(f"in-process step refused at t = {t}: {P.log_queue[-1:]}"
+                             f"{C.log_queue[-1:]}")
+    return since(t0)
+
+
 def reference_run(sc, t_end: float = 2.5) -> float:
     """Wall time [s] of one planner inner simulation: the sampled reference
     (:func:`rigs.reference.simulate_sampled`) of the planned swing to ``t_end`` (the
@@ -430,7 +481,7 @@ def main(argv=None) -> int:
     core, core_why = compiled_core()
     base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
     w = {k: [] for k in ("cosim", "loop", "setup", "base", "raw", "bound", "public", "both",
-                         "law", "plant", "c_both", "c_law", "c_plant", "ref")}
+                         "law", "plant", "c_both", "c_law", "c_plant", "ref", "classes")}
     diffs = []
 
     def swing():
@@ -465,6 +516,7 @@ def main(argv=None) -> int:
             for k, v in maths_alone(sc, n, a.h, core).items():
                 w["c_" + k].append(v)
         w["ref"].append(reference_run(sc))
+        w["classes"].append(classes_in_process(sc, n, a.h))
     if base is not None:
         base.close()
     m = {k: med([x[0] for x in v]) for k, v in w.items()}  # wall
@@ -483,6 +535,7 @@ def main(argv=None) -> int:
     rows += [("floor: 2 empty pythonfmu FMUs, raw calls as the master", "raw"),
              ("2 empty FMUs, raw calls through fmpy's bound functions", "bound"),
              ("2 empty FMUs, fmpy public API", "public"),
+             ("FMU classes in-process, no FMI: glue + Python maths", "classes"),
              ("maths alone, Python: control law + plant step", "both"),
              ("  control law alone", "law"),
              ("  plant step alone (saturate, RK4, stop torque, head)", "plant")]
@@ -504,6 +557,12 @@ def main(argv=None) -> int:
           f"{us(m['cosim'] - m['raw'] - m['both']):.1f} us/step (CPU time: "
           f"{us(mc['cosim'] - mc['raw'] - mc['both']):.1f}): golfrig's glue, the shim, the "
           f"master's bookkeeping")
+    print(f"of that: the FMUs' Python side beyond the maths (in-process classes minus maths "
+          f"alone) {us(m['classes'] - m['both']):.1f} us/step (CPU "
+          f"{us(mc['classes'] - mc['both']):.1f});"
+          f" FMI (pythonfmu's C++, the shim, ctypes, the master) beyond the floor "
+          f"{us(m['cosim'] - m['classes'] - m['raw']):.1f} us/step (CPU "
+          f"{us(mc['cosim'] - mc['classes'] - mc['raw']):.1f})")
     print(f"real-time factor of the whole call = {a.t_end / m['cosim']:.1f} (target >= 40; "
           f"CPU time: {a.t_end / mc['cosim']:.1f})")
     print(f"planner inner simulation (sampled reference, 2.5 s): {1e3 * m['ref']:.1f} ms "
