@@ -20,13 +20,20 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from fmu_src.control import control_law, polynomial
+from fmu_src.control import ControlOutput, control_law, polynomial
 from fmu_src.dynamics import rhs, saturate
 from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import club_head
 from fmu_src.stops import stop_energy, stop_torque
 
 from .results import DTYPE, step_count, to_array
+
+#: the fields of control_law's result simulate_sampled unpacks by position, in its order
+_LAW_FIELDS = ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "phase", "comp_active",
+               "tau2_over")
+if ControlOutput._fields[:len(_LAW_FIELDS)] != _LAW_FIELDS:
+    raise ImportError(f"ControlOutput {ControlOutput._fields} does not start with "
+                      f"{_LAW_FIELDS}, the order rigs.reference.simulate_sampled unpacks")
 
 
 class SimulationError(RuntimeError):
@@ -98,8 +105,8 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     for k in range(n_steps + 1):
         t = t0 + k * h
         th1, th2, dth1, dth2 = x
-        (tau1, tau2, theta, dtheta, E, E_star, phase, comp, over, _,
-         _) = law(th1, th2, dth1, dth2, pc, pm, poly, prev)
+        tau1, tau2, theta, dtheta, E, E_star, phase, comp, over = law(
+            th1, th2, dth1, dth2, pc, pm, poly, prev)[:9]
         prev = (tau1, tau2, h)
         t1, t2, _ = sat(tau1, tau2, pp)
         _, _, vx, vy = head(th1, th2, dth1, dth2, pp)  # the row of record(), inline
