@@ -1,13 +1,16 @@
 """Test campaigns: many swings, one verdict per requirement per case (issue 14).
 
 A campaign file (TOML, ``format_version = 1``; ``docs/campaign.md``) names the FMUs (the
-golfrig plant or a HIL robot emulator on loopback; the energy or the tracking
-controller), a base scenario, the axes to vary (grid lists and ranges, seeded random
-draws, the planner's family of robots, plant/model/gain/mismatch/HIL-fault settings) and
+golfrig plant, a vendor plant FMU with its SSP mapping, or a HIL robot emulator on
+loopback; the energy or the tracking controller), a base scenario, the axes to vary (grid
+lists and ranges, seeded random draws, the planner's family of robots, the macro step, the
+master's coupling, plant/model/gain/mismatch/HIL-fault settings) and
 the requirements (:class:`rigs.requirements.SwingSpec` thresholds and tolerance tubes,
 :class:`rigs.requirements.Funnel`). :func:`load_campaign` checks the whole file, every
-case's scenario and every FMU it names before any case runs; a bad file raises
-:class:`CampaignError` naming the key and its line.
+case's scenario and every FMU (and mapping) it names before any case runs; a bad file
+raises :class:`CampaignError` naming the key and its line. A vendor plant is checked
+against the plant contract with its probe (``golfrig swing``'s pre-check,
+:func:`rigs.check_plant.swing_precheck`) once, before the first case.
 
 :func:`run_campaign` runs the cases (:mod:`rigs.campaign_run`: this process, local worker
 processes, or a Dask scheduler), appends one row per finished case to ``results.csv``
@@ -63,16 +66,17 @@ REQUIREMENTS = ("speed", "finish", "torque_limits", "slew", "shoulder_range", "s
 EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
 _num = num  # the name the first slice's tests and benchmark use
 
-_BASE_KEYS = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller", "gains",
-              "plant", "model", "mismatch", "hil"}
-_SCALAR_AXES = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller"}
+_BASE_KEYS = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller", "coupling",
+              "gains", "plant", "model", "mismatch", "hil"}
+_SCALAR_AXES = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller",
+                "coupling"}
 _GROUPS = ("gains", "plant", "model", "mismatch", "hil")
 _TOP_KEYS = {"format_version", "name", "fmus", "base", "axes", "draws", "family",
              "requirements", "funnel"}
 _FMU_KEYS = {"plant", "controller", "plant_fmu", "controller_fmu", "tracking_fmu",
-             "hil_stub_fmu"}
+             "hil_stub_fmu", "vendor_fmu", "mapping"}
 CONTROLLERS = ("energy", "tracking")
-PLANTS = ("golfrig", "hil")
+PLANTS = ("golfrig", "hil", "vendor")
 #: HIL settings (group ``hil``): fault proxy rates and times, its seed, the link limits.
 _HIL_KEYS = ("loss", "delay", "jitter", "corrupt", "duplicate", "reorder", "seed",
              "max_rtt", "max_late_steps")
@@ -103,6 +107,8 @@ class Campaign:
     requirements: tuple = REQUIREMENTS  # verdict names, in column order
     fmus: dict = dataclasses.field(default_factory=dict)  # name -> path given by the file
     needs: tuple = ("plant", "controller")  # the FMUs the cases run
+    mapping: object = None  # plant = "vendor": its rigs.mapping.Mapping (None: golfrig names)
+    plant: str = "golfrig"  # [fmus] plant
 
 
 def _line_of(text: str, table: str | None, key: str) -> int | None:
@@ -294,9 +300,12 @@ def _funnels(path, text, doc) -> tuple:
     return tuple(out)
 
 
-def _fmus(path, text, doc) -> tuple[str, str, dict]:
-    """``[fmus]``: the plant (golfrig | hil), the controller (energy | tracking) and
-    optional FMU files (relative to the campaign file; default: the built ones)."""
+def _fmus(path, text, doc) -> tuple[str, str, dict, object]:
+    """``[fmus]``: the plant (golfrig | hil | vendor), the controller (energy | tracking),
+    optional FMU files (relative to the campaign file; default: the built ones) and, for
+    a vendor plant, its FMU (``vendor_fmu``, required) and SSP mapping (``mapping``, read
+    by :func:`rigs.mapping.load_mapping`; without one the plant must use golfrig's
+    names, as ``golfrig swing --plant FILE`` without ``--mapping``)."""
     f = doc.get("fmus", {})
     if not isinstance(f, dict):
         raise _err(path, text, None, "fmus", "must be a table")
@@ -306,18 +315,38 @@ def _fmus(path, text, doc) -> tuple[str, str, dict]:
     plant, ctrl = f.get("plant", "golfrig"), f.get("controller", "energy")
     if plant not in PLANTS:
         raise _err(path, text, "fmus", "plant", f"{plant!r}: allowed {list(PLANTS)} (a "
-                   f"vendor plant FMU is not supported in a campaign yet)")
+                   f"vendor plant: plant = \"vendor\" with vendor_fmu and mapping)")
     if ctrl not in CONTROLLERS:
         raise _err(path, text, "fmus", "controller", f"{ctrl!r}: allowed {list(CONTROLLERS)}")
+    if plant == "vendor":
+        if "vendor_fmu" not in f:
+            raise _err(path, text, "fmus", "plant", 'plant = "vendor" needs vendor_fmu = '
+                       '"FILE.fmu" (and its SSP mapping = "FILE.ssd")')
+        if "plant_fmu" in f:
+            raise _err(path, text, "fmus", "plant_fmu", "plant_fmu is golfrig's own plant; "
+                       "a vendor plant is vendor_fmu")
+    else:
+        for k in ("vendor_fmu", "mapping"):
+            if k in f:
+                raise _err(path, text, "fmus", k, f"{k} is for a vendor plant (plant = "
+                           f"\"vendor\"), not for plant = {plant!r}")
     files = {}
-    for k in ("plant_fmu", "controller_fmu", "tracking_fmu", "hil_stub_fmu"):
+    for k in ("plant_fmu", "controller_fmu", "tracking_fmu", "hil_stub_fmu", "vendor_fmu"):
         if k in f:
             p = (path.parent / str(f[k])).resolve()
             msg = fmu_problem(p)
             if msg:
                 raise _err(path, text, "fmus", k, msg)
             files[k[:-4]] = p
-    return plant, ctrl, files
+    mapping = None
+    if "mapping" in f:
+        from .mapping import load_mapping
+
+        try:  # the mapping's own message names its file, line and element
+            mapping = load_mapping((path.parent / str(f["mapping"])).resolve())
+        except (OSError, ValueError) as e:
+            raise _err(path, text, "fmus", "mapping", f"cannot use the mapping: {e}") from None
+    return plant, ctrl, files, mapping
 
 
 def fmu_problem(p) -> str | None:
@@ -348,18 +377,37 @@ def _groups_of(base: dict, values: dict) -> tuple[dict, dict]:
     return kw, groups
 
 
-def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str):
-    """The case's Scenario and its run settings (plant, controller, mismatch, hil)."""
+def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str,
+              mapping=None):
+    """The case's Scenario and its run settings (plant, controller, coupling, mismatch,
+    hil, variant)."""
     from fmu_src.params import plant_params
 
     from .experiment import NO_MISMATCH, mismatch, robot_overrides
     from .hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT, LinkConfig
+    from .master import COUPLINGS
     from .scenarios import paper_scenario
 
     kw, groups = _groups_of(base, values)
     controller = kw.pop("controller")
     if controller not in CONTROLLERS:
         raise ValueError(f"controller = {controller!r}; allowed {list(CONTROLLERS)}")
+    coupling = kw.pop("coupling", "gauss-seidel")
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling = {coupling!r}: allowed {list(COUPLINGS)}")
+    if coupling != "gauss-seidel" and (controller == "tracking" or plant_kind == "hil"):
+        raise ValueError(f"coupling = {coupling!r}: " + (
+            "a hardware link steps at the robot's tick with the command of the state it "
+            "returned (gauss-seidel)" if plant_kind == "hil" else "the tracking "
+            "controller's experiment runs gauss-seidel only; use controller = \"energy\""))
+    if plant_kind == "vendor":
+        if groups["plant"] or member is not None:  # as golfrig swing --plant FILE --param
+            raise ValueError("plant.* (or a family member) sets golfrig's own plant "
+                             "parameters; a vendor plant takes its parameters from its "
+                             "mapping; set the controller's model with model.NAME")
+        if groups["mismatch"] or controller == "tracking":
+            raise ValueError("a vendor plant runs the energy controller (controller = "
+                             "\"energy\"), without mismatch.*: the vendor's robot is its own")
     plant = dict(groups["plant"])
     if member is not None:
         m = dict(member)
@@ -397,8 +445,19 @@ def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str):
                                  f"does not model it (its loop is plain RK4)")
     elif groups["hil"]:
         raise ValueError(f"hil.{sorted(groups['hil'])[0]} needs [fmus] plant = \"hil\"")
-    return sc, dict(plant=plant_kind, controller=controller, mismatch=mm, hil=hil,
-                    variant=kw.get("variant", "light"))
+    if plant_kind == "vendor":  # golfrig swing's own rule for the mapping's parameters
+        from types import SimpleNamespace
+
+        from .check_plant import vendor_scenario
+
+        args = SimpleNamespace(mode=mode, v_x=kw.get("v_x"), theta_f=kw.get("theta_f"),
+                               gain=list(groups["gains"].items()),
+                               variant=kw.get("variant", "light"), h=kw.get("h", 1e-3),
+                               t_end=kw.get("t_end", 6.0),
+                               model_param=list(groups["model"].items()))
+        sc, _ = vendor_scenario(sc, args, mapping)
+    return sc, dict(plant=plant_kind, controller=controller, coupling=coupling,
+                    mismatch=mm, hil=hil, variant=kw.get("variant", "light"))
 
 
 def load_campaign(path) -> Campaign:
@@ -425,7 +484,7 @@ def load_campaign(path) -> Campaign:
         raise _err(path, text, None, "format_version",
                    f"{doc.get('format_version')!r}: this golfrig reads format_version = "
                    f"{FORMAT_VERSION}")
-    plant_kind, controller, files = _fmus(path, text, doc)
+    plant_kind, controller, files, mapping = _fmus(path, text, doc)
     known = _known_params()
     base = dict(doc.get("base", {}))
     for k, v in base.items():
@@ -439,6 +498,11 @@ def load_campaign(path) -> Campaign:
                     raise _err(path, text, f"base.{k}", p, f"unknown {k} parameter; known: "
                                f"{sorted(known[k])}")
     base.setdefault("controller", controller)
+    from .master import COUPLINGS
+
+    if base.get("coupling", COUPLINGS[0]) not in COUPLINGS:
+        raise _err(path, text, "base", "coupling", f"{base['coupling']!r}: allowed "
+                   f"{list(COUPLINGS)}")
     axes = doc.get("axes", {})
     grid = {}
     for name, s in axes.items():
@@ -449,7 +513,13 @@ def load_campaign(path) -> Campaign:
             grid[name] = _axis_values(s)
         except ValueError as e:
             raise _err(path, text, "axes", name, str(e)) from None
+        bad = [v for v in grid[name] if name == "coupling" and v not in COUPLINGS]
+        if bad:
+            raise _err(path, text, "axes", name, f"{bad[0]!r}: allowed {list(COUPLINGS)}")
     members = None
+    if "family" in doc and plant_kind == "vendor":
+        raise _err(path, text, "family", "members", "a family member sets golfrig's own "
+                   "plant parameters; a vendor plant takes its parameters from its mapping")
     if "family" in doc:
         if "variant" in grid or "variant" in doc.get("draws", {}):
             raise _err(path, text, "family", "members", "a family member sets the variant: "
@@ -499,7 +569,7 @@ def load_campaign(path) -> Campaign:
             axis_values = {k: v for k, v in values.items() if k != "member"}
             member = members[values["member"]] if members is not None else None
             try:
-                sc, run = _scenario(base, axis_values, member, plant_kind)
+                sc, run = _scenario(base, axis_values, member, plant_kind, mapping)
             except (ParameterError, ValueError, TypeError) as e:
                 bad = next((k for k in names if k.split(".")[-1] in str(e)), None)
                 table = ("axes" if bad in grid else "draws") if bad else None
@@ -511,11 +581,12 @@ def load_campaign(path) -> Campaign:
         f.name for f in funnels)
     needs = {("energy", "golfrig"): ("plant", "controller"),
              ("tracking", "golfrig"): ("plant", "tracking"),
-             ("energy", "hil"): ("hil_stub", "controller")}
+             ("energy", "hil"): ("hil_stub", "controller"),
+             ("energy", "vendor"): ("vendor", "controller")}
     kinds = {(c.run["controller"], c.run["plant"]) for c in cases}
     need = tuple(sorted({n for k in kinds for n in needs[k]}))
     return Campaign(path, str(doc.get("name", path.stem)), tuple(names), cases, reqs, files,
-                    need)
+                    need, mapping, plant_kind)
 
 
 def check_fmus(fmus: dict) -> None:
@@ -525,6 +596,38 @@ def check_fmus(fmus: dict) -> None:
         msg = fmu_problem(p)
         if msg:
             raise CampaignError(f"the {name} FMU: {msg}")
+
+
+def precheck_vendor(camp: Campaign, plant, log=print) -> int:
+    """``golfrig swing --plant FILE --mapping SSD``'s pre-check of a vendor plant (the
+    contract check and the open-loop probe, :func:`rigs.check_plant.swing_precheck`), run
+    before any case: once per distinct (golfrig plant parameters, macro step) the cases
+    compare the plant with, usually once. Raises :class:`CampaignError` with the checker's
+    findings when the plant fails it. Returns the number of checks run."""
+    from .check_plant import PlantFileError, swing_precheck
+
+    mapping = camp.mapping
+    seen = {}
+    for c in camp.cases:
+        seen.setdefault((tuple(c.scenario.pm), c.scenario.h), c)
+    for c in seen.values():
+        sc = c.scenario
+        ref = ("the mapping's golfrig parameters" if mapping is not None and mapping.model
+               else f"variant = {c.run['variant']}")
+        try:
+            check = swing_precheck(plant, mapping, sc, ref)
+        except (PlantFileError, ValueError) as e:  # MappingError is a ValueError
+            raise CampaignError(f"the vendor plant {plant}: {e}") from None
+        if not check.ok:
+            raise CampaignError(
+                f"the vendor plant {plant} fails golfrig swing's contract check (for case "
+                f"{c.key or '(base)'}: h = {sc.h:g} s, {ref}); no case was run. Fix the "
+                f"mapping (golfrig check-plant --write-mapping drafts one):\n"
+                + check.format(show_info=False))
+        log(f"golfrig campaign: the vendor plant {Path(plant).name} passes the contract "
+            f"check and its probe (h = {sc.h:g} s, {ref}; "
+            f"{len(check.of('warning'))} warning(s))")
+    return len(seen)
 
 
 class Progress:
@@ -558,9 +661,10 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     ``junit.xml``, ``report.md`` and the figures from the whole table.
 
     ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``, ``hil_stub``; the
-    campaign file's own FMU files take precedence); ``plant_fmu``/``controller_fmu`` are
-    the first slice's shorthand. ``scheduler``: a Dask scheduler address (then
-    ``processes`` is not used). Every needed FMU is checked readable before any case runs.
+    campaign file's own FMU files, e.g. ``vendor``, take precedence);
+    ``plant_fmu``/``controller_fmu`` are the first slice's shorthand. ``scheduler``: a
+    Dask scheduler address (then ``processes`` is not used). Every needed FMU is checked
+    readable, and a vendor plant passes :func:`precheck_vendor`, before any case runs.
     Returns counts and timings (and, with a scheduler, ``workers`` and ``executions``)."""
     from .campaign_run import run_dask, run_local
 
@@ -577,6 +681,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
         raise CampaignError(f"no {', '.join(missing)} FMU given for this campaign")
     fmus = {n: Path(fmus[n]) for n in camp.needs}
     check_fmus(fmus)
+    if "vendor" in fmus:
+        precheck_vendor(camp, fmus["vendor"], log=log)
     cols = columns(camp.axes, camp.requirements)
     path = out / RESULTS
     done = read_results(path, cols)
@@ -612,9 +718,10 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
             bar.update(row["verdict"] != "PASS")
 
         if todo and scheduler:
-            info = run_dask(todo, fmus, scheduler, record, log=log)
+            info = run_dask(todo, fmus, scheduler, record, log=log, mapping=camp.mapping)
         elif todo:
-            run_local(todo, fmus, max(1, min(processes, len(todo))), record)
+            run_local(todo, fmus, max(1, min(processes, len(todo))), record,
+                      mapping=camp.mapping)
     wall = time.perf_counter() - t0
     rows = [by_key[c.key] for c in camp.cases]  # file order, whatever the finishing order
     write_csv(path, cols, rows)

@@ -10,8 +10,10 @@ The executors hand cases out and give their results back as they finish:
   ``distributed.LocalCluster`` is the same code path). The FMUs are shipped to the
   workers as bytes (``Client.scatter``, broadcast once) and written into each worker's
   own ``local_directory`` (by content hash), so no worker relies on the master's file
-  paths. A case whose worker dies is re-run by the scheduler on another worker (Dask's
-  own rescheduling of lost tasks); nothing of the distribution is golfrig's own.
+  paths; a vendor plant's parsed SSP mapping (:class:`rigs.mapping.Mapping`, with its
+  ``.ssv`` parameter sets already read) is broadcast to them the same way. A case whose
+  worker dies is re-run by the scheduler on another worker (Dask's own rescheduling of
+  lost tasks); nothing of the distribution is golfrig's own.
 """
 
 from __future__ import annotations
@@ -87,12 +89,16 @@ def _run_hil(sc, case, fmus):
     return res, limits
 
 
-def run_case(case, fmus: dict, keep_data: bool = True) -> dict:
+def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
     """Plan and co-simulate one case and judge it; never raises: an error becomes the
     case's verdict. ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``,
-    ``hil_stub`` as the case needs). Returns ``key``, ``index``, ``values``, ``error``,
-    ``seconds``, ``verdicts`` (``Verdict._asdict()`` each) and, for a case that failed a
-    requirement and ``keep_data``, its result array as ``data`` (for the report's figure).
+    ``hil_stub``, ``vendor`` as the case needs); ``mapping``: a vendor plant's
+    :class:`rigs.mapping.Mapping` (None: the plant uses golfrig's names). A vendor case
+    runs :func:`rigs.scenarios.run_swing` with the mapping, as ``golfrig swing --plant
+    FILE --mapping SSD`` does (its pre-check ran once before the campaign). Returns
+    ``key``, ``index``, ``values``, ``error``, ``seconds``, ``verdicts``
+    (``Verdict._asdict()`` each) and, for a case that failed a requirement and
+    ``keep_data``, its result array as ``data`` (for the report's figure).
     """
     from .requirements import evaluate
     from .scenarios import fmu_parameters, plan
@@ -122,7 +128,18 @@ def run_case(case, fmus: dict, keep_data: bool = True) -> dict:
             from .master import cosimulate
 
             res = cosimulate(fmus["plant"], fmus["controller"], t_end=sc.t_end, h=sc.h,
-                             plant_params=pp, controller_params=cp)
+                             plant_params=pp, controller_params=cp,
+                             coupling=case.run.get("coupling", "gauss-seidel"))
+        elif kind == ("energy", "vendor"):
+            from .scenarios import run_swing
+
+            # golfrig swing --plant FILE: with a mapping the master sets the mapping's
+            # vendor parameters; without one, none of golfrig's names
+            rep = run_swing(sc, fmus["vendor"], fmus["controller"], None, plots=False,
+                            mapping=mapping, plant_params_override=None if mapping
+                            is not None else {}, log=_quiet,
+                            coupling=case.run.get("coupling", "gauss-seidel"))
+            res = rep.result
         else:
             raise ValueError(f"controller {kind[0]!r} on plant {kind[1]!r} is not supported")
         if res.error:
@@ -143,27 +160,28 @@ def run_case(case, fmus: dict, keep_data: bool = True) -> dict:
 
 
 def _local_task(args):
-    case, fmus = args
-    return run_case(case, fmus)
+    case, fmus, mapping = args
+    return run_case(case, fmus, mapping=mapping)
 
 
-def run_local(cases, fmus: dict, processes: int, record) -> None:
+def run_local(cases, fmus: dict, processes: int, record, mapping=None) -> None:
     """Run ``cases`` here (``processes == 1``) or on spawned worker processes, calling
-    ``record(result)`` in this process as each finishes. SIGINT drops the queued cases."""
+    ``record(result)`` in this process as each finishes (``mapping``: a vendor plant's,
+    passed to each case). SIGINT drops the queued cases."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     fmus = {k: str(v) for k, v in fmus.items()}
     if processes == 1:
         for c in cases:
-            record(run_case(c, fmus))
+            record(run_case(c, fmus, mapping=mapping))
         return
     # spawned, not forked: a forked child of a process that already ran pythonfmu FMUs
     # would inherit their interpreter state (see rigs.throughput)
     pool = ProcessPoolExecutor(max_workers=processes,
                                mp_context=multiprocessing.get_context("spawn"))
     try:
-        futs = [pool.submit(_local_task, (c, fmus)) for c in cases]
+        futs = [pool.submit(_local_task, (c, fmus, mapping)) for c in cases]
         for fu in as_completed(futs):
             record(fu.result())
     except BaseException:  # SIGINT: drop the queued cases and stop the running ones now
@@ -200,20 +218,22 @@ def materialise(blobs: dict, root) -> dict:
     return paths
 
 
-def dask_case(case, blobs):
-    """The Dask task: the shipped FMUs in this worker's own folder, then :func:`run_case`.
-    The result array of a failed case travels back for the report's figure."""
+def dask_case(case, blobs, mapping=None):
+    """The Dask task: the shipped FMUs in this worker's own folder, then :func:`run_case`
+    (with the shipped mapping of a vendor plant). The result array of a failed case
+    travels back for the report's figure."""
     from distributed import get_worker
 
     root = Path(get_worker().local_directory) / "golfrig-fmus"
-    return run_case(case, materialise(blobs, root))
+    return run_case(case, materialise(blobs, root), mapping=mapping)
 
 
-def run_dask(cases, fmus: dict, address: str, record, log=print, timeout: float = 30.0
-             ) -> dict:
+def run_dask(cases, fmus: dict, address: str, record, log=print, timeout: float = 30.0,
+             mapping=None) -> dict:
     """Run ``cases`` on the Dask scheduler at ``address``; ``record(result)`` as each
-    finishes (in this process). Returns ``workers`` (at the start) and ``executions``
-    (pid -> cases finished there). SIGINT cancels the cases not yet finished."""
+    finishes (in this process). ``mapping``: a vendor plant's, broadcast to the workers
+    with the FMUs. Returns ``workers`` (at the start) and ``executions`` (pid -> cases
+    finished there). SIGINT cancels the cases not yet finished."""
     from distributed import Client, as_completed
 
     blobs = fmu_blobs(fmus)
@@ -222,9 +242,14 @@ def run_dask(cases, fmus: dict, address: str, record, log=print, timeout: float 
     with Client(address, timeout=timeout, set_as_default=False) as client:
         workers = len(client.scheduler_info().get("workers", {}))
         log(f"golfrig campaign: Dask scheduler {address}: {workers} worker(s); shipping "
-            f"{len(blobs)} FMU(s), {sum(len(b[2]) for b in blobs.values()) / 1e6:.1f} MB")
+            f"{len(blobs)} FMU(s), {sum(len(b[2]) for b in blobs.values()) / 1e6:.1f} MB"
+            + (" and the plant's mapping" if mapping is not None else ""))
         shipped = client.scatter(blobs, broadcast=True, hash=False)
-        futs = [client.submit(dask_case, c, shipped, key=f"golfrig-case-{token}-{c.index}-"
+        extra = ()
+        if mapping is not None:  # one object, not a collection: one future
+            extra = (client.scatter(mapping, broadcast=True, hash=False),)
+        futs = [client.submit(dask_case, c, shipped, *extra,
+                              key=f"golfrig-case-{token}-{c.index}-"
                               f"{hashlib.sha256(c.key.encode()).hexdigest()[:12]}",
                               pure=False) for c in cases]
         seen = {}
