@@ -325,6 +325,9 @@ def _fmus(path, text, doc) -> tuple[str, str, dict, object]:
         if "plant_fmu" in f:
             raise _err(path, text, "fmus", "plant_fmu", "plant_fmu is golfrig's own plant; "
                        "a vendor plant is vendor_fmu")
+        if ctrl != "energy":
+            raise _err(path, text, "fmus", "controller", f"{ctrl!r}: a vendor plant runs "
+                       "the energy controller in a campaign (golfrig swing's run)")
     else:
         for k in ("vendor_fmu", "mapping"):
             if k in f:
@@ -544,6 +547,19 @@ def load_campaign(path) -> Campaign:
         except CampaignError as e:
             key, msg = e.args[0]
             raise _err(path, text, "draws", key, msg) from None
+    if plant_kind == "vendor":  # as golfrig swing --plant FILE refuses --param
+        why = {"plant": "sets golfrig's own plant parameters; a vendor plant takes its "
+                        "parameters from its mapping (vary the controller's model with "
+                        "model.NAME)",
+               "mismatch": "builds a robot from golfrig's plant; the vendor's robot is its "
+                           "own"}
+        for g, msg in why.items():
+            if base.get(g):
+                raise _err(path, text, f"base.{g}", sorted(base[g])[0], f"{g}.* {msg}")
+            for table, names_ in (("axes", grid), ("draws", doc.get("draws", {}))):
+                bad = next((n for n in names_ if n.startswith(g + ".")), None)
+                if bad:
+                    raise _err(path, text, table, bad, f"{g}.* {msg}")
     fields = {f.name for f in dataclasses.fields(SwingSpec)} - {"funnels"}
     req = doc.get("requirements", {})
     for k, v in req.items():

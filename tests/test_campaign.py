@@ -136,6 +136,20 @@ BAD = [  # (file text, words the message must hold, line number it must name)
      ["requirements.speed_band", "unknown requirement setting"], 3),
     ("format_version = 1\n[draws]\nn = 3\nseed = 1\nv_x = {dist = \"uniform\", low = 25.0, "
      "high = 20.0}\n", ["draws.v_x", "impossible range"], 5),
+    # the master's coupling: key, value and the allowed values
+    ("format_version = 1\n[axes]\ncoupling = [\"gauss-seidel\", \"rk4\"]\n",
+     ["axes.coupling", "'rk4'", "allowed ['gauss-seidel', 'jacobi']"], 3),
+    ("format_version = 1\n[base]\nt_end = 1.0\ncoupling = \"Jacobi\"\n",
+     ["base.coupling", "'Jacobi'", "allowed ['gauss-seidel', 'jacobi']"], 4),
+    ("format_version = 1\n[fmus]\nplant = \"hil\"\n[axes]\ncoupling = [\"jacobi\"]\n",
+     ["axes.coupling", "'jacobi'", "gauss-seidel"], 5),  # a hardware link cannot
+    # a vendor plant's keys: only with plant = "vendor", which needs its FMU
+    ("format_version = 1\n[fmus]\nmapping = \"acme.ssd\"\n",
+     ["fmus.mapping", "for a vendor plant"], 3),
+    ("format_version = 1\n[fmus]\nplant = \"vendor\"\n",
+     ["fmus.plant", "needs vendor_fmu"], 3),
+    ("format_version = 1\n[fmus]\nplant = \"vendor\"\nvendor_fmu = \"nope.fmu\"\n",
+     ["fmus.vendor_fmu", "no such FMU file"], 4),
 ]
 
 
@@ -310,3 +324,26 @@ def test_shipped_campaigns_load():
         sizes[p.stem] = len(campaign.load_campaign(p).cases)  # every shipped file is valid
     assert sizes["family_sweep"] >= 200  # the acceptance's campaign of >= 200 cases
     assert {"robustness_sweep", "hil_faults", "speed_variant"} <= set(sizes)
+
+
+def test_coupling_axis_runs_each_case_with_its_coupling(tmp_path, built_fmus):
+    # literal mode (no planner) and 0.6 s: a short run that still swings
+    text = ("format_version = 1\n[base]\nmode = \"literal\"\nv_x = 22.0\nt_end = 0.6\n"
+            "[axes]\ncoupling = [\"gauss-seidel\", \"jacobi\"]\nh = [0.001, 0.002]\n")
+    camp = campaign.load_campaign(_write(tmp_path, text))
+    assert [c.run["coupling"] for c in camp.cases] == ["gauss-seidel"] * 2 + ["jacobi"] * 2
+    campaign.run_campaign(camp, tmp_path / "out", 1, plant_fmu=built_fmus["plant"],
+                          controller_fmu=built_fmus["controller"], log=_quiet,
+                          figures=False)
+    rows = {(r["coupling"], r["h"]): r for r in _rows(tmp_path / "out" / campaign.RESULTS)}
+    assert len(rows) == 4 and all(r["error"] == "" for r in rows.values())
+    # each case is the scenario API's swing with that coupling and macro step, exactly
+    for coupling, h in (("jacobi", "0.002"), ("gauss-seidel", "0.001")):
+        sc = paper_scenario("literal", v_x=22.0, h=float(h), t_end=0.6)
+        rep = run_swing(sc, built_fmus["plant"], built_fmus["controller"], None,
+                        plots=False, log=_quiet, coupling=coupling)
+        for v in rep.verdicts:
+            assert rows[coupling, h][f"{v.name}.value"] == campaign._num(v.value), v.name
+    # one step of input delay changes the swing: the shoulder range used differs
+    assert (rows["jacobi", "0.001"]["shoulder_range.value"]
+            != rows["gauss-seidel", "0.001"]["shoulder_range.value"])

@@ -5,6 +5,7 @@ local run's table exactly, and a worker killed mid-campaign loses no case."""
 from __future__ import annotations
 
 import csv
+import io
 import os
 import signal
 
@@ -27,7 +28,7 @@ v_x = [22.0, 25.0, 28.0]
 """
 
 # every column but the timings, the figure path (same here) and the worker-dependent ones
-KEEP = ("case", "v_x", "verdict", "error", "failed", "figure") + tuple(
+KEEP = ("case", "verdict", "error", "failed", "figure") + tuple(
     f"{q}.{f}" for q in campaign.REQUIREMENTS for f in ("verdict", "value", "limit", "margin"))
 
 
@@ -76,3 +77,33 @@ def test_dask_localcluster_equals_local_run_and_survives_a_killed_worker(tmp_pat
     assert _table(tmp_path / "dask" / campaign.RESULTS) == _table(
         tmp_path / "local" / campaign.RESULTS)
     assert "[3/3] cases done" in "".join(killer.lines)  # the campaign finished
+
+
+def test_dask_ships_the_vendor_plant_and_its_mapping(tmp_path, built_fmus, vendor):
+    from pathlib import Path
+
+    ssd = Path(__file__).resolve().parent / "fixtures" / "vendor_plant" / "acme_arm.ssd"
+    src = tmp_path / "v.toml"
+    src.write_text(f'format_version = 1\n[fmus]\nplant = "vendor"\nvendor_fmu = '
+                   f'"{vendor[2]}"\nmapping = "{ssd}"\n' + TEXT.split("\n", 2)[2]
+                   .replace("[22.0, 25.0, 28.0]", "[22.0]") + 'coupling = ["jacobi"]\n')
+    fmus = dict(controller=built_fmus["controller"])
+    local = campaign.run_campaign(campaign.load_campaign(src), tmp_path / "local", 1,
+                                  fmus=fmus, log=lambda *_: None, figures=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=50) as cluster, \
+            distributed.Client(cluster.scheduler_address) as client:
+        s = campaign.run_campaign(campaign.load_campaign(src), tmp_path / "dask",
+                                  scheduler=cluster.scheduler_address, fmus=fmus,
+                                  log=lambda *_: None, stream=io.StringIO(),
+                                  figures=False)
+        # the worker ran the vendor FMU from its own folder: the bytes were shipped
+        shipped = client.run(lambda dask_worker: sorted(
+            p.name for p in Path(dask_worker.local_directory).glob("golfrig-fmus/*/*.fmu")))
+    assert [sorted(v) for v in shipped.values()] == [
+        sorted([vendor[2].name, built_fmus["controller"].name])]
+    assert (s["cases"], s["ran"], local["cases"]) == (1, 1, 1)
+    rows = _table(tmp_path / "dask" / campaign.RESULTS)
+    assert rows[0]["error"] == ""  # the mapping arrived: without it the vendor names fail
+    # the worker's run is the local one: identical numbers
+    assert rows == _table(tmp_path / "local" / campaign.RESULTS)
