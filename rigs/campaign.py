@@ -798,17 +798,19 @@ def register_cli(sub) -> None:
     p = sub.add_parser(
         "campaign", help="run a test campaign (TOML file): many swings, verdicts, reports",
         description="Expand the campaign file's axes into cases, check every case and FMU "
-        "before any runs, run them on this machine (--processes) or on a Dask scheduler "
-        "(--scheduler) with a progress bar (cases done, failures so far, ETA) and write "
+        "(and a vendor plant's pre-check) before any runs, run them on this machine "
+        "(--processes) or on a Dask scheduler (--scheduler) with a progress bar (cases "
+        "done, failures so far, ETA) and write "
         "results.csv (one row per case: axis values, every requirement's verdict, value, "
         "limit and margin), junit.xml and report.md with figures to --out. A case that "
         "errors becomes an ERROR verdict; the campaign goes on. Re-running into the same "
         "--out skips the cases already in results.csv (keyed by their parameters) and says "
         "so. Format: docs/campaign.md.",
         epilog="Exit status: 0 every case passed; 2 a bad campaign file (the message names "
-        "the key and the line), an unreadable FMU, a bad option/--out or no scheduler at "
-        "--scheduler; 3 some case failed a requirement or errored; 130 SIGINT (finished "
-        "cases are kept in results.csv).")
+        "the key and the line), an unreadable FMU or mapping, a vendor plant that fails "
+        "golfrig swing's pre-check (contract check and probe, run once before any case), a "
+        "bad option/--out or no scheduler at --scheduler; 3 some case failed a "
+        "requirement or errored; 130 SIGINT (finished cases are kept in results.csv).")
     p.add_argument("file", help="campaign file (TOML, format_version = 1)")
     p.add_argument("--out", required=True, help="output folder (checked writable first)")
     p.add_argument("--processes", type=int, default=1, metavar="N",
