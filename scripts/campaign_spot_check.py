@@ -45,7 +45,8 @@ def swing_argv(case) -> list:
         raise ValueError(f"{case.key}: a mismatch has no `golfrig swing` option")
     sc = case.scenario
     argv = ["--mode", sc.mode, "--v-x", repr(sc.pc.v_x), "--theta-f", repr(sc.pc.theta_f),
-            "--variant", case.run["variant"], "--h", repr(sc.h), "--t-end", repr(sc.t_end)]
+            "--variant", case.run["variant"], "--h", repr(sc.h), "--t-end", repr(sc.t_end),
+            "--coupling", case.run.get("coupling", "gauss-seidel")]
     from fmu_src.params import plant_params
 
     for name in sc.given:  # the gains the case set (the planner keeps them)
