@@ -333,8 +333,13 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
     if theta < 0.0 or (theta == 0.0 and dtheta <= 0.0):
         phase = 0
         E_star = poly[5]
-        err = E - E_star
-        v = target_acceleration(theta, dtheta, E, E_star, 0, pc)
+        gain = 1.0
+        if planned and dtheta < 0.0 and pc.theta_back > 0.0:  # fix 7: the backswing's top
+            E_back = 0.5 * w2 * pc.theta_back * pc.theta_back
+            if E_back < E_star:
+                gain, E_star = E_star / E_back, E_back
+        err = gain * (E - E_star)
+        v = target_acceleration(theta, dtheta, E_star + err, E_star, 0, pc)
         tau1 = -pc.K_H * err * (dth1 - dth2) + w2 * theta
     else:
         phase = 1
@@ -359,7 +364,14 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
             # command instead of the PCH torque (the least torque change), with a memory
             # of time constant alloc_hold_T, so the preference does not depend on h
             pref1 += math.exp(-prev[2] / pc.alloc_hold_T) * (prev[0] - tau1)
-        t1, t2 = allocate(R, a1, a2, pref1, tau2, slew_box(prev, pm))
+        box = slew_box(prev, pm)
+        if u is not None and phase == 0 and pc.pre_posture_first >= 0.5:
+            # fix 8: the wrist's acceleration u first (n12 tau1 + n22 tau2 = R2), then
+            # the law's tau1, which on that line is theta'' closest to its target
+            R2 = u + n12 * n1 + n22 * (n2 - tau_st)
+            t1, t2 = allocate(R2, n12, n22, pref1, tau2, box)
+        else:
+            t1, t2 = allocate(R, a1, a2, pref1, tau2, box)
         moved = t1 != tau1 or t2 != tau2
         return ControlOutput(t1, t2, theta, dtheta, E, E_star, phase, 1.0 if moved else 0.0,
                              tau2 - t2, tau1, (a1 * t1 + a2 * t2) - R)

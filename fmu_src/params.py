@@ -199,6 +199,14 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "preferred shoulder torque is the last command weighted exp(-h/alloc_hold_T) and the "
        "PCH torque the rest (the least torque change; 0 = off; 9.5 ms: 0.9 per 1 ms step)",
        "golfrig fix 5"),
+    _P("theta_back", "rad", 0.0, 0.0, 3 * math.pi,
+       "planned mode: top of the backswing the energy target aims at; while theta falls "
+       "(dtheta < 0) the pre-impact target is at most omega^2 theta_back^2/2 (0 = off)",
+       "golfrig fix 7"),
+    _P("pre_posture_first", "1", 0.0, 0.0, 1.0,
+       "planned mode: 1 = in the backswing the allocation meets the wrist posture target "
+       "first and the target acceleration of (6) second (0 = the other way round)",
+       "golfrig fix 8"),
     _P("theta2_post", "rad", 119 * DEG, -math.pi, math.pi,
        "planned mode: wrist angle the null-space term steers to after impact (1 deg inside "
        "the free range: the rest point is off the stop's kink)", "golfrig fix 2"),

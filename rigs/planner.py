@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 from fmu_src.params import BY_NAME
 
-from .metrics import impact
+from .metrics import impact, torque_smoothness
 from .reference import SimulationError, simulate_sampled
-from .requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
+from .requirements import DEFAULT_SPEC, SwingSpec, Verdict, evaluate, failures
 
 
 @dataclass
@@ -122,6 +122,12 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
 #: Finish levels [rad2/s2] :func:`plan_swing` tries, in order (the table default first).
 FINISH_LADDER = (10.0, 15.0, 5.0, 20.0)
 
+#: Post-impact energy gains K_ef [s/rad2] tried after the finish levels (at the first
+#: level): a stiffer energy term brakes a heavy follow-through inside the shoulder's upper
+#: limit (measured on the heavy club at 27 m/s: the shoulder's highest angle 362 deg at the
+#: paper's 0.7604, 180 deg at 4), at the price of a coarser Fig. 10 tracking.
+KEF_LADDER = (2.0, 4.0)
+
 
 @dataclass
 class SwingPlan:
@@ -156,58 +162,138 @@ def _short_below(verdicts, pm) -> bool:
 #: holds). The order is the smallest change of the paper's gain first.
 OMEGA_LADDER = (6.0, 7.0, 8.0, 9.0, 10.0)
 
+#: The controlled backswing (fixes 7 and 8) :func:`plan_swing` tries when the paper's
+#: backswing fails: ``(omega [rad/s], theta_back [rad])`` pairs, in order. With
+#: ``pre_posture_first = 1`` the wrist follows its backswing posture target before the
+#: target acceleration (the club cannot whip into the clockwise stop at the top) and
+#: ``theta_back`` caps the backswing's energy target (its top, so the shoulder's range);
+#: the downswing and the follow-through stay the paper's law. Measured on the heavy club at
+#: 27 m/s: (8, 3.6) with K_ef = 4 meets every requirement (stop peak 0, shoulder
+#: -162..185 deg), where the paper's backswing slams the stop at 420-1,270 N.m.
+BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (8.0, 3.8), (7.0, 3.8), (6.0, 3.4), (9.0, 3.6),
+                    (6.0, 3.8), (8.0, 3.2), (9.0, 4.0), (10.0, 3.6))
 
-def _plan_finish(pc, pm, setup, h, spec, ladder, t_end):
-    """The finish-level search of :func:`plan_swing` at the gains of ``pc``: returns
-    ``(best, runs, tried)`` with ``best = (rank, params, verdicts, failed)``."""
-    tried, runs, best = [], 0, None
-    for dE in ladder:
-        c = pc._replace(mode=1.0, dE_finish=dE)
-        r = plan_energy_margin(c, pm, setup, h=h)
-        runs += r.iterations + 1
-        c = c._replace(E_margin=r.E_margin)
-        v = evaluate(_sampled(c, pm, setup, h, t_end), c, pm, spec)
+
+def _pre_impact_failures(data, pc, pm, spec) -> list:
+    """Requirements failed by the swing up to impact (no finish setting can change them:
+    the post-impact law does not act before impact): the speed, the shoulder range and the
+    stop peak up to the impact sample, and no impact at all."""
+    hit = impact(data)
+    if hit is None:
+        return ["speed"]
+    pre = data[: hit[0] + 2]
+    return [v.name for v in evaluate(pre, pc, pm, spec)
+            if v.passed is False and v.name in ("speed", "shoulder_range", "stop_peak",
+                                                "torque_limits", "slew")]
+
+
+#: Downswing torque smoothness a plan must keep (issue 10 item 2): at most this many full
+#: +-limit reversals of tau1 and this total variation [N.m] from the top to impact.
+SMOOTH_MAX_FULL, SMOOTH_MAX_TV = 1, 800.0
+
+
+def smoothness_verdict(data, pm) -> Verdict:
+    """Issue 10 item 2's downswing figures of tau1 as one verdict ``tau1_smoothness``
+    (``rigs.metrics.torque_smoothness``): at most one full reversal, total variation
+    <= 800 N.m."""
+    s = torque_smoothness(data, pm.tau1_max, "tau1")
+    ok = s["full_reversals"] <= SMOOTH_MAX_FULL and s["total_variation"] <= SMOOTH_MAX_TV
+    margin = min(SMOOTH_MAX_FULL - s["full_reversals"],
+                 (SMOOTH_MAX_TV - s["total_variation"]) / SMOOTH_MAX_TV)
+    return Verdict("tau1_smoothness", ok, s["total_variation"], SMOOTH_MAX_TV, margin, "N.m",
+                   f"downswing tau1: {s['full_reversals']} full reversal(s) (limit "
+                   f"{SMOOTH_MAX_FULL}), total variation {s['total_variation']:.0f} N.m "
+                   f"(limit {SMOOTH_MAX_TV:.0f})")
+
+
+def judge(data, pc, pm, spec=DEFAULT_SPEC) -> list:
+    """The planner's verdicts on a swing: :func:`rigs.requirements.evaluate` plus
+    :func:`smoothness_verdict`."""
+    return evaluate(data, pc, pm, spec) + [smoothness_verdict(data, pm)]
+
+
+def _rank(bad):
+    return (len([b for b in bad if b != "shoulder_range"]), len(bad))
+
+
+def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end):
+    """One backswing (the pre-impact gains of ``pc``): plan ``E_margin`` once (the
+    post-impact settings do not act before impact), then try each ``(dE_finish, K_ef)``
+    of ``finishes`` in turn until one passes or a failure lies before impact. Returns
+    ``(best, runs, tried)`` with ``best = (rank, params, verdicts, failed, data)``."""
+    c0 = pc._replace(mode=1.0, dE_finish=finishes[0][0], K_ef=finishes[0][1])
+    r = plan_energy_margin(c0, pm, setup, h=h)
+    runs, tried, best = r.iterations, [], None
+    keys = ("omega", "theta_back", "pre_posture_first")
+    for dE, kef in finishes:
+        c = c0._replace(E_margin=r.E_margin, dE_finish=dE, K_ef=kef)
+        d = _sampled(c, pm, setup, h, t_end)
+        runs += 1
+        v = judge(d, c, pm, spec)
         bad = failures(v)
-        params = dict(E_margin=r.E_margin, dE_finish=dE, omega=pc.omega)
+        params = dict(E_margin=r.E_margin, dE_finish=dE, K_ef=kef,
+                      **{k: getattr(c, k) for k in keys})
         tried.append((params, bad))
-        rank = (len([b for b in bad if b != "shoulder_range"]), len(bad))
-        if best is None or rank < best[0]:
-            best = (rank, params, v, bad)
-        if not bad:
-            break
-        if bad == ["shoulder_range"] and _short_below(v, pm):
-            break  # the backswing leaves the range: the finish level cannot change that
+        if best is None or _rank(bad) < best[0]:
+            best = (_rank(bad), params, v, bad, d)
+        if not bad or _pre_impact_failures(d, c, pm, spec):
+            break  # passed, or failed before impact: no finish setting can mend it
     return best, runs, tried
 
 
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
-               ladder=FINISH_LADDER, omegas=OMEGA_LADDER, t_end=None) -> SwingPlan:
-    """Plan ``E_margin``, the finish level ``dE_finish`` and, when the backswing leaves the
-    shoulder range, the target-dynamics frequency ``omega`` for plant model ``pm``.
+               ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
+               backswings=BACKSWING_LADDER, t_end=None) -> SwingPlan:
+    """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
+    (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
+    backswing ``pre_posture_first = 1`` with its top ``theta_back``).
 
-    For each ``dE_finish`` of ``ladder``: plan ``E_margin`` (:func:`plan_energy_margin`),
-    run the swing on the sampled reference to ``t_end`` (default ``spec.settle_by`` +
-    0.5 s, so "staying settled" is seen) and judge it with
-    :func:`rigs.requirements.evaluate`. If the best candidate at ``pc.omega`` leaves the
-    shoulder range below (the backswing), the same search runs at each ``omega`` of
-    ``omegas`` above ``pc.omega`` in turn (:data:`OMEGA_LADDER`; ``()``: keep the given
-    omega), until one passes or the backswing stays inside the range. Returns the first
-    candidate meeting every requirement; else the one with the fewest failed requirements
-    other than ``shoulder_range``, then the fewest in all (earliest first). ``pc`` gives
-    every other parameter.
+    Stage 1, the paper's backswing: at ``pc.omega`` and then (while the backswing leaves
+    the shoulder range below) at each ``omega`` of ``omegas`` above it
+    (:data:`OMEGA_LADDER`; ``()``: keep the given omega), plan ``E_margin``
+    (:func:`plan_energy_margin`) and try the finish settings: each ``dE_finish`` of
+    ``ladder`` at ``pc.K_ef``, then each ``K_ef`` of ``kefs`` at the first level. Stage 2,
+    if no candidate passed: the same for each ``(omega, theta_back)`` of ``backswings``
+    (:data:`BACKSWING_LADDER`; ``()``: no stage 2) with ``pre_posture_first = 1``.
+    Every candidate runs on the sampled reference to ``t_end`` (default ``spec.settle_by``
+    + 0.5 s, so "staying settled" is seen) and is judged by :func:`judge`
+    (:func:`rigs.requirements.evaluate` plus the downswing smoothness of tau1). Returns the
+    first candidate meeting every requirement, the shoulder range included; else the one
+    with the fewest failed requirements other than ``shoulder_range``, then the fewest in
+    all (earliest first). ``pc`` gives every other parameter.
     """
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
+                                                    if k != pc.K_ef]
     tried, runs, best = [], 0, None
-    for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
-        cand, n, t = _plan_finish(pc._replace(omega=w), pm, setup, h, spec, ladder, t_end)
+
+    def attempt(c, fin):
+        nonlocal runs, best
+        cand, n, t = _plan_backswing(c, pm, setup, h, spec, fin, t_end)
         runs += n
-        tried += t
+        tried.extend(t)
         if best is None or cand[0] < best[0]:
             best = cand
-        _, _, v, bad = cand
+        return cand
+
+    for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
+        _, _, v, bad, _ = attempt(pc._replace(omega=w), finishes)
         if not bad or "shoulder_range" not in bad or not _short_below(v, pm):
             break
-    _, params, v, bad = best
+    if best[3] and backswings:
+        # the controlled backswing: a stiff finish first (the slow, cocked backswing leaves
+        # more energy to brake after impact), then the paper's gain
+        fin2 = [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)] + finishes[1:len(ladder)]
+        seen = set()
+        for w, tb in backswings:
+            w = w if omegas else pc.omega
+            if (w, tb) in seen:
+                continue
+            seen.add((w, tb))
+            cand = attempt(pc._replace(omega=w, theta_back=tb, pre_posture_first=1.0), fin2)
+            if not cand[3]:
+                break
+    _, params, v, bad, _ = best
     return SwingPlan(params, v, not bad, bad, runs, tried)
 
 

@@ -26,7 +26,7 @@ from fmu_src.signals import MODEL_PREFIX
 
 from .master import cosimulate
 from .metrics import format_table, swing_metrics
-from .planner import FINISH_LADDER, OMEGA_LADDER, plan_swing
+from .planner import BACKSWING_LADDER, FINISH_LADDER, KEF_LADDER, OMEGA_LADDER, plan_swing
 
 MODES = ("literal", "planned")
 
@@ -103,23 +103,29 @@ def swing_spec(sc: Scenario):
 def plan(sc: Scenario, log=print) -> Scenario:
     """Planned mode's offline step on the controller's model ``sc.model`` (what the
     controller knows of the robot), at the rig's macro step: :func:`rigs.planner.plan_swing`
-    finds ``E_margin``, the finish level ``dE_finish`` and, if the backswing would leave the
-    shoulder range, the target-dynamics frequency ``omega`` (each unless given as a gain), and
-    judges the planned swing by the run's requirements (:func:`swing_spec`)."""
+    finds ``E_margin``, the finish (``dE_finish``, ``K_ef``) and the backswing (``omega``;
+    if the paper's backswing fails, the controlled one: ``pre_posture_first``,
+    ``theta_back``), each unless given as a gain, and judges the planned swing by the run's
+    requirements (:func:`swing_spec`) plus the downswing smoothness of tau1."""
     if sc.mode != "planned" or "E_margin" in sc.plan:
         return sc
     t0 = time.perf_counter()
-    ladder = (sc.pc.dE_finish,) if "dE_finish" in sc.given else FINISH_LADDER
-    omegas = () if "omega" in sc.given else OMEGA_LADDER
+    given = set(sc.given)
+    ladder = (sc.pc.dE_finish,) if "dE_finish" in given else FINISH_LADDER
+    omegas = () if "omega" in given else OMEGA_LADDER
+    kefs = () if "K_ef" in given else KEF_LADDER
+    backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
     r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
-                   omegas=omegas)
+                   omegas=omegas, kefs=kefs, backswings=backswings)
     sc.pc = sc.pc._replace(**r.params)
     speed = next(v for v in r.verdicts if v.name == "speed")
     vx = sc.pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
     sc.plan = dict(**r.params, vx_planned=vx, iterations=r.runs, converged=speed.passed,
                    planned_failures=r.failed, seconds=time.perf_counter() - t0)
+    back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
+            if sc.pc.pre_posture_first >= 0.5 else "")
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
-        f"omega = {sc.pc.omega:g} rad/s "
+        f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s{back} "
         f"(simulated v_x at impact {vx:.3f} m/s, {r.runs} runs; planned swing "
         + ("meets every requirement)" if r.passed else f"fails: {', '.join(r.failed)})"))
     return sc
