@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import sys
 import tempfile
 import time
@@ -40,10 +41,11 @@ from fmu_src.signals import MODEL_PREFIX  # noqa: E402
 from rigs.family import draw_family  # noqa: E402
 from rigs.master import cosimulate  # noqa: E402
 from rigs.metrics import energy_tracking, torque_smoothness  # noqa: E402
-from rigs.planner import plan_swing, speed_frontier  # noqa: E402
+from rigs.planner import judge, plan_swing, speed_frontier  # noqa: E402
 from rigs.requirements import DEFAULT_SPEC, SwingSpec, evaluate  # noqa: E402
 
 ITEM2 = ("speed", "finish", "torque_limits", "slew", "stop_peak")
+ITEM3 = ("shoulder_range",)
 
 
 def log(msg):
@@ -60,58 +62,83 @@ def fmu_swing(fmus, pc, pm, setup, t_end, h=1e-3):
     return res.data, res.error
 
 
-def sweep(fmus, members, speeds, spec, use_fmu):
-    rows = []
-    setup = plant_setup()
-    t_end = spec.settle_by + 0.5
-    n = len(members) * len(speeds)
+def one_swing(job):
+    """Plan and judge one (robot, v_x): the unit of work of :func:`sweep` (a process each
+    with ``--jobs``). Returns the row dict."""
+    i, mem, v_x, fmus, spec, use_fmu = job
     t0 = time.perf_counter()
-    for i, mem in enumerate(members):
-        pm = plant_params(**mem)
-        for v_x in speeds:
-            pc = controller_params(v_x=v_x)
-            plan = plan_swing(pc, pm, setup, spec=spec)
-            pc = pc._replace(**plan.params)
-            if use_fmu:
-                data, err = fmu_swing(fmus, pc, pm, setup, t_end)
-                verdicts = evaluate(data, pc, pm, spec)
-            else:
-                err, verdicts = None, plan.verdicts
-            bad = [v for v in verdicts if v.passed is False]
-            rows.append(dict(member=i, base=mem["variant"], ratio=mem["l2"] / mem["l1"],
-                             v_x=v_x, plan=plan.params, verdicts=verdicts, error=err,
-                             item2=not [v for v in bad if v.name in ITEM2],
-                             all=not bad))
-            k = len(rows)
-            log(f"  [{k}/{n}] robot {i} ({mem['variant']}, l2/l1 = "
-                f"{mem['l2'] / mem['l1']:.2f}) v_x = {v_x:g}: "
-                f"{'ok' if rows[-1]['item2'] else 'FAIL ' + ','.join(v.name for v in bad)}"
-                f"  ({time.perf_counter() - t0:.0f} s)")
+    setup = plant_setup()
+    pm = plant_params(**mem)
+    pc = controller_params(v_x=v_x)
+    plan = plan_swing(pc, pm, setup, spec=spec)
+    pc = pc._replace(**plan.params)
+    if use_fmu:
+        data, err = fmu_swing(fmus, pc, pm, setup, spec.settle_by + 0.5)
+        verdicts = judge(data, pc, pm, spec)
+    else:
+        err, verdicts = None, plan.verdicts
+    bad = [v for v in verdicts if v.passed is False]
+    return dict(member=i, base=mem["variant"], ratio=mem["l2"] / mem["l1"], v_x=v_x,
+                plan=plan.params, verdicts=verdicts, error=err, runs=plan.runs,
+                item2=not [v for v in bad if v.name in ITEM2],
+                all=not [v for v in bad if v.name in ITEM2 + ITEM3],
+                smooth=not [v for v in bad if v.name == "tau1_smoothness"],
+                seconds=time.perf_counter() - t0)
+
+
+def sweep(fmus, members, speeds, spec, use_fmu, jobs=1):
+    """Every (robot, v_x) through :func:`one_swing`, on ``jobs`` processes."""
+    work = [(i, mem, v, fmus, spec, use_fmu) for i, mem in enumerate(members) for v in speeds]
+    rows, t0 = [], time.perf_counter()
+    pool = multiprocessing.get_context("spawn").Pool(jobs) if jobs > 1 else None
+    try:
+        it = pool.imap_unordered(one_swing, work) if pool else map(one_swing, work)
+        for r in it:
+            rows.append(r)
+            bad = [v.name for v in r["verdicts"] if v.passed is False]
+            log(f"  [{len(rows)}/{len(work)}] robot {r['member']} ({r['base']}, l2/l1 = "
+                f"{r['ratio']:.2f}) v_x = {r['v_x']:g}: "
+                f"{'ok' if r['item2'] else 'FAIL'}{' ' + ','.join(bad) if bad else ''}"
+                f"  ({r['seconds']:.0f} s; {time.perf_counter() - t0:.0f} s in all)")
+    finally:
+        if pool:
+            pool.close()
+            pool.join()
+    rows.sort(key=lambda r: (r["member"], r["v_x"]))
     return rows
 
 
-def print_table(rows, speeds, n_members):
-    print(f"\nSuccess rate over {n_members} robots (through the FMUs, 1 ms):")
-    print(f"{'v_x [m/s]':>10}  {'item 2 (speed, finish, limits, slew, stop)':>44}  "
-          f"{'all incl. shoulder range':>26}")
-    for v in speeds:
-        sel = [r for r in rows if r["v_x"] == v]
-        a = sum(r["item2"] for r in sel)
-        b = sum(r["all"] for r in sel)
-        print(f"{v:>10g}  {a:>30d}/{len(sel)} = {100 * a / len(sel):5.1f} %  "
-              f"{b:>12d}/{len(sel)} = {100 * b / len(sel):5.1f} %")
-    a = sum(r["item2"] for r in rows)
-    b = sum(r["all"] for r in rows)
-    print(f"{'all':>10}  {a:>30d}/{len(rows)} = {100 * a / len(rows):5.1f} %  "
-          f"{b:>12d}/{len(rows)} = {100 * b / len(rows):5.1f} %")
-    print("\nFailures of item 2 (robot, base, l2/l1, v_x: requirement: reason):")
+def _plan_text(plan):
+    back = (f", controlled backswing theta_back = {plan['theta_back']:g}"
+            if plan.get("pre_posture_first", 0.0) >= 0.5 else "")
+    return (f"omega = {plan['omega']:g}, E_margin = {plan['E_margin']:.4f}, dE_finish = "
+            f"{plan['dE_finish']:g}, K_ef = {plan['K_ef']:g}{back}")
+
+
+def print_table(rows, speeds, n_members, use_fmu=True):
+    where = "through the FMUs, 1 ms" if use_fmu else "sampled reference, 1 ms"
+    print(f"\nSuccess rate over {n_members} robots ({where}):")
+    cols = ("item 2 (speed, finish, limits, slew, stop)", "+ shoulder range (item 3)",
+            "tau1 smooth (<= 1 full rev., TV <= 800)")
+    print(f"{'v_x [m/s]':>10}  " + "  ".join(f"{c:>{max(len(c), 16)}}" for c in cols))
+
+    def cell(sel, key, width):
+        a = sum(r[key] for r in sel)
+        return f"{f'{a}/{len(sel)} = {100 * a / len(sel):5.1f} %':>{width}}"
+    for v in (*speeds, None):
+        sel = [r for r in rows if v is None or r["v_x"] == v]
+        name = "all" if v is None else f"{v:g}"
+        print(f"{name:>10}  " + "  ".join(cell(sel, k, max(len(c), 16))
+                                         for k, c in zip(("item2", "all", "smooth"), cols)))
+    print("\nFailures (robot, base, l2/l1, v_x: requirement: reason; the plan):")
     for r in rows:
-        if r["item2"]:
+        bad = [v for v in r["verdicts"] if v.passed is False]
+        if not bad:
             continue
-        for v in r["verdicts"]:
-            if v.passed is False and v.name in ITEM2:
-                print(f"  robot {r['member']:2d} {r['base']:5s} {r['ratio']:.2f} "
-                      f"{r['v_x']:4g} m/s: {v.name}: {v.text}")
+        for v in bad:
+            print(f"  robot {r['member']:2d} {r['base']:5s} {r['ratio']:.2f} "
+                  f"{r['v_x']:4g} m/s: {v.name}: {v.text}")
+        print(f"      plan: {_plan_text(r['plan'])} ({r['runs']} planner runs)")
         if r["error"]:
             print(f"      co-simulation error: {r['error']}")
     names = {}
@@ -120,6 +147,10 @@ def print_table(rows, speeds, n_members):
             if v.passed is False:
                 names[v.name] = names.get(v.name, 0) + 1
     print("failed requirement counts (all swings):", names)
+    ctrl = sum(r["plan"].get("pre_posture_first", 0.0) >= 0.5 for r in rows)
+    print(f"plans with the controlled backswing (fixes 7-8): {ctrl}/{len(rows)}; "
+          f"planner time per swing {sum(r['seconds'] for r in rows) / len(rows):.1f} s "
+          f"(mean, incl. the FMU run)")
 
 
 def smoothness(fmus, spec):
@@ -145,17 +176,30 @@ def smoothness(fmus, spec):
                   f"{'all pass' if not bad else ','.join(bad):>9}")
 
 
-def frontier(spec, tol):
+def _frontier_one(job):
+    variant, spec, tol = job
+    t0 = time.perf_counter()
+    v, plan, scanned = speed_frontier(controller_params(), plant_params(variant=variant),
+                                      plant_setup(), spec=spec, tol=tol)
+    return variant, v, plan, scanned, time.perf_counter() - t0
+
+
+def frontier(spec, tol, jobs=1):
     print("\nFeasibility frontier (highest v_x meeting every requirement incl. the shoulder"
-          " range; scan 15..30 m/s by 1 m/s, then bisection; sampled reference):")
-    setup = plant_setup()
-    for variant in ("light", "heavy"):
-        pm = plant_params(variant=variant)
-        t0 = time.perf_counter()
-        v, plan, scanned = speed_frontier(controller_params(), pm, setup, spec=spec,
-                                          tol=tol)
-        txt = f"{v:.2f} m/s" if math.isfinite(v) else "none in 15..30 m/s"
-        print(f"  {variant:5s}: {txt}  [{time.perf_counter() - t0:.0f} s]")
+          " range and the tau1 smoothness; scan 15..30 m/s by 1 m/s, then bisection; sampled"
+          " reference):")
+    work = [(variant, spec, tol) for variant in ("light", "heavy")]
+    if jobs > 1:
+        with multiprocessing.get_context("spawn").Pool(min(jobs, len(work))) as pool:
+            results = pool.map(_frontier_one, work)
+    else:
+        results = [_frontier_one(w) for w in work]
+    for variant, v, plan, scanned, sec in results:
+        txt = (f"{v:.2f} m/s" + (" (the top of the scan: at least this)" if v >= 30.0 else "")
+               if math.isfinite(v) else "none in 15..30 m/s")
+        print(f"  {variant:5s}: {txt}  [{sec:.0f} s]")
+        if math.isfinite(v):
+            print(f"      plan at the frontier: {_plan_text(plan.params)}")
         for vx, bad in scanned:
             print(f"      {vx:6.2f} m/s: {'pass' if not bad else 'fails ' + ', '.join(bad)}")
 
@@ -172,23 +216,25 @@ def main(argv=None):
     ap.add_argument("--no-frontier", action="store_true")
     ap.add_argument("--frontier-only", action="store_true", help="only the frontier")
     ap.add_argument("--frontier-tol", type=float, default=0.25, help="m/s")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="processes for the sweep (default 1; 2 uses both cores of CI)")
     args = ap.parse_args(argv)
     if args.fast:
         args.members, args.speeds = 6, [20.0, 27.0]
     spec = DEFAULT_SPEC
     t0 = time.perf_counter()
     if args.frontier_only:
-        frontier(spec, args.frontier_tol)
+        frontier(spec, args.frontier_tol, args.jobs)
         return 0
     with tempfile.TemporaryDirectory(prefix="golfrig-family-") as tmp:
         fmus = build_fmus.build(Path(tmp))
         members = draw_family(args.members, seed=args.seed)
         log(f"family: {len(members)} robots, seed {args.seed}; speeds {args.speeds}")
-        rows = sweep(fmus, members, args.speeds, spec, not args.no_fmu)
-        print_table(rows, args.speeds, len(members))
+        rows = sweep(fmus, members, args.speeds, spec, not args.no_fmu, jobs=args.jobs)
+        print_table(rows, args.speeds, len(members), not args.no_fmu)
         smoothness(fmus, spec)
     if not args.no_frontier:
-        frontier(spec, args.frontier_tol)
+        frontier(spec, args.frontier_tol, args.jobs)
     print(f"\nwall time {time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -165,7 +165,7 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "1: use a, b, c as given; 0: derive b from the constraint of (17)", "golfrig"),
     _P("mode", "1", 1.0, 0.0, 1.0, "0 = literal paper law, 1 = planned (with golfrig's fixes)",
        "golfrig"),
-    _P("E_margin", "1", 1.0, 0.5, 2.0,
+    _P("E_margin", "1", 1.0, 0.5, 2.5,
        "planned mode: factor on the target energy E_i* (offline-corrected)", "golfrig fix 1"),
     _P("E_post_margin", "1", 1.0, 0.5, 2.0,
        "planned mode: factor on E_i* where the post-impact polynomial (17) starts (1: the "

@@ -170,8 +170,23 @@ OMEGA_LADDER = (6.0, 7.0, 8.0, 9.0, 10.0)
 #: the downswing and the follow-through stay the paper's law. Measured on the heavy club at
 #: 27 m/s: (8, 3.6) with K_ef = 4 meets every requirement (stop peak 0, shoulder
 #: -162..185 deg), where the paper's backswing slams the stop at 420-1,270 N.m.
-BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (8.0, 3.8), (7.0, 3.8), (6.0, 3.4), (9.0, 3.6),
-                    (6.0, 3.8), (8.0, 3.2), (9.0, 4.0), (10.0, 3.6))
+BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (8.0, 3.8), (6.0, 3.4), (9.0, 3.6), (7.0, 3.8))
+
+#: The paper's pumping ratio K_e E_i* / omega at its 27 m/s swing (0.04 * 330.6 / 5.18).
+#: Below about 2 (K_e E* < 2 omega) the backswing's target dynamics (6) oscillate instead
+#: of growing monotonically, and theta crosses 0 after the first half-cycle at a small
+#: amplitude (a weak "impact"); so a faster omega or a lower speed needs a larger K_e. The
+#: controlled backswing tries the table's K_e first, then K_e = ratio * omega / E_i*
+#: (measured: a heavy-club robot with l2/l1 = 1.15 at 20 m/s and omega = 8 misses v_x by
+#: 71 % at K_e = 0.04 and meets every requirement at 0.113).
+PUMP_RATIO = 2.55
+
+
+def pump_gain(pc, pm) -> float:
+    """K_e [s/rad2] with the paper's pumping ratio :data:`PUMP_RATIO` at ``pc.omega`` and
+    ``pc.v_x`` (E_i* of (10) for model ``pm``)."""
+    L = pm.l1 + pm.l2
+    return PUMP_RATIO * pc.omega / (0.5 * pc.v_x * pc.v_x / (L * L))
 
 
 def _pre_impact_failures(data, pc, pm, spec) -> list:
@@ -224,7 +239,7 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end):
     c0 = pc._replace(mode=1.0, dE_finish=finishes[0][0], K_ef=finishes[0][1])
     r = plan_energy_margin(c0, pm, setup, h=h)
     runs, tried, best = r.iterations, [], None
-    keys = ("omega", "theta_back", "pre_posture_first")
+    keys = ("omega", "K_e", "theta_back", "pre_posture_first")
     for dE, kef in finishes:
         c = c0._replace(E_margin=r.E_margin, dE_finish=dE, K_ef=kef)
         d = _sampled(c, pm, setup, h, t_end)
@@ -243,10 +258,11 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end):
 
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
-               backswings=BACKSWING_LADDER, t_end=None) -> SwingPlan:
+               backswings=BACKSWING_LADDER, pump=True, t_end=None) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
-    backswing ``pre_posture_first = 1`` with its top ``theta_back``).
+    backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
+    ``K_e``).
 
     Stage 1, the paper's backswing: at ``pc.omega`` and then (while the backswing leaves
     the shoulder range below) at each ``omega`` of ``omegas`` above it
@@ -254,7 +270,9 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     (:func:`plan_energy_margin`) and try the finish settings: each ``dE_finish`` of
     ``ladder`` at ``pc.K_ef``, then each ``K_ef`` of ``kefs`` at the first level. Stage 2,
     if no candidate passed: the same for each ``(omega, theta_back)`` of ``backswings``
-    (:data:`BACKSWING_LADDER`; ``()``: no stage 2) with ``pre_posture_first = 1``.
+    (:data:`BACKSWING_LADDER`; ``()``: no stage 2) with ``pre_posture_first = 1``, first
+    at ``pc.K_e``, then (``pump``) at :func:`pump_gain` (the paper's pumping ratio at that
+    omega and speed) when it differs from ``pc.K_e`` by more than 20 %.
     Every candidate runs on the sampled reference to ``t_end`` (default ``spec.settle_by``
     + 0.5 s, so "staying settled" is seen) and is judged by :func:`judge`
     (:func:`rigs.requirements.evaluate` plus the downswing smoothness of tau1). Returns the
@@ -286,12 +304,17 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         fin2 = [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)] + finishes[1:len(ladder)]
         seen = set()
         for w, tb in backswings:
-            w = w if omegas else pc.omega
-            if (w, tb) in seen:
-                continue
-            seen.add((w, tb))
-            cand = attempt(pc._replace(omega=w, theta_back=tb, pre_posture_first=1.0), fin2)
-            if not cand[3]:
+            c = pc._replace(omega=w if omegas else pc.omega, theta_back=tb,
+                            pre_posture_first=1.0)
+            for ke in (pc.K_e, pump_gain(c, pm)) if pump else (pc.K_e,):
+                key = (c.omega, tb, round(ke, 6))
+                if key in seen or (ke != pc.K_e and abs(ke - pc.K_e) < 0.2 * pc.K_e):
+                    continue
+                seen.add(key)
+                cand = attempt(c._replace(K_e=ke), fin2)
+                if not cand[3]:
+                    break
+            if not best[3]:
                 break
     _, params, v, bad, _ = best
     return SwingPlan(params, v, not bad, bad, runs, tried)

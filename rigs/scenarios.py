@@ -116,7 +116,7 @@ def plan(sc: Scenario, log=print) -> Scenario:
     kefs = () if "K_ef" in given else KEF_LADDER
     backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
     r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
-                   omegas=omegas, kefs=kefs, backswings=backswings)
+                   omegas=omegas, kefs=kefs, backswings=backswings, pump="K_e" not in given)
     sc.pc = sc.pc._replace(**r.params)
     speed = next(v for v in r.verdicts if v.name == "speed")
     vx = sc.pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
@@ -125,7 +125,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
-        f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s{back} "
+        f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s, K_e = {sc.pc.K_e:.4g} "
+        f"s/rad2{back} "
         f"(simulated v_x at impact {vx:.3f} m/s, {r.runs} runs; planned swing "
         + ("meets every requirement)" if r.passed else f"fails: {', '.join(r.failed)})"))
     return sc
