@@ -177,18 +177,18 @@ def smoothness(fmus, spec):
 
 
 def _frontier_one(job):
-    variant, spec, tol = job
+    variant, spec, tol, lo, scan = job
     t0 = time.perf_counter()
     v, plan, scanned = speed_frontier(controller_params(), plant_params(variant=variant),
-                                      plant_setup(), spec=spec, tol=tol)
+                                      plant_setup(), spec=spec, tol=tol, lo=lo, scan=scan)
     return variant, v, plan, scanned, time.perf_counter() - t0
 
 
-def frontier(spec, tol, jobs=1):
+def frontier(spec, tol, jobs=1, lo=15.0, scan=1.0):
     print("\nFeasibility frontier (highest v_x meeting every requirement incl. the shoulder"
-          " range and the tau1 smoothness; scan 15..30 m/s by 1 m/s, then bisection; sampled"
-          " reference):")
-    work = [(variant, spec, tol) for variant in ("light", "heavy")]
+          f" range and the tau1 smoothness; scan {lo:g}..30 m/s by {scan:g} m/s, then bisection;"
+          " sampled reference):")
+    work = [(variant, spec, tol, lo, scan) for variant in ("light", "heavy")]
     if jobs > 1:
         with multiprocessing.get_context("spawn").Pool(min(jobs, len(work))) as pool:
             results = pool.map(_frontier_one, work)
@@ -196,12 +196,17 @@ def frontier(spec, tol, jobs=1):
         results = [_frontier_one(w) for w in work]
     for variant, v, plan, scanned, sec in results:
         txt = (f"{v:.2f} m/s" + (" (the top of the scan: at least this)" if v >= 30.0 else "")
-               if math.isfinite(v) else "none in 15..30 m/s")
+               if math.isfinite(v) else f"none in {lo:g}..30 m/s")
         print(f"  {variant:5s}: {txt}  [{sec:.0f} s]")
         if math.isfinite(v):
             print(f"      plan at the frontier: {_plan_text(plan.params)}")
-        for vx, bad in scanned:
-            print(f"      {vx:6.2f} m/s: {'pass' if not bad else 'fails ' + ', '.join(bad)}")
+        for vx, p in scanned:
+            by = {x.name: x for x in p.verdicts}
+            rng, stop = by["shoulder_range"].value, by["stop_peak"].value
+            print(f"      {vx:6.2f} m/s: {'pass' if p.passed else 'fails ' + ', '.join(p.failed)}"
+                  f"  [{by['speed'].text}; {by['finish'].text}; shoulder {rng[0]:.1f}.."
+                  f"{rng[1]:.1f} deg; stop peak {stop:.0f} N.m; {by['tau1_smoothness'].text}; "
+                  f"{_plan_text(p.params)}]")
 
 
 def main(argv=None):
@@ -216,6 +221,9 @@ def main(argv=None):
     ap.add_argument("--no-frontier", action="store_true")
     ap.add_argument("--frontier-only", action="store_true", help="only the frontier")
     ap.add_argument("--frontier-tol", type=float, default=0.25, help="m/s")
+    ap.add_argument("--frontier-scan", type=float, nargs=2, default=[15.0, 1.0],
+                    metavar=("LO", "STEP"), help="frontier scan from LO to 30 m/s by STEP "
+                    "(default 15 1)")
     ap.add_argument("--jobs", type=int, default=1,
                     help="processes for the sweep (default 1; 2 uses both cores of CI)")
     args = ap.parse_args(argv)
@@ -224,7 +232,7 @@ def main(argv=None):
     spec = DEFAULT_SPEC
     t0 = time.perf_counter()
     if args.frontier_only:
-        frontier(spec, args.frontier_tol, args.jobs)
+        frontier(spec, args.frontier_tol, args.jobs, *args.frontier_scan)
         return 0
     with tempfile.TemporaryDirectory(prefix="golfrig-family-") as tmp:
         fmus = build_fmus.build(Path(tmp))
@@ -234,7 +242,7 @@ def main(argv=None):
         print_table(rows, args.speeds, len(members), not args.no_fmu)
         smoothness(fmus, spec)
     if not args.no_frontier:
-        frontier(spec, args.frontier_tol, args.jobs)
+        frontier(spec, args.frontier_tol, args.jobs, *args.frontier_scan)
     print(f"\nwall time {time.perf_counter() - t0:.0f} s")
     return 0
 

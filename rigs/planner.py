@@ -170,7 +170,12 @@ OMEGA_LADDER = (6.0, 7.0, 8.0, 9.0, 10.0)
 #: the downswing and the follow-through stay the paper's law. Measured on the heavy club at
 #: 27 m/s: (8, 3.6) with K_ef = 4 meets every requirement (stop peak 0, shoulder
 #: -162..185 deg), where the paper's backswing slams the stop at 420-1,270 N.m.
-BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (8.0, 3.8), (6.0, 3.4), (9.0, 3.6), (7.0, 3.8))
+BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (6.0, 3.4), (9.0, 3.6))
+
+#: The energy-margin scan step of the controlled backswing (stage 2 of :func:`plan_swing`;
+#: stage 1 keeps :func:`plan_energy_margin`'s 0.05): coarser, so a plan that finds no
+#: bracket up to E_margin = 2.5 costs 15 runs instead of 30.
+STAGE2_SCAN = 0.1
 
 #: The paper's pumping ratio K_e E_i* / omega at its 27 m/s swing (0.04 * 330.6 / 5.18).
 #: Below about 2 (K_e E* < 2 omega) the backswing's target dynamics (6) oscillate instead
@@ -231,13 +236,13 @@ def _rank(bad):
     return (len([b for b in bad if b != "shoulder_range"]), len(bad))
 
 
-def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end):
+def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
     """One backswing (the pre-impact gains of ``pc``): plan ``E_margin`` once (the
     post-impact settings do not act before impact), then try each ``(dE_finish, K_ef)``
     of ``finishes`` in turn until one passes or a failure lies before impact. Returns
     ``(best, runs, tried)`` with ``best = (rank, params, verdicts, failed, data)``."""
     c0 = pc._replace(mode=1.0, dE_finish=finishes[0][0], K_ef=finishes[0][1])
-    r = plan_energy_margin(c0, pm, setup, h=h)
+    r = plan_energy_margin(c0, pm, setup, h=h, scan_step=scan_step)
     runs, tried, best = r.iterations, [], None
     keys = ("omega", "K_e", "theta_back", "pre_posture_first")
     for dE, kef in finishes:
@@ -285,9 +290,9 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                                                     if k != pc.K_ef]
     tried, runs, best = [], 0, None
 
-    def attempt(c, fin):
+    def attempt(c, fin, scan_step=0.05):
         nonlocal runs, best
-        cand, n, t = _plan_backswing(c, pm, setup, h, spec, fin, t_end)
+        cand, n, t = _plan_backswing(c, pm, setup, h, spec, fin, t_end, scan_step)
         runs += n
         tried.extend(t)
         if best is None or cand[0] < best[0]:
@@ -311,7 +316,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                 if key in seen or (ke != pc.K_e and abs(ke - pc.K_e) < 0.2 * pc.K_e):
                     continue
                 seen.add(key)
-                cand = attempt(c._replace(K_e=ke), fin2)
+                cand = attempt(c._replace(K_e=ke), fin2, STAGE2_SCAN)
                 if not cand[3]:
                     break
             if not best[3]:
@@ -328,8 +333,9 @@ def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=
     Scans v_x from ``lo`` to ``hi`` in steps of ``scan`` (feasibility need not be
     monotonic: a speed that fails may lie between two that pass), then bisects between
     the highest passing speed and the next scanned one to ``tol``. Returns
-    ``(v_x, plan, scanned)`` with ``scanned = [(v_x, failed names)]``; ``v_x`` is nan
-    (and ``plan`` the one at ``lo``) when no scanned speed passes.
+    ``(v_x, plan, scanned)`` with ``scanned = [(v_x, SwingPlan)]`` sorted by v_x (the
+    failed names are ``SwingPlan.failed``); ``v_x`` is nan (and ``plan`` the one at
+    ``lo``) when no scanned speed passes.
     """
     def run(v):
         return plan_swing(pc._replace(v_x=v), pm, setup, h=h, spec=spec, ladder=ladder)
@@ -340,20 +346,20 @@ def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=
     for k, v in enumerate(speeds):
         p = run(v)
         first = first or p
-        scanned.append((v, p.failed))
+        scanned.append((v, p))
         if p.passed:
             best, k_best = p, k
     if best is None:
         return math.nan, first, scanned
     if k_best == len(speeds) - 1:
-        return speeds[-1], best, scanned
+        return speeds[-1], best, scanned  # already in order
     a, b = speeds[k_best], speeds[k_best + 1]
     while b - a > tol:
         m = 0.5 * (a + b)
         p = run(m)
-        scanned.append((m, p.failed))
+        scanned.append((m, p))
         if p.passed:
             a, best = m, p
         else:
             b = m
-    return a, best, sorted(scanned)
+    return a, best, sorted(scanned, key=lambda vp: vp[0])

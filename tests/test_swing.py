@@ -16,7 +16,7 @@ import pytest
 
 from fmu_src.params import DEG
 from rigs.master import cosimulate
-from rigs.metrics import swing_metrics
+from rigs.metrics import swing_metrics, torque_smoothness
 from rigs.reference import simulate_continuous, simulate_sampled
 from rigs.requirements import SwingSpec, evaluate, failures, format_verdicts
 from rigs.results import read_csv
@@ -205,18 +205,22 @@ def test_cli_swing_against_the_robot_emulator(built_fmus, tmp_path):
 
 
 def test_heavy_club_at_27_passes_the_requirements_through_the_fmus(built_fmus):
-    # issue 10: the heavy club's finish used to end 1.38 rad off theta_f; with fixes 5-6
-    # and the planner it meets speed (0.5 %), finish (settled by 4 s, staying), torque and
-    # slew limits and the 300 N.m stop peak at a 1 ms step through the FMUs
+    # issue 10: the heavy club's finish used to end 1.38 rad off theta_f and its shoulder
+    # swept -317..362 deg; with the controlled backswing the planner finds (fixes 7-8) it
+    # meets every requirement at a 1 ms step through the FMUs: speed (0.5 %), finish
+    # (settled by 4 s, staying), torque and slew limits, the shoulder range and the 300 N.m
+    # stop peak
     sc = plan(paper_scenario("planned", variant="heavy", t_end=4.5), log=lambda *_: None)
     rep = _run(built_fmus, sc)
     v = evaluate(rep.result.data, sc.pc, sc.pm)
     assert rep.result.error is None
-    assert [n for n in failures(v)] == ["shoulder_range"], format_verdicts(v)
-    # the shoulder range is out of reach for l1 > l2 at 27 m/s (docs/model.md, frontier):
-    # reported as a failed requirement, not hidden
+    assert failures(v) == [], format_verdicts(v)
     rng = next(x for x in v if x.name == "shoulder_range")
-    assert rng.value[0] < -190.0 and "shoulder used" in rng.text
+    assert sc.pm.theta1_min / DEG <= rng.value[0] and "shoulder used" in rng.text
+    # and the downswing's tau1 is one a drive can follow (issue 10 item 2): at most one
+    # full reversal, total variation <= 800 N.m
+    s = torque_smoothness(rep.result.data, sc.pm.tau1_max)
+    assert s["full_reversals"] <= 1 and s["total_variation"] <= 800.0, s
 
 
 def test_literal_mode_is_not_judged_on_slew(literal):
