@@ -271,7 +271,8 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
 
     Stage 1, the paper's backswing: at ``pc.omega`` and then (while the backswing leaves
     the shoulder range below) at each ``omega`` of ``omegas`` above it
-    (:data:`OMEGA_LADDER`; ``()``: keep the given omega), plan ``E_margin``
+    (:data:`OMEGA_LADDER`; ``()``: keep the given omega; the ladder stops where the
+    backswing already slams a stop before impact), plan ``E_margin``
     (:func:`plan_energy_margin`) and try the finish settings: each ``dE_finish`` of
     ``ladder`` at ``pc.K_ef``, then each ``K_ef`` of ``kefs`` at the first level. Stage 2,
     if no candidate passed: the same for each ``(omega, theta_back)`` of ``backswings``
@@ -300,9 +301,13 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         return cand
 
     for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
-        _, _, v, bad, _ = attempt(pc._replace(omega=w), finishes)
+        c = pc._replace(omega=w)
+        _, _, v, bad, d = attempt(c, finishes)
         if not bad or "shoulder_range" not in bad or not _short_below(v, pm):
             break
+        if "stop_peak" in _pre_impact_failures(d, c, pm, spec):
+            break  # the paper's backswing whips the club into a stop: a faster omega whips
+            #        harder (heavy club at 27 m/s: 421 N.m at omega = 6, 1,092 at 9)
     if best[3] and backswings:
         # the controlled backswing: a stiff finish first (the slow, cocked backswing leaves
         # more energy to brake after impact), then the paper's gain
