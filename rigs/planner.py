@@ -2,23 +2,27 @@
 
 Both motors saturate in the downswing, so the arm reaches a little less energy than the
 target dynamics ask for and the impact speed falls a few percent short of v_x
-(docs/model.md, "open problems"). The paper plans its trajectories offline; so does
+(docs/model.md). The paper plans its trajectories offline; so does
 golfrig, on the sampled reference (the co-simulation's exact maths and timing, pure
 Python):
 
 * :func:`plan_energy_margin` searches the factor ``E_margin`` on E_i* (a scan to the
   first bracket, then Brent's method) until the simulated horizontal club-head speed at
   impact equals the requested ``v_x``;
-* :func:`plan_swing` wraps it: for each finish level ``dE_finish`` of a short ladder
-  (the finish damping K_ef * dE_finish against the energy tracking of Fig. 10) it plans
-  ``E_margin``, simulates the whole swing and judges it with
-  :func:`rigs.requirements.evaluate`; when the backswing leaves the shoulder range it
-  repeats that at a faster target oscillator ``omega`` (:data:`OMEGA_LADDER`: a shorter
-  backswing for the same hitting speed); it returns the first plan that meets every
-  requirement (shoulder range included), else the one with the fewest failures other
-  than the shoulder range, then the fewest in all, with its verdicts;
-* :func:`speed_frontier` bisects v_x for the highest speed whose plan meets every
-  requirement, shoulder range included (issue 10 item 3).
+* :func:`plan_swing` wraps it in two stages. Stage 1, the paper's backswing: for the
+  paper's ``omega`` and then, while the backswing leaves the shoulder range below, each
+  faster one of :data:`OMEGA_LADDER` (a shorter backswing for the same hitting speed), it
+  plans ``E_margin`` once and tries the finish settings (``dE_finish`` of
+  :data:`FINISH_LADDER`, then ``K_ef`` of :data:`KEF_LADDER`). Stage 2, only if stage 1
+  finds no plan: the controlled backswing of fixes 7 and 8 (``pre_posture_first = 1``,
+  the backswing top ``theta_back`` and ``omega`` from :data:`BACKSWING_LADDER`, ``K_e``
+  the table's or :func:`pump_gain`), stiff finish first. Every candidate is judged by
+  :func:`judge` (:func:`rigs.requirements.evaluate` plus :func:`smoothness_verdict`, the
+  downswing's tau1); it returns the first plan that meets everything, the shoulder range
+  included, else the one with the fewest failures other than the shoulder range, then
+  the fewest in all, with its verdicts;
+* :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
+  every requirement, shoulder range included (issue 10 item 3).
 """
 
 from __future__ import annotations
@@ -309,8 +313,9 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
             break  # the paper's backswing whips the club into a stop: a faster omega whips
             #        harder (heavy club at 27 m/s: 421 N.m at omega = 6, 1,092 at 9)
     if best[3] and backswings:
-        # the controlled backswing: a stiff finish first (the slow, cocked backswing leaves
-        # more energy to brake after impact), then the paper's gain
+        # the controlled backswing: the stiffest finish first (the heavy robots it is for
+        # need it: the named heavy club's follow-through stays inside 210 deg only at
+        # K_ef = 4), down to the paper's gain, then the other finish levels
         fin2 = [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)] + finishes[1:len(ladder)]
         seen = set()
         for w, tb in backswings:

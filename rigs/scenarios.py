@@ -3,9 +3,10 @@
 ``literal``: the paper's law, gains and readings exactly (model R1–R12), ``mode=0``.
 ``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
 finish damping (parameter defaults in :mod:`fmu_src.params`), the torque allocation within
-the slew limits, and the energy margin and finish level found offline by
-:func:`rigs.planner.plan_swing` for the requested v_x. Every run is judged by the
-requirements of :mod:`rigs.requirements` (``SwingReport.verdicts``).
+the slew limits, and the plan found offline by :func:`rigs.planner.plan_swing` for the
+requested v_x and the model (energy margin, finish level and gain, target frequency and,
+where the paper's backswing fails, the controlled backswing of fixes 7-8). Every run is
+judged by the requirements of :mod:`rigs.requirements` (``SwingReport.verdicts``).
 
 Two plant parameter sets: ``Scenario.pm`` is the plant FMU's (the robot), ``Scenario.model``
 the controller's copy (its ``model.<name>`` parameters, docs/model.md R12). They are equal
