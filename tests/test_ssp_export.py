@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from fmpy.ssp.ssd import read_ssd, read_ssv
 
+from fmu_src.params import ControllerParams
 from rigs.cli import EXIT_REQUIREMENTS, main
 from rigs.mapping import load_mapping
 from rigs.master import cosimulate
@@ -94,8 +95,11 @@ def _swing_ssp(capsys, built_fmus, tmp_path, *extra):
 
 
 def _planned(meta) -> dict:
-    """The plan parameters the run's planner found (rigs.planner.plan_swing)."""
-    return {k: meta["plan"][k] for k in ("E_margin", "dE_finish", "omega")}
+    """The plan parameters the run's planner found (rigs.planner.plan_swing): every
+    controller parameter in the run's plan (E_margin, dE_finish, omega, K_ef and, for the
+    controlled backswing, K_e, theta_back, pre_posture_first)."""
+    names = set(ControllerParams._fields)
+    return {k: v for k, v in meta["plan"].items() if k in names}
 
 
 def _ssv(ssp, comp) -> dict:
@@ -211,7 +215,8 @@ def test_build_writes_the_planned_package(built_fmus, tmp_path, capsys):
     assert rc == 0 and ssp.is_file()
     sc = paper_scenario("planned")
     ctrl = _ssv(ssp, "controller")
-    sc.pc = sc.pc._replace(**{k: ctrl[k] for k in ("E_margin", "dE_finish", "omega")})
+    sc.pc = sc.pc._replace(**{k: ctrl[k] for k in ("E_margin", "dE_finish", "omega", "K_ef",
+                                                 "K_e", "theta_back", "pre_posture_first")})
     pp, cp = fmu_parameters(sc)
     assert _ssv(ssp, "plant") == pp and ctrl == cp  # every parameter of the planned run
     assert ctrl["E_margin"] != 1.0  # planned, not the FMU's default
