@@ -11,14 +11,17 @@ mechanism that decides success. Prints
   with the shoulder range (item 3);
 * every failure with its reason (the verdict texts);
 * the feasibility frontier per named variant (highest v_x meeting every requirement,
-  shoulder range included, by bisection on the sampled reference);
+  shoulder range and tau1 smoothness included, by bisection on the sampled reference),
+  with each scanned speed's figures and plan;
 * torque smoothness in the downswing for light and heavy at 27 m/s through the FMUs
   (reversals, full +-limit reversals, total variation, peak slew; literal for contrast);
 * the Fig. 10 figure: mean |E - E*|/E* over the first 0.5 s after impact.
 
 Usage:
     python benchmarks/family_sweep.py --fast            # 6 robots, 2 speeds, ~3 min
-    python benchmarks/family_sweep.py                   # 40 robots x 4 speeds (full)
+    python benchmarks/family_sweep.py --jobs 2          # 40 robots x 4 speeds (full),
+                                                        # two processes: ~47 min loaded
+    python benchmarks/family_sweep.py --frontier-only --jobs 2 --frontier-scan 18 2
     python benchmarks/family_sweep.py --members 48 --seed 7 --no-frontier
 Progress goes to stderr; the tables to stdout.
 """
