@@ -2,23 +2,27 @@
 
 Both motors saturate in the downswing, so the arm reaches a little less energy than the
 target dynamics ask for and the impact speed falls a few percent short of v_x
-(docs/model.md, "open problems"). The paper plans its trajectories offline; so does
+(docs/model.md). The paper plans its trajectories offline; so does
 golfrig, on the sampled reference (the co-simulation's exact maths and timing, pure
 Python):
 
 * :func:`plan_energy_margin` searches the factor ``E_margin`` on E_i* (a scan to the
   first bracket, then Brent's method) until the simulated horizontal club-head speed at
   impact equals the requested ``v_x``;
-* :func:`plan_swing` wraps it: for each finish level ``dE_finish`` of a short ladder
-  (the finish damping K_ef * dE_finish against the energy tracking of Fig. 10) it plans
-  ``E_margin``, simulates the whole swing and judges it with
-  :func:`rigs.requirements.evaluate`; when the backswing leaves the shoulder range it
-  repeats that at a faster target oscillator ``omega`` (:data:`OMEGA_LADDER`: a shorter
-  backswing for the same hitting speed); it returns the first plan that meets every
-  requirement (shoulder range included), else the one with the fewest failures other
-  than the shoulder range, then the fewest in all, with its verdicts;
-* :func:`speed_frontier` bisects v_x for the highest speed whose plan meets every
-  requirement, shoulder range included (issue 10 item 3).
+* :func:`plan_swing` wraps it in two stages. Stage 1, the paper's backswing: for the
+  paper's ``omega`` and then, while the backswing leaves the shoulder range below, each
+  faster one of :data:`OMEGA_LADDER` (a shorter backswing for the same hitting speed), it
+  plans ``E_margin`` once and tries the finish settings (``dE_finish`` of
+  :data:`FINISH_LADDER`, then ``K_ef`` of :data:`KEF_LADDER`). Stage 2, only if stage 1
+  finds no plan: the controlled backswing of fixes 7 and 8 (``pre_posture_first = 1``,
+  the backswing top ``theta_back`` and ``omega`` from :data:`BACKSWING_LADDER`, ``K_e``
+  the table's or :func:`pump_gain`), stiff finish first. Every candidate is judged by
+  :func:`judge` (:func:`rigs.requirements.evaluate` plus :func:`smoothness_verdict`, the
+  downswing's tau1); it returns the first plan that meets everything, the shoulder range
+  included, else the one with the fewest failures other than the shoulder range, then
+  the fewest in all, with its verdicts;
+* :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
+  every requirement, shoulder range included (issue 10 item 3).
 """
 
 from __future__ import annotations
@@ -28,9 +32,9 @@ from dataclasses import dataclass
 
 from fmu_src.params import BY_NAME
 
-from .metrics import impact
+from .metrics import impact, torque_smoothness
 from .reference import SimulationError, simulate_sampled
-from .requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
+from .requirements import DEFAULT_SPEC, SwingSpec, Verdict, evaluate, failures
 
 
 @dataclass
@@ -122,6 +126,12 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
 #: Finish levels [rad2/s2] :func:`plan_swing` tries, in order (the table default first).
 FINISH_LADDER = (10.0, 15.0, 5.0, 20.0)
 
+#: Post-impact energy gains K_ef [s/rad2] tried after the finish levels (at the first
+#: level): a stiffer energy term brakes a heavy follow-through inside the shoulder's upper
+#: limit (measured on the heavy club at 27 m/s: the shoulder's highest angle 362 deg at the
+#: paper's 0.7604, 180 deg at 4), at the price of a coarser Fig. 10 tracking.
+KEF_LADDER = (2.0, 4.0)
+
 
 @dataclass
 class SwingPlan:
@@ -156,58 +166,172 @@ def _short_below(verdicts, pm) -> bool:
 #: holds). The order is the smallest change of the paper's gain first.
 OMEGA_LADDER = (6.0, 7.0, 8.0, 9.0, 10.0)
 
+#: The controlled backswing (fixes 7 and 8) :func:`plan_swing` tries when the paper's
+#: backswing fails: ``(omega [rad/s], theta_back [rad])`` pairs, in order. With
+#: ``pre_posture_first = 1`` the wrist follows its backswing posture target before the
+#: target acceleration (the club cannot whip into the clockwise stop at the top) and
+#: ``theta_back`` caps the backswing's energy target (its top, so the shoulder's range);
+#: the downswing and the follow-through stay the paper's law. Measured on the heavy club at
+#: 27 m/s: (8, 3.6) with K_ef = 4 meets every requirement (stop peak 0, shoulder
+#: -162..185 deg), where the paper's backswing slams the stop at 420-1,270 N.m.
+BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (6.0, 3.4), (9.0, 3.6))
 
-def _plan_finish(pc, pm, setup, h, spec, ladder, t_end):
-    """The finish-level search of :func:`plan_swing` at the gains of ``pc``: returns
-    ``(best, runs, tried)`` with ``best = (rank, params, verdicts, failed)``."""
-    tried, runs, best = [], 0, None
-    for dE in ladder:
-        c = pc._replace(mode=1.0, dE_finish=dE)
-        r = plan_energy_margin(c, pm, setup, h=h)
-        runs += r.iterations + 1
-        c = c._replace(E_margin=r.E_margin)
-        v = evaluate(_sampled(c, pm, setup, h, t_end), c, pm, spec)
+#: The energy-margin scan step of the controlled backswing (stage 2 of :func:`plan_swing`;
+#: stage 1 keeps :func:`plan_energy_margin`'s 0.05): coarser, so a plan that finds no
+#: bracket up to E_margin = 2.5 costs 15 runs instead of 30.
+STAGE2_SCAN = 0.1
+
+#: The paper's pumping ratio K_e E_i* / omega at its 27 m/s swing (0.04 * 330.6 / 5.18).
+#: Below about 2 (K_e E* < 2 omega) the backswing's target dynamics (6) oscillate instead
+#: of growing monotonically, and theta crosses 0 after the first half-cycle at a small
+#: amplitude (a weak "impact"); so a faster omega or a lower speed needs a larger K_e. The
+#: controlled backswing tries the table's K_e first, then K_e = ratio * omega / E_i*
+#: (measured: a heavy-club robot with l2/l1 = 1.15 at 20 m/s and omega = 8 misses v_x by
+#: 71 % at K_e = 0.04 and meets every requirement at 0.113).
+PUMP_RATIO = 2.55
+
+
+def pump_gain(pc, pm) -> float:
+    """K_e [s/rad2] with the paper's pumping ratio :data:`PUMP_RATIO` at ``pc.omega`` and
+    ``pc.v_x`` (E_i* of (10) for model ``pm``)."""
+    L = pm.l1 + pm.l2
+    return PUMP_RATIO * pc.omega / (0.5 * pc.v_x * pc.v_x / (L * L))
+
+
+def _pre_impact_failures(data, pc, pm, spec) -> list:
+    """Requirements failed by the swing up to impact (no finish setting can change them:
+    the post-impact law does not act before impact): the speed, the shoulder range and the
+    stop peak up to the impact sample, and no impact at all."""
+    hit = impact(data)
+    if hit is None:
+        return ["speed"]
+    pre = data[: hit[0] + 2]
+    return [v.name for v in evaluate(pre, pc, pm, spec)
+            if v.passed is False and v.name in ("speed", "shoulder_range", "stop_peak",
+                                                "torque_limits", "slew")]
+
+
+#: Downswing torque smoothness a plan must keep (issue 10 item 2): at most this many full
+#: +-limit reversals of tau1 and this total variation [N.m] from the top to impact.
+SMOOTH_MAX_FULL, SMOOTH_MAX_TV = 1, 800.0
+
+
+def smoothness_verdict(data, pm) -> Verdict:
+    """Issue 10 item 2's downswing figures of tau1 as one verdict ``tau1_smoothness``
+    (``rigs.metrics.torque_smoothness``): at most one full reversal, total variation
+    <= 800 N.m."""
+    s = torque_smoothness(data, pm.tau1_max, "tau1")
+    ok = s["full_reversals"] <= SMOOTH_MAX_FULL and s["total_variation"] <= SMOOTH_MAX_TV
+    margin = min(SMOOTH_MAX_FULL - s["full_reversals"],
+                 (SMOOTH_MAX_TV - s["total_variation"]) / SMOOTH_MAX_TV)
+    return Verdict("tau1_smoothness", ok, s["total_variation"], SMOOTH_MAX_TV, margin, "N.m",
+                   f"downswing tau1: {s['full_reversals']} full reversal(s) (limit "
+                   f"{SMOOTH_MAX_FULL}), total variation {s['total_variation']:.0f} N.m "
+                   f"(limit {SMOOTH_MAX_TV:.0f})")
+
+
+def judge(data, pc, pm, spec=DEFAULT_SPEC) -> list:
+    """The planner's verdicts on a swing: :func:`rigs.requirements.evaluate` plus
+    :func:`smoothness_verdict`."""
+    return evaluate(data, pc, pm, spec) + [smoothness_verdict(data, pm)]
+
+
+def _rank(bad):
+    return (len([b for b in bad if b != "shoulder_range"]), len(bad))
+
+
+def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
+    """One backswing (the pre-impact gains of ``pc``): plan ``E_margin`` once (the
+    post-impact settings do not act before impact), then try each ``(dE_finish, K_ef)``
+    of ``finishes`` in turn until one passes or a failure lies before impact. Returns
+    ``(best, runs, tried)`` with ``best = (rank, params, verdicts, failed, data)``."""
+    c0 = pc._replace(mode=1.0, dE_finish=finishes[0][0], K_ef=finishes[0][1])
+    r = plan_energy_margin(c0, pm, setup, h=h, scan_step=scan_step)
+    runs, tried, best = r.iterations, [], None
+    keys = ("omega", "K_e", "theta_back", "pre_posture_first")
+    for dE, kef in finishes:
+        c = c0._replace(E_margin=r.E_margin, dE_finish=dE, K_ef=kef)
+        d = _sampled(c, pm, setup, h, t_end)
+        runs += 1
+        v = judge(d, c, pm, spec)
         bad = failures(v)
-        params = dict(E_margin=r.E_margin, dE_finish=dE, omega=pc.omega)
+        params = dict(E_margin=r.E_margin, dE_finish=dE, K_ef=kef,
+                      **{k: getattr(c, k) for k in keys})
         tried.append((params, bad))
-        rank = (len([b for b in bad if b != "shoulder_range"]), len(bad))
-        if best is None or rank < best[0]:
-            best = (rank, params, v, bad)
-        if not bad:
-            break
-        if bad == ["shoulder_range"] and _short_below(v, pm):
-            break  # the backswing leaves the range: the finish level cannot change that
+        if best is None or _rank(bad) < best[0]:
+            best = (_rank(bad), params, v, bad, d)
+        if not bad or _pre_impact_failures(d, c, pm, spec):
+            break  # passed, or failed before impact: no finish setting can mend it
     return best, runs, tried
 
 
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
-               ladder=FINISH_LADDER, omegas=OMEGA_LADDER, t_end=None) -> SwingPlan:
-    """Plan ``E_margin``, the finish level ``dE_finish`` and, when the backswing leaves the
-    shoulder range, the target-dynamics frequency ``omega`` for plant model ``pm``.
+               ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
+               backswings=BACKSWING_LADDER, pump=True, t_end=None) -> SwingPlan:
+    """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
+    (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
+    backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
+    ``K_e``).
 
-    For each ``dE_finish`` of ``ladder``: plan ``E_margin`` (:func:`plan_energy_margin`),
-    run the swing on the sampled reference to ``t_end`` (default ``spec.settle_by`` +
-    0.5 s, so "staying settled" is seen) and judge it with
-    :func:`rigs.requirements.evaluate`. If the best candidate at ``pc.omega`` leaves the
-    shoulder range below (the backswing), the same search runs at each ``omega`` of
-    ``omegas`` above ``pc.omega`` in turn (:data:`OMEGA_LADDER`; ``()``: keep the given
-    omega), until one passes or the backswing stays inside the range. Returns the first
-    candidate meeting every requirement; else the one with the fewest failed requirements
-    other than ``shoulder_range``, then the fewest in all (earliest first). ``pc`` gives
-    every other parameter.
+    Stage 1, the paper's backswing: at ``pc.omega`` and then (while the backswing leaves
+    the shoulder range below) at each ``omega`` of ``omegas`` above it
+    (:data:`OMEGA_LADDER`; ``()``: keep the given omega; the ladder stops where the
+    backswing already slams a stop before impact), plan ``E_margin``
+    (:func:`plan_energy_margin`) and try the finish settings: each ``dE_finish`` of
+    ``ladder`` at ``pc.K_ef``, then each ``K_ef`` of ``kefs`` at the first level. Stage 2,
+    if no candidate passed: the same for each ``(omega, theta_back)`` of ``backswings``
+    (:data:`BACKSWING_LADDER`; ``()``: no stage 2) with ``pre_posture_first = 1``, first
+    at ``pc.K_e``, then (``pump``) at :func:`pump_gain` (the paper's pumping ratio at that
+    omega and speed) when it differs from ``pc.K_e`` by more than 20 %.
+    Every candidate runs on the sampled reference to ``t_end`` (default ``spec.settle_by``
+    + 0.5 s, so "staying settled" is seen) and is judged by :func:`judge`
+    (:func:`rigs.requirements.evaluate` plus the downswing smoothness of tau1). Returns the
+    first candidate meeting every requirement, the shoulder range included; else the one
+    with the fewest failed requirements other than ``shoulder_range``, then the fewest in
+    all (earliest first). ``pc`` gives every other parameter.
     """
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
+                                                    if k != pc.K_ef]
     tried, runs, best = [], 0, None
-    for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
-        cand, n, t = _plan_finish(pc._replace(omega=w), pm, setup, h, spec, ladder, t_end)
+
+    def attempt(c, fin, scan_step=0.05):
+        nonlocal runs, best
+        cand, n, t = _plan_backswing(c, pm, setup, h, spec, fin, t_end, scan_step)
         runs += n
-        tried += t
+        tried.extend(t)
         if best is None or cand[0] < best[0]:
             best = cand
-        _, _, v, bad = cand
+        return cand
+
+    for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
+        c = pc._replace(omega=w)
+        _, _, v, bad, d = attempt(c, finishes)
         if not bad or "shoulder_range" not in bad or not _short_below(v, pm):
             break
-    _, params, v, bad = best
+        if "stop_peak" in _pre_impact_failures(d, c, pm, spec):
+            break  # the paper's backswing whips the club into a stop: a faster omega whips
+            #        harder (heavy club at 27 m/s: 421 N.m at omega = 6, 1,092 at 9)
+    if best[3] and backswings:
+        # the controlled backswing: the stiffest finish first (the heavy robots it is for
+        # need it: the named heavy club's follow-through stays inside 210 deg only at
+        # K_ef = 4), down to the paper's gain, then the other finish levels
+        fin2 = [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)] + finishes[1:len(ladder)]
+        seen = set()
+        for w, tb in backswings:
+            c = pc._replace(omega=w if omegas else pc.omega, theta_back=tb,
+                            pre_posture_first=1.0)
+            for ke in (pc.K_e, pump_gain(c, pm)) if pump else (pc.K_e,):
+                key = (c.omega, tb, round(ke, 6))
+                if key in seen or (ke != pc.K_e and abs(ke - pc.K_e) < 0.2 * pc.K_e):
+                    continue
+                seen.add(key)
+                cand = attempt(c._replace(K_e=ke), fin2, STAGE2_SCAN)
+                if not cand[3]:
+                    break
+            if not best[3]:
+                break
+    _, params, v, bad, _ = best
     return SwingPlan(params, v, not bad, bad, runs, tried)
 
 
@@ -219,8 +343,9 @@ def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=
     Scans v_x from ``lo`` to ``hi`` in steps of ``scan`` (feasibility need not be
     monotonic: a speed that fails may lie between two that pass), then bisects between
     the highest passing speed and the next scanned one to ``tol``. Returns
-    ``(v_x, plan, scanned)`` with ``scanned = [(v_x, failed names)]``; ``v_x`` is nan
-    (and ``plan`` the one at ``lo``) when no scanned speed passes.
+    ``(v_x, plan, scanned)`` with ``scanned = [(v_x, SwingPlan)]`` sorted by v_x (the
+    failed names are ``SwingPlan.failed``); ``v_x`` is nan (and ``plan`` the one at
+    ``lo``) when no scanned speed passes.
     """
     def run(v):
         return plan_swing(pc._replace(v_x=v), pm, setup, h=h, spec=spec, ladder=ladder)
@@ -231,20 +356,20 @@ def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=
     for k, v in enumerate(speeds):
         p = run(v)
         first = first or p
-        scanned.append((v, p.failed))
+        scanned.append((v, p))
         if p.passed:
             best, k_best = p, k
     if best is None:
         return math.nan, first, scanned
     if k_best == len(speeds) - 1:
-        return speeds[-1], best, scanned
+        return speeds[-1], best, scanned  # already in order
     a, b = speeds[k_best], speeds[k_best + 1]
     while b - a > tol:
         m = 0.5 * (a + b)
         p = run(m)
-        scanned.append((m, p.failed))
+        scanned.append((m, p))
         if p.passed:
             a, best = m, p
         else:
             b = m
-    return a, best, sorted(scanned)
+    return a, best, sorted(scanned, key=lambda vp: vp[0])
