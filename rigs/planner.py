@@ -35,6 +35,7 @@ from fmu_src.params import BY_NAME
 from .metrics import impact, torque_smoothness
 from .reference import SimulationError, simulate_sampled
 from .requirements import DEFAULT_SPEC, SwingSpec, Verdict, evaluate, failures
+from .results import NAMES
 
 
 @dataclass
@@ -48,10 +49,25 @@ class PlanResult:
     history: list            # [(E_margin, vx_impact)], every simulation tried
 
 
+def _stop_at_impact():
+    """A ``simulate_sampled(stop=...)`` hook that ends the run on the row where theta
+    crosses 0 upward after the start (the row :func:`rigs.metrics.impact` interpolates
+    to): the rows kept are the full run's, so the impact speed is the same bit for bit,
+    and the run does not go on to ``t_end`` for nothing."""
+    i_th, i_t = NAMES.index("theta"), NAMES.index("time")
+    last = [None]
+
+    def stop(row):
+        prev, last[0] = last[0], row[i_th]
+        return prev is not None and prev < 0.0 <= row[i_th] and row[i_t] > 0.0
+
+    return stop
+
+
 def impact_speed(pc, pm, setup, h, t_end=2.5) -> float:
     """Horizontal club-head speed at impact [m/s] of the sampled reference (nan: none)."""
     try:
-        d = simulate_sampled(pc, pm, setup, h=h, t_end=t_end)
+        d = simulate_sampled(pc, pm, setup, h=h, t_end=t_end, stop=_stop_at_impact())
     except SimulationError as e:
         d = e.partial
     hit = impact(d)
@@ -78,11 +94,13 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
     spec = BY_NAME["E_margin"]
     target = pc.v_x
     hist = []
+    seen = {}  # Brent's method starts on the scan's bracket ends: simulate each margin once
 
     def f(m):
-        v = impact_speed(pc._replace(mode=1.0, E_margin=m), pm, setup, h)
-        hist.append((m, v))
-        return v
+        if m not in seen:
+            seen[m] = impact_speed(pc._replace(mode=1.0, E_margin=m), pm, setup, h)
+            hist.append((m, seen[m]))
+        return seen[m]
 
     def done(m, v):
         return PlanResult(m, v, len(hist), True, hist)
