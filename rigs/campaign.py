@@ -61,7 +61,8 @@ __all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "JUNIT", "REPORT", "FIGU
 FORMAT_VERSION = 1
 #: The swing requirements, in the order of :func:`rigs.requirements.evaluate` (funnels and,
 #: on a HIL plant, ``hil_link`` follow).
-REQUIREMENTS = ("speed", "finish", "torque_limits", "slew", "shoulder_range", "stop_peak")
+REQUIREMENTS = ("speed", "finish", "torque_limits", "slew", "tau1_smoothness",
+                "shoulder_range", "stop_peak")
 #: Exit status: every case passed / bad file or usage / some case failed or errored.
 EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
 _num = num  # the name the first slice's tests and benchmark use

@@ -17,8 +17,8 @@ Python):
   finds no plan: the controlled backswing of fixes 7 and 8 (``pre_posture_first = 1``,
   the backswing top ``theta_back`` and ``omega`` from :data:`BACKSWING_LADDER`, ``K_e``
   the table's or :func:`pump_gain`), stiff finish first. Every candidate is judged by
-  :func:`judge` (:func:`rigs.requirements.evaluate` plus :func:`smoothness_verdict`, the
-  downswing's tau1); it returns the first plan that meets everything, the shoulder range
+  :func:`judge` (:func:`rigs.requirements.evaluate`, the downswing smoothness of tau1
+  included); it returns the first plan that meets everything, the shoulder range
   included, else the one with the fewest failures other than the shoulder range, then
   the fewest in all, with its verdicts;
 * :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 from fmu_src.params import BY_NAME
 
-from .metrics import impact, torque_smoothness
+from .metrics import impact
 from .reference import SimulationError, simulate_sampled
-from .requirements import DEFAULT_SPEC, SwingSpec, Verdict, evaluate, failures
+from .requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
 from .results import NAMES
 
 
@@ -229,29 +229,10 @@ def _pre_impact_failures(data, pc, pm, spec) -> list:
                                                 "torque_limits", "slew")]
 
 
-#: Downswing torque smoothness a plan must keep (issue 10 item 2): at most this many full
-#: +-limit reversals of tau1 and this total variation [N.m] from the top to impact.
-SMOOTH_MAX_FULL, SMOOTH_MAX_TV = 1, 800.0
-
-
-def smoothness_verdict(data, pm) -> Verdict:
-    """Issue 10 item 2's downswing figures of tau1 as one verdict ``tau1_smoothness``
-    (``rigs.metrics.torque_smoothness``): at most one full reversal, total variation
-    <= 800 N.m."""
-    s = torque_smoothness(data, pm.tau1_max, "tau1")
-    ok = s["full_reversals"] <= SMOOTH_MAX_FULL and s["total_variation"] <= SMOOTH_MAX_TV
-    margin = min(SMOOTH_MAX_FULL - s["full_reversals"],
-                 (SMOOTH_MAX_TV - s["total_variation"]) / SMOOTH_MAX_TV)
-    return Verdict("tau1_smoothness", ok, s["total_variation"], SMOOTH_MAX_TV, margin, "N.m",
-                   f"downswing tau1: {s['full_reversals']} full reversal(s) (limit "
-                   f"{SMOOTH_MAX_FULL}), total variation {s['total_variation']:.0f} N.m "
-                   f"(limit {SMOOTH_MAX_TV:.0f})")
-
-
 def judge(data, pc, pm, spec=DEFAULT_SPEC) -> list:
-    """The planner's verdicts on a swing: :func:`rigs.requirements.evaluate` plus
-    :func:`smoothness_verdict`."""
-    return evaluate(data, pc, pm, spec) + [smoothness_verdict(data, pm)]
+    """The planner's verdicts on a swing: :func:`rigs.requirements.evaluate` (which judges
+    the downswing smoothness of tau1 too, ``tau1_smoothness``, wherever it judges slew)."""
+    return evaluate(data, pc, pm, spec)
 
 
 def _rank(bad):

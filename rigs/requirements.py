@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .metrics import impact, settle_time
+from .metrics import impact, settle_time, torque_smoothness
 
 Verdict = namedtuple("Verdict", "name passed value limit margin unit text")
 Verdict.__doc__ = """One requirement's outcome: ``passed`` (True, False, or None when the
@@ -63,7 +63,10 @@ class SwingSpec:
     torque_tol: float = 1e-9       # N.m, round-off allowed on the torque limits
     slew_tol: float = 1e-9         # N.m per step, round-off allowed on the slew limits
     stop_peak_max: float = 300.0   # N.m, largest joint-stop torque (either stop)
-    check_slew: bool = True        # False for literal mode (the paper's law has no slew)
+    smooth_full_max: int = 1       # 1, full +-limit reversals of tau1 in the downswing
+    smooth_tv_max: float = 800.0   # N.m, total variation of tau1 in the downswing
+    check_slew: bool = True        # False for literal mode (the paper's law has no slew
+                                   # limits): then neither the slew nor the smoothness
     funnels: tuple = ()            # Funnel requirements (tolerance tubes), judged in order
 
 
@@ -264,13 +267,28 @@ def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC) -> list:
     """
     if len(data) == 0:
         return [Verdict(n, False, math.nan, math.nan, -math.inf, "", "no samples")
-                for n in ("speed", "finish", "torque_limits", "slew", "shoulder_range",
-                          "stop_peak") + tuple(f.name for f in spec.funnels)]
+                for n in ("speed", "finish", "torque_limits", "slew", "tau1_smoothness",
+                          "shoulder_range", "stop_peak") + tuple(f.name for f in spec.funnels)]
     out = [_speed(data, pc, spec), _finish(data, pc, spec), _torque(data, pm, spec)]
     if spec.check_slew:
-        out.append(_slew(data, pm, spec))
+        out += [_slew(data, pm, spec), _smoothness(data, pm, spec)]
     return (out + [_range(data, pm), _stop(data, spec)]
             + [funnel_verdict(data, f) for f in spec.funnels])
+
+
+def _smoothness(data, pm, spec) -> Verdict:
+    """Issue 10 item 2: from the top of the backswing to impact, tau1 makes at most
+    ``smooth_full_max`` full +-limit reversals and a total variation of at most
+    ``smooth_tv_max`` (:func:`rigs.metrics.torque_smoothness`). The margin [N.m] is the
+    smaller of the variation left and the reversals left, each counted as the
+    2 tau1_max of variation one full reversal makes."""
+    s = torque_smoothness(data, pm.tau1_max, "tau1")
+    full, tv = s["full_reversals"], s["total_variation"]
+    ok = full <= spec.smooth_full_max and tv <= spec.smooth_tv_max
+    margin = min(spec.smooth_tv_max - tv, (spec.smooth_full_max - full) * 2.0 * pm.tau1_max)
+    return Verdict("tau1_smoothness", ok, tv, spec.smooth_tv_max, margin, "N.m",
+                   f"downswing tau1: {full} full reversal(s) (limit {spec.smooth_full_max}), "
+                   f"total variation {tv:.0f} N.m (limit {spec.smooth_tv_max:.0f})")
 
 
 def passed(verdicts) -> bool:

@@ -24,7 +24,8 @@ from fmu_src.control import (
 from fmu_src.dynamics import bias, inverse_mass_matrix
 from fmu_src.params import DEG, controller_params, plant_params, plant_setup
 from fmu_src.stops import stop_torque
-from rigs.planner import plan_swing, smoothness_verdict
+from rigs.planner import plan_swing
+from rigs.requirements import evaluate
 from rigs.results import DTYPE
 
 SETTINGS = settings(max_examples=150, deadline=None)
@@ -133,8 +134,9 @@ def test_smoothness_verdict_counts_full_reversals_in_the_downswing():
     pm = plant_params()
     for k, ok in ((1, True), (2, False)):
         data["tau1"] = 100.0 * np.cos(np.pi * k * np.linspace(0.0, 1.0, n))
-        v = smoothness_verdict(data, pm)
-        assert v.passed is ok and v.name == "tau1_smoothness", v.text
+        v = next(v for v in evaluate(data, controller_params(), pm)
+                 if v.name == "tau1_smoothness")
+        assert v.passed is ok and (v.margin >= 0.0) is ok, v.text
 
 
 def test_a_failed_plan_names_its_failing_requirements():
@@ -146,4 +148,4 @@ def test_a_failed_plan_names_its_failing_requirements():
                    t_end=2.0)
     assert not p.passed and "shoulder_range" in p.failed
     assert [v.name for v in p.verdicts if v.passed is False] == p.failed
-    assert p.verdicts[-1].name == "tau1_smoothness"  # the planner's own constraint
+    assert "tau1_smoothness" in [v.name for v in p.verdicts]  # judged with the others

@@ -41,7 +41,7 @@ def test_constructed_good_swing_passes_everything(setup):
     v = evaluate(good_swing(pc, pm), pc, pm)
     assert passed(v), format_verdicts(v)  # every requirement holds by construction
     assert [x.name for x in v] == ["speed", "finish", "torque_limits", "slew",
-                                   "shoulder_range", "stop_peak"]
+                                   "tau1_smoothness", "shoulder_range", "stop_peak"]
     assert all(x.margin > 0 for x in v)  # a pass has a positive margin
 
 
@@ -50,6 +50,10 @@ def test_constructed_good_swing_passes_everything(setup):
     ("finish", lambda d, pc, pm: d["theta"].__setitem__(slice(-1, None), 1.0)),
     ("torque_limits", lambda d, pc, pm: d["tau2"].__setitem__(slice(None), 10.5)),
     ("slew", lambda d, pc, pm: d["tau1"].__setitem__(3000, d["tau1"][3000] + 25.0)),
+    # six full +-100 N.m reversals in the downswing (top at 0 s, impact at 1 s), slew
+    # 1,885 N.m/s inside the drive's limit: only the smoothness fails
+    ("tau1_smoothness", lambda d, pc, pm: d["tau1"].__setitem__(
+        slice(None), pm.tau1_max * np.cos(6.0 * math.pi * d["time"]))),
     ("shoulder_range", lambda d, pc, pm: d["theta1"].__setitem__(50, -195.0 * DEG)),
     ("stop_peak", lambda d, pc, pm: d["tau_st"].__setitem__(700, -301.0)),
 ])
@@ -76,7 +80,8 @@ def test_late_settling_and_no_impact_fail(setup):
     v = {x.name: x for x in evaluate(d, pc, pm)}
     assert not v["speed"].passed and "no impact" in v["speed"].text
     # literal mode is not held to the slew limits (the paper's law has none)
-    assert "slew" not in [x.name for x in evaluate(d, pc, pm, SwingSpec(check_slew=False))]
+    names = [x.name for x in evaluate(d, pc, pm, SwingSpec(check_slew=False))]
+    assert "slew" not in names and "tau1_smoothness" not in names
 
 
 def _tube(d, **kw):
