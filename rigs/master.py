@@ -74,11 +74,17 @@ from fmpy.fmi1 import FMICallException
 from fmu_src.params import PlantParams, make_params
 from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
 from fmu_src.stops import stop_energy
+from native import master_loop as _loop
+from native.master_loop import LoopUnavailable
 
 from .fmu_cache import FmuCache, default_cache
 from .results import DTYPE, step_count, write_csv
 
 COUPLINGS = ("gauss-seidel", "jacobi")
+#: ``cosimulate(loop=...)``: which stepping loop (see the module docstring, "Speed")
+LOOPS = ("auto", "c", "python", "general")
+#: rows per call of the compiled loop: between calls Python handles signals (Ctrl-C)
+_C_CHUNK = 128
 #: Health outputs of a hardware link (the HIL stub's), recorded when the plant has them.
 HEALTH_NAMES = ("link_ok", "sample_age", "seq", "frames_lost", "deadline_overruns", "rtt",
                 "frames_rejected", "safe_state", "latency", "latency_trips")
@@ -104,6 +110,9 @@ class CosimResult:
     realtime: dict | None = None     # pacing statistics in real-time mode
     plant_extra: np.ndarray | None = None  # extra plant outputs (HIL health), time first
     interrupted: bool = False        # stopped early by ``should_stop``
+    loop: str = "general"            # the loop that ran: "c", "python" (the lean loops) or
+                                     # "general" (see ``cosimulate(loop=...)``)
+    loop_note: str = ""              # why loop="auto" did not run the compiled loop, if so
     seconds: dict = field(default_factory=dict)  # wall time [s]: setup (load, instantiate,
                                      # parameters, initialization), loop (the steps), finish
                                      # (result table, terminate, free), csv (writing it)
@@ -481,7 +490,7 @@ class _FastTables:
         return fn
 
     @classmethod
-    def make(cls, P, C, n_steps, out_names, optional, opt_names):
+    def make(cls, P, C, n_steps, out_names, optional, opt_names, jacobi=False):
         """The tables, or None when the lean loop does not apply to these FMUs."""
         if P.fmi3 or C.fmi3 or P.fixed_step is not None or C.fixed_step is not None:
             return None
@@ -530,10 +539,62 @@ class _FastTables:
                    ctypes.sizeof(fmi2Integer), ctypes.sizeof(fmi2Boolean))
         t.u_pos = {n: i for i, n in enumerate(reals)}
         t.n_y = 0  # rows of Y read (and checked finite)
+        t.jacobi = bool(jacobi)
+        t.n_steps = n_steps
+        t.pc, t.cc = ctypes.c_void_p(P.fmu.component), ctypes.c_void_p(C.fmu.component)
         t.pget, t.pset, t.pstep = fns["pGetReal"], fns["pSetReal"], fns["pDoStep"]
         t.cget, t.cset, t.cstep = fns["cGetReal"], fns["cSetReal"], fns["cDoStep"]
         t.cgeti, t.cgetb = fns["cGetInteger"], fns["cGetBoolean"]
         return t
+
+    def compiled(self, t0, h, should_stop, progress):
+        """The compiled loop over these tables: ``(run, ctx, address, raised)`` for the
+        loop of :func:`cosimulate`, or :class:`~native.master_loop.LoopUnavailable`.
+
+        ``ctx`` is the C loop's context (the same function symbols, value-reference arrays
+        and raw tables as the Python lean loop); the hooks wrap ``should_stop`` and
+        ``progress`` (each called exactly where the Python loop calls it) and put what
+        they raise into ``raised``, for the master to raise again with its role."""
+        lib = _loop.load()
+        ctx = _loop.LoopContext()
+
+        def address(obj):
+            return ctypes.cast(obj, ctypes.c_void_p).value
+
+        ctx.pc, ctx.cc = self.pc, self.cc
+        for field_, fn in (("p_get", self.pget), ("p_set", self.pset), ("p_step", self.pstep),
+                           ("c_set", self.cset), ("c_get", self.cget),
+                           ("c_geti", self.cgeti), ("c_getb", self.cgetb),
+                           ("c_step", self.cstep)):
+            setattr(ctx, field_, address(fn))
+        for field_, arr in (("y_vr", self.y_vr), ("pu_vr", self.pu_vr), ("cx_vr", self.cx_vr),
+                            ("cu_vr", self.cu_vr), ("ci_vr", self.ci_vr),
+                            ("cb_vr", self.cb_vr), ("Y", self.Yc), ("U", self.Uc),
+                            ("PH", self.PHc), ("CA", self.CAc)):
+            setattr(ctx, field_, ctypes.addressof(arr))
+        ctx.ny, ctx.nu = self.ny, self.nu
+        ctx.t0, ctx.h, ctx.n_steps, ctx.jacobi = t0, h, self.n_steps, int(self.jacobi)
+        raised: list = []
+        n_steps = self.n_steps
+        if should_stop is not None:
+            def stop_hook(k):
+                try:
+                    return 1 if should_stop() else 0
+                except BaseException as exc:  # noqa: BLE001 - raised again by the master
+                    raised.append(exc)
+                    return -1
+            ctx.stop = _loop.HOOK(stop_hook)
+        if progress is not None:
+            def progress_hook(k):
+                try:
+                    progress(k, n_steps)
+                    return 0
+                except BaseException as exc:  # noqa: BLE001 - raised again by the master
+                    raised.append(exc)
+                    return -1
+            ctx.progress = _loop.HOOK(progress_hook)
+        self.hooks = (ctx.stop, ctx.progress)  # alive until the run ends, whatever ctypes does
+        return lib.golfrig_loop_run, ctx, ctypes.addressof(ctx), raised
 
     def fill(self, data, written, t0, h, pm) -> None:
         """Rows ``[0, written)`` of the result table from the raw tables: the same values,
@@ -546,8 +607,10 @@ class _FastTables:
         for j, name in enumerate(("theta1", "theta2", "dtheta1", "dtheta2", "tau_st",
                                   "v_head", "v_head_x")):
             data[name][:w] = Y[:w, j]
-        data["tau1_cmd"][:w] = U[:w, up["tau1"]]
-        data["tau2_cmd"][:w] = U[:w, up["tau2"]]
+        # the commands the plant received: u_k (Gauss-Seidel); u_{k-1}, u_0 twice (Jacobi)
+        rx = np.concatenate(([0], np.arange(w - 1))) if self.jacobi else slice(0, w)
+        data["tau1_cmd"][:w] = U[rx, up["tau1"]]
+        data["tau2_cmd"][:w] = U[rx, up["tau2"]]
         for name in ("theta", "dtheta", "E", "E_star", "tau2_over"):
             data[name][:w] = U[:w, up[name]]
         data["phase"][:w] = self.PH[:w]
@@ -556,7 +619,7 @@ class _FastTables:
         # the rows after the last y read
         for col, cmd, lim, j in (("tau1", "tau1", pm.tau1_max, 7),
                                  ("tau2", "tau2", pm.tau2_max, 8)):
-            a = np.minimum(np.maximum(U[:w, up[cmd]], -lim), lim)
+            a = np.minimum(np.maximum(U[rx, up[cmd]], -lim), lim)
             m = min(self.n_y - 1, w)
             if m > 0:
                 a[:m] = Y[1:m + 1, j]
@@ -577,7 +640,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                controller_params=None, mapping=None, realtime=False, out_csv=None,
                progress=None, logging_on=True, coupling="gauss-seidel",
                should_stop: Callable[[], bool] | None = None,
-               fmu_cache: FmuCache | None = None) -> CosimResult:
+               fmu_cache: FmuCache | None = None, loop: str = "auto") -> CosimResult:
     """Co-simulate ``plant`` and ``controller`` FMUs (paths) and return the result.
 
     Parameters
@@ -606,6 +669,8 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     """
     if coupling not in COUPLINGS:
         raise MasterError(f"coupling = {coupling!r}; choose one of {COUPLINGS}")
+    if loop not in LOOPS:
+        raise MasterError(f"loop = {loop!r}; choose one of {LOOPS}")
     jacobi = coupling == "jacobi"
     if not (math.isfinite(h) and h > 0.0):
         raise MasterError(f"h = {h!r} s: the macro step must be finite and > 0")
@@ -615,6 +680,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     w_start = time.perf_counter()
     w_loop = w_end = None
     fast = None  # the lean loop's raw tables, when it runs (see _FastTables)
+    ran, loop_note = "general", ""
     log: list = []
     slaves = {}
     # the result table, allocated once (pages are touched only as rows are written) and
@@ -729,22 +795,65 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
         in_s2, in_o2 = in_lin[1].scale, in_lin[1].offset
         stop = should_stop
         isfinite = math.isfinite
-        fast = _FastTables.make(P, C, n_steps, out_names, optional, opt_names) \
-            if (not jacobi and not hil and pacer is None and mapping is None) else None
+        fast = _FastTables.make(P, C, n_steps, out_names, optional, opt_names, jacobi) \
+            if (loop != "general" and not hil and pacer is None and mapping is None) else None
+        if loop == "c" and fast is None:
+            raise MasterError("loop = 'c': the compiled loop runs golfrig's own interface "
+                              "only (FMI 2.0 plant and controller with golfrig's variables, "
+                              "no mapping, no HIL link, no real-time pacing)")
+        c_run = None  # the compiled loop (native/golfrig_master_loop.c), when it runs
+        if fast is not None and loop in ("auto", "c"):
+            try:
+                c_run = fast.compiled(t0, h, stop, progress)
+            except LoopUnavailable as exc:
+                if loop == "c":
+                    raise MasterError(f"loop = 'c': the compiled loop is unavailable: "
+                                      f"{exc}") from None
+                loop_note = f"compiled loop unavailable: {exc}"
+        ran = "general" if fast is None else ("python" if c_run is None else "c")
         w_loop = time.perf_counter()
-
-        if fast is not None:  # the lean loop: 8 FMI calls, each into or from row k
-            # it allocates no container per step that outlives the step, so the cyclic
-            # collector would only scan the FMUs' short-lived tuples (~1 % of the loop)
+        if fast is not None:
+            # the lean loops allocate no container per step that outlives the step, so the
+            # cyclic collector would only scan the FMUs' short-lived tuples (~1 % of a loop)
             if not gc_was_enabled and gc.isenabled():
                 gc_was_enabled = True
                 gc.disable()
+
+        if c_run is not None:  # the compiled loop, chunk by chunk (signals between chunks)
+            run, ctx, addr, raised = c_run
+            end = n_steps + 1
+            while True:
+                rc = run(addr, min(ctx.k + _C_CHUNK, end))
+                written, done, fast.n_y = ctx.written, ctx.done, ctx.n_y
+                if rc == _loop.CHUNK:
+                    if ctx.k >= end:
+                        break
+                    continue
+                k = ctx.k
+                t = t0 + k * h
+                if rc == _loop.STATUS:
+                    role, function = _loop.CALLS[ctx.call]
+                    raise FMICallException(function=function, status=ctx.status)
+                if rc == _loop.NOT_FINITE:
+                    role = "plant"
+                    j = k * fast.ny
+                    raise FloatingPointError(f"plant output not finite at t = {t:.6g} s: "
+                                             f"{fast.Yc[j:j + 4]}")
+                if rc == _loop.STOP:
+                    interrupted = True
+                    error = f"interrupted at t = {t:.6g} s"
+                    break
+                # a hook raised: the Python loop's role at that point
+                role = "master" if rc == _loop.STOP_RAISED else "controller"
+                raise raised.pop()
+
+        if fast is not None and c_run is None:  # the lean loop: 8 FMI calls, into row k
             Yc, Uc, PHc, CAc = fast.Yc, fast.Uc, fast.PHc, fast.CAc
             sy, su, sph, sca = fast.sizes
             pget, pset, pstep = fast.pget, fast.pset, fast.pstep
             cset, cget, cgeti, cgetb, cstep = fast.cset, fast.cget, fast.cgeti, fast.cgetb, \
                 fast.cstep
-            pc, cc = ctypes.c_void_p(P.fmu.component), ctypes.c_void_p(C.fmu.component)
+            pc, cc = fast.pc, fast.cc
             y_vr, pu_vr, cx_vr = fast.y_vr, fast.pu_vr, fast.cx_vr
             cu_vr, ci_vr, cb_vr = fast.cu_vr, fast.ci_vr, fast.cb_vr
             ny = fast.ny
@@ -785,7 +894,8 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                         error = f"interrupted at t = {t:.6g} s"
                         break
                     role = "plant"
-                    st = pset(pc, pu_vr, c_p, uk)  # u_k: tau1, tau2 are the first 2 commands
+                    # u_k (Jacobi: u_{k-1}, u_0 twice): tau1, tau2 are the first 2 commands
+                    st = pset(pc, pu_vr, c_p, byref(Uc, (k - 1) * su) if jacobi and k else uk)
                     if st > 1:
                         raise FMICallException(function="fmi2SetReal", status=st)
                     tk = c_double(t)
@@ -882,7 +992,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     meta = dict(plant=str(plant), controller=str(controller), h=h, t0=t0, t_end=t_end,
                 steps_done=done, error=error or "")
     res = CosimResult(data=data, error=error, failed=failed, log=log, meta=meta,
-                      interrupted=interrupted)
+                      interrupted=interrupted, loop=ran, loop_note=loop_note)
     if pacer is not None:
         res.realtime = pacer.stats()
     if health:

@@ -1,0 +1,182 @@
+"""Build and load ``golfrig_master_loop.c``, the compiled inner loop of ``rigs.master``.
+
+:func:`load` returns the loaded library (a :class:`ctypes.CDLL` with ``golfrig_loop_run``
+and ``golfrig_loop_abi`` declared), compiling it at first use, or raises
+:class:`LoopUnavailable` with the reason (no compiler, a compiler error, an unwritable
+cache, not Linux/macOS); :func:`cosimulate <rigs.master.cosimulate>` then runs its
+pure-Python loop instead.
+
+The library is compiled once per source, compiler and flags into a cache folder:
+``$GOLFRIG_CACHE_DIR/master_loop`` if set, else ``$XDG_CACHE_HOME/golfrig/master_loop``,
+else ``~/.cache/golfrig/master_loop``; the file name carries a hash of the C source, the
+header, the compiler path and the flags, so an edited source is rebuilt and an old build is
+never loaded. The compiler writes to a temporary name that is renamed into place, so
+processes building at the same time never load a half-written file. Compiler: the shim's
+(:func:`native.build_native.find_compiler`: ``$CC``, cc, gcc or clang).
+
+``python -m native.master_loop`` builds it and prints its path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+NATIVE_DIR = Path(__file__).resolve().parent
+LOOP_SOURCE = NATIVE_DIR / "golfrig_master_loop.c"
+HEADER = NATIVE_DIR / "golfrig_fmi2.h"
+#: C99, no fused multiply-add (t0 + k * h must be Python's double), exported symbols only.
+FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-fPIC",
+         "-shared", "-fvisibility=hidden")
+
+
+class LoopUnavailable(RuntimeError):
+    """The compiled loop cannot be built or loaded here (the reason is the message)."""
+
+
+def cache_dir() -> Path:
+    """Where the compiled loop is kept (see the module docstring)."""
+    base = os.environ.get("GOLFRIG_CACHE_DIR")
+    if base:
+        return Path(base) / "master_loop"
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    root = Path(xdg) if xdg else Path.home() / ".cache"
+    return root / "golfrig" / "master_loop"
+
+
+def library_path(cc: str) -> Path:
+    """The cached library's path for compiler ``cc`` (keyed by sources, compiler, flags)."""
+    key = hashlib.sha256()
+    for part in (LOOP_SOURCE.read_bytes(), HEADER.read_bytes(), cc.encode(),
+                 " ".join(FLAGS).encode()):
+        key.update(part)
+        key.update(b"\0")
+    return cache_dir() / f"golfrig_master_loop-{key.hexdigest()[:16]}.so"
+
+
+def build(cc: str | None = None) -> Path:
+    """Compile the loop library into the cache (if not there yet) and return its path."""
+    import subprocess
+
+    from native.build_native import NativeBuildError, find_compiler
+
+    if not sys.platform.startswith(("linux", "darwin")):
+        raise LoopUnavailable(f"the compiled master loop is built on Linux/macOS only, "
+                              f"not {sys.platform}")
+    try:
+        cc = cc or find_compiler()
+    except NativeBuildError as exc:
+        raise LoopUnavailable(str(exc)) from None
+    out = library_path(cc)
+    if out.exists():
+        return out
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=out.stem + ".", suffix=".tmp", dir=out.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise LoopUnavailable(f"cannot write the loop library into {out.parent}: {exc}") \
+            from None
+    try:
+        args = [cc, *FLAGS, f"-I{NATIVE_DIR}", str(LOOP_SOURCE), "-o", tmp]
+        try:
+            proc = subprocess.run(args, capture_output=True, text=True, timeout=120)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise LoopUnavailable(f"C compiler failed to run: {' '.join(args)}: {exc}") \
+                from None
+        if proc.returncode != 0:
+            raise LoopUnavailable(f"C compiler failed (exit {proc.returncode}): "
+                                  f"{' '.join(args)}\n{proc.stderr}")
+        os.chmod(tmp, 0o755)
+        os.replace(tmp, out)  # atomic: a concurrent build renames an identical file
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return out
+
+
+#: ``golfrig_loop_run``'s return codes (the C file's enum)
+CHUNK, STATUS, NOT_FINITE, STOP, STOP_RAISED, PROGRESS_RAISED = range(6)
+#: ``LoopContext.call`` after STATUS: (role, FMI function) of the failed call
+CALLS = (("plant", "fmi2GetReal"), ("controller", "fmi2SetReal"),
+         ("controller", "fmi2GetReal"), ("controller", "fmi2GetInteger"),
+         ("controller", "fmi2GetBoolean"), ("plant", "fmi2SetReal"),
+         ("plant", "fmi2DoStep"), ("controller", "fmi2DoStep"))
+#: the hooks' C type: ``int hook(long k)``
+HOOK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_long)
+
+_P = ctypes.c_void_p
+
+
+class LoopContext(ctypes.Structure):
+    """``golfrig_loop_ctx`` of ``golfrig_master_loop.c``, field for field (checked against
+    the library's ``golfrig_loop_abi()`` when it is loaded)."""
+
+    _fields_ = [("pc", _P), ("cc", _P),
+                ("p_get", _P), ("p_set", _P), ("p_step", _P),
+                ("c_set", _P), ("c_get", _P), ("c_geti", _P), ("c_getb", _P), ("c_step", _P),
+                ("y_vr", _P), ("pu_vr", _P), ("cx_vr", _P), ("cu_vr", _P), ("ci_vr", _P),
+                ("cb_vr", _P),
+                ("ny", ctypes.c_size_t), ("nu", ctypes.c_size_t),
+                ("Y", _P), ("U", _P), ("PH", _P), ("CA", _P),
+                ("t0", ctypes.c_double), ("h", ctypes.c_double),
+                ("n_steps", ctypes.c_long), ("jacobi", ctypes.c_int),
+                ("stop", HOOK), ("progress", HOOK),
+                ("k", ctypes.c_long), ("n_y", ctypes.c_long), ("written", ctypes.c_long),
+                ("done", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int)]
+
+
+@functools.lru_cache(maxsize=None)
+def _load_cached(cc: str | None):
+    """(library, None) or (None, reason): a failure is remembered for the process, so a
+    missing compiler costs one attempt, not one per co-simulation."""
+    try:
+        path = build(cc)
+        try:
+            lib = ctypes.CDLL(str(path))
+        except OSError as exc:
+            raise LoopUnavailable(f"cannot load {path}: {exc}") from None
+        lib.golfrig_loop_run.restype = ctypes.c_int
+        lib.golfrig_loop_run.argtypes = [ctypes.c_void_p, ctypes.c_long]
+        lib.golfrig_loop_abi.restype = ctypes.c_int
+        lib.golfrig_loop_abi.argtypes = []
+        if lib.golfrig_loop_abi() != ctypes.sizeof(LoopContext):
+            raise LoopUnavailable(f"{path}: its context has {lib.golfrig_loop_abi()} bytes, "
+                                  f"LoopContext {ctypes.sizeof(LoopContext)}")
+    except LoopUnavailable as exc:
+        return None, str(exc)
+    return lib, None
+
+
+def load() -> ctypes.CDLL:
+    """The loaded loop library (built at first use, loaded once per process and compiler).
+
+    Raises :class:`LoopUnavailable` with the reason when it cannot be had (remembered for
+    the process: the build is not retried)."""
+    lib, reason = _load_cached(os.environ.get("CC") or None)
+    if lib is None:
+        raise LoopUnavailable(reason)
+    return lib
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.parse_args(argv)
+    try:
+        print(build())
+    except LoopUnavailable as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
