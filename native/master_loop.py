@@ -132,11 +132,11 @@ class LoopContext(ctypes.Structure):
 
 
 @functools.lru_cache(maxsize=None)
-def _load_cached(cc: str | None):
-    """(library, None) or (None, reason): a failure is remembered for the process, so a
-    missing compiler costs one attempt, not one per co-simulation."""
+def _load_cached(env_cc: str | None):
+    """(library, None) or (None, reason), once per ``$CC``: a failure is remembered for the
+    process, so a missing compiler costs one attempt, not one per co-simulation."""
     try:
-        path = build(cc)
+        path = build()
         try:
             lib = ctypes.CDLL(str(path))
         except OSError as exc:

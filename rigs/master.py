@@ -38,16 +38,33 @@ reports the FMU's own log message in ``CosimResult.error``. A ``should_stop`` ho
 flag set by a SIGINT/SIGTERM handler) is asked before each step; when it says stop, the
 run ends the same way, with ``CosimResult.interrupted`` set and no FMU blamed.
 
-Speed: for golfrig's own FMUs (no mapping, FMI 2.0, Gauss-Seidel, no HIL, no real-time
+Speed: for golfrig's own FMUs (no mapping, FMI 2.0, either coupling, no HIL, no real-time
 pacing) the loop is a lean one (:class:`_FastTables`): 8 raw FMI calls per step through
 the libraries' own symbols (no ctypes argument conversion), each output read straight
 into row k of a raw table allocated once (the plant's joint state goes to the
-controller, and the controller's torques to the plant, straight from those rows), no
-Python float per value and no allocation per step beyond four ``byref`` row pointers and
-the step's time as a ``c_double``, and the result table computed from the raw tables
-after the loop, with the same values bit for bit as the general loop. The cyclic garbage
-collector is paused during that loop. ``CosimResult.seconds`` has the wall times of
-setup, loop, finish and CSV.
+controller, and the controller's torques to the plant, straight from those rows), and the
+result table computed from the raw tables after the loop, with the same values bit for
+bit as the general loop. The cyclic garbage collector is paused during that loop.
+
+The lean loop runs in C where it can (``loop="auto"``, the default): the compiled loop
+``native/golfrig_master_loop.c``, built at first use with the shim's C compiler into a
+cache folder and loaded by ctypes (:mod:`native.master_loop`), makes the same 8 calls in
+the same order through the same function pointers into the same tables, so the table is
+the same bit for bit; it does not know the model. Each ctypes call from Python costs
+about a microsecond, most of a native FMU's step: through the compiled loop the native
+pair steps in ~1-2 µs instead of ~10 µs (``benchmarks/native_bench.py``), the pythonfmu
+pair gains those microseconds too. It returns to Python every 128 rows (so Ctrl-C is
+handled within a chunk) and at the first status above fmi2Warning, non-finite plant
+output, stop request or raising hook, with the row, the call and the counters where the
+Python loop would have them: the error attribution, messages, partial table and CSV are
+the Python loop's. ``should_stop`` and ``progress`` are called from C through ctypes
+callbacks exactly where the Python loop calls them (once per step; ~1 µs each when
+given). Without a C compiler (or where the library cannot be built or loaded) the lean
+loop runs in Python; ``CosimResult.loop`` says which loop ran ("c", "python", "general")
+and ``CosimResult.loop_note`` why "auto" did not run C. ``loop="python"`` or
+``"general"`` forces a Python loop, ``loop="c"`` refuses (``MasterError``) to run
+without the compiled loop. ``CosimResult.seconds`` has the wall times of setup, loop,
+finish and CSV.
 
 Memory: the result table (n_steps + 1 rows) is allocated once and filled in place, so a
 long run's memory is the table's (160 B per row; the lean loop's raw tables add 136 B per
@@ -59,6 +76,7 @@ thousands of runs in one process do not pile up copies of the FMU binaries.
 from __future__ import annotations
 
 import ctypes
+import functools
 import gc
 import math
 import time
@@ -190,6 +208,39 @@ def _log_dispatch() -> _LogDispatch:
     return _DISPATCH[0]
 
 
+@functools.lru_cache(maxsize=1)
+def _fmu2_slave_class():
+    """fmpy's ``FMU2Slave`` that binds its fmi2* functions without ``inspect``.
+
+    fmpy's ``_loadFunctions`` derives each function's ctypes ``argtypes`` and ``restype``
+    from the signatures of its own Python methods with :mod:`inspect`, again for every
+    instance: ~2.5 ms of a master run's setup per FMU (measured; the 6 s native swing's
+    whole loop is ~10 ms). The signatures are the class's, the same for every FMU, so
+    this subclass lets fmpy derive them once, keeps (name, argnames, argtypes, restype)
+    and binds the next instances' functions from that list: the same function objects
+    with the same attributes, in ``_functions`` as fmpy keeps them. The name starts with
+    "FMU2" because fmpy picks the function prefix from it."""
+    from fmpy.fmi2 import FMU2Slave
+
+    class FMU2SlaveBound(FMU2Slave):
+        _bindings: list = []  # [(name, argnames, argtypes, restype)], filled by the first
+
+        def _loadFunctions(self) -> None:
+            cls = type(self)
+            if not cls._bindings:
+                super()._loadFunctions()
+                cls._bindings = [(n, f.argnames, f.argtypes, f.restype)
+                                 for n, f in self._functions.items()]
+                return
+            dll, functions = self.dll, self._functions
+            for name, argnames, argtypes, restype in cls._bindings:
+                c_fun = getattr(dll, name)
+                c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
+                functions[name] = c_fun
+
+    return FMU2SlaveBound
+
+
 def _identity_link(name):
     return _Identity(name, 1.0, 0.0)
 
@@ -225,10 +276,9 @@ class Slave:
             self.fmu = FMU3Slave(**kw)
             instantiate = dict(loggingOn=logging_on, logMessage=self._log3)
         else:
-            from fmpy.fmi2 import FMU2Slave
             dispatch = _log_dispatch()
             kw["instanceName"] = dispatch.register(self)
-            self.fmu = FMU2Slave(**kw)
+            self.fmu = _fmu2_slave_class()(**kw)
             instantiate = dict(callbacks=dispatch.callbacks, loggingOn=logging_on)
         try:
             self.fmu.instantiate(**instantiate)
@@ -666,6 +716,14 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     fmu_cache : rigs.fmu_cache.FmuCache, optional
                                        where the FMUs are unzipped (once each); default:
                                        the process's :func:`rigs.fmu_cache.default_cache`
+    loop : "auto" (default), "c", "python" or "general"
+                                       the stepping loop (module docstring, "Speed"):
+                                       "auto" the compiled lean loop where it applies and
+                                       builds, else the Python lean loop, else the general
+                                       one; "c" the compiled loop or ``MasterError``;
+                                       "python" the lean loop in Python; "general" the
+                                       general loop. Every choice gives the same table bit
+                                       for bit; ``CosimResult.loop`` is the one that ran
     """
     if coupling not in COUPLINGS:
         raise MasterError(f"coupling = {coupling!r}; choose one of {COUPLINGS}")
