@@ -175,3 +175,34 @@ def test_loop_choice_is_checked(native_pair):
     # the compiled loop runs golfrig's own interface only: a real-time run is refused
     with pytest.raises(MasterError, match="loop = 'c': the compiled loop runs golfrig's"):
         cosimulate(*native_pair, t_end=0.01, loop="c", realtime=True)
+
+
+def test_a_signal_during_the_compiled_loop_is_handled_within_the_run(native_pair):
+    # Python runs signal handlers only between bytecodes: the compiled loop returns to
+    # Python every 128 rows, so a handler's exception ends the run mid-way, not after it
+    import signal
+
+    class Alarm(BaseException):  # like KeyboardInterrupt: not an FMU failure, it propagates
+        pass
+
+    def handler(signum, frame):
+        if frame.f_code.co_name == "cosimulate" and "ctx" in frame.f_locals:
+            raise Alarm  # the compiled loop is running
+        signal.setitimer(signal.ITIMER_REAL, 0.005)  # setup not done yet: try again soon
+
+    old = signal.signal(signal.SIGALRM, handler)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.02)
+        with pytest.raises(Alarm) as info:  # 60 s of swing and hold: >= 0.1 s in the loop
+            cosimulate(*native_pair, t_end=60.0, logging_on=False, loop="c")
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    tb = info.tb
+    while tb is not None and tb.tb_frame.f_code.co_name != "cosimulate":
+        tb = tb.tb_next
+    assert tb is not None, "raised inside cosimulate"
+    ctx = tb.tb_frame.f_locals["ctx"]  # the compiled loop's context: it stopped mid-run
+    assert 0 < ctx.k < 60_001 and ctx.k % 128 == 0, ctx.k  # at a chunk's end
+    res = cosimulate(*native_pair, t_end=0.1, logging_on=False, loop="c")  # FMUs were freed
+    assert res.error is None and len(res.data) == 101
