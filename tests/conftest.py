@@ -3,6 +3,8 @@
 ``built_fmus``  -> {"plant": Path, "controller": Path}, built by ``build_fmus.build`` into a
                    session temp dir (with the native shim if ``native/`` provides one).
 ``plain_fmus``  -> the same FMUs without the shim (plain pythonfmu binaries).
+``run_main(capsys, *argv)`` -> ``(exit status, stdout, stderr)`` of the ``golfrig`` CLI
+                   (argparse's own exits count too; a plain function, not a fixture).
 ``fmu_slave``   -> factory ``fmu_slave(path, log=None) -> (FMU2Slave, {name: vr})``; the
                    slave is instantiated with ``loggingOn=True`` and a logger appending
                    ``(status, message)`` to ``log``; it is terminated and freed at teardown.
@@ -137,3 +139,16 @@ def vendor(tmp_path_factory):
     once per session."""
     out = tmp_path_factory.getbasetemp() / "vendor_fmus"
     return {v: _vendor_builder().build_vendor(out, v) for v in (2, 3)}
+
+
+def run_main(capsys, *argv):
+    """``rigs.cli.main(argv)`` -> (exit status, stdout, stderr); argparse's own exits (a bad
+    option: 2) count too."""
+    from rigs.cli import main
+
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as e:
+        rc = e.code
+    out, err = capsys.readouterr()
+    return rc, out, err

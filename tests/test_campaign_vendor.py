@@ -10,10 +10,10 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import run_main
 
 from rigs import campaign
 from rigs.campaign_report import num
-from rigs.cli import main
 
 FIX = Path(__file__).resolve().parent / "fixtures" / "vendor_plant"
 ACME, ACME_FLIPPED = FIX / "acme_arm.ssd", FIX / "acme_arm_flipped.ssd"
@@ -50,13 +50,6 @@ def _rows(path):
         return {r["case"]: r for r in csv.DictReader(f)}
 
 
-def _run(capsys, *argv):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def test_vendor_campaign_equals_golfrig_swing_and_varies_the_coupling(tmp_path, vendor,
@@ -64,7 +57,7 @@ def test_vendor_campaign_equals_golfrig_swing_and_varies_the_coupling(tmp_path, 
     fmu_dir = built_fmus["plant"].parent
     src = _write(tmp_path, vendor[2])
     out = tmp_path / "out"
-    rc, stdout, err = _run(capsys, "campaign", src, "--out", out, "--fmu-dir", fmu_dir,
+    rc, stdout, err = run_main(capsys, "campaign", src, "--out", out, "--fmu-dir", fmu_dir,
                            "--no-figures")
     assert rc in (campaign.EXIT_OK, campaign.EXIT_FAILED), err
     # the pre-check ran once (one plant reference, one macro step), before the cases
@@ -76,7 +69,7 @@ def test_vendor_campaign_equals_golfrig_swing_and_varies_the_coupling(tmp_path, 
     # one case against golfrig swing: the jacobi one (the vendor plant and the coupling)
     row = rows["coupling=jacobi"]
     sw = tmp_path / "swing"
-    rc_sw, _, err = _run(capsys, "swing", "--plant", vendor[2], "--mapping", ACME, "--v-x",
+    rc_sw, _, err = run_main(capsys, "swing", "--plant", vendor[2], "--mapping", ACME, "--v-x",
                          "22", "--t-end", "1.6", "--gain", "omega=7", "--gain",
                          "dE_finish=10", "--coupling", "jacobi", "--out", sw, "--fmu-dir",
                          fmu_dir, "--quiet", "--no-plots")
@@ -101,7 +94,7 @@ def test_flipped_mapping_is_refused_before_any_case(tmp_path, vendor, built_fmus
     # names and units are right, the wrist-torque sign is wrong: only the probe sees it
     src = _write(tmp_path, vendor[2], ACME_FLIPPED)
     out = tmp_path / "out"
-    rc, _, err = _run(capsys, "campaign", src, "--out", out, "--fmu-dir",
+    rc, _, err = run_main(capsys, "campaign", src, "--out", out, "--fmu-dir",
                       built_fmus["plant"].parent)
     assert rc == campaign.EXIT_USAGE, err
     assert "fails golfrig swing's contract check" in err and "no case was run" in err, err
@@ -138,7 +131,7 @@ def test_bad_vendor_settings_are_refused_with_key_and_line(tmp_path, vendor, cap
     if text is not None:
         src.write_text(text)
     out = tmp_path / "out"
-    rc, _, err = _run(capsys, "campaign", src, "--out", out, "--fmu-dir",
+    rc, _, err = run_main(capsys, "campaign", src, "--out", out, "--fmu-dir",
                       tmp_path / "nofmus")
     assert rc == campaign.EXIT_USAGE, err  # refused while loading: no FMU built, none run
     for w in words:

@@ -16,25 +16,18 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from conftest import run_main
 
 import build_fmus
 from fmu_src.params import BY_NAME
 from rigs.atomic import OutputBusy, atomic_path, atomic_write_text, folder_lock
-from rigs.cli import build_parser, main, scenario_from_args
+from rigs.cli import build_parser, scenario_from_args
 from rigs.results import read_csv
 from rigs.scenarios import fmu_parameters, paper_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run_main(capsys, *argv):
-    """``main(argv)`` -> (exit status, stdout, stderr); argparse's own exits count too."""
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:  # argparse rejects a bad --param/--gain with exit 2
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 # ------------------------------------------------------------------ item 8: messages
@@ -70,7 +63,7 @@ def _vendor_file(tmp_path):
      ["--param cannot change a real robot", "--model-param"]),
 ])
 def test_swing_usage_errors_name_the_option_and_value(capsys, dirs, tmp_path, argv, names):
-    rc, out, err = _run_main(capsys, "swing", *dirs, *argv)
+    rc, out, err = run_main(capsys, "swing", *dirs, *argv)
     # a usage error: exit 2, one message naming option/value/range, no traceback, no work
     assert rc == 2, err
     for n in names:
@@ -87,7 +80,7 @@ def test_swing_bad_mapping_is_a_usage_error(capsys, dirs, tmp_path, content, nam
     ssd = tmp_path / ("missing.ssd" if content is None else "bad.ssd")
     if content is not None:
         ssd.write_text(content)
-    rc, _, err = _run_main(capsys, "swing", *dirs, "--plant", _vendor_file(tmp_path),
+    rc, _, err = run_main(capsys, "swing", *dirs, "--plant", _vendor_file(tmp_path),
                            "--mapping", ssd)
     # exit 2 naming the option and the file, instead of a MappingError traceback (rc 1)
     assert rc == 2 and all(n in err for n in names) and "Traceback" not in err, err
@@ -102,7 +95,7 @@ def test_swing_bad_mapping_is_a_usage_error(capsys, dirs, tmp_path, content, nam
     (["--gains", "omega=0.01"], ["omega=0.01", "real poles", "--no-check"]),
 ])
 def test_stability_usage_errors_name_the_value(capsys, tmp_path, argv, names):
-    rc, _, err = _run_main(capsys, "stability", "--out", tmp_path, *argv)
+    rc, _, err = run_main(capsys, "stability", "--out", tmp_path, *argv)
     assert rc == 2, err
     assert all(n in err for n in names) and "Traceback" not in err, err
 
@@ -113,7 +106,7 @@ def test_stability_usage_errors_name_the_value(capsys, tmp_path, argv, names):
 ])
 def test_emulator_usage_errors_name_the_option(capsys, argv, names):
     # checked before the socket is bound (a short --duration in case it were not)
-    rc, _, err = _run_main(capsys, "hw-emulator", "--duration", "0.1", "--port", "47391",
+    rc, _, err = run_main(capsys, "hw-emulator", "--duration", "0.1", "--port", "47391",
                            *argv)
     assert rc == 2 and all(n in err for n in names) and "Traceback" not in err, err
 
@@ -135,7 +128,7 @@ def test_swing_unwritable_output_is_refused_before_any_work(capsys, tmp_path, ca
                    "below_a_file": ("--out", f / "sub")}[case]
     argv = {"--out": out, "--fmu-dir": fmus}
     argv[option] = bad
-    rc, stdout, err = _run_main(capsys, "swing", "--out", argv["--out"], "--fmu-dir",
+    rc, stdout, err = run_main(capsys, "swing", "--out", argv["--out"], "--fmu-dir",
                                 argv["--fmu-dir"], "--quiet", "--no-plots")
     # exit 2 with the option and the path, before building, planning or co-simulating
     assert rc == 2 and option in err and str(bad) in err and "Traceback" not in err, err
@@ -148,7 +141,7 @@ def test_build_stability_and_emulator_check_their_outputs_first(capsys, tmp_path
                          (["stability", "--out", f, "--no-check"], "--out"),
                          (["hw-emulator", "--log", f / "log.csv", "--port", "0"], "--log"),
                          (["hw-emulator", "--log", tmp_path, "--port", "0"], "--log")):
-        rc, out, err = _run_main(capsys, *argv)
+        rc, out, err = run_main(capsys, *argv)
         # refused with the option named, not a traceback when the work is done
         assert rc == 2 and option in err and "Traceback" not in err, (argv, err)
         assert "Target dynamics" not in out  # stability did no analysis first
@@ -245,7 +238,7 @@ def test_signal_mid_cosimulation_stops_cleanly(built_fmus, tmp_path, capsys, sig
         _wait_for(proc.stderr, r"co-simulation\s+10\.0 %", proc, err)
         if sig == signal.SIGINT:
             # item 3: a second run into the busy folder is refused at once, naming the holder
-            rc, _, msg = _run_main(capsys, "swing", "--out", out, "--fmu-dir",
+            rc, _, msg = run_main(capsys, "swing", "--out", out, "--fmu-dir",
                                    built_fmus["plant"].parent, "--quiet", "--no-plots")
             assert rc == 2 and f"pid {proc.pid}" in msg and str(out) in msg, msg
         proc.send_signal(sig)
@@ -373,11 +366,11 @@ def test_a_robot_the_law_cannot_run_is_a_named_failure(built_fmus, capsys, tmp_p
     # given to show the options reach the run)
     common = ["--param", "m2=0.4", "--param", "l2=0.5", "--fmu-dir",
               built_fmus["plant"].parent, "--quiet", "--no-plots"]
-    rc, _, err = _run_main(capsys, "swing", "--mode", "literal", *common,
+    rc, _, err = run_main(capsys, "swing", "--mode", "literal", *common,
                            "--out", tmp_path / "literal")
     assert rc == 1 and "ModelError: a1 = " in err and "rows computed so far" in err, err
     assert "Traceback" not in err
-    rc, out, err = _run_main(capsys, "swing", *common, "--out", tmp_path / "planned")
+    rc, out, err = run_main(capsys, "swing", *common, "--out", tmp_path / "planned")
     assert rc in (0, 3) and "Traceback" not in err, err  # a verdict, not a failure
     assert "speed" in out and ("PASS" in out or "FAIL" in out)
 

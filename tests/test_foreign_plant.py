@@ -19,10 +19,11 @@ import re
 from pathlib import Path
 
 import pytest
+from conftest import run_main
 
 from fmu_src.params import plant_params
 from rigs.check_plant import check_plant
-from rigs.cli import EXIT_REQUIREMENTS, main
+from rigs.cli import EXIT_REQUIREMENTS
 from rigs.mapping import load_mapping
 
 HERE = Path(__file__).resolve().parent
@@ -38,13 +39,6 @@ def zenith(tmp_path_factory):
                                           "zenith")
 
 
-def _run_main(capsys, *argv):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 _TEXT = ZENITH.read_text()
@@ -154,16 +148,16 @@ def test_without_a_reference_the_probe_estimates_the_heavy_club(zenith, tmp_path
 
 def test_check_plant_command_takes_the_reference(zenith, tmp_path, capsys):
     path = _write(tmp_path, "noref", _no_reference())
-    rc, out, _ = _run_main(capsys, "check-plant", zenith, "--mapping", path, "--probe",
+    rc, out, _ = run_main(capsys, "check-plant", zenith, "--mapping", path, "--probe",
                            "--variant", "light")
     assert rc == 1 and "do not match --variant light" in out
-    rc, out, _ = _run_main(capsys, "check-plant", zenith, "--mapping", path, "--probe",
+    rc, out, _ = run_main(capsys, "check-plant", zenith, "--mapping", path, "--probe",
                            "--variant", "heavy")
     assert rc == 0, out
-    rc, out, _ = _run_main(capsys, "check-plant", zenith, "--mapping", path, "--probe",
+    rc, out, _ = run_main(capsys, "check-plant", zenith, "--mapping", path, "--probe",
                            "--variant", "heavy", "--param", "m2=0.5")
     assert rc == 1 and "--param m2=0.5" in out  # a wrong club mass is not this plant
-    rc, _, err = _run_main(capsys, "check-plant", zenith, "--param", "m2=-1")
+    rc, _, err = run_main(capsys, "check-plant", zenith, "--param", "m2=-1")
     assert rc == 2 and "m2" in err  # out of range: a usage error naming it
 
 
@@ -171,7 +165,7 @@ def test_check_plant_command_takes_the_reference(zenith, tmp_path, capsys):
 def test_draft_mapping_passes_unchanged(zenith, vendor, tmp_path, capsys, plant):
     fmu = zenith if plant == "zenith" else vendor[2]
     draft = tmp_path / "draft.ssd"
-    rc, out, _ = _run_main(capsys, "check-plant", fmu, "--write-mapping", draft)
+    rc, out, _ = run_main(capsys, "check-plant", fmu, "--write-mapping", draft)
     assert rc == 0, out
     rep = check_plant(fmu, draft, probe=True)  # the written file, read back
     assert rep.of("error") == [] and rep.of("warning") == [], rep.format()
@@ -195,7 +189,7 @@ def test_draft_mapping_passes_unchanged(zenith, vendor, tmp_path, capsys, plant)
 
 def _swing(capsys, built_fmus, tmp_path, zenith, mapping, *extra):
     out = tmp_path / "out"
-    rc, stdout, err = _run_main(capsys, "swing", "--plant", zenith, "--mapping", mapping,
+    rc, stdout, err = run_main(capsys, "swing", "--plant", zenith, "--mapping", mapping,
                                 "--out", out, "--fmu-dir", built_fmus["plant"].parent,
                                 "--quiet", "--no-plots", *extra)
     return rc, stdout, err, out
@@ -230,7 +224,7 @@ def test_swing_on_the_heavy_vendor_plant_uses_its_parameters(zenith, built_fmus,
     assert meta["model"]["m1"] == 6.98  # the controller's model is the heavy club
     assert meta["plant_links"]["links"]["theta2"]["vendor"] == "wrist.angle"
     assert meta["plant_links"]["check"]["errors"] == 0
-    rc, _, err = _run_main(capsys, "swing", "--variant", "heavy", "--out", tmp_path / "own",
+    rc, _, err = run_main(capsys, "swing", "--variant", "heavy", "--out", tmp_path / "own",
                            "--fmu-dir", built_fmus["plant"].parent, "--quiet", "--no-plots")
     # the heavy club fails only its shoulder range (docs/model.md): exit 3, a verdict
     assert rc in (0, EXIT_REQUIREMENTS), err
@@ -267,6 +261,6 @@ def test_probe_names_the_parameter_that_disagrees(zenith, tmp_path):
 def test_write_mapping_to_an_unwritable_place_is_a_usage_error(zenith, tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    rc, _, err = _run_main(capsys, "check-plant", zenith, "--write-mapping",
+    rc, _, err = run_main(capsys, "check-plant", zenith, "--write-mapping",
                            blocker / "draft.ssd")
     assert rc == 2 and "--write-mapping" in err  # checked before the probe, no traceback
