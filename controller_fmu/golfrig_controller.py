@@ -13,6 +13,11 @@ step since then are controller state (``STATE_ATTRS``, saved by get/setFMUstate)
 the first step there is no previous command (magnitude limits only). Outputs read after a
 step without new inputs (or parameters) are the committed command of that step, not the
 law applied again with it as the previous command. Built by ``build_fmus.py``.
+
+The law and the polynomial run compiled when the FMU ships the compiled core and it loads
+(issue 13: :mod:`fmu_src.ccore`, C generated from the same functions; one per instance,
+chosen at instantiate, logged at exitInitializationMode); else, or with
+``GOLFRIG_CCORE=off``, the Python functions. Both give the same outputs bit for bit.
 """
 
 import math
@@ -44,6 +49,7 @@ class GolfrigController(fmi_glue.GlueSlave):
     }
 
     STATE_ATTRS = ("_prev", "_last", "_fresh")
+    USES_CCORE = True
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -54,6 +60,14 @@ class GolfrigController(fmi_glue.GlueSlave):
         self.register_outputs(CONTROLLER_OUTPUTS)
         self._prev = None  # (tau1, tau2, dt) commanded at the last step, or None
         self._last = None  # the outputs (CONTROLLER_OUTPUTS order) committed at the last step
+
+    def _use_core(self, core):
+        # this instance's law and polynomial: the compiled core's (the law as a plain tuple
+        # in ControlOutput order), or the Python; a cached polynomial was made by the other
+        self._law = core.control_values if core is not None else control_law
+        self._polynomial = core.polynomial if core is not None else polynomial
+        self._cache.pop("law", None)
+        self._cache.pop("polynomial", None)
 
     def _initialize(self):
         self._prev = self._last = None
@@ -69,8 +83,9 @@ class GolfrigController(fmi_glue.GlueSlave):
         if law is None:
             pc = self.params(ControllerParams)
             pm = self.params(PlantParams, MODEL_PREFIX)
-            law = self._cache["law"] = (pc, pm, self.memo("polynomial", polynomial, pc, pm))
-        return control_law(*self.inputs(), *law, self._prev)[:_N_OUT]
+            law = self._cache["law"] = (pc, pm, self.memo("polynomial", self._polynomial, pc,
+                                                          pm))
+        return self._law(*self.inputs(), *law, self._prev)[:_N_OUT]
 
     def _step(self, current_time, step_size):
         out = self.require_outputs()  # a law that fails for the current inputs fails the step

@@ -54,36 +54,84 @@ def library_name() -> str:
         sys.platform, "golfrig_ccore.so")
 
 
-def default_path() -> Path | None:
-    """Where a built FMU keeps the library: ``resources/golfrig_ccore/<platform>/`` beside
-    the bundled ``resources/fmu_src``; ``$GOLFRIG_CCORE`` overrides (a file path)."""
-    env = os.environ.get("GOLFRIG_CCORE")
+#: Environment variable: unset, the library of the FMU (or of this ``fmu_src``); ``off``,
+#: the pure-Python maths (the oracle of the tests); anything else, a library file path.
+ENV = "GOLFRIG_CCORE"
+OFF = "off"
+
+
+def forced_off(environ=None) -> bool:
+    """Whether ``$GOLFRIG_CCORE`` asks for the pure-Python maths (``off``, any case)."""
+    return (os.environ if environ is None else environ).get(ENV, "").strip().lower() == OFF
+
+
+def _resources_dir(resources) -> Path | None:
+    """An FMU instance's resources folder as pythonfmu passes it (a path or a file URI)."""
+    if not resources:
+        return None
+    res = os.fspath(resources)
+    if res.startswith("file://"):
+        res = res[len("file://"):]
+    return Path(res)
+
+
+def default_path(resources=None) -> Path | None:
+    """Where the library is: ``$GOLFRIG_CCORE`` if set to a path (None if ``off``), else
+    ``resources/golfrig_ccore/<platform>/`` of the FMU instance's ``resources`` folder,
+    else beside the bundled ``resources/fmu_src`` this module was imported from. (Every
+    FMU in one interpreter imports one ``fmu_src``, from whichever FMU came first, whose
+    folder an importer may already have deleted: an instance looks in its own
+    resources.)"""
+    env = os.environ.get(ENV, "").strip()
+    if env.lower() == OFF:
+        return None
     if env:
         return Path(env)
     plat = platform_dir()
     if plat is None:
         return None
-    return Path(__file__).resolve().parent.parent / "golfrig_ccore" / plat / library_name()
+    res = _resources_dir(resources)
+    base = res if res is not None else Path(__file__).resolve().parent.parent
+    return base / "golfrig_ccore" / plat / library_name()
 
 
 def load(path=None) -> CCore | None:
     """A :class:`CCore` on the library at ``path`` (default :func:`default_path`), or
     ``None`` if there is none that fits this process and this ``fmu_src``."""
-    path = Path(path) if path is not None else default_path()
-    if path is None or not path.is_file():
-        return None
+    return open_core(path)[0]
+
+
+def open_core(path=None, resources=None) -> tuple[CCore | None, str]:
+    """``(CCore or None, what was chosen and why)``: the library at ``path`` (default
+    :func:`default_path` of ``resources``); ``None`` when ``$GOLFRIG_CCORE`` is ``off``
+    (only for the default path) or no library fits. Never raises."""
+    if path is None:
+        if forced_off():
+            return None, f"the Python maths ({ENV}={OFF})"
+        path = default_path(resources)
+        if path is None:
+            return None, f"the Python maths (no compiled core for platform {sys.platform})"
+    path = Path(path)
     try:
-        return CCore(ctypes.CDLL(str(path)))
-    except (OSError, AttributeError, ValueError):
-        return None
+        if not path.is_file():
+            return None, f"the Python maths (no compiled core at {path})"
+        return CCore(ctypes.CDLL(str(path))), f"the compiled core {path}"
+    except Exception as exc:  # noqa: BLE001 - an FMU must not fail for a core it can skip
+        return None, (f"the Python maths (the compiled core {path} does not load: "
+                      f"{type(exc).__name__}: {exc})")
 
 
 _D = ctypes.c_double
-_P = ctypes.POINTER(ctypes.c_double)
 
 
 class CCore:
-    """The compiled functions of one loaded library (see the module docstring)."""
+    """The compiled functions of one loaded library (see the module docstring).
+
+    The C functions are called without ctypes ``argtypes``: every argument is a ctypes
+    object of this instance (arrays, ``c_double`` scalars whose ``value`` is set per call,
+    the message buffers and their size), which ctypes passes as it is; with ``argtypes``
+    each call converted its eleven arguments again and cost twice as much.
+    """
 
     def __init__(self, lib: ctypes.CDLL):
         n = [ctypes.c_int() for _ in range(4)]
@@ -95,30 +143,27 @@ class CCore:
             raise ValueError(f"golfrig_ccore ABI {abi} with tables {[i.value for i in n]}; "
                              f"this fmu_src needs ABI {ABI} with {list(want)}")
         self._lib = lib
-        s = ctypes.c_char_p
-        tail = [s, s, ctypes.c_size_t]
         self._substeps = lib.golfrig_ccore_substeps
-        self._substeps.argtypes = [_D, _D, _P, *tail]
         self._step = lib.golfrig_ccore_plant_step
-        self._step.argtypes = [_P, _P, _D, _D, _P, _D, _D, _P, *tail]
         self._outputs = lib.golfrig_ccore_plant_outputs
-        self._outputs.argtypes = [_P, _P, _P, *tail]
         self._poly = lib.golfrig_ccore_polynomial
-        self._poly.argtypes = [_P, _P, _P, *tail]
         self._law = lib.golfrig_ccore_control_law
-        self._law.argtypes = [_P, _P, _P, _P, _P, _P, *tail]
         for f in (self._substeps, self._step, self._outputs, self._poly, self._law):
             f.restype = ctypes.c_int
         self._type = ctypes.create_string_buffer(_MSG)
         self._msg = ctypes.create_string_buffer(_MSG)
+        self._cap = ctypes.c_size_t(_MSG)
         self._x, self._lag, self._th = (_D * 4)(), (_D * 2)(), (_D * 4)()
-        self._prev, self._poly_in = (_D * 3)(), (_D * 7)()
+        self._prev = (_D * 3)()
         self._out = (_D * 16)()
+        self._a, self._b, self._h, self._nd = _D(), _D(), _D(), _D()
         self._n = _D()
-        self._packed = {}  # table length -> (the last tuple packed, its array)
+        self._packed = {}  # slot -> (the last tuple packed, its array)
 
     # ------------------------------------------------------------------ helpers
     def _pack(self, params, slot):
+        """``params`` (a namedtuple, or the polynomial's tuple) as a C array; the last one
+        of each slot is kept (tuples are immutable, so identity is enough)."""
         last = self._packed.get(slot)
         if last is not None and last[0] is params:
             return last[1]
@@ -134,47 +179,61 @@ class CCore:
     # ------------------------------------------------------------------ the functions
     def substeps(self, h: float, h_int_max: float) -> int:
         """:func:`fmu_src.integrate.substeps`."""
-        if self._substeps(h, h_int_max, ctypes.byref(self._n), self._type, self._msg, _MSG):
+        self._a.value, self._b.value = h, h_int_max
+        if self._substeps(self._a, self._b, ctypes.byref(self._n), self._type, self._msg,
+                          self._cap):
             self._raise()
         return int(self._n.value)
 
     def plant_step(self, x, lag, tau1_cmd, tau2_cmd, p, h, n):
         """:func:`fmu_src.integrate.plant_step`: ``(x, lag, (tau1, tau2, saturated))``."""
-        self._x[:] = x
-        self._lag[:] = lag
-        o = self._out
-        if self._step(self._x, self._lag, tau1_cmd, tau2_cmd, self._pack(p, "plant"), h,
-                      float(n), o, self._type, self._msg, _MSG):
+        xa, la = self._x, self._lag
+        xa[0], xa[1], xa[2], xa[3] = x
+        la[0], la[1] = lag
+        self._a.value, self._b.value = tau1_cmd, tau2_cmd
+        self._h.value, self._nd.value = h, n
+        if self._step(xa, la, self._a, self._b, self._pack(p, "plant"), self._h, self._nd,
+                      self._out, self._type, self._msg, self._cap):
             self._raise()
+        o = self._out[:9]
         return (o[0], o[1], o[2], o[3]), (o[4], o[5]), (o[6], o[7], o[8] != 0.0)
 
     def plant_outputs(self, x, p):
-        """:func:`fmu_src.integrate.plant_outputs`."""
-        self._x[:] = x
-        o = self._out
-        if self._outputs(self._x, self._pack(p, "plant"), o, self._type, self._msg, _MSG):
+        """:func:`fmu_src.integrate.plant_outputs` (``v_head`` to an ulp: C's hypot)."""
+        xa = self._x
+        xa[0], xa[1], xa[2], xa[3] = x
+        if self._outputs(xa, self._pack(p, "plant"), self._out, self._type, self._msg,
+                         self._cap):
             self._raise()
-        return tuple(o[:7])
+        return tuple(self._out[:7])
 
     def polynomial(self, pc, pm):
         """:func:`fmu_src.control.polynomial`."""
-        o = self._out
-        if self._poly(self._pack(pc, "ctrl"), self._pack(pm, "model"), o, self._type,
-                      self._msg, _MSG):
+        if self._poly(self._pack(pc, "ctrl"), self._pack(pm, "model"), self._out, self._type,
+                      self._msg, self._cap):
             self._raise()
-        return tuple(o[:7])
+        return tuple(self._out[:7])
+
+    def control_values(self, th1, th2, dth1, dth2, pc, pm, poly, prev=None) -> tuple:
+        """:meth:`control_law` as a plain tuple (the same values in
+        :class:`~fmu_src.control.ControlOutput` order, ``phase`` an int), without building
+        the namedtuple: for the hot paths that unpack it by position."""
+        th = self._th
+        th[0], th[1], th[2], th[3] = th1, th2, dth1, dth2
+        if prev is None:
+            pv = None
+        else:
+            pv = self._prev
+            pv[0], pv[1], pv[2] = prev
+        if self._law(th, self._pack(pc, "ctrl"), self._pack(pm, "model"),
+                     self._pack(poly, "poly"), pv, self._out, self._type, self._msg,
+                     self._cap):
+            self._raise()
+        v = self._out[:11]
+        v[6] = int(v[6])
+        return tuple(v)
 
     def control_law(self, th1, th2, dth1, dth2, pc, pm, poly, prev=None) -> ControlOutput:
         """:func:`fmu_src.control.control_law` (``poly`` as from :meth:`polynomial`)."""
-        self._th[:] = (th1, th2, dth1, dth2)
-        self._poly_in[:] = poly
-        if prev is not None:
-            self._prev[:] = prev
-        o = self._out
-        if self._law(self._th, self._pack(pc, "ctrl"), self._pack(pm, "model"),
-                     self._poly_in, self._prev if prev is not None else None, o,
-                     self._type, self._msg, _MSG):
-            self._raise()
-        v = o[:11]
-        return ControlOutput(v[0], v[1], v[2], v[3], v[4], v[5], int(v[6]), v[7], v[8], v[9],
-                             v[10])
+        return ControlOutput._make(
+            self.control_values(th1, th2, dth1, dth2, pc, pm, poly, prev))

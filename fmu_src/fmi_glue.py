@@ -97,6 +97,7 @@ from operator import itemgetter
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
+from . import ccore
 from .params import TABLES, ParameterError, make_params
 
 #: Every FMU in one interpreter shares one ``fmu_src`` package object, imported from the
@@ -105,8 +106,8 @@ from .params import TABLES, ParameterError, make_params
 #: failed with "No module named 'fmu_src.control'". Every golfrig FMU script imports this
 #: module first (``from fmu_src import fmi_glue`` sorts first), so it loads every fmu_src
 #: module any golfrig FMU uses. tests/test_build.py checks this list against the scripts.
-FMU_MODULES = ("control", "dynamics", "integrate", "kinematics", "params", "signals", "stops",
-               "tracking")
+FMU_MODULES = ("ccore", "control", "dynamics", "integrate", "kinematics", "params", "signals",
+               "stops", "tracking")
 for _name in FMU_MODULES:
     import_module(f"{__package__}.{_name}")
 del _name
@@ -242,11 +243,17 @@ class GlueSlave(Fmi2Slave):
     STATE_ATTRS : tuple[str, ...]
         Names of the extra instance attributes (beyond parameters, inputs, time and step
         count) that make up the FMU state.
+    USES_CCORE : bool
+        The FMU ships the compiled core (``build_fmus.CCORE_FMUS``): each instance loads
+        its own :class:`fmu_src.ccore.CCore` (``self._core``, None: the Python maths;
+        :meth:`_choose_core`, then :meth:`_use_core`) and logs which maths it runs at
+        exitInitializationMode.
     """
 
     OUTPUTS_DEPEND_ON_INPUTS: bool = True
     INITIAL_DEPENDENCIES: dict[str, tuple[str, ...]] = {}
     STATE_ATTRS: tuple[str, ...] = ()
+    USES_CCORE: bool = False
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -280,6 +287,10 @@ class GlueSlave(Fmi2Slave):
         # the C shim checks every call before the Python side sees it (see shim_in_front):
         # then the hot path (input setters, doStep) does not check again
         self._shim = shim_in_front(self.resources, type(self).__name__)
+        # the compiled core of this instance (own buffers; None: the Python maths)
+        self._core = self._core_note = self._core_key = None
+        if self.USES_CCORE:
+            self._choose_core()
 
     # ----------------------------------------------------------------- registration
     def register_parameters(self, table, prefix: str = "", fixed=()) -> None:
@@ -505,7 +516,27 @@ class GlueSlave(Fmi2Slave):
             self._error(f"setupExperiment: start time = {start_time!r} s is not finite "
                         f"(allowed range (-inf, inf) s); kept {self._time!r} s")
 
+    def _choose_core(self) -> None:
+        """Load this instance's compiled core (:func:`fmu_src.ccore.open_core`): the library
+        in this FMU's resources, unless ``$GOLFRIG_CCORE`` is ``off`` (the Python maths,
+        the tests' oracle) or names another library; None (the Python maths) when none
+        loads. Asked at instantiate and again at every exitInitializationMode, where a run
+        starts: the C shim parks a freed instance reset (a new Python object, made at the
+        *previous* run's free) and hands it to the next instantiate, so the environment
+        is read where a run starts. The same choice as before keeps the loaded core."""
+        key = (ccore.forced_off(), ccore.default_path(self.resources))
+        if key != self._core_key:
+            self._core, self._core_note = ccore.open_core(resources=self.resources)
+            self._core_key = key
+            self._use_core(self._core)
+
+    def _use_core(self, core) -> None:
+        """Subclass hook: bind the maths to ``core`` (a :class:`fmu_src.ccore.CCore`) or,
+        for None, to the Python functions."""
+
     def exit_initialization_mode(self):
+        if self.USES_CCORE:
+            self._choose_core()
         try:
             self._initialize()
         except Exception as exc:
@@ -518,6 +549,8 @@ class GlueSlave(Fmi2Slave):
                         f"computed: {self._out_error}")
             return
         self._initialized = True
+        if self._core_note:  # which maths this instance runs (status OK: logging on only)
+            self.log(f"maths: {self._core_note}".replace("%", "%%"), Fmi2Status.ok, "logAll")
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal.

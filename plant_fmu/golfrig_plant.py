@@ -1,11 +1,18 @@
 """Plant FMU of golfrig: the two-link golf robot with joint stops and saturating motors.
 
 Inputs are the motor torque commands, held over each communication step (zero-order hold);
-``do_step`` saturates them (:func:`fmu_src.dynamics.saturate`) and advances the state with
-:func:`fmu_src.integrate.rk4` on ``substeps(h, h_int_max)`` substeps. The outputs depend on
-the state only (no direct feedthrough): the joint state, the stop torque of eq. (2), the
-club-head speed and the torques actually applied in the last step. Checks, logging and the
-FMU state are in :mod:`fmu_src.fmi_glue`. Built by ``build_fmus.py``.
+``do_step`` is :func:`fmu_src.integrate.plant_step`: it saturates them and advances the
+state on ``substeps(h, h_int_max)`` RK4 substeps. The outputs depend on the state only (no
+direct feedthrough): :func:`fmu_src.integrate.plant_outputs` (the joint state, the stop
+torque of eq. (2), the club-head speed) and the torques actually applied in the last step.
+Checks, logging and the FMU state are in :mod:`fmu_src.fmi_glue`. Built by
+``build_fmus.py``.
+
+The step runs compiled when the FMU ships the compiled core and it loads (issue 13:
+:mod:`fmu_src.ccore`, C generated from the same functions; one per instance, chosen at
+instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
+Python functions. Both give the same state bit for bit. The outputs are computed in Python
+either way: that function is cheaper than a ctypes call into it.
 
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
@@ -24,22 +31,16 @@ controller's law is singular); a step whose new state is beyond the physical bou
 import math
 
 from fmu_src import fmi_glue
-from fmu_src.dynamics import (
-    DTHETA_MAX,
-    TAU_ST_MAX,
-    lagged_rk4,
-    physical_bound_violation,
-    quantise,
-    saturate,
-)
-from fmu_src.integrate import rk4, substeps
-from fmu_src.kinematics import club_head, pseudo_length_sq
+from fmu_src.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation
+from fmu_src.integrate import plant_outputs, plant_step, substeps
+from fmu_src.kinematics import pseudo_length_sq
 from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
 from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
 from fmu_src.stops import stop_torque
 
 _START = ("theta1_0", "theta2_0", "dtheta1_0", "dtheta2_0")
-#: the order of the tuple _compute_outputs returns (checked against PLANT_OUTPUTS below)
+#: the order of the tuple _compute_outputs returns: plant_outputs's, then the applied
+#: torques and the saturation flag (checked against PLANT_OUTPUTS below)
 _OUTPUT_ORDER = ("theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head", "v_head_x",
                  "tau1_applied", "tau2_applied", "saturated")
 if tuple(s.name for s in PLANT_OUTPUTS) != _OUTPUT_ORDER:
@@ -65,6 +66,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         "tau1_applied": (), "tau2_applied": (), "saturated": (),
     }
     STATE_ATTRS = ("_x", "_applied", "_lag")
+    USES_CCORE = True
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -76,7 +78,11 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._x = None                    # (theta1, theta2, dtheta1, dtheta2) once initialized
         self._applied = (0.0, 0.0, False)  # torques applied in the last step, saturated flag
         self._lag = (0.0, 0.0)            # lagged motor torques [N.m] (motor_lag > 0)
-        self._stop = (None, None, 0.0)     # (state, params, its stop torque) of the last step
+        self._post = (None, None, None)    # (state, params, plant_outputs) of the last step
+
+    def _use_core(self, core):
+        # the step function of this instance: the compiled core's, or the Python
+        self._plant_step = core.plant_step if core is not None else plant_step
 
     def _initialize(self):
         p = self.params(PlantParams)
@@ -110,23 +116,25 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             plan = self._cache["step"] = (step_size, p, n)
         _, p, n = plan
         values = self._values
-        tau1, tau2, sat = saturate(values["tau1"], values["tau2"], p)
-        lag = self._lag
-        if p.motor_lag > 0.0:  # the lagged motors; the applied torques are the step's means
-            x, lag, (tau1, tau2) = lagged_rk4(self._x, lag, tau1, tau2, p, step_size, n)
-        else:
-            x = rk4(self._x, tau1, tau2, p, step_size, n)
+        x, lag, applied = self._plant_step(self._x, self._lag, values["tau1"], values["tau2"],
+                                           p, step_size, n)
         th1, th2, dth1, dth2 = x
-        tau_st = stop_torque(th2, dth2, p)
-        if not (abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX  # false for NaN too
-                and abs(tau_st) <= TAU_ST_MAX and math.isfinite(th1 + th2)):
+        out = None  # the outputs of the new state, with its stop torque (checked here)
+        ok = abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX and math.isfinite(th1 + th2)
+        if ok:  # (false for NaN too)
+            try:
+                out = plant_outputs(x, p)
+            except Exception:  # noqa: BLE001 - reported where the outputs are read
+                pass
+        tau_st = out[4] if out is not None else stop_torque(th2, dth2, p)
+        if not (ok and abs(tau_st) <= TAU_ST_MAX):
             self.check_finite(_STATE, x, _STATE_UNITS)
             raise ValueError(f"the step from theta2 = {self._x[1]!r} rad, dtheta2 = "
                              f"{self._x[3]!r} rad/s left the physical bounds: "
                              f"{physical_bound_violation(x, tau_st)}; the step was not "
                              f"committed")
-        self._x, self._applied, self._lag = x, (tau1, tau2, sat), lag
-        self._stop = (x, p, tau_st)  # the outputs' tau_st of this state with these parameters
+        self._x, self._applied, self._lag = x, applied, lag
+        self._post = (x, p, out)  # the outputs of this state with these parameters
 
     def _check_state_attrs(self, attrs):
         x, applied = attrs["_x"], attrs["_applied"]
@@ -148,14 +156,9 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         p = plan[1] if plan is not None else self.params(PlantParams)  # parameter is set
         x = self._x if self._x is not None else tuple(
             getattr(self.params(PlantSetup), n) for n in _START)
-        th1, th2, dth1, dth2 = x
-        state, sp, tau_st = self._stop
-        if state is not x or sp is not p:  # a restored or initial state, or a parameter set
-            # since the step (the glue rebuilds the parameter set then)
-            tau_st = stop_torque(th2, dth2, p)
-        _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
-        m1, m2 = th1, th2
-        if p.encoder_counts > 0.0:  # the encoders' reading of the angles (state untouched)
-            m1, m2 = quantise(th1, p.encoder_counts), quantise(th2, p.encoder_counts)
+        state, sp, out = self._post
+        if state is not x or sp is not p or out is None:  # a restored or initial state, or
+            # a parameter set since the step (the glue rebuilds the parameter set then)
+            out = plant_outputs(x, p)
         # a tuple in PLANT_OUTPUTS order (no mapping built per step)
-        return (m1, m2, dth1, dth2, tau_st, math.hypot(vx, vy), vx) + self._applied
+        return out + self._applied

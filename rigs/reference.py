@@ -11,15 +11,27 @@ Two references (docs/style.md practice 8):
   (theta crossing 0): the gap to it is the coupling error of the macro step.
 
 Both return a :mod:`rigs.results` structured array.
+
+:func:`simulate_sampled` runs the control law and the plant step on the compiled core
+(:mod:`fmu_src.ccore`, C generated from the same functions) when one is available
+(:func:`compiled_core`), else on the Python functions; the rows are the same bit for bit
+(``tests/test_ccore_swing.py``). ``GOLFRIG_CCORE=off`` forces the Python functions.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
+import os
+import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from fmu_src import ccore as _ccore
 from fmu_src.control import ControlOutput, control_law, polynomial
 from fmu_src.dynamics import rhs, saturate
 from fmu_src.integrate import rk4, substeps
@@ -55,13 +67,70 @@ def record(t, x, out, t1, t2, pp) -> tuple:
             math.hypot(vx, vy), vx)
 
 
+#: the sources the compiled core is made from (a change of any makes a new library)
+_ROOT = Path(__file__).resolve().parents[1]
+_CORE_SOURCES = ("native/codegen.py", "native/golfrig_ccore.c", "native/native_fmu.py",
+                 "native/build_native.py")
+
+
+def _core_key() -> str:
+    """SHA-256 over the compiled core's sources: every ``fmu_src`` module and the
+    generator, its C API and its compiler flags."""
+    digest = hashlib.sha256()
+    files = sorted((_ROOT / "fmu_src").glob("*.py")) + [_ROOT / f for f in _CORE_SOURCES]
+    for f in files:
+        digest.update(f.relative_to(_ROOT).as_posix().encode() + b"\0" + f.read_bytes())
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=4)
+def _core_library(env: str) -> tuple[str | None, str]:
+    """``(library path or None, why)`` for ``$GOLFRIG_CCORE`` = ``env`` (cached per
+    process: a path string, nothing mutable). Unset: the library built from this tree's
+    sources into ``<tmp>/golfrig_ccore_<uid>/<key>/`` by ``native/`` (once per machine and
+    source version, written atomically: processes may race), when a C compiler is there."""
+    if env.strip().lower() == _ccore.OFF:
+        return None, f"the Python maths ({_ccore.ENV}={_ccore.OFF})"
+    if env.strip():
+        return env.strip(), f"the compiled core {env.strip()} (${_ccore.ENV})"
+    if not sys.platform.startswith("linux"):
+        return None, f"the Python maths (no compiled core built on {sys.platform})"
+    try:
+        key = _core_key()
+        uid = os.getuid() if hasattr(os, "getuid") else 0
+        lib = (Path(tempfile.gettempdir()) / f"golfrig_ccore_{uid}" / key[:20]
+               / _ccore.library_name())
+        if not lib.is_file():
+            from native.native_fmu import build_ccore
+
+            from .atomic import atomic_path
+
+            with atomic_path(lib) as tmp:
+                build_ccore(tmp)
+        return str(lib), f"the compiled core {lib}"
+    except Exception as exc:  # noqa: BLE001 - no compiler, no native/: the Python maths
+        return None, f"the Python maths (no compiled core: {type(exc).__name__}: {exc})"
+
+
+def compiled_core():
+    """``(CCore or None, what was chosen and why)``: a new :class:`fmu_src.ccore.CCore`
+    (its own buffers: one per run, so runs in threads share nothing) on the library of
+    ``$GOLFRIG_CCORE`` (``off``: None, the Python functions) or, unset, the one built from
+    this tree's sources (see :func:`_core_library`); None when none loads."""
+    path, why = _core_library(os.environ.get(_ccore.ENV, ""))
+    if path is None:
+        return None, why
+    core, note = _ccore.open_core(path)
+    return core, (why if core is not None else note)
+
+
 def start_state(setup):
     """Initial state (theta1, theta2, dtheta1, dtheta2) of a :class:`PlantSetup`."""
     return (setup.theta1_0, setup.theta2_0, setup.dtheta1_0, setup.dtheta2_0)
 
 
 def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant=None,
-                     progress=None, stop=None) -> np.ndarray:
+                     progress=None, stop=None, core="auto") -> np.ndarray:
     """Sampled monolithic reference with the co-simulation's timing.
 
     Parameters
@@ -80,6 +149,11 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
                                    there, with that row the last (e.g. the planner, once
                                    the impact it looks for is in the table). The rows are
                                    those of the full run, bit for bit.
+    core : "auto", None or CCore   the law and the plant step on the compiled core:
+                                   ``"auto"`` (default) :func:`compiled_core` if it loads,
+                                   None the Python functions, or a
+                                   :class:`fmu_src.ccore.CCore` (used by one run at a
+                                   time). The same rows bit for bit either way.
 
     Raises
     ------
@@ -90,7 +164,14 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     it calls once, unpacks the law's result instead of reading its fields by name, checks
     finiteness with one sum, and builds the table with one float conversion of all rows;
     each row is the same tuple :func:`record` makes, so the result is the same bit for bit.
+    On the compiled core the law and the saturated RK4 step are C (``plant_step`` with
+    the true plant's motor lag off: the reference steps the ideal motors, as in Python);
+    the row's stop torque, stop energy and head speed stay Python (cheaper than a call).
     """
+    if isinstance(core, str):
+        if core != "auto":
+            raise ValueError(f"core = {core!r}: 'auto', None or a CCore")
+        core = compiled_core()[0]
     pp = pm if plant is None else plant
     n_steps = step_count(t0, t_end, h)
     nsub = substeps(h, setup.h_int_max)
@@ -100,6 +181,11 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     append = rows.append
     law, sat, step, head, st_torque, st_energy = (control_law, saturate, rk4, club_head,
                                                   stop_torque, stop_energy)
+    cstep = None
+    if core is not None:  # the same functions, compiled
+        law, cstep = core.control_values, core.plant_step
+        p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
+        no_lag = (0.0, 0.0)
     hypot, isfinite = math.hypot, math.isfinite
     prev = None  # the controller's state: its last command and the step since (fix 5)
     for k in range(n_steps + 1):
@@ -117,7 +203,10 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
         if k == n_steps or (stop is not None and stop(row)):
             break
         try:
-            x = step(x, t1, t2, pp, h, nsub)
+            if cstep is None:
+                x = step(x, t1, t2, pp, h, nsub)
+            else:  # saturates the commands as sat() did, then the same RK4
+                x = cstep(x, no_lag, tau1, tau2, p_step, h, nsub)[0]
         except (ValueError, OverflowError) as exc:  # an RK4 stage left the finite floats
             raise SimulationError(f"state diverged in the step from t = {t:.6g} s: {exc}",
                                   to_array(rows)) from exc
