@@ -7,9 +7,13 @@ loaded machine the wall time includes the time other jobs had the core, the CPU 
 only the time this one ran (the real-time factor a free core would give):
 
 * **co-simulation**: ``rigs.master.cosimulate`` on golfrig's two FMUs (the 6 s planned
-  swing, E_margin fixed, h = 1 ms): µs per macro step of the stepping loop, the real-time
-  factor (simulated time / wall time of the whole ``cosimulate`` call, setup included) and
-  the setup cost per swing (load, instantiate, parameters, initialization, result table);
+  swing, E_margin fixed, h = 1 ms), once on the compiled core the FMUs ship and once with
+  ``GOLFRIG_CCORE=off`` (the Python maths), interleaved: µs per macro step of the
+  stepping loop, the real-time factor (simulated time / wall time of the whole
+  ``cosimulate`` call, setup included), the setup cost per swing (load, instantiate,
+  parameters, initialization, result table), and the largest difference between the two
+  tables (each FMU's log line says which maths it ran; the run stops if it is not the one
+  asked for);
 * **baseline** (``--baseline DIR``, e.g. an export of main): the same swing with that
   tree's code and FMUs, in a helper process driven round by round, and whether its
   results equal ours (impact speed and finish to 1e-12, every column of the table);
@@ -19,21 +23,25 @@ only the time this one ran (the real-time factor a free core would give):
   the way the master's lean loop makes them (library symbols without ctypes argtypes,
   straight into preallocated rows); for comparison the same calls through the ctypes
   functions fmpy bound (with argtypes) and through fmpy's public ``FMU2Slave`` methods;
-* **maths alone**: the control law and the plant's RK4 step (plus saturation, stop torque
-  and head speed) of ``fmu_src`` called in a plain Python loop, no FMI; the same with the
-  compiled core (``fmu_src/ccore.py``, issue 13 item 2) when it exists and loads, else
-  "n/a" and why;
+* **maths alone**: the FMUs' per-step maths called in a plain Python loop, no FMI: the
+  control law (``fmu_src.control.control_law``) and the plant step
+  (``fmu_src.integrate.plant_step`` + ``plant_outputs``); the same with the compiled core
+  (``fmu_src/ccore.py``: ``control_values`` and ``plant_step`` through ctypes, the outputs
+  in Python as in the plant FMU), else "n/a" and why;
 * **FMU classes in-process**: the master's 8 calls per step as Python method calls on
   golfrig's two FMU classes in this process (thin path), no FMI library: the FMUs' Python
-  side (glue + maths) without pythonfmu's C++, the shim and ctypes;
+  side (glue + maths) without pythonfmu's C++, the shim and ctypes; Python maths and
+  compiled core;
 * **planner inner simulation**: one 2.5 s run of the sampled reference
-  (:func:`rigs.reference.simulate_sampled`), the unit the planner repeats 46-78 times;
+  (:func:`rigs.reference.simulate_sampled`), the unit the planner repeats ~66 times per
+  swing, on the Python functions and on the compiled core;
 * **campaign**: planned swings per second (planner included, no CSV or figures) with
-  :func:`rigs.throughput.run_many` on 1 and 2 processes, with the median plan and
-  co-simulation time per swing and the planner's reference runs.
+  :func:`rigs.throughput.run_many` on 1 and 2 processes (compiled core; the Python maths
+  on 2 processes for comparison), with the median plan and co-simulation time per swing
+  and the planner's reference runs.
 
-Targets (issue 13): real-time factor >= 40 (Python maths), co-simulation <= 2.5 x the raw
-floor, >= 8 planned swings/s on 2 processes.
+Targets (issue 13): real-time factor >= 40 (Python maths) and >= 80 (compiled core),
+co-simulation <= 2.5 x the raw floor, >= 8 planned swings/s on 2 processes.
 
 Usage: python benchmarks/benchmark_swing.py [--rounds 5] [--baseline DIR] [--swings 16]
 """
@@ -41,6 +49,7 @@ Usage: python benchmarks/benchmark_swing.py [--rounds 5] [--baseline DIR] [--swi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -247,46 +256,36 @@ def floor_public(p: _Empty, c: _Empty, n: int, h: float) -> float:
 
 # ---------------------------------------------------------------- the maths alone
 def compiled_core():
-    """``(module, None)`` for the compiled maths, or ``(None, why not)``: the module is
-    ``fmu_src.ccore`` (issue 13 item 2, built by another change) when it exists, loads and
-    offers ``control_law`` and ``rk4`` with the signatures of the Python ones."""
-    try:
-        from fmu_src import ccore
-    except ImportError as exc:
-        return None, f"n/a (no fmu_src/ccore.py: {exc})"
-    except Exception as exc:  # noqa: BLE001 - a broken core is reported, not fatal
-        return None, f"n/a (fmu_src/ccore.py does not load: {type(exc).__name__}: {exc})"
-    avail = getattr(ccore, "available", None)
-    try:
-        if callable(avail) and not avail():
-            return None, "n/a (fmu_src/ccore.py: its library is not available)"
-    except Exception as exc:  # noqa: BLE001
-        return None, f"n/a (fmu_src/ccore.py: {type(exc).__name__}: {exc})"
-    if not (callable(getattr(ccore, "control_law", None))
-            and callable(getattr(ccore, "rk4", None))):
-        return None, "n/a (fmu_src/ccore.py has no control_law and rk4)"
-    return ccore, None
+    """``(CCore, library path)`` of the compiled maths, or ``(None, why not)``: the core
+    :func:`rigs.reference.compiled_core` loads (built from this tree's sources, the same C
+    the FMUs ship; ``$GOLFRIG_CCORE`` overrides)."""
+    from rigs.reference import compiled_core as load
+    from rigs.reference import core_library
+
+    core, why = load()
+    if core is None:
+        return None, f"n/a ({why})"
+    return core, core_library()[0]
 
 
 def maths_alone(sc, n: int, h: float, core=None) -> dict:
-    """Wall times [s] of n steps of the FMUs' per-step maths in a plain loop, no FMI: the
-    control law alone, the plant step alone (saturate + RK4 + stop torque + head speed)
-    and both; ``core``: a module whose ``control_law``/``rk4`` replace the Python ones (the
-    compiled core), else fmu_src's Python."""
+    """Wall and CPU times [s] of n steps of the FMUs' per-step maths in a plain loop, no
+    FMI: the control law alone, the plant step alone (``plant_step`` + ``plant_outputs``)
+    and both; ``core``: a :class:`fmu_src.ccore.CCore` whose ``control_values`` and
+    ``plant_step`` replace the Python ones (the outputs stay Python, as in the plant
+    FMU), else fmu_src's Python."""
     from fmu_src import control, integrate
-    from fmu_src.dynamics import saturate
-    from fmu_src.kinematics import club_head
-    from fmu_src.stops import stop_torque
 
-    law = (core or control).control_law
-    rk4 = (core or integrate).rk4
+    law = core.control_values if core is not None else control.control_law
+    step = core.plant_step if core is not None else integrate.plant_step
+    outputs = integrate.plant_outputs
     pc, pm, st = sc.pc, sc.pm, sc.setup
-    poly = control.polynomial(pc, sc.model)
+    poly = (core or control).polynomial(pc, sc.model)
     m = integrate.substeps(h, st.h_int_max)
     x0 = (st.theta1_0, st.theta2_0, st.dtheta1_0, st.dtheta2_0)
 
     def swing(law_on=True, plant=True):
-        x = x0
+        x, lag = x0, (0.0, 0.0)
         tau1 = tau2 = 0.0
         prev = None
         for _ in range(n):
@@ -295,11 +294,8 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
                 tau1, tau2 = u[0], u[1]
                 prev = (tau1, tau2, h)
             if plant:
-                a1, a2, _ = saturate(tau1, tau2, pm)
-                x = rk4(x, a1, a2, pm, h, m)
-                stop_torque(x[1], x[3], pm)
-                _, _, vx, vy = club_head(*x, pm)
-                math.hypot(vx, vy)
+                x, lag, _ = step(x, lag, tau1, tau2, pm, h, m)
+                outputs(x, pm)
         return x
 
     swing()  # warm-up
@@ -311,11 +307,13 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
     return out
 
 
-def classes_in_process(sc, n: int, h: float):
+def classes_in_process(sc, n: int, h: float, lib=None):
     """Wall and CPU time of n steps of golfrig's two FMU classes called in this process,
     no FMI library between: the 8 calls the master makes per step, as Python method calls
     on instances set up as the shim in front leaves them (``_shim``: the thin path). This
-    is the FMUs' Python side (glue + maths) without pythonfmu's C++, the shim and ctypes."""
+    is the FMUs' Python side (glue + maths) without pythonfmu's C++, the shim and ctypes.
+    ``lib``: the compiled core's library (the instances load it as ``$GOLFRIG_CCORE``),
+    else the Python maths."""
     root = Path(__file__).resolve().parents[1]
     for sub in ("plant_fmu", "controller_fmu"):
         if str(root / sub) not in sys.path:
@@ -337,8 +335,19 @@ def classes_in_process(sc, n: int, h: float):
         s._shim = True  # as with the shim in front (it checked every call already)
         return s, vr
 
-    P, pv = make(GolfrigPlant, pp)
-    C, cv = make(GolfrigController, cp)
+    saved = os.environ.get("GOLFRIG_CCORE")
+    os.environ["GOLFRIG_CCORE"] = str(lib) if lib is not None else "off"
+    try:
+        P, pv = make(GolfrigPlant, pp)
+        C, cv = make(GolfrigController, cp)
+    finally:
+        if saved is None:
+            del os.environ["GOLFRIG_CCORE"]
+        else:
+            os.environ["GOLFRIG_CCORE"] = saved
+    if (P._core is None) != (lib is None) or (C._core is None) != (lib is None):
+        raise SystemExit(f"in-process classes: core {P._core_note} / {C._core_note}, "
+                         f"wanted {lib or 'the Python maths'}")
     yv = [pv[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head",
                           "v_head_x", "tau1_applied", "tau2_applied")]
     cx = [cv[x.name] for x in CONTROLLER_INPUTS]
@@ -359,15 +368,15 @@ def classes_in_process(sc, n: int, h: float):
     return since(t0)
 
 
-def reference_run(sc, t_end: float = 2.5) -> float:
-    """Wall time [s] of one planner inner simulation: the sampled reference
+def reference_run(sc, t_end: float = 2.5, core=None) -> float:
+    """Wall and CPU time [s] of one planner inner simulation: the sampled reference
     (:func:`rigs.reference.simulate_sampled`) of the planned swing to ``t_end`` (the
-    planner's impact-speed horizon)."""
+    planner's impact-speed horizon), on ``core`` (None: the Python functions)."""
     from rigs.reference import simulate_sampled
 
     pc = sc.pc._replace(mode=1.0)
     t0 = clock()
-    simulate_sampled(pc, sc.model, sc.setup, h=sc.h, t_end=t_end)
+    simulate_sampled(pc, sc.model, sc.setup, h=sc.h, t_end=t_end, core=core)
     return since(t0)
 
 
@@ -433,14 +442,37 @@ def compare(ours: np.ndarray, theirs: np.ndarray, theta_f: float, pm) -> dict:
 
 
 # ---------------------------------------------------------------- campaign
-def campaign(fmus, swings: int, processes: int) -> tuple[float, list]:
+def campaign(fmus, swings: int, processes: int, maths: str = "compiled") -> tuple[float, list]:
+    """Wall time [s] and results of ``swings`` planned swings with ``run_many`` on
+    ``processes`` processes; ``maths="python"`` runs them (planner and FMUs) with
+    ``GOLFRIG_CCORE=off`` (the workers inherit the environment)."""
     from rigs.throughput import run_many
 
     scs = [paper_scenario("planned", v_x=24.0 + 6.0 * i / max(swings - 1, 1))
            for i in range(swings)]
-    t0 = time.perf_counter()
-    res = run_many(scs, processes, plant_fmu=fmus["plant"], controller_fmu=fmus["controller"])
-    return time.perf_counter() - t0, res
+    with core_env(maths):
+        t0 = time.perf_counter()
+        res = run_many(scs, processes, plant_fmu=fmus["plant"],
+                       controller_fmu=fmus["controller"])
+        return time.perf_counter() - t0, res
+
+
+@contextlib.contextmanager
+def core_env(maths: str):
+    """``$GOLFRIG_CCORE`` for ``maths``: "compiled" (unset: the FMUs' own core, the
+    reference's built one) or "python" (``off``), restored afterwards."""
+    saved = os.environ.get("GOLFRIG_CCORE")
+    if maths == "python":
+        os.environ["GOLFRIG_CCORE"] = "off"
+    else:
+        os.environ.pop("GOLFRIG_CCORE", None)
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop("GOLFRIG_CCORE", None)
+        else:
+            os.environ["GOLFRIG_CCORE"] = saved
 
 
 def clock() -> tuple[float, float]:
@@ -478,28 +510,41 @@ def main(argv=None) -> int:
     sc.pc = sc.pc._replace(E_margin=1.011)  # fixed: the planner is timed in the campaign
     pp, cp = fmu_parameters(sc)
     ep, ec = build_empty(tmp)
-    core, core_why = compiled_core()
+    core, core_lib = compiled_core()  # core_lib: the library path, or why there is none
     base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
-    w = {k: [] for k in ("cosim", "loop", "setup", "base", "raw", "bound", "public", "both",
-                         "law", "plant", "c_both", "c_law", "c_plant", "ref", "classes")}
-    diffs = []
+    w = {k: [] for k in ("cosim", "loop", "setup", "p_cosim", "p_loop", "p_setup", "base",
+                         "raw", "bound", "public", "both", "law", "plant", "c_both", "c_law",
+                         "c_plant", "ref", "c_ref", "classes", "c_classes")}
+    diffs, core_diffs = [], []
+    want = {"compiled": "maths: the compiled core", "python": "maths: the Python maths"}
 
-    def swing():
-        t0 = clock()
-        r = cosimulate(fmus["plant"], fmus["controller"], t_end=a.t_end, h=a.h,
-                       plant_params=pp, controller_params=cp)
-        wall = since(t0)
+    def swing(maths="compiled"):
+        with core_env(maths):
+            t0 = clock()
+            r = cosimulate(fmus["plant"], fmus["controller"], t_end=a.t_end, h=a.h,
+                           plant_params=pp, controller_params=cp)
+            wall = since(t0)
         if r.error:
             raise SystemExit(f"co-simulation failed: {r.error}")
+        ran = [ln for ln in r.log if "maths: " in ln]
+        if len(ran) != 2 or not all(want[maths] in ln for ln in ran):
+            raise SystemExit(f"asked for the {maths} maths, the FMUs ran: {ran}")
         return r, wall
 
     swing()  # warm-up: unzip, first instantiation, imports
+    swing("python")
     for _ in range(a.rounds):
-        r, wall = swing()
-        w["cosim"].append(wall)
-        sec = getattr(r, "seconds", None) or {}
-        w["loop"].append((sec.get("loop", wall[0]), math.nan))  # wall only
-        w["setup"].append((sec.get("setup", math.nan), math.nan))
+        for maths, pre in (("compiled", ""), ("python", "p_")):
+            r, wall = swing(maths)
+            w[pre + "cosim"].append(wall)
+            sec = getattr(r, "seconds", None) or {}
+            w[pre + "loop"].append((sec.get("loop", wall[0]), math.nan))  # wall only
+            w[pre + "setup"].append((sec.get("setup", math.nan), math.nan))
+            if maths == "compiled":
+                fast = r.data
+            else:
+                core_diffs.append(max(float(np.max(np.abs(fast[k] - r.data[k])))
+                                      for k in fast.dtype.names))
         if base is not None:
             b = base.run()
             w["base"].append((b["wall"], b.get("cpu", math.nan)))
@@ -512,11 +557,13 @@ def main(argv=None) -> int:
         c.close()
         for k, v in maths_alone(sc, n, a.h).items():
             w[k].append(v)
+        w["ref"].append(reference_run(sc))
+        w["classes"].append(classes_in_process(sc, n, a.h))
         if core is not None:
             for k, v in maths_alone(sc, n, a.h, core).items():
                 w["c_" + k].append(v)
-        w["ref"].append(reference_run(sc))
-        w["classes"].append(classes_in_process(sc, n, a.h))
+            w["c_ref"].append(reference_run(sc, core=core))
+            w["c_classes"].append(classes_in_process(sc, n, a.h, core_lib))
     if base is not None:
         base.close()
     m = {k: med([x[0] for x in v]) for k, v in w.items()}  # wall
@@ -528,64 +575,89 @@ def main(argv=None) -> int:
     print(f"macro step {a.h * 1e3:g} ms, {n} steps, {a.t_end:g} s simulated; medians of "
           f"{a.rounds} interleaved rounds")
     print(f"{'configuration':58s} {'us/step':>8s} {'RTF':>7s} {'CPU us':>8s} {'CPU RTF':>8s}")
-    rows = [("co-simulation, whole cosimulate() call", "cosim"),
-            ("co-simulation, stepping loop only", "loop")]
+    rows = [("co-simulation, compiled core: whole cosimulate() call", "cosim"),
+            ("co-simulation, compiled core: stepping loop only", "loop"),
+            ("co-simulation, Python maths: whole cosimulate() call", "p_cosim"),
+            ("co-simulation, Python maths: stepping loop only", "p_loop")]
     if base is not None:
         rows.append((f"baseline {a.baseline}: whole cosimulate() call", "base"))
     rows += [("floor: 2 empty pythonfmu FMUs, raw calls as the master", "raw"),
              ("2 empty FMUs, raw calls through fmpy's bound functions", "bound"),
              ("2 empty FMUs, fmpy public API", "public"),
-             ("FMU classes in-process, no FMI: glue + Python maths", "classes"),
-             ("maths alone, Python: control law + plant step", "both"),
+             ("FMU classes in-process, no FMI: glue + Python maths", "classes")]
+    if core is not None:
+        rows.append(("FMU classes in-process, no FMI: glue + compiled core", "c_classes"))
+    rows += [("maths alone, Python: control law + plant step", "both"),
              ("  control law alone", "law"),
-             ("  plant step alone (saturate, RK4, stop torque, head)", "plant")]
+             ("  plant step alone (plant_step + plant_outputs)", "plant")]
     if core is not None:
         rows += [("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
-                 ("  control law alone", "c_law"), ("  plant step alone", "c_plant")]
+                 ("  control law alone", "c_law"),
+                 ("  plant step alone (outputs in Python, as the FMU)", "c_plant")]
     for label, key in rows:
         x, c = m[key], mc[key]
         cpu = f"{us(c):8.1f} {a.t_end / c:8.1f}" if math.isfinite(c) else f"{'-':>8s} {'-':>8s}"
         print(f"{label:58s} {us(x):8.1f} {a.t_end / x:7.1f} {cpu}")
     if core is None:
-        print(f"{'maths alone, compiled':58s} {core_why}")
-    print(f"setup per swing (load, instantiate, parameters, init): {1e3 * m['setup']:.2f} ms")
-    print(f"ratio co-simulation loop / raw floor = {m['loop'] / m['raw']:.2f} (target <= 2.5);"
-          f" whole call / raw floor = {m['cosim'] / m['raw']:.2f} (CPU time: "
-          f"{mc['cosim'] / mc['raw']:.2f}); loop / floor through fmpy's bound functions = "
-          f"{m['loop'] / m['bound']:.2f}")
-    print(f"whole call minus floor minus Python maths = "
-          f"{us(m['cosim'] - m['raw'] - m['both']):.1f} us/step (CPU time: "
-          f"{us(mc['cosim'] - mc['raw'] - mc['both']):.1f}): golfrig's glue, the shim, the "
-          f"master's bookkeeping")
+        print(f"{'maths alone, compiled':58s} {core_lib}")
+    else:
+        print(f"compiled core: {core_lib}")
+    print(f"setup per swing (load, instantiate, parameters, init): compiled core "
+          f"{1e3 * m['setup']:.2f} ms, Python maths {1e3 * m['p_setup']:.2f} ms")
+    for label, pre in (("compiled core", ""), ("Python maths", "p_")):
+        print(f"{label}: ratio co-simulation loop / raw floor = "
+              f"{m[pre + 'loop'] / m['raw']:.2f} (target <= 2.5); whole call / raw floor = "
+              f"{m[pre + 'cosim'] / m['raw']:.2f} (CPU time: "
+              f"{mc[pre + 'cosim'] / mc['raw']:.2f}); real-time factor of the whole call = "
+              f"{a.t_end / m[pre + 'cosim']:.1f} (CPU time: "
+              f"{a.t_end / mc[pre + 'cosim']:.1f}; target >= "
+              f"{80 if pre == '' else 40})")
+    print(f"compiled core / Python maths, whole call: {m['cosim'] / m['p_cosim']:.2f} "
+          f"(CPU time: {mc['cosim'] / mc['p_cosim']:.2f}); stepping loop: "
+          f"{m['loop'] / m['p_loop']:.2f}; largest table difference over the rounds: "
+          f"{max(core_diffs):.3g}")
+    print(f"Python maths: whole call minus floor minus maths alone = "
+          f"{us(m['p_cosim'] - m['raw'] - m['both']):.1f} us/step (CPU time: "
+          f"{us(mc['p_cosim'] - mc['raw'] - mc['both']):.1f}): golfrig's glue, the shim, "
+          f"the master's bookkeeping")
     print(f"of that: the FMUs' Python side beyond the maths (in-process classes minus maths "
           f"alone) {us(m['classes'] - m['both']):.1f} us/step (CPU "
           f"{us(mc['classes'] - mc['both']):.1f});"
           f" FMI (pythonfmu's C++, the shim, ctypes, the master) beyond the floor "
-          f"{us(m['cosim'] - m['classes'] - m['raw']):.1f} us/step (CPU "
-          f"{us(mc['cosim'] - mc['classes'] - mc['raw']):.1f})")
-    print(f"real-time factor of the whole call = {a.t_end / m['cosim']:.1f} (target >= 40; "
-          f"CPU time: {a.t_end / mc['cosim']:.1f})")
-    print(f"planner inner simulation (sampled reference, 2.5 s): {1e3 * m['ref']:.1f} ms "
-          f"(CPU {1e3 * mc['ref']:.1f} ms) = {1e6 * m['ref'] / round(2.5 / a.h):.1f} us/step")
+          f"{us(m['p_cosim'] - m['classes'] - m['raw']):.1f} us/step (CPU "
+          f"{us(mc['p_cosim'] - mc['classes'] - mc['raw']):.1f})")
+    if core is not None:
+        print(f"compiled core: whole call minus floor minus maths alone = "
+              f"{us(m['cosim'] - m['raw'] - m['c_both']):.1f} us/step (CPU time: "
+              f"{us(mc['cosim'] - mc['raw'] - mc['c_both']):.1f})")
+    print(f"planner inner simulation (sampled reference, 2.5 s), Python: "
+          f"{1e3 * m['ref']:.1f} ms (CPU {1e3 * mc['ref']:.1f} ms) = "
+          f"{1e6 * m['ref'] / round(2.5 / a.h):.1f} us/step")
+    if core is not None:
+        print(f"planner inner simulation, compiled core: {1e3 * m['c_ref']:.1f} ms (CPU "
+              f"{1e3 * mc['c_ref']:.1f} ms) = {1e6 * m['c_ref'] / round(2.5 / a.h):.1f} "
+              f"us/step; compiled / Python = {m['c_ref'] / m['ref']:.2f} (CPU "
+              f"{mc['c_ref'] / mc['ref']:.2f})")
     if base is not None:
-        print(f"speed-up against the baseline (whole call) = {m['base'] / m['cosim']:.2f} "
-              f"(CPU time: {mc['base'] / mc['cosim']:.2f})")
+        print(f"speed-up against the baseline (whole call) = {m['base'] / m['p_cosim']:.2f} "
+              f"Python maths, {m['base'] / m['cosim']:.2f} compiled core (CPU time: "
+              f"{mc['base'] / mc['p_cosim']:.2f}, {mc['base'] / mc['cosim']:.2f})")
         worst = {k: max(d[k] for d in diffs) for k in diffs[0] if k != "same_rows"}
-        print(f"results against the baseline (largest over rounds): impact speed "
-              f"{worst['d_impact']:.3g} m/s, v_x {worst['d_vx']:.3g} m/s, finish theta "
+        print(f"results (Python maths) against the baseline (largest over rounds): impact "
+              f"speed {worst['d_impact']:.3g} m/s, v_x {worst['d_vx']:.3g} m/s, finish theta "
               f"{worst['d_finish']:.3g} rad, any table "
               f"entry {worst['d_table']:.3g}; same row count: "
               f"{all(d['same_rows'] for d in diffs)}")
     if a.swings > 0:
-        for procs in (1, 2):
-            wall, res = campaign(fmus, a.swings, procs)
+        for procs, maths in ((1, "compiled"), (2, "compiled"), (2, "python")):
+            wall, res = campaign(fmus, a.swings, procs, maths)
             bad = [x for x in res if x["error"] or not x["plan"].get("converged")]
             per = med([x["seconds_plan"] for x in res]), med([x["seconds_cosim"] for x in res])
             runs = med([x["plan"].get("iterations", math.nan) for x in res])
-            print(f"campaign, {procs} process(es): {a.swings} planned swings in {wall:.2f} s = "
-                  f"{a.swings / wall:.2f} swings/s (target >= 8 on 2); per swing (median): "
-                  f"plan {1e3 * per[0]:.0f} ms ({runs:.0f} reference runs), co-simulation "
-                  f"{1e3 * per[1]:.0f} ms; failed or unconverged: {len(bad)}")
+            print(f"campaign, {procs} process(es), {maths} maths: {a.swings} planned swings "
+                  f"in {wall:.2f} s = {a.swings / wall:.2f} swings/s (target >= 8 on 2); per "
+                  f"swing (median): plan {1e3 * per[0]:.0f} ms ({runs:.0f} reference runs), "
+                  f"co-simulation {1e3 * per[1]:.0f} ms; failed or unconverged: {len(bad)}")
     print(f"load after: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
           f"{os.getloadavg()[2]:.2f}")
     return 0

@@ -83,6 +83,11 @@ def _core_key() -> str:
     return digest.hexdigest()
 
 
+def core_library() -> tuple[str | None, str]:
+    """``(library path or None, why)``: the compiled core :func:`compiled_core` loads."""
+    return _core_library(os.environ.get(_ccore.ENV, ""))
+
+
 @functools.lru_cache(maxsize=4)
 def _core_library(env: str) -> tuple[str | None, str]:
     """``(library path or None, why)`` for ``$GOLFRIG_CCORE`` = ``env`` (cached per
@@ -117,7 +122,7 @@ def compiled_core():
     (its own buffers: one per run, so runs in threads share nothing) on the library of
     ``$GOLFRIG_CCORE`` (``off``: None, the Python functions) or, unset, the one built from
     this tree's sources (see :func:`_core_library`); None when none loads."""
-    path, why = _core_library(os.environ.get(_ccore.ENV, ""))
+    path, why = core_library()
     if path is None:
         return None, why
     core, note = _ccore.open_core(path)
