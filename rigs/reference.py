@@ -25,7 +25,6 @@ import hashlib
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -92,8 +91,9 @@ def core_library() -> tuple[str | None, str]:
 def _core_library(env: str) -> tuple[str | None, str]:
     """``(library path or None, why)`` for ``$GOLFRIG_CCORE`` = ``env`` (cached per
     process: a path string, nothing mutable). Unset: the library built from this tree's
-    sources into ``<tmp>/golfrig_ccore_<uid>/<key>/`` by ``native/`` (once per machine and
-    source version, written atomically: processes may race), when a C compiler is there."""
+    sources into ``build/ccore/<key>/`` of the project by ``native/`` (once per source
+    version, written atomically: processes may race), when a C compiler is there. Not in
+    the temp dir: a run leaves no ``golfrig_*`` folder there."""
     if env.strip().lower() == _ccore.OFF:
         return None, f"the Python maths ({_ccore.ENV}={_ccore.OFF})"
     if env.strip():
@@ -101,10 +101,7 @@ def _core_library(env: str) -> tuple[str | None, str]:
     if not sys.platform.startswith("linux"):
         return None, f"the Python maths (no compiled core built on {sys.platform})"
     try:
-        key = _core_key()
-        uid = os.getuid() if hasattr(os, "getuid") else 0
-        lib = (Path(tempfile.gettempdir()) / f"golfrig_ccore_{uid}" / key[:20]
-               / _ccore.library_name())
+        lib = _ROOT / "build" / "ccore" / _core_key()[:20] / _ccore.library_name()
         if not lib.is_file():
             from native.native_fmu import build_ccore
 
