@@ -6,11 +6,19 @@ equations stays the Python here) and built by ``build_fmus.py`` into each python
 :func:`load` returns a :class:`CCore` or ``None`` when no library fits (other platform,
 not built, an ABI or table mismatch): callers then keep the pure-Python path, which is
 also the oracle of the tests (``tests/test_codegen.py``: agreement to 1e-12, bit for bit in
-practice).
+practice). :func:`open_core` also says what it chose and why (the FMUs log it).
+
+``$GOLFRIG_CCORE``: unset, the library of the FMU instance (``resources/golfrig_ccore/``);
+``off``, no compiled core (the Python maths: the oracle, e.g. ``GOLFRIG_CCORE=off golfrig
+swing``); any other value, the path of a library to load instead. Users: the plant and
+controller FMUs (:mod:`fmu_src.fmi_glue`, ``USES_CCORE``) and the sampled reference
+(:func:`rigs.reference.simulate_sampled`).
 
 Every method returns what the Python function returns, with the same types, and raises
 what it raises (the same exception class and message: ``SingularPostureError``,
-``ModelError``, ``ZeroDivisionError``, ...). A :class:`CCore` holds its own buffers and
+``ModelError``, ``ZeroDivisionError``, ...), except ``plant_outputs``, whose ``v_head``
+may differ by an ulp (C's ``hypot``; the FMUs compute the outputs in Python). A
+:class:`CCore` holds its own buffers and
 a one-entry memo of the last parameter tuples packed (namedtuples are immutable, so
 identity is enough): make one per FMU instance; nothing here is shared between instances.
 
