@@ -8,10 +8,11 @@
  *   golfrig_model.h    this FMU's variable table (from its modelDescription.xml) and how
  *                      each variable binds to the generated parameter structs, inputs and
  *                      outputs; GR_IS_PLANT selects the plant or the controller
- *   golfrig_vars.h, golfrig_checks.h
- *                      the variable-table type, logging and the per-call checks, shared with
- *                      the loader shim of the pythonfmu FMUs (golfrig_shim.c), so a bad call
- *                      gets the same fmi2Error and message from both builds
+ *   golfrig_vars.h, golfrig_checks.h, golfrig_fmi_common.h
+ *                      the variable-table type, logging, the per-call checks and the FMI
+ *                      functions both layers answer alike, shared with the loader shim of the
+ *                      pythonfmu FMUs (golfrig_shim.c), so a bad call gets the same fmi2Error
+ *                      and message from both builds
  *   this file          the FMI functions: state machine, value access, doStep, FMU state.
  *
  * Behaviour (the same as the shimmed pythonfmu FMUs, fmu_src/fmi_glue.py + golfrig_shim.c):
@@ -87,6 +88,7 @@ typedef struct gr_inst {
 } gr_inst;
 
 #include "golfrig_checks.h"
+#include "golfrig_fmi_common.h"
 
 typedef struct {
     uint32_t magic;
@@ -257,31 +259,6 @@ static int gr_outputs(gr_inst *g) {
     return 0;
 }
 
-/* ---------------------------------------------------------------- FMI: inquiry, logging */
-
-GR_EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
-GR_EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
-
-GR_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn,
-                                         size_t nCategories, const fmi2String categories[]) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2SetDebugLogging", ST_ANY_LIVE)) return fmi2Error;
-    if (nCategories > 0 && categories == NULL)
-        return gr_error(g, "fmi2SetDebugLogging: categories is NULL with nCategories = %lu",
-                        (unsigned long)nCategories);
-    if (nCategories > GR_MAX_CATEGORIES)
-        return gr_error(g, "fmi2SetDebugLogging: nCategories = %lu, at most %d are supported",
-                        (unsigned long)nCategories, GR_MAX_CATEGORIES);
-    for (size_t i = 0; i < nCategories; i++)
-        if (categories[i] == NULL)
-            return gr_error(g, "fmi2SetDebugLogging: categories[%lu] is NULL", (unsigned long)i);
-    g->logging_on = loggingOn ? fmi2True : fmi2False;
-    g->ncategories = nCategories;
-    for (size_t i = 0; i < nCategories; i++)
-        snprintf(g->categories[i], sizeof g->categories[i], "%s", categories[i]);
-    return fmi2OK;
-}
-
 /* ---------------------------------------------------------------- FMI: life cycle */
 
 GR_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
@@ -290,20 +267,7 @@ GR_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuTyp
                                         fmi2Boolean visible, fmi2Boolean loggingOn) {
     const char *name = instanceName ? instanceName : GR_MODEL_IDENTIFIER;
     (void)fmuResourceLocation, (void)visible;
-    if (functions == NULL) {
-        gr_cb_error(NULL, name, "fmi2Instantiate: the callback functions are NULL");
-        return NULL;
-    }
-    if (fmuType != fmi2CoSimulation) {
-        gr_cb_error(functions, name, "fmi2Instantiate: fmuType = %d, but %s supports only "
-                    "fmi2CoSimulation (1)", (int)fmuType, GR_MODEL_IDENTIFIER);
-        return NULL;
-    }
-    if (fmuGUID == NULL || strcmp(fmuGUID, GR_GUID) != 0) {
-        gr_cb_error(functions, name, "fmi2Instantiate: GUID \"%s\" does not match this FMU's "
-                    "GUID \"%s\"", fmuGUID ? fmuGUID : "(null)", GR_GUID);
-        return NULL;
-    }
+    if (gr_check_instantiate(name, fmuType, fmuGUID, functions)) return NULL;
     gr_inst *g = calloc(1, sizeof *g);
     char *copy = malloc(strlen(name) + 1);
     if (g == NULL || copy == NULL) {
@@ -333,9 +297,7 @@ GR_EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     gr_inst *g = c;
     if (g == NULL) return gr_error(NULL, "fmi2Reset called with a NULL instance");
     gr_defaults(g); /* a fresh instance: start values, nothing carried over */
-    g->time_known = g->stop_defined = 0;
-    g->last_step_status = fmi2OK;
-    g->terminated_by_slave = 0;
+    gr_reset_run(g);
     g->state = ST_INSTANTIATED;
     g->failure[0] = '\0';
     return fmi2OK;
@@ -346,18 +308,10 @@ GR_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceD
                                          fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     gr_inst *g = c;
     const char *fn = "fmi2SetupExperiment";
-    if (gr_guard(g, fn, ST_INSTANTIATED)) return fmi2Error;
-    if (!isfinite(startTime))
-        return gr_error(g, "%s: startTime = %.17g s is not a finite number", fn, startTime);
-    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0))
-        return gr_error(g, "%s: tolerance = %.17g must be finite and > 0", fn, tolerance);
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
-        return gr_error(g, "%s: stopTime = %.17g s must be finite and >= startTime = %.17g s",
-                        fn, stopTime, startTime);
-    g->t_expected = startTime;
-    g->time_known = 1;
-    g->stop_defined = stopTimeDefined ? 1 : 0;
-    g->t_stop = stopTime;
+    if (gr_check_setup(g, fn, toleranceDefined, tolerance, startTime, stopTimeDefined,
+                       stopTime) != fmi2OK)
+        return fmi2Error;
+    gr_setup_done(g, startTime, stopTimeDefined, stopTime);
     return fmi2OK;
 }
 
@@ -466,8 +420,7 @@ static fmi2Status gr_get(gr_inst *g, const char *fn, int type, const fmi2ValueRe
                          size_t nvr, void *value) {
     /* FMI 2.0 lets a master read values in the error state (diagnostics) */
     const int diag = g != NULL && g->state == ST_FAILED;
-    if ((!diag && gr_guard(g, fn, ST_ANY_LIVE)) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_get(g, fn, diag, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
         if (gr_lookup_fast(g, fn, type, vr[i]) == NULL) return fmi2Error;
     int failed = 0;
@@ -509,8 +462,7 @@ GR_EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[
     gr_inst *g = c;
     const char *fn = "fmi2GetString";
     const int diag = g != NULL && g->state == ST_FAILED;
-    if ((!diag && gr_guard(g, fn, ST_ANY_LIVE)) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_get(g, fn, diag, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
         if (gr_lookup(g, fn, GR_STRING, vr[i]) == NULL) return fmi2Error;
     return fmi2OK; /* golfrig's FMUs have no String variables: nvr = 0 */
@@ -518,14 +470,11 @@ GR_EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[
 
 /* ---------------------------------------------------------------- FMI: set */
 
-#define GR_SET_ALLOWED (ST_INSTANTIATED | ST_INIT | ST_STEP)
-
 GR_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                  const fmi2Real value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetReal";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup_fast(g, fn, GR_REAL, vr[i]);
         if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, value[i]))
@@ -545,8 +494,7 @@ GR_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr
                                     const fmi2Integer value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetInteger";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup_fast(g, fn, GR_INTEGER, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
@@ -558,8 +506,7 @@ GR_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr
                                     const fmi2Boolean value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetBoolean";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup_fast(g, fn, GR_BOOLEAN, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
@@ -571,8 +518,7 @@ GR_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[
                                    const fmi2String value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetString";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
         if (gr_lookup(g, fn, GR_STRING, vr[i]) == NULL) return fmi2Error;
     return fmi2OK;
@@ -704,24 +650,7 @@ GR_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPo
     const char *fn = "fmi2DoStep";
     const double t = currentCommunicationPoint, h = communicationStepSize;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (gr_guard(g, fn, ST_STEP)) return fmi2Error;
-    if (!(isfinite(h) && h > 0))
-        return gr_error(g, "%s: communicationStepSize = %.17g s must be finite and > 0", fn, h);
-    if (!isfinite(t))
-        return gr_error(g, "%s: currentCommunicationPoint = %.17g s is not a finite number", fn,
-                        t);
-    if (g->time_known) {
-        /* Masters count t_k = t0 + k h: allow their round-off, never a skipped step. */
-        double tol = 1e-6 * h + 16 * DBL_EPSILON * fmax(fabs(t), fabs(g->t_expected));
-        if (fabs(t - g->t_expected) > tol)
-            return gr_error(g, "%s: currentCommunicationPoint = %.17g s does not match the end "
-                               "of the previous step, %.17g s (allowed difference %.3g s)",
-                            fn, t, g->t_expected, tol);
-        if (g->stop_defined && t + h > g->t_stop + tol)
-            return gr_error(g, "%s: the step [%.17g, %.17g] s passes the stop time %.17g s "
-                               "given in fmi2SetupExperiment",
-                            fn, t, t + h, g->t_stop);
-    }
+    if (gr_check_step(g, fn, t, h) != fmi2OK) return fmi2Error;
     if (gr_step(g, t, h) != 0) {
         g->last_step_status = fmi2Discard;
         gr_model_error(g);
@@ -733,79 +662,13 @@ GR_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPo
     return fmi2OK;
 }
 
-GR_EXPORT fmi2Status fmi2CancelStep(fmi2Component c) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2CancelStep", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2CancelStep: %s never returns fmi2Pending from fmi2DoStep, so "
-                       "there is no step to cancel", GR_MODEL_IDENTIFIER);
-}
-
-GR_EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s,
-                                   fmi2Status *value) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetStatus", ST_ANY_LIVE | ST_FAILED)) return fmi2Error;
-    if (value == NULL) return gr_error(g, "fmi2GetStatus: value is NULL");
-    if (s != fmi2DoStepStatus) return fmi2Discard;
-    *value = g->state == ST_FAILED ? fmi2Error : g->last_step_status;
-    return fmi2OK;
-}
-
-GR_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s,
-                                       fmi2Real *value) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetRealStatus", ST_ANY_LIVE)) return fmi2Error;
-    if (value == NULL) return gr_error(g, "fmi2GetRealStatus: value is NULL");
-    if (s != fmi2LastSuccessfulTime || !g->time_known) return fmi2Discard;
-    *value = g->t_expected;
-    return fmi2OK;
-}
-
-GR_EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
-                                          fmi2Integer *value) {
-    (void)s, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetIntegerStatus", ST_ANY_LIVE)) return fmi2Error;
-    return fmi2Discard;
-}
-
-GR_EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
-                                          fmi2Boolean *value) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetBooleanStatus", ST_ANY_LIVE)) return fmi2Error;
-    if (value == NULL) return gr_error(g, "fmi2GetBooleanStatus: value is NULL");
-    if (s != fmi2Terminated) return fmi2Discard;
-    *value = g->terminated_by_slave ? fmi2True : fmi2False;
-    return fmi2OK;
-}
-
-GR_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
-                                         fmi2String *value) {
-    (void)s, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetStringStatus", ST_ANY_LIVE)) return fmi2Error;
-    return fmi2Discard;
-}
-
 /* ---------------------------------------------------------------- FMI: FMU state */
-
-static gr_box *gr_box_of(gr_inst *g, const char *fn, fmi2FMUstate s) {
-    gr_box *b = s;
-    if (b == NULL || b->magic != GR_BOX_MAGIC) {
-        gr_error(g, "%s: the FMU state is NULL or was not made by this FMU", fn);
-        return NULL;
-    }
-    return b;
-}
 
 GR_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     gr_inst *g = c;
     const char *fn = "fmi2GetFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    if (FMUstate == NULL) return gr_error(g, "%s: FMUstate is NULL", fn);
-    gr_box *b = *FMUstate;
-    if (b != NULL && gr_box_of(g, fn, b) == NULL) return fmi2Error;
-    if (b == NULL && (b = calloc(1, sizeof *b)) == NULL)
-        return gr_error(g, "%s: out of memory", fn);
+    gr_box *b = gr_state_target(g, fn, FMUstate, GR_BOX_MAGIC, sizeof *b);
+    if (b == NULL) return fmi2Error;
     b->magic = GR_BOX_MAGIC;
     b->state = g->state;
     b->time_known = g->time_known;
@@ -821,28 +684,24 @@ GR_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     /* FMI 2.0 (fmi2Error): the simulation may restart from a formerly stored FMU state */
     const int recover = g != NULL && g->state == ST_FAILED;
     if (!recover && gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    gr_box *b = gr_box_of(g, fn, FMUstate);
+    gr_box *b = gr_state_of(g, fn, FMUstate, GR_BOX_MAGIC);
     if (b == NULL) return fmi2Error;
     g->m = b->m;
     g->state = b->state;
     g->time_known = b->time_known;
     g->t_expected = b->t_expected;
     g->out_valid = g->poly_valid = 0;
-    if (recover) {
-        g->failure[0] = '\0';
-        g->last_step_status = fmi2OK;
-        g->terminated_by_slave = 0;
-    }
+    if (recover) gr_recovered(g);
     return fmi2OK;
 }
 
 GR_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     gr_inst *g = c;
     const char *fn = "fmi2FreeFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    gr_box *b = gr_box_of(g, fn, *FMUstate);
-    if (b == NULL) return fmi2Error;
+    void *box = NULL;
+    const int r = gr_state_to_free(g, fn, FMUstate, GR_BOX_MAGIC, &box);
+    if (r <= 0) return r < 0 ? fmi2Error : fmi2OK;
+    gr_box *b = box;
     b->magic = 0;
     free(b);
     *FMUstate = NULL;
@@ -868,8 +727,7 @@ GR_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FM
                                                 size_t *size) {
     gr_inst *g = c;
     const char *fn = "fmi2SerializedFMUstateSize";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    if (gr_box_of(g, fn, FMUstate) == NULL) return fmi2Error;
+    if (gr_live_state(g, fn, FMUstate, GR_BOX_MAGIC) == NULL) return fmi2Error;
     if (size == NULL) return gr_error(g, "%s: size is NULL", fn);
     *size = GR_SER_HEADER + GR_PAYLOAD;
     return fmi2OK;
@@ -879,8 +737,7 @@ GR_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstat
                                            fmi2Byte serializedState[], size_t size) {
     gr_inst *g = c;
     const char *fn = "fmi2SerializeFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    gr_box *b = gr_box_of(g, fn, FMUstate);
+    gr_box *b = gr_live_state(g, fn, FMUstate, GR_BOX_MAGIC);
     if (b == NULL) return fmi2Error;
     if (serializedState == NULL || size < GR_SER_HEADER + GR_PAYLOAD)
         return gr_error(g, "%s: buffer is NULL or smaller than fmi2SerializedFMUstateSize, %lu "
@@ -998,40 +855,4 @@ GR_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte ser
     *b = tmp;
     *FMUstate = b;
     return fmi2OK;
-}
-
-/* ---------------------------------------------------------------- FMI: not provided */
-
-GR_EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
-                                                  const fmi2ValueReference vUnknown_ref[],
-                                                  size_t nUnknown,
-                                                  const fmi2ValueReference vKnown_ref[],
-                                                  size_t nKnown, const fmi2Real dvKnown[],
-                                                  fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown,
-        (void)dvUnknown;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetDirectionalDerivative", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2GetDirectionalDerivative: not provided by %s "
-                       "(providesDirectionalDerivative is false)", GR_MODEL_IDENTIFIER);
-}
-
-GR_EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                                 size_t nvr, const fmi2Integer order[],
-                                                 const fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2SetRealInputDerivatives", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2SetRealInputDerivatives: not provided by %s "
-                       "(canInterpolateInputs is false)", GR_MODEL_IDENTIFIER);
-}
-
-GR_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                                  size_t nvr, const fmi2Integer order[],
-                                                  fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetRealOutputDerivatives", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2GetRealOutputDerivatives: not provided by %s "
-                       "(maxOutputDerivativeOrder is 0)", GR_MODEL_IDENTIFIER);
 }

@@ -223,6 +223,8 @@ typedef struct {
 
 /* Logging and the per-call checks, shared with the native FMUs (golfrig_native.c). */
 #include "golfrig_checks.h"
+/* The FMI functions and call checks the two layers have in common. */
+#include "golfrig_fmi_common.h"
 
 /* ---------------------------------------------------------------- logging */
 
@@ -870,32 +872,6 @@ static void gr_free_strings(gr_inst *g) {
     free(g->resources);
 }
 
-/* ---------------------------------------------------------------- FMI: inquiry, logging */
-
-GR_EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
-GR_EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
-
-GR_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn,
-                                         size_t nCategories, const fmi2String categories[]) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2SetDebugLogging", ST_ANY_LIVE)) return fmi2Error;
-    if (nCategories > 0 && categories == NULL)
-        return gr_error(g, "fmi2SetDebugLogging: categories is NULL with nCategories = %zu",
-                        nCategories);
-    if (nCategories > GR_MAX_CATEGORIES)
-        return gr_error(g, "fmi2SetDebugLogging: nCategories = %zu, at most %d are supported",
-                        nCategories, GR_MAX_CATEGORIES);
-    for (size_t i = 0; i < nCategories; i++)
-        if (categories[i] == NULL)
-            return gr_error(g, "fmi2SetDebugLogging: categories[%zu] is NULL", i);
-    /* Filtering is done here (gr_wanted): the inner instance keeps logging everything. */
-    g->logging_on = loggingOn ? fmi2True : fmi2False;
-    g->ncategories = nCategories;
-    for (size_t i = 0; i < nCategories; i++)
-        gr_copy(g->categories[i], sizeof g->categories[i], categories[i]);
-    return fmi2OK;
-}
-
 /* ---------------------------------------------------------------- FMI: life cycle */
 
 GR_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
@@ -904,20 +880,7 @@ GR_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuTyp
                                         fmi2Boolean visible, fmi2Boolean loggingOn) {
     char err[GR_MSG];
     const char *name = instanceName ? instanceName : GR_MODEL_IDENTIFIER;
-    if (functions == NULL) {
-        gr_cb_error(NULL, name, "fmi2Instantiate: the callback functions are NULL");
-        return NULL;
-    }
-    if (fmuType != fmi2CoSimulation) {
-        gr_cb_error(functions, name, "fmi2Instantiate: fmuType = %d, but %s supports only "
-                    "fmi2CoSimulation (1)", (int)fmuType, GR_MODEL_IDENTIFIER);
-        return NULL;
-    }
-    if (fmuGUID == NULL || strcmp(fmuGUID, GR_GUID) != 0) {
-        gr_cb_error(functions, name, "fmi2Instantiate: GUID \"%s\" does not match this FMU's "
-                    "GUID \"%s\"", fmuGUID ? fmuGUID : "(null)", GR_GUID);
-        return NULL;
-    }
+    if (gr_check_instantiate(name, fmuType, fmuGUID, functions)) return NULL;
     if (gr_load(err, sizeof err) != 0) {
         gr_cb_error(functions, name, "fmi2Instantiate: %s", err);
         return NULL;
@@ -971,10 +934,7 @@ GR_EXPORT fmi2Status fmi2Reset(fmi2Component c) {
         gr_detach(g, 0);
         fresh = gr_attach(g) == 0;
     }
-    g->time_known = 0;
-    g->stop_defined = 0;
-    g->last_step_status = fmi2OK;
-    g->terminated_by_slave = 0;
+    gr_reset_run(g);
     if (!fresh) {
         g->state = ST_FAILED;
         g->inner_dead = 1; /* no inner instance: nothing may be forwarded */
@@ -992,23 +952,13 @@ GR_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceD
                                          fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     gr_inst *g = c;
     const char *fn = "fmi2SetupExperiment";
-    if (gr_guard(g, fn, ST_INSTANTIATED)) return fmi2Error;
-    if (!isfinite(startTime))
-        return gr_error(g, "%s: startTime = %.17g s is not a finite number", fn, startTime);
-    if (toleranceDefined && !(isfinite(tolerance) && tolerance > 0))
-        return gr_error(g, "%s: tolerance = %.17g must be finite and > 0", fn, tolerance);
-    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
-        return gr_error(g, "%s: stopTime = %.17g s must be finite and >= startTime = %.17g s",
-                        fn, stopTime, startTime);
+    if (gr_check_setup(g, fn, toleranceDefined, tolerance, startTime, stopTimeDefined,
+                       stopTime) != fmi2OK)
+        return fmi2Error;
     fmi2Status s = gr_result(g, fn, gr_inner.SetupExperiment(g->inner, toleranceDefined,
                                                              tolerance, startTime,
                                                              stopTimeDefined, stopTime));
-    if (s <= fmi2Warning) {
-        g->t_expected = startTime;
-        g->time_known = 1;
-        g->stop_defined = stopTimeDefined ? 1 : 0;
-        g->t_stop = stopTime;
-    }
+    if (s <= fmi2Warning) gr_setup_done(g, startTime, stopTimeDefined, stopTime);
     return s;
 }
 
@@ -1048,8 +998,7 @@ GR_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
         /* FMI 2.0 lets a master read values in the error state (diagnostics); allowed   \
            while the inner instance is alive (a refused call, not a Python exception) */ \
         const int diag = g != NULL && g->state == ST_FAILED && !g->inner_dead;             \
-        if ((!diag && gr_guard(g, fn, ST_ANY_LIVE)) || gr_check_array(g, fn, vr, nvr, value)) \
-            return fmi2Error;                                                                  \
+        if (gr_check_get(g, fn, diag, vr, nvr, value)) return fmi2Error;                      \
         for (size_t i = 0; i < nvr; i++)                                                       \
             if (gr_lookup(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
         return gr_result(g, fn, gr_inner.Get##Type(g->inner, vr, nvr, value));                 \
@@ -1062,14 +1011,11 @@ GR_GETTER(String, fmi2String, GR_STRING)
 
 /* ---------------------------------------------------------------- FMI: set */
 
-#define GR_SET_ALLOWED (ST_INSTANTIATED | ST_INIT | ST_STEP)
-
 GR_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                  const fmi2Real value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetReal";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup(g, fn, GR_REAL, vr[i]);
         if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, value[i]))
@@ -1082,8 +1028,7 @@ GR_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr
                                     const fmi2Integer value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetInteger";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup(g, fn, GR_INTEGER, vr[i]);
         if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, (double)value[i]))
@@ -1096,8 +1041,7 @@ GR_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr
                                     const fmi2Boolean value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetBoolean";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup(g, fn, GR_BOOLEAN, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
@@ -1113,8 +1057,7 @@ GR_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[
                                    const fmi2String value[]) {
     gr_inst *g = c;
     const char *fn = "fmi2SetString";
-    if (gr_guard(g, fn, GR_SET_ALLOWED) || gr_check_array(g, fn, vr, nvr, value))
-        return fmi2Error;
+    if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup(g, fn, GR_STRING, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
@@ -1136,23 +1079,11 @@ GR_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[
 #define GR_SER_MAGIC 0x47525332u /* "GRS2" */
 
 
-static gr_state_box *gr_box(gr_inst *g, const char *fn, fmi2FMUstate s) {
-    gr_state_box *b = s;
-    if (b == NULL || b->magic != GR_STATE_MAGIC) {
-        gr_error(g, "%s: the FMU state is NULL or was not made by this FMU", fn);
-        return NULL;
-    }
-    return b;
-}
-
 GR_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     gr_inst *g = c;
     const char *fn = "fmi2GetFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    if (FMUstate == NULL) return gr_error(g, "%s: FMUstate is NULL", fn);
-    gr_state_box *b = *FMUstate;
-    if (b != NULL && gr_box(g, fn, b) == NULL) return fmi2Error;
-    if (b == NULL && (b = calloc(1, sizeof *b)) == NULL) return gr_error(g, "%s: out of memory", fn);
+    gr_state_box *b = gr_state_target(g, fn, FMUstate, GR_STATE_MAGIC, sizeof *b);
+    if (b == NULL) return fmi2Error;
     if (b->inner != NULL) { /* overwrite an existing state: drop the old Python object */
         fmi2Status s = gr_result(g, fn, gr_inner.FreeFMUstate(g->inner, &b->inner));
         if (s > fmi2Warning) return s;
@@ -1180,18 +1111,14 @@ GR_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
        exception (inner_dead) only fmi2Reset and fmi2FreeInstance remain. */
     const int recover = g != NULL && g->state == ST_FAILED && !g->inner_dead && g->slot != NULL;
     if (!recover && gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    gr_state_box *b = gr_box(g, fn, FMUstate);
+    gr_state_box *b = gr_state_of(g, fn, FMUstate, GR_STATE_MAGIC);
     if (b == NULL) return fmi2Error;
     fmi2Status s = gr_result(g, fn, gr_inner.SetFMUstate(g->inner, b->inner));
     if (s <= fmi2Warning) {
         g->state = b->state;
         g->time_known = b->time_known;
         g->t_expected = b->t_expected;
-        if (recover) { /* the refused call is undone: so is its status */
-            g->failure[0] = '\0';
-            g->last_step_status = fmi2OK;
-            g->terminated_by_slave = 0;
-        }
+        if (recover) gr_recovered(g); /* the refused call is undone: so is its status */
     }
     return s;
 }
@@ -1199,10 +1126,10 @@ GR_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 GR_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     gr_inst *g = c;
     const char *fn = "fmi2FreeFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    if (FMUstate == NULL || *FMUstate == NULL) return fmi2OK;
-    gr_state_box *b = gr_box(g, fn, *FMUstate);
-    if (b == NULL) return fmi2Error;
+    void *box = NULL;
+    const int r = gr_state_to_free(g, fn, FMUstate, GR_STATE_MAGIC, &box);
+    if (r <= 0) return r < 0 ? fmi2Error : fmi2OK;
+    gr_state_box *b = box;
     fmi2Status s = gr_result(g, fn, gr_inner.FreeFMUstate(g->inner, &b->inner));
     b->magic = 0;
     free(b);
@@ -1214,8 +1141,7 @@ GR_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FM
                                                 size_t *size) {
     gr_inst *g = c;
     const char *fn = "fmi2SerializedFMUstateSize";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    gr_state_box *b = gr_box(g, fn, FMUstate);
+    gr_state_box *b = gr_live_state(g, fn, FMUstate, GR_STATE_MAGIC);
     if (b == NULL) return fmi2Error;
     if (size == NULL) return gr_error(g, "%s: size is NULL", fn);
     size_t n = 0;
@@ -1228,8 +1154,7 @@ GR_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstat
                                            fmi2Byte serializedState[], size_t size) {
     gr_inst *g = c;
     const char *fn = "fmi2SerializeFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    gr_state_box *b = gr_box(g, fn, FMUstate);
+    gr_state_box *b = gr_live_state(g, fn, FMUstate, GR_STATE_MAGIC);
     if (b == NULL) return fmi2Error;
     size_t n = 0;
     fmi2Status s = gr_result(g, fn, gr_inner.SerializedFMUstateSize(g->inner, b->inner, &n));
@@ -1329,49 +1254,6 @@ GR_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte ser
     return s;
 }
 
-/* ---------------------------------------------------------------- FMI: not provided */
-
-GR_EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
-                                                  const fmi2ValueReference vUnknown_ref[],
-                                                  size_t nUnknown,
-                                                  const fmi2ValueReference vKnown_ref[],
-                                                  size_t nKnown, const fmi2Real dvKnown[],
-                                                  fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown,
-        (void)dvUnknown;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetDirectionalDerivative", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2GetDirectionalDerivative: not provided by %s "
-                       "(providesDirectionalDerivative is false)", GR_MODEL_IDENTIFIER);
-}
-
-GR_EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                                 size_t nvr, const fmi2Integer order[],
-                                                 const fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2SetRealInputDerivatives", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2SetRealInputDerivatives: not provided by %s "
-                       "(canInterpolateInputs is false)", GR_MODEL_IDENTIFIER);
-}
-
-GR_EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
-                                                  size_t nvr, const fmi2Integer order[],
-                                                  fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetRealOutputDerivatives", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2GetRealOutputDerivatives: not provided by %s "
-                       "(maxOutputDerivativeOrder is 0)", GR_MODEL_IDENTIFIER);
-}
-
-GR_EXPORT fmi2Status fmi2CancelStep(fmi2Component c) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2CancelStep", ST_ANY_LIVE)) return fmi2Error;
-    return gr_error(g, "fmi2CancelStep: %s never returns fmi2Pending from fmi2DoStep, so "
-                       "there is no step to cancel", GR_MODEL_IDENTIFIER);
-}
-
 /* ---------------------------------------------------------------- FMI: stepping */
 
 GR_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
@@ -1380,24 +1262,7 @@ GR_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPo
     gr_inst *g = c;
     const char *fn = "fmi2DoStep";
     const double t = currentCommunicationPoint, h = communicationStepSize;
-    if (gr_guard(g, fn, ST_STEP)) return fmi2Error;
-    if (!(isfinite(h) && h > 0))
-        return gr_error(g, "%s: communicationStepSize = %.17g s must be finite and > 0", fn, h);
-    if (!isfinite(t))
-        return gr_error(g, "%s: currentCommunicationPoint = %.17g s is not a finite number", fn,
-                        t);
-    if (g->time_known) {
-        /* Masters count t_k = t0 + k h: allow their round-off, never a skipped step. */
-        double tol = 1e-6 * h + 16 * DBL_EPSILON * fmax(fabs(t), fabs(g->t_expected));
-        if (fabs(t - g->t_expected) > tol)
-            return gr_error(g, "%s: currentCommunicationPoint = %.17g s does not match the end "
-                               "of the previous step, %.17g s (allowed difference %.3g s)",
-                            fn, t, g->t_expected, tol);
-        if (g->stop_defined && t + h > g->t_stop + tol)
-            return gr_error(g, "%s: the step [%.17g, %.17g] s passes the stop time %.17g s "
-                               "given in fmi2SetupExperiment",
-                            fn, t, t + h, g->t_stop);
-    }
+    if (gr_check_step(g, fn, t, h) != fmi2OK) return fmi2Error;
     fmi2Status s = gr_inner.DoStep(g->inner, t, h, noSetFMUStatePriorToCurrentPoint);
     g->last_step_status = s;
     s = gr_result(g, fn, s);
@@ -1410,50 +1275,4 @@ GR_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPo
         }
     }
     return s;
-}
-
-GR_EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s,
-                                   fmi2Status *value) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetStatus", ST_ANY_LIVE | ST_FAILED)) return fmi2Error;
-    if (value == NULL) return gr_error(g, "fmi2GetStatus: value is NULL");
-    if (s != fmi2DoStepStatus) return fmi2Discard; /* no other kind is fmi2Status-valued here */
-    *value = g->state == ST_FAILED ? fmi2Error : g->last_step_status;
-    return fmi2OK;
-}
-
-GR_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s,
-                                       fmi2Real *value) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetRealStatus", ST_ANY_LIVE)) return fmi2Error;
-    if (value == NULL) return gr_error(g, "fmi2GetRealStatus: value is NULL");
-    if (s != fmi2LastSuccessfulTime || !g->time_known) return fmi2Discard;
-    *value = g->t_expected;
-    return fmi2OK;
-}
-
-GR_EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
-                                          fmi2Integer *value) {
-    (void)s, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetIntegerStatus", ST_ANY_LIVE)) return fmi2Error;
-    return fmi2Discard; /* FMI 2.0 defines no Integer-valued status */
-}
-
-GR_EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
-                                          fmi2Boolean *value) {
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetBooleanStatus", ST_ANY_LIVE)) return fmi2Error;
-    if (value == NULL) return gr_error(g, "fmi2GetBooleanStatus: value is NULL");
-    if (s != fmi2Terminated) return fmi2Discard;
-    *value = g->terminated_by_slave ? fmi2True : fmi2False;
-    return fmi2OK;
-}
-
-GR_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
-                                         fmi2String *value) {
-    (void)s, (void)value;
-    gr_inst *g = c;
-    if (gr_guard(g, "fmi2GetStringStatus", ST_ANY_LIVE)) return fmi2Error;
-    return fmi2Discard; /* fmi2PendingStatus: this FMU is never pending */
 }

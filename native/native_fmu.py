@@ -8,8 +8,9 @@
   and GUID, ``needsExecutionTool="false"`` and ``<SourceFiles>``;
 * ``sources/``: ``golfrig_gen.c``/``.h`` generated from ``fmu_src`` by
   :mod:`native.codegen` (the equations), ``golfrig_native.c`` (the FMI layer),
-  ``golfrig_vars.h``/``golfrig_checks.h`` (checks shared with the shim), ``golfrig_fmi2.h``
-  and ``golfrig_model.h`` (this FMU's variable table and bindings, generated here);
+  ``golfrig_vars.h``/``golfrig_checks.h``/``golfrig_fmi_common.h`` (checks and FMI functions
+  shared with the shim), ``golfrig_fmi2.h`` and ``golfrig_model.h`` (this FMU's variable
+  table and bindings, generated here);
 * ``binaries/linux64/<id>.so`` compiled here (``-std=c99 -O2 -ffp-contract=off -Wall
   -Wextra -Werror``), and ``binaries/win64/<id>.dll`` if a mingw-w64 cross compiler
   (``x86_64-w64-mingw32-gcc``) is installed.
@@ -46,7 +47,8 @@ from native.build_native import (  # noqa: E402
 
 NATIVE_DIR = Path(__file__).resolve().parent
 #: Hand-written sources copied into every native FMU's sources/.
-STATIC_SOURCES = ("golfrig_native.c", "golfrig_vars.h", "golfrig_checks.h", "golfrig_fmi2.h")
+STATIC_SOURCES = ("golfrig_native.c", "golfrig_vars.h", "golfrig_checks.h",
+                  "golfrig_fmi_common.h", "golfrig_fmi2.h")
 #: The compiled translation units, in <SourceFiles> order.
 C_FILES = ("golfrig_native.c", "golfrig_gen.c")
 #: Flags of every compile: ISO C99, no contraction (C and Python agree bit for bit), all
