@@ -65,12 +65,15 @@ GR_MAYBE_UNUSED static int gr_check_instantiate(const char *name, fmi2Type fmuTy
     return 0;
 }
 
-/* fmi2Reset's bookkeeping: no experiment set up, no step taken. */
+/* fmi2Reset's bookkeeping: instantiated again, no experiment set up, no step taken, no
+   failure. */
 GR_MAYBE_UNUSED static void gr_reset_run(gr_inst *g) {
     g->time_known = 0;
     g->stop_defined = 0;
     g->last_step_status = fmi2OK;
     g->terminated_by_slave = 0;
+    g->state = ST_INSTANTIATED;
+    g->failure[0] = '\0';
 }
 
 /* fmi2SetupExperiment's state guard and argument checks: fmi2OK or fmi2Error. */
@@ -214,16 +217,24 @@ GR_MAYBE_UNUSED static void *gr_state_of(gr_inst *g, const char *fn, fmi2FMUstat
     return s;
 }
 
+/* The checks of fmi2GetFMUstate and fmi2DeSerializeFMUstate before they make a state: the
+   state guard and the pointer the state goes to; 0, or -1 after logging why. */
+GR_MAYBE_UNUSED static int gr_check_state_out(gr_inst *g, const char *fn,
+                                              fmi2FMUstate *FMUstate) {
+    if (gr_guard(g, fn, ST_ANY_LIVE)) return -1;
+    if (FMUstate == NULL) {
+        gr_error(g, "%s: FMUstate is NULL", fn);
+        return -1;
+    }
+    return 0;
+}
+
 /* fmi2GetFMUstate's checks: the box to fill (*FMUstate, or a new zeroed one of `size`
    bytes, which the caller stores in *FMUstate), or NULL after logging why. */
 GR_MAYBE_UNUSED static void *gr_state_target(gr_inst *g, const char *fn,
                                              fmi2FMUstate *FMUstate, uint32_t magic,
                                              size_t size) {
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return NULL;
-    if (FMUstate == NULL) {
-        gr_error(g, "%s: FMUstate is NULL", fn);
-        return NULL;
-    }
+    if (gr_check_state_out(g, fn, FMUstate)) return NULL;
     void *b = *FMUstate;
     if (b != NULL) return gr_state_of(g, fn, b, magic);
     if ((b = calloc(1, size)) == NULL) gr_error(g, "%s: out of memory", fn);

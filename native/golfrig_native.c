@@ -298,8 +298,6 @@ GR_EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     if (g == NULL) return gr_error(NULL, "fmi2Reset called with a NULL instance");
     gr_defaults(g); /* a fresh instance: start values, nothing carried over */
     gr_reset_run(g);
-    g->state = ST_INSTANTIATED;
-    g->failure[0] = '\0';
     return fmi2OK;
 }
 
@@ -803,8 +801,7 @@ GR_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte ser
                                              size_t size, fmi2FMUstate *FMUstate) {
     gr_inst *g = c;
     const char *fn = "fmi2DeSerializeFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    if (FMUstate == NULL) return gr_error(g, "%s: FMUstate is NULL", fn);
+    if (gr_check_state_out(g, fn, FMUstate)) return fmi2Error;
     const unsigned char *in = (const unsigned char *)serializedState;
     char why[256];
     const char *bad = NULL;

@@ -942,8 +942,6 @@ GR_EXPORT fmi2Status fmi2Reset(fmi2Component c) {
         return gr_error(g, "fmi2Reset: pythonfmu could not instantiate %s again",
                         GR_MODEL_IDENTIFIER);
     }
-    g->state = ST_INSTANTIATED;
-    g->failure[0] = '\0';
     return fmi2OK;
 }
 
@@ -1226,8 +1224,7 @@ GR_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte ser
                                              size_t size, fmi2FMUstate *FMUstate) {
     gr_inst *g = c;
     const char *fn = "fmi2DeSerializeFMUstate";
-    if (gr_guard(g, fn, ST_ANY_LIVE)) return fmi2Error;
-    if (FMUstate == NULL) return gr_error(g, "%s: FMUstate is NULL", fn);
+    if (gr_check_state_out(g, fn, FMUstate)) return fmi2Error;
     char why[160];
     const char *bad = gr_bad_state_bytes(serializedState, size, why, sizeof why);
     if (bad != NULL)
