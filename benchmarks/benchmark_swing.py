@@ -205,6 +205,45 @@ def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
     return since(t0)
 
 
+def floor_loop(p: _Empty, c: _Empty, n: int, h: float):
+    """The same 8 calls per step made by the master's compiled loop
+    (``native/golfrig_master_loop.c``, the loop ``rigs.master.cosimulate`` runs by default)
+    on the empty FMUs: the floor of today's master, or ``None`` when the loop cannot be
+    built here (no C compiler)."""
+    from ctypes import byref, c_void_p, cast
+
+    from native import master_loop
+
+    try:
+        lib = master_loop.load()
+    except master_loop.LoopUnavailable:
+        return None
+    a = _floor_arrays(p, c, n)
+    ctx = master_loop.LoopContext()
+
+    def fn(e, name):
+        return cast(e.s.dll[name], c_void_p).value
+
+    ctx.pc, ctx.cc = p.c, c.c
+    ctx.p_get, ctx.p_set, ctx.p_step = (fn(p, f) for f in ("fmi2GetReal", "fmi2SetReal",
+                                                           "fmi2DoStep"))
+    ctx.c_set, ctx.c_get, ctx.c_geti, ctx.c_getb, ctx.c_step = (
+        fn(c, f) for f in ("fmi2SetReal", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean",
+                           "fmi2DoStep"))
+    for k, name in (("y_vr", "y_vr"), ("pu_vr", "pu_vr"), ("cx_vr", "cx_vr"),
+                    ("cu_vr", "cy_vr"), ("ci_vr", "ci_vr"), ("cb_vr", "cb_vr"),
+                    ("Y", "Y"), ("U", "U"), ("PH", "PH"), ("CA", "CA")):
+        setattr(ctx, k, cast(a[name], c_void_p).value)
+    ctx.ny, ctx.nu, ctx.t0, ctx.h, ctx.n_steps = N_Y, N_U, 0.0, h, n
+    t0 = clock()
+    rc = lib.golfrig_loop_run(byref(ctx), n)
+    out = since(t0)
+    if rc != 0 or ctx.done != n:
+        raise RuntimeError(f"the compiled loop on the empty FMUs stopped: code {rc}, "
+                           f"{ctx.done} of {n} steps")
+    return out
+
+
 def floor_bound(p: _Empty, c: _Empty, n: int, h: float) -> float:
     """The same 8 calls through the ctypes functions fmpy bound (with argtypes) and fixed
     value arrays: how the master called the FMUs before (issue 13's "raw FMI calls")."""
@@ -513,8 +552,8 @@ def main(argv=None) -> int:
     core, core_lib = compiled_core()  # core_lib: the library path, or why there is none
     base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
     w = {k: [] for k in ("cosim", "loop", "setup", "p_cosim", "p_loop", "p_setup", "base",
-                         "raw", "bound", "public", "both", "law", "plant", "c_both", "c_law",
-                         "c_plant", "ref", "c_ref", "classes", "c_classes")}
+                         "raw", "c_floor", "bound", "public", "both", "law", "plant",
+                         "c_both", "c_law", "c_plant", "ref", "c_ref", "classes", "c_classes")}
     diffs, core_diffs = [], []
     want = {"compiled": "maths: the compiled core", "python": "maths: the Python maths"}
 
@@ -551,6 +590,8 @@ def main(argv=None) -> int:
             diffs.append(compare(r.data, np.load(b["data"]), sc.pc.theta_f, sc.pm))
         p, c = _Empty(ep, tmp, "p"), _Empty(ec, tmp, "c")
         w["raw"].append(floor_raw(p, c, n, a.h))
+        fl = floor_loop(p, c, n, a.h)
+        w["c_floor"].append(fl if fl is not None else (math.nan, math.nan))
         w["bound"].append(floor_bound(p, c, n, a.h))
         w["public"].append(floor_public(p, c, n, a.h))
         p.close()
@@ -581,7 +622,8 @@ def main(argv=None) -> int:
             ("co-simulation, Python maths: stepping loop only", "p_loop")]
     if base is not None:
         rows.append((f"baseline {a.baseline}: whole cosimulate() call", "base"))
-    rows += [("floor: 2 empty pythonfmu FMUs, raw calls as the master", "raw"),
+    rows += [("floor: 2 empty pythonfmu FMUs, the master's compiled loop", "c_floor"),
+             ("2 empty FMUs, the master's Python loop (raw calls, no argtypes)", "raw"),
              ("2 empty FMUs, raw calls through fmpy's bound functions", "bound"),
              ("2 empty FMUs, fmpy public API", "public"),
              ("FMU classes in-process, no FMI: glue + Python maths", "classes")]
@@ -604,11 +646,14 @@ def main(argv=None) -> int:
         print(f"compiled core: {core_lib}")
     print(f"setup per swing (load, instantiate, parameters, init): compiled core "
           f"{1e3 * m['setup']:.2f} ms, Python maths {1e3 * m['p_setup']:.2f} ms")
+    fk = "c_floor" if math.isfinite(m["c_floor"]) else "raw"  # the floor of the loop run
+    print("floor used for the ratios: " + ("the compiled loop" if fk == "c_floor" else
+                                           "the Python loop (no compiled loop here)"))
     for label, pre in (("compiled core", ""), ("Python maths", "p_")):
         print(f"{label}: ratio co-simulation loop / raw floor = "
-              f"{m[pre + 'loop'] / m['raw']:.2f} (target <= 2.5); whole call / raw floor = "
-              f"{m[pre + 'cosim'] / m['raw']:.2f} (CPU time: "
-              f"{mc[pre + 'cosim'] / mc['raw']:.2f}); real-time factor of the whole call = "
+              f"{m[pre + 'loop'] / m[fk]:.2f} (target <= 2.5); whole call / raw floor = "
+              f"{m[pre + 'cosim'] / m[fk]:.2f} (CPU time: "
+              f"{mc[pre + 'cosim'] / mc[fk]:.2f}); real-time factor of the whole call = "
               f"{a.t_end / m[pre + 'cosim']:.1f} (CPU time: "
               f"{a.t_end / mc[pre + 'cosim']:.1f}; target >= "
               f"{80 if pre == '' else 40})")
@@ -617,19 +662,19 @@ def main(argv=None) -> int:
           f"{m['loop'] / m['p_loop']:.2f}; largest table difference over the rounds: "
           f"{max(core_diffs):.3g}")
     print(f"Python maths: whole call minus floor minus maths alone = "
-          f"{us(m['p_cosim'] - m['raw'] - m['both']):.1f} us/step (CPU time: "
-          f"{us(mc['p_cosim'] - mc['raw'] - mc['both']):.1f}): golfrig's glue, the shim, "
+          f"{us(m['p_cosim'] - m[fk] - m['both']):.1f} us/step (CPU time: "
+          f"{us(mc['p_cosim'] - mc[fk] - mc['both']):.1f}): golfrig's glue, the shim, "
           f"the master's bookkeeping")
     print(f"of that: the FMUs' Python side beyond the maths (in-process classes minus maths "
           f"alone) {us(m['classes'] - m['both']):.1f} us/step (CPU "
           f"{us(mc['classes'] - mc['both']):.1f});"
           f" FMI (pythonfmu's C++, the shim, ctypes, the master) beyond the floor "
-          f"{us(m['p_cosim'] - m['classes'] - m['raw']):.1f} us/step (CPU "
-          f"{us(mc['p_cosim'] - mc['classes'] - mc['raw']):.1f})")
+          f"{us(m['p_cosim'] - m['classes'] - m[fk]):.1f} us/step (CPU "
+          f"{us(mc['p_cosim'] - mc['classes'] - mc[fk]):.1f})")
     if core is not None:
         print(f"compiled core: whole call minus floor minus maths alone = "
-              f"{us(m['cosim'] - m['raw'] - m['c_both']):.1f} us/step (CPU time: "
-              f"{us(mc['cosim'] - mc['raw'] - mc['c_both']):.1f})")
+              f"{us(m['cosim'] - m[fk] - m['c_both']):.1f} us/step (CPU time: "
+              f"{us(mc['cosim'] - mc[fk] - mc['c_both']):.1f})")
     print(f"planner inner simulation (sampled reference, 2.5 s), Python: "
           f"{1e3 * m['ref']:.1f} ms (CPU {1e3 * mc['ref']:.1f} ms) = "
           f"{1e6 * m['ref'] / round(2.5 / a.h):.1f} us/step")
