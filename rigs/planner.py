@@ -191,8 +191,11 @@ OMEGA_LADDER = (6.0, 7.0, 8.0, 9.0, 10.0)
 #: ``theta_back`` caps the backswing's energy target (its top, so the shoulder's range);
 #: the downswing and the follow-through stay the paper's law. Measured on the heavy club at
 #: 27 m/s: (8, 3.6) with K_ef = 4 meets every requirement (stop peak 0, shoulder
-#: -162..185 deg), where the paper's backswing slams the stop at 420-1,270 N.m.
-BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (6.0, 3.4), (9.0, 3.6))
+#: -162..185 deg), where the paper's backswing slams the stop at 420-1,270 N.m. The lower
+#: tops last (tried only when the others fail): on the family they turn 3 of 160 swings
+#: into passes (81.9 -> 83.8 %; a lower top leaves less energy for the speed).
+BACKSWING_LADDER = ((8.0, 3.6), (7.0, 3.4), (6.0, 3.4), (9.0, 3.6),
+                    (8.0, 3.2), (7.0, 3.0), (9.0, 3.2))
 
 #: The energy-margin scan step of the controlled backswing (stage 2 of :func:`plan_swing`;
 #: stage 1 keeps :func:`plan_energy_margin`'s 0.05): coarser, so a plan that finds no
