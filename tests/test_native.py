@@ -290,7 +290,12 @@ def test_bad_call_is_refused_with_message(plant_probe, method, args, parts):
 
 
 def test_refused_calls_change_nothing(unzipped):
-    fmu = unzipped["plant"]
+    refused_calls_change_nothing(unzipped["plant"])
+
+
+def refused_calls_change_nothing(fmu):
+    """Bad sets and steps on one instance, none on a twin, then three good steps on both:
+    the outputs must be identical (also run on the native FMUs by test_native_fmu)."""
     bad, clean = Probe(fmu).init(), Probe(fmu, name="clean").init()
     for name, value, _ in BAD_SET_REAL:
         assert bad.set_real(name, value)[0] == ERROR

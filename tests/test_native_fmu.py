@@ -187,19 +187,7 @@ def test_bad_call_is_refused_with_the_shims_message(plant_probe, method, args, p
 
 
 def test_refused_calls_change_nothing(native_unzipped):
-    fmu = native_unzipped["plant"]
-    bad, clean = Probe(fmu).init(), Probe(fmu, name="clean").init()
-    for name, value, _ in test_native.BAD_SET_REAL:
-        assert bad.set_real(name, value)[0] == ERROR
-    for method, args in (("doStep", (0.0, -H)), ("doStep", (0.5, H))):
-        assert bad.call(method, *args)[0] == ERROR
-    for p in (bad, clean):
-        p.s.setReal([fmu.vr["tau1"], fmu.vr["tau2"]], [50.0, -5.0])
-        for k in range(3):
-            assert p.call("doStep", k * H, H) == (OK, [])
-    assert bad.real(test_native.PLANT_REAL_OUTPUTS) == clean.real(test_native.PLANT_REAL_OUTPUTS)
-    bad.close()
-    clean.close()
+    test_native.refused_calls_change_nothing(native_unzipped["plant"])
 
 
 @pytest.mark.parametrize("name, value, words", test_build.BAD_SETS)
