@@ -317,7 +317,12 @@ def test_guid_mismatch_is_refused(unzipped):
 
 
 def test_python_layer_error_stops_instance_until_reset(unzipped):
-    fmu = unzipped["plant"]
+    refusal_stops_instance_until_reset(unzipped["plant"])
+
+
+def refusal_stops_instance_until_reset(fmu):
+    """A step the model refuses puts the instance in the error state until fmi2Reset, which
+    gives the same first step as a new instance (also run on the native FMUs)."""
     p = Probe(fmu).init()
     # a step the model itself refuses (more RK4 substeps than its limit): the Python side
     # logs an error and returns fmi2Discard; the shim reports fmi2Error

@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi2 import fmi2DoStepStatus
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -36,7 +35,6 @@ import test_native  # noqa: E402
 import build_fmus  # noqa: E402
 from native.build_native import compile_c_host  # noqa: E402
 from native.native_fmu import NATIVE, build_native  # noqa: E402
-from plant_fmu.golfrig_plant import MAX_SUBSTEPS  # noqa: E402
 from rigs.master import cosimulate  # noqa: E402
 
 Probe, Unzipped = test_native.Probe, test_native.Unzipped
@@ -274,25 +272,7 @@ def test_step_beyond_physical_bounds_is_refused(native_fmus, fmu_slave):
 
 
 def test_model_refusal_stops_the_instance_until_reset(native_unzipped):
-    fmu = native_unzipped["plant"]
-    p = Probe(fmu).init()
-    h_refused = (MAX_SUBSTEPS + 10) * p.real(["h_int_max"])[0]
-    status, msgs = p.call("doStep", 0.0, h_refused)
-    texts = [m[3] for m in msgs]
-    assert status == ERROR and any("substeps" in t for t in texts), texts
-    assert "logged the error above" in texts[-1]
-    assert p.s.getStatus(fmi2DoStepStatus) == ERROR
-    status, msgs = p.set_real("tau1", 1.0)
-    assert status == ERROR and "refused: the instance is in the error state" in msgs[0][3]
-    assert p.call("reset") == (OK, [])
-    p.init()
-    fresh = Probe(fmu, name="fresh").init()
-    for q in (p, fresh):
-        q.s.setReal([fmu.vr["tau1"]], [20.0])
-        assert q.call("doStep", 0.0, H) == (OK, [])
-    assert p.real(test_native.PLANT_REAL_OUTPUTS) == fresh.real(test_native.PLANT_REAL_OUTPUTS)
-    p.close()
-    fresh.close()
+    test_native.refusal_stops_instance_until_reset(native_unzipped["plant"])
 
 
 def test_literal_model_error_is_reported(native_fmus, fmu_slave):
