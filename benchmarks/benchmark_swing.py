@@ -205,7 +205,7 @@ def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
     return since(t0)
 
 
-def floor_loop(p: _Empty, c: _Empty, n: int, h: float):
+def floor_loop(p: _Empty, c: _Empty, n: int, h: float, skip: int = 0):
     """The same 8 calls per step made by the master's compiled loop
     (``native/golfrig_master_loop.c``, the loop ``rigs.master.cosimulate`` runs by default)
     on the empty FMUs: the floor of today's master, or ``None`` when the loop cannot be
@@ -235,6 +235,7 @@ def floor_loop(p: _Empty, c: _Empty, n: int, h: float):
                     ("Y", "Y"), ("U", "U"), ("PH", "PH"), ("CA", "CA")):
         setattr(ctx, k, cast(a[name], c_void_p).value)
     ctx.ny, ctx.nu, ctx.t0, ctx.h, ctx.n_steps = N_Y, N_U, 0.0, h, n
+    ctx.skip = skip
     t0 = clock()
     rc = lib.golfrig_loop_run(byref(ctx), n)
     out = since(t0)

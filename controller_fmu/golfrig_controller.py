@@ -20,6 +20,7 @@ chosen at instantiate, logged at exitInitializationMode); else, or with
 ``GOLFRIG_CCORE=off``, the Python functions. Both give the same outputs bit for bit.
 """
 
+import ctypes
 import math
 
 from fmu_src import fmi_glue
@@ -50,6 +51,7 @@ class GolfrigController(fmi_glue.GlueSlave):
 
     STATE_ATTRS = ("_prev", "_last", "_fresh")
     USES_CCORE = True
+    SHARED_IO = True  # the shim serves the per-step reads and writes (fmi_glue.shim_io)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -68,6 +70,57 @@ class GolfrigController(fmi_glue.GlueSlave):
         self._polynomial = core.polynomial if core is not None else polynomial
         self._cache.pop("law", None)
         self._cache.pop("polynomial", None)
+        # with the shim's I/O block the shim may evaluate the core's law itself, on the
+        # block's inputs, with the arguments bound here (fmi_glue.shim_io, _bind_io_law)
+        self._law_fn = None
+        self._io_law = None
+        if self._io is not None:
+            self._io[5][fmi_glue.IO_LAW] = None
+            fn = getattr(getattr(core, "_lib", None), "golfrig_ccore_control_law", None)
+            if fn is not None and _INPUTS == ("theta1", "theta2", "dtheta1", "dtheta2"):
+                self._law_fn = ctypes.cast(fn, ctypes.c_void_p).value
+                self._io_law = self._bind_io_law
+                self._io_flags[fmi_glue.IO_LAW_N] = _N_OUT
+        self._bound_law = self._bound_prev = self._bound_packed = None
+        self._prev_arr = (ctypes.c_double * 3)()
+
+    def _law_args(self):
+        """``(gains, model, polynomial)`` of the law until a parameter is set."""
+        law = self._cache.get("law")
+        if law is None:
+            pc = self.params(ControllerParams)
+            pm = self.params(PlantParams, MODEL_PREFIX)
+            law = self._cache["law"] = (pc, pm, self.memo("polynomial", self._polynomial, pc,
+                                                          pm))
+        return law
+
+    def _bind_io_law(self):
+        """Hand the compiled law and its current arguments (parameter sets and polynomial
+        packed once per parameter change, the previous command) to the shim's I/O block;
+        none if they cannot be made (the outputs are then computed, and the reason
+        reported, here)."""
+        ptr = self._io[5]
+        try:
+            law = self._law_args()
+        except Exception:  # noqa: BLE001 - reported where the outputs are computed
+            ptr[fmi_glue.IO_LAW] = None
+            self._bound_law = None
+            return
+        if law is not self._bound_law:
+            packed = tuple((ctypes.c_double * len(t))(*t) for t in law)
+            ptr[fmi_glue.IO_PC], ptr[fmi_glue.IO_PM], ptr[fmi_glue.IO_POLY] = (
+                ctypes.addressof(a) for a in packed)
+            self._bound_law, self._bound_packed = law, packed
+        prev = self._prev
+        if prev is not self._bound_prev:
+            if prev is None:
+                ptr[fmi_glue.IO_PREV] = None
+            else:
+                a = self._prev_arr
+                a[0], a[1], a[2] = prev
+                ptr[fmi_glue.IO_PREV] = ctypes.addressof(a)
+            self._bound_prev = prev
+        ptr[fmi_glue.IO_LAW] = self._law_fn
 
     def _initialize(self):
         self._prev = self._last = None
@@ -79,13 +132,7 @@ class GolfrigController(fmi_glue.GlueSlave):
             # sees the command of the step, not the law applied a second time); a repeated
             # measurement that is set again is a new sample and gets the law (fix 5's ramp)
             return self._last
-        law = self._cache.get("law")  # (gains, model, polynomial) until a parameter is set
-        if law is None:
-            pc = self.params(ControllerParams)
-            pm = self.params(PlantParams, MODEL_PREFIX)
-            law = self._cache["law"] = (pc, pm, self.memo("polynomial", self._polynomial, pc,
-                                                          pm))
-        return self._law(*self.inputs(), *law, self._prev)[:_N_OUT]
+        return self._law(*self.inputs(), *self._law_args(), self._prev)[:_N_OUT]
 
     def _step(self, current_time, step_size):
         out = self.require_outputs()  # a law that fails for the current inputs fails the step

@@ -193,6 +193,70 @@ def state_from_bytes(data):
         return InvalidState(invalid=f"the payload does not decode: {type(exc).__name__}")
 
 
+def _shim_library(resources, model_identifier: str):
+    """The loaded shim library in front of an instance of ``model_identifier`` whose
+    resources folder is ``resources`` (see :func:`shim_in_front`), or None. Never raises."""
+    if not resources or not sys.platform.startswith("linux") or not model_identifier:
+        return None
+    try:
+        res = os.fspath(resources)
+        if res.startswith("file://"):
+            res = res[len("file://"):]
+        res = os.path.normpath(res)
+        lib_dir = os.path.join(os.path.dirname(res), "binaries", "linux64")
+        shim = os.path.join(lib_dir, f"{model_identifier}.so")
+        if not os.path.isfile(os.path.join(lib_dir, f"{model_identifier}_pythonfmu.so")):
+            return None
+        with open(os.path.join(res, "golfrig_build.txt"), encoding="utf-8") as f:
+            if "shim = true" not in f.read():
+                return None
+        lib = ctypes.CDLL(shim, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # OSError: not loaded
+        if hasattr(lib, "fmi2DoStep") and not hasattr(lib, "finalizePythonInterpreter"):
+            return lib
+        return None
+    except Exception:  # noqa: BLE001 - never let an exception reach pythonfmu's wrapper
+        return None
+
+
+#: The shim's I/O block (``gr_io`` in ``native/golfrig_shim.c``): eight int32 (size,
+#: enabled, feedthrough, outputs_valid, inputs_dirty, computed, law_n_out, reserved), five
+#: pointers (the core's output function and its packed arguments pc, pm, poly, prev), the
+#: input and output positions of value references 0 .. IO_NVR - 1 (int16, 1 + index, 0:
+#: not mapped), then IO_N doubles of inputs and IO_N of outputs.
+IO_NVR, IO_N = 512, 32
+IO_ENABLED, IO_FEEDTHROUGH, IO_VALID, IO_DIRTY, IO_COMPUTED, IO_LAW_N = 1, 2, 3, 4, 5, 6
+IO_LAW, IO_PC, IO_PM, IO_POLY, IO_PREV = range(5)
+_IO_HEADER = 8 * 4 + 5 * 8
+_IO_IN = _IO_HEADER + 2 * IO_NVR * 2
+_IO_SIZE = _IO_IN + 2 * IO_N * 8
+
+
+def shim_io(lib):
+    """``(flags, in_pos, out_pos, inputs, outputs, law)``: ctypes views of the I/O block the
+    shim ``lib`` hands to the instance it is making (``golfrig_shim_io``), or None (no
+    such shim, not called while an instance is made, a block of another size). Only from
+    a slave's ``__init__``. Never raises."""
+    try:
+        fn = getattr(lib, "golfrig_shim_io", None)
+        if fn is None:
+            return None
+        fn.restype = ctypes.c_void_p
+        fn.argtypes = []
+        addr = fn()
+        if not addr:
+            return None
+        flags = (ctypes.c_int32 * 8).from_address(addr)
+        if flags[0] != _IO_SIZE:
+            return None
+        return (flags, (ctypes.c_int16 * IO_NVR).from_address(addr + _IO_HEADER),
+                (ctypes.c_int16 * IO_NVR).from_address(addr + _IO_HEADER + 2 * IO_NVR),
+                (ctypes.c_double * IO_N).from_address(addr + _IO_IN),
+                (ctypes.c_double * IO_N).from_address(addr + _IO_IN + 8 * IO_N),
+                (ctypes.c_void_p * 5).from_address(addr + 8 * 4))
+    except Exception:  # noqa: BLE001 - never let an exception reach pythonfmu's wrapper
+        return None
+
+
 def shim_in_front(resources, model_identifier: str) -> bool:
     """Whether golfrig's C shim (``native/``) is the FMI front end of an instance of
     ``model_identifier`` whose resources folder is ``resources``: the FMU's build record
@@ -203,24 +267,7 @@ def shim_in_front(resources, model_identifier: str) -> bool:
     every call reaching the Python side went through the shim's checks of value
     references, types, finiteness, ranges and the FMI state. Never raises; False when in
     doubt (the Python side then keeps every check)."""
-    if not resources or not sys.platform.startswith("linux") or not model_identifier:
-        return False
-    try:
-        res = os.fspath(resources)
-        if res.startswith("file://"):
-            res = res[len("file://"):]
-        res = os.path.normpath(res)
-        lib_dir = os.path.join(os.path.dirname(res), "binaries", "linux64")
-        shim = os.path.join(lib_dir, f"{model_identifier}.so")
-        if not os.path.isfile(os.path.join(lib_dir, f"{model_identifier}_pythonfmu.so")):
-            return False
-        with open(os.path.join(res, "golfrig_build.txt"), encoding="utf-8") as f:
-            if "shim = true" not in f.read():
-                return False
-        lib = ctypes.CDLL(shim, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # OSError: not loaded
-        return hasattr(lib, "fmi2DoStep") and not hasattr(lib, "finalizePythonInterpreter")
-    except Exception:  # noqa: BLE001 - never let an exception reach pythonfmu's wrapper
-        return False
+    return _shim_library(resources, model_identifier) is not None
 
 
 class GlueSlave(Fmi2Slave):
@@ -243,6 +290,18 @@ class GlueSlave(Fmi2Slave):
     STATE_ATTRS : tuple[str, ...]
         Names of the extra instance attributes (beyond parameters, inputs, time and step
         count) that make up the FMU state.
+    SHARED_IO : bool
+        Use the shim's I/O block (:func:`shim_io`; the class sets ``self._out = None``
+        only through the glue, which keeps the block's ``outputs_valid`` in step): with
+        the shim in front, once initialized, a setReal of inputs and a getReal/Integer/
+        Boolean of current outputs are served by the shim without a call into Python;
+        inputs set there are read here (:meth:`_io_sync`) at the next call that reaches
+        Python, and outputs computed here are published to the block (:meth:`outputs`).
+    PUBLISH_AFTER_STEP : bool
+        Compute and publish the outputs at the end of a successful ``doStep`` (quietly:
+        if that fails they stay stale and the next read computes, logs and reports as
+        always), so the master's read after the step is served by the shim. For models
+        whose outputs do not depend on the inputs (the plant).
     USES_CCORE : bool
         The FMU ships the compiled core (``build_fmus.CCORE_FMUS``): each instance loads
         its own :class:`fmu_src.ccore.CCore` (``self._core``, None: the Python maths;
@@ -254,6 +313,8 @@ class GlueSlave(Fmi2Slave):
     INITIAL_DEPENDENCIES: dict[str, tuple[str, ...]] = {}
     STATE_ATTRS: tuple[str, ...] = ()
     USES_CCORE: bool = False
+    SHARED_IO: bool = False
+    PUBLISH_AFTER_STEP: bool = False
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -286,7 +347,14 @@ class GlueSlave(Fmi2Slave):
         self._last_set_real = (None, None)
         # the C shim checks every call before the Python side sees it (see shim_in_front):
         # then the hot path (input setters, doStep) does not check again
-        self._shim = shim_in_front(self.resources, type(self).__name__)
+        lib = _shim_library(self.resources, type(self).__name__)
+        self._shim = lib is not None
+        # the shim's I/O block (SHARED_IO classes with a shim that offers one): ctypes views
+        # (flags, in_pos, out_pos, inputs, outputs), else None and every call comes here
+        self._io = shim_io(lib) if self._shim and self.SHARED_IO else None
+        self._io_flags = self._io[0] if self._io is not None else None
+        self._io_names = ()  # the input names in the block's order (set at _io_enable)
+        self._io_law = None  # subclass: binds the compiled output function to the block
         # the compiled core of this instance (own buffers; None: the Python maths)
         self._core = self._core_note = self._core_key = None
         if self.USES_CCORE:
@@ -422,7 +490,83 @@ class GlueSlave(Fmi2Slave):
             if err:
                 self._error(err)
             self._out, self._out_error = out, err
+            if err is None and self._io_flags is not None:
+                self._io[4][:len(out)] = out
+                self._io_flags[IO_VALID] = 1
         return self._out
+
+    def _publish_quiet(self) -> None:
+        """:meth:`outputs` computed now and published to the shim's I/O block if that
+        succeeds; on any failure nothing happens (no message: the outputs stay stale and
+        the read that needs them computes them, logs and reports as :meth:`outputs`)."""
+        try:
+            out = self._compute_outputs()
+            if type(out) is not tuple or len(out) != len(self._output_names) \
+                    or not math.isfinite(sum(self._pick_reals(out))):
+                return
+        except Exception:  # noqa: BLE001 - reported where the outputs are read
+            return
+        self._out, self._out_error = out, None
+        self._io[4][:len(out)] = out
+        self._io_flags[IO_VALID] = 1
+
+    def _io_enable(self) -> None:
+        """Map the inputs and outputs into the shim's I/O block (once) and let the shim
+        serve them while this instance is initialized with no pending rejection."""
+        flags = self._io_flags
+        if flags is None:
+            return
+        if not self._io_names:
+            _, in_pos, out_pos = self._io[:3]
+            names = tuple(self._real_input_vr.values())
+            if len(names) > IO_N or len(self._output_names) > IO_N:
+                self._io = self._io_flags = None  # too big for the block: no shared I/O
+                return
+            for vr, name in self._real_input_vr.items():
+                if 0 <= vr < IO_NVR:
+                    in_pos[vr] = names.index(name) + 1
+            for pos_of in self._out_pos.values():
+                for vr, i in pos_of.items():
+                    if 0 <= vr < IO_NVR:
+                        out_pos[vr] = i + 1
+            flags[IO_FEEDTHROUGH] = int(self.OUTPUTS_DEPEND_ON_INPUTS)
+            self._io_names = names
+        self._io_after(inputs=True)
+
+    def _io_after(self, inputs: bool = False) -> None:
+        """At the end of every call here that can change the outputs or the refusals:
+        the block's outputs are valid iff the cached ones are (every computation of them
+        publishes them: :meth:`outputs`), and the shim may serve calls iff this instance
+        is initialized with no pending rejection. ``inputs``: the call may have set inputs
+        here; the block's inputs are made the current ones again (they always are: a
+        compiled core may read them there)."""
+        flags = self._io_flags
+        if flags is not None:
+            flags[IO_COMPUTED] = 0  # taken by _io_sync, or not from the current inputs
+            if self._io_law is not None:
+                self._io_law()
+            if inputs and self._io_names:
+                values = self._values
+                self._io[3][:len(self._io_names)] = [values[k] for k in self._io_names]
+            flags[IO_VALID] = int(self._out is not None and self._out_error is None)
+            flags[IO_ENABLED] = int(self._initialized and not self._rejected)
+
+    def _io_sync(self) -> None:
+        """Take the inputs the shim stored in its I/O block since the last call here."""
+        flags = self._io_flags
+        if flags is not None and flags[IO_DIRTY]:
+            flags[IO_DIRTY] = 0
+            names = self._io_names
+            self._values.update(zip(names, self._io[3][:len(names)]))
+            self._fresh = True
+            if self.OUTPUTS_DEPEND_ON_INPUTS:
+                if flags[IO_COMPUTED]:  # the shim computed them from these inputs
+                    flags[IO_COMPUTED] = 0
+                    self._out = tuple(self._io[4][:flags[IO_LAW_N]])
+                    self._out_error = None
+                else:
+                    self._out = None
+                    flags[IO_VALID] = 0
 
     def require_outputs(self) -> tuple:
         """:meth:`outputs`, raising ``RuntimeError`` if they could not be computed."""
@@ -549,8 +693,12 @@ class GlueSlave(Fmi2Slave):
                         f"computed: {self._out_error}")
             return
         self._initialized = True
+        self._io_enable()
         if self._core_note:  # which maths this instance runs (status OK: logging on only)
             self.log(f"maths: {self._core_note}".replace("%", "%%"), Fmi2Status.ok, "logAll")
+        if self.SHARED_IO:  # and whether the shim serves the per-step reads and writes
+            self.log("I/O: " + ("the shim's shared block" if self._io_flags is not None
+                                else "every call through pythonfmu"), Fmi2Status.ok, "logAll")
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal.
@@ -558,7 +706,23 @@ class GlueSlave(Fmi2Slave):
         With the C shim in front (:func:`shim_in_front`) the step size and communication
         point were checked there (finite, h > 0, t = the end of the last step), so only
         this side's own refusals (not initialized, a pending rejection) are looked at.
+        With the shim's I/O block, the inputs it stored are taken first and the block is
+        brought up to date at the end (:meth:`_io_after`; ``PUBLISH_AFTER_STEP``: with the
+        new outputs).
         """
+        flags = self._io_flags
+        if flags is not None:
+            if flags[IO_DIRTY]:
+                self._io_sync()
+            ok = self._do_step(current_time, step_size)
+            if ok and self.PUBLISH_AFTER_STEP:
+                self._publish_quiet()
+            else:
+                self._io_after()
+            return ok
+        return self._do_step(current_time, step_size)
+
+    def _do_step(self, current_time: float, step_size: float) -> bool:
         if self._shim and self._initialized and not self._rejected:
             try:
                 self._step(current_time, step_size)
@@ -701,6 +865,9 @@ class GlueSlave(Fmi2Slave):
     # the list a call gave last is compared first (a master reads and writes the same lists
     # every step), which needs neither a tuple nor a hash of it
     def get_real(self, vrs):
+        flags = self._io_flags
+        if flags is not None and flags[IO_DIRTY]:  # inputs the shim stored: take them
+            self._io_sync()
         last = self._last_get_real
         if vrs == last[0]:
             out = self._out
@@ -712,6 +879,9 @@ class GlueSlave(Fmi2Slave):
         return list(plan[0](self._out if self._out is not None else self.outputs()))
 
     def get_integer(self, vrs):
+        flags = self._io_flags
+        if flags is not None and flags[IO_DIRTY]:  # inputs the shim stored: take them
+            self._io_sync()
         last = self._last_get_integer
         if vrs == last[0]:
             out = self._out
@@ -723,6 +893,9 @@ class GlueSlave(Fmi2Slave):
         return list(map(int, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_boolean(self, vrs):
+        flags = self._io_flags
+        if flags is not None and flags[IO_DIRTY]:  # inputs the shim stored: take them
+            self._io_sync()
         last = self._last_get_boolean
         if vrs == last[0]:
             out = self._out
@@ -734,9 +907,19 @@ class GlueSlave(Fmi2Slave):
         return list(map(bool, plan[0](self._out if self._out is not None else self.outputs())))
 
     def get_string(self, vrs):
+        if self._io_flags is not None:
+            self._io_sync()
         return self._get(vrs, String)
 
     def set_real(self, vrs, values):
+        if self._io_flags is not None:  # after the inputs the shim stored, before the block
+            self._io_sync()
+            self._set_real(vrs, values)
+            self._io_after(inputs=True)
+        else:
+            self._set_real(vrs, values)
+
+    def _set_real(self, vrs, values):
         if self._shim and not self._rejected:  # shim-checked finite Reals: just store them
             last = self._last_set_real
             if vrs == last[0]:
@@ -754,13 +937,21 @@ class GlueSlave(Fmi2Slave):
         self._set(vrs, values, Real)
 
     def set_integer(self, vrs, values):
-        self._set(vrs, values, Integer)
+        self._set_io(vrs, values, Integer)
 
     def set_boolean(self, vrs, values):
-        self._set(vrs, values, Boolean)
+        self._set_io(vrs, values, Boolean)
 
     def set_string(self, vrs, values):
-        self._set(vrs, values, String)
+        self._set_io(vrs, values, String)
+
+    def _set_io(self, vrs, values, kind):
+        if self._io_flags is not None:
+            self._io_sync()
+            self._set(vrs, values, kind)
+            self._io_after(inputs=True)
+        else:
+            self._set(vrs, values, kind)
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):
@@ -768,8 +959,11 @@ class GlueSlave(Fmi2Slave):
         rejections, time, step count, initialization flag and ``STATE_ATTRS``.
 
         Caches (parameter tuples, memo, outputs) are not saved: they are pure functions of
-        the saved values and are recomputed, bit-identically, after a restore.
+        the saved values and are recomputed, bit-identically, after a restore. Inputs the
+        shim stored in its I/O block are taken first: they are part of the state.
         """
+        if self._io_flags is not None:
+            self._io_sync()
         return {"model": self.modelName, "values": dict(self._values),
                 "rejected": dict(self._rejected), "initialized": self._initialized,
                 "time": self._time, "n_steps": self._n_steps,
@@ -830,6 +1024,14 @@ class GlueSlave(Fmi2Slave):
         return None
 
     def _set_fmu_state(self, state):
+        if self._io_flags is not None:  # inputs set before the restore are overwritten by it
+            self._io_sync()
+            self._restore_fmu_state(state)
+            self._io_after(inputs=True)
+        else:
+            self._restore_fmu_state(state)
+
+    def _restore_fmu_state(self, state):
         try:
             values, attrs, flags = self._check_state(state)
         except Exception as exc:  # never let an exception reach pythonfmu's wrapper

@@ -9,6 +9,8 @@
  * preallocated raw tables (Y, U, PH, CA: row k at offset k * width). It holds no equation
  * and no model knowledge: only the order of the calls, which is the Python loop's:
  *
+ * (`skip` leaves calls out: only the benchmark's floor of empty FMUs uses it.)
+ *
  *   row k (t = t0 + k h):
  *     plant  GetReal(y_vr, ny)      -> Y[k]        then: Y[k][0..3] all finite?
  *     ctrl   SetReal(cx_vr, 4)      <- Y[k][0..3]  (the joint state)
@@ -78,6 +80,9 @@ typedef struct {
     long done;    /* macro steps done (both FMUs stepped) */
     int call;     /* on GOLFRIG_LOOP_STATUS: which call (GOLFRIG_CALL_*) */
     int status;   /* ... and its fmi2Status */
+    /* bit i set: call GOLFRIG_CALL_i is not made (0, the master's: every call). Only for
+       benchmarks/benchmark_swing.py's floor of the calls that reach Python on empty FMUs */
+    unsigned skip;
 } golfrig_loop_ctx;
 
 /* what golfrig_loop_run returns */
@@ -104,6 +109,7 @@ enum {
 
 #define GOLFRIG_CALL(ctx, code, expr)                                                      \
     do {                                                                                   \
+        if ((ctx)->skip & (1u << (code))) break;                                           \
         fmi2Status st_ = (expr);                                                           \
         if (st_ > fmi2Warning) {                                                           \
             (ctx)->call = (code);                                                          \

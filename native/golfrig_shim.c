@@ -179,8 +179,56 @@ static char gr_load_note[GR_MSG]; /* how Python was found (logged when logging i
    and visibility takes it back (under any instance name).  pythonfmu 0.7.0 leaks ~10 kB per
    instantiate/free pair (the slave class is rebuilt and never released) but ~0.1 kB per
    reset. */
+/* The I/O block an inner instance shares with the shim (issue 13, "each check once, where
+   it is cheapest"): the Python side (fmu_src/fmi_glue.py, GlueSlave) claims it while it is
+   being made (golfrig_shim_io, called from the slave's __init__ inside the inner
+   fmi2Instantiate or fmi2Reset), maps its inputs' and outputs' value references into it
+   and, once initialised, lets the shim serve two calls without crossing into Python:
+     - fmi2SetReal of inputs only (after every check below): the values go to in[],
+       inputs_dirty is set (Python reads them at its next call) and, for a direct
+       feedthrough model, outputs_valid is cleared;
+     - fmi2GetReal/GetInteger/GetBoolean of outputs only while outputs_valid: Python wrote
+       the current outputs to out[] when it computed them and clears the flag whenever they
+       go stale (a step, a parameter, an FMU state, a failed computation: then the call goes
+       to Python, which computes, logs and returns as it always did).
+   With the compiled core (golfrig_ccore.so, loaded by the Python side), a direct
+   feedthrough model may also hand over its output function: `law` is the core's
+   golfrig_ccore_control_law (native/golfrig_ccore.c) and law_pc/pm/poly/prev the packed
+   arguments Python made for its current parameters and previous command.  A read of
+   outputs that are stale because inputs were set here (inputs_dirty) then computes them
+   here, from in[], exactly as the Python side would (the same C function on the same
+   values); when that function refuses or an output is not finite, nothing is stored and
+   the read goes to Python, which computes, logs and reports as it always did.  Python takes
+   the outputs computed here (`computed`) at its next call, with the inputs.
+   Only in stepComplete with a live inner instance and `enabled` set by Python (initialised,
+   no pending rejection); everything else goes to Python as before.  One block per slot
+   (per inner instance): two instances share nothing.  Positions are stored + 1 (0: not
+   mapped), so a zeroed block serves nothing. */
+#define GR_IO_NVR 512 /* value references 0 .. GR_IO_NVR - 1 can be mapped */
+#define GR_IO_N 32    /* inputs and outputs (outputs as doubles: 0/1 for Booleans) */
+typedef int (*gr_law_fn)(const double th[4], const double *pc, const double *pm,
+                         const double *poly, const double *prev, double *out, char *type,
+                         char *msg, size_t cap);
+typedef struct {
+    uint32_t size;         /* sizeof(gr_io): checked by the Python side */
+    int32_t enabled;       /* Python: the shim may serve the calls above */
+    int32_t feedthrough;   /* Python: setting an input makes the outputs stale */
+    int32_t outputs_valid; /* Python sets it with out[]; cleared by Python or the shim */
+    int32_t inputs_dirty;  /* shim sets it with in[]; Python clears it when it reads them */
+    int32_t computed;      /* shim: out[] computed here from in[]; Python takes and clears it */
+    int32_t law_n_out;     /* Python: the outputs are the law's first law_n_out values */
+    int32_t reserved;
+    gr_law_fn law;         /* Python: the core's output function, or NULL */
+    const double *law_pc, *law_pm, *law_poly, *law_prev; /* Python: its packed arguments */
+    int16_t in_pos[GR_IO_NVR];  /* value reference -> 1 + index into in[] (Real inputs) */
+    int16_t out_pos[GR_IO_NVR]; /* value reference -> 1 + index into out[] (outputs) */
+    double in[GR_IO_N];
+    double out[GR_IO_N];
+} gr_io;
+
 typedef struct gr_slot {
     fmi2Component inner;
+    gr_io io;
     struct gr_inst *owner; /* NULL while parked or abandoned */
     char *name, *resources;
     fmi2Boolean visible;
@@ -750,6 +798,54 @@ out:
 
 static char *gr_strdup(const char *s) { return s ? strdup(s) : NULL; }
 
+/* The slot whose inner instance this thread is making (inner fmi2Instantiate or fmi2Reset,
+   which run the Python slave's __init__): only for golfrig_shim_io. */
+static __thread gr_slot *gr_making;
+
+/* Called by the Python slave's __init__ (ctypes): the zeroed I/O block of the inner
+   instance being made, or NULL outside an inner fmi2Instantiate/fmi2Reset. */
+GR_EXPORT void *golfrig_shim_io(void) {
+    gr_slot *s = gr_making;
+    if (s == NULL) return NULL;
+    memset(&s->io, 0, sizeof s->io);
+    s->io.size = (uint32_t)sizeof s->io;
+    return &s->io;
+}
+
+/* The I/O block the shim may serve g's calls from now, or NULL. */
+static gr_io *gr_fast_io(const gr_inst *g) {
+    if (g->state != ST_STEP || g->inner_dead || g->slot == NULL || !g->slot->io.enabled)
+        return NULL;
+    return &g->slot->io;
+}
+
+/* Stale outputs of a direct feedthrough model whose inputs were set here: computed here
+   with the compiled core's function Python handed over (see gr_io).  1: out[] is current
+   (outputs_valid set); 0: not possible here (no function, it refused, a non-finite
+   output), the read goes to Python. */
+static int gr_io_compute(gr_io *io) {
+    if (io->law == NULL || !io->inputs_dirty || io->law_n_out <= 0 || io->law_n_out > 16)
+        return 0;
+    double out[32];
+    char type[64], msg[256];
+    if (io->law(io->in, io->law_pc, io->law_pm, io->law_poly, io->law_prev, out, type, msg,
+                sizeof msg) != 0)
+        return 0;
+    for (int i = 0; i < io->law_n_out; i++)
+        if (!isfinite(out[i])) return 0;
+    memcpy(io->out, out, (size_t)io->law_n_out * sizeof out[0]);
+    io->computed = 1;
+    io->outputs_valid = 1;
+    return 1;
+}
+
+static fmi2Status gr_inner_reset(gr_slot *slot) {
+    gr_making = slot;
+    fmi2Status s = gr_inner.Reset(slot->inner);
+    gr_making = NULL;
+    return s;
+}
+
 
 
 /* Translates an inner status.  An inner fmi2Error/fmi2Fatal kills the inner instance (the
@@ -815,8 +911,10 @@ static int gr_attach(gr_inst *g) {
         slot->cb.freeMemory = free;
         slot->cb.componentEnvironment = slot;
         slot->owner = g;
+        gr_making = slot;
         slot->inner = gr_inner.Instantiate(slot->name, fmi2CoSimulation, GR_GUID,
                                            slot->resources, &slot->cb, slot->visible, fmi2True);
+        gr_making = NULL;
         if (slot->inner == NULL) {
             free(slot->name);
             free(slot->resources);
@@ -844,7 +942,7 @@ static void gr_detach(gr_inst *g, int keep) {
         return; /* the slot stays allocated: the dead inner instance still points to it */
     }
     if (keep) {
-        fmi2Status s = gr_inner.Reset(slot->inner); /* fresh Python object, same class */
+        fmi2Status s = gr_inner_reset(slot); /* fresh Python object, same class */
         if (s >= fmi2Error || g->py_error) {
             slot->owner = NULL;
             return;
@@ -926,7 +1024,7 @@ GR_EXPORT fmi2Status fmi2Reset(fmi2Component c) {
        instance).  A dead inner instance is abandoned and a new one made. */
     int fresh = 0;
     if (g->slot != NULL && !g->inner_dead) {
-        fresh = gr_inner.Reset(g->inner) <= fmi2Warning && !g->py_error;
+        fresh = gr_inner_reset(g->slot) <= fmi2Warning && !g->py_error;
         g->py_error = 0;
         if (!fresh) g->inner_dead = 1;
     }
@@ -988,7 +1086,9 @@ GR_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
 
 /* ---------------------------------------------------------------- FMI: get */
 
-#define GR_GETTER(Type, ctype, typecode)                                                       \
+/* Outputs only, while the Python side's published outputs are current: from the I/O block
+   (after the same checks), else forwarded. */
+#define GR_GETTER(Type, ctype, typecode, convert)                                              \
     GR_EXPORT fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[],         \
                                        size_t nvr, ctype value[]) {                            \
         gr_inst *g = c;                                                                        \
@@ -997,15 +1097,40 @@ GR_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
            while the inner instance is alive (a refused call, not a Python exception) */ \
         const int diag = g != NULL && g->state == ST_FAILED && !g->inner_dead;             \
         if (gr_check_get(g, fn, diag, vr, nvr, value)) return fmi2Error;                      \
+        gr_io *io = gr_fast_io(g);                                                             \
+        int fast = io != NULL;                                                                 \
+        for (size_t i = 0; i < nvr; i++) {                                                     \
+            if (gr_lookup(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
+            if (fast && !(vr[i] < GR_IO_NVR && io->out_pos[vr[i]] > 0 &&                      \
+                          io->out_pos[vr[i]] <= GR_IO_N))                                  \
+                fast = 0;                                                              \
+        }                                                                                      \
+        if (fast && (io->outputs_valid || gr_io_compute(io))) {                                \
+            for (size_t i = 0; i < nvr; i++) {                                                 \
+                const double x = io->out[io->out_pos[vr[i]] - 1];                              \
+                value[i] = convert;                                                            \
+            }                                                                                  \
+            return fmi2OK;                                                                     \
+        }                                                                                      \
+        return gr_result(g, fn, gr_inner.Get##Type(g->inner, vr, nvr, value));                 \
+    }
+
+#define GR_GETTER_SLOW(Type, ctype, typecode)                                                  \
+    GR_EXPORT fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[],         \
+                                       size_t nvr, ctype value[]) {                            \
+        gr_inst *g = c;                                                                        \
+        const char *fn = "fmi2Get" #Type;                                                      \
+        const int diag = g != NULL && g->state == ST_FAILED && !g->inner_dead;                 \
+        if (gr_check_get(g, fn, diag, vr, nvr, value)) return fmi2Error;                      \
         for (size_t i = 0; i < nvr; i++)                                                       \
             if (gr_lookup(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
         return gr_result(g, fn, gr_inner.Get##Type(g->inner, vr, nvr, value));                 \
     }
 
-GR_GETTER(Real, fmi2Real, GR_REAL)
-GR_GETTER(Integer, fmi2Integer, GR_INTEGER)
-GR_GETTER(Boolean, fmi2Boolean, GR_BOOLEAN)
-GR_GETTER(String, fmi2String, GR_STRING)
+GR_GETTER(Real, fmi2Real, GR_REAL, x)
+GR_GETTER(Integer, fmi2Integer, GR_INTEGER, (fmi2Integer)x)
+GR_GETTER(Boolean, fmi2Boolean, GR_BOOLEAN, x != 0.0 ? fmi2True : fmi2False)
+GR_GETTER_SLOW(String, fmi2String, GR_STRING)
 
 /* ---------------------------------------------------------------- FMI: set */
 
@@ -1014,10 +1139,20 @@ GR_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[],
     gr_inst *g = c;
     const char *fn = "fmi2SetReal";
     if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
+    gr_io *io = gr_fast_io(g);
+    int fast = io != NULL;
     for (size_t i = 0; i < nvr; i++) {
         const gr_var *v = gr_lookup(g, fn, GR_REAL, vr[i]);
         if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, value[i]))
             return fmi2Error;
+        if (fast && !(vr[i] < GR_IO_NVR && io->in_pos[vr[i]] > 0 && io->in_pos[vr[i]] <= GR_IO_N))
+            fast = 0;
+    }
+    if (fast) { /* inputs only, every one checked: into the I/O block (see gr_io) */
+        for (size_t i = 0; i < nvr; i++) io->in[io->in_pos[vr[i]] - 1] = value[i];
+        io->inputs_dirty = 1;
+        if (io->feedthrough) io->outputs_valid = 0;
+        return fmi2OK;
     }
     return gr_result(g, fn, gr_inner.SetReal(g->inner, vr, nvr, value));
 }

@@ -128,7 +128,8 @@ class LoopContext(ctypes.Structure):
                 ("n_steps", ctypes.c_long), ("jacobi", ctypes.c_int),
                 ("stop", HOOK), ("progress", HOOK),
                 ("k", ctypes.c_long), ("n_y", ctypes.c_long), ("written", ctypes.c_long),
-                ("done", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int)]
+                ("done", ctypes.c_long), ("call", ctypes.c_int), ("status", ctypes.c_int),
+                ("skip", ctypes.c_uint)]
 
 
 @functools.lru_cache(maxsize=None)

@@ -67,6 +67,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
     }
     STATE_ATTRS = ("_x", "_applied", "_lag")
     USES_CCORE = True
+    SHARED_IO = True  # the shim serves the per-step reads and writes (fmi_glue.shim_io)
+    PUBLISH_AFTER_STEP = True  # ... including the read of the new state after doStep
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
