@@ -17,21 +17,28 @@ only the time this one ran (the real-time factor a free core would give):
 * **baseline** (``--baseline DIR``, e.g. an export of main): the same swing with that
   tree's code and FMUs, in a helper process driven round by round, and whether its
   results equal ours (impact speed and finish to 1e-12, every column of the table);
-* **floor**: two *empty* pythonfmu FMUs (built here, no shim, no model) called with the
-  same raw FMI calls per step as the master makes (fmi2GetReal 9 values, fmi2SetReal 4,
-  fmi2GetReal 7, fmi2GetInteger 1, fmi2GetBoolean 1, fmi2SetReal 2, 2 x fmi2DoStep), made
-  the way the master's lean loop makes them (library symbols without ctypes argtypes,
-  straight into preallocated rows); for comparison the same calls through the ctypes
-  functions fmpy bound (with argtypes) and through fmpy's public ``FMU2Slave`` methods;
+* **floor**: two *empty* pythonfmu FMUs (built here, no shim, no model, pythonfmu's
+  default get/set) called with the same raw FMI calls per step as the master makes
+  (fmi2GetReal 9 values, fmi2SetReal 4, fmi2GetReal 7, fmi2GetInteger 1, fmi2GetBoolean
+  1, fmi2SetReal 2, 2 x fmi2DoStep) by the master's compiled loop: every call crosses
+  pythonfmu's C++ -> Python boundary. On golfrig's FMUs the shim serves most of them
+  from its I/O block (``native/golfrig_shim.c``, ``gr_io``) and only some reach Python:
+  the two doSteps on the compiled core, the controller's getReal and the two doSteps on
+  the Python maths. The **thin-path floor** is the same loop on the empty FMUs making
+  only those calls (the loop's ``skip`` mask): the cost of the Python calls the thin
+  path cannot avoid, against which its ratio is taken. For comparison, the 8 calls
+  through the master's Python loop (library symbols without ctypes argtypes, straight
+  into preallocated rows), through the ctypes functions fmpy bound (with argtypes) and
+  through fmpy's public ``FMU2Slave`` methods;
 * **maths alone**: the FMUs' per-step maths called in a plain Python loop, no FMI: the
   control law (``fmu_src.control.control_law``) and the plant step
   (``fmu_src.integrate.plant_step`` + ``plant_outputs``); the same with the compiled core
   (``fmu_src/ccore.py``: ``control_values`` and ``plant_step`` through ctypes, the outputs
   in Python as in the plant FMU), else "n/a" and why;
 * **FMU classes in-process**: the master's 8 calls per step as Python method calls on
-  golfrig's two FMU classes in this process (thin path), no FMI library: the FMUs' Python
-  side (glue + maths) without pythonfmu's C++, the shim and ctypes; Python maths and
-  compiled core;
+  golfrig's two FMU classes in this process (the checks-once path without the shim's
+  I/O block), no FMI library: what the FMUs' Python side costs when every call reaches
+  it; Python maths and compiled core;
 * **planner inner simulation**: one 2.5 s run of the sampled reference
   (:func:`rigs.reference.simulate_sampled`), the unit the planner repeats ~66 times per
   swing, on the Python functions and on the compiled core;
@@ -41,7 +48,8 @@ only the time this one ran (the real-time factor a free core would give):
   and the planner's reference runs.
 
 Targets (issue 13): real-time factor >= 40 (Python maths) and >= 80 (compiled core),
-co-simulation <= 2.5 x the raw floor, >= 8 planned swings/s on 2 processes.
+co-simulation <= 2.5 x the raw floor (taken against the thin-path floor; the ratio to the
+8-call floor is printed too), >= 8 planned swings/s on 2 processes.
 
 Usage: python benchmarks/benchmark_swing.py [--rounds 5] [--baseline DIR] [--swings 16]
 """
@@ -69,6 +77,11 @@ from rigs.master import cosimulate  # noqa: E402
 from rigs.scenarios import fmu_parameters, paper_scenario  # noqa: E402
 
 N_Y, N_U = 9, 7  # Real outputs the master reads from the plant / the controller per step
+#: golfrig_master_loop.c's call numbers (GOLFRIG_CALL_*) and the ``skip`` masks of the
+#: thin-path floors: the calls that still reach Python on golfrig's shimmed FMUs
+P_GET, C_SET, C_GET, C_GETI, C_GETB, P_SET, P_STEP, C_STEP = range(8)
+THIN_COMPILED = sum(1 << c for c in (P_GET, C_SET, C_GET, C_GETI, C_GETB, P_SET))
+THIN_PYTHON = sum(1 << c for c in (P_GET, C_SET, C_GETI, C_GETB, P_SET))
 
 _EMPTY_PLANT = f"""
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -209,7 +222,8 @@ def floor_loop(p: _Empty, c: _Empty, n: int, h: float, skip: int = 0):
     """The same 8 calls per step made by the master's compiled loop
     (``native/golfrig_master_loop.c``, the loop ``rigs.master.cosimulate`` runs by default)
     on the empty FMUs: the floor of today's master, or ``None`` when the loop cannot be
-    built here (no C compiler)."""
+    built here (no C compiler). ``skip``: the calls (bit ``GOLFRIG_CALL_*``) left out, for
+    the thin-path floors (``THIN_COMPILED``, ``THIN_PYTHON``)."""
     from ctypes import byref, c_void_p, cast
 
     from native import master_loop
@@ -553,7 +567,8 @@ def main(argv=None) -> int:
     core, core_lib = compiled_core()  # core_lib: the library path, or why there is none
     base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
     w = {k: [] for k in ("cosim", "loop", "setup", "p_cosim", "p_loop", "p_setup", "base",
-                         "raw", "c_floor", "bound", "public", "both", "law", "plant",
+                         "raw", "c_floor", "t_floor", "tp_floor", "bound", "public", "both",
+                         "law", "plant",
                          "c_both", "c_law", "c_plant", "ref", "c_ref", "classes", "c_classes")}
     diffs, core_diffs = [], []
     want = {"compiled": "maths: the compiled core", "python": "maths: the Python maths"}
@@ -591,8 +606,10 @@ def main(argv=None) -> int:
             diffs.append(compare(r.data, np.load(b["data"]), sc.pc.theta_f, sc.pm))
         p, c = _Empty(ep, tmp, "p"), _Empty(ec, tmp, "c")
         w["raw"].append(floor_raw(p, c, n, a.h))
-        fl = floor_loop(p, c, n, a.h)
-        w["c_floor"].append(fl if fl is not None else (math.nan, math.nan))
+        for key, skip in (("c_floor", 0), ("t_floor", THIN_COMPILED),
+                          ("tp_floor", THIN_PYTHON)):
+            fl = floor_loop(p, c, n, a.h, skip)
+            w[key].append(fl if fl is not None else (math.nan, math.nan))
         w["bound"].append(floor_bound(p, c, n, a.h))
         w["public"].append(floor_public(p, c, n, a.h))
         p.close()
@@ -623,13 +640,15 @@ def main(argv=None) -> int:
             ("co-simulation, Python maths: stepping loop only", "p_loop")]
     if base is not None:
         rows.append((f"baseline {a.baseline}: whole cosimulate() call", "base"))
-    rows += [("floor: 2 empty pythonfmu FMUs, the master's compiled loop", "c_floor"),
+    rows += [("floor: 2 empty pythonfmu FMUs, compiled loop, all 8 calls", "c_floor"),
+             ("thin-path floor, compiled core: the 2 doSteps only", "t_floor"),
+             ("thin-path floor, Python maths: controller getReal + 2 doSteps", "tp_floor"),
              ("2 empty FMUs, the master's Python loop (raw calls, no argtypes)", "raw"),
              ("2 empty FMUs, raw calls through fmpy's bound functions", "bound"),
              ("2 empty FMUs, fmpy public API", "public"),
-             ("FMU classes in-process, no FMI: glue + Python maths", "classes")]
+             ("FMU classes in-process, 8 calls, no FMI: glue + Python maths", "classes")]
     if core is not None:
-        rows.append(("FMU classes in-process, no FMI: glue + compiled core", "c_classes"))
+        rows.append(("FMU classes in-process, 8 calls, no FMI: glue + compiled", "c_classes"))
     rows += [("maths alone, Python: control law + plant step", "both"),
              ("  control law alone", "law"),
              ("  plant step alone (plant_step + plant_outputs)", "plant")]
@@ -648,13 +667,17 @@ def main(argv=None) -> int:
     print(f"setup per swing (load, instantiate, parameters, init): compiled core "
           f"{1e3 * m['setup']:.2f} ms, Python maths {1e3 * m['p_setup']:.2f} ms")
     fk = "c_floor" if math.isfinite(m["c_floor"]) else "raw"  # the floor of the loop run
-    print("floor used for the ratios: " + ("the compiled loop" if fk == "c_floor" else
-                                           "the Python loop (no compiled loop here)"))
-    for label, pre in (("compiled core", ""), ("Python maths", "p_")):
-        print(f"{label}: ratio co-simulation loop / raw floor = "
-              f"{m[pre + 'loop'] / m[fk]:.2f} (target <= 2.5); whole call / raw floor = "
-              f"{m[pre + 'cosim'] / m[fk]:.2f} (CPU time: "
-              f"{mc[pre + 'cosim'] / mc[fk]:.2f}); real-time factor of the whole call = "
+    print("floors used for the ratios: " + (
+        "the compiled loop's thin-path floors (and its 8-call floor)" if fk == "c_floor"
+        else "the Python loop's 8 calls (no compiled loop here, no thin-path floor)"))
+    for label, pre, tk in (("compiled core", "", "t_floor"), ("Python maths", "p_",
+                                                              "tp_floor")):
+        tk = tk if fk == "c_floor" else fk
+        print(f"{label}: ratio co-simulation loop / thin-path floor = "
+              f"{m[pre + 'loop'] / m[tk]:.2f} (target <= 2.5); whole call / thin-path floor = "
+              f"{m[pre + 'cosim'] / m[tk]:.2f} (CPU time: "
+              f"{mc[pre + 'cosim'] / mc[tk]:.2f}); loop / 8-call floor = "
+              f"{m[pre + 'loop'] / m[fk]:.2f}; real-time factor of the whole call = "
               f"{a.t_end / m[pre + 'cosim']:.1f} (CPU time: "
               f"{a.t_end / mc[pre + 'cosim']:.1f}; target >= "
               f"{80 if pre == '' else 40})")

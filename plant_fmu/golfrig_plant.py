@@ -28,6 +28,7 @@ controller's law is singular); a step whose new state is beyond the physical bou
 :func:`fmu_src.dynamics.physical_bound_violation` (state unchanged).
 """
 
+import ctypes
 import math
 
 from fmu_src import fmi_glue
@@ -85,6 +86,17 @@ class GolfrigPlant(fmi_glue.GlueSlave):
     def _use_core(self, core):
         # the step function of this instance: the compiled core's, or the Python
         self._plant_step = core.plant_step if core is not None else plant_step
+        # the core's C function itself, called on this instance's buffer: the state of the
+        # last step is read from where the step wrote it (no packing per step); the
+        # CCore method above stays the path that raises the core's exceptions
+        fn = getattr(getattr(core, "_lib", None), "golfrig_ccore_plant_step", None)
+        if fn is not None:
+            fn.restype = ctypes.c_int
+        self._step_fn = fn
+        self._buf = (ctypes.c_double * 9)()  # x[0:4], lag[4:6], applied[6:9]
+        self._buf_x = self._buf_lag = None   # the committed x and lag the buffer holds
+        self._tau = (ctypes.c_double(), ctypes.c_double())
+        self._step_args = self._step_plan = None
 
     def _initialize(self):
         p = self.params(PlantParams)
@@ -118,8 +130,33 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             plan = self._cache["step"] = (step_size, p, n)
         _, p, n = plan
         values = self._values
-        x, lag, applied = self._plant_step(self._x, self._lag, values["tau1"], values["tau2"],
-                                           p, step_size, n)
+        fn = self._step_fn
+        if fn is not None:
+            buf = self._buf
+            if self._buf_x is not self._x or self._buf_lag is not self._lag:
+                buf[0], buf[1], buf[2], buf[3] = self._x  # a restored or initial state
+                buf[4], buf[5] = self._lag
+            args = self._step_args
+            if self._step_plan is not plan:  # x and lag are read before out is written
+                args = self._step_args = (
+                    buf, ctypes.byref(buf, 32), *self._tau, (ctypes.c_double * len(p))(*p),
+                    ctypes.c_double(step_size), ctypes.c_double(n), buf,
+                    ctypes.create_string_buffer(2048), ctypes.create_string_buffer(2048),
+                    ctypes.c_size_t(2048))
+                self._step_plan = plan
+            self._tau[0].value, self._tau[1].value = values["tau1"], values["tau2"]
+            if fn(*args):  # refused (buffer untouched): raise the core's exception
+                self._plant_step(self._x, self._lag, values["tau1"], values["tau2"], p,
+                                 step_size, n)
+                raise RuntimeError("the compiled plant step refused a step its Python "
+                                   "wrapper accepts")
+            o = buf[:9]
+            self._buf_x = None  # the buffer holds this step now, committed or not
+            x, lag, applied = (o[0], o[1], o[2], o[3]), (o[4], o[5]), (o[6], o[7],
+                                                                        o[8] != 0.0)
+        else:
+            x, lag, applied = self._plant_step(self._x, self._lag, values["tau1"],
+                                               values["tau2"], p, step_size, n)
         th1, th2, dth1, dth2 = x
         out = None  # the outputs of the new state, with its stop torque (checked here)
         ok = abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX and math.isfinite(th1 + th2)
@@ -136,6 +173,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"{physical_bound_violation(x, tau_st)}; the step was not "
                              f"committed")
         self._x, self._applied, self._lag = x, applied, lag
+        self._buf_x, self._buf_lag = x, lag  # what the buffer holds after a direct step
         self._post = (x, p, out)  # the outputs of this state with these parameters
 
     def _check_state_attrs(self, attrs):

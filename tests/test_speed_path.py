@@ -150,3 +150,84 @@ def test_reference_table_is_to_array_bit_for_bit():
     assert a.dtype == b.dtype == DTYPE and a.shape == b.shape == (50,)
     assert a.tobytes() == b.tobytes()
     assert _table([]).shape == (0,) and _table([]).dtype == DTYPE
+
+
+# ------------------------------------------------------------ the shim's I/O block
+_PER_STEP = ("get_real", "get_integer", "get_boolean", "set_real", "do_step")
+
+
+def _count_python_calls(fmus, monkeypatch, t_end=0.05):
+    """Calls that reached the FMUs' Python side (fmi_glue.GlueSlave) while the instances
+    were initialized, per (class, method), for a short swing; and its result table."""
+    from fmu_src import fmi_glue
+
+    calls: dict = {}
+    for name in _PER_STEP:
+        orig = getattr(fmi_glue.GlueSlave, name)
+
+        def counted(self, *args, _orig=orig, _name=name):
+            if self._initialized:
+                key = (type(self).__name__, _name)
+                calls[key] = calls.get(key, 0) + 1
+            return _orig(self, *args)
+
+        monkeypatch.setattr(fmi_glue.GlueSlave, name, counted)
+    sc = paper_scenario("planned", t_end=t_end)
+    pp, cp = fmu_parameters(sc)
+    r = cosimulate(fmus["plant"], fmus["controller"], t_end=t_end, plant_params=pp,
+                   controller_params=cp)
+    assert r.error is None, r.error
+    return calls, r
+
+
+@pytest.mark.parametrize("maths", ["compiled", "python"])
+def test_shim_serves_the_per_step_reads_and_writes(built_fmus, monkeypatch, maths):
+    # issue 13: of the master's 8 calls per step only the doSteps reach Python (and, with
+    # the Python maths, the controller's one read after new inputs: its law is Python)
+    if maths == "python":
+        monkeypatch.setenv("GOLFRIG_CCORE", "off")
+    calls, r = _count_python_calls(built_fmus, monkeypatch)
+    assert sum("I/O: the shim's shared block" in ln for ln in r.log) == 2, r.log
+    n = len(r.data) - 1  # 50 steps, 51 rows
+    want = {("GolfrigPlant", "do_step"): n, ("GolfrigController", "do_step"): n}
+    if maths == "python":
+        want[("GolfrigController", "get_real")] = n + 1  # every row's command
+    assert calls == want
+
+
+def test_io_block_reads_the_law_of_the_inputs_just_set(built_fmus, plain_fmus, fmu_slave):
+    # direct feedthrough through the block: each read after new inputs is the law of those
+    # inputs (bit for bit the plain pythonfmu build's), two instances share nothing, and
+    # a restored FMU state brings back the inputs set through the block
+    sc = paper_scenario("planned")
+    _, cp = fmu_parameters(sc)
+
+    def controller(path):
+        s, vr = fmu_slave(path)
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setReal([vr[k] for k in cp], [float(v) for v in cp.values()])
+        s.exitInitializationMode()
+        return s, [vr[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2")], [
+            vr[k] for k in ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "tau2_over")]
+
+    a, x, u = controller(built_fmus["controller"])
+    b, _, _ = controller(built_fmus["controller"])
+    ref, _, _ = controller(plain_fmus["controller"])
+    samples = ([0.1, 2.0, 0.0, 0.0], [0.4, 1.5, 2.0, -3.0], [-0.3, 2.5, 5.0, 1.0])
+    b.setReal(x, samples[2])
+    b_out = b.getReal(u)
+    for k, th in enumerate(samples):
+        for s in (a, ref):
+            s.setReal(x, th)
+        assert a.getReal(u) == ref.getReal(u), th  # the law of the inputs just set
+        assert b.getReal(u) == b_out  # the other instance is untouched
+        if k == 0:
+            saved = a.getFMUstate()
+            want = a.getReal(u)
+        a.doStep(k * 1e-3, 1e-3)
+        ref.doStep(k * 1e-3, 1e-3)
+        assert a.getReal(u) == ref.getReal(u)  # after the step: the committed command
+    a.setFMUstate(saved)
+    assert a.getReal(u) == want  # the inputs set through the block are in the state
+    a.freeFMUstate(saved)
