@@ -812,6 +812,15 @@ GR_EXPORT void *golfrig_shim_io(void) {
     return &s->io;
 }
 
+/* gr_lookup in one comparison when the value reference is the table index (pythonfmu
+   numbers its variables 0, 1, 2, ... in table order), else gr_lookup's search: the same
+   variable, the same message when there is none. */
+static const gr_var *gr_lookup_fast(gr_inst *g, const char *fn, int type,
+                                    fmi2ValueReference vr) {
+    if (vr < GR_NVARS && GR_VARS[vr].vr == vr && GR_VARS[vr].type == type) return &GR_VARS[vr];
+    return gr_lookup(g, fn, type, vr);
+}
+
 /* The I/O block the shim may serve g's calls from now, or NULL. */
 static gr_io *gr_fast_io(const gr_inst *g) {
     if (g->state != ST_STEP || g->inner_dead || g->slot == NULL || !g->slot->io.enabled)
@@ -1100,7 +1109,7 @@ GR_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
         gr_io *io = gr_fast_io(g);                                                             \
         int fast = io != NULL;                                                                 \
         for (size_t i = 0; i < nvr; i++) {                                                     \
-            if (gr_lookup(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
+            if (gr_lookup_fast(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
             if (fast && !(vr[i] < GR_IO_NVR && io->out_pos[vr[i]] > 0 &&                      \
                           io->out_pos[vr[i]] <= GR_IO_N))                                  \
                 fast = 0;                                                              \
@@ -1123,7 +1132,7 @@ GR_EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
         const int diag = g != NULL && g->state == ST_FAILED && !g->inner_dead;                 \
         if (gr_check_get(g, fn, diag, vr, nvr, value)) return fmi2Error;                      \
         for (size_t i = 0; i < nvr; i++)                                                       \
-            if (gr_lookup(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
+            if (gr_lookup_fast(g, fn, typecode, vr[i]) == NULL) return fmi2Error;                   \
         return gr_result(g, fn, gr_inner.Get##Type(g->inner, vr, nvr, value));                 \
     }
 
@@ -1142,7 +1151,7 @@ GR_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[],
     gr_io *io = gr_fast_io(g);
     int fast = io != NULL;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_lookup(g, fn, GR_REAL, vr[i]);
+        const gr_var *v = gr_lookup_fast(g, fn, GR_REAL, vr[i]);
         if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, value[i]))
             return fmi2Error;
         if (fast && !(vr[i] < GR_IO_NVR && io->in_pos[vr[i]] > 0 && io->in_pos[vr[i]] <= GR_IO_N))
@@ -1163,7 +1172,7 @@ GR_EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr
     const char *fn = "fmi2SetInteger";
     if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_lookup(g, fn, GR_INTEGER, vr[i]);
+        const gr_var *v = gr_lookup_fast(g, fn, GR_INTEGER, vr[i]);
         if (v == NULL || gr_settable(g, fn, v) || gr_check_number(g, fn, v, (double)value[i]))
             return fmi2Error;
     }
@@ -1176,7 +1185,7 @@ GR_EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr
     const char *fn = "fmi2SetBoolean";
     if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_lookup(g, fn, GR_BOOLEAN, vr[i]);
+        const gr_var *v = gr_lookup_fast(g, fn, GR_BOOLEAN, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
         if (value[i] != fmi2True && value[i] != fmi2False)
             return gr_error(g, "%s: %s = %d is not a Boolean; allowed values fmi2False (0) and "
@@ -1192,7 +1201,7 @@ GR_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[
     const char *fn = "fmi2SetString";
     if (gr_check_set(g, fn, vr, nvr, value)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        const gr_var *v = gr_lookup(g, fn, GR_STRING, vr[i]);
+        const gr_var *v = gr_lookup_fast(g, fn, GR_STRING, vr[i]);
         if (v == NULL || gr_settable(g, fn, v)) return fmi2Error;
         if (value[i] == NULL) return gr_error(g, "%s: %s = NULL is not a string", fn, v->name);
     }
