@@ -18,6 +18,11 @@ The law and the polynomial run compiled when the FMU ships the compiled core and
 (issue 13: :mod:`fmu_src.ccore`, C generated from the same functions; one per instance,
 chosen at instantiate, logged at exitInitializationMode); else, or with
 ``GOLFRIG_CCORE=off``, the Python functions. Both give the same outputs bit for bit.
+With the shim's I/O block (``SHARED_IO``) and the compiled core, the controller hands the
+shim the core's law and its packed arguments (parameter sets, polynomial, previous
+command; :meth:`GolfrigController._bind_io_law`): a read of the outputs after inputs the
+shim stored is then computed by the shim with that C function, without a call into
+Python; a refusal or a non-finite output sends the read here, as before.
 """
 
 import ctypes

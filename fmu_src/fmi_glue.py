@@ -77,6 +77,21 @@ messages either way. Reads and writes of a list of value references are planned 
 (positions, names); a call with the same list as the last call of its kind (a master's
 every step) then needs a list comparison, no tuple, hash or dict lookup.
 
+The thinnest path (issue 13): a ``SHARED_IO`` class (the plant, the controller) behind
+a shim that offers one claims the shim's I/O block at instantiate (:func:`shim_io`).
+Once initialized, the shim serves a setReal of inputs (after its checks) and a read of
+current outputs from that block without calling into Python; with the compiled core
+the controller hands the shim its law (the core's C function and the packed arguments),
+so a read after new inputs is computed there too. What reaches Python per step is then
+the two doSteps (the compiled core) or the controller's read and the two doSteps (the
+Python maths). Every call that does reach Python first takes the inputs the shim stored
+(:meth:`GlueSlave._io_sync`, with the outputs the shim computed from them) and leaves
+the block current (:meth:`GlueSlave._io_after`: outputs valid only while the cached ones
+are, the shim allowed only while initialized with no pending rejection). Anything else
+(parameters, unknown references, errors, FMU state, stale outputs the shim cannot
+compute) goes to Python as before, with the same statuses and messages; plain
+pythonfmu builds have no block and run every call here.
+
 Messages are FMI logger *format* strings, so a literal ``%`` is written as ``%%``.
 """
 
