@@ -408,6 +408,8 @@ class GlueSlave(Fmi2Slave):
             if _KIND[s.type] is Real:
                 self._real_input_vr[len(self.vars) - 1] = s.name
         self._input_names += tuple(s.name for s in signals)
+        # the shim block's inputs (the Real ones, in registration order) as one tuple
+        self._io_unpack_in = struct.Struct(f"{len(self._real_input_vr)}d").unpack_from
         names = self._input_names
         self._pick_inputs = (itemgetter(*names) if len(names) > 1
                              else lambda values: tuple(values[n] for n in names))
@@ -427,6 +429,9 @@ class GlueSlave(Fmi2Slave):
                 setter=partial(self._set_output, s.name)), nested=False)
             self._out_pos.setdefault(kind, {})[len(self.vars) - 1] = i
         self._output_names += tuple(s.name for s in signals)
+        # the outputs into the shim block's doubles and back, in one call each
+        block = struct.Struct(f"{len(self._output_names)}d")
+        self._io_unpack_out, self._io_pack_out = block.unpack_from, block.pack_into
         self._output_kinds += tuple(_KIND[s.type] for s in signals)
         self._real_outputs = tuple(i for i, k in enumerate(self._output_kinds) if k is Real)
         reals = self._real_outputs
@@ -506,7 +511,7 @@ class GlueSlave(Fmi2Slave):
                 self._error(err)
             self._out, self._out_error = out, err
             if err is None and self._io_flags is not None:
-                self._io[4][:len(out)] = out
+                self._io_pack_out(self._io[4], 0, *out)
                 self._io_flags[IO_VALID] = 1
         return self._out
 
@@ -514,6 +519,8 @@ class GlueSlave(Fmi2Slave):
         """:meth:`outputs` computed now and published to the shim's I/O block if that
         succeeds; on any failure nothing happens (no message: the outputs stay stale and
         the read that needs them computes them, logs and reports as :meth:`outputs`)."""
+        flags = self._io_flags
+        flags[IO_VALID] = 0
         try:
             out = self._compute_outputs()
             if type(out) is not tuple or len(out) != len(self._output_names) \
@@ -522,8 +529,8 @@ class GlueSlave(Fmi2Slave):
         except Exception:  # noqa: BLE001 - reported where the outputs are read
             return
         self._out, self._out_error = out, None
-        self._io[4][:len(out)] = out
-        self._io_flags[IO_VALID] = 1
+        self._io_pack_out(self._io[4], 0, *out)
+        flags[IO_VALID] = 1
 
     def _io_enable(self) -> None:
         """Map the inputs and outputs into the shim's I/O block (once) and let the shim
@@ -571,13 +578,12 @@ class GlueSlave(Fmi2Slave):
         flags = self._io_flags
         if flags is not None and flags[IO_DIRTY]:
             flags[IO_DIRTY] = 0
-            names = self._io_names
-            self._values.update(zip(names, self._io[3][:len(names)]))
+            self._values.update(zip(self._io_names, self._io_unpack_in(self._io[3])))
             self._fresh = True
             if self.OUTPUTS_DEPEND_ON_INPUTS:
                 if flags[IO_COMPUTED]:  # the shim computed them from these inputs
                     flags[IO_COMPUTED] = 0
-                    self._out = tuple(self._io[4][:flags[IO_LAW_N]])
+                    self._out = self._io_unpack_out(self._io[4])
                     self._out_error = None
                 else:
                     self._out = None
@@ -726,24 +732,40 @@ class GlueSlave(Fmi2Slave):
         new outputs).
         """
         flags = self._io_flags
-        if flags is not None:
-            if flags[IO_DIRTY]:
-                self._io_sync()
-            ok = self._do_step(current_time, step_size)
-            if ok and self.PUBLISH_AFTER_STEP:
-                self._publish_quiet()
-            else:
+        if flags is None:
+            return self._do_step(current_time, step_size)
+        if flags[IO_DIRTY]:
+            self._io_sync()
+        if self._initialized and not self._rejected:  # the per-step path, inlined
+            try:
+                self._step(current_time, step_size)
+            except Exception as exc:  # never let an exception reach pythonfmu's wrapper
+                self._step_failed(current_time, step_size, exc)
                 self._io_after()
-            return ok
-        return self._do_step(current_time, step_size)
+                return False
+            self._n_steps += 1
+            self._time = current_time + step_size
+            self._out = None
+            flags[IO_VALID] = 0
+            if self.PUBLISH_AFTER_STEP:
+                self._publish_quiet()
+            elif self._io_law is not None:
+                self._io_law()
+            return True
+        ok = self._do_step(current_time, step_size)
+        self._io_after()
+        return ok
+
+    def _step_failed(self, current_time, step_size, exc) -> None:
+        self._error(f"doStep(t = {current_time!r} s, h = {step_size!r} s) failed, "
+                    f"state unchanged: {type(exc).__name__}: {exc}")
 
     def _do_step(self, current_time: float, step_size: float) -> bool:
         if self._shim and self._initialized and not self._rejected:
             try:
                 self._step(current_time, step_size)
             except Exception as exc:  # never let an exception reach pythonfmu's wrapper
-                self._error(f"doStep(t = {current_time!r} s, h = {step_size!r} s) failed, "
-                            f"state unchanged: {type(exc).__name__}: {exc}")
+                self._step_failed(current_time, step_size, exc)
                 return False
             self._n_steps += 1
             self._time = current_time + step_size
