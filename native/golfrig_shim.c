@@ -66,6 +66,12 @@
  *    wrapped with the shim's state and time, so a restored state also restores the expected
  *    communication point.
  *
+ * 6. The per-step calls without Python (issue 13).  A golfrig slave (fmu_src/fmi_glue.py,
+ *    SHARED_IO) claims an I/O block of its slot (gr_io, golfrig_shim_io) while it is made;
+ *    once it is initialised the shim serves setReal of inputs and reads of current outputs
+ *    from that block after its own checks, and evaluates the compiled core's law the
+ *    controller handed over for a read after new inputs.  See gr_io.
+ *
  * Messages go to the host's logger with the instance name: errors always (category
  * logStatusError), other messages only while logging is on and, if fmi2SetDebugLogging named
  * categories, only those (logAll passes everything).  The inner instance always logs, to the
@@ -172,13 +178,6 @@ static char gr_load_note[GR_MSG]; /* how Python was found (logged when logging i
 /* ---------------------------------------------------------------- instances */
 
 
-/* An inner (pythonfmu) instance and what it was made with.  The inner instance gets the
-   slot, never a host pointer, as its logger environment, and libc's memory functions, so it
-   can outlive the gr_inst that made it: fmi2FreeInstance parks it (after an inner fmi2Reset,
-   which gives it a fresh Python object) and fmi2Instantiate with the same resource location
-   and visibility takes it back (under any instance name).  pythonfmu 0.7.0 leaks ~10 kB per
-   instantiate/free pair (the slave class is rebuilt and never released) but ~0.1 kB per
-   reset. */
 /* The I/O block an inner instance shares with the shim (issue 13, "each check once, where
    it is cheapest"): the Python side (fmu_src/fmi_glue.py, GlueSlave) claims it while it is
    being made (golfrig_shim_io, called from the slave's __init__ inside the inner
@@ -226,6 +225,14 @@ typedef struct {
     double out[GR_IO_N];
 } gr_io;
 
+
+/* An inner (pythonfmu) instance and what it was made with.  The inner instance gets the
+   slot, never a host pointer, as its logger environment, and libc's memory functions, so it
+   can outlive the gr_inst that made it: fmi2FreeInstance parks it (after an inner fmi2Reset,
+   which gives it a fresh Python object) and fmi2Instantiate with the same resource location
+   and visibility takes it back (under any instance name).  pythonfmu 0.7.0 leaks ~10 kB per
+   instantiate/free pair (the slave class is rebuilt and never released) but ~0.1 kB per
+   reset. */
 typedef struct gr_slot {
     fmi2Component inner;
     gr_io io;
