@@ -143,11 +143,14 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                 buf[4], buf[5] = self._lag
             args = self._step_args
             if self._step_plan is not plan:  # x and lag are read before out is written
+                # the exception text is not read here (a refusal is raised again by the
+                # CCore method below), so small buffers: Python's own allocator, not the
+                # C heap (plain pythonfmu corrupts it at exit: native/golfrig_shim.c, gr_at_exit)
                 args = self._step_args = (
                     buf, ctypes.byref(buf, 32), *self._tau, (ctypes.c_double * len(p))(*p),
                     ctypes.c_double(step_size), ctypes.c_double(n), buf,
-                    ctypes.create_string_buffer(2048), ctypes.create_string_buffer(2048),
-                    ctypes.c_size_t(2048))
+                    ctypes.create_string_buffer(128), ctypes.create_string_buffer(128),
+                    ctypes.c_size_t(128))
                 self._step_plan = plan
             self._tau[0].value, self._tau[1].value = values["tau1"], values["tau2"]
             if fn(*args):  # refused (buffer untouched): raise the core's exception

@@ -208,7 +208,13 @@ for k, (name, data) in enumerate(cases(valid).items(), 1):
     r["terminate"] = status(s.terminate)[0]
     s.freeInstance()
     results[name] = r
-print(json.dumps(results))
+print(json.dumps(results), flush=True)
+if not shim:
+    # plain pythonfmu 0.7.0 releases its interpreter state twice at exit and corrupts the
+    # C heap (whether that aborts depends on the heap's layout: native/golfrig_shim.c,
+    # gr_at_exit, is the shim's fix); every case above ran, so skip the exit handlers
+    import os
+    os._exit(0)
 '''
 
 
