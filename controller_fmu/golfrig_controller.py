@@ -105,6 +105,10 @@ class GolfrigController(fmi_glue.GlueSlave):
         none if they cannot be made (the outputs are then computed, and the reason
         reported, here)."""
         ptr = self._io[5]
+        if not self._initialized:  # the shim serves nothing before: bind at the end of init
+            ptr[fmi_glue.IO_LAW] = None
+            self._bound_law = None
+            return
         try:
             law = self._law_args()
         except Exception:  # noqa: BLE001 - reported where the outputs are computed
