@@ -685,20 +685,17 @@ def main(argv=None) -> int:
           f"(CPU time: {mc['cosim'] / mc['p_cosim']:.2f}); stepping loop: "
           f"{m['loop'] / m['p_loop']:.2f}; largest table difference over the rounds: "
           f"{max(core_diffs):.3g}")
-    print(f"Python maths: whole call minus floor minus maths alone = "
-          f"{us(m['p_cosim'] - m[fk] - m['both']):.1f} us/step (CPU time: "
-          f"{us(mc['p_cosim'] - mc[fk] - mc['both']):.1f}): golfrig's glue, the shim, "
-          f"the master's bookkeeping")
-    print(f"of that: the FMUs' Python side beyond the maths (in-process classes minus maths "
-          f"alone) {us(m['classes'] - m['both']):.1f} us/step (CPU "
-          f"{us(mc['classes'] - mc['both']):.1f});"
-          f" FMI (pythonfmu's C++, the shim, ctypes, the master) beyond the floor "
-          f"{us(m['p_cosim'] - m['classes'] - m[fk]):.1f} us/step (CPU "
-          f"{us(mc['p_cosim'] - mc['classes'] - mc[fk]):.1f})")
+    tp = "tp_floor" if fk == "c_floor" else fk  # the calls that still reach Python
+    print(f"Python maths: whole call minus thin-path floor minus maths alone = "
+          f"{us(m['p_cosim'] - m[tp] - m['both']):.1f} us/step (CPU time: "
+          f"{us(mc['p_cosim'] - mc[tp] - mc['both']):.1f}): golfrig's glue around the "
+          f"maths, the shim's C side, the master")
     if core is not None:
-        print(f"compiled core: whole call minus floor minus maths alone = "
-              f"{us(m['cosim'] - m[fk] - m['c_both']):.1f} us/step (CPU time: "
-              f"{us(mc['cosim'] - mc[fk] - mc['c_both']):.1f})")
+        tc = "t_floor" if fk == "c_floor" else fk
+        print(f"compiled core: whole call minus thin-path floor minus maths alone (ctypes) = "
+              f"{us(m['cosim'] - m[tc] - m['c_both']):.1f} us/step (CPU time: "
+              f"{us(mc['cosim'] - mc[tc] - mc['c_both']):.1f}; the law runs in the shim, "
+              f"without ctypes)")
     print(f"planner inner simulation (sampled reference, 2.5 s), Python: "
           f"{1e3 * m['ref']:.1f} ms (CPU {1e3 * mc['ref']:.1f} ms) = "
           f"{1e6 * m['ref'] / round(2.5 / a.h):.1f} us/step")
