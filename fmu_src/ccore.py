@@ -37,7 +37,7 @@ from .kinematics import SingularPostureError
 from .params import CONTROLLER_TABLE, PLANT_SETUP_TABLE, PLANT_TABLE
 
 #: ABI version of native/golfrig_ccore.c this loader speaks.
-ABI = 1
+ABI = 2
 _MSG = 2048
 _EXC = {"SingularPostureError": SingularPostureError, "ModelError": ModelError,
         "ZeroDivisionError": ZeroDivisionError, "ValueError": ValueError,
@@ -158,6 +158,14 @@ class CCore:
         self._law = lib.golfrig_ccore_control_law
         for f in (self._substeps, self._step, self._outputs, self._poly, self._law):
             f.restype = ctypes.c_int
+        self._sampled = lib.golfrig_ccore_sampled
+        self._sampled.restype = ctypes.c_int
+        P = ctypes.POINTER(_D)
+        self._sampled.argtypes = (P, P, P, P, P, _D, _D, _D, ctypes.c_long, ctypes.c_long,
+                                  ctypes.c_long, P, P, P, ctypes.POINTER(ctypes.c_long),
+                                  ctypes.POINTER(ctypes.c_char), ctypes.POINTER(ctypes.c_char),
+                                  ctypes.c_size_t)
+        self._n_rows = ctypes.c_long()
         self._type = ctypes.create_string_buffer(_MSG)
         self._msg = ctypes.create_string_buffer(_MSG)
         self._cap = ctypes.c_size_t(_MSG)
@@ -179,10 +187,13 @@ class CCore:
         self._packed[slot] = (params, arr)
         return arr
 
-    def _raise(self):
+    def _exception(self) -> Exception:
         name = self._type.value.decode("utf-8", "replace")
         msg = self._msg.value.decode("utf-8", "replace")
-        raise _EXC.get(name, RuntimeError)(msg if name in _EXC else f"{name}: {msg}")
+        return _EXC.get(name, RuntimeError)(msg if name in _EXC else f"{name}: {msg}")
+
+    def _raise(self):
+        raise self._exception()
 
     # ------------------------------------------------------------------ the functions
     def substeps(self, h: float, h_int_max: float) -> int:
@@ -245,3 +256,39 @@ class CCore:
         """:func:`fmu_src.control.control_law` (``poly`` as from :meth:`polynomial`)."""
         return ControlOutput._make(
             self.control_values(th1, th2, dth1, dth2, pc, pm, poly, prev))
+
+    # ------------------------------------------------------------------ the sampled run
+    #: columns of a row of :meth:`sampled` (``rigs.results.NAMES``) and the one that holds
+    #: the head's v_y instead of |v| (the caller takes the norm with Python's math.hypot)
+    ROW = 20
+    VY_COLUMN = 18
+
+    def sampled(self, pc, pm, pp, p_step, poly, t0, h, nsub, k0, k1, n_steps, state, rows):
+        """Rows ``k0 .. k1 - 1`` of the sampled reference in one C call (the loop of
+        :func:`rigs.reference.simulate_sampled`, sequencing the generated law, saturation,
+        head kinematics, stop torque and energy, and plant step; see
+        ``native/golfrig_ccore.c``). ``pp`` is the true plant of the rows, ``p_step`` the
+        plant the state is stepped on, ``poly`` as from :meth:`polynomial`.
+
+        ``state``: two ctypes arrays of 4 doubles, the state ``x`` and the previous command
+        ``(has one, tau1, tau2, dt)``, updated in place (see :meth:`sampled_state`);
+        ``rows``: a writable buffer (e.g. a float64 numpy array) of at least
+        ``(k1 - k0) * ROW`` doubles, filled row after row in ``rigs.results.NAMES`` order,
+        except that column :data:`VY_COLUMN` holds v_y.
+
+        Returns ``(status, rows written, exception or None)``: status 0 done (to ``k1`` or
+        the row ``n_steps``), 1 the law (or the row) of the next row raised, 2 the plant
+        step after the last row raised, 3 the state after it is not finite (in ``state``).
+        Nothing is raised here: the caller decides (a stop hook may end the run first)."""
+        buf = (_D * ((k1 - k0) * self.ROW)).from_buffer(rows)
+        status = self._sampled(self._pack(pc, "ctrl"), self._pack(pm, "model"),
+                               self._pack(pp, "plant"), self._pack(p_step, "step"),
+                               self._pack(poly, "poly"), t0, h, nsub, k0, k1, n_steps, state[0],
+                               state[1], buf,
+                               ctypes.byref(self._n_rows), self._type, self._msg, _MSG)
+        return status, self._n_rows.value, (self._exception() if status in (1, 2) else None)
+
+    @staticmethod
+    def sampled_state(x):
+        """The ``state`` of :meth:`sampled` for start state ``x``, no previous command."""
+        return (_D * 4)(x[0], x[1], x[2], x[3]), (_D * 4)(0.0, 0.0, 0.0, 0.0)

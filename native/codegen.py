@@ -114,6 +114,10 @@ ROOTS = (
     ("control", "polynomial", (param("ControllerParams"), param("PlantParams"))),
     ("control", "control_law", (F, F, F, F, param("ControllerParams"), param("PlantParams"),
                                 tup(F, F, F, F, F, F, F), opt(tup(F, F, F)))),
+    # the rest of a row of the sampled reference (native/golfrig_ccore.c's sampled run)
+    ("dynamics", "saturate", (F, F, param("PlantParams"))),
+    ("kinematics", "club_head", (F, F, F, F, param("PlantParams"))),
+    ("stops", "stop_energy", (F, param("PlantParams"))),
 )
 
 

@@ -4,9 +4,11 @@
  * (fmu_src/ccore.py).  Arrays of doubles in, arrays of doubles out; parameter sets are the
  * namedtuples' fields in table order.  Every function returns 0, or 1 when the Python
  * would have raised: then `type` receives the exception class name and `msg` its message.
- * No equation here: only packing.
+ * No equation here: only packing, and (golfrig_ccore_sampled) the sequencing of the
+ * generated functions in the sampled reference's loop.
  */
 #include <stddef.h>
+#include <math.h>
 #include <string.h>
 
 #include "golfrig_gen.h"
@@ -19,7 +21,7 @@
 #define GC_EXPORT
 #endif
 
-#define GC_ABI 1
+#define GC_ABI 2
 
 static int gc_fail(const golfrig_err *e, char *type, char *msg, size_t cap) {
     if (!e->raised) return 0;
@@ -130,5 +132,107 @@ GC_EXPORT int golfrig_ccore_control_law(const double th[4], const double pc[], c
     golfrig_ControlOutput r = golfrig_control_law(th[0], th[1], th[2], th[3], &c, &m, po, pr, &e);
     if (gc_fail(&e, type, msg, cap)) return 1;
     memcpy(out, &r, sizeof r);
+    return 0;
+}
+
+/* Columns of a row of the sampled reference (rigs.results.NAMES). */
+#define GC_ROW 20
+#define GC_VHEAD 18
+
+/*
+ * The loop of rigs.reference.simulate_sampled over rows k0 .. k1-1, in one call: per row k,
+ * at t = t0 + k*h, the control law on the state x_k (with the previous command and its
+ * hold, none before the first row), the row (the saturated torques, the stop torque and
+ * energy, the head velocity of the true plant pp), then -- unless k == n_steps -- the plant
+ * step on p_step (pp with the motor lag off: the reference steps the ideal motors) from
+ * x_k to x_{k+1}, held commands saturated as the row's.  Only calls of generated functions
+ * (golfrig_gen.c): the Python loop stays the oracle and the fallback.
+ *
+ * x[4]: in the state of row k0, out the last state reached.  prev[4]: in/out (has a
+ * previous command 0/1, tau1, tau2, dt).  rows: (k1 - k0) x GC_ROW doubles; column GC_VHEAD
+ * receives v_y of the head, not |v| (Python's math.hypot and C's differ by an ulp at times:
+ * the caller takes the norm with Python's).  *n: rows written.
+ * Returns 0 (rows k0 .. k1-1, or up to n_steps, done), 1 (the law or the row of row
+ * k0 + *n raised: no row), 2 (the step after row k0 + *n - 1 raised), 3 (the state after
+ * that step is not finite: x holds it); with 1 and 2, type and msg as elsewhere.
+ */
+GC_EXPORT int golfrig_ccore_sampled(const double pc[], const double pm[], const double pp[],
+                                    const double p_step[], const double poly[7], double t0,
+                                    double h, double nsub, long k0, long k1, long n_steps,
+                                    double x[4], double prev[4], double *rows, long *n,
+                                    char *type, char *msg, size_t cap) {
+    golfrig_err e;
+    golfrig_ControllerParams c;
+    golfrig_PlantParams m, p, ps;
+    golfrig_Tddddddd_ po;
+    golfrig_OTddd_ pr;
+    golfrig_Tdddd_ xs = {x[0], x[1], x[2], x[3]};
+    const golfrig_Tdd_ no_lag = {0.0, 0.0};
+    e.raised = 0;
+    memcpy(&c, pc, sizeof c);
+    memcpy(&m, pm, sizeof m);
+    memcpy(&p, pp, sizeof p);
+    memcpy(&ps, p_step, sizeof ps);
+    memcpy(&po, poly, sizeof po);
+    memset(&pr, 0, sizeof pr);
+    pr.some = prev[0] != 0.0;
+    pr.v.f0 = prev[1];
+    pr.v.f1 = prev[2];
+    pr.v.f2 = prev[3];
+    *n = 0;
+    for (long k = k0; k < k1; k++) {
+        double t = t0 + (double)k * h;
+        golfrig_ControlOutput o = golfrig_control_law(xs.f0, xs.f1, xs.f2, xs.f3, &c, &m, po,
+                                                      pr, &e);
+        if (gc_fail(&e, type, msg, cap)) return 1;
+        pr.some = 1;
+        pr.v.f0 = o.tau1;
+        pr.v.f1 = o.tau2;
+        pr.v.f2 = h;
+        prev[0] = 1.0;
+        prev[1] = o.tau1;
+        prev[2] = o.tau2;
+        prev[3] = h;
+        golfrig_Tddb_ sat = golfrig_saturate(o.tau1, o.tau2, &p, &e);
+        if (gc_fail(&e, type, msg, cap)) return 1;
+        golfrig_Tdddd_ head = golfrig_club_head(xs.f0, xs.f1, xs.f2, xs.f3, &p, &e);
+        if (gc_fail(&e, type, msg, cap)) return 1;
+        double tau_st = golfrig_stop_torque(xs.f1, xs.f3, &p, &e);
+        if (gc_fail(&e, type, msg, cap)) return 1;
+        double e_st = golfrig_stop_energy(xs.f1, &p, &e);
+        if (gc_fail(&e, type, msg, cap)) return 1;
+        double *r = rows + (size_t)(k - k0) * GC_ROW;
+        r[0] = t;
+        r[1] = xs.f0;
+        r[2] = xs.f1;
+        r[3] = xs.f2;
+        r[4] = xs.f3;
+        r[5] = o.tau1;
+        r[6] = o.tau2;
+        r[7] = sat.f0;
+        r[8] = sat.f1;
+        r[9] = tau_st;
+        r[10] = o.theta;
+        r[11] = o.dtheta;
+        r[12] = o.E;
+        r[13] = o.E_star;
+        r[14] = e_st;
+        r[15] = o.phase;
+        r[16] = o.comp_active;
+        r[17] = o.tau2_over;
+        r[GC_VHEAD] = head.f3;
+        r[19] = head.f2;
+        *n += 1;
+        if (k == n_steps) break;
+        golfrig_TTdddd_Tdd_Tddb__ s = golfrig_plant_step(xs, no_lag, o.tau1, o.tau2, &ps, h,
+                                                         nsub, &e);
+        if (gc_fail(&e, type, msg, cap)) return 2;
+        xs = s.f0;
+        x[0] = xs.f0;
+        x[1] = xs.f1;
+        x[2] = xs.f2;
+        x[3] = xs.f3;
+        if (!(isfinite(xs.f0) && isfinite(xs.f1) && isfinite(xs.f2) && isfinite(xs.f3))) return 3;
+    }
     return 0;
 }

@@ -20,9 +20,11 @@ Both return a :mod:`rigs.results` structured array.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import hashlib
 import math
+import operator
 import os
 import sys
 from pathlib import Path
@@ -122,8 +124,19 @@ def compiled_core():
     path, why = core_library()
     if path is None:
         return None, why
-    core, note = _ccore.open_core(path)
-    return core, (why if core is not None else note)
+    try:  # the library loaded once per process, a new CCore (its own buffers) per call
+        return _ccore.CCore(_loaded(path)), why
+    except Exception:  # noqa: BLE001 - open_core says why (and never raises)
+        core, note = _ccore.open_core(path)
+        return core, (why if core is not None else note)
+
+
+@functools.lru_cache(maxsize=4)
+def _loaded(path: str) -> ctypes.CDLL:
+    """The library at ``path``, loaded once per process (the planner asks for a core per
+    run: a fresh ``ctypes.CDLL`` each time cost ~0.25 ms of a ~3 ms run). A handle whose
+    functions every :class:`fmu_src.ccore.CCore` on it sets up alike: nothing mutable."""
+    return ctypes.CDLL(path)
 
 
 def start_state(setup):
@@ -155,20 +168,26 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
                                    ``"auto"`` (default) :func:`compiled_core` if it loads,
                                    None the Python functions, or a
                                    :class:`fmu_src.ccore.CCore` (used by one run at a
-                                   time). The same rows bit for bit either way.
+                                   time): the whole loop in C. The same rows bit for bit
+                                   either way.
 
     Raises
     ------
     SimulationError
         when the state stops being finite; ``.partial`` has the rows up to then.
 
-    Speed (the planner runs this dozens of times per plan): the loop binds every function
-    it calls once, unpacks the law's result instead of reading its fields by name, checks
-    finiteness with one sum, and builds the table with one float conversion of all rows;
-    each row is the same tuple :func:`record` makes, so the result is the same bit for bit.
-    On the compiled core the law and the saturated RK4 step are C (``plant_step`` with
-    the true plant's motor lag off: the reference steps the ideal motors, as in Python);
-    the row's stop torque, stop energy and head speed stay Python (cheaper than a call).
+    Speed (the planner runs this dozens of times per plan): on the compiled core the whole
+    loop is one C call (:meth:`fmu_src.ccore.CCore.sampled`: the generated law with its
+    hold, the row, the saturated RK4 step with the true plant's motor lag off -- the
+    reference steps the ideal motors, as in Python -- and the finiteness check), in chunks
+    of :data:`CHUNK` rows when ``stop`` or ``progress`` is given (each asked row by row
+    after the chunk, in the order the Python loop asks them; the C steps past a stop are
+    thrown away); only ``v_head`` is taken with Python's ``math.hypot`` (C's differs by an
+    ulp at times). The rows a ``stop`` hook sees are then tuples of floats (``phase`` and
+    the flags as 2.0, 1.0). The Python loop binds every function it calls once, unpacks
+    the law's result instead of reading its fields by name, checks finiteness with one
+    sum, and builds the table with one float conversion of all rows; each row is the same
+    tuple :func:`record` makes. Either way the table is the same bit for bit.
     """
     if isinstance(core, str):
         if core != "auto":
@@ -179,15 +198,13 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     nsub = substeps(h, setup.h_int_max)
     poly = polynomial(pc, pm)
     x = start_state(setup) if x0 is None else tuple(x0)
+    if core is not None:
+        return _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
+                                 stop)
     rows = []
     append = rows.append
     law, sat, step, head, st_torque, st_energy = (control_law, saturate, rk4, club_head,
                                                   stop_torque, stop_energy)
-    cstep = None
-    if core is not None:  # the same functions, compiled
-        law, cstep = core.control_values, core.plant_step
-        p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
-        no_lag = (0.0, 0.0)
     hypot, isfinite = math.hypot, math.isfinite
     prev = None  # the controller's state: its last command and the step since (fix 5)
     for k in range(n_steps + 1):
@@ -205,19 +222,90 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
         if k == n_steps or (stop is not None and stop(row)):
             break
         try:
-            if cstep is None:
-                x = step(x, t1, t2, pp, h, nsub)
-            else:  # saturates the commands as sat() did, then the same RK4
-                x = cstep(x, no_lag, tau1, tau2, p_step, h, nsub)[0]
+            x = step(x, t1, t2, pp, h, nsub)
         except (ValueError, OverflowError) as exc:  # an RK4 stage left the finite floats
-            raise SimulationError(f"state diverged in the step from t = {t:.6g} s: {exc}",
-                                  to_array(rows)) from exc
+            raise SimulationError(_diverged(t, exc), to_array(rows)) from exc
         if not isfinite(x[0] + x[1] + x[2] + x[3]) and not all(map(isfinite, x)):
-            raise SimulationError(f"state not finite at t = {t + h:.6g} s: {x}",
-                                  to_array(rows))
+            raise SimulationError(_not_finite(t + h, x), to_array(rows))
         if progress is not None:
             progress(k + 1, n_steps)
     return _table(rows)
+
+
+#: rows per C call of the compiled sampled run when a ``stop`` hook or ``progress`` asks
+#: row by row (the steps past a stop are wasted: a few hundred at ~1 us each)
+CHUNK = 256
+
+
+def _diverged(t, exc) -> str:
+    return f"state diverged in the step from t = {t:.6g} s: {exc}"
+
+
+def _not_finite(t, x) -> str:
+    return f"state not finite at t = {t:.6g} s: {x}"
+
+
+def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress, stop):
+    """:func:`simulate_sampled` on ``core``: the loop in C (:meth:`CCore.sampled`), the
+    hooks asked row by row after each chunk, the same table and errors as the Python
+    loop."""
+    p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
+    width, vy_col = core.ROW, core.VY_COLUMN
+    if width != len(DTYPE.names):
+        raise RuntimeError(f"compiled rows of {width} columns, the table has "
+                           f"{len(DTYPE.names)}")
+    buf = np.empty((n_steps + 1, width), dtype=np.float64)
+    state = core.sampled_state(x)
+    chunk = n_steps + 1 if stop is None and progress is None else CHUNK
+    hypot, vx_col = math.hypot, width - 1
+    k = 0
+    while True:
+        k1 = min(k + chunk, n_steps + 1)
+        status, n, exc = core.sampled(pc, pm, pp, p_step, poly, t0, h, float(nsub), k, k1,
+                                      n_steps, state, buf[k:k1])
+        new = buf[k:k + n]
+        cols = new.T.tolist()  # the chunk's columns as floats (rows: zip(*cols), lazily)
+        # |v| with Python's hypot, from v_x and v_y (the C wrote v_y in its column)
+        cols[vy_col] = list(map(hypot, cols[vx_col], cols[vy_col]))
+        new[:, vy_col] = cols[vy_col]
+        if stop is not None and progress is None:  # the first row it stops at (C-level scan)
+            try:
+                j = operator.indexOf(map(bool, map(stop, zip(*cols))), True)
+            except ValueError:
+                pass
+            else:
+                return _table_of(buf, k + j + 1)
+        elif progress is not None:
+            # the last row whose step went through (then progress is told of it)
+            last_stepped = (k + n - 1 if status == 1 or (status == 0 and k + n - 1 < n_steps)
+                            else k + n - 2)
+            for j, row in enumerate(zip(*cols)):
+                if stop is not None and stop(row):
+                    return _table_of(buf, k + j + 1)
+                if k + j <= last_stepped:
+                    progress(k + j + 1, n_steps)
+        k += n
+        if status == 0:
+            if k > n_steps:
+                return _table_of(buf, k)
+            continue
+        if status == 1:  # the law of row k raised (as the Python loop's would)
+            raise exc
+        t = t0 + (k - 1) * h  # the row before the failed step
+        if status == 2:
+            if isinstance(exc, (ValueError, OverflowError)):
+                raise SimulationError(_diverged(t, exc), _table_of(buf, k)) from exc
+            raise exc
+        raise SimulationError(_not_finite(t + h, tuple(state[0])), _table_of(buf, k))
+
+
+def _table_of(buf, n) -> np.ndarray:
+    """The first ``n`` rows of the float array ``buf`` as the structured table (a copy, so
+    a short run does not keep the whole run's buffer)."""
+    part = buf[:n]
+    if n < len(buf):
+        part = part.copy()
+    return part.view(DTYPE).reshape(n)
 
 
 def _table(rows) -> np.ndarray:
