@@ -27,10 +27,10 @@ import math
 import operator
 import os
 import sys
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from fmu_src import ccore as _ccore
 from fmu_src.control import ControlOutput, control_law, polynomial
@@ -264,13 +264,20 @@ def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
         status, n, exc = core.sampled(pc, pm, pp, p_step, poly, t0, h, float(nsub), k, k1,
                                       n_steps, state, buf[k:k1])
         new = buf[k:k + n]
-        cols = new.T.tolist()  # the chunk's columns as floats (rows: zip(*cols), lazily)
         # |v| with Python's hypot, from v_x and v_y (the C wrote v_y in its column)
-        cols[vy_col] = list(map(hypot, cols[vx_col], cols[vy_col]))
-        new[:, vy_col] = cols[vy_col]
+        if stop is None and progress is None:
+            new[:, vy_col] = list(map(hypot, new[:, vx_col].tolist(), new[:, vy_col].tolist()))
+            cols = None
+        else:
+            cols = new.T.tolist()  # the chunk's columns as floats (rows: zip(*cols), lazily)
+            cols[vy_col] = list(map(hypot, cols[vx_col], cols[vy_col]))
+            new[:, vy_col] = cols[vy_col]
+        # the rows to ask about: all but the run's last (the Python loop ends there unasked)
+        asked = None if cols is None else (islice(zip(*cols), n - 1) if k + n > n_steps
+                                           else zip(*cols))
         if stop is not None and progress is None:  # the first row it stops at (C-level scan)
             try:
-                j = operator.indexOf(map(bool, map(stop, zip(*cols))), True)
+                j = operator.indexOf(map(bool, map(stop, asked)), True)
             except ValueError:
                 pass
             else:
@@ -279,7 +286,7 @@ def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
             # the last row whose step went through (then progress is told of it)
             last_stepped = (k + n - 1 if status == 1 or (status == 0 and k + n - 1 < n_steps)
                             else k + n - 2)
-            for j, row in enumerate(zip(*cols)):
+            for j, row in enumerate(asked):
                 if stop is not None and stop(row):
                     return _table_of(buf, k + j + 1)
                 if k + j <= last_stepped:
@@ -331,6 +338,8 @@ def simulate_continuous(pc, pm, setup, *, t_end=6.0, rtol=1e-10, atol=1e-10, x0=
     the integrator never steps over the switch. Output is sampled every ``dt_out`` [s].
     ``max_step`` [s] keeps the integrator from stepping over a stop contact.
     """
+    from scipy.integrate import solve_ivp  # here: 0.35 s of import a planner never needs
+
     pp = pm if plant is None else plant
     poly = polynomial(pc, pm)
 

@@ -14,6 +14,8 @@ maths compiled when the core is there, and give what the pure-Python maths give.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -97,3 +99,73 @@ def test_sampled_reference_rows_equal_on_the_compiled_core(monkeypatch, mode, pl
     assert _largest_difference(py, cc) <= TOL
     monkeypatch.setenv("GOLFRIG_CCORE", "off")
     assert compiled_core()[0] is None  # the documented way to force the Python path
+
+
+def _both(monkeypatch, **kw):
+    """``simulate_sampled(**kw)`` on the Python loop and on the compiled run: (table or
+    exception, what the hooks saw) for each. ``stop_at``: the hook stops at the first row
+    with time >= it; every row it is asked about and every progress call is recorded."""
+    monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
+    core, why = compiled_core()
+    assert core is not None, why
+    stop_at, watch = kw.pop("stop_at", None), kw.pop("watch", False)
+    out = []
+    for c in (None, core):
+        seen, calls = [], []
+
+        def stop(row, seen=seen):
+            seen.append(tuple(map(float, row)))
+            return row[0] >= stop_at
+
+        hooks = dict(stop=stop if stop_at is not None else None,
+                     progress=(lambda k, n, calls=calls: calls.append((k, n))) if watch
+                     else None)
+        try:
+            res = simulate_sampled(**kw, **hooks, core=c)
+        except Exception as exc:  # noqa: BLE001 - compared below
+            res = exc
+        out.append((res, seen, calls))
+    return out
+
+
+@pytest.mark.parametrize("stop_at,watch", [(0.2, False), (0.255, False), (0.256, True),
+                                           (9.0, True)],
+                         ids=["in-chunk", "chunk-end", "next-chunk+progress", "never"])
+def test_sampled_hooks_see_what_the_python_loop_shows_them(monkeypatch, stop_at, watch):
+    # the compiled run asks the hooks after each 256-row chunk: the same rows, in the same
+    # order, and the table ends on the same row (the chunk's later C steps are discarded)
+    sc = paper_scenario("planned")
+    (py, seen_py, calls_py), (cc, seen_cc, calls_cc) = _both(
+        monkeypatch, pc=sc.pc, pm=sc.model, setup=sc.setup, t_end=0.6, stop_at=stop_at,
+        watch=watch)
+    want = min(int(round(stop_at * 1e3)) + 1, 601)
+    assert len(py) == len(cc) == want  # stopped on the row the hook named (or ran out)
+    assert _largest_difference(py, cc) == 0.0  # bit for bit
+    # every row asked once, in order, but the run's last (the loop ends there anyway)
+    assert seen_py == seen_cc and len(seen_py) == min(want, 600)
+    assert calls_py == calls_cc and len(calls_py) == (want - 1 if watch else 0)
+
+
+def test_sampled_failures_are_the_python_loops(monkeypatch):
+    from fmu_src.kinematics import SingularPostureError
+    from fmu_src.params import controller_params, plant_setup
+    from rigs.reference import SimulationError
+
+    # a diverging run (10 ms substeps over a stop contact): the same message and partial
+    # rows; then a hook that stops on the row before the failing step: no error at all
+    pm, pc = plant_params(), controller_params(mode=0.0)
+    kw = dict(pc=pc, pm=pm, setup=plant_setup(h_int_max=1e-2), h=0.02, t_end=3.0)
+    (py, *_), (cc, *_) = _both(monkeypatch, **kw)
+    assert isinstance(py, SimulationError) and type(cc) is type(py)
+    assert str(cc) == str(py) and "not finite" in str(py)
+    assert _largest_difference(py.partial, cc.partial) == 0.0 and len(py.partial) > 1
+    last = float(py.partial["time"][-1])
+    (py, *_), (cc, *_) = _both(monkeypatch, **kw, stop_at=last - 1e-9)
+    assert not isinstance(py, Exception) and len(py) == len(cc)
+    assert _largest_difference(py, cc) == 0.0 and abs(float(cc["time"][-1]) - last) < 1e-12
+    # the law raising on the first row (the head on the shoulder): the same exception
+    pm = plant_params(l1=1.0, l2=1.0)
+    (py, *_), (cc, *_) = _both(monkeypatch, pc=controller_params(), pm=pm,
+                               setup=plant_setup(), x0=(0.0, math.pi, -0.01, 0.0), t_end=0.1)
+    assert isinstance(py, SingularPostureError) and type(cc) is type(py)
+    assert str(cc) == str(py)
