@@ -1,6 +1,16 @@
-"""Benchmark (not a test): ``golfrig campaign`` throughput, locally and on Dask.
+"""Benchmark (not a test): campaign throughput, planned swings and ``golfrig campaign``.
 
-Runs one campaign (planned mode, light club, ``--cases`` speeds from 22 m/s in 0.5 m/s
+First (``--swings``, default 16; 0 skips it) the campaign rows of
+``benchmarks/benchmark_swing.py``: that many planned swings (the paper's planned swing at
+v_x from 24 to 30 m/s, the full planner) with :func:`rigs.throughput.run_many` on 1 and 2
+processes, compiled core, twice each, and for each run the swings per second (target >= 8
+on 2 processes), the median plan and co-simulation time per swing, and the CPU seconds
+per swing of this process and its workers together (``resource``: the share of the
+machine the campaign used; on a machine other jobs load, swings/s falls with the load,
+CPU s per swing much less). Every run must give the same plans and impact speeds
+(checked, printed).
+
+Then it runs one campaign (planned mode, light club, ``--cases`` speeds from 22 m/s in 0.5 m/s
 steps, omega and dE_finish given so the planner searches E_margin only, ``--t-end`` s)
 into a fresh folder on
 
@@ -16,14 +26,16 @@ the other). The scheduler's overhead per case is the 1-worker Dask overhead minu
 worker's own first FMU load). Every run must give the same table (checked, printed).
 
 Usage:
-    python benchmarks/campaign_bench.py              # 8 cases, t_end 2 s
-    python benchmarks/campaign_bench.py --cases 4 --t-end 1.5 --no-dask
+    python benchmarks/campaign_bench.py              # 16 swings; 8 cases, t_end 2 s
+    python benchmarks/campaign_bench.py --cases 4 --t-end 1.5 --no-dask --swings 0
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
+import statistics
 import sys
 import tempfile
 import time
@@ -48,14 +60,58 @@ def _run(src, out, fmus, **kw):
     return s, sum(float(r["seconds"]) for r in rows), [{k: r[k] for k in KEEP} for r in rows]
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished (joined) children so far."""
+    return sum(resource.getrusage(who).ru_utime + resource.getrusage(who).ru_stime
+               for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+
+
+def swings(fmus, n: int, rounds: int = 2) -> bool:
+    """The planned-swing rows (see the module docstring); True if every run agreed."""
+    from rigs.scenarios import paper_scenario
+    from rigs.throughput import run_many
+
+    os.environ.pop("GOLFRIG_CCORE", None)  # the compiled core (the FMUs' and the planner's)
+    first = None
+    same = True
+    for r in range(rounds):
+        for procs in (1, 2):
+            scs = [paper_scenario("planned", v_x=24.0 + 6.0 * i / max(n - 1, 1))
+                   for i in range(n)]
+            c0, t0 = _cpu(), time.perf_counter()
+            res = run_many(scs, procs, plant_fmu=fmus["plant"],
+                           controller_fmu=fmus["controller"])
+            wall, cpu = time.perf_counter() - t0, _cpu() - c0
+            key = [(x["error"], x["plan"].get("E_margin"), x.get("vx_impact"),
+                    x.get("theta_end")) for x in res]
+            first = first or key
+            same = same and key == first
+            bad = sum(1 for x in res if x["error"] or not x["plan"].get("converged"))
+            plan = statistics.median(x["seconds_plan"] for x in res)
+            cos = statistics.median(x["seconds_cosim"] for x in res)
+            print(f"round {r + 1}, {procs} process(es): {n} planned swings in {wall:.2f} s = "
+                  f"{n / wall:.2f} swings/s (target >= 8 on 2); per swing (median) plan "
+                  f"{1e3 * plan:.0f} ms, co-simulation {1e3 * cos:.0f} ms; CPU "
+                  f"{1e3 * cpu / n:.0f} ms per swing (all processes); failed or "
+                  f"unconverged: {bad}; load {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"same plans and impacts on every run: {same}")
+    return same
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--cases", type=int, default=8)
+    ap.add_argument("--swings", type=int, default=16,
+                    help="planned swings of the run_many rows (default 16; 0: skip them)")
+    ap.add_argument("--cases", type=int, default=8,
+                    help="cases of the golfrig campaign rows (default 8; 0: skip them)")
     ap.add_argument("--t-end", type=float, default=2.0)
     ap.add_argument("--no-dask", action="store_true", help="local processes only")
     a = ap.parse_args()
     fmus = build_fmus.build()
     fmus = dict(plant=fmus["plant"], controller=fmus["controller"])
+    ok = swings(fmus, a.swings) if a.swings > 0 else True
+    if a.cases <= 0:
+        return 0 if ok else 1
     runs, tables = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "bench.toml"
@@ -94,7 +150,7 @@ def main() -> int:
               f"{1e3 * (over['dask 1'] - over['local 1']):.1f} ms")
     same = all(t == tables["local 1"] for t in tables.values())
     print(f"same table on every run: {same}")
-    return 0 if same else 1
+    return 0 if same and ok else 1
 
 
 if __name__ == "__main__":

@@ -12,8 +12,8 @@ raises :class:`CampaignError` naming the key and its line. A vendor plant is che
 against the plant contract with its probe (``golfrig swing``'s pre-check,
 :func:`rigs.check_plant.swing_precheck`) once, before the first case.
 
-:func:`run_campaign` runs the cases (:mod:`rigs.campaign_run`: this process, local worker
-processes, or a Dask scheduler), appends one row per finished case to ``results.csv``
+:func:`run_campaign` runs the cases (:mod:`rigs.campaign_run`: this process, it and local
+worker processes, or a Dask scheduler), appends one row per finished case to ``results.csv``
 (so an interrupted campaign resumes: a re-run skips the cases already in it, keyed by
 their axis values, and says so) and writes ``junit.xml`` and ``report.md`` with its figures
 from the whole table (:mod:`rigs.campaign_report`). The verdicts are
@@ -815,7 +815,8 @@ def register_cli(sub) -> None:
     p.add_argument("file", help="campaign file (TOML, format_version = 1)")
     p.add_argument("--out", required=True, help="output folder (checked writable first)")
     p.add_argument("--processes", type=int, default=1, metavar="N",
-                   help="local worker processes (default 1: this process)")
+                   help="local processes running cases, this one included (default 1: "
+                   "this process alone; N: it and N - 1 spawned workers)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on this Dask distributed scheduler (e.g. tcp://host:8786); the "
                    "FMUs are shipped to its workers, which need golfrig installed")

@@ -4,8 +4,8 @@
 :func:`rigs.requirements.evaluate` (never raises: an error becomes the case's verdict).
 The executors hand cases out and give their results back as they finish:
 
-* :func:`run_local`: this process, or N spawned worker processes
-  (``concurrent.futures.ProcessPoolExecutor``, one case per task);
+* :func:`run_local`: this process, or this process and N - 1 spawned worker processes
+  taking the next case left (:func:`rigs.throughput.share`);
 * :func:`run_dask`: an existing Dask distributed scheduler (``--scheduler ADDRESS``; a
   ``distributed.LocalCluster`` is the same code path). The FMUs are shipped to the
   workers as bytes (``Client.scatter``, broadcast once) and written into each worker's
@@ -165,32 +165,19 @@ def _local_task(args):
 
 
 def run_local(cases, fmus: dict, processes: int, record, mapping=None) -> None:
-    """Run ``cases`` here (``processes == 1``) or on spawned worker processes, calling
-    ``record(result)`` in this process as each finishes (``mapping``: a vendor plant's,
-    passed to each case). SIGINT drops the queued cases."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """Run ``cases`` on ``processes`` processes, this one included (``processes == 1``:
+    here alone; else this process and ``processes - 1`` spawned workers, each taking the
+    next case left: :func:`rigs.throughput.share`), calling ``record(result)`` in this
+    process as each finishes (``mapping``: a vendor plant's, passed to each case). SIGINT
+    drops the cases not yet started and terminates the workers."""
+    import functools
+
+    from .throughput import share, warm_up
 
     fmus = {k: str(v) for k, v in fmus.items()}
-    if processes == 1:
-        for c in cases:
-            record(run_case(c, fmus, mapping=mapping))
-        return
-    # spawned, not forked: a forked child of a process that already ran pythonfmu FMUs
-    # would inherit their interpreter state (see rigs.throughput)
-    pool = ProcessPoolExecutor(max_workers=processes,
-                               mp_context=multiprocessing.get_context("spawn"))
-    try:
-        futs = [pool.submit(_local_task, (c, fmus, mapping)) for c in cases]
-        for fu in as_completed(futs):
-            record(fu.result())
-    except BaseException:  # SIGINT: drop the queued cases and stop the running ones now
-        procs = list((getattr(pool, "_processes", None) or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:  # our own workers; without this the exit waits for their cases
-            p.terminate()
-        raise
-    pool.shutdown()
+    warm = functools.partial(warm_up, fmus.get("plant"), fmus.get("controller"))
+    share(_local_task, [(c, fmus, mapping) for c in cases], processes, on_result=record,
+          warm=warm)
 
 
 def fmu_blobs(fmus: dict) -> dict:

@@ -17,6 +17,7 @@ swing), then the co-simulation; set-up (FMU load, instantiate) is a few ms.
 
 from __future__ import annotations
 
+import functools
 import time
 from pathlib import Path
 
@@ -59,7 +60,7 @@ def run_one(sc, plant_fmu, controller_fmu) -> dict:
 
 
 def _take(counter, n: int):
-    """The scenario indices this process runs: the next one not yet taken by any process
+    """The item indices this process runs: the next one not yet taken by any process
     (``counter``: a shared ``multiprocessing.Value``), until none is left."""
     while True:
         with counter.get_lock():
@@ -70,16 +71,125 @@ def _take(counter, n: int):
         yield i
 
 
-def _worker(scenarios, plant_fmu, controller_fmu, counter, results) -> None:
-    """A spawned worker: run the scenarios it takes, each result onto ``results`` as
-    ``(index, result dict, None)``, or ``(index, None, message)`` if the run raised."""
-    for i in _take(counter, len(scenarios)):
+def _share_worker(fn, items, counter, results, warm) -> None:
+    """A spawned worker of :func:`share`: ``warm()`` first (if given; its failure is the
+    first item's business), then ``fn`` of each item it takes, each result onto
+    ``results`` as ``(index, result, None)``, or ``(index, None, message)`` if it raised."""
+    if warm is not None:
         try:
-            r = run_one(scenarios[i], plant_fmu, controller_fmu)
+            warm()
+        except Exception:  # noqa: BLE001, S110 - a cold start only costs time
+            pass
+    for i in _take(counter, len(items)):
+        try:
+            r = fn(items[i])
         except BaseException as exc:  # noqa: BLE001 - reported to the parent, then stop
             results.put((i, None, f"{type(exc).__name__}: {exc}"))
             return
         results.put((i, r, None))
+
+
+def share(fn, items, processes: int, on_result=None, warm=None) -> list:
+    """``[fn(item) for item in items]`` on ``processes`` processes, this one included:
+    this process and ``processes - 1`` spawned workers each take the next item left when
+    done with one (a shared counter, not a fixed share: a swing's cost varies
+    several-fold with its scenario, and a fixed split of a sweep gives one process its
+    expensive end while the other runs out of work). ``fn`` must be a module-level
+    function (the workers import it); ``on_result(result)`` is called in this process as
+    each result arrives (this process's own at once, the workers' between its items and
+    at the end). ``warm``: a picklable callable a worker runs before it takes its first
+    item (imports, FMU unzip, ...: see :func:`warm_up`), so that a worker joining late
+    does not take an item it then runs cold while this process has run out of items.
+
+    This process starts at once, with its modules, FMUs and compiled core loaded; a
+    worker joins after its start-up (~1 s of imports: scipy.optimize, fmpy, numpy), which
+    on a short campaign would otherwise be its first second with a core idle. Spawned,
+    not forked: a forked child of a process that already runs pythonfmu FMUs would
+    inherit their interpreter state and threads mid-flight. A worker that ends without
+    the result of an item it took raises :class:`RuntimeError` here (it is not
+    respawned); one that never starts leaves its share to the others. On an exception
+    here (e.g. SIGINT) the workers are terminated at once."""
+    import multiprocessing
+    import queue
+
+    items = list(items)
+    n = len(items)
+    out: list = [None] * n
+    done = [False] * n
+    if processes <= 1 or n <= 1:
+        for i, it in enumerate(items):
+            out[i] = fn(it)
+            if on_result is not None:
+                on_result(out[i])
+        return out
+    ctx = multiprocessing.get_context("spawn")
+    counter, results = ctx.Value("q", 0), ctx.Queue()
+    workers = [ctx.Process(target=_share_worker, args=(fn, items, counter, results, warm),
+                           daemon=True) for _ in range(min(processes, n) - 1)]
+    for w in workers:
+        w.start()
+
+    def got(i, r, err):
+        if err is not None:
+            raise RuntimeError(f"item {i} raised in a worker process: {err}")
+        out[i], done[i] = r, True
+        if on_result is not None:
+            on_result(r)
+
+    ok = False
+    try:
+        for i in _take(counter, n):
+            got(i, fn(items[i]), None)
+            while True:  # what the workers finished meanwhile
+                try:
+                    got(*results.get_nowait())
+                except queue.Empty:
+                    break
+        ended = 0.0
+        while not all(done):
+            try:
+                got(*results.get(timeout=0.2))
+            except queue.Empty:
+                if any(w.is_alive() for w in workers):
+                    continue
+                ended = ended or time.perf_counter()
+                if time.perf_counter() - ended < 1.0:  # what a worker sent before it ended
+                    continue
+                missing = [i for i in range(n) if not done[i]]
+                raise RuntimeError(f"worker processes ended (exit codes "
+                                   f"{[w.exitcode for w in workers]}) without the results "
+                                   f"of items {missing}") from None
+        ok = True
+    finally:
+        with counter.get_lock():
+            counter.value = n  # a worker still starting takes nothing
+        for w in workers:
+            if ok:
+                w.join(timeout=5.0)
+            if w.is_alive():
+                w.terminate()
+            w.join()
+    return out
+
+
+def _run_task(args) -> dict:
+    return run_one(*args)
+
+
+def warm_up(plant_fmu=None, controller_fmu=None) -> None:
+    """What a fresh worker process would otherwise do in its first swing: import the
+    planner, the master and scipy.optimize, load the compiled core, and (given both FMU
+    paths) unzip and instantiate the FMUs with a 10 ms co-simulation, whose instances the
+    shim then keeps for the first real swing."""
+    import scipy.optimize  # noqa: F401 - the planner's brentq imports it on first use
+
+    from . import planner, scenarios  # noqa: F401
+    from .master import cosimulate
+    from .reference import compiled_core
+
+    compiled_core()
+    if plant_fmu is not None and controller_fmu is not None:
+        cosimulate(plant_fmu, controller_fmu, t_end=0.01)
 
 
 def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=None
@@ -91,17 +201,7 @@ def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=No
     per scenario.
 
     With several processes, this process and ``processes - 1`` spawned workers each take
-    the next scenario left when done with one (a shared counter; not a fixed share: a
-    plan's cost varies several-fold with the scenario, and a fixed split of a sweep gives
-    one process its expensive end while the other runs out of work). This process starts
-    at once, with its modules, FMUs and compiled core already loaded; a worker joins
-    after its start-up (~1 s of imports: scipy.optimize, fmpy, numpy), which on a short
-    campaign would otherwise be the campaign's first second with no swing running. A
-    worker that ends without reporting a scenario it took raises :class:`RuntimeError`
-    (it is not respawned); one that never starts leaves its share to the others."""
-    import multiprocessing
-    import queue
-
+    the next scenario left when done with one (:func:`share`)."""
     scenarios = list(scenarios)
     if not isinstance(processes, int) or isinstance(processes, bool) or processes < 1:
         raise ValueError(f"processes = {processes!r}; allowed: an integer >= 1")
@@ -113,48 +213,6 @@ def run_many(scenarios, processes: int = 2, *, plant_fmu=None, controller_fmu=No
     plant_fmu, controller_fmu = str(Path(plant_fmu)), str(Path(controller_fmu))
     if not scenarios:
         return []
-    processes = min(processes, len(scenarios))
-    n = len(scenarios)
-    if processes == 1:
-        return [run_one(sc, plant_fmu, controller_fmu) for sc in scenarios]
-    # spawned, not forked: a forked child of a process that already runs pythonfmu FMUs
-    # would inherit their interpreter state and threads mid-flight
-    ctx = multiprocessing.get_context("spawn")
-    counter, results = ctx.Value("q", 0), ctx.Queue()
-    workers = [ctx.Process(target=_worker, daemon=True,
-                           args=(scenarios, plant_fmu, controller_fmu, counter, results))
-               for _ in range(processes - 1)]
-    for w in workers:
-        w.start()
-    out: list = [None] * n
-    try:
-        for i in _take(counter, n):
-            out[i] = run_one(scenarios[i], plant_fmu, controller_fmu)
-        missing = {i for i, r in enumerate(out) if r is None}
-        ended = 0.0
-        while missing:
-            try:
-                i, r, err = results.get(timeout=0.2)
-            except queue.Empty:
-                if any(w.is_alive() for w in workers):
-                    continue
-                ended = ended or time.perf_counter()
-                if time.perf_counter() - ended < 1.0:  # what a worker sent before it ended
-                    continue
-                codes = [w.exitcode for w in workers]
-                raise RuntimeError(f"worker processes ended (exit codes {codes}) without "
-                                   f"the results of scenarios {sorted(missing)}") from None
-            if err is not None:
-                raise RuntimeError(f"scenario {i} (v_x = {scenarios[i].pc.v_x}) raised in a "
-                                   f"worker process: {err}")
-            out[i] = r
-            missing.discard(i)
-    finally:
-        with counter.get_lock():
-            counter.value = n  # a worker still starting takes nothing
-        for w in workers:
-            w.join(timeout=5.0)
-            if w.is_alive():
-                w.terminate()
-                w.join()
-    return out
+    tasks = [(sc, plant_fmu, controller_fmu) for sc in scenarios]
+    return share(_run_task, tasks, processes,
+                 warm=functools.partial(warm_up, plant_fmu, controller_fmu))
