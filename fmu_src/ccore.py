@@ -258,10 +258,14 @@ class CCore:
             self.control_values(th1, th2, dth1, dth2, pc, pm, poly, prev))
 
     # ------------------------------------------------------------------ the sampled run
-    #: columns of a row of :meth:`sampled` (``rigs.results.NAMES``) and the one that holds
-    #: the head's v_y instead of |v| (the caller takes the norm with Python's math.hypot)
-    ROW = 20
-    VY_COLUMN = 18
+    #: the columns of a row of :meth:`sampled`, in native/golfrig_ccore.c's order (the
+    #: sampled reference checks them against ``rigs.results.NAMES``), and the one that
+    #: holds the head's v_y instead of |v| (the caller takes the norm with math.hypot)
+    ROW_NAMES = ("time", "theta1", "theta2", "dtheta1", "dtheta2", "tau1_cmd", "tau2_cmd",
+                 "tau1", "tau2", "tau_st", "theta", "dtheta", "E", "E_star", "E_st", "phase",
+                 "comp_active", "tau2_over", "v_head", "v_head_x")
+    ROW = len(ROW_NAMES)
+    VY_COLUMN = ROW_NAMES.index("v_head")
 
     def sampled(self, pc, pm, pp, p_step, poly, t0, h, nsub, k0, k1, n_steps, state, rows):
         """Rows ``k0 .. k1 - 1`` of the sampled reference in one C call (the loop of

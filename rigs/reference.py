@@ -12,8 +12,8 @@ Two references (docs/style.md practice 8):
 
 Both return a :mod:`rigs.results` structured array.
 
-:func:`simulate_sampled` runs the control law and the plant step on the compiled core
-(:mod:`fmu_src.ccore`, C generated from the same functions) when one is available
+:func:`simulate_sampled` runs the whole loop on the compiled core (:mod:`fmu_src.ccore`,
+one C call sequencing the C generated from the same functions) when one is available
 (:func:`compiled_core`), else on the Python functions; the rows are the same bit for bit
 (``tests/test_ccore_swing.py``). ``GOLFRIG_CCORE=off`` forces the Python functions.
 """
@@ -39,7 +39,7 @@ from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import club_head
 from fmu_src.stops import stop_energy, stop_torque
 
-from .results import DTYPE, step_count, to_array
+from .results import DTYPE, NAMES, step_count, to_array
 
 #: the fields of control_law's result simulate_sampled unpacks by position, in its order
 _LAW_FIELDS = ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "phase", "comp_active",
@@ -47,6 +47,11 @@ _LAW_FIELDS = ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "phase", "comp_
 if ControlOutput._fields[:len(_LAW_FIELDS)] != _LAW_FIELDS:
     raise ImportError(f"ControlOutput {ControlOutput._fields} does not start with "
                       f"{_LAW_FIELDS}, the order rigs.reference.simulate_sampled unpacks")
+
+
+if _ccore.CCore.ROW_NAMES != NAMES:
+    raise ImportError(f"the compiled core's rows {_ccore.CCore.ROW_NAMES} are not the "
+                      f"table's columns {NAMES} (native/golfrig_ccore.c)")
 
 
 class SimulationError(RuntimeError):
@@ -250,14 +255,11 @@ def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
     hooks asked row by row after each chunk, the same table and errors as the Python
     loop."""
     p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
-    width, vy_col = core.ROW, core.VY_COLUMN
-    if width != len(DTYPE.names):
-        raise RuntimeError(f"compiled rows of {width} columns, the table has "
-                           f"{len(DTYPE.names)}")
+    width, vy_col, vx_col = core.ROW, core.VY_COLUMN, NAMES.index("v_head_x")
     buf = np.empty((n_steps + 1, width), dtype=np.float64)
     state = core.sampled_state(x)
     chunk = n_steps + 1 if stop is None and progress is None else CHUNK
-    hypot, vx_col = math.hypot, width - 1
+    hypot = math.hypot
     k = 0
     while True:
         k1 = min(k + chunk, n_steps + 1)
