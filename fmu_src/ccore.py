@@ -162,7 +162,7 @@ class CCore:
         self._sampled.restype = ctypes.c_int
         P = ctypes.POINTER(_D)
         self._sampled.argtypes = (P, P, P, P, P, _D, _D, _D, ctypes.c_long, ctypes.c_long,
-                                  ctypes.c_long, P, P, P, ctypes.POINTER(ctypes.c_long),
+                                  ctypes.c_long, P, P, P, P, ctypes.POINTER(ctypes.c_long),
                                   ctypes.POINTER(ctypes.c_char), ctypes.POINTER(ctypes.c_char),
                                   ctypes.c_size_t)
         self._n_rows = ctypes.c_long()
@@ -274,25 +274,37 @@ class CCore:
         ``native/golfrig_ccore.c``). ``pp`` is the true plant of the rows, ``p_step`` the
         plant the state is stepped on, ``poly`` as from :meth:`polynomial`.
 
-        ``state``: two ctypes arrays of 4 doubles, the state ``x`` and the previous command
-        ``(has one, tau1, tau2, dt)``, updated in place (see :meth:`sampled_state`);
+        ``state``: three ctypes arrays, the state ``x``, the previous command ``(has one,
+        tau1, tau2, dt)`` and the stop test ``(column or -1, level, after, asked before,
+        last value)`` (see :meth:`sampled_state`), updated in place;
         ``rows``: a writable buffer (e.g. a float64 numpy array) of at least
         ``(k1 - k0) * ROW`` doubles, filled row after row in ``rigs.results.NAMES`` order,
         except that column :data:`VY_COLUMN` holds v_y.
 
         Returns ``(status, rows written, exception or None)``: status 0 done (to ``k1`` or
         the row ``n_steps``), 1 the law (or the row) of the next row raised, 2 the plant
-        step after the last row raised, 3 the state after it is not finite (in ``state``).
+        step after the last row raised, 3 the state after it is not finite (in ``state``),
+        4 the last row met the stop test (column crossing level upward since the previous
+        row asked, at a time > after; asked of every row but row ``n_steps``).
         Nothing is raised here: the caller decides (a stop hook may end the run first)."""
         buf = (_D * ((k1 - k0) * self.ROW)).from_buffer(rows)
         status = self._sampled(self._pack(pc, "ctrl"), self._pack(pm, "model"),
                                self._pack(pp, "plant"), self._pack(p_step, "step"),
                                self._pack(poly, "poly"), t0, h, nsub, k0, k1, n_steps, state[0],
-                               state[1], buf,
+                               state[1], state[2], buf,
                                ctypes.byref(self._n_rows), self._type, self._msg, _MSG)
         return status, self._n_rows.value, (self._exception() if status in (1, 2) else None)
 
-    @staticmethod
-    def sampled_state(x):
-        """The ``state`` of :meth:`sampled` for start state ``x``, no previous command."""
-        return (_D * 4)(x[0], x[1], x[2], x[3]), (_D * 4)(0.0, 0.0, 0.0, 0.0)
+    def sampled_state(self, x, stop_column=None, level=0.0, after=0.0, last=None):
+        """The ``state`` of :meth:`sampled` for start state ``x``, no previous command, and
+        the stop test on column ``stop_column`` (an index of :data:`ROW_NAMES`, not
+        ``v_head``; None: no test) with ``last`` the value of the row asked before (None:
+        none)."""
+        if stop_column is not None and not 0 <= stop_column < self.ROW \
+                or stop_column == self.VY_COLUMN:
+            raise ValueError(f"stop column {stop_column}: 0 .. {self.ROW - 1} but "
+                             f"{self.VY_COLUMN} (v_head)")
+        col = -1.0 if stop_column is None else float(stop_column)
+        return ((_D * 4)(x[0], x[1], x[2], x[3]), (_D * 4)(0.0, 0.0, 0.0, 0.0),
+                (_D * 5)(col, level, after, float(last is not None),
+                         0.0 if last is None else last))

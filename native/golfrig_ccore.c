@@ -152,15 +152,20 @@ GC_EXPORT int golfrig_ccore_control_law(const double th[4], const double pc[], c
  * previous command 0/1, tau1, tau2, dt).  rows: (k1 - k0) x GC_ROW doubles; column GC_VHEAD
  * receives v_y of the head, not |v| (Python's math.hypot and C's differ by an ulp at times:
  * the caller takes the norm with Python's).  *n: rows written.
+ * stop[5]: the stop test of rigs.reference.CrossingStop, asked of every row but row
+ * n_steps (as the Python loop asks its hook): column stop[0] (< 0: none, never GC_VHEAD)
+ * crossing level stop[1] upward from the previous row asked, at a time > stop[2];
+ * in/out stop[3], stop[4]: whether a row was asked before and its value.
  * Returns 0 (rows k0 .. k1-1, or up to n_steps, done), 1 (the law or the row of row
  * k0 + *n raised: no row), 2 (the step after row k0 + *n - 1 raised), 3 (the state after
- * that step is not finite: x holds it); with 1 and 2, type and msg as elsewhere.
+ * that step is not finite: x holds it), 4 (row k0 + *n - 1 met the stop test); with 1 and
+ * 2, type and msg as elsewhere.
  */
 GC_EXPORT int golfrig_ccore_sampled(const double pc[], const double pm[], const double pp[],
                                     const double p_step[], const double poly[7], double t0,
                                     double h, double nsub, long k0, long k1, long n_steps,
-                                    double x[4], double prev[4], double *rows, long *n,
-                                    char *type, char *msg, size_t cap) {
+                                    double x[4], double prev[4], double stop[5], double *rows,
+                                    long *n, char *type, char *msg, size_t cap) {
     golfrig_err e;
     golfrig_ControllerParams c;
     golfrig_PlantParams m, p, ps;
@@ -224,6 +229,13 @@ GC_EXPORT int golfrig_ccore_sampled(const double pc[], const double pm[], const 
         r[19] = head.f2;
         *n += 1;
         if (k == n_steps) break;
+        if (stop[0] >= 0.0) {
+            double v = r[(int)stop[0]];
+            int hit = stop[3] != 0.0 && stop[4] < stop[1] && stop[1] <= v && t > stop[2];
+            stop[3] = 1.0;
+            stop[4] = v;
+            if (hit) return 4;
+        }
         golfrig_TTdddd_Tdd_Tddb__ s = golfrig_plant_step(xs, no_lag, o.tau1, o.tau2, &ps, h,
                                                          nsub, &e);
         if (gc_fail(&e, type, msg, cap)) return 2;

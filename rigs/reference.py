@@ -144,6 +144,29 @@ def _loaded(path: str) -> ctypes.CDLL:
     return ctypes.CDLL(path)
 
 
+class CrossingStop:
+    """A ``stop`` hook for :func:`simulate_sampled` that the compiled run tests inside its C
+    loop (no row goes to Python until the run ends): True on the first row where column
+    ``name`` reaches ``level`` from below since the previous row asked (previous < level
+    <= this row's), at a time > ``after`` [s]. The planner's impact is
+    ``CrossingStop("theta")``: theta crossing 0 upward after the start. Called row by row
+    by the Python loop (the oracle) with the same answers; after a compiled run ``last``
+    is what calling it on every row asked would have left (the value of the last row
+    asked). One per run (it keeps the last value)."""
+
+    def __init__(self, name: str = "theta", level: float = 0.0, after: float = 0.0):
+        if name not in NAMES:
+            raise ValueError(f"CrossingStop column {name!r}: one of {', '.join(NAMES)}")
+        self.name, self.level, self.after = name, float(level), float(after)
+        self._i, self._t = NAMES.index(name), NAMES.index("time")
+        self.last = None  # the value of the last row asked
+
+    def __call__(self, row) -> bool:
+        prev, self.last = self.last, row[self._i]
+        return (prev is not None and prev < self.level <= self.last
+                and row[self._t] > self.after)
+
+
 def start_state(setup):
     """Initial state (theta1, theta2, dtheta1, dtheta2) of a :class:`PlantSetup`."""
     return (setup.theta1_0, setup.theta2_0, setup.dtheta1_0, setup.dtheta2_0)
@@ -189,10 +212,13 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     after the chunk, in the order the Python loop asks them; the C steps past a stop are
     thrown away); only ``v_head`` is taken with Python's ``math.hypot`` (C's differs by an
     ulp at times). The rows a ``stop`` hook sees are then tuples of floats (``phase`` and
-    the flags as 2.0, 1.0). The Python loop binds every function it calls once, unpacks
-    the law's result instead of reading its fields by name, checks finiteness with one
-    sum, and builds the table with one float conversion of all rows; each row is the same
-    tuple :func:`record` makes. Either way the table is the same bit for bit.
+    the flags as 2.0, 1.0). A :class:`CrossingStop` (without ``progress``) is tested inside
+    the C loop instead: one call, no row through Python (measured on the planner's
+    impact runs: a plan 25-30 % faster than with the same test as a Python closure).
+    The Python loop binds every function it calls once, unpacks the law's result instead
+    of reading its fields by name, checks finiteness with one sum, and builds the table
+    with one float conversion of all rows; each row is the same tuple :func:`record`
+    makes. Either way the table is the same bit for bit.
     """
     if isinstance(core, str):
         if core != "auto":
@@ -257,7 +283,12 @@ def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
     p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
     width, vy_col, vx_col = core.ROW, core.VY_COLUMN, NAMES.index("v_head_x")
     buf = np.empty((n_steps + 1, width), dtype=np.float64)
-    state = core.sampled_state(x)
+    in_c = (type(stop) is CrossingStop and progress is None and stop._i != vy_col)
+    if in_c:  # the hook's test in the C loop, one call; Python sees the rows at the end
+        state = core.sampled_state(x, stop._i, stop.level, stop.after, stop.last)
+        crossing, stop = stop, None
+    else:
+        state = core.sampled_state(x)
     chunk = n_steps + 1 if stop is None and progress is None else CHUNK
     hypot = math.hypot
     k = 0
@@ -265,6 +296,8 @@ def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
         k1 = min(k + chunk, n_steps + 1)
         status, n, exc = core.sampled(pc, pm, pp, p_step, poly, t0, h, float(nsub), k, k1,
                                       n_steps, state, buf[k:k1])
+        if in_c:  # the hook as if it had been asked every row the C asked
+            crossing.last = state[2][4] if state[2][3] else None
         new = buf[k:k + n]
         # |v| with Python's hypot, from v_x and v_y (the C wrote v_y in its column)
         if stop is None and progress is None:
@@ -298,6 +331,8 @@ def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
             if k > n_steps:
                 return _table_of(buf, k)
             continue
+        if status == 4:  # the C's stop test met on the last row written
+            return _table_of(buf, k)
         if status == 1:  # the law of row k raised (as the Python loop's would)
             raise exc
         t = t0 + (k - 1) * h  # the row before the failed step

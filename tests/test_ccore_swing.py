@@ -169,3 +169,34 @@ def test_sampled_failures_are_the_python_loops(monkeypatch):
                                setup=plant_setup(), x0=(0.0, math.pi, -0.01, 0.0), t_end=0.1)
     assert isinstance(py, SingularPostureError) and type(cc) is type(py)
     assert str(cc) == str(py)
+
+
+@pytest.mark.parametrize("name,level,after", [("theta", 0.0, 0.0), ("dtheta2", 5.0, 0.3),
+                                              ("E", 1e9, 0.0)],
+                         ids=["impact", "other-column", "never"])
+def test_a_crossing_stop_tested_in_c_ends_where_the_hook_would(monkeypatch, name, level,
+                                                                after):
+    # CrossingStop's test runs inside the compiled loop: the same last row as the Python
+    # loop asking it row by row, and as the planner's own impact hook for theta
+    from rigs.planner import _stop_at_impact
+    from rigs.reference import CrossingStop
+
+    monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
+    core, why = compiled_core()
+    assert core is not None, why
+    sc = paper_scenario("planned")
+    pc = sc.pc._replace(E_margin=1.25, omega=8.0)
+    kw = dict(pc=pc, pm=sc.model, setup=sc.setup, t_end=2.5)
+    hooks = [CrossingStop(name, level, after) for _ in range(2)]
+    py = simulate_sampled(**kw, stop=hooks[0], core=None)
+    cc = simulate_sampled(**kw, stop=hooks[1], core=core)
+    assert len(py) == len(cc) and _largest_difference(py, cc) == 0.0  # bit for bit
+    assert hooks[0].last == hooks[1].last  # the hook left as if asked every row
+    if name == "theta":  # the planner's hook stops on the same row (the impact's)
+        ref = simulate_sampled(**kw, stop=_stop_at_impact(), core=None)
+        assert 500 < len(ref) == len(cc) < 2501
+    elif level > 1e8:
+        assert len(cc) == 2501  # never met: the whole run
+    else:
+        hit = cc[name][-2] < level <= cc[name][-1] and cc["time"][-1] > after
+        assert hit and len(cc) < 2501
