@@ -10,9 +10,12 @@ one at a time, each the next one left when it is done (a forked child of a proce
 already runs pythonfmu FMUs would inherit their interpreter state and threads
 mid-flight).
 
-Where a planned swing's time goes (``benchmarks/benchmark_swing.py``): the planner's
-sampled-reference runs (:mod:`rigs.planner`, 46-78 runs of 2.5-4.5 s simulated per
-swing), then the co-simulation; set-up (FMU load, instantiate) is a few ms.
+Where a planned swing's time goes (``benchmarks/campaign_bench.py``, the campaign rows of
+``benchmarks/benchmark_swing.py``): the planner's sampled-reference runs (:mod:`rigs.planner`,
+38-48 runs per swing between 24 and 30 m/s, each one C call on the compiled core:
+~0.1 s per plan), then the 6 s co-simulation (~0.1-0.2 s); set-up (FMU load,
+instantiate) is a few ms. A worker process costs ~1 s of start-up (imports, first FMU
+load: :func:`warm_up`) before its first swing.
 """
 
 from __future__ import annotations
