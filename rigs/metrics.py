@@ -48,13 +48,16 @@ class SwingMetrics:
 
 
 def impact(data: np.ndarray):
-    """Index k and interpolation weight w of the impact crossing, or ``None``."""
-    th = data["theta"]
-    for k in range(1, len(th)):
-        if th[k - 1] < 0.0 <= th[k] and data["time"][k] > 0.0:
-            d = th[k] - th[k - 1]
-            return k - 1, (0.0 - th[k - 1]) / d if d > 0 else 1.0
-    return None
+    """Index k and interpolation weight w of the impact crossing, or ``None``: the first
+    row pair with theta[k] < 0 <= theta[k + 1] and time[k + 1] > 0 (found with one array
+    comparison: the planner asks this of every inner run)."""
+    th, t = data["theta"], data["time"]
+    hits = np.flatnonzero((th[:-1] < 0.0) & (th[1:] >= 0.0) & (t[1:] > 0.0))
+    if len(hits) == 0:
+        return None
+    k = int(hits[0])
+    d = th[k + 1] - th[k]
+    return k, (0.0 - th[k]) / d if d > 0 else 1.0
 
 
 def _at(data, name, k, w):
