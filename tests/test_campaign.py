@@ -185,7 +185,11 @@ def test_grid_and_draws_expand_reproducibly(tmp_path):
     assert math.isclose(a.cases[-1].scenario.pc.v_x, 21.0)  # range stop included
 
 
-def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fmus):
+@pytest.mark.parametrize("processes", [1, 2])
+def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fmus,
+                                                             processes):
+    # on 2 processes this process runs cases beside a spawned worker: SIGINT here must
+    # still stop both at once and keep only finished cases
     import signal
     import subprocess
     import sys
@@ -198,7 +202,7 @@ def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fm
 
     def cmd(out):
         return [sys.executable, "-m", "rigs.cli", "campaign", str(src), "--out", str(out),
-                "--fmu-dir", fmu_dir]
+                "--fmu-dir", fmu_dir, "--processes", str(processes)]
 
     p = subprocess.Popen(cmd(tmp_path / "cut"), cwd=root, stderr=subprocess.PIPE, text=True)
     err = []
