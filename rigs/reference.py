@@ -12,23 +12,25 @@ Two references (docs/style.md practice 8):
 
 Both return a :mod:`rigs.results` structured array.
 
-:func:`simulate_sampled` runs the control law and the plant step on the compiled core
-(:mod:`fmu_src.ccore`, C generated from the same functions) when one is available
+:func:`simulate_sampled` runs the whole loop on the compiled core (:mod:`fmu_src.ccore`,
+one C call sequencing the C generated from the same functions) when one is available
 (:func:`compiled_core`), else on the Python functions; the rows are the same bit for bit
 (``tests/test_ccore_swing.py``). ``GOLFRIG_CCORE=off`` forces the Python functions.
 """
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import hashlib
 import math
+import operator
 import os
 import sys
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from fmu_src import ccore as _ccore
 from fmu_src.control import ControlOutput, control_law, polynomial
@@ -37,7 +39,7 @@ from fmu_src.integrate import rk4, substeps
 from fmu_src.kinematics import club_head
 from fmu_src.stops import stop_energy, stop_torque
 
-from .results import DTYPE, step_count, to_array
+from .results import DTYPE, NAMES, step_count, to_array
 
 #: the fields of control_law's result simulate_sampled unpacks by position, in its order
 _LAW_FIELDS = ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "phase", "comp_active",
@@ -45,6 +47,11 @@ _LAW_FIELDS = ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "phase", "comp_
 if ControlOutput._fields[:len(_LAW_FIELDS)] != _LAW_FIELDS:
     raise ImportError(f"ControlOutput {ControlOutput._fields} does not start with "
                       f"{_LAW_FIELDS}, the order rigs.reference.simulate_sampled unpacks")
+
+
+if _ccore.CCore.ROW_NAMES != NAMES:
+    raise ImportError(f"the compiled core's rows {_ccore.CCore.ROW_NAMES} are not the "
+                      f"table's columns {NAMES} (native/golfrig_ccore.c)")
 
 
 class SimulationError(RuntimeError):
@@ -122,8 +129,42 @@ def compiled_core():
     path, why = core_library()
     if path is None:
         return None, why
-    core, note = _ccore.open_core(path)
-    return core, (why if core is not None else note)
+    try:  # the library loaded once per process, a new CCore (its own buffers) per call
+        return _ccore.CCore(_loaded(path)), why
+    except Exception:  # noqa: BLE001 - open_core says why (and never raises)
+        core, note = _ccore.open_core(path)
+        return core, (why if core is not None else note)
+
+
+@functools.lru_cache(maxsize=4)
+def _loaded(path: str) -> ctypes.CDLL:
+    """The library at ``path``, loaded once per process (the planner asks for a core per
+    run: a fresh ``ctypes.CDLL`` each time cost ~0.25 ms of a ~3 ms run). A handle whose
+    functions every :class:`fmu_src.ccore.CCore` on it sets up alike: nothing mutable."""
+    return ctypes.CDLL(path)
+
+
+class CrossingStop:
+    """A ``stop`` hook for :func:`simulate_sampled` that the compiled run tests inside its C
+    loop (no row goes to Python until the run ends): True on the first row where column
+    ``name`` reaches ``level`` from below since the previous row asked (previous < level
+    <= this row's), at a time > ``after`` [s]. The planner's impact is
+    ``CrossingStop("theta")``: theta crossing 0 upward after the start. Called row by row
+    by the Python loop (the oracle) with the same answers; after a compiled run ``last``
+    is what calling it on every row asked would have left (the value of the last row
+    asked). One per run (it keeps the last value)."""
+
+    def __init__(self, name: str = "theta", level: float = 0.0, after: float = 0.0):
+        if name not in NAMES:
+            raise ValueError(f"CrossingStop column {name!r}: one of {', '.join(NAMES)}")
+        self.name, self.level, self.after = name, float(level), float(after)
+        self._i, self._t = NAMES.index(name), NAMES.index("time")
+        self.last = None  # the value of the last row asked
+
+    def __call__(self, row) -> bool:
+        prev, self.last = self.last, row[self._i]
+        return (prev is not None and prev < self.level <= self.last
+                and row[self._t] > self.after)
 
 
 def start_state(setup):
@@ -155,20 +196,29 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
                                    ``"auto"`` (default) :func:`compiled_core` if it loads,
                                    None the Python functions, or a
                                    :class:`fmu_src.ccore.CCore` (used by one run at a
-                                   time). The same rows bit for bit either way.
+                                   time): the whole loop in C. The same rows bit for bit
+                                   either way.
 
     Raises
     ------
     SimulationError
         when the state stops being finite; ``.partial`` has the rows up to then.
 
-    Speed (the planner runs this dozens of times per plan): the loop binds every function
-    it calls once, unpacks the law's result instead of reading its fields by name, checks
-    finiteness with one sum, and builds the table with one float conversion of all rows;
-    each row is the same tuple :func:`record` makes, so the result is the same bit for bit.
-    On the compiled core the law and the saturated RK4 step are C (``plant_step`` with
-    the true plant's motor lag off: the reference steps the ideal motors, as in Python);
-    the row's stop torque, stop energy and head speed stay Python (cheaper than a call).
+    Speed (the planner runs this dozens of times per plan): on the compiled core the whole
+    loop is one C call (:meth:`fmu_src.ccore.CCore.sampled`: the generated law with its
+    hold, the row, the saturated RK4 step with the true plant's motor lag off -- the
+    reference steps the ideal motors, as in Python -- and the finiteness check), in chunks
+    of :data:`CHUNK` rows when ``stop`` or ``progress`` is given (each asked row by row
+    after the chunk, in the order the Python loop asks them; the C steps past a stop are
+    thrown away); only ``v_head`` is taken with Python's ``math.hypot`` (C's differs by an
+    ulp at times). The rows a ``stop`` hook sees are then tuples of floats (``phase`` and
+    the flags as 2.0, 1.0). A :class:`CrossingStop` (without ``progress``) is tested inside
+    the C loop instead: one call, no row through Python (measured on the planner's
+    impact runs: a plan 25-30 % faster than with the same test as a Python closure).
+    The Python loop binds every function it calls once, unpacks the law's result instead
+    of reading its fields by name, checks finiteness with one sum, and builds the table
+    with one float conversion of all rows; each row is the same tuple :func:`record`
+    makes. Either way the table is the same bit for bit.
     """
     if isinstance(core, str):
         if core != "auto":
@@ -179,15 +229,13 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     nsub = substeps(h, setup.h_int_max)
     poly = polynomial(pc, pm)
     x = start_state(setup) if x0 is None else tuple(x0)
+    if core is not None:
+        return _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
+                                 stop)
     rows = []
     append = rows.append
     law, sat, step, head, st_torque, st_energy = (control_law, saturate, rk4, club_head,
                                                   stop_torque, stop_energy)
-    cstep = None
-    if core is not None:  # the same functions, compiled
-        law, cstep = core.control_values, core.plant_step
-        p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
-        no_lag = (0.0, 0.0)
     hypot, isfinite = math.hypot, math.isfinite
     prev = None  # the controller's state: its last command and the step since (fix 5)
     for k in range(n_steps + 1):
@@ -205,19 +253,103 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
         if k == n_steps or (stop is not None and stop(row)):
             break
         try:
-            if cstep is None:
-                x = step(x, t1, t2, pp, h, nsub)
-            else:  # saturates the commands as sat() did, then the same RK4
-                x = cstep(x, no_lag, tau1, tau2, p_step, h, nsub)[0]
+            x = step(x, t1, t2, pp, h, nsub)
         except (ValueError, OverflowError) as exc:  # an RK4 stage left the finite floats
-            raise SimulationError(f"state diverged in the step from t = {t:.6g} s: {exc}",
-                                  to_array(rows)) from exc
+            raise SimulationError(_diverged(t, exc), to_array(rows)) from exc
         if not isfinite(x[0] + x[1] + x[2] + x[3]) and not all(map(isfinite, x)):
-            raise SimulationError(f"state not finite at t = {t + h:.6g} s: {x}",
-                                  to_array(rows))
+            raise SimulationError(_not_finite(t + h, x), to_array(rows))
         if progress is not None:
             progress(k + 1, n_steps)
     return _table(rows)
+
+
+#: rows per C call of the compiled sampled run when a ``stop`` hook or ``progress`` asks
+#: row by row (the steps past a stop are wasted: a few hundred at ~1 us each)
+CHUNK = 256
+
+
+def _diverged(t, exc) -> str:
+    return f"state diverged in the step from t = {t:.6g} s: {exc}"
+
+
+def _not_finite(t, x) -> str:
+    return f"state not finite at t = {t:.6g} s: {x}"
+
+
+def _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress, stop):
+    """:func:`simulate_sampled` on ``core``: the loop in C (:meth:`CCore.sampled`), the
+    hooks asked row by row after each chunk, the same table and errors as the Python
+    loop."""
+    p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
+    width, vy_col, vx_col = core.ROW, core.VY_COLUMN, NAMES.index("v_head_x")
+    buf = np.empty((n_steps + 1, width), dtype=np.float64)
+    in_c = (type(stop) is CrossingStop and progress is None and stop._i != vy_col)
+    if in_c:  # the hook's test in the C loop, one call; Python sees the rows at the end
+        state = core.sampled_state(x, stop._i, stop.level, stop.after, stop.last)
+        crossing, stop = stop, None
+    else:
+        state = core.sampled_state(x)
+    chunk = n_steps + 1 if stop is None and progress is None else CHUNK
+    hypot = math.hypot
+    k = 0
+    while True:
+        k1 = min(k + chunk, n_steps + 1)
+        status, n, exc = core.sampled(pc, pm, pp, p_step, poly, t0, h, float(nsub), k, k1,
+                                      n_steps, state, buf[k:k1])
+        if in_c:  # the hook as if it had been asked every row the C asked
+            crossing.last = state[2][4] if state[2][3] else None
+        new = buf[k:k + n]
+        # |v| with Python's hypot, from v_x and v_y (the C wrote v_y in its column)
+        if stop is None and progress is None:
+            new[:, vy_col] = list(map(hypot, new[:, vx_col].tolist(), new[:, vy_col].tolist()))
+            cols = None
+        else:
+            cols = new.T.tolist()  # the chunk's columns as floats (rows: zip(*cols), lazily)
+            cols[vy_col] = list(map(hypot, cols[vx_col], cols[vy_col]))
+            new[:, vy_col] = cols[vy_col]
+        # the rows to ask about: all but the run's last (the Python loop ends there unasked)
+        asked = None if cols is None else (islice(zip(*cols), n - 1) if k + n > n_steps
+                                           else zip(*cols))
+        if stop is not None and progress is None:  # the first row it stops at (C-level scan)
+            try:
+                j = operator.indexOf(map(bool, map(stop, asked)), True)
+            except ValueError:
+                pass
+            else:
+                return _table_of(buf, k + j + 1)
+        elif progress is not None:
+            # the last row whose step went through (then progress is told of it)
+            last_stepped = (k + n - 1 if status == 1 or (status == 0 and k + n - 1 < n_steps)
+                            else k + n - 2)
+            for j, row in enumerate(asked):
+                if stop is not None and stop(row):
+                    return _table_of(buf, k + j + 1)
+                if k + j <= last_stepped:
+                    progress(k + j + 1, n_steps)
+        k += n
+        if status == 0:
+            if k > n_steps:
+                return _table_of(buf, k)
+            continue
+        if status == 4:  # the C's stop test met on the last row written
+            return _table_of(buf, k)
+        if status == 1:  # the law of row k raised (as the Python loop's would)
+            raise exc
+        t = t0 + (k - 1) * h  # the row before the failed step
+        if status == 2:
+            if isinstance(exc, (ValueError, OverflowError)):
+                raise SimulationError(_diverged(t, exc), _table_of(buf, k)) from exc
+            raise exc
+        raise SimulationError(_not_finite(t + h, tuple(state[0])), _table_of(buf, k))
+
+
+def _table_of(buf, n) -> np.ndarray:
+    """The first ``n`` rows of the float array ``buf`` as the structured table (a copy, so
+    a short run does not keep the whole run's buffer)."""
+    part = buf[:n]
+    if n < len(buf):
+        part = part.copy()
+    return part.view(DTYPE).reshape(n)
 
 
 def _table(rows) -> np.ndarray:
@@ -243,6 +375,8 @@ def simulate_continuous(pc, pm, setup, *, t_end=6.0, rtol=1e-10, atol=1e-10, x0=
     the integrator never steps over the switch. Output is sampled every ``dt_out`` [s].
     ``max_step`` [s] keeps the integrator from stepping over a stop contact.
     """
+    from scipy.integrate import solve_ivp  # here: 0.35 s of import a planner never needs
+
     pp = pm if plant is None else plant
     poly = polynomial(pc, pm)
 
