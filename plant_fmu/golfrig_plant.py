@@ -11,8 +11,13 @@ Checks, logging and the FMU state are in :mod:`fmu_src.fmi_glue`. Built by
 The step runs compiled when the FMU ships the compiled core and it loads (issue 13:
 :mod:`fmu_src.ccore`, C generated from the same functions; one per instance, chosen at
 instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
-Python functions. Both give the same state bit for bit. The outputs are computed in Python
-either way: that function is cheaper than a ctypes call into it.
+Python functions. Both give the same state bit for bit. The compiled step is the core's C
+function called on the instance's own buffer, which holds the state the last step wrote
+(no packing per step; 2.0 against 3.3 µs for the ``CCore`` method, measured). The outputs
+are computed in Python either way: that function (1.2 µs) is cheaper than a ctypes call
+into it (1.9-2.4 µs). With the shim's I/O block (``SHARED_IO``) the new outputs are
+published there at the end of each step (``PUBLISH_AFTER_STEP``), so the master's read of
+them does not reach Python.
 
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
@@ -28,6 +33,7 @@ controller's law is singular); a step whose new state is beyond the physical bou
 :func:`fmu_src.dynamics.physical_bound_violation` (state unchanged).
 """
 
+import ctypes
 import math
 
 from fmu_src import fmi_glue
@@ -67,6 +73,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
     }
     STATE_ATTRS = ("_x", "_applied", "_lag")
     USES_CCORE = True
+    SHARED_IO = True  # the shim serves the per-step reads and writes (fmi_glue.shim_io)
+    PUBLISH_AFTER_STEP = True  # ... including the read of the new state after doStep
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -83,6 +91,17 @@ class GolfrigPlant(fmi_glue.GlueSlave):
     def _use_core(self, core):
         # the step function of this instance: the compiled core's, or the Python
         self._plant_step = core.plant_step if core is not None else plant_step
+        # the core's C function itself, called on this instance's buffer: the state of the
+        # last step is read from where the step wrote it (no packing per step); the
+        # CCore method above stays the path that raises the core's exceptions
+        fn = getattr(getattr(core, "_lib", None), "golfrig_ccore_plant_step", None)
+        if fn is not None:
+            fn.restype = ctypes.c_int
+        self._step_fn = fn
+        self._buf = (ctypes.c_double * 9)()  # x[0:4], lag[4:6], applied[6:9]
+        self._buf_x = self._buf_lag = None   # the committed x and lag the buffer holds
+        self._tau = (ctypes.c_double(), ctypes.c_double())
+        self._step_args = self._step_plan = None
 
     def _initialize(self):
         p = self.params(PlantParams)
@@ -116,8 +135,36 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             plan = self._cache["step"] = (step_size, p, n)
         _, p, n = plan
         values = self._values
-        x, lag, applied = self._plant_step(self._x, self._lag, values["tau1"], values["tau2"],
-                                           p, step_size, n)
+        fn = self._step_fn
+        if fn is not None:
+            buf = self._buf
+            if self._buf_x is not self._x or self._buf_lag is not self._lag:
+                buf[0], buf[1], buf[2], buf[3] = self._x  # a restored or initial state
+                buf[4], buf[5] = self._lag
+            args = self._step_args
+            if self._step_plan is not plan:  # x and lag are read before out is written
+                # the exception text is not read here (a refusal is raised again by the
+                # CCore method below), so small buffers: Python's own allocator, not the
+                # C heap (plain pythonfmu corrupts it at exit: native/golfrig_shim.c, gr_at_exit)
+                args = self._step_args = (
+                    buf, ctypes.byref(buf, 32), *self._tau, (ctypes.c_double * len(p))(*p),
+                    ctypes.c_double(step_size), ctypes.c_double(n), buf,
+                    ctypes.create_string_buffer(128), ctypes.create_string_buffer(128),
+                    ctypes.c_size_t(128))
+                self._step_plan = plan
+            self._tau[0].value, self._tau[1].value = values["tau1"], values["tau2"]
+            if fn(*args):  # refused (buffer untouched): raise the core's exception
+                self._plant_step(self._x, self._lag, values["tau1"], values["tau2"], p,
+                                 step_size, n)
+                raise RuntimeError("the compiled plant step refused a step its Python "
+                                   "wrapper accepts")
+            o = buf[:9]
+            self._buf_x = None  # the buffer holds this step now, committed or not
+            x, lag, applied = (o[0], o[1], o[2], o[3]), (o[4], o[5]), (o[6], o[7],
+                                                                        o[8] != 0.0)
+        else:
+            x, lag, applied = self._plant_step(self._x, self._lag, values["tau1"],
+                                               values["tau2"], p, step_size, n)
         th1, th2, dth1, dth2 = x
         out = None  # the outputs of the new state, with its stop torque (checked here)
         ok = abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX and math.isfinite(th1 + th2)
@@ -134,6 +181,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                              f"{physical_bound_violation(x, tau_st)}; the step was not "
                              f"committed")
         self._x, self._applied, self._lag = x, applied, lag
+        self._buf_x, self._buf_lag = x, lag  # what the buffer holds after a direct step
         self._post = (x, p, out)  # the outputs of this state with these parameters
 
     def _check_state_attrs(self, attrs):
