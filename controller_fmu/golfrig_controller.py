@@ -81,7 +81,7 @@ class GolfrigController(fmi_glue.GlueSlave):
         self._io_law = None
         if self._io is not None:
             self._io[5][fmi_glue.IO_LAW] = None
-            fn = getattr(getattr(core, "_lib", None), "golfrig_ccore_control_law", None)
+            fn = core.function("golfrig_ccore_control_law") if core is not None else None
             if fn is not None and _INPUTS == ("theta1", "theta2", "dtheta1", "dtheta2"):
                 self._law_fn = ctypes.cast(fn, ctypes.c_void_p).value
                 self._io_law = self._bind_io_law

@@ -177,6 +177,16 @@ class CCore:
         self._packed = {}  # slot -> (the last tuple packed, its array)
 
     # ------------------------------------------------------------------ helpers
+
+    def function(self, name: str):
+        """The library's C function ``name`` (``restype`` int, no ``argtypes``), or
+        ``None`` if this library has none: for callers that call the core on buffers of
+        their own (the FMUs' direct plant step, the controller's law handed to the shim)."""
+        fn = getattr(self._lib, name, None)
+        if fn is not None:
+            fn.restype = ctypes.c_int
+        return fn
+
     def _pack(self, params, slot):
         """``params`` (a namedtuple, or the polynomial's tuple) as a C array; the last one
         of each slot is kept (tuples are immutable, so identity is enough)."""

@@ -94,10 +94,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         # the core's C function itself, called on this instance's buffer: the state of the
         # last step is read from where the step wrote it (no packing per step); the
         # CCore method above stays the path that raises the core's exceptions
-        fn = getattr(getattr(core, "_lib", None), "golfrig_ccore_plant_step", None)
-        if fn is not None:
-            fn.restype = ctypes.c_int
-        self._step_fn = fn
+        self._step_fn = (core.function("golfrig_ccore_plant_step") if core is not None
+                         else None)
         self._buf = (ctypes.c_double * 9)()  # x[0:4], lag[4:6], applied[6:9]
         self._buf_x = self._buf_lag = None   # the committed x and lag the buffer holds
         self._tau = (ctypes.c_double(), ctypes.c_double())
