@@ -114,6 +114,8 @@ def sweep(fmus, members, speeds, spec, use_fmu, jobs=1):
 def _plan_text(plan):
     back = (f", controlled backswing theta_back = {plan['theta_back']:g}"
             if plan.get("pre_posture_first", 0.0) >= 0.5 else "")
+    back += (", controlled follow-through" if plan.get("post_posture_first", 0.0) >= 0.5
+             else "")
     return (f"omega = {plan['omega']:g}, E_margin = {plan['E_margin']:.4f}, dE_finish = "
             f"{plan['dE_finish']:g}, K_ef = {plan['K_ef']:g}{back}")
 
@@ -151,9 +153,16 @@ def print_table(rows, speeds, n_members, use_fmu=True):
                 names[v.name] = names.get(v.name, 0) + 1
     print("failed requirement counts (all swings):", names)
     ctrl = sum(r["plan"].get("pre_posture_first", 0.0) >= 0.5 for r in rows)
-    print(f"plans with the controlled backswing (fixes 7-8): {ctrl}/{len(rows)}; "
+    follow = sum(r["plan"].get("post_posture_first", 0.0) >= 0.5 for r in rows)
+    runs = sorted(r["runs"] for r in rows)
+    print(f"plans with the controlled backswing (fixes 7-8): {ctrl}/{len(rows)}, with the "
+          f"controlled follow-through (fix 9): {follow}/{len(rows)}; "
           f"planner time per swing {sum(r['seconds'] for r in rows) / len(rows):.1f} s "
           f"(mean, incl. the FMU run)")
+    ok = [r["runs"] for r in rows if r["all"] and r["smooth"]]
+    print(f"sampled runs per plan: mean {sum(runs) / len(runs):.0f}, median "
+          f"{runs[len(runs) // 2]}, max {runs[-1]}; plans meeting every requirement: mean "
+          f"{sum(ok) / len(ok) if ok else math.nan:.0f}")
 
 
 def smoothness(fmus, spec):

@@ -365,7 +365,8 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
             # of time constant alloc_hold_T, so the preference does not depend on h
             pref1 += math.exp(-prev[2] / pc.alloc_hold_T) * (prev[0] - tau1)
         box = slew_box(prev, pm)
-        if u is not None and phase == 0 and pc.pre_posture_first >= 0.5:
+        if u is not None and ((phase == 0 and pc.pre_posture_first >= 0.5)
+                              or (phase == 1 and pc.post_posture_first >= 0.5)):
             # fix 8: the wrist's acceleration u first (n12 tau1 + n22 tau2 = R2), then
             # the law's tau1, which on that line is theta'' closest to its target
             R2 = u + n12 * n1 + n22 * (n2 - tau_st)

@@ -207,6 +207,10 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode: 1 = in the backswing the allocation meets the wrist posture target "
        "first and the target acceleration of (6) second (0 = the other way round)",
        "golfrig fix 8"),
+    _P("post_posture_first", "1", 0.0, 0.0, 1.0,
+       "planned mode: 1 = after impact the allocation meets the wrist posture target first "
+       "and the target acceleration of (18) second (0 = the other way round)",
+       "golfrig fix 9"),
     _P("theta2_post", "rad", 119 * DEG, -math.pi, math.pi,
        "planned mode: wrist angle the null-space term steers to after impact (1 deg inside "
        "the free range: the rest point is off the stop's kink)", "golfrig fix 2"),

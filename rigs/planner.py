@@ -212,6 +212,29 @@ STAGE2_SCAN = 0.1
 PUMP_RATIO = 2.55
 
 
+#: The controlled follow-through (fix 9, stage 3 of :func:`plan_swing`): ``(omega
+#: [rad/s], theta_back [rad])`` pairs tried with ``pre_posture_first = 1`` and
+#: ``post_posture_first = 1``, after stage 2 found nothing. ``omega = 0`` stands for the
+#: given (the paper's) omega, ``theta_back = 0`` for no backswing top. First the
+#: stage-2 tops (inside the shoulder range), then the uncapped backswings at the slower
+#: oscillators, whose longer backswing gives the energy a heavy, long club needs where
+#: the capped ones fall short of the speed (the shoulder range then fails: item 3 ranks
+#: below item 1, :func:`_rank`).
+FOLLOW_LADDER = ((8.0, 3.6), (7.0, 3.4), (0.0, 0.0), (6.0, 0.0), (7.0, 0.0))
+
+#: The finish damping K_ef * dE_finish [1/s] of the table (0.7604 * 10): the linear
+#: damping of the energy term at rest (docs/stability.md). Stage 3 raises K_ef to brake
+#: the follow-through and lowers dE_finish so this product stays: with K_ef = 4 at
+#: dE_finish = 10 an arm past theta_f returns overdamped (40 1/s against omega^2 = 27
+#: 1/s2: ~1.5 s per e-fold) and does not settle by 4 s.
+FINISH_DAMPING = 7.604
+
+
+def matched_finish(K_ef: float) -> tuple[float, float]:
+    """``(dE_finish, K_ef)`` with K_ef * dE_finish = :data:`FINISH_DAMPING`."""
+    return FINISH_DAMPING / K_ef, K_ef
+
+
 def pump_gain(pc, pm) -> float:
     """K_e [s/rad2] with the paper's pumping ratio :data:`PUMP_RATIO` at ``pc.omega`` and
     ``pc.v_x`` (E_i* of (10) for model ``pm``)."""
@@ -238,8 +261,19 @@ def judge(data, pc, pm, spec=DEFAULT_SPEC) -> list:
     return evaluate(data, pc, pm, spec)
 
 
+#: The requirements of issue 10's item 1 with the slew limits of item 2: a plan that
+#: fails one of them is not a usable swing, so :func:`_rank` puts them first.
+ITEM1 = ("speed", "finish", "torque_limits", "slew", "stop_peak")
+
+
 def _rank(bad):
-    return (len([b for b in bad if b != "shoulder_range"]), len(bad))
+    """Order of the candidates when none meets every requirement (smaller is better):
+    first the number of failed item-1 requirements (speed, finish, torque limits, slew,
+    stop peak), then the downswing smoothness of tau1, then the shoulder range (item 3),
+    then any other (e.g. a funnel). So a swing that meets item 1 but leaves the shoulder
+    range beats one inside the range that misses the speed."""
+    return (sum(b in ITEM1 for b in bad), "tau1_smoothness" in bad,
+            "shoulder_range" in bad, len(bad))
 
 
 def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
@@ -250,7 +284,7 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
     c0 = pc._replace(mode=1.0, dE_finish=finishes[0][0], K_ef=finishes[0][1])
     r = plan_energy_margin(c0, pm, setup, h=h, scan_step=scan_step)
     runs, tried, best = r.iterations, [], None
-    keys = ("omega", "K_e", "theta_back", "pre_posture_first")
+    keys = ("omega", "K_e", "theta_back", "pre_posture_first", "post_posture_first")
     for dE, kef in finishes:
         c = c0._replace(E_margin=r.E_margin, dE_finish=dE, K_ef=kef)
         d = _sampled(c, pm, setup, h, t_end)
@@ -262,14 +296,20 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
         tried.append((params, bad))
         if best is None or _rank(bad) < best[0]:
             best = (_rank(bad), params, v, bad, d)
-        if not bad or _pre_impact_failures(d, c, pm, spec):
-            break  # passed, or failed before impact: no finish setting can mend it
+        if not bad:
+            break
+        pre = set(_pre_impact_failures(d, c, pm, spec))
+        if pre - {"shoulder_range"} or set(bad) <= pre:
+            break  # an item-1 failure before impact, or nothing after impact to mend: no
+            #        finish setting changes the verdicts (the shoulder range alone does
+            #        not stop the search: item 1's finish may still be met)
     return best, runs, tried
 
 
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
-               backswings=BACKSWING_LADDER, pump=True, t_end=None) -> SwingPlan:
+               backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
+               t_end=None) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -306,6 +346,24 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
             best = cand
         return cand
 
+    seen = set()
+
+    def stage(pairs, fin, extra):
+        """The controlled stages: each ``(omega, theta_back)`` of ``pairs`` with
+        ``pre_posture_first = 1`` and ``extra``, at the table's K_e, then the pumping
+        gain, until a candidate passes."""
+        for w, tb in pairs:
+            w = w if omegas and w > 0.0 else pc.omega
+            c = pc._replace(omega=w, theta_back=tb, pre_posture_first=1.0, **extra)
+            for ke in (pc.K_e, pump_gain(c, pm)) if pump else (pc.K_e,):
+                key = (c.omega, tb, round(ke, 6), tuple(sorted(extra.items())))
+                if key in seen or (ke != pc.K_e and abs(ke - pc.K_e) < 0.2 * pc.K_e):
+                    continue
+                seen.add(key)
+                cand = attempt(c._replace(K_e=ke), fin, STAGE2_SCAN)
+                if not cand[3]:
+                    return
+
     for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
         c = pc._replace(omega=w)
         _, _, v, bad, d = attempt(c, finishes)
@@ -319,20 +377,13 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         # need it: the named heavy club's follow-through stays inside 210 deg only at
         # K_ef = 4), down to the paper's gain, then the other finish levels
         fin2 = [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)] + finishes[1:len(ladder)]
-        seen = set()
-        for w, tb in backswings:
-            c = pc._replace(omega=w if omegas else pc.omega, theta_back=tb,
-                            pre_posture_first=1.0)
-            for ke in (pc.K_e, pump_gain(c, pm)) if pump else (pc.K_e,):
-                key = (c.omega, tb, round(ke, 6))
-                if key in seen or (ke != pc.K_e and abs(ke - pc.K_e) < 0.2 * pc.K_e):
-                    continue
-                seen.add(key)
-                cand = attempt(c._replace(K_e=ke), fin2, STAGE2_SCAN)
-                if not cand[3]:
-                    break
-            if not best[3]:
-                break
+        stage(backswings, fin2, {})
+    if best[3] and follows:
+        # the controlled follow-through: the wrist's posture first after impact too, the
+        # stiff finishes with their dE_finish matched (K_ef dE_finish kept), then the table's
+        fin3 = ([matched_finish(k) for k in kefs[::-1]] + [(ladder[0], pc.K_ef)]
+                if len(ladder) > 1 else [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)])
+        stage(follows, fin3, {"post_posture_first": 1.0})
     _, params, v, bad, _ = best
     return SwingPlan(params, v, not bad, bad, runs, tried)
 

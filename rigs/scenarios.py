@@ -27,7 +27,14 @@ from fmu_src.signals import MODEL_PREFIX
 
 from .master import cosimulate
 from .metrics import format_table, swing_metrics
-from .planner import BACKSWING_LADDER, FINISH_LADDER, KEF_LADDER, OMEGA_LADDER, plan_swing
+from .planner import (
+    BACKSWING_LADDER,
+    FINISH_LADDER,
+    FOLLOW_LADDER,
+    KEF_LADDER,
+    OMEGA_LADDER,
+    plan_swing,
+)
 
 MODES = ("literal", "planned")
 
@@ -106,7 +113,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
     controller knows of the robot), at the rig's macro step: :func:`rigs.planner.plan_swing`
     finds ``E_margin``, the finish (``dE_finish``, ``K_ef``) and the backswing (``omega``;
     if the paper's backswing fails, the controlled one: ``pre_posture_first``,
-    ``theta_back``), each unless given as a gain, and judges the planned swing by the run's
+    ``theta_back``; then the controlled follow-through ``post_posture_first``), each
+    unless given as a gain, and judges the planned swing by the run's
     requirements (:func:`swing_spec`) plus the downswing smoothness of tau1."""
     if sc.mode != "planned" or "E_margin" in sc.plan:
         return sc
@@ -116,8 +124,11 @@ def plan(sc: Scenario, log=print) -> Scenario:
     omegas = () if "omega" in given else OMEGA_LADDER
     kefs = () if "K_ef" in given else KEF_LADDER
     backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
+    follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first"}
+               else FOLLOW_LADDER)
     r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
-                   omegas=omegas, kefs=kefs, backswings=backswings, pump="K_e" not in given)
+                   omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
+                   pump="K_e" not in given)
     sc.pc = sc.pc._replace(**r.params)
     speed = next(v for v in r.verdicts if v.name == "speed")
     vx = sc.pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
@@ -125,6 +136,7 @@ def plan(sc: Scenario, log=print) -> Scenario:
                    planned_failures=r.failed, seconds=time.perf_counter() - t0)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
+    back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
         f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s, K_e = {sc.pc.K_e:.4g} "
         f"s/rad2{back} "

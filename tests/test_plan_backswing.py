@@ -79,6 +79,40 @@ def test_posture_first_meets_the_wrist_target_whenever_the_box_allows(variant, t
     assert abs(out.ddtheta_err) <= best + 1e-9 * (abs(R) + abs(a1) * 100 + abs(a2) * 10)
 
 
+@SETTINGS
+@given(variant=st.sampled_from(("light", "heavy")), th1=real(0.3, 4.0),
+       th2=real(-60 * DEG, 130 * DEG), dth1=real(-15.0, 25.0), dth2=real(-40.0, 40.0),
+       p1=real(-300.0, 300.0), p2=real(-30.0, 30.0), dt=real(1e-4, 5e-3))
+def test_follow_through_posture_first_meets_the_wrist_target_whenever_the_box_allows(
+        variant, th1, th2, dth1, dth2, p1, p2, dt):
+    # fix 9: after impact the same priority as fix 8 (three times the drives, as above)
+    pm = plant_params(variant=variant, tau1_max=300.0, tau2_max=30.0, tau1_rate_max=1e5,
+                      tau2_rate_max=1e4)
+    pc = controller_params(post_posture_first=1.0)
+    prev = (p1, p2, dt)
+    out = control_law(th1, th2, dth1, dth2, pc, pm, prev=prev)
+    assume(out.phase == 1)  # the follow-through, where fix 9 acts
+    u = posture_acceleration(out.theta, th2, dth2, 1, out.dtheta, pc, pm)
+    n12, n22, c = wrist_line(th1, th2, dth1, dth2, pm)
+    box = slew_box(prev, pm)
+    s = sorted(n12 * x + n22 * y for x in box[:2] for y in box[2:])
+    scale = abs(n12) * 100.0 + abs(n22) * 10.0 + abs(c) + abs(u)
+    assume(s[0] + 1e-9 * scale < u - c < s[-1] - 1e-9 * scale)  # the box can give u
+    # the wrist's acceleration is its posture target (round-off of the products), inside
+    # the box, and the target acceleration of (18) is left only as far as the line needs
+    assert abs(n12 * out.tau1 + n22 * out.tau2 + c - u) <= 1e-9 * scale
+    assert box[0] <= out.tau1 <= box[1] and box[2] <= out.tau2 <= box[3]
+    free = control_law(th1, th2, dth1, dth2, pc._replace(post_posture_first=0.0), pm,
+                       prev=prev)
+    if free.ddtheta_err == 0.0 and abs(n12 * free.tau1 + n22 * free.tau2 + c - u) <= (
+            1e-9 * scale):
+        # where the box gives both targets, the priority changes nothing: theta'' is on
+        # its target too (1e-9: round-off of a1 tau1 + a2 tau2)
+        a1, a2, _ = law_coefficients(th2, pm)
+        R = a1 * out.tau1 + a2 * out.tau2 - out.ddtheta_err
+        assert abs(out.ddtheta_err) <= 1e-9 * (abs(a1) * 300 + abs(a2) * 30 + abs(R))
+
+
 def test_posture_first_is_the_same_allocation_on_the_wrists_line():
     # allocate() is the one projection for both priorities: on the wrist's line the result
     # equals the allocation with (n12, n22) in place of (a1, a2) (exact: same arithmetic)
@@ -145,7 +179,7 @@ def test_a_failed_plan_names_its_failing_requirements():
     # horizon) fails and says so by requirement name
     pm, pc = plant_params(), controller_params(v_x=60.0)
     p = plan_swing(pc, pm, plant_setup(), ladder=(10.0,), omegas=(), kefs=(), backswings=(),
-                   t_end=2.0)
+                   follows=(), t_end=2.0)
     assert not p.passed and "shoulder_range" in p.failed
     assert [v.name for v in p.verdicts if v.passed is False] == p.failed
     assert "tau1_smoothness" in [v.name for v in p.verdicts]  # judged with the others
