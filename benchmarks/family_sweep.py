@@ -114,6 +114,7 @@ def sweep(fmus, members, speeds, spec, use_fmu, jobs=1):
 def _plan_text(plan):
     back = (f", controlled backswing theta_back = {plan['theta_back']:g}"
             if plan.get("pre_posture_first", 0.0) >= 0.5 else "")
+    back += ", controlled release" if plan.get("K_rel", 0.0) or plan.get("D_rel", 0.0) else ""
     back += (", controlled follow-through" if plan.get("post_posture_first", 0.0) >= 0.5
              else "")
     return (f"omega = {plan['omega']:g}, E_margin = {plan['E_margin']:.4f}, dE_finish = "

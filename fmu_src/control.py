@@ -194,12 +194,18 @@ def posture_acceleration(theta: float, th2: float, dth2: float, phase: int, dthe
     Backswing (phase 0, dtheta < 0): PD with ``K_pre``, ``D_pre`` to the wrist angle whose
     alpha keeps the shoulder at ``theta1_min + theta1_margin`` (alpha_ref = theta - that,
     never positive), cocking no deeper than ``theta2_pre`` (into the clockwise stop).
-    Downswing (phase 0, dtheta >= 0): off, the paper's tau1 and a free release.
+    Downswing (phase 0, dtheta >= 0): off (the paper's tau1 and a free release) unless
+    ``K_rel`` or ``D_rel`` is set (fix 10, the controlled release): PD to theta2 = 0, the
+    club in line with the arm at impact.
     Follow-through (phase 1): PD to ``theta2_post`` with ``K_post``, ``D_post`` (the finish
     posture).
     """
     if phase == 0:
-        if dtheta >= 0.0 or (pc.K_pre == 0.0 and pc.D_pre == 0.0):
+        if dtheta >= 0.0:  # the downswing: fix 10's controlled release, or free
+            if pc.K_rel == 0.0 and pc.D_rel == 0.0:
+                return None
+            return -pc.K_rel * th2 - pc.D_rel * dth2
+        if pc.K_pre == 0.0 and pc.D_pre == 0.0:
             return None
         alpha_ref = max(min(0.0, theta - (pm.theta1_min + pc.theta1_margin)),
                         alpha(pc.theta2_pre, pm))

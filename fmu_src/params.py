@@ -211,6 +211,13 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode: 1 = after impact the allocation meets the wrist posture target first "
        "and the target acceleration of (18) second (0 = the other way round)",
        "golfrig fix 9"),
+    _P("K_rel", "1/s2", 0.0, 0.0, 1e4,
+       "planned mode: stiffness of the wrist's PD to theta2 = 0 in the downswing (the "
+       "controlled release; 0 with D_rel = 0: off, the paper's free release)",
+       "golfrig fix 10"),
+    _P("D_rel", "1/s", 0.0, 0.0, 1e3,
+       "planned mode: damping of the wrist's PD to theta2 = 0 in the downswing (the "
+       "controlled release)", "golfrig fix 10"),
     _P("theta2_post", "rad", 119 * DEG, -math.pi, math.pi,
        "planned mode: wrist angle the null-space term steers to after impact (1 deg inside "
        "the free range: the rest point is off the stop's kink)", "golfrig fix 2"),

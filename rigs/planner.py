@@ -222,6 +222,13 @@ PUMP_RATIO = 2.55
 #: below item 1, :func:`_rank`).
 FOLLOW_LADDER = ((8.0, 3.6), (7.0, 3.4), (0.0, 0.0), (6.0, 0.0), (7.0, 0.0))
 
+#: The controlled release (fix 10) of stage 3: the wrist's PD to theta2 = 0 in the
+#: downswing, met before the target acceleration (``pre_posture_first = 1`` covers the
+#: whole of (6)). The gains are the finish posture's (K_post, D_post): a well-damped
+#: wrist (zeta = 1 at 10 rad/s). Free, a light short club (l2/l1 = 0.76-0.84) swung from
+#: the cock at -133 deg through the counter-clockwise stop (915 N.m) before impact.
+RELEASE = {"K_rel": 100.0, "D_rel": 20.0}
+
 #: The finish damping K_ef * dE_finish [1/s] of the table (0.7604 * 10): the linear
 #: damping of the energy term at rest (docs/stability.md). Stage 3 raises K_ef to brake
 #: the follow-through and lowers dE_finish so this product stays: with K_ef = 4 at
@@ -284,7 +291,8 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
     c0 = pc._replace(mode=1.0, dE_finish=finishes[0][0], K_ef=finishes[0][1])
     r = plan_energy_margin(c0, pm, setup, h=h, scan_step=scan_step)
     runs, tried, best = r.iterations, [], None
-    keys = ("omega", "K_e", "theta_back", "pre_posture_first", "post_posture_first")
+    keys = ("omega", "K_e", "theta_back", "pre_posture_first", "post_posture_first",
+            "K_rel", "D_rel")
     for dE, kef in finishes:
         c = c0._replace(E_margin=r.E_margin, dE_finish=dE, K_ef=kef)
         d = _sampled(c, pm, setup, h, t_end)
@@ -383,7 +391,11 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         # stiff finishes with their dE_finish matched (K_ef dE_finish kept), then the table's
         fin3 = ([matched_finish(k) for k in kefs[::-1]] + [(ladder[0], pc.K_ef)]
                 if len(ladder) > 1 else [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)])
-        stage(follows, fin3, {"post_posture_first": 1.0})
+        stage(follows, fin3, {"post_posture_first": 1.0, **RELEASE})
+        if best[3] and set(best[3]) & set(ITEM1):
+            # without the controlled release: the wrist free in the downswing, as in the
+            # paper (tried only while item 1 still fails)
+            stage(follows, fin3, {"post_posture_first": 1.0})
     _, params, v, bad, _ = best
     return SwingPlan(params, v, not bad, bad, runs, tried)
 

@@ -124,8 +124,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
     omegas = () if "omega" in given else OMEGA_LADDER
     kefs = () if "K_ef" in given else KEF_LADDER
     backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
-    follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first"}
-               else FOLLOW_LADDER)
+    follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first",
+                              "K_rel", "D_rel"} else FOLLOW_LADDER)
     r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
                    omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
                    pump="K_e" not in given)
@@ -136,6 +136,7 @@ def plan(sc: Scenario, log=print) -> Scenario:
                    planned_failures=r.failed, seconds=time.perf_counter() - t0)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
+    back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
         f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s, K_e = {sc.pc.K_e:.4g} "

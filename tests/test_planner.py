@@ -125,3 +125,21 @@ def test_controller_fmu_state_carries_the_previous_command_exactly():
     steps = [abs(b[0] - a[0]) for a, b in zip(first + after, (first + after)[1:])]
     assert max(steps) <= 2e4 * 1e-3 + 1e-9  # and the replayed commands are slew-limited
     assert max(steps) > 19.9  # at the limit (the synthetic inputs ask for more)
+
+
+def test_item1_ranks_above_the_shoulder_range_when_no_plan_meets_everything():
+    # the heavy club at 30 m/s with short ladders (the paper's omega, no capped backswing):
+    # the paper's backswing slams the clockwise stop or misses the finish (item 1), the
+    # controlled follow-through (fix 9) meets item 1 but leaves the shoulder range. The
+    # planner returns the latter and reports the range (issue 10: item 1 before item 3)
+    from rigs.planner import ITEM1, _rank, plan_swing
+
+    pm, pc = plant_params(variant="heavy"), controller_params(v_x=30.0)
+    p = plan_swing(pc, pm, plant_setup(), omegas=(), backswings=(), follows=((0.0, 0.0),))
+    assert not p.passed and "shoulder_range" in p.failed
+    assert not set(p.failed) & set(ITEM1), p.failed  # speed, finish, limits, slew, stop
+    assert p.params["post_posture_first"] == 1.0
+    assert any(set(bad) & set(ITEM1) for _, bad in p.tried)  # there was a choice to make
+    # the order itself: one item-1 failure is worse than the range and the smoothness
+    assert _rank(["speed"]) > _rank(["tau1_smoothness", "shoulder_range"])
+    assert _rank(["tau1_smoothness"]) > _rank(["shoulder_range"])
