@@ -9,18 +9,23 @@ Python):
 * :func:`plan_energy_margin` searches the factor ``E_margin`` on E_i* (a scan to the
   first bracket, then Brent's method) until the simulated horizontal club-head speed at
   impact equals the requested ``v_x``;
-* :func:`plan_swing` wraps it in two stages. Stage 1, the paper's backswing: for the
+* :func:`plan_swing` wraps it in three stages. Stage 1, the paper's backswing: for the
   paper's ``omega`` and then, while the backswing leaves the shoulder range below, each
   faster one of :data:`OMEGA_LADDER` (a shorter backswing for the same hitting speed), it
   plans ``E_margin`` once and tries the finish settings (``dE_finish`` of
   :data:`FINISH_LADDER`, then ``K_ef`` of :data:`KEF_LADDER`). Stage 2, only if stage 1
   finds no plan: the controlled backswing of fixes 7 and 8 (``pre_posture_first = 1``,
   the backswing top ``theta_back`` and ``omega`` from :data:`BACKSWING_LADDER`, ``K_e``
-  the table's or :func:`pump_gain`), stiff finish first. Every candidate is judged by
-  :func:`judge` (:func:`rigs.requirements.evaluate`, the downswing smoothness of tau1
-  included); it returns the first plan that meets everything, the shoulder range
-  included, else the one with the fewest failures other than the shoulder range, then
-  the fewest in all, with its verdicts;
+  the table's or :func:`pump_gain`), stiff finish first. Stage 3, only if stage 2 finds
+  no plan either: the controlled release and follow-through (fixes 10 and 9: the wrist's
+  posture first in the downswing and after impact, :data:`RELEASE`), the backswings of
+  :data:`FOLLOW_LADDER` (capped tops, then uncapped ones for the energy), stiff finishes
+  with ``dE_finish`` matched (:func:`matched_finish`); then, while item 1 still fails,
+  the same with the free release. Every candidate is judged by :func:`judge`
+  (:func:`rigs.requirements.evaluate`, the downswing smoothness of tau1 included); it
+  returns the first plan that meets everything, the shoulder range included, else the
+  best by :func:`_rank` (item 1 first, then the smoothness, then the shoulder range),
+  with its verdicts;
 * :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
   every requirement, shoulder range included (issue 10 item 3).
 """
@@ -332,13 +337,18 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     if no candidate passed: the same for each ``(omega, theta_back)`` of ``backswings``
     (:data:`BACKSWING_LADDER`; ``()``: no stage 2) with ``pre_posture_first = 1``, first
     at ``pc.K_e``, then (``pump``) at :func:`pump_gain` (the paper's pumping ratio at that
-    omega and speed) when it differs from ``pc.K_e`` by more than 20 %.
+    omega and speed) when it differs from ``pc.K_e`` by more than 20 %. Stage 3, if still
+    none passed: each ``(omega, theta_back)`` of ``follows`` (:data:`FOLLOW_LADDER`;
+    omega 0: ``pc.omega``; ``()``: no stage 3) with ``pre_posture_first = 1``,
+    ``post_posture_first = 1`` and the controlled release :data:`RELEASE`, the finishes
+    :func:`matched_finish` of ``kefs`` (stiffest first) and then the table's; while the
+    best candidate still fails an item-1 requirement, the same without the release.
     Every candidate runs on the sampled reference to ``t_end`` (default ``spec.settle_by``
     + 0.5 s, so "staying settled" is seen) and is judged by :func:`judge`
     (:func:`rigs.requirements.evaluate` plus the downswing smoothness of tau1). Returns the
-    first candidate meeting every requirement, the shoulder range included; else the one
-    with the fewest failed requirements other than ``shoulder_range``, then the fewest in
-    all (earliest first). ``pc`` gives every other parameter.
+    first candidate meeting every requirement, the shoulder range included; else the best
+    by :func:`_rank` (fewest item-1 failures, then the smoothness of tau1, then the
+    shoulder range; earliest first). ``pc`` gives every other parameter.
     """
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs

@@ -1,9 +1,11 @@
-"""The controlled backswing of planned mode (fixes 7 and 8) and the planner's verdicts.
+"""The controlled backswing, release and follow-through of planned mode (fixes 7-10) and
+the planner's verdicts.
 
-Pure Python, no FMUs, short horizons: fix 8 meets the wrist's posture target first and the
-target acceleration second; fix 7 caps the backswing's energy target and leaves the target
-acceleration continuous where the backswing turns; the planner names what a failed plan
-fails, the downswing smoothness of tau1 included.
+Pure Python, no FMUs, short horizons: fixes 8, 9 and 10 meet the wrist's posture target
+first and the target acceleration second (backswing, follow-through, downswing); fix 7
+caps the backswing's energy target and leaves the target acceleration continuous where
+the backswing turns; the planner names what a failed plan fails, the downswing
+smoothness of tau1 included.
 """
 
 from __future__ import annotations
@@ -111,6 +113,33 @@ def test_follow_through_posture_first_meets_the_wrist_target_whenever_the_box_al
         a1, a2, _ = law_coefficients(th2, pm)
         R = a1 * out.tau1 + a2 * out.tau2 - out.ddtheta_err
         assert abs(out.ddtheta_err) <= 1e-9 * (abs(a1) * 300 + abs(a2) * 30 + abs(R))
+
+
+@SETTINGS
+@given(variant=st.sampled_from(("light", "heavy")), th1=real(-3.0, -0.05),
+       th2=real(-130 * DEG, 130 * DEG), dth1=real(0.5, 25.0), dth2=real(-40.0, 40.0),
+       p1=real(-300.0, 300.0), p2=real(-30.0, 30.0), dt=real(1e-4, 5e-3))
+def test_controlled_release_meets_the_wrist_target_in_the_downswing(variant, th1, th2, dth1,
+                                                                    dth2, p1, p2, dt):
+    # fix 10: in the downswing the wrist follows its PD to theta2 = 0 first (three times
+    # the drives, as above); off (the paper's free release) with K_rel = D_rel = 0
+    pm = plant_params(variant=variant, tau1_max=300.0, tau2_max=30.0, tau1_rate_max=1e5,
+                      tau2_rate_max=1e4)
+    pc = controller_params(pre_posture_first=1.0, K_rel=100.0, D_rel=20.0)
+    prev = (p1, p2, dt)
+    out = control_law(th1, th2, dth1, dth2, pc, pm, prev=prev)
+    assume(out.phase == 0 and out.dtheta > 0.0)  # the downswing
+    u = posture_acceleration(out.theta, th2, dth2, 0, out.dtheta, pc, pm)
+    assert u == -100.0 * th2 - 20.0 * dth2
+    assert posture_acceleration(out.theta, th2, dth2, 0, out.dtheta,
+                                pc._replace(K_rel=0.0, D_rel=0.0), pm) is None
+    n12, n22, c = wrist_line(th1, th2, dth1, dth2, pm)
+    box = slew_box(prev, pm)
+    s = sorted(n12 * x + n22 * y for x in box[:2] for y in box[2:])
+    scale = abs(n12) * 100.0 + abs(n22) * 10.0 + abs(c) + abs(u)
+    assume(s[0] + 1e-9 * scale < u - c < s[-1] - 1e-9 * scale)  # the box can give u
+    assert abs(n12 * out.tau1 + n22 * out.tau2 + c - u) <= 1e-9 * scale
+    assert box[0] <= out.tau1 <= box[1] and box[2] <= out.tau2 <= box[3]
 
 
 def test_posture_first_is_the_same_allocation_on_the_wrists_line():
