@@ -37,7 +37,7 @@ from .kinematics import SingularPostureError
 from .params import CONTROLLER_TABLE, PLANT_SETUP_TABLE, PLANT_TABLE
 
 #: ABI version of native/golfrig_ccore.c this loader speaks.
-ABI = 1
+ABI = 2
 _MSG = 2048
 _EXC = {"SingularPostureError": SingularPostureError, "ModelError": ModelError,
         "ZeroDivisionError": ZeroDivisionError, "ValueError": ValueError,
@@ -158,6 +158,14 @@ class CCore:
         self._law = lib.golfrig_ccore_control_law
         for f in (self._substeps, self._step, self._outputs, self._poly, self._law):
             f.restype = ctypes.c_int
+        self._sampled = lib.golfrig_ccore_sampled
+        self._sampled.restype = ctypes.c_int
+        P = ctypes.POINTER(_D)
+        self._sampled.argtypes = (P, P, P, P, P, _D, _D, _D, ctypes.c_long, ctypes.c_long,
+                                  ctypes.c_long, P, P, P, P, ctypes.POINTER(ctypes.c_long),
+                                  ctypes.POINTER(ctypes.c_char), ctypes.POINTER(ctypes.c_char),
+                                  ctypes.c_size_t)
+        self._n_rows = ctypes.c_long()
         self._type = ctypes.create_string_buffer(_MSG)
         self._msg = ctypes.create_string_buffer(_MSG)
         self._cap = ctypes.c_size_t(_MSG)
@@ -179,10 +187,13 @@ class CCore:
         self._packed[slot] = (params, arr)
         return arr
 
-    def _raise(self):
+    def _exception(self) -> Exception:
         name = self._type.value.decode("utf-8", "replace")
         msg = self._msg.value.decode("utf-8", "replace")
-        raise _EXC.get(name, RuntimeError)(msg if name in _EXC else f"{name}: {msg}")
+        return _EXC.get(name, RuntimeError)(msg if name in _EXC else f"{name}: {msg}")
+
+    def _raise(self):
+        raise self._exception()
 
     # ------------------------------------------------------------------ the functions
     def substeps(self, h: float, h_int_max: float) -> int:
@@ -245,3 +256,55 @@ class CCore:
         """:func:`fmu_src.control.control_law` (``poly`` as from :meth:`polynomial`)."""
         return ControlOutput._make(
             self.control_values(th1, th2, dth1, dth2, pc, pm, poly, prev))
+
+    # ------------------------------------------------------------------ the sampled run
+    #: the columns of a row of :meth:`sampled`, in native/golfrig_ccore.c's order (the
+    #: sampled reference checks them against ``rigs.results.NAMES``), and the one that
+    #: holds the head's v_y instead of |v| (the caller takes the norm with math.hypot)
+    ROW_NAMES = ("time", "theta1", "theta2", "dtheta1", "dtheta2", "tau1_cmd", "tau2_cmd",
+                 "tau1", "tau2", "tau_st", "theta", "dtheta", "E", "E_star", "E_st", "phase",
+                 "comp_active", "tau2_over", "v_head", "v_head_x")
+    ROW = len(ROW_NAMES)
+    VY_COLUMN = ROW_NAMES.index("v_head")
+
+    def sampled(self, pc, pm, pp, p_step, poly, t0, h, nsub, k0, k1, n_steps, state, rows):
+        """Rows ``k0 .. k1 - 1`` of the sampled reference in one C call (the loop of
+        :func:`rigs.reference.simulate_sampled`, sequencing the generated law, saturation,
+        head kinematics, stop torque and energy, and plant step; see
+        ``native/golfrig_ccore.c``). ``pp`` is the true plant of the rows, ``p_step`` the
+        plant the state is stepped on, ``poly`` as from :meth:`polynomial`.
+
+        ``state``: three ctypes arrays, the state ``x``, the previous command ``(has one,
+        tau1, tau2, dt)`` and the stop test ``(column or -1, level, after, asked before,
+        last value)`` (see :meth:`sampled_state`), updated in place;
+        ``rows``: a writable buffer (e.g. a float64 numpy array) of at least
+        ``(k1 - k0) * ROW`` doubles, filled row after row in ``rigs.results.NAMES`` order,
+        except that column :data:`VY_COLUMN` holds v_y.
+
+        Returns ``(status, rows written, exception or None)``: status 0 done (to ``k1`` or
+        the row ``n_steps``), 1 the law (or the row) of the next row raised, 2 the plant
+        step after the last row raised, 3 the state after it is not finite (in ``state``),
+        4 the last row met the stop test (column crossing level upward since the previous
+        row asked, at a time > after; asked of every row but row ``n_steps``).
+        Nothing is raised here: the caller decides (a stop hook may end the run first)."""
+        buf = (_D * ((k1 - k0) * self.ROW)).from_buffer(rows)
+        status = self._sampled(self._pack(pc, "ctrl"), self._pack(pm, "model"),
+                               self._pack(pp, "plant"), self._pack(p_step, "step"),
+                               self._pack(poly, "poly"), t0, h, nsub, k0, k1, n_steps, state[0],
+                               state[1], state[2], buf,
+                               ctypes.byref(self._n_rows), self._type, self._msg, _MSG)
+        return status, self._n_rows.value, (self._exception() if status in (1, 2) else None)
+
+    def sampled_state(self, x, stop_column=None, level=0.0, after=0.0, last=None):
+        """The ``state`` of :meth:`sampled` for start state ``x``, no previous command, and
+        the stop test on column ``stop_column`` (an index of :data:`ROW_NAMES`, not
+        ``v_head``; None: no test) with ``last`` the value of the row asked before (None:
+        none)."""
+        if stop_column is not None and not 0 <= stop_column < self.ROW \
+                or stop_column == self.VY_COLUMN:
+            raise ValueError(f"stop column {stop_column}: 0 .. {self.ROW - 1} but "
+                             f"{self.VY_COLUMN} (v_head)")
+        col = -1.0 if stop_column is None else float(stop_column)
+        return ((_D * 4)(x[0], x[1], x[2], x[3]), (_D * 4)(0.0, 0.0, 0.0, 0.0),
+                (_D * 5)(col, level, after, float(last is not None),
+                         0.0 if last is None else last))
