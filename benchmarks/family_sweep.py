@@ -9,7 +9,8 @@ mechanism that decides success. Prints
 * the success rate per v_x: issue 10 item 2's requirements (speed 0.5 %, settled by 4 s
   and staying settled, torque limits, slew limits, stop peak <= 300 N.m), and all of them
   with the shoulder range (item 3);
-* every failure with its reason (the verdict texts);
+* every failure with its reason (the verdict texts), the plan, the sampled runs it took,
+  and the runs per plan over the sweep (mean, median, largest);
 * the feasibility frontier per named variant (highest v_x meeting every requirement,
   shoulder range and tau1 smoothness included, by bisection on the sampled reference),
   with each scanned speed's figures and plan;
@@ -20,7 +21,7 @@ mechanism that decides success. Prints
 Usage:
     python benchmarks/family_sweep.py --fast            # 6 robots, 2 speeds, ~3 min
     python benchmarks/family_sweep.py --jobs 2          # 40 robots x 4 speeds (full),
-                                                        # two processes: ~47 min loaded
+                                                        # two processes: ~2.5 min
     python benchmarks/family_sweep.py --frontier-only --jobs 2 --frontier-scan 18 2
     python benchmarks/family_sweep.py --members 48 --seed 7 --no-frontier
 Progress goes to stderr; the tables to stdout.
