@@ -9,7 +9,8 @@ mechanism that decides success. Prints
 * the success rate per v_x: issue 10 item 2's requirements (speed 0.5 %, settled by 4 s
   and staying settled, torque limits, slew limits, stop peak <= 300 N.m), and all of them
   with the shoulder range (item 3);
-* every failure with its reason (the verdict texts);
+* every failure with its reason (the verdict texts), the plan, the sampled runs it took,
+  and the runs per plan over the sweep (mean, median, largest);
 * the feasibility frontier per named variant (highest v_x meeting every requirement,
   shoulder range and tau1 smoothness included, by bisection on the sampled reference),
   with each scanned speed's figures and plan;
@@ -20,7 +21,7 @@ mechanism that decides success. Prints
 Usage:
     python benchmarks/family_sweep.py --fast            # 6 robots, 2 speeds, ~3 min
     python benchmarks/family_sweep.py --jobs 2          # 40 robots x 4 speeds (full),
-                                                        # two processes: ~47 min loaded
+                                                        # two processes: ~2.5 min
     python benchmarks/family_sweep.py --frontier-only --jobs 2 --frontier-scan 18 2
     python benchmarks/family_sweep.py --members 48 --seed 7 --no-frontier
 Progress goes to stderr; the tables to stdout.
@@ -114,6 +115,9 @@ def sweep(fmus, members, speeds, spec, use_fmu, jobs=1):
 def _plan_text(plan):
     back = (f", controlled backswing theta_back = {plan['theta_back']:g}"
             if plan.get("pre_posture_first", 0.0) >= 0.5 else "")
+    back += ", controlled release" if plan.get("K_rel", 0.0) or plan.get("D_rel", 0.0) else ""
+    back += (", controlled follow-through" if plan.get("post_posture_first", 0.0) >= 0.5
+             else "")
     return (f"omega = {plan['omega']:g}, E_margin = {plan['E_margin']:.4f}, dE_finish = "
             f"{plan['dE_finish']:g}, K_ef = {plan['K_ef']:g}{back}")
 
@@ -151,9 +155,16 @@ def print_table(rows, speeds, n_members, use_fmu=True):
                 names[v.name] = names.get(v.name, 0) + 1
     print("failed requirement counts (all swings):", names)
     ctrl = sum(r["plan"].get("pre_posture_first", 0.0) >= 0.5 for r in rows)
-    print(f"plans with the controlled backswing (fixes 7-8): {ctrl}/{len(rows)}; "
+    follow = sum(r["plan"].get("post_posture_first", 0.0) >= 0.5 for r in rows)
+    runs = sorted(r["runs"] for r in rows)
+    print(f"plans with the controlled backswing (fixes 7-8): {ctrl}/{len(rows)}, with the "
+          f"controlled follow-through (fix 9): {follow}/{len(rows)}; "
           f"planner time per swing {sum(r['seconds'] for r in rows) / len(rows):.1f} s "
           f"(mean, incl. the FMU run)")
+    ok = [r["runs"] for r in rows if r["all"] and r["smooth"]]
+    print(f"sampled runs per plan: mean {sum(runs) / len(runs):.0f}, median "
+          f"{runs[len(runs) // 2]}, max {runs[-1]}; plans meeting every requirement: mean "
+          f"{sum(ok) / len(ok) if ok else math.nan:.0f}")
 
 
 def smoothness(fmus, spec):

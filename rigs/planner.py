@@ -9,18 +9,23 @@ Python):
 * :func:`plan_energy_margin` searches the factor ``E_margin`` on E_i* (a scan to the
   first bracket, then Brent's method) until the simulated horizontal club-head speed at
   impact equals the requested ``v_x``;
-* :func:`plan_swing` wraps it in two stages. Stage 1, the paper's backswing: for the
+* :func:`plan_swing` wraps it in three stages. Stage 1, the paper's backswing: for the
   paper's ``omega`` and then, while the backswing leaves the shoulder range below, each
   faster one of :data:`OMEGA_LADDER` (a shorter backswing for the same hitting speed), it
   plans ``E_margin`` once and tries the finish settings (``dE_finish`` of
   :data:`FINISH_LADDER`, then ``K_ef`` of :data:`KEF_LADDER`). Stage 2, only if stage 1
   finds no plan: the controlled backswing of fixes 7 and 8 (``pre_posture_first = 1``,
   the backswing top ``theta_back`` and ``omega`` from :data:`BACKSWING_LADDER`, ``K_e``
-  the table's or :func:`pump_gain`), stiff finish first. Every candidate is judged by
-  :func:`judge` (:func:`rigs.requirements.evaluate`, the downswing smoothness of tau1
-  included); it returns the first plan that meets everything, the shoulder range
-  included, else the one with the fewest failures other than the shoulder range, then
-  the fewest in all, with its verdicts;
+  the table's or :func:`pump_gain`), stiff finish first. Stage 3, only if stage 2 finds
+  no plan either: the controlled release and follow-through (fixes 10 and 9: the wrist's
+  posture first in the downswing and after impact, :data:`RELEASE`), the backswings of
+  :data:`FOLLOW_LADDER` (capped tops, then uncapped ones for the energy), stiff finishes
+  with ``dE_finish`` matched (:func:`matched_finish`); then, while item 1 still fails,
+  the same with the free release. Every candidate is judged by :func:`judge`
+  (:func:`rigs.requirements.evaluate`, the downswing smoothness of tau1 included); it
+  returns the first plan that meets everything, the shoulder range included, else the
+  best by :func:`_rank` (item 1 first, then the smoothness, then the shoulder range),
+  with its verdicts;
 * :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
   every requirement, shoulder range included (issue 10 item 3).
 """
@@ -212,6 +217,36 @@ STAGE2_SCAN = 0.1
 PUMP_RATIO = 2.55
 
 
+#: The controlled follow-through (fix 9, stage 3 of :func:`plan_swing`): ``(omega
+#: [rad/s], theta_back [rad])`` pairs tried with ``pre_posture_first = 1`` and
+#: ``post_posture_first = 1``, after stage 2 found nothing. ``omega = 0`` stands for the
+#: given (the paper's) omega, ``theta_back = 0`` for no backswing top. First the
+#: stage-2 tops (inside the shoulder range), then the uncapped backswings at the slower
+#: oscillators, whose longer backswing gives the energy a heavy, long club needs where
+#: the capped ones fall short of the speed (the shoulder range then fails: item 3 ranks
+#: below item 1, :func:`_rank`).
+FOLLOW_LADDER = ((8.0, 3.6), (7.0, 3.4), (0.0, 0.0), (6.0, 0.0), (7.0, 0.0))
+
+#: The controlled release (fix 10) of stage 3: the wrist's PD to theta2 = 0 in the
+#: downswing, met before the target acceleration (``pre_posture_first = 1`` covers the
+#: whole of (6)). The gains are the finish posture's (K_post, D_post): a well-damped
+#: wrist (zeta = 1 at 10 rad/s). Free, a light short club (l2/l1 = 0.76-0.84) swung from
+#: the cock at -133 deg through the counter-clockwise stop (915 N.m) before impact.
+RELEASE = {"K_rel": 100.0, "D_rel": 20.0}
+
+#: The finish damping K_ef * dE_finish [1/s] of the table (0.7604 * 10): the linear
+#: damping of the energy term at rest (docs/stability.md). Stage 3 raises K_ef to brake
+#: the follow-through and lowers dE_finish so this product stays: with K_ef = 4 at
+#: dE_finish = 10 an arm past theta_f returns overdamped (40 1/s against omega^2 = 27
+#: 1/s2: ~1.5 s per e-fold) and does not settle by 4 s.
+FINISH_DAMPING = 7.604
+
+
+def matched_finish(K_ef: float) -> tuple[float, float]:
+    """``(dE_finish, K_ef)`` with K_ef * dE_finish = :data:`FINISH_DAMPING`."""
+    return FINISH_DAMPING / K_ef, K_ef
+
+
 def pump_gain(pc, pm) -> float:
     """K_e [s/rad2] with the paper's pumping ratio :data:`PUMP_RATIO` at ``pc.omega`` and
     ``pc.v_x`` (E_i* of (10) for model ``pm``)."""
@@ -238,8 +273,19 @@ def judge(data, pc, pm, spec=DEFAULT_SPEC) -> list:
     return evaluate(data, pc, pm, spec)
 
 
+#: The requirements of issue 10's item 1 with the slew limits of item 2: a plan that
+#: fails one of them is not a usable swing, so :func:`_rank` puts them first.
+ITEM1 = ("speed", "finish", "torque_limits", "slew", "stop_peak")
+
+
 def _rank(bad):
-    return (len([b for b in bad if b != "shoulder_range"]), len(bad))
+    """Order of the candidates when none meets every requirement (smaller is better):
+    first the number of failed item-1 requirements (speed, finish, torque limits, slew,
+    stop peak), then the downswing smoothness of tau1, then the shoulder range (item 3),
+    then any other (e.g. a funnel). So a swing that meets item 1 but leaves the shoulder
+    range beats one inside the range that misses the speed."""
+    return (sum(b in ITEM1 for b in bad), "tau1_smoothness" in bad,
+            "shoulder_range" in bad, len(bad))
 
 
 def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
@@ -250,7 +296,8 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
     c0 = pc._replace(mode=1.0, dE_finish=finishes[0][0], K_ef=finishes[0][1])
     r = plan_energy_margin(c0, pm, setup, h=h, scan_step=scan_step)
     runs, tried, best = r.iterations, [], None
-    keys = ("omega", "K_e", "theta_back", "pre_posture_first")
+    keys = ("omega", "K_e", "theta_back", "pre_posture_first", "post_posture_first",
+            "K_rel", "D_rel")
     for dE, kef in finishes:
         c = c0._replace(E_margin=r.E_margin, dE_finish=dE, K_ef=kef)
         d = _sampled(c, pm, setup, h, t_end)
@@ -262,14 +309,20 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
         tried.append((params, bad))
         if best is None or _rank(bad) < best[0]:
             best = (_rank(bad), params, v, bad, d)
-        if not bad or _pre_impact_failures(d, c, pm, spec):
-            break  # passed, or failed before impact: no finish setting can mend it
+        if not bad:
+            break
+        pre = set(_pre_impact_failures(d, c, pm, spec))
+        if pre - {"shoulder_range"} or set(bad) <= pre:
+            break  # an item-1 failure before impact, or nothing after impact to mend: no
+            #        finish setting changes the verdicts (the shoulder range alone does
+            #        not stop the search: item 1's finish may still be met)
     return best, runs, tried
 
 
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
-               backswings=BACKSWING_LADDER, pump=True, t_end=None) -> SwingPlan:
+               backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
+               t_end=None) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -284,13 +337,18 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     if no candidate passed: the same for each ``(omega, theta_back)`` of ``backswings``
     (:data:`BACKSWING_LADDER`; ``()``: no stage 2) with ``pre_posture_first = 1``, first
     at ``pc.K_e``, then (``pump``) at :func:`pump_gain` (the paper's pumping ratio at that
-    omega and speed) when it differs from ``pc.K_e`` by more than 20 %.
+    omega and speed) when it differs from ``pc.K_e`` by more than 20 %. Stage 3, if still
+    none passed: each ``(omega, theta_back)`` of ``follows`` (:data:`FOLLOW_LADDER`;
+    omega 0: ``pc.omega``; ``()``: no stage 3) with ``pre_posture_first = 1``,
+    ``post_posture_first = 1`` and the controlled release :data:`RELEASE`, the finishes
+    :func:`matched_finish` of ``kefs`` (stiffest first) and then the table's; while the
+    best candidate still fails an item-1 requirement, the same without the release.
     Every candidate runs on the sampled reference to ``t_end`` (default ``spec.settle_by``
     + 0.5 s, so "staying settled" is seen) and is judged by :func:`judge`
     (:func:`rigs.requirements.evaluate` plus the downswing smoothness of tau1). Returns the
-    first candidate meeting every requirement, the shoulder range included; else the one
-    with the fewest failed requirements other than ``shoulder_range``, then the fewest in
-    all (earliest first). ``pc`` gives every other parameter.
+    first candidate meeting every requirement, the shoulder range included; else the best
+    by :func:`_rank` (fewest item-1 failures, then the smoothness of tau1, then the
+    shoulder range; earliest first). ``pc`` gives every other parameter.
     """
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
@@ -306,6 +364,24 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
             best = cand
         return cand
 
+    seen = set()
+
+    def stage(pairs, fin, extra):
+        """The controlled stages: each ``(omega, theta_back)`` of ``pairs`` with
+        ``pre_posture_first = 1`` and ``extra``, at the table's K_e, then the pumping
+        gain, until a candidate passes."""
+        for w, tb in pairs:
+            w = w if omegas and w > 0.0 else pc.omega
+            c = pc._replace(omega=w, theta_back=tb, pre_posture_first=1.0, **extra)
+            for ke in (pc.K_e, pump_gain(c, pm)) if pump else (pc.K_e,):
+                key = (c.omega, tb, round(ke, 6), tuple(sorted(extra.items())))
+                if key in seen or (ke != pc.K_e and abs(ke - pc.K_e) < 0.2 * pc.K_e):
+                    continue
+                seen.add(key)
+                cand = attempt(c._replace(K_e=ke), fin, STAGE2_SCAN)
+                if not cand[3]:
+                    return
+
     for w in (pc.omega, *[w for w in omegas if w > pc.omega]):
         c = pc._replace(omega=w)
         _, _, v, bad, d = attempt(c, finishes)
@@ -319,20 +395,17 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         # need it: the named heavy club's follow-through stays inside 210 deg only at
         # K_ef = 4), down to the paper's gain, then the other finish levels
         fin2 = [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)] + finishes[1:len(ladder)]
-        seen = set()
-        for w, tb in backswings:
-            c = pc._replace(omega=w if omegas else pc.omega, theta_back=tb,
-                            pre_posture_first=1.0)
-            for ke in (pc.K_e, pump_gain(c, pm)) if pump else (pc.K_e,):
-                key = (c.omega, tb, round(ke, 6))
-                if key in seen or (ke != pc.K_e and abs(ke - pc.K_e) < 0.2 * pc.K_e):
-                    continue
-                seen.add(key)
-                cand = attempt(c._replace(K_e=ke), fin2, STAGE2_SCAN)
-                if not cand[3]:
-                    break
-            if not best[3]:
-                break
+        stage(backswings, fin2, {})
+    if best[3] and follows:
+        # the controlled follow-through: the wrist's posture first after impact too, the
+        # stiff finishes with their dE_finish matched (K_ef dE_finish kept), then the table's
+        fin3 = ([matched_finish(k) for k in kefs[::-1]] + [(ladder[0], pc.K_ef)]
+                if len(ladder) > 1 else [(ladder[0], k) for k in (*kefs[::-1], pc.K_ef)])
+        stage(follows, fin3, {"post_posture_first": 1.0, **RELEASE})
+        if best[3] and set(best[3]) & set(ITEM1):
+            # without the controlled release: the wrist free in the downswing, as in the
+            # paper (tried only while item 1 still fails)
+            stage(follows, fin3, {"post_posture_first": 1.0})
     _, params, v, bad, _ = best
     return SwingPlan(params, v, not bad, bad, runs, tried)
 
