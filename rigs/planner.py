@@ -38,9 +38,8 @@ from dataclasses import dataclass
 from fmu_src.params import BY_NAME
 
 from .metrics import impact
-from .reference import SimulationError, simulate_sampled
+from .reference import CrossingStop, SimulationError, simulate_sampled
 from .requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
-from .results import NAMES
 
 
 @dataclass
@@ -58,15 +57,9 @@ def _stop_at_impact():
     """A ``simulate_sampled(stop=...)`` hook that ends the run on the row where theta
     crosses 0 upward after the start (the row :func:`rigs.metrics.impact` interpolates
     to): the rows kept are the full run's, so the impact speed is the same bit for bit,
-    and the run does not go on to ``t_end`` for nothing."""
-    i_th, i_t = NAMES.index("theta"), NAMES.index("time")
-    last = [None]
-
-    def stop(row):
-        prev, last[0] = last[0], row[i_th]
-        return prev is not None and prev < 0.0 <= row[i_th] and row[i_t] > 0.0
-
-    return stop
+    and the run does not go on to ``t_end`` for nothing. A :class:`CrossingStop`, so the
+    compiled run tests it inside its C loop (no row goes to Python until the run ends)."""
+    return CrossingStop("theta", 0.0, 0.0)
 
 
 def impact_speed(pc, pm, setup, h, t_end=2.5) -> float:
