@@ -10,7 +10,11 @@ this test runs 300 and bounds the growth.
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 
@@ -21,7 +25,8 @@ from rigs.scenarios import fmu_parameters, paper_scenario
 
 H = 1e-3
 T_END = 0.02  # s: 20 macro steps are enough to make every FMI call of a swing
-WARMUP = 30   # swings before the baseline (first loads, allocator and shim pool warm-up)
+WARMUP = 150  # swings before the baseline: first loads, the allocator's and the shim pool's
+#                warm-up (RSS rises ~1.5 MB over the first ~100 swings, then stays flat)
 SWINGS = 300
 
 
@@ -35,12 +40,15 @@ def _params():
     return fmu_parameters(sc)
 
 
-def test_300_swings_keep_rss_and_map_count_flat(built_fmus):
+def _soak(plant: str, controller: str) -> dict:
+    """The swings of the soak test, run in a fresh interpreter (the ``python -c`` child of
+    test_300_swings_...): RSS and map growth over SWINGS swings after WARMUP, and whether
+    the last swing's rows equal the first's."""
     pp, cp = _params()
 
     def swing():
-        r = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=T_END, h=H,
-                       plant_params=pp, controller_params=cp)
+        r = cosimulate(plant, controller, t_end=T_END, h=H, plant_params=pp,
+                       controller_params=cp)
         assert r.error is None, r.error
         return r.data
 
@@ -50,10 +58,27 @@ def test_300_swings_keep_rss_and_map_count_flat(built_fmus):
     rss0, maps0 = rss_bytes(), map_count()
     for _ in range(SWINGS):
         last = swing()
-    d_rss, d_maps = rss_bytes() - rss0, map_count() - maps0
+    return dict(d_rss=rss_bytes() - rss0, d_maps=map_count() - maps0,
+                same=last.tobytes() == first.tobytes())
+
+
+def test_300_swings_keep_rss_and_map_count_flat(built_fmus):
+    # in a child process: this process's RSS also moves with what earlier tests left
+    # running (threads of a Dask cluster, HIL sockets, the garbage collector's timing),
+    # which failed the bound once in a full suite (3.1 MB) while the swings alone grow
+    # ~0.4 kB each (benchmarks/soak.py)
+    code = ("import json, sys; sys.path.insert(0, sys.argv[3]); import test_soak; "
+            "print(json.dumps(test_soak._soak(sys.argv[1], sys.argv[2])))")
+    here = Path(__file__).resolve().parent
+    out = subprocess.run([sys.executable, "-c", code, str(built_fmus["plant"]),
+                          str(built_fmus["controller"]), str(here)], capture_output=True,
+                         text=True, timeout=300, cwd=here.parent)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    d_rss, d_maps = res["d_rss"], res["d_maps"]
     # the same swing gives the same rows, bit for bit (no state carried over by the
     # reused, reset instances)
-    assert last.tobytes() == first.tobytes()
+    assert res["same"]
     # the old leak was 26 maps per swing (7,800 here); 20 leaves room for the allocator
     # mapping a new arena or two (measured: 0 after the warm-up)
     assert d_maps < 20, f"{d_maps} new memory maps after {SWINGS} swings"
