@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 from fmu_src.params import BY_NAME
 
-from .metrics import impact
+from .metrics import energy_tracking, impact
 from .reference import CrossingStop, SimulationError, simulate_sampled
 from .requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
 
@@ -148,6 +148,14 @@ FINISH_LADDER = (10.0, 15.0, 5.0, 20.0)
 #: paper's 0.7604, 180 deg at 4), at the price of a coarser Fig. 10 tracking.
 KEF_LADDER = (2.0, 4.0)
 
+#: Issue 10 item 7 (the paper's Fig. 10): the mean |E - E_f*| / E_f* over the first 0.5 s
+#: after impact (:func:`rigs.metrics.energy_tracking`) a planned swing should keep.
+FIG10_MAX = 0.05
+
+#: The oscillator frequencies omega [rad/s] :func:`prefer_fig10` tries, above the plan's,
+#: when the post-impact alternatives alone leave Fig. 10 above :data:`FIG10_MAX`.
+FIG10_OMEGAS = (9.0, 10.0, 11.0, 12.0)
+
 
 @dataclass
 class SwingPlan:
@@ -159,6 +167,7 @@ class SwingPlan:
     failed: list           # names of the failed requirements
     runs: int              # sampled-reference runs used (energy-margin search included)
     tried: list            # [(params, failed names)] per candidate, in order
+    fig10: float = math.nan  # Fig. 10 tracking of the plan (rigs.metrics.energy_tracking)
 
 
 def _sampled(pc, pm, setup, h, t_end):
@@ -315,7 +324,7 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
-               t_end=None) -> SwingPlan:
+               t_end=None, fig10=FIG10_MAX) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -399,8 +408,82 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
             # without the controlled release: the wrist free in the downswing, as in the
             # paper (tried only while item 1 still fails)
             stage(follows, fin3, {"post_posture_first": 1.0})
-    _, params, v, bad, _ = best
-    return SwingPlan(params, v, not bad, bad, runs, tried)
+    _, params, v, bad, d = best
+    fig = energy_tracking(d)
+    if not bad and fig10 is not None:
+        # issue 10 item 7: among the plans meeting every requirement, one that tracks E_f*
+        p2, v2, fig, n = prefer_fig10(
+            params, pc, pm, setup, d, h=h, spec=spec, t_end=t_end,
+            finishes=bool(kefs) and len(ladder) > 1 and bool(follows),
+            omegas=FIG10_OMEGAS if omegas else (), pump=pump, limit=fig10)
+        runs += n
+        if v2 is not None:
+            params, v = p2, v2
+            tried.append((params, []))
+    return SwingPlan(params, v, not bad, bad, runs, tried, fig)
+
+
+def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
+                 t_end=None, finishes=True, omegas=FIG10_OMEGAS, pump=True,
+                 limit=FIG10_MAX):
+    """Among plans that meet every requirement, one whose Fig. 10 tracking (issue 10
+    item 7, :func:`rigs.metrics.energy_tracking`) is at most ``limit``.
+
+    ``plan_params`` met every requirement with the sampled run ``data``. If its tracking
+    is above ``limit``: first, on the same backswing (no re-plan of E_margin), the wrist's
+    posture first after impact (fix 9) with the finishes :func:`matched_finish` of
+    K_ef = 4 and 2 (``finishes``); then, while still above, each ``omega`` of ``omegas``
+    above the plan's with the pumping gain :func:`pump_gain` (``pump``; else the plan's
+    K_e), E_margin re-planned, with the best finish found so far. A candidate counts only
+    if it meets every requirement; the first at or below ``limit`` ends the search, else
+    the lowest tracking wins. Returns ``(params, verdicts, fig10, runs)``; ``verdicts`` is
+    None when the given plan stays (the caller has them).
+
+    Why it works (measured, docs/model.md): right after impact the saturated motors cannot
+    take the arm's kinetic energy out while the wrist ends its release, so E rises above
+    E_f*, then the floored energy term brakes it below; holding the wrist posture first
+    shortens that, and a faster omega raises E_f* (its finish level omega^2 theta_f^2 / 2)
+    while the absolute error stays about the same, so the relative error falls.
+    """
+    t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    best = (energy_tracking(data), dict(plan_params), None)
+    runs = 0
+    if not best[0] > limit:
+        return best[1], None, best[0], 0
+    base = pc._replace(mode=1.0, **plan_params)
+
+    def consider(c, params, d):
+        nonlocal best
+        v = judge(d, c, pm, spec)
+        if failures(v):
+            return False
+        f = energy_tracking(d)
+        if f < best[0]:
+            best = (f, params, v)
+        return best[0] <= limit
+
+    if finishes and base.post_posture_first < 0.5:
+        for dE, kef in (matched_finish(4.0), matched_finish(2.0)):
+            c = base._replace(post_posture_first=1.0, dE_finish=dE, K_ef=kef)
+            runs += 1
+            p = {**plan_params, "post_posture_first": 1.0, "dE_finish": dE, "K_ef": kef}
+            if consider(c, p, _sampled(c, pm, setup, h, t_end)):
+                return best[1], best[2], best[0], runs
+    for w in omegas:
+        if w <= base.omega:
+            continue
+        p0 = best[1]
+        c = base._replace(omega=w, post_posture_first=p0["post_posture_first"],
+                          dE_finish=p0["dE_finish"], K_ef=p0["K_ef"])
+        if pump:
+            c = c._replace(K_e=pump_gain(c, pm))
+        cand, n, _ = _plan_backswing(c, pm, setup, h, spec, [(c.dE_finish, c.K_ef)], t_end,
+                                     STAGE2_SCAN)
+        runs += n
+        if not cand[3] and consider(c._replace(E_margin=cand[1]["E_margin"]), cand[1],
+                                    cand[4]):
+            break
+    return best[1], best[2], best[0], runs
 
 
 def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=15.0,
