@@ -79,14 +79,16 @@ def one_swing(job):
     if use_fmu:
         data, err = fmu_swing(fmus, pc, pm, setup, spec.settle_by + 0.5)
         verdicts = judge(data, pc, pm, spec)
+        fig10 = energy_tracking(data)
     else:
-        err, verdicts = None, plan.verdicts
+        err, verdicts, fig10 = None, plan.verdicts, plan.fig10
     bad = [v for v in verdicts if v.passed is False]
     return dict(member=i, base=mem["variant"], ratio=mem["l2"] / mem["l1"], v_x=v_x,
                 plan=plan.params, verdicts=verdicts, error=err, runs=plan.runs,
                 item2=not [v for v in bad if v.name in ITEM2],
                 all=not [v for v in bad if v.name in ITEM2 + ITEM3],
                 smooth=not [v for v in bad if v.name == "tau1_smoothness"],
+                fig10=fig10,
                 seconds=time.perf_counter() - t0)
 
 
@@ -161,6 +163,15 @@ def print_table(rows, speeds, n_members, use_fmu=True):
           f"controlled follow-through (fix 9): {follow}/{len(rows)}; "
           f"planner time per swing {sum(r['seconds'] for r in rows) / len(rows):.1f} s "
           f"(mean, incl. the FMU run)")
+    print("\nFig. 10 (mean |E - E_f*|/E_f* over 0.5 s after impact, issue 10 item 7) of the "
+          "swings meeting every requirement:")
+    for v in (*speeds, None):
+        f = sorted(r["fig10"] for r in rows if r["all"] and r["smooth"]
+                   and (v is None or r["v_x"] == v))
+        name = "all" if v is None else f"{v:g} m/s"
+        if f:
+            print(f"  {name:>8}: {sum(x <= 0.05 for x in f)}/{len(f)} at <= 5 %, median "
+                  f"{100 * f[len(f) // 2]:.1f} %, max {100 * f[-1]:.1f} %")
     ok = [r["runs"] for r in rows if r["all"] and r["smooth"]]
     print(f"sampled runs per plan: mean {sum(runs) / len(runs):.0f}, median "
           f"{runs[len(runs) // 2]}, max {runs[-1]}; plans meeting every requirement: mean "

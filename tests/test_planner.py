@@ -143,3 +143,40 @@ def test_item1_ranks_above_the_shoulder_range_when_no_plan_meets_everything():
     # the order itself: one item-1 failure is worse than the range and the smoothness
     assert _rank(["speed"]) > _rank(["tau1_smoothness", "shoulder_range"])
     assert _rank(["tau1_smoothness"]) > _rank(["shoulder_range"])
+
+
+def test_fig10_preference_brings_the_heavy_club_within_5_percent():
+    # issue 10 item 7 on the heavy club at 27 m/s: the stage-2 plan (controlled backswing
+    # omega = 8, theta_back = 3.6, K_ef = 4) meets every requirement but tracks E_f* to
+    # ~15 %; among the plans meeting every requirement the planner prefers one <= 5 %
+    from rigs.metrics import energy_tracking
+    from rigs.planner import FIG10_MAX, judge, prefer_fig10
+    from rigs.requirements import failures
+
+    pm, pc, setup = plant_params(variant="heavy"), controller_params(v_x=27.0), plant_setup()
+    given_plan = dict(E_margin=1.5596436649504344, dE_finish=10.0, K_ef=4.0, omega=8.0,
+                      K_e=0.04, theta_back=3.6, pre_posture_first=1.0,
+                      post_posture_first=0.0, K_rel=0.0, D_rel=0.0)
+    c0 = pc._replace(mode=1.0, **given_plan)
+    d0 = simulate_sampled(c0, pm, setup, h=1e-3, t_end=4.5)
+    assert not failures(judge(d0, c0, pm))  # the input is a passing plan ...
+    assert energy_tracking(d0) > 2 * FIG10_MAX  # ... that misses item 7 by far
+    params, verdicts, fig, runs = prefer_fig10(given_plan, pc, pm, setup, d0)
+    assert verdicts is not None and not failures(verdicts), failures(verdicts)
+    assert fig <= FIG10_MAX, fig  # item 7's bound
+    c1 = pc._replace(mode=1.0, **params)
+    d1 = simulate_sampled(c1, pm, setup, h=1e-3, t_end=4.5)
+    # the figure belongs to the plan returned (a rerun of it, bit for bit)
+    assert energy_tracking(d1) == fig and not failures(judge(d1, c1, pm))
+
+
+def test_fig10_preference_leaves_a_plan_that_already_tracks():
+    # the default light swing tracks E_f* to 2.6 %: the preference must not touch its plan
+    # (same parameters as without it, no extra runs counted beyond the plan's own)
+    from rigs.planner import FIG10_MAX, plan_swing
+
+    pm, pc, setup = plant_params(variant="light"), controller_params(v_x=27.0), plant_setup()
+    with_pref = plan_swing(pc, pm, setup)
+    without = plan_swing(pc, pm, setup, fig10=None)
+    assert with_pref.passed and with_pref.fig10 <= FIG10_MAX, with_pref.fig10
+    assert with_pref.params == without.params and with_pref.runs == without.runs
