@@ -25,7 +25,9 @@ Python):
   (:func:`rigs.requirements.evaluate`, the downswing smoothness of tau1 included); it
   returns the first plan that meets everything, the shoulder range included, else the
   best by :func:`_rank` (item 1 first, then the smoothness, then the shoulder range),
-  with its verdicts;
+  with its verdicts. A plan meeting everything whose Fig. 10 tracking (issue 10 item 7)
+  is above :data:`FIG10_MAX` goes through :func:`prefer_fig10`, which may swap it for
+  another plan meeting everything that tracks E_f* better;
 * :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
   every requirement, shoulder range included (issue 10 item 3).
 """
@@ -350,7 +352,12 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     (:func:`rigs.requirements.evaluate` plus the downswing smoothness of tau1). Returns the
     first candidate meeting every requirement, the shoulder range included; else the best
     by :func:`_rank` (fewest item-1 failures, then the smoothness of tau1, then the
-    shoulder range; earliest first). ``pc`` gives every other parameter.
+    shoulder range; earliest first). A plan meeting every requirement with a Fig. 10
+    tracking above ``fig10`` (:data:`FIG10_MAX`; None: keep it) goes through
+    :func:`prefer_fig10` (the wrist's posture first after impact only if ``kefs``,
+    ``ladder`` and ``follows`` may change; faster omegas only if ``omegas`` may);
+    ``SwingPlan.fig10`` is the returned plan's tracking. ``pc`` gives every other
+    parameter.
     """
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
