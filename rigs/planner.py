@@ -154,8 +154,12 @@ KEF_LADDER = (2.0, 4.0)
 #: after impact (:func:`rigs.metrics.energy_tracking`) a planned swing should keep.
 FIG10_MAX = 0.05
 
-#: The oscillator frequencies omega [rad/s] :func:`prefer_fig10` tries, above the plan's,
-#: when the post-impact alternatives alone leave Fig. 10 above :data:`FIG10_MAX`.
+#: The oscillator frequencies omega [rad/s] :func:`prefer_fig10` may try, above the plan's,
+#: when the post-impact alternatives alone leave Fig. 10 above :data:`FIG10_MAX`. Opt-in
+#: (``plan_swing(fig10_omegas=FIG10_OMEGAS)``), not the default: on the heavy club at
+#: 27 m/s omega = 12 takes Fig. 10 from 8.2 to 4.5 %, but mostly by raising E_f*'s finish
+#: level omega^2 theta_f^2 / 2 (540 -> 1,214 rad2/s2; the mean |E - E*| only 36 -> 31),
+#: and its shoulder comes to 206.5 deg of the 210 allowed (26.9 deg to spare before).
 FIG10_OMEGAS = (9.0, 10.0, 11.0, 12.0)
 
 
@@ -326,7 +330,7 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
-               t_end=None, fig10=FIG10_MAX) -> SwingPlan:
+               t_end=None, fig10=FIG10_MAX, fig10_omegas=()) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -355,7 +359,8 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     shoulder range; earliest first). A plan meeting every requirement with a Fig. 10
     tracking above ``fig10`` (:data:`FIG10_MAX`; None: keep it) goes through
     :func:`prefer_fig10` (the wrist's posture first after impact only if ``kefs``,
-    ``ladder`` and ``follows`` may change; faster omegas only if ``omegas`` may);
+    ``ladder`` and ``follows`` may change; the faster omegas ``fig10_omegas``, none by
+    default (see :data:`FIG10_OMEGAS`), only if ``omegas`` may);
     ``SwingPlan.fig10`` is the returned plan's tracking. ``pc`` gives every other
     parameter.
     """
@@ -422,7 +427,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         p2, v2, fig, n = prefer_fig10(
             params, pc, pm, setup, d, h=h, spec=spec, t_end=t_end,
             finishes=bool(kefs) and len(ladder) > 1 and bool(follows),
-            omegas=FIG10_OMEGAS if omegas else (), pump=pump, limit=fig10)
+            omegas=tuple(fig10_omegas) if omegas else (), pump=pump, limit=fig10)
         runs += n
         if v2 is not None:
             params, v = p2, v2
@@ -431,7 +436,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
 
 
 def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
-                 t_end=None, finishes=True, omegas=FIG10_OMEGAS, pump=True,
+                 t_end=None, finishes=True, omegas=(), pump=True,
                  limit=FIG10_MAX):
     """Among plans that meet every requirement, one whose Fig. 10 tracking (issue 10
     item 7, :func:`rigs.metrics.energy_tracking`) is at most ``limit``.

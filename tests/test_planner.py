@@ -145,12 +145,14 @@ def test_item1_ranks_above_the_shoulder_range_when_no_plan_meets_everything():
     assert _rank(["tau1_smoothness"]) > _rank(["shoulder_range"])
 
 
-def test_fig10_preference_brings_the_heavy_club_within_5_percent():
+def test_fig10_preference_improves_the_heavy_club_and_reaches_5_percent_with_omegas():
     # issue 10 item 7 on the heavy club at 27 m/s: the stage-2 plan (controlled backswing
     # omega = 8, theta_back = 3.6, K_ef = 4) meets every requirement but tracks E_f* to
-    # ~15 %; among the plans meeting every requirement the planner prefers one <= 5 %
+    # ~15 %; among the plans meeting every requirement the planner prefers a closer one
+    # (by default the wrist's posture first after impact; with the opt-in faster omegas
+    # one <= 5 %)
     from rigs.metrics import energy_tracking
-    from rigs.planner import FIG10_MAX, judge, prefer_fig10
+    from rigs.planner import FIG10_MAX, FIG10_OMEGAS, judge, prefer_fig10
     from rigs.requirements import failures
 
     pm, pc, setup = plant_params(variant="heavy"), controller_params(v_x=27.0), plant_setup()
@@ -161,7 +163,12 @@ def test_fig10_preference_brings_the_heavy_club_within_5_percent():
     d0 = simulate_sampled(c0, pm, setup, h=1e-3, t_end=4.5)
     assert not failures(judge(d0, c0, pm))  # the input is a passing plan ...
     assert energy_tracking(d0) > 2 * FIG10_MAX  # ... that misses item 7 by far
-    params, verdicts, fig, runs = prefer_fig10(given_plan, pc, pm, setup, d0)
+    # the default: the posture first after impact, which about halves the error itself
+    _, v_a, fig_a, _ = prefer_fig10(given_plan, pc, pm, setup, d0)
+    assert v_a is not None and not failures(v_a), failures(v_a)
+    assert fig_a < 0.6 * energy_tracking(d0), fig_a  # measured 8.2 against 14.8 %
+    params, verdicts, fig, runs = prefer_fig10(given_plan, pc, pm, setup, d0,
+                                               omegas=FIG10_OMEGAS)
     assert verdicts is not None and not failures(verdicts), failures(verdicts)
     assert fig <= FIG10_MAX, fig  # item 7's bound
     c1 = pc._replace(mode=1.0, **params)
