@@ -44,6 +44,34 @@ def wrist_line(th1, th2, dth1, dth2, pm):
     return n12, n22, -n12 * n1 + n22 * (stop_torque(th2, dth2, pm) - n2)
 
 
+def _big_drives(variant):
+    """Drives three times the named ones' (a box that often allows the wrist's target: the
+    properties are about the allocation, the limits only decide when they apply)."""
+    return plant_params(variant=variant, tau1_max=300.0, tau2_max=30.0, tau1_rate_max=1e5,
+                        tau2_rate_max=1e4)
+
+
+def _meets_wrist_target(x, pc, pm, prev, phase, direction):
+    """The law at state ``x`` with previous command ``prev``: ``assume`` it is in
+    ``phase`` with ``direction`` (sign of dtheta, 0: any) and that the slew/magnitude box
+    can give the wrist's posture acceleration u; then assert the law meets u (round-off of
+    the products) inside the box. Returns ``(out, u, n12, n22, c, box)``."""
+    th1, th2, dth1, dth2 = x
+    out = control_law(th1, th2, dth1, dth2, pc, pm, prev=prev)
+    assume(out.phase == phase and (direction == 0 or out.dtheta * direction > 0.0))
+    u = posture_acceleration(out.theta, th2, dth2, phase, out.dtheta, pc, pm)
+    n12, n22, c = wrist_line(th1, th2, dth1, dth2, pm)
+    box = slew_box(prev, pm)
+    s = sorted(n12 * a + n22 * b for a in box[:2] for b in box[2:])
+    scale = abs(n12) * 100.0 + abs(n22) * 10.0 + abs(c) + abs(u)
+    assume(s[0] + 1e-9 * scale < u - c < s[-1] - 1e-9 * scale)  # the box can give u
+    # the wrist's acceleration is its posture target (round-off of the products) ...
+    assert abs(n12 * out.tau1 + n22 * out.tau2 + c - u) <= 1e-9 * scale
+    # ... inside the box (exact: allocate clips to it)
+    assert box[0] <= out.tau1 <= box[1] and box[2] <= out.tau2 <= box[3]
+    return out, u, n12, n22, c, box
+
+
 @SETTINGS
 @given(variant=st.sampled_from(("light", "heavy")), th1=real(-3.0, -0.05),
        th2=real(-40 * DEG, 40 * DEG), dth1=real(-15.0, -0.5), dth2=real(-3.0, 3.0),
@@ -51,24 +79,12 @@ def wrist_line(th1, th2, dth1, dth2, pm):
 def test_posture_first_meets_the_wrist_target_whenever_the_box_allows(variant, th1, th2,
                                                                       dth1, dth2, p1, p2,
                                                                       dt):
-    # drives three times the named ones' (a box that often allows the target: the
-    # property is about the allocation, the limits only decide when it applies)
-    pm = plant_params(variant=variant, tau1_max=300.0, tau2_max=30.0, tau1_rate_max=1e5,
-                      tau2_rate_max=1e4)
+    pm = _big_drives(variant)
     pc = controller_params(pre_posture_first=1.0)
     prev = (p1, p2, dt)
-    out = control_law(th1, th2, dth1, dth2, pc, pm, prev=prev)
-    assume(out.phase == 0 and out.dtheta < 0.0)  # the backswing, where fix 8 acts
-    u = posture_acceleration(out.theta, th2, dth2, 0, out.dtheta, pc, pm)
-    n12, n22, c = wrist_line(th1, th2, dth1, dth2, pm)
-    box = slew_box(prev, pm)
-    s = sorted(n12 * x + n22 * y for x in box[:2] for y in box[2:])
-    scale = abs(n12) * 100.0 + abs(n22) * 10.0 + abs(c) + abs(u)
-    assume(s[0] + 1e-9 * scale < u - c < s[-1] - 1e-9 * scale)  # the box can give u
-    # the wrist's acceleration is its posture target (round-off of the products)
-    assert abs(n12 * out.tau1 + n22 * out.tau2 + c - u) <= 1e-9 * scale
-    # inside the box (exact: allocate clips to it)
-    assert box[0] <= out.tau1 <= box[1] and box[2] <= out.tau2 <= box[3]
+    # the backswing, where fix 8 acts
+    out, u, n12, n22, c, box = _meets_wrist_target((th1, th2, dth1, dth2), pc, pm, prev,
+                                                   0, -1)
     # and, second, no torque pair on the wrist's line inside the box comes closer to the
     # target acceleration of (6) than the one chosen (the law's R; 1e-9: round-off)
     a1, a2, _ = law_coefficients(th2, pm)
@@ -87,23 +103,16 @@ def test_posture_first_meets_the_wrist_target_whenever_the_box_allows(variant, t
        p1=real(-300.0, 300.0), p2=real(-30.0, 30.0), dt=real(1e-4, 5e-3))
 def test_follow_through_posture_first_meets_the_wrist_target_whenever_the_box_allows(
         variant, th1, th2, dth1, dth2, p1, p2, dt):
-    # fix 9: after impact the same priority as fix 8 (three times the drives, as above)
-    pm = plant_params(variant=variant, tau1_max=300.0, tau2_max=30.0, tau1_rate_max=1e5,
-                      tau2_rate_max=1e4)
+    # fix 9: after impact the same priority as fix 8 (_big_drives):
+    # the wrist's target inside the box, and the target acceleration of (18) is left only
+    # as far as the line needs
+    pm = _big_drives(variant)
     pc = controller_params(post_posture_first=1.0)
     prev = (p1, p2, dt)
-    out = control_law(th1, th2, dth1, dth2, pc, pm, prev=prev)
-    assume(out.phase == 1)  # the follow-through, where fix 9 acts
-    u = posture_acceleration(out.theta, th2, dth2, 1, out.dtheta, pc, pm)
-    n12, n22, c = wrist_line(th1, th2, dth1, dth2, pm)
-    box = slew_box(prev, pm)
-    s = sorted(n12 * x + n22 * y for x in box[:2] for y in box[2:])
+    # the follow-through, where fix 9 acts
+    out, u, n12, n22, c, box = _meets_wrist_target((th1, th2, dth1, dth2), pc, pm, prev,
+                                                   1, 0)
     scale = abs(n12) * 100.0 + abs(n22) * 10.0 + abs(c) + abs(u)
-    assume(s[0] + 1e-9 * scale < u - c < s[-1] - 1e-9 * scale)  # the box can give u
-    # the wrist's acceleration is its posture target (round-off of the products), inside
-    # the box, and the target acceleration of (18) is left only as far as the line needs
-    assert abs(n12 * out.tau1 + n22 * out.tau2 + c - u) <= 1e-9 * scale
-    assert box[0] <= out.tau1 <= box[1] and box[2] <= out.tau2 <= box[3]
     free = control_law(th1, th2, dth1, dth2, pc._replace(post_posture_first=0.0), pm,
                        prev=prev)
     if free.ddtheta_err == 0.0 and abs(n12 * free.tau1 + n22 * free.tau2 + c - u) <= (
@@ -123,23 +132,14 @@ def test_controlled_release_meets_the_wrist_target_in_the_downswing(variant, th1
                                                                     dth2, p1, p2, dt):
     # fix 10: in the downswing the wrist follows its PD to theta2 = 0 first (three times
     # the drives, as above); off (the paper's free release) with K_rel = D_rel = 0
-    pm = plant_params(variant=variant, tau1_max=300.0, tau2_max=30.0, tau1_rate_max=1e5,
-                      tau2_rate_max=1e4)
+    pm = _big_drives(variant)
     pc = controller_params(pre_posture_first=1.0, K_rel=100.0, D_rel=20.0)
     prev = (p1, p2, dt)
-    out = control_law(th1, th2, dth1, dth2, pc, pm, prev=prev)
-    assume(out.phase == 0 and out.dtheta > 0.0)  # the downswing
-    u = posture_acceleration(out.theta, th2, dth2, 0, out.dtheta, pc, pm)
+    # the downswing: the wrist's target is the PD's, met inside the box
+    out, u, *_ = _meets_wrist_target((th1, th2, dth1, dth2), pc, pm, prev, 0, +1)
     assert u == -100.0 * th2 - 20.0 * dth2
     assert posture_acceleration(out.theta, th2, dth2, 0, out.dtheta,
                                 pc._replace(K_rel=0.0, D_rel=0.0), pm) is None
-    n12, n22, c = wrist_line(th1, th2, dth1, dth2, pm)
-    box = slew_box(prev, pm)
-    s = sorted(n12 * x + n22 * y for x in box[:2] for y in box[2:])
-    scale = abs(n12) * 100.0 + abs(n22) * 10.0 + abs(c) + abs(u)
-    assume(s[0] + 1e-9 * scale < u - c < s[-1] - 1e-9 * scale)  # the box can give u
-    assert abs(n12 * out.tau1 + n22 * out.tau2 + c - u) <= 1e-9 * scale
-    assert box[0] <= out.tau1 <= box[1] and box[2] <= out.tau2 <= box[3]
 
 
 def test_posture_first_is_the_same_allocation_on_the_wrists_line():
