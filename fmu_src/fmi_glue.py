@@ -358,7 +358,7 @@ class GlueSlave(Fmi2Slave):
         self._get_plans: dict = {}  # (kind, value references) -> (picker, conversion)
         self._set_plans: dict = {}  # Real value references -> input names
         # (value references, picker/names) of the last planned call of each kind
-        self._last_get_real = self._last_get_integer = self._last_get_boolean = (None, None)
+        self._last_get = {Real: (None, None), Integer: (None, None), Boolean: (None, None)}
         self._last_set_real = (None, None)
         # the C shim checks every call before the Python side sees it (see shim_in_front):
         # then the hot path (input setters, doStep) does not check again
@@ -901,47 +901,31 @@ class GlueSlave(Fmi2Slave):
     # the per-step calls: a plan made once per list of references, then no further lookups;
     # the list a call gave last is compared first (a master reads and writes the same lists
     # every step), which needs neither a tuple nor a hash of it
-    def get_real(self, vrs):
+    def _get_kind(self, vrs, kind, cast):
         flags = self._io_flags
         if flags is not None and flags[IO_DIRTY]:  # inputs the shim stored: take them
             self._io_sync()
-        last = self._last_get_real
+        last = self._last_get[kind]
         if vrs == last[0]:
-            out = self._out
-            return list(last[1](out if out is not None else self.outputs()))
-        plan = self._get_plans.get((Real, tuple(vrs)))
-        if plan is None:
-            return self._get(vrs, Real)
-        self._last_get_real = (list(vrs), plan[0])
-        return list(plan[0](self._out if self._out is not None else self.outputs()))
+            pick = last[1]
+        else:
+            plan = self._get_plans.get((kind, tuple(vrs)))
+            if plan is None:
+                return self._get(vrs, kind)
+            pick = plan[0]
+            self._last_get[kind] = (list(vrs), pick)
+        out = self._out
+        values = pick(out if out is not None else self.outputs())
+        return list(values) if cast is None else list(map(cast, values))
+
+    def get_real(self, vrs):
+        return self._get_kind(vrs, Real, None)
 
     def get_integer(self, vrs):
-        flags = self._io_flags
-        if flags is not None and flags[IO_DIRTY]:  # inputs the shim stored: take them
-            self._io_sync()
-        last = self._last_get_integer
-        if vrs == last[0]:
-            out = self._out
-            return list(map(int, last[1](out if out is not None else self.outputs())))
-        plan = self._get_plans.get((Integer, tuple(vrs)))
-        if plan is None:
-            return self._get(vrs, Integer)
-        self._last_get_integer = (list(vrs), plan[0])
-        return list(map(int, plan[0](self._out if self._out is not None else self.outputs())))
+        return self._get_kind(vrs, Integer, int)
 
     def get_boolean(self, vrs):
-        flags = self._io_flags
-        if flags is not None and flags[IO_DIRTY]:  # inputs the shim stored: take them
-            self._io_sync()
-        last = self._last_get_boolean
-        if vrs == last[0]:
-            out = self._out
-            return list(map(bool, last[1](out if out is not None else self.outputs())))
-        plan = self._get_plans.get((Boolean, tuple(vrs)))
-        if plan is None:
-            return self._get(vrs, Boolean)
-        self._last_get_boolean = (list(vrs), plan[0])
-        return list(map(bool, plan[0](self._out if self._out is not None else self.outputs())))
+        return self._get_kind(vrs, Boolean, bool)
 
     def get_string(self, vrs):
         if self._io_flags is not None:
