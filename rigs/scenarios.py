@@ -115,7 +115,10 @@ def plan(sc: Scenario, log=print) -> Scenario:
     if the paper's backswing fails, the controlled one: ``pre_posture_first``,
     ``theta_back``; then the controlled follow-through ``post_posture_first``), each
     unless given as a gain, and judges the planned swing by the run's
-    requirements (:func:`swing_spec`) plus the downswing smoothness of tau1."""
+    requirements (:func:`swing_spec`) plus the downswing smoothness of tau1. A plan that
+    meets everything but tracks E_f* worse than 5 % in the first 0.5 s after impact (the
+    paper's Fig. 10) may be swapped for another passing plan that tracks it better
+    (:func:`rigs.planner.prefer_fig10`); the log line reports the plan's Fig. 10 figure."""
     if sc.mode != "planned" or "E_margin" in sc.plan:
         return sc
     t0 = time.perf_counter()
@@ -141,7 +144,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
         f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s, K_e = {sc.pc.K_e:.4g} "
         f"s/rad2{back} "
-        f"(simulated v_x at impact {vx:.3f} m/s, {r.runs} runs; planned swing "
+        f"(simulated v_x at impact {vx:.3f} m/s, Fig. 10 {100 * r.fig10:.1f} %, {r.runs} runs; "
+        f"planned swing "
         + ("meets every requirement)" if r.passed else f"fails: {', '.join(r.failed)})"))
     return sc
 
