@@ -90,17 +90,22 @@ def test_singular_posture_is_named_by_the_controller(request, fmu_slave, build):
     s.freeFMUstate(saved)
 
 
-@pytest.mark.parametrize("build", ["shim", "plain"])
-def test_step_beyond_physical_bounds_is_refused(request, fmu_slave, build):
-    # an extreme CCW stop entered at 100 rad/s: one 1 ms step gives ~1e84 rad/s
-    log = []
-    s, vr = fmu_slave(_fmus(request, build)["plant"], log)
+def start_beyond_physical_bounds(s, vr):
+    """Initialize plant ``s`` in an extreme CCW stop entered at 100 rad/s, where one 1 ms
+    step gives ~1e84 rad/s (also run on the native plant, tests/test_native_fmu.py)."""
     start = {"ccw_b0": 10.0, "ccw_b1": -100.0, "sigma": 0.05 * math.pi / 180,
              "theta2_0": 2.0, "dtheta2_0": 100.0}
     s.setReal([vr[n] for n in start], list(start.values()))
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     s.exitInitializationMode()
+
+
+@pytest.mark.parametrize("build", ["shim", "plain"])
+def test_step_beyond_physical_bounds_is_refused(request, fmu_slave, build):
+    log = []
+    s, vr = fmu_slave(_fmus(request, build)["plant"], log)
+    start_beyond_physical_bounds(s, vr)
     status, _ = _status(s.doStep, 0.0, 1e-3)
     assert status == (ERROR if build == "shim" else DISCARD)  # issue 9: it was OK
     assert "beyond the physical bound |dtheta| <= 10000.0" in _errors(log)[0]

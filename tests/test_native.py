@@ -410,17 +410,22 @@ def test_python_exception_is_contained(raising_fmu):
     p.close()
 
 
-def test_fmu_state_restores_the_communication_point(plant_probe):
-    p, vr = plant_probe, plant_probe.fmu.vr
+def check_state_restores_the_communication_point(p, replay_saved=True):
+    """An FMU state saved after one step brings back its communication point: the next
+    doStep must start at the state's time (t = h), not at the time the FMU had reached;
+    ``replay_saved``: also replay from the saved state itself before its serialized copy.
+    ``p``: a plant probe (this file's, or tests/test_native_fmu.py's for the native FMU)."""
+    vr = p.fmu.vr
     p.s.setReal([vr["tau1"], vr["tau2"]], [80.0, 4.0])
     p.s.doStep(0.0, H)
     saved = p.s.getFMUstate()
     p.s.doStep(H, H)
     y2 = p.real(PLANT_REAL_OUTPUTS)
     blob = p.s.serializeFMUstate(saved)
-    p.s.setFMUstate(saved)
-    assert p.call("doStep", H, H) == (OK, [])  # the state's time is t = h again
-    assert p.real(PLANT_REAL_OUTPUTS) == y2  # a replay repeats the same arithmetic
+    if replay_saved:
+        p.s.setFMUstate(saved)
+        assert p.call("doStep", H, H) == (OK, [])  # the state's time is t = h again
+        assert p.real(PLANT_REAL_OUTPUTS) == y2  # a replay repeats the same arithmetic
     restored = p.s.deSerializeFMUstate(blob)
     p.s.setFMUstate(restored)
     status, msgs = p.call("doStep", 2 * H, H)  # the time after the step, not the state's
@@ -429,6 +434,10 @@ def test_fmu_state_restores_the_communication_point(plant_probe):
     assert p.real(PLANT_REAL_OUTPUTS) == y2  # the serialized state holds the same state
     p.s.freeFMUstate(saved)
     p.s.freeFMUstate(restored)
+
+
+def test_fmu_state_restores_the_communication_point(plant_probe):
+    check_state_restores_the_communication_point(plant_probe)
 
 
 def test_install_shim_again_keeps_pythonfmu_library(raising_fmu, tmp_path):

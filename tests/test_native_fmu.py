@@ -30,6 +30,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import test_build  # noqa: E402 - the pythonfmu FMUs' tables and helpers, reused as they are
+import test_fmu_faults  # noqa: E402
 import test_native  # noqa: E402
 
 import build_fmus  # noqa: E402
@@ -258,12 +259,7 @@ def test_singular_posture_is_named_by_the_controller(native_fmus, fmu_slave):
 def test_step_beyond_physical_bounds_is_refused(native_fmus, fmu_slave):
     log = []
     s, vr = fmu_slave(native_fmus["plant"], log)
-    start = {"ccw_b0": 10.0, "ccw_b1": -100.0, "sigma": 0.05 * math.pi / 180,
-             "theta2_0": 2.0, "dtheta2_0": 100.0}
-    s.setReal([vr[n] for n in start], list(start.values()))
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
+    test_fmu_faults.start_beyond_physical_bounds(s, vr)
     assert test_build._status(s.doStep, 0.0, H) == ERROR
     assert "beyond the physical bound |dtheta| <= 10000.0" in _errors(log)[0]
     y = s.getReal([vr[n] for n in STATE + ("tau_st",)])
@@ -305,21 +301,8 @@ def test_fmu_state_replay_is_bit_identical(native_fmus, fmu_slave, serialize):
 
 
 def test_fmu_state_restores_the_communication_point(plant_probe):
-    p, vr = plant_probe, plant_probe.fmu.vr
-    p.s.setReal([vr["tau1"], vr["tau2"]], [80.0, 4.0])
-    p.s.doStep(0.0, H)
-    saved = p.s.getFMUstate()
-    p.s.doStep(H, H)
-    y2 = p.real(test_native.PLANT_REAL_OUTPUTS)
-    blob = p.s.serializeFMUstate(saved)
-    restored = p.s.deSerializeFMUstate(blob)
-    p.s.setFMUstate(restored)
-    test_native._one_error(*p.call("doStep", 2 * H, H),
-                           ["does not match the end of the previous step, 0.001 s"])
-    assert p.call("doStep", H, H) == (OK, [])
-    assert p.real(test_native.PLANT_REAL_OUTPUTS) == y2
-    p.s.freeFMUstate(saved)
-    p.s.freeFMUstate(restored)
+    # the pythonfmu plant's check, on the native plant (its own refusal of the time)
+    test_native.check_state_restores_the_communication_point(plant_probe, replay_saved=False)
 
 
 def test_garbage_state_bytes_are_refused_with_a_reason(plant_probe):
