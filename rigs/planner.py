@@ -154,13 +154,11 @@ KEF_LADDER = (2.0, 4.0)
 #: after impact (:func:`rigs.metrics.energy_tracking`) a planned swing should keep.
 FIG10_MAX = 0.05
 
-#: The oscillator frequencies omega [rad/s] :func:`prefer_fig10` may try, above the plan's,
-#: when the post-impact alternatives alone leave Fig. 10 above :data:`FIG10_MAX`. Opt-in
-#: (``plan_swing(fig10_omegas=FIG10_OMEGAS)``), not the default: on the heavy club at
-#: 27 m/s omega = 12 takes Fig. 10 from 8.2 to 4.5 %, but mostly by raising E_f*'s finish
-#: level omega^2 theta_f^2 / 2 (540 -> 1,214 rad2/s2; the mean |E - E*| only 36 -> 31),
-#: and its shoulder comes to 206.5 deg of the 210 allowed (26.9 deg to spare before).
-FIG10_OMEGAS = (9.0, 10.0, 11.0, 12.0)
+#: Rounds of :func:`fit_finish_polynomial` :func:`prefer_fig10` makes at most: each round
+#: fits ``a`` and ``c`` of (17) to the last passing run's follow-through and reruns. The
+#: law does not change the follow-through much with E_f*'s shape there (the heavy club at
+#: 27 m/s: one round 8.2 -> 3.2 %, the next within 0.01 %; 20 m/s: 1.4, 1.05, 0.94 %).
+FIT_ROUNDS = 3
 
 
 @dataclass
@@ -330,7 +328,7 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
-               t_end=None, fig10=FIG10_MAX, fig10_omegas=()) -> SwingPlan:
+               t_end=None, fig10=FIG10_MAX, fit_polynomial=True) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -359,8 +357,8 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     shoulder range; earliest first). A plan meeting every requirement with a Fig. 10
     tracking above ``fig10`` (:data:`FIG10_MAX`; None: keep it) goes through
     :func:`prefer_fig10` (the wrist's posture first after impact only if ``kefs``,
-    ``ladder`` and ``follows`` may change; the faster omegas ``fig10_omegas``, none by
-    default (see :data:`FIG10_OMEGAS`), only if ``omegas`` may);
+    ``ladder`` and ``follows`` may change; the fitted finish polynomial ``a``, ``c`` only
+    if ``fit_polynomial``);
     ``SwingPlan.fig10`` is the returned plan's tracking. ``pc`` gives every other
     parameter.
     """
@@ -427,7 +425,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         p2, v2, fig, n = prefer_fig10(
             params, pc, pm, setup, d, h=h, spec=spec, t_end=t_end,
             finishes=bool(kefs) and len(ladder) > 1 and bool(follows),
-            omegas=tuple(fig10_omegas) if omegas else (), pump=pump, limit=fig10)
+            limit=fig10, fit=fit_polynomial)
         runs += n
         if v2 is not None:
             params, v = p2, v2
@@ -435,30 +433,79 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     return SwingPlan(params, v, not bad, bad, runs, tried, fig)
 
 
+def fit_finish_polynomial(data, c, pm, window=0.5):
+    """``(a, c)`` of the finish polynomial (17) fitted to the follow-through of ``data``
+    (a run with controller parameters ``c``, planned mode), or None without enough samples.
+
+    E_f*(theta) = E_post - a theta^3 - b theta^2 - c theta with E_post and the finish level
+    E_fin of :func:`fmu_src.control.polynomial` kept, and b derived from them
+    (:func:`fmu_src.control.derive_b`, E_f*(theta_f) = E_fin) is linear in a and c::
+
+        E_f* = E_post (1 - s^2) + E_fin s^2 - a (theta^3 - theta_f theta^2)
+               - c (theta - theta^2 / theta_f),          s = theta / theta_f
+
+    so the relative error |E - E_f*| / E over the samples of the first ``window`` [s]
+    after impact with 0 <= theta < theta_f (where the polynomial acts; the metric of
+    :func:`rigs.metrics.energy_tracking`) is minimised by linear least squares. The
+    polynomial is the paper's smoothing of the target between the impact energy and the
+    finish; the paper chose a = 0, c = 1.7611 for its robot, and a robot whose
+    follow-through the saturated motors shape (the released wrist, the braking that keeps
+    the shoulder in range) is given the shape it can follow.
+    """
+    import numpy as np
+
+    from fmu_src.control import polynomial
+
+    hit = impact(data)
+    if hit is None:
+        return None
+    k, w = hit
+    t = data["time"]
+    t_i = t[k] + w * (t[k + 1] - t[k])
+    th, E = data["theta"], data["E"]
+    sel = (t >= t_i) & (t <= t_i + window) & (th >= 0.0) & (th < c.theta_f) & (E > 0.0)
+    if np.count_nonzero(sel) < 3:
+        return None
+    th, E = th[sel], E[sel]
+    E_post, _, _, _, E_fin = polynomial(c, pm)[:5]
+    tf = c.theta_f
+    s2 = (th / tf) ** 2
+    A = np.stack((-(th ** 3 - tf * th ** 2), -(th - th ** 2 / tf)), axis=1) / E[:, None]
+    y = (E - E_post * (1.0 - s2) - E_fin * s2) / E
+    (a, cc), *_ = np.linalg.lstsq(A, y, rcond=None)
+    if not (math.isfinite(a) and math.isfinite(cc)):
+        return None
+    return float(a), float(cc)
+
+
 def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
-                 t_end=None, finishes=True, omegas=(), pump=True,
-                 limit=FIG10_MAX):
+                 t_end=None, finishes=True, limit=FIG10_MAX, fit=True):
     """Among plans that meet every requirement, one whose Fig. 10 tracking (issue 10
     item 7, :func:`rigs.metrics.energy_tracking`) is at most ``limit``.
 
     ``plan_params`` met every requirement with the sampled run ``data``. If its tracking
     is above ``limit``: first, on the same backswing (no re-plan of E_margin), the wrist's
     posture first after impact (fix 9) with the finishes :func:`matched_finish` of
-    K_ef = 4 and 2 (``finishes``); then, while still above, each ``omega`` of ``omegas``
-    above the plan's with the pumping gain :func:`pump_gain` (``pump``; else the plan's
-    K_e), E_margin re-planned, with the best finish found so far. A candidate counts only
+    K_ef = 4 and 2 (``finishes``); then, while still above (``fit``), the finish
+    polynomial's ``a`` and ``c`` fitted to the best passing run's follow-through
+    (:func:`fit_finish_polynomial`, b derived; up to :data:`FIT_ROUNDS` rounds, each fitted
+    to the run before). A candidate counts only
     if it meets every requirement; the first at or below ``limit`` ends the search, else
     the lowest tracking wins. Returns ``(params, verdicts, fig10, runs)``; ``verdicts`` is
     None when the given plan stays (the caller has them).
 
     Why it works (measured, docs/model.md): right after impact the saturated motors cannot
     take the arm's kinetic energy out while the wrist ends its release, so E rises above
-    E_f*, then the floored energy term brakes it below; holding the wrist posture first
-    shortens that, and a faster omega raises E_f* (its finish level omega^2 theta_f^2 / 2)
-    while the absolute error stays about the same, so the relative error falls.
+    E_f*, then the braking that keeps the follow-through in the shoulder range takes it
+    below; holding the wrist posture first shortens that, and the fitted polynomial gives
+    E_f* the shape of the follow-through the motors can make (the heavy club at 27 m/s:
+    mean |E - E_f*| 36 -> 13 rad2/s2, 8.2 -> 3.2 %). (A faster omega was tried too: at
+    omega = 12 the heavy club gave 4.5 %, but by raising E_f*'s finish level omega^2
+    theta_f^2 / 2 while the absolute error stayed about the same, with the shoulder at
+    206.5 deg of 210; the fit gives 3.2 % at the plan's omega with 29 deg to spare.)
     """
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
-    best = (energy_tracking(data), dict(plan_params), None)
+    best = (energy_tracking(data), dict(plan_params), None, data)
     runs = 0
     if not best[0] > limit:
         return best[1], None, best[0], 0
@@ -471,7 +518,7 @@ def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
             return False
         f = energy_tracking(d)
         if f < best[0]:
-            best = (f, params, v)
+            best = (f, params, v, d)
         return best[0] <= limit
 
     if finishes and base.post_posture_first < 0.5:
@@ -481,20 +528,22 @@ def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
             p = {**plan_params, "post_posture_first": 1.0, "dE_finish": dE, "K_ef": kef}
             if consider(c, p, _sampled(c, pm, setup, h, t_end)):
                 return best[1], best[2], best[0], runs
-    for w in omegas:
-        if w <= base.omega:
-            continue
-        p0 = best[1]
-        c = base._replace(omega=w, post_posture_first=p0["post_posture_first"],
-                          dE_finish=p0["dE_finish"], K_ef=p0["K_ef"])
-        if pump:
-            c = c._replace(K_e=pump_gain(c, pm))
-        cand, n, _ = _plan_backswing(c, pm, setup, h, spec, [(c.dE_finish, c.K_ef)], t_end,
-                                     STAGE2_SCAN)
-        runs += n
-        if not cand[3] and consider(c._replace(E_margin=cand[1]["E_margin"]), cand[1],
-                                    cand[4]):
-            break
+    if fit and base.abc_given < 0.5:
+        last = best[3]
+        for _ in range(FIT_ROUNDS):
+            p0 = best[1]
+            c = base._replace(**p0)
+            ac = fit_finish_polynomial(last, c, pm)
+            if ac is None:
+                break
+            p = {**p0, "a": ac[0], "c": ac[1]}
+            c = c._replace(a=ac[0], c=ac[1])
+            runs += 1
+            last = _sampled(c, pm, setup, h, t_end)
+            if consider(c, p, last):
+                return best[1], best[2], best[0], runs
+            if best[1] is not p:  # no better passing plan: the next fit would repeat it
+                break
     return best[1], best[2], best[0], runs
 
 

@@ -118,7 +118,9 @@ def plan(sc: Scenario, log=print) -> Scenario:
     requirements (:func:`swing_spec`) plus the downswing smoothness of tau1. A plan that
     meets everything but tracks E_f* worse than 5 % in the first 0.5 s after impact (the
     paper's Fig. 10) may be swapped for another passing plan that tracks it better
-    (:func:`rigs.planner.prefer_fig10`); the log line reports the plan's Fig. 10 figure."""
+    (:func:`rigs.planner.prefer_fig10`: the wrist's posture first after impact, the finish
+    polynomial's ``a`` and ``c`` fitted to the follow-through unless ``a``, ``b``, ``c`` or
+    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure."""
     if sc.mode != "planned" or "E_margin" in sc.plan:
         return sc
     t0 = time.perf_counter()
@@ -131,7 +133,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
                               "K_rel", "D_rel"} else FOLLOW_LADDER)
     r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
                    omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
-                   pump="K_e" not in given)
+                   pump="K_e" not in given,
+                   fit_polynomial=not (given & {"a", "b", "c", "abc_given"}))
     sc.pc = sc.pc._replace(**r.params)
     speed = next(v for v in r.verdicts if v.name == "speed")
     vx = sc.pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
@@ -141,6 +144,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
             if sc.pc.pre_posture_first >= 0.5 else "")
     back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
+    if "a" in r.params or "c" in r.params:
+        back += f", finish polynomial fitted: a = {sc.pc.a:.4g}, c = {sc.pc.c:.4g}"
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
         f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s, K_e = {sc.pc.K_e:.4g} "
         f"s/rad2{back} "

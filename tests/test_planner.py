@@ -145,14 +145,23 @@ def test_item1_ranks_above_the_shoulder_range_when_no_plan_meets_everything():
     assert _rank(["tau1_smoothness"]) > _rank(["shoulder_range"])
 
 
-def test_fig10_preference_improves_the_heavy_club_and_reaches_5_percent_with_omegas():
+def _mean_abs_energy_error(data, window=0.5):
+    from rigs.metrics import impact
+
+    k, _ = impact(data)
+    t = data["time"]
+    sel = (t >= t[k + 1]) & (t <= t[k] + window)
+    return float(np.mean(np.abs(data["E"][sel] - data["E_star"][sel])))
+
+
+def test_fig10_preference_brings_the_heavy_club_to_5_percent():
     # issue 10 item 7 on the heavy club at 27 m/s: the stage-2 plan (controlled backswing
     # omega = 8, theta_back = 3.6, K_ef = 4) meets every requirement but tracks E_f* to
-    # ~15 %; among the plans meeting every requirement the planner prefers a closer one
-    # (by default the wrist's posture first after impact; with the opt-in faster omegas
-    # one <= 5 %)
+    # ~15 %; among the plans meeting every requirement the planner prefers one within 5 %
+    # (the wrist's posture first after impact, then the finish polynomial fitted to the
+    # follow-through), and the energy really is closer, not only the normalisation
     from rigs.metrics import energy_tracking
-    from rigs.planner import FIG10_MAX, FIG10_OMEGAS, judge, prefer_fig10
+    from rigs.planner import FIG10_MAX, judge, prefer_fig10
     from rigs.requirements import failures
 
     pm, pc, setup = plant_params(variant="heavy"), controller_params(v_x=27.0), plant_setup()
@@ -163,18 +172,56 @@ def test_fig10_preference_improves_the_heavy_club_and_reaches_5_percent_with_ome
     d0 = simulate_sampled(c0, pm, setup, h=1e-3, t_end=4.5)
     assert not failures(judge(d0, c0, pm))  # the input is a passing plan ...
     assert energy_tracking(d0) > 2 * FIG10_MAX  # ... that misses item 7 by far
-    # the default: the posture first after impact, which about halves the error itself
-    _, v_a, fig_a, _ = prefer_fig10(given_plan, pc, pm, setup, d0)
+    # without the fit: the posture first after impact alone about halves the error
+    _, v_a, fig_a, _ = prefer_fig10(given_plan, pc, pm, setup, d0, fit=False)
     assert v_a is not None and not failures(v_a), failures(v_a)
-    assert fig_a < 0.6 * energy_tracking(d0), fig_a  # measured 8.2 against 14.8 %
-    params, verdicts, fig, runs = prefer_fig10(given_plan, pc, pm, setup, d0,
-                                               omegas=FIG10_OMEGAS)
+    assert FIG10_MAX < fig_a < 0.6 * energy_tracking(d0), fig_a  # measured 8.2 / 14.8 %
+    params, verdicts, fig, runs = prefer_fig10(given_plan, pc, pm, setup, d0)
     assert verdicts is not None and not failures(verdicts), failures(verdicts)
-    assert fig <= FIG10_MAX, fig  # item 7's bound
+    assert fig <= FIG10_MAX, fig  # item 7's bound (measured 3.2 %)
+    assert params["omega"] == given_plan["omega"]  # not by a faster omega's larger E_f*
     c1 = pc._replace(mode=1.0, **params)
     d1 = simulate_sampled(c1, pm, setup, h=1e-3, t_end=4.5)
     # the figure belongs to the plan returned (a rerun of it, bit for bit)
     assert energy_tracking(d1) == fig and not failures(judge(d1, c1, pm))
+    # the absolute error falls too (measured 66 -> 13 rad2/s2): E is nearer its target
+    assert _mean_abs_energy_error(d1) < 0.4 * _mean_abs_energy_error(d0)
+
+
+def test_fitted_finish_polynomial_recovers_a_known_shape():
+    # fit_finish_polynomial is a least-squares fit of (17) with b derived: on a
+    # follow-through whose E is exactly E_f* of known a, c it must return them (to
+    # round-off), whatever the finish level and theta_f
+    from fmu_src.control import polynomial, target_energy_post
+    from rigs.planner import fit_finish_polynomial
+    from rigs.results import DTYPE
+
+    pm = plant_params(variant="heavy")
+    for a0, c0, theta_f, omega in ((0.0, 1.7611, 4.1061, 5.18), (-23.0, -170.0, 4.1061, 8.0),
+                                   (3.0, 40.0, 3.5, 7.0)):
+        pc = controller_params(v_x=27.0, mode=1.0, a=a0, c=c0, theta_f=theta_f,
+                               omega=omega)
+        poly = polynomial(pc, pm)
+        t = np.arange(0.0, 0.8, 1e-3)
+        d = np.zeros(len(t), dtype=DTYPE)
+        d["time"] = t
+        d["theta"] = (t - 0.1005) * theta_f / 0.6  # impact at 0.1005 s, theta_f at 0.7 s
+        d["E"] = [target_energy_post(th, poly, theta_f)[0] if th >= 0 else 300.0
+                  for th in d["theta"]]
+        a, c = fit_finish_polynomial(d, pc, pm)
+        assert abs(a - a0) < 1e-6 * (1 + abs(a0)) and abs(c - c0) < 1e-6 * (1 + abs(c0)), \
+            (a, c, a0, c0)
+
+
+def test_fig10_preference_keeps_a_given_polynomial():
+    # a user who gives a, b, c (or abc_given) keeps them: the fit is off, the other
+    # preferences stay
+    from rigs.planner import plan_swing
+
+    pm, pc, setup = plant_params(variant="heavy"), controller_params(v_x=27.0), plant_setup()
+    p = plan_swing(pc, pm, setup, fit_polynomial=False)
+    assert "a" not in p.params and "c" not in p.params
+    assert p.passed
 
 
 def test_fig10_preference_leaves_a_plan_that_already_tracks():
