@@ -27,6 +27,7 @@ Python; a refusal or a non-finite output sends the read here, as before.
 
 import ctypes
 import math
+import struct
 
 from fmu_src import fmi_glue
 from fmu_src.control import ControlOutput, control_law, polynomial
@@ -38,6 +39,7 @@ _GEOMETRY = (MODEL_PREFIX + "l1", MODEL_PREFIX + "l2")
 _NAMES = tuple(s.name for s in CONTROLLER_OUTPUTS)
 _I_TAU1, _I_TAU2 = _NAMES.index("tau1"), _NAMES.index("tau2")
 _N_OUT = len(_NAMES)
+_PREV = struct.Struct("3d")  # the previous command (tau1, tau2, dt) handed to the shim
 #: control_law's result starts with the outputs in CONTROLLER_OUTPUTS order, so its first
 #: fields are the output tuple as they are (no mapping built per step)
 if ControlOutput._fields[:_N_OUT] != _NAMES:
@@ -88,6 +90,7 @@ class GolfrigController(fmi_glue.GlueSlave):
                 self._io_flags[fmi_glue.IO_LAW_N] = _N_OUT
         self._bound_law = self._bound_prev = self._bound_packed = None
         self._prev_arr = (ctypes.c_double * 3)()
+        self._direct_step = self._step_direct if self._io_law is not None else None
 
     def _law_args(self):
         """``(gains, model, polynomial)`` of the law until a parameter is set."""
@@ -130,6 +133,35 @@ class GolfrigController(fmi_glue.GlueSlave):
                 ptr[fmi_glue.IO_PREV] = ctypes.addressof(a)
             self._bound_prev = prev
         ptr[fmi_glue.IO_LAW] = self._law_fn
+
+    def _step_direct(self, current_time, step_size):
+        """The step when the shim computed the outputs from the inputs it stored (with the
+        law and the arguments bound here): take both from the I/O block and commit the
+        command, as :meth:`_step` after :meth:`~fmu_src.fmi_glue.GlueSlave._io_sync`
+        would, without going through the glue's general path. False, nothing changed,
+        in every other case (no such outputs, parameters changed since the law was bound)."""
+        flags = self._io_flags
+        law = self._bound_law
+        if not (flags[fmi_glue.IO_DIRTY] and flags[fmi_glue.IO_COMPUTED]) or law is None \
+                or self._cache.get("law") is not law:
+            return False
+        flags[fmi_glue.IO_DIRTY] = flags[fmi_glue.IO_COMPUTED] = 0
+        io = self._io
+        self._values.update(zip(self._io_names, self._io_unpack_in(io[3])))
+        out = self._io_unpack_out(io[4])  # the law's outputs for these inputs, as floats
+        prev = self._prev = (out[_I_TAU1], out[_I_TAU2], float(step_size))
+        self._last = out
+        self._fresh = False
+        self._n_steps += 1
+        self._time = current_time + step_size
+        self._out = self._out_error = None
+        flags[fmi_glue.IO_VALID] = 0
+        # the shim's next law evaluation takes this command as the previous one
+        _PREV.pack_into(self._prev_arr, 0, *prev)
+        if self._bound_prev is None:
+            io[5][fmi_glue.IO_PREV] = ctypes.addressof(self._prev_arr)
+        self._bound_prev = prev
+        return True
 
     def _initialize(self):
         self._prev = self._last = None

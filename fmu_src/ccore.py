@@ -37,7 +37,7 @@ from .kinematics import SingularPostureError
 from .params import CONTROLLER_TABLE, PLANT_SETUP_TABLE, PLANT_TABLE
 
 #: ABI version of native/golfrig_ccore.c this loader speaks.
-ABI = 2
+ABI = 3
 _MSG = 2048
 _EXC = {"SingularPostureError": SingularPostureError, "ModelError": ModelError,
         "ZeroDivisionError": ZeroDivisionError, "ValueError": ValueError,
@@ -130,6 +130,20 @@ def open_core(path=None, resources=None) -> tuple[CCore | None, str]:
 
 
 _D = ctypes.c_double
+
+
+class PlantDirect(ctypes.Structure):
+    """The argument of ``golfrig_ccore_plant_step_direct`` (``gc_plant_direct`` in
+    ``native/golfrig_ccore.c``): the plant FMU's step, its outputs and its physical-bound
+    check in one C call on the shim's I/O block (``plant_fmu/golfrig_plant.py``).
+    ``s[cur]``: the committed state (x[4], lag[2], applied tau1, tau2, saturated 0/1); the
+    call writes the new state to ``s[1 - cur]`` and the outputs to ``out`` (``out[5]``: the
+    head's v_y, the caller takes Python's hypot) and the caller commits by flipping ``cur``.
+    ``tau``, ``p``, ``out``: addresses of the inputs, the packed PlantParams, the outputs."""
+
+    _fields_ = [("s", (_D * 9) * 2), ("cur", ctypes.c_int32), ("reserved", ctypes.c_int32),
+                ("tau", ctypes.c_void_p), ("p", ctypes.c_void_p), ("h", _D), ("n", _D),
+                ("out", ctypes.c_void_p)]
 
 
 class CCore:

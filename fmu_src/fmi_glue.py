@@ -330,6 +330,11 @@ class GlueSlave(Fmi2Slave):
     USES_CCORE: bool = False
     SHARED_IO: bool = False
     PUBLISH_AFTER_STEP: bool = False
+    #: a subclass's direct step ``(current_time, step_size) -> bool`` on the shim's I/O
+    #: block, or None: tried first by :meth:`do_step` while initialized with no pending
+    #: rejection; True: the step is done and committed, False: nothing was changed and the
+    #: step goes the ordinary way (which raises or reports whatever made it decline)
+    _direct_step = None
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -617,6 +622,14 @@ class GlueSlave(Fmi2Slave):
     def _initialize(self) -> None:
         """Set up the state at ``exitInitializationMode`` (default: nothing)."""
 
+    def _pull_state(self) -> None:
+        """Subclass hook: bring ``STATE_ATTRS`` up to date where a direct step
+        (``_direct_step``) left the committed state elsewhere (default: nothing)."""
+
+    def _state_restored(self) -> None:
+        """Subclass hook: ``STATE_ATTRS`` were just set from a saved state (default:
+        nothing)."""
+
     # ----------------------------------------------------------------- logging, setters
     def _error(self, msg: str) -> None:
         if len(msg) > _MSG_MAX:  # a crafted state or input must not flood the host's log
@@ -731,6 +744,10 @@ class GlueSlave(Fmi2Slave):
         brought up to date at the end (:meth:`_io_after`; ``PUBLISH_AFTER_STEP``: with the
         new outputs).
         """
+        direct = self._direct_step
+        if direct is not None and self._initialized and not self._rejected \
+                and direct(current_time, step_size):
+            return True
         flags = self._io_flags
         if flags is None:
             return self._do_step(current_time, step_size)
@@ -985,6 +1002,7 @@ class GlueSlave(Fmi2Slave):
         """
         if self._io_flags is not None:
             self._io_sync()
+        self._pull_state()
         return {"model": self.modelName, "values": dict(self._values),
                 "rejected": dict(self._rejected), "initialized": self._initialized,
                 "time": self._time, "n_steps": self._n_steps,
@@ -1063,5 +1081,6 @@ class GlueSlave(Fmi2Slave):
         self._rejected, self._initialized, self._time, self._n_steps = flags
         for a, v in attrs.items():
             setattr(self, a, v)
+        self._state_restored()
         self._cache.clear()
         self._out = self._out_error = None

@@ -8,6 +8,7 @@
  * generated functions in the sampled reference's loop.
  */
 #include <stddef.h>
+#include <stdint.h>
 #include <math.h>
 #include <string.h>
 
@@ -21,7 +22,7 @@
 #define GC_EXPORT
 #endif
 
-#define GC_ABI 2
+#define GC_ABI 3
 
 static int gc_fail(const golfrig_err *e, char *type, char *msg, size_t cap) {
     if (!e->raised) return 0;
@@ -77,6 +78,80 @@ GC_EXPORT int golfrig_ccore_plant_step(const double x[4], const double lag[2], d
     out[6] = r.f2.f0;
     out[7] = r.f2.f1;
     out[8] = r.f2.f2 ? 1.0 : 0.0;
+    return 0;
+}
+
+/*
+ * The plant FMU's direct step (plant_fmu/golfrig_plant.py, GolfrigPlant._step_direct): one
+ * communication step, its outputs and the physical-bound check of the step in one call, for
+ * the Python side to commit or not.  One argument, so ctypes converts one pointer per call.
+ *
+ * s[cur] is the committed state (x[4], lag[2], the applied tau1, tau2 and saturated 0/1);
+ * tau[0..1] the torque commands (the shim's I/O block in[]: the inputs as the Python side
+ * holds them); p the PlantParams, h the step, n its substeps.  When the step, its outputs
+ * and the checks pass, the new state goes to s[1 - cur] and its outputs to out[0..9] (the
+ * block's out[], PLANT_OUTPUTS order: plant_outputs, then the applied torques and saturated
+ * 0/1), except that out[5] receives the head's v_y, not |v|: the caller takes the norm with
+ * Python's math.hypot (C's hypot differs by an ulp at times).  Returns 0 then; 1 with
+ * nothing written when the step or the outputs raised, the new state is beyond the physical
+ * bounds (dynamics.physical_bound_violation, and theta1 + theta2 finite as the plant checks)
+ * or an output is not finite: the caller then takes its Python path, which raises or
+ * reports exactly as before.  Only calls of generated functions, no equation.
+ */
+typedef struct {
+    double s[2][9];
+    int32_t cur, reserved;
+    const double *tau;
+    const double *p;
+    double h, n;
+    double *out;
+} gc_plant_direct;
+
+GC_EXPORT int golfrig_ccore_plant_step_direct(gc_plant_direct *d) {
+    golfrig_err e;
+    golfrig_PlantParams pp;
+    const double *s = d->s[d->cur & 1];
+    golfrig_Tdddd_ xs = {s[0], s[1], s[2], s[3]};
+    golfrig_Tdd_ ls = {s[4], s[5]};
+    double o[10];
+    e.raised = 0;
+    memcpy(&pp, d->p, sizeof pp);
+    golfrig_TTdddd_Tdd_Tddb__ r = golfrig_plant_step(xs, ls, d->tau[0], d->tau[1], &pp, d->h,
+                                                     d->n, &e);
+    if (e.raised) return 1;
+    golfrig_Tdddd_ x = r.f0;
+    if (!isfinite(x.f0 + x.f1)) return 1;
+    golfrig_Tddddddd_ y = golfrig_plant_outputs(x, &pp, &e);
+    if (e.raised) return 1;
+    golfrig_str why;
+    why.n = 0;
+    why.s[0] = '\0';
+    if (golfrig_physical_bound_violation(x, y.f4, &why, &e) || e.raised) return 1;
+    golfrig_Tdddd_ head = golfrig_club_head(x.f0, x.f1, x.f2, x.f3, &pp, &e);
+    if (e.raised) return 1;
+    o[0] = y.f0;
+    o[1] = y.f1;
+    o[2] = y.f2;
+    o[3] = y.f3;
+    o[4] = y.f4;
+    o[5] = head.f3; /* v_y: the caller's hypot(out[6], out[5]) is the output */
+    o[6] = y.f6;
+    o[7] = r.f2.f0;
+    o[8] = r.f2.f1;
+    o[9] = r.f2.f2 ? 1.0 : 0.0;
+    for (int i = 0; i < 10; i++)
+        if (!isfinite(o[i])) return 1;
+    double *ns = d->s[(d->cur & 1) ^ 1];
+    ns[0] = x.f0;
+    ns[1] = x.f1;
+    ns[2] = x.f2;
+    ns[3] = x.f3;
+    ns[4] = r.f1.f0;
+    ns[5] = r.f1.f1;
+    ns[6] = o[7];
+    ns[7] = o[8];
+    ns[8] = o[9];
+    memcpy(d->out, o, sizeof o);
     return 0;
 }
 

@@ -37,6 +37,7 @@ import ctypes
 import math
 
 from fmu_src import fmi_glue
+from fmu_src.ccore import PlantDirect
 from fmu_src.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation
 from fmu_src.integrate import plant_outputs, plant_step, substeps
 from fmu_src.kinematics import pseudo_length_sq
@@ -100,8 +101,81 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._buf_x = self._buf_lag = None   # the committed x and lag the buffer holds
         self._tau = (ctypes.c_double(), ctypes.c_double())
         self._step_args = self._step_plan = None
+        self._bind_direct(core)
+
+    def _bind_direct(self, core):
+        """The direct step on the shim's I/O block (:meth:`_step_direct`), with the core's
+        ``golfrig_ccore_plant_step_direct`` and this instance's shared I/O block; else
+        none (every step through :meth:`_step`)."""
+        if getattr(self, "_live", False):  # the committed state back from the old buffer
+            self._pull_state()
+        fn = (core.function("golfrig_ccore_plant_step_direct")
+              if core is not None and self._io is not None else None)
+        self._direct_fn = fn
+        self._direct = PlantDirect()
+        self._direct_ref = ctypes.byref(self._direct)
+        self._direct_p = None   # the packed parameters the direct step reads
+        self._direct_plan = None  # the step plan it was armed with (None: not armed)
+        self._live = False  # True: the committed state is in _direct.s[cur], not _x...
+        self._direct_step = self._step_direct if fn is not None else None
+        if fn is not None:
+            self._direct.tau = ctypes.addressof(self._io[3])
+            self._direct.out = ctypes.addressof(self._io[4])
+            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
+
+    def _arm_direct(self, plan):
+        """After a step committed here: the direct step may take the next one (the same
+        plan: step size and parameters), from the state just committed."""
+        if self._direct_fn is None or self._io_names != ("tau1", "tau2"):
+            return
+        d = self._direct
+        if self._direct_plan is not plan:
+            _, p, n = plan
+            self._direct_p = (ctypes.c_double * len(p))(*p)
+            d.p = ctypes.addressof(self._direct_p)
+            d.h, d.n = plan[0], n
+        t1, t2, sat = self._applied
+        d.s[d.cur][:] = (*self._x, *self._lag, t1, t2, 1.0 if sat else 0.0)
+        self._direct_plan = plan
+
+    def _step_direct(self, current_time, step_size):
+        """One step in one C call (issue 13): the core's step, outputs and bound check,
+        reading the commands from the shim's I/O block and writing the outputs there; the
+        new state is committed here by flipping the buffer the core reads next. Only
+        while armed (:meth:`_arm_direct`) with this step size's plan; False, nothing
+        changed, when not armed or when the core declines the step (raised, beyond the
+        physical bounds): the glue then takes :meth:`_step`, which raises or reports."""
+        plan = self._cache.get("step")
+        if plan is None or plan is not self._direct_plan or plan[0] != step_size \
+                or self._direct_fn(self._direct_ref):
+            return False
+        o = self._io_out
+        o[5] = math.hypot(o[6], o[5])  # Python's |v| from (vx, vy), as plant_outputs
+        self._direct.cur ^= 1  # commit
+        self._live = True
+        self._n_steps += 1
+        self._time = current_time + step_size
+        self._out = self._out_error = None
+        self._io_flags[fmi_glue.IO_VALID] = 1
+        return True
+
+    def _pull_state(self):
+        """``_x``, ``_lag``, ``_applied`` from the direct step's buffer, if it holds the
+        committed state (they are read only outside the per-step path)."""
+        if self._live:
+            d = self._direct
+            s = d.s[d.cur][:]
+            self._x, self._lag = (s[0], s[1], s[2], s[3]), (s[4], s[5])
+            self._applied = (s[6], s[7], s[8] != 0.0)
+            self._live = False
+
+    def _state_restored(self):
+        # set from a saved state: the direct step is armed again by the next step here
+        self._live = False
+        self._direct_plan = None
 
     def _initialize(self):
+        self._state_restored()
         p = self.params(PlantParams)
         x = tuple(getattr(self.params(PlantSetup), n) for n in _START)
         ell = math.sqrt(max(pseudo_length_sq(x[1], p), 0.0))
@@ -131,6 +205,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                 raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
                                  f"h_int_max; the limit is {MAX_SUBSTEPS}")
             plan = self._cache["step"] = (step_size, p, n)
+        self._pull_state()
         _, p, n = plan
         values = self._values
         fn = self._step_fn
@@ -181,6 +256,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._x, self._applied, self._lag = x, applied, lag
         self._buf_x, self._buf_lag = x, lag  # what the buffer holds after a direct step
         self._post = (x, p, out)  # the outputs of this state with these parameters
+        if self._direct_step is not None:
+            self._arm_direct(plan)
 
     def _check_state_attrs(self, attrs):
         x, applied = attrs["_x"], attrs["_applied"]
@@ -198,6 +275,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         return None
 
     def _compute_outputs(self):
+        self._pull_state()
         plan = self._cache.get("step")  # its parameter set is params(PlantParams) until a
         p = plan[1] if plan is not None else self.params(PlantParams)  # parameter is set
         x = self._x if self._x is not None else tuple(
