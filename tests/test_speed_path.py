@@ -231,3 +231,116 @@ def test_io_block_reads_the_law_of_the_inputs_just_set(built_fmus, plain_fmus, f
     a.setFMUstate(saved)
     assert a.getReal(u) == want  # the inputs set through the block are in the state
     a.freeFMUstate(saved)
+
+
+# ------------------------------------------------------------ the direct steps
+def _count_slow_path(fmus, monkeypatch, t_end=0.05):
+    """Per class, how often the general per-step path ran during a short swing: the
+    inputs taken from the shim's block by the glue (``_io_sync``) and the plant's outputs
+    published after a Python step (``_publish_quiet``)."""
+    from fmu_src import fmi_glue
+
+    calls: dict = {}
+    for name in ("_io_sync", "_publish_quiet"):
+        orig = getattr(fmi_glue.GlueSlave, name)
+
+        def counted(self, *args, _orig=orig, _name=name):
+            if self._initialized:
+                key = (type(self).__name__, _name)
+                calls[key] = calls.get(key, 0) + 1
+            return _orig(self, *args)
+
+        monkeypatch.setattr(fmi_glue.GlueSlave, name, counted)
+    sc = paper_scenario("planned", t_end=t_end)
+    pp, cp = fmu_parameters(sc)
+    r = cosimulate(fmus["plant"], fmus["controller"], t_end=t_end, plant_params=pp,
+                   controller_params=cp)
+    assert r.error is None, r.error
+    return calls, r
+
+
+def test_compiled_core_steps_take_the_direct_path(built_fmus, monkeypatch):
+    # issue 13: on the compiled core each step is one C call in the plant (step, outputs,
+    # bounds) and a commit from the block in the controller; only the plant's first step
+    # (which arms the direct one) goes the general way. The results cannot show a fall
+    # back to the general path (it computes the same), so count it
+    monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
+    calls, r = _count_slow_path(built_fmus, monkeypatch)
+    assert sum("maths: the compiled core" in ln for ln in r.log) == 2, r.log
+    assert calls == {("GolfrigPlant", "_io_sync"): 1, ("GolfrigPlant", "_publish_quiet"): 1}
+
+
+def _bounds_run(fmu_slave, path, n=40):
+    """Plant ``path`` started 0.6 rad before an extreme CCW stop at 100 rad/s, stepped at
+    1 ms until a step is refused: ``(refused step or None, status, outputs per step,
+    error messages)``."""
+    from fmpy.fmi1 import FMICallException
+
+    log = []
+    s, vr = fmu_slave(path, log)
+    start = {"ccw_b0": 10.0, "ccw_b1": -100.0, "sigma": 0.05 * np.pi / 180,
+             "theta2_0": 1.5, "dtheta2_0": 100.0}
+    s.setReal([vr[k] for k in start], list(start.values()))
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    y_ref = [vr[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head",
+                             "v_head_x", "tau1_applied", "tau2_applied")]
+    rows = [s.getReal(y_ref)]
+    for k in range(n):
+        s.setReal([vr["tau1"], vr["tau2"]], [1.0, 2.0])
+        try:
+            s.doStep(k * 1e-3, 1e-3)
+        except FMICallException as exc:
+            rows.append(s.getReal(y_ref))
+            return k, exc.status, rows, [m for st, m in log if st >= 3]
+        rows.append(s.getReal(y_ref))
+    return None, 0, rows, [m for st, m in log if st >= 3]
+
+
+def test_direct_step_beyond_the_bounds_is_refused_as_on_the_plain_build(
+        built_fmus, plain_fmus, fmu_slave, monkeypatch):
+    # the compiled step declines a step beyond the physical bounds once it runs the steps
+    # (armed by the first), and the general path refuses it with the plain build's message:
+    # the same step, the same outputs before and after it (not committed), bit for bit
+    monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
+    k, status, rows, errors = _bounds_run(fmu_slave, built_fmus["plant"])
+    k_plain, status_plain, rows_plain, errors_plain = _bounds_run(fmu_slave,
+                                                                  plain_fmus["plant"])
+    assert k is not None and k >= 2, k  # refused after direct steps, not at the first
+    assert (k, status, status_plain) == (k_plain, 3, 2)  # shim: Error, plain: Discard
+    assert rows == rows_plain and rows[-1] == rows[-2]  # the refused step left no trace
+    assert errors[0] == errors_plain[0] and "the step was not committed" in errors[0]
+
+
+def _plant_rows(fmu_slave, path, n=12, change_at=5):
+    """A plant stepped n times at 1 ms with a tunable parameter (m2) and the step size
+    changed at step ``change_at``, its outputs read after every step."""
+    s, vr = fmu_slave(path)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    y_ref = [vr[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head",
+                             "v_head_x", "tau1_applied", "tau2_applied")]
+    rows, t, h = [s.getReal(y_ref)], 0.0, 1e-3
+    for k in range(n):
+        if k == change_at:
+            s.setReal([vr["m2"]], [0.9])
+        if k == change_at + 3:
+            h = 2e-3
+        s.setReal([vr["tau1"], vr["tau2"]], [30.0 * np.sin(k), 5.0])
+        s.doStep(t, h)
+        t += h
+        rows.append(s.getReal(y_ref))
+    return rows
+
+
+def test_direct_step_follows_parameter_and_step_size_changes(built_fmus, plain_fmus,
+                                                             fmu_slave, monkeypatch):
+    # a parameter set or a new step size between steps re-arms the direct step with the
+    # new plan: every output after it equals the plain pythonfmu build's, bit for bit
+    monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
+    shimmed = _plant_rows(fmu_slave, built_fmus["plant"])
+    plain = _plant_rows(fmu_slave, plain_fmus["plant"])
+    assert shimmed == plain
+    assert shimmed[6] != shimmed[5]  # the swing moved (the comparison is not of constants)
