@@ -22,7 +22,10 @@ With the shim's I/O block (``SHARED_IO``) and the compiled core, the controller 
 shim the core's law and its packed arguments (parameter sets, polynomial, previous
 command; :meth:`GolfrigController._bind_io_law`): a read of the outputs after inputs the
 shim stored is then computed by the shim with that C function, without a call into
-Python; a refusal or a non-finite output sends the read here, as before.
+Python; a refusal or a non-finite output sends the read here, as before. The step after
+such a read commits the command straight from the block
+(:meth:`GolfrigController._step_direct`: the inputs, the outputs the shim computed, the new
+previous command handed back), without the glue's general path.
 """
 
 import ctypes
@@ -40,6 +43,7 @@ _NAMES = tuple(s.name for s in CONTROLLER_OUTPUTS)
 _I_TAU1, _I_TAU2 = _NAMES.index("tau1"), _NAMES.index("tau2")
 _N_OUT = len(_NAMES)
 _PREV = struct.Struct("3d")  # the previous command (tau1, tau2, dt) handed to the shim
+_DIRTY, _COMPUTED, _VALID = fmi_glue.IO_DIRTY, fmi_glue.IO_COMPUTED, fmi_glue.IO_VALID
 #: control_law's result starts with the outputs in CONTROLLER_OUTPUTS order, so its first
 #: fields are the output tuple as they are (no mapping built per step)
 if ControlOutput._fields[:_N_OUT] != _NAMES:
@@ -142,10 +146,10 @@ class GolfrigController(fmi_glue.GlueSlave):
         in every other case (no such outputs, parameters changed since the law was bound)."""
         flags = self._io_flags
         law = self._bound_law
-        if not (flags[fmi_glue.IO_DIRTY] and flags[fmi_glue.IO_COMPUTED]) or law is None \
+        if not (flags[_DIRTY] and flags[_COMPUTED]) or law is None \
                 or self._cache.get("law") is not law:
             return False
-        flags[fmi_glue.IO_DIRTY] = flags[fmi_glue.IO_COMPUTED] = 0
+        flags[_DIRTY] = flags[_COMPUTED] = 0
         io = self._io
         self._values.update(zip(self._io_names, self._io_unpack_in(io[3])))
         out = self._io_unpack_out(io[4])  # the law's outputs for these inputs, as floats
@@ -155,7 +159,7 @@ class GolfrigController(fmi_glue.GlueSlave):
         self._n_steps += 1
         self._time = current_time + step_size
         self._out = self._out_error = None
-        flags[fmi_glue.IO_VALID] = 0
+        flags[_VALID] = 0
         # the shim's next law evaluation takes this command as the previous one
         _PREV.pack_into(self._prev_arr, 0, *prev)
         if self._bound_prev is None:

@@ -17,7 +17,7 @@ controller FMUs (:mod:`fmu_src.fmi_glue`, ``USES_CCORE``) and the sampled refere
 Every method returns what the Python function returns, with the same types, and raises
 what it raises (the same exception class and message: ``SingularPostureError``,
 ``ModelError``, ``ZeroDivisionError``, ...), except ``plant_outputs``, whose ``v_head``
-may differ by an ulp (C's ``hypot``; the FMUs compute the outputs in Python). A
+may differ by an ulp (C's ``hypot``; the plant FMU takes the norm with Python's). A
 :class:`CCore` holds its own buffers and
 a one-entry memo of the last parameter tuples packed (namedtuples are immutable, so
 identity is enough): make one per FMU instance; nothing here is shared between instances.
@@ -249,6 +249,18 @@ class CCore:
                          self._cap):
             self._raise()
         return tuple(self._out[:7])
+
+    def stop_energies(self, th2, p, out) -> None:
+        """:func:`fmu_src.stops.stop_energy` of every value of ``th2`` into ``out`` (both
+        C-contiguous float64 buffers of one length, e.g. numpy arrays), in one call."""
+        n = len(th2)
+        if len(out) != n:
+            raise ValueError(f"{len(out)} outputs for {n} angles")
+        fn = self._lib.golfrig_ccore_stop_energy_n
+        fn.restype = ctypes.c_int
+        if fn((_D * n).from_buffer(th2), ctypes.c_long(n), self._pack(p, "plant"),
+              (_D * n).from_buffer(out), self._type, self._msg, self._cap):
+            self._raise()
 
     def polynomial(self, pc, pm):
         """:func:`fmu_src.control.polynomial`."""

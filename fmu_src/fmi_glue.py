@@ -84,7 +84,11 @@ current outputs from that block without calling into Python; with the compiled c
 the controller hands the shim its law (the core's C function and the packed arguments),
 so a read after new inputs is computed there too. What reaches Python per step is then
 the two doSteps (the compiled core) or the controller's read and the two doSteps (the
-Python maths). Every call that does reach Python first takes the inputs the shim stored
+Python maths). On the compiled core those doSteps are direct steps (a class's
+``_direct_step``, tried first by :meth:`GlueSlave.do_step`): the plant's is one C call on
+the block, the controller's commits what the shim computed; each declines, changing
+nothing, whenever the general path is needed. Every other call that reaches Python first
+takes the inputs the shim stored
 (:meth:`GlueSlave._io_sync`, with the outputs the shim computed from them) and leaves
 the block current (:meth:`GlueSlave._io_after`: outputs valid only while the cached ones
 are, the shim allowed only while initialized with no pending rejection). Anything else

@@ -169,6 +169,20 @@ GC_EXPORT int golfrig_ccore_plant_outputs(const double x[4], const double p[], d
     return 0;
 }
 
+/* fmu_src.stops.stop_energy of th2[0 .. n-1] into out[0 .. n-1] (the master's E_st column) */
+GC_EXPORT int golfrig_ccore_stop_energy_n(const double *th2, long n, const double p[],
+                                          double *out, char *type, char *msg, size_t cap) {
+    golfrig_err e;
+    golfrig_PlantParams pp;
+    e.raised = 0;
+    memcpy(&pp, p, sizeof pp);
+    for (long i = 0; i < n; i++) {
+        out[i] = golfrig_stop_energy(th2[i], &pp, &e);
+        if (gc_fail(&e, type, msg, cap)) return 1;
+    }
+    return 0;
+}
+
 /* fmu_src.control.polynomial */
 GC_EXPORT int golfrig_ccore_polynomial(const double pc[], const double pm[], double out[7],
                                        char *type, char *msg, size_t cap) {

@@ -11,13 +11,22 @@ Checks, logging and the FMU state are in :mod:`fmu_src.fmi_glue`. Built by
 The step runs compiled when the FMU ships the compiled core and it loads (issue 13:
 :mod:`fmu_src.ccore`, C generated from the same functions; one per instance, chosen at
 instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
-Python functions. Both give the same state bit for bit. The compiled step is the core's C
-function called on the instance's own buffer, which holds the state the last step wrote
-(no packing per step; 2.0 against 3.3 µs for the ``CCore`` method, measured). The outputs
-are computed in Python either way: that function (1.2 µs) is cheaper than a ctypes call
-into it (1.9-2.4 µs). With the shim's I/O block (``SHARED_IO``) the new outputs are
-published there at the end of each step (``PUBLISH_AFTER_STEP``), so the master's read of
-them does not reach Python.
+Python functions. Both give the same state bit for bit. With the shim's I/O block
+(``SHARED_IO``) and the compiled core a step is one C call (:meth:`GolfrigPlant._step_direct`,
+``golfrig_ccore_plant_step_direct``): the step, its outputs and the physical-bound check,
+the commands read from the block and the outputs written there (``v_head``'s norm is taken
+here with ``math.hypot``, as :func:`~fmu_src.integrate.plant_outputs` does: C's hypot
+differs by an ulp at times), the new state into the other half of a double buffer; the
+step is committed here by flipping the buffer, and the state attributes are filled from it
+when something outside the per-step path reads them (:meth:`GolfrigPlant._pull_state`: the
+FMU state, outputs computed here, the general step). The general step
+(:meth:`GolfrigPlant._step`) takes the first step (it arms the direct one), the first after
+a parameter, step-size or FMU-state change, and every step the core declines (it raised,
+or the state left the physical bounds): it raises or reports exactly as before. Without
+the block the compiled step is the core's C function called on the instance's own buffer
+(no packing per step) and the outputs are computed in Python (1.2 µs, cheaper than a ctypes
+call into them) and published to the block, if any, at the end of each step
+(``PUBLISH_AFTER_STEP``), so the master's read of them does not reach Python.
 
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
@@ -56,6 +65,7 @@ if tuple(s.name for s in PLANT_OUTPUTS) != _OUTPUT_ORDER:
 _STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 _STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
 MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (100 s at the default h_int_max)
+_VALID = fmi_glue.IO_VALID
 L_START_MIN = 1e-3  # [m] shortest pseudo link of a start posture (head 1 mm from the shoulder)
 
 
@@ -156,7 +166,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._n_steps += 1
         self._time = current_time + step_size
         self._out = self._out_error = None
-        self._io_flags[fmi_glue.IO_VALID] = 1
+        self._io_flags[_VALID] = 1
         return True
 
     def _pull_state(self):
@@ -205,7 +215,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                 raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
                                  f"h_int_max; the limit is {MAX_SUBSTEPS}")
             plan = self._cache["step"] = (step_size, p, n)
-        self._pull_state()
+        if self._live:
+            self._pull_state()
         _, p, n = plan
         values = self._values
         fn = self._step_fn
@@ -275,7 +286,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         return None
 
     def _compute_outputs(self):
-        self._pull_state()
+        if self._live:
+            self._pull_state()
         plan = self._cache.get("step")  # its parameter set is params(PlantParams) until a
         p = plan[1] if plan is not None else self.params(PlantParams)  # parameter is set
         x = self._x if self._x is not None else tuple(

@@ -335,6 +335,25 @@ class Slave:
         else:
             raise MasterError(f"cannot set {self.role}.{name} of type {t}")
 
+    def set_all(self, values) -> None:
+        """:meth:`set` of every ``name: value`` of ``values``, in that order; the FMI 2.0
+        Real ones in one setReal call (a parameter set of ~50 values: one call instead of
+        ~50, ~0.8 ms of a swing's setup). The FMU checks and reports each value as it
+        would one by one (a rejected value names its variable)."""
+        values = dict(values)
+        for name in values:
+            if name not in self.vars:
+                raise MasterError(f"{self.role} FMU has no variable '{name}'")
+        reals = {n: v for n, v in values.items() if self.vars[n].type == "Real"}
+        if self.fmi3 or len(reals) < 2:
+            reals = {}
+        if reals:
+            self.fmu.setReal([self.vars[n].valueReference for n in reals],
+                             [float(v) for v in reals.values()])
+        for name, value in values.items():
+            if name not in reals:
+                self.set(name, value)
+
     def getter(self, names):
         """A fast reader of ``names``: returns a callable giving a list of floats."""
         reals, ints, bools = [], [], []
@@ -676,7 +695,26 @@ class _FastTables:
             if m > 0:
                 a[:m] = Y[1:m + 1, j]
             data[col][:w] = a
-        data["E_st"][:w] = [stop_energy(v, pm) for v in Y[:w, 1].tolist()]
+        data["E_st"][:w] = _stop_energies(Y[:w, 1], pm)
+
+
+def _stop_energies(th2, pm) -> np.ndarray:
+    """:func:`fmu_src.stops.stop_energy` of every angle of ``th2``: in one call of the
+    compiled core (:func:`rigs.reference.compiled_core`: the same C as the FMUs' and the
+    planner's; 6001 rows 0.1 against ~2 ms of Python calls), else, with
+    ``GOLFRIG_CCORE=off`` or no core, the Python function (the same values bit for bit)."""
+    from .reference import compiled_core
+
+    core, _ = compiled_core()
+    if core is not None:
+        th2 = np.ascontiguousarray(th2, dtype=np.float64)
+        out = np.empty_like(th2)
+        try:
+            core.stop_energies(th2, pm, out)
+            return out
+        except Exception:  # noqa: BLE001 - the Python function raises or reports it
+            pass
+    return np.array([stop_energy(v, pm) for v in th2.tolist()], dtype=np.float64)
 
 
 def _last_error(log, role, exc) -> str:
@@ -779,11 +817,9 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
             hbuf = extra.view(np.float64).reshape(n_steps + 1, 1 + len(health))
         # parameters (role: who is blamed, and stopped, if a call fails)
         role = "controller"
-        for name, value in (controller_params or {}).items():
-            C.set(name, value)
+        C.set_all(controller_params or {})
         role = "plant"
-        for name, value in (plant_params or {}).items():
-            P.set(name, value)
+        P.set_all(plant_params or {})
         if mapping is not None:
             for name, value in mapping.parameters.items():
                 P.set(name, value)
