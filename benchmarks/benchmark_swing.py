@@ -34,7 +34,8 @@ only the time this one ran (the real-time factor a free core would give):
   control law (``fmu_src.control.control_law``) and the plant step
   (``fmu_src.integrate.plant_step`` + ``plant_outputs``); the same with the compiled core
   (``fmu_src/ccore.py``: ``control_values`` and ``plant_step`` through ctypes, the outputs
-  in Python as in the plant FMU), else "n/a" and why;
+  in Python; on the shim's I/O block the plant FMU's step is one C call with its outputs),
+  else "n/a" and why;
 * **FMU classes in-process**: the master's 8 calls per step as Python method calls on
   golfrig's two FMU classes in this process (the checks-once path without the shim's
   I/O block), no FMI library: what the FMUs' Python side costs when every call reaches
@@ -655,7 +656,7 @@ def main(argv=None) -> int:
     if core is not None:
         rows += [("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
                  ("  control law alone", "c_law"),
-                 ("  plant step alone (outputs in Python, as the FMU)", "c_plant")]
+                 ("  plant step alone (outputs in Python)", "c_plant")]
     for label, key in rows:
         x, c = m[key], mc[key]
         cpu = f"{us(c):8.1f} {a.t_end / c:8.1f}" if math.isfinite(c) else f"{'-':>8s} {'-':>8s}"
@@ -694,8 +695,8 @@ def main(argv=None) -> int:
         tc = "t_floor" if fk == "c_floor" else fk
         print(f"compiled core: whole call minus thin-path floor minus maths alone (ctypes) = "
               f"{us(m['cosim'] - m[tc] - m['c_both']):.1f} us/step (CPU time: "
-              f"{us(mc['cosim'] - mc[tc] - mc['c_both']):.1f}; the law runs in the shim, "
-              f"without ctypes)")
+              f"{us(mc['cosim'] - mc[tc] - mc['c_both']):.1f}; the law runs in the shim and "
+              f"the plant's step is one C call: neither pays these ctypes calls)")
     print(f"planner inner simulation (sampled reference, 2.5 s), Python: "
           f"{1e3 * m['ref']:.1f} ms (CPU {1e3 * mc['ref']:.1f} ms) = "
           f"{1e6 * m['ref'] / round(2.5 / a.h):.1f} us/step")
