@@ -44,6 +44,9 @@ _I_TAU1, _I_TAU2 = _NAMES.index("tau1"), _NAMES.index("tau2")
 _N_OUT = len(_NAMES)
 _PREV = struct.Struct("3d")  # the previous command (tau1, tau2, dt) handed to the shim
 _DIRTY, _COMPUTED, _VALID = fmi_glue.IO_DIRTY, fmi_glue.IO_COMPUTED, fmi_glue.IO_VALID
+#: the direct step stores the block's inputs by name: they are these four Reals, in order
+_DIRECT = (_INPUTS == ("theta1", "theta2", "dtheta1", "dtheta2")
+           and all(s.type == "Real" for s in CONTROLLER_INPUTS))
 #: control_law's result starts with the outputs in CONTROLLER_OUTPUTS order, so its first
 #: fields are the output tuple as they are (no mapping built per step)
 if ControlOutput._fields[:_N_OUT] != _NAMES:
@@ -94,7 +97,7 @@ class GolfrigController(fmi_glue.GlueSlave):
                 self._io_flags[fmi_glue.IO_LAW_N] = _N_OUT
         self._bound_law = self._bound_prev = self._bound_packed = None
         self._prev_arr = (ctypes.c_double * 3)()
-        self._direct_step = self._step_direct if self._io_law is not None else None
+        self._direct_step = self._step_direct if self._io_law is not None and _DIRECT else None
 
     def _law_args(self):
         """``(gains, model, polynomial)`` of the law until a parameter is set."""
@@ -151,7 +154,8 @@ class GolfrigController(fmi_glue.GlueSlave):
             return False
         flags[_DIRTY] = flags[_COMPUTED] = 0
         io = self._io
-        self._values.update(zip(self._io_names, self._io_unpack_in(io[3])))
+        v = self._values  # the block's inputs are _INPUTS in order (all Real: _DIRECT)
+        v["theta1"], v["theta2"], v["dtheta1"], v["dtheta2"] = self._io_unpack_in(io[3])
         out = self._io_unpack_out(io[4])  # the law's outputs for these inputs, as floats
         prev = self._prev = (out[_I_TAU1], out[_I_TAU2], float(step_size))
         self._last = out

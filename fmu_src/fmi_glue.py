@@ -587,7 +587,8 @@ class GlueSlave(Fmi2Slave):
         flags = self._io_flags
         if flags is not None and flags[IO_DIRTY]:
             flags[IO_DIRTY] = 0
-            self._values.update(zip(self._io_names, self._io_unpack_in(self._io[3])))
+            # any(map(setitem)): a third of dict.update(zip(...))'s time for a few items
+            any(map(self._values.__setitem__, self._io_names, self._io_unpack_in(self._io[3])))
             self._fresh = True
             if self.OUTPUTS_DEPEND_ON_INPUTS:
                 if flags[IO_COMPUTED]:  # the shim computed them from these inputs
@@ -971,7 +972,7 @@ class GlueSlave(Fmi2Slave):
                 if names is not None:
                     self._last_set_real = (list(vrs), names)
             if names is not None and len(names) == len(values):
-                self._values.update(zip(names, values))
+                any(map(self._values.__setitem__, names, values))  # see _io_sync
                 self._fresh = True
                 if self.OUTPUTS_DEPEND_ON_INPUTS:
                     self._out = None
