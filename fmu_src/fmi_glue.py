@@ -337,7 +337,9 @@ class GlueSlave(Fmi2Slave):
     #: a subclass's direct step ``(current_time, step_size) -> bool`` on the shim's I/O
     #: block, or None: tried first by :meth:`do_step` while initialized with no pending
     #: rejection; True: the step is done and committed, False: nothing was changed and the
-    #: step goes the ordinary way (which raises or reports whatever made it decline)
+    #: step goes the ordinary way (which raises or reports whatever made it decline). A
+    #: direct step may leave the block's outputs valid (written there by the core) with the
+    #: cached ones stale: a read here computes the same values again
     _direct_step = None
 
     def __init__(self, **kwargs):
