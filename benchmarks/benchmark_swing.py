@@ -693,10 +693,12 @@ def main(argv=None) -> int:
           f"maths, the shim's C side, the master")
     if core is not None:
         tc = "t_floor" if fk == "c_floor" else fk
-        print(f"compiled core: whole call minus thin-path floor minus maths alone (ctypes) = "
-              f"{us(m['cosim'] - m[tc] - m['c_both']):.1f} us/step (CPU time: "
-              f"{us(mc['cosim'] - mc[tc] - mc['c_both']):.1f}; the law runs in the shim and "
-              f"the plant's step is one C call: neither pays these ctypes calls)")
+        print(f"compiled core: whole call minus thin-path floor = "
+              f"{us(m['cosim'] - m[tc]):.1f} us/step (CPU time: "
+              f"{us(mc['cosim'] - mc[tc]):.1f}): the compiled maths (the law called by the "
+              f"shim, the plant's step, outputs and bounds in one C call), the two direct "
+              f"steps' Python, the shim's C side, the master, setup; the maths alone "
+              f"through ctypes take {us(m['c_both']):.1f}, calls the FMUs no longer make")
     print(f"planner inner simulation (sampled reference, 2.5 s), Python: "
           f"{1e3 * m['ref']:.1f} ms (CPU {1e3 * mc['ref']:.1f} ms) = "
           f"{1e6 * m['ref'] / round(2.5 / a.h):.1f} us/step")
