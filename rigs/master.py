@@ -336,10 +336,11 @@ class Slave:
             raise MasterError(f"cannot set {self.role}.{name} of type {t}")
 
     def set_all(self, values) -> None:
-        """:meth:`set` of every ``name: value`` of ``values``, in that order; the FMI 2.0
-        Real ones in one setReal call (a parameter set of ~50 values: one call instead of
-        ~50, ~0.8 ms of a swing's setup). The FMU checks and reports each value as it
-        would one by one (a rejected value names its variable)."""
+        """:meth:`set` of every ``name: value`` of ``values``: on FMI 2.0 the Real ones
+        first, in one setReal call in their order (a parameter set of ~50 values: one call
+        instead of ~50, ~0.8 ms of a swing's setup), then the others one by one. The FMU
+        checks and reports each value as it would one by one (a rejected value names its
+        variable); an unknown name fails before anything is set."""
         values = dict(values)
         for name in values:
             if name not in self.vars:
