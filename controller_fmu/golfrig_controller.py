@@ -22,11 +22,15 @@ With the shim's I/O block (``SHARED_IO``) and the compiled core, the controller 
 shim the core's law and its packed arguments (parameter sets, polynomial, previous
 command; :meth:`GolfrigController._bind_io_law`): a read of the outputs after inputs the
 shim stored is then computed by the shim with that C function, without a call into
-Python; a refusal or a non-finite output sends the read here, as before.
+Python; a refusal or a non-finite output sends the read here, as before. The step after
+such a read commits the command straight from the block
+(:meth:`GolfrigController._step_direct`: the inputs, the outputs the shim computed, the new
+previous command handed back), without the glue's general path.
 """
 
 import ctypes
 import math
+import struct
 
 from fmu_src import fmi_glue
 from fmu_src.control import ControlOutput, control_law, polynomial
@@ -38,6 +42,11 @@ _GEOMETRY = (MODEL_PREFIX + "l1", MODEL_PREFIX + "l2")
 _NAMES = tuple(s.name for s in CONTROLLER_OUTPUTS)
 _I_TAU1, _I_TAU2 = _NAMES.index("tau1"), _NAMES.index("tau2")
 _N_OUT = len(_NAMES)
+_PREV = struct.Struct("3d")  # the previous command (tau1, tau2, dt) handed to the shim
+_DIRTY, _COMPUTED, _VALID = fmi_glue.IO_DIRTY, fmi_glue.IO_COMPUTED, fmi_glue.IO_VALID
+#: the direct step stores the block's inputs by name: they are these four Reals, in order
+_DIRECT = (_INPUTS == ("theta1", "theta2", "dtheta1", "dtheta2")
+           and all(s.type == "Real" for s in CONTROLLER_INPUTS))
 #: control_law's result starts with the outputs in CONTROLLER_OUTPUTS order, so its first
 #: fields are the output tuple as they are (no mapping built per step)
 if ControlOutput._fields[:_N_OUT] != _NAMES:
@@ -88,6 +97,7 @@ class GolfrigController(fmi_glue.GlueSlave):
                 self._io_flags[fmi_glue.IO_LAW_N] = _N_OUT
         self._bound_law = self._bound_prev = self._bound_packed = None
         self._prev_arr = (ctypes.c_double * 3)()
+        self._direct_step = self._step_direct if self._io_law is not None and _DIRECT else None
 
     def _law_args(self):
         """``(gains, model, polynomial)`` of the law until a parameter is set."""
@@ -130,6 +140,36 @@ class GolfrigController(fmi_glue.GlueSlave):
                 ptr[fmi_glue.IO_PREV] = ctypes.addressof(a)
             self._bound_prev = prev
         ptr[fmi_glue.IO_LAW] = self._law_fn
+
+    def _step_direct(self, current_time, step_size):
+        """The step when the shim computed the outputs from the inputs it stored (with the
+        law and the arguments bound here): take both from the I/O block and commit the
+        command, as :meth:`_step` after :meth:`~fmu_src.fmi_glue.GlueSlave._io_sync`
+        would, without going through the glue's general path. False, nothing changed,
+        in every other case (no such outputs, parameters changed since the law was bound)."""
+        flags = self._io_flags
+        law = self._bound_law
+        if not (flags[_DIRTY] and flags[_COMPUTED]) or law is None \
+                or self._cache.get("law") is not law:
+            return False
+        flags[_DIRTY] = flags[_COMPUTED] = 0
+        io = self._io
+        v = self._values  # the block's inputs are _INPUTS in order (all Real: _DIRECT)
+        v["theta1"], v["theta2"], v["dtheta1"], v["dtheta2"] = self._io_unpack_in(io[3])
+        out = self._io_unpack_out(io[4])  # the law's outputs for these inputs, as floats
+        prev = self._prev = (out[_I_TAU1], out[_I_TAU2], float(step_size))
+        self._last = out
+        self._fresh = False
+        self._n_steps += 1
+        self._time = current_time + step_size
+        self._out = self._out_error = None
+        flags[_VALID] = 0
+        # the shim's next law evaluation takes this command as the previous one
+        _PREV.pack_into(self._prev_arr, 0, *prev)
+        if self._bound_prev is None:
+            io[5][fmi_glue.IO_PREV] = ctypes.addressof(self._prev_arr)
+        self._bound_prev = prev
+        return True
 
     def _initialize(self):
         self._prev = self._last = None

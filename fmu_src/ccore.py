@@ -17,7 +17,7 @@ controller FMUs (:mod:`fmu_src.fmi_glue`, ``USES_CCORE``) and the sampled refere
 Every method returns what the Python function returns, with the same types, and raises
 what it raises (the same exception class and message: ``SingularPostureError``,
 ``ModelError``, ``ZeroDivisionError``, ...), except ``plant_outputs``, whose ``v_head``
-may differ by an ulp (C's ``hypot``; the FMUs compute the outputs in Python). A
+may differ by an ulp (C's ``hypot``; the plant FMU takes the norm with Python's). A
 :class:`CCore` holds its own buffers and
 a one-entry memo of the last parameter tuples packed (namedtuples are immutable, so
 identity is enough): make one per FMU instance; nothing here is shared between instances.
@@ -37,7 +37,7 @@ from .kinematics import SingularPostureError
 from .params import CONTROLLER_TABLE, PLANT_SETUP_TABLE, PLANT_TABLE
 
 #: ABI version of native/golfrig_ccore.c this loader speaks.
-ABI = 2
+ABI = 3
 _MSG = 2048
 _EXC = {"SingularPostureError": SingularPostureError, "ModelError": ModelError,
         "ZeroDivisionError": ZeroDivisionError, "ValueError": ValueError,
@@ -130,6 +130,20 @@ def open_core(path=None, resources=None) -> tuple[CCore | None, str]:
 
 
 _D = ctypes.c_double
+
+
+class PlantDirect(ctypes.Structure):
+    """The argument of ``golfrig_ccore_plant_step_direct`` (``gc_plant_direct`` in
+    ``native/golfrig_ccore.c``): the plant FMU's step, its outputs and its physical-bound
+    check in one C call on the shim's I/O block (``plant_fmu/golfrig_plant.py``).
+    ``s[cur]``: the committed state (x[4], lag[2], applied tau1, tau2, saturated 0/1); the
+    call writes the new state to ``s[1 - cur]`` and the outputs to ``out`` (``out[5]``: the
+    head's v_y, the caller takes Python's hypot) and the caller commits by flipping ``cur``.
+    ``tau``, ``p``, ``out``: addresses of the inputs, the packed PlantParams, the outputs."""
+
+    _fields_ = [("s", (_D * 9) * 2), ("cur", ctypes.c_int32), ("reserved", ctypes.c_int32),
+                ("tau", ctypes.c_void_p), ("p", ctypes.c_void_p), ("h", _D), ("n", _D),
+                ("out", ctypes.c_void_p)]
 
 
 class CCore:
@@ -235,6 +249,18 @@ class CCore:
                          self._cap):
             self._raise()
         return tuple(self._out[:7])
+
+    def stop_energies(self, th2, p, out) -> None:
+        """:func:`fmu_src.stops.stop_energy` of every value of ``th2`` into ``out`` (both
+        C-contiguous float64 buffers of one length, e.g. numpy arrays), in one call."""
+        n = len(th2)
+        if len(out) != n:
+            raise ValueError(f"{len(out)} outputs for {n} angles")
+        fn = self._lib.golfrig_ccore_stop_energy_n
+        fn.restype = ctypes.c_int
+        if fn((_D * n).from_buffer(th2), ctypes.c_long(n), self._pack(p, "plant"),
+              (_D * n).from_buffer(out), self._type, self._msg, self._cap):
+            self._raise()
 
     def polynomial(self, pc, pm):
         """:func:`fmu_src.control.polynomial`."""

@@ -84,7 +84,11 @@ current outputs from that block without calling into Python; with the compiled c
 the controller hands the shim its law (the core's C function and the packed arguments),
 so a read after new inputs is computed there too. What reaches Python per step is then
 the two doSteps (the compiled core) or the controller's read and the two doSteps (the
-Python maths). Every call that does reach Python first takes the inputs the shim stored
+Python maths). On the compiled core those doSteps are direct steps (a class's
+``_direct_step``, tried first by :meth:`GlueSlave.do_step`): the plant's is one C call on
+the block, the controller's commits what the shim computed; each declines, changing
+nothing, whenever the general path is needed. Every other call that reaches Python first
+takes the inputs the shim stored
 (:meth:`GlueSlave._io_sync`, with the outputs the shim computed from them) and leaves
 the block current (:meth:`GlueSlave._io_after`: outputs valid only while the cached ones
 are, the shim allowed only while initialized with no pending rejection). Anything else
@@ -330,6 +334,13 @@ class GlueSlave(Fmi2Slave):
     USES_CCORE: bool = False
     SHARED_IO: bool = False
     PUBLISH_AFTER_STEP: bool = False
+    #: a subclass's direct step ``(current_time, step_size) -> bool`` on the shim's I/O
+    #: block, or None: tried first by :meth:`do_step` while initialized with no pending
+    #: rejection; True: the step is done and committed, False: nothing was changed and the
+    #: step goes the ordinary way (which raises or reports whatever made it decline). A
+    #: direct step may leave the block's outputs valid (written there by the core) with the
+    #: cached ones stale: a read here computes the same values again
+    _direct_step = None
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -578,7 +589,8 @@ class GlueSlave(Fmi2Slave):
         flags = self._io_flags
         if flags is not None and flags[IO_DIRTY]:
             flags[IO_DIRTY] = 0
-            self._values.update(zip(self._io_names, self._io_unpack_in(self._io[3])))
+            # any(map(setitem)): a third of dict.update(zip(...))'s time for a few items
+            any(map(self._values.__setitem__, self._io_names, self._io_unpack_in(self._io[3])))
             self._fresh = True
             if self.OUTPUTS_DEPEND_ON_INPUTS:
                 if flags[IO_COMPUTED]:  # the shim computed them from these inputs
@@ -616,6 +628,14 @@ class GlueSlave(Fmi2Slave):
 
     def _initialize(self) -> None:
         """Set up the state at ``exitInitializationMode`` (default: nothing)."""
+
+    def _pull_state(self) -> None:
+        """Subclass hook: bring ``STATE_ATTRS`` up to date where a direct step
+        (``_direct_step``) left the committed state elsewhere (default: nothing)."""
+
+    def _state_restored(self) -> None:
+        """Subclass hook: ``STATE_ATTRS`` were just set from a saved state (default:
+        nothing)."""
 
     # ----------------------------------------------------------------- logging, setters
     def _error(self, msg: str) -> None:
@@ -731,6 +751,10 @@ class GlueSlave(Fmi2Slave):
         brought up to date at the end (:meth:`_io_after`; ``PUBLISH_AFTER_STEP``: with the
         new outputs).
         """
+        direct = self._direct_step
+        if direct is not None and self._initialized and not self._rejected \
+                and direct(current_time, step_size):
+            return True
         flags = self._io_flags
         if flags is None:
             return self._do_step(current_time, step_size)
@@ -950,7 +974,7 @@ class GlueSlave(Fmi2Slave):
                 if names is not None:
                     self._last_set_real = (list(vrs), names)
             if names is not None and len(names) == len(values):
-                self._values.update(zip(names, values))
+                any(map(self._values.__setitem__, names, values))  # see _io_sync
                 self._fresh = True
                 if self.OUTPUTS_DEPEND_ON_INPUTS:
                     self._out = None
@@ -985,6 +1009,7 @@ class GlueSlave(Fmi2Slave):
         """
         if self._io_flags is not None:
             self._io_sync()
+        self._pull_state()
         return {"model": self.modelName, "values": dict(self._values),
                 "rejected": dict(self._rejected), "initialized": self._initialized,
                 "time": self._time, "n_steps": self._n_steps,
@@ -1063,5 +1088,6 @@ class GlueSlave(Fmi2Slave):
         self._rejected, self._initialized, self._time, self._n_steps = flags
         for a, v in attrs.items():
             setattr(self, a, v)
+        self._state_restored()
         self._cache.clear()
         self._out = self._out_error = None

@@ -11,13 +11,22 @@ Checks, logging and the FMU state are in :mod:`fmu_src.fmi_glue`. Built by
 The step runs compiled when the FMU ships the compiled core and it loads (issue 13:
 :mod:`fmu_src.ccore`, C generated from the same functions; one per instance, chosen at
 instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
-Python functions. Both give the same state bit for bit. The compiled step is the core's C
-function called on the instance's own buffer, which holds the state the last step wrote
-(no packing per step; 2.0 against 3.3 µs for the ``CCore`` method, measured). The outputs
-are computed in Python either way: that function (1.2 µs) is cheaper than a ctypes call
-into it (1.9-2.4 µs). With the shim's I/O block (``SHARED_IO``) the new outputs are
-published there at the end of each step (``PUBLISH_AFTER_STEP``), so the master's read of
-them does not reach Python.
+Python functions. Both give the same state bit for bit. With the shim's I/O block
+(``SHARED_IO``) and the compiled core a step is one C call (:meth:`GolfrigPlant._step_direct`,
+``golfrig_ccore_plant_step_direct``): the step, its outputs and the physical-bound check,
+the commands read from the block and the outputs written there (``v_head``'s norm is taken
+here with ``math.hypot``, as :func:`~fmu_src.integrate.plant_outputs` does: C's hypot
+differs by an ulp at times), the new state into the other half of a double buffer; the
+step is committed here by flipping the buffer, and the state attributes are filled from it
+when something outside the per-step path reads them (:meth:`GolfrigPlant._pull_state`: the
+FMU state, outputs computed here, the general step). The general step
+(:meth:`GolfrigPlant._step`) takes the first step (it arms the direct one), the first after
+a parameter, step-size or FMU-state change, and every step the core declines (it raised,
+or the state left the physical bounds): it raises or reports exactly as before. Without
+the block the compiled step is the core's C function called on the instance's own buffer
+(no packing per step) and the outputs are computed in Python (1.2 µs, cheaper than a ctypes
+call into them) and published to the block, if any, at the end of each step
+(``PUBLISH_AFTER_STEP``), so the master's read of them does not reach Python.
 
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
@@ -37,6 +46,7 @@ import ctypes
 import math
 
 from fmu_src import fmi_glue
+from fmu_src.ccore import PlantDirect
 from fmu_src.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation
 from fmu_src.integrate import plant_outputs, plant_step, substeps
 from fmu_src.kinematics import pseudo_length_sq
@@ -55,6 +65,7 @@ if tuple(s.name for s in PLANT_OUTPUTS) != _OUTPUT_ORDER:
 _STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 _STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
 MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (100 s at the default h_int_max)
+_VALID = fmi_glue.IO_VALID
 L_START_MIN = 1e-3  # [m] shortest pseudo link of a start posture (head 1 mm from the shoulder)
 
 
@@ -100,8 +111,81 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._buf_x = self._buf_lag = None   # the committed x and lag the buffer holds
         self._tau = (ctypes.c_double(), ctypes.c_double())
         self._step_args = self._step_plan = None
+        self._bind_direct(core)
+
+    def _bind_direct(self, core):
+        """The direct step on the shim's I/O block (:meth:`_step_direct`), with the core's
+        ``golfrig_ccore_plant_step_direct`` and this instance's shared I/O block; else
+        none (every step through :meth:`_step`)."""
+        if getattr(self, "_live", False):  # the committed state back from the old buffer
+            self._pull_state()
+        fn = (core.function("golfrig_ccore_plant_step_direct")
+              if core is not None and self._io is not None else None)
+        self._direct_fn = fn
+        self._direct = PlantDirect()
+        self._direct_ref = ctypes.byref(self._direct)
+        self._direct_p = None   # the packed parameters the direct step reads
+        self._direct_plan = None  # the step plan it was armed with (None: not armed)
+        self._live = False  # True: the committed state is in _direct.s[cur], not _x...
+        self._direct_step = self._step_direct if fn is not None else None
+        if fn is not None:
+            self._direct.tau = ctypes.addressof(self._io[3])
+            self._direct.out = ctypes.addressof(self._io[4])
+            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
+
+    def _arm_direct(self, plan):
+        """After a step committed here: the direct step may take the next one (the same
+        plan: step size and parameters), from the state just committed."""
+        if self._direct_fn is None or self._io_names != ("tau1", "tau2"):
+            return
+        d = self._direct
+        if self._direct_plan is not plan:
+            _, p, n = plan
+            self._direct_p = (ctypes.c_double * len(p))(*p)
+            d.p = ctypes.addressof(self._direct_p)
+            d.h, d.n = plan[0], n
+        t1, t2, sat = self._applied
+        d.s[d.cur][:] = (*self._x, *self._lag, t1, t2, 1.0 if sat else 0.0)
+        self._direct_plan = plan
+
+    def _step_direct(self, current_time, step_size):
+        """One step in one C call (issue 13): the core's step, outputs and bound check,
+        reading the commands from the shim's I/O block and writing the outputs there; the
+        new state is committed here by flipping the buffer the core reads next. Only
+        while armed (:meth:`_arm_direct`) with this step size's plan; False, nothing
+        changed, when not armed or when the core declines the step (raised, beyond the
+        physical bounds): the glue then takes :meth:`_step`, which raises or reports."""
+        plan = self._cache.get("step")
+        if plan is None or plan is not self._direct_plan or plan[0] != step_size \
+                or self._direct_fn(self._direct_ref):
+            return False
+        o = self._io_out
+        o[5] = math.hypot(o[6], o[5])  # Python's |v| from (vx, vy), as plant_outputs
+        self._direct.cur ^= 1  # commit
+        self._live = True
+        self._n_steps += 1
+        self._time = current_time + step_size
+        self._out = self._out_error = None
+        self._io_flags[_VALID] = 1
+        return True
+
+    def _pull_state(self):
+        """``_x``, ``_lag``, ``_applied`` from the direct step's buffer, if it holds the
+        committed state (they are read only outside the per-step path)."""
+        if self._live:
+            d = self._direct
+            s = d.s[d.cur][:]
+            self._x, self._lag = (s[0], s[1], s[2], s[3]), (s[4], s[5])
+            self._applied = (s[6], s[7], s[8] != 0.0)
+            self._live = False
+
+    def _state_restored(self):
+        # set from a saved state: the direct step is armed again by the next step here
+        self._live = False
+        self._direct_plan = None
 
     def _initialize(self):
+        self._state_restored()
         p = self.params(PlantParams)
         x = tuple(getattr(self.params(PlantSetup), n) for n in _START)
         ell = math.sqrt(max(pseudo_length_sq(x[1], p), 0.0))
@@ -131,6 +215,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                 raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
                                  f"h_int_max; the limit is {MAX_SUBSTEPS}")
             plan = self._cache["step"] = (step_size, p, n)
+        if self._live:
+            self._pull_state()
         _, p, n = plan
         values = self._values
         fn = self._step_fn
@@ -181,6 +267,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._x, self._applied, self._lag = x, applied, lag
         self._buf_x, self._buf_lag = x, lag  # what the buffer holds after a direct step
         self._post = (x, p, out)  # the outputs of this state with these parameters
+        if self._direct_step is not None:
+            self._arm_direct(plan)
 
     def _check_state_attrs(self, attrs):
         x, applied = attrs["_x"], attrs["_applied"]
@@ -198,6 +286,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         return None
 
     def _compute_outputs(self):
+        if self._live:
+            self._pull_state()
         plan = self._cache.get("step")  # its parameter set is params(PlantParams) until a
         p = plan[1] if plan is not None else self.params(PlantParams)  # parameter is set
         x = self._x if self._x is not None else tuple(
