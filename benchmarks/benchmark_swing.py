@@ -327,16 +327,27 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
     FMI: the control law alone, the plant step alone (``plant_step`` + ``plant_outputs``)
     and both; ``core``: a :class:`fmu_src.ccore.CCore` whose ``control_values`` and
     ``plant_step`` replace the Python ones (the outputs stay Python, as in the plant
-    FMU), else fmu_src's Python."""
-    from fmu_src import control, integrate
+    FMU); ``"generated"``: the flat functions :mod:`fmu_src.pyfast` generates from them
+    for these parameters, what the FMUs run on the Python path (generated before the
+    timing; the outputs readable, as in the plant FMU); else fmu_src's readable Python."""
+    from fmu_src import control, integrate, pyfast
 
-    law = core.control_values if core is not None else control.control_law
-    step = core.plant_step if core is not None else integrate.plant_step
-    outputs = integrate.plant_outputs
     pc, pm, st = sc.pc, sc.pm, sc.setup
-    poly = (core or control).polynomial(pc, sc.model)
     m = integrate.substeps(h, st.h_int_max)
     x0 = (st.theta1_0, st.theta2_0, st.dtheta1_0, st.dtheta2_0)
+    outputs = integrate.plant_outputs
+    if core == "generated":
+        fast = pyfast.Maths()
+        poly = control.polynomial(pc, sc.model)
+        fast.control_values(*x0, pc, sc.model, poly, None)  # generated here, then bound
+        fast.plant_step(x0, (0.0, 0.0), 0.0, 0.0, pm, h, m)
+        law, step = fast.control_values, fast.plant_step
+        if fast.failures or fast.generated != 2:
+            raise SystemExit(f"fmu_src.pyfast did not generate: {fast.failures}")
+    else:
+        law = core.control_values if core is not None else control.control_law
+        step = core.plant_step if core is not None else integrate.plant_step
+        poly = (core or control).polynomial(pc, sc.model)
 
     def swing(law_on=True, plant=True):
         x, lag = x0, (0.0, 0.0)
@@ -568,7 +579,7 @@ def main(argv=None) -> int:
     base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
     w = {k: [] for k in ("cosim", "loop", "setup", "p_cosim", "p_loop", "p_setup", "base",
                          "raw", "c_floor", "t_floor", "tp_floor", "bound", "public", "both",
-                         "law", "plant",
+                         "law", "plant", "g_both", "g_law", "g_plant",
                          "c_both", "c_law", "c_plant", "ref", "c_ref", "classes", "c_classes")}
     diffs, core_diffs = [], []
     want = {"compiled": "maths: the compiled core", "python": "maths: the Python maths"}
@@ -616,6 +627,8 @@ def main(argv=None) -> int:
         c.close()
         for k, v in maths_alone(sc, n, a.h).items():
             w[k].append(v)
+        for k, v in maths_alone(sc, n, a.h, "generated").items():
+            w["g_" + k].append(v)
         w["ref"].append(reference_run(sc))
         w["classes"].append(classes_in_process(sc, n, a.h))
         if core is not None:
@@ -651,7 +664,10 @@ def main(argv=None) -> int:
         rows.append(("FMU classes in-process, 8 calls, no FMI: glue + compiled", "c_classes"))
     rows += [("maths alone, Python: control law + plant step", "both"),
              ("  control law alone", "law"),
-             ("  plant step alone (plant_step + plant_outputs)", "plant")]
+             ("  plant step alone (plant_step + plant_outputs)", "plant"),
+             ("maths alone, generated Python (fmu_src.pyfast): law + plant", "g_both"),
+             ("  control law alone", "g_law"),
+             ("  plant step alone (outputs readable, as the FMU)", "g_plant")]
     if core is not None:
         rows += [("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
                  ("  control law alone", "c_law"),
@@ -686,10 +702,12 @@ def main(argv=None) -> int:
           f"{m['loop'] / m['p_loop']:.2f}; largest table difference over the rounds: "
           f"{max(core_diffs):.3g}")
     tp = "tp_floor" if fk == "c_floor" else fk  # the calls that still reach Python
-    print(f"Python maths: whole call minus thin-path floor minus maths alone = "
-          f"{us(m['p_cosim'] - m[tp] - m['both']):.1f} us/step (CPU time: "
-          f"{us(mc['p_cosim'] - mc[tp] - mc['both']):.1f}): golfrig's glue around the "
-          f"maths, the shim's C side, the master")
+    print(f"Python maths: whole call minus thin-path floor minus maths alone (generated, "
+          f"what the FMUs run) = {us(m['p_cosim'] - m[tp] - m['g_both']):.1f} us/step (CPU "
+          f"time: {us(mc['p_cosim'] - mc[tp] - mc['g_both']):.1f}): golfrig's glue around "
+          f"the maths, the shim's C side, the master; generated / readable maths alone: "
+          f"{m['g_both'] / m['both']:.2f} (law {m['g_law'] / m['law']:.2f}, plant "
+          f"{m['g_plant'] / m['plant']:.2f})")
     if core is not None:
         tc = "t_floor" if fk == "c_floor" else fk
         print(f"compiled core: whole call minus thin-path floor minus maths alone (ctypes) = "
