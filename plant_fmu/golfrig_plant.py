@@ -89,8 +89,18 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._post = (None, None, None)    # (state, params, plant_outputs) of the last step
 
     def _use_core(self, core):
-        # the step function of this instance: the compiled core's, or the Python
+        # the step function of this instance: the compiled core's, or the Python: the flat
+        # step fmu_src.pyfast generates from plant_step for the step's parameters, h and n
+        # (bound to _plant_step once made), plant_step itself if that fails (logged)
         self._plant_step = core.plant_step if core is not None else plant_step
+        if core is None:
+            try:  # imported here: an FMU that cannot import it keeps the readable maths
+                from fmu_src.pyfast import Maths
+                Maths(self, {"plant_step": "_plant_step"}, lambda msg: self.log(
+                    msg.replace("%", "%%"), fmi_glue.Fmi2Status.warning))
+            except ImportError as exc:
+                self.log(f"fmu_src.pyfast: {exc}; the readable plant_step runs".replace(
+                    "%", "%%"), fmi_glue.Fmi2Status.warning)
         # the core's C function itself, called on this instance's buffer: the state of the
         # last step is read from where the step wrote it (no packing per step); the
         # CCore method above stays the path that raises the core's exceptions
