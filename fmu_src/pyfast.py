@@ -47,7 +47,6 @@ from __future__ import annotations
 import ast
 import builtins
 import importlib
-import inspect
 import math
 import operator
 import types
@@ -57,8 +56,10 @@ from pathlib import Path
 
 from . import control, dynamics, integrate, kinematics, params, stops
 
-#: modules whose functions are inlined; their source is read once, at import
-_MODULES = (params, stops, kinematics, dynamics, integrate, control)
+#: modules whose functions are inlined; their source is read and parsed once, at import
+_MODULES = (stops, kinematics, dynamics, integrate, control)
+#: modules whose namedtuple classes generated code may build
+_TUPLE_MODULES = frozenset(m.__name__ for m in (params,) + _MODULES)
 
 
 def _read_sources():
@@ -78,8 +79,8 @@ SOURCES = _read_sources()
 #: ``range`` loops of at most this many iterations with a known count are unrolled
 UNROLL = 4
 #: a caller's remaining statements are generated after each return of a callee with
-#: several returns (instead of a join) when they have at most this many AST nodes
-DUP_NODES = 120
+#: several returns (instead of a join) when they are at most this many simple ones
+DUP_STMTS = 8
 #: deepest inlining
 MAX_DEPTH = 40
 
@@ -240,16 +241,7 @@ def _is_math(obj) -> bool:
 
 
 def _is_fmu_function(obj) -> bool:
-    return isinstance(obj, types.FunctionType) and obj.__module__ in {
-        m.__name__ for m in _MODULES}
-
-
-def _has(node, kinds) -> bool:
-    return any(isinstance(n, kinds) for n in ast.walk(node))
-
-
-def _size(stmts) -> int:
-    return sum(1 for s in stmts for _ in ast.walk(s))
+    return isinstance(obj, types.FunctionType) and obj.__module__ in _TUPLE_MODULES
 
 
 def _body(fnode):
@@ -265,12 +257,15 @@ def _body(fnode):
 
 
 def _locals(fnode) -> frozenset:
+    """The names a function binds (arguments, assignment, loop and import targets)."""
     names = {a.arg for a in fnode.args.args}
-    for n in ast.walk(fnode):
-        if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store):
-            names.add(n.id)
-        elif isinstance(n, (ast.Import, ast.ImportFrom)):
-            names.update((a.asname or a.name).split(".")[0] for a in n.names)
+    for s in _stmts(fnode.body):
+        targets = (s.targets if isinstance(s, ast.Assign) else
+                   [s.target] if isinstance(s, (ast.AugAssign, ast.AnnAssign, ast.For)) else [])
+        for t in targets:
+            names.update(n.id for n in ast.walk(t) if isinstance(n, ast.Name))
+        if isinstance(s, (ast.Import, ast.ImportFrom)):
+            names.update((a.asname or a.name).split(".")[0] for a in s.names)
     return frozenset(names)
 
 
@@ -279,36 +274,77 @@ class _Fn:
 
     __slots__ = ("func", "node", "path", "locals", "ret", "loops")
 
-    def __init__(self, func, node, path, ret):
+    def __init__(self, func, node, path, ret, names):
         self.func, self.node, self.path, self.ret = func, node, path, ret
-        self.locals = _locals(node)
+        self.locals = names
         self.loops = 0
 
 
+def _stmts(stmts):
+    """Every statement in ``stmts``, nested ones included (no expression is visited)."""
+    for s in stmts:
+        yield s
+        for name in ("body", "orelse", "finalbody", "handlers"):
+            sub = getattr(s, name, None)
+            if isinstance(sub, list):
+                yield from _stmts(sub)
+
+
+def _returns(node) -> bool:
+    """Whether the statement ``node`` holds a return."""
+    return any(isinstance(s, ast.Return) for s in _stmts([node]))
+
+
+def _small(stmts) -> bool:
+    """Few simple statements (an if of such counts as its branches): what is generated
+    after each return of a callee instead of joining its results."""
+    count = 0
+    for s in _stmts(stmts):
+        count += 1
+        if count > DUP_STMTS or not isinstance(s, (ast.Assign, ast.AugAssign, ast.Return,
+                                                   ast.Raise, ast.If, ast.Pass, _Bind)):
+            return False
+    return True
+
+
+def _parse(sources):
+    """module name -> (path, function name -> (FunctionDef, local names, number of
+    returns)), read-only."""
+    functions = {}
+    for mod, path, text in sources:
+        table = {}
+        for node in ast.parse(text, path).body:
+            if isinstance(node, ast.FunctionDef):
+                n_ret = sum(isinstance(s, ast.Return) for s in _stmts(node.body))
+                table[node.name] = (node, _locals(node), n_ret)
+        functions[mod] = (path, types.MappingProxyType(table))
+    return types.MappingProxyType(functions)
+
+
 class Sources:
-    """The parsed functions of :data:`SOURCES` (parsed on first use)."""
+    """The parsed functions of a set of sources (:data:`SOURCES`, parsed once, at import:
+    read-only from then on)."""
 
-    def __init__(self, sources=SOURCES):
-        self._text = {m: (p, t) for m, p, t in sources}
-        self._defs = {}
+    def __init__(self, sources=None):
+        self._functions = PARSED if sources is None else _parse(sources)
 
-    def function(self, func):
-        """``(FunctionDef, path)`` of the fmu_src function ``func``."""
+    def info(self, func):
+        """``(FunctionDef, path, local names, number of returns)`` of the fmu_src
+        function ``func``."""
         mod = func.__module__
-        defs = self._defs.get(mod)
-        if defs is None:
-            if mod not in self._text:
-                raise GenError(f"{mod}: no source text (the file was not readable at import)")
-            path, text = self._text[mod]
-            tree = ast.parse(text, path)
-            defs = self._defs[mod] = (path, {n.name: n for n in tree.body
-                                             if isinstance(n, ast.FunctionDef)})
-        path, table = defs
-        node = table.get(func.__name__)
-        if node is None or node.lineno != func.__code__.co_firstlineno:
+        if mod not in self._functions:
+            raise GenError(f"{mod}.{func.__name__}: no source (not a module this generator "
+                           f"inlines, or its file was not readable at import)")
+        path, table = self._functions[mod]
+        f = table.get(func.__name__)
+        if f is None or f[0].lineno != func.__code__.co_firstlineno:
             raise GenError(f"{path}: {func.__name__}: the source read at import is not the "
                            f"code running (file changed since)")
-        return node, path
+        return f[0], path, f[1], f[2]
+
+
+#: :data:`SOURCES` parsed (see :func:`_parse`), read-only
+PARSED = _parse(SOURCES)
 
 
 # ----------------------------------------------------------------------------- generator
@@ -469,7 +505,7 @@ class Build:
                 if isinstance(c, S):
                     stmts, i = list(s.body if c.value else s.orelse) + rest, 0
                     continue
-                if _has(s, ast.Return):
+                if _returns(s):
                     # a return of an inlined function is not a Python return: whatever
                     # follows the if is generated inside each branch that reaches it
                     a = self.branch(list(s.body) + rest, env, fn, c.code, True)
@@ -502,7 +538,7 @@ class Build:
                 continue
             if isinstance(s, ast.Assign) and isinstance(s.value, ast.Call) and rest \
                     and isinstance(rest[-1], (ast.Return, ast.Raise)) \
-                    and fn.loops == 0 and _size(rest) <= DUP_NODES:
+                    and fn.loops == 0 and _small(rest):
                 done = self.assign_call(s, rest, env, fn)
                 if done is not None:
                     return done
@@ -555,7 +591,7 @@ class Build:
 
     def unroll(self, s, env, fn):
         """The statements of loop ``s`` unrolled, or None (a loop at run time)."""
-        if s.orelse or _has(s, (ast.Break, ast.Continue)):
+        if s.orelse or any(isinstance(x, (ast.Break, ast.Continue)) for x in _stmts(s.body)):
             self.fail(fn, s, "for ... else, break or continue")
         it = s.iter
         if isinstance(it, ast.Call) and isinstance(it.func, ast.Name) and it.func.id == "zip" \
@@ -599,7 +635,7 @@ class Build:
         if not (isinstance(it, ast.Call) and isinstance(it.func, ast.Name)
                 and it.func.id == "range" and isinstance(s.target, ast.Name)):
             self.fail(fn, s, "a loop over anything but range(n) or a known tuple")
-        if _has(s, ast.Return):
+        if _returns(s):
             self.fail(fn, s, "return inside a loop that is not unrolled")
         args = [self.local(a, "n") for a in self.exprs(it.args, env, fn)]
         assigned = {n.id for st in s.body for n in ast.walk(st)
@@ -668,8 +704,7 @@ class Build:
         callee = self.name(call.func.id, env, fn, call.func)
         if not (isinstance(callee, S) and _is_fmu_function(callee.value)):
             return None
-        node, _ = self.src.function(callee.value)
-        if sum(1 for n in ast.walk(node) if isinstance(n, ast.Return)) < 2:
+        if self.src.info(callee.value)[3] < 2:
             return None
         args = self.exprs(call.args, env, fn)
         statics = [_static(a) for a in args]
@@ -780,7 +815,7 @@ class Build:
     def inline(self, func, args, caller, node, ret=None):
         """The value of ``func(*args)`` with its body generated here; with ``ret``, each
         of its returns calls ``ret(value)`` instead (and nothing is returned)."""
-        fnode, path = self.src.function(func)
+        fnode, path, names_bound, _ = self.src.info(func)
         a = fnode.args
         if a.vararg or a.kwarg or a.kwonlyargs or a.posonlyargs:
             self.fail(caller, node, f"a call of {func.__name__} (*args, **kwargs or keyword-only)")
@@ -792,7 +827,7 @@ class Build:
         vals = list(args) + [S(d) for d in defaults[len(defaults) - missing:]]
         env = {n: self.local(v, n) for n, v in zip(names, vals)}
         rets = []
-        fn = _Fn(func, fnode, path, ret or (lambda v: self.ret_join(v, rets)))
+        fn = _Fn(func, fnode, path, ret or (lambda v: self.ret_join(v, rets)), names_bound)
         self.depth += 1
         if self.depth > MAX_DEPTH:
             self.fail(caller, node, "inlining deeper than MAX_DEPTH (recursion?)")
@@ -1128,7 +1163,7 @@ class Build:
             return D(f"{self.obj(obj)}({', '.join(self.code(a) for a in args)})",
                      raises=True, pure=False)
         if isinstance(obj, type) and issubclass(obj, tuple) and hasattr(obj, "_fields") \
-                and obj.__module__ in {m.__name__ for m in _MODULES}:
+                and obj.__module__ in _TUPLE_MODULES:
             if len(args) != len(obj._fields):
                 self.fail(fn, node, f"{obj.__name__}() with {len(args)} of "
                                     f"{len(obj._fields)} fields")
@@ -1142,7 +1177,7 @@ class Build:
     def root(self, func, static: dict, name: str):
         """Source of ``def name(...)``: ``func`` with the arguments in ``static`` known
         (checked on entry: another value calls ``_miss`` with every argument)."""
-        fnode, path = self.src.function(func)
+        fnode, path, names_bound, _ = self.src.info(func)
         a = fnode.args
         if a.vararg or a.kwarg or a.kwonlyargs or a.posonlyargs:
             raise GenError(f"{path}:{fnode.lineno}: {func.__name__}: *args, **kwargs or "
@@ -1173,7 +1208,8 @@ class Build:
         for k, n in enumerate(names):
             d = k - (len(names) - len(defaults))
             sig.append(n if d < 0 else f"{n}={self.code(S(defaults[d]))}")
-        fn = _Fn(func, fnode, path, lambda v: self.emit(f"return {self.code(v)}"))
+        fn = _Fn(func, fnode, path, lambda v: self.emit(f"return {self.code(v)}"),
+                 names_bound)
         if guard:
             self.emit(f"if {' or '.join(guard)}:")
             self.buf.append((self.ind + 1, f"return _miss({', '.join(names)})"))
@@ -1202,7 +1238,7 @@ class Root:
 
     def __init__(self, func, static, plain=()):
         self.func, self.static, self.plain = func, tuple(static), tuple(plain)
-        self.args = tuple(inspect.signature(func).parameters)
+        self.args = func.__code__.co_varnames[:func.__code__.co_argcount]
         self.index = tuple(self.args.index(n) for n in self.static)
 
 
@@ -1254,16 +1290,17 @@ class Maths:
     of ``owner`` that are kept bound to the current function as well (the FMU's
     ``_plant_step``, ``_law``: no call layer between the FMU and the generated code).
     When generation fails the readable function is bound instead, for good, and
-    ``log(message)`` is told why.
+    ``log(message)`` is told why. ``sources``: the :class:`Sources` to generate from
+    (default: this package's, parsed at import).
     """
 
-    def __init__(self, owner=None, bind=None, log=None, cache_size=8):
+    def __init__(self, owner=None, bind=None, log=None, cache_size=8, sources=None):
         self._owner = weakref.ref(owner) if owner is not None else None
         self._bind = dict(bind or {})
         self._log = log
         self._size = cache_size
         self._cache = OrderedDict()  # key -> (code, namespace, defaults, source)
-        self._sources = None
+        self._sources = sources
         self.failures = {}  # root -> why its generation failed
         self.generated = 0  # functions generated (not taken from the cache)
         self._misses = {}
