@@ -17,7 +17,10 @@ law applied again with it as the previous command. Built by ``build_fmus.py``.
 The law and the polynomial run compiled when the FMU ships the compiled core and it loads
 (issue 13: :mod:`fmu_src.ccore`, C generated from the same functions; one per instance,
 chosen at instantiate, logged at exitInitializationMode); else, or with
-``GOLFRIG_CCORE=off``, the Python functions. Both give the same outputs bit for bit.
+``GOLFRIG_CCORE=off``, the Python functions: the flat law :mod:`fmu_src.pyfast` generates
+from ``control_law`` for the law's parameter sets and polynomial (at the first evaluation
+after a change; ``control_law`` itself if that fails, logged as a warning). All give the
+same outputs bit for bit.
 With the shim's I/O block (``SHARED_IO``) and the compiled core, the controller hands the
 shim the core's law and its packed arguments (parameter sets, polynomial, previous
 command; :meth:`GolfrigController._bind_io_law`): a read of the outputs after inputs the

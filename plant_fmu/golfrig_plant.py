@@ -11,11 +11,14 @@ Checks, logging and the FMU state are in :mod:`fmu_src.fmi_glue`. Built by
 The step runs compiled when the FMU ships the compiled core and it loads (issue 13:
 :mod:`fmu_src.ccore`, C generated from the same functions; one per instance, chosen at
 instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
-Python functions. Both give the same state bit for bit. The compiled step is the core's C
-function called on the instance's own buffer, which holds the state the last step wrote
-(no packing per step; 2.0 against 3.3 µs for the ``CCore`` method, measured). The outputs
-are computed in Python either way: that function (1.2 µs) is cheaper than a ctypes call
-into it (1.9-2.4 µs). With the shim's I/O block (``SHARED_IO``) the new outputs are
+Python functions: the flat step :mod:`fmu_src.pyfast` generates from ``plant_step`` for
+the step's parameters, h and n (in the first step after a change; ``plant_step`` itself
+if that fails, logged as a warning). All give the same state bit for bit. The compiled
+step is the core's C function called on the instance's own buffer, which holds the state
+the last step wrote (no packing per step; 2.0 against 3.3 µs for the ``CCore`` method,
+measured). The outputs are computed in Python either way (the readable
+``plant_outputs``): that function (1.2 µs) is cheaper than a ctypes call into it
+(1.9-2.4 µs). With the shim's I/O block (``SHARED_IO``) the new outputs are
 published there at the end of each step (``PUBLISH_AFTER_STEP``), so the master's read of
 them does not reach Python.
 
