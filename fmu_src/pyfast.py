@@ -38,8 +38,11 @@ parameter set, ``==`` for ``h`` and ``n``); another value regenerates (a per-ins
 cache keyed by the values). Constructs outside the subset raise :class:`GenError`
 naming file, line and construct: the FMUs then log it and run the readable functions.
 
-Nothing here is shared between FMU instances: each owns a :class:`Maths`; the module
-holds only the source texts read at import (immutable).
+Nothing here is shared between FMU instances: each owns a :class:`Maths` (its generated
+functions and their cache); the module holds only the source read and parsed at import
+(:data:`SOURCES`, :data:`PARSED`, read-only). Generation costs ~5-8 ms per function plus
+~2-3 ms to compile it (measured: plant_step 163 lines, control_law 216), paid once per
+parameter set and instance.
 """
 
 from __future__ import annotations
@@ -1234,24 +1237,30 @@ class Build:
 # ----------------------------------------------------------------------------- roots
 class Root:
     """A generated entry point: the readable function, the arguments it is specialised
-    on, the namedtuple results it returns as plain tuples."""
+    on (name -> the types it is generated for; a call with another type goes to the
+    readable function, which raises what Python raises), the namedtuple results it
+    returns as plain tuples."""
 
-    def __init__(self, func, static, plain=()):
-        self.func, self.static, self.plain = func, tuple(static), tuple(plain)
+    def __init__(self, func, static: dict, plain=()):
+        self.func, self.types, self.plain = func, dict(static), tuple(plain)
+        self.static = tuple(static)
         self.args = func.__code__.co_varnames[:func.__code__.co_argcount]
         self.index = tuple(self.args.index(n) for n in self.static)
 
 
 #: name -> Root. ``control_values`` is ``control_law`` returning a plain tuple in
-#: ControlOutput order (what the controller FMU reads), ``plant_outputs`` is not used by
-#: the plant FMU (its outputs are computed outside ``_use_core``) but by the benchmark.
+#: ControlOutput order (what the controller FMU reads; where generation fails, the
+#: readable ``control_law`` and its ControlOutput). ``plant_outputs`` is not used by the
+#: plant FMU (it calls the readable one outside ``_use_core``), ``rk4`` by no FMU: they
+#: are there for the benchmark and the tests.
+_STEP = {"p": params.PlantParams, "h": (float, int), "n": int}
+_LAW = {"pc": params.ControllerParams, "pm": params.PlantParams, "poly": (tuple, type(None))}
 ROOTS = {
-    "plant_step": Root(integrate.plant_step, ("p", "h", "n")),
-    "plant_outputs": Root(integrate.plant_outputs, ("p",)),
-    "rk4": Root(integrate.rk4, ("p", "h", "n")),
-    "control_law": Root(control.control_law, ("pc", "pm", "poly")),
-    "control_values": Root(control.control_law, ("pc", "pm", "poly"),
-                           plain=(control.ControlOutput,)),
+    "plant_step": Root(integrate.plant_step, _STEP),
+    "plant_outputs": Root(integrate.plant_outputs, {"p": params.PlantParams}),
+    "rk4": Root(integrate.rk4, _STEP),
+    "control_law": Root(control.control_law, _LAW),
+    "control_values": Root(control.control_law, _LAW, plain=(control.ControlOutput,)),
 }
 
 
@@ -1309,8 +1318,8 @@ class Maths:
             self._set(name, self._misses[name])
 
     def _make_miss(self, name):
-        def miss(*args):
-            return self._miss(name, args)
+        def miss(*args, **kwargs):
+            return self._miss(name, args, kwargs)
 
         miss.__name__ = name
         return miss
@@ -1322,14 +1331,29 @@ class Maths:
         if attr is not None and owner is not None:
             setattr(owner, attr, f)
 
-    def _miss(self, name, args):
+    def _miss(self, name, args, kwargs=None):
         r = ROOTS[name]
-        if len(args) < len(r.args):
+        if kwargs or len(args) < len(r.args):  # every argument by position, as Python binds
             d = r.func.__defaults__ or ()
-            args = tuple(args) + d[len(d) - (len(r.args) - len(args)):]
-        if name in self.failures:
+            first = len(r.args) - len(d)
+            rest = dict(kwargs or {})
+            full = list(args)
+            for k in range(len(args), len(r.args)):
+                if r.args[k] in rest:
+                    full.append(rest.pop(r.args[k]))
+                elif k >= first:
+                    full.append(d[k - first])
+                else:
+                    return r.func(*args, **kwargs)  # Python's TypeError
+            if rest or len(full) > len(r.args):
+                return r.func(*args, **kwargs)  # Python's TypeError
+            args = tuple(full)
+        if name in self.failures or len(args) != len(r.args):
             return r.func(*args)
         statics = {n: args[i] for n, i in zip(r.static, r.index)}
+        if not all(isinstance(v, r.types[n]) and not isinstance(v, bool)
+                   for n, v in statics.items()):
+            return r.func(*args)  # not what it is generated for: Python decides
         try:
             key = (name,) + tuple(_key(statics[n]) for n in r.static)
         except GenError:

@@ -173,6 +173,19 @@ def test_parameters_become_literals_and_branches_fold():
     assert repr(p.m2 * p.l1 * p.lc2) in src
 
 
+def test_a_wrong_call_raises_what_python_raises_and_generation_stays_on():
+    m, p, x = pyfast.Maths(), plant_params(), (0.1, 0.2, 0.3, 0.4)
+    for args in ((x, (0.0, 0.0), 1.0, 2.0, p, 1e-3, 1, 9), (x, (0.0, 0.0), 1.0, 2.0, 5, 1e-3,
+                                                            1), (x, (0.0, 0.0), 1.0, 2.0, p,
+                                                                 1e-3, 1.0)):
+        assert _same(_outcome(m.plant_step, *args), _outcome(plant_step, *args))
+    assert m.failures == {} and m.generated == 0  # none of them reached the generator
+    pc = controller_params()  # keywords as the readable function takes them
+    assert tuple(m.control_law(0.1, 0.2, 0.3, 0.4, pc, p, prev=(1.0, 2.0, 1e-3))) == tuple(
+        control_law(0.1, 0.2, 0.3, 0.4, pc, p, prev=(1.0, 2.0, 1e-3)))
+    assert m.generated == 1 and _generated(m.control_law)
+
+
 def test_the_owner_attribute_follows_the_generated_function():
     class Owner:
         pass
