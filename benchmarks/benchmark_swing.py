@@ -339,9 +339,8 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
     if core == "generated":
         fast = pyfast.Maths()
         poly = control.polynomial(pc, sc.model)
-        fast.control_values(*x0, pc, sc.model, poly, None)  # generated here, then bound
-        fast.plant_step(x0, (0.0, 0.0), 0.0, 0.0, pm, h, m)
-        law, step = fast.control_values, fast.plant_step
+        law = fast.function("control_values", pc=pc, pm=sc.model, poly=poly)
+        step = fast.function("plant_step", p=pm, h=h, n=m)
         if fast.failures or fast.generated != 2:
             raise SystemExit(f"fmu_src.pyfast did not generate: {fast.failures}")
     else:

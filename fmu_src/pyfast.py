@@ -1348,16 +1348,25 @@ class Maths:
             if rest or len(full) > len(r.args):
                 return r.func(*args, **kwargs)  # Python's TypeError
             args = tuple(full)
-        if name in self.failures or len(args) != len(r.args):
-            return r.func(*args)
-        statics = {n: args[i] for n, i in zip(r.static, r.index)}
-        if not all(isinstance(v, r.types[n]) and not isinstance(v, bool)
-                   for n, v in statics.items()):
-            return r.func(*args)  # not what it is generated for: Python decides
+        if len(args) != len(r.args):
+            return r.func(*args)  # Python's TypeError
+        return self.function(name, **{n: args[i] for n, i in zip(r.static, r.index)})(*args)
+
+    def function(self, name, **static):
+        """The function of root ``name`` for the values it is specialised on (e.g.
+        ``function("rk4", p=p, h=h, n=n)``), generated now if needed and bound as
+        ``maths.<name>``; the readable function for values it is not generated for (a
+        wrong type, a NaN) or when generation fails."""
+        r = ROOTS[name]
+        statics = static
+        if name in self.failures or set(statics) != set(r.static) or not all(
+                isinstance(v, r.types[n]) and not isinstance(v, bool)
+                for n, v in statics.items()):
+            return r.func  # not what it is generated for: Python decides
         try:
             key = (name,) + tuple(_key(statics[n]) for n in r.static)
         except GenError:
-            return r.func(*args)  # e.g. a NaN parameter: the readable function decides
+            return r.func  # e.g. a NaN parameter: the readable function decides
         entry = self._cache.get(key)
         if entry is None:
             try:
@@ -1377,7 +1386,7 @@ class Maths:
                               f"({self.failures[name]}); the readable fmu_src function runs "
                               f"instead")
                 self._set(name, r.func)
-                return r.func(*args)
+                return r.func
             self._cache[key] = entry
             while len(self._cache) > self._size:
                 self._cache.popitem(last=False)
@@ -1389,7 +1398,7 @@ class Maths:
         scope["_miss"] = self._misses[name]
         f = types.FunctionType(code, scope, name, defaults)
         self._set(name, f)
-        return f(*args)
+        return f
 
     def source(self, name) -> str | None:
         """The generated source of the current ``name`` function (None: not generated)."""
