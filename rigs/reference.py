@@ -192,12 +192,15 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
                                    there, with that row the last (e.g. the planner, once
                                    the impact it looks for is in the table). The rows are
                                    those of the full run, bit for bit.
-    core : "auto", None or CCore   the law and the plant step on the compiled core:
+    core : "auto", None, CCore or pyfast.Maths
+                                   the law and the plant step on the compiled core:
                                    ``"auto"`` (default) :func:`compiled_core` if it loads,
-                                   None the Python functions, or a
-                                   :class:`fmu_src.ccore.CCore` (used by one run at a
-                                   time): the whole loop in C. The same rows bit for bit
-                                   either way.
+                                   else the flat Python :mod:`fmu_src.pyfast` generates
+                                   (a new :class:`fmu_src.pyfast.Maths`; pass one to keep
+                                   its functions across runs); None the readable Python
+                                   functions (the oracle); a :class:`fmu_src.ccore.CCore`
+                                   (used by one run at a time): the whole loop in C. The
+                                   same rows bit for bit either way.
 
     Raises
     ------
@@ -218,24 +221,31 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     The Python loop binds every function it calls once, unpacks the law's result instead
     of reading its fields by name, checks finiteness with one sum, and builds the table
     with one float conversion of all rows; each row is the same tuple :func:`record`
-    makes. Either way the table is the same bit for bit.
+    makes; on a :class:`fmu_src.pyfast.Maths` it calls the law and the RK4 step generated
+    flat for this run's parameters. Either way the table is the same bit for bit.
     """
     if isinstance(core, str):
         if core != "auto":
-            raise ValueError(f"core = {core!r}: 'auto', None or a CCore")
+            raise ValueError(f"core = {core!r}: 'auto', None, a CCore or a pyfast.Maths")
         core = compiled_core()[0]
+        if core is None:  # imported here: its import parses fmu_src (~30 ms)
+            from fmu_src.pyfast import Maths
+            core = Maths()
     pp = pm if plant is None else plant
     n_steps = step_count(t0, t_end, h)
     nsub = substeps(h, setup.h_int_max)
     poly = polynomial(pc, pm)
     x = start_state(setup) if x0 is None else tuple(x0)
-    if core is not None:
+    if isinstance(core, _ccore.CCore):
         return _sampled_compiled(core, pc, pm, pp, poly, x, t0, h, n_steps, nsub, progress,
                                  stop)
     rows = []
     append = rows.append
     law, sat, step, head, st_torque, st_energy = (control_law, saturate, rk4, club_head,
                                                   stop_torque, stop_energy)
+    if core is not None:  # a pyfast.Maths: the flat law and RK4 for these parameters
+        law = core.function("control_values", pc=pc, pm=pm, poly=poly)
+        step = core.function("rk4", p=pp, h=h, n=nsub)
     hypot, isfinite = math.hypot, math.isfinite
     prev = None  # the controller's state: its last command and the step since (fix 5)
     for k in range(n_steps + 1):

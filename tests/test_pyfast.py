@@ -27,6 +27,7 @@ from fmu_src.kinematics import SingularPostureError
 from fmu_src.params import controller_params, plant_params, plant_setup
 from fmu_src.signals import MODEL_PREFIX
 from rigs.master import cosimulate
+from rigs.reference import simulate_sampled
 from rigs.scenarios import fmu_parameters, paper_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -302,3 +303,20 @@ def test_cosimulated_swing_through_fmpy_equals_the_readable_loop(built_fmus, mon
     for k, name in enumerate(("tau1_cmd", "tau2_cmd", "theta", "dtheta", "E", "E_star")):
         assert np.array_equal(d[name][:len(want)], [row[1][k] for row in want]), name
     assert np.array_equal(d["v_head"][:len(want)], [row[0][5] for row in want])
+
+
+@pytest.mark.parametrize("mode", ["planned", "literal"])
+def test_the_sampled_reference_without_a_compiled_core_runs_the_generated_maths(
+        monkeypatch, mode):
+    monkeypatch.setenv("GOLFRIG_CCORE", "off")  # "auto" finds no compiled core
+    sc = paper_scenario(mode)
+    # test_ccore_swing's non-ideal plant: NON_IDEAL's static friction holds this arm
+    plant = plant_params(motor_lag=0.004, tau_c1=0.02, tau_c2=0.02, c_stop=0.2)
+    readable = simulate_sampled(sc.pc, sc.model, sc.setup, t_end=1.5, plant=plant, core=None)
+    kept = pyfast.Maths()
+    for core in ("auto", kept, kept):  # a new Maths; one kept across runs (generated once)
+        d = simulate_sampled(sc.pc, sc.model, sc.setup, t_end=1.5, plant=plant, core=core)
+        assert all(np.array_equal(readable[n], d[n]) for n in readable.dtype.names)
+    assert kept.generated == 2 and kept.failures == {}  # the law and the RK4 step
+    assert _generated(kept.control_values) and _generated(kept.rk4)
+    assert np.ptp(readable["theta1"]) > 0.1  # the arm moved
