@@ -438,14 +438,15 @@ class Build:
         """Values of sibling expressions, in order: an earlier one that may raise is
         evaluated before the statements a later one needs (an inlined call)."""
         vals, marks = [], []
+        buf = self.buf
         for nd in nodes:
-            mark = len(self.buf)
+            mark = len(buf)
             v = self.ev(nd, env, fn)
-            if len(self.buf) > mark:
+            if len(buf) > mark and vals:
                 for j in reversed(range(len(vals))):
                     vals[j] = self.settle_at(vals[j], marks[j])
             vals.append(v)
-            marks.append(len(self.buf))
+            marks.append(len(buf))
         return vals
 
     def settle_at(self, v, pos):
@@ -866,10 +867,10 @@ class Build:
         return v
 
     def ev(self, node, env, fn):
-        m = getattr(self, "ev_" + type(node).__name__, None)
+        m = _EV.get(type(node))
         if m is None:
             self.fail(fn, node, f"the expression {type(node).__name__}")
-        return m(node, env, fn)
+        return m(self, node, env, fn)
 
     def ev_Constant(self, node, env, fn):
         return S(node.value)
@@ -1232,6 +1233,10 @@ class Build:
                 continue  # a pass only where a block would be empty
             lines.append("    " * ind + text)
         return "\n".join(lines) + "\n"
+
+
+#: ast expression class -> the Build method that evaluates it
+_EV = {getattr(ast, name[3:]): f for name, f in vars(Build).items() if name.startswith("ev_")}
 
 
 # ----------------------------------------------------------------------------- roots

@@ -39,6 +39,10 @@ is ``static``.
 
 Command line: ``python -m native.codegen OUT_DIR`` writes ``golfrig_gen.h`` and
 ``golfrig_gen.c``.
+
+The pure-Python path (no compiled core) is generated from the same functions too, by
+:mod:`fmu_src.pyfast`: flat Python per parameter set, made inside the FMUs at run time
+(``native/`` is not bundled into them), Python semantics by construction.
 """
 
 from __future__ import annotations
