@@ -52,9 +52,10 @@ import builtins
 import importlib
 import math
 import operator
+import time
 import types
 import weakref
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from pathlib import Path
 
 from . import control, dynamics, integrate, kinematics, params, stops
@@ -86,6 +87,10 @@ UNROLL = 4
 DUP_STMTS = 8
 #: deepest inlining
 MAX_DEPTH = 40
+#: a root generated this many times within this many seconds is given up for the
+#: readable function (a master changing the step size or the parameters every few
+#: steps would otherwise generate, ~10 ms, instead of stepping)
+THRASH = (8, 1.0)
 
 
 class GenError(Exception):
@@ -1303,8 +1308,9 @@ class Maths:
     the function for those and rebinds it). ``bind`` maps root names to attribute names
     of ``owner`` that are kept bound to the current function as well (the FMU's
     ``_plant_step``, ``_law``: no call layer between the FMU and the generated code).
-    When generation fails the readable function is bound instead, for good, and
-    ``log(message)`` is told why. ``sources``: the :class:`Sources` to generate from
+    When generation fails, or a root had to be generated :data:`THRASH` times too
+    quickly, the readable function is bound instead, for good, and ``log(message)`` is
+    told why. ``sources``: the :class:`Sources` to generate from
     (default: this package's, parsed at import).
     """
 
@@ -1317,6 +1323,7 @@ class Maths:
         self._sources = sources
         self.failures = {}  # root -> why its generation failed
         self.generated = 0  # functions generated (not taken from the cache)
+        self._recent = {}   # root -> times of its last THRASH[0] generations
         self._misses = {}
         for name in ROOTS:
             self._misses[name] = self._make_miss(name)
@@ -1385,13 +1392,13 @@ class Maths:
                 entry = (f.__code__, ns, f.__defaults__, src)
                 self.generated += 1
             except Exception as exc:  # noqa: BLE001 - the readable functions run instead
-                self.failures[name] = f"{type(exc).__name__}: {exc}"
-                if self._log is not None:
-                    self._log(f"fmu_src.pyfast: generating {name} failed "
-                              f"({self.failures[name]}); the readable fmu_src function runs "
-                              f"instead")
-                self._set(name, r.func)
-                return r.func
+                return self._give_up(name, f"generating {name} failed ({type(exc).__name__}: "
+                                           f"{exc})")
+            recent = self._recent.setdefault(name, deque(maxlen=THRASH[0]))
+            recent.append(time.monotonic())
+            if len(recent) == THRASH[0] and recent[-1] - recent[0] < THRASH[1]:
+                return self._give_up(name, f"{name} generated for {THRASH[0]} parameter sets "
+                                           f"(or step sizes) within {THRASH[1]} s")
             self._cache[key] = entry
             while len(self._cache) > self._size:
                 self._cache.popitem(last=False)
@@ -1404,6 +1411,14 @@ class Maths:
         f = types.FunctionType(code, scope, name, defaults)
         self._set(name, f)
         return f
+
+    def _give_up(self, name, why):
+        """Bind the readable function of ``name`` for good and log why."""
+        self.failures[name] = why
+        if self._log is not None:
+            self._log(f"fmu_src.pyfast: {why}; the readable fmu_src function runs instead")
+        self._set(name, ROOTS[name].func)
+        return ROOTS[name].func
 
     def source(self, name) -> str | None:
         """The generated source of the current ``name`` function (None: not generated)."""

@@ -217,6 +217,19 @@ def test_a_failed_generation_logs_and_binds_the_readable_function():
         and "fmu_src.control" in logged[0] and "readable" in logged[0], logged
 
 
+def test_a_step_size_changing_every_step_gives_up_generating_and_logs():
+    logged = []
+    m, p, x = pyfast.Maths(log=logged.append), plant_params(), (0.1, 0.2, 0.3, 0.4)
+    n_sets = pyfast.THRASH[0]
+    for k in range(n_sets + 3):  # a new h each call: a new function each call
+        h = 1e-3 * (1.0 + 0.01 * k)
+        assert _same(m.plant_step(x, (0.0, 0.0), 1.0, 0.5, p, h, 1),
+                     plant_step(x, (0.0, 0.0), 1.0, 0.5, p, h, 1))
+    assert m.generated == n_sets  # the last of them gave up: the readable runs since
+    assert m.plant_step is plant_step and "plant_step" in m.failures
+    assert len(logged) == 1 and "within" in logged[0] and "readable" in logged[0], logged
+
+
 BAD = {
     "while loop": ("def bad(x):\n    while x > 0.0:\n        x -= 1.0\n    return x\n",
                    "the statement While", 2),
