@@ -17,7 +17,10 @@ law applied again with it as the previous command. Built by ``build_fmus.py``.
 The law and the polynomial run compiled when the FMU ships the compiled core and it loads
 (issue 13: :mod:`fmu_src.ccore`, C generated from the same functions; one per instance,
 chosen at instantiate, logged at exitInitializationMode); else, or with
-``GOLFRIG_CCORE=off``, the Python functions. Both give the same outputs bit for bit.
+``GOLFRIG_CCORE=off``, the Python functions: the flat law :mod:`fmu_src.pyfast` generates
+from ``control_law`` for the law's parameter sets and polynomial (at the first evaluation
+after a change; ``control_law`` itself if that fails, logged as a warning). All give the
+same outputs bit for bit.
 With the shim's I/O block (``SHARED_IO``) and the compiled core, the controller hands the
 shim the core's law and its packed arguments (parameter sets, polynomial, previous
 command; :meth:`GolfrigController._bind_io_law`): a read of the outputs after inputs the
@@ -82,6 +85,16 @@ class GolfrigController(fmi_glue.GlueSlave):
         # in ControlOutput order), or the Python; a cached polynomial was made by the other
         self._law = core.control_values if core is not None else control_law
         self._polynomial = core.polynomial if core is not None else polynomial
+        if core is None:  # the flat law fmu_src.pyfast generates from control_law for the
+            # law's parameter sets and polynomial (bound to _law once made; control_law
+            # itself if that fails, logged)
+            try:  # imported here: an FMU that cannot import it keeps the readable maths
+                from fmu_src.pyfast import Maths
+                Maths(self, {"control_values": "_law"}, lambda msg: self.log(
+                    msg.replace("%", "%%"), fmi_glue.Fmi2Status.warning))
+            except ImportError as exc:
+                self.log(f"fmu_src.pyfast: {exc}; the readable control_law runs".replace(
+                    "%", "%%"), fmi_glue.Fmi2Status.warning)
         self._cache.pop("law", None)
         self._cache.pop("polynomial", None)
         # with the shim's I/O block the shim may evaluate the core's law itself, on the

@@ -11,22 +11,25 @@ Checks, logging and the FMU state are in :mod:`fmu_src.fmi_glue`. Built by
 The step runs compiled when the FMU ships the compiled core and it loads (issue 13:
 :mod:`fmu_src.ccore`, C generated from the same functions; one per instance, chosen at
 instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
-Python functions. Both give the same state bit for bit. With the shim's I/O block
-(``SHARED_IO``) and the compiled core a step is one C call (:meth:`GolfrigPlant._step_direct`,
-``golfrig_ccore_plant_step_direct``): the step, its outputs and the physical-bound check,
-the commands read from the block and the outputs written there (``v_head``'s norm is taken
-here with ``math.hypot``, as :func:`~fmu_src.integrate.plant_outputs` does: C's hypot
-differs by an ulp at times), the new state into the other half of a double buffer; the
-step is committed here by flipping the buffer, and the state attributes are filled from it
-when something outside the per-step path reads them (:meth:`GolfrigPlant._pull_state`: the
-FMU state, outputs computed here, the general step). The general step
-(:meth:`GolfrigPlant._step`) takes the first step (it arms the direct one), the first after
-a parameter, step-size or FMU-state change, and every step the core declines (it raised,
-or the state left the physical bounds): it raises or reports exactly as before. Without
-the block the compiled step is the core's C function called on the instance's own buffer
-(no packing per step) and the outputs are computed in Python (1.2 µs, cheaper than a ctypes
-call into them) and published to the block, if any, at the end of each step
-(``PUBLISH_AFTER_STEP``), so the master's read of them does not reach Python.
+Python functions: the flat step :mod:`fmu_src.pyfast` generates from ``plant_step`` for
+the step's parameters, h and n (in the first step after a change; ``plant_step`` itself
+if that fails, logged as a warning). All give the same state bit for bit. With the shim's
+I/O block (``SHARED_IO``) and the compiled core a step is one C call
+(:meth:`GolfrigPlant._step_direct`, ``golfrig_ccore_plant_step_direct``): the step, its
+outputs and the physical-bound check, the commands read from the block and the outputs
+written there (``v_head``'s norm is taken here with ``math.hypot``, as
+:func:`~fmu_src.integrate.plant_outputs` does: C's hypot differs by an ulp at times), the
+new state into the other half of a double buffer; the step is committed here by flipping
+the buffer, and the state attributes are filled from it when something outside the
+per-step path reads them (:meth:`GolfrigPlant._pull_state`: the FMU state, outputs computed
+here, the general step). The general step (:meth:`GolfrigPlant._step`) takes the first step
+(it arms the direct one), the first after a parameter, step-size or FMU-state change, and
+every step the core declines (it raised, or the state left the physical bounds): it raises
+or reports exactly as before. Without the block the compiled step is the core's C function
+called on the instance's own buffer (no packing per step) and the outputs are computed in
+Python (1.2 µs, cheaper than a ctypes call into them) and published to the block, if any,
+at the end of each step (``PUBLISH_AFTER_STEP``), so the master's read of them does not
+reach Python; so are they on the Python path.
 
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
@@ -100,8 +103,18 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._post = (None, None, None)    # (state, params, plant_outputs) of the last step
 
     def _use_core(self, core):
-        # the step function of this instance: the compiled core's, or the Python
+        # the step function of this instance: the compiled core's, or the Python: the flat
+        # step fmu_src.pyfast generates from plant_step for the step's parameters, h and n
+        # (bound to _plant_step once made), plant_step itself if that fails (logged)
         self._plant_step = core.plant_step if core is not None else plant_step
+        if core is None:
+            try:  # imported here: an FMU that cannot import it keeps the readable maths
+                from fmu_src.pyfast import Maths
+                Maths(self, {"plant_step": "_plant_step"}, lambda msg: self.log(
+                    msg.replace("%", "%%"), fmi_glue.Fmi2Status.warning))
+            except ImportError as exc:
+                self.log(f"fmu_src.pyfast: {exc}; the readable plant_step runs".replace(
+                    "%", "%%"), fmi_glue.Fmi2Status.warning)
         # the core's C function itself, called on this instance's buffer: the state of the
         # last step is read from where the step wrote it (no packing per step); the
         # CCore method above stays the path that raises the core's exceptions
