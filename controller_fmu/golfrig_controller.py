@@ -111,6 +111,13 @@ class GolfrigController(fmi_glue.GlueSlave):
         self._bound_law = self._bound_prev = self._bound_packed = None
         self._prev_arr = (ctypes.c_double * 3)()
         self._direct_step = self._step_direct if self._io_law is not None and _DIRECT else None
+        # the Python maths on the block: the read after new inputs and the step that
+        # commits it without the glue's general path (_read_direct_py, _step_direct_py)
+        self._direct_read = None
+        if core is None and self._io is not None and _DIRECT and _N_OUT == 9:  # (stores)
+            self._direct_read = self._read_direct_py
+            self._direct_step = self._step_direct_py
+            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
 
     def _law_args(self):
         """``(gains, model, polynomial)`` of the law until a parameter is set."""
@@ -182,6 +189,55 @@ class GolfrigController(fmi_glue.GlueSlave):
         if self._bound_prev is None:
             io[5][fmi_glue.IO_PREV] = ctypes.addressof(self._prev_arr)
         self._bound_prev = prev
+        return True
+
+    def _read_direct_py(self, vrs):
+        """The Python maths' read of the Real outputs after inputs the shim stored (issue
+        13): the law (:mod:`fmu_src.pyfast`'s, bound as ``_law``) evaluated on the block's
+        inputs with the current parameters and previous command, the inputs taken and
+        the outputs cached and published to the block, the values of ``vrs`` returned,
+        as :meth:`~fmu_src.fmi_glue.GlueSlave.get_real` after
+        :meth:`~fmu_src.fmi_glue.GlueSlave._io_sync` would, without its general path.
+        None, nothing changed, in every other case (another list of references than the
+        last read's, parameters changed since the last evaluation, the law raised, an
+        output not finite): the general read then computes, logs and reports."""
+        last = self._last_get[fmi_glue.Real]
+        law = self._cache.get("law")
+        if vrs != last[0] or law is None or not self._initialized or self._rejected:
+            return None
+        th1, th2, dth1, dth2 = self._io_unpack_in(self._io[3])
+        try:
+            out = self._law(th1, th2, dth1, dth2, law[0], law[1], law[2], self._prev)[:_N_OUT]
+        except Exception:  # noqa: BLE001 - the general read raises it again and reports
+            return None
+        if len(out) != _N_OUT or not math.isfinite(sum(self._pick_reals(out))):
+            return None
+        flags = self._io_flags
+        flags[_DIRTY] = 0
+        v = self._values  # the block's inputs are _INPUTS in order (all Real: _DIRECT)
+        v["theta1"], v["theta2"], v["dtheta1"], v["dtheta2"] = th1, th2, dth1, dth2
+        self._fresh = True
+        self._out, self._out_error = out, None
+        o = self._io_out
+        o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8] = out
+        flags[_VALID] = 1
+        return list(last[1](out))
+
+    def _step_direct_py(self, current_time, step_size):
+        """The Python maths' step when the outputs are current (the read before it):
+        commit the command as :meth:`_step` does, without the glue's general path. False,
+        nothing changed, when they are not (the general step computes them or fails)."""
+        out = self._out
+        flags = self._io_flags
+        if out is None or self._out_error is not None or flags[_DIRTY]:
+            return False
+        self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))
+        self._last = tuple(map(float, out))  # exactly the outputs it returned
+        self._fresh = False
+        self._n_steps += 1
+        self._time = current_time + step_size
+        self._out = None
+        flags[_VALID] = 0
         return True
 
     def _initialize(self):

@@ -341,6 +341,12 @@ class GlueSlave(Fmi2Slave):
     #: direct step may leave the block's outputs valid (written there by the core) with the
     #: cached ones stale: a read here computes the same values again
     _direct_step = None
+    #: a subclass's direct read ``(value references) -> list | None`` of the Real outputs
+    #: after inputs the shim stored (a direct feedthrough model's law evaluated on the
+    #: block's inputs, the outputs published and returned in one go), or None: tried first
+    #: by :meth:`get_real` while the block holds new inputs; None from it: nothing was
+    #: changed and the read goes the ordinary way (which computes, logs and reports)
+    _direct_read = None
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -943,6 +949,11 @@ class GlueSlave(Fmi2Slave):
         return list(values) if cast is None else list(map(cast, values))
 
     def get_real(self, vrs):
+        read = self._direct_read
+        if read is not None and self._io_flags[IO_DIRTY]:
+            out = read(vrs)
+            if out is not None:
+                return out
         return self._get_kind(vrs, Real, None)
 
     def get_integer(self, vrs):

@@ -68,7 +68,7 @@ if tuple(s.name for s in PLANT_OUTPUTS) != _OUTPUT_ORDER:
 _STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 _STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
 MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (100 s at the default h_int_max)
-_VALID = fmi_glue.IO_VALID
+_VALID, _DIRTY = fmi_glue.IO_VALID, fmi_glue.IO_DIRTY
 L_START_MIN = 1e-3  # [m] shortest pseudo link of a start posture (head 1 mm from the shoulder)
 
 
@@ -107,11 +107,15 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         # step fmu_src.pyfast generates from plant_step for the step's parameters, h and n
         # (bound to _plant_step once made), plant_step itself if that fails (logged)
         self._plant_step = core.plant_step if core is not None else plant_step
+        # the outputs of a new state: the readable plant_outputs beside the compiled core
+        # (cheaper than a ctypes call), the generated one on the Python path
+        self._plant_outputs = plant_outputs
         if core is None:
             try:  # imported here: an FMU that cannot import it keeps the readable maths
                 from fmu_src.pyfast import Maths
-                Maths(self, {"plant_step": "_plant_step"}, lambda msg: self.log(
-                    msg.replace("%", "%%"), fmi_glue.Fmi2Status.warning))
+                Maths(self, {"plant_step": "_plant_step", "plant_outputs": "_plant_outputs"},
+                      lambda msg: self.log(msg.replace("%", "%%"),
+                                           fmi_glue.Fmi2Status.warning))
             except ImportError as exc:
                 self.log(f"fmu_src.pyfast: {exc}; the readable plant_step runs".replace(
                     "%", "%%"), fmi_glue.Fmi2Status.warning)
@@ -127,9 +131,10 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._bind_direct(core)
 
     def _bind_direct(self, core):
-        """The direct step on the shim's I/O block (:meth:`_step_direct`), with the core's
-        ``golfrig_ccore_plant_step_direct`` and this instance's shared I/O block; else
-        none (every step through :meth:`_step`)."""
+        """The direct step on the shim's I/O block: with the compiled core
+        :meth:`_step_direct` (the core's ``golfrig_ccore_plant_step_direct``), with the
+        Python maths :meth:`_step_direct_py`; none without the block (every step through
+        :meth:`_step`)."""
         if getattr(self, "_live", False):  # the committed state back from the old buffer
             self._pull_state()
         fn = (core.function("golfrig_ccore_plant_step_direct")
@@ -141,15 +146,22 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._direct_plan = None  # the step plan it was armed with (None: not armed)
         self._live = False  # True: the committed state is in _direct.s[cur], not _x...
         self._direct_step = self._step_direct if fn is not None else None
+        if self._io is not None:
+            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
+            self._io_in = memoryview(self._io[3]).cast("B").cast("d")
+            if core is None:
+                self._direct_step = self._step_direct_py
         if fn is not None:
             self._direct.tau = ctypes.addressof(self._io[3])
             self._direct.out = ctypes.addressof(self._io[4])
-            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
 
     def _arm_direct(self, plan):
         """After a step committed here: the direct step may take the next one (the same
         plan: step size and parameters), from the state just committed."""
-        if self._direct_fn is None or self._io_names != ("tau1", "tau2"):
+        if self._io_names != ("tau1", "tau2"):
+            return
+        if self._direct_fn is None:  # the Python direct step: the state stays in _x ...
+            self._direct_plan = plan
             return
         d = self._direct
         if self._direct_plan is not plan:
@@ -180,6 +192,52 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._time = current_time + step_size
         self._out = self._out_error = None
         self._io_flags[_VALID] = 1
+        return True
+
+    def _step_direct_py(self, current_time, step_size):
+        """The Python maths' step on the shim's I/O block (issue 13), the counterpart of
+        :meth:`_step_direct`: the commands straight from the block, the generated step
+        and outputs (:mod:`fmu_src.pyfast`), the physical-bound check, the outputs
+        straight into the block and the step committed, without the glue's general
+        path. Only while armed (:meth:`_arm_direct`) with this step size's plan; False,
+        nothing changed, in every other case (not armed, the maths raised, a state
+        beyond the bounds, an output not finite): the glue then takes :meth:`_step`,
+        which computes the same step again and raises or reports as always."""
+        plan = self._cache.get("step")
+        if plan is None or plan is not self._direct_plan or plan[0] != step_size:
+            return False
+        flags = self._io_flags
+        if flags[_DIRTY]:  # the commands the shim stored (as _io_sync takes them)
+            i = self._io_in
+            tau1, tau2 = i[0], i[1]
+        else:
+            tau1, tau2 = self._values["tau1"], self._values["tau2"]
+        _, p, n = plan
+        try:
+            x, lag, applied = self._plant_step(self._x, self._lag, tau1, tau2, p, step_size, n)
+            out = self._plant_outputs(x, p)
+        except Exception:  # noqa: BLE001 - the general step raises it again and reports
+            return False
+        th1, th2, dth1, dth2 = x
+        t1, t2, sat = applied
+        if not (abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX
+                and abs(out[4]) <= TAU_ST_MAX and math.isfinite(th1 + th2)
+                and math.isfinite(sum(out) + t1 + t2)):  # (false for NaN too)
+            return False
+        if flags[_DIRTY]:
+            flags[_DIRTY] = 0
+            values = self._values
+            values["tau1"], values["tau2"] = tau1, tau2
+            self._fresh = True
+        self._x, self._applied, self._lag = x, applied, lag
+        self._post = (x, p, out)
+        self._n_steps += 1
+        self._time = current_time + step_size
+        self._out = self._out_error = None  # a read here computes them again from _post
+        o = self._io_out
+        o[0], o[1], o[2], o[3], o[4], o[5], o[6] = out
+        o[7], o[8], o[9] = t1, t2, 1.0 if sat else 0.0
+        flags[_VALID] = 1
         return True
 
     def _pull_state(self):
@@ -267,7 +325,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         ok = abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX and math.isfinite(th1 + th2)
         if ok:  # (false for NaN too)
             try:
-                out = plant_outputs(x, p)
+                out = self._plant_outputs(x, p)
             except Exception:  # noqa: BLE001 - reported where the outputs are read
                 pass
         tau_st = out[4] if out is not None else stop_torque(th2, dth2, p)
@@ -308,6 +366,6 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         state, sp, out = self._post
         if state is not x or sp is not p or out is None:  # a restored or initial state, or
             # a parameter set since the step (the glue rebuilds the parameter set then)
-            out = plant_outputs(x, p)
+            out = self._plant_outputs(x, p)
         # a tuple in PLANT_OUTPUTS order (no mapping built per step)
         return out + self._applied
