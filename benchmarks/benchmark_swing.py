@@ -15,8 +15,9 @@ only the time this one ran (the real-time factor a free core would give):
   tables (each FMU's log line says which maths it ran; the run stops if it is not the one
   asked for);
 * **baseline** (``--baseline DIR``, e.g. an export of main): the same swing with that
-  tree's code and FMUs, in a helper process driven round by round, and whether its
-  results equal ours (impact speed and finish to 1e-12, every column of the table);
+  tree's code and FMUs on both maths (compiled core and ``GOLFRIG_CCORE=off``), in a
+  helper process driven round by round (warmed up as ours), and whether its results
+  equal ours (impact speed and finish to 1e-12, every column of the table);
 * **floor**: two *empty* pythonfmu FMUs (built here, no shim, no model, pythonfmu's
   default get/set) called with the same raw FMI calls per step as the master makes
   (fmi2GetReal 9 values, fmi2SetReal 4, fmi2GetReal 7, fmi2GetInteger 1, fmi2GetBoolean
@@ -330,19 +331,23 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
     ``plant_step`` replace the Python ones (the outputs stay Python, as in the plant
     FMU); ``"generated"``: the flat functions :mod:`fmu_src.pyfast` generates from them
     for these parameters, what the FMUs run on the Python path (generated before the
-    timing; the outputs readable, as in the plant FMU); else fmu_src's readable Python."""
+    timing, the generation itself timed as ``"gen"``); else fmu_src's readable Python."""
     from fmu_src import control, integrate, pyfast
 
     pc, pm, st = sc.pc, sc.pm, sc.setup
     m = integrate.substeps(h, st.h_int_max)
     x0 = (st.theta1_0, st.theta2_0, st.dtheta1_0, st.dtheta2_0)
     outputs = integrate.plant_outputs
+    out = {}
     if core == "generated":
         fast = pyfast.Maths()
         poly = control.polynomial(pc, sc.model)
+        t0 = clock()  # what each swing's FMU instances generate (new instances per swing)
         law = fast.function("control_values", pc=pc, pm=sc.model, poly=poly)
         step = fast.function("plant_step", p=pm, h=h, n=m)
-        if fast.failures or fast.generated != 2:
+        outputs = fast.function("plant_outputs", p=pm)
+        out["gen"] = since(t0)
+        if fast.failures or fast.generated != 3:
             raise SystemExit(f"fmu_src.pyfast did not generate: {fast.failures}")
     else:
         law = core.control_values if core is not None else control.control_law
@@ -364,7 +369,6 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
         return x
 
     swing()  # warm-up
-    out = {}
     for key, kw in (("both", {}), ("law", dict(plant=False)), ("plant", dict(law_on=False))):
         t0 = clock()
         swing(**kw)
@@ -447,7 +451,7 @@ def reference_run(sc, t_end: float = 2.5, core=None) -> float:
 
 # ---------------------------------------------------------------- baseline helper
 _BASELINE = r"""
-import json, sys, tempfile, time
+import json, os, sys, tempfile, time
 from pathlib import Path
 root = sys.argv[1]
 sys.path.insert(0, root)
@@ -462,7 +466,11 @@ sc = paper_scenario("planned", h=float(sys.argv[2]), t_end=float(sys.argv[3]))
 sc.pc = sc.pc._replace(E_margin=1.011)
 pp, cp = fmu_parameters(sc)
 print(json.dumps({"ready": True}), flush=True)
-for line in sys.stdin:
+for line in sys.stdin:  # "compiled" or "python": the maths of this swing
+    if line.strip() == "python":
+        os.environ["GOLFRIG_CCORE"] = "off"
+    else:
+        os.environ.pop("GOLFRIG_CCORE", None)
     t0, c0 = time.perf_counter(), time.process_time()
     r = cosimulate(fmus["plant"], fmus["controller"], t_end=sc.t_end, h=sc.h,
                    plant_params=pp, controller_params=cp)
@@ -483,8 +491,9 @@ class Baseline:
                                   text=True, cwd=str(root))
         json.loads(self.p.stdout.readline())
 
-    def run(self) -> dict:
-        self.p.stdin.write("run\n")
+    def run(self, maths: str = "compiled") -> dict:
+        """One swing of the baseline on ``maths`` ("compiled" or "python")."""
+        self.p.stdin.write(maths + "\n")
         self.p.stdin.flush()
         return json.loads(self.p.stdout.readline())
 
@@ -579,7 +588,7 @@ def main(argv=None) -> int:
     base = Baseline(a.baseline.resolve(), a.h, a.t_end) if a.baseline else None
     w = {k: [] for k in ("cosim", "loop", "setup", "p_cosim", "p_loop", "p_setup", "base",
                          "raw", "c_floor", "t_floor", "tp_floor", "bound", "public", "both",
-                         "law", "plant", "g_both", "g_law", "g_plant",
+                         "law", "plant", "g_both", "g_law", "g_plant", "g_gen", "p_base",
                          "c_both", "c_law", "c_plant", "ref", "c_ref", "classes", "c_classes")}
     diffs, core_diffs = [], []
     want = {"compiled": "maths: the compiled core", "python": "maths: the Python maths"}
@@ -599,6 +608,9 @@ def main(argv=None) -> int:
 
     swing()  # warm-up: unzip, first instantiation, imports
     swing("python")
+    if base is not None:  # the same warm-up for the baseline
+        base.run("compiled")
+        base.run("python")
     for _ in range(a.rounds):
         for maths, pre in (("compiled", ""), ("python", "p_")):
             r, wall = swing(maths)
@@ -612,9 +624,13 @@ def main(argv=None) -> int:
                 core_diffs.append(max(float(np.max(np.abs(fast[k] - r.data[k])))
                                       for k in fast.dtype.names))
         if base is not None:
-            b = base.run()
-            w["base"].append((b["wall"], b.get("cpu", math.nan)))
-            diffs.append(compare(r.data, np.load(b["data"]), sc.pc.theta_f, sc.pm))
+            for maths, pre in (("compiled", ""), ("python", "p_")):
+                b = base.run(maths)
+                if b.get("error"):
+                    raise SystemExit(f"baseline ({maths}) failed: {b['error']}")
+                w[pre + "base"].append((b["wall"], b.get("cpu", math.nan)))
+                # r: this round's Python-maths swing (equal to the compiled one, checked)
+                diffs.append(compare(r.data, np.load(b["data"]), sc.pc.theta_f, sc.pm))
         p, c = _Empty(ep, tmp, "p"), _Empty(ec, tmp, "c")
         w["raw"].append(floor_raw(p, c, n, a.h))
         for key, skip in (("c_floor", 0), ("t_floor", THIN_COMPILED),
@@ -652,7 +668,8 @@ def main(argv=None) -> int:
             ("co-simulation, Python maths: whole cosimulate() call", "p_cosim"),
             ("co-simulation, Python maths: stepping loop only", "p_loop")]
     if base is not None:
-        rows.append((f"baseline {a.baseline}: whole cosimulate() call", "base"))
+        rows += [("baseline, compiled core: whole cosimulate() call", "base"),
+                 ("baseline, Python maths: whole cosimulate() call", "p_base")]
     rows += [("floor: 2 empty pythonfmu FMUs, compiled loop, all 8 calls", "c_floor"),
              ("thin-path floor, compiled core: the 2 doSteps only", "t_floor"),
              ("thin-path floor, Python maths: controller getReal + 2 doSteps", "tp_floor"),
@@ -667,7 +684,7 @@ def main(argv=None) -> int:
              ("  plant step alone (plant_step + plant_outputs)", "plant"),
              ("maths alone, generated Python (fmu_src.pyfast): law + plant", "g_both"),
              ("  control law alone", "g_law"),
-             ("  plant step alone (outputs readable, as the FMU)", "g_plant")]
+             ("  plant step alone (plant_step + plant_outputs, as the FMU)", "g_plant")]
     if core is not None:
         rows += [("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
                  ("  control law alone", "c_law"),
@@ -682,6 +699,9 @@ def main(argv=None) -> int:
         print(f"compiled core: {core_lib}")
     print(f"setup per swing (load, instantiate, parameters, init): compiled core "
           f"{1e3 * m['setup']:.2f} ms, Python maths {1e3 * m['p_setup']:.2f} ms")
+    print(f"fmu_src.pyfast generation per swing on the Python maths (control_values, "
+          f"plant_step, plant_outputs; each swing's new instances generate them): "
+          f"{1e3 * m['g_gen']:.2f} ms = {us(m['g_gen']):.1f} us/step of the swing")
     fk = "c_floor" if math.isfinite(m["c_floor"]) else "raw"  # the floor of the loop run
     print("floors used for the ratios: " + (
         "the compiled loop's thin-path floors (and its 8-call floor)" if fk == "c_floor"
@@ -725,11 +745,14 @@ def main(argv=None) -> int:
               f"us/step; compiled / Python = {m['c_ref'] / m['ref']:.2f} (CPU "
               f"{mc['c_ref'] / mc['ref']:.2f})")
     if base is not None:
-        print(f"speed-up against the baseline (whole call) = {m['base'] / m['p_cosim']:.2f} "
-              f"Python maths, {m['base'] / m['cosim']:.2f} compiled core (CPU time: "
-              f"{mc['base'] / mc['p_cosim']:.2f}, {mc['base'] / mc['cosim']:.2f})")
+        print(f"baseline: {a.baseline}")
+        print(f"speed-up against the baseline (whole call, the same maths) = "
+              f"{m['p_base'] / m['p_cosim']:.2f} Python maths, {m['base'] / m['cosim']:.2f} "
+              f"compiled core (CPU time: {mc['p_base'] / mc['p_cosim']:.2f}, "
+              f"{mc['base'] / mc['cosim']:.2f})")
         worst = {k: max(d[k] for d in diffs) for k in diffs[0] if k != "same_rows"}
-        print(f"results (Python maths) against the baseline (largest over rounds): impact "
+        print(f"results (Python maths) against the baseline's on both maths (largest over "
+              f"rounds): impact "
               f"speed {worst['d_impact']:.3g} m/s, v_x {worst['d_vx']:.3g} m/s, finish theta "
               f"{worst['d_finish']:.3g} rad, any table "
               f"entry {worst['d_table']:.3g}; same row count: "
