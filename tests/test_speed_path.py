@@ -195,10 +195,14 @@ def test_shim_serves_the_per_step_reads_and_writes(built_fmus, monkeypatch, math
     assert calls == want
 
 
-def test_io_block_reads_the_law_of_the_inputs_just_set(built_fmus, plain_fmus, fmu_slave):
+@pytest.mark.parametrize("maths", ["compiled", "python"])
+def test_io_block_reads_the_law_of_the_inputs_just_set(built_fmus, plain_fmus, fmu_slave,
+                                                       monkeypatch, maths):
     # direct feedthrough through the block: each read after new inputs is the law of those
     # inputs (bit for bit the plain pythonfmu build's), two instances share nothing, and
-    # a restored FMU state brings back the inputs set through the block
+    # a restored FMU state brings back the inputs set through the block; on the Python
+    # maths the read after new inputs is the controller's direct read
+    _maths(monkeypatch, maths)
     sc = paper_scenario("planned")
     _, cp = fmu_parameters(sc)
 
@@ -234,6 +238,13 @@ def test_io_block_reads_the_law_of_the_inputs_just_set(built_fmus, plain_fmus, f
 
 
 # ------------------------------------------------------------ the direct steps
+def _maths(monkeypatch, maths):
+    """The FMUs' maths for the instances made next: their compiled core or the Python."""
+    if maths == "python":
+        monkeypatch.setenv("GOLFRIG_CCORE", "off")
+    else:
+        monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
+
 def _count_slow_path(fmus, monkeypatch, t_end=0.05):
     """Per class, how often the general per-step path ran during a short swing: the
     inputs taken from the shim's block by the glue (``_io_sync``) and the plant's outputs
@@ -270,16 +281,29 @@ def test_compiled_core_steps_take_the_direct_path(built_fmus, monkeypatch):
     assert calls == {("GolfrigPlant", "_io_sync"): 1, ("GolfrigPlant", "_publish_quiet"): 1}
 
 
-def _bounds_run(fmu_slave, path, n=40):
-    """Plant ``path`` started 0.6 rad before an extreme CCW stop at 100 rad/s, stepped at
-    1 ms until a step is refused: ``(refused step or None, status, outputs per step,
-    error messages)``."""
+def test_python_maths_steps_and_reads_take_the_direct_path(built_fmus, monkeypatch):
+    # issue 13: on the Python maths the plant's step (generated step and outputs, bounds,
+    # outputs into the block), the controller's read after new inputs and its step skip
+    # the glue's general path; only the plant's first step (it arms the direct one) and
+    # the controller's first two reads (the first plans the list of references, the
+    # second makes it the last list read, which the direct read takes) go the general way
+    monkeypatch.setenv("GOLFRIG_CCORE", "off")
+    calls, r = _count_slow_path(built_fmus, monkeypatch)
+    assert sum("maths: the Python maths" in ln for ln in r.log) == 2, r.log
+    assert calls == {("GolfrigPlant", "_io_sync"): 1, ("GolfrigPlant", "_publish_quiet"): 1,
+                     ("GolfrigController", "_io_sync"): 2}
+
+
+def _bounds_run(fmu_slave, path, n=40, theta2_0=1.5):
+    """Plant ``path`` started at ``theta2_0`` (1.5: 0.6 rad) before an extreme CCW stop at
+    100 rad/s, stepped at 1 ms until a step is refused: ``(refused step or None, status,
+    outputs per step, error messages)``."""
     from fmpy.fmi1 import FMICallException
 
     log = []
     s, vr = fmu_slave(path, log)
     start = {"ccw_b0": 10.0, "ccw_b1": -100.0, "sigma": 0.05 * np.pi / 180,
-             "theta2_0": 1.5, "dtheta2_0": 100.0}
+             "theta2_0": theta2_0, "dtheta2_0": 100.0}
     s.setReal([vr[k] for k in start], list(start.values()))
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
@@ -298,19 +322,25 @@ def _bounds_run(fmu_slave, path, n=40):
     return None, 0, rows, [m for st, m in log if st >= 3]
 
 
+@pytest.mark.parametrize("maths", ["compiled", "python"])
+@pytest.mark.parametrize("theta2_0, why", [(1.5, "is not finite"),
+                                           (1.55, "is beyond the physical bound")])
 def test_direct_step_beyond_the_bounds_is_refused_as_on_the_plain_build(
-        built_fmus, plain_fmus, fmu_slave, monkeypatch):
-    # the compiled step declines a step beyond the physical bounds once it runs the steps
+        built_fmus, plain_fmus, fmu_slave, monkeypatch, maths, theta2_0, why):
+    # the direct step declines a step beyond the physical bounds once it runs the steps
     # (armed by the first), and the general path refuses it with the plain build's message:
-    # the same step, the same outputs before and after it (not committed), bit for bit
-    monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
-    k, status, rows, errors = _bounds_run(fmu_slave, built_fmus["plant"])
-    k_plain, status_plain, rows_plain, errors_plain = _bounds_run(fmu_slave,
-                                                                  plain_fmus["plant"])
+    # the same step, the same outputs before and after it (not committed), bit for bit;
+    # from 1.5 rad the refused step's state is not finite, from 1.55 rad it is finite
+    # (|dtheta1| ~ 1e84 rad/s) and only the bound check refuses it
+    _maths(monkeypatch, maths)
+    k, status, rows, errors = _bounds_run(fmu_slave, built_fmus["plant"], theta2_0=theta2_0)
+    k_plain, status_plain, rows_plain, errors_plain = _bounds_run(
+        fmu_slave, plain_fmus["plant"], theta2_0=theta2_0)
     assert k is not None and k >= 2, k  # refused after direct steps, not at the first
     assert (k, status, status_plain) == (k_plain, 3, 2)  # shim: Error, plain: Discard
     assert rows == rows_plain and rows[-1] == rows[-2]  # the refused step left no trace
     assert errors[0] == errors_plain[0] and "the step was not committed" in errors[0]
+    assert why in errors[0], errors[0]
 
 
 def _plant_rows(fmu_slave, path, n=12, change_at=5):
@@ -335,12 +365,66 @@ def _plant_rows(fmu_slave, path, n=12, change_at=5):
     return rows
 
 
+@pytest.mark.parametrize("maths", ["compiled", "python"])
 def test_direct_step_follows_parameter_and_step_size_changes(built_fmus, plain_fmus,
-                                                             fmu_slave, monkeypatch):
+                                                             fmu_slave, monkeypatch, maths):
     # a parameter set or a new step size between steps re-arms the direct step with the
     # new plan: every output after it equals the plain pythonfmu build's, bit for bit
-    monkeypatch.delenv("GOLFRIG_CCORE", raising=False)
+    _maths(monkeypatch, maths)
     shimmed = _plant_rows(fmu_slave, built_fmus["plant"])
     plain = _plant_rows(fmu_slave, plain_fmus["plant"])
     assert shimmed == plain
     assert shimmed[6] != shimmed[5]  # the swing moved (the comparison is not of constants)
+
+
+def _controller_run(fmu_slave, path):
+    """A controller read and stepped on regular inputs, then read on the singular posture
+    (l1 = l2, theta2 = pi), restored and stepped again: ``(statuses, outputs, errors)``."""
+    from fmpy.fmi1 import FMICallException
+
+    log = []
+    s, vr = fmu_slave(path, log)
+    s.setReal([vr["model.l1"], vr["model.l2"]], [1.0, 1.0])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    x = [vr[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2")]
+    u = [vr[k] for k in ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "tau2_over")]
+    statuses, rows = [], []
+
+    def call(f, *args):
+        try:
+            rows.append(f(*args))
+            statuses.append(0)
+        except FMICallException as exc:
+            statuses.append(exc.status)
+
+    for k in range(3):  # direct reads after the first
+        s.setReal(x, [0.1 * k, 2.0, 0.5, -0.2])
+        call(s.getReal, u)
+        call(s.doStep, k * 1e-3, 1e-3)
+    saved = s.getFMUstate()
+    s.setReal(x, [0.0, np.pi, -0.01, 0.0])  # the law raises SingularPostureError
+    call(s.getReal, u)
+    call(s.doStep, 3e-3, 1e-3)
+    s.setFMUstate(saved)
+    s.setReal(x, [0.3, 2.0, 0.5, -0.2])
+    call(s.getReal, u)
+    call(s.doStep, 3e-3, 1e-3)
+    s.freeFMUstate(saved)
+    return statuses, rows, [m for st, m in log if st >= 3]
+
+
+def test_python_direct_read_refusal_is_the_general_paths(built_fmus, plain_fmus, fmu_slave,
+                                                         monkeypatch):
+    # a law that raises in the direct read (Python maths on the shim's block) is computed
+    # again and reported by the general read: the plain build's message, the shim's
+    # fmi2Error for the read and the step (plain: NaN outputs, Discard), then the same
+    # outputs as the plain build after a restore, bit for bit
+    monkeypatch.setenv("GOLFRIG_CCORE", "off")
+    st, rows, errors = _controller_run(fmu_slave, built_fmus["controller"])
+    st_plain, rows_plain, errors_plain = _controller_run(fmu_slave, plain_fmus["controller"])
+    assert st == [0] * 6 + [3, 3, 0, 0] and st_plain == [0] * 6 + [0, 2, 0, 0]
+    assert errors[0] == errors_plain[0] and "SingularPostureError" in errors[0]
+    assert rows == rows_plain[:6] + rows_plain[7:]  # the plain read's NaN row left out
+    assert all(np.isnan(rows_plain[6])) and rows[0] != rows[2]  # the inputs moved the law
