@@ -28,7 +28,12 @@ shim stored is then computed by the shim with that C function, without a call in
 Python; a refusal or a non-finite output sends the read here, as before. The step after
 such a read commits the command straight from the block
 (:meth:`GolfrigController._step_direct`: the inputs, the outputs the shim computed, the new
-previous command handed back), without the glue's general path.
+previous command handed back), without the glue's general path. On the Python maths with
+the block the read after new inputs is a direct read
+(:meth:`GolfrigController._read_direct_py`: the generated law on the block's inputs, the
+outputs cached, published and returned in one go) and the step after it commits them
+(:meth:`GolfrigController._step_direct_py`); both decline to the general path, which
+computes, logs and reports as always, in every other case.
 """
 
 import ctypes

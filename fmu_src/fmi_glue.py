@@ -84,9 +84,13 @@ current outputs from that block without calling into Python; with the compiled c
 the controller hands the shim its law (the core's C function and the packed arguments),
 so a read after new inputs is computed there too. What reaches Python per step is then
 the two doSteps (the compiled core) or the controller's read and the two doSteps (the
-Python maths). On the compiled core those doSteps are direct steps (a class's
-``_direct_step``, tried first by :meth:`GlueSlave.do_step`): the plant's is one C call on
-the block, the controller's commits what the shim computed; each declines, changing
+Python maths). Those doSteps are direct steps (a class's ``_direct_step``, tried
+first by :meth:`GlueSlave.do_step`): on the compiled core the plant's is one C call on
+the block and the controller's commits what the shim computed; on the Python maths the
+plant's runs the generated step and outputs on the block and the controller's commits
+the read before it, and that read is a direct read (``_direct_read``, tried first by
+:meth:`GlueSlave.get_real` when the block holds new inputs: the law on the block's
+inputs, the outputs published and returned in one go); each declines, changing
 nothing, whenever the general path is needed. Every other call that reaches Python first
 takes the inputs the shim stored
 (:meth:`GlueSlave._io_sync`, with the outputs the shim computed from them) and leaves

@@ -1260,9 +1260,9 @@ class Root:
 
 #: name -> Root. ``control_values`` is ``control_law`` returning a plain tuple in
 #: ControlOutput order (what the controller FMU reads; where generation fails, the
-#: readable ``control_law`` and its ControlOutput). ``plant_outputs`` is not used by the
-#: plant FMU (it calls the readable one outside ``_use_core``), ``rk4`` by no FMU: they
-#: are there for the benchmark and the tests.
+#: readable ``control_law`` and its ControlOutput). ``plant_outputs`` is the plant FMU's
+#: outputs on the Python path; ``rk4`` is used by no FMU: it is there for the benchmark
+#: and the tests.
 _STEP = {"p": params.PlantParams, "h": (float, int), "n": int}
 _LAW = {"pc": params.ControllerParams, "pm": params.PlantParams, "poly": (tuple, type(None))}
 ROOTS = {

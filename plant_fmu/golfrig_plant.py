@@ -13,7 +13,8 @@ The step runs compiled when the FMU ships the compiled core and it loads (issue 
 instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
 Python functions: the flat step :mod:`fmu_src.pyfast` generates from ``plant_step`` for
 the step's parameters, h and n (in the first step after a change; ``plant_step`` itself
-if that fails, logged as a warning). All give the same state bit for bit. With the shim's
+if that fails, logged as a warning), and the outputs it generates from ``plant_outputs``
+(the readable one beside the compiled core). All give the same state bit for bit. With the shim's
 I/O block (``SHARED_IO``) and the compiled core a step is one C call
 (:meth:`GolfrigPlant._step_direct`, ``golfrig_ccore_plant_step_direct``): the step, its
 outputs and the physical-bound check, the commands read from the block and the outputs
@@ -29,7 +30,11 @@ or reports exactly as before. Without the block the compiled step is the core's 
 called on the instance's own buffer (no packing per step) and the outputs are computed in
 Python (1.2 µs, cheaper than a ctypes call into them) and published to the block, if any,
 at the end of each step (``PUBLISH_AFTER_STEP``), so the master's read of them does not
-reach Python; so are they on the Python path.
+reach Python. On the Python path with the block the step is the Python counterpart of
+the direct one (:meth:`GolfrigPlant._step_direct_py`): the commands from the block, the
+generated step and outputs, the bound check, the outputs written into the block and the
+step committed in the state attributes (the Python side owns the state), declining to
+the general step in the same cases.
 
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
