@@ -564,6 +564,7 @@ class GlueSlave(Fmi2Slave):
             names = tuple(self._real_input_vr.values())
             if len(names) > IO_N or len(self._output_names) > IO_N:
                 self._io = self._io_flags = None  # too big for the block: no shared I/O
+                self._direct_step = self._direct_read = None  # (they work on the block)
                 return
             for vr, name in self._real_input_vr.items():
                 if 0 <= vr < IO_NVR:
