@@ -14,8 +14,8 @@ instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=of
 Python functions: the flat step :mod:`fmu_src.pyfast` generates from ``plant_step`` for
 the step's parameters, h and n (in the first step after a change; ``plant_step`` itself
 if that fails, logged as a warning), and the outputs it generates from ``plant_outputs``
-(the readable one beside the compiled core). All give the same state bit for bit. With the shim's
-I/O block (``SHARED_IO``) and the compiled core a step is one C call
+(the readable one beside the compiled core). All give the same state bit for bit. With
+the shim's I/O block (``SHARED_IO``) and the compiled core a step is one C call
 (:meth:`GolfrigPlant._step_direct`, ``golfrig_ccore_plant_step_direct``): the step, its
 outputs and the physical-bound check, the commands read from the block and the outputs
 written there (``v_head``'s norm is taken here with ``math.hypot``, as
