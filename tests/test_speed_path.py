@@ -428,3 +428,56 @@ def test_python_direct_read_refusal_is_the_general_paths(built_fmus, plain_fmus,
     assert errors[0] == errors_plain[0] and "SingularPostureError" in errors[0]
     assert rows == rows_plain[:6] + rows_plain[7:]  # the plain read's NaN row left out
     assert all(np.isnan(rows_plain[6])) and rows[0] != rows[2]  # the inputs moved the law
+
+
+def _replay(fmu_slave, plant_path, controller_path, n=8, save_at=3):
+    """Plant and controller coupled by hand (Gauss-Seidel, 1 ms) for ``n`` steps, both FMU
+    states saved after step ``save_at`` and restored at the end, and the steps after it
+    taken again: ``(rows, replayed rows)``."""
+    sc = paper_scenario("planned")
+    pp, cp = fmu_parameters(sc)
+    slaves = []
+    for path, params in ((plant_path, pp), (controller_path, cp)):
+        s, vr = fmu_slave(path)
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setReal([vr[k] for k in params], [float(v) for v in params.values()])
+        s.exitInitializationMode()
+        slaves.append((s, vr))
+    (p, pv), (c, cv) = slaves
+    y = [pv[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2", "tau_st", "v_head",
+                         "v_head_x", "tau1_applied", "tau2_applied")]
+    x = [cv[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2")]
+    u = [cv[k] for k in ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "tau2_over")]
+
+    def step(k):
+        yk = p.getReal(y)
+        c.setReal(x, yk[:4])
+        uk = c.getReal(u)
+        p.setReal([pv["tau1"], pv["tau2"]], uk[:2])
+        p.doStep(k * 1e-3, 1e-3)
+        c.doStep(k * 1e-3, 1e-3)
+        return yk + uk
+
+    rows = [step(k) for k in range(save_at)]
+    saved = p.getFMUstate(), c.getFMUstate()
+    rows += [step(k) for k in range(save_at, n)]
+    p.setFMUstate(saved[0])
+    c.setFMUstate(saved[1])
+    again = [step(k) for k in range(save_at, n)]
+    p.freeFMUstate(saved[0])
+    c.freeFMUstate(saved[1])
+    return rows, again
+
+
+@pytest.mark.parametrize("maths", ["compiled", "python"])
+def test_fmu_state_replay_through_the_direct_paths(built_fmus, plain_fmus, fmu_slave,
+                                                   monkeypatch, maths):
+    # the FMU state saved between direct steps and reads restores what they committed:
+    # the steps taken again are the same bit for bit, and so is every row against the
+    # plain pythonfmu build (general path only)
+    _maths(monkeypatch, maths)
+    rows, again = _replay(fmu_slave, built_fmus["plant"], built_fmus["controller"])
+    plain, _ = _replay(fmu_slave, plain_fmus["plant"], plain_fmus["controller"])
+    assert rows[3:] == again and rows == plain
+    assert rows[-1] != rows[3]  # the swing moved
