@@ -123,6 +123,7 @@ class GolfrigController(fmi_glue.GlueSlave):
             self._direct_read = self._read_direct_py
             self._direct_step = self._step_direct_py
             self._io_out = memoryview(self._io[4]).cast("B").cast("d")
+            self._io_in = memoryview(self._io[3]).cast("B").cast("d")
 
     def _law_args(self):
         """``(gains, model, polynomial)`` of the law until a parameter is set."""
@@ -210,12 +211,15 @@ class GolfrigController(fmi_glue.GlueSlave):
         law = self._cache.get("law")
         if vrs != last[0] or law is None or not self._initialized or self._rejected:
             return None
-        th1, th2, dth1, dth2 = self._io_unpack_in(self._io[3])
+        i = self._io_in
+        th1, th2, dth1, dth2 = i[0], i[1], i[2], i[3]
         try:
             out = self._law(th1, th2, dth1, dth2, law[0], law[1], law[2], self._prev)[:_N_OUT]
         except Exception:  # noqa: BLE001 - the general read raises it again and reports
             return None
-        if len(out) != _N_OUT or not math.isfinite(sum(self._pick_reals(out))):
+        # the Integer and Boolean outputs are finite: the sum is finite iff the Reals are
+        # (a finite sum that overflows only sends the read the general way)
+        if len(out) != _N_OUT or not math.isfinite(sum(out)):
             return None
         flags = self._io_flags
         flags[_DIRTY] = 0
@@ -237,7 +241,10 @@ class GolfrigController(fmi_glue.GlueSlave):
         if out is None or self._out_error is not None or flags[_DIRTY]:
             return False
         self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))
-        self._last = tuple(map(float, out))  # exactly the outputs it returned
+        # exactly the outputs it returned, as floats: the block holds them as doubles
+        # while it is valid (every computation of current outputs publishes them there)
+        self._last = (self._io_unpack_out(self._io[4]) if flags[_VALID]
+                      else tuple(map(float, out)))
         self._fresh = False
         self._n_steps += 1
         self._time = current_time + step_size

@@ -212,7 +212,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         if plan is None or plan is not self._direct_plan or plan[0] != step_size:
             return False
         flags = self._io_flags
-        if flags[_DIRTY]:  # the commands the shim stored (as _io_sync takes them)
+        dirty = flags[_DIRTY]
+        if dirty:  # the commands the shim stored (as _io_sync takes them)
             i = self._io_in
             tau1, tau2 = i[0], i[1]
         else:
@@ -223,13 +224,14 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             out = self._plant_outputs(x, p)
         except Exception:  # noqa: BLE001 - the general step raises it again and reports
             return False
-        th1, th2, dth1, dth2 = x
         t1, t2, sat = applied
-        if not (abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX
-                and abs(out[4]) <= TAU_ST_MAX and math.isfinite(th1 + th2)
-                and math.isfinite(sum(out) + t1 + t2)):  # (false for NaN too)
+        # the general step's bounds and its publication's finiteness in one test (false
+        # for NaN too; a finite sum that overflows only sends the step the general way)
+        if not (abs(x[2]) <= DTHETA_MAX and abs(x[3]) <= DTHETA_MAX
+                and abs(out[4]) <= TAU_ST_MAX
+                and math.isfinite(x[0] + x[1] + sum(out) + t1 + t2)):
             return False
-        if flags[_DIRTY]:
+        if dirty:
             flags[_DIRTY] = 0
             values = self._values
             values["tau1"], values["tau2"] = tau1, tau2
