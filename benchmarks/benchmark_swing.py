@@ -33,10 +33,12 @@ only the time this one ran (the real-time factor a free core would give):
   through fmpy's public ``FMU2Slave`` methods;
 * **maths alone**: the FMUs' per-step maths called in a plain Python loop, no FMI: the
   control law (``fmu_src.control.control_law``) and the plant step
-  (``fmu_src.integrate.plant_step`` + ``plant_outputs``); the same with the compiled core
-  (``fmu_src/ccore.py``: ``control_values`` and ``plant_step`` through ctypes, the outputs
-  in Python; on the shim's I/O block the plant FMU's step is one C call with its outputs),
-  else "n/a" and why;
+  (``fmu_src.integrate.plant_step`` + ``plant_outputs``); the same generated flat by
+  :mod:`fmu_src.pyfast` (what the FMUs run on the Python maths), with the time that
+  generation takes (each swing's new FMU instances pay it); the same with the compiled
+  core (``fmu_src/ccore.py``: ``control_values`` and ``plant_step`` through ctypes, the
+  outputs in Python; on the shim's I/O block the plant FMU's step is one C call with its
+  outputs), else "n/a" and why;
 * **FMU classes in-process**: the master's 8 calls per step as Python method calls on
   golfrig's two FMU classes in this process (the checks-once path without the shim's
   I/O block), no FMI library: what the FMUs' Python side costs when every call reaches
