@@ -28,7 +28,12 @@ shim stored is then computed by the shim with that C function, without a call in
 Python; a refusal or a non-finite output sends the read here, as before. The step after
 such a read commits the command straight from the block
 (:meth:`GolfrigController._step_direct`: the inputs, the outputs the shim computed, the new
-previous command handed back), without the glue's general path.
+previous command handed back), without the glue's general path. On the Python maths with
+the block the read after new inputs is a direct read
+(:meth:`GolfrigController._read_direct_py`: the generated law on the block's inputs, the
+outputs cached, published and returned in one go) and the step after it commits them
+(:meth:`GolfrigController._step_direct_py`); both decline to the general path, which
+computes, logs and reports as always, in every other case.
 """
 
 import ctypes
@@ -111,6 +116,14 @@ class GolfrigController(fmi_glue.GlueSlave):
         self._bound_law = self._bound_prev = self._bound_packed = None
         self._prev_arr = (ctypes.c_double * 3)()
         self._direct_step = self._step_direct if self._io_law is not None and _DIRECT else None
+        # the Python maths on the block: the read after new inputs and the step that
+        # commits it without the glue's general path (_read_direct_py, _step_direct_py)
+        self._direct_read = None
+        if core is None and self._io is not None and _DIRECT and _N_OUT == 9:  # (stores)
+            self._direct_read = self._read_direct_py
+            self._direct_step = self._step_direct_py
+            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
+            self._io_in = memoryview(self._io[3]).cast("B").cast("d")
 
     def _law_args(self):
         """``(gains, model, polynomial)`` of the law until a parameter is set."""
@@ -182,6 +195,61 @@ class GolfrigController(fmi_glue.GlueSlave):
         if self._bound_prev is None:
             io[5][fmi_glue.IO_PREV] = ctypes.addressof(self._prev_arr)
         self._bound_prev = prev
+        return True
+
+    def _read_direct_py(self, vrs):
+        """The Python maths' read of the Real outputs after inputs the shim stored (issue
+        13): the law (:mod:`fmu_src.pyfast`'s, bound as ``_law``) evaluated on the block's
+        inputs with the current parameters and previous command, the inputs taken and
+        the outputs cached and published to the block, the values of ``vrs`` returned,
+        as :meth:`~fmu_src.fmi_glue.GlueSlave.get_real` after
+        :meth:`~fmu_src.fmi_glue.GlueSlave._io_sync` would, without its general path.
+        None, nothing changed, in every other case (another list of references than the
+        last read's, parameters changed since the last evaluation, the law raised, an
+        output not finite): the general read then computes, logs and reports."""
+        last = self._last_get[fmi_glue.Real]
+        law = self._cache.get("law")
+        if vrs != last[0] or law is None or not self._initialized or self._rejected:
+            return None
+        i = self._io_in
+        th1, th2, dth1, dth2 = i[0], i[1], i[2], i[3]
+        try:
+            out = self._law(th1, th2, dth1, dth2, law[0], law[1], law[2], self._prev)[:_N_OUT]
+        except Exception:  # noqa: BLE001 - the general read raises it again and reports
+            return None
+        # the Integer and Boolean outputs are finite: the sum is finite iff the Reals are
+        # (a finite sum that overflows only sends the read the general way)
+        if len(out) != _N_OUT or not math.isfinite(sum(out)):
+            return None
+        flags = self._io_flags
+        flags[_DIRTY] = 0
+        v = self._values  # the block's inputs are _INPUTS in order (all Real: _DIRECT)
+        v["theta1"], v["theta2"], v["dtheta1"], v["dtheta2"] = th1, th2, dth1, dth2
+        self._fresh = True
+        self._out, self._out_error = out, None
+        o = self._io_out
+        o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8] = out
+        flags[_VALID] = 1
+        return list(last[1](out))
+
+    def _step_direct_py(self, current_time, step_size):
+        """The Python maths' step when the outputs are current (the read before it):
+        commit the command as :meth:`_step` does, without the glue's general path. False,
+        nothing changed, when they are not (the general step computes them or fails)."""
+        out = self._out
+        flags = self._io_flags
+        if out is None or self._out_error is not None or flags[_DIRTY]:
+            return False
+        self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))
+        # exactly the outputs it returned, as floats: the block holds them as doubles
+        # while it is valid (every computation of current outputs publishes them there)
+        self._last = (self._io_unpack_out(self._io[4]) if flags[_VALID]
+                      else tuple(map(float, out)))
+        self._fresh = False
+        self._n_steps += 1
+        self._time = current_time + step_size
+        self._out = None
+        flags[_VALID] = 0
         return True
 
     def _initialize(self):

@@ -84,9 +84,13 @@ current outputs from that block without calling into Python; with the compiled c
 the controller hands the shim its law (the core's C function and the packed arguments),
 so a read after new inputs is computed there too. What reaches Python per step is then
 the two doSteps (the compiled core) or the controller's read and the two doSteps (the
-Python maths). On the compiled core those doSteps are direct steps (a class's
-``_direct_step``, tried first by :meth:`GlueSlave.do_step`): the plant's is one C call on
-the block, the controller's commits what the shim computed; each declines, changing
+Python maths). Those doSteps are direct steps (a class's ``_direct_step``, tried
+first by :meth:`GlueSlave.do_step`): on the compiled core the plant's is one C call on
+the block and the controller's commits what the shim computed; on the Python maths the
+plant's runs the generated step and outputs on the block and the controller's commits
+the read before it, and that read is a direct read (``_direct_read``, tried first by
+:meth:`GlueSlave.get_real` when the block holds new inputs: the law on the block's
+inputs, the outputs published and returned in one go); each declines, changing
 nothing, whenever the general path is needed. Every other call that reaches Python first
 takes the inputs the shim stored
 (:meth:`GlueSlave._io_sync`, with the outputs the shim computed from them) and leaves
@@ -341,6 +345,12 @@ class GlueSlave(Fmi2Slave):
     #: direct step may leave the block's outputs valid (written there by the core) with the
     #: cached ones stale: a read here computes the same values again
     _direct_step = None
+    #: a subclass's direct read ``(value references) -> list | None`` of the Real outputs
+    #: after inputs the shim stored (a direct feedthrough model's law evaluated on the
+    #: block's inputs, the outputs published and returned in one go), or None: tried first
+    #: by :meth:`get_real` while the block holds new inputs; None from it: nothing was
+    #: changed and the read goes the ordinary way (which computes, logs and reports)
+    _direct_read = None
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -554,6 +564,7 @@ class GlueSlave(Fmi2Slave):
             names = tuple(self._real_input_vr.values())
             if len(names) > IO_N or len(self._output_names) > IO_N:
                 self._io = self._io_flags = None  # too big for the block: no shared I/O
+                self._direct_step = self._direct_read = None  # (they work on the block)
                 return
             for vr, name in self._real_input_vr.items():
                 if 0 <= vr < IO_NVR:
@@ -943,6 +954,11 @@ class GlueSlave(Fmi2Slave):
         return list(values) if cast is None else list(map(cast, values))
 
     def get_real(self, vrs):
+        read = self._direct_read
+        if read is not None and self._io_flags[IO_DIRTY]:
+            out = read(vrs)
+            if out is not None:
+                return out
         return self._get_kind(vrs, Real, None)
 
     def get_integer(self, vrs):
