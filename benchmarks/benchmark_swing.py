@@ -52,8 +52,9 @@ only the time this one ran (the real-time factor a free core would give):
   and the planner's reference runs.
 
 Targets (issue 13): real-time factor >= 40 (Python maths) and >= 80 (compiled core),
-co-simulation <= 2.5 x the raw floor (taken against the thin-path floor; the ratio to the
-8-call floor is printed too), >= 8 planned swings/s on 2 processes.
+co-simulation <= 2.5 x the raw-call floor of two empty pythonfmu FMUs (issue 13's floor: the
+empty FMUs called with the master's raw FMI calls per step, the 8-call floor; the ratio to the
+stricter thin-path floor is printed for information), >= 8 planned swings/s on 2 processes.
 
 Usage: python benchmarks/benchmark_swing.py [--rounds 5] [--baseline DIR] [--swings 16]
 """
@@ -711,11 +712,13 @@ def main(argv=None) -> int:
     for label, pre, tk in (("compiled core", "", "t_floor"), ("Python maths", "p_",
                                                               "tp_floor")):
         tk = tk if fk == "c_floor" else fk
-        print(f"{label}: ratio co-simulation loop / thin-path floor = "
-              f"{m[pre + 'loop'] / m[tk]:.2f} (target <= 2.5); whole call / thin-path floor = "
+        print(f"{label}: ratio co-simulation loop / 8-call floor = "
+              f"{m[pre + 'loop'] / m[fk]:.2f}, whole call / 8-call floor = "
+              f"{m[pre + 'cosim'] / m[fk]:.2f} (target <= 2.5); loop / thin-path floor = "
+              f"{m[pre + 'loop'] / m[tk]:.2f}, whole call / thin-path floor = "
               f"{m[pre + 'cosim'] / m[tk]:.2f} (CPU time: "
-              f"{mc[pre + 'cosim'] / mc[tk]:.2f}); loop / 8-call floor = "
-              f"{m[pre + 'loop'] / m[fk]:.2f}; real-time factor of the whole call = "
+              f"{mc[pre + 'cosim'] / mc[tk]:.2f}; for information); "
+              f"real-time factor of the whole call = "
               f"{a.t_end / m[pre + 'cosim']:.1f} (CPU time: "
               f"{a.t_end / mc[pre + 'cosim']:.1f}; target >= "
               f"{80 if pre == '' else 40})")
