@@ -156,13 +156,13 @@ def test_reference_table_is_to_array_bit_for_bit():
 _PER_STEP = ("get_real", "get_integer", "get_boolean", "set_real", "do_step")
 
 
-def _count_python_calls(fmus, monkeypatch, t_end=0.05):
-    """Calls that reached the FMUs' Python side (fmi_glue.GlueSlave) while the instances
-    were initialized, per (class, method), for a short swing; and its result table."""
+def _count_glue_calls(fmus, monkeypatch, names, t_end=0.05):
+    """Calls of the GlueSlave methods ``names`` (fmi_glue) made while the instances were
+    initialized, per (class, method), for a short swing; and its result table."""
     from fmu_src import fmi_glue
 
     calls: dict = {}
-    for name in _PER_STEP:
+    for name in names:
         orig = getattr(fmi_glue.GlueSlave, name)
 
         def counted(self, *args, _orig=orig, _name=name):
@@ -178,6 +178,12 @@ def _count_python_calls(fmus, monkeypatch, t_end=0.05):
                    controller_params=cp)
     assert r.error is None, r.error
     return calls, r
+
+
+def _count_python_calls(fmus, monkeypatch, t_end=0.05):
+    """Calls that reached the FMUs' Python side (fmi_glue.GlueSlave) while the instances
+    were initialized, per (class, method), for a short swing; and its result table."""
+    return _count_glue_calls(fmus, monkeypatch, _PER_STEP, t_end)
 
 
 @pytest.mark.parametrize("maths", ["compiled", "python"])
@@ -249,25 +255,7 @@ def _count_slow_path(fmus, monkeypatch, t_end=0.05):
     """Per class, how often the general per-step path ran during a short swing: the
     inputs taken from the shim's block by the glue (``_io_sync``) and the plant's outputs
     published after a Python step (``_publish_quiet``)."""
-    from fmu_src import fmi_glue
-
-    calls: dict = {}
-    for name in ("_io_sync", "_publish_quiet"):
-        orig = getattr(fmi_glue.GlueSlave, name)
-
-        def counted(self, *args, _orig=orig, _name=name):
-            if self._initialized:
-                key = (type(self).__name__, _name)
-                calls[key] = calls.get(key, 0) + 1
-            return _orig(self, *args)
-
-        monkeypatch.setattr(fmi_glue.GlueSlave, name, counted)
-    sc = paper_scenario("planned", t_end=t_end)
-    pp, cp = fmu_parameters(sc)
-    r = cosimulate(fmus["plant"], fmus["controller"], t_end=t_end, plant_params=pp,
-                   controller_params=cp)
-    assert r.error is None, r.error
-    return calls, r
+    return _count_glue_calls(fmus, monkeypatch, ("_io_sync", "_publish_quiet"), t_end)
 
 
 def test_compiled_core_steps_take_the_direct_path(built_fmus, monkeypatch):
