@@ -1167,6 +1167,7 @@ GR_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[],
     if (fast) { /* inputs only, every one checked: into the I/O block (see gr_io) */
         for (size_t i = 0; i < nvr; i++) io->in[io->in_pos[vr[i]] - 1] = value[i];
         io->inputs_dirty = 1;
+        io->computed = 0; /* out[] was computed from the inputs before these */
         if (io->feedthrough) io->outputs_valid = 0;
         return fmi2OK;
     }

@@ -243,6 +243,36 @@ def test_io_block_reads_the_law_of_the_inputs_just_set(built_fmus, plain_fmus, f
     a.freeFMUstate(saved)
 
 
+@pytest.mark.parametrize("maths", ["compiled", "python"])
+def test_step_commits_the_law_of_the_last_inputs_set(built_fmus, plain_fmus, fmu_slave,
+                                                     monkeypatch, maths):
+    # a master that sets inputs, reads, sets other inputs and steps without reading again:
+    # the step commits the law of the inputs set last (as the plain pythonfmu build does),
+    # never the outputs the shim computed for the earlier ones
+    _maths(monkeypatch, maths)
+    _, cp = fmu_parameters(paper_scenario("planned"))
+    runs = []
+    for path in (built_fmus["controller"], plain_fmus["controller"]):
+        s, vr = fmu_slave(path)
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setReal([vr[k] for k in cp], [float(v) for v in cp.values()])
+        s.exitInitializationMode()
+        x = [vr[k] for k in ("theta1", "theta2", "dtheta1", "dtheta2")]
+        u = [vr[k] for k in ("tau1", "tau2", "theta", "E")]
+        got = []
+        for k, (a, b) in enumerate((([0.1, 2.0, 0.0, 0.0], [0.4, 1.5, 2.0, -3.0]),
+                                    ([-0.3, 2.5, 5.0, 1.0], [0.2, 1.0, -1.0, 4.0]))):
+            s.setReal(x, a)
+            got.append(s.getReal(u))   # the law of a (computed by the shim or Python)
+            s.setReal(x, b)
+            s.doStep(k * 1e-3, 1e-3)   # commits the law of b
+            got.append(s.getReal(u))
+        runs.append(got)
+    assert runs[0] == runs[1]
+    assert runs[0][1] != runs[0][0]  # the inputs differ enough to tell the laws apart
+
+
 # ------------------------------------------------------------ the direct steps
 def _maths(monkeypatch, maths):
     """The FMUs' maths for the instances made next: their compiled core or the Python."""
