@@ -435,26 +435,24 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
 
 def fit_finish_polynomial(data, c, pm, window=0.5):
     """``(a, c)`` of the finish polynomial (17) fitted to the follow-through of ``data``
-    (a run with controller parameters ``c``, planned mode), or None without enough samples.
+    (a run with controller parameters ``c``, planned mode), or None without enough samples
+    or outside the parameters' ranges.
 
-    E_f*(theta) = E_post - a theta^3 - b theta^2 - c theta with E_post and the finish level
-    E_fin of :func:`fmu_src.control.polynomial` kept, and b derived from them
-    (:func:`fmu_src.control.derive_b`, E_f*(theta_f) = E_fin) is linear in a and c::
-
-        E_f* = E_post (1 - s^2) + E_fin s^2 - a (theta^3 - theta_f theta^2)
-               - c (theta - theta^2 / theta_f),          s = theta / theta_f
-
-    so the relative error |E - E_f*| / E over the samples of the first ``window`` [s]
-    after impact with 0 <= theta < theta_f (where the polynomial acts; the metric of
-    :func:`rigs.metrics.energy_tracking`) is minimised by linear least squares. The
-    polynomial is the paper's smoothing of the target between the impact energy and the
-    finish; the paper chose a = 0, c = 1.7611 for its robot, and a robot whose
-    follow-through the saturated motors shape (the released wrist, the braking that keeps
-    the shoulder in range) is given the shape it can follow.
+    With E_post and the finish level E_fin of :func:`fmu_src.control.polynomial` kept and
+    b derived from them (:func:`fmu_src.control.derive_b`: E_f*(theta_f) = E_fin), E_f*
+    of :func:`fmu_src.control.target_energy_post` is affine in (a, c) below theta_f, so
+    its values at (a, c) = (0, 0), (1, 0) and (0, 1) give the columns of a linear least
+    squares problem (no second copy of (17) here): the relative error |E - E_f*| / E over
+    the samples of the first ``window`` [s] after impact with 0 <= theta < theta_f (where
+    the polynomial acts; the metric of :func:`rigs.metrics.energy_tracking`) is
+    minimised. The polynomial is the paper's smoothing of the target between the impact
+    energy and the finish; the paper chose a = 0, c = 1.7611 for its robot, and a robot
+    whose follow-through the saturated motors shape (the released wrist, the braking that
+    keeps the shoulder in range) is given the shape it can follow.
     """
     import numpy as np
 
-    from fmu_src.control import polynomial
+    from fmu_src.control import polynomial, target_energy_post
 
     hit = impact(data)
     if hit is None:
@@ -467,15 +465,18 @@ def fit_finish_polynomial(data, c, pm, window=0.5):
     if np.count_nonzero(sel) < 3:
         return None
     th, E = th[sel], E[sel]
-    E_post, _, _, _, E_fin = polynomial(c, pm)[:5]
-    tf = c.theta_f
-    s2 = (th / tf) ** 2
-    A = np.stack((-(th ** 3 - tf * th ** 2), -(th - th ** 2 / tf)), axis=1) / E[:, None]
-    y = (E - E_post * (1.0 - s2) - E_fin * s2) / E
-    (a, cc), *_ = np.linalg.lstsq(A, y, rcond=None)
-    if not (math.isfinite(a) and math.isfinite(cc)):
-        return None
-    return float(a), float(cc)
+
+    def e_star(a, cc):
+        poly = polynomial(c._replace(a=a, c=cc, abc_given=0.0), pm)
+        return np.array([target_energy_post(float(x), poly, c.theta_f)[0] for x in th])
+
+    e0 = e_star(0.0, 0.0)
+    A = np.stack((e_star(1.0, 0.0) - e0, e_star(0.0, 1.0) - e0), axis=1) / E[:, None]
+    (a, cc), *_ = np.linalg.lstsq(A, (E - e0) / E, rcond=None)
+    a, cc = float(a), float(cc)
+    ok = all(math.isfinite(v) and BY_NAME[n].min <= v <= BY_NAME[n].max
+             for n, v in (("a", a), ("c", cc)))
+    return (a, cc) if ok else None
 
 
 def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
@@ -498,11 +499,12 @@ def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
     take the arm's kinetic energy out while the wrist ends its release, so E rises above
     E_f*, then the braking that keeps the follow-through in the shoulder range takes it
     below; holding the wrist posture first shortens that, and the fitted polynomial gives
-    E_f* the shape of the follow-through the motors can make (the heavy club at 27 m/s:
-    mean |E - E_f*| 36 -> 13 rad2/s2, 8.2 -> 3.2 %). (A faster omega was tried too: at
-    omega = 12 the heavy club gave 4.5 %, but by raising E_f*'s finish level omega^2
-    theta_f^2 / 2 while the absolute error stayed about the same, with the shoulder at
-    206.5 deg of 210; the fit gives 3.2 % at the plan's omega with 29 deg to spare.)
+    E_f* the shape of the follow-through the motors can make (the heavy club at 27 m/s,
+    against the posture-first plan: mean |E - E_f*| 36 -> 12.4 rad2/s2, 8.2 -> 3.2 %).
+    (A faster omega was tried too: at omega = 12 the heavy club gave 4.5 %, but by
+    raising E_f*'s finish level omega^2 theta_f^2 / 2 while the absolute error stayed
+    about the same, with the shoulder at 206.5 deg of 210; the fit gives 3.2 % at the
+    plan's omega with 29 deg to spare.)
     """
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     best = (energy_tracking(data), dict(plan_params), None, data)

@@ -184,7 +184,8 @@ def test_fig10_preference_brings_the_heavy_club_to_5_percent():
     d1 = simulate_sampled(c1, pm, setup, h=1e-3, t_end=4.5)
     # the figure belongs to the plan returned (a rerun of it, bit for bit)
     assert energy_tracking(d1) == fig and not failures(judge(d1, c1, pm))
-    # the absolute error falls too (measured 66 -> 13 rad2/s2): E is nearer its target
+    # the absolute error falls too (measured 66 rad2/s2 for the stage-2 plan, 12.4 for
+    # the plan returned): E is nearer its target, not only the normalisation
     assert _mean_abs_energy_error(d1) < 0.4 * _mean_abs_energy_error(d0)
 
 
@@ -214,14 +215,17 @@ def test_fitted_finish_polynomial_recovers_a_known_shape():
 
 
 def test_fig10_preference_keeps_a_given_polynomial():
-    # a user who gives a, b, c (or abc_given) keeps them: the fit is off, the other
-    # preferences stay
-    from rigs.planner import plan_swing
+    # a user who gives a, b, c or abc_given (rigs.scenarios: --gain) keeps the paper's
+    # smoothing: the planner does not fit it (the heavy club at 27 m/s, where it would)
+    from rigs.scenarios import paper_scenario, plan
 
-    pm, pc, setup = plant_params(variant="heavy"), controller_params(v_x=27.0), plant_setup()
-    p = plan_swing(pc, pm, setup, fit_polynomial=False)
-    assert "a" not in p.params and "c" not in p.params
-    assert p.passed
+    fitted = plan(paper_scenario("planned", variant="heavy"), log=lambda *_: None)
+    assert "a" in fitted.plan and "c" in fitted.plan  # without a given one: fitted
+    for gains in ({"c": 1.7611}, {"abc_given": 1.0}):
+        sc = plan(paper_scenario("planned", variant="heavy", gains=gains),
+                  log=lambda *_: None)
+        assert "a" not in sc.plan and "c" not in sc.plan, gains
+        assert (sc.pc.a, sc.pc.c) == (0.0, 1.7611), gains
 
 
 def test_fig10_preference_leaves_a_plan_that_already_tracks():
