@@ -93,13 +93,7 @@ class GolfrigController(fmi_glue.GlueSlave):
         if core is None:  # the flat law fmu_src.pyfast generates from control_law for the
             # law's parameter sets and polynomial (bound to _law once made; control_law
             # itself if that fails, logged)
-            try:  # imported here: an FMU that cannot import it keeps the readable maths
-                from fmu_src.pyfast import Maths
-                Maths(self, {"control_values": "_law"}, lambda msg: self.log(
-                    msg.replace("%", "%%"), fmi_glue.Fmi2Status.warning))
-            except ImportError as exc:
-                self.log(f"fmu_src.pyfast: {exc}; the readable control_law runs".replace(
-                    "%", "%%"), fmi_glue.Fmi2Status.warning)
+            self._use_generated({"control_values": "_law"}, "control_law")
         self._cache.pop("law", None)
         self._cache.pop("polynomial", None)
         # with the shim's I/O block the shim may evaluate the core's law itself, on the

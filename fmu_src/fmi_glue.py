@@ -128,7 +128,10 @@ from .params import TABLES, ParameterError, make_params
 #: FMU's files before the next FMU imports (fmpy's simulate_fmu does): the second FMU then
 #: failed with "No module named 'fmu_src.control'". Every golfrig FMU script imports this
 #: module first (``from fmu_src import fmi_glue`` sorts first), so it loads every fmu_src
-#: module any golfrig FMU uses. tests/test_build.py checks this list against the scripts.
+#: module any golfrig FMU imports at its top. tests/test_build.py checks this list against
+#: the scripts. :mod:`fmu_src.pyfast` (the Python path's generated maths) is imported only
+#: where it is used (:meth:`GlueSlave._use_generated`), with the readable maths as the
+#: fallback if it cannot be.
 FMU_MODULES = ("ccore", "control", "dynamics", "integrate", "kinematics", "params", "signals",
                "stops", "tracking")
 for _name in FMU_MODULES:
@@ -729,6 +732,23 @@ class GlueSlave(Fmi2Slave):
     def _use_core(self, core) -> None:
         """Subclass hook: bind the maths to ``core`` (a :class:`fmu_src.ccore.CCore`) or,
         for None, to the Python functions."""
+
+    def _use_generated(self, roots: dict, readable: str) -> None:
+        """The Python path's maths: the flat functions :mod:`fmu_src.pyfast` generates
+        from ``roots`` (root name -> the attribute of this instance each is bound to once
+        made; until then, and wherever generation fails, the readable function there
+        stays, logged as a warning). pyfast is imported here, not with
+        :data:`FMU_MODULES` (35 ms of parsing that the compiled core does not need): an
+        FMU that cannot import it logs why and keeps ``readable``."""
+        def warn(msg):
+            self.log(msg.replace("%", "%%"), Fmi2Status.warning)
+
+        try:
+            from .pyfast import Maths
+        except ImportError as exc:
+            warn(f"fmu_src.pyfast: {exc}; the readable {readable} runs")
+            return
+        Maths(self, roots, warn)
 
     def exit_initialization_mode(self):
         if self.USES_CCORE:

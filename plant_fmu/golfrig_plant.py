@@ -26,11 +26,11 @@ per-step path reads them (:meth:`GolfrigPlant._pull_state`: the FMU state, outpu
 here, the general step). The general step (:meth:`GolfrigPlant._step`) takes the first step
 (it arms the direct one), the first after a parameter, step-size or FMU-state change, and
 every step the core declines (it raised, or the state left the physical bounds): it raises
-or reports exactly as before. Without the block the compiled step is the core's C function
-called on the instance's own buffer (no packing per step) and the outputs are computed in
-Python (1.2 µs, cheaper than a ctypes call into them) and published to the block, if any,
-at the end of each step (``PUBLISH_AFTER_STEP``), so the master's read of them does not
-reach Python. On the Python path with the block the step is the Python counterpart of
+or reports exactly as before. The general step (and every step without the block) calls
+the core's C function on the instance's own buffer (no packing per step) and computes the
+outputs in Python (1.2 µs, cheaper than a ctypes call into them); with the block they are
+published there at the end of the step (``PUBLISH_AFTER_STEP``), so the master's read of
+them does not reach Python. On the Python path with the block the step is the Python counterpart of
 the direct one (:meth:`GolfrigPlant._step_direct_py`): the commands from the block, the
 generated step and outputs, the bound check, the outputs written into the block and the
 step committed in the state attributes (the Python side owns the state), declining to
@@ -116,14 +116,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         # (cheaper than a ctypes call), the generated one on the Python path
         self._plant_outputs = plant_outputs
         if core is None:
-            try:  # imported here: an FMU that cannot import it keeps the readable maths
-                from fmu_src.pyfast import Maths
-                Maths(self, {"plant_step": "_plant_step", "plant_outputs": "_plant_outputs"},
-                      lambda msg: self.log(msg.replace("%", "%%"),
-                                           fmi_glue.Fmi2Status.warning))
-            except ImportError as exc:
-                self.log(f"fmu_src.pyfast: {exc}; the readable plant_step runs".replace(
-                    "%", "%%"), fmi_glue.Fmi2Status.warning)
+            self._use_generated({"plant_step": "_plant_step",
+                                 "plant_outputs": "_plant_outputs"}, "plant_step")
         # the core's C function itself, called on this instance's buffer: the state of the
         # last step is read from where the step wrote it (no packing per step); the
         # CCore method above stays the path that raises the core's exceptions
