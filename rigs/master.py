@@ -340,7 +340,9 @@ class Slave:
         first, in one setReal call in their order (a parameter set of ~50 values: one call
         instead of ~50, ~0.8 ms of a swing's setup), then the others one by one. The FMU
         checks and reports each value as it would one by one (a rejected value names its
-        variable); an unknown name fails before anything is set."""
+        variable; golfrig's shim checks the whole call before it stores any value, so then
+        none of the Reals is set, where one-by-one calls would have set those before it:
+        the run fails either way); an unknown name fails before anything is set."""
         values = dict(values)
         for name in values:
             if name not in self.vars:
