@@ -116,8 +116,7 @@ class GolfrigController(fmi_glue.GlueSlave):
         if core is None and self._io is not None and _DIRECT and _N_OUT == 9:  # (stores)
             self._direct_read = self._read_direct_py
             self._direct_step = self._step_direct_py
-            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
-            self._io_in = memoryview(self._io[3]).cast("B").cast("d")
+            self._io_views()
 
     def _law_args(self):
         """``(gains, model, polynomial)`` of the law until a parameter is set."""
@@ -176,10 +175,8 @@ class GolfrigController(fmi_glue.GlueSlave):
         io = self._io
         v = self._values  # the block's inputs are _INPUTS in order (all Real: _DIRECT)
         v["theta1"], v["theta2"], v["dtheta1"], v["dtheta2"] = self._io_unpack_in(io[3])
-        out = self._io_unpack_out(io[4])  # the law's outputs for these inputs, as floats
-        prev = self._prev = (out[_I_TAU1], out[_I_TAU2], float(step_size))
-        self._last = out
-        self._fresh = False
+        self._commit(self._io_unpack_out(io[4]), step_size)  # the law's outputs, as floats
+        prev = self._prev
         self._n_steps += 1
         self._time = current_time + step_size
         self._out = self._out_error = None
@@ -234,12 +231,10 @@ class GolfrigController(fmi_glue.GlueSlave):
         flags = self._io_flags
         if out is None or self._out_error is not None or flags[_DIRTY]:
             return False
-        self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))
         # exactly the outputs it returned, as floats: the block holds them as doubles
         # while it is valid (every computation of current outputs publishes them there)
-        self._last = (self._io_unpack_out(self._io[4]) if flags[_VALID]
-                      else tuple(map(float, out)))
-        self._fresh = False
+        self._commit(self._io_unpack_out(self._io[4]) if flags[_VALID]
+                     else tuple(map(float, out)), step_size)
         self._n_steps += 1
         self._time = current_time + step_size
         self._out = None
@@ -260,8 +255,14 @@ class GolfrigController(fmi_glue.GlueSlave):
 
     def _step(self, current_time, step_size):
         out = self.require_outputs()  # a law that fails for the current inputs fails the step
-        self._prev = (float(out[_I_TAU1]), float(out[_I_TAU2]), float(step_size))
-        self._last = tuple(map(float, out))  # exactly the outputs it returned
+        self._commit(tuple(map(float, out)), step_size)  # exactly the outputs it returned
+
+    def _commit(self, last, step_size):
+        """Commit the outputs ``last`` (floats, CONTROLLER_OUTPUTS order) as the step's
+        command: the previous command of the next law evaluation (fix 5's slew box) and
+        the outputs a read without new inputs returns."""
+        self._prev = (last[_I_TAU1], last[_I_TAU2], float(step_size))
+        self._last = last
         self._fresh = False
 
     def _check_state_attrs(self, attrs):

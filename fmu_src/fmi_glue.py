@@ -733,6 +733,13 @@ class GlueSlave(Fmi2Slave):
         """Subclass hook: bind the maths to ``core`` (a :class:`fmu_src.ccore.CCore`) or,
         for None, to the Python functions."""
 
+    def _io_views(self) -> None:
+        """``_io_in``, ``_io_out``: the shim's I/O block's input and output arrays as
+        memoryviews of doubles, for a subclass's direct step or read (item stores and
+        loads without ctypes' per-item conversion)."""
+        self._io_in = memoryview(self._io[3]).cast("B").cast("d")
+        self._io_out = memoryview(self._io[4]).cast("B").cast("d")
+
     def _use_generated(self, roots: dict, readable: str) -> None:
         """The Python path's maths: the flat functions :mod:`fmu_src.pyfast` generates
         from ``roots`` (root name -> the attribute of this instance each is bound to once

@@ -146,8 +146,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._live = False  # True: the committed state is in _direct.s[cur], not _x...
         self._direct_step = self._step_direct if fn is not None else None
         if self._io is not None:
-            self._io_out = memoryview(self._io[4]).cast("B").cast("d")
-            self._io_in = memoryview(self._io[3]).cast("B").cast("d")
+            self._io_views()
             if core is None:
                 self._direct_step = self._step_direct_py
         if fn is not None:
