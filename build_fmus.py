@@ -12,9 +12,9 @@ gitignored); with ``--native`` also ``GolfrigPlantNative.fmu`` and
 ``GolfrigControllerNative.fmu``, the plant and controller as native source-code FMUs
 (``native/README.md``). The plant and controller FMUs also ship the compiled core
 ``resources/golfrig_ccore/linux64/golfrig_ccore.so`` (C generated from ``fmu_src``,
-loaded by :mod:`fmu_src.ccore`; left out when no C compiler is found). The tracking
+loaded by :mod:`fmu_src.runtime.ccore`; left out when no C compiler is found). The tracking
 FMU carries the default plan (the planned 27 m/s swing on the default model,
-:func:`rigs.plan_file.make_plan`) as ``resources/golfrig_plan.csv``, generated at build
+:func:`rigs.plan.plan_file.make_plan`) as ``resources/golfrig_plan.csv``, generated at build
 time. Each is written under a
 temporary name and moved into place when finished; builders into one folder take turns
 (a lock on ``<out>/.build.lock``), so two builds at once cannot corrupt an FMU.
@@ -38,7 +38,7 @@ Post-processing of ``modelDescription.xml`` (pythonfmu writes none of this):
   for every output (initial = calculated) with the parameters/inputs its initial value
   depends on (declared by each class, ``INITIAL_DEPENDENCIES``);
 * capability flags: ``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` true (the classes
-  save their whole state, see :mod:`fmu_src.fmi_glue`), ``needsExecutionTool`` true (a
+  save their whole state, see :mod:`fmu_src.runtime.fmi_glue`), ``needsExecutionTool`` true (a
   Python interpreter is needed on the target; ``fmu_src`` itself imports only ``math``).
 
 Each built FMU must pass ``fmpy validate`` with no message. If ``native/build_native.py``
@@ -71,7 +71,7 @@ HASH_ENTRY = "resources/fmu_src.sha256"
 BUILD_ENTRY = "resources/golfrig_build.txt"
 #: Advisory lock file of a build folder (concurrent builders queue on it).
 BUILD_LOCK = ".build.lock"
-#: name -> (entry script, model class); the keys are the FMU names of fmu_src.signals.
+#: name -> (entry script, model class); the keys are the FMU names of fmu_src.model.signals.
 FMUS = {
     "plant": (ROOT / "plant_fmu" / "golfrig_plant.py", "GolfrigPlant"),
     "controller": (ROOT / "controller_fmu" / "golfrig_controller.py", "GolfrigController"),
@@ -94,16 +94,17 @@ EXTRA_PROJECT_FILES = {"hil_stub": (ROOT / "rigs",)}
 #: A change of these sources makes the FMU stale too.
 GENERATED_RESOURCES = {"tracking": ("golfrig_plan.csv", "_write_default_plan")}
 #: FMUs that ship the compiled core (resources/golfrig_ccore/linux64/golfrig_ccore.so, from
-#: native/native_fmu.build_ccore; loaded by fmu_src/ccore.py, which falls back to Python).
+#: native/native_fmu.build_ccore; loaded by fmu_src/runtime/ccore.py, which falls back to Python).
 CCORE_FMUS = ("plant", "controller")
 GENERATED_SOURCES = {"tracking": tuple(ROOT / "rigs" / f for f in (
-    "plan_file.py", "planner.py", "reference.py", "scenarios.py", "metrics.py"))}
+    "plan/plan_file.py", "plan/planner.py", "plan/reference.py", "plan/scenarios.py",
+    "verify/metrics.py"))}
 
 
 def _write_default_plan(path: Path) -> None:
     """The tracking FMU's default plan: the paper's planned swing on the default model."""
-    from rigs.plan_file import make_plan, write_plan
-    from rigs.scenarios import paper_scenario
+    from rigs.plan.plan_file import make_plan, write_plan
+    from rigs.plan.scenarios import paper_scenario
 
     write_plan(path, make_plan(paper_scenario(), log=lambda *a: None)[0])
 
@@ -325,7 +326,7 @@ def _rewrite(fmu: Path, xml: bytes, src_hash: str, shimmed: bool) -> None:
 
 def _have_compiler() -> bool:
     """Whether a C compiler is there for the compiled core (without one the FMUs ship
-    none and fmu_src.ccore.load() returns None: the Python maths, as before)."""
+    none and fmu_src.runtime.ccore.load() returns None: the Python maths, as before)."""
     from native.build_native import NativeBuildError, find_compiler
 
     try:
@@ -363,7 +364,7 @@ def build_one(name: str, out_dir: Path, src_hash: str, shim: bool = True) -> Pat
     is moved onto ``<out_dir>/<Model>.fmu`` (``os.replace``): a reader (a running
     co-simulation) sees the old FMU or the new one, and a failed build leaves the old one.
     """
-    from rigs.atomic import atomic_path
+    from rigs.outputs.atomic import atomic_path
 
     script, cls_name = FMUS[name]
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -391,7 +392,7 @@ def _build_into(name: str, fmu: Path, src_hash: str, shim: bool) -> None:
                 globals()[writer](generated)
                 project.append(generated)
             if name in CCORE_FMUS and _have_compiler():  # the compiled core (optional:
-                from native.native_fmu import build_ccore  # fmu_src.ccore falls back)
+                from native.native_fmu import build_ccore  # fmu_src.runtime.ccore falls back)
 
                 lib = Path(tmp) / "golfrig_ccore"
                 build_ccore(lib / "linux64" / "golfrig_ccore.so")
@@ -477,7 +478,7 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
     finds the FMUs up to date (staleness is decided under the lock). Each FMU is written
     to a temporary name and moved into place (:func:`build_one`).
     """
-    from rigs.atomic import folder_lock
+    from rigs.outputs.atomic import folder_lock
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -533,13 +534,18 @@ def crosscheck_reference(name: str):
     ``fmpy.simulate_fmu``: inputs u_k set at t_k and held over [t_k, t_k+1], h_k = t_k+1 - t_k,
     the row at t_k+1 read after the step, the row at t_0 after initialization.
     """
-    from fmu_src.control import control_law, polynomial
-    from fmu_src.dynamics import saturate
-    from fmu_src.integrate import rk4, substeps
-    from fmu_src.kinematics import club_head, head_speed
-    from fmu_src.params import controller_params, plant_params, plant_setup
-    from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, PLANT_INPUTS, PLANT_OUTPUTS
-    from fmu_src.stops import stop_torque
+    from fmu_src.model.control import control_law, polynomial
+    from fmu_src.model.dynamics import saturate
+    from fmu_src.model.integrate import rk4, substeps
+    from fmu_src.model.kinematics import club_head, head_speed
+    from fmu_src.model.params import controller_params, plant_params, plant_setup
+    from fmu_src.model.signals import (
+        CONTROLLER_INPUTS,
+        CONTROLLER_OUTPUTS,
+        PLANT_INPUTS,
+        PLANT_OUTPUTS,
+    )
+    from fmu_src.model.stops import stop_torque
 
     grid = _grid()
     p = plant_params()
@@ -626,7 +632,7 @@ def main(argv=None) -> int:
         for name, folder in write_crosscheck(args.crosscheck).items():
             print(f"{name}: wrote {folder}")
         return 0
-    from rigs.atomic import OutputError, writable_dir
+    from rigs.outputs.atomic import OutputError, writable_dir
     try:
         writable_dir(args.out, "--out")
     except OutputError as exc:

@@ -6,7 +6,7 @@ row has the wall time and the CPU time of this process (``time.process_time``): 
 loaded machine the wall time includes the time other jobs had the core, the CPU time
 only the time this one ran (the real-time factor a free core would give):
 
-* **co-simulation**: ``rigs.master.cosimulate`` on golfrig's two FMUs (the 6 s planned
+* **co-simulation**: ``rigs.cosim.master.cosimulate`` on golfrig's two FMUs (the 6 s planned
   swing, E_margin fixed, h = 1 ms), once on the compiled core the FMUs ship and once with
   ``GOLFRIG_CCORE=off`` (the Python maths), interleaved: µs per macro step of the
   stepping loop, the real-time factor (simulated time / wall time of the whole
@@ -32,11 +32,11 @@ only the time this one ran (the real-time factor a free core would give):
   into preallocated rows), through the ctypes functions fmpy bound (with argtypes) and
   through fmpy's public ``FMU2Slave`` methods;
 * **maths alone**: the FMUs' per-step maths called in a plain Python loop, no FMI: the
-  control law (``fmu_src.control.control_law``) and the plant step
-  (``fmu_src.integrate.plant_step`` + ``plant_outputs``); the same generated flat by
-  :mod:`fmu_src.pyfast` (what the FMUs run on the Python maths), with the time that
+  control law (``fmu_src.model.control.control_law``) and the plant step
+  (``fmu_src.model.integrate.plant_step`` + ``plant_outputs``); the same generated flat by
+  :mod:`fmu_src.runtime.pyfast` (what the FMUs run on the Python maths), with the time that
   generation takes (each swing's new FMU instances pay it); the same with the compiled
-  core (``fmu_src/ccore.py``: ``control_values`` and ``plant_step`` through ctypes, the
+  core (``fmu_src/runtime/ccore.py``: ``control_values`` and ``plant_step`` through ctypes, the
   outputs in Python; on the shim's I/O block the plant FMU's step is one C call with its
   outputs), else "n/a" and why;
 * **FMU classes in-process**: the master's 8 calls per step as Python method calls on
@@ -44,10 +44,10 @@ only the time this one ran (the real-time factor a free core would give):
   I/O block), no FMI library: what the FMUs' Python side costs when every call reaches
   it; Python maths and compiled core;
 * **planner inner simulation**: one 2.5 s run of the sampled reference
-  (:func:`rigs.reference.simulate_sampled`), the unit the planner repeats ~66 times per
+  (:func:`rigs.plan.reference.simulate_sampled`), the unit the planner repeats ~66 times per
   swing, on the Python functions and on the compiled core;
 * **campaign**: planned swings per second (planner included, no CSV or figures) with
-  :func:`rigs.throughput.run_many` on 1 and 2 processes (compiled core; the Python maths
+  :func:`rigs.campaign.throughput.run_many` on 1 and 2 processes (compiled core; the Python maths
   on 2 processes for comparison), with the median plan and co-simulation time per swing
   and the planner's reference runs.
 
@@ -78,8 +78,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 import build_fmus  # noqa: E402
-from rigs.master import cosimulate  # noqa: E402
-from rigs.scenarios import fmu_parameters, paper_scenario  # noqa: E402
+from rigs.cosim.master import cosimulate  # noqa: E402
+from rigs.plan.scenarios import fmu_parameters, paper_scenario  # noqa: E402
 
 N_Y, N_U = 9, 7  # Real outputs the master reads from the plant / the controller per step
 #: golfrig_master_loop.c's call numbers (GOLFRIG_CALL_*) and the ``skip`` masks of the
@@ -187,7 +187,7 @@ def _floor_arrays(p: _Empty, c: _Empty, n: int):
 
 def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
     """Wall time [s] of n steps of the master's 8 raw FMI calls on the empty FMUs, made
-    the way the master's lean loop makes them (rigs.master._FastTables): the libraries'
+    the way the master's lean loop makes them (rigs.cosim.master._FastTables): the libraries'
     own fmi2* symbols without ctypes argtypes, each reading call writing into row k of a
     preallocated table and each setReal reading from it."""
     from ctypes import byref, c_double, c_int, c_size_t, c_void_p
@@ -225,7 +225,7 @@ def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
 
 def floor_loop(p: _Empty, c: _Empty, n: int, h: float, skip: int = 0):
     """The same 8 calls per step made by the master's compiled loop
-    (``native/golfrig_master_loop.c``, the loop ``rigs.master.cosimulate`` runs by default)
+    (``native/golfrig_master_loop.c``, the loop ``rigs.cosim.master.cosimulate`` runs by default)
     on the empty FMUs: the floor of today's master, or ``None`` when the loop cannot be
     built here (no C compiler). ``skip``: the calls (bit ``GOLFRIG_CALL_*``) left out, for
     the thin-path floors (``THIN_COMPILED``, ``THIN_PYTHON``)."""
@@ -316,10 +316,10 @@ def floor_public(p: _Empty, c: _Empty, n: int, h: float) -> float:
 # ---------------------------------------------------------------- the maths alone
 def compiled_core():
     """``(CCore, library path)`` of the compiled maths, or ``(None, why not)``: the core
-    :func:`rigs.reference.compiled_core` loads (built from this tree's sources, the same C
+    :func:`rigs.cosim.core.compiled_core` loads (built from this tree's sources, the same C
     the FMUs ship; ``$GOLFRIG_CCORE`` overrides)."""
-    from rigs.reference import compiled_core as load
-    from rigs.reference import core_library
+    from rigs.cosim.core import compiled_core as load
+    from rigs.cosim.core import core_library
 
     core, why = load()
     if core is None:
@@ -330,12 +330,13 @@ def compiled_core():
 def maths_alone(sc, n: int, h: float, core=None) -> dict:
     """Wall and CPU times [s] of n steps of the FMUs' per-step maths in a plain loop, no
     FMI: the control law alone, the plant step alone (``plant_step`` + ``plant_outputs``)
-    and both; ``core``: a :class:`fmu_src.ccore.CCore` whose ``control_values`` and
+    and both; ``core``: a :class:`fmu_src.runtime.ccore.CCore` whose ``control_values`` and
     ``plant_step`` replace the Python ones (the outputs stay Python, as in the plant
-    FMU); ``"generated"``: the flat functions :mod:`fmu_src.pyfast` generates from them
+    FMU); ``"generated"``: the flat functions :mod:`fmu_src.runtime.pyfast` generates from them
     for these parameters, what the FMUs run on the Python path (generated before the
     timing, the generation itself timed as ``"gen"``); else fmu_src's readable Python."""
-    from fmu_src import control, integrate, pyfast
+    from fmu_src.model import control, integrate
+    from fmu_src.runtime import pyfast
 
     pc, pm, st = sc.pc, sc.pm, sc.setup
     m = integrate.substeps(h, st.h_int_max)
@@ -351,7 +352,7 @@ def maths_alone(sc, n: int, h: float, core=None) -> dict:
         outputs = fast.function("plant_outputs", p=pm)
         out["gen"] = since(t0)
         if fast.failures or fast.generated != 3:
-            raise SystemExit(f"fmu_src.pyfast did not generate: {fast.failures}")
+            raise SystemExit(f"fmu_src.runtime.pyfast did not generate: {fast.failures}")
     else:
         law = core.control_values if core is not None else control.control_law
         step = core.plant_step if core is not None else integrate.plant_step
@@ -393,7 +394,7 @@ def classes_in_process(sc, n: int, h: float, lib=None):
     from golfrig_controller import GolfrigController
     from golfrig_plant import GolfrigPlant
 
-    from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
+    from fmu_src.model.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 
     pp, cp = fmu_parameters(sc)
 
@@ -442,9 +443,9 @@ def classes_in_process(sc, n: int, h: float, lib=None):
 
 def reference_run(sc, t_end: float = 2.5, core=None) -> float:
     """Wall and CPU time [s] of one planner inner simulation: the sampled reference
-    (:func:`rigs.reference.simulate_sampled`) of the planned swing to ``t_end`` (the
+    (:func:`rigs.plan.reference.simulate_sampled`) of the planned swing to ``t_end`` (the
     planner's impact-speed horizon), on ``core`` (None: the Python functions)."""
-    from rigs.reference import simulate_sampled
+    from rigs.plan.reference import simulate_sampled
 
     pc = sc.pc._replace(mode=1.0)
     t0 = clock()
@@ -460,8 +461,8 @@ root = sys.argv[1]
 sys.path.insert(0, root)
 import numpy as np
 import build_fmus, rigs
-from rigs.master import cosimulate
-from rigs.scenarios import fmu_parameters, paper_scenario
+from rigs.cosim.master import cosimulate
+from rigs.plan.scenarios import fmu_parameters, paper_scenario
 assert rigs.__file__.startswith(root), rigs.__file__
 tmp = Path(tempfile.mkdtemp(prefix="golfrig_baseline_"))
 fmus = build_fmus.build(out_dir=tmp)
@@ -508,7 +509,7 @@ class Baseline:
 def compare(ours: np.ndarray, theirs: np.ndarray, theta_f: float, pm) -> dict:
     """Largest differences between two result tables: impact speed, finish angle, and the
     whole table (every column, every row)."""
-    from rigs.metrics import swing_metrics
+    from rigs.verify.metrics import swing_metrics
 
     a = swing_metrics(ours, theta_f, pm.tau1_max, pm.tau2_max)
     b = swing_metrics(theirs, theta_f, pm.tau1_max, pm.tau2_max)
@@ -523,7 +524,7 @@ def campaign(fmus, swings: int, processes: int, maths: str = "compiled") -> tupl
     """Wall time [s] and results of ``swings`` planned swings with ``run_many`` on
     ``processes`` processes; ``maths="python"`` runs them (planner and FMUs) with
     ``GOLFRIG_CCORE=off`` (the workers inherit the environment)."""
-    from rigs.throughput import run_many
+    from rigs.campaign.throughput import run_many
 
     scs = [paper_scenario("planned", v_x=24.0 + 6.0 * i / max(swings - 1, 1))
            for i in range(swings)]
@@ -685,11 +686,11 @@ def main(argv=None) -> int:
     rows += [("maths alone, Python: control law + plant step", "both"),
              ("  control law alone", "law"),
              ("  plant step alone (plant_step + plant_outputs)", "plant"),
-             ("maths alone, generated Python (fmu_src.pyfast): law + plant", "g_both"),
+             ("maths alone, generated Python (fmu_src.runtime.pyfast): law + plant", "g_both"),
              ("  control law alone", "g_law"),
              ("  plant step alone (plant_step + plant_outputs, as the FMU)", "g_plant")]
     if core is not None:
-        rows += [("maths alone, compiled (fmu_src/ccore.py): law + plant", "c_both"),
+        rows += [("maths alone, compiled (fmu_src/runtime/ccore.py): law + plant", "c_both"),
                  ("  control law alone", "c_law"),
                  ("  plant step alone (outputs in Python)", "c_plant")]
     for label, key in rows:
@@ -702,7 +703,7 @@ def main(argv=None) -> int:
         print(f"compiled core: {core_lib}")
     print(f"setup per swing (load, instantiate, parameters, init): compiled core "
           f"{1e3 * m['setup']:.2f} ms, Python maths {1e3 * m['p_setup']:.2f} ms")
-    print(f"fmu_src.pyfast generation per swing on the Python maths (control_values, "
+    print(f"fmu_src.runtime.pyfast generation per swing on the Python maths (control_values, "
           f"plant_step, plant_outputs; each swing's new instances generate them): "
           f"{1e3 * m['g_gen']:.2f} ms = {us(m['g_gen']):.1f} us/step of the swing")
     fk = "c_floor" if math.isfinite(m["c_floor"]) else "raw"  # the floor of the loop run

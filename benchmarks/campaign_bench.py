@@ -2,7 +2,7 @@
 
 First (``--swings``, default 16; 0 skips it) the campaign rows of
 ``benchmarks/benchmark_swing.py``: that many planned swings (the paper's planned swing at
-v_x from 24 to 30 m/s, the full planner) with :func:`rigs.throughput.run_many` on 1 and 2
+v_x from 24 to 30 m/s, the full planner) with :func:`rigs.campaign.throughput.run_many` on 1 and 2
 processes, compiled core, twice each, and for each run the swings per second (target >= 8
 on 2 processes), the median plan and co-simulation time per swing, and the CPU seconds
 per swing of this process and its workers together (``resource``: the share of the
@@ -44,7 +44,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import build_fmus  # noqa: E402
-from rigs import campaign  # noqa: E402
+from rigs.campaign import runner as campaign  # noqa: E402
 
 KEEP = ("case", "verdict") + tuple(f"{q}.{f}" for q in campaign.REQUIREMENTS
                                    for f in ("verdict", "value", "margin"))
@@ -68,8 +68,8 @@ def _cpu() -> float:
 
 def swings(fmus, n: int, rounds: int = 2) -> bool:
     """The planned-swing rows (see the module docstring); True if every run agreed."""
-    from rigs.scenarios import paper_scenario
-    from rigs.throughput import run_many
+    from rigs.campaign.throughput import run_many
+    from rigs.plan.scenarios import paper_scenario
 
     os.environ.pop("GOLFRIG_CCORE", None)  # the compiled core (the FMUs' and the planner's)
     first = None

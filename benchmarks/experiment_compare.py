@@ -26,15 +26,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import build_fmus  # noqa: E402
-from rigs.experiment import (  # noqa: E402
-    NO_MISMATCH,
-    mismatch,
-    robot_overrides,
-    run_experiment,
-)
-from rigs.master import cosimulate  # noqa: E402
-from rigs.metrics import swing_metrics  # noqa: E402
-from rigs.scenarios import fmu_parameters, paper_scenario, plan  # noqa: E402
+from rigs.cosim.master import cosimulate  # noqa: E402
+from rigs.experiment.run import run_experiment  # noqa: E402
+from rigs.plan.scenarios import fmu_parameters, paper_scenario, plan  # noqa: E402
+from rigs.robots.mismatch import NO_MISMATCH, mismatch, robot_overrides  # noqa: E402
+from rigs.verify.metrics import swing_metrics  # noqa: E402
 
 
 def cases():

@@ -1,9 +1,9 @@
 """Benchmark (not a test): planned mode on the documented family of robots (issue 10).
 
-For each robot of ``rigs.family.draw_family(members, seed)`` and each requested v_x, the
-offline planner (:func:`rigs.planner.plan_swing`, on the sampled reference) finds the plan
-parameters; the plan is then confirmed through the built FMUs (``rigs.master.cosimulate``
-at a 1 ms macro step) and judged with :func:`rigs.requirements.evaluate`, the one
+For each robot of ``rigs.robots.family.draw_family(members, seed)`` and each requested v_x, the
+offline planner (:func:`rigs.plan.planner.plan_swing`, on the sampled reference) finds the plan
+parameters; the plan is then confirmed through the built FMUs (``rigs.cosim.master.cosimulate``
+at a 1 ms macro step) and judged with :func:`rigs.verify.requirements.evaluate`, the one
 mechanism that decides success. Prints
 
 * the success rate per v_x: issue 10 item 2's requirements (speed 0.5 %, settled by 4 s
@@ -40,13 +40,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import build_fmus  # noqa: E402
-from fmu_src.params import controller_params, plant_params, plant_setup  # noqa: E402
-from fmu_src.signals import MODEL_PREFIX  # noqa: E402
-from rigs.family import draw_family  # noqa: E402
-from rigs.master import cosimulate  # noqa: E402
-from rigs.metrics import energy_tracking, torque_smoothness  # noqa: E402
-from rigs.planner import judge, plan_swing, speed_frontier  # noqa: E402
-from rigs.requirements import DEFAULT_SPEC, SwingSpec, evaluate  # noqa: E402
+from fmu_src.model.params import controller_params, plant_params, plant_setup  # noqa: E402
+from fmu_src.model.signals import MODEL_PREFIX  # noqa: E402
+from rigs.cosim.master import cosimulate  # noqa: E402
+from rigs.plan.planner import judge, plan_swing, speed_frontier  # noqa: E402
+from rigs.robots.family import draw_family  # noqa: E402
+from rigs.verify.metrics import energy_tracking, torque_smoothness  # noqa: E402
+from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate  # noqa: E402
 
 ITEM2 = ("speed", "finish", "torque_limits", "slew", "stop_peak")
 ITEM3 = ("shoulder_range",)

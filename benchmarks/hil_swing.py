@@ -8,7 +8,7 @@ Usage::
 
 Cases (each one a fresh emulator process, plus a fault proxy when there is loss):
 
-* ``sim``: :func:`rigs.reference.simulate_sampled` (no transport delay) and the same loop
+* ``sim``: :func:`rigs.plan.reference.simulate_sampled` (no transport delay) and the same loop
   with the command one period late (the HIL link's nominal delay, docs/model.md plant);
 * ``nominal``: the HIL loop on loopback, no faults;
 * ``loss1``, ``loss5``, ``loss20``: 1 %, 5 %, 20 % packet loss in both directions, stub
@@ -16,7 +16,7 @@ Cases (each one a fresh emulator process, plus a fault proxy when there is loss)
 * ``stop``: commands stop mid-downswing; the time from the last command to the emulator's
   safe state, and how fast the brakes slow the arm (viscous brakes do not hold it against
   gravity: it then creeps down at about G1/D1);
-* ``master``: the nominal case once more, through the lead's ``rigs.master.cosimulate``
+* ``master``: the nominal case once more, through the lead's ``rigs.cosim.master.cosimulate``
   with ``realtime=True``;
 * ``delay10``, ``delay60``, ``jitter20``: the ``master`` path (what ``golfrig swing --plant
   hil`` runs) through a fault proxy adding 10 ms or 60 ms each way, or U(0, 20 ms) each way;
@@ -25,11 +25,11 @@ Cases (each one a fresh emulator process, plus a fault proxy when there is loss)
   (:func:`rigs.hil.verdict.link_verdict`). ``--max-rtt 10`` (a large value) shows the
   swing without the limit.
 
-The HIL loop is this script's own minimal real-time master: :class:`rigs.realtime.Pacer` at
+The HIL loop is this script's own minimal real-time master: :class:`rigs.cosim.realtime.Pacer` at
 1 kHz, Gauss-Seidel order (stub outputs y_k -> controller -> torques -> stub.doStep ->
 controller.doStep), fmpy ``FMU2Slave`` for both FMUs, the stub's health read every step.
 Impact speed: |v| of the club head at the first upward crossing of theta = 0
-(:func:`rigs.metrics.swing_metrics`); finish error: |theta(t_end) - theta_f|. Numbers are
+(:func:`rigs.verify.metrics.swing_metrics`); finish error: |theta(t_end) - theta_f|. Numbers are
 printed, never asserted (the machine is shared: timing varies run to run).
 """
 
@@ -53,8 +53,9 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS  # noqa: E402
-from fmu_src.stops import stop_energy  # noqa: E402
+from fmu_src.model.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS  # noqa: E402
+from fmu_src.model.stops import stop_energy  # noqa: E402
+from rigs.cosim.results import to_array  # noqa: E402
 from rigs.hil import wire  # noqa: E402
 from rigs.hil.build import build_stub  # noqa: E402
 from rigs.hil.emulator import read_log, spawn_emulator  # noqa: E402
@@ -62,10 +63,9 @@ from rigs.hil.faults import spawn_proxy  # noqa: E402
 from rigs.hil.latency import LINK_PERIODS, simulate_with_delay  # noqa: E402
 from rigs.hil.procs import stop_process  # noqa: E402
 from rigs.hil.verdict import link_verdict  # noqa: E402
-from rigs.metrics import swing_metrics  # noqa: E402
-from rigs.reference import simulate_sampled  # noqa: E402
-from rigs.results import to_array  # noqa: E402
-from rigs.scenarios import fmu_parameters, paper_scenario, plan  # noqa: E402
+from rigs.plan.reference import simulate_sampled  # noqa: E402
+from rigs.plan.scenarios import fmu_parameters, paper_scenario, plan  # noqa: E402
+from rigs.verify.metrics import swing_metrics  # noqa: E402
 
 CASES = ("sim", "nominal", "loss1", "loss5", "loss20", "stop", "master", "delay10", "delay60",
          "jitter20")
@@ -193,9 +193,9 @@ def hil_run(sc, stub_path, ctrl_path, t_end, *, loss=0.0, stop_at=None, policy=0
 
 
 def master_run(sc, stub_path, ctrl_path, t_end, proxy_args=(), max_rtt=None):
-    """One swing through ``rigs.master.cosimulate`` (``realtime=True``, as ``golfrig swing
+    """One swing through ``rigs.cosim.master.cosimulate`` (``realtime=True``, as ``golfrig swing
     --plant hil``), via a fault proxy with ``proxy_args`` when given."""
-    from rigs.master import cosimulate
+    from rigs.cosim.master import cosimulate
 
     pe, ps, pl, pu = wire.free_udp_ports(4)
     procs = {}

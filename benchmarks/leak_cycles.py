@@ -4,7 +4,7 @@ pythonfmu 0.7.0 leaks on every instantiate/free pair (docs: ~15 kB per cycle; it
 is rebuilt for each instance and never released). The native shim parks a freed instance,
 resets it and hands it to the next fmi2Instantiate with the same resource location, whatever
 the instance name (native/golfrig_shim.c, "Leak reduction"). This script measures both, for
-both FMUs, each in a fresh process, with a new instance name per cycle (as rigs.master does)
+both FMUs, each in a fresh process, with a new instance name per cycle (as rigs.cosim.master does)
 or, with ``--same-name``, one name for all:
 
     python benchmarks/leak_cycles.py [--cycles 1000] [--warmup 20] [--same-name]
@@ -40,7 +40,7 @@ def measure(fmu: str, cycles: int, warmup: int, same_name: bool = False) -> dict
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from rigs.procstat import map_count, rss_bytes
+    from rigs.outputs.procstat import map_count, rss_bytes
 
     unzipped = extract(fmu)
     md = read_model_description(unzipped)

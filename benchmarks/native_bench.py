@@ -3,7 +3,7 @@
 Prints (medians of interleaved rounds; the machine is shared, so only numbers measured
 together mean anything; nothing is asserted):
 
-* **co-simulation** through the project's master (``rigs.master.cosimulate``, the 6 s
+* **co-simulation** through the project's master (``rigs.cosim.master.cosimulate``, the 6 s
   planned swing, h = 1 ms) for the native pair and the pythonfmu pair, each with the
   master's compiled loop (``loop="c"``, ``native/golfrig_master_loop.c``: what
   ``loop="auto"`` runs) and its pure-Python lean loop (``loop="python"``, the fallback
@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 import build_fmus  # noqa: E402
-from rigs.master import cosimulate  # noqa: E402
+from rigs.cosim.master import cosimulate  # noqa: E402
 
 T_END, H = 6.0, 1e-3
 N = round(T_END / H)

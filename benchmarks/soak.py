@@ -3,7 +3,7 @@
 A campaign runs many swings in one process. Each swing used to leave ~0.9 MB of RSS and
 26 memory maps behind (each run unzipped the FMUs into a new folder and loaded a new copy
 of their binaries), until the process hit the kernel's map limit after ~2,500 swings and
-aborted. Now the FMUs are unzipped once per process (rigs.fmu_cache) and the shim reuses
+aborted. Now the FMUs are unzipped once per process (rigs.cosim.fmu_cache) and the shim reuses
 its parked instances whatever their name. This script measures it:
 
     python benchmarks/soak.py [--swings 10000] [--t-end 0.05] [--warmup 100]
@@ -28,9 +28,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import build_fmus  # noqa: E402
-from rigs.master import cosimulate  # noqa: E402
-from rigs.procstat import map_count, rss_bytes  # noqa: E402
-from rigs.scenarios import fmu_parameters, paper_scenario  # noqa: E402
+from rigs.cosim.master import cosimulate  # noqa: E402
+from rigs.outputs.procstat import map_count, rss_bytes  # noqa: E402
+from rigs.plan.scenarios import fmu_parameters, paper_scenario  # noqa: E402
 
 TARGET_MB = 20.0  # RSS growth allowed after the warm-up [MB]
 

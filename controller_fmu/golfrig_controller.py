@@ -1,11 +1,11 @@
 """Controller FMU of golfrig: the target-dynamics + PCH energy controller (paper III-IV).
 
-Direct feedthrough: the outputs are :func:`fmu_src.control.control_law` of the *current*
+Direct feedthrough: the outputs are :func:`fmu_src.model.control.control_law` of the *current*
 inputs (the measured joint state), evaluated lazily when an output is read after an input
 or parameter changed. A Gauss-Seidel master therefore reads the plant's y_k, sets them
 here, reads u_k and sets it on the plant before stepping both. The controller's copy of the
 plant model is the ``model.<name>`` parameter set (docs/model.md R12); the energy polynomial
-:func:`fmu_src.control.polynomial` is computed once per parameter change. ``do_step`` only
+:func:`fmu_src.model.control.polynomial` is computed once per parameter change. ``do_step`` only
 checks that the law can be evaluated for the current inputs and commits the torques it
 commanded: planned mode bounds the next command's change by the model's slew limits
 (``model.tau1_rate_max``, ``model.tau2_rate_max``; fix 5), so the previous command and the
@@ -15,9 +15,9 @@ step without new inputs (or parameters) are the committed command of that step, 
 law applied again with it as the previous command. Built by ``build_fmus.py``.
 
 The law and the polynomial run compiled when the FMU ships the compiled core and it loads
-(issue 13: :mod:`fmu_src.ccore`, C generated from the same functions; one per instance,
+(issue 13: :mod:`fmu_src.runtime.ccore`, C generated from the same functions; one per instance,
 chosen at instantiate, logged at exitInitializationMode); else, or with
-``GOLFRIG_CCORE=off``, the Python functions: the flat law :mod:`fmu_src.pyfast` generates
+``GOLFRIG_CCORE=off``, the Python functions: the flat law :mod:`fmu_src.runtime.pyfast` generates
 from ``control_law`` for the law's parameter sets and polynomial (at the first evaluation
 after a change; ``control_law`` itself if that fails, logged as a warning). All give the
 same outputs bit for bit.
@@ -40,10 +40,10 @@ import ctypes
 import math
 import struct
 
-from fmu_src import fmi_glue
-from fmu_src.control import ControlOutput, control_law, polynomial
-from fmu_src.params import CONTROLLER_TABLE, PLANT_TABLE, ControllerParams, PlantParams
-from fmu_src.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
+from fmu_src.model.control import ControlOutput, control_law, polynomial
+from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE, ControllerParams, PlantParams
+from fmu_src.model.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, MODEL_PREFIX
+from fmu_src.runtime import fmi_glue
 
 _INPUTS = tuple(s.name for s in CONTROLLER_INPUTS)
 _GEOMETRY = (MODEL_PREFIX + "l1", MODEL_PREFIX + "l2")
@@ -90,7 +90,7 @@ class GolfrigController(fmi_glue.GlueSlave):
         # in ControlOutput order), or the Python; a cached polynomial was made by the other
         self._law = core.control_values if core is not None else control_law
         self._polynomial = core.polynomial if core is not None else polynomial
-        if core is None:  # the flat law fmu_src.pyfast generates from control_law for the
+        if core is None:  # the flat law fmu_src.runtime.pyfast generates from control_law for the
             # law's parameter sets and polynomial (bound to _law once made; control_law
             # itself if that fails, logged)
             self._use_generated({"control_values": "_law"}, "control_law")
@@ -163,7 +163,7 @@ class GolfrigController(fmi_glue.GlueSlave):
     def _step_direct(self, current_time, step_size):
         """The step when the shim computed the outputs from the inputs it stored (with the
         law and the arguments bound here): take both from the I/O block and commit the
-        command, as :meth:`_step` after :meth:`~fmu_src.fmi_glue.GlueSlave._io_sync`
+        command, as :meth:`_step` after :meth:`~fmu_src.runtime.fmi_glue.GlueSlave._io_sync`
         would, without going through the glue's general path. False, nothing changed,
         in every other case (no such outputs, parameters changed since the law was bound)."""
         flags = self._io_flags
@@ -190,11 +190,11 @@ class GolfrigController(fmi_glue.GlueSlave):
 
     def _read_direct_py(self, vrs):
         """The Python maths' read of the Real outputs after inputs the shim stored (issue
-        13): the law (:mod:`fmu_src.pyfast`'s, bound as ``_law``) evaluated on the block's
+        13): the law (:mod:`fmu_src.runtime.pyfast`'s, bound as ``_law``) evaluated on the block's
         inputs with the current parameters and previous command, the inputs taken and
         the outputs cached and published to the block, the values of ``vrs`` returned,
-        as :meth:`~fmu_src.fmi_glue.GlueSlave.get_real` after
-        :meth:`~fmu_src.fmi_glue.GlueSlave._io_sync` would, without its general path.
+        as :meth:`~fmu_src.runtime.fmi_glue.GlueSlave.get_real` after
+        :meth:`~fmu_src.runtime.fmi_glue.GlueSlave._io_sync` would, without its general path.
         None, nothing changed, in every other case (another list of references than the
         last read's, parameters changed since the last evaluation, the law raised, an
         output not finite): the general read then computes, logs and reports."""

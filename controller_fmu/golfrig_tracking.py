@@ -1,9 +1,9 @@
 """Tracking controller FMU of golfrig: the offline plan as feedforward + PD (paper IV-B).
 
 Same signal contract as the energy controller (joint state in, tau1/tau2 out, the same
-diagnostic outputs, see :data:`fmu_src.tracking.CONTRACT_MEANING`), so the master, a vendor
+diagnostic outputs, see :data:`fmu_src.model.tracking.CONTRACT_MEANING`), so the master, a vendor
 mapping and the HIL stub take it unchanged. Direct feedthrough: the outputs are
-:func:`fmu_src.tracking.tracking_law` of the current inputs at the instance's time (the end
+:func:`fmu_src.model.tracking.tracking_law` of the current inputs at the instance's time (the end
 of the last step). The plan is read at ``exitInitializationMode`` from ``plan_file`` if set,
 else from ``resources/golfrig_plan.csv`` (the default plan written by ``build_fmus.py``);
 an unreadable or malformed plan fails that call with the reader's message (the line).
@@ -15,10 +15,9 @@ import os
 
 from pythonfmu import Fmi2Causality, Fmi2Variability, String
 
-from fmu_src import fmi_glue
-from fmu_src.params import PLANT_TABLE, TRACKING_TABLE, PlantParams, TrackingParams
-from fmu_src.signals import CONTROLLER_INPUTS, MODEL_PREFIX
-from fmu_src.tracking import (
+from fmu_src.model.params import PLANT_TABLE, TRACKING_TABLE, PlantParams, TrackingParams
+from fmu_src.model.signals import CONTROLLER_INPUTS, MODEL_PREFIX
+from fmu_src.model.tracking import (
     PLAN_RESOURCE,
     TRACKING_OUTPUTS,
     diagnostics,
@@ -26,6 +25,7 @@ from fmu_src.tracking import (
     parse_plan,
     tracking_law,
 )
+from fmu_src.runtime import fmi_glue
 
 _INPUTS = tuple(s.name for s in CONTROLLER_INPUTS)
 

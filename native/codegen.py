@@ -3,7 +3,7 @@
 The maths of the plant and the controller lives once, in Python (``fmu_src/``: floats,
 ``math``, namedtuple parameter sets). This module translates the functions the FMUs call,
 read from their ``ast``, into C: the native source-code FMUs (``build_fmus.py --native``)
-and the compiled core of the pythonfmu FMUs (:mod:`fmu_src.ccore`) are both built from its
+and the compiled core of the pythonfmu FMUs (:mod:`fmu_src.runtime.ccore`) are both built from its
 output, so there is no second, hand-written copy of an equation.
 
 The translator accepts a small subset of Python and fails loudly (:class:`CodegenError`,
@@ -11,7 +11,7 @@ naming file, line and construct) on anything else:
 
 * values: floats (Python ints are C doubles: exact below 2**53), booleans, fixed-length
   tuples (C structs, by value, nested allowed), the parameter namedtuples of
-  :mod:`fmu_src.params` (const struct pointers, fields from the tables), ``None`` and
+  :mod:`fmu_src.model.params` (const struct pointers, fields from the tables), ``None`` and
   "T or None" (a struct with a ``some`` flag), string constants and f-strings (messages);
 * statements: assignment (also tuple unpacking, multiple targets, augmented ``+= -= *= /=``),
   ``if``/``elif``/``else``, ``return``, ``raise Exc(message)``, ``for _ in range(n)``
@@ -41,7 +41,7 @@ Command line: ``python -m native.codegen OUT_DIR`` writes ``golfrig_gen.h`` and
 ``golfrig_gen.c``.
 
 The pure-Python path (no compiled core) is generated from the same functions too, by
-:mod:`fmu_src.pyfast`: flat Python per parameter set, made inside the FMUs at run time
+:mod:`fmu_src.runtime.pyfast`: flat Python per parameter set, made inside the FMUs at run time
 (``native/`` is not bundled into them), Python semantics by construction.
 """
 
@@ -206,7 +206,7 @@ class Scope:
 
 class Generator:
     def __init__(self):
-        self.mods = {m: importlib.import_module(f"fmu_src.{m}") for m in MODULES}
+        self.mods = {m: importlib.import_module(f"fmu_src.model.{m}") for m in MODULES}
         self.funcs: dict[str, Func] = {}
         for m, mod in self.mods.items():
             path = inspect.getsourcefile(mod)
@@ -214,7 +214,7 @@ class Generator:
             for node in tree.body:
                 if isinstance(node, ast.FunctionDef):
                     self.funcs.setdefault(node.name, Func(m, node.name, node, path))
-        from fmu_src import params
+        from fmu_src.model import params
         self.tables = {n: [r.name for r in params.TABLES[getattr(params, n)]]
                        for n in PARAM_STRUCTS}
         self.results = {}
@@ -257,7 +257,8 @@ class Generator:
     def generate(self, roots=ROOTS) -> tuple[str, str]:
         for module, name, argtypes in roots:
             if self.funcs.get(name) is None or self.funcs[name].module != module:
-                raise CodegenError(f"root {module}.{name} is not a function of fmu_src.{module}")
+                raise CodegenError(f"root {module}.{name} is not a function of "
+                                   f"fmu_src.model.{module}")
             inst = self.instance(name, tuple(argtypes), exported=True)
             if not inst.exported:
                 inst.alias = f"golfrig_{name}"
@@ -309,7 +310,7 @@ class Generator:
             "",
         ]
         for n, fields in self.tables.items():
-            out.append(f"/* fmu_src.params.{n}, fields in table order */")
+            out.append(f"/* fmu_src.model.params.{n}, fields in table order */")
             out.append("typedef struct {")
             out += [f"    double {f};" for f in fields]
             out.append(f"}} golfrig_{n};")
@@ -333,7 +334,7 @@ class Generator:
             if inst.exported or inst.alias:
                 doc = ast.get_docstring(inst.func.node) or ""
                 first = doc.split("\n\n")[0].replace("\n", " ").replace("*/", "* /")
-                out.append(f"/* fmu_src.{inst.func.module}.{inst.func.name}: "
+                out.append(f"/* fmu_src.model.{inst.func.module}.{inst.func.name}: "
                            f"{textwrap.shorten(first, 200)} */")
                 out.append(self.signature(inst, alias=bool(inst.alias)) + ";")
         out += ["", "#endif /* GOLFRIG_GEN_H */", ""]
@@ -365,7 +366,7 @@ class Generator:
                 out.append(self.signature(inst) + ";")
         out.append("")
         for inst in self.order:
-            out.append(f"/* fmu_src/{inst.func.module}.py: {inst.func.name} */")
+            out.append(f"/* fmu_src/model/{inst.func.module}.py: {inst.func.name} */")
             out.append(inst.code)
             if inst.alias:
                 out.append(self.wrapper(inst))

@@ -1,7 +1,7 @@
 /*
  * golfrig_ccore.c -- the compiled core of the pythonfmu FMUs (issue 13): a flat C API over
  * the functions native/codegen.py generates from fmu_src (golfrig_gen.c), for ctypes
- * (fmu_src/ccore.py).  Arrays of doubles in, arrays of doubles out; parameter sets are the
+ * (fmu_src/runtime/ccore.py).  Arrays of doubles in, arrays of doubles out; parameter sets are the
  * namedtuples' fields in table order.  Every function returns 0, or 1 when the Python
  * would have raised: then `type` receives the exception class name and `msg` its message.
  * No equation here: only packing, and (golfrig_ccore_sampled) the sequencing of the
@@ -48,7 +48,7 @@ GC_EXPORT int golfrig_ccore_abi(int *n_plant, int *n_setup, int *n_ctrl, int *n_
     return GC_ABI;
 }
 
-/* fmu_src.integrate.substeps */
+/* fmu_src.model.integrate.substeps */
 GC_EXPORT int golfrig_ccore_substeps(double h, double h_int_max, double *n, char *type,
                                      char *msg, size_t cap) {
     golfrig_err e;
@@ -57,7 +57,7 @@ GC_EXPORT int golfrig_ccore_substeps(double h, double h_int_max, double *n, char
     return gc_fail(&e, type, msg, cap);
 }
 
-/* fmu_src.integrate.plant_step: out = x[4], lag[2], tau1, tau2, saturated (0/1) */
+/* fmu_src.model.integrate.plant_step: out = x[4], lag[2], tau1, tau2, saturated (0/1) */
 GC_EXPORT int golfrig_ccore_plant_step(const double x[4], const double lag[2], double tau1,
                                        double tau2, const double p[], double h, double n,
                                        double out[9], char *type, char *msg, size_t cap) {
@@ -155,7 +155,7 @@ GC_EXPORT int golfrig_ccore_plant_step_direct(gc_plant_direct *d) {
     return 0;
 }
 
-/* fmu_src.integrate.plant_outputs */
+/* fmu_src.model.integrate.plant_outputs */
 GC_EXPORT int golfrig_ccore_plant_outputs(const double x[4], const double p[], double out[7],
                                           char *type, char *msg, size_t cap) {
     golfrig_err e;
@@ -169,7 +169,7 @@ GC_EXPORT int golfrig_ccore_plant_outputs(const double x[4], const double p[], d
     return 0;
 }
 
-/* fmu_src.stops.stop_energy of th2[0 .. n-1] into out[0 .. n-1] (the master's E_st column) */
+/* fmu_src.model.stops.stop_energy of th2[0 .. n-1] into out[0 .. n-1] (the master's E_st column) */
 GC_EXPORT int golfrig_ccore_stop_energy_n(const double *th2, long n, const double p[],
                                           double *out, char *type, char *msg, size_t cap) {
     golfrig_err e;
@@ -183,7 +183,7 @@ GC_EXPORT int golfrig_ccore_stop_energy_n(const double *th2, long n, const doubl
     return 0;
 }
 
-/* fmu_src.control.polynomial */
+/* fmu_src.model.control.polynomial */
 GC_EXPORT int golfrig_ccore_polynomial(const double pc[], const double pm[], double out[7],
                                        char *type, char *msg, size_t cap) {
     golfrig_err e;
@@ -198,7 +198,7 @@ GC_EXPORT int golfrig_ccore_polynomial(const double pc[], const double pm[], dou
     return 0;
 }
 
-/* fmu_src.control.control_law; prev: (tau1, tau2, dt) or NULL (no previous command) */
+/* fmu_src.model.control.control_law; prev: (tau1, tau2, dt) or NULL (no previous command) */
 GC_EXPORT int golfrig_ccore_control_law(const double th[4], const double pc[], const double pm[],
                                         const double poly[7], const double *prev,
                                         double out[], char *type, char *msg, size_t cap) {
@@ -224,12 +224,12 @@ GC_EXPORT int golfrig_ccore_control_law(const double th[4], const double pc[], c
     return 0;
 }
 
-/* Columns of a row of the sampled reference (rigs.results.NAMES). */
+/* Columns of a row of the sampled reference (rigs.cosim.results.NAMES). */
 #define GC_ROW 20
 #define GC_VHEAD 18
 
 /*
- * The loop of rigs.reference.simulate_sampled over rows k0 .. k1-1, in one call: per row k,
+ * The loop of rigs.plan.reference.simulate_sampled over rows k0 .. k1-1, in one call: per row k,
  * at t = t0 + k*h, the control law on the state x_k (with the previous command and its
  * hold, none before the first row), the row (the saturated torques, the stop torque and
  * energy, the head velocity of the true plant pp), then -- unless k == n_steps -- the plant
@@ -241,7 +241,7 @@ GC_EXPORT int golfrig_ccore_control_law(const double th[4], const double pc[], c
  * previous command 0/1, tau1, tau2, dt).  rows: (k1 - k0) x GC_ROW doubles; column GC_VHEAD
  * receives v_y of the head, not |v| (Python's math.hypot and C's differ by an ulp at times:
  * the caller takes the norm with Python's).  *n: rows written.
- * stop[5]: the stop test of rigs.reference.CrossingStop, asked of every row but row
+ * stop[5]: the stop test of rigs.plan.reference.CrossingStop, asked of every row but row
  * n_steps (as the Python loop asks its hook): column stop[0] (< 0: none, never GC_VHEAD)
  * crossing level stop[1] upward from the previous row asked, at a time > stop[2];
  * in/out stop[3], stop[4]: whether a row was asked before and its value.

@@ -1,7 +1,7 @@
 /*
- * golfrig_master_loop.c -- the stepping loop of rigs.master's lean path, in C.
+ * golfrig_master_loop.c -- the stepping loop of rigs.cosim.master's lean path, in C.
  *
- * rigs/master.py (cosimulate) makes the same FMI 2.0 calls per macro step whether its loop
+ * rigs/cosim/master.py (cosimulate) makes the same FMI 2.0 calls per macro step whether its loop
  * runs in Python or here; from Python each call through ctypes costs about a microsecond,
  * which is most of a step of the native FMUs. This file runs the loop over rows
  * [ctx->k, k_end) with the FMUs' own fmi2* function pointers (looked up by the Python
@@ -55,7 +55,7 @@ typedef fmi2Status (*do_step_fn)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean)
 /* hooks: stop returns 1 (stop), 0 (go on), -1 (raised); progress 0 or -1 (raised) */
 typedef int (*hook_fn)(long k);
 
-/* Must match rigs/master.py's _LoopContext field for field. */
+/* Must match rigs/cosim/master.py's _LoopContext field for field. */
 typedef struct {
     void *pc, *cc; /* the plant's and the controller's fmi2Component */
     get_real_fn p_get;

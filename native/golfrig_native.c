@@ -15,7 +15,7 @@
  *                      and message from both builds
  *   this file          the FMI functions: state machine, value access, doStep, FMU state.
  *
- * Behaviour (the same as the shimmed pythonfmu FMUs, fmu_src/fmi_glue.py + golfrig_shim.c):
+ * Behaviour (the same as the shimmed pythonfmu FMUs, fmu_src/runtime/fmi_glue.py + golfrig_shim.c):
  * a call refused by the checks (unknown value reference, output or fixed parameter set,
  * NaN/inf or out-of-range value, wrong FMI state, bad step size or communication point)
  * changes nothing and returns fmi2Error with one message.  A call the model refuses (a start

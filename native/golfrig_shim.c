@@ -55,7 +55,7 @@
  *    visibility reuses it, whatever the instance name (the name is per-instantiate data: the
  *    shim logs under the host's name, the parked Python object keeps its first one).  The
  *    resource location repeats only when the host loads the FMU from the same folder each
- *    time (rigs.fmu_cache unzips each FMU once per process).  The shim pins itself in memory (RTLD_NODELETE) so
+ *    time (rigs.cosim.fmu_cache unzips each FMU once per process).  The shim pins itself in memory (RTLD_NODELETE) so
  *    that the pool survives a host's dlclose/dlopen; pythonfmu's library and Python stay
  *    loaded anyway.  As with a reset, the slave's module is not re-executed on reuse:
  *    module-level state would carry over (golfrig's FMUs have none).
@@ -66,7 +66,7 @@
  *    wrapped with the shim's state and time, so a restored state also restores the expected
  *    communication point.
  *
- * 6. The per-step calls without Python (issue 13).  A golfrig slave (fmu_src/fmi_glue.py,
+ * 6. The per-step calls without Python (issue 13).  A golfrig slave (fmu_src/runtime/fmi_glue.py,
  *    SHARED_IO) claims an I/O block of its slot (gr_io, golfrig_shim_io) while it is made;
  *    once it is initialised the shim serves setReal of inputs and reads of current outputs
  *    from that block after its own checks, and evaluates the compiled core's law the
@@ -179,7 +179,7 @@ static char gr_load_note[GR_MSG]; /* how Python was found (logged when logging i
 
 
 /* The I/O block an inner instance shares with the shim (issue 13, "each check once, where
-   it is cheapest"): the Python side (fmu_src/fmi_glue.py, GlueSlave) claims it while it is
+   it is cheapest"): the Python side (fmu_src/runtime/fmi_glue.py, GlueSlave) claims it while it is
    being made (golfrig_shim_io, called from the slave's __init__ inside the inner
    fmi2Instantiate or fmi2Reset), maps its inputs' and outputs' value references into it
    and, once initialised, lets the shim serve two calls without crossing into Python:
@@ -866,7 +866,7 @@ static fmi2Status gr_inner_reset(gr_slot *slot) {
 
 /* Translates an inner status.  An inner fmi2Error/fmi2Fatal kills the inner instance (the
    pythonfmu wrapper has dropped its Python objects); an error *logged* by the Python side
-   with a non-error status (golfrig's fmu_src.fmi_glue refuses a call that way and keeps its
+   with a non-error status (golfrig's fmu_src.runtime.fmi_glue refuses a call that way and keeps its
    state) stops the instance too, but its inner instance stays usable for fmi2Reset. */
 static fmi2Status gr_result(gr_inst *g, const char *fn, fmi2Status s) {
     const int logged = g->py_error;
@@ -1220,7 +1220,7 @@ GR_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[
 
 /* A serialized state is GR_STATE_HEADER bytes of the shim's own, then the inner (pythonfmu)
    state, which golfrig's Python side frames again (magic, version, length, CRC-32 and a
-   field-by-field check: fmu_src/fmi_glue.py).  The shim's header, little endian:
+   field-by-field check: fmu_src/runtime/fmi_glue.py).  The shim's header, little endian:
        0  uint32 magic "GRS2"          4  int32 FMI state        8  int32 time_known
       12  uint32 CRC-32 of the payload 16  double t_expected [s] 24  uint64 payload length
    fmi2DeSerializeFMUstate checks all of it before any byte reaches Python: pythonfmu 0.7.0

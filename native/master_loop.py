@@ -1,9 +1,9 @@
-"""Build and load ``golfrig_master_loop.c``, the compiled inner loop of ``rigs.master``.
+"""Build and load ``golfrig_master_loop.c``, the compiled inner loop of ``rigs.cosim.master``.
 
 :func:`load` returns the loaded library (a :class:`ctypes.CDLL` with ``golfrig_loop_run``
 and ``golfrig_loop_abi`` declared), compiling it at first use, or raises
 :class:`LoopUnavailable` with the reason (no compiler, a compiler error, an unwritable
-cache, not Linux/macOS); :func:`cosimulate <rigs.master.cosimulate>` then runs its
+cache, not Linux/macOS); :func:`cosimulate <rigs.cosim.master.cosimulate>` then runs its
 pure-Python loop instead.
 
 The library is compiled once per source, compiler and flags into a cache folder:

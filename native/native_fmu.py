@@ -63,12 +63,11 @@ NATIVE = {"plant": ("GolfrigPlantNative", True), "controller": ("GolfrigControll
 
 
 def _plant_constants() -> dict[str, float]:
-    """Limits of the plant FMU script that its glue applies (one source: the script)."""
-    from fmu_src import dynamics
-    from plant_fmu import golfrig_plant
+    """Limits of the plant step that the glue applies (one source: :mod:`fmu_src.model`)."""
+    from fmu_src.model import dynamics, integrate, kinematics
 
-    return {"GR_MAX_SUBSTEPS": float(golfrig_plant.MAX_SUBSTEPS),
-            "GR_L_START_MIN": float(golfrig_plant.L_START_MIN),
+    return {"GR_MAX_SUBSTEPS": float(integrate.MAX_SUBSTEPS),
+            "GR_L_START_MIN": float(kinematics.L_START_MIN),
             "GR_DTHETA_MAX": float(dynamics.DTHETA_MAX),
             "GR_TAU_ST_MAX": float(dynamics.TAU_ST_MAX)}
 
@@ -76,9 +75,9 @@ def _plant_constants() -> dict[str, float]:
 def model_header(xml: bytes, model_identifier: str, guid: str, plant: bool) -> str:
     """``golfrig_model.h`` of one native FMU: the shim's variable table plus how each
     variable binds to the generated structs (parameters), the inputs and the outputs."""
-    from fmu_src.control import ControlOutput
-    from fmu_src.params import CONTROLLER_TABLE, PLANT_SETUP_TABLE, PLANT_TABLE
-    from fmu_src.signals import (
+    from fmu_src.model.control import ControlOutput
+    from fmu_src.model.params import CONTROLLER_TABLE, PLANT_SETUP_TABLE, PLANT_TABLE
+    from fmu_src.model.signals import (
         CONTROLLER_INPUTS,
         CONTROLLER_OUTPUTS,
         MODEL_PREFIX,
@@ -211,7 +210,7 @@ def compile_sources(sources: Path, out: Path, cc: str | None = None, win64: bool
 
 
 def build_ccore(out: Path, cc: str | None = None) -> Path:
-    """Compile the compiled core of the pythonfmu FMUs (``fmu_src/ccore.py`` loads it):
+    """Compile the compiled core of the pythonfmu FMUs (``fmu_src/runtime/ccore.py`` loads it):
     ``golfrig_gen.c`` generated from ``fmu_src`` and ``native/golfrig_ccore.c``, as the
     shared library ``out``."""
     out = Path(out)

@@ -1,6 +1,6 @@
 """HIL stub FMU of golfrig: the plant's interface, with the robot behind a UDP link.
 
-Same inputs and outputs as the plant FMU (:data:`fmu_src.signals.PLANT_INPUTS` /
+Same inputs and outputs as the plant FMU (:data:`fmu_src.model.signals.PLANT_INPUTS` /
 ``PLANT_OUTPUTS``: names, types, units), so a master swaps it for ``GolfrigPlant`` without
 any other change; the plant's physical parameters are the robot's and are not variables here.
 ``exitInitializationMode`` arms the robot (or :mod:`rigs.hil.emulator`) and reads its start
@@ -8,7 +8,7 @@ state; each ``doStep`` sends the torque inputs and returns the freshest measured
 (:class:`rigs.hil.link.HilLink`), or plays back ``replay_file`` (:class:`~rigs.hil.link.
 ReplayLink`). Own parameters and health outputs: :data:`rigs.hil.link.STUB_PARAMETERS`,
 :data:`~rigs.hil.link.HEALTH_OUTPUTS`. A link failure refuses the step with the reason logged
-as an fmi2Error message (:mod:`fmu_src.fmi_glue` error policy: fmi2Discard through plain
+as an fmi2Error message (:mod:`fmu_src.runtime.fmi_glue` error policy: fmi2Discard through plain
 pythonfmu, fmi2Error through the C shim ``build_fmus.build()`` ships). One such failure is
 the latency limit (``max_rtt``, ``max_late_steps``): it also disarms the robot (safe state,
 brakes) and counts in ``latency_trips``; every later step is refused.
@@ -20,8 +20,8 @@ are refused even if a master ignores the flags. The FMU bundles ``fmu_src`` *and
 
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
 
-from fmu_src import fmi_glue
-from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
+from fmu_src.model.signals import PLANT_INPUTS, PLANT_OUTPUTS
+from fmu_src.runtime import fmi_glue
 from rigs.hil import wire
 from rigs.hil.link import (
     HEALTH_OUTPUTS,

@@ -1,17 +1,17 @@
 """Plant FMU of golfrig: the two-link golf robot with joint stops and saturating motors.
 
 Inputs are the motor torque commands, held over each communication step (zero-order hold);
-``do_step`` is :func:`fmu_src.integrate.plant_step`: it saturates them and advances the
+``do_step`` is :func:`fmu_src.model.integrate.plant_step`: it saturates them and advances the
 state on ``substeps(h, h_int_max)`` RK4 substeps. The outputs depend on the state only (no
-direct feedthrough): :func:`fmu_src.integrate.plant_outputs` (the joint state, the stop
+direct feedthrough): :func:`fmu_src.model.integrate.plant_outputs` (the joint state, the stop
 torque of eq. (2), the club-head speed) and the torques actually applied in the last step.
-Checks, logging and the FMU state are in :mod:`fmu_src.fmi_glue`. Built by
+Checks, logging and the FMU state are in :mod:`fmu_src.runtime.fmi_glue`. Built by
 ``build_fmus.py``.
 
 The step runs compiled when the FMU ships the compiled core and it loads (issue 13:
-:mod:`fmu_src.ccore`, C generated from the same functions; one per instance, chosen at
+:mod:`fmu_src.runtime.ccore`, C generated from the same functions; one per instance, chosen at
 instantiate, logged at exitInitializationMode); else, or with ``GOLFRIG_CCORE=off``, the
-Python functions: the flat step :mod:`fmu_src.pyfast` generates from ``plant_step`` for
+Python functions: the flat step :mod:`fmu_src.runtime.pyfast` generates from ``plant_step`` for
 the step's parameters, h and n (in the first step after a change; ``plant_step`` itself
 if that fails, logged as a warning), and the outputs it generates from ``plant_outputs``
 (the readable one beside the compiled core). All give the same state bit for bit. With
@@ -19,7 +19,7 @@ the shim's I/O block (``SHARED_IO``) and the compiled core a step is one C call
 (:meth:`GolfrigPlant._step_direct`, ``golfrig_ccore_plant_step_direct``): the step, its
 outputs and the physical-bound check, the commands read from the block and the outputs
 written there (``v_head``'s norm is taken here with ``math.hypot``, as
-:func:`~fmu_src.integrate.plant_outputs` does: C's hypot differs by an ulp at times), the
+:func:`~fmu_src.model.integrate.plant_outputs` does: C's hypot differs by an ulp at times), the
 new state into the other half of a double buffer; the step is committed here by flipping
 the buffer, and the state attributes are filled from it when something outside the
 per-step path reads them (:meth:`GolfrigPlant._pull_state`: the FMU state, outputs computed
@@ -39,28 +39,28 @@ the general step in the same cases.
 A robot that is not the model (all off by default, and then this is the ideal plant
 bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side), a motor lag
 ``motor_lag`` (state ``_lag``, the lagged torques; the joints see each substep's mean torque,
-:func:`fmu_src.dynamics.lagged_rk4`) and encoder quantisation ``encoder_counts`` of the
-``theta1``/``theta2`` outputs (:func:`fmu_src.dynamics.quantise`). ``tau*_applied`` are the
+:func:`fmu_src.model.integrate.lagged_rk4`) and encoder quantisation ``encoder_counts`` of the
+``theta1``/``theta2`` outputs (:func:`fmu_src.model.dynamics.quantise`). ``tau*_applied`` are the
 mean torques that acted over the last step.
 
 Refused (the glue logs the message; doStep/exitInitializationMode fail): a start posture
-whose stop torque is beyond :data:`fmu_src.dynamics.TAU_ST_MAX` or whose pseudo link is
+whose stop torque is beyond :data:`fmu_src.model.dynamics.TAU_ST_MAX` or whose pseudo link is
 shorter than ``L_START_MIN`` (l1 = l2, theta2_0 = ±pi: the head on the shoulder, where the
 controller's law is singular); a step whose new state is beyond the physical bounds of
-:func:`fmu_src.dynamics.physical_bound_violation` (state unchanged).
+:func:`fmu_src.model.dynamics.physical_bound_violation` (state unchanged).
 """
 
 import ctypes
 import math
 
-from fmu_src import fmi_glue
-from fmu_src.ccore import PlantDirect
-from fmu_src.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation
-from fmu_src.integrate import plant_outputs, plant_step, substeps
-from fmu_src.kinematics import pseudo_length_sq
-from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
-from fmu_src.signals import PLANT_INPUTS, PLANT_OUTPUTS
-from fmu_src.stops import stop_torque
+from fmu_src.model.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation
+from fmu_src.model.integrate import MAX_SUBSTEPS, plant_outputs, plant_step, substeps
+from fmu_src.model.kinematics import L_START_MIN, pseudo_length_sq
+from fmu_src.model.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
+from fmu_src.model.signals import PLANT_INPUTS, PLANT_OUTPUTS
+from fmu_src.model.stops import stop_torque
+from fmu_src.runtime import fmi_glue
+from fmu_src.runtime.ccore import PlantDirect
 
 _START = ("theta1_0", "theta2_0", "dtheta1_0", "dtheta2_0")
 #: the order of the tuple _compute_outputs returns: plant_outputs's, then the applied
@@ -72,9 +72,7 @@ if tuple(s.name for s in PLANT_OUTPUTS) != _OUTPUT_ORDER:
                       f"{list(_OUTPUT_ORDER)} GolfrigPlant._compute_outputs returns")
 _STATE = ("theta1", "theta2", "dtheta1", "dtheta2")
 _STATE_UNITS = ("rad", "rad", "rad/s", "rad/s")
-MAX_SUBSTEPS = 100_000  # bounds the work of one doStep (100 s at the default h_int_max)
 _VALID, _DIRTY = fmi_glue.IO_VALID, fmi_glue.IO_DIRTY
-L_START_MIN = 1e-3  # [m] shortest pseudo link of a start posture (head 1 mm from the shoulder)
 
 
 class GolfrigPlant(fmi_glue.GlueSlave):
@@ -109,7 +107,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
 
     def _use_core(self, core):
         # the step function of this instance: the compiled core's, or the Python: the flat
-        # step fmu_src.pyfast generates from plant_step for the step's parameters, h and n
+        # step fmu_src.runtime.pyfast generates from plant_step for the step's parameters, h and n
         # (bound to _plant_step once made), plant_step itself if that fails (logged)
         self._plant_step = core.plant_step if core is not None else plant_step
         # the outputs of a new state: the readable plant_outputs beside the compiled core
@@ -195,7 +193,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
     def _step_direct_py(self, current_time, step_size):
         """The Python maths' step on the shim's I/O block (issue 13), the counterpart of
         :meth:`_step_direct`: the commands straight from the block, the generated step
-        and outputs (:mod:`fmu_src.pyfast`), the physical-bound check, the outputs
+        and outputs (:mod:`fmu_src.runtime.pyfast`), the physical-bound check, the outputs
         straight into the block and the step committed, without the glue's general
         path. Only while armed (:meth:`_arm_direct`) with this step size's plan; False,
         nothing changed, in every other case (not armed, the maths raised, a state

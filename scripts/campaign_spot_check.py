@@ -31,9 +31,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rigs import campaign  # noqa: E402
-from rigs.campaign_report import num  # noqa: E402
-from rigs.scenarios import swing_spec  # noqa: E402
+from rigs.campaign import runner as campaign  # noqa: E402
+from rigs.campaign.report import num  # noqa: E402
+from rigs.plan.scenarios import swing_spec  # noqa: E402
 
 
 def swing_argv(case) -> list:
@@ -47,7 +47,7 @@ def swing_argv(case) -> list:
     argv = ["--mode", sc.mode, "--v-x", repr(sc.pc.v_x), "--theta-f", repr(sc.pc.theta_f),
             "--variant", case.run["variant"], "--h", repr(sc.h), "--t-end", repr(sc.t_end),
             "--coupling", case.run.get("coupling", "gauss-seidel")]
-    from fmu_src.params import plant_params
+    from fmu_src.model.params import plant_params
 
     for name in sc.given:  # the gains the case set (the planner keeps them)
         if name not in ("mode", "v_x", "theta_f"):
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
         case, row = camp.cases[i], rows[camp.cases[i].key]
         default_spec = dataclasses.replace(case.spec, funnels=()) == swing_spec(case.scenario)
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "rigs.cli", "swing", *swing_argv(case),
+            cmd = [sys.executable, "-m", "rigs.cli.main", "swing", *swing_argv(case),
                    "--out", tmp, "--fmu-dir", a.fmu_dir, "--no-plots", "--quiet"]
             p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
             meta_path = Path(tmp) / "metrics.json"

@@ -142,9 +142,9 @@ def vendor(tmp_path_factory):
 
 
 def run_main(capsys, *argv):
-    """``rigs.cli.main(argv)`` -> (exit status, stdout, stderr); argparse's own exits (a bad
+    """``rigs.cli.main.main(argv)`` -> (exit status, stdout, stderr); argparse's own exits (a bad
     option: 2) count too."""
-    from rigs.cli import main
+    from rigs.cli.main import main
 
     try:
         rc = main([str(a) for a in argv])

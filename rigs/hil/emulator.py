@@ -1,24 +1,24 @@
 """Real-time robot emulator: golfrig's plant dynamics behind the HIL wire format, at 1 kHz.
 
 Run it as a separate process (``python -m rigs.hil.emulator`` or ``golfrig hw-emulator``).
-Every period ``h`` (tick ``k``, deadline ``t0 + k*h`` paced by :class:`rigs.realtime.Pacer`):
+Every period ``h`` (tick ``k``, deadline ``t0 + k*h`` paced by :class:`rigs.cosim.realtime.Pacer`):
 
 1. drain the socket: decode every datagram (:class:`rigs.hil.wire.Receiver`; only the
    configured peer is accepted, everything else is counted and dropped) and act on it;
 2. watchdog: running and no valid command for longer than ``watchdog`` -> SAFE STATE;
 3. choose the motor torque held over ``[t_k, t_k + h)``:
-   running: the latest command, saturated by :func:`fmu_src.dynamics.saturate` (the robot
+   running: the latest command, saturated by :func:`fmu_src.model.dynamics.saturate` (the robot
    enforces its own limits); safe: the brake torque ``saturate(-D1 dtheta1, -D2 dtheta2)``;
    holding: zero torque and the state frozen;
 4. send one state frame to the peer: the state ``x_k``, the torque just chosen, status bits;
-5. advance ``x_{k+1} = rk4(x_k, tau, h)`` (:func:`fmu_src.integrate.rk4`, ``substeps``).
+5. advance ``x_{k+1} = rk4(x_k, tau, h)`` (:func:`fmu_src.model.integrate.rk4`, ``substeps``).
 
 So a command that arrives between ticks ``k-1`` and ``k`` acts from tick ``k`` on: a loop
 closed through the emulator has one period of transport delay compared with
-:func:`rigs.reference.simulate_sampled` (a real robot cannot apply a torque retroactively).
+:func:`rigs.plan.reference.simulate_sampled` (a real robot cannot apply a torque retroactively).
 
 Session life cycle (docs/hil-wire-format.md): the emulator starts DISARMED (safe state).
-An arm frame resets the state to the start posture of :func:`fmu_src.params.plant_setup`
+An arm frame resets the state to the start posture of :func:`fmu_src.model.params.plant_setup`
 (address posture plus the ``dtheta1_0`` push), clears the safe state and HOLDS that state
 (``ST_HOLDING``) until the first command, which starts the run (``step`` 0) and the watchdog.
 The HIL stub FMU sends the arm frame during its initialisation. A watchdog trip latches the
@@ -36,13 +36,13 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from fmu_src.dynamics import saturate
-from fmu_src.integrate import rk4, substeps
-from fmu_src.kinematics import club_head
-from fmu_src.params import PLANT_SETUP_TABLE, PLANT_TABLE, plant_params, plant_setup
-from fmu_src.stops import stop_torque
+from fmu_src.model.dynamics import saturate
+from fmu_src.model.integrate import rk4, substeps
+from fmu_src.model.kinematics import club_head
+from fmu_src.model.params import PLANT_SETUP_TABLE, PLANT_TABLE, plant_params, plant_setup
+from fmu_src.model.stops import stop_torque
+from rigs.cosim.realtime import DEFAULT_SPIN, Pacer
 from rigs.hil import procs, wire
-from rigs.realtime import DEFAULT_SPIN, Pacer
 
 DEFAULT_PORT = 47000
 DEFAULT_PEER = ("127.0.0.1", 47001)
@@ -253,8 +253,9 @@ class Emulator:
 
 def write_log(path, rows) -> None:
     """Write the per-tick log (:data:`LOG_FIELDS`) as CSV; it is also a stub replay file.
-    Atomic (:func:`rigs.atomic.atomic_path`): a reader sees the old log or the whole new one."""
-    from rigs.atomic import atomic_path
+    Atomic (:func:`rigs.outputs.atomic.atomic_path`): a reader sees the old log or the whole
+    new one."""
+    from rigs.outputs.atomic import atomic_path
 
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -317,7 +318,7 @@ def config_from_args(args) -> EmulatorConfig:
     """Build a validated :class:`EmulatorConfig` from parsed arguments (``--log`` is checked
     writable here, before the run, not when it ends)."""
     if args.log:
-        from rigs.atomic import writable_file
+        from rigs.outputs.atomic import writable_file
         writable_file(args.log, "--log")
     plant = plant_params(variant=args.variant, **_overrides(args.param, PLANT_TABLE, "--param"))
     setup = plant_setup(**_overrides(args.setup, PLANT_SETUP_TABLE, "--setup"))

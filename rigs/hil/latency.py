@@ -7,7 +7,7 @@ a command until its next tick: one period on a perfect link). Three analyses, al
 rig's sampled loop (law on ``x_k``, zero-order hold, the equations of ``fmu_src``):
 
 1. **Finish, linearised** (python-control): the closed loop at the finish rest point of
-   :func:`rigs.stability.preferred_equilibrium`, sampled with ``control.sample_system``
+   :func:`rigs.verify.stability.preferred_equilibrium`, sampled with ``control.sample_system``
    (ZOH) and augmented by an ``n``-period delay line: :func:`finish_delay_margin` is the
    largest ``n`` with spectral radius < 1 for every delay up to it (``n = 0`` is the
    Gauss-Seidel loop of docs/stability.md, ``n = 1`` its Jacobi loop).
@@ -41,14 +41,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fmu_src.control import control_law, polynomial
-from fmu_src.dynamics import saturate
-from fmu_src.integrate import rk4, substeps
-from rigs import stability
+from fmu_src.model.control import control_law, polynomial
+from fmu_src.model.dynamics import saturate
+from fmu_src.model.integrate import rk4, substeps
+from rigs.cosim.results import to_array
 from rigs.hil.link import DEFAULT_MAX_LATE_STEPS
-from rigs.metrics import swing_metrics
-from rigs.reference import record, start_state
-from rigs.results import to_array
+from rigs.plan.reference import record, start_state
+from rigs.verify import stability
+from rigs.verify.metrics import swing_metrics
 
 #: Spec of a delayed swing: impact speed within this fraction of the undelayed one [1].
 SPEC_SPEED = 0.05
@@ -112,9 +112,9 @@ def _frozen(x, pc, pm, poly):
 
 def simulate_with_delay(pc, pm, setup, h: float, t_end: float, n: int,
                         burst=None) -> np.ndarray:
-    """The sampled swing (law on ``x_k``, saturation, ZOH, ``fmu_src.integrate.rk4``) with the
+    """The sampled swing (law on ``x_k``, saturation, ZOH, ``fmu_src.model.integrate.rk4``) with the
     command computed from ``x_k`` applied over ``[t_{k+n}, t_{k+n+1})`` (the first command
-    until then); rows as :func:`rigs.reference.simulate_sampled`.
+    until then); rows as :func:`rigs.plan.reference.simulate_sampled`.
 
     ``burst = (k0, length, n_burst)``: the delay is ``n_burst`` periods on steps
     ``k0 <= k < k0 + length`` instead of ``n`` (a latency burst of the link).
@@ -239,7 +239,7 @@ def derive_max_rtt(sc=None, t_end: float | None = None, frozen: bool = True,
     """The :class:`LatencyBudget` of scenario ``sc`` (default: the planned paper scenario,
     as ``golfrig swing`` runs it); ``bursts``: burst lengths [steps] to try at twice the
     derived limit (:func:`burst_effect`)."""
-    from rigs.scenarios import paper_scenario, plan
+    from rigs.plan.scenarios import paper_scenario, plan
 
     if sc is None:
         sc = plan(paper_scenario("planned"), log=lambda s: None)

@@ -46,7 +46,7 @@ import time
 from collections import namedtuple
 from dataclasses import dataclass
 
-from fmu_src.signals import PLANT_OUTPUTS
+from fmu_src.model.signals import PLANT_OUTPUTS
 from rigs.hil import wire
 
 HOLD, ZERO, ERROR = 0, 1, 2

@@ -1,0 +1,5 @@
+"""Test campaigns: many swings from one TOML file, judged per requirement, with the
+report, the executors (local processes, Dask) and the throughput helpers.
+
+May import: :mod:`rigs.experiment`, :mod:`rigs.hil`, :mod:`rigs.plants` and everything
+below them."""

@@ -1,0 +1,245 @@
+"""Scenarios: the paper's swing in its two modes, and the function that runs one.
+
+``literal``: the paper's law, gains and readings exactly (model R1–R12), ``mode=0``.
+``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
+finish damping (parameter defaults in :mod:`fmu_src.model.params`), the torque allocation within
+the slew limits, and the plan found offline by :func:`rigs.plan.planner.plan_swing` for the
+requested v_x and the model (energy margin, finish level and gain, target frequency and,
+where the paper's backswing fails, the controlled backswing of fixes 7-8). Every run is
+judged by the requirements of :mod:`rigs.verify.requirements` (``SwingReport.verdicts``).
+
+Two plant parameter sets: ``Scenario.pm`` is the plant FMU's (the robot), ``Scenario.model``
+the controller's copy (its ``model.<name>`` parameters, docs/model.md R12). They are equal
+unless a deliberate mismatch is asked for (``paper_scenario(model=...)``, ``golfrig swing
+--model-param``); the planner plans on the model, as a real controller could only do.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmu_src.model.params import Param, controller_params, plant_params, plant_setup
+from fmu_src.model.signals import MODEL_PREFIX
+from rigs.cosim.master import cosimulate
+from rigs.plan.planner import (
+    BACKSWING_LADDER,
+    FINISH_LADDER,
+    FOLLOW_LADDER,
+    KEF_LADDER,
+    OMEGA_LADDER,
+    plan_swing,
+)
+from rigs.verify.metrics import format_table, swing_metrics
+
+MODES = ("literal", "planned")
+
+#: The run's own settings, checked like every parameter (name, value and range on error).
+RUN_TABLE = (
+    Param("h", "s", 1e-3, 1e-5, 0.1, "macro (communication) step", "golfrig"),
+    Param("t_end", "s", 6.0, 1e-3, 600.0, "stop time", "golfrig"),
+)
+
+
+@dataclass
+class Scenario:
+    """Everything a swing needs: validated parameter sets and the run length."""
+
+    mode: str
+    pc: object            # ControllerParams
+    pm: object            # PlantParams of the plant FMU (the robot)
+    setup: object         # PlantSetup
+    t_end: float = 6.0    # s
+    h: float = 1e-3       # s, macro step
+    plan: dict = field(default_factory=dict)
+    model: object = None  # PlantParams of the controller's model (R12); None: equal to pm
+    given: tuple = ()     # controller parameters the user set: the planner keeps them
+
+    def __post_init__(self):
+        if self.model is None:
+            self.model = self.pm
+
+
+def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, variant="light",
+                   h=1e-3, t_end=6.0, plant=None, model=None) -> Scenario:
+    """The paper's 27 m/s swing (section IV) with optional overrides.
+
+    ``gains``: controller parameter overrides by name (e.g. ``{"K_ef": 0.7}``); ``plant``:
+    plant parameter overrides (names of :data:`fmu_src.model.params.PLANT_TABLE`) for the plant
+    FMU *and* the controller's model; ``model``: overrides for the controller's model only,
+    on top of ``plant`` (a deliberate plant/model mismatch). Raises ``ParameterError``
+    naming a bad value and its range, ``TypeError`` for an unknown name, ``ValueError`` for
+    a run shorter than one macro step.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r}; choose one of {MODES}")
+    h, t_end = (row.check(v) for row, v in zip(RUN_TABLE, (h, t_end)))
+    if t_end < h:
+        raise ValueError(f"t_end = {t_end!r} s is shorter than one macro step h = {h!r} s: "
+                         f"the allowed range is [h, {RUN_TABLE[1].max}] s")
+    over = dict(gains or {})
+    if "mode" in over and float(over["mode"]) != (1.0 if mode == "planned" else 0.0):
+        raise ValueError(f"gain mode = {over['mode']!r} contradicts mode = {mode!r}: set the "
+                         f"mode with mode='literal'/'planned' (--mode)")
+    if v_x is not None:
+        over["v_x"] = v_x
+    if theta_f is not None:
+        over["theta_f"] = theta_f
+    over["mode"] = 1.0 if mode == "planned" else 0.0
+    pc = controller_params(**over)
+    pm = plant_params(variant=variant, **(plant or {}))
+    pmodel = plant_params(variant=variant, **{**(plant or {}), **(model or {})})
+    sc = Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h, model=pmodel,
+                  given=tuple(sorted(over)))
+    if "E_margin" in over:  # given by the user: the planner keeps it
+        sc.plan = dict(E_margin=pc.E_margin, given=True, converged=True)
+    return sc
+
+
+def swing_spec(sc: Scenario):
+    """The requirements a swing of ``sc`` is judged by (:class:`rigs.verify.requirements.SwingSpec`
+    defaults; the slew limits only in planned mode: the paper's law has none)."""
+    from rigs.verify.requirements import SwingSpec
+
+    return SwingSpec(check_slew=sc.mode == "planned")
+
+
+def plan(sc: Scenario, log=print) -> Scenario:
+    """Planned mode's offline step on the controller's model ``sc.model`` (what the
+    controller knows of the robot), at the rig's macro step: :func:`rigs.plan.planner.plan_swing`
+    finds ``E_margin``, the finish (``dE_finish``, ``K_ef``) and the backswing (``omega``;
+    if the paper's backswing fails, the controlled one: ``pre_posture_first``,
+    ``theta_back``; then the controlled follow-through ``post_posture_first``), each
+    unless given as a gain, and judges the planned swing by the run's
+    requirements (:func:`swing_spec`) plus the downswing smoothness of tau1. A plan that
+    meets everything but tracks E_f* worse than 5 % in the first 0.5 s after impact (the
+    paper's Fig. 10) may be swapped for another passing plan that tracks it better
+    (:func:`rigs.plan.planner.prefer_fig10`: the wrist's posture first after impact, the finish
+    polynomial's ``a`` and ``c`` fitted to the follow-through unless ``a``, ``b``, ``c`` or
+    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure."""
+    if sc.mode != "planned" or "E_margin" in sc.plan:
+        return sc
+    t0 = time.perf_counter()
+    given = set(sc.given)
+    ladder = (sc.pc.dE_finish,) if "dE_finish" in given else FINISH_LADDER
+    omegas = () if "omega" in given else OMEGA_LADDER
+    kefs = () if "K_ef" in given else KEF_LADDER
+    backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
+    follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first",
+                              "K_rel", "D_rel"} else FOLLOW_LADDER)
+    r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
+                   omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
+                   pump="K_e" not in given,
+                   fit_polynomial=not (given & {"a", "b", "c", "abc_given"}))
+    sc.pc = sc.pc._replace(**r.params)
+    speed = next(v for v in r.verdicts if v.name == "speed")
+    vx = sc.pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
+    sc.plan = dict(**r.params, vx_planned=vx, iterations=r.runs, converged=speed.passed,
+                   planned_failures=r.failed, seconds=time.perf_counter() - t0)
+    back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
+            if sc.pc.pre_posture_first >= 0.5 else "")
+    back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
+    back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
+    if "a" in r.params or "c" in r.params:
+        back += f", finish polynomial fitted: a = {sc.pc.a:.4g}, c = {sc.pc.c:.4g}"
+    log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
+        f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s, K_e = {sc.pc.K_e:.4g} "
+        f"s/rad2{back} "
+        f"(simulated v_x at impact {vx:.3f} m/s, Fig. 10 {100 * r.fig10:.1f} %, {r.runs} runs; "
+        f"planned swing "
+        + ("meets every requirement)" if r.passed else f"fails: {', '.join(r.failed)})"))
+    return sc
+
+
+def fmu_parameters(sc: Scenario) -> tuple[dict, dict]:
+    """``(plant_params, controller_params)`` dicts by FMU variable name: the plant set
+    ``sc.pm`` for the plant FMU, the controller's gains plus its model ``sc.model`` as
+    ``model.<name>``."""
+    plant = dict(sc.pm._asdict())
+    ctrl = dict(sc.pc._asdict())
+    ctrl.update({MODEL_PREFIX + k: v for k, v in sc.model._asdict().items()})
+    return plant, ctrl
+
+
+def progress_printer(stream=sys.stderr, every=0.1):
+    """A ``progress(k, n)`` callback printing every ``every`` of the run."""
+    state = {"next": 0.0, "t0": time.perf_counter()}
+    tty = hasattr(stream, "isatty") and stream.isatty()
+
+    def progress(k, n):
+        f = k / n if n else 1.0
+        if f + 1e-12 >= state["next"]:
+            el = time.perf_counter() - state["t0"]
+            line = f"  co-simulation {100 * f:5.1f} %  ({el:.1f} s)"
+            # a terminal gets one updating line, a log file one line per report
+            stream.write(f"\r{line}" if tty else f"{line}\n")
+            state["next"] += every
+            if tty and k >= n:
+                stream.write("\n")
+            stream.flush()
+    return progress
+
+
+@dataclass
+class SwingReport:
+    scenario: Scenario
+    result: object        # rigs.cosim.master.CosimResult
+    metrics: object       # rigs.verify.metrics.SwingMetrics, None when fewer than 2 rows ran
+    table: str
+    figures: list
+    wall: float           # s, co-simulation wall time (cosimulate without writing the CSV)
+    io: float = 0.0       # s, writing the CSV (inside cosimulate, timed apart)
+    verdicts: list = field(default_factory=list)  # rigs.verify.requirements.Verdict, one each
+
+
+def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=True,
+              mapping=None, plant_params_override=None, realtime=False, progress=None,
+              log=print, should_stop=None, coupling="gauss-seidel") -> SwingReport:
+    """Plan (planned mode), co-simulate, measure, write CSV and figures.
+
+    ``coupling``: the master's coupling order (:data:`rigs.cosim.master.COUPLINGS`; "jacobi" is
+    what SSP tools and libcosim run: one step of input delay).
+
+    ``should_stop``: callable ``() -> bool`` passed to :func:`rigs.cosim.master.cosimulate`; when
+    it turns true the co-simulation stops at its next step (rows so far kept and written)
+    and no metrics or figures are made. If it has a ``deferred()`` context manager
+    (:class:`rigs.cosim.interrupts.StopRequest`), the co-simulation runs inside it, so a signal
+    during the co-simulation only sets the flag.
+    """
+    plan(sc, log)
+    pp, cp = fmu_parameters(sc)
+    if mapping is not None or plant_params_override is not None:
+        pp = dict(plant_params_override or {})
+    out = Path(out_dir) if out_dir is not None else None
+    deferred = getattr(should_stop, "deferred", contextlib.nullcontext)
+    t0 = time.perf_counter()
+    with deferred():
+        res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
+                         controller_params=cp, mapping=mapping, realtime=realtime,
+                         out_csv=(out / "swing.csv") if out else None, progress=progress,
+                         should_stop=should_stop, coupling=coupling)
+    wall = time.perf_counter() - t0
+    io = getattr(res, "seconds", {}).get("csv", 0.0)
+    wall -= io  # the co-simulation's own time; the CSV write is reported as I/O
+    if getattr(res, "interrupted", False) or (should_stop is not None and should_stop()):
+        return SwingReport(sc, res, None, f"no swing table: {res.error or 'interrupted'}",
+                           [], wall, io)
+    if len(res.data) < 2:  # the run failed before its first step: nothing to measure
+        return SwingReport(sc, res, None, "no swing: the co-simulation stopped before its "
+                           "first step", [], wall, io)
+    m = swing_metrics(res.data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
+    table = format_table(m, sc.pc.theta_f, sc.pc.v_x, (sc.pm.theta1_min, sc.pm.theta1_max))
+    figs = []
+    if plots and out is not None:
+        from rigs.outputs.plots import swing_figures
+        figs = swing_figures(res.data, out, theta_f=sc.pc.theta_f, tau1_max=sc.pm.tau1_max,
+                             tau2_max=sc.pm.tau2_max, theta1_min=sc.pm.theta1_min,
+                             theta1_max=sc.pm.theta1_max, t_impact=m.t_impact,
+                             title=f"golfrig swing, {sc.mode} mode, v_x = {sc.pc.v_x} m/s")
+    from rigs.verify.requirements import evaluate
+
+    return SwingReport(sc, res, m, table, figs, wall, io,
+                       evaluate(res.data, sc.pc, sc.pm, swing_spec(sc)))
