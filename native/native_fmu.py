@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from native import codegen  # noqa: E402
+from native import c_types, codegen  # noqa: E402
 from native.build_native import (  # noqa: E402
     NativeBuildError,
     _c_string,
@@ -109,7 +109,7 @@ def model_header(xml: bytes, model_identifier: str, guid: str, plant: bool) -> s
     binds, in_var, out_var = [], [0] * len(in_names), [0] * len(out_names)
     for k, v in enumerate(variables):
         start = starts.get(v.name)
-        start_c = codegen.lit(float(start)) if start not in (None, "") else "0.0"
+        start_c = c_types.lit(float(start)) if start not in (None, "") else "0.0"
         if v.causality == "parameter":
             if v.name not in params:
                 raise NativeBuildError(f"parameter {v.name} is in no parameter table")
@@ -147,7 +147,7 @@ def model_header(xml: bytes, model_identifier: str, guid: str, plant: bool) -> s
              f"static const int GR_OUT_VAR[GR_NOUT] = {{{', '.join(map(str, out_var))}}};"]
     if plant:
         for name, value in _plant_constants().items():
-            lines.append(f"#define {name} {codegen.lit(value)}")
+            lines.append(f"#define {name} {c_types.lit(value)}")
     else:
         fields = ControlOutput._fields
         offs = [f"offsetof(golfrig_ControlOutput, {fields[fields.index(n)]})"

@@ -25,7 +25,7 @@ from fmu_src.model.integrate import plant_outputs, plant_step, substeps  # noqa:
 from fmu_src.model.kinematics import SingularPostureError  # noqa: E402
 from fmu_src.model.params import controller_params, plant_params  # noqa: E402
 from fmu_src.runtime import ccore  # noqa: E402
-from native import codegen  # noqa: E402
+from native import c_types, codegen  # noqa: E402
 from native.native_fmu import build_ccore  # noqa: E402
 
 TOL = 1e-12  # issue 13: the compiled core agrees with the Python to 1e-12
@@ -169,8 +169,8 @@ def test_untranslatable_code_fails_loudly_with_file_and_line(case):
     src, what, line = BAD_SOURCES[case]
     gen = codegen.Generator()
     node = ast.parse(src).body[0]
-    gen.funcs["bad"] = codegen.Func("dynamics", "bad", node, "fmu_src/bad.py")
-    with pytest.raises(codegen.CodegenError) as exc:
-        gen.generate(roots=[("dynamics", "bad", (codegen.F,))])
+    gen.funcs["bad"] = c_types.Func("dynamics", "bad", node, "fmu_src/bad.py")
+    with pytest.raises(c_types.CodegenError) as exc:
+        gen.generate(roots=[("dynamics", "bad", (c_types.F,))])
     msg = str(exc.value)
     assert f"fmu_src/bad.py:{line}: bad:" in msg and what in msg, msg
