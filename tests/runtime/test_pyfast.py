@@ -26,6 +26,7 @@ from fmu_src.model.kinematics import SingularPostureError
 from fmu_src.model.params import controller_params, plant_params, plant_setup
 from fmu_src.model.signals import MODEL_PREFIX
 from fmu_src.runtime import pyfast
+from fmu_src.runtime.pygen import statements
 from rigs.cosim.master import cosimulate
 from rigs.plan.reference import simulate_sampled
 from rigs.plan.scenarios import fmu_parameters, paper_scenario
@@ -102,7 +103,7 @@ def test_each_non_ideal_option_alone_is_bit_identical(option):
                          ids=["3 substeps unrolled", "5 substeps looped", "lag, looped"])
 def test_substeps_unrolled_or_looped_are_bit_identical(h, lag):
     n = substeps(h, 1e-3)
-    assert (n > pyfast.UNROLL) == (h == 5e-3)  # both code shapes are exercised
+    assert (n > statements.UNROLL) == (h == 5e-3)  # both code shapes are exercised
     pc, p = controller_params(), plant_params(motor_lag=lag)
     m = pyfast.Maths()
     want = _loop(control_law, plant_step, plant_outputs, pc, p, p, h=h, t_end=2.0)
