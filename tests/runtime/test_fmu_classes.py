@@ -377,7 +377,7 @@ def test_restoring_a_foreign_state_is_refused():
 
 def _blob(payload: bytes, **header) -> bytes:
     """A serialized state with ``payload`` and a header that is valid unless overridden."""
-    from fmu_src.runtime import fmi_glue as g
+    from fmu_src.runtime import fmu_state as g
     fields = dict(magic=g.STATE_MAGIC, version=g.STATE_VERSION, reserved=0,
                   length=len(payload), crc=zlib.crc32(payload))
     fields.update(header)
@@ -408,7 +408,7 @@ def _garbage_states(valid: bytes) -> dict[str, tuple[bytes, str]]:
 
 
 def test_garbage_state_bytes_are_refused_and_the_instance_stays_usable():
-    from fmu_src.runtime.fmi_glue import InvalidState
+    from fmu_src.runtime.fmu_state import InvalidState
     plant = Handle(GolfrigPlant)
     assert plant.s.do_step(0.0, 1e-3)
     valid = GolfrigPlant._fmu_state_to_bytes(plant.s._get_fmu_state())

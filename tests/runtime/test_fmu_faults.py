@@ -126,7 +126,7 @@ from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
                        fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                        fmi2CallbackLoggerTYPE, free)
 from fmpy.logging import addLoggerProxy
-from fmu_src import fmi_glue
+from fmu_src.runtime import fmu_state
 
 path, shim = sys.argv[1], sys.argv[2] == "shim"
 md = read_model_description(path)
@@ -150,8 +150,8 @@ def wrap(py_blob):
                        len(py_blob)) + py_blob
 
 def py_blob(payload):
-    h = fmi_glue.STATE_HEADER
-    return h.pack(fmi_glue.STATE_MAGIC, fmi_glue.STATE_VERSION, 0, len(payload),
+    h = fmu_state.STATE_HEADER
+    return h.pack(fmu_state.STATE_MAGIC, fmu_state.STATE_VERSION, 0, len(payload),
                   zlib.crc32(payload)) + payload
 
 def cases(valid):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from fmpy import extract
 
-from fmu_src.runtime.fmi_glue import shim_in_front
+from fmu_src.runtime.shim import shim_in_front
 from rigs.cosim import master
 from rigs.cosim.fmu_cache import FmuCache
 from rigs.cosim.master import Slave, cosimulate
