@@ -33,7 +33,8 @@ STATE_MAX_BYTES = 1 << 20  # a golfrig state is < 2 kB; more is not a state of o
 class InvalidState(dict):
     """What :meth:`GlueSlave._fmu_state_from_bytes` returns for bytes that are not a valid
     serialized state: ``{"invalid": reason}``. pythonfmu hands it back to ``_set_fmu_state``,
-    which refuses it with that reason (nothing may raise on the way: see the module)."""
+    which refuses it with that reason (nothing may raise on the way: see
+    :mod:`fmu_src.runtime.fmi_glue`)."""
 
 
 def state_to_bytes(state) -> bytes:

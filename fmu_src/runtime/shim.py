@@ -169,6 +169,7 @@ class SharedIO:
                 else:
                     self._out = None
                     flags[IO_VALID] = 0
+
     def _io_views(self) -> None:
         """``_io_in``, ``_io_out``: the shim's I/O block's input and output arrays as
         memoryviews of doubles, for a subclass's direct step or read (item stores and

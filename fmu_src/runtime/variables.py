@@ -195,7 +195,7 @@ class Variables:
     def _output(self, i: int):
         return self.outputs()[i]
 
-    # value access: never raise (an exception would be fmi2Fatal, see module docstring)
+    # value access: never raise (an exception would be fmi2Fatal, see fmu_src.runtime.fmi_glue)
     def _get_plan(self, vrs, kind):
         """``(picker, conversion)`` for reading the outputs ``vrs`` of ``kind`` from the
         output tuple, or None if one of them is not such an output (made once per list of

@@ -254,7 +254,7 @@ def test_unsupported_code_fails_loudly_with_file_and_line(case):
     src, what, line = BAD[case]
     scope = {"__name__": "fmu_src.fake", "math": math}
     exec(compile(src, "fmu_src/fake.py", "exec"), scope)  # noqa: S102 - the test's source
-    build = pyfast.Build(pyfast.Sources((("fmu_src.fake", "fmu_src/fake.py", src),)))
+    build = statements.Build(pyfast.Sources((("fmu_src.fake", "fmu_src/fake.py", src),)))
     static = {"n": 50} if "n" in scope["bad"].__code__.co_varnames[:2] else {}
     with pytest.raises(pyfast.GenError) as exc:
         build.root(scope["bad"], static, "bad")
