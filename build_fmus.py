@@ -426,7 +426,7 @@ def native_sources() -> list[Path]:
     """What a native FMU is made from: the generator, the C sources and ``fmu_src``."""
     native = ROOT / "native"
     return sorted([*native.glob("*.c"), *native.glob("*.h"), native / "codegen.py",
-                   native / "native_fmu.py", native / "build_native.py",
+                   *native.glob("c_*.py"), native / "native_fmu.py", native / "build_native.py",
                    *FMU_SRC.rglob("*.py"), FMUS["plant"][0]])
 
 
