@@ -97,8 +97,8 @@ GENERATED_RESOURCES = {"tracking": ("golfrig_plan.csv", "_write_default_plan")}
 #: native/native_fmu.build_ccore; loaded by fmu_src/runtime/ccore.py, which falls back to Python).
 CCORE_FMUS = ("plant", "controller")
 GENERATED_SOURCES = {"tracking": tuple(ROOT / "rigs" / f for f in (
-    "plan/plan_file.py", "plan/planner.py", "plan/reference.py", "plan/scenarios.py",
-    "verify/metrics.py"))}
+    "plan/plan.py", "plan/plan_file.py", "plan/planner.py", "plan/reference.py",
+    "plan/scenarios.py", "verify/metrics.py"))}
 
 
 def _write_default_plan(path: Path) -> None:

@@ -74,17 +74,18 @@ def one_swing(job):
     setup = plant_setup()
     pm = plant_params(**mem)
     pc = controller_params(v_x=v_x)
-    plan = plan_swing(pc, pm, setup, spec=spec)
-    pc = pc._replace(**plan.params)
+    found = plan_swing(pc, pm, setup, spec=spec)
+    plan = found.plan
+    pc = plan.apply(pc)
     if use_fmu:
         data, err = fmu_swing(fmus, pc, pm, setup, spec.settle_by + 0.5)
         verdicts = judge(data, pc, pm, spec)
         fig10 = energy_tracking(data)
     else:
-        err, verdicts, fig10 = None, plan.verdicts, plan.fig10
+        err, verdicts, fig10 = None, found.verdicts, plan.fig10
     bad = [v for v in verdicts if v.passed is False]
     return dict(member=i, base=mem["variant"], ratio=mem["l2"] / mem["l1"], v_x=v_x,
-                plan=plan.params, verdicts=verdicts, error=err, runs=plan.runs,
+                plan=plan, verdicts=verdicts, error=err, runs=plan.runs,
                 item2=not [v for v in bad if v.name in ITEM2],
                 all=not [v for v in bad if v.name in ITEM2 + ITEM3],
                 smooth=not [v for v in bad if v.name == "tau1_smoothness"],
@@ -115,13 +116,13 @@ def sweep(fmus, members, speeds, spec, use_fmu, jobs=1):
 
 
 def _plan_text(plan):
-    back = (f", controlled backswing theta_back = {plan['theta_back']:g}"
-            if plan.get("pre_posture_first", 0.0) >= 0.5 else "")
-    back += ", controlled release" if plan.get("K_rel", 0.0) or plan.get("D_rel", 0.0) else ""
-    back += (", controlled follow-through" if plan.get("post_posture_first", 0.0) >= 0.5
-             else "")
-    return (f"omega = {plan['omega']:g}, E_margin = {plan['E_margin']:.4f}, dE_finish = "
-            f"{plan['dE_finish']:g}, K_ef = {plan['K_ef']:g}{back}")
+    """One line of a :class:`rigs.plan.plan.Plan`'s knobs."""
+    back = (f", controlled backswing theta_back = {plan.theta_back:g}"
+            if plan.pre_posture_first >= 0.5 else "")
+    back += ", controlled release" if plan.K_rel or plan.D_rel else ""
+    back += ", controlled follow-through" if plan.post_posture_first >= 0.5 else ""
+    return (f"omega = {plan.omega:g}, E_margin = {plan.E_margin:.4f}, dE_finish = "
+            f"{plan.dE_finish:g}, K_ef = {plan.K_ef:g}{back}")
 
 
 def print_table(rows, speeds, n_members, use_fmu=True):
@@ -156,8 +157,8 @@ def print_table(rows, speeds, n_members, use_fmu=True):
             if v.passed is False:
                 names[v.name] = names.get(v.name, 0) + 1
     print("failed requirement counts (all swings):", names)
-    ctrl = sum(r["plan"].get("pre_posture_first", 0.0) >= 0.5 for r in rows)
-    follow = sum(r["plan"].get("post_posture_first", 0.0) >= 0.5 for r in rows)
+    ctrl = sum(r["plan"].pre_posture_first >= 0.5 for r in rows)
+    follow = sum(r["plan"].post_posture_first >= 0.5 for r in rows)
     runs = sorted(r["runs"] for r in rows)
     print(f"plans with the controlled backswing (fixes 7-8): {ctrl}/{len(rows)}, with the "
           f"controlled follow-through (fix 9): {follow}/{len(rows)}; "
@@ -188,7 +189,7 @@ def smoothness(fmus, spec):
         for mode in ("planned", "literal"):
             pc = controller_params(v_x=27.0, mode=1.0 if mode == "planned" else 0.0)
             if mode == "planned":
-                pc = pc._replace(**plan_swing(pc, pm, setup, spec=spec).params)
+                pc = plan_swing(pc, pm, setup, spec=spec).plan.apply(pc)
             data, _ = fmu_swing(fmus, pc, pm, setup, spec.settle_by + 0.5)
             s1 = torque_smoothness(data, pm.tau1_max, "tau1")
             s2 = torque_smoothness(data, pm.tau2_max, "tau2")
@@ -224,14 +225,15 @@ def frontier(spec, tol, jobs=1, lo=15.0, scan=1.0):
                if math.isfinite(v) else f"none in {lo:g}..30 m/s")
         print(f"  {variant:5s}: {txt}  [{sec:.0f} s]")
         if math.isfinite(v):
-            print(f"      plan at the frontier: {_plan_text(plan.params)}")
+            print(f"      plan at the frontier: {_plan_text(plan.plan)}")
         for vx, p in scanned:
             by = {x.name: x for x in p.verdicts}
             rng, stop = by["shoulder_range"].value, by["stop_peak"].value
-            print(f"      {vx:6.2f} m/s: {'pass' if p.passed else 'fails ' + ', '.join(p.failed)}"
+            ok = "pass" if p.plan.passed else "fails " + ", ".join(p.plan.failed)
+            print(f"      {vx:6.2f} m/s: {ok}"
                   f"  [{by['speed'].text}; {by['finish'].text}; shoulder {rng[0]:.1f}.."
                   f"{rng[1]:.1f} deg; stop peak {stop:.0f} N.m; {by['tau1_smoothness'].text}; "
-                  f"{_plan_text(p.params)}]")
+                  f"{_plan_text(p.plan)}]")
 
 
 def main(argv=None):

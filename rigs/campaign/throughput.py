@@ -35,6 +35,7 @@ def run_one(sc, plant_fmu, controller_fmu) -> dict:
     ``plan``, ``rows``, ``seconds_plan``, ``seconds_cosim`` and ``error`` (None on success,
     else the planner's or the co-simulation's message: never raises for one swing)."""
     from rigs.cosim.master import cosimulate
+    from rigs.plan.plan import plan_json
     from rigs.plan.scenarios import fmu_parameters, plan
     from rigs.verify.metrics import swing_metrics
 
@@ -42,7 +43,7 @@ def run_one(sc, plant_fmu, controller_fmu) -> dict:
     try:
         plan(sc, log=_quiet)
     except Exception as exc:  # noqa: BLE001 - one failed member must not end the campaign
-        return dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=dict(sc.plan),
+        return dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=plan_json(sc.plan),
                     error=f"planner: {type(exc).__name__}: {exc}", rows=0,
                     seconds_plan=time.perf_counter() - t0, seconds_cosim=0.0)
     t1 = time.perf_counter()
@@ -54,7 +55,7 @@ def run_one(sc, plant_fmu, controller_fmu) -> dict:
     except Exception as exc:  # noqa: BLE001 - e.g. MasterError for a bad set-up
         error, data = f"co-simulation: {type(exc).__name__}: {exc}", ()
     t2 = time.perf_counter()
-    out = dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=dict(sc.plan), error=error,
+    out = dict(v_x=sc.pc.v_x, E_margin=sc.pc.E_margin, plan=plan_json(sc.plan), error=error,
                rows=len(data), seconds_plan=t1 - t0, seconds_cosim=t2 - t1)
     if error is None and len(data) >= 2:
         m = swing_metrics(data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)

@@ -334,7 +334,7 @@ def _plan(args, sc) -> bool:
 def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
     own_plant = args.plant == "golfrig" or (args.plant == "hil" and not args.hil_endpoint)
     atomic_write_text(out / "metrics.json", json.dumps(dict(
-        mode=sc.mode, plan=sc.plan,
+        mode=sc.mode, plan=sc.plan.to_json() if sc.plan is not None else {},
         metrics=rep.metrics.as_dict() if rep.metrics is not None else None,
         error=rep.result.error, plant=sc.pm._asdict() if own_plant else None,
         model=sc.model._asdict(),
@@ -394,9 +394,9 @@ def _report(args, sc, out: Path, rep, stop) -> int:
     print("requirements (rigs.verify.requirements; N/A: the run cannot judge it):")
     print(format_verdicts(rep.verdicts))
     failed = failures(rep.verdicts) + ([] if link_passed else ["hil_link"])
-    if sc.mode == "planned" and not sc.plan.get("converged", True):
+    if sc.mode == "planned" and sc.plan is not None and not sc.plan.converged:
         print(f"golfrig swing: the planner did not reach v_x = {sc.pc.v_x} m/s (best "
-              f"{sc.plan['vx_planned']:.3f} m/s with E_margin = {sc.pc.E_margin:.4f}); try "
+              f"{sc.plan.vx_planned:.3f} m/s with E_margin = {sc.pc.E_margin:.4f}); try "
               f"a smaller --h or other gains", file=sys.stderr)
     if failed:
         print(f"golfrig swing: FAIL: the swing did not meet: {', '.join(failed)} "

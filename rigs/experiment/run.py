@@ -297,7 +297,7 @@ def cmd_plan(args) -> int:
     m = swing_metrics(data, sc.pc.theta_f, sc.model.tau1_max, sc.model.tau2_max)
     print(f"golfrig plan: {len(plan.t)} samples, impact at {m.t_impact:.4f} s with v_x = "
           f"{m.vx_impact:.3f} m/s, written to {path}")
-    return 0 if sc.plan.get("converged", True) else 1
+    return 0 if sc.plan is None or sc.plan.converged else 1
 
 
 def _mismatch_from_args(args) -> dict:
@@ -393,7 +393,8 @@ def cmd_experiment(args) -> int:
             print(format_metrics(rep.metrics))
             atomic_write_text(out / "experiment.json", json.dumps(dict(
                 metrics=rep.metrics.as_dict(), robot=rep.robot, mismatch=mm,
-                gains=tracking_params(**gains)._asdict(), plan=sc.plan), indent=2,
+                gains=tracking_params(**gains)._asdict(),
+                plan=sc.plan.to_json() if sc.plan is not None else {}), indent=2,
                 default=float))
             print(f"results: {rep.result.csv}; plan: {out / 'plan.csv'}")
             for p in rep.figures:

@@ -1,57 +1,107 @@
 """Plans as files: make a plan from a scenario, write it, read and check it back.
 
-A plan is the planned swing run on the *controller's model* (the energy controller on
-``Scenario.model``, through :func:`rigs.plan.reference.simulate_sampled`, which equals the
-co-simulation to round-off): per macro step the time, the torques the model's plant applied
-(tau1, tau2 after saturation), and the joint angles and speeds. The text format (a CSV with
-a header block: magic, format version, generator, units, the scenario's parameters) is
-specified and parsed once, in :mod:`fmu_src.model.tracking` (the tracking FMU reads it with the
-same code); this module writes it and reads files with clear errors.
+A plan file holds the planned swing run on the *controller's model* (the energy controller
+on ``Scenario.model``, through :func:`rigs.plan.reference.simulate_sampled`, which equals
+the co-simulation to round-off): per macro step the time, the torques the model's plant
+applied (tau1, tau2 after saturation), and the joint angles and speeds; this trajectory is
+:class:`fmu_src.model.tracking.Plan` (what the tracking FMU follows). The text format (a CSV
+with a header block: magic, format version, generator, units, the scenario's parameters) is
+specified and parsed once, in :mod:`fmu_src.model.tracking` (the tracking FMU reads it with
+the same code); this module writes it and reads files with clear errors.
 
 Header keys written: ``format_version``, ``generator``, ``scenario.mode``, ``scenario.h``,
-``scenario.t_end``, ``planner.E_margin``, ``planner.vx_planned``, ``controller.<name>``
-(the energy controller's gains and targets) and ``model.<name>`` (the model planned on),
-each with its unit.
+``scenario.t_end``, the fields of the scenario's :class:`rigs.plan.plan.Plan` (the planner's
+outcome as ``planner.<field>``: ``E_margin``, ``vx_planned``, then ``searched``, ``planned``,
+``given``, ``runs``, ``converged``, ``failed``, ``fig10``; its knobs as ``controller.<name>``,
+the energy controller's gains and targets) and ``model.<name>`` (the model planned on), each
+with its unit. :func:`plan_of` reads the :class:`rigs.plan.plan.Plan` back from a header
+(all but its wall time ``seconds``, which is not written: the tracking FMU's default plan
+stays the same file build after build).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from fmu_src import __version__
+from fmu_src.model import tracking
 from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE
-from fmu_src.model.tracking import PLAN_FORMAT_VERSION, Plan, PlanError, format_plan, parse_plan
+from fmu_src.model.tracking import PLAN_FORMAT_VERSION, PlanError, format_plan, parse_plan
 from rigs.outputs.atomic import atomic_write_text
+from rigs.plan.plan import Plan
 
-__all__ = ["Plan", "PlanError", "make_plan", "plan_from_result", "read_plan", "write_plan",
-           "plan_header", "header_value"]
+__all__ = ["PlanError", "make_plan", "plan_from_result", "read_plan", "write_plan",
+           "plan_header", "header_value", "plan_of"]
+
+#: Header keys of the planner's outcome after ``planner.E_margin`` and ``planner.vx_planned``
+#: (the keys of before issue 25), with their units.
+_OUTCOME = (("searched", ""), ("planned", ""), ("given", ""), ("runs", ""),
+            ("converged", ""), ("failed", ""), ("fig10", "1"))
 
 
 def plan_header(sc) -> tuple:
-    """The header block ``(key, value, unit)`` of scenario ``sc`` (after planning)."""
+    """The header block ``(key, value, unit)`` of scenario ``sc`` (after planning): the
+    scenario, its :class:`rigs.plan.plan.Plan` (``sc.plan``, if any) and its model."""
     units = {r.name: r.unit for r in CONTROLLER_TABLE}
     head = [("format_version", str(PLAN_FORMAT_VERSION), ""),
             ("generator", f"golfrig {__version__} (rigs.plan.plan_file.make_plan)", ""),
             ("scenario.mode", sc.mode, ""), ("scenario.h", repr(sc.h), "s"),
             ("scenario.t_end", repr(sc.t_end), "s")]
-    for key in ("E_margin", "vx_planned"):
-        if key in sc.plan:
-            head.append((f"planner.{key}", repr(float(sc.plan[key])),
-                         "m/s" if key == "vx_planned" else "1"))
-    head += [(f"controller.{k}", repr(float(v)), units[k]) for k, v in sc.pc._asdict().items()]
+    p = sc.plan
+    if p is not None:
+        head.append(("planner.E_margin", repr(p.E_margin), "1"))
+        if p.searched and math.isfinite(p.vx_planned):
+            head.append(("planner.vx_planned", repr(p.vx_planned), "m/s"))
+        for key, unit in _OUTCOME:
+            v = getattr(p, key)
+            if isinstance(v, float) and not math.isfinite(v):
+                continue  # absent: read back as the field's default (nan)
+            text = (("true" if v else "false") if isinstance(v, bool) else
+                    ",".join(v) if isinstance(v, tuple) else repr(v))
+            head.append((f"planner.{key}", text, unit))
+    knobs = {**sc.pc._asdict(), **(p.knobs() if p is not None else {})}  # equal after plan()
+    head += [(f"controller.{k}", repr(float(v)), units[k]) for k, v in knobs.items()]
     punits = {r.name: r.unit for r in PLANT_TABLE}
     head += [(f"model.{k}", repr(float(v)), punits[k]) for k, v in sc.model._asdict().items()]
     return tuple(head)
 
 
-def plan_from_result(data, header=()) -> Plan:
-    """A :class:`Plan` from a :mod:`rigs.cosim.results` array (applied torques, joint state)."""
+def plan_of(trajectory: tracking.Plan) -> Plan | None:
+    """The :class:`rigs.plan.plan.Plan` a plan file's header records (None: the file has no
+    ``planner.*`` keys, e.g. a literal-mode swing). Knobs the header lacks take their table
+    defaults; ``seconds`` is nan (not written)."""
+    head = {k: v for k, v, _ in trajectory.header}
+    if not any(k.startswith("planner.") for k in head):
+        return None
+    knobs = {k[len("controller."):]: float(v) for k, v in head.items()
+             if k.startswith("controller.") and k[len("controller."):] in Plan.KNOBS}
+    if "planner.E_margin" in head:
+        knobs.setdefault("E_margin", float(head["planner.E_margin"]))
+    out = {}
+    for key, _ in (("vx_planned", "m/s"), *_OUTCOME):
+        if f"planner.{key}" not in head:
+            continue
+        v = head[f"planner.{key}"]
+        if key in ("searched", "converged"):
+            out[key] = v == "true"
+        elif key in ("planned", "given", "failed"):
+            out[key] = tuple(n for n in v.split(",") if n)
+        else:
+            out[key] = int(v) if key == "runs" else float(v)
+    return Plan(**knobs, **out)
+
+
+def plan_from_result(data, header=()) -> tracking.Plan:
+    """A :class:`fmu_src.model.tracking.Plan` (the trajectory) from a
+    :mod:`rigs.cosim.results` array (applied torques, joint state)."""
     cols = ("time", "tau1", "tau2", "theta1", "theta2", "dtheta1", "dtheta2")
-    return Plan(*(tuple(float(v) for v in data[c]) for c in cols), tuple(header))
+    return tracking.Plan(*(tuple(float(v) for v in data[c]) for c in cols), tuple(header))
 
 
 def make_plan(sc, log=print):
-    """Plan scenario ``sc`` on its model and return ``(Plan, result array)``.
+    """Plan scenario ``sc`` on its model and return ``(trajectory, result array)`` (the
+    trajectory a :class:`fmu_src.model.tracking.Plan` whose header records ``sc.plan``).
 
     Planned mode first finds the energy margin (:func:`rigs.plan.scenarios.plan`); the swing is
     then run on the model by :func:`rigs.plan.reference.simulate_sampled` with the scenario's
@@ -65,15 +115,16 @@ def make_plan(sc, log=print):
     return plan_from_result(data, plan_header(sc)), data
 
 
-def write_plan(path, plan: Plan) -> Path:
+def write_plan(path, plan: tracking.Plan) -> Path:
     """Write ``plan`` to ``path`` atomically (floats as repr: exact round trip)."""
     path = Path(path)
     atomic_write_text(path, format_plan(plan))
     return path
 
 
-def read_plan(path) -> Plan:
-    """Read and check a plan file; :class:`PlanError` names the file and line."""
+def read_plan(path) -> tracking.Plan:
+    """Read and check a plan file (its trajectory; :func:`plan_of` gives its
+    :class:`rigs.plan.plan.Plan`); :class:`PlanError` names the file and line."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -82,7 +133,7 @@ def read_plan(path) -> Plan:
     return parse_plan(text, str(path))
 
 
-def header_value(plan: Plan, key: str, default=None):
+def header_value(plan: tracking.Plan, key: str, default=None):
     """A header value as float (or string if not a number); ``default`` if absent."""
     for k, v, _ in plan.header:
         if k == key:

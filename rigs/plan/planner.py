@@ -35,9 +35,11 @@ Python):
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 from fmu_src.model.params import BY_NAME
+from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, simulate_sampled
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
@@ -160,17 +162,15 @@ FIG10_MAX = 0.05
 FIT_ROUNDS = 3
 
 
-@dataclass
+@dataclass(frozen=True)
 class SwingPlan:
-    """Outcome of :func:`plan_swing`."""
+    """Outcome of :func:`plan_swing`: the one :class:`rigs.plan.plan.Plan` and the evidence
+    it was chosen on (its knobs, runs, failed requirements and Fig. 10 tracking are the
+    Plan's fields, not repeated here)."""
 
-    params: dict           # the plan parameters found, by controller parameter name
+    plan: Plan             # the plan found (planned knobs in Plan.planned)
     verdicts: list         # rigs.verify.requirements.Verdict of the planned swing (sampled ref.)
-    passed: bool           # every requirement met
-    failed: list           # names of the failed requirements
-    runs: int              # sampled-reference runs used (energy-margin search included)
     tried: list            # [(params, failed names)] per candidate, in order
-    fig10: float = math.nan  # Fig. 10 tracking of the plan (rigs.verify.metrics.energy_tracking)
 
 
 def _sampled(pc, pm, setup, h, t_end):
@@ -357,10 +357,12 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     tracking above ``fig10`` (:data:`FIG10_MAX`; None: keep it) goes through
     :func:`prefer_fig10` (the wrist's posture first after impact only if ``kefs``,
     ``ladder`` and ``follows`` may change; the fitted finish polynomial ``a``, ``c`` only
-    if ``fit_polynomial``);
-    ``SwingPlan.fig10`` is the returned plan's tracking. ``pc`` gives every other
-    parameter.
+    if ``fit_polynomial``).
+    Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
+    knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
+    impact) and the verdicts. ``pc`` gives every other parameter.
     """
+    t0 = time.perf_counter()
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
                                                     if k != pc.K_ef]
@@ -429,7 +431,12 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         if v2 is not None:
             params, v = p2, v2
             tried.append((params, []))
-    return SwingPlan(params, v, not bad, bad, runs, tried, fig)
+    speed = next(x for x in v if x.name == "speed")
+    vx = pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
+    found = Plan.of(pc._replace(**params), planned=tuple(params), vx_planned=vx, runs=runs,
+                    converged=bool(speed.passed), failed=tuple(bad), fig10=fig,
+                    seconds=time.perf_counter() - t0)
+    return SwingPlan(found, v, tried)
 
 
 def fit_finish_polynomial(data, c, pm, window=0.5):
@@ -557,7 +564,7 @@ def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=
     monotonic: a speed that fails may lie between two that pass), then bisects between
     the highest passing speed and the next scanned one to ``tol``. Returns
     ``(v_x, plan, scanned)`` with ``scanned = [(v_x, SwingPlan)]`` sorted by v_x (the
-    failed names are ``SwingPlan.failed``); ``v_x`` is nan (and ``plan`` the one at
+    failed names are ``SwingPlan.plan.failed``); ``v_x`` is nan (and ``plan`` the one at
     ``lo``) when no scanned speed passes.
     """
     def run(v):
@@ -570,7 +577,7 @@ def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=
         p = run(v)
         first = first or p
         scanned.append((v, p))
-        if p.passed:
+        if p.plan.passed:
             best, k_best = p, k
     if best is None:
         return math.nan, first, scanned
@@ -581,7 +588,7 @@ def speed_frontier(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC, lo=
         m = 0.5 * (a + b)
         p = run(m)
         scanned.append((m, p))
-        if p.passed:
+        if p.plan.passed:
             a, best = m, p
         else:
             b = m

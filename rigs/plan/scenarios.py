@@ -19,12 +19,13 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from fmu_src.model.params import Param, controller_params, plant_params, plant_setup
 from fmu_src.model.signals import MODEL_PREFIX
 from rigs.cosim.master import cosimulate
+from rigs.plan.plan import Plan
 from rigs.plan.planner import (
     BACKSWING_LADDER,
     FINISH_LADDER,
@@ -54,7 +55,7 @@ class Scenario:
     setup: object         # PlantSetup
     t_end: float = 6.0    # s
     h: float = 1e-3       # s, macro step
-    plan: dict = field(default_factory=dict)
+    plan: Plan | None = None  # rigs.plan.plan.Plan once planned (or E_margin given)
     model: object = None  # PlantParams of the controller's model (R12); None: equal to pm
     given: tuple = ()     # controller parameters the user set: the planner keeps them
 
@@ -95,7 +96,7 @@ def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, varian
     sc = Scenario(mode, pc, pm, plant_setup(), t_end=t_end, h=h, model=pmodel,
                   given=tuple(sorted(over)))
     if "E_margin" in over:  # given by the user: the planner keeps it
-        sc.plan = dict(E_margin=pc.E_margin, given=True, converged=True)
+        sc.plan = Plan.kept(pc, sc.given)
     return sc
 
 
@@ -119,10 +120,14 @@ def plan(sc: Scenario, log=print) -> Scenario:
     paper's Fig. 10) may be swapped for another passing plan that tracks it better
     (:func:`rigs.plan.planner.prefer_fig10`: the wrist's posture first after impact, the finish
     polynomial's ``a`` and ``c`` fitted to the follow-through unless ``a``, ``b``, ``c`` or
-    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure."""
-    if sc.mode != "planned" or "E_margin" in sc.plan:
+    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure.
+
+    Sets ``sc.plan``, the planner's :class:`rigs.plan.plan.Plan` (with the names the user
+    gave), and bakes its overrides into ``sc.pc`` (:meth:`rigs.plan.plan.Plan.apply`): what
+    :func:`fmu_parameters` hands the controller FMU. A scenario with a plan already (e.g.
+    ``E_margin`` given) is returned as it is."""
+    if sc.mode != "planned" or sc.plan is not None:
         return sc
-    t0 = time.perf_counter()
     given = set(sc.given)
     ladder = (sc.pc.dE_finish,) if "dE_finish" in given else FINISH_LADDER
     omegas = () if "omega" in given else OMEGA_LADDER
@@ -134,30 +139,27 @@ def plan(sc: Scenario, log=print) -> Scenario:
                    omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
                    pump="K_e" not in given,
                    fit_polynomial=not (given & {"a", "b", "c", "abc_given"}))
-    sc.pc = sc.pc._replace(**r.params)
-    speed = next(v for v in r.verdicts if v.name == "speed")
-    vx = sc.pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
-    sc.plan = dict(**r.params, vx_planned=vx, iterations=r.runs, converged=speed.passed,
-                   planned_failures=r.failed, seconds=time.perf_counter() - t0)
+    sc.plan = p = replace(r.plan, given=sc.given)
+    sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
     back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
-    if "a" in r.params or "c" in r.params:
+    if "a" in p.planned or "c" in p.planned:
         back += f", finish polynomial fitted: a = {sc.pc.a:.4g}, c = {sc.pc.c:.4g}"
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
         f"K_ef = {sc.pc.K_ef:g} s/rad2, omega = {sc.pc.omega:g} rad/s, K_e = {sc.pc.K_e:.4g} "
         f"s/rad2{back} "
-        f"(simulated v_x at impact {vx:.3f} m/s, Fig. 10 {100 * r.fig10:.1f} %, {r.runs} runs; "
-        f"planned swing "
-        + ("meets every requirement)" if r.passed else f"fails: {', '.join(r.failed)})"))
+        f"(simulated v_x at impact {p.vx_planned:.3f} m/s, Fig. 10 {100 * p.fig10:.1f} %, "
+        f"{p.runs} runs; planned swing "
+        + ("meets every requirement)" if p.passed else f"fails: {', '.join(p.failed)})"))
     return sc
 
 
 def fmu_parameters(sc: Scenario) -> tuple[dict, dict]:
     """``(plant_params, controller_params)`` dicts by FMU variable name: the plant set
-    ``sc.pm`` for the plant FMU, the controller's gains plus its model ``sc.model`` as
-    ``model.<name>``."""
+    ``sc.pm`` for the plant FMU, the controller's gains ``sc.pc`` (the plan's knobs once
+    :func:`plan` ran) plus its model ``sc.model`` as ``model.<name>``."""
     plant = dict(sc.pm._asdict())
     ctrl = dict(sc.pc._asdict())
     ctrl.update({MODEL_PREFIX + k: v for k, v in sc.model._asdict().items()})

@@ -160,7 +160,7 @@ def test_fmu_failure_keeps_results(built_fmus, tmp_path):
 def test_planner_converges_for_heavy_variant():
     sc = plan(paper_scenario("planned", variant="heavy", t_end=2.0), log=lambda *_: None)
     # the offline correction works on the heavy plant too (+-1 %)
-    assert sc.plan["converged"] and abs(sc.plan["vx_planned"] / 27.0 - 1) < 0.01
+    assert sc.plan.converged and abs(sc.plan.vx_planned / 27.0 - 1) < 0.01
 
 
 def test_cli_swing_subprocess(built_fmus, tmp_path):

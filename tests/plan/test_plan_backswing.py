@@ -209,6 +209,6 @@ def test_a_failed_plan_names_its_failing_requirements():
     pm, pc = plant_params(), controller_params(v_x=60.0)
     p = plan_swing(pc, pm, plant_setup(), ladder=(10.0,), omegas=(), kefs=(), backswings=(),
                    follows=(), t_end=2.0)
-    assert not p.passed and "shoulder_range" in p.failed
-    assert [v.name for v in p.verdicts if v.passed is False] == p.failed
+    assert not p.plan.passed and "shoulder_range" in p.plan.failed
+    assert tuple(v.name for v in p.verdicts if v.passed is False) == p.plan.failed
     assert "tau1_smoothness" in [v.name for v in p.verdicts]  # judged with the others

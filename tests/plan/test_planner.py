@@ -136,9 +136,9 @@ def test_item1_ranks_above_the_shoulder_range_when_no_plan_meets_everything():
 
     pm, pc = plant_params(variant="heavy"), controller_params(v_x=30.0)
     p = plan_swing(pc, pm, plant_setup(), omegas=(), backswings=(), follows=((0.0, 0.0),))
-    assert not p.passed and "shoulder_range" in p.failed
-    assert not set(p.failed) & set(ITEM1), p.failed  # speed, finish, limits, slew, stop
-    assert p.params["post_posture_first"] == 1.0
+    assert not p.plan.passed and "shoulder_range" in p.plan.failed
+    assert not set(p.plan.failed) & set(ITEM1), p.plan.failed  # speed, finish, limits, ...
+    assert p.plan.post_posture_first == 1.0 and "post_posture_first" in p.plan.planned
     assert any(set(bad) & set(ITEM1) for _, bad in p.tried)  # there was a choice to make
     # the order itself: one item-1 failure is worse than the range and the smoothness
     assert _rank(["speed"]) > _rank(["tau1_smoothness", "shoulder_range"])
@@ -220,11 +220,11 @@ def test_fig10_preference_keeps_a_given_polynomial():
     from rigs.plan.scenarios import paper_scenario, plan
 
     fitted = plan(paper_scenario("planned", variant="heavy"), log=lambda *_: None)
-    assert "a" in fitted.plan and "c" in fitted.plan  # without a given one: fitted
+    assert {"a", "c"} <= set(fitted.plan.planned)  # without a given one: fitted
     for gains in ({"c": 1.7611}, {"abc_given": 1.0}):
         sc = plan(paper_scenario("planned", variant="heavy", gains=gains),
                   log=lambda *_: None)
-        assert "a" not in sc.plan and "c" not in sc.plan, gains
+        assert not {"a", "c"} & set(sc.plan.planned), gains
         assert (sc.pc.a, sc.pc.c) == (0.0, 1.7611), gains
 
 
@@ -236,5 +236,6 @@ def test_fig10_preference_leaves_a_plan_that_already_tracks():
     pm, pc, setup = plant_params(variant="light"), controller_params(v_x=27.0), plant_setup()
     with_pref = plan_swing(pc, pm, setup)
     without = plan_swing(pc, pm, setup, fig10=None)
-    assert with_pref.passed and with_pref.fig10 <= FIG10_MAX, with_pref.fig10
-    assert with_pref.params == without.params and with_pref.runs == without.runs
+    assert with_pref.plan.passed and with_pref.plan.fig10 <= FIG10_MAX, with_pref.plan.fig10
+    assert with_pref.plan.overrides() == without.plan.overrides()
+    assert with_pref.plan.runs == without.plan.runs
