@@ -20,8 +20,9 @@ from hypothesis import strategies as st
 
 from fmu_src.model import signals
 from fmu_src.model.params import plant_setup
+from rigs.cli.check_plant import register_cli
 from rigs.plants import contract
-from rigs.plants.check_plant import PlantFileError, check_plant, register_cli
+from rigs.plants.check_plant import PlantFileError, check_plant
 from rigs.plants.mapping import MappingError
 
 HERE = Path(__file__).resolve().parents[1]
