@@ -540,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --ssp: the robot (default light)")
     b.set_defaults(func=cmd_build)
 
-    for mod in ("verify.stability", "cli.check_plant", "hil.emulator", "hil.faults",
+    for mod in ("cli.stability", "cli.check_plant", "hil.emulator", "hil.faults",
                 "experiment.run", "campaign.runner"):
         try:
             m = __import__(f"rigs.{mod}", fromlist=["register_cli"])

@@ -23,28 +23,19 @@ slope at rest, tau_s / w_stick, is an artefact of the smoothing and only adds da
 
 :func:`simulate_finish` runs the nonlinear sampled loop (the plant's own
 :func:`fmu_src.model.integrate.lagged_rk4`) from a perturbed finish, to check the prediction.
+The command, ``golfrig stability --controller tracking``, is in :mod:`rigs.cli.stability`.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 from fmu_src.model.dynamics import accelerations
 from fmu_src.model.integrate import lagged_rk4, rk4, substeps
-from fmu_src.model.params import (
-    PLANT_TABLE,
-    TRACKING_TABLE,
-    ParameterError,
-    controller_params,
-    plant_params,
-    tracking_params,
-)
-from fmu_src.model.tracking import BANDWIDTH, ZETA, pd_gains
-from rigs.verify.stability import H_RANGE, central_jacobian, modal, spectral_radius, verdict, zoh
+from rigs.verify.linear import H_RANGE, central_jacobian, modal, spectral_radius, verdict, zoh
 
 
 def holding_torque(q, pm) -> tuple[float, float]:
@@ -192,50 +183,3 @@ def format_report(r: TrackingStability, title: str) -> str:
     lim0 = "none" if r.h_limit_no_lag is None else f"{r.h_limit_no_lag * 1e3:.3f} ms"
     lines.append(f"  largest stable macro step: {lim} (without the lag: {lim0})")
     return "\n".join(lines)
-
-
-def run_cli(args) -> int:
-    """``golfrig stability --controller tracking``: the rule, poles and step limits for the
-    model and for the experiment's default robot."""
-    from rigs.robots.mismatch import mismatch, robot_overrides
-    from rigs.verify.stability import STEP
-
-    try:
-        STEP.check(args.h)
-        over = {}
-        for item in args.gains:
-            name, sep, value = item.partition("=")
-            rows = {r.name: r for r in TRACKING_TABLE}
-            if not sep or name not in rows:
-                raise ValueError(f"--gains {item!r}: expected NAME=VALUE with NAME one of "
-                                 f"{sorted(rows)} (tracking controller)")
-            over[name] = rows[name].check(value)
-        tp = tracking_params(**over)
-        lag_row = {r.name: r for r in PLANT_TABLE}["motor_lag"]
-        T = lag_row.check(args.motor_lag)
-    except (ValueError, ParameterError) as exc:
-        print(f"golfrig stability: {exc}", file=sys.stderr)
-        return 2
-    pc, pm = controller_params(), plant_params()
-    q = finish_posture(pc, pm)
-    g = pd_gains(pc.theta2_post, pm, BANDWIDTH, ZETA)
-    print(f"golfrig stability --controller tracking: tuning rule Kp_i = M_ii w^2, Kd_i = "
-          f"2 zeta M_ii w at the finish wrist angle theta2_post = {pc.theta2_post:.4f} rad, "
-          f"w = {BANDWIDTH:g} rad/s, zeta = {ZETA:g}:")
-    print(f"  rule: Kp1 = {g[0]:.4g} N.m/rad, Kd1 = {g[1]:.4g} N.m.s/rad, Kp2 = {g[2]:.4g} "
-          f"N.m/rad, Kd2 = {g[3]:.4g} N.m.s/rad")
-    print(f"  used: Kp1 = {tp.Kp1:g}, Kd1 = {tp.Kd1:g}, Kp2 = {tp.Kp2:g}, Kd2 = {tp.Kd2:g}")
-    rep = analyse(tp, pm, q, T, args.h)
-    print(format_report(rep, "model"))
-    robot = pm._replace(**{k: v for k, v in robot_overrides(pm, mismatch()).items()
-                           if k in ("m2", "I2")})
-    print(format_report(analyse(tp, robot, q, T, args.h),
-                        "robot (club mass and inertia +10 %)"))
-    if not args.no_check:
-        n = 300
-        errs, lin = simulate_finish(tp, pm, q, T, args.h, n)
-        dev = float(np.max(np.abs(errs - lin)) / np.max(np.abs(errs)))
-        print(f"  simulation (nonlinear, lagged RK4, 1 mrad start error, {n} steps): max "
-              f"deviation from the linear recursion {dev:.1e} (relative); |e| after "
-              f"{n * args.h:g} s {np.max(np.abs(errs[-1][:2])):.2e} rad")
-    return 0 if rep.rho < 1.0 else 1

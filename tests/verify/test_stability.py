@@ -1,4 +1,5 @@
-"""Linearised stability of the finish (rigs.verify.stability): the maths and its cross-checks.
+"""Linearised stability of the finish (rigs.verify.stability, target_dynamics, stability_checks,
+stability_map): the maths and its cross-checks.
 
 Each test states a physical or interface property. The gains that the lead may still tune
 (posture terms, finish level) are pinned here so that the tests check the analysis, not
@@ -19,7 +20,11 @@ from fmu_src.model.control import control_law
 from fmu_src.model.dynamics import accelerations
 from fmu_src.model.kinematics import a3_term, alpha, dalpha
 from fmu_src.model.params import DEG, controller_params, plant_params
+from rigs.verify import linear as L
 from rigs.verify import stability as S
+from rigs.verify import stability_checks as X
+from rigs.verify import stability_map as Map
+from rigs.verify import target_dynamics as T
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -40,7 +45,7 @@ def planned_loop(pm):
 
 def test_equilibrium_solves_its_equation_below_theta_f():
     pc = controller_params(mode=0.0)
-    th = S.target_equilibrium(pc)
+    th = T.target_equilibrium(pc)
     # brentq to 1e-15 on a function of slope ~1: the residual is round-off
     assert abs(th - pc.theta_f * (1.0 - math.exp(-pc.q * th))) < 1e-12
     # the root sits below theta_f by theta_f exp(-q theta_eq) (same equation, rearranged)
@@ -50,9 +55,9 @@ def test_equilibrium_solves_its_equation_below_theta_f():
 @pytest.mark.parametrize("mode", [0.0, 1.0])
 def test_energy_term_off_gives_undamped_oscillator(pm, mode):
     pc = controller_params(mode=mode, K_ef=0.0)
-    th = S.target_equilibrium(pc)
+    th = T.target_equilibrium(pc)
     w_eff = pc.omega * math.sqrt(1.0 - pc.theta_f * pc.q * math.exp(-pc.q * th))  # by hand
-    eig = np.sort_complex(S.analyse_target(pc, pm).eigenvalues)
+    eig = np.sort_complex(T.analyse_target(pc, pm).eigenvalues)
     # analytic 2x2 Jacobian: eigenvalues are exact to round-off
     assert np.allclose(eig, [-1j * w_eff, 1j * w_eff], rtol=0, atol=1e-9)
 
@@ -62,15 +67,15 @@ def test_energy_term_off_gives_undamped_oscillator(pm, mode):
 def test_analytic_jacobian_equals_central_difference(pm, state, mode):
     pc = controller_params(mode=mode)
     params = {"pc": pc, "pm": pm}
-    J = S.target_jacobian(*state, pc, pm)
-    J_fd = S.central_jacobian(lambda x: S.target_rhs(0.0, x, None, params), state, 1e-7)
+    J = T.target_jacobian(*state, pc, pm)
+    J_fd = L.central_jacobian(lambda x: T.target_rhs(0.0, x, None, params), state, 1e-7)
     # central differences with step 1e-7 on smooth terms: truncation ~1e-14, round-off ~1e-8
     assert np.allclose(J_fd, J, rtol=1e-6, atol=1e-6 * np.max(np.abs(J)))
 
 
 @pytest.mark.parametrize("mode", [0.0, 1.0])
 def test_nlsys_linearize_agrees_with_analytic_jacobian(pm, mode):
-    rep = S.analyse_target(controller_params(mode=mode), pm)
+    rep = T.analyse_target(controller_params(mode=mode), pm)
     # control.linearize uses forward differences (eps 1e-7): error ~ eps * |f''| ~ 1e-8
     assert np.allclose(rep.A, rep.A_analytic, rtol=0, atol=1e-6 * np.max(np.abs(rep.A)))
 
@@ -86,7 +91,7 @@ def test_target_rhs_is_the_acceleration_the_law_imposes(pm, mode):
         out = control_law(th1, th2, dth1, dth2, pc, big)
         dd1, dd2 = accelerations(th1, th2, dth1, dth2, out.tau1, out.tau2, big)
         ddtheta = dd1 + dalpha(th2, big) * dd2 - a3_term(th2, dth2, big)
-        f = S.target_rhs(0.0, (out.theta, out.dtheta), None,
+        f = T.target_rhs(0.0, (out.theta, out.dtheta), None,
                          {"pc": pc, "pm": big, "theta2": th2})
         # the first state derivative is dtheta itself: equal up to the float of one sum
         assert out.theta > 0 and out.dtheta == pytest.approx(f[0], abs=1e-15)
@@ -102,13 +107,13 @@ def test_closed_loop_equilibrium_is_a_rest_point_with_limits_inactive(pm, planne
     # fsolve polished to xtol 1e-14: the accelerations vanish to round-off of M^-1 (tau - N)
     assert e.residual < 1e-9
     # rest with the target law exact: theta sits on the target equilibrium
-    assert e.theta == pytest.approx(S.target_equilibrium(pc), abs=1e-10)
+    assert e.theta == pytest.approx(T.target_equilibrium(pc), abs=1e-10)
     assert e.x[0] == pytest.approx(e.theta - alpha(e.x[1], pm), abs=1e-12)
 
 
 def test_closed_loop_poles_contain_the_target_eigenvalues(pm, planned_loop):
     pc, cl = planned_loop
-    target = S.analyse_target(pc, pm, theta2=cl.eq.x[1]).eigenvalues
+    target = T.analyse_target(pc, pm, theta2=cl.eq.x[1]).eigenvalues
     for s in target:
         # exact input-output linearisation; FD of law and plant at step 1e-6 -> ~1e-7 1/s
         assert min(abs(cl.poles - s)) < 1e-5
@@ -142,10 +147,10 @@ def test_sampled_verdict_agrees_with_simulation(pm, planned_loop, coupling):
     lim = S.largest_stable_step(cl.A, cl.B, cl.K, coupling)
     assert lim.h_limit is not None and not lim.beyond_range
     # the radius crosses 1 at the reported limit (bisection to relative width 1e-4)
-    assert S.spectral_radius(S.sampled_matrix(cl.A, cl.B, cl.K, lim.h_limit, coupling)) < 1
-    assert S.spectral_radius(
+    assert L.spectral_radius(S.sampled_matrix(cl.A, cl.B, cl.K, lim.h_limit, coupling)) < 1
+    assert L.spectral_radius(
         S.sampled_matrix(cl.A, cl.B, cl.K, lim.h_limit * 1.001, coupling)) > 1
-    below, above = S.step_limit_demo(pc, pm, cl, lim, factor=1.25)
+    below, above = X.step_limit_demo(pc, pm, cl, lim, factor=1.25)
     assert below["growth_sim"] < 0 < above["growth_sim"]
     for r in (below, above):
         # nonlinear RK4 loop vs ln(rho)/h of the ZOH model; the envelope fit of a sum of
@@ -156,8 +161,8 @@ def test_sampled_verdict_agrees_with_simulation(pm, planned_loop, coupling):
 @pytest.mark.parametrize("mode", [0.0, 1.0])
 def test_simulated_target_decay_and_frequency_match_dominant_pole(pm, mode):
     pc = controller_params(mode=mode)
-    ck = S.crosscheck_target(pc, pm)
-    assert not ck["fell_back"] and ck["max_dev"] < S.analyse_target(pc, pm).kink_distance
+    ck = X.crosscheck_target(pc, pm)
+    assert not ck["fell_back"] and ck["max_dev"] < T.analyse_target(pc, pm).kink_distance
     # perturbation 1e-5 rad: nonlinear terms shift the rate by O(K_ef * 160 * 1e-5)^2 and
     # the DOP853 run (rtol 1e-12) plus parabola/line interpolation add < 1e-6; at the
     # planned finish's 3.8 1/s the envelope falls to the fit's floor within ~4 s, so its
@@ -168,7 +173,7 @@ def test_simulated_target_decay_and_frequency_match_dominant_pole(pm, mode):
 
 def test_simulated_sampled_loop_matches_discrete_target_pole(pm, planned_loop):
     pc, cl = planned_loop
-    ck = S.crosscheck_sampled(pc, pm, cl, h=1e-3, t_end=5.0, perturbation=1e-6)
+    ck = X.crosscheck_sampled(pc, pm, cl, h=1e-3, t_end=5.0, perturbation=1e-6)
     # a 1e-6 rad perturbation: quadratic terms are ~1e-5 of the linear ones
     assert ck["lin_rel_err"] < 1e-3
     # fit on the theta mode of the RK4 loop; nonlinear + envelope-fit error ~1e-5 1/s
@@ -178,20 +183,20 @@ def test_simulated_sampled_loop_matches_discrete_target_pole(pm, planned_loop):
 
 def test_stability_map_margin_is_the_energy_damping(pm, tmp_path):
     pc = controller_params(mode=1.0, dE_finish=5.0)  # underdamped over the whole map
-    m = S.stability_map(pc, pm, "K_ef", (0.0, 1.5, 4), "q", (1.5, 4.0, 3))
+    m = Map.stability_map(pc, pm, "K_ef", (0.0, 1.5, 4), "q", (1.5, 4.0, 3))
     assert m.margin.shape == (3, 4) and m.point == (pc.K_ef, pc.q)
     for j, q in enumerate(m.ys):
         for i, k in enumerate(m.xs):
-            rep = S.analyse_target(controller_params(mode=1.0, dE_finish=5.0, K_ef=k, q=q), pm)
+            rep = T.analyse_target(controller_params(mode=1.0, dE_finish=5.0, K_ef=k, q=q), pm)
             # underdamped at these gains: Re = -K_ef (E - E_f*)/2 exactly (2x2 Jacobian)
             assert m.margin[j, i] == pytest.approx(-k * rep.energy_error / 2, abs=1e-12)
-    png = S.plot_stability_map(m, tmp_path / "map.png")
+    png = Map.plot_stability_map(m, tmp_path / "map.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_bad_input_gives_named_errors(pm):
     with pytest.raises(ValueError, match="q"):
-        S.target_equilibrium(controller_params(q=0.1))  # q theta_f < 1: no finish point
+        T.target_equilibrium(controller_params(q=0.1))  # q theta_f < 1: no finish point
     with pytest.raises(ValueError, match="coupling"):
         S.sampled_matrix(np.zeros((4, 4)), np.zeros((4, 2)), np.zeros((2, 4)), 1e-3, "x")
     with pytest.raises(ValueError, match="h = "):
@@ -234,7 +239,7 @@ def test_cosimulated_fmus_around_the_largest_stable_step(built_fmus, pm, planned
     plant.update(theta1_0=x0[0], theta2_0=x0[1], dtheta1_0=0.0, dtheta2_0=0.0)
     growth = {}
     for side, h in (("below", lim.h_limit / 1.25), ("above", lim.h_limit * 1.25)):
-        n = int(min(400, max(30, math.ceil(6.0 / abs(math.log(S.spectral_radius(
+        n = int(min(400, max(30, math.ceil(6.0 / abs(math.log(L.spectral_radius(
             S.sampled_matrix(cl.A, cl.B, cl.K, h, coupling))))))))
         res = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=n * h, h=h,
                          plant_params=plant, controller_params=ctrl, coupling=coupling,
@@ -243,6 +248,6 @@ def test_cosimulated_fmus_around_the_largest_stable_step(built_fmus, pm, planned
         dev = np.hypot(d["theta1"] - cl.eq.x[0], d["theta2"] - cl.eq.x[1])
         if res.error is not None:  # grew until the plant refused: that is growth too
             assert side == "above", res.error
-        growth[side] = S.growth_rate(d["time"], dev)
+        growth[side] = X.growth_rate(d["time"], dev)
     # the sign of the measured trend is the verdict of the sampled linearisation
     assert growth["below"] < 0 < growth["above"], growth
