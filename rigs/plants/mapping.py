@@ -372,16 +372,8 @@ def _connectors(r: _Reader, element):
     return out
 
 
-def load_mapping(path, role: str = "plant") -> Mapping:
-    """Read an SSP 1.0 ``.ssd`` mapping for a vendor FMU in ``role`` ("plant"/"controller").
-
-    Raises :class:`MappingError` naming the file, line and element for anything golfrig
-    cannot use: not XML, wrong root or namespace, missing attributes, unknown contract
-    signals, non-numeric factors, duplicated connections, unconnected required signals.
-    """
-    sigs = {s.name: s for s in _contract.contract(role)}
-    path = Path(path)
-    r = _Reader(path)
+def _read_root(r: _Reader, path: Path) -> _Node:
+    """The file's root element, checked to be an SSP 1.x SystemStructureDescription."""
     try:
         data = path.read_bytes()
     except OSError as e:
@@ -396,11 +388,12 @@ def load_mapping(path, role: str = "plant") -> Mapping:
     if not re.fullmatch(r"1[.][0-9]+(-.*)?", version):
         raise r.error(f"version = {version!r}: golfrig reads SSP 1.x", root)
     r.attr(root, "name", required=True)
-    unit_defs = r.units(root)
-    system = r.one(root, SSD, "System")
-    r.attr(system, "name", required=True)
+    return root
 
-    # contract side: the system's connectors
+
+def _system_connectors(r: _Reader, system, sigs, role) -> dict:
+    """The contract side: the system's connectors, each a contract signal (with its
+    causality, type and unit) or, for a plant, a golfrig plant parameter."""
     sys_conns = _connectors(r, system)
     for name, (node, kind, typ, unit) in sys_conns.items():
         s = sigs.get(name)
@@ -421,8 +414,11 @@ def load_mapping(path, role: str = "plant") -> Mapping:
         if unit is not None and unit != s.unit:
             raise r.error(f"'{name}' declares unit {unit!r}; the contract unit is {s.unit!r} "
                           f"(convert on the connection instead)", node)
+    return sys_conns
 
-    # vendor side: the one component
+
+def _component(r: _Reader, system):
+    """The vendor side, the one FMU component: ``(node, name, source, connectors)``."""
     elements = r.one(system, SSD, "Elements")
     for c in elements.children:
         if c.ns == SSD and c.tag != "Component":
@@ -441,8 +437,12 @@ def load_mapping(path, role: str = "plant") -> Mapping:
     if r.attr(comp, "implementation", "any") == "ModelExchange":
         raise r.error("implementation='ModelExchange': the master steps co-simulation FMUs",
                       comp)
-    comp_conns = _connectors(r, comp)
+    return comp, cname, source, _connectors(r, comp)
 
+
+def _parameter_values(r: _Reader, comp, cname, system, sys_conns, role):
+    """``(vendor parameters, their units, golfrig plant parameters)`` bound on the
+    component and on the system (``<component>.<variable>`` or a golfrig parameter)."""
     params: dict = {}
     param_units: dict = {}
     _bindings(r, comp, params, param_units)
@@ -461,93 +461,136 @@ def load_mapping(path, role: str = "plant") -> Mapping:
             raise r.error(f"system-level parameter '{name}' must be named "
                           f"'{cname}.<variable>' or be a golfrig plant parameter declared as "
                           f"a system connector of kind 'parameter'", system)
+    return params, param_units, model
 
-    # connections
-    inputs, outputs, lines, unresolved = {}, {}, {}, []
-    driven: dict = {}
-    model_links: dict = {}
-    conns = r.one(system, SSD, "Connections", required=False)
+
+def _connection_ends(r: _Reader, cx, cname):
+    """``(system connector, component connector)`` of a connection, checked to join the
+    system to the component."""
+    ends = []
+    for side in ("start", "end"):
+        el = r.attr(cx, side + "Element")
+        cn = r.attr(cx, side + "Connector", required=True)
+        ends.append((el, cn))
+    sys_end = [e for e in ends if e[0] is None]
+    comp_end = [e for e in ends if e[0] is not None]
+    if len(sys_end) != 1:
+        raise r.error("a connection must join a system connector (no element attribute) "
+                      "to a connector of the component", cx)
+    if comp_end[0][0] != cname:
+        raise r.error(f"element {comp_end[0][0]!r} is not the component ({cname!r})", cx)
+    return sys_end[0][1], comp_end[0][1]
+
+
+def _transformation(r: _Reader, cx, s, cname_sig):
+    """``(factor, offset)`` of the connection's LinearTransformation (1, 0 if none)."""
+    trans = [c for c in cx.children if c.ns == SSC and c.tag.endswith("Transformation")]
+    factor, offset = 1.0, 0.0
+    if len(trans) > 1:
+        raise r.error("more than one transformation on one connection", cx)
+    if trans:
+        t = trans[0]
+        if t.tag != "LinearTransformation":
+            raise r.error(f"ssc:{t.tag} is not read by golfrig (LinearTransformation only)",
+                          t)
+        if s.type != "Real":
+            raise r.error(f"a LinearTransformation needs a Real signal; '{cname_sig}' is "
+                          f"{s.type}", t)
+        factor = r.number(t, "factor", 1.0)
+        offset = r.number(t, "offset", 0.0)
+        if factor == 0.0:
+            raise r.error("factor = 0 would drop the signal", t)
+    return factor, offset
+
+
+def _unit_conversion(r: _Reader, cx, s, cname_sig, sunit, vunit, unit_defs):
+    """``(a, b)`` converting between the system connector's unit ``sunit`` and the vendor
+    connector's ``vunit`` in the signal's direction (from ssd:Units or the contract)."""
+    src_u, dst_u = (sunit, vunit) if s.causality == "input" else (vunit, sunit)
+    defs = []
+    for u in (src_u, dst_u):
+        if u in unit_defs:
+            defs.append(unit_defs[u])
+        elif u == s.unit and u in _contract.KNOWN_UNITS:
+            defs.append(_contract.KNOWN_UNITS[u])
+        else:
+            raise r.error(f"unit {u!r} is not defined in ssd:Units (needed to "
+                          f"convert '{cname_sig}')", cx)
+    try:
+        return _contract.conversion(*defs)
+    except _contract.UnitError as e:
+        raise r.error(f"cannot convert {src_u!r} to {dst_u!r}: {e}", cx) from None
+
+
+@dataclass
+class _Links:
+    """What the connections map: contract signal -> Link, their lines, the vendor inputs
+    driven, the signals whose vendor unit is undeclared, and golfrig parameter links."""
+
+    inputs: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
+    lines: dict = field(default_factory=dict)       # contract signal -> line of its connection
+    unresolved: list = field(default_factory=list)
+    driven: dict = field(default_factory=dict)      # vendor input -> contract signal
+    model_links: dict = field(default_factory=dict)
+
+
+def _signal_connection(r: _Reader, cx, cname_sig, vname, sigs, role, sys_conns, comp_conns,
+                       cname, unit_defs, out: _Links) -> None:
+    """One contract signal's connection, checked and added to ``out`` as a Link."""
+    if cname_sig not in sigs:
+        raise r.error(f"unknown contract signal '{cname_sig}'; {role} signals: "
+                      f"{', '.join(sigs)}", cx)
+    if cname_sig not in sys_conns:
+        raise r.error(f"system connector '{cname_sig}' is not declared in the system's "
+                      f"ssd:Connectors", cx)
+    if vname not in comp_conns:
+        raise r.error(f"component connector '{vname}' is not declared in the "
+                      f"ssd:Connectors of component {cname!r}", cx)
+    s = sigs[cname_sig]
+    _, vkind, vtype, vunit = comp_conns[vname]
+    if vkind != s.causality:
+        raise r.error(f"'{cname_sig}' ({s.causality}) is connected to '{vname}' of kind "
+                      f"{vkind!r}: a system-to-component connection joins connectors of "
+                      f"the same kind", cx)
+    if cname_sig in out.lines:
+        raise r.error(f"contract signal '{cname_sig}' is connected twice (first at line "
+                      f"{out.lines[cname_sig]})", cx)
+    if s.causality == "input":
+        if vname in out.driven:
+            raise r.error(f"vendor input '{vname}' is driven twice (also by "
+                          f"'{out.driven[vname]}')", cx)
+        out.driven[vname] = cname_sig
+    factor, offset = _transformation(r, cx, s, cname_sig)
+    a, b = 1.0, 0.0
+    suppress = r.boolean(cx, "suppressUnitConversion", False)
+    if s.type == "Real" and not suppress:
+        sunit = sys_conns[cname_sig][3] or s.unit
+        if vunit is None:
+            out.unresolved.append(cname_sig)
+        elif vunit != sunit:
+            a, b = _unit_conversion(r, cx, s, cname_sig, sunit, vunit, unit_defs)
+    link = Link(vname, factor * a, factor * b + offset)
+    (out.inputs if s.causality == "input" else out.outputs)[cname_sig] = link
+    out.lines[cname_sig] = cx.line
+
+
+def _connections(r: _Reader, conns, sigs, role, sys_conns, comp_conns, cname,
+                 unit_defs) -> _Links:
+    """Every ssd:Connection: a contract signal's link or a golfrig parameter's."""
+    out = _Links()
     for cx in (conns.all(SSD, "Connection") if conns is not None else ()):
-        ends = []
-        for side in ("start", "end"):
-            el = r.attr(cx, side + "Element")
-            cn = r.attr(cx, side + "Connector", required=True)
-            ends.append((el, cn))
-        sys_end = [e for e in ends if e[0] is None]
-        comp_end = [e for e in ends if e[0] is not None]
-        if len(sys_end) != 1:
-            raise r.error("a connection must join a system connector (no element attribute) "
-                          "to a connector of the component", cx)
-        if comp_end[0][0] != cname:
-            raise r.error(f"element {comp_end[0][0]!r} is not the component ({cname!r})", cx)
-        cname_sig, vname = sys_end[0][1], comp_end[0][1]
+        cname_sig, vname = _connection_ends(r, cx, cname)
         if cname_sig in sys_conns and sys_conns[cname_sig][1] == "parameter":
-            _model_link(r, cx, cname_sig, vname, comp_conns, cname, model_links)
+            _model_link(r, cx, cname_sig, vname, comp_conns, cname, out.model_links)
             continue
-        if cname_sig not in sigs:
-            raise r.error(f"unknown contract signal '{cname_sig}'; {role} signals: "
-                          f"{', '.join(sigs)}", cx)
-        if cname_sig not in sys_conns:
-            raise r.error(f"system connector '{cname_sig}' is not declared in the system's "
-                          f"ssd:Connectors", cx)
-        if vname not in comp_conns:
-            raise r.error(f"component connector '{vname}' is not declared in the "
-                          f"ssd:Connectors of component {cname!r}", cx)
-        s = sigs[cname_sig]
-        _, vkind, vtype, vunit = comp_conns[vname]
-        if vkind != s.causality:
-            raise r.error(f"'{cname_sig}' ({s.causality}) is connected to '{vname}' of kind "
-                          f"{vkind!r}: a system-to-component connection joins connectors of "
-                          f"the same kind", cx)
-        if cname_sig in lines:
-            raise r.error(f"contract signal '{cname_sig}' is connected twice (first at line "
-                          f"{lines[cname_sig]})", cx)
-        if s.causality == "input":
-            if vname in driven:
-                raise r.error(f"vendor input '{vname}' is driven twice (also by "
-                              f"'{driven[vname]}')", cx)
-            driven[vname] = cname_sig
-        trans = [c for c in cx.children if c.ns == SSC and c.tag.endswith("Transformation")]
-        factor, offset = 1.0, 0.0
-        if len(trans) > 1:
-            raise r.error("more than one transformation on one connection", cx)
-        if trans:
-            t = trans[0]
-            if t.tag != "LinearTransformation":
-                raise r.error(f"ssc:{t.tag} is not read by golfrig (LinearTransformation only)",
-                              t)
-            if s.type != "Real":
-                raise r.error(f"a LinearTransformation needs a Real signal; '{cname_sig}' is "
-                              f"{s.type}", t)
-            factor = r.number(t, "factor", 1.0)
-            offset = r.number(t, "offset", 0.0)
-            if factor == 0.0:
-                raise r.error("factor = 0 would drop the signal", t)
-        a, b = 1.0, 0.0
-        suppress = r.boolean(cx, "suppressUnitConversion", False)
-        if s.type == "Real" and not suppress:
-            sunit = sys_conns[cname_sig][3] or s.unit
-            if vunit is None:
-                unresolved.append(cname_sig)
-            elif vunit != sunit:
-                src_u, dst_u = (sunit, vunit) if s.causality == "input" else (vunit, sunit)
-                defs = []
-                for u in (src_u, dst_u):
-                    if u in unit_defs:
-                        defs.append(unit_defs[u])
-                    elif u == s.unit and u in _contract.KNOWN_UNITS:
-                        defs.append(_contract.KNOWN_UNITS[u])
-                    else:
-                        raise r.error(f"unit {u!r} is not defined in ssd:Units (needed to "
-                                      f"convert '{cname_sig}')", cx)
-                try:
-                    a, b = _contract.conversion(*defs)
-                except _contract.UnitError as e:
-                    raise r.error(f"cannot convert {src_u!r} to {dst_u!r}: {e}", cx) from None
-        link = Link(vname, factor * a, factor * b + offset)
-        (inputs if s.causality == "input" else outputs)[cname_sig] = link
-        lines[cname_sig] = cx.line
+        _signal_connection(r, cx, cname_sig, vname, sigs, role, sys_conns, comp_conns, cname,
+                           unit_defs, out)
+    return out
 
+
+def _bind_model(r: _Reader, model, model_links, params, cname, system) -> None:
+    """Each bound golfrig parameter, through its link, as a vendor parameter value."""
     for name, value in model.items():
         link = model_links.get(name)
         if link is None:
@@ -557,16 +600,38 @@ def load_mapping(path, role: str = "plant") -> Mapping:
             raise r.error(f"'{link.name}' is bound directly and through golfrig parameter "
                           f"'{name}'", system)
         params[link.name] = link.scale * value + link.offset
-    missing = [s.name for s in sigs.values() if s.required and s.name not in lines]
+
+
+def load_mapping(path, role: str = "plant") -> Mapping:
+    """Read an SSP 1.0 ``.ssd`` mapping for a vendor FMU in ``role`` ("plant"/"controller").
+
+    Raises :class:`MappingError` naming the file, line and element for anything golfrig
+    cannot use: not XML, wrong root or namespace, missing attributes, unknown contract
+    signals, non-numeric factors, duplicated connections, unconnected required signals.
+    """
+    sigs = {s.name: s for s in _contract.contract(role)}
+    path = Path(path)
+    r = _Reader(path)
+    root = _read_root(r, path)
+    unit_defs = r.units(root)
+    system = r.one(root, SSD, "System")
+    r.attr(system, "name", required=True)
+    sys_conns = _system_connectors(r, system, sigs, role)
+    comp, cname, source, comp_conns = _component(r, system)
+    params, param_units, model = _parameter_values(r, comp, cname, system, sys_conns, role)
+    conns = r.one(system, SSD, "Connections", required=False)
+    links = _connections(r, conns, sigs, role, sys_conns, comp_conns, cname, unit_defs)
+    _bind_model(r, model, links.model_links, params, cname, system)
+    missing = [s.name for s in sigs.values() if s.required and s.name not in links.lines]
     if missing:
         raise r.error(f"required contract signal(s) not connected: {', '.join(missing)}",
                       conns if conns is not None else system)
-    return Mapping(parameters=params, inputs=inputs, outputs=outputs, role=role,
+    return Mapping(parameters=params, inputs=links.inputs, outputs=links.outputs, role=role,
                    component=cname, source=source, path=str(path),
                    vendor_units={k: v[3] for k, v in comp_conns.items() if v[3] is not None},
                    vendor_types={k: v[2] for k, v in comp_conns.items() if v[2] is not None},
-                   unit_unresolved=tuple(unresolved), parameter_units=param_units,
-                   lines=lines, model=model, model_links=model_links)
+                   unit_unresolved=tuple(links.unresolved), parameter_units=param_units,
+                   lines=links.lines, model=model, model_links=links.model_links)
 
 
 def _model_link(r, cx, name, vname, comp_conns, cname, model_links):
