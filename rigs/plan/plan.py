@@ -24,7 +24,7 @@ the table's ``source`` column (a row whose source starts with "paper" is the pap
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, make_dataclass
 from types import MappingProxyType
 from typing import ClassVar
 
@@ -43,49 +43,21 @@ def _names(seq) -> tuple:
     return (seq,) if isinstance(seq, str) else tuple(str(s) for s in seq)
 
 
-@dataclass(frozen=True)
-class Knobs:
-    """The energy controller's knobs: one field per row of
-    :data:`fmu_src.model.params.CONTROLLER_TABLE` (unit in the comment, default and bounds
-    from the row, kept as the field's ``metadata["row"]``). The fields of :class:`Plan`
-    before its outcome."""
+def _check_knobs(self) -> None:
+    """Validate every knob against its table row (ParameterError: field, value and range)."""
+    for f in fields(Knobs):
+        object.__setattr__(self, f.name, f.metadata["row"].check(getattr(self, f.name)))
 
-    # -- the paper's gains and targets (section IV; source "paper ...")
-    omega: float = _knob("omega")              # rad/s
-    K_e: float = _knob("K_e")                  # s/rad2
-    K_ef: float = _knob("K_ef")                # s/rad2
-    K_H: float = _knob("K_H")                  # N.m.s2/rad3
-    K_Hf: float = _knob("K_Hf")                # N.m.s2/rad3
-    theta_f: float = _knob("theta_f")          # rad
-    q: float = _knob("q")                      # 1/rad
-    v_x: float = _knob("v_x")                  # m/s
-    a: float = _knob("a")                      # 1/s2
-    b: float = _knob("b")                      # 1/s2
-    c: float = _knob("c")                      # rad/s2
-    # -- golfrig's additions (the mode switch and the fixes of planned mode)
-    abc_given: float = _knob("abc_given")      # 1
-    mode: float = _knob("mode")                # 1
-    E_margin: float = _knob("E_margin")        # 1
-    E_post_margin: float = _knob("E_post_margin")  # 1
-    dE_finish: float = _knob("dE_finish")      # rad2/s2
-    err_floor_share: float = _knob("err_floor_share")  # 1
-    K_pre: float = _knob("K_pre")              # 1/s2
-    D_pre: float = _knob("D_pre")              # 1/s
-    theta2_pre: float = _knob("theta2_pre")    # rad
-    theta1_margin: float = _knob("theta1_margin")  # rad
-    K_post: float = _knob("K_post")            # 1/s2
-    D_post: float = _knob("D_post")            # 1/s
-    alloc_hold_T: float = _knob("alloc_hold_T")  # s
-    theta_back: float = _knob("theta_back")    # rad
-    pre_posture_first: float = _knob("pre_posture_first")    # 1
-    post_posture_first: float = _knob("post_posture_first")  # 1
-    K_rel: float = _knob("K_rel")              # 1/s2
-    D_rel: float = _knob("D_rel")              # 1/s
-    theta2_post: float = _knob("theta2_post")  # rad
 
-    def __post_init__(self):
-        for f in fields(Knobs):  # ParameterError: field, value and range
-            object.__setattr__(self, f.name, f.metadata["row"].check(getattr(self, f.name)))
+#: The energy controller's knobs: a frozen dataclass with one float field per row of
+#: :data:`fmu_src.model.params.CONTROLLER_TABLE`, in table order, made from the table (so a
+#: new row is a new knob, with no second list to keep in step); each field's default is
+#: its row's and its ``metadata["row"]`` is the row (unit, bounds, description, source).
+#: The fields of :class:`Plan` before its outcome.
+Knobs = make_dataclass(
+    "Knobs", [(r.name, float, _knob(r.name)) for r in CONTROLLER_TABLE], frozen=True,
+    namespace={"__post_init__": _check_knobs, "__module__": __name__,
+               "__doc__": "The energy controller's knobs, one per CONTROLLER_TABLE row."})
 
 
 def _of_origin(paper: bool) -> tuple:
