@@ -341,15 +341,6 @@ def run_cli(args) -> int:
                             peer=list(cfg.peer), period=cfg.period), emu.run, emu.close)
 
 
-def register_cli(subparsers) -> None:
-    """Add ``hw-emulator`` to the ``golfrig`` CLI."""
-    ap = subparsers.add_parser("hw-emulator", help="real-time robot emulator for HIL runs "
-                               "(UDP, loopback by default)",
-                               description=__doc__.split("\n\n")[0])
-    add_arguments(ap)
-    ap.set_defaults(func=run_cli)
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rigs.hil.emulator",
                                  description=__doc__.split("\n\n")[0])

@@ -209,14 +209,6 @@ def run_cli(args) -> int:
                        proxy.close)
 
 
-def register_cli(subparsers) -> None:
-    """Add ``hw-faults`` to the ``golfrig`` CLI."""
-    ap = subparsers.add_parser("hw-faults", help="UDP fault-injection proxy for HIL runs",
-                               description=__doc__.split("\n\n")[0])
-    add_arguments(ap)
-    ap.set_defaults(func=run_cli)
-
-
 def spawn_proxy(listen_port: int, client_port: int, upstream_port: int, server_port: int,
                 *args, duration: float = 30.0, timeout: float = 20.0):
     """Start a proxy on 127.0.0.1 (see :func:`rigs.hil.procs.spawn_module`)."""

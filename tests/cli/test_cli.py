@@ -20,7 +20,8 @@ from conftest import run_main
 
 import build_fmus
 from fmu_src.model.params import BY_NAME
-from rigs.cli.main import build_parser, scenario_from_args
+from rigs.cli.main import build_parser
+from rigs.cli.swing import scenario_from_args
 from rigs.cosim.results import read_csv
 from rigs.outputs.atomic import OutputBusy, atomic_path, atomic_write_text, folder_lock
 from rigs.plan.scenarios import fmu_parameters, paper_scenario

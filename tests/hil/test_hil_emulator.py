@@ -16,9 +16,10 @@ import pytest
 from fmu_src.model.dynamics import saturate
 from fmu_src.model.integrate import rk4, substeps
 from fmu_src.model.params import plant_params, plant_setup
+from rigs.cli.hw_emulator import register_cli
 from rigs.cosim.realtime import Pacer
 from rigs.hil import wire
-from rigs.hil.emulator import EmulatorConfig, read_log, register_cli, spawn_emulator
+from rigs.hil.emulator import EmulatorConfig, read_log, spawn_emulator
 from rigs.hil.procs import stop_process
 
 MAX_FRAMES = 20000  # bound on every receive loop (20 s of state frames)

@@ -1,0 +1,60 @@
+"""Option parsing shared by ``golfrig`` commands: ``NAME=VALUE`` parameter options checked
+against golfrig's parameter tables, their help texts, and the default FMU folder."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE, ParameterError
+
+DEFAULT_FMU_DIR = Path("build/fmus")
+
+
+def parse_gain(text: str):
+    """Parse ``NAME=VALUE`` for --gain."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--gain expects NAME=VALUE, got {text!r}")
+    name, value = text.split("=", 1)
+    names = {p.name for p in CONTROLLER_TABLE} - {"mode"}
+    if name == "mode":
+        raise argparse.ArgumentTypeError("set the mode with --mode, not --gain mode=...")
+    if name not in names:
+        raise argparse.ArgumentTypeError(f"unknown gain {name!r}; known: {sorted(names)}")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--gain {name}: {value!r} is not a number") from None
+
+
+def plant_param_parser(option: str):
+    """Parser of ``NAME=VALUE`` for --param / --model-param: NAME of the plant table, VALUE
+    inside its range (checked by the table's own ``Param.check``)."""
+    names = {p.name: p for p in PLANT_TABLE}
+
+    def parse(text: str):
+        name, sep, value = text.partition("=")
+        if not sep:
+            raise argparse.ArgumentTypeError(f"{option} expects NAME=VALUE, got {text!r}")
+        if name not in names:
+            raise argparse.ArgumentTypeError(  # argparse prefixes "argument <option>:"
+                f"{name!r} is not a plant parameter; known: {sorted(names)}")
+        try:
+            return name, names[name].check(value)
+        except ParameterError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    return parse
+
+
+def gain_help() -> str:
+    rows = [f"{p.name} [{p.unit}] = {p.default:g} ({p.description})" for p in CONTROLLER_TABLE
+            if p.name not in ("v_x", "theta_f", "mode")]
+    return "controller parameter override NAME=VALUE (repeatable). Defaults: " + "; ".join(rows)
+
+
+def param_help() -> str:
+    rows = [f"{p.name} [{p.unit}] = {p.default:g} in [{p.min:g}, {p.max:g}]"
+            for p in PLANT_TABLE]
+    return ("plant parameter NAME=VALUE (repeatable) for the plant FMU (or the emulated robot "
+            "with --plant hil) and the controller's model alike; on top of --variant. "
+            "Light-club defaults and ranges: " + "; ".join(rows))
