@@ -124,29 +124,18 @@ class Emulator:
 
     def run(self, should_stop=lambda: False) -> dict:
         """Run until ``cfg.duration`` has elapsed or ``should_stop()`` is true; return the
-        summary dict (rejections by reason, watchdog events, lateness statistics)."""
-        cfg, p, sock = self.cfg, self.cfg.plant, self.sock
+        summary dict (rejections by reason, watchdog events, lateness statistics).
+
+        Each tick is the module's five steps: :meth:`_drain` (acting on each frame with
+        :meth:`_act`), :meth:`_watchdog`, :meth:`_torque`, :meth:`_send_state` (and the log
+        row) and :meth:`_advance`."""
+        cfg = self.cfg
         h = cfg.period
         n_sub = substeps(h, cfg.setup.h_int_max)
-        d1, d2 = cfg.brake_damping
-        wd_ns, hold_ns = round(cfg.watchdog * 1e9), round(cfg.hold_timeout * 1e9)
         rx = wire.Receiver(peer=cfg.peer, resync_type=wire.ARM)
         pacer = Pacer(h, spin=cfg.spin)
         log: list | None = [] if cfg.log else None
-        events: list[dict] = []
-        counts = dict(commands=0, arms=0, disarms=0, heartbeats=0, other=0,
-                      ignored_commands=0, send_errors=0, recv_errors=0, faults=0)
-
-        x = start_state(cfg.setup)
-        armed = holding = tripped = fault = False
-        safe = True
-        running_once = False          # a run has started in this session (for the log)
-        arm_seq = 0
-        step = 0
-        cmd = (0.0, 0.0)
-        cmd_seq = 0
-        t_cmd = t_arm = 0
-        seq = 0
+        r = _RunState(cfg)
         n_ticks = max(1, math.ceil(cfg.duration / h - 1e-9))
 
         t0 = pacer.start()
@@ -155,100 +144,158 @@ class Emulator:
                 break
             pacer.wait_until(k)
             now = time.monotonic_ns()
-            for _ in range(MAX_DRAIN):  # 1. drain
-                try:
-                    data, addr = sock.recvfrom(wire.MAX_FRAME + 64)
-                except BlockingIOError:
-                    break
-                except OSError:  # e.g. ICMP port unreachable from an earlier send
-                    counts["recv_errors"] += 1
-                    continue
-                f = rx.accept(data, addr)
-                if f is None:
-                    continue
-                if f.type == wire.COMMAND:
-                    counts["commands"] += 1
-                    if safe or not armed:
-                        counts["ignored_commands"] += 1
-                        continue
-                    cmd, cmd_seq, t_cmd = (f.payload.tau1, f.payload.tau2), f.seq, now
-                    if holding:
-                        holding, step = False, 0
-                        running_once = True
-                        events.append(dict(event="run", t_ns=now))
-                elif f.type == wire.ARM and f.payload.arm:
-                    counts["arms"] += 1
-                    x = start_state(cfg.setup)
-                    armed, holding, safe, tripped, fault = True, True, False, False, False
-                    running_once = False
-                    arm_seq, step, cmd, cmd_seq, t_arm = f.seq, 0, (0.0, 0.0), 0, now
-                    events.append(dict(event="arm", t_ns=now, arm_seq=f.seq))
-                elif f.type == wire.ARM:
-                    counts["disarms"] += 1
-                    armed, holding, safe = False, False, True
-                    events.append(dict(event="disarm", t_ns=now))
-                elif f.type == wire.HEARTBEAT:
-                    counts["heartbeats"] += 1
-                else:
-                    counts["other"] += 1
-            # 2. watchdog and hold timeout
-            if armed and not safe:
-                if holding and now - t_arm > hold_ns:
-                    armed, holding, safe = False, False, True
-                    events.append(dict(event="hold_timeout", t_ns=now))
-                elif not holding and now - t_cmd > wd_ns:
-                    safe = tripped = True
-                    events.append(dict(event="watchdog", t_ns=now, t_last_cmd_ns=t_cmd,
-                                       latency_s=(now - t_cmd) * 1e-9, step=step,
-                                       last_cmd_seq=cmd_seq))
-            # 3. torque held over the coming period
-            th1, th2, dth1, dth2 = x
-            if safe:
-                tau1, tau2, sat = saturate(-d1 * dth1, -d2 * dth2, p)
-            elif holding:
-                tau1, tau2, sat = 0.0, 0.0, False
-            else:
-                tau1, tau2, sat = saturate(cmd[0], cmd[1], p)
-            status = ((wire.ST_SAFE if safe else 0) | (wire.ST_SATURATED if sat else 0)
-                      | (wire.ST_WATCHDOG if tripped else 0) | (wire.ST_ARMED if armed else 0)
-                      | (wire.ST_HOLDING if holding else 0) | (wire.ST_FAULT if fault else 0))
-            # 4. state frame
-            tau_st = stop_torque(th2, dth2, p)
-            _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
-            v_head = math.hypot(vx, vy)
-            seq += 1
-            state = wire.State(th1, th2, dth1, dth2, tau_st, tau1, tau2, v_head, vx, step,
-                               arm_seq, status, rx.rejected_total)
-            try:
-                sock.sendto(wire.encode_state(seq, time.monotonic_ns(), rx.peer_t_send, state,
-                                              wire.FLAG_EMULATED), cfg.peer)
-            except OSError:
-                counts["send_errors"] += 1
-            if log is not None and running_once and len(log) < MAX_LOG_ROWS:
-                log.append(((k * h), step, seq, now, th1, th2, dth1, dth2, tau_st, v_head, vx,
-                            tau1, tau2, int(sat), status, cmd_seq))
-            # 5. advance
-            if not holding:
-                try:
-                    x = rk4(x, tau1, tau2, p, h, n_sub)
-                except (ValueError, OverflowError):  # an RK4 stage left the finite floats
-                    x = (math.nan,) * 4
-                step += 1
-                if not all(math.isfinite(v) for v in x):
-                    counts["faults"] += 1
-                    x = start_state(cfg.setup)
-                    fault = safe = True
-                    events.append(dict(event="fault", t_ns=now))
+            self._drain(r, rx, now)
+            self._watchdog(r, now)
+            tau1, tau2, sat = self._torque(r)
+            measured = self._send_state(r, rx, tau1, tau2, sat)
+            if log is not None and r.running_once and len(log) < MAX_LOG_ROWS:
+                log.append(((k * h), r.step, r.seq, now, *measured, r.cmd_seq))
+            if not r.holding:
+                self._advance(r, tau1, tau2, n_sub, now)
 
-        for e in events:
+        for e in r.events:
             e["t_s"] = (e["t_ns"] - t0) * 1e-9
-        self.summary = dict(event="summary", ticks=pacer.steps, frames_sent=seq,
+        self.summary = dict(event="summary", ticks=pacer.steps, frames_sent=r.seq,
                             accepted=rx.accepted, lost=rx.lost, rejected=dict(rx.rejected),
-                            counts=counts, events=events, lateness=pacer.stats(),
+                            counts=r.counts, events=r.events, lateness=pacer.stats(),
                             log=cfg.log)
         if log is not None:
             write_log(cfg.log, log)
         return self.summary
+
+    def _drain(self, r: _RunState, rx: wire.Receiver, now: int) -> None:
+        """1. Drain the socket: decode every datagram (at most :data:`MAX_DRAIN`) and act on
+        each frame the receiver accepts."""
+        sock = self.sock
+        for _ in range(MAX_DRAIN):
+            try:
+                data, addr = sock.recvfrom(wire.MAX_FRAME + 64)
+            except BlockingIOError:
+                break
+            except OSError:  # e.g. ICMP port unreachable from an earlier send
+                r.counts["recv_errors"] += 1
+                continue
+            f = rx.accept(data, addr)
+            if f is not None:
+                self._act(r, f, now)
+
+    def _act(self, r: _RunState, f, now: int) -> None:
+        """Act on one accepted frame: a command (ignored unless armed and not safe; the
+        first one of a session starts the run), an arm or disarm, a heartbeat."""
+        counts = r.counts
+        if f.type == wire.COMMAND:
+            counts["commands"] += 1
+            if r.safe or not r.armed:
+                counts["ignored_commands"] += 1
+                return
+            r.cmd, r.cmd_seq, r.t_cmd = (f.payload.tau1, f.payload.tau2), f.seq, now
+            if r.holding:
+                r.holding, r.step = False, 0
+                r.running_once = True
+                r.events.append(dict(event="run", t_ns=now))
+        elif f.type == wire.ARM and f.payload.arm:
+            counts["arms"] += 1
+            r.x = start_state(self.cfg.setup)
+            r.armed, r.holding, r.safe, r.tripped, r.fault = True, True, False, False, False
+            r.running_once = False
+            r.arm_seq, r.step, r.cmd, r.cmd_seq, r.t_arm = f.seq, 0, (0.0, 0.0), 0, now
+            r.events.append(dict(event="arm", t_ns=now, arm_seq=f.seq))
+        elif f.type == wire.ARM:
+            counts["disarms"] += 1
+            r.armed, r.holding, r.safe = False, False, True
+            r.events.append(dict(event="disarm", t_ns=now))
+        elif f.type == wire.HEARTBEAT:
+            counts["heartbeats"] += 1
+        else:
+            counts["other"] += 1
+
+    @staticmethod
+    def _watchdog(r: _RunState, now: int) -> None:
+        """2. Watchdog and hold timeout: armed and holding past ``hold_timeout`` -> safe
+        (disarmed); running without a command for longer than ``watchdog`` -> safe
+        (tripped, latched until the next arm)."""
+        if r.armed and not r.safe:
+            if r.holding and now - r.t_arm > r.hold_ns:
+                r.armed, r.holding, r.safe = False, False, True
+                r.events.append(dict(event="hold_timeout", t_ns=now))
+            elif not r.holding and now - r.t_cmd > r.wd_ns:
+                r.safe = r.tripped = True
+                r.events.append(dict(event="watchdog", t_ns=now, t_last_cmd_ns=r.t_cmd,
+                                     latency_s=(now - r.t_cmd) * 1e-9, step=r.step,
+                                     last_cmd_seq=r.cmd_seq))
+
+    def _torque(self, r: _RunState) -> tuple[float, float, bool]:
+        """3. The torque held over the coming period: safe: the brake torque; holding:
+        zero; running: the latest command; both saturated by the robot's own limits."""
+        p = self.cfg.plant
+        if r.safe:
+            d1, d2 = self.cfg.brake_damping
+            return saturate(-d1 * r.x[2], -d2 * r.x[3], p)
+        if r.holding:
+            return 0.0, 0.0, False
+        return saturate(r.cmd[0], r.cmd[1], p)
+
+    def _send_state(self, r: _RunState, rx: wire.Receiver, tau1: float, tau2: float,
+                    sat: bool) -> tuple:
+        """4. One state frame to the peer: the state ``x_k``, the torque just chosen,
+        status bits. Returns the log row's columns from ``theta1`` to ``status``."""
+        p = self.cfg.plant
+        th1, th2, dth1, dth2 = r.x
+        status = ((wire.ST_SAFE if r.safe else 0) | (wire.ST_SATURATED if sat else 0)
+                  | (wire.ST_WATCHDOG if r.tripped else 0) | (wire.ST_ARMED if r.armed else 0)
+                  | (wire.ST_HOLDING if r.holding else 0) | (wire.ST_FAULT if r.fault else 0))
+        tau_st = stop_torque(th2, dth2, p)
+        _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
+        v_head = math.hypot(vx, vy)
+        r.seq += 1
+        state = wire.State(th1, th2, dth1, dth2, tau_st, tau1, tau2, v_head, vx, r.step,
+                           r.arm_seq, status, rx.rejected_total)
+        try:
+            self.sock.sendto(wire.encode_state(r.seq, time.monotonic_ns(), rx.peer_t_send,
+                                               state, wire.FLAG_EMULATED), self.cfg.peer)
+        except OSError:
+            r.counts["send_errors"] += 1
+        return th1, th2, dth1, dth2, tau_st, v_head, vx, tau1, tau2, int(sat), status
+
+    def _advance(self, r: _RunState, tau1: float, tau2: float, n_sub: int, now: int) -> None:
+        """5. Advance ``x_{k+1} = rk4(x_k, tau, h)``; a state that leaves the finite floats
+        is a fault: the start state, safe."""
+        try:
+            r.x = rk4(r.x, tau1, tau2, self.cfg.plant, self.cfg.period, n_sub)
+        except (ValueError, OverflowError):  # an RK4 stage left the finite floats
+            r.x = (math.nan,) * 4
+        r.step += 1
+        if not all(math.isfinite(v) for v in r.x):
+            r.counts["faults"] += 1
+            r.x = start_state(self.cfg.setup)
+            r.fault = r.safe = True
+            r.events.append(dict(event="fault", t_ns=now))
+
+
+class _RunState:
+    """What :meth:`Emulator.run` carries from tick to tick: the robot's state ``x``, the
+    session's flags (armed, holding, safe, tripped, fault), the latest command, the frame
+    counters and the events; and the watchdog and hold timeouts in ns."""
+
+    __slots__ = ("x", "armed", "holding", "tripped", "fault", "safe", "running_once",
+                 "arm_seq", "step", "cmd", "cmd_seq", "t_cmd", "t_arm", "seq", "counts",
+                 "events", "wd_ns", "hold_ns")
+
+    def __init__(self, cfg: EmulatorConfig):
+        self.x = start_state(cfg.setup)
+        self.armed = self.holding = self.tripped = self.fault = False
+        self.safe = True
+        self.running_once = False     # a run has started in this session (for the log)
+        self.arm_seq = 0
+        self.step = 0
+        self.cmd = (0.0, 0.0)
+        self.cmd_seq = 0
+        self.t_cmd = self.t_arm = 0
+        self.seq = 0
+        self.counts = dict(commands=0, arms=0, disarms=0, heartbeats=0, other=0,
+                           ignored_commands=0, send_errors=0, recv_errors=0, faults=0)
+        self.events: list[dict] = []
+        self.wd_ns, self.hold_ns = round(cfg.watchdog * 1e9), round(cfg.hold_timeout * 1e9)
 
 
 def write_log(path, rows) -> None:
