@@ -462,6 +462,16 @@ def build_native_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
     return paths
 
 
+def build_stub(dest, shim: bool = False) -> Path:
+    """Build (post-processed, validated) ``GolfrigHilStub.fmu`` alone into ``dest``, for
+    the tests and benchmarks that want only the stub. ``shim=False`` (default) keeps
+    pythonfmu's own binary, so they see the Python layer's statuses and messages;
+    :func:`build` ships the stub with the C shim. Its capabilities: :func:`capabilities`
+    (no FMU state, no variable step size, one instance per process: its UDP port); it
+    bundles ``rigs`` next to ``fmu_src`` (the stub imports :mod:`rigs.hil`)."""
+    return build_one("hil_stub", Path(dest), source_hash(), shim=shim)
+
+
 def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True,
           native: bool = False, verbose: bool = False) -> dict[str, Path]:
     """Build the FMUs of :data:`FMUS` into ``out_dir`` (only the stale ones unless ``force``).

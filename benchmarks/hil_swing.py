@@ -57,7 +57,6 @@ from fmu_src.model.signals import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS  # noqa:
 from fmu_src.model.stops import stop_energy  # noqa: E402
 from rigs.cosim.results import to_array  # noqa: E402
 from rigs.hil import wire  # noqa: E402
-from rigs.hil.build import build_stub  # noqa: E402
 from rigs.hil.emulator import read_log, spawn_emulator  # noqa: E402
 from rigs.hil.faults import spawn_proxy  # noqa: E402
 from rigs.hil.latency import LINK_PERIODS, simulate_with_delay  # noqa: E402
@@ -248,7 +247,7 @@ def main(argv=None) -> int:
     work = Path(tempfile.mkdtemp(prefix="golfrig_hil_bench_"))
     atexit.register(shutil.rmtree, work, True)  # the logs go with the run, also on failure
     ctrl_path = build_fmus.build()["controller"]
-    stub_path = build_stub(work)
+    stub_path = build_fmus.build_stub(work)
 
     def late_ticks(log_path):
         """Ticks whose command in force is not the one sent right after the previous tick.

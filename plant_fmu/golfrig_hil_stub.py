@@ -13,8 +13,8 @@ pythonfmu, fmi2Error through the C shim ``build_fmus.build()`` ships). One such 
 the latency limit (``max_rtt``, ``max_late_steps``): it also disarms the robot (safe state,
 brakes) and counts in ``latency_trips``; every later step is refused.
 
-Capabilities (set at build time, :mod:`rigs.hil.build`): the robot cannot roll back or take a
-variable step, and the local UDP port allows one instance per process. The FMU state calls
+Capabilities (set at build time, :func:`build_fmus.capabilities`): the robot cannot roll back
+or take a variable step, and the local UDP port allows one instance per process. The FMU state calls
 are refused even if a master ignores the flags. The FMU bundles ``fmu_src`` *and* ``rigs``.
 """
 

@@ -20,12 +20,12 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
+import build_fmus
 from fmu_src.model.dynamics import saturate
 from fmu_src.model.integrate import rk4, substeps
 from fmu_src.model.params import plant_params, plant_setup
 from fmu_src.model.signals import PLANT_INPUTS, PLANT_OUTPUTS
 from rigs.hil import wire
-from rigs.hil.build import build_stub
 from rigs.hil.emulator import read_log, spawn_emulator
 from rigs.hil.faults import spawn_proxy
 from rigs.hil.link import HEALTH_OUTPUTS, STUB_PARAMETERS
@@ -41,8 +41,8 @@ PARAM_TYPES = {v.name: v.type for v in STUB_PARAMETERS}
 
 @pytest.fixture(scope="module")
 def stub_fmu(tmp_path_factory):
-    """The stub built by :func:`rigs.hil.build.build_stub` (plain pythonfmu)."""
-    return build_stub(tmp_path_factory.mktemp("stub"))
+    """The stub built by :func:`build_fmus.build_stub` (plain pythonfmu)."""
+    return build_fmus.build_stub(tmp_path_factory.mktemp("stub"))
 
 
 class Hil:
