@@ -14,7 +14,7 @@ growth every ``--every`` swings and at the end. Target (issue 9): RSS growth < 2
 the warm-up and no growth of the map count, over 10,000 swings. The first swing's result
 is compared with every ``--every``-th one (the same run must give the same rows, bit for
 bit). Memory is noisy: read the trend, not one number. Not a test (no timed or memory
-assertion in the suite; ``tests/test_soak.py`` bounds a short run).
+assertion in the suite; ``tests/cosim/test_soak.py`` bounds a short run).
 """
 
 from __future__ import annotations

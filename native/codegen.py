@@ -30,7 +30,8 @@ domain error")`` / ``OverflowError("math range error")`` where CPython's do; ``r
 an error record (exception class name and message) that every caller checks and passes up.
 Operations keep Python's order (every subexpression parenthesised), and the C must be
 compiled without contraction (``-ffp-contract=off``, no ``-ffast-math``): then C and Python
-agree bit for bit on the same libm (measured: tests/test_codegen.py, tests/test_native_fmu.py).
+agree bit for bit on the same libm (measured: tests/native/test_codegen.py,
+tests/native/test_native_fmu.py).
 
 Functions are translated on demand from a list of roots with argument types (:data:`ROOTS`)
 and specialised on their argument types (a function called with two type signatures would

@@ -10,7 +10,7 @@ so one seed cannot replay another's failure).
 Usage::
 
     python scripts/hypothesis_seeds.py                 # seeds 0..99, the property tests
-    python scripts/hypothesis_seeds.py --start 100 --count 20 tests/test_maths.py
+    python scripts/hypothesis_seeds.py --start 100 --count 20 tests/model/test_maths.py
 
 Prints one line per failing seed (the failing test ids) and a summary line
 ``N/M seeds passed``; exit status 0 if every seed passed, 1 otherwise, 2 for a usage error.
@@ -31,10 +31,10 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Every test that uses ``@given`` (the files of property tests, and the single property
 #: tests of files whose other tests build FMUs, which a seed does not change).
 PROPERTY_TESTS = (
-    "tests/test_maths.py",
-    "tests/test_hil_wire.py",
-    "tests/test_contract.py::test_conversion_is_invertible",
-    "tests/test_mapping.py::test_round_trip_property",
+    "tests/model/test_maths.py",
+    "tests/hil/test_hil_wire.py",
+    "tests/plants/test_contract.py::test_conversion_is_invertible",
+    "tests/plants/test_mapping.py::test_round_trip_property",
 )
 
 

@@ -5,7 +5,7 @@ and the state is advanced with ``n = ceil(h / h_int_max)`` RK4 substeps. The def
 ``h_int_max`` is 1 ms, one substep per 1 ms macro step: the stiffest contact of the swing
 (~500 N.m in the clockwise stop, ~620 rad/s) gives omega*h ~ 0.6, well inside RK4's
 stability limit 2.8, and against 0.25 ms substeps the joint angles of the paper's swing
-differ by < 1e-4 rad and the impact speed by < 1e-4 m/s (tests/test_integrator.py and
+differ by < 1e-4 rad and the impact speed by < 1e-4 m/s (tests/model/test_integrator.py and
 the lead's measurement in docs/model.md). Use a smaller ``h_int_max`` for stiffer stops.
 """
 

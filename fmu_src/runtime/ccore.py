@@ -5,7 +5,7 @@ equations stays the Python here) and built by ``build_fmus.py`` into each python
 ``resources/golfrig_ccore/<platform>/`` (``native/golfrig_ccore.c`` is its flat C API).
 :func:`load` returns a :class:`CCore` or ``None`` when no library fits (other platform,
 not built, an ABI or table mismatch): callers then keep the pure-Python path, which is
-also the oracle of the tests (``tests/test_codegen.py``: agreement to 1e-12, bit for bit in
+also the oracle of the tests (``tests/native/test_codegen.py``: agreement to 1e-12, bit for bit in
 practice). :func:`open_core` also says what it chose and why (the FMUs log it).
 
 ``$GOLFRIG_CCORE``: unset, the library of the FMU instance (``resources/golfrig_ccore/``);

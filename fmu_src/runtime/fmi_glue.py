@@ -62,14 +62,14 @@ JSON, fields: see                 it logs the reason and keeps the instance     
 ================================  =============================================  ============
 
 [1] status through plain pythonfmu, measured with fmpy ``FMU2Slave`` and ``loggingOn=True``
-(``tests/test_build.py``, ``tests/test_fmu_faults.py``). Plain pythonfmu has no way for the
-Python side to return fmi2Error: only an exception does that, and it becomes fmi2Fatal with
-the instance dropped. The shim (``native/``) turns every logged error into fmi2Error and
-checks a serialized state's header, length and CRC-32 itself. Error messages are logged
-with status ``fmi2Error`` and category ``logStatusError``; pythonfmu delivers them only when
-logging is on. A ``False`` from ``do_step`` is ``fmi2Discard``; pythonfmu also latches
-``fmi2Terminated = true`` and reports ``fmi2LastSuccessfulTime`` = the step's start. A later
-valid ``doStep`` still works.
+(``tests/packaging/test_build.py``, ``tests/runtime/test_fmu_faults.py``). Plain pythonfmu
+has no way for the Python side to return fmi2Error: only an exception does that, and it
+becomes fmi2Fatal with the instance dropped. The shim (``native/``) turns every logged error
+into fmi2Error and checks a serialized state's header, length and CRC-32 itself. Error
+messages are logged with status ``fmi2Error`` and category ``logStatusError``; pythonfmu
+delivers them only when logging is on. A ``False`` from ``do_step`` is ``fmi2Discard``;
+pythonfmu also latches ``fmi2Terminated = true`` and reports ``fmi2LastSuccessfulTime`` =
+the step's start. A later valid ``doStep`` still works.
 
 Contract for a C shim in front of this (``native/``): an ``fmi2Error`` message logged during
 a call means the Python side refused that call and kept its state, so the shim may return

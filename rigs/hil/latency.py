@@ -29,7 +29,7 @@ frozen-time margins of (2) are of the same order and are printed as a cross-chec
 many steps at twice the limit (10 periods) keeps the swing in its spec wherever it starts
 (worst -4.7 % at 1.15 s), a 50-step burst does not (-9.3 %).
 ``python -m rigs.hil.latency`` prints the derivation; ``rigs.hil.link.DEFAULT_MAX_RTT``
-holds its result and ``tests/test_hil_latency.py`` recomputes it.
+holds its result and ``tests/hil/test_hil_latency.py`` recomputes it.
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ MAX_DRAIN = 256
 #: Default loop-latency limit [s]: the largest loop delay (3 periods of 1 ms, for the
 #: default swing at omega = 8) the sampled swing tolerates within its spec; the finish
 #: alone would tolerate 72 (derivation and figures: rigs/hil/latency.py,
-#: docs/hil-wire-format.md; tests/test_hil_latency.py recomputes it).
+#: docs/hil-wire-format.md; tests/hil/test_hil_latency.py recomputes it).
 DEFAULT_MAX_RTT = 3e-3
 #: Default number of consecutive steps over ``max_rtt`` tolerated before the link trips.
 DEFAULT_MAX_LATE_STEPS = 20

@@ -1,7 +1,7 @@
 """This process's memory figures on Linux, for the leak and soak measurements.
 
 Owns nothing else; imports only the standard library. Used by ``benchmarks/soak.py``,
-``benchmarks/leak_cycles.py`` and ``tests/test_soak.py``.
+``benchmarks/leak_cycles.py`` and ``tests/cosim/test_soak.py``.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ Both return a :mod:`rigs.cosim.results` structured array.
 :func:`simulate_sampled` runs the whole loop on the compiled core (:mod:`fmu_src.runtime.ccore`,
 one C call sequencing the C generated from the same functions) when one is available
 (:func:`compiled_core`), else on the Python functions; the rows are the same bit for bit
-(``tests/test_ccore_swing.py``). ``GOLFRIG_CCORE=off`` forces the Python functions.
+(``tests/runtime/test_ccore_swing.py``). ``GOLFRIG_CCORE=off`` forces the Python functions.
 """
 
 from __future__ import annotations

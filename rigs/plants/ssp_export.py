@@ -36,7 +36,7 @@ the ``.ssv`` sets as ``parameter_set``, names prefixed ``plant.``/``controller.`
 own plant runs to within its zero start (7e-3 m/s), a vendor plant needing
 transformations does not run right. ``golfrig swing`` prints the Gauss-Seidel result (no
 input delay); a Jacobi tool differs from it by the one-step delay (0.5 m/s at h = 1 ms,
-tests/test_libcosim.py), not by anything in the package.
+tests/packaging/test_libcosim.py), not by anything in the package.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ through the master, with and without the mismatch; and the plant's non-ideal opt
 default (off) run stays bit-identical to the ideal plant of before issue 11.
 
 Tiers: the plant class in-process for the options (imported under a private module name,
-as tests/test_fmu_classes.py does), the built FMUs through the master for the experiment.
+as tests/runtime/test_fmu_classes.py does), the built FMUs through the master for the experiment.
 """
 
 from __future__ import annotations

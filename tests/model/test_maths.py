@@ -487,7 +487,7 @@ def test_control_law_imposes_the_target_dynamics(variant, mode, th1, th2, dth1, 
 @SETTINGS
 @given(variant=variants, mode=st.just(0.0), **states)  # (22) is literal mode's; planned
 def test_torque_compensation_leaves_ddtheta_unchanged(variant, mode, th1, th2, dth1, dth2):
-    # mode allocates instead (fix 5, tests/test_planner.py)
+    # mode allocates instead (fix 5, tests/plan/test_planner.py)
     pm = plant_params(variant=variant)  # the real limits: tau2_max = 10 N.m
     pc = controller_params(mode=mode)
     x = (th1, th2, dth1, dth2)

@@ -414,7 +414,7 @@ def check_state_restores_the_communication_point(p, replay_saved=True):
     """An FMU state saved after one step brings back its communication point: the next
     doStep must start at the state's time (t = h), not at the time the FMU had reached;
     ``replay_saved``: also replay from the saved state itself before its serialized copy.
-    ``p``: a plant probe (this file's, or tests/test_native_fmu.py's for the native FMU)."""
+    ``p``: a plant probe (this file's, or tests/native/test_native_fmu.py's for the native FMU)."""
     vr = p.fmu.vr
     p.s.setReal([vr["tau1"], vr["tau2"]], [80.0, 4.0])
     p.s.doStep(0.0, H)

@@ -4,8 +4,8 @@ plant and the controller with C generated from ``fmu_src``, no Python at run tim
 Tier: built FMUs through real importers: the project's master (``rigs.cosim.master.cosimulate``),
 fmpy's ``FMU2Slave``, ``fmpy validate``, fmpy's CMake build of ``sources/`` and the plain C
 host ``native/c_host.c``. The bad-input tables are the pythonfmu FMUs' own
-(``tests/test_native.py``, ``tests/test_build.py``), run against the native FMUs. The
-native FMUs are built once per session (Linux binary only; the win64 cross build is
+(``tests/native/test_native.py``, ``tests/packaging/test_build.py``), run against the native
+FMUs. The native FMUs are built once per session (Linux binary only; the win64 cross build is
 ``build_fmus.py --native``'s).
 """
 

@@ -92,7 +92,7 @@ def test_singular_posture_is_named_by_the_controller(request, fmu_slave, build):
 
 def start_beyond_physical_bounds(s, vr):
     """Initialize plant ``s`` in an extreme CCW stop entered at 100 rad/s, where one 1 ms
-    step gives ~1e84 rad/s (also run on the native plant, tests/test_native_fmu.py)."""
+    step gives ~1e84 rad/s (also run on the native plant, tests/native/test_native_fmu.py)."""
     start = {"ccw_b0": 10.0, "ccw_b1": -100.0, "sigma": 0.05 * math.pi / 180,
              "theta2_0": 2.0, "dtheta2_0": 100.0}
     s.setReal([vr[n] for n in start], list(start.values()))
