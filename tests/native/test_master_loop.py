@@ -186,7 +186,7 @@ def test_a_signal_during_the_compiled_loop_is_handled_within_the_run(native_pair
         pass
 
     def handler(signum, frame):
-        if frame.f_code.co_name == "cosimulate" and "ctx" in frame.f_locals:
+        if frame.f_code.co_name == "run_compiled" and "ctx" in frame.f_locals:
             raise Alarm  # the compiled loop is running
         signal.setitimer(signal.ITIMER_REAL, 0.005)  # setup not done yet: try again soon
 
@@ -199,9 +199,9 @@ def test_a_signal_during_the_compiled_loop_is_handled_within_the_run(native_pair
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
     tb = info.tb
-    while tb is not None and tb.tb_frame.f_code.co_name != "cosimulate":
+    while tb is not None and tb.tb_frame.f_code.co_name != "run_compiled":
         tb = tb.tb_next
-    assert tb is not None, "raised inside cosimulate"
+    assert tb is not None, "raised inside the compiled loop (FastTables.run_compiled)"
     ctx = tb.tb_frame.f_locals["ctx"]  # the compiled loop's context: it stopped mid-run
     assert 0 < ctx.k < 60_001 and ctx.k % 128 == 0, ctx.k  # at a chunk's end
     res = cosimulate(*native_pair, t_end=0.1, logging_on=False, loop="c")  # FMUs were freed

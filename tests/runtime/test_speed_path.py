@@ -13,7 +13,7 @@ import pytest
 from fmpy import extract
 
 from fmu_src.runtime.fmi_glue import shim_in_front
-from rigs.cosim import master
+from rigs.cosim import fastloop
 from rigs.cosim.fmu_cache import FmuCache
 from rigs.cosim.master import Slave, cosimulate
 from rigs.plan.scenarios import fmu_parameters, paper_scenario
@@ -62,7 +62,7 @@ def test_thin_path_equals_checked_path(built_fmus, plain_fmus, tmp_path):
 def test_lean_loop_equals_general_loop(built_fmus, tmp_path, monkeypatch):
     cache = FmuCache(tmp_path / "c")
     lean = _swing(built_fmus, cache)
-    monkeypatch.setattr(master._FastTables, "make", classmethod(lambda cls, *a: None))
+    monkeypatch.setattr(fastloop.FastTables, "make", classmethod(lambda cls, *a: None))
     general = _swing(built_fmus, cache)
     assert len(lean) == len(general) == 1501
     for name in lean.dtype.names:  # bit for bit: the table is the same computation
