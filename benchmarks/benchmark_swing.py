@@ -187,7 +187,7 @@ def _floor_arrays(p: _Empty, c: _Empty, n: int):
 
 def floor_raw(p: _Empty, c: _Empty, n: int, h: float) -> float:
     """Wall time [s] of n steps of the master's 8 raw FMI calls on the empty FMUs, made
-    the way the master's lean loop makes them (rigs.cosim.master._FastTables): the libraries'
+    the way the master's lean loop makes them (rigs.cosim.fastloop.FastTables): the libraries'
     own fmi2* symbols without ctypes argtypes, each reading call writing into row k of a
     preallocated table and each setReal reading from it."""
     from ctypes import byref, c_double, c_int, c_size_t, c_void_p

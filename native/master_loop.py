@@ -1,10 +1,10 @@
-"""Build and load ``golfrig_master_loop.c``, the compiled inner loop of ``rigs.cosim.master``.
+"""Build and load ``golfrig_master_loop.c``, the master's compiled loop (``rigs.cosim.fastloop``).
 
 :func:`load` returns the loaded library (a :class:`ctypes.CDLL` with ``golfrig_loop_run``
 and ``golfrig_loop_abi`` declared), compiling it at first use, or raises
 :class:`LoopUnavailable` with the reason (no compiler, a compiler error, an unwritable
 cache, not Linux/macOS); :func:`cosimulate <rigs.cosim.master.cosimulate>` then runs its
-pure-Python loop instead.
+Python loop instead.
 
 The library is compiled once per source, compiler and flags into a cache folder:
 ``$GOLFRIG_CACHE_DIR/master_loop`` if set, else ``$XDG_CACHE_HOME/golfrig/master_loop``,

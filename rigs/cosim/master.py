@@ -297,12 +297,14 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                                        the process's :func:`rigs.cosim.fmu_cache.default_cache`
     loop : "auto" (default), "c", "python" or "general"
                                        the stepping loop (module docstring, "Speed"):
-                                       "auto" the compiled lean loop where it applies and
-                                       builds, else the Python lean loop, else the general
-                                       one; "c" the compiled loop or ``MasterError``;
-                                       "python" the lean loop in Python; "general" the
-                                       general loop. Every choice gives the same table bit
-                                       for bit; ``CosimResult.loop`` is the one that ran
+                                       "auto" the compiled loop where the lean link
+                                       applies and the loop builds, else the Python loop
+                                       on the lean link, else on the general one; "c" the
+                                       compiled loop or ``MasterError``; "python" the
+                                       Python loop on the lean link; "general" the Python
+                                       loop on the general link. Every choice gives the
+                                       same table bit for bit; ``CosimResult.loop`` is the
+                                       one that ran
     """
     _check_choices(coupling, loop, h, t0, t_end)
     n_steps = step_count(t0, t_end, h)

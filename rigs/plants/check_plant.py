@@ -416,7 +416,7 @@ def _parameters(rep, m: Mapping, by_name):
 
 def _vendor_runs(fmu_path, m, resolved, h, log):
     """Three open-loop runs of the FMU through the mapping: base, shoulder, wrist pulse."""
-    from rigs.cosim.master import Slave
+    from rigs.cosim.slave import Slave
 
     n_total = round(PROBE_TIME / h)
     n_pulse = round(PULSE_TIME / h)

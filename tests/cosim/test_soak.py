@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from rigs.cosim.fmu_cache import FmuCache
-from rigs.cosim.master import Slave, cosimulate
+from rigs.cosim.master import cosimulate
+from rigs.cosim.slave import Slave
 from rigs.outputs.procstat import map_count, rss_bytes
 from rigs.plan.scenarios import fmu_parameters, paper_scenario
 

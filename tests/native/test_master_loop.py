@@ -1,5 +1,6 @@
 """The master's stepping loops give the same run: the compiled loop
-(``native/golfrig_master_loop.c``), the lean Python loop and the general loop.
+(``native/golfrig_master_loop.c``) and the one Python loop on the lean link ("python") and
+on the general link ("general").
 
 Tier: built FMUs (the native pair and the pythonfmu pair) through the project's master.
 ``cosimulate(loop=...)`` picks the loop; ``res.loop`` says which one ran, so no test passes
