@@ -1,14 +1,14 @@
 """The coupling algorithms: one macro step's FMI calls, in order, per coupling.
 
 For k = 0, 1, ..., N with t_k = t0 + k*h, an algorithm makes the calls of row k
-(:meth:`GaussSeidel.exchange`):
+(``GaussSeidel.exchange``):
 
 1. read the plant's outputs y_k (joint state at t_k; the plant's outputs depend on its
    state only, so no algebraic loop),
 2. set them as the controller's inputs and read its commands u_k (direct feedthrough: the
    law of the sampled state),
 
-and, for k < N, those of step k (:meth:`GaussSeidel.step`):
+and, for k < N, those of step k (``GaussSeidel.step``):
 
 3. set a command as the plant's inputs, then ``doStep(t_k, h)`` on the plant and the
    controller, so the command is held over [t_k, t_k + h) (zero-order hold).
@@ -22,6 +22,7 @@ one step of input delay.
 The calls go through a link (:class:`rigs.cosim.ports.SlaveLink` for any plant,
 :class:`rigs.cosim.fastloop.FastTables` for golfrig's own FMUs), and before each call the
 algorithm names, in :class:`RunState`, the FMU it calls: the one blamed if the call fails.
+``exchange(k)`` and ``step(k)`` are the algorithm's two calls per row.
 """
 
 from __future__ import annotations
@@ -53,10 +54,10 @@ class GaussSeidel:
     delay = 0  # steps of input delay of the plant's command
 
     def __init__(self, link, state, t0, h):
-        self.state, self.t0, self.h = state, t0, h
-        self.read_plant, self.feed_controller = link.read_plant, link.feed_controller
-        self.read_controller, self.set_plant = link.read_controller, link.set_plant
-        self.step_plant, self.step_controller = link.step_plant, link.step_controller
+        self.t0, self.h = t0, h
+        self.link = link
+        self.exchange = self._exchange(link, state)
+        self.step = self._step(link, state, t0, h)
 
     @staticmethod
     def plant_row(k: int) -> int:
@@ -68,24 +69,35 @@ class GaussSeidel:
         """:meth:`plant_row` of rows ``0 .. w-1``, as an index into a table."""
         return slice(0, w)
 
-    def exchange(self, k: int) -> None:
-        """Row k: y_k from the plant, into the controller, u_k out."""
-        state = self.state
-        state.role = "plant"
-        self.read_plant(k)
-        state.role = "controller"
-        self.feed_controller(k)
-        self.read_controller(k)
+    # exchange and step are closures over the link's calls: no attribute look-up per call
+    # (the Python loop on golfrig's native FMUs is a few microseconds per step)
+    @staticmethod
+    def _exchange(link, state):
+        read_plant, feed_controller = link.read_plant, link.feed_controller
+        read_controller = link.read_controller
 
-    def step(self, k: int) -> None:
-        """Step k: the plant's command set, both FMUs stepped over [t_k, t_k + h)."""
-        state = self.state
-        t = self.t0 + k * self.h
-        state.role = "plant"
-        self.set_plant(self.plant_row(k))
-        self.step_plant(t)
-        state.role = "controller"
-        self.step_controller(t)
+        def exchange(k: int) -> None:
+            """Row k: y_k from the plant, into the controller, u_k out."""
+            state.role = "plant"
+            read_plant(k)
+            state.role = "controller"
+            feed_controller(k)
+            read_controller(k)
+        return exchange
+
+    def _step(self, link, state, t0, h):
+        set_plant, step_plant = link.set_plant, link.step_plant
+        step_controller, plant_row = link.step_controller, self.plant_row
+
+        def step(k: int) -> None:
+            """Step k: the plant's command set, both FMUs stepped over [t_k, t_k + h)."""
+            t = t0 + k * h
+            state.role = "plant"
+            set_plant(plant_row(k))
+            step_plant(t)
+            state.role = "controller"
+            step_controller(t)
+        return step
 
 
 class Jacobi(GaussSeidel):

@@ -43,8 +43,8 @@ class FastTables:
 
     Used for golfrig's own interface (no mapping), FMI 2.0, either coupling, no HIL, no
     real-time pacing, a plant with every optional output (golfrig's): per step 8 FMI calls
-    and nothing else, from Python (the algorithm's calls :meth:`read_plant`, ...,
-    :meth:`step_controller`) or from the compiled loop (:meth:`compiled`). Jacobi: the
+    and nothing else, from Python (the algorithm's calls, :meth:`_bind_calls`) or from
+    the compiled loop (:meth:`compiled`). Jacobi: the
     plant's setReal reads row k-1 of ``U`` (row 0 at k = 0), and :meth:`fill` takes the
     commands the plant received from there. Each reading call writes straight into
     row k of its raw table (the plant's getReal of 9 into ``Y``, the controller's getReal
@@ -138,61 +138,86 @@ class FastTables:
         t.pget, t.pset, t.pstep = fns["pGetReal"], fns["pSetReal"], fns["pDoStep"]
         t.cget, t.cset, t.cstep = fns["cGetReal"], fns["cSetReal"], fns["cDoStep"]
         t.cgeti, t.cgetb = fns["cGetInteger"], fns["cGetBoolean"]
-        t.sy, t.su, t.sph, t.sca = t.sizes
-        t.n_yc, t.n_u, t.n_x, t.n_p, t.n_1 = (t.n[k] for k in ("y", "u", "x", "p", "1"))
+        t._bind_calls()
         return t
 
 
     # ------------------------------------------------ the algorithm's calls, in its order
-    def read_plant(self, k):
-        """Plant: getReal of y_k (and the torques applied over the last step) into row k
-        of ``Y``; a non-finite joint state raises ``FloatingPointError``."""
-        Yc = self.Yc
-        st = self.pget(self.pc, self.y_vr, self.n_yc, byref(Yc, k * self.sy))
-        if st > 1:
-            raise FMICallException(function="fmi2GetReal", status=st)
-        j = k * self.ny
-        if not math.isfinite(Yc[j] + Yc[j + 1] + Yc[j + 2] + Yc[j + 3]) \
-                and not all(map(math.isfinite, Yc[j:j + 4])):
-            raise FloatingPointError(f"plant output not finite at t = {self.t0 + k * self.h:.6g}"
-                                     f" s: {Yc[j:j + 4]}")
-        self.n_y = k + 1
+    def _bind_calls(self) -> None:
+        """The algorithm's calls on these tables (:class:`rigs.cosim.algorithm.GaussSeidel`
+        names them): closures over the functions, arrays and sizes (no attribute look-up
+        per call; a step of the native pair is a few microseconds).
 
-    def feed_controller(self, k):
-        """Controller: setReal of the joint state, the first 4 values of row k of ``Y``."""
-        st = self.cset(self.cc, self.cx_vr, self.n_x, byref(self.Yc, k * self.sy))
-        if st > 1:
-            raise FMICallException(function="fmi2SetReal", status=st)
+        * ``read_plant(k)``: plant getReal of y_k (and the torques applied over the last
+          step) into row k of ``Y``; a non-finite joint state raises ``FloatingPointError``;
+        * ``feed_controller(k)``: controller setReal of the joint state, the first 4 values
+          of row k of ``Y``;
+        * ``read_controller(k)``: controller getReal, getInteger, getBoolean of u_k into
+          row k of ``U``, ``PH``, ``CA``;
+        * ``set_plant(j)``: plant setReal of tau1, tau2, the first 2 commands of row j of
+          ``U``;
+        * ``step_plant(t)``, ``step_controller(t)``: doStep over [t, t + h).
+        """
+        Yc, Uc, PHc, CAc = self.Yc, self.Uc, self.PHc, self.CAc
+        sy, su, sph, sca = self.sizes
+        pget, pset, pstep = self.pget, self.pset, self.pstep
+        cset, cget, cgeti, cgetb, cstep = self.cset, self.cget, self.cgeti, self.cgetb, \
+            self.cstep
+        pc, cc, c_h = self.pc, self.cc, self.c_h
+        tk = ctypes.c_double()  # the step's start time, passed by value: one object, reused
+        y_vr, pu_vr, cx_vr = self.y_vr, self.pu_vr, self.cx_vr
+        cu_vr, ci_vr, cb_vr = self.cu_vr, self.ci_vr, self.cb_vr
+        ny, t0, h, isfinite = self.ny, self.t0, self.h, math.isfinite
+        c_y, c_u, c_x, c_p, c_1 = (self.n[k] for k in ("y", "u", "x", "p", "1"))
 
-    def read_controller(self, k):
-        """Controller: getReal, getInteger, getBoolean of u_k into row k of ``U``, ``PH``,
-        ``CA``."""
-        cc = self.cc
-        st = self.cget(cc, self.cu_vr, self.n_u, byref(self.Uc, k * self.su))
-        if st > 1:
-            raise FMICallException(function="fmi2GetReal", status=st)
-        st = self.cgeti(cc, self.ci_vr, self.n_1, byref(self.PHc, k * self.sph))
-        if st > 1:
-            raise FMICallException(function="fmi2GetInteger", status=st)
-        st = self.cgetb(cc, self.cb_vr, self.n_1, byref(self.CAc, k * self.sca))
-        if st > 1:
-            raise FMICallException(function="fmi2GetBoolean", status=st)
+        def read_plant(k):
+            st = pget(pc, y_vr, c_y, byref(Yc, k * sy))
+            if st > 1:
+                raise FMICallException(function="fmi2GetReal", status=st)
+            j = k * ny
+            if not isfinite(Yc[j] + Yc[j + 1] + Yc[j + 2] + Yc[j + 3]) \
+                    and not all(map(isfinite, Yc[j:j + 4])):
+                raise FloatingPointError(f"plant output not finite at t = {t0 + k * h:.6g} s: "
+                                         f"{Yc[j:j + 4]}")
+            self.n_y = k + 1
 
-    def set_plant(self, j):
-        """Plant: setReal of tau1, tau2, the first 2 commands of row j of ``U``."""
-        st = self.pset(self.pc, self.pu_vr, self.n_p, byref(self.Uc, j * self.su))
-        if st > 1:
-            raise FMICallException(function="fmi2SetReal", status=st)
+        def feed_controller(k):
+            st = cset(cc, cx_vr, c_x, byref(Yc, k * sy))
+            if st > 1:
+                raise FMICallException(function="fmi2SetReal", status=st)
 
-    def step_plant(self, t):
-        st = self.pstep(self.pc, ctypes.c_double(t), self.c_h, 1)
-        if st > 1:
-            raise FMICallException(function="fmi2DoStep", status=st)
+        def read_controller(k):
+            st = cget(cc, cu_vr, c_u, byref(Uc, k * su))
+            if st > 1:
+                raise FMICallException(function="fmi2GetReal", status=st)
+            st = cgeti(cc, ci_vr, c_1, byref(PHc, k * sph))
+            if st > 1:
+                raise FMICallException(function="fmi2GetInteger", status=st)
+            st = cgetb(cc, cb_vr, c_1, byref(CAc, k * sca))
+            if st > 1:
+                raise FMICallException(function="fmi2GetBoolean", status=st)
 
-    def step_controller(self, t):
-        st = self.cstep(self.cc, ctypes.c_double(t), self.c_h, 1)
-        if st > 1:
-            raise FMICallException(function="fmi2DoStep", status=st)
+        def set_plant(j):
+            st = pset(pc, pu_vr, c_p, byref(Uc, j * su))
+            if st > 1:
+                raise FMICallException(function="fmi2SetReal", status=st)
+
+        def step_plant(t):
+            tk.value = t
+            st = pstep(pc, tk, c_h, 1)
+            if st > 1:
+                raise FMICallException(function="fmi2DoStep", status=st)
+
+        def step_controller(t):
+            tk.value = t
+            st = cstep(cc, tk, c_h, 1)
+            if st > 1:
+                raise FMICallException(function="fmi2DoStep", status=st)
+
+        self.read_plant, self.feed_controller, self.read_controller = \
+            read_plant, feed_controller, read_controller
+        self.set_plant, self.step_plant, self.step_controller = \
+            set_plant, step_plant, step_controller
 
     def compiled(self, should_stop, progress):
         """The compiled loop over these tables: ``(run, ctx, address, raised)`` for

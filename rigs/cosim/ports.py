@@ -88,6 +88,8 @@ class SlaveLink:
 
     def __init__(self, plant, controller, names, t0, h, plant_step=None):
         self.names, self.t0, self.h = names, t0, h
+        self.identity_y, self.out_lin, self.opt_lin = \
+            names.identity_y, names.out_lin, names.opt_lin
         self.get_y = plant.getter(names.out_names + [names.optional[n].name
                                                      for n in names.opt_names])
         self.set_c = controller.setter([s.name for s in CONTROLLER_INPUTS])
@@ -106,11 +108,11 @@ class SlaveLink:
         """y_k (and the torques the plant applied over the last step), in contract units;
         a non-finite joint state raises ``FloatingPointError``."""
         raw = self.get_y()
-        if self.names.identity_y:  # golfrig's own plant: no unit or sign conversion
+        if self.identity_y:  # golfrig's own plant: no unit or sign conversion
             y, ex = raw[:4], raw[4:]
         else:
-            y = [s * v + o for v, (s, o) in zip(raw[:4], self.names.out_lin)]
-            ex = [s * v + o for v, (s, o) in zip(raw[4:], self.names.opt_lin)]
+            y = [s * v + o for v, (s, o) in zip(raw[:4], self.out_lin)]
+            ex = [s * v + o for v, (s, o) in zip(raw[4:], self.opt_lin)]
         th1, th2, w1, w2 = y
         isfinite = math.isfinite
         if not (isfinite(th1) and isfinite(th2) and isfinite(w1) and isfinite(w2)):

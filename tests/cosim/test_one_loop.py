@@ -125,7 +125,7 @@ def test_cosimulate_steps_every_link_through_the_one_loop(built_fmus, monkeypatc
     seen = []
 
     def spy(algorithm, observers, state, n_steps):
-        seen.append((type(algorithm).__name__, type(algorithm.read_plant.__self__).__name__))
+        seen.append((type(algorithm).__name__, type(algorithm.link).__name__))
         return execution.run_steps(algorithm, observers, state, n_steps)
 
     monkeypatch.setattr(master, "run_steps", spy)
