@@ -36,21 +36,21 @@ C_CHUNK = 128
 
 
 class FastTables:
-    """What the lean link needs, made before its first step: the
-    fmi2* functions of the FMUs' libraries, value-reference arrays and raw tables (one row
-    per macro step) allocated once; :meth:`fill` turns the raw tables into the result
-    table after the loop.
+    """The lean link: what the algorithm's calls on golfrig's own FMUs need, made before
+    the first step: the fmi2* functions of the FMUs' libraries, value-reference arrays and
+    raw tables (one row per macro step) allocated once; :meth:`fill` turns the raw tables
+    into the result table after the loop.
 
     Used for golfrig's own interface (no mapping), FMI 2.0, either coupling, no HIL, no
     real-time pacing, a plant with every optional output (golfrig's): per step 8 FMI calls
-    and nothing else, from Python (the algorithm's calls, :meth:`_bind_calls`) or from
-    the compiled loop (:meth:`compiled`). Jacobi: the
-    plant's setReal reads row k-1 of ``U`` (row 0 at k = 0), and :meth:`fill` takes the
-    commands the plant received from there. Each reading call writes straight into
-    row k of its raw table (the plant's getReal of 9 into ``Y``, the controller's getReal
-    of 7 into ``U``, getInteger into ``PH``, getBoolean into ``CA``); the controller's
-    setReal of 4 reads the plant's joint state from row k of ``Y``, the plant's setReal of
-    2 the commands from row k of ``U``: no copy, no conversion, no Python float per value.
+    and nothing else, from the Python loop (the algorithm's calls, :meth:`_bind_calls`)
+    or from the compiled loop (:meth:`compiled`). Jacobi: the plant's setReal reads row
+    k-1 of ``U`` (row 0 at k = 0), and :meth:`fill` takes the commands the plant received
+    from there. Each reading call writes straight into row k of its raw table (the plant's
+    getReal of 9 into ``Y``, the controller's getReal of 7 into ``U``, getInteger into
+    ``PH``, getBoolean into ``CA``); the controller's setReal of 4 reads the plant's joint
+    state from row k of ``Y``, the plant's setReal of 2 the commands from row k of ``U``:
+    no copy, no conversion, no Python float per value.
 
     Why the functions are the library's own, not fmpy's bound ones: fmpy declares
     ``argtypes`` on every fmi2* function, and ctypes then converts each argument through
@@ -224,7 +224,7 @@ class FastTables:
         :meth:`run_compiled`, or :class:`~native.master_loop.LoopUnavailable`.
 
         ``ctx`` is the C loop's context (the same function symbols, value-reference arrays
-        and raw tables as the Python lean loop); the hooks wrap ``should_stop`` and
+        and raw tables as the Python loop's calls); the hooks wrap ``should_stop`` and
         ``progress`` (each called exactly where the Python loop calls it) and put what
         they raise into ``raised``, for the master to raise again with its role."""
         lib = _loop.load()

@@ -46,7 +46,7 @@ row k of a raw table allocated once, and the result table computed from the raw 
 after the loop, with the same values bit for bit as the general link's recorder. The
 cyclic garbage collector is paused during that loop.
 
-The lean loop runs in C where it can (``loop="auto"``, the default): the compiled loop
+The lean link runs in C where it can (``loop="auto"``, the default): the compiled loop
 ``native/golfrig_master_loop.c``, built at first use with the shim's C compiler into a
 cache folder and loaded by ctypes (:mod:`native.master_loop`), makes the same 8 calls in
 the same order through the same function pointers into the same tables, so the table is
@@ -67,7 +67,7 @@ refuses (``MasterError``) to run without the compiled loop. ``CosimResult.second
 the wall times of setup, loop, finish and CSV.
 
 Memory: the result table (n_steps + 1 rows) is allocated once and filled in place, so a
-long run's memory is the table's (160 B per row; the lean loop's raw tables add 136 B per
+long run's memory is the table's (160 B per row; the lean link's raw tables add 136 B per
 row until the run ends) and nothing per step; each FMU is unzipped
 once per process (:mod:`rigs.cosim.fmu_cache`) and loaded from the same folder every run, so
 thousands of runs in one process do not pile up copies of the FMU binaries.
@@ -123,8 +123,9 @@ class CosimResult:
     realtime: dict | None = None     # pacing statistics in real-time mode
     plant_extra: np.ndarray | None = None  # extra plant outputs (HIL health), time first
     interrupted: bool = False        # stopped early by ``should_stop``
-    loop: str = "general"            # the loop that ran: "c", "python" (the lean loops) or
-                                     # "general" (see ``cosimulate(loop=...)``)
+    loop: str = "general"            # the loop that ran: "c", "python" (the lean link, in
+                                     # C or in the Python loop) or "general" (the Python
+                                     # loop on the general link; ``cosimulate(loop=...)``)
     loop_note: str = ""              # why loop="auto" did not run the compiled loop, if so
     seconds: dict = field(default_factory=dict)  # wall time [s]: setup (load, instantiate,
                                      # parameters, initialization), loop (the steps), finish
@@ -338,7 +339,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                          t0=t0, h=h)
         w_loop = time.perf_counter()
         if chosen.tables is not None and not gc_was_enabled:
-            # the lean loops allocate no container per step that outlives the step, so the
+            # the lean link allocates no container per step that outlives the step, so the
             # cyclic collector would only scan the FMUs' short-lived tuples (~1 % of a loop)
             gc_was_enabled = _pause_gc()
         chosen.run(state, n_steps)
