@@ -44,7 +44,7 @@ POSTURE_TOL, RATE_TOL = 1e-3, 1e-4
 
 def _vendor_runs(fmu_path, m, resolved, h, log):
     """Three open-loop runs of the FMU through the mapping: base, shoulder, wrist pulse."""
-    from rigs.cosim.master import Slave
+    from rigs.cosim.slave import Slave
 
     n_total = round(PROBE_TIME / h)
     n_pulse = round(PULSE_TIME / h)
