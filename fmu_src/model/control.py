@@ -67,7 +67,14 @@ import math
 from collections import namedtuple
 
 from fmu_src.model.dynamics import bias, inverse_mass_matrix
-from fmu_src.model.kinematics import a3_term, alpha, alpha_inverse, dalpha, pseudo_link
+from fmu_src.model.kinematics import (
+    a3_term,
+    alpha,
+    alpha_inverse,
+    dalpha,
+    pseudo_length_sq,
+    pseudo_link,
+)
 from fmu_src.model.stops import stop_energy, stop_torque
 
 ControlOutput = namedtuple(
@@ -215,6 +222,44 @@ def posture_acceleration(theta: float, th2: float, dth2: float, phase: int, dthe
     return -pc.K_post * (th2 - pc.theta2_post) - pc.D_post * dth2
 
 
+def speed_loop_target(theta: float, th2: float, dtheta: float, E_star: float, gain: float,
+                      E_pre: float, pc, pm) -> tuple[float, float]:
+    """Fix 11, the head-speed loop (planned mode, ``speed_loop``): the pre-impact target
+    and the factor on its energy error, ``(E_star, gain)``, from fix 7's.
+
+    Backswing (dtheta < 0): the target is at most omega^2 theta_top^2 / 2 (where fix 7's
+    ``theta_back`` is 0), and the error is scaled so the pump from rest runs at least at
+    ``pump_ratio`` times the critical rate: K_e gain E_star >= 2 pump_ratio omega. The
+    linearised (6) at rest, s^2 - K_e gain E* s + omega^2, then has two real roots: theta
+    grows without turning until E nears E_star, so the top is where E = E_star, whatever
+    the robot's inertia and gravity. (Below the critical rate the backswing is the first
+    half-cycle of a growing oscillation whose amplitude a 10 % heavier club cut from 2.07
+    to 0.78 rad.)
+
+    Downswing (dtheta >= 0): the target is the energy the measured state needs at impact,
+    E_pre (l1 + l2)^2 / l_w^2 + E_st, with the gain K_v instead of K_e: at theta = 0 the
+    head's horizontal speed is l dtheta, so with E = E_i* (l1 + l2)^2 / l^2 it is v_x.
+    l_w^2 = (l1 + l2)^2 + w (l^2 - (l1 + l2)^2) blends in the measured pseudo-link length
+    over the last ``theta_w`` of the downswing, w = max(0, 1 + theta / theta_w) (earlier
+    the wrist is still cocked: its l says nothing of the impact's).
+    """
+    if dtheta < 0.0:
+        if pc.theta_back <= 0.0 and pc.theta_top > 0.0:
+            E_top = 0.5 * pc.omega * pc.omega * pc.theta_top * pc.theta_top
+            if E_top < E_star:
+                gain, E_star = gain * E_star / E_top, E_top
+        rate = pc.K_e * gain * E_star
+        need = 2.0 * pc.pump_ratio * pc.omega
+        if 0.0 < rate < need:
+            gain = gain * need / rate
+        return E_star, gain
+    L_sq = (pm.l1 + pm.l2) * (pm.l1 + pm.l2)
+    w = max(0.0, 1.0 + theta / pc.theta_w) if pc.theta_w > 0.0 else 0.0
+    l_sq = L_sq + w * (pseudo_length_sq(th2, pm) - L_sq)
+    E_v = E_pre * L_sq / l_sq + stop_energy(th2, pm)
+    return E_v, pc.K_v / pc.K_e if pc.K_e > 0.0 else 1.0
+
+
 def polynomial(pc, pm) -> tuple[float, float, float, float, float, float, float]:
     """``(E_post, a, b, c, E_fin, E_pre, w2_over)`` in force for controller parameters ``pc``
     and model ``pm``: E_post is where the polynomial (17) starts at theta = 0, E_pre the
@@ -344,6 +389,9 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
             E_back = 0.5 * w2 * pc.theta_back * pc.theta_back
             if E_back < E_star:
                 gain, E_star = E_star / E_back, E_back
+        if planned and pc.speed_loop >= 0.5:  # fix 11: the head-speed loop
+            E_star, gain = speed_loop_target(theta, th2, dtheta, E_star, gain, poly[5], pc,
+                                             pm)
         err = gain * (E - E_star)
         v = target_acceleration(theta, dtheta, E_star + err, E_star, 0, pc)
         tau1 = -pc.K_H * err * (dth1 - dth2) + w2 * theta

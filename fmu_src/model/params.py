@@ -221,6 +221,26 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
     _P("theta2_post", "rad", 119 * DEG, -math.pi, math.pi,
        "planned mode: wrist angle the null-space term steers to after impact (1 deg inside "
        "the free range: the rest point is off the stop's kink)", "golfrig fix 2"),
+    _P("speed_loop", "1", 1.0, 0.0, 1.0,
+       "planned mode: 1 = the head-speed loop (fix 11): the backswing pumps at least at "
+       "pump_ratio times the critical rate and the downswing regulates the energy the "
+       "measured state needs for v_x at impact; 0 = off (the open-loop margin only)",
+       "golfrig, issue 21"),
+    _P("pump_ratio", "1", 1.3, 0.0, 10.0,
+       "planned mode, speed_loop: the backswing's energy term pumps from rest at least at "
+       "this multiple of the critical rate 2 omega (K_e E_pre >= 2 pump_ratio omega)",
+       "golfrig, issue 21"),
+    _P("K_v", "s/rad2", 0.1, 0.0, 100.0,
+       "planned mode, speed_loop: downswing energy gain toward the impact-speed energy "
+       "v_x^2 / (2 l^2) + E_st of the measured wrist angle", "golfrig, issue 21"),
+    _P("theta_w", "rad", 1.0, 0.0, 10.0,
+       "planned mode, speed_loop: over the last theta_w of the downswing the loop's "
+       "target blends in the measured pseudo-link length l (0 = l1 + l2 throughout)",
+       "golfrig, issue 21"),
+    _P("theta_top", "rad", 3.6, 0.0, 3 * math.pi,
+       "planned mode, speed_loop: top of the backswing where theta_back = 0 (the energy "
+       "target while theta falls is at most omega^2 theta_top^2/2; 0 = none)",
+       "golfrig, issue 21"),
 )
 
 PlantParams = namedtuple("PlantParams", [p.name for p in PLANT_TABLE])

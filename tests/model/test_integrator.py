@@ -31,7 +31,8 @@ def test_substeps_cover_the_step():
 
 @pytest.mark.parametrize("mode", (0.0, 1.0), ids=("literal", "planned"))
 def test_default_substep_matches_fine_substep_on_the_swing(mode):
-    pm, pc = plant_params(), controller_params(mode=mode)
+    # no top of the backswing (fix 11's theta_top = 0): a deep one, into the clockwise stop
+    pm, pc = plant_params(), controller_params(mode=mode, theta_top=0.0)
     coarse_setup = plant_setup()
     fine_setup = plant_setup(h_int_max=FINE)
     assert substeps(1e-3, coarse_setup.h_int_max) == 1  # the default: one substep per step

@@ -444,8 +444,20 @@ def target_v(x, pc, pm):
     L = pm.l1 + pm.l2
     E_i = pc.v_x ** 2 / (2.0 * L * L) * (pc.E_margin if planned else 1.0)  # eq. (10), fix 1
     if theta < 0.0 or (theta == 0.0 and dtheta <= 0.0):  # R7: the continuous-time start
-        v = -w2 * theta - pc.K_e * (E - E_i) * dtheta  # eq. (6)/(15)
-        return v, 0, abs(w2 * theta) + abs(pc.K_e * (E + E_i) * dtheta)
+        K = pc.K_e
+        if planned and pc.speed_loop >= 0.5:  # fix 11 (theta_back = 0 here)
+            if dtheta < 0.0:  # the top at theta_top, pumped above the critical rate 2 omega
+                E_top = 0.5 * w2 * pc.theta_top ** 2
+                K, E_i = (K * E_i / E_top, E_top) if E_top < E_i else (K, E_i)
+                K = max(K, 2.0 * pc.pump_ratio * pc.omega / E_i)
+            else:  # the energy v_x needs at impact with the measured l, gain K_v
+                w = max(0.0, 1.0 + theta / pc.theta_w)
+                l_sq = L * L + w * (pm.l1 ** 2 + pm.l2 ** 2
+                                    + 2.0 * pm.l1 * pm.l2 * math.cos(th2) - L * L)
+                E_i = E_i * L * L / l_sq + stop_energy(th2, pm)
+                K = pc.K_v
+        v = -w2 * theta - K * (E - E_i) * dtheta  # eq. (6)/(15)
+        return v, 0, abs(w2 * theta) + abs(K * (E + E_i) * dtheta)
     E_fin = 0.5 * w2 * pc.theta_f ** 2 - (pc.dE_finish if planned else 0.0)  # R1, fix 3
     tf = pc.theta_f
     E_i = pc.v_x ** 2 / (2.0 * L * L) * (pc.E_post_margin if planned else 1.0)  # fix 1
@@ -599,16 +611,21 @@ def test_paper_b_for_27_m_s():
                         0.0, 1.7611) - 5.7847) < 1e-9  # round trip, exact algebra
 
 
-@pytest.mark.parametrize("mode", (0.0, 1.0))
-def test_E_star_continuous_across_impact(mode):
-    pm, pc = plant_params(), controller_params(mode=mode)
+@pytest.mark.parametrize("mode, loop", ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)))
+def test_E_star_continuous_across_impact(mode, loop):
+    pm, pc = plant_params(), controller_params(mode=mode, speed_loop=loop)
     th2 = 0.3
     th1 = -alpha(th2, pm)
     before = control_law(math.nextafter(th1, -1.0), th2, 8.0, 3.0, pc, pm)
     after = control_law(th1 + 1e-15, th2, 8.0, 3.0, pc, pm)
     assert before.phase == 0 and after.phase == 1
-    # E* jumps by at most b theta^2 + c theta at |theta| ~ 1e-15
-    assert abs(after.E_star - before.E_star) <= 1e-12
+    # E* jumps by at most b theta^2 + c theta at |theta| ~ 1e-15; with the head-speed loop
+    # (fix 11) the downswing's target is the energy v_x needs with the measured l,
+    # E_i* (l1 + l2)^2 / l^2 + E_st, and (17) starts at E_i*: a jump by the difference
+    L = pm.l1 + pm.l2
+    E_i = pc.v_x ** 2 / (2.0 * L * L)
+    jump = E_i * (L * L / pseudo_length_sq(th2, pm) - 1.0) if loop else 0.0
+    assert abs(before.E_star - after.E_star - jump) <= 1e-12
 
 
 # ---------------------------------------------------------------- 10. ModelError (R11)

@@ -69,7 +69,7 @@ def _same(a, b) -> bool:
 @pytest.mark.parametrize("variant", ["light", "heavy"])
 @pytest.mark.parametrize("mode", [1.0, 0.0], ids=["planned", "literal"])
 def test_whole_swing_is_bit_identical_to_the_readable_functions(mode, variant, robot):
-    pc = controller_params(mode=mode)
+    pc = controller_params(mode=mode, theta_top=0.0)  # no top: a deep backswing, the stops
     model = plant_params(variant=variant)
     p = plant_params(variant=variant, **(NON_IDEAL if robot == "non-ideal" else {}))
     m = pyfast.Maths()
