@@ -237,7 +237,7 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode, speed_loop: over the last theta_w of the downswing the loop's "
        "target blends in the measured pseudo-link length l (0 = l1 + l2 throughout)",
        "golfrig, issue 21"),
-    _P("theta_top", "rad", 3.6, 0.0, 3 * math.pi,
+    _P("theta_top", "rad", 2.4, 0.0, 3 * math.pi,
        "planned mode, speed_loop: top of the backswing where theta_back = 0 (the energy "
        "target while theta falls is at most omega^2 theta_top^2/2; 0 = none)",
        "golfrig, issue 21"),
