@@ -233,7 +233,7 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
     _P("K_v", "s/rad2", 0.1, 0.0, 100.0,
        "planned mode, speed_loop: downswing energy gain toward the impact-speed energy "
        "v_x^2 / (2 l^2) + E_st of the measured wrist angle", "golfrig, issue 21"),
-    _P("theta_w", "rad", 1.0, 0.0, 10.0,
+    _P("theta_w", "rad", 0.5, 0.0, 10.0,
        "planned mode, speed_loop: over the last theta_w of the downswing the loop's "
        "target blends in the measured pseudo-link length l (0 = l1 + l2 throughout)",
        "golfrig, issue 21"),

@@ -1,0 +1,119 @@
+"""Benchmark (not a test): planned swings on a robot the controller's model gets wrong
+(issue 21, item 2: the head-speed loop, fix 11 of docs/model.md).
+
+For each named robot and v_x the planner plans once on the controller's model (the
+robot's defaults: what an identification would give), exactly as ``golfrig swing
+--model-param`` does; the plan then swings plants that differ from the model in one
+parameter each (the club's mass, centre of mass and inertia, the shoulder's friction),
+through the built FMUs (``rigs.plan.scenarios.run_swing``, Gauss-Seidel, 1 ms), and each
+swing is judged by :func:`rigs.verify.requirements.evaluate` (the verdicts ``golfrig
+swing`` prints; exit 0 = all PASS). Prints one table per robot and speed: impact speed,
+its error, the finish error at the end of the run, and the failed requirements.
+
+``--compare`` adds the same table with the loop off (``speed_loop = 0``: the law and
+planner as before issue 21), for the before/after of docs/model.md.
+
+Usage:
+    python benchmarks/robustness_table.py                      # light and heavy, 27 m/s
+    python benchmarks/robustness_table.py --variant light --v-x 20 25 27 30
+    python benchmarks/robustness_table.py --variant light --compare
+    python benchmarks/robustness_table.py --variant light --gain omega=8
+Progress (the planner's line) goes to stderr; the tables to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fmu_src.model.params import plant_params  # noqa: E402
+from rigs.plan.scenarios import paper_scenario, plan, run_swing  # noqa: E402
+
+#: (row name, {parameter: factor on the robot's value}): issue 21's table
+MISMATCHES = (
+    ("none", {}),
+    ("club mass m2 x1.1", {"m2": 1.1}),
+    ("m2 x1.3", {"m2": 1.3}),
+    ("m2 x0.8", {"m2": 0.8}),
+    ("club centre of mass lc2 x1.1", {"lc2": 1.1}),
+    ("club inertia I2 x1.2", {"I2": 1.2}),
+    ("shoulder friction d1 x2", {"d1": 2.0}),
+)
+
+
+def _log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
+          mismatches=MISMATCHES) -> tuple[list[dict], object]:
+    """``(rows, planned ControllerParams)``: one row per mismatch, the plan made once on
+    the model and swung on each plant."""
+    model = plant_params(variant=variant)
+    gains = dict(gains or {}, **({} if loop >= 0.5 else {"speed_loop": 0.0}))
+    base = plan(paper_scenario(v_x=v_x, variant=variant, gains=gains), _log)
+    rows = []
+    for name, factors in mismatches:
+        plant = {k: f * getattr(model, k) for k, f in factors.items()}
+        sc = paper_scenario(v_x=v_x, variant=variant, gains=gains, plant=plant,
+                            model={k: getattr(model, k) for k in plant})
+        sc.pc, sc.plan = base.pc, dict(base.plan)  # the plan of the model, kept as it is
+        rep = run_swing(sc, fmus["plant"], fmus["controller"], None, plots=False, log=_log)
+        m = rep.metrics
+        failed = [v.name for v in rep.verdicts if not v.passed]
+        rows.append(dict(name=name, plant=plant, vx=m.vx_impact,
+                         err=100.0 * (m.vx_impact / v_x - 1.0),
+                         finish=float(rep.result.data["theta"][-1]) - sc.pc.theta_f,
+                         failed=failed))
+    return rows, base.pc
+
+
+def print_table(variant, v_x, rows, loop, plan_pc):
+    print(f"\n{variant} robot, v_x = {v_x:g} m/s, speed_loop = {loop:g} (plan: omega = "
+          f"{plan_pc.omega:g} rad/s, E_margin = {plan_pc.E_margin:.4f}, theta_back = "
+          f"{plan_pc.theta_back:g} rad)")
+    print(f"| {'plant vs model':30s} | impact v_x [m/s] | error | finish error [rad] | "
+          f"failed requirements |")
+    print(f"|{'-' * 32}|------------------|-------|--------------------|"
+          f"---------------------|")
+    for r in rows:
+        print(f"| {r['name']:30s} | {r['vx']:16.3f} | {r['err']:+5.2f} % | "
+              f"{r['finish']:+18.4f} | {', '.join(r['failed']) or 'none (exit 0)'} |")
+    worst = max(abs(r["err"]) for r in rows)
+    fin = max(abs(r["finish"]) for r in rows)
+    ok = sum(not r["failed"] for r in rows)
+    print(f"worst speed error {worst:.2f} %, worst finish error {fin:.4f} rad, "
+          f"{ok}/{len(rows)} swings meet every requirement")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--variant", choices=("light", "heavy", "both"), default="both")
+    ap.add_argument("--v-x", type=float, nargs="+", default=[27.0])
+    ap.add_argument("--compare", action="store_true",
+                    help="also the tables with the head-speed loop off (speed_loop = 0)")
+    ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
+                    help="a controller parameter the planner keeps (as golfrig swing --gain)")
+    args = ap.parse_args(argv)
+    gains = {k: float(v) for k, v in (g.split("=", 1) for g in args.gain)}
+    import build_fmus
+
+    fmus = build_fmus.build(out_dir=Path("build/fmus"))
+    variants = ("light", "heavy") if args.variant == "both" else (args.variant,)
+    loops = (1.0, 0.0) if args.compare else (1.0,)
+    t0 = time.perf_counter()
+    for variant in variants:
+        for v_x in args.v_x:
+            for loop in loops:
+                rows, pc = table(variant, v_x, fmus, loop=loop, gains=gains)
+                print_table(variant, v_x, rows, loop, pc)
+    _log(f"robustness_table: {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
