@@ -56,6 +56,14 @@ Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/model.md):
   is at least ``err_floor_share * dE_finish`` (:func:`target_acceleration`), and past
   theta_f the finish level follows the pseudo potential (:func:`target_energy_post`).
 
+* fix 11, the head-speed loop (planned mode, ``speed_loop``, default on; issue 21): before
+  impact the target and the factor on the energy error come from
+  :func:`speed_loop_target`. While theta falls the target is at most
+  omega^2 theta_top^2 / 2 (unless fix 7's ``theta_back`` is set) and the pump from rest is
+  at least ``pump_ratio`` times the critical rate 2 omega, so the top is where E reaches
+  it on any robot; in the downswing the target is the energy v_x needs at impact with the
+  measured pseudo-link length, E_pre (l1 + l2)^2 / l_w^2 + E_st, with the gain ``K_v``.
+
 Literal mode (``mode = 0``) uses the paper's printed a, b, c (``abc_given`` is implied).
 
 The controller knows the plant model (R12): ``pm`` is a PlantParams of its model.
