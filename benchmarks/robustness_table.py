@@ -10,8 +10,9 @@ swing is judged by :func:`rigs.verify.requirements.evaluate` (the verdicts ``gol
 swing`` prints; exit 0 = all PASS). Prints one table per robot and speed: impact speed,
 its error, the finish error at the end of the run, and the failed requirements.
 
-``--compare`` adds the same table with the loop off (``speed_loop = 0``: the law and
-planner as before issue 21), for the before/after of docs/model.md.
+``--compare`` adds the same table with the head-speed loop and the start push off
+(``speed_loop = start_push = 0``: the law and planner as before issue 21), for the
+before/after of docs/model.md.
 
 Usage:
     python benchmarks/robustness_table.py                      # light and heavy, 27 m/s
@@ -54,7 +55,7 @@ def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
     """``(rows, planned ControllerParams)``: one row per mismatch, the plan made once on
     the model and swung on each plant."""
     model = plant_params(variant=variant)
-    gains = dict(gains or {}, **({} if loop >= 0.5 else {"speed_loop": 0.0}))
+    gains = dict(gains or {}, **({} if loop >= 0.5 else {"speed_loop": 0.0, "start_push": 0.0}))
     base = plan(paper_scenario(v_x=v_x, variant=variant, gains=gains), _log)
     rows = []
     for name, factors in mismatches:
@@ -73,7 +74,8 @@ def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
 
 
 def print_table(variant, v_x, rows, loop, plan_pc):
-    print(f"\n{variant} robot, v_x = {v_x:g} m/s, speed_loop = {loop:g} (plan: omega = "
+    law = "fixes 11, 12 on" if loop >= 0.5 else "speed_loop = start_push = 0, as before"
+    print(f"\n{variant} robot, v_x = {v_x:g} m/s, {law} (plan: omega = "
           f"{plan_pc.omega:g} rad/s, E_margin = {plan_pc.E_margin:.4f}, theta_back = "
           f"{plan_pc.theta_back:g} rad)")
     print(f"| {'plant vs model':30s} | impact v_x [m/s] | error | finish error [rad] | "
@@ -95,7 +97,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", choices=("light", "heavy", "both"), default="both")
     ap.add_argument("--v-x", type=float, nargs="+", default=[27.0])
     ap.add_argument("--compare", action="store_true",
-                    help="also the tables with the head-speed loop off (speed_loop = 0)")
+                    help="also the tables with fixes 11 and 12 off (speed_loop = start_push = 0)")
     ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                     help="a controller parameter the planner keeps (as golfrig swing --gain)")
     args = ap.parse_args(argv)

@@ -64,6 +64,13 @@ Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/model.md):
   it on any robot; in the downswing the target is the energy v_x needs at impact with the
   measured pseudo-link length, E_pre (l1 + l2)^2 / l_w^2 + E_st, with the gain ``K_v``.
 
+* fix 12, a start the law defines (planned mode, ``start_push``; issue 21 item 7): while
+  theta falls or rests and E < start_push^2, the target acceleration of (6) is at most
+  -start_rate (start_push + dtheta): from rest the backswing starts at
+  start_rate start_push rad/s2 and hands over to the pump where dtheta = -start_push,
+  so the swing no longer hangs on the start state's push (theta = dtheta = 0 is an
+  equilibrium of (6), and static friction can swallow a small push).
+
 Literal mode (``mode = 0``) uses the paper's printed a, b, c (``abc_given`` is implied).
 
 The controller knows the plant model (R12): ``pm`` is a PlantParams of its model.
@@ -402,6 +409,9 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
                                              pm)
         err = gain * (E - E_star)
         v = target_acceleration(theta, dtheta, E_star + err, E_star, 0, pc)
+        if planned and pc.start_push > 0.0 and dtheta <= 0.0 \
+                and E < pc.start_push * pc.start_push:  # fix 12: a start the law defines
+            v = min(v, -pc.start_rate * (pc.start_push + dtheta))
         tau1 = -pc.K_H * err * (dth1 - dth2) + w2 * theta
     else:
         phase = 1

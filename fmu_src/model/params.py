@@ -237,6 +237,14 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode, speed_loop: over the last theta_w of the downswing the loop's "
        "target blends in the measured pseudo-link length l (0 = l1 + l2 throughout)",
        "golfrig, issue 21"),
+    _P("start_push", "rad/s", 0.5, 0.0, 100.0,
+       "planned mode: the backswing starts itself: while E < start_push^2 and theta falls "
+       "(or rests) the target acceleration is at most -start_rate (start_push + dtheta), "
+       "so the swing does not hang on the start state's push (0 = off)",
+       "golfrig, issue 21"),
+    _P("start_rate", "1/s", 10.0, 0.0, 1e4,
+       "planned mode: rate of the start push (start_rate start_push rad/s2 from rest)",
+       "golfrig, issue 21"),
     _P("theta_top", "rad", 2.4, 0.0, 3 * math.pi,
        "planned mode, speed_loop: top of the backswing where theta_back = 0 (the energy "
        "target while theta falls is at most omega^2 theta_top^2/2; 0 = none)",

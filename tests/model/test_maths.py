@@ -457,6 +457,8 @@ def target_v(x, pc, pm):
                 E_i = E_i * L * L / l_sq + stop_energy(th2, pm)
                 K = pc.K_v
         v = -w2 * theta - K * (E - E_i) * dtheta  # eq. (6)/(15)
+        if planned and pc.start_push > 0.0 and dtheta <= 0.0 and E < pc.start_push ** 2:
+            v = min(v, -pc.start_rate * (pc.start_push + dtheta))  # fix 12: the start
         return v, 0, abs(w2 * theta) + abs(K * (E + E_i) * dtheta)
     E_fin = 0.5 * w2 * pc.theta_f ** 2 - (pc.dE_finish if planned else 0.0)  # R1, fix 3
     tf = pc.theta_f

@@ -167,7 +167,7 @@ def _R(out, th2, pm):
 def test_backswing_cap_lowers_the_target_and_keeps_ddtheta_continuous(th1, th2, dth2, tb):
     from fmu_src.model.kinematics import dalpha
     pm = plant_params()
-    pc = controller_params(theta_back=tb, speed_loop=0.0)
+    pc = controller_params(theta_back=tb, speed_loop=0.0, start_push=0.0)
     E_i = 0.5 * (27.0 / 1.05) ** 2  # E_i* of (10) at the defaults (E_margin = 1)
     cap = 0.5 * pc.omega ** 2 * tb * tb
     k = dalpha(th2, pm)

@@ -31,7 +31,8 @@ def real(lo, hi):
        p1=real(-100.0, 100.0), p2=real(-10.0, 10.0), dt=real(1e-4, 5e-3))
 def test_allocation_keeps_ddtheta_on_target_when_the_box_allows(variant, th1, th2, dth1,
                                                                 dth2, p1, p2, dt):
-    pm, pc = plant_params(variant=variant), controller_params(alloc_hold_T=0.0, speed_loop=0.0)
+    pm = plant_params(variant=variant)
+    pc = controller_params(alloc_hold_T=0.0, speed_loop=0.0, start_push=0.0)  # fixes 11, 12 off
     prev = (p1, p2, dt)
     lo1, hi1, lo2, hi2 = slew_box(prev, pm)
     a1, a2, _ = law_coefficients(th2, pm)
@@ -105,7 +106,7 @@ def test_controller_fmu_state_carries_the_previous_command_exactly():
     vr = {v.name: r for r, v in ctrl.vars.items()}
     ctrl.setup_experiment(0.0)
     ctrl.enter_initialization_mode()
-    ctrl.set_real([vr["speed_loop"]], [0.0])  # the open-loop law (fix 11 off)
+    ctrl.set_real([vr["speed_loop"], vr["start_push"]], [0.0, 0.0])  # fixes 11, 12 off
     ctrl.exit_initialization_mode()
     x_in = [vr[n] for n in ("theta1", "theta2", "dtheta1", "dtheta2")]
     u_out = [vr["tau1"], vr["tau2"]]
@@ -135,7 +136,8 @@ def test_item1_ranks_above_the_shoulder_range_when_no_plan_meets_everything():
     # planner returns the latter and reports the range (issue 10: item 1 before item 3)
     from rigs.plan.planner import ITEM1, _rank, plan_swing
 
-    pm, pc = plant_params(variant="heavy"), controller_params(v_x=30.0, speed_loop=0.0)
+    pm = plant_params(variant="heavy")
+    pc = controller_params(v_x=30.0, speed_loop=0.0, start_push=0.0)  # fixes 11, 12 off
     p = plan_swing(pc, pm, plant_setup(), omegas=(), backswings=(), follows=((0.0, 0.0),))
     assert not p.passed and "shoulder_range" in p.failed
     assert not set(p.failed) & set(ITEM1), p.failed  # speed, finish, limits, slew, stop
@@ -166,7 +168,7 @@ def test_fig10_preference_brings_the_heavy_club_to_5_percent():
     from rigs.verify.requirements import failures
 
     pm, setup = plant_params(variant="heavy"), plant_setup()
-    pc = controller_params(v_x=27.0, speed_loop=0.0)  # the open-loop law (fix 11 off)
+    pc = controller_params(v_x=27.0, speed_loop=0.0, start_push=0.0)  # fixes 11, 12 off
     given_plan = dict(E_margin=1.5596436649504344, dE_finish=10.0, K_ef=4.0, omega=8.0,
                       K_e=0.04, theta_back=3.6, pre_posture_first=1.0,
                       post_posture_first=0.0, K_rel=0.0, D_rel=0.0)
@@ -236,7 +238,7 @@ def test_fig10_preference_leaves_a_plan_that_already_tracks():
     from rigs.plan.planner import FIG10_MAX, plan_swing
 
     pm, setup = plant_params(variant="light"), plant_setup()
-    pc = controller_params(v_x=27.0, speed_loop=0.0)  # the open-loop law (fix 11 off)
+    pc = controller_params(v_x=27.0, speed_loop=0.0, start_push=0.0)  # fixes 11, 12 off
     with_pref = plan_swing(pc, pm, setup)
     without = plan_swing(pc, pm, setup, fig10=None)
     assert with_pref.passed and with_pref.fig10 <= FIG10_MAX, with_pref.fig10

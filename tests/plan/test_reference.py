@@ -73,7 +73,7 @@ def test_sampled_reference_reports_divergence_with_partial_rows():
 @pytest.mark.parametrize("variant", ("light", "heavy"))
 def test_planner_hits_27_m_s(variant):
     pm, setup = plant_params(variant=variant), plant_setup()
-    pc = controller_params(v_x=27.0, speed_loop=0.0)  # the open-loop law (fix 11 off)
+    pc = controller_params(v_x=27.0, speed_loop=0.0, start_push=0.0)  # fixes 11, 12 off
     plan = plan_energy_margin(pc, pm, setup)
     assert plan.converged
     assert abs(plan.vx_impact / 27.0 - 1.0) < 2e-3  # the planner's own 0.2 % criterion

@@ -216,7 +216,8 @@ def test_build_writes_the_planned_package(built_fmus, tmp_path, capsys):
     sc = paper_scenario("planned")
     ctrl = _ssv(ssp, "controller")
     sc.pc = sc.pc._replace(**{k: ctrl[k] for k in ("E_margin", "dE_finish", "omega", "K_ef",
-                                                 "K_e", "theta_back", "pre_posture_first")})
+                                                 "K_e", "theta_back", "pre_posture_first",
+                                                 "post_posture_first")})
     pp, cp = fmu_parameters(sc)
     assert _ssv(ssp, "plant") == pp and ctrl == cp  # every parameter of the planned run
     assert ctrl["E_margin"] != 1.0  # planned, not the FMU's default
