@@ -51,6 +51,8 @@ from rigs.plants.mapping import FMU_MIME, PARAMETER_SET_MIME, SSC, SSD, SSV, _nu
 
 SSV_NAMES = {"plant": "resources/plant.ssv", "controller": "resources/controller.ssv"}
 ANNOTATION = "org.golfrig.run"
+#: the namespace OMSimulator declares for its ``oms:`` annotations
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 
 
 class SspError(ValueError):
@@ -109,6 +111,23 @@ def parameter_set(params: dict, variables: dict, name: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _openmodelica_system(h: float) -> list[str]:
+    """The system's ``org.openmodelica`` annotation: OMSimulator builds a system only from
+    it (without it: ``[NewSystem] internal error``, then a null-string abort). Its fixed-step
+    master ``oms-ma`` (``description`` names it; without it the same abort) makes the
+    system weakly coupled (co-simulation) and steps it at ``stepSize``. The ``oms:`` and
+    ``ssc:`` prefixes are matched literally (not by namespace), so they are fixed here."""
+    return ["    <ssd:Annotations>",
+            '      <ssc:Annotation type="org.openmodelica">',
+            f'        <oms:Annotations xmlns:oms="{OMS_NS}">',
+            "          <oms:SimulationInformation>",
+            f'            <oms:FixedStepMaster description="oms-ma" stepSize="{_num(h)}"/>',
+            "          </oms:SimulationInformation>",
+            "        </oms:Annotations>",
+            "      </ssc:Annotation>",
+            "    </ssd:Annotations>"]
+
+
 def system_structure(connections, connectors, *, t_end: float, h: float,
                      name: str = "golfrig_swing", note: str = "") -> str:
     """The ``SystemStructure.ssd`` text.
@@ -144,7 +163,7 @@ def system_structure(connections, connectors, *, t_end: float, h: float,
             out.append(f'        <ssc:LinearTransformation factor="{_num(factor)}" '
                        f'offset="{_num(offset)}"/>')
             out.append("      </ssd:Connection>")
-    out += ["    </ssd:Connections>", "  </ssd:System>",
+    out += ["    </ssd:Connections>", *_openmodelica_system(h), "  </ssd:System>",
             f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{_num(t_end)}">',
             "    <ssd:Annotations>",
             # no attribute on osp:Algorithm: libcosim takes each of its XML children,
