@@ -1,0 +1,114 @@
+"""OMSimulator 3.0 (OpenModelica's SSP host) runs ``golfrig swing --ssp``'s package, unedited,
+to golfrig's own numbers (issue 24 item 1): the finish angle theta and the impact speed to
+1e-9, for the pythonfmu FMUs (through the shim, ``GOLFRIG_PYTHON`` naming the Python) and
+for the native source-code FMUs (no Python at all).
+
+OMSimulator's fixed-step master copies outputs to inputs along the dependency graph after
+each step (the controller's new commands after its new inputs), which is golfrig's
+Gauss-Seidel order: ``golfrig swing``'s default run is the reference, no Jacobi run needed
+(rigs/plants/omsimulator.py). Skipped, with the reason, where OMSimulator is not installed
+(``$OMSIMULATOR`` or ``~/.cache/oms/install``): CI does not depend on it.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy.ssp.ssd import read_ssv
+
+from rigs.cli.main import EXIT_REQUIREMENTS, main
+from rigs.cosim.results import read_csv
+from rigs.plants.omsimulator import find_omsimulator, run_ssp, swing_rows
+from rigs.plants.ssp_export import write_ssp
+from rigs.verify.metrics import impact
+
+OMS = find_omsimulator()
+pytestmark = pytest.mark.skipif(
+    OMS is None, reason="OMSimulator is not installed: unpack "
+    "/work/shared/tools/oms-install.tgz under ~/.cache/oms or set OMSIMULATOR to it")
+
+T_END, H = 6.0, 1e-3  # the default swing [s], its macro step [s]
+TOL = 1e-9  # issue 24: theta [rad] and impact speed [m/s]
+
+
+@pytest.fixture(scope="module")
+def swing(built_fmus, tmp_path_factory):
+    """``golfrig swing --ssp``'s package, its metrics.json and its table."""
+    tmp = tmp_path_factory.mktemp("oms_swing")
+    ssp, out = tmp / "run.ssp", tmp / "out"
+    rc = main([str(a) for a in ("swing", "--t-end", T_END, "--ssp", ssp, "--out", out,
+                                "--fmu-dir", built_fmus["plant"].parent, "--quiet",
+                                "--no-plots")])
+    assert rc in (0, EXIT_REQUIREMENTS)
+    return ssp, json.loads((out / "metrics.json").read_text()), read_csv(out / "swing.csv")
+
+
+def _impact_speed(rows) -> float:
+    """golfrig's v_impact (rigs.verify.metrics.swing_metrics) of a table."""
+    k, w = impact(rows)
+    return float(rows["v_head"][k] + w * (rows["v_head"][k + 1] - rows["v_head"][k]))
+
+
+def _check(cols, meta, table):
+    rows = swing_rows(cols, H)
+    n = int(round(T_END / H))
+    assert len(rows) == n + 1
+    # OMSimulator's time is a running sum: 1e-13 s off after thousands of steps
+    assert np.max(np.abs(rows["time"] - np.arange(n + 1) * H)) < 1e-12
+    m = meta["metrics"]
+    assert abs(rows["theta"][-1] - m["theta_end"]) < TOL
+    assert abs(_impact_speed(rows) - m["v_impact"]) < TOL
+    # and the whole swing, row by row (measured: 3e-12 in theta, v_head)
+    for name in ("theta", "theta1", "theta2", "dtheta1", "dtheta2", "v_head"):
+        assert np.max(np.abs(rows[name] - table[name])) < TOL, name
+
+
+def test_omsimulator_runs_the_swing_package_to_golfrigs_numbers(swing, tmp_path):
+    ssp, meta, table = swing
+    cols = run_ssp(ssp, T_END, tmp_path, exe=OMS)
+    system = next(c for c in cols if c.endswith(".controller.E_margin"))[:-len("E_margin")]
+    # the package's parameter sets were applied: the planned E_margin, exact
+    assert cols[system + "E_margin"][0] == meta["plan"]["E_margin"] != 1.0
+    _check(cols, meta, table)
+
+
+@pytest.fixture(scope="module")
+def native_fmus(built_fmus, tmp_path_factory):
+    from native.native_fmu import build_native
+
+    return build_native(tmp_path_factory.mktemp("oms_native"), built_fmus, win64=False)
+
+
+def _parameters(ssp, comp, tmp) -> dict:
+    path = tmp / f"{comp}.ssv"
+    with zipfile.ZipFile(ssp) as z:
+        path.write_bytes(z.read(f"resources/{comp}.ssv"))
+    return {p.name: float(p.value) for p in read_ssv(str(path)).parameters}
+
+
+def test_omsimulator_runs_the_native_fmus_package_without_python(swing, native_fmus,
+                                                                   tmp_path):
+    ssp, meta, table = swing
+    native = write_ssp(tmp_path / "native.ssp", native_fmus["plant"],
+                       native_fmus["controller"], _parameters(ssp, "plant", tmp_path),
+                       _parameters(ssp, "controller", tmp_path), h=H, t_end=T_END)
+    # no Python to be found: the shim is not in these FMUs, nothing looks for one
+    cols = run_ssp(native, T_END, tmp_path / "run", exe=OMS, python="/nonexistent/python3")
+    _check(cols, meta, table)
+
+
+def test_omsimulator_reads_the_step_from_the_package(swing, tmp_path):
+    """The macro step travels in the package: the same swing at h = 2 ms runs at 2 ms."""
+    ssp, _, _ = swing
+    params = {c: _parameters(ssp, c, tmp_path) for c in ("plant", "controller")}
+    with zipfile.ZipFile(ssp) as z:
+        for c in ("plant", "controller"):
+            (tmp_path / f"{c}.fmu").write_bytes(z.read(f"resources/{c}.fmu"))
+    two = write_ssp(tmp_path / "h2.ssp", tmp_path / "plant.fmu", tmp_path / "controller.fmu",
+                    params["plant"], params["controller"], h=2e-3, t_end=0.1)
+    cols = run_ssp(two, 0.1, tmp_path / "run", exe=OMS)
+    times = np.unique(np.round(cols["time"], 9))
+    assert np.allclose(np.diff(times), 2e-3) and len(times) == 51
