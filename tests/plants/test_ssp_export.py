@@ -21,8 +21,10 @@ import math
 import zipfile
 from pathlib import Path
 
+import fmpy
 import numpy as np
 from fmpy.ssp.ssd import read_ssd, read_ssv
+from lxml import etree
 
 from fmu_src.model.params import ControllerParams
 from rigs.cli.main import EXIT_REQUIREMENTS, main
@@ -30,6 +32,7 @@ from rigs.cosim.master import cosimulate
 from rigs.cosim.results import read_csv
 from rigs.plan.scenarios import fmu_parameters, paper_scenario
 from rigs.plants.mapping import load_mapping
+from rigs.plants.ssp_export import OMS_NS
 from rigs.verify.metrics import impact
 
 HERE = Path(__file__).resolve().parents[1]
@@ -111,6 +114,38 @@ def _ssv(ssp, comp) -> dict:
     return {p.name: float(p.value) for p in read_ssv(str(path)).parameters}
 
 
+def _schema(name):
+    """One of SSP 1.0's normative schemas as shipped with fmpy (as in test_mapping.py)."""
+    xsd = Path(fmpy.__file__).parent / "ssp" / "schema" / name
+    return etree.XMLSchema(etree.parse(str(xsd)))
+
+
+def _validate(ssp):
+    """The package's ``.ssd`` and both ``.ssv`` files against the SSP 1.0 schemas; the
+    ``.ssd`` tree."""
+    with zipfile.ZipFile(ssp) as z:
+        ssd = etree.fromstring(z.read("SystemStructure.ssd"))
+        ssvs = [etree.fromstring(z.read(f"resources/{c}.ssv")) for c in ("plant", "controller")]
+    schema = _schema("SystemStructureDescription.xsd")
+    assert schema.validate(ssd), schema.error_log
+    schema = _schema("SystemStructureParameterValues.xsd")
+    for ssv in ssvs:
+        assert schema.validate(ssv), schema.error_log
+    return ssd
+
+
+def test_package_validates_against_the_ssp_1_0_schemas(built_fmus, tmp_path, capsys):
+    ssp, _ = _swing_ssp(capsys, built_fmus, tmp_path)
+    ssd = _validate(ssp)
+    # the hosts' step annotations, all at the run's step: OpenModelica's fixed-step master
+    # (what OMSimulator builds the system from), OSP's (libcosim) and golfrig's own
+    fsm = ssd.findall(f".//{{{OMS_NS}}}FixedStepMaster")
+    assert [(f.get("description"), float(f.get("stepSize"))) for f in fsm] == [("oms-ma", H)]
+    osp = ssd.findall(".//{http://opensimulationplatform.com/SSP/OSPAnnotations}"
+                      "FixedStepAlgorithm")
+    assert [float(a.get("baseStepSize")) for a in osp] == [H]
+
+
 def test_package_is_valid_and_carries_the_plan(built_fmus, tmp_path, capsys):
     ssp, meta = _swing_ssp(capsys, built_fmus, tmp_path)
     ssd = read_ssd(str(ssp))  # validates against the SSP 1.0 schema fmpy ships
@@ -143,6 +178,7 @@ def test_libcosim_runs_the_vendor_package_through_the_mapping(built_fmus, tmp_pa
     with zipfile.ZipFile(ssp) as z:
         ssd = z.read("SystemStructure.ssd").decode()
     assert 'endConnector="wrist.torque"' in ssd and 'factor="-1.0"' in ssd  # the mapping
+    _validate(ssp)  # the transformations too
     v, em, m2 = _libcosim(ssp, v_name="head.speed")
     assert m2 == 0.855  # the controller's model is the mapping's heavy club
     sc = paper_scenario("planned", t_end=T_END, variant="heavy")
