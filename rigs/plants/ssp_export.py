@@ -10,9 +10,12 @@
   mapping's ``ssc:LinearTransformation`` (``suppressUnitConversion="true"``: the factor is
   the whole conversion, as in :func:`rigs.plants.mapping.dump_mapping`) and name the vendor's
   variables. ``ssd:DefaultExperiment`` gives the run's start and stop time; the macro step
-  is an annotation (SSP 1.0 has no step field): OSP's ``com.opensimulationplatform``
-  ``osp:FixedStepAlgorithm baseStepSize`` (read by libcosim) and golfrig's own
-  ``org.golfrig.run`` (``stepSize`` and a note naming the plan).
+  is an annotation (SSP 1.0 has no step field), one per host that reads one: on the
+  system, OpenModelica's ``org.openmodelica`` ``oms:FixedStepMaster description="oms-ma"
+  stepSize`` (OMSimulator builds the system, weakly coupled, from it and aborts without
+  it); on the experiment, OSP's ``com.opensimulationplatform`` ``osp:FixedStepAlgorithm
+  baseStepSize`` (read by libcosim) and golfrig's own ``org.golfrig.run`` (``stepSize``
+  and a note naming the plan).
 * ``resources/plant.ssv`` and ``resources/controller.ssv``: the run's parameter sets, one
   per component, bound on the component (names are the FMU's variables, the form every
   SSP tool reads; libcosim reads component bindings only): every parameter of the run, the
@@ -27,16 +30,29 @@ JVM/.NET runtime), and the subset needed is the one :mod:`rigs.plants.mapping` a
 and reads; this module reuses its namespaces, MIME types and number format.
 
 Running it: an SSP tool that applies component parameter bindings and steps both FMUs at
-the annotated step. libcosim (``libcosimpy``, ``CosimExecution.from_ssp_file``) reads the
-package, its bindings and transformations, and steps with golfrig's ``coupling="jacobi"``
-timing: it reproduces golfrig's Jacobi master to round-off (measured 6e-14 m/s in the
-impact speed). fmpy's ``fmpy.ssp.simulation.simulate_ssp`` is a basic Jacobi loop whose
-connectors start at 0 and which ignores the package's bindings and transformations (pass
-the ``.ssv`` sets as ``parameter_set``, names prefixed ``plant.``/``controller.``): golfrig's
-own plant runs to within its zero start (7e-3 m/s), a vendor plant needing
-transformations does not run right. ``golfrig swing`` prints the Gauss-Seidel result (no
-input delay); a Jacobi tool differs from it by the one-step delay (0.5 m/s at h = 1 ms,
-tests/packaging/test_libcosim.py), not by anything in the package.
+the annotated step. Measured on the 6 s swing (docs/interop.md, scripts/interop_table.py):
+
+* OMSimulator 3.0 (``OMSimulator --stopTime=6 --resultFile=res.mat run.ssp``, unedited)
+  copies outputs to inputs along the dependency graph after each step, so the plant gets
+  the command of the state it is in: golfrig's Gauss-Seidel order, ``golfrig swing``'s
+  default. It reproduces that swing's finish angle and impact speed to round-off (4e-14
+  m/s), with the pythonfmu FMUs (the shim finds Python through ``GOLFRIG_PYTHON`` or
+  ``PATH``) and with the native FMUs; :mod:`rigs.plants.omsimulator` runs it. It ignores
+  ``ssc:LinearTransformation`` (OMSimulator issue 1560): a vendor plant whose mapping
+  needs factors or offsets does not run right in it.
+* libcosim (``libcosimpy``, ``CosimExecution.from_ssp_file``) reads the package, its
+  bindings and transformations, and steps with golfrig's ``coupling="jacobi"`` timing
+  (every FMU steps, then outputs are copied: one step of input delay): it reproduces
+  golfrig's Jacobi master to round-off (6e-14 m/s in the impact speed), vendor plants
+  included.
+* fmpy's ``fmpy.ssp.simulation.simulate_ssp`` is a basic Jacobi loop whose connectors
+  start at 0 and which ignores the package's bindings and transformations (pass the
+  ``.ssv`` sets as ``parameter_set``, names prefixed ``plant.``/``controller.``): golfrig's
+  own plant runs to within its zero start (7e-3 m/s), a vendor plant needing
+  transformations does not run right.
+
+A Jacobi tool differs from the Gauss-Seidel swing by the one-step delay (0.5 m/s at
+h = 1 ms, tests/packaging/test_libcosim.py), not by anything in the package.
 """
 
 from __future__ import annotations
