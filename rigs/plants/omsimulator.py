@@ -47,7 +47,12 @@ DEFAULT_INSTALL = Path.home() / ".cache" / "oms" / "install"
 
 
 class OmsError(RuntimeError):
-    """OMSimulator failed or wrote no result (the message holds its output)."""
+    """OMSimulator failed or wrote no result (the message holds its output); ``result``:
+    the columns it wrote before it failed, or ``None``."""
+
+    def __init__(self, message: str, result=None):
+        super().__init__(message)
+        self.result = result
 
 
 def find_omsimulator():
@@ -110,7 +115,8 @@ def run_ssp(ssp, t_end: float, workdir, *, exe=None, python=None, timeout=900) -
                           timeout=timeout)
     log = (proc.stdout + proc.stderr).strip()
     if proc.returncode != 0 or "error:" in log or not res.is_file():
-        raise OmsError(f"{' '.join(args)} (exit {proc.returncode}):\n{log}")
+        raise OmsError(f"{' '.join(args)} (exit {proc.returncode}):\n{log}",
+                       read_mat(res) if res.is_file() else None)
     return read_mat(res)
 
 
