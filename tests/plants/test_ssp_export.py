@@ -1,8 +1,9 @@
 """The plan travels with the FMUs: ``golfrig swing --ssp`` writes an SSP 1.0 package that
 other SSP tools open and run (rigs/plants/ssp_export.py).
 
-* the package is valid against the SSP 1.0 schema (fmpy's ``read_ssd`` validates) and its
-  parameter sets hold every parameter of the run, the planned E_margin round-trip exact;
+* the package is valid against the SSP 1.0 schemas (fmpy's XSDs: the ``.ssd`` and both
+  ``.ssv``) and its parameter sets hold every parameter of the run, the planned E_margin
+  round-trip exact;
 * libcosim (``CosimExecution.from_ssp_file``: the package's connections, component
   parameter bindings, linear transformations and step annotation) runs it to the impact
   speed of golfrig's master in ``coupling="jacobi"`` (libcosim's timing) within 1e-9 m/s,
@@ -11,7 +12,8 @@ other SSP tools open and run (rigs/plants/ssp_export.py).
   within the effect of its zero start, and the parameter sets are what moves it there.
 
 golfrig swing's own table is Gauss-Seidel (no input delay); a Jacobi tool differs from it
-by the one-step delay (test_libcosim.py), not by anything in the package.
+by the one-step delay (test_libcosim.py), not by anything in the package. OMSimulator runs
+the same package Gauss-Seidel (test_omsimulator.py); docs/interop.md has every host.
 """
 
 from __future__ import annotations
