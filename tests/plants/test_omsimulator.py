@@ -13,6 +13,7 @@ Gauss-Seidel order: ``golfrig swing``'s default run is the reference, no Jacobi 
 from __future__ import annotations
 
 import json
+import sysconfig
 import zipfile
 
 import numpy as np
@@ -66,6 +67,9 @@ def _check(cols, meta, table):
         assert np.max(np.abs(rows[name] - table[name])) < TOL, name
 
 
+@pytest.mark.skipif(not sysconfig.get_config_var("Py_ENABLE_SHARED"),
+                    reason="this Python has no shared libpython for the FMUs' shim to load "
+                    "in OMSimulator (native/README.md, platform floor)")
 def test_omsimulator_runs_the_swing_package_to_golfrigs_numbers(swing, tmp_path):
     ssp, meta, table = swing
     cols = run_ssp(ssp, T_END, tmp_path, exe=OMS)
@@ -100,15 +104,12 @@ def test_omsimulator_runs_the_native_fmus_package_without_python(swing, native_f
     _check(cols, meta, table)
 
 
-def test_omsimulator_reads_the_step_from_the_package(swing, tmp_path):
+def test_omsimulator_reads_the_step_from_the_package(swing, native_fmus, tmp_path):
     """The macro step travels in the package: the same swing at h = 2 ms runs at 2 ms."""
     ssp, _, _ = swing
-    params = {c: _parameters(ssp, c, tmp_path) for c in ("plant", "controller")}
-    with zipfile.ZipFile(ssp) as z:
-        for c in ("plant", "controller"):
-            (tmp_path / f"{c}.fmu").write_bytes(z.read(f"resources/{c}.fmu"))
-    two = write_ssp(tmp_path / "h2.ssp", tmp_path / "plant.fmu", tmp_path / "controller.fmu",
-                    params["plant"], params["controller"], h=2e-3, t_end=0.1)
+    two = write_ssp(tmp_path / "h2.ssp", native_fmus["plant"], native_fmus["controller"],
+                    _parameters(ssp, "plant", tmp_path),
+                    _parameters(ssp, "controller", tmp_path), h=2e-3, t_end=0.1)
     cols = run_ssp(two, 0.1, tmp_path / "run", exe=OMS)
     times = np.unique(np.round(cols["time"], 9))
     assert np.allclose(np.diff(times), 2e-3) and len(times) == 51
