@@ -53,6 +53,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib.util
+import logging
 import math
 import re
 import shutil
@@ -63,6 +64,10 @@ import zipfile
 from pathlib import Path
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
+
+#: The build's messages: each FMU built (INFO) or up to date (DEBUG; INFO with ``verbose``);
+#: ``golfrig`` configures its level (:mod:`rigs.cli.console`), :func:`main` prints them.
+log = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
@@ -454,11 +459,10 @@ def build_native_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
             problems = validate(fmu)
             if problems:
                 raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
-            if verbose:
-                print(f"built {fmu} (native) in {time.perf_counter() - t0:.2f} s")
-    elif verbose:
+            log.info("built %s (native) in %.2f s", fmu, time.perf_counter() - t0)
+    else:
         for p in paths.values():
-            print(f"up to date: {p}")
+            log.log(logging.INFO if verbose else logging.DEBUG, "up to date: %s", p)
     return paths
 
 
@@ -501,10 +505,9 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
             if force or is_stale(fmu, sources(name), src_hash, want_shim):
                 t0 = time.perf_counter()
                 build_one(name, out_dir, src_hash, shim=shim)
-                if verbose:
-                    print(f"built {fmu} in {time.perf_counter() - t0:.2f} s")
-            elif verbose:
-                print(f"up to date: {fmu}")
+                log.info("built %s in %.2f s", fmu, time.perf_counter() - t0)
+            else:
+                log.log(logging.INFO if verbose else logging.DEBUG, "up to date: %s", fmu)
             fmus[name] = fmu
         check_hashes(fmus)
         if native:
@@ -638,6 +641,7 @@ def main(argv=None) -> int:
     parser.add_argument("--crosscheck", type=Path, metavar="DIR",
                         help="write the cross-check reference set into DIR and exit")
     args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     if args.crosscheck is not None:
         for name, folder in write_crosscheck(args.crosscheck).items():
             print(f"{name}: wrote {folder}")

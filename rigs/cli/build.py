@@ -3,11 +3,15 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 
 from fmu_src.model.params import BY_NAME, ParameterError
+from rigs.cli.console import console_of
 from rigs.cli.options import DEFAULT_FMU_DIR
 from rigs.outputs.atomic import OutputError, writable_dir
+
+log = logging.getLogger(__name__)
 
 
 def cmd_build(args) -> int:
@@ -23,13 +27,16 @@ def cmd_build(args) -> int:
         return 2
     import build_fmus
 
-    paths = build_fmus.build(out_dir=out, force=args.force, native=args.native)
+    con = console_of(args)
+    with con.step("building the FMUs"):
+        paths = build_fmus.build(out_dir=out, force=args.force, native=args.native)
     for name, p in paths.items():
         print(f"{name}: {p}")
     if args.ssp:  # the plan travels with the FMUs (issue 12)
         from rigs.plan.scenarios import plan
         from rigs.plants.ssp_export import swing_ssp
-        plan(sc)
+        with con.step("planning"):
+            plan(sc, log=log.info)
         print(f"SSP package: {swing_ssp(args.ssp, sc, paths['plant'], paths['controller'])}")
     return 0
 

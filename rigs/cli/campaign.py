@@ -8,6 +8,8 @@ import math
 import re
 import sys
 
+from rigs.cli.console import console_of
+
 
 def cmd_campaign(args) -> int:
     from rigs.campaign.runner import (
@@ -40,7 +42,8 @@ def cmd_campaign(args) -> int:
 
     try:
         with folder_lock(out, "--out"):
-            fmus = build_fmus.build(out_dir=fmu_dir)
+            with console_of(args).step("building the FMUs"):
+                fmus = build_fmus.build(out_dir=fmu_dir)
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
                      f"{args.processes} local process(es)")
             print(f"golfrig campaign: {camp.name}: {len(camp.cases)} cases over "

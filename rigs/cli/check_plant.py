@@ -12,8 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rigs.plants.check_plant import PlantFileError, check_plant
-from rigs.plants.mapping import MappingError
+from rigs.cli.console import console_of
 
 
 def cmd_check_plant(args) -> int:
@@ -21,6 +20,8 @@ def cmd_check_plant(args) -> int:
     import sys
 
     from fmu_src.model.params import ParameterError
+    from rigs.plants.check_plant import PlantFileError, check_plant
+    from rigs.plants.mapping import MappingError
 
     try:
         reference, text = reference_from_args(args.variant, args.param)
@@ -30,13 +31,15 @@ def cmd_check_plant(args) -> int:
             writable_file(args.write_mapping, "--write-mapping")  # before any work
             from rigs.plants.mapping import write_mapping
             from rigs.plants.mapping_draft import draft_mapping
-            draft, notes = draft_mapping(args.fmu, mapping=args.mapping, h=args.step,
-                                         reference=reference)
+            with console_of(args).step("drafting the mapping"):
+                draft, notes = draft_mapping(args.fmu, mapping=args.mapping, h=args.step,
+                                             reference=reference)
             write_mapping(draft, args.write_mapping, source=Path(args.fmu).name,
                           name="golfrig-draft-mapping")
             mapping = args.write_mapping
-        rep = check_plant(args.fmu, mapping=mapping, probe=args.probe or bool(
-            args.write_mapping), h=args.step, reference=reference, reference_text=text)
+        with console_of(args).step("checking the plant"):
+            rep = check_plant(args.fmu, mapping=mapping, probe=args.probe or bool(
+                args.write_mapping), h=args.step, reference=reference, reference_text=text)
     except (PlantFileError, MappingError, ValueError, ParameterError) as e:
         print(f"golfrig check-plant: {e}", file=sys.stderr)
         return 2
@@ -104,5 +107,6 @@ def register_cli(subparsers) -> None:
                    "checker can infer (names, units, signs and offsets from the probe, start "
                    "push, optional outputs) to this .ssd file; exit 0 if it passes the check")
     p.add_argument("--strict", action="store_true", help="exit 1 on warnings too")
-    p.add_argument("--quiet", action="store_true", help="hide info findings")
+    p.add_argument("--quiet", action="store_true", help="hide info findings; only warnings "
+                   "and errors on stderr")
     p.set_defaults(func=cmd_check_plant)

@@ -7,14 +7,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
 from fmu_src.model.params import PLANT_TABLE, TRACKING_TABLE, ParameterError, tracking_params
-from fmu_src.model.tracking import PlanError
+from rigs.cli.console import console_of
 from rigs.hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
-from rigs.plan.plan import plan_json
-from rigs.robots.mismatch import NO_MISMATCH, mismatch, robot_overrides
+
+log = logging.getLogger(__name__)
 
 
 def _scenario_args(p) -> None:
@@ -67,7 +68,8 @@ def cmd_plan(args) -> int:
     except (ParameterError, ValueError, TypeError, OutputError) as e:
         print(f"golfrig plan: {e}", file=sys.stderr)
         return 2
-    plan, data = make_plan(sc)
+    with console_of(args).step("planning"):
+        plan, data = make_plan(sc, log=log.info)
     path = write_plan(args.out, plan)
     m = swing_metrics(data, sc.pc.theta_f, sc.model.tau1_max, sc.model.tau2_max)
     print(f"golfrig plan: {len(plan.t)} samples, impact at {m.t_impact:.4f} s with v_x = "
@@ -76,6 +78,8 @@ def cmd_plan(args) -> int:
 
 
 def _mismatch_from_args(args) -> dict:
+    from rigs.robots.mismatch import NO_MISMATCH, mismatch
+
     if args.no_mismatch:
         base = dict(NO_MISMATCH)
     else:
@@ -98,6 +102,7 @@ def _mismatch_from_args(args) -> dict:
 
 
 def cmd_experiment(args) -> int:
+    from fmu_src.model.tracking import PlanError
     from rigs.experiment.run import format_metrics, run_experiment
     from rigs.outputs.atomic import (
         OutputBusy,
@@ -106,6 +111,8 @@ def cmd_experiment(args) -> int:
         folder_lock,
         writable_dir,
     )
+    from rigs.plan.plan import plan_json
+    from rigs.robots.mismatch import robot_overrides
 
     try:
         sc = _scenario(args)
@@ -139,7 +146,8 @@ def cmd_experiment(args) -> int:
 
     try:
         with folder_lock(out, "--out"):
-            fmus = build_fmus.build(out_dir=fmu_dir)
+            with console_of(args).step("building the FMUs"):
+                fmus = build_fmus.build(out_dir=fmu_dir)
             emulator = None
             try:
                 plant, stub = (None if args.plant == "golfrig" else args.plant), None
@@ -148,9 +156,11 @@ def cmd_experiment(args) -> int:
                     if emulator is None:
                         return 1
                     plant = fmus["hil_stub"]
-                rep = run_experiment(sc, fmus, out, mm=mm, gains=gains, plan_path=args.plan,
-                                     plant=plant, mapping=mapping, plots=not args.no_plots,
-                                     plant_params=stub, realtime=args.plant == "hil")
+                with console_of(args).step("planning and running the experiment"):
+                    rep = run_experiment(sc, fmus, out, mm=mm, gains=gains,
+                                         plan_path=args.plan, plant=plant, mapping=mapping,
+                                         plots=not args.no_plots, plant_params=stub,
+                                         realtime=args.plant == "hil", log=log.info)
                 if args.plant == "hil":
                     rep.robot = robot_overrides(sc.model, mm)
             except PlanError as e:
@@ -184,6 +194,7 @@ def _start_robot_emulator(args, sc, mm):
     """``golfrig hw-emulator`` for this run, emulating the mismatched robot (the club mass
     and inertia and the dry friction; the emulator has no motor lag or encoder model)."""
     from rigs.hil.loopback import start_emulator
+    from rigs.robots.mismatch import robot_overrides
 
     robot = robot_overrides(sc.model, mm)
     params = [(k, v) for k, v in {**sc.model._asdict(), **robot}.items()

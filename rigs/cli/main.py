@@ -10,7 +10,12 @@
     golfrig experiment   the paper's IV-B: the plan as feedforward + PD on another robot
     golfrig campaign     many cases from a TOML file: verdicts, results CSV, JUnit, report
 
-Every subcommand has ``--help``. Exit status: 0 success (``swing``: every requirement of
+``golfrig --version`` prints the installed version. Every subcommand has ``--help``, and
+``--quiet`` (warnings and errors only on stderr; ``swing``: no progress line either,
+``check-plant``: no info findings) and ``--verbose`` (debug detail too): :func:`main`
+configures :mod:`logging` once per run and makes the run's :class:`rigs.cli.console.Console`
+(stderr's log records and, on a terminal, the progress of a long step); tables and verdicts
+are printed on stdout. Exit status: 0 success (``swing``: every requirement of
 :mod:`rigs.verify.requirements` met); 1 the run failed (an FMU error, or a robot the law cannot
 run on); 2 bad usage or input (a message names the option, the value and its allowed
 range), including an output path that cannot be written (checked before any work) and an
@@ -25,6 +30,11 @@ modules in the tuple of :func:`build_parser`), :mod:`rigs.cli.hw_emulator`,
 :mod:`rigs.cli.hw_faults`, :mod:`rigs.cli.experiment` (``plan`` and ``experiment``) and
 :mod:`rigs.cli.campaign`; shared option parsing in :mod:`rigs.cli.options`.
 :func:`build_parser` asks each module in that order; :func:`main` runs the chosen command.
+Registering is cheap: a command module imports at its top only what its options need
+(parameter tables, defaults), and the machinery of its command (fmpy, python-control,
+scipy, matplotlib, dask) inside the command function, so ``golfrig --help`` and ``golfrig
+swing --help`` answer at once (tests/cli/test_startup.py,
+benchmarks/cli_startup.py).
 """
 
 from __future__ import annotations
@@ -33,8 +43,33 @@ import argparse
 import sys
 
 from fmu_src.model.params import ParameterError
+from rigs.cli import console
 from rigs.cli.swing import EXIT_REQUIREMENTS  # noqa: F401 - the exit status tests compare
 from rigs.cosim.interrupts import Terminated, signal_name
+
+
+def version() -> str:
+    """The installed distribution's version, else (running from a source tree that is not
+    installed) the package's own ``fmu_src.__version__``."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("golfrig")
+    except metadata.PackageNotFoundError:
+        from fmu_src import __version__
+        return __version__
+
+
+class _Version(argparse.Action):
+    """``--version``: the version is looked up only when asked for (importlib.metadata)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="print golfrig's version and exit"):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"golfrig {version()}")
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
         "checks and a hardware-in-the-loop link. Main job: 'golfrig swing'.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Run 'golfrig <command> --help' for a command's options.")
+    ap.add_argument("--version", action=_Version)
     sub = ap.add_subparsers(dest="command", required=True)
 
     for mod in ("cli.swing", "cli.build", "cli.stability", "cli.check_plant",
@@ -55,14 +91,18 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         if hasattr(m, "register_cli"):
             m.register_cli(sub)
+    for parser in sub.choices.values():  # every command: --quiet, --verbose
+        console.add_options(parser)
     return ap
 
 
 def main(argv=None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
+    args.console = console.Console(status=not args.quiet)  # --quiet: no progress line
     try:
-        return int(args.func(args) or 0)
+        with console.configured_logging(console.level_of(args), args.console):
+            return int(args.func(args) or 0)
     except ParameterError as e:
         print(f"golfrig {args.command}: {e}", file=sys.stderr)
         return 2

@@ -26,6 +26,7 @@ from fmu_src.model.params import (
     ParameterError,
     PlantParams,
 )
+from rigs.cli.console import console_of
 from rigs.verify.linear import H_RANGE
 
 #: The macro step of ``golfrig stability --h``: from the rig's smallest step to the top of
@@ -194,8 +195,10 @@ def run_cli(args) -> int:
     print()
     print(post_impact_verdict(pc, pm, args.h))
     if not args.no_plot:
-        m = stability_map(pc, pm, gx, rx, gy, ry, metric=args.metric, h=args.h)
-        path = plot_stability_map(m, Path(args.out) / f"stability_{gx}_{gy}_{args.metric}.png")
+        with console_of(args).step("stability map"):
+            m = stability_map(pc, pm, gx, rx, gy, ry, metric=args.metric, h=args.h)
+            path = plot_stability_map(m, Path(args.out) /
+                                      f"stability_{gx}_{gy}_{args.metric}.png")
         print(f"stability map written to {path}")
     return status
 

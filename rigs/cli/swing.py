@@ -12,11 +12,13 @@ metrics.json). Exit status: 0 every requirement met; 1 the run failed; 2 bad usa
 from __future__ import annotations
 
 import json
+import logging
 import math
 import sys
 from pathlib import Path
 
 from fmu_src.model.params import BY_NAME, ParameterError
+from rigs.cli.console import console_of
 from rigs.cli.options import (
     DEFAULT_FMU_DIR,
     gain_help,
@@ -24,13 +26,13 @@ from rigs.cli.options import (
     parse_gain,
     plant_param_parser,
 )
+from rigs.cosim.algorithm import COUPLINGS
 from rigs.cosim.interrupts import StopRequest, exit_code, signal_name
-from rigs.cosim.master import COUPLINGS, MasterError
 from rigs.hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
 from rigs.hil.loopback import link_limits, start_emulator
 from rigs.outputs.atomic import OutputBusy, atomic_write_text, folder_lock, writable_dir
-from rigs.plan.plan import plan_json
-from rigs.verify.requirements import failures, format_verdicts
+
+log = logging.getLogger(__name__)
 
 #: Exit status of a swing that ran to its end but failed one or more requirements.
 EXIT_REQUIREMENTS = 3
@@ -126,9 +128,12 @@ def cmd_swing(args) -> int:
 
 def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     import build_fmus
-    from rigs.plan.scenarios import progress_printer, run_swing
+    from rigs.cosim.master import MasterError
+    from rigs.plan.scenarios import run_swing
 
-    fmus = build_fmus.build(out_dir=fmu_dir, force=args.rebuild)
+    con = console_of(args)
+    with con.step("building the FMUs"):
+        fmus = build_fmus.build(out_dir=fmu_dir, force=args.rebuild)
     realtime = False
     plant = fmus["plant"]
     stub_params = None
@@ -183,8 +188,9 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         print("golfrig swing: the controller's model differs from the plant in "
               + ", ".join(f"{k} = {v:g} (plant {getattr(sc.pm, k):g})"
                           for k, v in diff.items()))
-    if not _plan(args, sc):
-        return 1
+    with con.step("planning"):
+        if not _plan(args, sc):
+            return 1
     if args.ssp:
         from rigs.plants.ssp_export import SspError, swing_ssp
         try:
@@ -202,11 +208,13 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             if emulator is None:
                 return 1
         try:
-            rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
-                            mapping=mapping, realtime=realtime,
-                            plant_params_override=stub_params,
-                            progress=None if args.quiet else progress_printer(),
-                            should_stop=stop, coupling=args.coupling)
+            with con.step("co-simulation", then="measuring" + (
+                    "" if args.no_plots else ", drawing the figures")) as step:
+                rep = run_swing(sc, plant, fmus["controller"], out, plots=not args.no_plots,
+                                mapping=mapping, realtime=realtime,
+                                plant_params_override=stub_params,
+                                progress=step.callback(), log=log.info,
+                                should_stop=stop, coupling=args.coupling)
         except MasterError as e:
             print(f"golfrig swing: {e}", file=sys.stderr)
             if args.plant not in ("golfrig", "hil") and not args.mapping:
@@ -237,7 +245,7 @@ def _plan(args, sc) -> bool:
     from rigs.plan.scenarios import plan
 
     try:
-        plan(sc)
+        plan(sc, log=log.info)
     except (ModelError, ArithmeticError) as e:
         given = [f"--param {n}={v:g}" for n, v in args.param or []]
         given += [f"--model-param {n}={v:g}" for n, v in args.model_param or []]
@@ -248,6 +256,8 @@ def _plan(args, sc) -> bool:
 
 
 def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
+    from rigs.plan.plan import plan_json
+
     own_plant = args.plant == "golfrig" or (args.plant == "hil" and not args.hil_endpoint)
     atomic_write_text(out / "metrics.json", json.dumps(dict(
         mode=sc.mode, plan=plan_json(sc.plan),
@@ -259,6 +269,8 @@ def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
 
 def _report(args, sc, out: Path, rep, stop) -> int:
     """Print the swing's table and verdicts, write metrics.json; return the exit status."""
+    from rigs.verify.requirements import failures, format_verdicts
+
     res = rep.result
     if stop():
         name = signal_name(stop.signum)
@@ -344,7 +356,6 @@ def link_health(extra) -> str:
     return "HIL link health:\n" + "\n".join(f"  {a:<{w}}  {b} {c}" for a, b, c in rows)
 
 
-
 def register_cli(sub) -> None:
     """Add ``swing`` to a ``golfrig`` argparse ``subparsers``."""
     s = sub.add_parser(
@@ -393,7 +404,8 @@ def register_cli(sub) -> None:
     _plant_options(s)
     s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.add_argument("--quiet", action="store_true", help="no progress line; only warnings "
+                   "and errors on stderr")
     s.set_defaults(func=cmd_swing)
 
 

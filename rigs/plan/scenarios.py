@@ -17,7 +17,6 @@ unless a deliberate mismatch is asked for (``paper_scenario(model=...)``, ``golf
 from __future__ import annotations
 
 import contextlib
-import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -164,25 +163,6 @@ def fmu_parameters(sc: Scenario) -> tuple[dict, dict]:
     ctrl = dict(sc.pc._asdict())
     ctrl.update({MODEL_PREFIX + k: v for k, v in sc.model._asdict().items()})
     return plant, ctrl
-
-
-def progress_printer(stream=sys.stderr, every=0.1):
-    """A ``progress(k, n)`` callback printing every ``every`` of the run."""
-    state = {"next": 0.0, "t0": time.perf_counter()}
-    tty = hasattr(stream, "isatty") and stream.isatty()
-
-    def progress(k, n):
-        f = k / n if n else 1.0
-        if f + 1e-12 >= state["next"]:
-            el = time.perf_counter() - state["t0"]
-            line = f"  co-simulation {100 * f:5.1f} %  ({el:.1f} s)"
-            # a terminal gets one updating line, a log file one line per report
-            stream.write(f"\r{line}" if tty else f"{line}\n")
-            state["next"] += every
-            if tty and k >= n:
-                stream.write("\n")
-            stream.flush()
-    return progress
 
 
 @dataclass

@@ -69,7 +69,7 @@ def test_swing_usage_errors_name_the_option_and_value(capsys, dirs, tmp_path, ar
     assert rc == 2, err
     for n in names:
         assert n in err, (n, err)
-    assert "Traceback" not in err and "planner" not in out
+    assert "Traceback" not in err and "planner" not in out + err
     assert not (tmp_path / "fmus").exists() or not any((tmp_path / "fmus").iterdir())
 
 
@@ -133,7 +133,7 @@ def test_swing_unwritable_output_is_refused_before_any_work(capsys, tmp_path, ca
                                 argv["--fmu-dir"], "--quiet", "--no-plots")
     # exit 2 with the option and the path, before building, planning or co-simulating
     assert rc == 2 and option in err and str(bad) in err and "Traceback" not in err, err
-    assert "planner" not in stdout and not list(tmp_path.rglob("*.fmu"))
+    assert "planner" not in stdout + err and not list(tmp_path.rglob("*.fmu"))
 
 
 def test_build_stability_and_emulator_check_their_outputs_first(capsys, tmp_path):
@@ -203,13 +203,14 @@ def _alive(pid: int) -> bool:
 
 
 def _start_swing(built_fmus, tmp_path, *extra, t_end="30"):
-    """A long literal swing in a child with its own TMPDIR; returns (proc, out, tmpdir)."""
+    """A long literal swing in a child with its own TMPDIR; returns (proc, out, tmpdir).
+    ``--verbose``: piped, the co-simulation's progress is logged (every 10 %) only then."""
     tmpdir, out = tmp_path / "tmp", tmp_path / "out"
     tmpdir.mkdir()
     env = dict(os.environ, TMPDIR=str(tmpdir))
     cmd = [sys.executable, "-m", "rigs.cli.main", "swing", "--mode", "literal", "--t-end", t_end,
            "--fmu-dir", str(built_fmus["plant"].parent), "--out", str(out), "--no-plots",
-           *extra]
+           "--verbose", *extra]
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     return proc, out, tmpdir
@@ -280,7 +281,8 @@ def test_sigterm_while_planning_exits_143(built_fmus, tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 143 and "terminated (SIGTERM)" in stderr, stderr[-3000:]
-    assert "planner:" not in stdout and "Traceback" not in stderr  # stopped while planning
+    # stopped while planning: no plan logged (stderr, as progress and chatter are)
+    assert "planner:" not in stdout + stderr and "Traceback" not in stderr
     assert not (out / "swing.csv").exists()
     assert not [p.name for p in tmpdir.iterdir() if p.name.startswith("golfrig_")]
 
