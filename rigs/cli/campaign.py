@@ -3,8 +3,10 @@ results CSV, JUnit, report."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import re
 import sys
 
@@ -41,7 +43,9 @@ def cmd_campaign(args) -> int:
     import build_fmus
 
     try:
-        with folder_lock(out, "--out"):
+        with folder_lock(out, "--out"), contextlib.ExitStack() as stack:
+            # --quiet: no progress bar either (the runner draws its own, one line per case)
+            bar = stack.enter_context(open(os.devnull, "w")) if args.quiet else None
             with console_of(args).step("building the FMUs"):
                 fmus = build_fmus.build(out_dir=fmu_dir)
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
@@ -50,7 +54,7 @@ def cmd_campaign(args) -> int:
                   f"{', '.join(camp.axes) or 'no axes'}; {where}; results in {out}",
                   flush=True)
             s = run_campaign(camp, out, args.processes, fmus=fmus, scheduler=args.scheduler,
-                             figures=not args.no_figures)
+                             figures=not args.no_figures, stream=bar)
     except KeyboardInterrupt:
         print(f"golfrig campaign: interrupted (SIGINT); the finished cases are kept in "
               f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)

@@ -50,8 +50,8 @@ def add_options(parser: argparse.ArgumentParser) -> None:
                             help="only warnings and errors on stderr (no progress line)")
     with contextlib.suppress(argparse.ArgumentError):
         parser.add_argument("--verbose", action="store_true",
-                            help="debug detail on stderr too: each step's duration, the "
-                            "co-simulation's progress every 10 %%")
+                            help="debug detail on stderr too (each long step's duration; "
+                            "swing: the co-simulation's progress every 10 %%)")
 
 
 def level_of(args) -> int:

@@ -119,3 +119,16 @@ def test_swing_progress_and_chatter_on_stderr(built_fmus, capsys, tmp_path):
     assert re.search(r"DEBUG rigs\.cli\.console: planning: \d+\.\d\d s", err)
     rc, out, err = run_main(capsys, "swing", *common, "--out", tmp_path / "c", "--quiet")
     assert "planner:" not in err and "co-simulation wall time" in out  # warnings only
+
+
+def test_campaign_quiet_draws_no_bar(built_fmus, capsys, tmp_path):
+    src = tmp_path / "c.toml"
+    src.write_text('format_version = 1\nname = "one"\n\n[base]\nmode = "planned"\n'
+                   't_end = 1.5\n\n[axes]\nv_x = [25.0]\n')
+    common = ["campaign", src, "--fmu-dir", built_fmus["plant"].parent, "--no-figures"]
+    rc, out, err = run_main(capsys, *common, "--out", tmp_path / "a", "--quiet")
+    # the summary on stdout as always; the runner's bar (one line per case when piped) not
+    assert rc in (0, 3) and "golfrig campaign: " in out and "cases pass" in out, err
+    assert "cases done" not in err
+    rc, out, err = run_main(capsys, *common, "--out", tmp_path / "b")
+    assert "[1/1] cases done" in err  # without --quiet it is there
