@@ -3,10 +3,14 @@ results CSV, JUnit, report."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import re
 import sys
+
+from rigs.cli.console import console_of
 
 
 def cmd_campaign(args) -> int:
@@ -39,15 +43,18 @@ def cmd_campaign(args) -> int:
     import build_fmus
 
     try:
-        with folder_lock(out, "--out"):
-            fmus = build_fmus.build(out_dir=fmu_dir)
+        with folder_lock(out, "--out"), contextlib.ExitStack() as stack:
+            # --quiet: no progress bar either (the runner draws its own, one line per case)
+            bar = stack.enter_context(open(os.devnull, "w")) if args.quiet else None
+            with console_of(args).step("building the FMUs"):
+                fmus = build_fmus.build(out_dir=fmu_dir)
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
                      f"{args.processes} local process(es)")
             print(f"golfrig campaign: {camp.name}: {len(camp.cases)} cases over "
                   f"{', '.join(camp.axes) or 'no axes'}; {where}; results in {out}",
                   flush=True)
             s = run_campaign(camp, out, args.processes, fmus=fmus, scheduler=args.scheduler,
-                             figures=not args.no_figures)
+                             figures=not args.no_figures, stream=bar)
     except KeyboardInterrupt:
         print(f"golfrig campaign: interrupted (SIGINT); the finished cases are kept in "
               f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)
