@@ -157,9 +157,11 @@ def test_a_60_ms_delay_trips_the_limit_and_disarms_the_robot(fmu_slave, stub_fmu
     assert failed is not None and rule_trip(lats) == failed
     # two 60 ms legs: for 120 ms no sample reflects a command, so the latency is the time
     # since the first command left, and each step waits one recv_timeout (3 ms) for the
-    # robot: only step 1 can be under the 5 ms limit (later, rtt >= 120 ms)
-    assert all(v > DEFAULT_MAX_RTT for v in lats[1:])
-    assert failed <= DEFAULT_MAX_LATE_STEPS + 1
+    # robot: only the first max_rtt / recv_timeout steps can be under the limit (later,
+    # rtt >= 120 ms)
+    n_under = math.ceil(DEFAULT_MAX_RTT / LinkConfig().recv_timeout)
+    assert all(v > DEFAULT_MAX_RTT for v in lats[n_under + 1:])
+    assert failed <= DEFAULT_MAX_LATE_STEPS + 1 + n_under
     assert f"exceeded the limit max_rtt = {DEFAULT_MAX_RTT * 1e3:g} ms" in msg
     assert "loop latency = " in msg and "the robot was disarmed" in msg
     assert "tripped earlier" in msg
@@ -167,9 +169,10 @@ def test_a_60_ms_delay_trips_the_limit_and_disarms_the_robot(fmu_slave, stub_fmu
     assert_disarmed_by_the_trip(h.summaries["emulator"], read_log(log), t_terminate)
 
 
-def test_jitter_of_20_ms_trips_the_limit(fmu_slave, stub_fmu, tmp_path):
+def test_jitter_of_twice_the_limit_trips_it(fmu_slave, stub_fmu, tmp_path):
     log = tmp_path / "emu.csv"
-    with hil(fmu_slave, stub_fmu, "--watchdog", "1.0", proxy=("--jitter", 0.02, "--seed", 4),
+    jitter = 2.0 * DEFAULT_MAX_RTT
+    with hil(fmu_slave, stub_fmu, "--watchdog", "1.0", proxy=("--jitter", jitter, "--seed", 4),
              emu_log=log) as h:
         outs, failed = [], None
         for k in range(3000):
@@ -181,8 +184,8 @@ def test_jitter_of_20_ms_trips_the_limit(fmu_slave, stub_fmu, tmp_path):
         tripped = h.outputs()
         time.sleep(0.2)
         t_terminate = time.monotonic_ns()
-    # U(0, 20 ms) on each leg: the loop latency is ~10 ms on average, twice the limit, so
-    # 21 consecutive steps over it come within the first seconds of the run
+    # U(0, 2 max_rtt) on each leg: the loop latency is 2 max_rtt on average, twice the
+    # limit, so 21 consecutive steps over it come within the first seconds of the run
     assert failed is not None, "no trip in 3000 steps"
     # the trip comes exactly where the rule says, from the latencies the stub reported
     assert rule_trip([o["latency"] for o in outs] + [tripped["latency"]]) == failed
@@ -289,8 +292,10 @@ def test_master_run_through_a_delay_fails_its_verdict(built_fmus):
     assert res.failed == "plant" and "exceeded the limit max_rtt" in res.error
     assert "status 3" in res.error  # fmi2Error (0 OK, 1 Warning, 2 Discard, 3 Error)
     # rows up to the trip: the arm state plus the max_late_steps steps over the limit, and
-    # step 1 if it was under it (it waits one recv_timeout, 3 ms, for the robot's tick)
-    assert DEFAULT_MAX_LATE_STEPS + 1 <= len(res.data) <= DEFAULT_MAX_LATE_STEPS + 2
+    # the first steps while they were under it (each waits one recv_timeout, 3 ms, for the
+    # robot's tick, so the latency grows by about 3 ms a step until it passes max_rtt)
+    n_under = math.ceil(DEFAULT_MAX_RTT / LinkConfig().recv_timeout)
+    assert DEFAULT_MAX_LATE_STEPS + 1 <= len(res.data) <= DEFAULT_MAX_LATE_STEPS + 2 + n_under
     assert len(res.data) == len(res.plant_extra)
     ok, lines = link_verdict(res.plant_extra, error=res.error)
     assert not ok and "tripped the latency limit" in " ".join(lines)
