@@ -1,0 +1,66 @@
+"""The uncertainty set (rigs.robots.uncertainty) and the speed sensitivities of a swing
+(rigs.plan.sensitivity, issue 21 item 5)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from fmu_src.model.params import ParameterError, plant_params
+from rigs.plan.scenarios import paper_scenario, plan
+from rigs.plan.sensitivity import NOT_IN_REFERENCE, impact_vx, speed_sensitivity
+from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, Uncertain, parse_uncertainty, robot_at
+
+
+def test_parse_uncertainty_reads_factor_and_absolute_ranges():
+    us = parse_uncertainty(["m2=0.7:1.3", "motor_lag=0:0.004:abs"])
+    assert us == (Uncertain("m2", 0.7, 1.3), Uncertain("motor_lag", 0.0, 0.004, True))
+    pm = plant_params()
+    assert us[0].bounds(pm) == pytest.approx((0.7 * pm.m2, 1.3 * pm.m2), rel=1e-15)
+    assert us[1].bounds(pm) == (0.0, 0.004)
+
+
+@pytest.mark.parametrize("item, words", [
+    ("m2", ["'m2'", "NAME=LO:HI"]),
+    ("m2=a:b", ["LO and HI must be numbers"]),
+    ("m2=1.2:0.8", ["lo = 1.2 > hi = 0.8"]),
+    ("m2=0:1.2", ["factor lo = 0.0 must be > 0"]),
+    ("mass=0.8:1.2", ["'mass' is not a plant parameter"]),
+    ("m2=0.8:1.2:rel", ["NAME=LO:HI:abs"]),
+])
+def test_a_bad_uncertainty_names_the_item_and_the_form(item, words):
+    with pytest.raises(ValueError) as err:
+        parse_uncertainty([item])
+    assert all(w in str(err.value) for w in words), str(err.value)
+
+
+def test_a_range_beyond_the_parameters_own_is_refused():
+    # the robot's value must be a valid plant parameter: lc2 x1000 is 310 m, above 5 m
+    with pytest.raises(ParameterError, match="lc2"):
+        Uncertain("lc2", 0.5, 1000.0).bounds(plant_params())
+    with pytest.raises(TypeError, match="unknown plant parameter"):
+        robot_at(plant_params(), {"mass": 1.0})
+
+
+@pytest.fixture(scope="module")
+def light():
+    return plan(paper_scenario(), log=lambda *_: None)
+
+
+def test_sensitivities_predict_a_small_change_to_first_order(light):
+    # dv_x/dp from +-1 % central differences predicts a 3 % change of the robot's
+    # parameter to within 30 % of the change itself (the response is smooth, not linear)
+    sc = light
+    rows = speed_sensitivity(sc.pc, sc.model, sc.pm, sc.setup, h=sc.h)
+    assert [r.name for r in rows] == [u.name for u in DEFAULT_UNCERTAINTY
+                                      if u.name not in NOT_IN_REFERENCE]
+    v0 = impact_vx(sc.pc, sc.model, sc.pm, sc.setup, sc.h)
+    for r in rows:
+        p = getattr(sc.pm, r.name)
+        dv = impact_vx(sc.pc, sc.model, robot_at(sc.pm, {r.name: 1.03 * p}), sc.setup,
+                       sc.h) - v0
+        pred = r.dvx_dp * 0.03 * p
+        assert abs(pred - dv) <= 0.3 * abs(dv) + 2e-3, (r.name, pred, dv)
+        assert r.elasticity == pytest.approx(r.dvx_dp * p / v0, rel=1e-12)
+        assert r.low < r.value < r.high and math.isfinite(r.vx_low) and math.isfinite(r.vx_high)
