@@ -588,12 +588,13 @@ def _requirements(path, text, doc) -> dict:
         if k not in fields:
             raise _err(path, text, "requirements", k,
                        f"unknown requirement setting; allowed: {sorted(fields)}")
-        ok = isinstance(v, bool) if k == "check_slew" else (
+        ok = isinstance(v, bool) if k in ("check_slew", "smooth_follow") else (
             not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
             and v >= 0)
         if not ok:
             raise _err(path, text, "requirements", k, f"{v!r}: allowed "
-                       + ("true or false" if k == "check_slew" else "a number >= 0"))
+                       + ("true or false" if k in ("check_slew", "smooth_follow")
+                          else "a number >= 0"))
     return req
 
 

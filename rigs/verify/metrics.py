@@ -94,16 +94,19 @@ def energy_tracking(data: np.ndarray, window: float = 0.5) -> float:
     return float(np.mean(np.abs(E - Es) / np.abs(Es)))
 
 
-def torque_smoothness(data: np.ndarray, tau_max: float, column: str = "tau1") -> dict:
-    """Downswing smoothness of an applied torque (issue 10): from the top of the backswing
-    to impact, ``reversals`` (sign changes), ``full_reversals`` (swings from within 1 % of
-    one limit to within 1 % of the other), ``total_variation`` [N.m] and ``peak_slew``
-    [N.m/s] (largest change between two samples over their time step)."""
+def torque_smoothness(data: np.ndarray, tau_max: float, column: str = "tau1",
+                      k_end: int | None = None) -> dict:
+    """Smoothness of an applied torque (issue 10): from the top of the backswing to impact
+    (or to row ``k_end``, e.g. the settle time's: issue 21 item 6 judges the follow-through
+    too), ``reversals`` (sign changes), ``full_reversals`` (swings from within 1 % of one
+    limit to within 1 % of the other), ``total_variation`` [N.m] and ``peak_slew`` [N.m/s]
+    (largest change between two samples over their time step)."""
     hit = impact(data)
     k_imp = len(data) - 1 if hit is None else hit[0] + 1
     k_top = int(np.argmin(data["theta"][:k_imp + 1])) if k_imp > 0 else 0
-    tau = data[column][k_top:k_imp + 1]
-    t = data["time"][k_top:k_imp + 1]
+    k_last = k_imp if k_end is None else max(min(int(k_end), len(data) - 1), k_top)
+    tau = data[column][k_top:k_last + 1]
+    t = data["time"][k_top:k_last + 1]
     nz = np.sign(tau)
     nz = nz[nz != 0]
     full, last = 0, 0

@@ -9,15 +9,25 @@ name                    passes when
 ======================  ================================================================
 ``speed``               |v_x at impact / v_x requested - 1| <= ``speed_rel`` (0.5 %)
 ``finish``              settled (|theta - theta_f| < ``settle_theta``, both joint speeds
-                        < ``settle_speed``) from a time <= ``settle_by`` and until the end
+                        < ``settle_speed``) from a time <= ``settle_by - settle_margin``
+                        (4 s - 0.5 s) and until the end
 ``torque_limits``       every applied |tau1| <= tau1_max, |tau2| <= tau2_max (pm's)
 ``slew``                every step's change of each applied torque <= tau*_rate_max * h
 ``shoulder_range``      theta1_min <= theta1 <= theta1_max every sample (pm's range)
-``stop_peak``           the largest |joint-stop torque| <= ``stop_peak_max`` (300 N.m)
+``stop_peak``           the largest |joint-stop torque| <= ``stop_peak_factor`` times the
+                        wrist's tau2_max (5 x 10 N.m), or ``stop_peak_max`` if given
 ``<funnel name>``       one per :class:`Funnel` of ``SwingSpec.funnels`` (none by default):
                         a signal stays inside the tolerance tube ("funnel") around a
                         reference trajectory, with a time and a value tolerance
 ======================  ================================================================
+
+Issue 21 item 6, requirements a robotics engineer would sign: the stop torque is borne by
+the wrist's drive train, so its limit scales with that drive (a gearbox's momentary peak
+rating is typically 2-5 times its rated torque: 5 x tau2_max); the finish must be settled
+half a second before its deadline, not at it by luck; tau1's smoothness is judged from the
+top of the backswing through the follow-through to the settled finish (one full reversal
+to accelerate and one to brake; 1200 N.m of variation: 800 for the downswing and 400 for
+the braking), not only to impact.
 
 ``margin`` is positive when the requirement holds (limit minus value, or value minus
 limit for a lower bound), in ``unit``. The family sweep (``benchmarks/family_sweep.py``)
@@ -59,12 +69,16 @@ class SwingSpec:
     speed_rel: float = 5e-3        # 1, |v_x error| at impact (0.5 %)
     settle_theta: float = 0.05     # rad, |theta - theta_f| when settled
     settle_speed: float = 0.05     # rad/s, both joint speeds when settled
-    settle_by: float = 4.0         # s, settled from this time at the latest, to the end
+    settle_by: float = 4.0         # s, the finish's deadline: settled from then to the end
+    settle_margin: float = 0.5     # s, settled at least this long before settle_by
     torque_tol: float = 1e-9       # N.m, round-off allowed on the torque limits
     slew_tol: float = 1e-9         # N.m per step, round-off allowed on the slew limits
-    stop_peak_max: float = 300.0   # N.m, largest joint-stop torque (either stop)
-    smooth_full_max: int = 1       # 1, full +-limit reversals of tau1 in the downswing
-    smooth_tv_max: float = 800.0   # N.m, total variation of tau1 in the downswing
+    stop_peak_factor: float = 5.0  # 1, largest joint-stop torque in multiples of tau2_max
+    stop_peak_max: float = 0.0     # N.m, an absolute stop-torque limit instead (0: factor)
+    smooth_full_max: int = 2       # 1, full +-limit reversals of tau1, top to settled
+    smooth_tv_max: float = 1200.0  # N.m, total variation of tau1, top to settled
+    smooth_follow: bool = True     # judge tau1 through the follow-through (False: the
+                                   # downswing only, top to impact, as issue 10 did)
     check_slew: bool = True        # False for literal mode (the paper's law has no slew
                                    # limits): then neither the slew nor the smoothness
     funnels: tuple = ()            # Funnel requirements (tolerance tubes), judged in order
@@ -119,8 +133,13 @@ class Funnel:
                              f"t_start = {a!r}")
 
 
-#: The default thresholds (issue 10's acceptance).
+#: The default thresholds (issue 10's acceptance, issue 21 item 6's requirements).
 DEFAULT_SPEC = SwingSpec()
+
+#: Issue 10's thresholds, before issue 21 item 6 (a finish at its deadline, a fixed
+#: 300 N.m stop limit, tau1's smoothness in the downswing only), kept to compare with.
+ISSUE10_SPEC = SwingSpec(settle_margin=0.0, stop_peak_max=300.0, smooth_full_max=1,
+                         smooth_tv_max=800.0, smooth_follow=False)
 
 
 def _speed(data, pc, spec):
@@ -154,15 +173,17 @@ def _finish(data, pc, spec):
         return Verdict("finish", None, t_s, spec.settle_by, math.nan, "s",
                        f"not judged: the run ends at {t_end:g} s, before settle_by = "
                        f"{spec.settle_by:g} s (settled from {t_s:.3f} s)")
-    return Verdict("finish", t_s <= spec.settle_by, t_s, spec.settle_by,
-                   spec.settle_by - t_s, "s", f"settled on theta_f from {t_s:.3f} s to the end")
+    lim = spec.settle_by - spec.settle_margin
+    return Verdict("finish", t_s <= lim, t_s, lim, lim - t_s, "s",
+                   f"settled on theta_f from {t_s:.3f} s to the end (deadline "
+                   f"{spec.settle_by:g} s with a {spec.settle_margin:g} s margin)")
 
 
 def _torque(data, pm, spec):
     r1 = float(np.max(np.abs(data["tau1"]))) - pm.tau1_max
     r2 = float(np.max(np.abs(data["tau2"]))) - pm.tau2_max
     worst = max(r1, r2)
-    return Verdict("torque_limits", worst <= spec.torque_tol, worst, 0.0, -worst, "N.m",
+    return Verdict("torque_limits", worst <= spec.torque_tol, worst, 0.0, 0.0 - worst, "N.m",
                    f"peak |tau1| - tau1_max = {r1:+.3g}, peak |tau2| - tau2_max = {r2:+.3g}")
 
 
@@ -172,11 +193,14 @@ def _slew(data, pm, spec):
         return Verdict("slew", True, 0.0, 0.0, 0.0, "N.m/s", "fewer than two samples")
     d1 = float(np.max(np.abs(np.diff(data["tau1"]))))
     d2 = float(np.max(np.abs(np.diff(data["tau2"]))))
-    use1, use2 = d1 / (pm.tau1_rate_max * h), d2 / (pm.tau2_rate_max * h)
     ok = (d1 <= pm.tau1_rate_max * h + spec.slew_tol
           and d2 <= pm.tau2_rate_max * h + spec.slew_tol)
-    worst = max(use1, use2)
-    return Verdict("slew", ok, worst, 1.0, 1.0 - worst, "1 (of the limit)",
+    # value, limit and margin of the joint nearer its limit, in N.m/s (a margin within the
+    # round-off the check allows is 0)
+    slew, lim = max(((d1 / h, pm.tau1_rate_max), (d2 / h, pm.tau2_rate_max)),
+                    key=lambda s: s[0] / s[1])
+    margin = lim - slew if abs(lim - slew) > spec.slew_tol / h else 0.0
+    return Verdict("slew", ok, slew, lim, margin, "N.m/s",
                    f"peak slew {d1 / h:.4g} N.m/s (shoulder, limit {pm.tau1_rate_max:g}), "
                    f"{d2 / h:.4g} N.m/s (wrist, limit {pm.tau2_rate_max:g})")
 
@@ -190,10 +214,14 @@ def _range(data, pm):
                    f"{pm.theta1_min * DEG:.0f} .. {pm.theta1_max * DEG:.0f}")
 
 
-def _stop(data, spec):
+def _stop(data, pm, spec):
     peak = float(np.max(np.abs(data["tau_st"])))
-    return Verdict("stop_peak", peak <= spec.stop_peak_max, peak, spec.stop_peak_max,
-                   spec.stop_peak_max - peak, "N.m", f"largest joint-stop torque {peak:.1f} N.m")
+    lim = spec.stop_peak_max or spec.stop_peak_factor * pm.tau2_max
+    how = ("" if spec.stop_peak_max else
+           f" ({spec.stop_peak_factor:g} x the wrist's {pm.tau2_max:g} N.m)")
+    touched = "" if peak > 0.0 else ": the stops were not touched"
+    return Verdict("stop_peak", peak <= lim, peak, lim, lim - peak, "N.m",
+                   f"largest joint-stop torque {peak:.1f} N.m, limit {lim:g} N.m{how}{touched}")
 
 
 def _tube(x, y, xr, yr, f: Funnel):
@@ -271,24 +299,32 @@ def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC) -> list:
                           "shoulder_range", "stop_peak") + tuple(f.name for f in spec.funnels)]
     out = [_speed(data, pc, spec), _finish(data, pc, spec), _torque(data, pm, spec)]
     if spec.check_slew:
-        out += [_slew(data, pm, spec), _smoothness(data, pm, spec)]
-    return (out + [_range(data, pm), _stop(data, spec)]
+        out += [_slew(data, pm, spec), _smoothness(data, pc, pm, spec)]
+    return (out + [_range(data, pm), _stop(data, pm, spec)]
             + [funnel_verdict(data, f) for f in spec.funnels])
 
 
-def _smoothness(data, pm, spec) -> Verdict:
-    """Issue 10 item 2: from the top of the backswing to impact, tau1 makes at most
+def _smoothness(data, pc, pm, spec) -> Verdict:
+    """Issue 10 item 2, through the follow-through (issue 21 item 6): from the top of the
+    backswing to the settled finish (the run's end if it never settles), tau1 makes at most
     ``smooth_full_max`` full +-limit reversals and a total variation of at most
     ``smooth_tv_max`` (:func:`rigs.verify.metrics.torque_smoothness`). The margin [N.m] is the
     smaller of the variation left and the reversals left, each counted as the
     2 tau1_max of variation one full reversal makes."""
-    s = torque_smoothness(data, pm.tau1_max, "tau1")
+    k_end = None  # the downswing only
+    if spec.smooth_follow:
+        t_s = settle_time(data, pc.theta_f, spec.settle_theta, spec.settle_speed)
+        k_end = (int(np.searchsorted(data["time"], t_s)) if math.isfinite(t_s)
+                 else len(data) - 1)
+    s = torque_smoothness(data, pm.tau1_max, "tau1", k_end=k_end)
     full, tv = s["full_reversals"], s["total_variation"]
     ok = full <= spec.smooth_full_max and tv <= spec.smooth_tv_max
     margin = min(spec.smooth_tv_max - tv, (spec.smooth_full_max - full) * 2.0 * pm.tau1_max)
+    window = "from the top to the finish" if spec.smooth_follow else "in the downswing"
     return Verdict("tau1_smoothness", ok, tv, spec.smooth_tv_max, margin, "N.m",
-                   f"downswing tau1: {full} full reversal(s) (limit {spec.smooth_full_max}), "
-                   f"total variation {tv:.0f} N.m (limit {spec.smooth_tv_max:.0f})")
+                   f"tau1 {window}: {full} full reversal(s) (limit "
+                   f"{spec.smooth_full_max}), total variation {tv:.0f} N.m (limit "
+                   f"{spec.smooth_tv_max:.0f})")
 
 
 def passed(verdicts) -> bool:

@@ -28,7 +28,7 @@ from fmu_src.model.params import DEG, controller_params, plant_params, plant_set
 from fmu_src.model.stops import stop_torque
 from rigs.cosim.results import DTYPE
 from rigs.plan.planner import plan_swing
-from rigs.verify.requirements import evaluate
+from rigs.verify.requirements import DEFAULT_SPEC, evaluate
 
 SETTINGS = settings(max_examples=150, deadline=None)
 
@@ -187,15 +187,17 @@ def test_backswing_cap_lowers_the_target_and_keeps_ddtheta_continuous(th1, th2, 
 
 
 def test_smoothness_verdict_counts_full_reversals_in_the_downswing():
-    # a synthetic downswing (theta from its top to impact) whose tau1 swings between the
-    # limits twice fails; one swing passes (issue 10 item 2: at most one full reversal)
+    # a synthetic swing (theta from its top to impact, never settled: the window runs to
+    # the end) whose tau1 swings between the limits one time more than the spec allows
+    # fails; as many times as it allows passes (issue 10 item 2, issue 21 item 6)
+    n_ok = DEFAULT_SPEC.smooth_full_max
     n = 200
     t = np.arange(n) * 1e-3
     data = np.zeros(n, dtype=DTYPE)
     data["time"] = t
     data["theta"] = np.linspace(-3.0, 0.01, n)  # the top first, impact at the last step
     pm = plant_params()
-    for k, ok in ((1, True), (2, False)):
+    for k, ok in ((n_ok, True), (n_ok + 1, False)):
         data["tau1"] = 100.0 * np.cos(np.pi * k * np.linspace(0.0, 1.0, n))
         v = next(v for v in evaluate(data, controller_params(), pm)
                  if v.name == "tau1_smoothness")

@@ -220,10 +220,14 @@ def test_fitted_finish_polynomial_recovers_a_known_shape():
 
 def test_fig10_preference_keeps_a_given_polynomial():
     # a user who gives a, b, c or abc_given (rigs.plan.scenarios: --gain) keeps the paper's
-    # smoothing: the planner does not fit it (the heavy club at 27 m/s, where it would)
+    # smoothing: the planner does not fit it (the heavy club at 27 m/s, where it would
+    # with the finish allowed up to its deadline: then a fitted plan passes)
+    from rigs.plan.planner import plan_swing
     from rigs.plan.scenarios import paper_scenario, plan
+    from rigs.verify.requirements import SwingSpec
 
-    fitted = plan(paper_scenario("planned", variant="heavy"), log=lambda *_: None)
+    sc = paper_scenario("planned", variant="heavy")
+    fitted = plan_swing(sc.pc, sc.model, sc.setup, spec=SwingSpec(settle_margin=0.0))
     assert {"a", "c"} <= set(fitted.plan.planned)  # without a given one: fitted
     for gains in ({"c": 1.7611}, {"abc_given": 1.0}):
         sc = plan(paper_scenario("planned", variant="heavy", gains=gains),
@@ -233,14 +237,16 @@ def test_fig10_preference_keeps_a_given_polynomial():
 
 
 def test_fig10_preference_leaves_a_plan_that_already_tracks():
-    # the default light swing tracks E_f* to 2.6 %: the preference must not touch its plan
-    # (same parameters as without it, no extra runs counted beyond the plan's own)
+    # the light swing of the open-loop law under issue 10's requirements tracks E_f* to
+    # 2.6 %: the preference must not touch its plan (same parameters as without it, no
+    # extra runs counted beyond the plan's own)
     from rigs.plan.planner import FIG10_MAX, plan_swing
+    from rigs.verify.requirements import ISSUE10_SPEC
 
     pm, setup = plant_params(variant="light"), plant_setup()
     pc = controller_params(v_x=27.0, speed_loop=0.0, start_push=0.0)  # fixes 11, 12 off
-    with_pref = plan_swing(pc, pm, setup)
-    without = plan_swing(pc, pm, setup, fig10=None)
+    with_pref = plan_swing(pc, pm, setup, spec=ISSUE10_SPEC)
+    without = plan_swing(pc, pm, setup, spec=ISSUE10_SPEC, fig10=None)
     assert with_pref.plan.passed and with_pref.plan.fig10 <= FIG10_MAX, with_pref.plan.fig10
     assert with_pref.plan.overrides() == without.plan.overrides()
     assert with_pref.plan.runs == without.plan.runs
