@@ -294,6 +294,7 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         print(line)
     except Exception as e:  # noqa: BLE001 - the report line is informative only
         print(f"post-impact stability: not available ({e})")
+    sens = _sensitivity(args, sc)
     rt = rep.scenario.t_end / rep.wall if rep.wall > 0 else math.nan
     sec = getattr(res, "seconds", None) or {}
     steps = max(int(res.meta.get("steps_done", 0) or 0), 1)
@@ -313,7 +314,7 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         print(f"results: {res.csv}")
     for p in rep.figures:
         print(f"figure:  {p}")
-    _write_metrics(out, sc, rep, args)
+    _write_metrics(out, sc, rep, args, sensitivity=sens)
     if res.error:
         print(f"golfrig swing: the {res.failed} FMU failed: {res.error}", file=sys.stderr)
         print(f"  the {len(res.data)} rows computed so far are in {res.csv}", file=sys.stderr)
@@ -332,6 +333,23 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         return EXIT_REQUIREMENTS
     print("golfrig swing: PASS: every requirement met")
     return 0
+
+
+def _sensitivity(args, sc) -> list:
+    """The speed's sensitivity to each uncertain plant parameter (issue 21 item 5), printed
+    and returned for metrics.json; [] for a plant golfrig has no model of (a vendor FMU, a
+    real robot) or when the reference cannot run it."""
+    if args.plant != "golfrig" and not (args.plant == "hil" and not args.hil_endpoint):
+        return []
+    from rigs.plan.sensitivity import format_sensitivity, speed_sensitivity
+
+    try:
+        rows = speed_sensitivity(sc.pc, sc.model, sc.pm, sc.setup, h=sc.h)
+    except Exception as e:  # noqa: BLE001 - informative only, like the stability line
+        print(f"speed sensitivity: not available ({type(e).__name__}: {e})")
+        return []
+    print(format_sensitivity(rows, sc.pc.v_x))
+    return [r.as_dict() for r in rows]
 
 
 def link_health(extra) -> str:

@@ -64,3 +64,21 @@ def test_sensitivities_predict_a_small_change_to_first_order(light):
         assert abs(pred - dv) <= 0.3 * abs(dv) + 2e-3, (r.name, pred, dv)
         assert r.elasticity == pytest.approx(r.dvx_dp * p / v0, rel=1e-12)
         assert r.low < r.value < r.high and math.isfinite(r.vx_low) and math.isfinite(r.vx_high)
+
+
+def test_swing_prints_and_records_the_sensitivities(built_fmus, tmp_path, capsys):
+    # golfrig swing on its own plant: one row per modelled uncertain parameter in
+    # metrics.json, finite, and the printed table names each with its unit
+    import json
+
+    from conftest import run_main
+
+    out = tmp_path / "out"
+    rc, stdout, _ = run_main(capsys, "swing", "--fmu-dir", built_fmus["plant"].parent,
+                             "--out", out, "--no-plots", "--quiet")
+    assert rc == 0
+    rows = json.loads((out / "metrics.json").read_text())["sensitivity"]
+    assert [r["name"] for r in rows] == [u.name for u in DEFAULT_UNCERTAINTY
+                                         if u.name not in NOT_IN_REFERENCE]
+    assert all(math.isfinite(r["dvx_dp"]) and math.isfinite(r["vx_high"]) for r in rows)
+    assert "speed sensitivity" in stdout and "dv_x/dp" in stdout and "m/s per kg" in stdout
