@@ -18,7 +18,9 @@ the HIL link, or the sampled reference in the tests):
    surrogate (the last swing's measured v_x minus what the surrogate predicts for the
    same knobs: a secant correction for what the identification misses, e.g. a loop
    delay);
-4. swing again, until a swing meets every requirement or ``iterations`` swings ran.
+4. swing again, until a swing meets every requirement, or meets the target (speed within
+   0.5 %, finish within 0.05 rad) with no better knobs on the surrogate, or
+   ``iterations`` swings ran.
 
 The speed's sensitivity to ``E_margin`` is steep and not monotonic on a mismatched plant
 (m2 x1.3: 2.6-27.4 m/s over E_margin 1.05-1.25), so a secant on the measured v_x alone
@@ -42,8 +44,16 @@ from rigs.plan.reference import CrossingStop, SimulationError, simulate_sampled
 from rigs.verify.metrics import impact, settle_time
 from rigs.verify.requirements import evaluate, failures
 
-#: The knobs the learning changes, in the order learning.csv lists them.
-KNOBS = ("E_margin", "omega", "dE_finish", "K_ef")
+#: The knobs the learning changes, in the order learning.csv lists them: the energy
+#: margin, the target frequency, the finish, and the backswing's style (the controlled
+#: backswing's top and posture switches, the controlled release; :mod:`rigs.plan.planner`).
+KNOBS = ("E_margin", "omega", "dE_finish", "K_ef", "theta_back", "pre_posture_first",
+         "post_posture_first", "K_rel", "D_rel")
+
+#: The paper's free backswing and release (the planner's stage 1), tried by the surrogate
+#: search when the plan uses the controlled ones and they cannot reach the speed.
+FREE_BACKSWING = dict(theta_back=0.0, pre_posture_first=0.0, post_posture_first=0.0,
+                      K_rel=0.0, D_rel=0.0)
 
 #: Target frequencies [rad/s] the surrogate search tries after the plan's own (closest
 #: first): the planner's ladder and the paper's 5.18.
@@ -185,8 +195,9 @@ def _vx(pc, sc, plant) -> float:
 
 
 def _brackets(pc, sc, plant, target):
-    """The E_margin scan at ``pc``'s other knobs: every bracket ``(lo, hi)`` of the
-    surrogate's v_x crossing ``target`` and its slope |dv/dE_margin| [m/s]."""
+    """The E_margin scan at ``pc``'s other knobs: every bracket ``(lo, hi, slope)`` of the
+    surrogate's v_x crossing ``target`` (slope: |dv/dE_margin| [m/s]); without one, the
+    scan's closest margin as a bracket of no width and infinite slope (ranked last)."""
     row = BY_NAME["E_margin"]
     grid = np.arange(row.min, row.max + 1e-9, SCAN_STEP)
     vs = [_vx(pc._replace(E_margin=float(m)), sc, plant) for m in grid]
@@ -195,6 +206,10 @@ def _brackets(pc, sc, plant, target):
         if math.isfinite(v0) and math.isfinite(v1) and (v0 - target) * (v1 - target) <= 0:
             if v0 != v1:
                 out.append((float(m0), float(m1), abs(v1 - v0) / SCAN_STEP))
+    finite = [(abs(v - target), float(m)) for m, v in zip(grid, vs) if math.isfinite(v)]
+    if not out and finite:
+        m = min(finite)[1]
+        out.append((m, m, math.inf))
     return out
 
 
@@ -229,6 +244,12 @@ def _candidates(sc):
                           K_ef=pc.K_ef if kef is None else kef)
     for w in omegas:
         yield pc._replace(omega=w)
+    styles = {"theta_back", "pre_posture_first", "post_posture_first", "K_rel", "D_rel"}
+    if any(getattr(pc, k) != v for k, v in FREE_BACKSWING.items()) and not (
+            styles & set(sc.given)):
+        free = pc._replace(**FREE_BACKSWING)
+        for w in (pc.omega, *omegas):
+            yield free._replace(omega=w)
 
 
 def search_knobs(sc, plant, target, log=None):
@@ -244,13 +265,15 @@ def search_knobs(sc, plant, target, log=None):
     best = None
     for c in _candidates(sc):
         for lo, hi, slope in sorted(_brackets(c, sc, plant, target), key=lambda b: b[2]):
-            pc = c._replace(E_margin=_refine(c, sc, plant, target, lo, hi))
+            m = lo if lo == hi else _refine(c, sc, plant, target, lo, hi)
+            pc = c._replace(E_margin=m)
             d = _run(pc, sc, plant)
             v = evaluate(d, sc.pc._replace(**{k: getattr(pc, k) for k in KNOBS}), plant,
                          spec)
-            key = (_rank(v), slope)
+            vx = impact_vx(d)
+            key = (_rank(v), slope, abs(vx - target) if math.isfinite(vx) else math.inf)
             if best is None or key < best[0]:
-                best = (key, pc, impact_vx(d), v)
+                best = (key, pc, vx, v)
             if not failures(v):
                 break
         if best is not None and not failures(best[3]):
@@ -292,7 +315,8 @@ def learn(sc, swing, iterations=5, log=None) -> list:
     """Learn the knobs of planned scenario ``sc`` (``sc.plan`` set, its knobs in ``sc.pc``)
     over at most ``iterations`` swings of ``swing(sc_k) -> results array`` (None: the swing
     failed, the learning stops there). Returns the :class:`Iteration` of every swing that
-    ran; stops early once a swing meets every requirement. ``sc.pm`` is used only to judge
+    ran; stops early once a swing meets every requirement, or meets the learning target
+    (:meth:`Iteration.target_met`) when the surrogate finds no knobs meeting more. ``sc.pm`` is used only to judge
     the torque limits and the shoulder range (the plant's, as ``golfrig swing`` judges)."""
     from rigs.plan.scenarios import swing_spec
 
@@ -332,6 +356,11 @@ def learn(sc, swing, iterations=5, log=None) -> list:
         if found is None:
             if log is not None:
                 log("learn: the surrogate finds no impact for any knob; stopping")
+            break
+        if rec.target_met() and len(failures(found[2])) >= len(rec.failed):
+            if log is not None:  # the surrogate sees no better knobs: a repeat would be it
+                log(f"learn: converged after {k} swing(s): the target is met and the "
+                    f"surrogate finds no knobs meeting more requirements")
             break
         cur, predicted = with_knobs(cur, found[0]), found[1]
     return out
