@@ -48,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     for mod in ("cli.swing", "cli.build", "cli.stability", "cli.check_plant",
-                "cli.hw_emulator", "cli.hw_faults", "cli.experiment", "cli.campaign"):
+                "cli.hw_emulator", "cli.hw_faults", "cli.experiment", "cli.campaign",
+                "cli.learn"):
         try:
             m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
         except ImportError:
