@@ -316,8 +316,9 @@ def learn(sc, swing, iterations=5, log=None) -> list:
     over at most ``iterations`` swings of ``swing(sc_k) -> results array`` (None: the swing
     failed, the learning stops there). Returns the :class:`Iteration` of every swing that
     ran; stops early once a swing meets every requirement, or meets the learning target
-    (:meth:`Iteration.target_met`) when the surrogate finds no knobs meeting more. ``sc.pm`` is used only to judge
-    the torque limits and the shoulder range (the plant's, as ``golfrig swing`` judges)."""
+    (:meth:`Iteration.target_met`) when the surrogate finds no knobs meeting more.
+    ``sc.pm`` is used only to judge the torque limits and the shoulder range (the plant's,
+    as ``golfrig swing`` judges); the controller's model ``sc.model`` is never changed."""
     from rigs.plan.scenarios import swing_spec
 
     if iterations < 1:
