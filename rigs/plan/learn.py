@@ -10,25 +10,27 @@ the HIL link, or the sampled reference in the tests):
 2. identify the plant's dynamics from the measured swings only (:func:`identify`: eq. (1)
    is linear in seven base parameters, fitted by least squares to the recorded joint
    angles, speeds and applied torques, every swing so far pooled);
-3. on a *surrogate* of the next swing (the sampled reference: the controller with its
-   unchanged, wrong model driving the identified plant) search the knobs
-   (:func:`search_knobs`: an ``E_margin`` scan and Brent's method to the requested v_x at
-   the plan's ``omega`` first, then the other frequencies and finish settings, judged by
-   every requirement), aiming at the requested v_x minus the measured bias of the
-   surrogate (the last swing's measured v_x minus what the surrogate predicts for the
-   same knobs: a secant correction for what the identification misses, e.g. a loop
-   delay);
+3. if the *surrogate* (the sampled reference: the controller with its unchanged, wrong
+   model driving the identified plant) reproduces the last swing's measured v_x within
+   :data:`TRUST_REL`, search the knobs on it (:func:`search_knobs`: an ``E_margin`` scan
+   and Brent's method to the requested v_x at the plan's ``omega`` first, then other
+   finish settings, frequencies and the free backswing, judged by every requirement),
+   aiming at the requested v_x minus the surrogate's miss on the last swing (a secant
+   correction for what the identification misses); else (a plant the identification
+   cannot explain, e.g. a HIL link's delay and jitter) take a Newton step on E_margin
+   from the measured v_x (:func:`newton_step`: the slope of the last two measured swings,
+   or the surrogate's);
 4. swing again, until a swing meets every requirement, or meets the target (speed within
    0.5 %, finish within 0.05 rad) with no better knobs on the surrogate, or
    ``iterations`` swings ran.
 
 The speed's sensitivity to ``E_margin`` is steep and not monotonic on a mismatched plant
 (m2 x1.3: 2.6-27.4 m/s over E_margin 1.05-1.25), so a secant on the measured v_x alone
-does not converge in five swings; the identified surrogate does, and the bias term keeps
-the last word with the measurement. Every step is deterministic (no random numbers, fixed
-scans). The arm's geometry (l1, l2), the arm's mass and centre of mass (m1, lc1), the
-stops and the dry friction are taken from the model; the club's mass, centre of mass and
-inertia, the arm's inertia and both viscous frictions are identified.
+does not converge in five swings; the identified surrogate does, and the correction by
+its miss keeps the last word with the measurement. Every step is deterministic (no
+random numbers, fixed scans). The arm's geometry (l1, l2), the arm's mass and centre of
+mass (m1, lc1), the stops and the dry friction are taken from the model; the club's mass,
+centre of mass and inertia, the arm's inertia and both viscous frictions are identified.
 """
 
 from __future__ import annotations
@@ -68,6 +70,13 @@ SCAN_STEP = 0.02
 
 #: Speed tolerance [1] the surrogate search refines to (well inside the 0.5 % requirement).
 REFINE_REL = 5e-4
+
+#: The surrogate is trusted when it reproduces the last swing's measured v_x within this
+#: share of the requested v_x; else the learning takes a Newton step on the measurement.
+TRUST_REL = 0.02
+
+#: Largest change of E_margin [1] one Newton step on the measured v_x makes.
+NEWTON_MAX_STEP = 0.05
 
 
 @dataclass(frozen=True)
@@ -311,6 +320,69 @@ def with_knobs(sc, pc):
     return replace(sc, pc=sc.pc._replace(**{k: getattr(pc, k) for k in KNOBS}), plan=new)
 
 
+def _slope(rec, records, cur, plant) -> float:
+    """dv_x/dE_margin [m/s] at the last swing: the secant of the last two measured swings
+    with the same other knobs, else the surrogate's central difference."""
+    same = [r for r in records[:-1] if all(r.knobs[k] == rec.knobs[k] for k in KNOBS[1:])
+            and r.knobs["E_margin"] != rec.knobs["E_margin"] and math.isfinite(r.vx)]
+    if same:
+        r = same[-1]
+        return (rec.vx - r.vx) / (rec.knobs["E_margin"] - r.knobs["E_margin"])
+    e, d = cur.pc.E_margin, 0.5 * SCAN_STEP
+    return (_vx(cur.pc._replace(E_margin=e + d), cur, plant)
+            - _vx(cur.pc._replace(E_margin=e - d), cur, plant)) / (2 * d)
+
+
+def newton_step(rec, records, cur, plant, target):
+    """E_margin after a Newton step on the measured v_x of the last swing ``rec`` toward
+    ``target`` (:func:`_slope`), at most :data:`NEWTON_MAX_STEP`, inside the parameter's
+    bounds; None without a usable slope."""
+    slope = _slope(rec, records, cur, plant)
+    if not (math.isfinite(slope) and abs(slope) > 1e-6 and math.isfinite(rec.vx)):
+        return None
+    step = max(-NEWTON_MAX_STEP, min(NEWTON_MAX_STEP, (target - rec.vx) / slope))
+    row = BY_NAME["E_margin"]
+    return min(max(cur.pc.E_margin + step, row.min), row.max)
+
+
+def next_knobs(rec, records, cur, plant, log=None):
+    """The knobs of the next swing after ``rec`` (the last of ``records``, swung with
+    ``cur``) and the surrogate's v_x for them, or None to stop. When the surrogate on the
+    identified ``plant`` reproduces the measured v_x of the last swing within
+    :data:`TRUST_REL`, the surrogate search (:func:`search_knobs`, its target corrected by
+    that miss); else a Newton step on E_margin from the measured swings
+    (:func:`newton_step`): the surrogate does not explain the plant (e.g. a HIL link's
+    delay), so only the measurement and the direction of the speed's change are used."""
+    target = cur.pc.v_x
+    p_last = _vx(cur.pc, cur, plant)
+    miss = rec.vx - p_last
+    if not (math.isfinite(miss) and abs(miss) <= TRUST_REL * target):
+        if rec.target_met():  # only the measurement to go by, and it meets the target
+            if log is not None:
+                log(f"learn: converged after {rec.index} swing(s): the target is met (the "
+                    f"surrogate misses the swing by {miss:+.3f} m/s: no knob search)")
+            return None
+        m = newton_step(rec, records, cur, plant, target)
+        if log is not None:
+            log(f"learn: the surrogate misses the measured swing (predicts {p_last:.3f} m/s);"
+                + (f" Newton step on the measured v_x: E_margin = {m:.5f}" if m is not None
+                   else " no usable slope; stopping"))
+        return None if m is None else (cur.pc._replace(E_margin=m), math.nan)
+    if log is not None:
+        log(f"learn: the surrogate reproduces the last swing within {miss:+.3f} m/s")
+    found = search_knobs(cur, plant, target - miss, log)
+    if found is None:
+        if log is not None:
+            log("learn: the surrogate finds no impact for any knob; stopping")
+        return None
+    if rec.target_met() and len(failures(found[2])) >= len(rec.failed):
+        if log is not None:  # the surrogate sees no better knobs: a repeat would be it
+            log(f"learn: converged after {rec.index} swing(s): the target is met and the "
+                f"surrogate finds no knobs meeting more requirements")
+        return None
+    return found[0], found[1]
+
+
 def learn(sc, swing, iterations=5, log=None) -> list:
     """Learn the knobs of planned scenario ``sc`` (``sc.plan`` set, its knobs in ``sc.pc``)
     over at most ``iterations`` swings of ``swing(sc_k) -> results array`` (None: the swing
@@ -345,23 +417,11 @@ def learn(sc, swing, iterations=5, log=None) -> list:
         est = identify(measured, sc.model, sc.h)
         identified = {n: float(getattr(est, n)) for n in ("m2", "lc2", "I2", "I1", "d1",
                                                           "d2")}
-        bias = 0.0
-        if k > 1 and math.isfinite(rec.vx):  # the surrogate's miss on the last swing
-            p_last = _vx(cur.pc, cur, est)
-            bias = rec.vx - p_last if math.isfinite(p_last) else 0.0
         if log is not None:
             log("learn: identified " + ", ".join(f"{n} = {v:.4g}" for n, v in
-                                                 identified.items())
-                + f"; surrogate bias {bias:+.3f} m/s")
-        found = search_knobs(cur, est, sc.pc.v_x - bias, log)
-        if found is None:
-            if log is not None:
-                log("learn: the surrogate finds no impact for any knob; stopping")
+                                                 identified.items()))
+        step = next_knobs(rec, out, cur, est, log)
+        if step is None:
             break
-        if rec.target_met() and len(failures(found[2])) >= len(rec.failed):
-            if log is not None:  # the surrogate sees no better knobs: a repeat would be it
-                log(f"learn: converged after {k} swing(s): the target is met and the "
-                    f"surrogate finds no knobs meeting more requirements")
-            break
-        cur, predicted = with_knobs(cur, found[0]), found[1]
+        cur, predicted = with_knobs(cur, step[0]), step[1]
     return out
