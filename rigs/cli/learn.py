@@ -149,7 +149,17 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     print()
     print(format_learning(records))
     status = swing_cli._report(args, rep.scenario, out, rep, stop)
-    _add_block(out, records)
+    links = None
+    if args.plant not in ("golfrig", "hil"):
+        from rigs.plants.check_plant import describe_links
+        links = describe_links(mapping)
+    _add_block(out, records, links)
+    if records:
+        r = records[-1]
+        print(f"golfrig learn: {len(records)} swing(s); the last: v_x {r.vx:.3f} m/s "
+              f"({r.speed_err:+.2f} %), finish error {r.finish_err:+.4f} rad; learning "
+              f"target (0.5 %, 0.05 rad) {'met' if r.target_met() else 'not met'} "
+              f"(exit {status})")
     return status
 
 
@@ -234,11 +244,13 @@ def learning_block(records) -> dict:
                                  failed=r.failed) for r in records])
 
 
-def _add_block(out: Path, records) -> None:
+def _add_block(out: Path, records, links=None) -> None:
     path = out / "metrics.json"
     if path.is_file():
         meta = json.loads(path.read_text())
         meta["learning"] = learning_block(records)
+        if links is not None:  # a vendor plant's resolved links, as golfrig swing writes
+            meta["plant_links"] = links
         atomic_write_text(path, json.dumps(meta, indent=2, default=float))
 
 
