@@ -102,7 +102,7 @@ def _plant(args, sc, fmus, mapping):
 def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     import build_fmus
     from rigs.plan.learn import learn
-    from rigs.plan.scenarios import run_swing
+    from rigs.plan.scenarios import progress_printer, run_swing
 
     fmus = build_fmus.build(out_dir=fmu_dir, force=args.rebuild)
     got = _plant(args, sc, fmus, mapping)
@@ -116,6 +116,8 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     last = {}
 
     def swing(sc_k):
+        if stop():
+            return None
         emulator, params = None, stub
         try:
             if args.plant == "hil" and not args.hil_endpoint:
@@ -126,7 +128,11 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             rep = run_swing(sc_k, plant, fmus["controller"], out, plots=False,
                             mapping=mapping, realtime=realtime,
                             plant_params_override=params, log=lambda *a: None,
+                            progress=None if args.quiet else progress_printer(),
                             should_stop=stop, coupling=args.coupling)
+        except MasterError as e:
+            last["error"] = e
+            return None
         finally:
             if emulator is not None:
                 from rigs.hil.procs import stop_process
@@ -135,10 +141,10 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         ok = rep.metrics is not None and not rep.result.error and not stop()
         return rep.result.data if ok else None
 
-    try:
-        records = learn(sc, swing, args.iterations, log=print)
-    except MasterError as e:
-        print(f"golfrig learn: {e}", file=sys.stderr)
+    records = learn(sc, swing, args.iterations, log=print)
+    if "error" in last:
+        _write_learning(out, records, args.no_plots)
+        print(f"golfrig learn: {last['error']}", file=sys.stderr)
         return 2
     rep = last.get("rep")
     if rep is None:
