@@ -19,7 +19,7 @@ the HIL link, or the sampled reference in the tests):
    correction for what the identification misses); else (a plant the identification
    cannot explain, e.g. a HIL link's delay and jitter) take a Newton step on E_margin
    from the measured v_x (:func:`newton_step`: the slope of the last two measured swings,
-   or the surrogate's);
+   or the model's);
 4. swing again, until a swing meets every requirement, or meets the target (speed within
    0.5 %, finish within 0.05 rad) with no better knobs on the surrogate, or
    ``iterations`` swings ran.
@@ -320,24 +320,25 @@ def with_knobs(sc, pc):
     return replace(sc, pc=sc.pc._replace(**{k: getattr(pc, k) for k in KNOBS}), plan=new)
 
 
-def _slope(rec, records, cur, plant) -> float:
+def _slope(rec, records, cur) -> float:
     """dv_x/dE_margin [m/s] at the last swing: the secant of the last two measured swings
-    with the same other knobs, else the surrogate's central difference."""
+    with the same other knobs, else the central difference on the controller's model (the
+    plan's own world: the identified plant is what the learning does not trust here)."""
     same = [r for r in records[:-1] if all(r.knobs[k] == rec.knobs[k] for k in KNOBS[1:])
             and r.knobs["E_margin"] != rec.knobs["E_margin"] and math.isfinite(r.vx)]
     if same:
         r = same[-1]
         return (rec.vx - r.vx) / (rec.knobs["E_margin"] - r.knobs["E_margin"])
     e, d = cur.pc.E_margin, 0.5 * SCAN_STEP
-    return (_vx(cur.pc._replace(E_margin=e + d), cur, plant)
-            - _vx(cur.pc._replace(E_margin=e - d), cur, plant)) / (2 * d)
+    return (_vx(cur.pc._replace(E_margin=e + d), cur, cur.model)
+            - _vx(cur.pc._replace(E_margin=e - d), cur, cur.model)) / (2 * d)
 
 
-def newton_step(rec, records, cur, plant, target):
+def newton_step(rec, records, cur, target):
     """E_margin after a Newton step on the measured v_x of the last swing ``rec`` toward
     ``target`` (:func:`_slope`), at most :data:`NEWTON_MAX_STEP`, inside the parameter's
     bounds; None without a usable slope."""
-    slope = _slope(rec, records, cur, plant)
+    slope = _slope(rec, records, cur)
     if not (math.isfinite(slope) and abs(slope) > 1e-6 and math.isfinite(rec.vx)):
         return None
     step = max(-NEWTON_MAX_STEP, min(NEWTON_MAX_STEP, (target - rec.vx) / slope))
@@ -362,7 +363,7 @@ def next_knobs(rec, records, cur, plant, log=None):
                 log(f"learn: converged after {rec.index} swing(s): the target is met (the "
                     f"surrogate misses the swing by {miss:+.3f} m/s: no knob search)")
             return None
-        m = newton_step(rec, records, cur, plant, target)
+        m = newton_step(rec, records, cur, target)
         if log is not None:
             log(f"learn: the surrogate misses the measured swing (predicts {p_last:.3f} m/s);"
                 + (f" Newton step on the measured v_x: E_margin = {m:.5f}" if m is not None
