@@ -242,7 +242,9 @@ def _rank(verdicts):
 
 
 def _candidates(sc):
-    """Knob settings to scan, in order: the plan's, its omega's neighbours, the finishes."""
+    """Knob settings to scan, in order: the plan's, its finish ladder, the other target
+    frequencies, the free backswing (for a plan with the controlled one), then every other
+    frequency with every finish of the ladder."""
     pc = sc.pc
     omegas = () if "omega" in sc.given else sorted(
         (w for w in OMEGAS if w != pc.omega), key=lambda w: abs(w - pc.omega))
@@ -259,6 +261,10 @@ def _candidates(sc):
         free = pc._replace(**FREE_BACKSWING)
         for w in (pc.omega, *omegas):
             yield free._replace(omega=w)
+    for w in omegas:  # last, every frequency with every finish (a heavy club's follow-through)
+        for dE, kef in fins:
+            yield pc._replace(omega=w, dE_finish=pc.dE_finish if dE is None else dE,
+                              K_ef=pc.K_ef if kef is None else kef)
 
 
 def search_knobs(sc, plant, target, log=None):
@@ -380,6 +386,12 @@ def next_knobs(rec, records, cur, plant, log=None):
         if log is not None:  # the surrogate sees no better knobs: a repeat would be it
             log(f"learn: converged after {rec.index} swing(s): the target is met and the "
                 f"surrogate finds no knobs meeting more requirements")
+        return None
+    if all(getattr(found[0], k) == getattr(cur.pc, k) for k in KNOBS[1:]) and abs(
+            found[0].E_margin - cur.pc.E_margin) <= 1e-4 * cur.pc.E_margin:
+        if log is not None:  # the same swing again would measure the same
+            log(f"learn: stopping after {rec.index} swing(s): the surrogate proposes the "
+                f"knobs of the last swing again")
         return None
     return found[0], found[1]
 
