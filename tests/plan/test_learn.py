@@ -53,6 +53,16 @@ def test_learning_reaches_the_target_within_five_swings(planned, plant):
     assert sc.model == planned.model and set(last.knobs) == set(KNOBS)
 
 
+def test_the_heaviest_club_corner_meets_the_target(planned):
+    """m2, lc2 and I2 all x1.3 (the club's inertia about the wrist x2.2): speed and finish
+    within the target, the stop peak not (the swing needs omega 10 and a stiffer finish)."""
+    nom = planned.model
+    sc = mismatched(planned, m2=1.3 * nom.m2, lc2=1.3 * nom.lc2, I2=1.3 * nom.I2)
+    recs = learn(sc, swing, iterations=5)
+    assert len(recs) <= 5 and recs[-1].target_met(), recs[-1]
+    assert recs[-1].knobs["omega"] != planned.pc.omega
+
+
 def test_first_swing_is_the_plan_and_far_off(planned):
     """On m2 x1.3 the plan made on the model misses the speed by >90 % (the learning's
     first swing); the next swing is within the requirement."""
