@@ -1,10 +1,11 @@
 """Run-to-run learning of the plan's knobs from measured swings (issue 21 item 3).
 
 The controller's model stays as wrong as it is; what changes from swing to swing are the
-plan's knobs (``E_margin``, ``omega``, the finish ``dE_finish`` and ``K_ef``) handed to
-the same law. :func:`learn` is a pure function of a planned :class:`Scenario` and a
-*swing runner* (``swing(sc) -> results array or None``, any rig: the FMUs, a vendor plant,
-the HIL link, or the sampled reference in the tests):
+plan's knobs (:data:`KNOBS`: ``E_margin``, ``omega``, the finish ``dE_finish`` and
+``K_ef``, the backswing's style) handed to the same law. :func:`learn` is a pure
+function of a planned :class:`Scenario` and a *swing runner* (``swing(sc) -> results
+array or None``, any rig: the FMUs, a vendor plant, the HIL link, or the sampled
+reference in the tests):
 
 1. swing the plant with the current knobs (the first swing: the plan made on the model);
 2. identify the plant's dynamics from the measured swings only (:func:`identify`: eq. (1)
