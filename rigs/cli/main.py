@@ -9,6 +9,7 @@
     golfrig plan         the planned swing on the model, written as a plan file
     golfrig experiment   the paper's IV-B: the plan as feedforward + PD on another robot
     golfrig campaign     many cases from a TOML file: verdicts, results CSV, JUnit, report
+    golfrig learn        run-to-run learning: swing, measure, correct the plan, swing again
 
 ``golfrig --version`` prints the installed version. Every subcommand has ``--help``, and
 ``--quiet`` (warnings and errors only on stderr; ``swing``: no progress line either,
