@@ -27,7 +27,6 @@ from pathlib import Path
 from fmu_src.model.params import BY_NAME, ParameterError
 from rigs.cli import swing as swing_cli
 from rigs.cosim.interrupts import StopRequest
-from rigs.cosim.master import MasterError
 from rigs.outputs.atomic import OutputBusy, atomic_write_text, folder_lock, writable_dir
 from rigs.plan.learn import KNOBS
 
@@ -101,8 +100,10 @@ def _plant(args, sc, fmus, mapping):
 
 def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     import build_fmus
+    from rigs.cli.console import console_of
+    from rigs.cosim.master import MasterError
     from rigs.plan.learn import learn
-    from rigs.plan.scenarios import progress_printer, run_swing
+    from rigs.plan.scenarios import run_swing
 
     fmus = build_fmus.build(out_dir=fmu_dir, force=args.rebuild)
     got = _plant(args, sc, fmus, mapping)
@@ -125,11 +126,12 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
                 emulator, params = start_emulator(args, sc_k)
                 if emulator is None:
                     return None
-            rep = run_swing(sc_k, plant, fmus["controller"], out, plots=False,
-                            mapping=mapping, realtime=realtime,
-                            plant_params_override=params, log=lambda *a: None,
-                            progress=None if args.quiet else progress_printer(),
-                            should_stop=stop, coupling=args.coupling)
+            with console_of(args).step("swing") as step:
+                rep = run_swing(sc_k, plant, fmus["controller"], out, plots=False,
+                                mapping=mapping, realtime=realtime,
+                                plant_params_override=params, log=lambda *a: None,
+                                progress=step.callback(), should_stop=stop,
+                                coupling=args.coupling)
         except MasterError as e:
             last["error"] = e
             return None

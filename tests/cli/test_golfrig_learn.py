@@ -15,12 +15,15 @@ from rigs.plan.reference import simulate_sampled
 from rigs.plan.scenarios import paper_scenario, plan
 
 MISMATCH = ("--param", "m2=0.4277", "--model-param", "m2=0.329")  # club mass x1.3
+#: planned mode's open-loop law (fixes 11 and 12 off): its first swing on that club is far
+#: off, so the learning has something to learn in two swings
+OPEN_LOOP = ("--gain", "speed_loop=0", "--gain", "start_push=0")
 
 
 def test_learn_through_the_fmus(capsys, built_fmus, tmp_path):
     out = tmp_path / "out"
     rc, stdout, err = run_main(capsys, "learn", "--iterations", "2", "--t-end", "1.5",
-                               *MISMATCH, "--out", out, "--fmu-dir",
+                               *MISMATCH, *OPEN_LOOP, "--out", out, "--fmu-dir",
                                built_fmus["plant"].parent, "--quiet", "--no-plots")
     # the 1.5 s run cannot judge the finish (settle_by 4 s): the speed decides
     assert rc == 0, err

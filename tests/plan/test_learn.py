@@ -63,9 +63,18 @@ def test_the_heaviest_club_corner_meets_the_target(planned):
     assert recs[-1].knobs["omega"] != planned.pc.omega
 
 
-def test_first_swing_is_the_plan_and_far_off(planned):
-    """On m2 x1.3 the plan made on the model misses the speed by >90 % (the learning's
-    first swing); the next swing is within the requirement."""
+@pytest.fixture(scope="module")
+def planned_open_loop():
+    """The plan of the open-loop law (planned mode's fixes 11 and 12 off: no head-speed
+    loop), whose first swing on a mismatched club is far off."""
+    gains = {"speed_loop": 0.0, "start_push": 0.0}
+    return plan(paper_scenario(gains=gains), log=lambda *a: None)
+
+
+def test_first_swing_is_the_plan_and_far_off(planned_open_loop):
+    """On m2 x1.3 the open-loop law's plan made on the model misses the speed by >90 %
+    (the learning's first swing); the next swing is within the requirement."""
+    planned = planned_open_loop
     recs = learn(mismatched(planned, m2=0.4277), swing, iterations=5)
     assert recs[0].knobs["E_margin"] == planned.pc.E_margin
     assert recs[0].speed_err < -90.0
