@@ -15,7 +15,7 @@ room of its own layer or above::
     7  build_fmus, plant_fmu, controller_fmu packaging; the FMU entry scripts
     8  rigs.experiment                       the IV-B experiment
     9  rigs.campaign                         campaigns
-    10 rigs.cli                              the command line
+    10 rigs.cli, rigs.api                    the command line; the Python API
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ LAYERS = {
     "build_fmus": 7, "plant_fmu": 7, "controller_fmu": 7,
     "rigs.experiment": 8,
     "rigs.campaign": 9,
-    "rigs.cli": 10,
+    "rigs.cli": 10, "rigs.api": 10,
 }
 #: package ``__init__`` modules that hold only a docstring (importing one is no dependency)
 SHELLS = ("fmu_src", "rigs")
