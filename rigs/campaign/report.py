@@ -1,21 +1,58 @@
-"""The outputs of a campaign (:mod:`rigs.campaign.runner`): results.csv, junit.xml, report.md and
-its figures (each requirement's margin against the main axes, each failed case's swing).
+"""The outputs of a campaign (:mod:`rigs.campaign.runner`): results.csv with its schema,
+junit.xml, report.md and its figures (each requirement's margin against the main axes,
+each failed case's swing).
 
 Every writer takes the table's rows (dicts of strings, as in ``results.csv``) so a
 resumed campaign's outputs come from the whole table, not only the cases run this time.
+
+Typed data (issue 28 item 3): every number of results.csv is a plain float (``repr``: it
+reads back exactly); a range requirement (:data:`RANGES`) has two numeric columns for its
+value and two for its limit, not an ``"a .. b"`` string; a margin within round-off of zero
+is written 0.0 (:func:`clean_margin`: no ``-0.0`` or ``4e-16``). The units are in a
+sidecar, ``results.schema.json`` (a Frictionless Table Schema: each column's name, type,
+unit and meaning; :func:`table_schema`), not in the header, so the column names stay
+those the campaign's resume, the tests and scripts read (``speed.margin``, not ``speed.margin
+[%]``). junit.xml has a ``<testsuites>`` root, the suite's timestamp and each case's axis
+values and requirement numbers (with units) as ``<properties>``.
 """
 
 from __future__ import annotations
 
 import csv
+import datetime
 import io
+import json
 import math
+import socket
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
 from rigs.outputs.atomic import atomic_path, atomic_write_text
 
 RESULTS, JUNIT, REPORT, FIGURES = "results.csv", "junit.xml", "report.md", "figures"
+SCHEMA = "results.schema.json"
+
+#: Requirements whose value and limit are ranges ``(lo, hi)``: columns ``NAME.value_min``,
+#: ``NAME.value_max``, ``NAME.limit_min``, ``NAME.limit_max`` instead of value and limit.
+RANGES = frozenset({"shoulder_range"})
+
+#: The unit of each built-in requirement's value, limit and margin (the Verdict's ``unit``
+#: of :mod:`rigs.verify.requirements`; tests/campaign checks they agree); a funnel's is its
+#: signal's (:data:`rigs.cosim.results.UNITS`).
+UNITS = {"speed": "%", "finish": "s", "torque_limits": "N.m", "slew": "N.m/s",
+         "tau1_smoothness": "N.m", "shoulder_range": "deg", "stop_peak": "N.m",
+         "hil_link": "steps"}
+
+#: Units of the axes outside the parameter tables (``hil.NAME``: the fault proxy's rates and
+#: times, the link limits).
+_AXIS_UNITS = {"h": "s", "t_end": "s", "hil.loss": "1", "hil.corrupt": "1",
+               "hil.duplicate": "1", "hil.reorder": "1", "hil.delay": "s", "hil.jitter": "s",
+               "hil.max_rtt": "s", "hil.max_late_steps": "steps", "mismatch.tau_c1": "N.m",
+               "mismatch.tau_c2": "N.m"}
+
+#: A margin this close to zero, relative to the larger of 1 and its value and limit, is
+#: round-off and written 0.0.
+ROUNDOFF = 1e-12
 
 
 def fmt_value(v) -> str:
@@ -24,19 +61,67 @@ def fmt_value(v) -> str:
 
 
 def num(v) -> str:
-    """A verdict's value, limit or margin as written in the table (``repr``: exact)."""
+    """A verdict's number as written in the table (``repr``: exact; ``-0.0`` as ``0.0``).
+    A range (a tuple) is written ``lo .. hi``: the text of a verdict line, not of a
+    results.csv cell (:func:`verdict_cells` gives a range two columns)."""
     if isinstance(v, (tuple, list)):
         return " .. ".join(num(x) for x in v)
-    return repr(float(v))
+    return repr(float(v) + 0.0)
+
+
+def clean_margin(margin, value=(), limit=()) -> float:
+    """``margin`` with round-off shown as what it is: 0.0 when within :data:`ROUNDOFF` of
+    zero relative to the larger of 1 and the verdict's finite value and limit (a range's
+    ends count), ``-0.0`` as 0.0; an infinite or NaN margin is kept."""
+    m = float(margin)
+    if not math.isfinite(m):
+        return m
+    ends = [abs(float(x)) for part in (value, limit)
+            for x in (part if isinstance(part, (tuple, list)) else (part,))]
+    scale = max([1.0] + [x for x in ends if math.isfinite(x)])
+    return 0.0 if abs(m) <= ROUNDOFF * scale else m + 0.0
+
+
+def requirement_columns(req: str) -> list:
+    """``req``'s columns in results.csv: its verdict, value, limit and margin, a range
+    requirement's value and limit as two columns each (:data:`RANGES`)."""
+    if req in RANGES:
+        return [f"{req}.verdict", f"{req}.value_min", f"{req}.value_max",
+                f"{req}.limit_min", f"{req}.limit_max", f"{req}.margin"]
+    return [f"{req}.verdict", f"{req}.value", f"{req}.limit", f"{req}.margin"]
 
 
 def columns(axes, requirements) -> list:
-    """The columns of ``results.csv``: the case, its axis values, its verdict, then four
-    columns per requirement."""
+    """The columns of ``results.csv``: the case, its axis values, its verdict, then each
+    requirement's (:func:`requirement_columns`)."""
     cols = ["case", *axes, "verdict", "error", "failed", "seconds", "figure"]
     for r in requirements:
-        cols += [f"{r}.verdict", f"{r}.value", f"{r}.limit", f"{r}.margin"]
+        cols += requirement_columns(r)
     return cols
+
+
+def _pair(v, name: str) -> tuple:
+    if isinstance(v, (tuple, list)) and len(v) == 2:
+        return v
+    if isinstance(v, (int, float)) and not math.isfinite(v):  # a case with no samples
+        return (v, v)
+    raise ValueError(f"{name}: a range requirement's value and limit are (lo, hi), got {v!r}")
+
+
+def verdict_cells(v) -> dict:
+    """One verdict's cells of results.csv (a :data:`rigs.verify.requirements.Verdict` or its
+    dict), by column name (:func:`requirement_columns`)."""
+    d = v if isinstance(v, dict) else v._asdict()
+    n = d["name"]
+    cells = {f"{n}.verdict": {True: "PASS", False: "FAIL"}.get(d["passed"], "N/A")}
+    if n in RANGES:
+        for part in ("value", "limit"):
+            lo, hi = _pair(d[part], f"{n}.{part}")
+            cells[f"{n}.{part}_min"], cells[f"{n}.{part}_max"] = num(lo), num(hi)
+    else:
+        cells[f"{n}.value"], cells[f"{n}.limit"] = num(d["value"]), num(d["limit"])
+    cells[f"{n}.margin"] = num(clean_margin(d["margin"], d["value"], d["limit"]))
+    return cells
 
 
 def result_row(r: dict, figure: str = "") -> dict:
@@ -49,11 +134,62 @@ def result_row(r: dict, figure: str = "") -> dict:
                figure=figure,
                failed=" | ".join(f"{v['name']}: {v['text']}" for v in bad))
     for v in vs:
-        n = v["name"]
-        row[f"{n}.verdict"] = {True: "PASS", False: "FAIL"}.get(v["passed"], "N/A")
-        row[f"{n}.value"], row[f"{n}.limit"] = num(v["value"]), num(v["limit"])
-        row[f"{n}.margin"] = num(v["margin"])
+        row.update(verdict_cells(v))
     return row
+
+
+def axis_unit(axis: str) -> str:
+    """The unit of a campaign axis (``v_x``, ``gains.K_ef``, ``plant.m2``, ``mismatch.NAME``,
+    ``hil.NAME``, ...) from the parameter tables; "" for a word (variant, mode, coupling)
+    or an index (member)."""
+    from fmu_src.model.params import BY_NAME
+    from rigs.robots.mismatch import MISMATCH
+
+    if axis in _AXIS_UNITS:
+        return _AXIS_UNITS[axis]
+    group, _, name = axis.rpartition(".")
+    table = MISMATCH if group == "mismatch" else BY_NAME if group in ("", "gains", "plant",
+                                                                       "model") else {}
+    row = table.get(name)
+    return row.unit if row is not None and axis not in ("mode",) else ""
+
+
+def table_schema(axes, requirements, units: dict) -> dict:
+    """results.csv's sidecar schema (a Frictionless Table Schema, ``results.schema.json``):
+    each column's name, type (string, number) and, where it has one, unit. ``units``:
+    requirement name -> unit (:data:`UNITS` plus the funnels')."""
+    def field(name, kind, description, unit=""):
+        f = {"name": name, "type": kind, "description": description}
+        if unit:
+            f["unit"] = unit
+        return f
+
+    fields = [field("case", "string", "the case key: the axis values, the resume key")]
+    for a in axes:
+        u = axis_unit(a)
+        kind = "integer" if a == "member" else "number" if u else "string"
+        fields.append(field(a, kind, f"axis {a}", u))
+    fields += [field("verdict", "string", "PASS, FAIL or ERROR (the case could not run)"),
+               field("error", "string", "the planner's or the co-simulation's message"),
+               field("failed", "string", "the failed requirements' texts"),
+               field("seconds", "number", "the case's plan + co-simulation time", "s"),
+               field("figure", "string", "a failed case's swing figure (relative path)")]
+    for r in requirements:
+        u = units.get(r, "")
+        for col in requirement_columns(r):
+            part = col.rpartition(".")[2]
+            if part == "verdict":
+                fields.append(field(col, "string", f"{r}: PASS, FAIL or N/A (not judged)"))
+            else:
+                what = {"margin": "margin (>= 0 passes; round-off written 0)"}.get(
+                    part, part.replace("_", " "))
+                fields.append(field(col, "number", f"{r}: {what}", u))
+    return {"fields": fields, "primaryKey": "case", "missingValues": [""]}
+
+
+def write_schema(path: Path, axes, requirements, units: dict) -> None:
+    atomic_write_text(path, json.dumps(table_schema(axes, requirements, units), indent=2)
+                      + "\n")
 
 
 def read_results(path: Path, cols):
@@ -76,26 +212,54 @@ def write_csv(path: Path, cols, rows) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def write_junit(path: Path, name: str, rows) -> None:
-    """One ``<testcase>`` per campaign case; a failed case carries a ``<failure>`` with the
-    failed requirements' texts, an errored one an ``<error>``."""
+def _property(name: str, value: str, indent: str) -> str:
+    return f"{indent}<property name={quoteattr(name)} value={quoteattr(value)}/>"
+
+
+def write_junit(path: Path, name: str, rows, axes=(), units: dict | None = None,
+                timestamp: datetime.datetime | None = None) -> None:
+    """junit.xml: a ``<testsuites>`` root holding one ``<testsuite>`` (the campaign: its
+    counts, total time, ``timestamp`` (default now, UTC, ISO 8601) and host), one
+    ``<testcase>`` per campaign case with ``<properties>``: its axis values and every
+    requirement's verdict, value, limit and margin (the results.csv cells; ``unit`` given,
+    a number's property name carries its unit, e.g. ``speed.margin [%]``). A failed case
+    carries a ``<failure>`` with the failed requirements' texts, an errored one an
+    ``<error>``."""
+    units = units or {}
     fails = sum(r["verdict"] == "FAIL" for r in rows)
     errs = sum(r["verdict"] == "ERROR" for r in rows)
+    total = math.fsum(t for t in (_float(r.get("seconds")) for r in rows) if math.isfinite(t))
+    stamp = (timestamp or datetime.datetime.now(datetime.timezone.utc)).isoformat(
+        timespec="seconds")
+    counts = f'tests="{len(rows)}" failures="{fails}" errors="{errs}" time="{total:.3f}"'
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f'<testsuite name={quoteattr(name)} tests="{len(rows)}" failures="{fails}" '
-           f'errors="{errs}">']
+           f'<testsuites name={quoteattr(name)} {counts} timestamp="{stamp}">',
+           f'  <testsuite name={quoteattr(name)} {counts} skipped="0" timestamp="{stamp}" '
+           f'hostname={quoteattr(socket.gethostname())}>']
     for r in rows:
         t = r.get("seconds") or "0"
-        out.append(f'  <testcase classname={quoteattr(name)} name={quoteattr(r["case"])} '
+        out.append(f'    <testcase classname={quoteattr(name)} name={quoteattr(r["case"])} '
                    f'time="{t}">')
+        out.append("      <properties>")
+        for a in axes:
+            u = axis_unit(a)
+            out.append(_property(f"{a} [{u}]" if u else a, r.get(a, ""), " " * 8))
+        for col, value in r.items():
+            req, dot, part = col.rpartition(".")
+            if not dot or col in axes or value in ("", None):
+                continue
+            u = units.get(req, "")
+            label = f"{col} [{u}]" if u and part != "verdict" else col
+            out.append(_property(label, value, " " * 8))
+        out.append("      </properties>")
         if r["verdict"] == "FAIL":
             msg = r["failed"] + (f" (error: {r['error']})" if r["error"] else "")
-            out.append(f'    <failure message={quoteattr(msg)}>{escape(msg)}</failure>')
+            out.append(f'      <failure message={quoteattr(msg)}>{escape(msg)}</failure>')
         elif r["verdict"] == "ERROR":
-            out.append(f'    <error message={quoteattr(r["error"])}>{escape(r["error"])}'
+            out.append(f'      <error message={quoteattr(r["error"])}>{escape(r["error"])}'
                        '</error>')
-        out.append("  </testcase>")
-    out.append("</testsuite>")
+        out.append("    </testcase>")
+    out += ["  </testsuite>", "</testsuites>"]
     atomic_write_text(path, "\n".join(out) + "\n")
 
 
@@ -117,9 +281,19 @@ def numeric_axes(axes, rows, at_most: int = 4) -> list:
     return out[:at_most]
 
 
-def margin_figure(path: Path, req: str, axes, rows) -> Path | None:
-    """One PNG: ``req``'s margin (judged cases) against each main axis, passes and fails
-    in two colours, the zero line dashed. None when no case judged it."""
+#: Colours of the clubs in the margin figures (a case without a variant axis: the first).
+VARIANT_COLOURS = {"light": "C0", "heavy": "C1"}
+
+
+def _label(name: str, unit: str) -> str:
+    return f"{name} [{unit}]" if unit and unit != "1" else name
+
+
+def margin_figure(path: Path, req: str, axes, rows, unit: str = "") -> Path | None:
+    """One PNG: ``req``'s margin [``unit``] (judged cases) against each main axis (in its
+    unit), each club (``variant``) in its colour, passes as dots and failures as crosses,
+    the zero line dashed: a margin >= 0 passes, a passing case may sit at 0 (at its limit).
+    None when no case judged it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -129,23 +303,31 @@ def margin_figure(path: Path, req: str, axes, rows) -> Path | None:
     if not judged:
         return None
     xs = numeric_axes(axes, judged) or ["case index"]
-    fig, axs = plt.subplots(1, len(xs), figsize=(max(5.5, 4.2 * len(xs)), 3.6),
+    fig, axs = plt.subplots(1, len(xs), figsize=(max(5.5, 4.2 * len(xs)), 3.8),
                             squeeze=False)
     unit_less = [r for r in judged if not math.isfinite(_float(r[f"{req}.margin"]))]
+    variants = sorted({r.get("variant", "") for r in judged},
+                      key=lambda v: (v not in VARIANT_COLOURS, v))
     for ax, a in zip(axs.flat, xs):
-        for verdict, colour in (("PASS", "C2"), ("FAIL", "C3")):
-            pts = [(i if a == "case index" else _float(r[a]), _float(r[f"{req}.margin"]))
-                   for i, r in enumerate(judged) if r[f"{req}.verdict"] == verdict]
-            pts = [(x, y) for x, y in pts if math.isfinite(y)]
-            if pts:
-                ax.scatter(*zip(*pts), s=12, color=colour, label=verdict, alpha=0.8)
+        for k, variant in enumerate(variants):
+            colour = VARIANT_COLOURS.get(variant, f"C{2 + k}")
+            for verdict, marker in (("PASS", "o"), ("FAIL", "x")):
+                pts = [(i if a == "case index" else _float(r[a]), _float(r[f"{req}.margin"]))
+                       for i, r in enumerate(judged) if r[f"{req}.verdict"] == verdict
+                       and r.get("variant", "") == variant]
+                pts = [(x, y) for x, y in pts if math.isfinite(y)]
+                if pts:
+                    label = f"{variant} club, {verdict}" if variant else verdict
+                    ax.scatter(*zip(*pts), s=18 if marker == "o" else 28, color=colour,
+                               marker=marker, label=label, alpha=0.8)
         ax.axhline(0.0, color="k", ls="--", lw=0.8)
-        ax.set_xlabel(a)
-        ax.set_ylabel(f"{req} margin")
+        ax.set_xlabel("case (index in the file)" if a == "case index"
+                      else _label(a, axis_unit(a)))
+        ax.set_ylabel(_label(f"{req} margin", unit))
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
-    title = f"{req}: margin (> 0 passes)"
+    title = f"{req}: margin{f' [{unit}]' if unit else ''} (≥ 0 passes; 0: at the limit)"
     if unit_less:
         title += f"\n{len(unit_less)} case(s) with an infinite margin not drawn"
     fig.suptitle(title, fontsize=10)
@@ -177,32 +359,35 @@ def failure_figure(out: Path, index: int, data, scenario) -> str:
 
 
 def write_report(out: Path, name: str, axes, requirements, rows, worst: int = 3,
-                 failures: int = 50) -> Path:
+                 failures: int = 50, units: dict | None = None) -> Path:
     """report.md: counts, the pass rate per requirement over the cases that judged it, the
-    ``worst`` cases per requirement by margin, a margin figure per requirement against
-    the main axes, and the failed cases (first ``failures``) with their swing figures."""
+    ``worst`` cases per requirement by margin (in the requirement's unit, ``units``;
+    default :data:`UNITS`), a margin figure per requirement against the main axes, and the
+    failed cases (first ``failures``) with their swing figures."""
+    units = UNITS if units is None else units
     n = len(rows)
     ok = sum(r["verdict"] == "PASS" for r in rows)
     lines = [f"# Campaign {name}", "",
              f"{n} cases: {ok} pass, {sum(r['verdict'] == 'FAIL' for r in rows)} fail, "
              f"{sum(r['verdict'] == 'ERROR' for r in rows)} error.", "",
              "## Pass rate per requirement", "",
-             "| requirement | judged | pass | pass rate | worst margin | worst case |",
-             "|---|---|---|---|---|---|"]
+             "| requirement | unit | judged | pass | pass rate | worst margin | worst case |",
+             "|---|---|---|---|---|---|---|"]
     worst_lines, figs = [], []
     for q in requirements:
         judged = [r for r in rows if r.get(f"{q}.verdict") in ("PASS", "FAIL")]
+        u = units.get(q, "")
         if not judged:
-            lines.append(f"| {q} | 0 | 0 | n/a | n/a | |")
+            lines.append(f"| {q} | {u} | 0 | 0 | n/a | n/a | |")
             continue
         p = sum(r[f"{q}.verdict"] == "PASS" for r in judged)
         ranked = sorted(judged, key=lambda r: _float(r[f"{q}.margin"]))
         w = ranked[0]
-        lines.append(f"| {q} | {len(judged)} | {p} | {100 * p / len(judged):.1f} % | "
-                     f"{_float(w[f'{q}.margin']):.4g} | `{w['case']}` |")
-        worst_lines += [f"| {q} | {_float(r[f'{q}.margin']):.4g} | {r[f'{q}.verdict']} | "
-                        f"`{r['case']}` |" for r in ranked[:worst]]
-        fig = margin_figure(out / FIGURES / f"margin_{q}.png", q, axes, rows)
+        lines.append(f"| {q} | {u} | {len(judged)} | {p} | {100 * p / len(judged):.1f} % | "
+                     f"{_float(w[f'{q}.margin']) + 0.0:.4g} | `{w['case']}` |")
+        worst_lines += [f"| {q} | {_float(r[f'{q}.margin']) + 0.0:.4g} {u} | "
+                        f"{r[f'{q}.verdict']} | `{r['case']}` |" for r in ranked[:worst]]
+        fig = margin_figure(out / FIGURES / f"margin_{q}.png", q, axes, rows, u)
         if fig is not None:
             figs.append((q, fig.relative_to(out)))
     lines += ["", f"## Worst cases (the {worst} smallest margins per requirement)", "",

@@ -9,8 +9,9 @@ swing``'s pre-check, :func:`rigs.plants.check_plant.swing_precheck`) once
 :func:`run_campaign` runs the cases (:mod:`rigs.campaign.executors`: this process, it and local
 worker processes, or a Dask scheduler), appends one row per finished case to ``results.csv``
 (so an interrupted campaign resumes: a re-run skips the cases already in it, keyed by
-their axis values, and says so) and writes ``junit.xml`` and ``report.md`` with its figures
-from the whole table (:mod:`rigs.campaign.report`). The verdicts are
+their axis values, and says so), writes its columns' types and units to
+``results.schema.json`` and ``junit.xml`` and ``report.md`` with its figures from the whole
+table (:mod:`rigs.campaign.report`). The verdicts are
 :func:`rigs.verify.requirements.evaluate`'s: the same mechanism as ``golfrig swing``'s.
 
 The campaign's names (the file's schema of :mod:`rigs.campaign.spec`, the table of
@@ -30,15 +31,20 @@ from rigs.campaign.report import (
     JUNIT,
     REPORT,
     RESULTS,
+    SCHEMA,
+    UNITS,
     columns,
     failure_figure,
     fmt_value,
     num,
     read_results,
+    requirement_columns,
     result_row,
+    verdict_cells,
     write_csv,
     write_junit,
     write_report,
+    write_schema,
 )
 from rigs.campaign.spec import (
     FORMAT_VERSION,
@@ -50,9 +56,10 @@ from rigs.campaign.spec import (
     load_campaign,
 )
 
-__all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "JUNIT", "REPORT", "FIGURES",
+__all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "SCHEMA", "JUNIT", "REPORT", "FIGURES",
            "CampaignError", "Case", "Campaign", "load_campaign", "run_campaign", "columns",
-           "read_results", "result_row", "num", "fmt_value"]
+           "read_results", "result_row", "num", "fmt_value", "requirement_columns",
+           "verdict_cells"]
 
 #: Exit status: every case passed / bad file or usage / some case failed or errored.
 EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3
@@ -98,6 +105,15 @@ def precheck_vendor(camp: Campaign, plant, log=print) -> int:
             f"check and its probe (h = {sc.h:g} s, {ref}; "
             f"{len(check.of('warning'))} warning(s))")
     return len(seen)
+
+
+def requirement_units(camp: Campaign) -> dict:
+    """Each requirement's unit: the built-in ones' (:data:`rigs.campaign.report.UNITS`) and
+    the funnels' (their signal's unit)."""
+    units = dict(UNITS)
+    for c in camp.cases[:1]:
+        units.update({f.name: f.unit for f in c.spec.funnels})
+    return units
 
 
 class Progress:
@@ -166,6 +182,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
         log(f"golfrig campaign: resuming: {len(skipped)} of {len(camp.cases)} cases already "
             f"in {path}, skipped (not recomputed: {shown}); {len(todo)} to run")
     write_csv(path, cols, [by_key[c.key] for c in camp.cases if c.key in by_key])
+    units = requirement_units(camp)
+    write_schema(out / SCHEMA, camp.axes, camp.requirements, units)
     by_index = {c.index: c for c in camp.cases}
     bar = Progress(len(todo), stream)
     t0 = time.perf_counter()
@@ -195,8 +213,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     wall = time.perf_counter() - t0
     rows = [by_key[c.key] for c in camp.cases]  # file order, whatever the finishing order
     write_csv(path, cols, rows)
-    write_junit(out / JUNIT, camp.name, rows)
-    write_report(out, camp.name, camp.axes, camp.requirements, rows)
+    write_junit(out / JUNIT, camp.name, rows, camp.axes, units)
+    write_report(out, camp.name, camp.axes, camp.requirements, rows, units=units)
     return dict(cases=len(rows), ran=len(todo), skipped=len(rows) - len(todo),
                 passed=sum(r["verdict"] == "PASS" for r in rows),
                 failed=sum(r["verdict"] != "PASS" for r in rows), seconds=wall, **info)

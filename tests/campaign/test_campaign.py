@@ -68,21 +68,42 @@ def test_tiny_campaign_matches_one_by_one_and_resumes(tmp_path, built_fmus, caps
         assert [v.value for v in verdicts] == [v.value for v in rep.verdicts]  # same swing
         for v in verdicts:
             # same planner, same FMUs, same master: the numbers must be identical (not close)
-            assert r[f"{v.name}.value"] == campaign._num(v.value), v.name
-            assert r[f"{v.name}.margin"] == campaign._num(v.margin), v.name
+            cells = campaign.verdict_cells(v)
+            assert {k: r[k] for k in cells} == cells, v.name
             want = {True: "PASS", False: "FAIL"}.get(v.passed, "N/A")
             assert r[f"{v.name}.verdict"] == want, v.name
+            assert r[f"{v.name}.margin"] != "-0.0" and campaign.UNITS[v.name] == v.unit
         assert r["finish.verdict"] == "N/A"  # the 2 s run ends before settle_by: not judged
         assert failures(verdicts) == ["speed"]  # only the 1 ppm speed band fails
         assert r["verdict"] == "FAIL" and r["failed"].startswith("speed: v_x at impact")
-    suite = ET.parse(out / campaign.JUNIT).getroot()
+    root = ET.parse(out / campaign.JUNIT).getroot()
+    assert root.tag == "testsuites" and root.get("tests") == "2"
+    suite = root.find("testsuite")
     assert suite.get("tests") == "2" and suite.get("failures") == "2"
+    assert suite.get("timestamp") and suite.get("timestamp") == root.get("timestamp")
     cases = suite.findall("testcase")
     assert [c.get("name") for c in cases] == [r["case"] for r in rows]
-    for c in cases:  # each failure carries the failed requirement's text
+    for c, r in zip(cases, rows):  # each failure carries the failed requirement's text
         assert c.find("failure").text.startswith("speed: v_x at impact")
+        props = {p.get("name"): p.get("value") for p in c.findall("properties/property")}
+        assert props["v_x [m/s]"] == r["v_x"] and props["speed.verdict"] == "FAIL"
+        assert props["speed.margin [%]"] == r["speed.margin"]
+        assert props["shoulder_range.value_min [deg]"] == r["shoulder_range.value_min"]
+    # results.csv's sidecar schema: every column, in order, with its type and unit
+    import json
+    schema = json.loads((out / campaign.SCHEMA).read_text())
+    fields = {f["name"]: f for f in schema["fields"]}
+    assert [f["name"] for f in schema["fields"]] == list(rows[0])
+    assert fields["v_x"]["unit"] == "m/s" and fields["speed.margin"]["unit"] == "%"
+    assert fields["shoulder_range.limit_max"] == {
+        "name": "shoulder_range.limit_max", "type": "number", "unit": "deg",
+        "description": "shoulder_range: limit max"}
+    for r in rows:  # typed: every number column reads as a float
+        for name, f in fields.items():
+            if f["type"] == "number" and r[name] != "":
+                float(r[name])
     report = (out / campaign.REPORT).read_text()
-    assert "| speed | 2 | 0 | 0.0 % |" in report  # pass rate of the failing requirement
+    assert "| speed | % | 2 | 0 | 0.0 % |" in report  # pass rate of the failing requirement
 
     # resume: a re-run computes nothing and says so; the table is unchanged
     before = (out / campaign.RESULTS).read_text()
@@ -101,7 +122,8 @@ def test_tiny_campaign_matches_one_by_one_and_resumes(tmp_path, built_fmus, caps
     assert "resuming: 1 of 2 cases already" in text.out and "[1/1] cases done" in text.err
     after = _rows(out / campaign.RESULTS)
     keep = ("case", "verdict", "failed") + tuple(
-        f"{q}.{f}" for q in campaign.REQUIREMENTS for f in ("verdict", "value", "margin"))
+        c for q in campaign.REQUIREMENTS for c in campaign.requirement_columns(q)
+        if not c.rpartition(".")[2].startswith("limit"))
     # the re-run case is deterministic: the same numbers as the uninterrupted run
     assert [{k: r[k] for k in keep} for r in after] == [{k: r[k] for k in keep} for r in rows]
 
@@ -224,7 +246,8 @@ def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fm
                            timeout=300)
     assert again.returncode == whole.returncode
     keep = ("case", "verdict", "failed") + tuple(
-        f"{q}.{f}" for q in campaign.REQUIREMENTS for f in ("verdict", "value", "margin"))
+        c for q in campaign.REQUIREMENTS for c in campaign.requirement_columns(q)
+        if not c.rpartition(".")[2].startswith("limit"))
     cut = [{k: r[k] for k in keep} for r in _rows(tmp_path / "cut" / campaign.RESULTS)]
     full = [{k: r[k] for k in keep} for r in _rows(tmp_path / "whole" / campaign.RESULTS)]
     assert cut == full  # deterministic cases: the resumed table is the uninterrupted one
@@ -261,7 +284,7 @@ def test_a_case_that_cannot_run_becomes_an_error_verdict_and_the_campaign_goes_o
     rows = _rows(tmp_path / "out" / campaign.RESULTS)
     assert [r["verdict"] for r in rows] == ["ERROR", "ERROR"]  # the second ran after the first
     assert all(r["error"].startswith("MasterError") for r in rows), rows[0]["error"]
-    suite = ET.parse(tmp_path / "out" / campaign.JUNIT).getroot()
+    suite = ET.parse(tmp_path / "out" / campaign.JUNIT).getroot().find("testsuite")
     assert suite.get("errors") == "2" and len(suite.findall("testcase/error")) == 2
     assert "2 error" in (tmp_path / "out" / campaign.REPORT).read_text()
 
@@ -347,7 +370,8 @@ def test_coupling_axis_runs_each_case_with_its_coupling(tmp_path, built_fmus):
         rep = run_swing(sc, built_fmus["plant"], built_fmus["controller"], None,
                         plots=False, log=_quiet, coupling=coupling)
         for v in rep.verdicts:
-            assert rows[coupling, h][f"{v.name}.value"] == campaign._num(v.value), v.name
+            cells = campaign.verdict_cells(v)
+            assert {k: rows[coupling, h][k] for k in cells} == cells, v.name
     # one step of input delay changes the swing: the shoulder range used differs
-    assert (rows["jacobi", "0.001"]["shoulder_range.value"]
-            != rows["gauss-seidel", "0.001"]["shoulder_range.value"])
+    assert (rows["jacobi", "0.001"]["shoulder_range.value_min"]
+            != rows["gauss-seidel", "0.001"]["shoulder_range.value_min"])

@@ -29,7 +29,7 @@ v_x = [22.0, 25.0, 28.0]
 
 # every column but the timings, the figure path (same here) and the worker-dependent ones
 KEEP = ("case", "verdict", "error", "failed", "figure") + tuple(
-    f"{q}.{f}" for q in campaign.REQUIREMENTS for f in ("verdict", "value", "limit", "margin"))
+    c for q in campaign.REQUIREMENTS for c in campaign.requirement_columns(q))
 
 
 def _table(path):

@@ -13,7 +13,6 @@ import pytest
 from conftest import run_main
 
 from rigs.campaign import runner as campaign
-from rigs.campaign.report import num
 
 FIX = Path(__file__).resolve().parents[1] / "fixtures" / "vendor_plant"
 ACME, ACME_FLIPPED = FIX / "acme_arm.ssd", FIX / "acme_arm_flipped.ssd"
@@ -79,8 +78,8 @@ def test_vendor_campaign_equals_golfrig_swing_and_varies_the_coupling(tmp_path, 
     assert len(meta["requirements"]) == len(campaign.REQUIREMENTS)
     for v in meta["requirements"]:
         # same planner, vendor FMU, mapping, master and coupling: identical numbers
-        for f in ("value", "limit", "margin"):
-            assert row[f"{v['name']}.{f}"] == num(v[f]), (v["name"], f)
+        cells = campaign.verdict_cells(v)
+        assert {k: row[k] for k in cells} == cells, v["name"]
         want = {True: "PASS", False: "FAIL"}.get(v["passed"], "N/A")
         assert row[f"{v['name']}.verdict"] == want, v["name"]
     assert (row["verdict"] == "PASS") == (rc_sw == 0)  # same overall verdict
