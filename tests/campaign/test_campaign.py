@@ -338,7 +338,7 @@ def test_funnel_from_the_file_judges_the_swing_against_its_reference(tmp_path, b
     assert rows["26.0"]["figure"] and (tmp_path / "out" / rows["26.0"]["figure"]).is_file()
     assert f"]({rows['26.0']['figure']})" in report
     assert (tmp_path / "out" / "figures" / "margin_tube_theta.png").is_file()
-    assert "| tube_theta | 2 | 1 | 50.0 % |" in report
+    assert "| tube_theta | rad | 2 | 1 | 50.0 % |" in report
     assert s["cases"] == 2
 
 
