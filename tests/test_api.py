@@ -102,3 +102,18 @@ def test_the_documented_example_runs(built_fmus, tmp_path, monkeypatch, capsys):
     assert "refused: v_x = 500" in out and "2/2 cases pass" in out
     assert (tmp_path / "out" / "api-swing" / "swing.csv").is_file()
     assert (tmp_path / "out" / "api-campaign" / "junit.xml").is_file()
+
+
+def test_import_golfrig_is_cheap():
+    # the machinery (fmpy, the planner's numpy-heavy modules, matplotlib, dask, scipy) is
+    # imported inside the functions, so a script's `import golfrig` answers at once
+    import subprocess
+    import sys
+
+    code = ("import sys, golfrig; print(sorted(m for m in ('fmpy', 'matplotlib', 'scipy', "
+            "'dask', 'control', 'rigs.plan.planner', 'rigs.campaign.runner') "
+            "if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "[]", p.stdout

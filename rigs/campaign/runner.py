@@ -33,6 +33,7 @@ from rigs.campaign.report import (
     RESULTS,
     SCHEMA,
     UNITS,
+    clean_margin,
     columns,
     failure_figure,
     fmt_value,
@@ -59,7 +60,7 @@ from rigs.campaign.spec import (
 __all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "SCHEMA", "JUNIT", "REPORT", "FIGURES",
            "CampaignError", "Case", "Campaign", "load_campaign", "run_campaign", "columns",
            "read_results", "result_row", "num", "fmt_value", "requirement_columns",
-           "verdict_cells"]
+           "verdict_cells", "clean_margin"]
 
 #: Exit status: every case passed / bad file or usage / some case failed or errored.
 EXIT_OK, EXIT_USAGE, EXIT_FAILED = 0, 2, 3

@@ -375,3 +375,21 @@ def test_coupling_axis_runs_each_case_with_its_coupling(tmp_path, built_fmus):
     # one step of input delay changes the swing: the shoulder range used differs
     assert (rows["jacobi", "0.001"]["shoulder_range.value_min"]
             != rows["gauss-seidel", "0.001"]["shoulder_range.value_min"])
+
+
+def test_cells_are_typed_ranges_split_and_round_off_is_zero():
+    from rigs.verify.requirements import Verdict
+
+    assert campaign.clean_margin(4e-16, 0.5, 0.5) == 0.0
+    assert repr(campaign.clean_margin(-0.0)) == "0.0"
+    assert campaign.clean_margin(-3e-14, 20000.0000000022, 20000.0) == 0.0  # slew's scale
+    assert campaign.clean_margin(1e-6, 0.5, 0.5) == 1e-6  # a real margin is kept
+    assert campaign.clean_margin(-math.inf, math.nan, 3.5) == -math.inf
+    v = Verdict("shoulder_range", True, (-130.5, 197.25), (-190.0, 210.0), 12.75, "deg", "")
+    assert campaign.verdict_cells(v) == {
+        "shoulder_range.verdict": "PASS", "shoulder_range.value_min": "-130.5",
+        "shoulder_range.value_max": "197.25", "shoulder_range.limit_min": "-190.0",
+        "shoulder_range.limit_max": "210.0", "shoulder_range.margin": "12.75"}
+    assert list(campaign.verdict_cells(v)) == campaign.requirement_columns("shoulder_range")
+    w = Verdict("torque_limits", True, -4e-16, 0.0, 4e-16, "N.m", "")
+    assert campaign.verdict_cells(w)["torque_limits.margin"] == "0.0"
