@@ -1,1 +1,2 @@
-"""golfrig rigs: co-simulation master, references, planner, analyses, scenarios and the CLI."""
+"""golfrig's rig around the FMUs, one room per purpose (docs/architecture.md): cosim, plan,
+verify, robots, plants, hil, experiment, campaign, outputs, the CLI and the Python API."""
