@@ -62,7 +62,7 @@ def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
         plant = {k: f * getattr(model, k) for k, f in factors.items()}
         sc = paper_scenario(v_x=v_x, variant=variant, gains=gains, plant=plant,
                             model={k: getattr(model, k) for k in plant})
-        sc.pc, sc.plan = base.pc, dict(base.plan)  # the plan of the model, kept as it is
+        sc.pc, sc.plan = base.pc, base.plan  # the plan of the model, kept as it is
         rep = run_swing(sc, fmus["plant"], fmus["controller"], None, plots=False, log=_log)
         m = rep.metrics
         failed = [v.name for v in rep.verdicts if not v.passed]

@@ -45,10 +45,32 @@ def scenario_from_args(args):
     ``ParameterError``/``ValueError``/``TypeError`` naming a bad value)."""
     from rigs.plan.scenarios import paper_scenario
 
-    return paper_scenario(args.mode, v_x=args.v_x, theta_f=args.theta_f,
-                          gains=dict(args.gain or []), variant=args.variant, h=args.h,
-                          t_end=args.t_end, plant=dict(args.param or []),
-                          model=dict(args.model_param or []))
+    sc = paper_scenario(args.mode, v_x=args.v_x, theta_f=args.theta_f,
+                        gains=dict(args.gain or []), variant=args.variant, h=args.h,
+                        t_end=args.t_end, plant=dict(args.param or []),
+                        model=dict(args.model_param or []))
+    sc.uncertainty = uncertainty_of(getattr(args, "uncertainty", None) or [], sc.model)
+    return sc
+
+
+def uncertainty_of(items, model) -> tuple:
+    """The uncertainty set of ``--uncertainty`` items: issue 21's default set
+    (:data:`rigs.robots.uncertainty.DEFAULT_UNCERTAINTY`) with each ``NAME=LO:HI[:abs]``
+    replacing the default's range of that parameter (or adding one); ``none`` empties the
+    set first (``--uncertainty none``: no robust selection; ``--uncertainty none
+    --uncertainty m2=0.7:1.3``: m2 alone). Each bound is checked against the parameter's
+    range for the model ``model`` (ValueError/ParameterError name it)."""
+    from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty
+
+    out = {u.name: u for u in DEFAULT_UNCERTAINTY}
+    for item in items:
+        if str(item).strip().lower() == "none":
+            out.clear()
+            continue
+        for u in parse_uncertainty([item]):
+            u.bounds(model)
+            out[u.name] = u
+    return tuple(out.values())
 
 
 def _check_plant_options(args) -> None:
@@ -344,11 +366,12 @@ def _sensitivity(args, sc) -> list:
     from rigs.plan.sensitivity import format_sensitivity, speed_sensitivity
 
     try:
-        rows = speed_sensitivity(sc.pc, sc.model, sc.pm, sc.setup, h=sc.h)
+        rows = speed_sensitivity(sc.pc, sc.model, sc.pm, sc.setup, h=sc.h,
+                                 uncertainty=sc.uncertainty)
     except Exception as e:  # noqa: BLE001 - informative only, like the stability line
         print(f"speed sensitivity: not available ({type(e).__name__}: {e})")
         return []
-    print(format_sensitivity(rows, sc.pc.v_x))
+    print(format_sensitivity(rows, sc.pc.v_x, sc.uncertainty))
     return [r.as_dict() for r in rows]
 
 
@@ -409,6 +432,14 @@ def register_cli(sub) -> None:
                    "only, on top of --variant and --param: a deliberate plant/model "
                    "mismatch; the planner plans on the model. Same names and ranges as "
                    "--param")
+    s.add_argument("--uncertainty", action="append", metavar="NAME=LO:HI[:abs]",
+                   help="planned mode: what the controller's model may get wrong, the set "
+                   "the plan is made robust against (repeatable): factors LO..HI on the "
+                   "model's value, or with :abs a range in the parameter's unit; each "
+                   "replaces the default's range of NAME (default: m2, lc2, I2 x0.8:1.2, "
+                   "d1, d2 x0.5:2, motor_lag 0:0.004 s); 'none' empties the set (no robust "
+                   "selection). E.g. --uncertainty m2=0.7:1.3 --uncertainty "
+                   "motor_lag=0:0.004:abs")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",

@@ -5,8 +5,10 @@ A :class:`Plan` holds every knob of the energy controller (its base :class:`Knob
 per row of :data:`fmu_src.model.params.CONTROLLER_TABLE`, the row giving its unit, default
 and bounds: there is no second copy of them here) and the outcome of the planning that
 chose them: which knobs the planner set, which the user gave, the simulated hitting speed,
-the runs, whether it converged, the failed requirements, the Fig. 10 tracking and the wall
-time. It is frozen and validated on construction
+the runs, whether it converged, the failed requirements, the Fig. 10 tracking, the wall
+time and whether it is robust: ``robust``, ``corner_failures`` (each corner robot and
+margin that fails, :mod:`rigs.plan.robust`) and ``robust_margin`` (the worst normalised
+corner margin). It is frozen and validated on construction
 (:class:`fmu_src.model.params.ParameterError` names the field, the value and its range).
 
 Who makes and reads it: :func:`rigs.plan.planner.plan_swing` returns one (in its
@@ -82,6 +84,9 @@ class Plan(Knobs):
     failed: tuple = ()        # requirements the planned swing fails
     fig10: float = math.nan   # 1, Fig. 10 tracking (rigs.verify.metrics.energy_tracking)
     seconds: float = field(default=math.nan, compare=False)  # s, planning wall time
+    robust: bool | None = None  # the plan holds on every corner robot (None: not judged)
+    corner_failures: tuple = ()  # "corner: margin" below 0 (rigs.plan.robust)
+    robust_margin: float = math.nan  # 1, the worst normalised corner margin (>= 0: robust)
 
     #: Every knob, in table order (the controller FMU's parameter order).
     KNOBS: ClassVar[tuple] = tuple(f.name for f in fields(Knobs))
@@ -92,7 +97,7 @@ class Plan(Knobs):
 
     def __post_init__(self):
         super().__post_init__()
-        for name in ("planned", "given", "failed"):
+        for name in ("planned", "given", "failed", "corner_failures"):
             object.__setattr__(self, name, _names(getattr(self, name)))
         unknown = sorted(set(self.planned + self.given) - set(self.KNOBS))
         if unknown:
@@ -103,7 +108,9 @@ class Plan(Knobs):
         for name in ("searched", "converged"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"Plan: {name} = {getattr(self, name)!r} is not a bool")
-        for name in ("vx_planned", "fig10", "seconds"):
+        if self.robust is not None and not isinstance(self.robust, bool):
+            raise ValueError(f"Plan: robust = {self.robust!r} is not a bool or None")
+        for name in ("vx_planned", "fig10", "seconds", "robust_margin"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
     # -- construction ------------------------------------------------------------------
@@ -141,12 +148,15 @@ class Plan(Knobs):
         """A JSON-ready dict. The keys of before issue 25 first, unchanged: the planned
         knobs and ``vx_planned``, ``iterations`` (= runs), ``converged``,
         ``planned_failures``, ``seconds`` (or, with E_margin given, ``E_margin``,
-        ``given: true``, ``converged``); then ``fig10`` (searched plans), ``given_fields``
-        and every knob split by origin, ``paper`` and ``golfrig``."""
+        ``given: true``, ``converged``); then ``fig10``, ``robust``, ``corner_failures``
+        and ``robust_margin`` (searched plans), ``given_fields`` and every knob split by
+        origin, ``paper`` and ``golfrig``."""
         if self.searched:
             out = dict(self.overrides(), vx_planned=self.vx_planned, iterations=self.runs,
                        converged=self.converged, planned_failures=list(self.failed),
-                       seconds=self.seconds, fig10=self.fig10)
+                       seconds=self.seconds, fig10=self.fig10, robust=self.robust,
+                       corner_failures=list(self.corner_failures),
+                       robust_margin=self.robust_margin)
         else:
             out = dict(E_margin=self.E_margin, given=True, converged=self.converged)
         out["given_fields"] = list(self.given)
@@ -167,7 +177,9 @@ class Plan(Knobs):
             outcome.update(
                 planned=tuple(n for n in d if n in cls.KNOBS), runs=int(d.get("iterations", 0)),
                 vx_planned=_num(d.get("vx_planned")), failed=_names(d.get("planned_failures", ())),
-                fig10=_num(d.get("fig10")), seconds=_num(d.get("seconds")))
+                fig10=_num(d.get("fig10")), seconds=_num(d.get("seconds")),
+                robust=d.get("robust"), corner_failures=_names(d.get("corner_failures", ())),
+                robust_margin=_num(d.get("robust_margin")))
         return cls(**knobs, **outcome)
 
 

@@ -41,6 +41,8 @@ from dataclasses import dataclass
 from fmu_src.model.params import BY_NAME
 from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, simulate_sampled
+from rigs.plan.robust import Robustness, corner_robots, judge_corners
+from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
 
@@ -171,6 +173,7 @@ class SwingPlan:
     plan: Plan             # the plan found (planned knobs in Plan.planned)
     verdicts: list         # rigs.verify.requirements.Verdict of the planned swing (sampled ref.)
     tried: list            # [(params, failed names)] per candidate, in order
+    robustness: Robustness | None = None  # rigs.plan.robust: the plan on the corner robots
 
 
 def _sampled(pc, pm, setup, h, t_end):
@@ -245,6 +248,31 @@ RELEASE = {"K_rel": 100.0, "D_rel": 20.0}
 #: dE_finish = 10 an arm past theta_f returns overdamped (40 1/s against omega^2 = 27
 #: 1/s2: ~1.5 s per e-fold) and does not settle by 4 s.
 FINISH_DAMPING = 7.604
+
+
+#: The continuous knobs :func:`robust_search` searches (issue 21 item 1): the target
+#: oscillator's omega (the finish's stiffness: a club the model weighs wrong rests off
+#: theta_f by about dg / omega^2) and the head-speed loop's downswing gain K_v (fix 11:
+#: how hard the downswing closes on the impact speed). Measured on the light robot's
+#: corners at 27 m/s: K_ef (with K_ef dE_finish kept) moved no corner margin, and
+#: theta_top away from 2.4 rad lost speed on the club corners (docs/model.md).
+ROBUST_KNOBS = ("omega", "K_v")
+
+#: Bounds of the searched knobs [their units] (inside the table's ranges).
+KNOB_BOUNDS = {"omega": (5.0, 10.0), "K_v": (0.02, 0.5)}
+
+#: The coarse grid :func:`robust_search` evaluates before its Nelder-Mead polish (the
+#: ladders' own values are added), and the polish's first simplex steps.
+KNOB_GRID = {"omega": (6.0, 7.0, 8.0, 9.0), "K_v": (0.1, 0.2, 0.3)}
+KNOB_STEP = {"omega": 0.5, "K_v": 0.05}
+
+#: Evaluations of the Nelder-Mead polish at most (each: E_margin solved, one nominal run,
+#: one run per corner robot; ~0.05 s on the compiled core for the light robot).
+ROBUST_MAXFEV = 40
+
+#: The score of a candidate failing a requirement on the model (minus one per failure):
+#: below any worst-case corner margin, so the search leaves it.
+NOMINAL_FAIL = -100.0
 
 
 def matched_finish(K_ef: float) -> tuple[float, float]:
@@ -327,7 +355,8 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
-               t_end=None, fig10=FIG10_MAX, fit_polynomial=True) -> SwingPlan:
+               t_end=None, fig10=FIG10_MAX, fit_polynomial=True,
+               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -358,6 +387,13 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     :func:`prefer_fig10` (the wrist's posture first after impact only if ``kefs``,
     ``ladder`` and ``follows`` may change; the fitted finish polynomial ``a``, ``c`` only
     if ``fit_polynomial``).
+    Then the robust selection (issue 21 item 1, :func:`robust_search`): unless
+    ``uncertainty`` is None or empty, the ladders' plan and the plans of a search over the
+    continuous knobs ``search`` (:data:`ROBUST_KNOBS`; ``()``: none searched, the ladders'
+    plan only judged) are judged on the corner robots of ``uncertainty``
+    (:func:`rigs.plan.robust.corner_robots`), and the one with the best worst-case margin
+    among those meeting every requirement on the model is returned, with ``robust``,
+    ``corner_failures`` and ``robust_margin`` set.
     Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
     knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
     impact) and the verdicts. ``pc`` gives every other parameter.
@@ -431,12 +467,121 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         if v2 is not None:
             params, v = p2, v2
             tried.append((params, []))
+    rob = None
+    if uncertainty:
+        corners = corner_robots(pm, uncertainty)
+        r = robust_search(params, pc, pm, setup, corners, d, h=h, spec=spec, t_end=t_end,
+                          knobs=search)
+        runs += r.runs
+        rob = r.robustness
+        if r.params is not params:
+            params, v, d = r.params, r.verdicts, r.data
+            bad, fig = failures(v), energy_tracking(d)
+            tried.append((params, bad))
     speed = next(x for x in v if x.name == "speed")
     vx = pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
+    outcome = {} if rob is None else dict(robust=rob.robust, corner_failures=rob.failures,
+                                          robust_margin=rob.worst)
     found = Plan.of(pc._replace(**params), planned=tuple(params), vx_planned=vx, runs=runs,
                     converged=bool(speed.passed), failed=tuple(bad), fig10=fig,
-                    seconds=time.perf_counter() - t0)
-    return SwingPlan(found, v, tried)
+                    seconds=time.perf_counter() - t0, **outcome)
+    return SwingPlan(found, v, tried, rob)
+
+
+@dataclass(frozen=True)
+class RobustResult:
+    """Outcome of :func:`robust_search`: the chosen ``params`` (the ladders' dict itself
+    when it stays), its nominal ``verdicts`` and sampled ``data``, its ``robustness`` on
+    the corners, the sampled ``runs`` used and the candidates ``evaluated``."""
+
+    params: dict
+    verdicts: list
+    data: object
+    robustness: Robustness
+    runs: int
+    evaluated: int
+
+
+def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_SPEC,
+                  t_end=None, knobs=ROBUST_KNOBS, maxfev=ROBUST_MAXFEV) -> RobustResult:
+    """The plan with the best worst-case corner margin (issue 21 item 1), starting from
+    the ladders' plan ``params`` (its sampled run ``data`` on the model ``pm``).
+
+    A candidate is ``params`` with the continuous ``knobs`` (:data:`ROBUST_KNOBS`, within
+    :data:`KNOB_BOUNDS`) moved and ``E_margin`` solved again for them
+    (:func:`plan_energy_margin`). Its score is :attr:`rigs.plan.robust.Robustness.score`
+    (a robust plan's smallest normalised margin over ``corners`` and
+    :data:`rigs.plan.robust.ROBUST_MARGINS`, else minus its total shortfall) when it meets
+    every requirement on the model (:func:`judge`), else
+    :data:`NOMINAL_FAIL` minus its failures (no corner runs). The search: the ladders'
+    plan, then the grid :data:`KNOB_GRID` (with the ladders' values), then a bounded
+    Nelder-Mead (scipy.optimize.minimize, at most ``maxfev`` evaluations) from the best so
+    far, maximising the score. Every evaluation is memoised on the knobs rounded to 1e-4,
+    so the search is deterministic; the best score wins, the earliest on a tie (the
+    ladders' plan first). ``knobs = ()`` judges the ladders' plan only; ``K_v`` is not
+    searched with the head-speed loop off (``speed_loop = 0``)."""
+    from itertools import product
+
+    import numpy as np
+    from scipy.optimize import minimize
+
+    t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    base = pc._replace(mode=1.0, **params)
+    knobs = tuple(k for k in knobs if not (k == "K_v" and base.speed_loop < 0.5))
+    v0 = judge(data, base, pm, spec)
+    rob0 = judge_corners(base, pm, setup, corners, h=h, spec=spec, t_end=t_end)
+    bad0 = failures(v0)
+    runs = rob0.runs
+    best = [NOMINAL_FAIL - len(bad0) if bad0 else max(rob0.score, NOMINAL_FAIL + 1.0),
+            params, v0, data, rob0]
+    if not knobs:
+        return RobustResult(params, v0, data, rob0, runs, 1)
+    lo = np.array([KNOB_BOUNDS[k][0] for k in knobs])
+    hi = np.array([KNOB_BOUNDS[k][1] for k in knobs])
+    seen = {}
+
+    def cost(x):
+        nonlocal runs
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        key = tuple(round(float(v), 4) for v in x)
+        if key in seen:
+            return seen[key]
+        vals = dict(zip(knobs, key))
+        c = base._replace(**vals)
+        r = plan_energy_margin(c, pm, setup, h=h)
+        c = c._replace(E_margin=r.E_margin)
+        d = _sampled(c, pm, setup, h, t_end)
+        runs += r.iterations + 1
+        v = judge(d, c, pm, spec)
+        bad = failures(v)
+        rob = None
+        if bad:
+            score = NOMINAL_FAIL - len(bad)
+        else:
+            rob = judge_corners(c, pm, setup, corners, h=h, spec=spec, t_end=t_end)
+            runs += rob.runs
+            score = max(rob.score, NOMINAL_FAIL + 1.0)  # finite: no impact is -inf
+        if rob is not None and score > best[0] + 1e-9:
+            best[:] = [score, {**params, **vals, "E_margin": r.E_margin}, v, d, rob]
+        seen[key] = -score
+        return -score
+
+    grid = [sorted({getattr(base, k), *KNOB_GRID[k]}) for k in knobs]
+    start = np.array([getattr(base, k) for k in knobs])
+    cost(start)
+    for x in product(*grid):
+        cost(x)
+    x0 = np.clip(np.array([best[1].get(k, getattr(base, k)) for k in knobs]), lo, hi)
+    simplex = [x0]
+    for i, k in enumerate(knobs):
+        step = np.zeros(len(knobs))
+        step[i] = KNOB_STEP[k] if x0[i] + KNOB_STEP[k] <= hi[i] else -KNOB_STEP[k]
+        simplex.append(x0 + step)
+    minimize(cost, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
+             options=dict(initial_simplex=np.array(simplex), maxfev=maxfev, xatol=1e-3,
+                          fatol=1e-3))
+    _, p, v, d, rob = best
+    return RobustResult(p, v, d, rob, runs, len(seen) + 1)
 
 
 def fit_finish_polynomial(data, c, pm, window=0.5):

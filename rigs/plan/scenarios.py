@@ -31,8 +31,11 @@ from rigs.plan.planner import (
     FOLLOW_LADDER,
     KEF_LADDER,
     OMEGA_LADDER,
+    ROBUST_KNOBS,
     plan_swing,
 )
+from rigs.plan.robust import format_robustness
+from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import format_table, swing_metrics
 
 MODES = ("literal", "planned")
@@ -57,6 +60,8 @@ class Scenario:
     plan: Plan | None = None  # rigs.plan.plan.Plan once planned (or E_margin given)
     model: object = None  # PlantParams of the controller's model (R12); None: equal to pm
     given: tuple = ()     # controller parameters the user set: the planner keeps them
+    uncertainty: tuple = DEFAULT_UNCERTAINTY  # rigs.robots.uncertainty.Uncertain: the set
+    #                     the plan is made robust against (() : judged on the model only)
 
     def __post_init__(self):
         if self.model is None:
@@ -119,7 +124,10 @@ def plan(sc: Scenario, log=print) -> Scenario:
     paper's Fig. 10) may be swapped for another passing plan that tracks it better
     (:func:`rigs.plan.planner.prefer_fig10`: the wrist's posture first after impact, the finish
     polynomial's ``a`` and ``c`` fitted to the follow-through unless ``a``, ``b``, ``c`` or
-    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure.
+    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure. The plan is
+    chosen robust against ``sc.uncertainty`` (:func:`rigs.plan.planner.robust_search` on
+    its corner robots, the knobs of :data:`rigs.plan.planner.ROBUST_KNOBS` the user did not
+    give); a second log line says whether it is robust and names each failing corner.
 
     Sets ``sc.plan``, the planner's :class:`rigs.plan.plan.Plan` (with the names the user
     gave), and bakes its overrides into ``sc.pc`` (:meth:`rigs.plan.plan.Plan.apply`): what
@@ -137,13 +145,17 @@ def plan(sc: Scenario, log=print) -> Scenario:
     r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
                    omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
                    pump="K_e" not in given,
-                   fit_polynomial=not (given & {"a", "b", "c", "abc_given"}))
+                   fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
+                   uncertainty=sc.uncertainty,
+                   search=tuple(k for k in ROBUST_KNOBS if k not in given))
     sc.plan = p = replace(r.plan, given=sc.given)
     sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
     back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
+    if "K_v" in p.planned:
+        back += f", head-speed loop gain K_v = {sc.pc.K_v:.4g} s/rad2"
     if "a" in p.planned or "c" in p.planned:
         back += f", finish polynomial fitted: a = {sc.pc.a:.4g}, c = {sc.pc.c:.4g}"
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
@@ -152,6 +164,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
         f"(simulated v_x at impact {p.vx_planned:.3f} m/s, Fig. 10 {100 * p.fig10:.1f} %, "
         f"{p.runs} runs; planned swing "
         + ("meets every requirement)" if p.passed else f"fails: {', '.join(p.failed)})"))
+    if r.robustness is not None:
+        log(f"planner: {format_robustness(r.robustness)}")
     return sc
 
 

@@ -1,0 +1,194 @@
+"""Robust plan selection (issue 21 item 1): a plan judged on corner robots of the
+uncertainty set, not only on the controller's model.
+
+:func:`corner_robots` makes a small designed set of robots from an uncertainty set
+(:mod:`rigs.robots.uncertainty`, default :data:`rigs.robots.uncertainty.DEFAULT_UNCERTAINTY`):
+each parameter the sampled reference models at the low and at the high end of its range,
+the others at the model's values (one at a time), plus the club's all-low and all-high
+corners of m2, lc2 and I2 together (the mass, centre of mass and inertia an identification
+gets wrong together). The default set gives 12 robots; the motor lag is not in the
+sampled reference (:data:`rigs.plan.sensitivity.NOT_IN_REFERENCE`) and has no corner.
+
+:func:`judge_corners` swings one plan (the controller with its model) on each corner robot
+(:func:`rigs.plan.reference.simulate_sampled` with ``plant=robot``, 3-30 ms a run on the
+compiled core) and measures the margins that a mismatch moves (:data:`ROBUST_MARGINS`):
+
+==================  ===============================================  ==================
+margin              value                                            normalised by
+==================  ===============================================  ==================
+``speed``           ``corner_speed`` (1 %) - |v_x error| at impact   1 %
+``finish``          ``corner_finish`` (0.05 rad) - |theta - theta_f|  0.05 rad
+                    at the run's end
+``settle``          the finish verdict's margin (settled 0.5 s       ``settle_margin``
+                    before the 4 s deadline)                          (0.5 s)
+``shoulder_range``  the shoulder range verdict's margin [deg]        10 deg
+==================  ===============================================  ==================
+
+tau1's smoothness is not a corner margin: scored with the others (one full reversal as
+the scale) the search kept the smoothness on more corners but lost the finish on the
+club's mass (m2 x1.3 through the FMUs: 0.069 rad against 0.048), and the first-swing
+criterion is the speed and the finish; docs/model.md has the numbers.
+
+Each margin is divided by its scale, so 0 is the limit and 1 is "one scale to spare";
+:attr:`Robustness.worst` is the smallest over the corners and the margins, and a plan is
+robust when it is >= 0. The planner's robust search (:func:`rigs.plan.planner.robust_search`)
+maximises :attr:`Robustness.score`: the worst margin of a robust plan, else the sum of the
+margins below 0 (each capped at :data:`SHORTFALL_CAP`): a plain max-min would let one
+corner no plan can hold (measured: the light robot's all-high club corner) decide alone,
+and every other corner fail with it. ``corner_failures`` names each corner and margin below 0
+(e.g. ``"m2 x1.2: finish"``). The corner tolerances are the issue's first-swing criterion
+(1 % and 0.05 rad), looser than the nominal requirements (0.5 %, settled within 0.05 rad),
+which the plan must still meet on the model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rigs.plan.reference import SimulationError, simulate_sampled
+from rigs.plan.sensitivity import NOT_IN_REFERENCE
+from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
+from rigs.verify.metrics import impact, settle_time
+from rigs.verify.requirements import DEFAULT_SPEC
+
+#: The club parameters whose all-low and all-high corner :func:`corner_robots` adds.
+CLUB = ("m2", "lc2", "I2")
+
+#: The margins judged on each corner (module docstring), in the order reported.
+ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range")
+
+#: Corner tolerances: the issue's first-swing criterion.
+CORNER_SPEED = 0.01    # 1, |v_x error| at impact on a corner robot
+CORNER_FINISH = 0.05   # rad, |theta - theta_f| at the run's end on a corner robot
+RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
+SHORTFALL_CAP = 5.0    # 1, the most one corner's margin counts in Robustness.shortfall
+
+
+@dataclass(frozen=True)
+class Corner:
+    """One robot of the designed set: a name (``"m2 x0.8"``, ``"club low"``) and its
+    PlantParams."""
+
+    name: str
+    robot: object
+
+
+@dataclass(frozen=True)
+class Robustness:
+    """A plan's margins on the corners: ``margins[corner name][margin name]`` normalised
+    (>= 0 holds), ``worst`` the smallest, ``worst_at`` where (``"corner: margin"``),
+    ``failures`` every ``"corner: margin"`` below 0, ``vx`` the impact speed per corner
+    [m/s] and ``runs`` the runs it took."""
+
+    margins: dict
+    worst: float
+    worst_at: str
+    failures: tuple
+    vx: dict
+    runs: int
+
+    @property
+    def robust(self) -> bool:
+        return self.worst >= 0.0
+
+    @property
+    def shortfall(self) -> float:
+        """The sum over the corners and margins of each margin below 0 (each at most
+        :data:`SHORTFALL_CAP` counted): 0 for a robust plan."""
+        return sum(max(min(m, 0.0), -SHORTFALL_CAP)
+                   for ms in self.margins.values() for m in ms.values())
+
+    @property
+    def score(self) -> float:
+        """What the robust search maximises: :attr:`worst` for a robust plan (the margin it
+        keeps), else :attr:`shortfall` (<= 0: how far it is from robust in all, so a plan
+        failing one corner beats one failing five by as much)."""
+        return self.worst if self.robust else self.shortfall
+
+
+def _label(u, end: str, model) -> str:
+    lo, hi = u.bounds(model)
+    v = lo if end == "low" else hi
+    if u.absolute or getattr(model, u.name) == 0.0:
+        return f"{u.name} {v:g} {u.unit}"
+    return f"{u.name} x{v / getattr(model, u.name):.3g}"
+
+
+def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY) -> tuple:
+    """The designed set of corner robots around the model ``model`` (PlantParams): each
+    parameter of ``uncertainty`` the sampled reference models at its low and its high
+    bound (one at a time), then the all-low and all-high corners of the club parameters
+    :data:`CLUB` it holds (when it holds two or more). Deterministic, in that order."""
+    out = []
+    club = []
+    for u in uncertainty:
+        if u.name in NOT_IN_REFERENCE:
+            continue
+        lo, hi = u.bounds(model)
+        for end, v in (("low", lo), ("high", hi)):
+            if v != getattr(model, u.name):
+                out.append(Corner(_label(u, end, model), robot_at(model, {u.name: v})))
+        if u.name in CLUB:
+            club.append(u)
+    if len(club) >= 2:
+        for end, k in (("low", 0), ("high", 1)):
+            vals = {u.name: u.bounds(model)[k] for u in club}
+            out.append(Corner(f"club {end} ({', '.join(u.name for u in club)})",
+                              robot_at(model, vals)))
+    return tuple(out)
+
+
+def _run(pc, model, setup, robot, h, t_end):
+    try:
+        return simulate_sampled(pc, model, setup, h=h, t_end=t_end, plant=robot)
+    except SimulationError as e:
+        return e.partial
+
+
+def corner_margins(data, pc, robot, spec=DEFAULT_SPEC) -> tuple[dict, float]:
+    """``(margins, v_x)`` of one corner run ``data`` (normalised, module docstring)."""
+    hit = impact(data) if len(data) > 1 else None
+    if hit is None:
+        return {n: -math.inf for n in ROBUST_MARGINS}, math.nan
+    k, w = hit
+    vx = float(data["v_head_x"][k] + w * (data["v_head_x"][k + 1] - data["v_head_x"][k]))
+    m = {"speed": (CORNER_SPEED - abs(vx / pc.v_x - 1.0)) / CORNER_SPEED}
+    err = abs(float(data["theta"][-1]) - pc.theta_f)
+    m["finish"] = (CORNER_FINISH - err) / CORNER_FINISH if math.isfinite(err) else -math.inf
+    t_s = settle_time(data, pc.theta_f, spec.settle_theta, spec.settle_speed)
+    lim = spec.settle_by - spec.settle_margin
+    t_s = t_s if math.isfinite(t_s) else float(data["time"][-1]) + err / spec.settle_theta
+    m["settle"] = (lim - t_s) / max(spec.settle_margin, 1e-3)
+    lo, hi = float(data["theta1"].min()), float(data["theta1"].max())
+    rng = min(lo - robot.theta1_min, robot.theta1_max - hi) * 180.0 / math.pi
+    m["shoulder_range"] = rng / RANGE_SCALE if math.isfinite(rng) else -math.inf
+    return m, vx
+
+
+def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
+                  t_end=None) -> Robustness:
+    """The :class:`Robustness` of controller ``pc`` (its plan applied) with model
+    ``model`` on each :class:`Corner` of ``corners``, on the sampled reference to
+    ``t_end`` (default ``spec.settle_by + 0.5``)."""
+    t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    margins, vx, fails = {}, {}, []
+    worst, worst_at = math.inf, ""
+    for c in corners:
+        m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end), pc, c.robot, spec)
+        margins[c.name], vx[c.name] = m, v
+        for n in m:
+            if m[n] < 0.0:
+                fails.append(f"{c.name}: {n}")
+            if m[n] < worst:
+                worst, worst_at = m[n], f"{c.name}: {n}"
+    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(corners))
+
+
+def format_robustness(r: Robustness) -> str:
+    """One line: robust or not, the worst margin and where, the failing corners."""
+    if r.robust:
+        return (f"robust on {len(r.margins)} corner robots (worst margin {r.worst:+.2f} "
+                f"at {r.worst_at})")
+    return (f"NOT robust: {len(r.failures)} corner failure(s), worst {r.worst:+.2f} at "
+            f"{r.worst_at}; fails {', '.join(r.failures)}")
