@@ -469,22 +469,17 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
             tried.append((params, []))
     rob = None
     if uncertainty:
-        corners = corner_robots(pm, uncertainty)
-        r = robust_search(params, pc, pm, setup, corners, d, h=h, spec=spec, t_end=t_end,
-                          knobs=search)
-        runs += r.runs
-        rob = r.robustness
+        r = robust_search(params, pc, pm, setup, corner_robots(pm, uncertainty), d, h=h,
+                          spec=spec, t_end=t_end, knobs=search)
+        runs, rob = runs + r.runs, r.robustness
         if r.params is not params:
-            params, v, d = r.params, r.verdicts, r.data
-            bad, fig = failures(v), energy_tracking(d)
+            params, v, bad, fig = r.params, r.verdicts, failures(r.verdicts), r.fig10
             tried.append((params, bad))
     speed = next(x for x in v if x.name == "speed")
     vx = pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
-    outcome = {} if rob is None else dict(robust=rob.robust, corner_failures=rob.failures,
-                                          robust_margin=rob.worst)
     found = Plan.of(pc._replace(**params), planned=tuple(params), vx_planned=vx, runs=runs,
                     converged=bool(speed.passed), failed=tuple(bad), fig10=fig,
-                    seconds=time.perf_counter() - t0, **outcome)
+                    seconds=time.perf_counter() - t0, **_robust_outcome(rob))
     return SwingPlan(found, v, tried, rob)
 
 
@@ -500,6 +495,11 @@ class RobustResult:
     robustness: Robustness
     runs: int
     evaluated: int
+
+    @property
+    def fig10(self) -> float:
+        """The chosen plan's Fig. 10 tracking (:func:`rigs.verify.metrics.energy_tracking`)."""
+        return energy_tracking(self.data)
 
 
 def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_SPEC,
@@ -582,6 +582,13 @@ def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_
                           fatol=1e-3))
     _, p, v, d, rob = best
     return RobustResult(p, v, d, rob, runs, len(seen) + 1)
+
+
+def _robust_outcome(rob) -> dict:
+    """The :class:`rigs.plan.plan.Plan` outcome fields of a :class:`Robustness` (None: the
+    plan was not judged on corners, the fields keep their defaults)."""
+    return {} if rob is None else dict(robust=rob.robust, corner_failures=rob.failures,
+                                       robust_margin=rob.worst)
 
 
 def fit_finish_polynomial(data, c, pm, window=0.5):

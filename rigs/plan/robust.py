@@ -62,7 +62,7 @@ ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range")
 CORNER_SPEED = 0.01    # 1, |v_x error| at impact on a corner robot
 CORNER_FINISH = 0.05   # rad, |theta - theta_f| at the run's end on a corner robot
 RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
-SHORTFALL_CAP = 5.0    # 1, the most one corner's margin counts in Robustness.shortfall
+SHORTFALL_CAP = 50.0   # 1, the most one corner's margin counts in Robustness.shortfall
 
 
 @dataclass(frozen=True)
