@@ -16,7 +16,10 @@ mechanism that decides success. Prints
   with each scanned speed's figures and plan;
 * torque smoothness in the downswing for light and heavy at 27 m/s through the FMUs
   (reversals, full +-limit reversals, total variation, peak slew; literal for contrast);
-* the Fig. 10 figure: mean |E - E*|/E* over the first 0.5 s after impact.
+* the Fig. 10 figure: mean |E - E*|/E* over the first 0.5 s after impact;
+* the share of robust plans (issue 21 item 1, :mod:`rigs.plan.robust`: the plan holds on
+  every corner robot of the default uncertainty set), the corners that fail and the
+  planning time per swing.
 
 Usage:
     python benchmarks/family_sweep.py --fast            # 6 robots, 2 speeds, ~3 min
@@ -164,6 +167,19 @@ def print_table(rows, speeds, n_members, use_fmu=True):
           f"controlled follow-through (fix 9): {follow}/{len(rows)}; "
           f"planner time per swing {sum(r['seconds'] for r in rows) / len(rows):.1f} s "
           f"(mean, incl. the FMU run)")
+    rob = [r for r in rows if r["plan"].robust is not None]
+    if rob:
+        n_rob = sum(r["plan"].robust for r in rob)
+        print(f"robust plans (issue 21 item 1: every corner robot of the default uncertainty "
+              f"set within 1 % and 0.05 rad, settled, in range): {n_rob}/{len(rob)}; "
+              f"planning time per swing {sum(r['plan'].seconds for r in rob) / len(rob):.1f} s "
+              f"(mean, sampled reference, robust search included)")
+        worst = {}
+        for r in rob:
+            for f in r["plan"].corner_failures:
+                corner = f.split(": ")[0]
+                worst[corner] = worst.get(corner, 0) + 1
+        print("corner failures (plans failing each corner):", worst)
     print("\nFig. 10 (mean |E - E_f*|/E_f* over 0.5 s after impact, issue 10 item 7) of the "
           "swings meeting every requirement:")
     for v in (*speeds, None):

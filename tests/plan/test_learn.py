@@ -63,13 +63,15 @@ def test_the_heaviest_club_corner_meets_the_target(planned):
     assert recs[-1].knobs["omega"] != planned.pc.omega
 
 
-def test_first_swing_is_the_plan_and_far_off(planned):
-    """On m2 x1.3 the plan made on the model misses the speed by >90 % (the learning's
-    first swing); the next swing is within the requirement."""
+def test_first_swing_is_the_plan(planned):
+    """On m2 x1.3 the learning's first swing is the plan made on the model. Before issue
+    21's head-speed loop it missed the speed by >90 %; the robust plan (item 1) meets the
+    target on it at the first swing (measured +0.39 %, finish +0.048 rad), so the learning
+    stops there."""
     recs = learn(mismatched(planned, m2=0.4277), swing, iterations=5)
     assert recs[0].knobs["E_margin"] == planned.pc.E_margin
-    assert recs[0].speed_err < -90.0
-    assert len(recs) == 2 and abs(recs[1].speed_err) <= 0.5
+    assert abs(recs[0].speed_err) <= 0.5 and abs(recs[0].finish_err) <= 0.05
+    assert len(recs) == 1
 
 
 def test_identify_recovers_the_club_from_one_swing(planned):
