@@ -84,9 +84,12 @@ class Plan(Knobs):
     failed: tuple = ()        # requirements the planned swing fails
     fig10: float = math.nan   # 1, Fig. 10 tracking (rigs.verify.metrics.energy_tracking)
     seconds: float = field(default=math.nan, compare=False)  # s, planning wall time
-    robust: bool | None = None  # the plan holds on every corner robot (None: not judged)
-    corner_failures: tuple = ()  # "corner: margin" below 0 (rigs.plan.robust)
-    robust_margin: float = math.nan  # 1, the worst normalised corner margin (>= 0: robust)
+    # issue 21 item 1 (rigs.plan.robust): the plan on the corner robots of the uncertainty
+    # set. Recorded in metrics.json, not in the plan file (like ``seconds``: the tracking
+    # FMU's plan file keeps its header keys), so not compared.
+    robust: bool | None = field(default=None, compare=False)  # None: not judged
+    corner_failures: tuple = field(default=(), compare=False)  # "corner: margin" below 0
+    robust_margin: float = field(default=math.nan, compare=False)  # 1, the worst (>= 0: robust)
 
     #: Every knob, in table order (the controller FMU's parameter order).
     KNOBS: ClassVar[tuple] = tuple(f.name for f in fields(Knobs))

@@ -91,7 +91,9 @@ def test_learning_is_deterministic(planned):
 
 
 def test_a_failed_swing_ends_the_learning_with_what_ran(planned):
-    sc = mismatched(planned, m2=0.4277)
+    # m2 and lc2 x1.3 together: the robust plan's first swing misses (-8.8 %), so the
+    # learning swings again (m2 x1.3 alone meets the target at the first swing)
+    sc = mismatched(planned, m2=0.4277, lc2=0.403)
     calls = []
 
     def flaky(s):
