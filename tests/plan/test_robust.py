@@ -93,3 +93,35 @@ def test_the_default_uncertainty_is_issue_21s():
     assert [u.text() for u in DEFAULT_UNCERTAINTY] == [
         "m2 x0.8 .. x1.2", "lc2 x0.8 .. x1.2", "I2 x0.8 .. x1.2", "d1 x0.5 .. x2",
         "d2 x0.5 .. x2", "motor_lag x0.5 .. x2"]
+
+
+def test_golfrig_swing_uncertainty_option_builds_the_set():
+    # --uncertainty NAME=LO:HI[:abs] replaces the default's range of NAME; none empties it
+    from rigs.cli.swing import uncertainty_of
+
+    pm = plant_params()
+    assert uncertainty_of([], pm) == DEFAULT_UNCERTAINTY
+    u = uncertainty_of(["m2=0.7:1.3", "motor_lag=0:0.004:abs"], pm)
+    assert [x.text() for x in u][:1] == ["m2 x0.7 .. x1.3"] and len(u) == 6
+    assert u[-1].absolute and u[-1].hi == 0.004
+    assert [x.name for x in uncertainty_of(["none", "d1=0.5:3"], pm)] == ["d1"]
+    assert uncertainty_of(["none"], pm) == ()
+    with pytest.raises(ValueError, match="NAME=LO:HI"):
+        uncertainty_of(["m2=1.3"], pm)
+    with pytest.raises(ValueError, match="must be > 0"):
+        uncertainty_of(["m2=0:1.3"], pm)
+
+
+def test_plan_swing_reports_a_plan_that_is_not_robust():
+    # the ladders' plan alone (search=()) on m2 x0.8..1.2: the Plan names the failing
+    # corners (the finish on the club's mass at omega = 5.18, -0.060 and +0.057 rad)
+    from rigs.plan.planner import plan_swing
+
+    pm = plant_params()
+    r = plan_swing(controller_params(mode=1.0), pm, plant_setup(), search=(),
+                   uncertainty=parse_uncertainty(["m2=0.8:1.2"]))
+    p = r.plan
+    assert p.passed and p.robust is False and p.robust_margin < 0.0
+    assert "m2 x0.8: finish" in p.corner_failures and "m2 x1.2: finish" in p.corner_failures
+    assert r.robustness.failures == p.corner_failures
+    assert p.to_json()["corner_failures"] == list(p.corner_failures)
