@@ -28,6 +28,13 @@ Python):
   with its verdicts. A plan meeting everything whose Fig. 10 tracking (issue 10 item 7)
   is above :data:`FIG10_MAX` goes through :func:`prefer_fig10`, which may swap it for
   another plan meeting everything that tracks E_f* better;
+* :func:`robust_search` (issue 21 item 1), on top of the ladders: the ladders' plan and
+  the plans of a search over the continuous knobs :data:`ROBUST_KNOBS` (omega and the
+  head-speed loop's K_v; a grid, then scipy's bounded Nelder-Mead, E_margin solved inside)
+  are judged on the corner robots of the uncertainty set
+  (:func:`rigs.plan.robust.corner_robots`, :func:`rigs.plan.robust.judge_corners`), and
+  :func:`plan_swing` returns the best worst case among those meeting every requirement
+  on the model, with ``Plan.robust`` and ``Plan.corner_failures``;
 * :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
   every requirement, shoulder range included (issue 10 item 3).
 """
@@ -387,13 +394,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     :func:`prefer_fig10` (the wrist's posture first after impact only if ``kefs``,
     ``ladder`` and ``follows`` may change; the fitted finish polynomial ``a``, ``c`` only
     if ``fit_polynomial``).
-    Then the robust selection (issue 21 item 1, :func:`robust_search`): unless
-    ``uncertainty`` is None or empty, the ladders' plan and the plans of a search over the
-    continuous knobs ``search`` (:data:`ROBUST_KNOBS`; ``()``: none searched, the ladders'
-    plan only judged) are judged on the corner robots of ``uncertainty``
-    (:func:`rigs.plan.robust.corner_robots`), and the one with the best worst-case margin
-    among those meeting every requirement on the model is returned, with ``robust``,
-    ``corner_failures`` and ``robust_margin`` set.
+    Then, unless ``uncertainty`` is empty, :func:`_make_robust` (issue 21 item 1).
     Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
     knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
     impact) and the verdicts. ``pc`` gives every other parameter.
@@ -467,14 +468,11 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         if v2 is not None:
             params, v = p2, v2
             tried.append((params, []))
-    rob = None
-    if uncertainty:
-        r = robust_search(params, pc, pm, setup, corner_robots(pm, uncertainty), d, h=h,
-                          spec=spec, t_end=t_end, knobs=search)
-        runs, rob = runs + r.runs, r.robustness
-        if r.params is not params:
-            params, v, bad, fig = r.params, r.verdicts, failures(r.verdicts), r.fig10
-            tried.append((params, bad))
+    r = _make_robust(params, pc, pm, setup, d, uncertainty, h, spec, t_end, search)
+    rob, runs = (None, runs) if r is None else (r.robustness, runs + r.runs)
+    if r is not None and r.params is not params:
+        params, v, bad, fig = r.params, r.verdicts, failures(r.verdicts), r.fig10
+        tried.append((params, bad))
     speed = next(x for x in v if x.name == "speed")
     vx = pc.v_x * (1.0 + speed.value / 100.0) if speed.value == speed.value else speed.value
     found = Plan.of(pc._replace(**params), planned=tuple(params), vx_planned=vx, runs=runs,
@@ -582,6 +580,18 @@ def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_
                           fatol=1e-3))
     _, p, v, d, rob = best
     return RobustResult(p, v, d, rob, runs, len(seen) + 1)
+
+
+def _make_robust(params, pc, pm, setup, data, uncertainty, h, spec, t_end, search):
+    """The robust selection of :func:`plan_swing` (None without an uncertainty set): the
+    ladders' plan ``params`` (its run ``data``) and the plans of :func:`robust_search` over
+    the knobs ``search`` (:data:`ROBUST_KNOBS`; ``()``: the ladders' plan only judged) on
+    the corner robots of ``uncertainty`` (:func:`rigs.plan.robust.corner_robots`); the
+    best worst case among those meeting every requirement on the model wins."""
+    if not uncertainty:
+        return None
+    return robust_search(params, pc, pm, setup, corner_robots(pm, uncertainty), data, h=h,
+                         spec=spec, t_end=t_end, knobs=search)
 
 
 def _robust_outcome(rob) -> dict:
