@@ -176,8 +176,7 @@ def print_table(rows, speeds, n_members, use_fmu=True):
               f"(mean, sampled reference, robust search included)")
         worst = {}
         for r in rob:
-            for f in r["plan"].corner_failures:
-                corner = f.split(": ")[0]
+            for corner in {f.split(": ")[0] for f in r["plan"].corner_failures}:
                 worst[corner] = worst.get(corner, 0) + 1
         print("corner failures (plans failing each corner):", worst)
     print("\nFig. 10 (mean |E - E_f*|/E_f* over 0.5 s after impact, issue 10 item 7) of the "
