@@ -81,6 +81,16 @@ def test_first_swing_is_the_plan_and_far_off(planned_open_loop):
     assert len(recs) == 2 and abs(recs[1].speed_err) <= 0.5
 
 
+def test_first_swing_is_the_plan(planned):
+    """On m2 x1.3 the learning's first swing is the plan made on the model: the robust plan
+    (issue 21 item 1) with the head-speed loop meets the target on it at the first swing
+    (measured +0.39 %, finish +0.048 rad), so the learning stops there."""
+    recs = learn(mismatched(planned, m2=0.4277), swing, iterations=5)
+    assert recs[0].knobs["E_margin"] == planned.pc.E_margin
+    assert abs(recs[0].speed_err) <= 0.5 and abs(recs[0].finish_err) <= 0.05
+    assert len(recs) == 1
+
+
 def test_identify_recovers_the_club_from_one_swing(planned):
     sc = mismatched(planned, m2=0.4277)
     est = identify([swing(sc)], sc.model, sc.h)
@@ -98,7 +108,9 @@ def test_learning_is_deterministic(planned):
 
 
 def test_a_failed_swing_ends_the_learning_with_what_ran(planned):
-    sc = mismatched(planned, m2=0.4277)
+    # m2 and lc2 x1.3 together: the robust plan's first swing misses (-8.8 %), so the
+    # learning swings again (m2 x1.3 alone meets the target at the first swing)
+    sc = mismatched(planned, m2=0.4277, lc2=0.403)
     calls = []
 
     def flaky(s):
