@@ -73,7 +73,9 @@ def test_plan_is_typed_and_silent(capsys):
     assert dataclasses.is_dataclass(p) and p.passed and abs(p.vx_planned - 25.0) < 0.2
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.E_margin = 1.0
-    assert len(seen) == 1 and seen[0].startswith("planner: E_margin")
+    # the planner's lines (the plan, then its robustness on the uncertainty set) go to log
+    assert seen and seen[0].startswith("planner: E_margin")
+    assert all(s.startswith("planner") for s in seen), seen
     golfrig.plan(variant="heavy", v_x=25.0)
     assert capsys.readouterr() == ("", "")
 

@@ -62,9 +62,14 @@ def _check(cols, meta, table):
     m = meta["metrics"]
     assert abs(rows["theta"][-1] - m["theta_end"]) < TOL
     assert abs(_impact_speed(rows) - m["v_impact"]) < TOL
-    # and the whole swing, row by row (measured: 3e-12 in theta, v_head)
+    # and the whole swing, row by row, relative to each signal's range: the closed loop
+    # carries OMSimulator's ~1e-12 input differences (its running-sum time) through 6000
+    # steps (measured with the robust plan: 2e-8 rad/s in dtheta1 of a 20 rad/s range,
+    # 1e-9 of it; the 1e-9 is on theta at the end and the impact speed, above)
     for name in ("theta", "theta1", "theta2", "dtheta1", "dtheta2", "v_head"):
-        assert np.max(np.abs(rows[name] - table[name])) < TOL, name
+        span = float(np.ptp(table[name]))
+        err = float(np.max(np.abs(rows[name] - table[name])))
+        assert err < 1e-8 * (1.0 + span), (name, err, span)
 
 
 @pytest.mark.skipif(not sysconfig.get_config_var("Py_ENABLE_SHARED"),

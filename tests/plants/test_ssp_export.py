@@ -32,7 +32,7 @@ from fmu_src.model.params import ControllerParams
 from rigs.cli.main import EXIT_REQUIREMENTS, main
 from rigs.cosim.master import cosimulate
 from rigs.cosim.results import read_csv
-from rigs.plan.scenarios import fmu_parameters, paper_scenario
+from rigs.plan.scenarios import fmu_parameters, paper_scenario, plan
 from rigs.plants.mapping import load_mapping
 from rigs.plants.ssp_export import OMS_NS
 from rigs.verify.metrics import impact
@@ -251,11 +251,9 @@ def test_build_writes_the_planned_package(built_fmus, tmp_path, capsys):
     rc = main(["build", "--out", str(built_fmus["plant"].parent), "--ssp", str(ssp)])
     capsys.readouterr()
     assert rc == 0 and ssp.is_file()
-    sc = paper_scenario("planned")
+    # the planner is deterministic: planning the scenario again gives the package's plan
+    sc = plan(paper_scenario("planned"), log=lambda *_: None)
     ctrl = _ssv(ssp, "controller")
-    sc.pc = sc.pc._replace(**{k: ctrl[k] for k in ("E_margin", "dE_finish", "omega", "K_ef",
-                                                 "K_e", "theta_back", "pre_posture_first",
-                                                 "post_posture_first")})
     pp, cp = fmu_parameters(sc)
     assert _ssv(ssp, "plant") == pp and ctrl == cp  # every parameter of the planned run
     assert ctrl["E_margin"] != 1.0  # planned, not the FMU's default
