@@ -85,6 +85,11 @@ def _check_plant_options(args) -> None:
     elif args.plant != "golfrig":
         if not Path(args.plant).is_file():
             raise ValueError(f"--plant {args.plant}: no such file")
+        from rigs.plants.check_plant import PlantFileError, usable_plant_fmu
+        try:
+            usable_plant_fmu(args.plant)  # a file the master cannot load: one line, no work
+        except PlantFileError as e:
+            raise ValueError(f"--plant {e}") from None
         if args.param:
             raise ValueError("--param sets golfrig's own plant parameters; a vendor plant "
                              "(--plant FILE) takes its parameters from its mapping; set the "

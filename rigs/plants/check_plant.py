@@ -14,7 +14,8 @@ sign, unit or parameter factors). :mod:`rigs.plants.mapping_draft` turns the fin
 into a draft mapping; the command ``golfrig check-plant`` is :mod:`rigs.cli.check_plant`.
 
 The helpers ``golfrig swing --plant FMU`` (and a campaign's vendor plant) use are here
-too: :func:`swing_precheck`, :func:`vendor_scenario`, :func:`describe_links`,
+too: :func:`usable_plant_fmu` (a file the master cannot load is refused in one line before
+any work), :func:`swing_precheck`, :func:`vendor_scenario`, :func:`describe_links`,
 :func:`format_links` and :func:`torque_row`.
 """
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import math
 import zipfile
+import zlib
 from pathlib import Path
 
 from rigs.plants import contract as C
@@ -32,24 +34,70 @@ from rigs.plants.probe import param_diff, run_probe
 from rigs.plants.static_check import check_capabilities, check_signals
 
 __all__ = ["PlantFileError", "Report", "check_plant", "describe_links", "format_links",
-           "swing_precheck", "torque_row", "vendor_scenario"]
+           "swing_precheck", "torque_row", "usable_plant_fmu", "vendor_scenario"]
 
 
 def _read_fmu(fmu_path: Path):
-    """``(names in the zip, fmpy model description)``; PlantFileError if unreadable."""
+    """``(names in the zip, fmpy model description)``; PlantFileError (one line naming the
+    file and the problem) if it is not a readable, intact FMU archive."""
     from fmpy import read_model_description
 
     try:
         with zipfile.ZipFile(fmu_path) as zf:
             names = set(zf.namelist())
+            damaged = zf.testzip()  # every member's CRC-32: a flipped or cut byte shows here
+        if damaged is not None:
+            raise PlantFileError(f"{fmu_path}: damaged FMU (zip) file: the member "
+                                 f"{damaged} fails its CRC-32 check")
+        if "modelDescription.xml" not in names:
+            raise PlantFileError(f"{fmu_path}: not an FMU: the zip has no "
+                                 "modelDescription.xml")
         md = read_model_description(str(fmu_path), validate=False)
+    except PlantFileError:
+        raise
     except FileNotFoundError:
         raise PlantFileError(f"{fmu_path}: no such file") from None
-    except (zipfile.BadZipFile, OSError) as e:
-        raise PlantFileError(f"{fmu_path}: not an FMU (zip) file: {e}") from None
+    except IsADirectoryError:
+        raise PlantFileError(f"{fmu_path}: is a folder, not an FMU file") from None
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError,
+            NotImplementedError, zlib.error) as e:
+        raise PlantFileError(f"{fmu_path}: not a readable FMU (zip) file: "
+                             f"{_one_line(e)}") from None
     except Exception as e:  # noqa: BLE001 - fmpy raises plain Exceptions for bad XML
-        raise PlantFileError(f"{fmu_path}: cannot read modelDescription.xml: {e}") from None
+        raise PlantFileError(f"{fmu_path}: cannot read modelDescription.xml: "
+                             f"{_one_line(e)}") from None
     return names, md
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception as one line of text (its type when it has no message)."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def usable_plant_fmu(fmu_path) -> None:
+    """Refuse, before any work, a file the master cannot even load as a co-simulation FMU:
+    not a zip, a damaged or truncated one, no or an unreadable modelDescription.xml, no
+    CoSimulation element, an FMI version other than 2.0/3.0, no binary for this platform.
+    Raises :class:`PlantFileError` (one line naming the file and the problem); what the
+    contract check reports (signals, units, capabilities) is :func:`check_plant`'s."""
+    import fmpy
+
+    fmu_path = Path(fmu_path)
+    names, md = _read_fmu(fmu_path)
+    version = str(md.fmiVersion or "")
+    if version != "2.0" and not version.startswith("3.0"):
+        raise PlantFileError(f"{fmu_path}: fmiVersion = {version!r}: the master imports FMI "
+                             "2.0 and 3.0 only")
+    cs = md.coSimulation
+    if cs is None or not cs.modelIdentifier:
+        raise PlantFileError(f"{fmu_path}: modelDescription.xml has no CoSimulation element "
+                             "(with a modelIdentifier): not a co-simulation FMU")
+    plat = fmpy.platform_tuple if version.startswith("3") else fmpy.platform
+    lib = f"binaries/{plat}/{cs.modelIdentifier}{fmpy.sharedLibraryExtension}"
+    if lib not in names:
+        raise PlantFileError(f"{fmu_path}: no {lib} in the FMU: no binary for this "
+                             "platform")
 
 
 def _probe_if_steppable(rep: Report, fmu_path, md, mapping, resolved, h, reference,
