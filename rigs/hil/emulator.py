@@ -7,8 +7,10 @@ Every period ``h`` (tick ``k``, deadline ``t0 + k*h`` paced by :class:`rigs.cosi
    configured peer is accepted, everything else is counted and dropped) and act on it;
 2. watchdog: running and no valid command for longer than ``watchdog`` -> SAFE STATE;
 3. choose the motor torque held over ``[t_k, t_k + h)``:
-   running: the latest command, saturated by :func:`fmu_src.model.dynamics.saturate` (the robot
-   enforces its own limits); safe: the brake torque ``saturate(-D1 dtheta1, -D2 dtheta2)``;
+   running: the latest command, saturated by :func:`fmu_src.model.dynamics.saturate` and
+   slew-limited to ``tau*_rate_max * h`` around the torque of the tick before (the robot
+   enforces its own limits whatever it receives; the first tick of a run starts from the
+   command itself); safe: the brake torque ``saturate(-D1 dtheta1, -D2 dtheta2)``;
    holding: zero torque and the state frozen;
 4. send one state frame to the peer: the state ``x_k``, the torque just chosen, status bits;
 5. advance ``x_{k+1} = rk4(x_k, tau, h)`` (:func:`fmu_src.model.integrate.rk4`, ``substeps``).
@@ -24,6 +26,13 @@ An arm frame resets the state to the start posture of :func:`fmu_src.model.param
 The HIL stub FMU sends the arm frame during its initialisation. A watchdog trip latches the
 safe state until the next arm frame; commands alone never leave it. A disarm frame, or no
 first command within ``hold_timeout``, also enters the safe state.
+
+With a shared key (``--key FILE``, :func:`rigs.hil.wire.load_key`) every frame is
+authenticated (HMAC-SHA256) both ways, and the first hostile frame from the peer's address
+(forged, replayed from an earlier session, malformed, duplicated or out of order:
+:attr:`rigs.hil.wire.Receiver.hostile`) latches the safe state with ``ST_INTEGRITY`` until
+the next arm. Without a key the link is unauthenticated (loopback only) and the emulator
+says so on stderr.
 """
 
 from __future__ import annotations
@@ -66,6 +75,7 @@ class EmulatorConfig:
     hold_timeout : float [s] longest wait for the first command after an arm
     duration : float [s] run limit; spin : float [s] Pacer spin window
     plant, setup : PlantParams, PlantSetup of the emulated robot; log : CSV path or None
+    key : bytes or None, the shared link key (None: unauthenticated, loopback only)
     """
 
     bind: str = "127.0.0.1"
@@ -80,6 +90,7 @@ class EmulatorConfig:
     plant: object = field(default_factory=plant_params)
     setup: object = field(default_factory=plant_setup)
     log: str | None = None
+    key: bytes | None = field(default=None, repr=False)
 
     def __post_init__(self):
         try:
@@ -132,7 +143,7 @@ class Emulator:
         cfg = self.cfg
         h = cfg.period
         n_sub = substeps(h, cfg.setup.h_int_max)
-        rx = wire.Receiver(peer=cfg.peer, resync_type=wire.ARM)
+        rx = wire.Receiver(peer=cfg.peer, resync_type=wire.ARM, key=cfg.key)
         pacer = Pacer(h, spin=cfg.spin)
         log: list | None = [] if cfg.log else None
         r = _RunState(cfg)
@@ -147,6 +158,7 @@ class Emulator:
             self._drain(r, rx, now)
             self._watchdog(r, now)
             tau1, tau2, sat = self._torque(r)
+            r.tau_prev = (tau1, tau2) if r.running_once and not (r.safe or r.holding) else None
             measured = self._send_state(r, rx, tau1, tau2, sat)
             if log is not None and r.running_once and len(log) < MAX_LOG_ROWS:
                 log.append(((k * h), r.step, r.seq, now, *measured, r.cmd_seq))
@@ -158,7 +170,8 @@ class Emulator:
         self.summary = dict(event="summary", ticks=pacer.steps, frames_sent=r.seq,
                             accepted=rx.accepted, lost=rx.lost, rejected=dict(rx.rejected),
                             counts=r.counts, events=r.events, lateness=pacer.stats(),
-                            log=cfg.log)
+                            log=cfg.log, auth="hmac-sha256" if cfg.key else "none",
+                            hostile=rx.hostile)
         if log is not None:
             write_log(cfg.log, log)
         return self.summary
@@ -169,7 +182,7 @@ class Emulator:
         sock = self.sock
         for _ in range(MAX_DRAIN):
             try:
-                data, addr = sock.recvfrom(wire.MAX_FRAME + 64)
+                data, addr = sock.recvfrom(wire.MAX_AUTH_FRAME + 64)
             except BlockingIOError:
                 break
             except OSError:  # e.g. ICMP port unreachable from an earlier send
@@ -178,6 +191,12 @@ class Emulator:
             f = rx.accept(data, addr)
             if f is not None:
                 self._act(r, f, now)
+            elif self.cfg.key is not None and rx.hostile > r.hostile:
+                r.hostile = rx.hostile
+                if not r.integrity:
+                    r.events.append(dict(event="integrity", t_ns=now,
+                                         rejected=dict(rx.rejected)))
+                r.safe = r.integrity = True  # latched until the next arm
 
     def _act(self, r: _RunState, f, now: int) -> None:
         """Act on one accepted frame: a command (ignored unless armed and not safe; the
@@ -197,6 +216,7 @@ class Emulator:
             counts["arms"] += 1
             r.x = start_state(self.cfg.setup)
             r.armed, r.holding, r.safe, r.tripped, r.fault = True, True, False, False, False
+            r.integrity = False
             r.running_once = False
             r.arm_seq, r.step, r.cmd, r.cmd_seq, r.t_arm = f.seq, 0, (0.0, 0.0), 0, now
             r.events.append(dict(event="arm", t_ns=now, arm_seq=f.seq))
@@ -226,14 +246,22 @@ class Emulator:
 
     def _torque(self, r: _RunState) -> tuple[float, float, bool]:
         """3. The torque held over the coming period: safe: the brake torque; holding:
-        zero; running: the latest command; both saturated by the robot's own limits."""
+        zero; running: the latest command; both saturated by the robot's own limits, the
+        command also slew-limited around the torque of the tick before."""
         p = self.cfg.plant
         if r.safe:
             d1, d2 = self.cfg.brake_damping
             return saturate(-d1 * r.x[2], -d2 * r.x[3], p)
         if r.holding:
             return 0.0, 0.0, False
-        return saturate(r.cmd[0], r.cmd[1], p)
+        t1, t2, sat = saturate(r.cmd[0], r.cmd[1], p)
+        if r.tau_prev is not None:  # slew: |tau - tau_prev| <= rate_max * h (+ rounding)
+            h = self.cfg.period * (1.0 + 1e-9)
+            s1, s2 = slew_limit(t1, r.tau_prev[0], p.tau1_rate_max * h), slew_limit(
+                t2, r.tau_prev[1], p.tau2_rate_max * h)
+            sat = sat or s1 != t1 or s2 != t2
+            t1, t2 = s1, s2
+        return t1, t2, sat
 
     def _send_state(self, r: _RunState, rx: wire.Receiver, tau1: float, tau2: float,
                     sat: bool) -> tuple:
@@ -243,7 +271,8 @@ class Emulator:
         th1, th2, dth1, dth2 = r.x
         status = ((wire.ST_SAFE if r.safe else 0) | (wire.ST_SATURATED if sat else 0)
                   | (wire.ST_WATCHDOG if r.tripped else 0) | (wire.ST_ARMED if r.armed else 0)
-                  | (wire.ST_HOLDING if r.holding else 0) | (wire.ST_FAULT if r.fault else 0))
+                  | (wire.ST_HOLDING if r.holding else 0) | (wire.ST_FAULT if r.fault else 0)
+                  | (wire.ST_INTEGRITY if r.integrity else 0))
         tau_st = stop_torque(th2, dth2, p)
         _, _, vx, vy = club_head(th1, th2, dth1, dth2, p)
         v_head = math.hypot(vx, vy)
@@ -252,7 +281,8 @@ class Emulator:
                            r.arm_seq, status, rx.rejected_total)
         try:
             self.sock.sendto(wire.encode_state(r.seq, time.monotonic_ns(), rx.peer_t_send,
-                                               state, wire.FLAG_EMULATED), self.cfg.peer)
+                                               state, wire.FLAG_EMULATED, self.cfg.key),
+                             self.cfg.peer)
         except OSError:
             r.counts["send_errors"] += 1
         return th1, th2, dth1, dth2, tau_st, v_head, vx, tau1, tau2, int(sat), status
@@ -279,7 +309,7 @@ class _RunState:
 
     __slots__ = ("x", "armed", "holding", "tripped", "fault", "safe", "running_once",
                  "arm_seq", "step", "cmd", "cmd_seq", "t_cmd", "t_arm", "seq", "counts",
-                 "events", "wd_ns", "hold_ns")
+                 "events", "wd_ns", "hold_ns", "tau_prev", "hostile", "integrity")
 
     def __init__(self, cfg: EmulatorConfig):
         self.x = start_state(cfg.setup)
@@ -296,6 +326,14 @@ class _RunState:
                            ignored_commands=0, send_errors=0, recv_errors=0, faults=0)
         self.events: list[dict] = []
         self.wd_ns, self.hold_ns = round(cfg.watchdog * 1e9), round(cfg.hold_timeout * 1e9)
+        self.tau_prev = None          # torque applied on the tick before, while running
+        self.hostile = 0              # hostile rejections seen (keyed links)
+        self.integrity = False        # safe state latched by a hostile frame
+
+
+def slew_limit(tau: float, prev: float, step: float) -> float:
+    """``tau`` moved at most ``step`` [N.m] away from ``prev``: the drive's slew limit."""
+    return min(max(tau, prev - step), prev + step)
 
 
 def write_log(path, rows) -> None:
@@ -356,6 +394,10 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
                     help="plant parameter override (repeatable), SI units")
     ap.add_argument("--setup", action="append", metavar="NAME=VALUE",
                     help="start state / integrator override (repeatable), SI units")
+    ap.add_argument("--key", default=None, metavar="FILE",
+                    help="shared link key file (HMAC-SHA256, docs/hil-wire-format.md); the "
+                    "stub's key_file must name the same key. Without it the link is "
+                    "unauthenticated: loopback only")
     ap.add_argument("--log", default=None,
                     help="write a per-tick CSV log (replayable) when the run ends; checked "
                     "writable at start (exit 2 if not)")
@@ -369,11 +411,12 @@ def config_from_args(args) -> EmulatorConfig:
         writable_file(args.log, "--log")
     plant = plant_params(variant=args.variant, **_overrides(args.param, PLANT_TABLE, "--param"))
     setup = plant_setup(**_overrides(args.setup, PLANT_SETUP_TABLE, "--setup"))
+    key = wire.load_key(args.key) if args.key else None  # KeyFileError names the file
     return EmulatorConfig(bind=args.bind, port=args.port,
                           peer=wire.parse_endpoint(args.peer, "--peer"), period=args.period,
                           watchdog=args.watchdog, brake_damping=tuple(args.brake_damping),
                           hold_timeout=args.hold_timeout, duration=args.duration,
-                          spin=args.spin, plant=plant, setup=setup, log=args.log)
+                          spin=args.spin, plant=plant, setup=setup, log=args.log, key=key)
 
 
 def run_cli(args) -> int:
@@ -384,8 +427,14 @@ def run_cli(args) -> int:
     except (ValueError, OSError) as exc:
         print(f"hw-emulator: {exc}", file=sys.stderr)
         return 2
+    auth = "hmac-sha256" if cfg.key else "none"
+    if cfg.key is None:
+        print("hw-emulator: no --key: the link is unauthenticated (anyone who can reach "
+              f"{cfg.bind}:{emu.sock.getsockname()[1]} from {cfg.peer[0]}:{cfg.peer[1]} "
+              "commands the robot); fit for loopback only", file=sys.stderr)
     return procs.serve(dict(bind=cfg.bind, port=emu.sock.getsockname()[1],
-                            peer=list(cfg.peer), period=cfg.period), emu.run, emu.close)
+                            peer=list(cfg.peer), period=cfg.period, auth=auth), emu.run,
+                       emu.close)
 
 
 def main(argv=None) -> int:

@@ -23,6 +23,12 @@
   with a message naming the latency and the limit, ``latency_trips`` counts it and every
   later step fails too. The default ``max_rtt`` is derived from the delay margin of the
   sampled closed loop (:mod:`rigs.hil.latency`, docs/hil-wire-format.md "Latency limit").
+* Shared key (``key_file``, :func:`rigs.hil.wire.load_key`): every frame both ways carries
+  an HMAC-SHA256 tag, and the first hostile frame from the robot's address (forged,
+  replayed, malformed, duplicated or out of order: :attr:`rigs.hil.wire.Receiver.hostile`),
+  or a robot reporting ``ST_INTEGRITY`` (it received one), disarms the robot and fails the
+  step, as the latency limit does. Without a key the link is unauthenticated (today's
+  loopback link; :attr:`HilLink.auth` says so) and such frames are only counted.
 * :meth:`HilLink.close` sends a disarm frame (the robot brakes) and closes the socket.
 
 :class:`ReplayLink` has the same interface and plays back a CSV of recorded states (an
@@ -89,6 +95,8 @@ STUB_PARAMETERS = (
     StubVar("arm_timeout", "Real", "s", "longest wait for the robot to acknowledge the arm",
             2.0),
     StubVar("replay_file", "String", "", "CSV of recorded states; empty = live link", ""),
+    StubVar("key_file", "String", "", "shared link key file (HMAC-SHA256, the robot's --key); "
+            "empty = unauthenticated link, loopback only", ""),
 )
 
 #: Health outputs of the HIL stub FMU.
@@ -132,6 +140,7 @@ class LinkConfig:
     max_misses: int = 3
     arm_timeout: float = 2.0
     replay_file: str = ""
+    key_file: str = ""
 
     def __post_init__(self):
         wire.parse_endpoint(f"{self.endpoint_host}:{self.endpoint_port}", "endpoint")
@@ -175,7 +184,10 @@ class HilLink:
         self.cfg = cfg
         self.health = Health()
         self.sock = None
-        self.rx = wire.Receiver(peer=(cfg.endpoint_host, cfg.endpoint_port))
+        self.key = wire.load_key(cfg.key_file) if cfg.key_file else None  # KeyFileError
+        #: How the link is authenticated: "hmac-sha256", or "none" (loopback only).
+        self.auth = "hmac-sha256" if self.key else "none"
+        self.rx = wire.Receiver(peer=(cfg.endpoint_host, cfg.endpoint_port), key=self.key)
         self.seq = 0
         self.arm_seq = 0
         self.state: wire.State | None = None
@@ -211,7 +223,7 @@ class HilLink:
             if not ready:
                 break
             try:
-                data, addr = self.sock.recvfrom(wire.MAX_FRAME + 64)
+                data, addr = self.sock.recvfrom(wire.MAX_AUTH_FRAME + 64)
             except OSError:  # nothing after all, or an ICMP error: read on
                 continue
             f = self.rx.accept(data, addr)
@@ -238,8 +250,10 @@ class HilLink:
             now = time.monotonic_ns()
             if now >= t_end:
                 break
-            self._send(wire.encode_arm(self.arm_seq, now, self.rx.peer_t_send, True))
+            self._send(wire.encode_arm(self.arm_seq, now, self.rx.peer_t_send, True,
+                                       key=self.key))
             f, t = self._receive(min(t_end, now + step_ns), acked, acked)
+            self._check_integrity()
             if f is not None:
                 self._take(f, t)
                 self.lost0 = self.rx.lost
@@ -267,7 +281,8 @@ class HilLink:
         if cfg.on_timeout == ZERO and not hl.link_ok:
             tau1 = tau2 = 0.0
         now = time.monotonic_ns()
-        self._send(wire.encode_command(self._next_seq(), now, self.rx.peer_t_send, tau1, tau2))
+        self._send(wire.encode_command(self._next_seq(), now, self.rx.peer_t_send, tau1, tau2,
+                                       key=self.key))
         self.n_exchanges += 1
         self.t_cmd0 = self.t_cmd0 or now
         target = self.n_exchanges  # robot step at the end of this communication step
@@ -280,6 +295,7 @@ class HilLink:
                              self._this_session, done)
         if f is not None:
             self._take(f, t)
+        self._check_integrity()
         on_time = self.state.step >= target
         if not on_time:
             hl.deadline_overruns += 1
@@ -312,10 +328,32 @@ class HilLink:
             f"loop latency = {hl.latency * 1e3:.1f} ms ({parts}) exceeded the limit max_rtt = "
             f"{cfg.max_rtt * 1e3:g} ms on {hl.late_steps} consecutive steps (max_late_steps = "
             f"{cfg.max_late_steps}) at step {self.n_exchanges}")
+        self._disarm()
+        raise LinkError(self.trip_reason + "; the robot was disarmed (safe state, brakes)")
+
+    def _disarm(self) -> None:
+        """Three copies of one disarm frame (best effort: the robot's watchdog backs it)."""
         frame = wire.encode_arm(self._next_seq(), time.monotonic_ns(), self.rx.peer_t_send,
-                                False)
-        for _ in range(3):  # as in close(): three copies of one disarm frame
+                                False, key=self.key)
+        for _ in range(3):
             self._send(frame)
+
+    def _check_integrity(self) -> None:
+        """Keyed link: a hostile frame here, or a robot that saw one (``ST_INTEGRITY``),
+        disarms the robot, latches and fails the step (every later step fails too)."""
+        if self.key is None:
+            return
+        robot = self.state is not None and self.state.status & wire.ST_INTEGRITY
+        if not (self.rx.hostile or robot):
+            return
+        seen = ", ".join(f"{k} {v}" for k, v in self.rx.rejected.items() if v and k not in (
+            "wrong_peer",))
+        where = (f"the stub rejected frames from {self.cfg.endpoint_host}:"
+                 f"{self.cfg.endpoint_port} ({seen})" if self.rx.hostile else
+                 "the robot rejected forged, replayed or malformed commands (ST_INTEGRITY)")
+        self.trip_reason = (f"link integrity: {where}; an authenticated link stops on the "
+                            f"first hostile frame")
+        self._disarm()
         raise LinkError(self.trip_reason + "; the robot was disarmed (safe state, brakes)")
 
     def _take(self, f, t_recv: int) -> None:
@@ -343,10 +381,7 @@ class HilLink:
         """Disarm the robot (best effort, three copies of one frame) and close the socket."""
         if self.sock is None:
             return
-        frame = wire.encode_arm(self._next_seq(), time.monotonic_ns(), self.rx.peer_t_send,
-                                False)
-        for _ in range(3):
-            self._send(frame)
+        self._disarm()
         self.sock.close()
         self.sock = None
 

@@ -14,14 +14,19 @@ the network is unpickled or evaluated)::
     28     2    length      payload length [bytes]
     30     n    payload     see COMMAND / STATE / ARM, empty for HEARTBEAT
     30+n   4    crc         zlib.crc32 of bytes [0, 30+n)
+    34+n   32   tag         only with FLAG_AUTH: HMAC-SHA256(key, bytes [0, 34+n))
 
 :func:`decode` returns a :class:`Frame` or raises one :class:`FrameError` subclass per failure;
-:class:`Receiver` adds the link checks (peer address, sequence order) and counts every
-rejection by reason.
+:class:`Receiver` adds the link checks (peer address, sequence order, with a key also the
+session's send times: replays of an earlier session) and counts every rejection by reason.
+The shared key comes from a file given to both ends (:func:`load_key`); without one the link
+is unauthenticated, as before: fit for loopback only (docs/hil-wire-format.md, docs/safety.md).
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import ipaddress
 import math
 import socket
@@ -37,6 +42,12 @@ TYPE_NAMES = {COMMAND: "command", STATE: "state", ARM: "arm", HEARTBEAT: "heartb
 
 #: Flag bit: the state frame comes from the emulator, not real hardware.
 FLAG_EMULATED = 0x0001
+#: Flag bit: the frame ends in an HMAC-SHA256 tag of the shared key (after the CRC).
+FLAG_AUTH = 0x0002
+#: Length of the HMAC-SHA256 tag [bytes].
+TAG_SIZE = 32
+#: Shortest shared key accepted [bytes].
+MIN_KEY = 16
 
 HEADER = struct.Struct("<4sBBHIQQH")
 CRC = struct.Struct("<I")
@@ -51,6 +62,8 @@ PAYLOAD_SIZE = {COMMAND: COMMAND_PAYLOAD.size, STATE: STATE_PAYLOAD.size,
                 ARM: ARM_PAYLOAD.size, HEARTBEAT: 0}
 MIN_FRAME = HEADER.size + CRC.size
 MAX_FRAME = HEADER.size + max(PAYLOAD_SIZE.values()) + CRC.size
+#: Longest authenticated frame (:data:`MAX_FRAME` plus the tag).
+MAX_AUTH_FRAME = MAX_FRAME + TAG_SIZE
 U32 = 1 << 32
 
 # Status bits of a state frame.
@@ -60,6 +73,7 @@ ST_WATCHDOG = 0x04    #: the safe state was entered because the command watchdog
 ST_ARMED = 0x08       #: an arm frame was accepted and not revoked
 ST_HOLDING = 0x10     #: armed, start posture held until the first command arrives
 ST_FAULT = 0x20       #: the emulated state went non-finite and was reset
+ST_INTEGRITY = 0x40   #: keyed link: a forged, replayed or malformed frame came from the peer
 
 Frame = namedtuple("Frame", "type flags seq t_send t_echo payload")
 Frame.__doc__ = """A decoded frame; ``payload`` is a Command, State, Arm or None (heartbeat)."""
@@ -121,59 +135,110 @@ class BadValue(FrameError):
     reason = "bad_value"
 
 
-def _frame(ftype: int, seq: int, t_send: int, t_echo: int, payload: bytes, flags: int) -> bytes:
+class BadAuth(FrameError):
+    """The HMAC-SHA256 tag is missing, unexpected (no key here) or wrong (forged frame, or
+    another key)."""
+
+    reason = "bad_auth"
+
+
+class KeyFileError(ValueError):
+    """The shared key file cannot be used (missing, unreadable, too short)."""
+
+
+def load_key(path) -> bytes:
+    """The shared link key: the bytes of file ``path`` without surrounding whitespace, at
+    least :data:`MIN_KEY` bytes (e.g. ``head -c 32 /dev/urandom | base64 > link.key``).
+    Raises :class:`KeyFileError`, one line naming the file and the problem."""
+    try:
+        with open(path, "rb") as fh:
+            key = fh.read(65537).strip()
+    except OSError as e:
+        raise KeyFileError(f"key file {path}: cannot be read ({e.strerror or e})") from None
+    if len(key) < MIN_KEY:
+        raise KeyFileError(f"key file {path}: {len(key)} bytes; a shared key needs at least "
+                           f"{MIN_KEY} (e.g. head -c 32 /dev/urandom | base64 > FILE)")
+    if len(key) > 65536:
+        raise KeyFileError(f"key file {path}: longer than 65536 bytes; not a key file")
+    return key
+
+
+def _tag(key: bytes, body) -> bytes:
+    return hmac.new(key, body, hashlib.sha256).digest()
+
+
+def _frame(ftype: int, seq: int, t_send: int, t_echo: int, payload: bytes, flags: int,
+           key: bytes | None = None) -> bytes:
+    flags = (flags | FLAG_AUTH) if key else (flags & ~FLAG_AUTH)
     head = HEADER.pack(MAGIC, VERSION, ftype, flags, seq % U32, t_send, t_echo, len(payload))
     body = head + payload
-    return body + CRC.pack(zlib.crc32(body))
+    body += CRC.pack(zlib.crc32(body))
+    return body + _tag(key, body) if key else body
 
 
 def encode_command(seq: int, t_send: int, t_echo: int, tau1: float, tau2: float,
-                   flags: int = 0) -> bytes:
-    """Command frame with torques ``tau1, tau2`` [N.m] (must be finite)."""
+                   flags: int = 0, key: bytes | None = None) -> bytes:
+    """Command frame with torques ``tau1, tau2`` [N.m] (must be finite); with ``key``
+    authenticated (every encoder: FLAG_AUTH and the HMAC-SHA256 tag)."""
     if not (math.isfinite(tau1) and math.isfinite(tau2)):
         raise ValueError(f"torque command (tau1, tau2) = ({tau1!r}, {tau2!r}) N.m must be finite")
-    return _frame(COMMAND, seq, t_send, t_echo, COMMAND_PAYLOAD.pack(tau1, tau2), flags)
+    return _frame(COMMAND, seq, t_send, t_echo, COMMAND_PAYLOAD.pack(tau1, tau2), flags, key)
 
 
-def encode_state(seq: int, t_send: int, t_echo: int, state: State, flags: int = 0) -> bytes:
+def encode_state(seq: int, t_send: int, t_echo: int, state: State, flags: int = 0,
+                 key: bytes | None = None) -> bytes:
     """State frame carrying ``state`` (a :data:`State`)."""
-    return _frame(STATE, seq, t_send, t_echo, STATE_PAYLOAD.pack(*state), flags)
+    return _frame(STATE, seq, t_send, t_echo, STATE_PAYLOAD.pack(*state), flags, key)
 
 
-def encode_arm(seq: int, t_send: int, t_echo: int, arm: bool = True, flags: int = 0) -> bytes:
+def encode_arm(seq: int, t_send: int, t_echo: int, arm: bool = True, flags: int = 0,
+               key: bytes | None = None) -> bytes:
     """Arm (``arm=True``) or disarm frame."""
-    return _frame(ARM, seq, t_send, t_echo, ARM_PAYLOAD.pack(1 if arm else 0), flags)
+    return _frame(ARM, seq, t_send, t_echo, ARM_PAYLOAD.pack(1 if arm else 0), flags, key)
 
 
-def encode_heartbeat(seq: int, t_send: int, t_echo: int, flags: int = 0) -> bytes:
+def encode_heartbeat(seq: int, t_send: int, t_echo: int, flags: int = 0,
+                     key: bytes | None = None) -> bytes:
     """Heartbeat frame (no payload; it does not feed the robot's command watchdog)."""
-    return _frame(HEARTBEAT, seq, t_send, t_echo, b"", flags)
+    return _frame(HEARTBEAT, seq, t_send, t_echo, b"", flags, key)
 
 
-def decode(data: bytes) -> Frame:
-    """Parse one datagram.
+def decode(data: bytes, key: bytes | None = None) -> Frame:
+    """Parse one datagram; with ``key`` only an authenticated frame of that key passes,
+    without one only an unauthenticated frame.
 
     Raises
     ------
-    BadLength, BadMagic, BadVersion, BadCrc, BadType, BadValue
+    BadLength, BadMagic, BadVersion, BadCrc, BadAuth, BadType, BadValue
         (all :class:`FrameError`) for the first check that fails, in that order of checks:
-        minimum size, magic, version, declared length, CRC, type, payload size, values.
+        minimum size, magic, version, declared length, CRC, authentication, type, payload
+        size, values.
     """
     n = len(data)
-    if n < MIN_FRAME or n > MAX_FRAME:
+    if n < MIN_FRAME or n > MAX_AUTH_FRAME:
         raise BadLength(f"datagram of {n} bytes is outside the frame size range "
-                        f"[{MIN_FRAME}, {MAX_FRAME}] bytes")
+                        f"[{MIN_FRAME}, {MAX_AUTH_FRAME}] bytes")
     magic, version, ftype, flags, seq, t_send, t_echo, length = HEADER.unpack_from(data)
     if magic != MAGIC:
         raise BadMagic(f"magic = {magic!r}, expected {MAGIC!r}")
     if version != VERSION:
         raise BadVersion(f"version = {version}, this receiver speaks version {VERSION}")
-    if HEADER.size + length + CRC.size != n:
+    tail = TAG_SIZE if flags & FLAG_AUTH else 0
+    if HEADER.size + length + CRC.size + tail != n:
         raise BadLength(f"declared payload length = {length} bytes does not match the "
-                        f"{n}-byte datagram (expected {n - MIN_FRAME})")
-    (crc,) = CRC.unpack_from(data, n - CRC.size)
-    if zlib.crc32(memoryview(data)[: n - CRC.size]) != crc:
+                        f"{n}-byte datagram (expected {n - MIN_FRAME - tail})")
+    end = n - tail
+    (crc,) = CRC.unpack_from(data, end - CRC.size)
+    if zlib.crc32(memoryview(data)[: end - CRC.size]) != crc:
         raise BadCrc(f"CRC-32 mismatch in frame seq = {seq}")
+    if key is None and tail:
+        raise BadAuth(f"frame seq = {seq} is authenticated (FLAG_AUTH) but this end has no "
+                      f"key")
+    if key is not None and not tail:
+        raise BadAuth(f"frame seq = {seq} is not authenticated; this link requires the "
+                      f"shared key (HMAC-SHA256)")
+    if tail and not hmac.compare_digest(_tag(key, memoryview(data)[:end]), data[end:]):
+        raise BadAuth(f"frame seq = {seq}: HMAC-SHA256 tag mismatch (forged, or another key)")
     if ftype not in PAYLOAD_SIZE:
         raise BadType(f"frame type = {ftype} is not one of {sorted(TYPE_NAMES)}")
     if length != PAYLOAD_SIZE[ftype]:
@@ -216,6 +281,13 @@ class Receiver:
         Frames of this type (the robot uses :data:`ARM`) start a new session: they are
         accepted whatever their sequence number, unless equal to the last such frame's
         (a duplicated arm), and reset the sequence baseline. A restarted peer counts from 1.
+    key : bytes or None
+        The shared key (:func:`load_key`): only frames authenticated with it pass
+        (others count as ``bad_auth``). With a key the session is bound to the sender's
+        clock too, so that an authentic frame recorded earlier cannot be replayed: a resync
+        frame must be sent later (``t_send``) than the last accepted one, and any other
+        frame no earlier than its session's resync frame; else ``replay``. (Without a key
+        nothing is authentic anyway, and these rules stay off: today's loopback link.)
 
     Attributes
     ----------
@@ -223,6 +295,10 @@ class Receiver:
         Counters per reason (:data:`REASONS`).
     accepted : int
         Frames accepted.
+    hostile : int
+        Rejections a healthy keyed link never produces: every rejected frame from the peer's
+        address except a re-sent resync frame (its protocol's own duplicate). A keyed end
+        stops on the first (the robot brakes, the stub fails the step).
     lost : int
         Sequence numbers skipped between accepted frames (lost or rejected on the way).
     last_seq : int or None
@@ -232,13 +308,16 @@ class Receiver:
     """
 
     REASONS = ("bad_magic", "bad_version", "bad_length", "bad_crc", "bad_type", "bad_value",
-               "stale", "duplicate", "wrong_peer")
+               "stale", "duplicate", "wrong_peer", "bad_auth", "replay")
 
-    def __init__(self, peer=None, resync_type: int | None = None):
+    def __init__(self, peer=None, resync_type: int | None = None, key: bytes | None = None):
         self.peer = None if peer is None else (peer[0], int(peer[1]))
         self.resync_type = resync_type
+        self.key = key or None
+        self.session_t = -1  # t_send of the session's resync frame (keyed links) [ns]
         self.rejected = dict.fromkeys(self.REASONS, 0)
         self.accepted = 0
+        self.hostile = 0
         self.lost = 0
         self.last_seq: int | None = None
         self.resync_seq: int | None = None
@@ -255,25 +334,35 @@ class Receiver:
             self.rejected["wrong_peer"] += 1
             return None
         try:
-            frame = decode(data)
+            frame = decode(data, self.key)
         except FrameError as exc:
-            self.rejected[exc.reason] += 1
-            return None
+            return self._reject(exc.reason)
+        if self.key is not None and (frame.t_send <= self.session_t if frame.type ==
+                                     self.resync_type else frame.t_send < self.session_t):
+            if frame.type == self.resync_type and frame.seq == self.resync_seq:
+                return self._reject("duplicate", hostile=False)  # a re-sent arm
+            return self._reject("replay")  # authentic, but from before this session
         if frame.type == self.resync_type:
             if frame.seq == self.resync_seq:
-                self.rejected["duplicate"] += 1
-                return None
+                return self._reject("duplicate", hostile=False)
             self.resync_seq = frame.seq
+            if self.key is not None:
+                self.session_t = frame.t_send
         elif self.last_seq is not None:
             d = seq_newer(frame.seq, self.last_seq)
             if d <= 0:
-                self.rejected["duplicate" if d == 0 else "stale"] += 1
-                return None
+                return self._reject("duplicate" if d == 0 else "stale")
             self.lost += d - 1
         self.last_seq = frame.seq
         self.accepted += 1
         self.peer_t_send = frame.t_send
         return frame
+
+
+    def _reject(self, reason: str, hostile: bool = True) -> None:
+        self.rejected[reason] += 1
+        self.hostile += hostile
+        return None
 
 
 def parse_endpoint(text: str, what: str = "endpoint") -> tuple[str, int]:
