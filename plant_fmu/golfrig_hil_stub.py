@@ -11,7 +11,9 @@ ReplayLink`). Own parameters and health outputs: :data:`rigs.hil.link.STUB_PARAM
 as an fmi2Error message (:mod:`fmu_src.runtime.fmi_glue` error policy: fmi2Discard through plain
 pythonfmu, fmi2Error through the C shim ``build_fmus.build()`` ships). One such failure is
 the latency limit (``max_rtt``, ``max_late_steps``): it also disarms the robot (safe state,
-brakes) and counts in ``latency_trips``; every later step is refused.
+brakes) and counts in ``latency_trips``; every later step is refused. With ``key_file``
+(the robot's ``--key``) every frame is authenticated (HMAC-SHA256) and a hostile frame fails
+the step the same way; without it the link is unauthenticated and the stub logs a warning.
 
 Capabilities (set at build time, :func:`build_fmus.capabilities`): the robot cannot roll back
 or take a variable step, and the local UDP port allows one instance per process. The FMU state calls
@@ -19,6 +21,7 @@ are refused even if a master ignores the flags. The FMU bundles ``fmu_src`` *and
 """
 
 from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
 
 from fmu_src.model.signals import PLANT_INPUTS, PLANT_OUTPUTS
 from fmu_src.runtime import fmi_glue
@@ -72,6 +75,10 @@ class GolfrigHilStub(fmi_glue.GlueSlave):
     def _initialize(self):
         cfg = LinkConfig(**self._cfg)  # ValueError names the bad parameter
         link = ReplayLink(cfg, self._time) if cfg.replay_file else HilLink(cfg)
+        if getattr(link, "auth", "") == "none":
+            self.log("HIL link without key_file: unauthenticated (anyone who can reach "
+                     f"{cfg.endpoint_host}:{cfg.endpoint_port} from this address commands the "
+                     "robot); fit for loopback only (docs/safety.md)", Fmi2Status.warning)
         try:
             self._state = link.open()
         except BaseException:

@@ -125,15 +125,12 @@ def cmd_experiment(args) -> int:
         if args.plant not in ("golfrig", "hil"):
             if not Path(args.plant).is_file():
                 raise ValueError(f"--plant {args.plant}: no such file")
-            from rigs.plants.check_plant import PlantFileError, usable_plant_fmu
-            try:
-                usable_plant_fmu(args.plant)  # one line before any work, as golfrig swing
-            except PlantFileError as e:
-                raise ValueError(f"--plant {e}") from None
             if not args.mapping:
                 raise ValueError("--plant FILE needs --mapping SSD (the vendor's names)")
             from rigs.plants.mapping import load_mapping
             mapping = load_mapping(args.mapping)
+            from rigs.cli.swing import check_plant_file
+            check_plant_file(args)  # one line before any work, as golfrig swing
         elif args.mapping and args.plant == "golfrig":
             raise ValueError("--mapping is for a vendor plant (--plant FILE)")
         if args.plan is not None:  # read and checked before any work

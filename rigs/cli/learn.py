@@ -54,6 +54,7 @@ def cmd_learn(args) -> int:
                 mapping = load_mapping(args.mapping)
             except ValueError as e:
                 raise ValueError(f"--mapping {e}") from None
+        swing_cli.check_plant_file(args)
         out = writable_dir(args.out, "--out")
         fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
     except (ParameterError, ValueError, TypeError) as e:
@@ -81,7 +82,8 @@ def _plant(args, sc, fmus, mapping):
             from rigs.hil.loopback import link_limits
             host, port = wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
             stub = dict(endpoint_host=host, endpoint_port=port,
-                        local_port=args.hil_local_port, **link_limits(args))
+                        local_port=args.hil_local_port, key_file=args.hil_key or "",
+                        **link_limits(args))
     elif args.plant != "golfrig":
         from rigs.plants.check_plant import swing_precheck, vendor_scenario
         plant = Path(args.plant)

@@ -76,7 +76,13 @@ def _check_plant_options(args) -> None:
             if args.param:
                 raise ValueError("--param cannot change a real robot (--hil-endpoint); set "
                                  "the controller's model with --model-param")
+            if args.hil_key:
+                wire.load_key(args.hil_key)  # KeyFileError (a ValueError) names the file
         else:
+            if args.hil_key:
+                raise ValueError(f"--hil-key {args.hil_key}: a key is for a robot at "
+                                 "--hil-endpoint started with the same --key; the emulator "
+                                 "this run starts listens on 127.0.0.1 only")
             from rigs.hil.emulator import EmulatorConfig
             try:
                 EmulatorConfig(watchdog=args.hil_watchdog)  # the emulator's own range
@@ -85,11 +91,6 @@ def _check_plant_options(args) -> None:
     elif args.plant != "golfrig":
         if not Path(args.plant).is_file():
             raise ValueError(f"--plant {args.plant}: no such file")
-        from rigs.plants.check_plant import PlantFileError, usable_plant_fmu
-        try:
-            usable_plant_fmu(args.plant)  # a file the master cannot load: one line, no work
-        except PlantFileError as e:
-            raise ValueError(f"--plant {e}") from None
         if args.param:
             raise ValueError("--param sets golfrig's own plant parameters; a vendor plant "
                              "(--plant FILE) takes its parameters from its mapping; set the "
@@ -105,6 +106,18 @@ def _check_plant_options(args) -> None:
                          f"(--plant FILE), not for --plant {args.plant}")
 
 
+def check_plant_file(args) -> None:
+    """A vendor plant file (``--plant FILE``) the master cannot load is refused in one line
+    (ValueError naming ``--plant``, the file and the problem) before any work."""
+    if args.plant in ("golfrig", "hil"):
+        return
+    from rigs.plants.check_plant import PlantFileError, usable_plant_fmu
+    try:
+        usable_plant_fmu(args.plant)
+    except PlantFileError as e:
+        raise ValueError(f"--plant {e}") from None
+
+
 def cmd_swing(args) -> int:
     # 1. every option, the output folder and the mapping, before any work
     try:
@@ -117,6 +130,7 @@ def cmd_swing(args) -> int:
                 mapping = load_mapping(args.mapping)
             except ValueError as e:
                 raise ValueError(f"--mapping {e}") from None
+        check_plant_file(args)
         out = writable_dir(args.out, "--out")
         fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
     except (ParameterError, ValueError, TypeError) as e:
@@ -153,7 +167,8 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             from rigs.hil import wire
             host, port = wire.parse_endpoint(args.hil_endpoint, "--hil-endpoint")
             stub_params = dict(endpoint_host=host, endpoint_port=port,
-                               local_port=args.hil_local_port, **link_limits(args))
+                               local_port=args.hil_local_port, key_file=args.hil_key or "",
+                               **link_limits(args))
     elif args.plant != "golfrig":
         plant = Path(args.plant)
         if mapping is None:  # a foreign plant is used under its own names: set none of ours
@@ -458,6 +473,10 @@ def _plant_options(s) -> None:
     s.add_argument("--hil-endpoint", default=None, metavar="HOST:PORT",
                    help="with --plant hil: the robot (or a running 'golfrig hw-emulator'); "
                    "default: start an emulator on 127.0.0.1 for this run")
+    s.add_argument("--hil-key", default=None, metavar="FILE",
+                   help="with --hil-endpoint: the shared link key file (HMAC-SHA256; the "
+                   "robot's --key); without it the link is unauthenticated, fit for "
+                   "loopback only (docs/safety.md)")
     s.add_argument("--hil-watchdog", type=float, default=0.05, metavar="S",
                    help="with --plant hil and no --hil-endpoint: the emulator's command "
                    "watchdog (default 0.05 s, allowed [0.0001, 60] s)")

@@ -213,3 +213,28 @@ def test_bad_hil_endpoint_one_line(place, capsys, text):
     _one_clean_line(capsys, ["swing", "--plant", "hil", f"--hil-endpoint={text}", "--out",
                              place / "out", "--fmu-dir", place / "fmus"],
                     "--out" if good else "--hil-endpoint")
+
+
+@pytest.mark.parametrize("content", [None, b"", b"short key\n", b"  \n\t "])
+@pytest.mark.parametrize("command", ["swing", "hw-emulator"])
+def test_bad_hil_key_file_one_line(place, capsys, command, content):
+    f = place / f"bad-{command}.key"
+    f.unlink(missing_ok=True)
+    if content is not None:
+        f.write_bytes(content)
+    argv = (["swing", "--plant", "hil", "--hil-endpoint", "127.0.0.1:47000", "--hil-key", f,
+             "--out", place / "out", "--fmu-dir", place / "fmus"] if command == "swing" else
+            ["hw-emulator", "--key", f, "--duration", 0.01])
+    line = _one_clean_line(capsys, argv, str(f))
+    assert "key file" in line
+
+
+def test_a_good_key_file_passes_to_the_next_check(place, capsys):
+    f = place / "good.key"
+    f.write_bytes(b"0123456789abcdef0123\n")
+    _one_clean_line(capsys, ["swing", "--plant", "hil", "--hil-endpoint", "127.0.0.1:47000",
+                             "--hil-key", f, "--out", place / "out", "--fmu-dir",
+                             place / "fmus"], "--out")
+    line = _one_clean_line(capsys, ["swing", "--plant", "hil", "--hil-key", f, "--out",
+                                    place / "out", "--fmu-dir", place / "fmus"], "--hil-key")
+    assert "--hil-endpoint" in line
