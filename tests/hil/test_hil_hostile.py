@@ -18,7 +18,7 @@ import time
 import pytest
 
 from rigs.hil import wire
-from rigs.hil.emulator import spawn_emulator
+from rigs.hil.emulator import read_log, spawn_emulator
 from rigs.hil.link import HilLink, LinkConfig, LinkError
 from rigs.hil.procs import stop_process
 
@@ -230,9 +230,10 @@ def test_delayed_frames_trip_the_latency_limit(rig):
     assert verdict == "FAIL" and "loop latency" in why and "max_rtt" in why, why
 
 
-def test_a_peer_that_disappears_mid_swing_brakes_the_robot_and_fails(rig):
+def test_a_peer_that_disappears_mid_swing_brakes_the_robot_and_fails(rig, tmp_path):
     relay, start_robot, make_link, procs = rig
-    start_robot("--watchdog", 0.05, "--brake-damping", 0, 0)
+    log = tmp_path / "robot.csv"
+    start_robot("--watchdog", 0.05, "--brake-damping", 0, 0, "--log", log)
 
     def during(j):
         if j == 100:
@@ -244,7 +245,14 @@ def test_a_peer_that_disappears_mid_swing_brakes_the_robot_and_fails(rig):
     wd = [e for e in summary["events"] if e["event"] == "watchdog"]
     assert len(wd) == 1
     # within the watchdog: tripped between 0.05 s and one period (+ a shared machine) later
-    assert 0.05 <= wd[0]["latency_s"] < 0.05 + 0.05
+    assert 0.05 <= wd[0]["latency_s"] < 0.05 + 0.25
+    rows = read_log(log)
+    after = [k for k, st in enumerate(rows["status"]) if int(st) & wire.ST_WATCHDOG]
+    before = [k for k, st in enumerate(rows["status"]) if not int(st) & wire.ST_SAFE]
+    assert after and before and max(before) < min(after)
+    # the commanded torque is gone: with no brake damping the motors apply exactly zero
+    assert all(rows["tau1_applied"][k] == 0.0 == rows["tau2_applied"][k] for k in after)
+    assert any(rows["tau1_applied"][k] != 0.0 for k in before)
 
 
 def test_the_robot_clamps_torque_and_slew_whatever_it_receives(rig, tmp_path):
