@@ -61,7 +61,7 @@ def _read_fmu(fmu_path: Path):
         raise PlantFileError(f"{fmu_path}: is a folder, not an FMU file") from None
     except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError,
             NotImplementedError, zlib.error) as e:
-        raise PlantFileError(f"{fmu_path}: not a readable FMU (zip) file: "
+        raise PlantFileError(f"{fmu_path}: not an FMU (zip) file: "
                              f"{_one_line(e)}") from None
     except Exception as e:  # noqa: BLE001 - fmpy raises plain Exceptions for bad XML
         raise PlantFileError(f"{fmu_path}: cannot read modelDescription.xml: "
