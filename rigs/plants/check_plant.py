@@ -65,8 +65,26 @@ def _read_fmu(fmu_path: Path):
                              f"{_one_line(e)}") from None
     except Exception as e:  # noqa: BLE001 - fmpy raises plain Exceptions for bad XML
         raise PlantFileError(f"{fmu_path}: cannot read modelDescription.xml: "
-                             f"{_one_line(e)}") from None
+                             f"{_version_hint(fmu_path) or _one_line(e)}") from None
     return names, md
+
+
+def _version_hint(fmu_path) -> str:
+    """Why fmpy may have failed on a model description: its fmiVersion ("" if it is 2.0/3.x
+    or cannot be found). Read as bytes with a regex: nothing is parsed or evaluated."""
+    import re
+
+    try:
+        with zipfile.ZipFile(fmu_path) as zf, zf.open("modelDescription.xml") as fh:
+            head = fh.read(4096)
+    except Exception:  # noqa: BLE001 - only a hint
+        return ""
+    m = re.search(rb'fmiVersion\s*=\s*["\']([^"\']{0,20})["\']', head)
+    if m is None:
+        return "no fmiVersion attribute (the master imports FMI 2.0 and 3.0 only)"
+    v = m.group(1).decode("ascii", "replace")
+    ok = v == "2.0" or v.startswith("3.")
+    return "" if ok else f"fmiVersion = {v!r}: the master imports FMI 2.0 and 3.0 only"
 
 
 def _one_line(exc: BaseException) -> str:

@@ -238,3 +238,33 @@ def test_a_good_key_file_passes_to_the_next_check(place, capsys):
     line = _one_clean_line(capsys, ["swing", "--plant", "hil", "--hil-key", f, "--out",
                                     place / "out", "--fmu-dir", place / "fmus"], "--hil-key")
     assert "--hil-endpoint" in line
+
+
+@pytest.mark.parametrize("members, words", [
+    ({"modelDescription.xml": MODEL_DESCRIPTION.replace(b'<CoSimulation modelIdentifier='
+                                                        b'"Tiny"/>', b""), BINARY: b"x"},
+     "no CoSimulation element"),
+    ({"modelDescription.xml": MODEL_DESCRIPTION.replace(b' modelIdentifier="Tiny"', b""),
+      BINARY: b"x"}, "modelDescription.xml"),
+    ({"modelDescription.xml": MODEL_DESCRIPTION.replace(b'fmiVersion="2.0"',
+                                                        b'fmiVersion="1.0"'), BINARY: b"x"},
+     "fmiVersion"),
+    ({"modelDescription.xml": MODEL_DESCRIPTION}, "no binary for this platform"),
+    ({"modelDescription.xml": MODEL_DESCRIPTION[:200], BINARY: b"x"},
+     "cannot read modelDescription.xml"),
+    ({"modelDescription.xml": b"", BINARY: b"x"}, "cannot read modelDescription.xml"),
+    ({BINARY: b"x"}, "no modelDescription.xml"),
+])
+def test_plant_fmu_without_what_the_master_needs_one_line(place, capsys, members, words):
+    f = place / "incomplete.fmu"
+    f.write_bytes(_zip(members))
+    line = _one_clean_line(capsys, ["swing", "--plant", f, "--out", place / "out",
+                                    "--fmu-dir", place / "fmus", "--no-check"], str(f))
+    assert words in line and line.startswith("golfrig swing: --plant "), line
+
+
+def test_a_folder_as_plant_fmu_one_line(place, capsys):
+    d = place / "folder.fmu"
+    d.mkdir(exist_ok=True)
+    _one_clean_line(capsys, ["experiment", "--plant", d, "--mapping", FIXTURES / "acme_arm.ssd",
+                             "--out", place / "out", "--fmu-dir", place / "fmus"], str(d))
