@@ -309,3 +309,21 @@ def test_key_files_are_checked(tmp_path):
     with pytest.raises(wire.KeyFileError):
         LinkConfig(key_file=str(short)) and HilLink(LinkConfig(key_file=str(short)))
 
+
+
+def test_the_tag_is_the_documented_hmac_of_the_frame():
+    import hashlib
+    import hmac
+
+    plain = wire.encode_command(5, 123, 45, 1.5, -0.5)
+    keyed = wire.encode_command(5, 123, 45, 1.5, -0.5, key=KEY)
+    body = keyed[:-wire.TAG_SIZE]
+    flags = int.from_bytes(body[6:8], "little")
+    assert flags == wire.FLAG_AUTH and body[8:] == plain[8:-4] + body[-4:]
+    assert keyed[-wire.TAG_SIZE:] == hmac.new(KEY, body, hashlib.sha256).digest()
+    assert wire.decode(keyed, KEY) == wire.decode(plain)._replace(flags=wire.FLAG_AUTH)
+    for i in range(len(keyed)):  # every byte flip of an authenticated frame is refused
+        bad = bytearray(keyed)
+        bad[i] ^= 0x01
+        with pytest.raises(wire.FrameError):
+            wire.decode(bytes(bad), KEY)
