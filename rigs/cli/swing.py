@@ -77,7 +77,10 @@ def _check_plant_options(args) -> None:
                 raise ValueError("--param cannot change a real robot (--hil-endpoint); set "
                                  "the controller's model with --model-param")
             if args.hil_key:
-                wire.load_key(args.hil_key)  # KeyFileError (a ValueError) names the file
+                try:
+                    wire.load_key(args.hil_key)
+                except wire.KeyFileError as e:
+                    raise ValueError(f"--hil-key: {e}") from None
         else:
             if args.hil_key:
                 raise ValueError(f"--hil-key {args.hil_key}: a key is for a robot at "

@@ -411,7 +411,10 @@ def config_from_args(args) -> EmulatorConfig:
         writable_file(args.log, "--log")
     plant = plant_params(variant=args.variant, **_overrides(args.param, PLANT_TABLE, "--param"))
     setup = plant_setup(**_overrides(args.setup, PLANT_SETUP_TABLE, "--setup"))
-    key = wire.load_key(args.key) if args.key else None  # KeyFileError names the file
+    try:
+        key = wire.load_key(args.key) if args.key else None
+    except wire.KeyFileError as e:
+        raise ValueError(f"--key: {e}") from None
     return EmulatorConfig(bind=args.bind, port=args.port,
                           peer=wire.parse_endpoint(args.peer, "--peer"), period=args.period,
                           watchdog=args.watchdog, brake_damping=tuple(args.brake_damping),
