@@ -129,6 +129,8 @@ def cmd_experiment(args) -> int:
                 raise ValueError("--plant FILE needs --mapping SSD (the vendor's names)")
             from rigs.plants.mapping import load_mapping
             mapping = load_mapping(args.mapping)
+            from rigs.cli.swing import check_plant_file
+            check_plant_file(args)  # one line before any work, as golfrig swing
         elif args.mapping and args.plant == "golfrig":
             raise ValueError("--mapping is for a vendor plant (--plant FILE)")
         if args.plan is not None:  # read and checked before any work
