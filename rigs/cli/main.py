@@ -541,7 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_build)
 
     for mod in ("verify.stability", "plants.check_plant", "hil.emulator", "hil.faults",
-                "experiment.run", "campaign.runner"):
+                "experiment.run", "campaign.runner", "cli.limits"):
         try:
             m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
         except ImportError:

@@ -1,0 +1,137 @@
+"""``golfrig limits``: the best swing the robot can do, by trajectory optimisation (issue 22).
+
+The plant options are ``golfrig swing``'s (``--variant``, ``--param NAME=VALUE``, ``--v-x``,
+``--theta-f``); the oracle is :mod:`rigs.limits`. Exit status: 0 the requested v_x is
+feasible; 3 it is infeasible (proven: a converged optimum below the request); 1 IPOPT did
+not converge (``feasible`` is null); 2 bad usage or input (one line naming the option).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from fmu_src.model.params import BY_NAME, PLANT_TABLE, ParameterError, plant_params
+from rigs.outputs.atomic import OutputError, folder_lock, writable_dir
+
+EXIT_INFEASIBLE = 3
+EXIT_NOT_CONVERGED = 1
+
+_PLANT = {p.name: p for p in PLANT_TABLE}
+
+
+def _param(text: str):
+    """``NAME=VALUE`` of the plant table, VALUE inside its range (the table's own check)."""
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--param expects NAME=VALUE, got {text!r}")
+    if name not in _PLANT:
+        raise argparse.ArgumentTypeError(
+            f"{name!r} is not a plant parameter; known: {sorted(_PLANT)}")
+    try:
+        return name, _PLANT[name].check(value)
+    except ParameterError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1 <= v <= 2000:
+        raise argparse.ArgumentTypeError(f"{v} is outside the allowed range [1, 2000]")
+    return v
+
+
+def _inputs(args):
+    """Validated ``(plant, v_x, theta_f, grid)``; raises ParameterError/ValueError."""
+    from rigs.limits.problem import Grid
+
+    p = plant_params(variant=args.variant, **dict(args.param or []))
+    v_x = BY_NAME["v_x"].check(args.v_x if args.v_x is not None else BY_NAME["v_x"].default)
+    theta_f = BY_NAME["theta_f"].check(args.theta_f if args.theta_f is not None
+                                       else BY_NAME["theta_f"].default)
+    n_post = 0 if args.pre_impact else args.n_post
+    grid = Grid(n_pre=args.n_pre, n_post=n_post, substeps=args.substeps,
+                max_iter=args.max_iter)
+    return p, v_x, theta_f, grid
+
+
+def cmd_limits(args) -> int:
+    try:
+        p, v_x, theta_f, grid = _inputs(args)
+        out = writable_dir(args.out, "--out") if args.out else None
+    except (ParameterError, ValueError, OutputError) as e:
+        print(f"golfrig limits: {e}", file=sys.stderr)
+        return 2
+    try:
+        import casadi  # noqa: F401  (the `limits` extra)
+    except ImportError:
+        print("golfrig limits: needs CasADi: pip install 'golfrig[limits]'", file=sys.stderr)
+        return 2
+    from rigs.limits.problem import SwingProblem, two_link
+    from rigs.limits.replay import replay
+    from rigs.limits.report import answer, text_lines, write_outputs
+    from rigs.verify.requirements import DEFAULT_SPEC
+
+    spec = DEFAULT_SPEC
+    opt = SwingProblem(two_link(p, spec), theta_f=theta_f, grid=grid, spec=spec).solve()
+    _, v_replay = replay(opt, p)
+    ans = answer(opt, v_requested=v_x, speed_rel=spec.speed_rel, replay_v_x=v_replay,
+                 grid=grid, variant=args.variant, params=dict(args.param or []))
+    if out is not None:
+        with folder_lock(out, "--out"):
+            write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots)
+    if args.json:
+        print(json.dumps(ans))
+    else:
+        print("\n".join(text_lines(ans)))
+        if out is not None:
+            print(f"wrote {out / 'limits.csv'}, {out / 'limits.json'}"
+                  + ("" if args.no_plots else f", {out / 'limits.png'}"))
+    if ans["feasible"] is None:
+        return EXIT_NOT_CONVERGED
+    return 0 if ans["feasible"] else EXIT_INFEASIBLE
+
+
+def register_cli(subparsers) -> None:
+    """Add ``limits`` to a ``golfrig`` argparse ``subparsers``."""
+    s = subparsers.add_parser(
+        "limits", help="the highest hitting speed the robot can reach (optimal control)",
+        description="Pose the swing as a trajectory optimisation on the plant model (the "
+        "same equations as the plant FMU; multiple shooting, CasADi + IPOPT) and print "
+        "v_max, the highest horizontal club-head speed at impact that meets the torque, "
+        "slew, shoulder-range and stop-peak limits and (unless --pre-impact) the finish, "
+        "the constraints that bind at the optimum, and whether the requested --v-x is "
+        "feasible. docs/limits.md has the formulation.",
+        epilog="Exit status: 0 the requested v_x is feasible; 3 infeasible (a converged "
+        "optimum below the request: v_max is the proof); 1 IPOPT did not converge "
+        "(feasible: null); 2 bad usage or input.")
+    s.add_argument("--variant", choices=("light", "heavy"), default="light",
+                   help="plant parameter set: light club (default) or heavy club")
+    s.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE",
+                   help="plant parameter override (repeatable), on top of --variant; the "
+                   "names and ranges of 'golfrig swing --param'")
+    s.add_argument("--v-x", type=float, default=None, metavar="M/S",
+                   help=f"requested hitting speed (default {BY_NAME['v_x'].default} m/s)")
+    s.add_argument("--theta-f", type=float, default=None, metavar="RAD",
+                   help=f"finish pseudo-link angle (default {BY_NAME['theta_f'].default} rad)")
+    s.add_argument("--pre-impact", action="store_true",
+                   help="optimise up to the impact only (no finish): v_max is then an upper "
+                   "bound on what a swing that also has to stop can do")
+    s.add_argument("--n-pre", type=_positive_int, default=120, metavar="N",
+                   help="grid intervals before impact (default 120)")
+    s.add_argument("--n-post", type=_positive_int, default=60, metavar="N",
+                   help="grid intervals of the finish (default 60)")
+    s.add_argument("--substeps", type=_positive_int, default=4, metavar="N",
+                   help="RK4 substeps per interval (default 4)")
+    s.add_argument("--max-iter", type=_positive_int, default=1500, metavar="N",
+                   help="IPOPT iteration limit (default 1500)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--out", default=None, metavar="DIR",
+                   help="also write limits.csv (the optimal trajectory at the grid's "
+                   "nodes), limits.json and limits.png to DIR (checked writable first)")
+    s.add_argument("--no-plots", action="store_true", help="with --out: skip limits.png")
+    s.set_defaults(func=cmd_limits)

@@ -1,0 +1,270 @@
+"""The swing as a trajectory optimisation: multiple shooting with CasADi and IPOPT.
+
+Decision variables (docs/limits.md has the reasoning):
+
+* the state at every node of two phases, before impact (``n_pre`` intervals of length
+  ``T1 / n_pre``) and the finish (``n_post`` intervals of ``T2 / n_post``);
+* the motor commands ``u = (tau1, tau2)`` at every node, linear between nodes (first-order
+  hold): the slew limit is then ``|u_k+1 - u_k| <= rate_max * dt``, and the profile resampled
+  at the 1 ms macro step meets the requirement's per-step slew check exactly;
+* the impact time ``T1`` and the finish's duration ``T2``;
+* the start's shoulder speed inside the start set (below).
+
+Start set: the address posture of :func:`fmu_src.model.params.plant_setup` (theta1_0,
+theta2_0; 0 and 0) at rest, except that the shoulder may already move back at up to the
+push of model R8 (|dtheta1_0| <= 0.01 rad/s, towards the backswing).
+
+Constraints: every interval's end equals the start of the next (RK4 with ``substeps`` per
+interval on :mod:`rigs.limits.plant`); |tau_i| <= tau_i_max; the slew limits;
+theta1_min <= theta1 <= theta1_max and |tau_st| <= ``stop_peak_max`` at every RK4 substep
+of both phases; theta <= 0 before the impact node, theta = 0 and dtheta >= 0 at it (the
+first upward crossing, eq. 5's pseudo link with the club's geometry); with the finish:
+at the last node theta = theta_f, the robot at rest and held there by its last command
+(zero speeds and zero accelerations: it stays settled), by ``settle_by`` after the start.
+
+Objective: the largest horizontal club-head speed v_x at the impact node.
+
+Without the finish (``n_post = 0``) the answer is "pre-impact only": an upper bound on what a
+swing that also has to stop can do.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from fmu_src.model.params import plant_setup
+from rigs.limits.binding import binding_constraints
+from rigs.limits.guess import rollout
+from rigs.limits.plant import TwoLink
+from rigs.verify.requirements import DEFAULT_SPEC
+
+#: R8's push: the start's shoulder speed may be anywhere in [-PUSH, 0] rad/s.
+PUSH = 0.01
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Transcription settings: intervals per phase, RK4 substeps per interval, time bounds."""
+
+    n_pre: int = 100            # intervals from the start to the impact
+    n_post: int = 60            # intervals of the finish (0: pre-impact only)
+    substeps: int = 3           # RK4 substeps per interval
+    t_impact_min: float = 0.1   # s
+    t_impact_max: float = 2.5   # s
+    t_post_min: float = 0.1     # s, shortest finish
+    max_iter: int = 1500        # IPOPT iterations
+    tol: float = 1e-7           # IPOPT's tolerance
+
+
+@dataclass
+class Optimum:
+    """The oracle's answer. ``v_max`` [m/s] is meaningful when ``converged``."""
+
+    v_max: float
+    converged: bool
+    status: str
+    iterations: int
+    seconds: float
+    t_impact: float
+    t_settled: float | None
+    finish: bool
+    binding: list
+    time: np.ndarray = field(repr=False)      # node times [s]
+    x: np.ndarray = field(repr=False)         # (n, nx) states at the nodes
+    u: np.ndarray = field(repr=False)         # (n, 2) commands at the nodes [N.m]
+    k_impact: int = 0
+    details: dict = field(default_factory=dict)
+
+
+def _interval(model, nsub: int):
+    """``F(x, u0, u1, dt) -> (x_end, path)``: RK4 over one interval with the command linear
+    from ``u0`` to ``u1``; ``path`` holds :meth:`TwoLink.path` after every substep."""
+    x = ca.SX.sym("x", model.nx)
+    u0, u1 = ca.SX.sym("u0", model.nu), ca.SX.sym("u1", model.nu)
+    dt = ca.SX.sym("dt")
+    h = dt / nsub
+    path = []
+    xk = x
+    for j in range(nsub):
+        ua, um, ub = (u0 + (u1 - u0) * (j + s) / nsub for s in (0.0, 0.5, 1.0))
+        k1 = model.rhs(xk, ua)
+        k2 = model.rhs(xk + 0.5 * h * k1, um)
+        k3 = model.rhs(xk + 0.5 * h * k2, um)
+        k4 = model.rhs(xk + h * k3, ub)
+        xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        path.append(model.path(xk))
+    return ca.Function("F", [x, u0, u1, dt], [xk, ca.horzcat(*path)])
+
+
+def _resample(t, v, tq):
+    return np.stack([np.interp(tq, t, v[:, i]) for i in range(v.shape[1])], axis=1)
+
+
+def initial_guess(model, grid: Grid):
+    """Node states, commands and phase durations ``(X, U, T1, T2)``: for the robot, the
+    rollout of :func:`rigs.limits.guess.rollout` from the start set's upper end resampled
+    onto the grid; for another model, rest and zero torque over half the impact-time range."""
+    n_nodes = grid.n_pre + grid.n_post + 1
+    if not isinstance(model, TwoLink):
+        t1 = 0.5 * (grid.t_impact_min + grid.t_impact_max)
+        return np.zeros((n_nodes, model.nx)), np.zeros((n_nodes, model.nu)), t1, 1.0
+    t, xs, us, k_hit = rollout(model.p, model.start[1][:4])
+    t1 = t[k_hit] if k_hit is not None else 0.6 * grid.t_impact_max
+    t1 = min(max(t1, grid.t_impact_min), grid.t_impact_max)
+    t2 = max(min(1.5, DEFAULT_SPEC.settle_by - t1 - 0.1), grid.t_post_min)
+    tq = np.concatenate([np.linspace(0.0, t1, grid.n_pre + 1),
+                         t1 + np.linspace(0.0, t2, grid.n_post + 1)[1:]])
+    X, U = _resample(t, xs, tq), _resample(t, us, tq)
+    if model.lag:
+        X = np.hstack([X, U])
+    return X, U, t1, t2
+
+
+def start_set(setup=None):
+    """The start set of the module docstring as bounds ``(lo, hi)`` on
+    ``(theta1, theta2, dtheta1, dtheta2)`` [rad, rad/s] (``setup``: a
+    :class:`fmu_src.model.params.PlantSetup`, default :func:`plant_setup`)."""
+    s = setup if setup is not None else plant_setup()
+    return ([s.theta1_0, s.theta2_0, -PUSH, 0.0], [s.theta1_0, s.theta2_0, 0.0, 0.0])
+
+
+def two_link(p, spec=DEFAULT_SPEC) -> TwoLink:
+    """The robot ``p`` with the stop-peak limit of ``spec`` and :func:`start_set`."""
+    return TwoLink(p, stop_peak_max=spec.stop_peak_max, start=start_set())
+
+
+class SwingProblem:
+    """The NLP of the module docstring for ``model`` (:class:`rigs.limits.plant.TwoLink`,
+    e.g. from :func:`two_link`, or :class:`rigs.limits.plant.SingleLink`), solved by
+    :meth:`solve`.
+
+    ``theta_f`` [rad]: the finish angle (with ``grid.n_post > 0``); ``spec``: a
+    :class:`rigs.verify.requirements.SwingSpec` for ``settle_by``.
+    """
+
+    def __init__(self, model, *, theta_f: float, grid: Grid = Grid(), spec=DEFAULT_SPEC):
+        self.model, self.grid, self.spec, self.theta_f = model, grid, spec, theta_f
+        self.finish = grid.n_post > 0
+
+    # -- the transcription --------------------------------------------------------------
+
+    def interval(self):
+        """The interval function ``F(x, u0, u1, dt) -> (x_end, path)`` (:func:`_interval`)."""
+        return _interval(self.model, self.grid.substeps)
+
+    def durations(self, t1: float, t2: float) -> np.ndarray:
+        """Length [s] of every interval for the phase durations ``t1``, ``t2``."""
+        g = self.grid
+        return np.concatenate([np.full(g.n_pre, t1 / g.n_pre),
+                               np.full(g.n_post, t2 / max(g.n_post, 1))])
+
+    def _variables(self):
+        m, g = self.model, self.grid
+        n = g.n_pre + g.n_post
+        X = ca.MX.sym("X", m.nx, n + 1)
+        S = ca.MX.sym("S", m.nu, n + 1)           # commands scaled by their limits
+        T = ca.MX.sym("T", 2)                     # (T1, T2)
+        return X, S, T, n
+
+    def _bounds(self, n):
+        """Bounds of X, S, T (as (lo, hi) arrays in the NLP's order)."""
+        m, g = self.model, self.grid
+        xlo = np.full((m.nx, n + 1), -np.inf)
+        xhi = np.full((m.nx, n + 1), np.inf)
+        xlo[:, 0], xhi[:, 0] = m.start
+        slo, shi = -np.ones((m.nu, n + 1)), np.ones((m.nu, n + 1))
+        tlo = [g.t_impact_min, g.t_post_min if self.finish else 0.0]
+        thi = [g.t_impact_max, self.spec.settle_by if self.finish else 0.0]
+        lo = np.concatenate([xlo.ravel(order="F"), slo.ravel(order="F"), tlo])
+        hi = np.concatenate([xhi.ravel(order="F"), shi.ravel(order="F"), thi])
+        return lo, hi
+
+    def _constraints(self, X, S, T, n):
+        m, g = self.model, self.grid
+        umax = ca.DM(m.u_max)
+        U = ca.diag(umax) @ S
+        dts = ca.horzcat(ca.repmat(T[0] / g.n_pre, 1, g.n_pre),
+                         ca.repmat(T[1] / max(g.n_post, 1), 1, g.n_post))
+        F = self.interval().map(n)
+        x_end, path = F(X[:, :-1], U[:, :-1], U[:, 1:], dts)
+        cons = []  # (name, expression, lo, hi)
+        cons.append(("dynamics", ca.vec(x_end - X[:, 1:]), 0.0, 0.0))
+        pth = ca.reshape(path, len(m.path_limits), -1)
+        for i, (lo_name, hi_name, lo, hi) in enumerate(m.path_limits):
+            cons.append((f"{lo_name}/{hi_name}", ca.vec(pth[i, :]), lo, hi))
+        rmax = ca.DM(m.rate_max)
+        du = U[:, 1:] - U[:, :-1]
+        lim = rmax @ dts
+        cons.append(("slew", ca.vec(ca.vertcat(du - lim, -du - lim)), -np.inf, 0.0))
+        theta = ca.horzcat(*[m.theta(X[:, k]) for k in range(1, g.n_pre)])
+        cons.append(("before_impact", ca.vec(theta), -np.inf, 0.0))
+        xi = X[:, g.n_pre]
+        cons.append(("impact", m.theta(xi), 0.0, 0.0))
+        cons.append(("impact_upward", m.dtheta(xi), 0.0, np.inf))
+        if self.finish:
+            xf = X[:, -1]
+            cons.append(("finish_theta", m.theta(xf) - self.theta_f, 0.0, 0.0))
+            cons.append(("finish_rest", m.rest(xf, U[:, -1]), 0.0, 0.0))
+            cons.append(("settle_by", T[0] + T[1], -np.inf, self.spec.settle_by))
+        return cons, m.v_x(xi)
+
+    # -- solving ------------------------------------------------------------------------
+
+    def solve(self, guess=None) -> Optimum:
+        """Solve the NLP (IPOPT); ``guess``: ``(X, U, T1, T2)`` as :func:`initial_guess`
+        returns (default: that guess)."""
+        m, g = self.model, self.grid
+        X, S, T, n = self._variables()
+        cons, vx = self._constraints(X, S, T, n)
+        w = ca.vertcat(ca.vec(X), ca.vec(S), T)
+        gexpr = ca.vertcat(*[c[1] for c in cons])
+        glo = np.concatenate([np.full(c[1].numel(), c[2]) for c in cons])
+        ghi = np.concatenate([np.full(c[1].numel(), c[3]) for c in cons])
+        lo, hi = self._bounds(n)
+        Xg, Ug, t1, t2 = guess if guess is not None else initial_guess(m, g)
+        if not self.finish:
+            Xg, Ug, t2 = Xg[:g.n_pre + 1], Ug[:g.n_pre + 1], 0.0
+        Sg = Ug / np.asarray(m.u_max)
+        w0 = np.concatenate([Xg.T.ravel(order="F"), np.clip(Sg.T, -1, 1).ravel(order="F"),
+                             [t1, t2]])
+        w0 = np.clip(w0, lo, hi)
+        nlp = {"x": w, "f": -vx / 30.0, "g": gexpr}
+        opts = {"ipopt.max_iter": g.max_iter, "ipopt.tol": g.tol, "ipopt.print_level": 0,
+                "ipopt.sb": "yes", "print_time": False,
+                "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 15}
+        solver = ca.nlpsol("swing", "ipopt", nlp, opts)
+        t0 = time.perf_counter()
+        sol = solver(x0=w0, lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
+        seconds = time.perf_counter() - t0
+        st = solver.stats()
+        return self._optimum(sol, st, seconds, n, cons)
+
+    def _optimum(self, sol, st, seconds, n, cons) -> Optimum:
+        m, g = self.model, self.grid
+        wv = np.asarray(sol["x"]).ravel()
+        nxs = m.nx * (n + 1)
+        Xv = wv[:nxs].reshape((n + 1, m.nx))
+        Uv = wv[nxs:nxs + m.nu * (n + 1)].reshape((n + 1, m.nu)) * np.asarray(m.u_max)
+        t1, t2 = float(wv[-2]), float(wv[-1])
+        tn = np.concatenate([np.linspace(0.0, t1, g.n_pre + 1),
+                             t1 + np.linspace(0.0, t2, g.n_post + 1)[1:]])
+        status = st.get("return_status", "unknown")
+        converged = bool(st.get("success", False)) or status == "Solved_To_Acceptable_Level"
+        vx = float(-np.asarray(sol["f"]).ravel()[0] * 30.0)
+        opt = Optimum(v_max=vx if converged else math.nan, converged=converged,
+                      status=status, iterations=int(st.get("iter_count", -1)),
+                      seconds=seconds, t_impact=t1,
+                      t_settled=t1 + t2 if self.finish else None, finish=self.finish,
+                      binding=[], time=tn, x=Xv, u=Uv, k_impact=g.n_pre)
+        opt.binding, opt.details["binding_where"] = binding_constraints(self, opt)
+        return opt
+
+
+def solve_limits(p, *, theta_f: float, grid: Grid = Grid(), spec=DEFAULT_SPEC) -> Optimum:
+    """The oracle for plant ``p``: :class:`SwingProblem` of :func:`two_link` solved."""
+    return SwingProblem(two_link(p, spec), theta_f=theta_f, grid=grid, spec=spec).solve()

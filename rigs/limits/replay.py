@@ -1,0 +1,52 @@
+"""The oracle's optimum replayed on fmu_src's own plant step, as the rig would run it.
+
+The optimum's command profile (linear between the grid's nodes) is sampled at the rig's
+macro step ``h`` (1 ms), held per step and fed to :func:`fmu_src.model.integrate.plant_step`
+(saturation, motor lag and RK4 substeps exactly as the plant FMU runs them). The replay's
+impact speed against the optimum's says whether the transcription's grid resolves the
+swing: a gap of more than a few tenths of a per cent means the grid is too coarse (the stiff
+joint stop first), and ``golfrig limits`` reports the replayed v_x beside v_max.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fmu_src.model.integrate import plant_step, substeps
+from fmu_src.model.kinematics import club_head, pseudo_link
+from fmu_src.model.params import plant_setup
+from fmu_src.model.stops import stop_torque
+
+#: Columns of :func:`replay`'s table.
+COLUMNS = ("time", "theta1", "theta2", "dtheta1", "dtheta2", "tau1", "tau2", "tau_st",
+           "theta", "dtheta", "v_head_x")
+
+
+def command_at(opt, t: float) -> tuple[float, float]:
+    """The optimum's command ``(tau1, tau2)`` [N.m] at time ``t`` [s] (linear between nodes)."""
+    return (float(np.interp(t, opt.time, opt.u[:, 0])),
+            float(np.interp(t, opt.time, opt.u[:, 1])))
+
+
+def replay(opt, p, *, h: float = 1e-3, t_end: float | None = None):
+    """Replay ``opt`` on plant ``p`` from its start state: ``(table, v_x at impact)``;
+    ``table`` is a float array with :data:`COLUMNS`, the impact speed linearly interpolated
+    at the first upward crossing of theta = 0 (NaN when there is none)."""
+    t_end = opt.time[-1] if t_end is None else t_end
+    n_sub = substeps(h, plant_setup().h_int_max)
+    x, lag = tuple(float(v) for v in opt.x[0, :4]), (0.0, 0.0)
+    rows, vx_hit = [], math.nan
+    for k in range(int(round(t_end / h)) + 1):
+        t = k * h
+        c1, c2 = command_at(opt, t)
+        theta, dtheta = pseudo_link(*x, p)
+        vx = club_head(*x, p)[2]
+        rows.append((t, *x, c1, c2, stop_torque(x[1], x[3], p), theta, dtheta, vx))
+        if math.isnan(vx_hit) and k > 0 and rows[-2][8] < 0.0 <= theta and dtheta > 0.0:
+            prev = rows[-2]
+            w = -prev[8] / (theta - prev[8])
+            vx_hit = prev[10] + w * (vx - prev[10])
+        x, lag, _ = plant_step(x, lag, c1, c2, p, h, n_sub)
+    return np.array(rows), vx_hit

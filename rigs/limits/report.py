@@ -1,0 +1,151 @@
+"""The oracle's answer as a user reads it: the JSON object, the text lines, the CSV, a figure.
+
+:func:`answer` turns an :class:`rigs.limits.problem.Optimum` and the requested speed into
+the object ``golfrig limits --json`` prints (docs/limits.md lists its keys);
+:func:`write_outputs` writes ``limits.csv`` (the optimum at the grid's nodes, evaluated on
+fmu_src.model's own functions), ``limits.json`` and ``limits.png`` into a folder, each file
+atomically (:mod:`rigs.outputs.atomic`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from fmu_src.model.kinematics import club_head, pseudo_link
+from fmu_src.model.stops import stop_torque
+from rigs.outputs.atomic import atomic_path, atomic_write_text
+
+DEG = 180.0 / math.pi
+
+#: Columns of limits.csv with their units.
+CSV_COLUMNS = (("time", "s"), ("phase", "1"), ("theta1", "rad"), ("theta2", "rad"),
+               ("dtheta1", "rad/s"), ("dtheta2", "rad/s"), ("tau1", "N.m"), ("tau2", "N.m"),
+               ("tau_st", "N.m"), ("theta", "rad"), ("dtheta", "rad/s"),
+               ("v_head_x", "m/s"))
+
+
+def feasible(opt, v_requested: float, speed_rel: float):
+    """Whether ``v_requested`` [m/s] is reachable: True when the converged optimum reaches
+    it within the speed requirement's tolerance (``v_max >= v_requested (1 - speed_rel)``),
+    False when it is proven above the best swing, None when IPOPT did not converge."""
+    if not opt.converged:
+        return None
+    return bool(opt.v_max >= v_requested * (1.0 - speed_rel))
+
+
+def answer(opt, *, v_requested: float, speed_rel: float, replay_v_x: float, grid,
+           variant: str, params: dict) -> dict:
+    """The JSON object of ``golfrig limits --json`` (keys in docs/limits.md)."""
+    def num(v):
+        return None if v is None or not math.isfinite(v) else float(v)
+
+    return {
+        "v_max": num(opt.v_max),
+        "feasible": feasible(opt, v_requested, speed_rel),
+        "v_requested": float(v_requested),
+        "scope": "with finish" if opt.finish else "pre-impact only",
+        "binding": list(opt.binding),
+        "binding_where": dict(opt.details.get("binding_where", {})),
+        "solver": {"status": opt.status, "converged": opt.converged,
+                   "iterations": opt.iterations, "seconds": round(opt.seconds, 3),
+                   "name": "ipopt (casadi multiple shooting)"},
+        "t_impact": num(opt.t_impact),
+        "t_settled": num(opt.t_settled),
+        "replay_v_x": num(replay_v_x),
+        "grid": {"n_pre": grid.n_pre, "n_post": grid.n_post, "substeps": grid.substeps,
+                 "dt_pre": num(opt.t_impact / grid.n_pre)},
+        "variant": variant,
+        "params": dict(params),
+    }
+
+
+def text_lines(ans: dict) -> list:
+    """The human-readable summary of ``ans`` (:func:`answer`)."""
+    v = ans["v_max"]
+    sol = ans["solver"]
+    lines = [f"v_max = {v:.3f} m/s ({ans['scope']}; impact at {ans['t_impact']:.3f} s)"
+             if v is not None else "v_max: unknown (IPOPT did not converge)",
+             f"solver: {sol['status']}, {sol['iterations']} iterations, {sol['seconds']:.2f} s"]
+    if ans["binding_where"]:
+        lines.append("binding: " + "; ".join(f"{k} ({', '.join(w)})"
+                                             for k, w in ans["binding_where"].items()))
+    if ans["replay_v_x"] is not None:
+        lines.append(f"replayed on the plant at 1 ms: v_x at impact {ans['replay_v_x']:.3f} "
+                     f"m/s (open loop)")
+    f, req = ans["feasible"], ans["v_requested"]
+    if f is None:
+        lines.append(f"v_x = {req:g} m/s: not decided (no converged optimum)")
+    elif f:
+        lines.append(f"v_x = {req:g} m/s: feasible (at most v_max = {v:.3f} m/s)")
+    else:
+        lines.append(f"v_x = {req:g} m/s: infeasible: v_max = {v:.3f} m/s within "
+                     + (", ".join(ans["binding"]) or "the limits"))
+    return lines
+
+
+def node_table(opt, p) -> np.ndarray:
+    """The optimum at its nodes as rows of :data:`CSV_COLUMNS` (fmu_src.model's functions)."""
+    rows = []
+    for k, (t, x, u) in enumerate(zip(opt.time, opt.x, opt.u)):
+        th1, th2, w1, w2 = (float(v) for v in x[:4])
+        theta, dtheta = pseudo_link(th1, th2, w1, w2, p)
+        rows.append((t, 0 if k <= opt.k_impact else 1, th1, th2, w1, w2, u[0], u[1],
+                     stop_torque(th2, w2, p), theta, dtheta, club_head(th1, th2, w1, w2, p)[2]))
+    return np.array(rows, dtype=float)
+
+
+def write_csv(path, table: np.ndarray) -> None:
+    head = ",".join(f"{n} [{u}]" for n, u in CSV_COLUMNS)
+    body = "\n".join(",".join(f"{v:.10g}" for v in row) for row in table)
+    atomic_write_text(path, head + "\n" + body + "\n")
+
+
+def write_figure(path, table: np.ndarray, p, ans: dict, stop_peak_max: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = table[:, 0]
+    fig, ax = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    ax[0].plot(t, table[:, 6], label="τ1 shoulder")
+    ax[0].plot(t, table[:, 7] * 10.0, label="τ2 wrist ×10")
+    ax[0].axhline(p.tau1_max, color="grey", lw=0.5)
+    ax[0].axhline(-p.tau1_max, color="grey", lw=0.5)
+    ax[0].set_ylabel("torque [N·m]")
+    ax[1].plot(t, table[:, 2] * DEG, label="θ1")
+    ax[1].plot(t, table[:, 3] * DEG, label="θ2")
+    ax[1].plot(t, table[:, 9] * DEG, label="θ pseudo link")
+    for lim in (p.theta1_min, p.theta1_max):
+        ax[1].axhline(lim * DEG, color="grey", lw=0.5)
+    ax[1].set_ylabel("angle [deg]")
+    ax[2].plot(t, table[:, 8], label="τ_st")
+    ax[2].axhline(stop_peak_max, color="grey", lw=0.5)
+    ax[2].axhline(-stop_peak_max, color="grey", lw=0.5)
+    ax[2].set_ylabel("stop torque [N·m]")
+    ax[3].plot(t, table[:, 11], label="v_x head")
+    ax[3].set_ylabel("v_x [m/s]")
+    ax[3].set_xlabel("time [s]")
+    for a in ax:
+        a.axvline(ans["t_impact"], color="k", lw=0.5, ls="--")
+        a.legend(loc="best", fontsize=8)
+        a.grid(alpha=0.3)
+    v = ans["v_max"]
+    ax[0].set_title(f"golfrig limits: optimal swing, v_max = {v:.2f} m/s ({ans['scope']})"
+                    if v is not None else "golfrig limits: IPOPT did not converge")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(out, opt, p, ans: dict, stop_peak_max: float, *, plots: bool = True):
+    """``limits.csv``, ``limits.json`` and (``plots``) ``limits.png`` in folder ``out``."""
+    table = node_table(opt, p)
+    write_csv(out / "limits.csv", table)
+    atomic_write_text(out / "limits.json", json.dumps(ans, indent=2) + "\n")
+    if plots:
+        write_figure(out / "limits.png", table, p, ans, stop_peak_max)
