@@ -72,15 +72,17 @@ def cmd_limits(args) -> int:
         print("golfrig limits: needs CasADi: pip install 'golfrig[limits]'", file=sys.stderr)
         return 2
     from rigs.limits.problem import SwingProblem, two_link
-    from rigs.limits.replay import replay
+    from rigs.limits.replay import defects, replay
     from rigs.limits.report import answer, text_lines, write_outputs
     from rigs.verify.requirements import DEFAULT_SPEC
 
     spec = DEFAULT_SPEC
-    opt = SwingProblem(two_link(p, spec), theta_f=theta_f, grid=grid, spec=spec).solve()
+    problem = SwingProblem(two_link(p, spec), theta_f=theta_f, grid=grid, spec=spec)
+    opt = problem.solve()
     _, v_replay = replay(opt, p)
     ans = answer(opt, v_requested=v_x, speed_rel=spec.speed_rel, replay_v_x=v_replay,
-                 grid=grid, variant=args.variant, params=dict(args.param or []))
+                 defect=defects(opt, problem), grid=grid, variant=args.variant,
+                 params=dict(args.param or []))
     if out is not None:
         with folder_lock(out, "--out"):
             write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots)

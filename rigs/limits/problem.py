@@ -2,8 +2,9 @@
 
 Decision variables (docs/limits.md has the reasoning):
 
-* the state at every node of two phases, before impact (``n_pre`` intervals of length
-  ``T1 / n_pre``) and the finish (``n_post`` intervals of ``T2 / n_post``);
+* the state at every node of two phases, before impact (``n_pre`` intervals sharing
+  ``T1``) and the finish (``n_post`` intervals sharing ``T2``), the intervals graded
+  geometrically to be shortest at the impact (:meth:`Grid.shares`);
 * the motor commands ``u = (tau1, tau2)`` at every node, linear between nodes (first-order
   hold): the slew limit is then ``|u_k+1 - u_k| <= rate_max * dt``, and the profile resampled
   at the 1 ms macro step meets the requirement's per-step slew check exactly;
@@ -59,6 +60,29 @@ class Grid:
     t_post_min: float = 0.1     # s, shortest finish
     max_iter: int = 1500        # IPOPT iterations
     tol: float = 1e-7           # IPOPT's tolerance
+    grade_pre: float = 3.0      # first / last interval length before impact (finer at impact)
+    grade_post: float = 8.0     # last / first interval length of the finish (finer at impact)
+
+    def shares(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each interval's share of its phase's duration, ``(before impact, finish)``:
+        geometric, so the intervals are shortest at the impact, where the swing is fastest."""
+        return (_geometric(self.n_pre, self.grade_pre)[::-1],
+                _geometric(self.n_post, self.grade_post))
+
+    def node_times(self, t1: float, t2: float) -> np.ndarray:
+        """Node times [s] for the phase durations ``t1``, ``t2``."""
+        a, b = self.shares()
+        return np.concatenate([[0.0], t1 * np.cumsum(a), t1 + t2 * np.cumsum(b)])
+
+
+def _geometric(n: int, ratio: float) -> np.ndarray:
+    """``n`` shares summing to 1, growing geometrically from the first to the last by
+    ``ratio``."""
+    if n == 0:
+        return np.zeros(0)
+    q = ratio ** (1.0 / max(n - 1, 1))
+    w = q ** np.arange(n)
+    return w / w.sum()
 
 
 @dataclass
@@ -117,8 +141,7 @@ def initial_guess(model, grid: Grid):
     t1 = t[k_hit] if k_hit is not None else 0.6 * grid.t_impact_max
     t1 = min(max(t1, grid.t_impact_min), grid.t_impact_max)
     t2 = max(min(1.5, DEFAULT_SPEC.settle_by - t1 - 0.1), grid.t_post_min)
-    tq = np.concatenate([np.linspace(0.0, t1, grid.n_pre + 1),
-                         t1 + np.linspace(0.0, t2, grid.n_post + 1)[1:]])
+    tq = grid.node_times(t1, t2)
     X, U = _resample(t, xs, tq), _resample(t, us, tq)
     if model.lag:
         X = np.hstack([X, U])
@@ -159,9 +182,8 @@ class SwingProblem:
 
     def durations(self, t1: float, t2: float) -> np.ndarray:
         """Length [s] of every interval for the phase durations ``t1``, ``t2``."""
-        g = self.grid
-        return np.concatenate([np.full(g.n_pre, t1 / g.n_pre),
-                               np.full(g.n_post, t2 / max(g.n_post, 1))])
+        a, b = self.grid.shares()
+        return np.concatenate([t1 * a, t2 * b])
 
     def _variables(self):
         m, g = self.model, self.grid
@@ -188,8 +210,8 @@ class SwingProblem:
         m, g = self.model, self.grid
         umax = ca.DM(m.u_max)
         U = ca.diag(umax) @ S
-        dts = ca.horzcat(ca.repmat(T[0] / g.n_pre, 1, g.n_pre),
-                         ca.repmat(T[1] / max(g.n_post, 1), 1, g.n_post))
+        a, b = g.shares()
+        dts = ca.horzcat(T[0] * ca.DM(a).T, T[1] * ca.DM(b).T)
         F = self.interval().map(n)
         x_end, path = F(X[:, :-1], U[:, :-1], U[:, 1:], dts)
         cons = []  # (name, expression, lo, hi)
@@ -251,8 +273,7 @@ class SwingProblem:
         Xv = wv[:nxs].reshape((n + 1, m.nx))
         Uv = wv[nxs:nxs + m.nu * (n + 1)].reshape((n + 1, m.nu)) * np.asarray(m.u_max)
         t1, t2 = float(wv[-2]), float(wv[-1])
-        tn = np.concatenate([np.linspace(0.0, t1, g.n_pre + 1),
-                             t1 + np.linspace(0.0, t2, g.n_post + 1)[1:]])
+        tn = g.node_times(t1, t2)
         status = st.get("return_status", "unknown")
         converged = bool(st.get("success", False)) or status == "Solved_To_Acceptable_Level"
         vx = float(-np.asarray(sol["f"]).ravel()[0] * 30.0)

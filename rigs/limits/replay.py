@@ -5,7 +5,11 @@ macro step ``h`` (1 ms), held per step and fed to :func:`fmu_src.model.integrate
 (saturation, motor lag and RK4 substeps exactly as the plant FMU runs them). The replay's
 impact speed against the optimum's says whether the transcription's grid resolves the
 swing: a gap of more than a few tenths of a per cent means the grid is too coarse (the stiff
-joint stop first), and ``golfrig limits`` reports the replayed v_x beside v_max.
+joint stop first), and ``golfrig limits`` reports the replayed v_x beside v_max. An open-loop
+replay also drifts where the swing is sensitive (the whip through the stop), so
+:func:`defects` measures the transcription alone: each interval integrated from its node
+with ``solve_ivp`` (tight tolerances) on :func:`fmu_src.model.dynamics.rhs` under the
+interval's own command ramp, against the next node.
 """
 
 from __future__ import annotations
@@ -14,6 +18,9 @@ import math
 
 import numpy as np
 
+from scipy.integrate import solve_ivp
+
+from fmu_src.model.dynamics import rhs
 from fmu_src.model.integrate import plant_step, substeps
 from fmu_src.model.kinematics import club_head, pseudo_link
 from fmu_src.model.params import plant_setup
@@ -50,3 +57,26 @@ def replay(opt, p, *, h: float = 1e-3, t_end: float | None = None):
             vx_hit = prev[10] + w * (vx - prev[10])
         x, lag, _ = plant_step(x, lag, c1, c2, p, h, n_sub)
     return np.array(rows), vx_hit
+
+
+def defects(opt, problem) -> dict:
+    """Largest node defect of ``opt`` (an :class:`rigs.limits.problem.Optimum` of
+    ``problem``): ``{"angle": rad, "speed": rad/s}`` over the robot's intervals, each
+    integrated by ``solve_ivp`` (DOP853, rtol 1e-9) from its node under its command ramp.
+    Without the motor lag only (``{}`` otherwise: the lag states are not in fmu_src's rhs)."""
+    p = problem.model.p
+    if problem.model.lag:
+        return {}
+    dts = problem.durations(opt.t_impact, (opt.t_settled or opt.t_impact) - opt.t_impact)
+    worst_a = worst_w = 0.0
+    for k, dt in enumerate(dts):
+        u0, u1 = opt.u[k], opt.u[k + 1]
+
+        def f(s, y, u0=u0, u1=u1, dt=dt):
+            w = s / dt
+            return rhs(tuple(y), *(u0 + (u1 - u0) * w), p)
+
+        sol = solve_ivp(f, (0.0, dt), opt.x[k, :4], method="DOP853", rtol=1e-9, atol=1e-9)
+        err = np.abs(sol.y[:, -1] - opt.x[k + 1, :4])
+        worst_a, worst_w = max(worst_a, float(err[:2].max())), max(worst_w, float(err[2:].max()))
+    return {"angle": worst_a, "speed": worst_w}

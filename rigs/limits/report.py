@@ -36,8 +36,8 @@ def feasible(opt, v_requested: float, speed_rel: float):
     return bool(opt.v_max >= v_requested * (1.0 - speed_rel))
 
 
-def answer(opt, *, v_requested: float, speed_rel: float, replay_v_x: float, grid,
-           variant: str, params: dict) -> dict:
+def answer(opt, *, v_requested: float, speed_rel: float, replay_v_x: float, defect: dict,
+           grid, variant: str, params: dict) -> dict:
     """The JSON object of ``golfrig limits --json`` (keys in docs/limits.md)."""
     def num(v):
         return None if v is None or not math.isfinite(v) else float(v)
@@ -56,7 +56,8 @@ def answer(opt, *, v_requested: float, speed_rel: float, replay_v_x: float, grid
         "t_settled": num(opt.t_settled),
         "replay_v_x": num(replay_v_x),
         "grid": {"n_pre": grid.n_pre, "n_post": grid.n_post, "substeps": grid.substeps,
-                 "dt_pre": num(opt.t_impact / grid.n_pre)},
+                 "dt_at_impact": num(opt.t_impact * grid.shares()[0][-1])},
+        "defect": {k: num(v) for k, v in defect.items()},
         "variant": variant,
         "params": dict(params),
     }
@@ -75,6 +76,10 @@ def text_lines(ans: dict) -> list:
     if ans["replay_v_x"] is not None:
         lines.append(f"replayed on the plant at 1 ms: v_x at impact {ans['replay_v_x']:.3f} "
                      f"m/s (open loop)")
+    d = ans["defect"]
+    if d.get("angle") is not None:
+        lines.append(f"transcription error (largest node defect against solve_ivp): "
+                     f"{d['angle']:.2g} rad, {d['speed']:.2g} rad/s")
     f, req = ans["feasible"], ans["v_requested"]
     if f is None:
         lines.append(f"v_x = {req:g} m/s: not decided (no converged optimum)")
