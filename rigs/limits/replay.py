@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from scipy.integrate import solve_ivp
 
 from fmu_src.model.dynamics import rhs
