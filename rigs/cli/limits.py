@@ -123,12 +123,13 @@ def register_cli(subparsers) -> None:
     s.add_argument("--pre-impact", action="store_true",
                    help="optimise up to the impact only (no finish): v_max is then an upper "
                    "bound on what a swing that also has to stop can do")
-    s.add_argument("--n-pre", type=_positive_int, default=120, metavar="N",
-                   help="grid intervals before impact (default 120)")
+    s.add_argument("--n-pre", type=_positive_int, default=80, metavar="N",
+                   help="grid intervals before impact (default 80)")
     s.add_argument("--n-post", type=_positive_int, default=60, metavar="N",
                    help="grid intervals of the finish (default 60)")
-    s.add_argument("--substeps", type=_positive_int, default=4, metavar="N",
-                   help="RK4 substeps per interval (default 4)")
+    s.add_argument("--substeps", type=_positive_int, default=12, metavar="N",
+                   help="RK4 substeps per interval (default 12: short enough for the stiff "
+                   "joint stop near its peak torque, docs/limits.md)")
     s.add_argument("--max-iter", type=_positive_int, default=1500, metavar="N",
                    help="IPOPT iteration limit (default 1500)")
     s.add_argument("--json", action="store_true", help="print one JSON object")

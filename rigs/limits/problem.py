@@ -52,9 +52,9 @@ PUSH = 0.01
 class Grid:
     """Transcription settings: intervals per phase, RK4 substeps per interval, time bounds."""
 
-    n_pre: int = 100            # intervals from the start to the impact
+    n_pre: int = 80             # intervals from the start to the impact
     n_post: int = 60            # intervals of the finish (0: pre-impact only)
-    substeps: int = 3           # RK4 substeps per interval
+    substeps: int = 12          # RK4 substeps per interval
     t_impact_min: float = 0.1   # s
     t_impact_max: float = 2.5   # s
     t_post_min: float = 0.1     # s, shortest finish
@@ -258,7 +258,8 @@ class SwingProblem:
         nlp = {"x": w, "f": -vx / 30.0, "g": gexpr}
         opts = {"ipopt.max_iter": g.max_iter, "ipopt.tol": g.tol, "ipopt.print_level": 0,
                 "ipopt.sb": "yes", "print_time": False,
-                "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 15}
+                "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 15,
+                "show_eval_warnings": False}  # a trial step deep into a stop: IPOPT backs off
         solver = ca.nlpsol("swing", "ipopt", nlp, opts)
         t0 = time.perf_counter()
         sol = solver(x0=w0, lbx=lo, ubx=hi, lbg=glo, ubg=ghi)

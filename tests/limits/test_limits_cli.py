@@ -1,0 +1,58 @@
+"""``golfrig limits`` as a user meets it: the JSON answer, the exit status, the outputs.
+
+The solves run on a coarse pre-impact grid (--pre-impact --n-pre 40 --substeps 3, a few
+seconds each); the numbers of the default grid are in docs/limits.md.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import run_main
+
+pytest.importorskip("casadi")  # the `limits` extra (pyproject.toml)
+
+COARSE = ("limits", "--pre-impact", "--n-pre", "40", "--substeps", "3")
+KEYS = {"v_max", "feasible", "binding", "solver", "v_requested"}
+
+
+def test_feasible_request_json_and_outputs(capsys, tmp_path):
+    rc, out, err = run_main(capsys, *COARSE, "--json", "--v-x", "27", "--out", tmp_path)
+    assert rc == 0, err
+    ans = json.loads(out)
+    assert KEYS <= set(ans)
+    assert ans["feasible"] is True and ans["v_requested"] == 27.0
+    assert ans["v_max"] >= 27.0 and ans["scope"] == "pre-impact only"
+    assert ans["solver"]["status"] == "Solve_Succeeded" and ans["solver"]["iterations"] > 0
+    assert "theta1_min" in ans["binding"]
+    assert json.loads((tmp_path / "limits.json").read_text()) == ans
+    head, *rows = (tmp_path / "limits.csv").read_text().splitlines()
+    assert head.startswith("time [s],phase [1],theta1 [rad]") and len(rows) == 41
+    assert (tmp_path / "limits.png").stat().st_size > 0
+
+
+def test_infeasible_request_exits_3_with_the_bound(capsys):
+    rc, out, err = run_main(capsys, *COARSE, "--v-x", "99")
+    assert rc == 3, err
+    assert "v_x = 99 m/s: infeasible: v_max = " in out
+
+
+def test_not_converged_is_null_not_false(capsys):
+    rc, out, _ = run_main(capsys, *COARSE, "--json", "--max-iter", "3")
+    assert rc == 1
+    ans = json.loads(out)
+    assert ans["feasible"] is None and ans["v_max"] is None
+    assert ans["solver"]["status"] == "Maximum_Iterations_Exceeded"
+
+
+@pytest.mark.parametrize("argv, words", [
+    (("--param", "l1=99"), "l1 = '99' m is outside the allowed range"),
+    (("--param", "nope=1"), "'nope' is not a plant parameter"),
+    (("--v-x", "0.01"), "v_x = 0.01 m/s is outside the allowed range"),
+    (("--n-pre", "0"), "0 is outside the allowed range [1, 2000]"),
+])
+def test_bad_input_exits_2_with_one_line(capsys, argv, words):
+    rc, out, err = run_main(capsys, "limits", *argv)
+    assert rc == 2 and out == ""
+    assert words in err.strip().splitlines()[-1]  # one line (after argparse's usage lines)
