@@ -73,7 +73,7 @@ def cmd_limits(args) -> int:
         return 2
     from rigs.limits.problem import SwingProblem, two_link
     from rigs.limits.replay import defects, replay
-    from rigs.limits.report import answer, text_lines, write_outputs
+    from rigs.limits.report import answer, smoothness, text_lines, write_outputs
     from rigs.verify.requirements import DEFAULT_SPEC
 
     spec = DEFAULT_SPEC
@@ -81,7 +81,8 @@ def cmd_limits(args) -> int:
     opt = problem.solve()
     _, v_replay = replay(opt, p)
     ans = answer(opt, v_requested=v_x, speed_rel=spec.speed_rel, replay_v_x=v_replay,
-                 defect=defects(opt, problem), grid=grid, variant=args.variant,
+                 defect=defects(opt, problem), smooth=smoothness(opt, p, spec), grid=grid,
+                 variant=args.variant,
                  params=dict(args.param or []))
     if out is not None:
         with folder_lock(out, "--out"):

@@ -17,8 +17,13 @@ import numpy as np
 from fmu_src.model.kinematics import club_head, pseudo_link
 from fmu_src.model.stops import stop_torque
 from rigs.outputs.atomic import atomic_path, atomic_write_text
+from rigs.verify.metrics import torque_smoothness
 
 DEG = 180.0 / math.pi
+
+#: [rad] node defect above which the text calls the grid too coarse (0.6 deg: the default
+#: grid's is 3e-3 rad on the light club, 8e-6 on the heavy)
+COARSE_DEFECT = 0.01
 
 #: Columns of limits.csv with their units.
 CSV_COLUMNS = (("time", "s"), ("phase", "1"), ("theta1", "rad"), ("theta2", "rad"),
@@ -36,8 +41,23 @@ def feasible(opt, v_requested: float, speed_rel: float):
     return bool(opt.v_max >= v_requested * (1.0 - speed_rel))
 
 
+def smoothness(opt, p, spec, h: float = 1e-3) -> dict:
+    """The planner's downswing requirement ``tau1_smoothness`` measured on the optimum's
+    shoulder command sampled at ``h`` [s] (the oracle does not impose it, see
+    docs/limits.md): ``full_reversals``, ``total_variation`` [N.m] and ``passed``."""
+    t = np.arange(0.0, opt.time[-1] + 0.5 * h, h)
+    theta = np.interp(t, opt.time, [pseudo_link(*x[:4], p)[0] for x in opt.x])
+    data = np.zeros(len(t), dtype=[("time", float), ("theta", float), ("tau1", float)])
+    data["time"], data["theta"], data["tau1"] = t, theta, np.interp(t, opt.time, opt.u[:, 0])
+    s = torque_smoothness(data, p.tau1_max, "tau1")
+    ok = (s["full_reversals"] <= spec.smooth_full_max
+          and s["total_variation"] <= spec.smooth_tv_max)
+    return {"full_reversals": s["full_reversals"],
+            "total_variation": round(s["total_variation"], 3), "passed": bool(ok)}
+
+
 def answer(opt, *, v_requested: float, speed_rel: float, replay_v_x: float, defect: dict,
-           grid, variant: str, params: dict) -> dict:
+           smooth: dict, grid, variant: str, params: dict) -> dict:
     """The JSON object of ``golfrig limits --json`` (keys in docs/limits.md)."""
     def num(v):
         return None if v is None or not math.isfinite(v) else float(v)
@@ -58,6 +78,7 @@ def answer(opt, *, v_requested: float, speed_rel: float, replay_v_x: float, defe
         "grid": {"n_pre": grid.n_pre, "n_post": grid.n_post, "substeps": grid.substeps,
                  "dt_at_impact": num(opt.t_impact * grid.shares()[0][-1])},
         "defect": {k: num(v) for k, v in defect.items()},
+        "unenforced": {"tau1_smoothness": smooth},
         "variant": variant,
         "params": dict(params),
     }
@@ -79,7 +100,13 @@ def text_lines(ans: dict) -> list:
     d = ans["defect"]
     if d.get("angle") is not None:
         lines.append(f"transcription error (largest node defect against solve_ivp): "
-                     f"{d['angle']:.2g} rad, {d['speed']:.2g} rad/s")
+                     f"{d['angle']:.2g} rad, {d['speed']:.2g} rad/s"
+                     + (" -- the grid is too coarse for this swing: raise --substeps or "
+                        "--n-pre" if d["angle"] > COARSE_DEFECT else ""))
+    sm = ans["unenforced"]["tau1_smoothness"]
+    lines.append(f"not imposed: the downswing's tau1 smoothness ({sm['full_reversals']} full "
+                 f"reversals, total variation {sm['total_variation']:.0f} N.m: "
+                 + ("within" if sm["passed"] else "outside") + " the planner's requirement)")
     f, req = ans["feasible"], ans["v_requested"]
     if f is None:
         lines.append(f"v_x = {req:g} m/s: not decided (no converged optimum)")
