@@ -9,7 +9,7 @@ equations, term by term and in the same order:
 * :func:`stop_torque` -- eq. (2) plus the optional absorber, :mod:`fmu_src.model.stops`, with
   the same exponent cap;
 * :func:`accelerations` -- ``ddq = M^-1 (tau - N)`` of eq. (4) with the same explicit 2x2
-  inverse;
+  inverse; :func:`motor_lag` -- the exact first-order lag of one substep;
 * :func:`pseudo_theta`, :func:`pseudo_dtheta`, :func:`club_head` --
   :mod:`fmu_src.model.kinematics` (eq. 5).
 
@@ -26,8 +26,9 @@ integration point, which forbids deep penetration (300 N.m is ~17 deg into the c
 stop of the light plant).
 
 The state is ``x = (th1, th2, dth1, dth2)``; with ``motor_lag > 0`` two more states, the
-lagged torques ``(tau_a1, tau_a2)`` of ``T dtau_a/dt = tau_cmd - tau_a`` (the plant
-integrates that ODE exactly per substep; here it is integrated with the joints).
+lagged torques ``(tau_a1, tau_a2)`` of ``T dtau_a/dt = tau_cmd - tau_a``, advanced as the
+plant does (:func:`fmu_src.model.integrate.lagged_rk4`): per RK4 substep the lag exactly,
+the joints under its mean torque (a lag of a few ms is far too stiff for an explicit step).
 """
 
 from __future__ import annotations
@@ -96,6 +97,13 @@ def accelerations(th1, th2, dth1, dth2, tau1, tau2, p):
     return i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
 
 
+def motor_lag(tau_a, tau_cmd, dt, T):
+    """First-order lag over ``dt`` [s] with the command held: ``(tau_a at the end, mean of
+    tau_a over dt)`` [N.m], exact (:func:`fmu_src.model.dynamics.motor_lag`)."""
+    e = ca.exp(-dt / T)
+    return tau_cmd + (tau_a - tau_cmd) * e, tau_cmd + (tau_a - tau_cmd) * (T / dt) * (1.0 - e)
+
+
 def pseudo_theta(th1, th2, p):
     """Pseudo-link angle theta = th1 + alpha(th2) [rad] of eq. (5)
     (:func:`fmu_src.model.kinematics.pseudo_link`)."""
@@ -121,8 +129,9 @@ def club_head(th1, th2, dth1, dth2, p):
 class TwoLink:
     """The robot of ``p`` (:class:`fmu_src.model.params.PlantParams`) as the problem sees it.
 
-    ``rhs(x, u)``: state derivative for the motor commands ``u = (tau1, tau2)`` [N.m]
-    (through the lag states when ``p.motor_lag > 0``); ``u_max``, ``rate_max``: the torque
+    ``rhs(x, tau)``: derivative of the joint state under the applied torques ``tau =
+    (tau1, tau2)`` [N.m] (with ``lag``: the problem advances the lag states ``x[4:6]`` by
+    :func:`motor_lag` and applies their mean); ``u_max``, ``rate_max``: the torque
     and slew limits of the table; ``theta(x)``, ``dtheta(x)``: the impact variable (impact:
     theta = 0 crossed upward); ``v_x(x)``: the objective (horizontal head speed);
     ``path(x)``: the signals bounded along the swing (theta1, tau_st), with
@@ -147,18 +156,11 @@ class TwoLink:
         #: the start set: bounds of the start state
         self.start = (lo, hi)
 
-    def applied(self, x, u):
-        """The torques the joints see: the lag states, or the commands."""
-        return (x[4], x[5]) if self.lag else (u[0], u[1])
-
-    def rhs(self, x, u):
+    def rhs(self, x, tau):
+        """Derivative of the joint state ``x[:4]`` under the applied torques ``tau`` [N.m]."""
         th1, th2, dth1, dth2 = x[0], x[1], x[2], x[3]
-        t1, t2 = self.applied(x, u)
-        dd1, dd2 = accelerations(th1, th2, dth1, dth2, t1, t2, self.p)
-        out = [dth1, dth2, dd1, dd2]
-        if self.lag:
-            out += [(u[0] - x[4]) / self.p.motor_lag, (u[1] - x[5]) / self.p.motor_lag]
-        return ca.vertcat(*out)
+        dd1, dd2 = accelerations(th1, th2, dth1, dth2, tau[0], tau[1], self.p)
+        return ca.vertcat(dth1, dth2, dd1, dd2)
 
     def theta(self, x):
         return pseudo_theta(x[0], x[1], self.p)
@@ -173,10 +175,10 @@ class TwoLink:
         return ca.vertcat(x[0], stop_torque(x[1], x[3], self.p))
 
     def rest(self, x, u):
-        """Residual of "at rest and held there by ``u``": joint speeds and accelerations."""
-        t1, t2 = self.applied(x, u)
-        dd1, dd2 = accelerations(x[0], x[1], x[2], x[3], t1, t2, self.p)
-        out = [x[2], x[3], dd1, dd2]
+        """Residual of "at rest and held there by the command ``u``": joint speeds and
+        accelerations (and, with the lag, the motors at the command)."""
+        dd = self.rhs(x, u)
+        out = [x[2], x[3], dd[2], dd[3]]
         if self.lag:
             out += [u[0] - x[4], u[1] - x[5]]
         return ca.vertcat(*out)

@@ -41,7 +41,7 @@ import numpy as np
 from fmu_src.model.params import plant_setup
 from rigs.limits.binding import binding_constraints
 from rigs.limits.guess import rollout
-from rigs.limits.plant import TwoLink
+from rigs.limits.plant import TwoLink, motor_lag
 from rigs.verify.requirements import DEFAULT_SPEC
 
 #: R8's push: the start's shoulder speed may be anywhere in [-PUSH, 0] rad/s.
@@ -105,24 +105,38 @@ class Optimum:
     details: dict = field(default_factory=dict)
 
 
+def _rk4(model, x, tau_a, tau_m, tau_b, h):
+    k1 = model.rhs(x, tau_a)
+    k2 = model.rhs(x + 0.5 * h * k1, tau_m)
+    k3 = model.rhs(x + 0.5 * h * k2, tau_m)
+    k4 = model.rhs(x + h * k3, tau_b)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 def _interval(model, nsub: int):
     """``F(x, u0, u1, dt) -> (x_end, path)``: RK4 over one interval with the command linear
-    from ``u0`` to ``u1``; ``path`` holds :meth:`TwoLink.path` after every substep."""
+    from ``u0`` to ``u1``; ``path`` holds the model's path signals after every substep.
+    With the motor lag, each substep advances the lag exactly under the substep's mid
+    command and the joints under the lag's mean torque, as the plant does
+    (:func:`fmu_src.model.integrate.lagged_rk4`)."""
     x = ca.SX.sym("x", model.nx)
     u0, u1 = ca.SX.sym("u0", model.nu), ca.SX.sym("u1", model.nu)
     dt = ca.SX.sym("dt")
     h = dt / nsub
     path = []
-    xk = x
+    xj, lag = (x[:4], x[4:]) if model.lag else (x, None)
     for j in range(nsub):
         ua, um, ub = (u0 + (u1 - u0) * (j + s) / nsub for s in (0.0, 0.5, 1.0))
-        k1 = model.rhs(xk, ua)
-        k2 = model.rhs(xk + 0.5 * h * k1, um)
-        k3 = model.rhs(xk + 0.5 * h * k2, um)
-        k4 = model.rhs(xk + h * k3, ub)
-        xk = xk + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        path.append(model.path(xk))
-    return ca.Function("F", [x, u0, u1, dt], [xk, ca.horzcat(*path)])
+        if model.lag:
+            pairs = [motor_lag(lag[i], um[i], h, model.p.motor_lag) for i in range(2)]
+            lag = ca.vertcat(pairs[0][0], pairs[1][0])
+            mean = ca.vertcat(pairs[0][1], pairs[1][1])
+            xj = _rk4(model, xj, mean, mean, mean, h)
+        else:
+            xj = _rk4(model, xj, ua, um, ub, h)
+        path.append(model.path(xj))
+    x_end = ca.vertcat(xj, lag) if model.lag else xj
+    return ca.Function("F", [x, u0, u1, dt], [x_end, ca.horzcat(*path)])
 
 
 def _resample(t, v, tq):
@@ -265,9 +279,9 @@ class SwingProblem:
         sol = solver(x0=w0, lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
         seconds = time.perf_counter() - t0
         st = solver.stats()
-        return self._optimum(sol, st, seconds, n, cons)
+        return self._optimum(sol, st, seconds, n)
 
-    def _optimum(self, sol, st, seconds, n, cons) -> Optimum:
+    def _optimum(self, sol, st, seconds, n) -> Optimum:
         m, g = self.model, self.grid
         wv = np.asarray(sol["x"]).ravel()
         nxs = m.nx * (n + 1)

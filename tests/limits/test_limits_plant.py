@@ -9,16 +9,15 @@ inside and deep inside both joint stops.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 ca = pytest.importorskip("casadi")  # the `limits` extra (pyproject.toml)
 
-from fmu_src.model import dynamics, kinematics, stops  # noqa: E402
+from fmu_src.model import dynamics, integrate, kinematics, stops  # noqa: E402
 from fmu_src.model.params import plant_params  # noqa: E402
 from rigs.limits import plant as cp  # noqa: E402
+from rigs.limits.problem import Grid, SwingProblem  # noqa: E402
 
 #: relative agreement required; the two spellings do the same float operations in the same
 #: order, so they differ by round-off of a few ulp (1e-16) at most
@@ -69,27 +68,59 @@ def test_every_function_equals_fmu_src(name):
 
 
 @pytest.mark.parametrize("name", sorted(PLANTS))
-def test_model_rhs_equals_fmu_src_rhs(name):
-    """TwoLink.rhs (what the problem integrates) is dynamics.rhs; with the motor lag the
-    joints see the lag states and the lag follows T dtau_a/dt = tau_cmd - tau_a."""
+def test_model_equals_fmu_src(name):
+    """TwoLink's rhs, impact variables and path signals are fmu_src.model's."""
     p = PLANTS[name]
     m = cp.TwoLink(p, stop_peak_max=300.0, start=([0.0] * 4, [0.0] * 4))
     x, u = ca.SX.sym("x", m.nx), ca.SX.sym("u", 2)
-    f = ca.Function("f", [x, u], [m.rhs(x, u), m.theta(x), m.v_x(x), m.path(x)])
+    f = ca.Function("f", [x, u], [m.rhs(x, u), m.theta(x), m.dtheta(x), m.v_x(x), m.path(x)])
     rng = np.random.default_rng(3)
     for row in _states(100):
-        xs = list(row[:4]) + ([float(v) for v in rng.uniform(-50, 50, 2)] if m.lag else [])
-        cmd = [float(v) for v in rng.uniform(-100, 100, 2)]
-        applied = xs[4:6] if m.lag else cmd
-        dx, theta, vx, path = (np.asarray(v).ravel() for v in f(xs, cmd))
-        ref = dynamics.rhs(tuple(xs[:4]), applied[0], applied[1], p)
-        for g, r in zip(dx[:4], ref):
+        xs = [float(v) for v in row[:4]] + [0.0] * (m.nx - 4)
+        tau = [float(v) for v in rng.uniform(-100, 100, 2)]
+        dx, theta, dtheta, vx, path = (np.asarray(v).ravel() for v in f(xs, tau))
+        for g, r in zip(dx, dynamics.rhs(tuple(xs[:4]), tau[0], tau[1], p)):
             _close(g, r)
-        if m.lag:
-            for i in range(2):
-                _close(dx[4 + i], (cmd[i] - xs[4 + i]) / p.motor_lag)
-        _close(theta[0], kinematics.pseudo_link(*xs[:4], p)[0])
+        th, dth = kinematics.pseudo_link(*xs[:4], p)
+        _close(theta[0], th)
+        _close(dtheta[0], dth)
         _close(vx[0], kinematics.club_head(*xs[:4], p)[2])
         _close(path[0], xs[0])
         _close(path[1], stops.stop_torque(xs[1], xs[3], p))
-    assert math.isfinite(float(p.motor_lag))
+
+
+@pytest.mark.parametrize("name", sorted(PLANTS))
+def test_interval_with_a_held_command_is_the_plant_step(name):
+    """The problem's interval integrator with u0 = u1 is fmu_src's RK4 (or, with the motor
+    lag, lagged_rk4: exact lag per substep, the joints under its mean) with that command."""
+    p = PLANTS[name]
+    m = cp.TwoLink(p, stop_peak_max=300.0, start=([0.0] * 4, [0.0] * 4))
+    F = SwingProblem(m, theta_f=4.0, grid=Grid(substeps=5)).interval()
+    rng = np.random.default_rng(5)
+    for row in _states(40):
+        # a few degrees into the stops at most, moderate speeds: 5 substeps of 2 ms resolve
+        # them (deep in a stop both integrators blow up alike, to NaN)
+        x = (float(row[0]), 0.79 * float(row[1]), 0.2 * float(row[2]), 0.2 * float(row[3]))
+        lag = tuple(float(v) for v in rng.uniform(-50, 50, 2))
+        u = tuple(float(v) for v in row[4:6])
+        dt = 0.01
+        x_end, path = F(list(x) + (list(lag) if m.lag else []), u, u, dt)
+        x_end = np.asarray(x_end).ravel()
+        if m.lag:
+            ref, ref_lag, _ = integrate.lagged_rk4(x, lag, u[0], u[1], p, dt, 5)
+            for g, r in zip(x_end[4:], ref_lag):
+                _close(g, r)
+        else:
+            ref = integrate.rk4(x, u[0], u[1], p, dt, 5)
+        for g, r in zip(x_end[:4], ref):
+            _close(g, r)
+        _close(np.asarray(path)[0, -1], ref[0])
+
+
+def test_motor_lag_equals_fmu_src():
+    a, c, dt, T = ca.SX.sym("a"), ca.SX.sym("c"), ca.SX.sym("dt"), ca.SX.sym("T")
+    f = ca.Function("lag", [a, c, dt, T], [ca.vertcat(*cp.motor_lag(a, c, dt, T))])
+    for args in ((0.0, 100.0, 1e-3, 2e-3), (-40.0, 3.0, 4e-4, 1e-2), (7.0, -7.0, 0.01, 1e-3)):
+        got = np.asarray(f(*args)).ravel()
+        for g, r in zip(got, dynamics.motor_lag(*args)):
+            _close(g, r)
