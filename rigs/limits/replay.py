@@ -1,7 +1,9 @@
 """The oracle's optimum replayed on fmu_src's own plant step, as the rig would run it.
 
-The optimum's command profile (linear between the grid's nodes) is sampled at the rig's
-macro step ``h`` (1 ms), held per step and fed to :func:`fmu_src.model.integrate.plant_step`
+The optimum's command profile (linear between the grid's nodes) is sampled at the middle
+of each of the rig's macro steps ``h`` (1 ms; the ramp's mean over the step: sampled at the
+step's start, the held profile lags by h/2 and the heavy club's replay fell 1.7 % short),
+held per step and fed to :func:`fmu_src.model.integrate.plant_step`
 (saturation, motor lag and RK4 substeps exactly as the plant FMU runs them). The replay's
 impact speed against the optimum's says whether the transcription's grid resolves the
 swing: a gap of more than a few tenths of a per cent means the grid is too coarse (the stiff
@@ -46,7 +48,7 @@ def replay(opt, p, *, h: float = 1e-3, t_end: float | None = None):
     rows, vx_hit = [], math.nan
     for k in range(int(round(t_end / h)) + 1):
         t = k * h
-        c1, c2 = command_at(opt, t)
+        c1, c2 = command_at(opt, t + 0.5 * h)  # the held value: the ramp's mean over the step
         theta, dtheta = pseudo_link(*x, p)
         vx = club_head(*x, p)[2]
         rows.append((t, *x, c1, c2, stop_torque(x[1], x[3], p), theta, dtheta, vx))
