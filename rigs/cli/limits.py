@@ -73,7 +73,13 @@ def cmd_limits(args) -> int:
         return 2
     from rigs.limits.problem import SwingProblem, two_link
     from rigs.limits.replay import defects, replay
-    from rigs.limits.report import answer, smoothness, text_lines, write_outputs
+    from rigs.limits.report import (
+        answer,
+        smoothness,
+        text_lines,
+        witness_summary,
+        write_outputs,
+    )
     from rigs.verify.requirements import DEFAULT_SPEC
 
     spec = DEFAULT_SPEC
@@ -84,16 +90,22 @@ def cmd_limits(args) -> int:
                  defect=defects(opt, problem), smooth=smoothness(opt, p, spec), grid=grid,
                  variant=args.variant,
                  params=dict(args.param or []))
+    witness = None
+    if args.witness and ans["feasible"]:
+        witness = problem.solve(opt.as_guess(), v_target=v_x)
+        ans["witness"] = witness_summary(witness, replay(witness, p)[1])
     if out is not None:
         with folder_lock(out, "--out"):
-            write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots)
+            write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots,
+                          witness=witness)
     if args.json:
         print(json.dumps(ans))
     else:
         print("\n".join(text_lines(ans)))
         if out is not None:
-            print(f"wrote {out / 'limits.csv'}, {out / 'limits.json'}"
-                  + ("" if args.no_plots else f", {out / 'limits.png'}"))
+            names = ["limits.csv", "limits.json"] + ([] if args.no_plots else ["limits.png"])
+            names += ["witness.csv"] if witness is not None and witness.converged else []
+            print("wrote " + ", ".join(str(out / n) for n in names))
     if ans["feasible"] is None:
         return EXIT_NOT_CONVERGED
     return 0 if ans["feasible"] else EXIT_INFEASIBLE
@@ -133,6 +145,10 @@ def register_cli(subparsers) -> None:
                    "joint stop near its peak torque, docs/limits.md)")
     s.add_argument("--max-iter", type=_positive_int, default=1500, metavar="N",
                    help="IPOPT iteration limit (default 1500)")
+    s.add_argument("--witness", action="store_true",
+                   help="when --v-x is feasible, also solve for a swing that hits at exactly "
+                   "--v-x (least mean squared torque, warm-started from the optimum): the "
+                   "witness; with --out written as witness.csv")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--out", default=None, metavar="DIR",
                    help="also write limits.csv (the optimal trajectory at the grid's "

@@ -87,7 +87,8 @@ def _geometric(n: int, ratio: float) -> np.ndarray:
 
 @dataclass
 class Optimum:
-    """The oracle's answer. ``v_max`` [m/s] is meaningful when ``converged``."""
+    """The oracle's answer: ``v_max`` [m/s], the v_x at the impact node (the optimum's;
+    for a witness solve, the target), NaN unless ``converged``."""
 
     v_max: float
     converged: bool
@@ -103,6 +104,10 @@ class Optimum:
     u: np.ndarray = field(repr=False)         # (n, 2) commands at the nodes [N.m]
     k_impact: int = 0
     details: dict = field(default_factory=dict)
+
+    def as_guess(self):
+        """``(X, U, T1, T2)``: this solution as the first guess of another solve."""
+        return self.x, self.u, self.t_impact, (self.t_settled or self.t_impact) - self.t_impact
 
 
 def _rk4(model, x, tau_a, tau_m, tau_b, h):
@@ -251,9 +256,13 @@ class SwingProblem:
 
     # -- solving ------------------------------------------------------------------------
 
-    def solve(self, guess=None) -> Optimum:
+    def solve(self, guess=None, *, v_target: float | None = None) -> Optimum:
         """Solve the NLP (IPOPT); ``guess``: ``(X, U, T1, T2)`` as :func:`initial_guess`
-        returns (default: that guess)."""
+        returns (default: that guess; :meth:`Optimum.as_guess` for a warm start).
+
+        ``v_target`` [m/s]: instead of the fastest swing, find one that hits at exactly
+        this v_x (a witness that the speed is reachable) with the least mean squared
+        command (each command in units of its limit)."""
         m, g = self.model, self.grid
         X, S, T, n = self._variables()
         cons, vx = self._constraints(X, S, T, n)
@@ -269,7 +278,13 @@ class SwingProblem:
         w0 = np.concatenate([Xg.T.ravel(order="F"), np.clip(Sg.T, -1, 1).ravel(order="F"),
                              [t1, t2]])
         w0 = np.clip(w0, lo, hi)
-        nlp = {"x": w, "f": -vx / 30.0, "g": gexpr}
+        if v_target is None:
+            f = -vx / 30.0
+        else:
+            gexpr = ca.vertcat(gexpr, vx - v_target)
+            glo, ghi = np.append(glo, 0.0), np.append(ghi, 0.0)
+            f = ca.sumsqr(S) / S.numel()
+        nlp = {"x": w, "f": f, "g": gexpr}
         opts = {"ipopt.max_iter": g.max_iter, "ipopt.tol": g.tol, "ipopt.print_level": 0,
                 "ipopt.sb": "yes", "print_time": False,
                 "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 15,
@@ -291,7 +306,8 @@ class SwingProblem:
         tn = g.node_times(t1, t2)
         status = st.get("return_status", "unknown")
         converged = bool(st.get("success", False)) or status == "Solved_To_Acceptable_Level"
-        vx = float(-np.asarray(sol["f"]).ravel()[0] * 30.0)
+        xi = Xv[g.n_pre]
+        vx = float(ca.evalf(m.v_x(ca.DM(xi))))
         opt = Optimum(v_max=vx if converged else math.nan, converged=converged,
                       status=status, iterations=int(st.get("iter_count", -1)),
                       seconds=seconds, t_impact=t1,

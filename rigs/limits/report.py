@@ -108,14 +108,26 @@ def text_lines(ans: dict) -> list:
                  f"reversals, total variation {sm['total_variation']:.0f} N.m: "
                  + ("within" if sm["passed"] else "outside") + " the planner's requirement)")
     f, req = ans["feasible"], ans["v_requested"]
+    w = ans.get("witness")
+    if w is not None:
+        lines.append(f"witness at v_x = {req:g} m/s: " + (
+            f"found ({w['iterations']} iterations, {w['seconds']:.2f} s, impact at "
+            f"{w['t_impact']:.3f} s)" if w["found"] else f"not found ({w['status']})"))
     if f is None:
         lines.append(f"v_x = {req:g} m/s: not decided (no converged optimum)")
     elif f:
-        lines.append(f"v_x = {req:g} m/s: feasible (at most v_max = {v:.3f} m/s)")
+        lines.append(f"v_x = {req:g} m/s: feasible (v_max = {v:.3f} m/s)")
     else:
         lines.append(f"v_x = {req:g} m/s: infeasible: v_max = {v:.3f} m/s within "
                      + (", ".join(ans["binding"]) or "the limits"))
     return lines
+
+
+def witness_summary(w, replay_v_x: float) -> dict:
+    """The ``witness`` object of the answer: the swing at exactly the requested v_x."""
+    return {"found": w.converged, "status": w.status, "iterations": w.iterations,
+            "seconds": round(w.seconds, 3), "t_impact": float(w.t_impact),
+            "replay_v_x": None if not math.isfinite(replay_v_x) else float(replay_v_x)}
 
 
 def node_table(opt, p) -> np.ndarray:
@@ -174,10 +186,14 @@ def write_figure(path, table: np.ndarray, p, ans: dict, stop_peak_max: float) ->
     plt.close(fig)
 
 
-def write_outputs(out, opt, p, ans: dict, stop_peak_max: float, *, plots: bool = True):
-    """``limits.csv``, ``limits.json`` and (``plots``) ``limits.png`` in folder ``out``."""
+def write_outputs(out, opt, p, ans: dict, stop_peak_max: float, *, plots: bool = True,
+                  witness=None):
+    """``limits.csv``, ``limits.json``, (``plots``) ``limits.png`` and (a ``witness``
+    solve) ``witness.csv`` in folder ``out``."""
     table = node_table(opt, p)
     write_csv(out / "limits.csv", table)
+    if witness is not None and witness.converged:
+        write_csv(out / "witness.csv", node_table(witness, p))
     atomic_write_text(out / "limits.json", json.dumps(ans, indent=2) + "\n")
     if plots:
         write_figure(out / "limits.png", table, p, ans, stop_peak_max)

@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from conftest import run_main
+
+from fmu_src.model.params import plant_params
 
 pytest.importorskip("casadi")  # the `limits` extra (pyproject.toml)
 
@@ -17,8 +20,11 @@ COARSE = ("limits", "--pre-impact", "--n-pre", "40", "--substeps", "3")
 KEYS = {"v_max", "feasible", "binding", "solver", "v_requested"}
 
 
-def test_feasible_request_json_and_outputs(capsys, tmp_path):
-    rc, out, err = run_main(capsys, *COARSE, "--json", "--v-x", "27", "--out", tmp_path)
+def test_light_club_feasible_at_27_json_outputs_witness(capsys, tmp_path):
+    """The light club: the planner's passing 27.0 m/s swing is a lower bound on v_max, so a
+    converged optimum below it would be wrong; the optimum keeps the limits."""
+    rc, out, err = run_main(capsys, *COARSE, "--json", "--v-x", "27", "--out", tmp_path,
+                            "--witness")
     assert rc == 0, err
     ans = json.loads(out)
     assert KEYS <= set(ans)
@@ -29,7 +35,17 @@ def test_feasible_request_json_and_outputs(capsys, tmp_path):
     assert json.loads((tmp_path / "limits.json").read_text()) == ans
     head, *rows = (tmp_path / "limits.csv").read_text().splitlines()
     assert head.startswith("time [s],phase [1],theta1 [rad]") and len(rows) == 41
+    table = np.array([[float(v) for v in r.split(",")] for r in rows])
+    p = plant_params()
+    assert p.theta1_min - 1e-6 <= table[:, 2].min() and table[:, 2].max() <= p.theta1_max
+    assert np.abs(table[:, 6]).max() <= p.tau1_max * (1 + 1e-9)
+    assert np.abs(table[:, 7]).max() <= p.tau2_max * (1 + 1e-9)
+    assert np.abs(table[:, 8]).max() <= 300.0 * (1 + 1e-6)  # the stop peak, at the nodes
     assert (tmp_path / "limits.png").stat().st_size > 0
+    # the witness: a swing of the grid that hits at exactly the requested speed
+    assert ans["witness"]["found"] is True
+    _, *wrows = (tmp_path / "witness.csv").read_text().splitlines()
+    assert float(wrows[40].split(",")[-1]) == pytest.approx(27.0, abs=1e-6)  # v_x at impact
 
 
 def test_infeasible_request_exits_3_with_the_bound(capsys):

@@ -5,7 +5,8 @@
   last turning point th_r >= th_min, at most tau_max |th_min|, so the best swing is
   bang-bang (back at -tau_max, brake and swing through at +tau_max from th_min / 2) and
   v_max = l sqrt(2 tau_max |th_min| / I), by hand.
-* The light club: the planner's passing 27 m/s swing is a lower bound on v_max.
+* The light club (the planner's passing 27 m/s swing is a lower bound on v_max) is in
+  test_limits_cli.py, through the command a user runs.
 """
 
 from __future__ import annotations
@@ -17,9 +18,8 @@ import pytest
 
 pytest.importorskip("casadi")  # the `limits` extra (pyproject.toml)
 
-from fmu_src.model.params import plant_params  # noqa: E402
 from rigs.limits.plant import SingleLink  # noqa: E402
-from rigs.limits.problem import Grid, SwingProblem, two_link  # noqa: E402
+from rigs.limits.problem import Grid, SwingProblem  # noqa: E402
 
 
 def test_single_link_bang_bang_by_hand():
@@ -51,16 +51,3 @@ def test_single_link_with_gravity_by_energy():
                                                      t_impact_max=4.0)).solve()
     assert opt.converged, opt.status
     assert opt.v_max == pytest.approx(v_hand, rel=1e-3)  # as above: the sampled range
-
-
-def test_light_club_reaches_at_least_the_planner():
-    """Pre-impact on a coarse grid (fast); the planner's 27.0 m/s swing meets every
-    requirement, so a converged optimum below it would be wrong."""
-    p = plant_params()
-    opt = SwingProblem(two_link(p), theta_f=4.1061,
-                       grid=Grid(n_pre=40, n_post=0, substeps=3)).solve()
-    assert opt.converged, opt.status
-    assert opt.v_max >= 27.0
-    th1 = opt.x[:, 0]
-    assert p.theta1_min - 1e-6 <= th1.min() and th1.max() <= p.theta1_max + 1e-6
-    assert np.all(np.abs(opt.u) <= np.array([p.tau1_max, p.tau2_max]) * (1 + 1e-9))
