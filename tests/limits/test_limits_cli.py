@@ -1,7 +1,9 @@
 """``golfrig limits`` as a user meets it: the JSON answer, the exit status, the outputs.
 
 The solves run on a coarse pre-impact grid (--pre-impact --n-pre 40 --substeps 3, a few
-seconds each); the numbers of the default grid are in docs/limits.md.
+seconds each): it checks the command and the direction of the bound, not the number (its
+node defects are ~0.45 rad in the stop, which the text flags); the numbers of the default
+grid are in docs/limits.md.
 """
 
 from __future__ import annotations
