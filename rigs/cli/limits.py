@@ -9,11 +9,12 @@ not converge (``feasible`` is null); 2 bad usage or input (one line naming the o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
 from fmu_src.model.params import BY_NAME, PLANT_TABLE, ParameterError, plant_params
-from rigs.outputs.atomic import OutputError, folder_lock, writable_dir
+from rigs.outputs.atomic import OutputBusy, OutputError, folder_lock, writable_dir
 
 EXIT_INFEASIBLE = 3
 EXIT_NOT_CONVERGED = 1
@@ -63,14 +64,28 @@ def cmd_limits(args) -> int:
     try:
         p, v_x, theta_f, grid = _inputs(args)
         out = writable_dir(args.out, "--out") if args.out else None
+        import casadi  # noqa: F401  (the `limits` extra)
     except (ParameterError, ValueError, OutputError) as e:
         print(f"golfrig limits: {e}", file=sys.stderr)
         return 2
-    try:
-        import casadi  # noqa: F401  (the `limits` extra)
     except ImportError:
         print("golfrig limits: needs CasADi: pip install 'golfrig[limits]'", file=sys.stderr)
         return 2
+    with contextlib.ExitStack() as stack:
+        if out is not None:  # one run at a time per folder, checked before any work
+            try:
+                stack.enter_context(folder_lock(out, "--out"))
+            except OutputBusy as e:
+                print(f"golfrig limits: {e}", file=sys.stderr)
+                return 2
+        ans = _solve(args, p, v_x, theta_f, grid, out)
+    if ans["feasible"] is None:
+        return EXIT_NOT_CONVERGED
+    return 0 if ans["feasible"] else EXIT_INFEASIBLE
+
+
+def _solve(args, p, v_x, theta_f, grid, out) -> dict:
+    """Solve, check, print and (``out``) write; return the answer (rigs.limits.report)."""
     from rigs.limits.problem import SwingProblem, two_link
     from rigs.limits.replay import defects, replay
     from rigs.limits.report import (
@@ -85,30 +100,26 @@ def cmd_limits(args) -> int:
     spec = DEFAULT_SPEC
     problem = SwingProblem(two_link(p, spec), theta_f=theta_f, grid=grid, spec=spec)
     opt = problem.solve()
-    _, v_replay = replay(opt, p)
-    ans = answer(opt, v_requested=v_x, speed_rel=spec.speed_rel, replay_v_x=v_replay,
-                 defect=defects(opt, problem), smooth=smoothness(opt, p, spec), grid=grid,
-                 variant=args.variant,
+    ans = answer(opt, v_requested=v_x, speed_rel=spec.speed_rel,
+                 replay_v_x=replay(opt, p)[1], defect=defects(opt, problem),
+                 smooth=smoothness(opt, p, spec), grid=grid, variant=args.variant,
                  params=dict(args.param or []))
     witness = None
     if args.witness and ans["feasible"]:
         witness = problem.solve(opt.as_guess(), v_target=v_x)
         ans["witness"] = witness_summary(witness, replay(witness, p)[1])
     if out is not None:
-        with folder_lock(out, "--out"):
-            write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots,
-                          witness=witness)
+        write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots,
+                      witness=witness)
     if args.json:
         print(json.dumps(ans))
-    else:
-        print("\n".join(text_lines(ans)))
-        if out is not None:
-            names = ["limits.csv", "limits.json"] + ([] if args.no_plots else ["limits.png"])
-            names += ["witness.csv"] if witness is not None and witness.converged else []
-            print("wrote " + ", ".join(str(out / n) for n in names))
-    if ans["feasible"] is None:
-        return EXIT_NOT_CONVERGED
-    return 0 if ans["feasible"] else EXIT_INFEASIBLE
+        return ans
+    print("\n".join(text_lines(ans)))
+    if out is not None:
+        names = ["limits.csv", "limits.json"] + ([] if args.no_plots else ["limits.png"])
+        names += ["witness.csv"] if witness is not None and witness.converged else []
+        print("wrote " + ", ".join(str(out / n) for n in names))
+    return ans
 
 
 def register_cli(subparsers) -> None:

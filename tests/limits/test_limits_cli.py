@@ -74,3 +74,12 @@ def test_bad_input_exits_2_with_one_line(capsys, argv, words):
     rc, out, err = run_main(capsys, "limits", *argv)
     assert rc == 2 and out == ""
     assert words in err.strip().splitlines()[-1]  # one line (after argparse's usage lines)
+
+
+def test_an_out_folder_in_use_is_refused_before_any_work(capsys, tmp_path):
+    from rigs.outputs.atomic import folder_lock
+
+    with folder_lock(tmp_path, "--out"):
+        rc, out, err = run_main(capsys, *COARSE, "--out", tmp_path)
+    assert rc == 2 and out == ""
+    assert "another golfrig run" in err and not (tmp_path / "limits.csv").exists()
