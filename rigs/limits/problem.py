@@ -261,8 +261,9 @@ class SwingProblem:
         returns (default: that guess; :meth:`Optimum.as_guess` for a warm start).
 
         ``v_target`` [m/s]: instead of the fastest swing, find one that hits at exactly
-        this v_x (a witness that the speed is reachable) with the least mean squared
-        command (each command in units of its limit)."""
+        this v_x (a witness that the speed is reachable) with commands as close as can be
+        to the guess's (least mean squared difference, in units of each limit): warm-started
+        from the optimum, the witness is the optimal swing made slower."""
         m, g = self.model, self.grid
         X, S, T, n = self._variables()
         cons, vx = self._constraints(X, S, T, n)
@@ -275,6 +276,7 @@ class SwingProblem:
         if not self.finish:
             Xg, Ug, t2 = Xg[:g.n_pre + 1], Ug[:g.n_pre + 1], 0.0
         Sg = Ug / np.asarray(m.u_max)
+        Sg0 = ca.DM(np.clip(Sg.T, -1, 1))  # the guess's commands: a witness stays near them
         w0 = np.concatenate([Xg.T.ravel(order="F"), np.clip(Sg.T, -1, 1).ravel(order="F"),
                              [t1, t2]])
         w0 = np.clip(w0, lo, hi)
@@ -283,7 +285,7 @@ class SwingProblem:
         else:
             gexpr = ca.vertcat(gexpr, vx - v_target)
             glo, ghi = np.append(glo, 0.0), np.append(ghi, 0.0)
-            f = ca.sumsqr(S) / S.numel()
+            f = ca.sumsqr(S - Sg0) / S.numel()
         nlp = {"x": w, "f": f, "g": gexpr}
         opts = {"ipopt.max_iter": g.max_iter, "ipopt.tol": g.tol, "ipopt.print_level": 0,
                 "ipopt.sb": "yes", "print_time": False,
