@@ -158,8 +158,8 @@ def register_cli(subparsers) -> None:
                    help="IPOPT iteration limit (default 1500)")
     s.add_argument("--witness", action="store_true",
                    help="when --v-x is feasible, also solve for a swing that hits at exactly "
-                   "--v-x (least mean squared torque, warm-started from the optimum): the "
-                   "witness; with --out written as witness.csv")
+                   "--v-x (commands as close as can be to the optimum's, warm-started from "
+                   "it): the witness; with --out written as witness.csv")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--out", default=None, metavar="DIR",
                    help="also write limits.csv (the optimal trajectory at the grid's "
