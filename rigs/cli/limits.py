@@ -106,7 +106,7 @@ def _solve(args, p, v_x, theta_f, grid, out) -> dict:
                  params=dict(args.param or []))
     witness = None
     if args.witness and ans["feasible"]:
-        witness = problem.solve(opt.as_guess(), v_target=v_x)
+        witness = problem.solve(v_target=v_x)  # from the first guess: see docs/limits.md
         ans["witness"] = witness_summary(witness, replay(witness, p)[1])
     if out is not None:
         write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots,
@@ -158,8 +158,8 @@ def register_cli(subparsers) -> None:
                    help="IPOPT iteration limit (default 1500)")
     s.add_argument("--witness", action="store_true",
                    help="when --v-x is feasible, also solve for a swing that hits at exactly "
-                   "--v-x (commands as close as can be to the optimum's, warm-started from "
-                   "it): the witness; with --out written as witness.csv")
+                   "--v-x, from the oracle's first guess (commands as close as can be to "
+                   "its): the witness; with --out written as witness.csv")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--out", default=None, metavar="DIR",
                    help="also write limits.csv (the optimal trajectory at the grid's "

@@ -262,8 +262,9 @@ class SwingProblem:
 
         ``v_target`` [m/s]: instead of the fastest swing, find one that hits at exactly
         this v_x (a witness that the speed is reachable) with commands as close as can be
-        to the guess's (least mean squared difference, in units of each limit): warm-started
-        from the optimum, the witness is the optimal swing made slower."""
+        to the guess's (least mean squared difference, in units of each limit). From the
+        default guess this converges (light club, default grid, 27 m/s: 615 iterations);
+        warm-started from a 58 m/s optimum it did not within 1500."""
         m, g = self.model, self.grid
         X, S, T, n = self._variables()
         cons, vx = self._constraints(X, S, T, n)
