@@ -10,6 +10,7 @@
     golfrig experiment   the paper's IV-B: the plan as feedforward + PD on another robot
     golfrig campaign     many cases from a TOML file: verdicts, results CSV, JUnit, report
     golfrig learn        run-to-run learning: swing, measure, correct the plan, swing again
+    golfrig limits       the best the robot can do: the optimal-control oracle (CasADi + IPOPT)
 
 ``golfrig --version`` prints the installed version. Every subcommand has ``--help``, and
 ``--quiet`` (warnings and errors only on stderr; ``swing``: no progress line either,
@@ -86,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for mod in ("cli.swing", "cli.build", "cli.stability", "cli.check_plant",
                 "cli.hw_emulator", "cli.hw_faults", "cli.experiment", "cli.campaign",
-                "cli.learn"):
+                "cli.learn", "cli.limits"):
         try:
             m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
         except ImportError:
