@@ -41,7 +41,18 @@ bit for bit): dry friction (``tau_c*``, ``tau_s*``, inside the right-hand side),
 ``motor_lag`` (state ``_lag``, the lagged torques; the joints see each substep's mean torque,
 :func:`fmu_src.model.integrate.lagged_rk4`) and encoder quantisation ``encoder_counts`` of the
 ``theta1``/``theta2`` outputs (:func:`fmu_src.model.dynamics.quantise`). ``tau*_applied`` are the
-mean torques that acted over the last step.
+mean torques that acted over the last step. A torque-constant error per motor
+(``motor_constant_error*``) scales the applied torque inside ``plant_step``.
+
+Sensing (issue 23; :meth:`GolfrigPlant._sense`, on the general step only: the direct step
+is not armed while it is on): a command delay (``command_delay``: the step applies the
+command received ``n_c`` steps ago, zero before the first; state ``_cmd_q``), the speeds
+estimated from the encoder angles (``velocity_estimate``,
+:func:`fmu_src.model.integrate.estimate_velocity`; state ``_est``, started at the start
+state's exact speeds) and a measurement delay (``sensor_delay``: the seven measured outputs
+are those of ``n_s`` steps ago, the start's before that; state ``_meas_q``; ``tau*_applied``
+and ``saturated`` stay the last step's). The delays are whole macro steps
+(:func:`fmu_src.model.integrate.delay_steps`); all of it is FMU state (``STATE_ATTRS``).
 
 Refused (the glue logs the message; doStep/exitInitializationMode fail): a start posture
 whose stop torque is beyond :data:`fmu_src.model.dynamics.TAU_ST_MAX` or whose pseudo link is
@@ -54,7 +65,14 @@ import ctypes
 import math
 
 from fmu_src.model.dynamics import DTHETA_MAX, TAU_ST_MAX, physical_bound_violation
-from fmu_src.model.integrate import MAX_SUBSTEPS, plant_outputs, plant_step, substeps
+from fmu_src.model.integrate import (
+    MAX_SUBSTEPS,
+    delay_steps,
+    estimate_velocity,
+    plant_outputs,
+    plant_step,
+    substeps,
+)
 from fmu_src.model.kinematics import L_START_MIN, pseudo_length_sq
 from fmu_src.model.params import PLANT_SETUP_TABLE, PLANT_TABLE, PlantParams, PlantSetup
 from fmu_src.model.signals import PLANT_INPUTS, PLANT_OUTPUTS
@@ -88,7 +106,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         "v_head": _START + ("l1", "l2"), "v_head_x": _START + ("l1", "l2"),
         "tau1_applied": (), "tau2_applied": (), "saturated": (),
     }
-    STATE_ATTRS = ("_x", "_applied", "_lag")
+    STATE_ATTRS = ("_x", "_applied", "_lag", "_cmd_q", "_meas_q", "_est", "_pub")
     USES_CCORE = True
     SHARED_IO = True  # the shim serves the per-step reads and writes (fmi_glue.shim_io)
     PUBLISH_AFTER_STEP = True  # ... including the read of the new state after doStep
@@ -104,6 +122,13 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._applied = (0.0, 0.0, False)  # torques applied in the last step, saturated flag
         self._lag = (0.0, 0.0)            # lagged motor torques [N.m] (motor_lag > 0)
         self._post = (None, None, None)    # (state, params, plant_outputs) of the last step
+        self._sense_reset()
+
+    def _sense_reset(self):
+        self._cmd_q = ()    # sensing: the commands not applied yet, oldest first
+        self._meas_q = ()   # sensing: the measurements not published yet, oldest first
+        self._est = None    # sensing: the speed estimator's state (estimate_velocity)
+        self._pub = None    # sensing: the published measurement (plant_outputs's 7)
 
     def _use_core(self, core):
         # the step function of this instance: the compiled core's, or the Python: the flat
@@ -272,6 +297,7 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._x = x
         self._applied = (0.0, 0.0, False)
         self._lag = (0.0, 0.0)
+        self._sense_reset()
 
     def _step(self, current_time, step_size):
         # (h, parameters, substeps) of the last step: one lookup per step; the glue clears
@@ -283,11 +309,20 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             if n > MAX_SUBSTEPS:
                 raise ValueError(f"step size h = {step_size!r} s needs {n} RK4 substeps of "
                                  f"h_int_max; the limit is {MAX_SUBSTEPS}")
+            self._cache["sense"] = _sensing(p, step_size)  # (raises for a partial step)
             plan = self._cache["step"] = (step_size, p, n)
         if self._live:
             self._pull_state()
         _, p, n = plan
         values = self._values
+        sense = self._cache.get("sense")
+        tau1, tau2 = values["tau1"], values["tau2"]
+        if sense is not None:
+            if self._est is None:
+                self._sense_start(p)
+            cmd_q = _fit(self._cmd_q, sense[0], (0.0, 0.0))
+            if cmd_q:  # the command of n_c steps ago; this one waits
+                (tau1, tau2), cmd_q = cmd_q[0], cmd_q[1:] + ((tau1, tau2),)
         fn = self._step_fn
         if fn is not None:
             buf = self._buf
@@ -305,10 +340,9 @@ class GolfrigPlant(fmi_glue.GlueSlave):
                     ctypes.create_string_buffer(128), ctypes.create_string_buffer(128),
                     ctypes.c_size_t(128))
                 self._step_plan = plan
-            self._tau[0].value, self._tau[1].value = values["tau1"], values["tau2"]
+            self._tau[0].value, self._tau[1].value = tau1, tau2
             if fn(*args):  # refused (buffer untouched): raise the core's exception
-                self._plant_step(self._x, self._lag, values["tau1"], values["tau2"], p,
-                                 step_size, n)
+                self._plant_step(self._x, self._lag, tau1, tau2, p, step_size, n)
                 raise RuntimeError("the compiled plant step refused a step its Python "
                                    "wrapper accepts")
             o = buf[:9]
@@ -316,8 +350,8 @@ class GolfrigPlant(fmi_glue.GlueSlave):
             x, lag, applied = (o[0], o[1], o[2], o[3]), (o[4], o[5]), (o[6], o[7],
                                                                         o[8] != 0.0)
         else:
-            x, lag, applied = self._plant_step(self._x, self._lag, values["tau1"],
-                                               values["tau2"], p, step_size, n)
+            x, lag, applied = self._plant_step(self._x, self._lag, tau1, tau2, p, step_size,
+                                               n)
         th1, th2, dth1, dth2 = x
         out = None  # the outputs of the new state, with its stop torque (checked here)
         ok = abs(dth1) <= DTHETA_MAX and abs(dth2) <= DTHETA_MAX and math.isfinite(th1 + th2)
@@ -336,8 +370,31 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         self._x, self._applied, self._lag = x, applied, lag
         self._buf_x, self._buf_lag = x, lag  # what the buffer holds after a direct step
         self._post = (x, p, out)  # the outputs of this state with these parameters
-        if self._direct_step is not None:
+        if sense is not None:
+            self._cmd_q = cmd_q
+            self._sense(out, p, step_size, sense)
+        elif self._direct_step is not None:
             self._arm_direct(plan)
+
+    def _sense_start(self, p):
+        """The sensing's start: the estimator at the committed state's encoder angles and
+        exact speeds, the published measurement that state's, no command waiting."""
+        out = self._plant_outputs(self._x, p)
+        self._est = (out[0], out[1], out[2], out[3])
+        self._pub = out
+        self._cmd_q = self._meas_q = ()
+
+    def _sense(self, out, p, h, sense):
+        """The measurement of the step just committed (``out``: its plant_outputs): the
+        speeds estimated, then published ``n_s`` steps later."""
+        _, n_s, estimate = sense
+        if estimate:
+            self._est = est = estimate_velocity(self._est, out[0], out[1], h, p)
+            out = (out[0], out[1], est[2], est[3]) + out[4:]
+        q = _fit(self._meas_q, n_s, self._pub)
+        if q:
+            out, q = q[0], q[1:] + (out,)
+        self._meas_q, self._pub = q, out
 
     def _check_state_attrs(self, attrs):
         x, applied = attrs["_x"], attrs["_applied"]
@@ -352,6 +409,15 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         if not (isinstance(lag, tuple) and len(lag) == 2 and all(
                 isinstance(v, float) and math.isfinite(v) for v in lag)):
             return f"_lag = {lag!r} is not 2 finite floats (lagged tau1, tau2 [N.m])"
+        for name, size in (("_cmd_q", 2), ("_meas_q", 7)):
+            q = attrs[name]
+            if not (isinstance(q, tuple) and all(
+                    isinstance(e, tuple) and len(e) == size for e in q)):
+                return f"{name} = {q!r} is not a tuple of {size}-tuples"
+        for name, size in (("_est", 4), ("_pub", 7)):
+            v = attrs[name]
+            if v is not None and not (isinstance(v, tuple) and len(v) == size):
+                return f"{name} = {v!r} is not None or a {size}-tuple"
         return None
 
     def _compute_outputs(self):
@@ -361,9 +427,31 @@ class GolfrigPlant(fmi_glue.GlueSlave):
         p = plan[1] if plan is not None else self.params(PlantParams)  # parameter is set
         x = self._x if self._x is not None else tuple(
             getattr(self.params(PlantSetup), n) for n in _START)
+        if self._pub is not None and _sensing(p, None) is not None:
+            return self._pub + self._applied  # the sensing's published measurement
         state, sp, out = self._post
         if state is not x or sp is not p or out is None:  # a restored or initial state, or
             # a parameter set since the step (the glue rebuilds the parameter set then)
             out = self._plant_outputs(x, p)
         # a tuple in PLANT_OUTPUTS order (no mapping built per step)
         return out + self._applied
+
+
+def _sensing(p, h):
+    """``(n_c, n_s, estimate)``: the command and sensor delays in steps of ``h`` and whether
+    the speeds are estimated; ``None`` when the plant senses ideally (``h`` None: only
+    whether it does, the delays unresolved)."""
+    if p.command_delay <= 0.0 and p.sensor_delay <= 0.0 and p.velocity_estimate < 0.5:
+        return None
+    if h is None:
+        return (0, 0, p.velocity_estimate >= 0.5)
+    return (delay_steps(p.command_delay, h, "command_delay"),
+            delay_steps(p.sensor_delay, h, "sensor_delay"), p.velocity_estimate >= 0.5)
+
+
+def _fit(q, n, fill):
+    """The FIFO ``q`` at length ``n``: the oldest dropped, or ``fill`` prepended (the step
+    size changed)."""
+    if len(q) > n:
+        return q[len(q) - n:]
+    return (fill,) * (n - len(q)) + q

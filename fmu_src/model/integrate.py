@@ -7,6 +7,20 @@ and the state is advanced with ``n = ceil(h / h_int_max)`` RK4 substeps. The def
 stability limit 2.8, and against 0.25 ms substeps the joint angles of the paper's swing
 differ by < 1e-4 rad and the impact speed by < 1e-4 m/s (tests/model/test_integrator.py and
 the lead's measurement in docs/model.md). Use a smaller ``h_int_max`` for stiffer stops.
+
+Sensing (issue 23; the plant FMU applies it around the step, it holds the buffers and the
+estimator's state): :func:`delay_steps` turns the ``sensor_delay`` and ``command_delay``
+parameters into whole macro steps, and :func:`estimate_velocity` is the measured speed
+(``velocity_estimate`` = 1: the backward difference of the encoder angles through a
+first-order filter; 2: an alpha-beta observer). Bound of the difference estimate, after
+its start transient: with ``|ddtheta| <= A``, encoder resolution ``dq = 2 pi / counts``
+and filter time constant ``T``,
+
+    |v_est - v| <= A (T + h/2) + dq / h
+
+(the difference is the mean speed over the step, ``A h / 2`` from the speed at its end, and
+off by at most ``dq / h`` from the two readings' rounding; the filter is a weighted mean of
+past differences, weights summing to 1 and with a mean age ``h / (exp(h/T) - 1) <= T``).
 """
 
 from __future__ import annotations
@@ -66,13 +80,18 @@ def lagged_rk4(x, lag, tau1: float, tau2: float, p, h: float, n: int):
 
 def plant_step(x, lag, tau1_cmd: float, tau2_cmd: float, p, h: float, n: int):
     """One communication step of the plant: the commands ``tau1_cmd``, ``tau2_cmd`` [N.m]
-    saturated (:func:`fmu_src.model.dynamics.saturate`) and held over ``h`` [s], the state ``x``
+    saturated (:func:`fmu_src.model.dynamics.saturate`), scaled by ``1 + motor_constant_error*``
+    (the motor's torque constant is off) and held over ``h`` [s], the state ``x``
     advanced in ``n`` RK4 substeps, through the motor lag when ``p.motor_lag > 0``
     (:func:`lagged_rk4`; ``lag`` = the lagged torques, unchanged
     otherwise). Returns ``(x, lag, (tau1, tau2, saturated))`` with the torques that acted
     (the step's means under the lag). The native FMU and the compiled core are generated
     from this function (``native/codegen.py``)."""
     tau1, tau2, sat = saturate(tau1_cmd, tau2_cmd, p)
+    if p.motor_constant_error1 != 0.0 or p.motor_constant_error2 != 0.0:
+        # the drive limits the current; the torque is k_t i, and k_t is off by the error
+        tau1 = tau1 * (1.0 + p.motor_constant_error1)
+        tau2 = tau2 * (1.0 + p.motor_constant_error2)
     if p.motor_lag > 0.0:
         x, lag, (tau1, tau2) = lagged_rk4(x, lag, tau1, tau2, p, h, n)
     else:
@@ -91,3 +110,40 @@ def plant_outputs(x, p):
     if p.encoder_counts > 0.0:  # the encoders' reading of the angles (state untouched)
         m1, m2 = quantise(th1, p.encoder_counts), quantise(th2, p.encoder_counts)
     return m1, m2, dth1, dth2, tau_st, math.hypot(vx, vy), vx
+
+
+def delay_steps(delay: float, h: float, name: str) -> int:
+    """``delay`` [s] as a whole number of macro steps ``h`` [s]; a ``ValueError`` naming
+    ``name`` if it is not one (within 1e-6 of a step)."""
+    if delay <= 0.0:
+        return 0
+    n = round(delay / h)
+    if abs(n * h - delay) > 1e-6 * h:
+        raise ValueError(f"{name} = {delay!r} s is not a whole number of macro steps h = "
+                         f"{h!r} s; use a multiple of h (e.g. {max(n, 1) * h!r} s)")
+    return n
+
+
+def observer_gains(h: float, w: float) -> tuple[float, float]:
+    """``(alpha, beta)`` of the alpha-beta observer whose error recursion has the double
+    pole ``z0 = exp(-w h)``: ``z^2 - (2 - alpha - beta) z + (1 - alpha)``, so ``alpha = 1 -
+    z0^2`` and ``beta = (1 - z0)^2``."""
+    z0 = math.exp(-w * h)
+    return 1.0 - z0 * z0, (1.0 - z0) * (1.0 - z0)
+
+
+def estimate_velocity(est, m1: float, m2: float, h: float, p):
+    """One sample of the speed estimate from the encoder angles ``m1``, ``m2`` [rad] read
+    ``h`` [s] after the last ones. ``est = (q1, q2, v1, v2)``: the last readings and
+    estimates (``p.velocity_estimate`` = 1: backward difference, filtered with time constant
+    ``p.velocity_filter``), or the observer's angle and speed estimates (2: predict ``q + h
+    v``, correct by ``alpha`` and ``beta / h`` times the residual). Returns the new ``est``;
+    its last two entries are the measured speeds."""
+    q1, q2, v1, v2 = est
+    if p.velocity_estimate >= 1.5:
+        alpha, beta = observer_gains(h, p.observer_bandwidth)
+        r1, r2 = m1 - (q1 + h * v1), m2 - (q2 + h * v2)
+        return (q1 + h * v1 + alpha * r1, q2 + h * v2 + alpha * r2,
+                v1 + beta / h * r1, v2 + beta / h * r2)
+    a = 1.0 - math.exp(-h / p.velocity_filter) if p.velocity_filter > 0.0 else 1.0
+    return m1, m2, v1 + a * ((m1 - q1) / h - v1), v2 + a * ((m2 - q2) / h - v2)

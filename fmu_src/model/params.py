@@ -128,6 +128,34 @@ PLANT_TABLE: tuple[Param, ...] = (
        "golfrig"),
     _P("encoder_counts", "1", 0.0, 0.0, 2.0 ** 32,
        "encoder counts per turn quantising the measured angles; 0 = ideal", "golfrig"),
+    # -- the emulated robot's sensing and drives (issue 23): every default is the ideal
+    #    plant, bit for bit; see fmu_src.model.integrate "Sensing" and plant_fmu/golfrig_plant.py
+    _P("motor_constant_error1", "1", 0.0, -0.5, 0.5,
+       "shoulder torque-constant error: the applied torque is the saturated command times "
+       "(1 + error) (the drive limits the current, the motor's k_t is off)",
+       "golfrig, issue 23 (data-sheet k_t tolerance, typically +-5..10 %)"),
+    _P("motor_constant_error2", "1", 0.0, -0.5, 0.5,
+       "wrist torque-constant error: the applied torque is the saturated command times "
+       "(1 + error)", "golfrig, issue 23 (data-sheet k_t tolerance, typically +-5..10 %)"),
+    _P("sensor_delay", "s", 0.0, 0.0, 0.1,
+       "measurement delay in whole macro steps: the outputs are the measurement of "
+       "round(sensor_delay / h) steps ago (refused if not a whole number of steps)",
+       "golfrig, issue 23 (1-2 ms of a fieldbus cycle and the drive's sampling)"),
+    _P("command_delay", "s", 0.0, 0.0, 0.1,
+       "command delay in whole macro steps: the motors apply the command of "
+       "round(command_delay / h) steps ago, zero before the first (refused if not whole)",
+       "golfrig, issue 23 (1-2 ms of a fieldbus cycle and the drive's sampling)"),
+    _P("velocity_estimate", "1", 0.0, 0.0, 2.0,
+       "measured joint speeds: 0 = exact, 1 = backward difference of the encoder angles "
+       "through a first-order filter velocity_filter, 2 = observer (alpha-beta, double "
+       "pole at observer_bandwidth)", "golfrig, issue 23"),
+    _P("velocity_filter", "s", 2e-3, 0.0, 1.0,
+       "time constant of the first-order filter on the differenced speeds (0 = none; exact "
+       "discretisation, gain 1 - exp(-h/T))",
+       "golfrig, issue 23 (500 rad/s, above the 30 rad/s PD bandwidth)"),
+    _P("observer_bandwidth", "rad/s", 300.0, 1.0, 1e5,
+       "velocity observer: the error dynamics' double pole (discrete: z = exp(-w h))",
+       "golfrig, issue 23 (10 x the 30 rad/s PD bandwidth)"),
 )
 
 #: Plant start state and integrator settings (plant FMU only).
