@@ -84,10 +84,13 @@ def _mismatch_from_args(args) -> dict:
         base = dict(NO_MISMATCH)
     else:
         base = {}
-    for name in ("mass_error", "inertia_error", "motor_lag", "encoder_counts"):
+    for name in ("mass_error", "inertia_error", "motor_lag", "encoder_counts", "delay",
+                 "velocity_estimate"):
         v = getattr(args, name)
         if v is not None:
             base[name] = v
+    if args.motor_constant_error is not None:
+        base["motor_constant_error1"], base["motor_constant_error2"] = args.motor_constant_error
     if args.static_friction is not None:
         base["tau_s1"], base["tau_s2"] = args.static_friction
     if args.coulomb_friction is not None:
@@ -96,7 +99,9 @@ def _mismatch_from_args(args) -> dict:
         return mismatch(**base)
     except ParameterError as e:
         option = {"tau_s1": "--static-friction", "tau_s2": "--static-friction",
-                  "tau_c1": "--coulomb-friction", "tau_c2": "--coulomb-friction"}.get(
+                  "tau_c1": "--coulomb-friction", "tau_c2": "--coulomb-friction",
+                  "motor_constant_error1": "--motor-constant-error",
+                  "motor_constant_error2": "--motor-constant-error"}.get(
                       e.name, "--" + e.name.replace("_", "-"))
         raise ValueError(f"{option}: {e}") from None
 
@@ -112,7 +117,7 @@ def cmd_experiment(args) -> int:
         writable_dir,
     )
     from rigs.plan.plan import plan_json
-    from rigs.robots.mismatch import robot_overrides
+    from rigs.robots.mismatch import mismatch_record, robot_overrides
 
     try:
         sc = _scenario(args)
@@ -178,7 +183,7 @@ def cmd_experiment(args) -> int:
                 return 1
             print(format_metrics(rep.metrics))
             atomic_write_text(out / "experiment.json", json.dumps(dict(
-                metrics=rep.metrics.as_dict(), robot=rep.robot, mismatch=mm,
+                metrics=rep.metrics.as_dict(), robot=rep.robot, mismatch=mismatch_record(mm),
                 gains=tracking_params(**gains)._asdict(), plan=plan_json(sc.plan)), indent=2,
                 default=float))
             print(f"results: {rep.result.csv}; plan: {out / 'plan.csv'}")
@@ -192,16 +197,19 @@ def cmd_experiment(args) -> int:
 
 def _start_robot_emulator(args, sc, mm):
     """``golfrig hw-emulator`` for this run, emulating the mismatched robot (the club mass
-    and inertia and the dry friction; the emulator has no motor lag or encoder model)."""
+    and inertia and the dry friction; the motor lag, the encoders, the delays, the speed
+    estimate and the torque constants are the hardware's own)."""
     from rigs.hil.loopback import start_emulator
     from rigs.robots.mismatch import robot_overrides
 
     robot = robot_overrides(sc.model, mm)
-    params = [(k, v) for k, v in {**sc.model._asdict(), **robot}.items()
-              if k not in ("motor_lag", "encoder_counts")]
-    if mm["motor_lag"] > 0 or mm["encoder_counts"] > 0:
+    own = ("motor_lag", "encoder_counts", "sensor_delay", "command_delay", "velocity_estimate",
+           "motor_constant_error1", "motor_constant_error2")
+    params = [(k, v) for k, v in {**sc.model._asdict(), **robot}.items() if k not in own]
+    if any(robot[k] != 0.0 for k in own):
         print("golfrig experiment: --plant hil: the robot emulator models the club and the "
-              "friction; the motor lag and the encoders are the hardware's own")
+              "friction; the motor lag, the encoders, the delays, the speed estimate and the "
+              "torque constants are the hardware's own")
     ns = argparse.Namespace(param=params, variant=args.variant, hil_watchdog=0.05,
                             hil_max_rtt=args.hil_max_rtt,
                             hil_max_late_steps=DEFAULT_MAX_LATE_STEPS)
@@ -242,6 +250,16 @@ def register_cli(subparsers) -> None:
                    help="motor torque lag (default 0.002 s)")
     e.add_argument("--encoder-counts", type=float, default=None, metavar="N",
                    help="encoder counts per turn (default 65536; 0 = ideal)")
+    e.add_argument("--delay", type=float, default=None, metavar="S",
+                   help="sensor delay and command delay, each, in whole macro steps "
+                   "(default 0.001 s)")
+    e.add_argument("--velocity-estimate", choices=("exact", "difference", "observer"),
+                   default=None, help="the measured joint speeds: exact, the filtered "
+                   "difference of the encoder angles (default) or an observer")
+    e.add_argument("--motor-constant-error", type=float, nargs=2, default=None,
+                   metavar=("REL1", "REL2"), help="torque-constant error of the shoulder "
+                   "and wrist motors (applied = saturated command * (1 + REL); default "
+                   "0.03 -0.03)")
     e.add_argument("--no-mismatch", action="store_true",
                    help="the robot equals the model (other mismatch options still apply)")
     e.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
