@@ -106,6 +106,20 @@ def _mismatch_from_args(args) -> dict:
         raise ValueError(f"{option}: {e}") from None
 
 
+def _reserve_from_args(args) -> tuple:
+    from rigs.experiment.run import DEFAULT_RESERVE
+    from rigs.plan.plan_file import RESERVE_TABLE
+
+    if args.torque_reserve is None:
+        return DEFAULT_RESERVE
+    if args.plan is not None:
+        raise ValueError("--torque-reserve shapes the plan made here; a --plan has its own")
+    try:
+        return tuple(row.check(v) for row, v in zip(RESERVE_TABLE, args.torque_reserve))
+    except ParameterError as e:
+        raise ValueError(f"--torque-reserve: {e}") from None
+
+
 def cmd_experiment(args) -> int:
     from fmu_src.model.tracking import PlanError
     from rigs.experiment.run import format_metrics, run_experiment
@@ -124,6 +138,7 @@ def cmd_experiment(args) -> int:
         mm = _mismatch_from_args(args)
         gains = _pairs(args.gain, TRACKING_TABLE, "--gain")
         tracking_params(**gains)
+        reserve = _reserve_from_args(args)
         mapping = None
         if args.plant == "hil" and args.mapping:
             raise ValueError("--mapping is for a vendor plant (--plant FILE)")
@@ -165,7 +180,8 @@ def cmd_experiment(args) -> int:
                     rep = run_experiment(sc, fmus, out, mm=mm, gains=gains,
                                          plan_path=args.plan, plant=plant, mapping=mapping,
                                          plots=not args.no_plots, plant_params=stub,
-                                         realtime=args.plant == "hil", log=log.info)
+                                         realtime=args.plant == "hil", log=log.info,
+                                         reserve=reserve)
                 if args.plant == "hil":
                     rep.robot = robot_overrides(sc.model, mm)
             except PlanError as e:
@@ -184,7 +200,7 @@ def cmd_experiment(args) -> int:
             print(format_metrics(rep.metrics))
             atomic_write_text(out / "experiment.json", json.dumps(dict(
                 metrics=rep.metrics.as_dict(), robot=rep.robot, mismatch=mismatch_record(mm),
-                gains=tracking_params(**gains)._asdict(), plan=plan_json(sc.plan)), indent=2,
+                gains=rep.gains, plan=plan_json(sc.plan)), indent=2,
                 default=float))
             print(f"results: {rep.result.csv}; plan: {out / 'plan.csv'}")
             for p in rep.figures:
@@ -260,6 +276,9 @@ def register_cli(subparsers) -> None:
                    metavar=("REL1", "REL2"), help="torque-constant error of the shoulder "
                    "and wrist motors (applied = saturated command * (1 + REL); default "
                    "0.03 -0.03)")
+    e.add_argument("--torque-reserve", type=float, nargs=2, default=None,
+                   metavar=("SHOULDER", "WRIST"), help="share of each motor's limit the "
+                   "plan's feedforward leaves to the PD (default 0.1 0.2)")
     e.add_argument("--no-mismatch", action="store_true",
                    help="the robot equals the model (other mismatch options still apply)")
     e.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",

@@ -3,11 +3,13 @@ that is not the model.
 
 Steps of :func:`run_experiment`:
 
-1. plan on the controller's model (:func:`rigs.plan.plan_file.make_plan`; or read a given plan
-   file) and write it as ``plan.csv``;
+1. plan on the controller's model (:func:`rigs.plan.plan_file.make_plan`, keeping the torque
+   reserve :data:`DEFAULT_RESERVE` of each motor for the PD; or read a given plan file) and
+   write it as ``plan.csv``;
 2. make the "real" robot: the model with the mismatch of
    :data:`rigs.robots.mismatch.MISMATCH_TABLE` (club mass and inertia errors, dry friction,
-   motor lag, encoders; :func:`rigs.robots.mismatch.robot_overrides`);
+   motor lag, encoders, sensor and command delay, estimated speeds, torque-constant errors;
+   :func:`rigs.robots.mismatch.robot_overrides`);
 3. co-simulate the plant FMU (or a vendor plant through its mapping) against the tracking
    FMU (``GolfrigTracking.fmu``) reading that plan (``experiment.csv``);
 4. measure against the plan (:func:`experiment_metrics`) and draw Figs. 13-15 (input
@@ -26,7 +28,7 @@ import numpy as np
 
 from fmu_src.model.params import tracking_params
 from fmu_src.model.signals import MODEL_PREFIX
-from fmu_src.model.tracking import reference, tracking_law
+from fmu_src.model.tracking import BANDWIDTH, ZETA, pd_gains, reference, tracking_law
 from rigs.robots.mismatch import mismatch, robot_overrides
 from rigs.verify.metrics import swing_metrics
 
@@ -52,6 +54,8 @@ class ExperimentMetrics:
     pd_share2: float           # 1
     sat_share: float           # 1, share of the run's steps with a command clipped
     sat_share_down: float      # 1, same in the plan's downswing
+    pd_sat_down1: float        # 1, share of the downswing's steps with the shoulder clipped
+    pd_sat_down2: float        # 1, same for the wrist (its PD cannot act fully there)
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -60,6 +64,9 @@ class ExperimentMetrics:
 
 SETTLE_TOL = 0.05    # rad, the finish tolerance of the issue's acceptance
 SETTLE_SPEED = 0.05  # rad/s, as rigs.verify.metrics.settle_time
+#: the experiment's torque reserve for the PD (shoulder, wrist): the share of each motor's
+#: limit the plan's feedforward leaves free (rigs.plan.plan_file.RESERVE_TABLE)
+DEFAULT_RESERVE = (0.1, 0.2)
 
 
 def experiment_metrics(data, plan, plan_data, tp, pm_model, theta_f: float) -> ExperimentMetrics:
@@ -75,6 +82,8 @@ def experiment_metrics(data, plan, plan_data, tp, pm_model, theta_f: float) -> E
     e2 = data["theta2"] - np.array([r.theta2_ref for r in rows])
     down = (t >= mp.t_downswing) & (t <= mp.t_impact)
     sat = np.array([r.saturated for r in rows], dtype=bool)
+    sat1 = np.array([abs(r.tau1_ff + r.tau1_pd) > tp.tau1_max for r in rows], dtype=bool)
+    sat2 = np.array([abs(r.tau2_ff + r.tau2_pd) > tp.tau2_max for r in rows], dtype=bool)
     end = reference(plan, float(t[-1]))
     from fmu_src.model.kinematics import pseudo_link
     theta_plan_end = pseudo_link(end.th1, end.th2, 0.0, 0.0, pm_model)[0]
@@ -94,7 +103,9 @@ def experiment_metrics(data, plan, plan_data, tp, pm_model, theta_f: float) -> E
         pd_share1=max(abs(r.tau1_pd) for r in rows) / tp.tau1_max,
         pd_share2=max(abs(r.tau2_pd) for r in rows) / tp.tau2_max,
         sat_share=float(np.mean(sat)), sat_share_down=float(np.mean(sat[down]))
-        if down.any() else math.nan)
+        if down.any() else math.nan,
+        pd_sat_down1=float(np.mean(sat1[down])) if down.any() else math.nan,
+        pd_sat_down2=float(np.mean(sat2[down])) if down.any() else math.nan)
 
 
 def format_metrics(m: ExperimentMetrics) -> str:
@@ -115,6 +126,8 @@ def format_metrics(m: ExperimentMetrics) -> str:
          f"{100 * m.pd_share1:.1f}, {100 * m.pd_share2:.1f}", "%"),
         ("steps with a command clipped: run, downswing",
          f"{100 * m.sat_share:.1f}, {100 * m.sat_share_down:.1f}", "%"),
+        ("downswing with the PD saturated: shoulder, wrist",
+         f"{100 * m.pd_sat_down1:.1f}, {100 * m.pd_sat_down2:.1f}", "%"),
     ]
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
@@ -129,6 +142,17 @@ class ExperimentReport:
     metrics: ExperimentMetrics | None
     robot: dict                # plant parameter overrides of the robot
     figures: list
+    gains: dict = field(default_factory=dict)  # the TrackingParams the FMU ran with
+
+
+def tuned_gains(sc) -> dict:
+    """The PD gains of the tuning rule (:func:`fmu_src.model.tracking.pd_gains`: 30 rad/s,
+    critically damped, at the finish wrist angle ``theta2_post``) on the scenario's model,
+    rounded to 4 digits as :data:`fmu_src.model.params.TRACKING_TABLE`'s defaults are (for
+    the light club they are those defaults; the heavy club's inertias are 1.3 and 3.8 times
+    the light one's, and the light gains would halve the wrist's bandwidth)."""
+    g = pd_gains(sc.pc.theta2_post, sc.model, BANDWIDTH, ZETA)
+    return {k: float(f"{v:.4g}") for k, v in zip(("Kp1", "Kd1", "Kp2", "Kd2"), g)}
 
 
 def tracking_fmu_parameters(sc, plan_path, gains: dict | None = None) -> dict:
@@ -143,16 +167,18 @@ def tracking_fmu_parameters(sc, plan_path, gains: dict | None = None) -> dict:
 
 def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=None,
                    plan_path=None, plant=None, mapping=None, plots=True, log=print,
-                   should_stop=None, plant_params=None, realtime=False) -> ExperimentReport:
+                   should_stop=None, plant_params=None, realtime=False,
+                   reserve=DEFAULT_RESERVE) -> ExperimentReport:
     """Plan, build the robot, co-simulate the tracking FMU against it, measure, draw.
 
     ``fmus``: :func:`build_fmus.build`'s dict; ``mm``: :func:`mismatch` (default: the
-    issue's); ``gains``: tracking parameter overrides; ``plan_path``: use this plan file
+    issue's); ``gains``: tracking parameter overrides on top of :func:`tuned_gains`; ``plan_path``: use this plan file
     (its header must name the model it was made on; the scenario's model is used for the
     diagnostics); ``plant``/``mapping``: a vendor plant FMU and its SSP mapping (then the
     robot mismatch is the vendor's own and ``mm`` is not applied); ``plant_params``: the
     parameters of such a plant (e.g. the HIL stub's link settings) and ``realtime`` for
-    hardware in the loop.
+    hardware in the loop; ``reserve``: the plan's torque reserve (shoulder, wrist) for the
+    PD (:func:`rigs.plan.plan_file.make_plan`; a given plan has its own).
     """
     from rigs.cosim.master import cosimulate
     from rigs.plan.plan_file import make_plan, plan_from_result, read_plan, write_plan
@@ -162,8 +188,9 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     mm = mismatch() if mm is None else mm
+    gains = {**tuned_gains(sc), **(gains or {})}
     if plan_path is None:
-        plan, plan_data = make_plan(sc, log)
+        plan, plan_data = make_plan(sc, log, reserve)
         plan_path = write_plan(out / "plan.csv", plan)
     else:
         plan = read_plan(plan_path)
@@ -180,11 +207,11 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
                      out_csv=out / "experiment.csv", should_stop=should_stop,
                      realtime=realtime)
     if len(res.data) < 2 or res.error:
-        return ExperimentReport(plan, plan_data, res, None, robot, [])
-    tp = tracking_params(**(gains or {}))
+        return ExperimentReport(plan, plan_data, res, None, robot, [], gains)
+    tp = tracking_params(**gains)
     m = experiment_metrics(res.data, plan, plan_data, tp, sc.model, sc.pc.theta_f)
     figs = experiment_figures(res.data, plan, out, tp, m) if plots else []
-    return ExperimentReport(plan, plan_data, res, m, robot, figs)
+    return ExperimentReport(plan, plan_data, res, m, robot, figs, tp._asdict())
 
 
 def experiment_figures(data, plan, out_dir, tp, m) -> list[Path]:

@@ -17,6 +17,13 @@ the energy controller's gains and targets) and ``model.<name>`` (the model plann
 with its unit. :func:`plan_of` reads the :class:`rigs.plan.plan.Plan` back from a header
 (all but its wall time ``seconds``, which is not written: the tracking FMU's default plan
 stays the same file build after build).
+
+Torque reserve (issue 23): ``make_plan(sc, reserve=(r1, r2))`` keeps the share ``r_i`` of
+each motor's torque for the PD (:data:`RESERVE_TABLE`): the swing is planned and run on the
+model with its limits at ``(1 - r_i) tau_i_max``, so the feedforward never asks more than
+that and the plan is still the model's own run (the references are what those torques
+do). A plan with a reserve records it as ``plan.torque_reserve1``/``2`` and its model with
+the reduced limits; without one (the default) the header is as before.
 """
 
 from __future__ import annotations
@@ -26,18 +33,29 @@ from pathlib import Path
 
 from fmu_src import __version__
 from fmu_src.model import tracking
-from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE
+from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE, Param
 from fmu_src.model.tracking import PLAN_FORMAT_VERSION, PlanError, format_plan, parse_plan
 from rigs.outputs.atomic import atomic_write_text
 from rigs.plan.plan import Plan
 
-__all__ = ["PlanError", "make_plan", "plan_from_result", "read_plan", "write_plan",
+__all__ = ["PlanError", "RESERVE_TABLE", "make_plan", "plan_from_result", "read_plan", "write_plan",
            "plan_header", "header_value", "plan_of"]
 
 #: Header keys of the planner's outcome after ``planner.E_margin`` and ``planner.vx_planned``
 #: (the keys of before issue 25), with their units.
 _OUTCOME = (("searched", ""), ("planned", ""), ("given", ""), ("runs", ""),
             ("converged", ""), ("failed", ""), ("fig10", "1"))
+
+
+#: The plan parameters of the torque reserve (a share of each motor's limit kept for the PD).
+RESERVE_TABLE = (
+    Param("torque_reserve1", "1", 0.0, 0.0, 0.9,
+          "share of the shoulder motor's limit kept for the PD: the feedforward is at most "
+          "(1 - share) tau1_max", "golfrig, issue 23"),
+    Param("torque_reserve2", "1", 0.0, 0.0, 0.9,
+          "share of the wrist motor's limit kept for the PD: the feedforward is at most "
+          "(1 - share) tau2_max", "golfrig, issue 23"),
+)
 
 
 def plan_header(sc) -> tuple:
@@ -99,20 +117,36 @@ def plan_from_result(data, header=()) -> tracking.Plan:
     return tracking.Plan(*(tuple(float(v) for v in data[c]) for c in cols), tuple(header))
 
 
-def make_plan(sc, log=print):
+def make_plan(sc, log=print, reserve=(0.0, 0.0)):
     """Plan scenario ``sc`` on its model and return ``(trajectory, result array)`` (the
     trajectory a :class:`fmu_src.model.tracking.Plan` whose header records ``sc.plan``).
 
     Planned mode first finds the energy margin (:func:`rigs.plan.scenarios.plan`); the swing is
     then run on the model by :func:`rigs.plan.reference.simulate_sampled` with the scenario's
-    macro step and length. Raises :class:`rigs.plan.reference.SimulationError` if it diverges.
+    macro step and length. ``reserve``: the torque reserve ``(r1, r2)`` of
+    :data:`RESERVE_TABLE` (planned and run with the limits ``(1 - r_i) tau_i_max``; ``sc``
+    keeps its model and gets the plan). Raises
+    :class:`rigs.plan.reference.SimulationError` if it diverges.
     """
+    import dataclasses
+
     from rigs.plan.reference import simulate_sampled
     from rigs.plan.scenarios import plan
 
-    plan(sc, log)
-    data = simulate_sampled(sc.pc, sc.model, sc.setup, h=sc.h, t_end=sc.t_end)
-    return plan_from_result(data, plan_header(sc)), data
+    r1, r2 = (row.check(v) for row, v in zip(RESERVE_TABLE, reserve))
+    planned = sc
+    if r1 > 0.0 or r2 > 0.0:
+        m = sc.model
+        planned = dataclasses.replace(sc, model=m._replace(tau1_max=(1.0 - r1) * m.tau1_max,
+                                                           tau2_max=(1.0 - r2) * m.tau2_max))
+    plan(planned, log)
+    sc.plan, sc.pc = planned.plan, planned.pc
+    data = simulate_sampled(planned.pc, planned.model, planned.setup, h=sc.h, t_end=sc.t_end)
+    head = plan_header(planned)
+    if planned is not sc:
+        head += (("plan.torque_reserve1", repr(r1), "1"), ("plan.torque_reserve2", repr(r2),
+                                                           "1"))
+    return plan_from_result(data, head), data
 
 
 def write_plan(path, plan: tracking.Plan) -> Path:
