@@ -172,13 +172,14 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
     """Plan, build the robot, co-simulate the tracking FMU against it, measure, draw.
 
     ``fmus``: :func:`build_fmus.build`'s dict; ``mm``: :func:`mismatch` (default: the
-    issue's); ``gains``: tracking parameter overrides on top of :func:`tuned_gains`; ``plan_path``: use this plan file
-    (its header must name the model it was made on; the scenario's model is used for the
-    diagnostics); ``plant``/``mapping``: a vendor plant FMU and its SSP mapping (then the
-    robot mismatch is the vendor's own and ``mm`` is not applied); ``plant_params``: the
-    parameters of such a plant (e.g. the HIL stub's link settings) and ``realtime`` for
-    hardware in the loop; ``reserve``: the plan's torque reserve (shoulder, wrist) for the
-    PD (:func:`rigs.plan.plan_file.make_plan`; a given plan has its own).
+    issue's); ``gains``: tracking parameter overrides on top of :func:`tuned_gains`;
+    ``plan_path``: use this plan file (its header must name the model it was made on; the
+    scenario's model is used for the diagnostics); ``plant``/``mapping``: a vendor plant
+    FMU and its SSP mapping (then the robot mismatch is the vendor's own and ``mm`` is not
+    applied); ``plant_params``: the parameters of such a plant (e.g. the HIL stub's link
+    settings) and ``realtime`` for hardware in the loop; ``reserve``: the plan's torque
+    reserve (shoulder, wrist) for the PD (:func:`rigs.plan.plan_file.make_plan`; a given
+    plan has its own).
     """
     from rigs.cosim.master import cosimulate
     from rigs.plan.plan_file import make_plan, plan_from_result, read_plan, write_plan
