@@ -147,3 +147,18 @@ def estimate_velocity(est, m1: float, m2: float, h: float, p):
                 v1 + beta / h * r1, v2 + beta / h * r2)
     a = 1.0 - math.exp(-h / p.velocity_filter) if p.velocity_filter > 0.0 else 1.0
     return m1, m2, v1 + a * ((m1 - q1) / h - v1), v2 + a * ((m2 - q2) / h - v2)
+
+
+def velocity_lag(h: float, p) -> float:
+    """The speed estimate's lag [s] behind a constant acceleration (after its transient):
+    0 for exact speeds; the difference's mean age ``h/2 + h / (exp(h/T) - 1)`` (``T`` =
+    ``p.velocity_filter``; ``h/2`` without a filter); the observer's ``2/w - h/2`` (``w`` =
+    ``p.observer_bandwidth``; the continuous ``2/w`` less the half step, within 2 % at
+    ``w h`` = 0.3). A controller that knows its estimator compares the speeds with the
+    reference of that long ago."""
+    if p.velocity_estimate < 0.5:
+        return 0.0
+    if p.velocity_estimate >= 1.5:
+        return 2.0 / p.observer_bandwidth - 0.5 * h
+    T = p.velocity_filter
+    return 0.5 * h + (h / math.expm1(h / T) if T > 0.0 else 0.0)

@@ -10,8 +10,10 @@ Steps of :func:`run_experiment`:
    :data:`rigs.robots.mismatch.MISMATCH_TABLE` (club mass and inertia errors, dry friction,
    motor lag, encoders, sensor and command delay, estimated speeds, torque-constant errors;
    :func:`rigs.robots.mismatch.robot_overrides`);
-3. co-simulate the plant FMU (or a vendor plant through its mapping) against the tracking
-   FMU (``GolfrigTracking.fmu``) reading that plan (``experiment.csv``);
+3. send the plan shifted by the robot's known latencies
+   (:func:`rigs.experiment.latency.compensate_latency`) and co-simulate the plant FMU (or
+   a vendor plant through its mapping) against the tracking FMU (``GolfrigTracking.fmu``)
+   reading that plan (``experiment.csv``);
 4. measure against the plan (:func:`experiment_metrics`) and draw Figs. 13-15 (input
    torques, joint angles, joint speeds: reference against measured).
 
@@ -29,6 +31,7 @@ import numpy as np
 from fmu_src.model.params import tracking_params
 from fmu_src.model.signals import MODEL_PREFIX
 from fmu_src.model.tracking import BANDWIDTH, ZETA, pd_gains, reference, tracking_law
+from rigs.experiment.latency import compensate_latency, robot_latency
 from rigs.robots.mismatch import mismatch, robot_overrides
 from rigs.verify.metrics import swing_metrics
 
@@ -168,7 +171,7 @@ def tracking_fmu_parameters(sc, plan_path, gains: dict | None = None) -> dict:
 def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=None,
                    plan_path=None, plant=None, mapping=None, plots=True, log=print,
                    should_stop=None, plant_params=None, realtime=False,
-                   reserve=DEFAULT_RESERVE) -> ExperimentReport:
+                   reserve=DEFAULT_RESERVE, compensate=True) -> ExperimentReport:
     """Plan, build the robot, co-simulate the tracking FMU against it, measure, draw.
 
     ``fmus``: :func:`build_fmus.build`'s dict; ``mm``: :func:`mismatch` (default: the
@@ -179,7 +182,9 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
     applied); ``plant_params``: the parameters of such a plant (e.g. the HIL stub's link
     settings) and ``realtime`` for hardware in the loop; ``reserve``: the plan's torque
     reserve (shoulder, wrist) for the PD (:func:`rigs.plan.plan_file.make_plan`; a given
-    plan has its own).
+    plan has its own); ``compensate``: on golfrig's plant, send the plan shifted by the
+    robot's known latencies (:func:`rigs.experiment.latency.compensate_latency`, written as
+    ``plan_sent.csv``; the metrics judge the run against it, the speed against the plan).
     """
     from rigs.cosim.master import cosimulate
     from rigs.plan.plan_file import make_plan, plan_from_result, read_plan, write_plan
@@ -201,6 +206,10 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
             log("experiment: the given plan's time grid differs from the scenario's run; "
                 "the plan's own impact is taken from the scenario's run")
     robot = robot_overrides(sc.model, mm) if plant is None else {}
+    if compensate and plant is None:
+        sent = compensate_latency(plan, sc.h, *robot_latency(robot, sc.h))
+        if sent is not plan:
+            plan, plan_path = sent, write_plan(out / "plan_sent.csv", sent)
     pp = {**sc.model._asdict(), **robot} if plant is None else dict(plant_params or {})
     cp = tracking_fmu_parameters(sc, plan_path, gains)
     res = cosimulate(plant or fmus["plant"], fmus["tracking"], t_end=sc.t_end, h=sc.h,
