@@ -139,3 +139,15 @@ def test_fmu_state_replays_the_sensing():
     P._set_fmu_state(state)
     b = [step(k) for k in range(10, 20)]
     assert a == b
+
+
+@pytest.mark.parametrize("code, T", ((1.0, 2e-3), (1.0, 0.0), (2.0, 0.0)))
+def test_velocity_lag_is_the_estimate_s_lag_under_constant_acceleration(code, T):
+    from fmu_src.model.integrate import velocity_lag
+
+    p = plant_params(velocity_estimate=code, velocity_filter=T, observer_bandwidth=300.0)
+    est, A = (0.0, 0.0, 0.0, 0.0), 100.0
+    for k in range(1, 500):
+        est = estimate_velocity(est, 0.5 * A * (k * H) ** 2, 0.0, H, p)
+    lag = (A * 499 * H - est[2]) / A
+    assert lag == pytest.approx(velocity_lag(H, p), rel=0.02)
