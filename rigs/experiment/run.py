@@ -30,7 +30,7 @@ import numpy as np
 
 from fmu_src.model.params import tracking_params
 from fmu_src.model.signals import MODEL_PREFIX
-from fmu_src.model.tracking import BANDWIDTH, ZETA, pd_gains, reference, tracking_law
+from fmu_src.model.tracking import ZETA, pd_gains, reference, tracking_law
 from rigs.experiment.latency import compensate_latency, robot_latency
 from rigs.robots.mismatch import mismatch, robot_overrides
 from rigs.verify.metrics import swing_metrics
@@ -69,7 +69,12 @@ SETTLE_TOL = 0.05    # rad, the finish tolerance of the issue's acceptance
 SETTLE_SPEED = 0.05  # rad/s, as rigs.verify.metrics.settle_time
 #: the experiment's torque reserve for the PD (shoulder, wrist): the share of each motor's
 #: limit the plan's feedforward leaves free (rigs.plan.plan_file.RESERVE_TABLE)
-DEFAULT_RESERVE = (0.1, 0.2)
+DEFAULT_RESERVE = (0.2, 0.4)
+#: rad/s, the PD bandwidth of the experiment's tuning rule (fmu_src.model.tracking.pd_gains):
+#: stiffer than the table's 30 rad/s, as the heavy club's model error needs (at 30 rad/s it
+#: falls 1.1 % short); with the robot's latencies (2 x 1 ms delay, 2 ms lag, 2 ms speed
+#: estimate, h/2) omega * latency is still 0.26 rad
+EXPERIMENT_BANDWIDTH = 40.0
 
 
 def experiment_metrics(data, plan, plan_data, tp, pm_model, theta_f: float) -> ExperimentMetrics:
@@ -148,13 +153,14 @@ class ExperimentReport:
     gains: dict = field(default_factory=dict)  # the TrackingParams the FMU ran with
 
 
-def tuned_gains(sc) -> dict:
-    """The PD gains of the tuning rule (:func:`fmu_src.model.tracking.pd_gains`: 30 rad/s,
-    critically damped, at the finish wrist angle ``theta2_post``) on the scenario's model,
-    rounded to 4 digits as :data:`fmu_src.model.params.TRACKING_TABLE`'s defaults are (for
-    the light club they are those defaults; the heavy club's inertias are 1.3 and 3.8 times
-    the light one's, and the light gains would halve the wrist's bandwidth)."""
-    g = pd_gains(sc.pc.theta2_post, sc.model, BANDWIDTH, ZETA)
+def tuned_gains(sc, bandwidth: float = EXPERIMENT_BANDWIDTH) -> dict:
+    """The PD gains of the tuning rule (:func:`fmu_src.model.tracking.pd_gains`:
+    ``bandwidth`` [rad/s], critically damped, at the finish wrist angle ``theta2_post``) on
+    the scenario's model, rounded to 4 digits as :data:`fmu_src.model.params.TRACKING_TABLE`'s
+    defaults are (at ``BANDWIDTH`` = 30 rad/s and the light club they are those defaults;
+    the heavy club's inertias are 1.3 and 3.8 times the light one's, and the light gains
+    would halve the wrist's bandwidth)."""
+    g = pd_gains(sc.pc.theta2_post, sc.model, bandwidth, ZETA)
     return {k: float(f"{v:.4g}") for k, v in zip(("Kp1", "Kd1", "Kp2", "Kd2"), g)}
 
 

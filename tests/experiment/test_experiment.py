@@ -19,7 +19,7 @@ import pytest
 import build_fmus
 from fmu_src.model.dynamics import dry_friction, total_energy
 from fmu_src.model.params import plant_params
-from rigs.experiment.run import SETTLE_TOL, run_experiment
+from rigs.experiment.run import DEFAULT_RESERVE, SETTLE_TOL, run_experiment
 from rigs.plan.scenarios import paper_scenario
 from rigs.robots.mismatch import NO_MISMATCH, mismatch
 
@@ -148,12 +148,23 @@ def test_default_mismatch_finish(built_fmus, tmp_path, scenario):
     assert m.settled and abs(m.finish_err) < SETTLE_TOL  # acceptance: within 0.05 rad
     # the mismatch shows as a deviation in the downswing (the paper's Figs. 13-15)
     assert m.rms_err1 > 1e-3 and m.rms_err2 > 1e-3
-    assert 0.0 < m.sat_share_down <= 1.0  # the plan saturates the motors in the downswing
+    # the plan leaves its reserve to the PD (issue 23): the feedforward stays within
+    # (1 - r) tau_max, and neither PD is clipped through much of the downswing
+    r1, r2 = DEFAULT_RESERVE
+    assert max(map(abs, rep.plan.tau1)) <= (1 - r1) * 100.0 + 1e-9
+    assert max(map(abs, rep.plan.tau2)) <= (1 - r2) * 10.0 + 1e-9
+    assert m.pd_sat_down1 <= 0.2 and m.pd_sat_down2 <= 0.2
 
 
 def test_default_mismatch_hitting_speed(built_fmus, tmp_path, scenario):
     m = _run(built_fmus, tmp_path, scenario).metrics
-    assert abs(m.vx_error) <= 0.03  # acceptance: within 3 % of the planned hitting speed
+    assert abs(m.vx_error) <= 0.01  # issue 23: within 1 % of the planned hitting speed
+
+
+def test_heavy_club_default_mismatch_reaches_the_plan_s_speed(built_fmus, tmp_path):
+    # issue 23's done-when: the heavy club, delay, estimated speeds and motor error included
+    m = _run(built_fmus, tmp_path, paper_scenario(variant="heavy")).metrics
+    assert abs(m.vx_error) <= 0.01 and m.settled
 
 
 def test_encoders_add_tracking_noise_of_a_few_counts(built_fmus, tmp_path, scenario):
@@ -168,7 +179,7 @@ def test_encoders_add_tracking_noise_of_a_few_counts(built_fmus, tmp_path, scena
 
 def test_lag_puts_the_impact_later(built_fmus, tmp_path, scenario):
     ff_only = dict(Kp1=0.0, Kd1=0.0, Kp2=0.0, Kd2=0.0)  # the lag alone, no PD correcting it
-    m = _run(built_fmus, tmp_path, scenario, gains=ff_only,
+    m = _run(built_fmus, tmp_path, scenario, gains=ff_only, compensate=False,
              mm=mismatch(**{**NO_MISMATCH, "motor_lag": 2e-3})).metrics
     # every torque arrives ~T late: the swing runs behind the plan (here > 1 ms)
     assert m.t_impact > m.t_impact_plan + 1e-3
