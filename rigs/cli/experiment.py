@@ -136,6 +136,8 @@ def cmd_experiment(args) -> int:
     try:
         sc = _scenario(args)
         mm = _mismatch_from_args(args)
+        from fmu_src.model.integrate import delay_steps
+        delay_steps(mm["delay"], sc.h, "--delay")  # whole macro steps, refused before any work
         gains = _pairs(args.gain, TRACKING_TABLE, "--gain")
         tracking_params(**gains)
         reserve = _reserve_from_args(args)

@@ -68,12 +68,15 @@ class ExperimentMetrics:
 SETTLE_TOL = 0.05    # rad, the finish tolerance of the acceptance
 SETTLE_SPEED = 0.05  # rad/s, as rigs.verify.metrics.settle_time
 #: the experiment's torque reserve for the PD (shoulder, wrist): the share of each motor's
-#: limit the plan's feedforward leaves free (rigs.plan.plan_file.RESERVE_TABLE)
-DEFAULT_RESERVE = (0.2, 0.4)
+#: limit the plan's feedforward leaves free (rigs.plan.plan_file.RESERVE_TABLE). The shoulder's
+#: is bounded by the heavy club: its 27 m/s plan needs ~90 % of tau1_max (0.15 plans 26.5
+#: m/s, 0.2 25.6 m/s); the wrist's 0.3 still plans 27.03 m/s
+DEFAULT_RESERVE = (0.1, 0.3)
 #: rad/s, the PD bandwidth of the experiment's tuning rule (fmu_src.model.tracking.pd_gains):
-#: stiffer than the table's 30 rad/s, as the heavy club's model error needs (at 30 rad/s it
-#: falls 1.1 % short); with the robot's latencies (2 x 1 ms delay, 2 ms lag, 2 ms speed
-#: estimate, h/2) omega * latency is still 0.26 rad
+#: stiffer than the table's 30 rad/s, as the heavy club's model error needs (with the
+#: reserve 0.2/0.4 it falls 1.1 % short of its plan at 30 rad/s, 0.8 % at 40); with the
+#: robot's latencies (2 x 1 ms delay, 2 ms lag, 2 ms speed estimate, h/2) omega * latency
+#: is still 0.26 rad
 EXPERIMENT_BANDWIDTH = 40.0
 
 
