@@ -109,7 +109,7 @@ def _solve(args, p, v_x, theta_f, grid, out) -> dict:
         witness = problem.solve(v_target=v_x)  # from the first guess: see docs/limits.md
         ans["witness"] = witness_summary(witness, replay(witness, p)[1])
     if out is not None:
-        write_outputs(out, opt, p, ans, spec.stop_peak_max, plots=not args.no_plots,
+        write_outputs(out, opt, p, ans, spec.stop_limit(p), plots=not args.no_plots,
                       witness=witness)
     if args.json:
         print(json.dumps(ans))

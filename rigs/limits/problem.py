@@ -177,7 +177,7 @@ def start_set(setup=None):
 
 def two_link(p, spec=DEFAULT_SPEC) -> TwoLink:
     """The robot ``p`` with the stop-peak limit of ``spec`` and :func:`start_set`."""
-    return TwoLink(p, stop_peak_max=spec.stop_peak_max, start=start_set())
+    return TwoLink(p, stop_peak_max=spec.stop_limit(p), start=start_set())
 
 
 class SwingProblem:

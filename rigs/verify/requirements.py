@@ -83,6 +83,11 @@ class SwingSpec:
                                    # limits): then neither the slew nor the smoothness
     funnels: tuple = ()            # Funnel requirements (tolerance tubes), judged in order
 
+    def stop_limit(self, pm) -> float:
+        """The largest joint-stop torque allowed on the robot ``pm`` [N.m]:
+        ``stop_peak_max`` if given, else ``stop_peak_factor`` times its wrist's tau2_max."""
+        return self.stop_peak_max or self.stop_peak_factor * pm.tau2_max
+
 
 @dataclass(frozen=True)
 class Funnel:
@@ -216,7 +221,7 @@ def _range(data, pm):
 
 def _stop(data, pm, spec):
     peak = float(np.max(np.abs(data["tau_st"])))
-    lim = spec.stop_peak_max or spec.stop_peak_factor * pm.tau2_max
+    lim = spec.stop_limit(pm)
     how = ("" if spec.stop_peak_max else
            f" ({spec.stop_peak_factor:g} x the wrist's {pm.tau2_max:g} N.m)")
     touched = "" if peak > 0.0 else ": the stops were not touched"

@@ -25,8 +25,11 @@ KEYS = {"v_max", "feasible", "binding", "solver", "v_requested"}
 def test_light_club_feasible_at_27_json_outputs_witness(capsys, tmp_path):
     """The light club: the planner's passing 27.0 m/s swing is a lower bound on v_max, so a
     converged optimum below it would be wrong; the optimum keeps the limits."""
-    rc, out, err = run_main(capsys, *COARSE, "--json", "--v-x", "27", "--out", tmp_path,
-                            "--witness")
+    # a 60-interval grid: on 40 the witness at 27 m/s ran out of iterations once the stop
+    # limit became 5 x tau2_max (issue 21 item 6) instead of 300 N.m
+    n = 60
+    rc, out, err = run_main(capsys, *COARSE[:2], "--n-pre", str(n), *COARSE[4:], "--json",
+                            "--v-x", "27", "--out", tmp_path, "--witness")
     assert rc == 0, err
     ans = json.loads(out)
     assert KEYS <= set(ans)
@@ -36,18 +39,18 @@ def test_light_club_feasible_at_27_json_outputs_witness(capsys, tmp_path):
     assert "theta1_min" in ans["binding"]
     assert json.loads((tmp_path / "limits.json").read_text()) == ans
     head, *rows = (tmp_path / "limits.csv").read_text().splitlines()
-    assert head.startswith("time [s],phase [1],theta1 [rad]") and len(rows) == 41
+    assert head.startswith("time [s],phase [1],theta1 [rad]") and len(rows) == n + 1
     table = np.array([[float(v) for v in r.split(",")] for r in rows])
     p = plant_params()
     assert p.theta1_min - 1e-6 <= table[:, 2].min() and table[:, 2].max() <= p.theta1_max
     assert np.abs(table[:, 6]).max() <= p.tau1_max * (1 + 1e-9)
     assert np.abs(table[:, 7]).max() <= p.tau2_max * (1 + 1e-9)
-    assert np.abs(table[:, 8]).max() <= 300.0 * (1 + 1e-6)  # the stop peak, at the nodes
+    assert np.abs(table[:, 8]).max() <= 5 * p.tau2_max * (1 + 1e-6)  # stop peak, at nodes
     assert (tmp_path / "limits.png").stat().st_size > 0
     # the witness: a swing of the grid that hits at exactly the requested speed
     assert ans["witness"]["found"] is True
     _, *wrows = (tmp_path / "witness.csv").read_text().splitlines()
-    assert float(wrows[40].split(",")[-1]) == pytest.approx(27.0, abs=1e-6)  # v_x at impact
+    assert float(wrows[n].split(",")[-1]) == pytest.approx(27.0, abs=1e-6)  # v_x at impact
 
 
 def test_infeasible_request_exits_3_with_the_bound(capsys):
