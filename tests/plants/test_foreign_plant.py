@@ -187,11 +187,11 @@ def test_draft_mapping_passes_unchanged(zenith, vendor, tmp_path, capsys, plant)
 
 # ----------------------------------------------------------------------- golfrig swing
 
-def _swing(capsys, built_fmus, tmp_path, zenith, mapping, *extra):
+def _swing(capsys, built_fmus, tmp_path, zenith, mapping, *extra, quiet=True):
     out = tmp_path / "out"
     rc, stdout, err = run_main(capsys, "swing", "--plant", zenith, "--mapping", mapping,
                                 "--out", out, "--fmu-dir", built_fmus["plant"].parent,
-                                "--quiet", "--no-plots", *extra)
+                                *(("--quiet",) if quiet else ()), "--no-plots", *extra)
     return rc, stdout, err, out
 
 
@@ -203,12 +203,13 @@ def test_swing_refuses_each_mistake_before_cosimulating(zenith, built_fmus, tmp_
     else:
         text, signal, message = _no_reference(), "parameters", "match golfrig's heavy club"
     path = _write(tmp_path, mistake, text)
-    rc, stdout, err, out = _swing(capsys, built_fmus, tmp_path, zenith, path)
+    # not --quiet: the planner's line (INFO, on stderr) would show had it planned
+    rc, stdout, err, out = _swing(capsys, built_fmus, tmp_path, zenith, path, quiet=False)
     assert rc == 1, (stdout, err)
     assert f"ERROR   {signal}: " in err and message in err, err
     assert "nothing was co-simulated" in err
     assert not (out / "swing.csv").exists()  # stopped before the co-simulation
-    assert "planner:" not in stdout
+    assert "planner:" not in stdout + err  # nor planned (its line goes to stderr's log)
 
 
 def test_swing_on_the_heavy_vendor_plant_uses_its_parameters(zenith, built_fmus, tmp_path,
