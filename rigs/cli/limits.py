@@ -13,28 +13,12 @@ import contextlib
 import json
 import sys
 
-from fmu_src.model.params import BY_NAME, PLANT_TABLE, ParameterError, plant_params
+from fmu_src.model.params import BY_NAME, ParameterError, plant_params
+from rigs.cli.options import plant_param_parser
 from rigs.outputs.atomic import OutputBusy, OutputError, folder_lock, writable_dir
 
 EXIT_INFEASIBLE = 3
 EXIT_NOT_CONVERGED = 1
-
-_PLANT = {p.name: p for p in PLANT_TABLE}
-
-
-def _param(text: str):
-    """``NAME=VALUE`` of the plant table, VALUE inside its range (the table's own check)."""
-    name, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"--param expects NAME=VALUE, got {text!r}")
-    if name not in _PLANT:
-        raise argparse.ArgumentTypeError(
-            f"{name!r} is not a plant parameter; known: {sorted(_PLANT)}")
-    try:
-        return name, _PLANT[name].check(value)
-    except ParameterError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-
 
 def _positive_int(text: str) -> int:
     try:
@@ -137,7 +121,8 @@ def register_cli(subparsers) -> None:
         "(feasible: null); 2 bad usage or input.")
     s.add_argument("--variant", choices=("light", "heavy"), default="light",
                    help="plant parameter set: light club (default) or heavy club")
-    s.add_argument("--param", type=_param, action="append", metavar="NAME=VALUE",
+    s.add_argument("--param", type=plant_param_parser("--param"), action="append",
+                   metavar="NAME=VALUE",
                    help="plant parameter override (repeatable), on top of --variant; the "
                    "names and ranges of 'golfrig swing --param'")
     s.add_argument("--v-x", type=float, default=None, metavar="M/S",

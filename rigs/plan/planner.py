@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 from fmu_src.model.params import BY_NAME
 from rigs.plan.plan import Plan
-from rigs.plan.reference import CrossingStop, SimulationError, simulate_sampled
+from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
@@ -72,19 +72,6 @@ def _stop_at_impact():
     and the run does not go on to ``t_end`` for nothing. A :class:`CrossingStop`, so the
     compiled run tests it inside its C loop (no row goes to Python until the run ends)."""
     return CrossingStop("theta", 0.0, 0.0)
-
-
-def impact_speed(pc, pm, setup, h, t_end=2.5) -> float:
-    """Horizontal club-head speed at impact [m/s] of the sampled reference (nan: none)."""
-    try:
-        d = simulate_sampled(pc, pm, setup, h=h, t_end=t_end, stop=_stop_at_impact())
-    except SimulationError as e:
-        d = e.partial
-    hit = impact(d)
-    if hit is None:
-        return math.nan
-    k, w = hit
-    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))
 
 
 def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,

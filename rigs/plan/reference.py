@@ -34,6 +34,7 @@ from fmu_src.model.stops import stop_energy, stop_torque
 from fmu_src.runtime import ccore as _ccore
 from rigs.cosim.core import compiled_core
 from rigs.cosim.results import DTYPE, NAMES, step_count, to_array
+from rigs.verify.metrics import impact
 
 #: the fields of control_law's result simulate_sampled unpacks by position, in its order
 _LAW_FIELDS = ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "phase", "comp_active",
@@ -88,6 +89,23 @@ class CrossingStop:
         prev, self.last = self.last, row[self._i]
         return (prev is not None and prev < self.level <= self.last
                 and row[self._t] > self.after)
+
+
+def impact_speed(pc, pm, setup, h, t_end=2.5, plant=None) -> float:
+    """Horizontal club-head speed at impact [m/s] of the sampled reference (nan: none): the
+    controller ``pc`` with model ``pm`` on the robot ``plant`` (default: ``pm`` itself),
+    the run stopped on the row where theta crosses 0 upward (:class:`CrossingStop`: the rows
+    kept are the full run's, so the speed is the same bit for bit)."""
+    try:
+        d = simulate_sampled(pc, pm, setup, h=h, t_end=t_end, plant=plant,
+                             stop=CrossingStop("theta", 0.0, 0.0))
+    except SimulationError as e:
+        d = e.partial
+    hit = impact(d)
+    if hit is None:
+        return math.nan
+    k, w = hit
+    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))
 
 
 def start_state(setup):

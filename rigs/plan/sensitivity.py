@@ -25,9 +25,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from rigs.plan.reference import CrossingStop, SimulationError, simulate_sampled
+from rigs.plan.reference import impact_speed
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
-from rigs.verify.metrics import impact
 
 #: Plant parameters the sampled reference does not model (it steps ideal motors and exact
 #: angles): their effect needs the co-simulation.
@@ -54,17 +53,9 @@ class Sensitivity:
 
 def impact_vx(pc, model, robot, setup, h: float, t_end: float = 2.5) -> float:
     """Horizontal head speed at impact [m/s] of the controller ``pc`` with model ``model``
-    on the robot ``robot`` (sampled reference; nan when theta never crosses 0 upward)."""
-    try:
-        d = simulate_sampled(pc, model, setup, h=h, t_end=t_end, plant=robot,
-                             stop=CrossingStop("theta", 0.0, 0.0))
-    except SimulationError as e:
-        d = e.partial
-    hit = impact(d)
-    if hit is None:
-        return math.nan
-    k, w = hit
-    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))
+    on the robot ``robot`` (:func:`rigs.plan.reference.impact_speed`; nan when theta never
+    crosses 0 upward)."""
+    return impact_speed(pc, model, setup, h, t_end, plant=robot)
 
 
 def speed_sensitivity(pc, model, plant, setup, *, h: float = 1e-3,
