@@ -24,10 +24,9 @@ import math
 import sys
 from pathlib import Path
 
-from fmu_src.model.params import BY_NAME, ParameterError
+from fmu_src.model.params import BY_NAME
 from rigs.cli import swing as swing_cli
-from rigs.cosim.interrupts import StopRequest
-from rigs.outputs.atomic import OutputBusy, atomic_write_text, folder_lock, writable_dir
+from rigs.outputs.atomic import atomic_write_text
 from rigs.plan.learn import KNOBS
 
 DEFAULT_OUT = Path("out/learn")
@@ -35,36 +34,19 @@ DEFAULT_ITERATIONS = 5
 
 
 def cmd_learn(args) -> int:
-    try:
-        if args.iterations < 1:
-            raise ValueError(f"--iterations {args.iterations}: allowed an integer >= 1")
-        if args.mode != "planned":
-            raise ValueError("--mode literal: the learning corrects the planned mode's knobs "
-                             "(the paper's literal law has none); use --mode planned")
-        if args.ssp:
-            raise ValueError(f"--ssp {args.ssp}: a learning run is many swings; package "
-                             "one with 'golfrig swing --ssp' and the learned gains")
-        sc = swing_cli.scenario_from_args(args)
-        swing_cli._check_plant_options(args)
-        mapping = None
-        if args.mapping:
-            from rigs.plants.mapping import load_mapping
-            try:
-                mapping = load_mapping(args.mapping)
-            except ValueError as e:
-                raise ValueError(f"--mapping {e}") from None
-        swing_cli.check_plant_file(args)
-        out = writable_dir(args.out, "--out")
-        fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
-    except (ParameterError, ValueError, TypeError) as e:
-        print(f"golfrig learn: {e}", file=sys.stderr)
-        return 2
-    try:
-        with folder_lock(out, "--out"), StopRequest().installed() as stop:
-            return _learn(args, sc, out, fmu_dir, mapping, stop)
-    except OutputBusy as e:
-        print(f"golfrig learn: {e}", file=sys.stderr)
-        return 2
+    return swing_cli.run_checked(args, "golfrig learn", _learn, _learn_options)
+
+
+def _learn_options(args) -> None:
+    """learn's own options, checked before swing's (ValueError names the option)."""
+    if args.iterations < 1:
+        raise ValueError(f"--iterations {args.iterations}: allowed an integer >= 1")
+    if args.mode != "planned":
+        raise ValueError("--mode literal: the learning corrects the planned mode's knobs "
+                         "(the paper's literal law has none); use --mode planned")
+    if args.ssp:
+        raise ValueError(f"--ssp {args.ssp}: a learning run is many swings; package "
+                         "one with 'golfrig swing --ssp' and the learned gains")
 
 
 def _plant(args, sc, fmus, mapping):

@@ -144,8 +144,18 @@ def check_plant_file(args) -> None:
 
 
 def cmd_swing(args) -> int:
-    # 1. every option, the output folder and the mapping, before any work
+    return run_checked(args, "golfrig swing", _swing)
+
+
+def run_checked(args, command: str, body, extra_checks=None) -> int:
+    """A swing-like command: 1. every option (``extra_checks(args)`` first), the scenario,
+    the mapping, the plant file and the output folders, before any work (one line and exit
+    2 on a bad one); 2. ``body(args, sc, out, fmu_dir, mapping, stop)`` under the output
+    folder's lock, SIGINT/SIGTERM stopping the co-simulation cleanly. ``golfrig swing`` and
+    ``golfrig learn`` run through it."""
     try:
+        if extra_checks is not None:
+            extra_checks(args)
         sc = scenario_from_args(args)
         _check_plant_options(args)
         mapping = None
@@ -159,14 +169,13 @@ def cmd_swing(args) -> int:
         out = writable_dir(args.out, "--out")
         fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
     except (ParameterError, ValueError, TypeError) as e:
-        print(f"golfrig swing: {e}", file=sys.stderr)
+        print(f"{command}: {e}", file=sys.stderr)
         return 2
-    # 2. one run per output folder; SIGINT/SIGTERM stop the co-simulation cleanly
     try:
         with folder_lock(out, "--out"), StopRequest().installed() as stop:
-            return _swing(args, sc, out, fmu_dir, mapping, stop)
+            return body(args, sc, out, fmu_dir, mapping, stop)
     except OutputBusy as e:
-        print(f"golfrig swing: {e}", file=sys.stderr)
+        print(f"{command}: {e}", file=sys.stderr)
         return 2
 
 
