@@ -132,28 +132,10 @@ def fmpy_rows(fmus, gs: Swing, jac: Swing) -> list[str]:
 
 def _libcosim_run(ssp, t_end, v_name="v_head"):
     """(impact speed, theta of the plant's last state) of libcosim running ``ssp``."""
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
+    from rigs.plants.libcosim import run_ssp
 
-    log_output_level(CosimLogLevel.ERROR)
-    ex = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(H * 1e9)))
-    idx = {r: ex.slave_index_from_instance_name(r) for r in ("plant", "controller")}
-    vr = {r: {v.name.decode(): v.reference for v in ex.slave_variables(i)}
-          for r, i in idx.items()}
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    n = int(round(t_end / H))
-    v_next, theta = [], []  # after step k: v_head(x_{k+1}), theta(x_k) (Jacobi)
-    for _ in range(n):
-        if not ex.step():
-            raise RuntimeError("libcosim: a step failed")
-        v_next.append(obs.last_real_values(idx["plant"], [vr["plant"][v_name]])[0])
-        theta.append(obs.last_real_values(idx["controller"], [vr["controller"]["theta"]])[0])
-    # theta of the last state x_N is the controller's output one step later: step once more
-    ex.step()
-    theta_end = obs.last_real_values(idx["controller"], [vr["controller"]["theta"]])[0]
-    return _impact_speed(np.arange(1, n) * H, theta[1:], v_next[:-1]), theta_end
+    r = run_ssp(ssp, t_end, H, v_name=v_name)
+    return _impact_speed(r.time, r.theta, r.v), r.theta_end
 
 
 def libcosim_rows(fmus, jac: Swing, vendor_jac) -> list[str]:

@@ -33,6 +33,7 @@ from rigs.cli.main import EXIT_REQUIREMENTS, main
 from rigs.cosim.master import cosimulate
 from rigs.cosim.results import read_csv
 from rigs.plan.scenarios import fmu_parameters, paper_scenario, plan
+from rigs.plants.libcosim import run_ssp
 from rigs.plants.mapping import load_mapping
 from rigs.plants.ssp_export import OMS_NS
 from rigs.verify.metrics import impact
@@ -53,26 +54,8 @@ def _impact(t, theta, v) -> float:
 
 def _libcosim(ssp, v_name="v_head"):
     """(impact speed, controller E_margin, model.m2) of libcosim running ``ssp``."""
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
-    log_output_level(CosimLogLevel.ERROR)
-    ex = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(H * 1e9)))
-    idx = {r: ex.slave_index_from_instance_name(r) for r in ("plant", "controller")}
-    vr = {r: {v.name.decode(): v.reference for v in ex.slave_variables(i)}
-          for r, i in idx.items()}
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    n = int(round(T_END / H))
-    v_next, theta = [], []  # after step k: v_head(x_{k+1}), theta(x_k) (Jacobi)
-    for _ in range(n):
-        assert ex.step()
-        v_next.append(obs.last_real_values(idx["plant"], [vr["plant"][v_name]])[0])
-        theta.append(obs.last_real_values(idx["controller"], [vr["controller"]["theta"]])[0])
-    em, m2 = obs.last_real_values(idx["controller"], [vr["controller"]["E_margin"],
-                                                      vr["controller"]["model.m2"]])
-    return _impact(np.arange(1, n) * H, theta[1:], v_next[:-1]), em, m2
+    r = run_ssp(ssp, T_END, H, v_name=v_name, read=("E_margin", "model.m2"))
+    return (_impact(r.time, r.theta, r.v), *r.values)
 
 
 def _master(sc, fmus, plant, mapping=None):
