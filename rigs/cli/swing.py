@@ -50,7 +50,24 @@ def scenario_from_args(args):
                         t_end=args.t_end, plant=dict(args.param or []),
                         model=dict(args.model_param or []))
     sc.uncertainty = uncertainty_of(getattr(args, "uncertainty", None) or [], sc.model)
+    sc.timing = timing_of(args)
     return sc
+
+
+def timing_of(args):
+    """The :class:`rigs.plan.timing.Timing` the planner plans for (issue 21 item 4): the
+    master's ``--coupling`` and ``--loop-delay`` periods on top of it (default: the HIL
+    link's one period with ``--plant hil``, else none). ValueError names a bad delay."""
+    from rigs.plan.timing import Timing, run_timing
+
+    coupling = getattr(args, "coupling", "gauss-seidel")
+    delay = getattr(args, "loop_delay", None)
+    if delay is None:
+        return run_timing(coupling, hil=getattr(args, "plant", "golfrig") == "hil")
+    try:
+        return Timing(coupling, delay)
+    except ValueError as e:
+        raise ValueError(f"--loop-delay {delay}: {e}") from None
 
 
 def uncertainty_of(items, model) -> tuple:
@@ -299,6 +316,8 @@ def _plan(args, sc) -> bool:
     from rigs.plan.scenarios import plan
 
     try:
+        if sc.timing is not None and not sc.timing.nominal and sc.mode == "planned":
+            log.info(f"planner: planning for {sc.timing.describe()}")
         plan(sc, log=log.info)
     except (ModelError, ArithmeticError) as e:
         given = [f"--param {n}={v:g}" for n, v in args.param or []]
@@ -506,7 +525,12 @@ def _plant_options(s) -> None:
                    "the command of the state it just output) or jacobi (every FMU steps on "
                    "the others' last outputs, one step of input delay: what SSP tools and "
                    "libcosim run, so a --ssp package reproduces a jacobi run's numbers); "
-                   "the planner plans for gauss-seidel")
+                   "the planner plans for the coupling given (docs/model.md, 'Timing')")
+    s.add_argument("--loop-delay", type=int, default=None, metavar="PERIODS",
+                   help="planned mode: the loop delay the planner plans for, in macro steps "
+                   "on top of the coupling's (default: 1 with --plant hil, where the robot "
+                   "applies each command at its next tick; else 0); every candidate is "
+                   "simulated with the coupling and this delay (0 .. 100)")
     s.add_argument("--ssp", metavar="FILE", default=None, help="also write the run as an "
                    "SSP 1.0 package (.ssp: both FMUs, the connections, the run's parameters "
                    "with the planned E_margin) that other SSP tools open; written after "

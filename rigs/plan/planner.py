@@ -49,6 +49,7 @@ from fmu_src.model.params import BY_NAME
 from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
+from rigs.plan.timing import stable_kefs, timed_setup
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
@@ -350,7 +351,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
                t_end=None, fig10=FIG10_MAX, fit_polynomial=True,
-               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS) -> SwingPlan:
+               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS, timing=None) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -384,9 +385,12 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     Then, unless ``uncertainty`` is empty, :func:`_make_robust` (issue 21 item 1).
     Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
     knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
-    impact) and the verdicts. ``pc`` gives every other parameter.
+    impact) and the verdicts. ``pc`` gives every other parameter. ``timing``
+    (:class:`rigs.plan.timing.Timing`, issue 21 item 4): every candidate runs with its
+    coupling and loop delay, and ``kefs`` keeps the gains its delay keeps stable.
     """
     t0 = time.perf_counter()
+    setup, kefs = timed_setup(setup, timing), stable_kefs(kefs, pc, pm, h, timing)
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
                                                     if k != pc.K_ef]

@@ -164,7 +164,13 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
     with one float conversion of all rows; each row is the same tuple :func:`record`
     makes; on a :class:`fmu_src.runtime.pyfast.Maths` it calls the law and the RK4 step generated
     flat for this run's parameters. Either way the table is the same bit for bit.
+
+    A ``setup`` with a ``delay`` (:class:`rigs.plan.timing.TimedSetup`: a Jacobi master, a
+    HIL link) runs its own loop with each command that many periods late.
     """
+    if getattr(setup, "delay", 0):  # rigs.plan.timing.TimedSetup (issue 21 item 4)
+        return setup.simulate(pc, pm, h=h, t_end=t_end, t0=t0, x0=x0, plant=plant,
+                              progress=progress, stop=stop, core=core)
     if isinstance(core, str):
         if core != "auto":
             raise ValueError(f"core = {core!r}: 'auto', None, a CCore or a pyfast.Maths")

@@ -62,6 +62,7 @@ class Scenario:
     given: tuple = ()     # controller parameters the user set: the planner keeps them
     uncertainty: tuple = DEFAULT_UNCERTAINTY  # rigs.robots.uncertainty.Uncertain: the set
     #                     the plan is made robust against (() : judged on the model only)
+    timing: object = None  # rigs.plan.timing.Timing the plan runs under (None: Gauss-Seidel)
 
     def __post_init__(self):
         if self.model is None:
@@ -147,7 +148,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
                    pump="K_e" not in given,
                    fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
                    uncertainty=sc.uncertainty,
-                   search=tuple(k for k in ROBUST_KNOBS if k not in given))
+                   search=tuple(k for k in ROBUST_KNOBS if k not in given),
+                   timing=sc.timing)
     sc.plan = p = replace(r.plan, given=sc.given)
     sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"

@@ -1,0 +1,253 @@
+"""The timing a plan runs under (issue 21 item 4): the master's coupling and the loop delay.
+
+The sampled reference (:func:`rigs.plan.reference.simulate_sampled`) has the timing of
+golfrig's Gauss-Seidel master: the controller sees ``x_k`` and its command acts over step
+``k``. Two loops a plan meets are slower by whole periods:
+
+* a **Jacobi** master (libcosim, SSP runners; ``golfrig swing --coupling jacobi``) steps
+  every FMU side by side: the plant gets the command of the step before, one period late;
+* a **HIL link** (``golfrig swing --plant hil``): the robot applies a command from its
+  next tick on (docs/hil-wire-format.md, "Timing model"), one period late on a perfect
+  link, and a Jacobi master adds its own period on top.
+
+:class:`Timing` says which (``periods``: the command delay in macro steps, 0 for the
+Gauss-Seidel master). :func:`timed_setup` hands it to the planner inside the plant setup
+(:class:`TimedSetup`): :func:`rigs.plan.reference.simulate_sampled` then runs
+:func:`simulate_delayed`, the same sampled loop with the command computed from ``x_k``
+applied over ``[t_{k+n}, t_{k+n+1})`` (the first command until then, as a Jacobi master
+and the emulator's hold do), so every candidate the planner simulates (the energy margin's
+impact runs, the ladders, the Fig. 10 preference, the robust search's corner robots) meets
+the delay it will run under.
+
+**Why a delay makes tau1 chatter** (measured, docs/model.md "Timing"): after impact the
+energy term of (18), ``-K_ef (E - E_f*) dtheta``, is a velocity loop whose gain is
+``K_ef dtheta^2`` (dE/d(dtheta) = dtheta). Sampled at ``h`` and delayed by ``n`` periods
+the loop ``v_{k+1} = v_k - a v_{k-n}`` with ``a = h K_ef dtheta^2`` is stable only for
+``a < 2 sin(pi / (2 (2n + 1)))`` (:func:`energy_gain_limit`: 2 without delay, 1 with one
+period, 0.618 with two). The default plan's K_ef = 4 at the impact's 25.7 rad/s gives
+a = 2.6: beyond even the Gauss-Seidel limit for the first ~20 ms after impact, and beyond
+the one-period limit until dtheta falls below 15.8 rad/s, ~0.17 s, in which tau1 rings at
+a period of four steps between the slew limits. :func:`energy_loop_gain` is that ``a``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fmu_src.model.control import control_law, polynomial
+from fmu_src.model.dynamics import saturate
+from fmu_src.model.integrate import rk4, substeps
+from fmu_src.model.kinematics import club_head
+from fmu_src.model.params import PlantSetup
+from fmu_src.model.stops import stop_energy, stop_torque
+from rigs.cosim.core import compiled_core
+from rigs.cosim.results import DTYPE, step_count, to_array
+from rigs.plan.reference import SimulationError
+
+#: The master's coupling orders (:data:`rigs.cosim.master.COUPLINGS`'s names) and the
+#: command delay [periods] each adds.
+COUPLING_PERIODS = {"gauss-seidel": 0, "jacobi": 1}
+
+#: The delay [periods] a HIL link adds on a perfect network: the robot holds a command
+#: until its next tick (docs/hil-wire-format.md; :data:`rigs.hil.latency.LINK_PERIODS`).
+HIL_PERIODS = 1
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The timing of the loop a plan runs in: the master's ``coupling`` and a declared loop
+    ``delay`` [periods of the macro step] on top of it (a HIL link: :data:`HIL_PERIODS`)."""
+
+    coupling: str = "gauss-seidel"
+    delay: int = 0
+
+    def __post_init__(self):
+        if self.coupling not in COUPLING_PERIODS:
+            raise ValueError(f"coupling = {self.coupling!r}: one of "
+                             f"{', '.join(COUPLING_PERIODS)}")
+        if not (isinstance(self.delay, int) and 0 <= self.delay <= 100):
+            raise ValueError(f"loop delay = {self.delay!r} periods: an integer in 0 .. 100")
+
+    @property
+    def periods(self) -> int:
+        """The command delay [macro steps] of the loop: the coupling's plus the declared."""
+        return COUPLING_PERIODS[self.coupling] + self.delay
+
+    @property
+    def nominal(self) -> bool:
+        """True for the sampled reference's own timing (Gauss-Seidel, no delay)."""
+        return self.periods == 0
+
+    def describe(self) -> str:
+        extra = f" + {self.delay} period(s) of loop delay" if self.delay else ""
+        return f"{self.coupling}{extra}: the command acts {self.periods} period(s) late"
+
+
+#: The sampled reference's own timing.
+NOMINAL = Timing()
+
+
+def run_timing(coupling: str = "gauss-seidel", hil: bool = False) -> Timing:
+    """The :class:`Timing` of a ``golfrig swing`` run: its ``coupling`` and, through the HIL
+    link (``hil``), the link's :data:`HIL_PERIODS`."""
+    return Timing(coupling, HIL_PERIODS if hil else 0)
+
+
+class TimedSetup(PlantSetup):
+    """A :class:`fmu_src.model.params.PlantSetup` whose loop applies each command
+    ``timing.periods`` periods late (:func:`timed_setup`). The FMUs' parameters are the
+    setup's fields, unchanged; :func:`rigs.plan.reference.simulate_sampled` asks
+    ``delay`` and runs :meth:`simulate`."""
+
+    timing: Timing = NOMINAL
+
+    @property
+    def delay(self) -> int:
+        """Periods each command acts late (0: the sampled reference's timing)."""
+        return self.timing.periods
+
+    def simulate(self, pc, pm, **kw):
+        """:func:`simulate_delayed` of this setup (``kw``: :func:`simulate_delayed`'s)."""
+        return simulate_delayed(pc, pm, self, self.delay, **kw)
+
+
+def timed_setup(setup, timing: Timing | None):
+    """``setup`` for a loop of ``timing``: a :class:`TimedSetup` when it delays the
+    command, else ``setup`` itself (None or the nominal timing: the planner's runs stay
+    the compiled sampled reference's, bit for bit)."""
+    if timing is None or timing.nominal:
+        return setup
+    s = TimedSetup(*setup)
+    s.timing = timing
+    return s
+
+
+class _Stopped(Exception):
+    pass
+
+
+def simulate_delayed(pc, pm, setup, delay: int, *, h=1e-3, t_end=6.0, t0=0.0, x0=None,
+                     plant=None, progress=None, stop=None, core="auto") -> np.ndarray:
+    """The sampled reference (:func:`rigs.plan.reference.simulate_sampled`: law on ``x_k``,
+    saturation on the true plant ``plant``, ideal motors, RK4 substeps, the same rows) with
+    the command computed from ``x_k`` applied over ``[t_{k+delay}, t_{k+delay+1})``; the
+    first command acts until then (a Jacobi master gives the plant ``u_0`` twice). The
+    controller's own state (its previous command, fix 5's slew box) is its own last output,
+    as in the controller FMU. ``delay = 1`` is the Jacobi master's loop (the co-simulation
+    equals it to round-off) and a HIL link's on a perfect network.
+
+    On the compiled core (``core="auto"``: :func:`rigs.cosim.core.compiled_core`) the law
+    and the plant step are its C functions, one call each per step (~10 us a step, 6x the
+    one-call loop of the undelayed reference); ``core=None`` the readable Python
+    functions. ``stop(row)`` and ``progress(k, n)`` as :func:`simulate_sampled`'s. Raises
+    :class:`rigs.plan.reference.SimulationError` (with the rows so far) when the state
+    stops being finite."""
+    if not (isinstance(delay, int) and delay >= 0):
+        raise ValueError(f"delay = {delay!r} periods must be an integer >= 0")
+    if isinstance(core, str):
+        core = compiled_core()[0] if core == "auto" else None
+    pp = pm if plant is None else plant
+    p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
+    n_steps, nsub = step_count(t0, t_end, h), substeps(h, setup.h_int_max)
+    poly = polynomial(pc, pm)
+    if core is not None:
+        poly = core.polynomial(pc, pm)
+        law, plant_step = core.control_values, core.plant_step
+
+        def step(x, t1, t2):
+            return plant_step(x, (0.0, 0.0), t1, t2, p_step, h, nsub)[0]
+    else:
+        def law(th1, th2, dth1, dth2, pc, pm, poly, prev):
+            return tuple(control_law(th1, th2, dth1, dth2, pc, pm, poly, prev))
+
+        def step(x, t1, t2):
+            return rk4(x, t1, t2, p_step, h, nsub)
+    x = (setup.theta1_0, setup.theta2_0, setup.dtheta1_0, setup.dtheta2_0) if x0 is None \
+        else tuple(x0)
+    rows, line, prev = [], [], None
+    hypot, isfinite = math.hypot, math.isfinite
+    try:
+        for k in range(n_steps + 1):
+            t = t0 + k * h
+            th1, th2, dth1, dth2 = x
+            tau1, tau2, theta, dtheta, E, E_star, phase, comp, over = law(
+                th1, th2, dth1, dth2, pc, pm, poly, prev)[:9]
+            prev = (tau1, tau2, h)
+            line.append((tau1, tau2))
+            c1, c2 = line[0]
+            if len(line) > delay:
+                line.pop(0)
+            t1, t2, _ = saturate(c1, c2, pp)
+            _, _, vx, vy = club_head(th1, th2, dth1, dth2, pp)
+            row = (t, th1, th2, dth1, dth2, tau1, tau2, t1, t2, stop_torque(th2, dth2, pp),
+                   theta, dtheta, E, E_star, stop_energy(th2, pp), phase, comp, over,
+                   hypot(vx, vy), vx)
+            rows.append(row)
+            if k == n_steps or (stop is not None and stop(row)):
+                raise _Stopped
+            try:
+                x = step(x, c1, c2)
+            except (ValueError, OverflowError) as exc:
+                raise SimulationError(f"state diverged in the step from t = {t:.6g} s: "
+                                      f"{exc}", to_array(rows)) from exc
+            if not all(map(isfinite, x)):
+                raise SimulationError(f"state not finite at t = {t + h:.6g} s: {x}",
+                                      to_array(rows))
+            if progress is not None:
+                progress(k + 1, n_steps)
+    except _Stopped:
+        pass
+    return _table(rows)
+
+
+def _table(rows) -> np.ndarray:
+    """``rows`` (tuples of floats in :data:`rigs.cosim.results.NAMES` order) as the result
+    table, in one float conversion (what :func:`rigs.cosim.results.to_array` gives)."""
+    if not rows:
+        return to_array(rows)
+    return np.array(rows, dtype=np.float64).view(DTYPE).reshape(len(rows))
+
+
+def energy_gain_limit(periods: int) -> float:
+    """The largest ``a`` for which ``v_{k+1} = v_k - a v_{k-n}`` (a velocity loop of gain
+    ``a / h`` sampled at ``h`` and delayed ``n = periods`` steps) is stable:
+    ``2 sin(pi / (2 (2n + 1)))`` (2 for n = 0, 1 for n = 1, 0.618 for n = 2; the roots of
+    ``z^(n+1) - z^n + a`` reach the unit circle at ``z = exp(+-j pi / (2n + 1))``)."""
+    if not (isinstance(periods, int) and periods >= 0):
+        raise ValueError(f"periods = {periods!r}: an integer >= 0")
+    return 2.0 * math.sin(math.pi / (2.0 * (2 * periods + 1)))
+
+
+def energy_loop_gain(pc, pm, h: float) -> float:
+    """``a = h K_ef dtheta_i^2`` of the post-impact energy term right after impact, with
+    ``dtheta_i = v_x / (l1 + l2)`` the pseudo link's speed the plan asks for: the loop of
+    :func:`energy_gain_limit` (module docstring)."""
+    return h * pc.K_ef * _impact_rate(pc, pm) ** 2
+
+
+def _impact_rate(pc, pm) -> float:
+    return pc.v_x / (pm.l1 + pm.l2)
+
+
+#: The share of :func:`energy_gain_limit` a plan for a delayed loop may use: the roots of
+#: ``z^2 - z + a`` (one period) have modulus sqrt(a), so 0.9 of the limit still rings
+#: (|z| = 0.95 a step); the ladders' K_ef = 2 and 4 are 1.3 and 2.6 of it at 27 m/s, the
+#: table's 0.7604 is 0.5.
+GAIN_SHARE = 0.9
+
+
+def stable_kefs(kefs, pc, pm, h: float, timing: Timing | None) -> tuple:
+    """The post-impact energy gains of ``kefs`` (the planner's K_ef ladder) whose energy
+    loop (:func:`energy_loop_gain` at ``pc.v_x``) stays inside :data:`GAIN_SHARE` of
+    :func:`energy_gain_limit` for ``timing``'s delay; ``kefs`` unchanged for the nominal
+    timing (the planner's own simulations judge the Gauss-Seidel loop, whose limit is
+    twice the one-period loop's: the ladder's K_ef = 4 rings there only while dtheta is
+    above 22.4 rad/s, and the plans of before stay as they were)."""
+    if timing is None or timing.nominal:
+        return tuple(kefs)
+    a_max = GAIN_SHARE * energy_gain_limit(timing.periods)
+    w2 = _impact_rate(pc, pm) ** 2
+    return tuple(k for k in kefs if h * k * w2 <= a_max)
