@@ -25,6 +25,12 @@ Cases (each one a fresh emulator process, plus a fault proxy when there is loss)
   (:func:`rigs.hil.verdict.link_verdict`). ``--max-rtt 10`` (a large value) shows the
   swing without the limit.
 
+The swing is planned for the HIL link's timing (one period of command delay,
+:mod:`rigs.plan.timing`), as ``golfrig swing --plant hil`` plans it; ``--plan-for
+gauss-seidel`` plans it for the undelayed master instead (the plans of before issue 21
+item 4). Each case prints v_x at impact, the finish error and tau1's total variation
+(the ``tau1_smoothness`` requirement's value) with the requirements that fail.
+
 The HIL loop is this script's own minimal real-time master: :class:`rigs.cosim.realtime.Pacer` at
 1 kHz, Gauss-Seidel order (stub outputs y_k -> controller -> torques -> stub.doStep ->
 controller.doStep), fmpy ``FMU2Slave`` for both FMUs, the stub's health read every step.
@@ -63,8 +69,10 @@ from rigs.hil.latency import LINK_PERIODS, simulate_with_delay  # noqa: E402
 from rigs.hil.procs import stop_process  # noqa: E402
 from rigs.hil.verdict import link_verdict  # noqa: E402
 from rigs.plan.reference import simulate_sampled  # noqa: E402
-from rigs.plan.scenarios import fmu_parameters, paper_scenario, plan  # noqa: E402
+from rigs.plan.scenarios import fmu_parameters, paper_scenario, plan, swing_spec  # noqa: E402
+from rigs.plan.timing import run_timing  # noqa: E402
 from rigs.verify.metrics import swing_metrics  # noqa: E402
+from rigs.verify.requirements import evaluate, failures  # noqa: E402
 
 CASES = ("sim", "nominal", "loss1", "loss5", "loss20", "stop", "master", "delay10", "delay60",
          "jitter20")
@@ -216,7 +224,10 @@ def master_run(sc, stub_path, ctrl_path, t_end, proxy_args=(), max_rtt=None):
 
 def metrics(data, sc):
     m = swing_metrics(data, sc.pc.theta_f, sc.pm.tau1_max, sc.pm.tau2_max)
-    return dict(v_impact=m.v_impact, t_impact=m.t_impact, finish_err=abs(m.theta_err))
+    v = evaluate(data, sc.pc, sc.pm, swing_spec(sc))
+    tv = next(x.value for x in v if x.name == "tau1_smoothness")
+    return dict(v_impact=m.v_impact, vx_impact=m.vx_impact, t_impact=m.t_impact,
+                finish_err=abs(m.theta_err), tau1_tv=tv, failed=failures(v))
 
 
 def fmt_ms(s):
@@ -228,12 +239,19 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=6.0, help="swing length [s]")
     ap.add_argument("--cases", default=",".join(CASES), help=f"subset of {CASES}")
     ap.add_argument("--json", default=None, help="also write the numbers as JSON here")
+    ap.add_argument("--variant", choices=("light", "heavy"), default="light",
+                    help="the robot (default light)")
+    ap.add_argument("--plan-for", choices=("hil", "gauss-seidel"), default="hil",
+                    help="the timing the swing is planned for: the HIL link's one period "
+                    "(default, as golfrig swing --plant hil) or the undelayed master's")
     ap.add_argument("--max-rtt", type=float, default=None,
                     help="the stub's max_rtt [s] in the master and latency cases (default: "
                          "the stub's own default, rigs.hil.link.DEFAULT_MAX_RTT)")
     args = ap.parse_args(argv)
     cases = args.cases.split(",")
-    sc = plan(paper_scenario("planned", t_end=args.t_end), log=lambda s: print(s))
+    sc = paper_scenario("planned", t_end=args.t_end, variant=args.variant)
+    sc.timing = run_timing("gauss-seidel", hil=args.plan_for == "hil")
+    sc = plan(sc, log=lambda s: print(s))
     T = args.t_end
     results = {}
 

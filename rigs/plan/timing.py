@@ -33,7 +33,7 @@ a period of four steps between the slew limits. :func:`energy_loop_gain` is that
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -232,22 +232,21 @@ def _impact_rate(pc, pm) -> float:
     return pc.v_x / (pm.l1 + pm.l2)
 
 
-#: The share of :func:`energy_gain_limit` a plan for a delayed loop may use: the roots of
-#: ``z^2 - z + a`` (one period) have modulus sqrt(a), so 0.9 of the limit still rings
-#: (|z| = 0.95 a step); the ladders' K_ef = 2 and 4 are 1.3 and 2.6 of it at 27 m/s, the
-#: table's 0.7604 is 0.5.
-GAIN_SHARE = 0.9
+#: The smoothness margin a plan for a delayed loop keeps [in full +-limit reversals of
+#: tau1, 2 tau1_max of total variation each]: the planner judges its candidates against
+#: ``smooth_tv_max`` less this (:func:`timed_spec`). A HIL link is one period late only
+#: while every command arrives in time; a late command makes it two, and a plan at the
+#: edge of the one-period loop is past it then (measured on the light robot: the plan
+#: that passes one period with 8 N.m to spare, K_ef = 2, has 1,192 N.m of tau1 variation
+#: under one period and 1,773 under two).
+TV_MARGIN_REVERSALS = 1.0
 
 
-def stable_kefs(kefs, pc, pm, h: float, timing: Timing | None) -> tuple:
-    """The post-impact energy gains of ``kefs`` (the planner's K_ef ladder) whose energy
-    loop (:func:`energy_loop_gain` at ``pc.v_x``) stays inside :data:`GAIN_SHARE` of
-    :func:`energy_gain_limit` for ``timing``'s delay; ``kefs`` unchanged for the nominal
-    timing (the planner's own simulations judge the Gauss-Seidel loop, whose limit is
-    twice the one-period loop's: the ladder's K_ef = 4 rings there only while dtheta is
-    above 22.4 rad/s, and the plans of before stay as they were)."""
+def timed_spec(spec, timing: Timing | None, pm):
+    """The requirements the planner judges its candidates by under ``timing``: ``spec``
+    itself for the nominal timing, else with the smoothness limit lowered by
+    :data:`TV_MARGIN_REVERSALS` full reversals of tau1 (``pm.tau1_max``)."""
     if timing is None or timing.nominal:
-        return tuple(kefs)
-    a_max = GAIN_SHARE * energy_gain_limit(timing.periods)
-    w2 = _impact_rate(pc, pm) ** 2
-    return tuple(k for k in kefs if h * k * w2 <= a_max)
+        return spec
+    tv = spec.smooth_tv_max - TV_MARGIN_REVERSALS * 2.0 * pm.tau1_max
+    return replace(spec, smooth_tv_max=max(tv, 0.0))

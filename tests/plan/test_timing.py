@@ -84,6 +84,8 @@ def test_a_plan_for_one_period_of_delay_keeps_tau1_smooth_under_it():
     # tau1 rings under the delay (the failure the timing is for: this test can fail)
     assert timing.energy_loop_gain(pc0, sc.pm, H) > timing.energy_gain_limit(1)
     assert not v0["tau1_smoothness"].passed
-    # the plan for the delay keeps the loop inside the limit and passes every requirement
-    assert timing.energy_loop_gain(pc1, sc.pm, H) < timing.energy_gain_limit(1)
+    # the plan for the delay meets every requirement under it, with the planner's margin
+    # on the smoothness (one full reversal of tau1 below the limit)
     assert all(v.passed for v in v1.values()), [v.text for v in v1.values() if not v.passed]
+    assert v1["tau1_smoothness"].value <= (spec.smooth_tv_max - 2.0 * sc.pm.tau1_max
+                                           * timing.TV_MARGIN_REVERSALS)
