@@ -35,6 +35,7 @@ from rigs.plan.planner import (
     plan_swing,
 )
 from rigs.plan.robust import format_robustness
+from rigs.plan.timing import plan_for_timing
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import format_table, swing_metrics
 
@@ -143,7 +144,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
     backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
     follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first",
                               "K_rel", "D_rel"} else FOLLOW_LADDER)
-    r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
+    r = plan_for_timing(plan_swing, sc.pc, sc.model, sc.setup, h=sc.h,  # issue 21 item 4
+                   spec=swing_spec(sc), ladder=ladder,
                    omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
                    pump="K_e" not in given,
                    fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),

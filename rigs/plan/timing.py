@@ -134,10 +134,12 @@ def simulate_delayed(pc, pm, setup, delay: int, *, h=1e-3, t_end=6.0, t0=0.0, x0
     """The sampled reference (:func:`rigs.plan.reference.simulate_sampled`: law on ``x_k``,
     saturation on the true plant ``plant``, ideal motors, RK4 substeps, the same rows) with
     the command computed from ``x_k`` applied over ``[t_{k+delay}, t_{k+delay+1})``; the
-    first command acts until then (a Jacobi master gives the plant ``u_0`` twice). The
-    controller's own state (its previous command, fix 5's slew box) is its own last output,
-    as in the controller FMU. ``delay = 1`` is the Jacobi master's loop (the co-simulation
-    equals it to round-off) and a HIL link's on a perfect network.
+    first command acts until then (a Jacobi master gives the plant ``u_0`` twice). A row's
+    ``tau1_cmd``, ``tau2_cmd`` are the commands the plant is given on that step (as the
+    master records them). The controller's own state (its previous command, fix 5's slew
+    box) is its own last output, as in the controller FMU. ``delay = 1`` is the Jacobi
+    master's loop (``golfrig swing --coupling jacobi`` equals it to the bit in every
+    column) and a HIL link's on a perfect network.
 
     On the compiled core (``core="auto"``: :func:`rigs.cosim.core.compiled_core`) the law
     and the plant step are its C functions, one call each per step (~10 us a step, 6x the
@@ -182,7 +184,7 @@ def simulate_delayed(pc, pm, setup, delay: int, *, h=1e-3, t_end=6.0, t0=0.0, x0
                 line.pop(0)
             t1, t2, _ = saturate(c1, c2, pp)
             _, _, vx, vy = club_head(th1, th2, dth1, dth2, pp)
-            row = (t, th1, th2, dth1, dth2, tau1, tau2, t1, t2, stop_torque(th2, dth2, pp),
+            row = (t, th1, th2, dth1, dth2, c1, c2, t1, t2, stop_torque(th2, dth2, pp),
                    theta, dtheta, E, E_star, stop_energy(th2, pp), phase, comp, over,
                    hypot(vx, vy), vx)
             rows.append(row)
@@ -250,3 +252,42 @@ def timed_spec(spec, timing: Timing | None, pm):
         return spec
     tv = spec.smooth_tv_max - TV_MARGIN_REVERSALS * 2.0 * pm.tau1_max
     return replace(spec, smooth_tv_max=max(tv, 0.0))
+
+
+#: The share of :func:`energy_gain_limit` a plan for a delayed loop may use a priori: the
+#: roots of ``z^2 - z + a`` (one period) have modulus sqrt(a), so 0.9 of the limit still
+#: decays (|z| = 0.95 a step). The ladder's K_ef = 2 and 4 are 1.3 and 2.6 times the
+#: one-period limit at 27 m/s on the named robots, the table's 0.7604 is 0.5 of it.
+GAIN_SHARE = 0.9
+
+
+def stable_kefs(kefs, pc, pm, h: float, timing: Timing | None) -> tuple:
+    """The K_ef rungs of ``kefs`` whose post-impact energy loop (:func:`energy_loop_gain`
+    at ``pc.v_x``) stays inside :data:`GAIN_SHARE` of :func:`energy_gain_limit` for
+    ``timing``'s delay (all of them for the nominal timing)."""
+    if timing is None or timing.nominal:
+        return tuple(kefs)
+    a_max = GAIN_SHARE * energy_gain_limit(timing.periods)
+    w2 = _impact_rate(pc, pm) ** 2
+    return tuple(k for k in kefs if h * k * w2 <= a_max)
+
+
+def plan_for_timing(plan_swing, pc, pm, setup, *, timing: Timing | None, kefs, h=1e-3, **kw):
+    """``plan_swing(pc, pm, setup, h=h, kefs=..., timing=timing, **kw)``
+    (:func:`rigs.plan.planner.plan_swing`, handed in: the planner imports this module) for
+    a loop of ``timing``. Under a delay, first with the K_ef rungs the delay keeps stable
+    (:func:`stable_kefs`: the linear bound of the post-impact energy loop); only when that
+    plan fails a requirement, again with the whole ladder ``kefs``, and the better of the
+    two (fewer failed requirements, the first on a tie) is returned. Why both: on a robot
+    whose follow-through the motors can carry (the light one) the stiff rungs ring under
+    the delay (the plan that passes one period with K_ef = 2 fails two: 1,737 N.m of tau1
+    variation, against 958 with K_ef = 0.7604); on one whose motors saturate after impact
+    (the heavy one) the loop never has that gain, K_ef = 4 stays smooth under two periods
+    (713 N.m) and it is what keeps the follow-through inside the shoulder range (332 deg
+    at K_ef = 0.7604). The nominal timing plans once, with ``kefs``, as before."""
+    stable = stable_kefs(kefs, pc, pm, h, timing)
+    r = plan_swing(pc, pm, setup, h=h, kefs=stable, timing=timing, **kw)
+    if r.plan.passed or stable == tuple(kefs):
+        return r
+    full = plan_swing(pc, pm, setup, h=h, kefs=tuple(kefs), timing=timing, **kw)
+    return full if len(full.plan.failed) < len(r.plan.failed) else r
