@@ -28,6 +28,14 @@ period, 0.618 with two). The default plan's K_ef = 4 at the impact's 25.7 rad/s 
 a = 2.6: beyond even the Gauss-Seidel limit for the first ~20 ms after impact, and beyond
 the one-period limit until dtheta falls below 15.8 rad/s, ~0.17 s, in which tau1 rings at
 a period of four steps between the slew limits. :func:`energy_loop_gain` is that ``a``.
+
+So :func:`plan_for_timing` plans a delayed loop first with the K_ef rungs whose ``a``
+stays inside the limit (:func:`stable_kefs`), and with the whole ladder only when that
+plan fails a requirement (a robot whose motors saturate after impact never has the
+loop's linear gain: the heavy one keeps K_ef = 4 smooth under the delay and needs it for
+the shoulder range); its candidates are judged with one full reversal of tau1 to spare
+(:func:`timed_spec`), so a late command on a HIL link does not take the plan past its
+limit. The nominal timing plans as before, bit for bit.
 """
 
 from __future__ import annotations
