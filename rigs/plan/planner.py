@@ -49,7 +49,7 @@ from fmu_src.model.params import BY_NAME
 from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
-from rigs.plan.timing import timed_setup, timed_spec
+from rigs.plan.timing import timed
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
@@ -385,12 +385,9 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     Then, unless ``uncertainty`` is empty, :func:`_make_robust` (issue 21 item 1).
     Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
     knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
-    impact) and the verdicts. ``pc`` gives every other parameter. ``timing``
-    (:class:`rigs.plan.timing.Timing`, issue 21 item 4): every candidate runs with its
-    coupling and loop delay, judged with a smoothness margin (:func:`timed_spec`).
+    impact) and the verdicts. ``pc`` gives every other parameter, ``timing`` the loop's.
     """
-    t0 = time.perf_counter()
-    setup, spec = timed_setup(setup, timing), timed_spec(spec, timing, pm)
+    t0, (setup, spec) = time.perf_counter(), timed(setup, spec, timing, pm)  # issue 21 item 4
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
                                                     if k != pc.K_ef]

@@ -299,3 +299,11 @@ def plan_for_timing(plan_swing, pc, pm, setup, *, timing: Timing | None, kefs, h
         return r
     full = plan_swing(pc, pm, setup, h=h, kefs=tuple(kefs), timing=timing, **kw)
     return full if len(full.plan.failed) < len(r.plan.failed) else r
+
+
+def timed(setup, spec, timing: Timing | None, pm) -> tuple:
+    """``(setup, spec)`` for the planner under ``timing`` (:func:`rigs.plan.planner.plan_swing`'s
+    ``timing``): every run with its coupling and delay (:func:`timed_setup`), every
+    candidate judged with the smoothness margin (:func:`timed_spec`); both unchanged for
+    the nominal timing."""
+    return timed_setup(setup, timing), timed_spec(spec, timing, pm)
