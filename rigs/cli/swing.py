@@ -29,7 +29,13 @@ from rigs.cli.options import (
 from rigs.cosim.algorithm import COUPLINGS
 from rigs.cosim.interrupts import StopRequest, exit_code, signal_name
 from rigs.hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
-from rigs.hil.loopback import link_limits, start_emulator
+from rigs.hil.loopback import (
+    RT_PRIORITY_MAX,
+    enter_realtime,
+    leave_realtime,
+    link_limits,
+    start_emulator,
+)
 from rigs.outputs.atomic import OutputBusy, atomic_write_text, folder_lock, writable_dir
 
 log = logging.getLogger(__name__)
@@ -97,6 +103,9 @@ def _check_plant_options(args) -> None:
     if args.plant == "hil" and args.coupling != "gauss-seidel":
         raise ValueError(f"--coupling {args.coupling}: a hardware link steps at the robot's "
                          f"tick with the command of the state it returned (gauss-seidel)")
+    if not 0 <= getattr(args, "hil_rt_priority", 0) <= RT_PRIORITY_MAX:
+        raise ValueError(f"--hil-rt-priority {args.hil_rt_priority}: 0 (off) or 1 .. "
+                         f"{RT_PRIORITY_MAX} (SCHED_FIFO)")
     if args.plant == "hil":
         unmodelled = [n for n, v in args.param or [] if n in ("motor_lag", "encoder_counts")
                       and v != 0.0]
@@ -274,6 +283,11 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
               f"parameters with E_margin = {sc.pc.E_margin:.6g}; an SSP tool steps it at "
               f"h = {sc.h:g} s)")
     try:
+        prior = enter_realtime(args.hil_rt_priority if args.plant == "hil" else 0)
+    except OSError as e:  # PermissionError included
+        print(f"golfrig swing: --hil-rt-priority {args.hil_rt_priority}: {e}", file=sys.stderr)
+        return 2
+    try:
         if args.plant == "hil" and not args.hil_endpoint:
             emulator, stub_params = start_emulator(args, sc)
             if emulator is None:
@@ -293,6 +307,7 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
                       f"'golfrig check-plant {args.plant}' lists what to map", file=sys.stderr)
             return 2
     finally:
+        leave_realtime(prior)
         if emulator is not None:
             from rigs.hil.procs import stop_process
             summary = stop_process(emulator)
@@ -547,6 +562,12 @@ def _plant_options(s) -> None:
     s.add_argument("--hil-watchdog", type=float, default=0.05, metavar="S",
                    help="with --plant hil and no --hil-endpoint: the emulator's command "
                    "watchdog (default 0.05 s, allowed [0.0001, 60] s)")
+    s.add_argument("--hil-rt-priority", type=int, default=0, metavar="N",
+                   help="golfrig swing with --plant hil: run the co-simulation and the "
+                   "robot emulator at real-time scheduling priority N (SCHED_FIFO 1 .. 99; "
+                   "default 0: the normal priority), as a HIL host runs its loop; needs "
+                   "CAP_SYS_NICE (or root). On a loaded host the 1 kHz loop otherwise "
+                   "misses deadlines")
     s.add_argument("--hil-local-port", type=int, default=47001, metavar="PORT",
                    help="with --hil-endpoint: the stub's local UDP port, the robot's "
                    "configured peer (default 47001)")
