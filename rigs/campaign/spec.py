@@ -356,6 +356,7 @@ def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str,
     from rigs.cosim.master import COUPLINGS
     from rigs.hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT, LinkConfig
     from rigs.plan.scenarios import paper_scenario
+    from rigs.plan.timing import run_timing
     from rigs.robots.mismatch import NO_MISMATCH, mismatch, robot_overrides
 
     kw, groups = _groups_of(base, values)
@@ -426,6 +427,7 @@ def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str,
                                t_end=kw.get("t_end", 6.0),
                                model_param=list(groups["model"].items()))
         sc, _ = vendor_scenario(sc, args, mapping)
+    sc.timing = run_timing(coupling, hil=plant_kind == "hil")  # planned as golfrig swing
     return sc, dict(plant=plant_kind, controller=controller, coupling=coupling,
                     mismatch=mm, hil=hil, variant=kw.get("variant", "light"))
 

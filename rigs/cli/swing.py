@@ -240,6 +240,7 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             vendor_scenario,
         )
         sc, note = vendor_scenario(sc, args, mapping)
+        sc.timing = timing_of(args)  # the mapping's scenario is planned for the coupling too
         if note:
             print(f"golfrig swing: {note}")
         links = describe_links(mapping)
