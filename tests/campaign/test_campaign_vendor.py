@@ -85,8 +85,10 @@ def test_vendor_campaign_equals_golfrig_swing_and_varies_the_coupling(tmp_path, 
     assert (row["verdict"] == "PASS") == (rc_sw == 0)  # same overall verdict
     speeds = {k: float(r["speed.value"]) for k, r in rows.items()}
     # jacobi feeds the plant the command of the previous state (one step of input delay):
-    # the swing the planner planned for gauss-seidel changes measurably (> 0.01 %)
-    assert abs(speeds["coupling=jacobi"] - speeds["coupling=gauss-seidel"]) > 1e-2, speeds
+    # the two runs differ, and each, planned for its own coupling (docs/model.md,
+    # "Timing"), meets the speed (planned for gauss-seidel, the jacobi run was > 0.01 % off)
+    assert speeds["coupling=jacobi"] != speeds["coupling=gauss-seidel"], speeds
+    assert all(r["speed.verdict"] == "PASS" for r in rows.values()), speeds
 
 
 def test_flipped_mapping_is_refused_before_any_case(tmp_path, vendor, built_fmus, capsys):
