@@ -25,9 +25,9 @@ energy term of (18), ``-K_ef (E - E_f*) dtheta``, is a velocity loop whose gain 
 the loop ``v_{k+1} = v_k - a v_{k-n}`` with ``a = h K_ef dtheta^2`` is stable only for
 ``a < 2 sin(pi / (2 (2n + 1)))`` (:func:`energy_gain_limit`: 2 without delay, 1 with one
 period, 0.618 with two). The default plan's K_ef = 4 at the impact's 25.7 rad/s gives
-a = 2.6: beyond even the Gauss-Seidel limit for the first ~20 ms after impact, and beyond
-the one-period limit until dtheta falls below 15.8 rad/s, ~0.17 s, in which tau1 rings at
-a period of four steps between the slew limits. :func:`energy_loop_gain` is that ``a``.
+a = 2.6: beyond even the Gauss-Seidel limit while dtheta is above 22.4 rad/s (~80 ms after
+impact), and beyond the one-period limit until it falls below 15.8 rad/s (~0.15 s), in
+which tau1 rings at a period of four steps between the slew limits. :func:`energy_loop_gain` is that ``a``.
 
 So :func:`plan_for_timing` plans a delayed loop first with the K_ef rungs whose ``a``
 stays inside the limit (:func:`stable_kefs`), and with the whole ladder only when that
