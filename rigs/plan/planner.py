@@ -75,7 +75,7 @@ def _stop_at_impact():
 
 
 def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
-                       max_iter=30) -> PlanResult:
+                       max_iter=30, start=1.0) -> PlanResult:
     """Find ``E_margin`` so the simulated impact speed is ``pc.v_x`` within ``rel_tol``.
 
     The impact speed is not monotonic in the margin (more energy can mean a different
@@ -102,14 +102,14 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
     def done(m, v):
         return PlanResult(m, v, len(hist), True, hist)
 
-    m0, v0 = 1.0, f(1.0)
+    m0, v0 = start, f(start)
     if math.isfinite(v0) and abs(v0 / target - 1.0) < rel_tol:
         return done(m0, v0)
     sign = 1.0 if not math.isfinite(v0) or v0 < target else -1.0
     bracket = None
     k = 1
     while True:
-        m1 = 1.0 + sign * k * scan_step
+        m1 = start + sign * k * scan_step
         if not spec.min <= m1 <= spec.max:
             break
         v1 = f(m1)
@@ -133,7 +133,7 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
         except (_Close, ValueError, RuntimeError):
             pass
     finite = [(m, v) for m, v in hist if math.isfinite(v)]
-    best = min(finite, key=lambda mv: abs(mv[1] - target)) if finite else (1.0, math.nan)
+    best = min(finite, key=lambda mv: abs(mv[1] - target)) if finite else (start, math.nan)
     ok = math.isfinite(best[1]) and abs(best[1] / target - 1.0) < rel_tol
     return PlanResult(best[0], best[1], len(hist), ok, hist)
 

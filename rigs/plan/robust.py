@@ -46,23 +46,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from rigs.plan.reference import SimulationError, simulate_sampled
 from rigs.plan.sensitivity import NOT_IN_REFERENCE
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
-from rigs.verify.metrics import impact, settle_time
+from rigs.verify.metrics import impact, settle_time, torque_smoothness
 from rigs.verify.requirements import DEFAULT_SPEC
 
 #: The club parameters whose all-low and all-high corner :func:`corner_robots` adds.
 CLUB = ("m2", "lc2", "I2")
 
 #: The margins judged on each corner (module docstring), in the order reported.
-ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range")
+ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range", "smoothness")
 
 #: Corner tolerances: the issue's first-swing criterion.
 CORNER_SPEED = 0.01    # 1, |v_x error| at impact on a corner robot
 CORNER_FINISH = 0.05   # rad, |theta - theta_f| at the run's end on a corner robot
 RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
 SHORTFALL_CAP = 50.0   # 1, the most one corner's margin counts in Robustness.shortfall
+SMOOTH_SCALE = 200.0   # N.m, the smoothness margin's scale: the variation of one full
+#                        +-100 N.m reversal of tau1
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,7 @@ class Robustness:
     failures: tuple
     vx: dict
     runs: int
+    complete: bool = True  # False: judge_corners stopped early (its ``bound``)
 
     @property
     def robust(self) -> bool:
@@ -115,7 +120,12 @@ def _label(u, end: str, model) -> str:
     return f"{u.name} x{v / getattr(model, u.name):.3g}"
 
 
-def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY) -> tuple:
+def _mid_label(u, v, model) -> str:
+    p = getattr(model, u.name)
+    return f"{u.name} {v:g} {u.unit}" if p == 0.0 else f"{u.name} x{v / p:.3g}"
+
+
+def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY, midpoints=True) -> tuple:
     """The designed set of corner robots around the model ``model`` (PlantParams): each
     parameter of ``uncertainty`` the sampled reference models at its low and its high
     bound (one at a time), then the all-low and all-high corners of the club parameters
@@ -131,6 +141,12 @@ def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY) -> tuple:
                 out.append(Corner(_label(u, end, model), robot_at(model, {u.name: v})))
         if u.name in CLUB:
             club.append(u)
+            if midpoints:
+                p = getattr(model, u.name)
+                for v in (0.5 * (p + lo), 0.5 * (p + hi)):
+                    if v != p:
+                        out.append(Corner(_mid_label(u, v, model),
+                                          robot_at(model, {u.name: v})))
     if len(club) >= 2:
         for end, k in (("low", 0), ("high", 1)):
             vals = {u.name: u.bounds(model)[k] for u in club}
@@ -163,26 +179,46 @@ def corner_margins(data, pc, robot, spec=DEFAULT_SPEC) -> tuple[dict, float]:
     lo, hi = float(data["theta1"].min()), float(data["theta1"].max())
     rng = min(lo - robot.theta1_min, robot.theta1_max - hi) * 180.0 / math.pi
     m["shoulder_range"] = rng / RANGE_SCALE if math.isfinite(rng) else -math.inf
+    k_end = (int(np.searchsorted(data["time"], t_s)) if t_s <= float(data["time"][-1])
+             else len(data) - 1)
+    s = torque_smoothness(data, robot.tau1_max, "tau1", k_end=k_end)
+    sm = min(spec.smooth_tv_max - s["total_variation"],
+             (spec.smooth_full_max - s["full_reversals"]) * 2.0 * robot.tau1_max)
+    m["smoothness"] = sm / SMOOTH_SCALE
     return m, vx
 
 
 def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
-                  t_end=None) -> Robustness:
+                  t_end=None, bound=-math.inf) -> Robustness:
     """The :class:`Robustness` of controller ``pc`` (its plan applied) with model
     ``model`` on each :class:`Corner` of ``corners``, on the sampled reference to
-    ``t_end`` (default ``spec.settle_by + 0.5``)."""
+    ``t_end`` (default ``spec.settle_by + 0.5``).
+
+    ``bound``: a score the caller already has (the best so far of a search). The corners
+    are swung in the order given and the judging stops as soon as the score is known to
+    stay below ``bound`` (a margin below 0 when ``bound >= 0``; the shortfall so far below
+    ``bound`` otherwise: each further corner can only lower it), so a search pays full
+    price only for candidates that may win. A stopped judging has ``complete = False``
+    and the margins of the corners swung so far."""
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     margins, vx, fails = {}, {}, []
     worst, worst_at = math.inf, ""
-    for c in corners:
+    short = 0.0
+    complete = True
+    for i, c in enumerate(corners):
         m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end), pc, c.robot, spec)
         margins[c.name], vx[c.name] = m, v
         for n in m:
             if m[n] < 0.0:
                 fails.append(f"{c.name}: {n}")
+                short += max(m[n], -SHORTFALL_CAP)
             if m[n] < worst:
                 worst, worst_at = m[n], f"{c.name}: {n}"
-    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(corners))
+        if i + 1 < len(corners) and ((bound >= 0.0 and worst < 0.0)
+                                     or (bound < 0.0 and short < bound)):
+            complete = False
+            break
+    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(margins), complete)
 
 
 def format_robustness(r: Robustness) -> str:

@@ -24,6 +24,7 @@ from pathlib import Path
 from fmu_src.model.params import Param, controller_params, plant_params, plant_setup
 from fmu_src.model.signals import MODEL_PREFIX
 from rigs.cosim.master import cosimulate
+from rigs.plan.knob_search import plan_robust
 from rigs.plan.plan import Plan
 from rigs.plan.planner import (
     BACKSWING_LADDER,
@@ -31,7 +32,6 @@ from rigs.plan.planner import (
     FOLLOW_LADDER,
     KEF_LADDER,
     OMEGA_LADDER,
-    ROBUST_KNOBS,
     plan_swing,
 )
 from rigs.plan.robust import format_robustness
@@ -142,12 +142,15 @@ def plan(sc: Scenario, log=print) -> Scenario:
     backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
     follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first",
                               "K_rel", "D_rel"} else FOLLOW_LADDER)
-    r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc), ladder=ladder,
-                   omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
-                   pump="K_e" not in given,
-                   fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
-                   uncertainty=sc.uncertainty,
-                   search=tuple(k for k in ROBUST_KNOBS if k not in given))
+    if sc.uncertainty:  # the robust search over the plan's knobs (no ladders)
+        r = plan_robust(sc.pc, sc.model, sc.setup, sc.uncertainty, h=sc.h,
+                        spec=swing_spec(sc), given=given)
+    else:  # the model alone (--uncertainty none): the ladders, as before issue 21
+        r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc),
+                       ladder=ladder, omegas=omegas, kefs=kefs, backswings=backswings,
+                       follows=follows, pump="K_e" not in given,
+                       fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
+                       uncertainty=())
     sc.plan = p = replace(r.plan, given=sc.given)
     sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
@@ -156,6 +159,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
     if "K_v" in p.planned:
         back += f", head-speed loop gain K_v = {sc.pc.K_v:.4g} s/rad2"
+    if "theta_top" in p.planned:
+        back += f", backswing top theta_top = {sc.pc.theta_top:.4g} rad"
     if "a" in p.planned or "c" in p.planned:
         back += f", finish polynomial fitted: a = {sc.pc.a:.4g}, c = {sc.pc.c:.4g}"
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "

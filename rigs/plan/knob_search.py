@@ -1,0 +1,231 @@
+"""The robust planner (issue 21 item 1): one constrained search over the plan's knobs
+against the corner robots of an uncertainty set, in place of the ladders.
+
+:func:`plan_robust` chooses the plan's knobs to maximise the worst-case margin over the
+corner robots of the uncertainty set (:func:`rigs.plan.robust.corner_robots`), subject to
+every requirement on the controller's model:
+
+* the **discrete structure** is one of :data:`STRUCTURES` (the backswing free, the top
+  set by the head-speed loop's ``theta_top``; or the controlled backswing of fixes 7 and
+  8, its top ``theta_back``), both with the wrist's posture first after impact (fix 9)
+  and the matched stiff finish (``K_ef`` = 4, ``K_ef dE_finish`` = 7.604 1/s);
+* the **continuous knobs** (:data:`KNOBS`): ``omega``, the head-speed loop's ``K_v`` and
+  the structure's top, within :data:`BOUNDS`; ``E_margin`` is not a knob but the
+  equality constraint "v_x at impact on the model = the asked speed", solved inside each
+  evaluation (:func:`rigs.plan.planner.plan_energy_margin`);
+* the **objective** is :attr:`rigs.plan.robust.Robustness.score` (a robust plan's smallest
+  normalised margin, else minus its total shortfall over the corners); a candidate that
+  fails a requirement on the model scores :data:`rigs.plan.planner.NOMINAL_FAIL` minus
+  its failures and is not judged on corners (the constraint, as a penalty);
+* the **search**: a coarse grid over structure x knobs (:data:`GRID`, 12 points per
+  structure), then a bounded Nelder-Mead polish (``scipy.optimize.minimize``, at most
+  :data:`MAXFEV` evaluations) of the continuous knobs from the best grid point, in its
+  structure. Every evaluation is memoised on the knobs rounded to 1e-4 and ties go to the
+  earliest, so the search is deterministic.
+
+A knob the user gives (``--gain``) is kept, not searched; a structural one
+(``pre_posture_first`` or ``theta_back``) fixes the structure. Runs on the sampled
+reference, on the compiled core (:func:`rigs.plan.reference.simulate_sampled`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from itertools import product
+
+from rigs.plan.plan import Plan
+from rigs.plan.planner import (
+    NOMINAL_FAIL,
+    RELEASE,
+    SwingPlan,
+    _sampled,
+    judge,
+    matched_finish,
+    plan_energy_margin,
+)
+from rigs.plan.robust import corner_robots, judge_corners
+from rigs.verify.metrics import energy_tracking
+from rigs.verify.requirements import DEFAULT_SPEC, failures
+
+#: The discrete structures, in the order the grid visits them: ``(name, switches, top
+#: knob, fallback)``. All keep the wrist's posture first after impact (fix 9). A
+#: fallback structure is searched only when no candidate of the others meets every
+#: requirement on the model: the controlled release (fix 10, the ladders' stage 3) that a
+#: light, short club needs (its free release swings through the counter-clockwise stop).
+STRUCTURES = (
+    ("free backswing", {"pre_posture_first": 0.0, "theta_back": 0.0}, "theta_top", False),
+    ("controlled backswing", {"pre_posture_first": 1.0}, "theta_back", False),
+    ("controlled backswing and release", {"pre_posture_first": 1.0, **RELEASE},
+     "theta_back", True),
+)
+
+#: The finish switch both structures use: the wrist's posture first after impact.
+FINISH = {"post_posture_first": 1.0}
+
+#: Bounds of the continuous knobs [rad/s, s/rad2, rad, rad, s/rad2]. ``K_ef`` moves with
+#: ``dE_finish`` matched (:func:`rigs.plan.planner.matched_finish`: K_ef dE_finish kept at
+#: the table's 7.604 1/s, so the linearised finish stays).
+BOUNDS = {"omega": (5.0, 10.0), "K_v": (0.02, 0.5), "theta_top": (2.0, 3.4),
+          "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0)}
+
+#: The coarse grid per structure (the top's values by its knob): 3 x 2 x 1 x 2 = 12.
+GRID = {"omega": (5.5, 7.0, 8.5), "K_v": (0.15, 0.4), "theta_top": (2.4,),
+        "theta_back": (3.4,), "K_ef": (2.0, 4.0)}
+
+#: The pre-impact knobs the Nelder-Mead polish moves, and its first simplex steps.
+POLISH = ("omega", "K_v", "theta_top", "theta_back")
+STEP = {"omega": 0.5, "K_v": 0.08, "theta_top": 0.2, "theta_back": 0.2}
+
+#: The finish stage after the polish: these K_ef (dE_finish matched) on the polished
+#: backswing (the post-impact law does not act before impact, so no E_margin solve).
+FINISH_STAGE = (1.0, 2.0, 4.0)
+
+#: The knobs that act after impact only: candidates differing in them alone share one
+#: E_margin solve (the law before impact is the same).
+POST_IMPACT = ("K_ef", "dE_finish", "post_posture_first")
+
+#: The E_margin scan step inside the search (Brent's method refines the bracket): a
+#: candidate whose speed has no bracket up to E_margin = 2.5 costs half the runs of the
+#: ladders' 0.05.
+SCAN = 0.1
+
+#: Evaluations of the Nelder-Mead polish at most.
+MAXFEV = 20
+
+
+def _candidates(pc, given):
+    """``[(switches, knob names, fallback)]`` the search may use, in :data:`STRUCTURES` order: a
+    structural knob the user gave (``pre_posture_first``, ``theta_back``) fixes the
+    structure; a knob the user gave is not searched."""
+    out = []
+    for _, sw, top, fallback in STRUCTURES:
+        if fallback and given & set(RELEASE):
+            continue
+        if "pre_posture_first" in given and sw["pre_posture_first"] != pc.pre_posture_first:
+            continue
+        if "theta_back" in given and (pc.theta_back > 0.0) != (top == "theta_back"):
+            continue
+        names = tuple(k for k in ("omega", "K_v", top, "K_ef") if k not in given
+                      and not (k == "K_v" and pc.speed_loop < 0.5)
+                      and not (k == "K_ef" and "dE_finish" in given))
+        out.append(({k: v for k, v in {**FINISH, **sw}.items() if k not in given}, names,
+                    fallback))
+    return out
+
+
+def _values(names, x) -> dict:
+    """The knobs ``names`` at ``x`` (rounded to 1e-4), with dE_finish matched to K_ef."""
+    vals = {k: round(float(v), 4) for k, v in zip(names, x)}
+    if "K_ef" in vals:
+        vals["dE_finish"], vals["K_ef"] = matched_finish(vals["K_ef"])
+    return vals
+
+
+def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=None,
+                given=(), maxfev=MAXFEV) -> SwingPlan:
+    """The robust plan for the controller ``pc`` on the model ``pm`` (module docstring):
+    a :class:`rigs.plan.planner.SwingPlan` whose plan records ``robust`` and the failing
+    corners; ``given`` names the knobs kept as ``pc`` has them."""
+    import numpy as np
+    from scipy.optimize import minimize
+
+    t0 = time.perf_counter()
+    t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    corners = corner_robots(pm, uncertainty)
+    # the club's joint corners first: they fail most, so a judging stopped at the best
+    # score so far (judge_corners' bound) stops soonest
+    corners = (tuple(c for c in corners if c.name.startswith("club"))
+               + tuple(c for c in corners if not c.name.startswith("club")))
+    given = set(given)
+    runs = 0
+    seen = {}
+    margins = {}  # (switches, pre-impact knobs) -> (E_margin, v_x at impact)
+    best = [-math.inf, None, None, None, None, None, None, (), ()]  # score, params,
+    #      verdicts, data, robustness, v_x at impact, switches, knob names, knob values
+    tried = []
+
+    def evaluate(sw, names, x):
+        """The score of the structure ``sw`` with the knobs ``names`` at ``x``."""
+        nonlocal runs
+        vals = _values(names, x)
+        key = (tuple(sorted(sw.items())), tuple(sorted(vals.items())))
+        if key in seen:
+            return seen[key]
+        params = {**sw, **vals}
+        c = pc._replace(mode=1.0, **params)
+        pre = (key[0], tuple(kv for kv in key[1] if kv[0] not in POST_IMPACT))
+        if pre not in margins:  # solved once per backswing, from the best plan's margin
+            r = plan_energy_margin(c, pm, setup, h=h, scan_step=SCAN,
+                                   start=best[1]["E_margin"] if best[1] else 1.0)
+            margins[pre] = (r.E_margin, r.vx_impact)
+            runs += r.iterations
+        margin, vx = margins[pre]
+        c = c._replace(E_margin=margin)
+        params["E_margin"] = margin
+        d = _sampled(c, pm, setup, h, t_end)
+        runs += 1
+        v = judge(d, c, pm, spec)
+        bad = failures(v)
+        rob = None
+        if bad:
+            score = NOMINAL_FAIL - len(bad)
+        else:
+            rob = judge_corners(c, pm, setup, corners, h=h, spec=spec, t_end=t_end,
+                               bound=best[0])
+            runs += rob.runs
+            score = max(rob.score, NOMINAL_FAIL + 1.0)
+        tried.append((params, bad))
+        if score > best[0] + 1e-9:
+            best[:] = [score, params, v, d, rob, vx, sw, names, x]
+        seen[key] = score
+        return score
+
+    for sw, names, fallback in _candidates(pc, given):
+        if fallback and best[0] > NOMINAL_FAIL:
+            continue  # a structure before it met every requirement on the model
+        for x in product(*[GRID[k] for k in names]):
+            evaluate(sw, names, x)
+    sw, names, x_best = best[6], best[7], np.array(best[8], dtype=float)
+    poll = [j for j, k in enumerate(names) if k in POLISH]
+    if poll:  # Nelder-Mead on the pre-impact knobs of the best grid point's structure
+        lo = np.array([BOUNDS[names[j]][0] for j in poll])
+        hi = np.array([BOUNDS[names[j]][1] for j in poll])
+        x0 = x_best[poll]
+
+        def full(y):
+            x = x_best.copy()
+            x[poll] = np.clip(y, lo, hi)
+            return x
+
+        simplex = [x0]
+        for i, j in enumerate(poll):
+            step = np.zeros(len(poll))
+            k = names[j]
+            step[i] = STEP[k] if x0[i] + STEP[k] <= hi[i] else -STEP[k]
+            simplex.append(x0 + step)
+        minimize(lambda y: -evaluate(sw, names, full(y)), x0, method="Nelder-Mead",
+                 bounds=list(zip(lo, hi)),
+                 options=dict(initial_simplex=np.array(simplex), maxfev=maxfev,
+                              xatol=1e-3, fatol=1e-3))
+    if "K_ef" in names:  # the finish stage on the best backswing
+        sw, names, x_best = best[6], best[7], np.array(best[8])
+        j = names.index("K_ef")
+        for kef in FINISH_STAGE:
+            x = x_best.copy()
+            x[j] = kef
+            evaluate(sw, names, x)
+    params, v, d, rob, vx = best[1:6]
+    bad = failures(v)
+    if rob is None:  # no candidate met every requirement on the model: judged all the same
+        rob = judge_corners(pc._replace(mode=1.0, **params), pm, setup, corners, h=h,
+                            spec=spec, t_end=t_end)
+        runs += rob.runs
+    keys = tuple(params)
+    found = Plan.of(pc._replace(**params), planned=keys, vx_planned=vx, runs=runs,
+                    converged="speed" not in bad, failed=tuple(bad),
+                    fig10=energy_tracking(d), seconds=time.perf_counter() - t0,
+                    **({} if rob is None else dict(robust=rob.robust,
+                                                   corner_failures=rob.failures,
+                                                   robust_margin=rob.worst)))
+    return SwingPlan(found, v, tried, rob)
