@@ -66,9 +66,13 @@ def test_the_heaviest_club_corner_meets_the_target(planned):
 @pytest.fixture(scope="module")
 def planned_open_loop():
     """The plan of the open-loop law (planned mode's fixes 11 and 12 off: no head-speed
-    loop), whose first swing on a mismatched club is far off."""
+    loop), made on the model alone (``uncertainty = ()``: the robust search would find
+    an open-loop plan within 2.5 % on m2 x1.3), whose first swing on a mismatched club is
+    far off."""
     gains = {"speed_loop": 0.0, "start_push": 0.0}
-    return plan(paper_scenario(gains=gains), log=lambda *a: None)
+    sc = paper_scenario(gains=gains)
+    sc.uncertainty = ()
+    return plan(sc, log=lambda *a: None)
 
 
 def test_first_swing_is_the_plan_and_far_off(planned_open_loop):

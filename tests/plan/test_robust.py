@@ -14,10 +14,11 @@ from rigs.plan.plan import Plan
 from rigs.plan.robust import Corner, corner_robots, format_robustness, judge_corners
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty, robot_at
 
-#: the planner's robust 27 m/s plan for the light robot (plan_swing on the default model,
-#: the robust search on the default uncertainty set): omega and K_v searched
-ROBUST_PLAN = dict(omega=6.8867, K_v=0.3221, E_margin=0.99168, K_ef=4.0, dE_finish=1.901,
-                   post_posture_first=1.0)
+#: the planner's robust 27 m/s plan for the light robot (rigs.plan.knob_search.plan_robust
+#: on the default model and uncertainty set): the free backswing, omega, K_v, theta_top
+#: and K_ef (dE_finish matched) searched
+ROBUST_PLAN = dict(omega=6.956, K_v=0.2719, theta_top=2.3886, E_margin=0.99523, K_ef=1.0,
+                   dE_finish=7.604, post_posture_first=1.0)
 #: the ladders' plan before the robust search (the paper's omega, K_v the table's 0.1)
 LADDER_PLAN = dict(E_margin=1.00838, K_ef=4.0, dE_finish=1.901, post_posture_first=1.0)
 
@@ -31,23 +32,26 @@ def _table_corners(pm):
                  for n, fs in TABLE)
 
 
-def test_the_default_set_gives_twelve_corners_in_a_fixed_order():
+def test_the_default_set_gives_eighteen_corners_in_a_fixed_order():
     cs = corner_robots(plant_params())
     names = [c.name for c in cs]
-    assert names == ["m2 x0.8", "m2 x1.2", "lc2 x0.8", "lc2 x1.2", "I2 x0.8", "I2 x1.2",
+    assert names == ["m2 x0.8", "m2 x1.2", "m2 x0.9", "m2 x1.1", "lc2 x0.8", "lc2 x1.2",
+                     "lc2 x0.9", "lc2 x1.1", "I2 x0.8", "I2 x1.2", "I2 x0.9", "I2 x1.1",
                      "d1 x0.5", "d1 x2", "d2 x0.5", "d2 x2", "club low (m2, lc2, I2)",
                      "club high (m2, lc2, I2)"]  # the motor lag: not in the reference
+    assert len(corner_robots(plant_params(), midpoints=False)) == 12
     assert names == [c.name for c in corner_robots(plant_params())]
     hi = cs[-1].robot
     pm = plant_params()
     assert hi.m2 == pytest.approx(1.2 * pm.m2) and hi.I2 == pytest.approx(1.2 * pm.I2)
     own = corner_robots(pm, parse_uncertainty(["m2=0.7:1.3", "motor_lag=0:0.004:abs"]))
-    assert [c.name for c in own] == ["m2 x0.7", "m2 x1.3"]
+    assert [c.name for c in own] == ["m2 x0.7", "m2 x1.3", "m2 x0.85", "m2 x1.15"]
 
 
 def test_the_robust_plan_holds_the_first_swing_table():
-    # speed within 1 % and the finish within 0.05 rad on every row of issue 21's table
-    # (measured on the sampled reference: worst 0.39 % and 0.048 rad, m2 x1.3)
+    # speed within 1 % and the finish within 0.05 rad, settled and tau1 smooth, on every
+    # row of issue 21's table (measured on the sampled reference: worst 0.34 % and
+    # 0.047 rad, m2 x1.3)
     pm = plant_params()
     pc = controller_params(**ROBUST_PLAN)
     r = judge_corners(pc, pm, plant_setup(), _table_corners(pm))
