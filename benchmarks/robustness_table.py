@@ -8,7 +8,9 @@ parameter each (the club's mass, centre of mass and inertia, the shoulder's fric
 through the built FMUs (``rigs.plan.scenarios.run_swing``, Gauss-Seidel, 1 ms), and each
 swing is judged by :func:`rigs.verify.requirements.evaluate` (the verdicts ``golfrig
 swing`` prints; exit 0 = all PASS). Prints one table per robot and speed: impact speed,
-its error, the finish error at the end of the run, and the failed requirements.
+its error, the finish error at the end of the run, and the failed requirements; with
+``--markdown`` also the light and heavy tables side by side, the form docs/model.md
+carries (its "Robust plan selection" section), with the plan each was swung with.
 
 ``--compare`` adds the same table with the head-speed loop and the start push off
 (``speed_loop = start_push = 0``: the law and planner as before issue 21), for the
@@ -16,6 +18,7 @@ before/after of docs/model.md.
 
 Usage:
     python benchmarks/robustness_table.py                      # light and heavy, 27 m/s
+    python benchmarks/robustness_table.py --markdown           # + docs/model.md's table
     python benchmarks/robustness_table.py --variant light --v-x 20 25 27 30
     python benchmarks/robustness_table.py --variant light --compare
     python benchmarks/robustness_table.py --variant light --gain omega=8
@@ -92,12 +95,42 @@ def print_table(variant, v_x, rows, loop, plan_pc):
           f"{ok}/{len(rows)} swings meet every requirement")
 
 
+def markdown_table(v_x, by_variant) -> str:
+    """The light and heavy tables side by side, as docs/model.md prints them:
+    ``by_variant = {variant: (rows, plan ControllerParams)}``."""
+    names = list(by_variant)
+    head = " | ".join(f"{n}: v_x, finish error | fails" for n in names)
+    lines = [f"| plant vs model | {head} |", "|---|" + "---|---|" * len(names)]
+    rows0 = by_variant[names[0]][0]
+    for i, r0 in enumerate(rows0):
+        cells = []
+        for n in names:
+            r = by_variant[n][0][i]
+            cells.append(f"{r['vx']:.3f} ({r['err']:+.2f} %), {r['finish']:+.4f} | "
+                         f"{', '.join(r['failed']) or '–'}")
+        lines.append(f"| {r0['name']} | " + " | ".join(cells) + " |")
+    for n in names:
+        rows, pc = by_variant[n]
+        ok = sum(not r["failed"] for r in rows)
+        first = sum(abs(r["err"]) <= 1.0 and abs(r["finish"]) <= 0.05 for r in rows)
+        lines.append(f"\n{n}, {v_x:g} m/s: worst speed error "
+                     f"{max(abs(r['err']) for r in rows):.2f} %, worst finish error "
+                     f"{max(abs(r['finish']) for r in rows):.4f} rad; {first}/{len(rows)} "
+                     f"within 1 % and 0.05 rad, {ok}/{len(rows)} meet every requirement "
+                     f"(plan: omega = {pc.omega:.4g}, K_v = {pc.K_v:.4g}, theta_top = "
+                     f"{pc.theta_top:.4g}, theta_back = {pc.theta_back:.4g}, K_ef = "
+                     f"{pc.K_ef:.4g}, E_margin = {pc.E_margin:.4f})")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--variant", choices=("light", "heavy", "both"), default="both")
     ap.add_argument("--v-x", type=float, nargs="+", default=[27.0])
     ap.add_argument("--compare", action="store_true",
                     help="also the tables with fixes 11 and 12 off (speed_loop = start_push = 0)")
+    ap.add_argument("--markdown", action="store_true",
+                    help="also print the variants side by side as docs/model.md's table")
     ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                     help="a controller parameter the planner keeps (as golfrig swing --gain)")
     args = ap.parse_args(argv)
@@ -108,11 +141,16 @@ def main(argv=None) -> int:
     variants = ("light", "heavy") if args.variant == "both" else (args.variant,)
     loops = (1.0, 0.0) if args.compare else (1.0,)
     t0 = time.perf_counter()
-    for variant in variants:
-        for v_x in args.v_x:
-            for loop in loops:
+    for v_x in args.v_x:
+        for loop in loops:
+            by_variant = {}
+            for variant in variants:
                 rows, pc = table(variant, v_x, fmus, loop=loop, gains=gains)
                 print_table(variant, v_x, rows, loop, pc)
+                by_variant[variant] = (rows, pc)
+            if args.markdown:
+                print(f"\nmarkdown ({'fixes 11, 12 on' if loop >= 0.5 else 'loop off'}):")
+                print(markdown_table(v_x, by_variant))
     _log(f"robustness_table: {time.perf_counter() - t0:.0f} s")
     return 0
 
