@@ -5,27 +5,36 @@ against the corner robots of an uncertainty set, in place of the ladders.
 corner robots of the uncertainty set (:func:`rigs.plan.robust.corner_robots`), subject to
 every requirement on the controller's model:
 
-* the **discrete structure** is one of :data:`STRUCTURES` (the backswing free, the top
-  set by the head-speed loop's ``theta_top``; or the controlled backswing of fixes 7 and
-  8, its top ``theta_back``), both with the wrist's posture first after impact (fix 9)
-  and the matched stiff finish (``K_ef`` = 4, ``K_ef dE_finish`` = 7.604 1/s);
-* the **continuous knobs** (:data:`KNOBS`): ``omega``, the head-speed loop's ``K_v`` and
-  the structure's top, within :data:`BOUNDS`; ``E_margin`` is not a knob but the
-  equality constraint "v_x at impact on the model = the asked speed", solved inside each
-  evaluation (:func:`rigs.plan.planner.plan_energy_margin`);
+* the **discrete structure** is one of :data:`STRUCTURES`: the backswing free, its top
+  set by the head-speed loop's ``theta_top``; the controlled backswing of fixes 7 and 8,
+  its top ``theta_back``; and, only when neither meets every requirement on the model,
+  the controlled backswing with the controlled release (fix 10). All keep the wrist's
+  posture first after impact (fix 9);
+* the **continuous knobs**: ``omega``, the head-speed loop's ``K_v``, the structure's top
+  and ``K_ef`` (with ``dE_finish`` matched, :func:`rigs.plan.planner.matched_finish`),
+  within :data:`BOUNDS`; ``E_margin`` is not a knob but the equality constraint "v_x at
+  impact on the model = the asked speed", solved once per backswing
+  (:func:`rigs.plan.planner.plan_energy_margin`, warm-started from the best plan's);
 * the **objective** is :attr:`rigs.plan.robust.Robustness.score` (a robust plan's smallest
   normalised margin, else minus its total shortfall over the corners); a candidate that
-  fails a requirement on the model scores :data:`rigs.plan.planner.NOMINAL_FAIL` minus
-  its failures and is not judged on corners (the constraint, as a penalty);
+  fails a requirement on the model scores below any corner score (``_nominal_penalty``:
+  :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures, item 1 counted twice, and
+  its speed shortfall) and is not judged on corners (the constraint, as a penalty);
 * the **search**: a coarse grid over structure x knobs (:data:`GRID`, 12 points per
-  structure), then a bounded Nelder-Mead polish (``scipy.optimize.minimize``, at most
-  :data:`MAXFEV` evaluations) of the continuous knobs from the best grid point, in its
-  structure. Every evaluation is memoised on the knobs rounded to 1e-4 and ties go to the
-  earliest, so the search is deterministic.
+  structure), a bounded Nelder-Mead polish (``scipy.optimize.minimize``, at most
+  :data:`MAXFEV` evaluations) of the pre-impact knobs from the best grid point, in its
+  structure, then the finish stage (:data:`FINISH_STAGE`: ``K_ef`` on the polished
+  backswing). Each candidate's corners are judged with the best score so far as a bound
+  (:func:`rigs.plan.robust.judge_corners`: the judging stops once the candidate cannot
+  win; the club's joint corners first). Every evaluation is memoised on the knobs rounded
+  to 1e-4 and ties go to the earliest, so the search is deterministic.
 
 A knob the user gives (``--gain``) is kept, not searched; a structural one
 (``pre_posture_first`` or ``theta_back``) fixes the structure. Runs on the sampled
 reference, on the compiled core (:func:`rigs.plan.reference.simulate_sampled`).
+``rigs.plan.scenarios.plan`` calls it whenever the scenario has an uncertainty set (the
+default); with none (``--uncertainty none``) the ladders of
+:func:`rigs.plan.planner.plan_swing` plan on the model alone, as before issue 21.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ from itertools import product
 
 from rigs.plan.plan import Plan
 from rigs.plan.planner import (
+    ITEM1,
     NOMINAL_FAIL,
     RELEASE,
     SwingPlan,
@@ -114,6 +124,20 @@ def _candidates(pc, given):
     return out
 
 
+def _nominal_penalty(verdicts, bad) -> float:
+    """The score of a candidate failing ``bad`` on the model: below any corner score
+    (:data:`rigs.plan.planner.NOMINAL_FAIL`), minus 2 per failed item-1 requirement
+    (:data:`rigs.plan.planner.ITEM1`: speed, finish, limits, slew, stop peak) and 1 per
+    other, and minus the speed's shortfall in % / 100 (at most 0.5): among plans that
+    fail alike, the one closest to the asked speed (a swing that reaches the speed but
+    leaves the shoulder range beats one inside it that misses the speed, as the ladders
+    ranked them)."""
+    speed = next((x for x in verdicts if x.name == "speed"), None)
+    short = (min(-speed.margin, 50.0) / 100.0 if speed is not None and speed.margin < 0.0
+             else (0.5 if speed is None or speed.margin != speed.margin else 0.0))
+    return NOMINAL_FAIL - sum(2 if b in ITEM1 else 1 for b in bad) - short
+
+
 def _values(names, x) -> dict:
     """The knobs ``names`` at ``x`` (rounded to 1e-4), with dE_finish matched to K_ef."""
     vals = {k: round(float(v), 4) for k, v in zip(names, x)}
@@ -169,7 +193,7 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
         bad = failures(v)
         rob = None
         if bad:
-            score = NOMINAL_FAIL - len(bad)
+            score = _nominal_penalty(v, bad)
         else:
             rob = judge_corners(c, pm, setup, corners, h=h, spec=spec, t_end=t_end,
                                bound=best[0])

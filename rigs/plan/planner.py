@@ -28,6 +28,11 @@ Python):
   with its verdicts. A plan meeting everything whose Fig. 10 tracking (issue 10 item 7)
   is above :data:`FIG10_MAX` goes through :func:`prefer_fig10`, which may swap it for
   another plan meeting everything that tracks E_f* better;
+* the default path of ``golfrig swing`` no longer runs these ladders: with an uncertainty
+  set, :func:`rigs.plan.scenarios.plan` calls the robust planner
+  :func:`rigs.plan.knob_search.plan_robust` (one constrained search over the plan's
+  knobs); :func:`plan_swing` plans on the model alone (``--uncertainty none``), and its
+  ``uncertainty`` argument keeps the older selection below for callers that pass one;
 * :func:`robust_search` (issue 21 item 1), on top of the ladders: the ladders' plan and
   the plans of a search over the continuous knobs :data:`ROBUST_KNOBS` (omega and the
   head-speed loop's K_v; a grid, then scipy's bounded Nelder-Mead, E_margin solved inside)

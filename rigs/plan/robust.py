@@ -4,10 +4,13 @@ uncertainty set, not only on the controller's model.
 :func:`corner_robots` makes a small designed set of robots from an uncertainty set
 (:mod:`rigs.robots.uncertainty`, default :data:`rigs.robots.uncertainty.DEFAULT_UNCERTAINTY`):
 each parameter the sampled reference models at the low and at the high end of its range,
-the others at the model's values (one at a time), plus the club's all-low and all-high
-corners of m2, lc2 and I2 together (the mass, centre of mass and inertia an identification
-gets wrong together). The default set gives 12 robots; the motor lag is not in the
-sampled reference (:data:`rigs.plan.sensitivity.NOT_IN_REFERENCE`) and has no corner.
+the others at the model's values (one at a time); for the club parameters :data:`CLUB`
+also the midpoints between the model and each end (``midpoints``: the club's response is
+not monotonic, measured: a plan smooth on lc2 x1.2 reversed tau1 three times on lc2
+x1.1); and the club's all-low and all-high corners of m2, lc2 and I2 together (the mass,
+centre of mass and inertia an identification gets wrong together). The default set gives
+18 robots (12 without the midpoints); the motor lag is not in the sampled reference
+(:data:`rigs.plan.sensitivity.NOT_IN_REFERENCE`) and has no corner.
 
 :func:`judge_corners` swings one plan (the controller with its model) on each corner robot
 (:func:`rigs.plan.reference.simulate_sampled` with ``plant=robot``, 3-30 ms a run on the
@@ -22,16 +25,14 @@ margin              value                                            normalised 
 ``settle``          the finish verdict's margin (settled 0.5 s       ``settle_margin``
                     before the 4 s deadline)                          (0.5 s)
 ``shoulder_range``  the shoulder range verdict's margin [deg]        10 deg
+``smoothness``      the tau1 smoothness verdict's margin [N.m]       200 N.m (one full
+                    (variation and full reversals left, top to       reversal)
+                    the settled finish)
 ==================  ===============================================  ==================
-
-tau1's smoothness is not a corner margin: scored with the others (one full reversal as
-the scale) the search kept the smoothness on more corners but lost the finish on the
-club's mass (m2 x1.3 through the FMUs: 0.069 rad against 0.048), and the first-swing
-criterion is the speed and the finish; docs/model.md has the numbers.
 
 Each margin is divided by its scale, so 0 is the limit and 1 is "one scale to spare";
 :attr:`Robustness.worst` is the smallest over the corners and the margins, and a plan is
-robust when it is >= 0. The planner's robust search (:func:`rigs.plan.planner.robust_search`)
+robust when it is >= 0. The robust planner (:func:`rigs.plan.knob_search.plan_robust`)
 maximises :attr:`Robustness.score`: the worst margin of a robust plan, else the sum of the
 margins below 0 (each capped at :data:`SHORTFALL_CAP`): a plain max-min would let one
 corner no plan can hold (measured: the light robot's all-high club corner) decide alone,

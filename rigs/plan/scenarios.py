@@ -4,8 +4,9 @@
 ``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
 finish damping (parameter defaults in :mod:`fmu_src.model.params`), the torque allocation within
 the slew limits, and the plan found offline by :func:`rigs.plan.planner.plan_swing` for the
-requested v_x and the model (energy margin, finish level and gain, target frequency and,
-where the paper's backswing fails, the controlled backswing of fixes 7-8). Every run is
+requested v_x and the model, robust against an uncertainty set
+(:func:`rigs.plan.knob_search.plan_robust`; the ladders of
+:func:`rigs.plan.planner.plan_swing` with ``--uncertainty none``). Every run is
 judged by the requirements of :mod:`rigs.verify.requirements` (``SwingReport.verdicts``).
 
 Two plant parameter sets: ``Scenario.pm`` is the plant FMU's (the robot), ``Scenario.model``
@@ -114,20 +115,20 @@ def swing_spec(sc: Scenario):
 
 def plan(sc: Scenario, log=print) -> Scenario:
     """Planned mode's offline step on the controller's model ``sc.model`` (what the
-    controller knows of the robot), at the rig's macro step: :func:`rigs.plan.planner.plan_swing`
-    finds ``E_margin``, the finish (``dE_finish``, ``K_ef``) and the backswing (``omega``;
-    if the paper's backswing fails, the controlled one: ``pre_posture_first``,
-    ``theta_back``; then the controlled follow-through ``post_posture_first``), each
-    unless given as a gain, and judges the planned swing by the run's
-    requirements (:func:`swing_spec`) plus the downswing smoothness of tau1. A plan that
-    meets everything but tracks E_f* worse than 5 % in the first 0.5 s after impact (the
-    paper's Fig. 10) may be swapped for another passing plan that tracks it better
-    (:func:`rigs.plan.planner.prefer_fig10`: the wrist's posture first after impact, the finish
-    polynomial's ``a`` and ``c`` fitted to the follow-through unless ``a``, ``b``, ``c`` or
-    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure. The plan is
-    chosen robust against ``sc.uncertainty`` (:func:`rigs.plan.planner.robust_search` on
-    its corner robots, the knobs of :data:`rigs.plan.planner.ROBUST_KNOBS` the user did not
-    give); a second log line says whether it is robust and names each failing corner.
+    controller knows of the robot), at the rig's macro step.
+
+    With an uncertainty set (``sc.uncertainty``, the default): the robust planner
+    :func:`rigs.plan.knob_search.plan_robust` chooses the structure (the backswing free
+    or controlled, the release) and the continuous knobs (``omega``, ``K_v``, the
+    backswing's top ``theta_top`` or ``theta_back``, ``K_ef`` with ``dE_finish``
+    matched; ``E_margin`` solved for the speed) that maximise the worst-case margin over
+    the set's corner robots, subject to every requirement of the run
+    (:func:`swing_spec`) on the model; a knob the user gave is kept. A second log line
+    says whether the plan is robust and names each failing corner. With none
+    (``--uncertainty none``): :func:`rigs.plan.planner.plan_swing`, the ladders on the
+    model alone, as before issue 21 (``E_margin``, the finish, ``omega``, the
+    controlled backswing and follow-through, each unless given, and the Fig. 10
+    preference :func:`rigs.plan.planner.prefer_fig10`).
 
     Sets ``sc.plan``, the planner's :class:`rigs.plan.plan.Plan` (with the names the user
     gave), and bakes its overrides into ``sc.pc`` (:meth:`rigs.plan.plan.Plan.apply`): what
