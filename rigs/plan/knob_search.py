@@ -18,8 +18,8 @@ every requirement on the controller's model:
 * the **objective** is :attr:`rigs.plan.robust.Robustness.score` (a robust plan's smallest
   normalised margin, else minus its total shortfall over the corners); a candidate that
   fails a requirement on the model scores below any corner score (``_nominal_penalty``:
-  :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures, item 1 counted twice, and
-  its speed shortfall) and is not judged on corners (the constraint, as a penalty);
+  :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures and their normalised
+  shortfalls) and is not judged on corners (the constraint, as a penalty);
 * the **search**: a coarse grid over structure x knobs (:data:`GRID`, 12 points per
   structure), a bounded Nelder-Mead polish (``scipy.optimize.minimize``, at most
   :data:`MAXFEV` evaluations) of the pre-impact knobs from the best grid point, in its
@@ -45,7 +45,6 @@ from itertools import product
 
 from rigs.plan.plan import Plan
 from rigs.plan.planner import (
-    ITEM1,
     NOMINAL_FAIL,
     RELEASE,
     SwingPlan,
@@ -124,18 +123,30 @@ def _candidates(pc, given):
     return out
 
 
-def _nominal_penalty(verdicts, bad) -> float:
-    """The score of a candidate failing ``bad`` on the model: below any corner score
-    (:data:`rigs.plan.planner.NOMINAL_FAIL`), minus 2 per failed item-1 requirement
-    (:data:`rigs.plan.planner.ITEM1`: speed, finish, limits, slew, stop peak) and 1 per
-    other, and minus the speed's shortfall in % / 100 (at most 0.5): among plans that
-    fail alike, the one closest to the asked speed (a swing that reaches the speed but
-    leaves the shoulder range beats one inside it that misses the speed, as the ladders
-    ranked them)."""
-    speed = next((x for x in verdicts if x.name == "speed"), None)
-    short = (min(-speed.margin, 50.0) / 100.0 if speed is not None and speed.margin < 0.0
-             else (0.5 if speed is None or speed.margin != speed.margin else 0.0))
-    return NOMINAL_FAIL - sum(2 if b in ITEM1 else 1 for b in bad) - short
+#: Scales of the model's requirements in a failing candidate's penalty
+#: (:func:`_nominal_penalty`), in each verdict's unit: the corner margins' scales.
+NOMINAL_SCALE = {"speed": 1.0, "finish": 0.5, "shoulder_range": 10.0,
+                 "tau1_smoothness": 200.0, "stop_peak": 50.0, "torque_limits": 1.0,
+                 "slew": 2000.0}
+
+#: The most one failed requirement counts in :func:`_nominal_penalty` (normalised).
+NOMINAL_CAP = 20.0
+
+
+def _nominal_penalty(verdicts) -> float:
+    """The score of a candidate failing requirements on the model: below any corner score
+    (:data:`rigs.plan.planner.NOMINAL_FAIL`), minus 1 per failed requirement and minus
+    each failed verdict's shortfall over its scale (:data:`NOMINAL_SCALE`, at most
+    :data:`NOMINAL_CAP`): among plans that fail, the one nearest to meeting them (a
+    swing 0.7 % short that leaves the shoulder range by 2 deg beats one inside the range
+    that is 46 % short)."""
+    pen = 0.0
+    for v in verdicts:
+        if v.passed is False:
+            m = v.margin if isinstance(v.margin, (int, float)) and v.margin == v.margin \
+                else -math.inf
+            pen += 1.0 + min(-m / NOMINAL_SCALE.get(v.name, 1.0), NOMINAL_CAP)
+    return NOMINAL_FAIL - pen
 
 
 def _values(names, x) -> dict:
@@ -193,7 +204,7 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
         bad = failures(v)
         rob = None
         if bad:
-            score = _nominal_penalty(v, bad)
+            score = _nominal_penalty(v)
         else:
             rob = judge_corners(c, pm, setup, corners, h=h, spec=spec, t_end=t_end,
                                bound=best[0])
