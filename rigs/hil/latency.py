@@ -20,15 +20,15 @@ rig's sampled loop (law on ``x_k``, zero-order hold, the equations of ``fmu_src`
    speed within :data:`SPEC_SPEED` of the undelayed swing, finish within
    :data:`SPEC_FINISH` rad of theta_f at ``t_end``).
 
-The finish tolerates far more delay than the swing (72 against 11 periods for the planned
-defaults with the head-speed loop): the finish margin says why a 121 ms loop never settles,
+The finish tolerates far more delay than the swing (72 against 13 periods for the planned
+defaults of the robust planner): the finish margin says why a 121 ms loop never settles,
 the swing phases decide the limit. :func:`derive_max_rtt` takes the largest delay inside
 the spec, ``(edge - 1)`` periods, as ``max_rtt`` (the edge itself divided by the safety
 factor edge/(edge-1); the frozen-time margins of (2) are of the same order and are printed
 as a cross-check).
 ``max_late_steps`` (20) is checked the same way (:func:`burst_effect`): one burst of that
-many steps at twice the limit (20 periods) keeps the swing in its spec wherever it starts
-(worst +4.4 % at 0.625 s).
+many steps at twice the limit (24 periods) keeps the swing in its spec wherever it starts
+(worst +0.7 % at 0.600 s).
 ``python -m rigs.hil.latency`` prints the derivation; ``rigs.hil.link.DEFAULT_MAX_RTT``
 holds its result and ``tests/hil/test_hil_latency.py`` recomputes it.
 """
