@@ -15,9 +15,10 @@ from rigs.plan.reference import simulate_sampled
 from rigs.plan.scenarios import paper_scenario, plan
 
 MISMATCH = ("--param", "m2=0.4277", "--model-param", "m2=0.329")  # club mass x1.3
-#: planned mode's open-loop law (fixes 11 and 12 off): its first swing on that club is far
-#: off, so the learning has something to learn in two swings
-OPEN_LOOP = ("--gain", "speed_loop=0", "--gain", "start_push=0")
+#: planned mode's open-loop law (fixes 11 and 12 off), planned on the model alone (the
+#: robust planner would find an open-loop plan within 2.5 % on that club): its first swing
+#: on that club is far off, so the learning has something to learn in two swings
+OPEN_LOOP = ("--gain", "speed_loop=0", "--gain", "start_push=0", "--uncertainty", "none")
 
 
 def test_learn_through_the_fmus(capsys, built_fmus, tmp_path):

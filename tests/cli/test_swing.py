@@ -125,8 +125,11 @@ def test_cosim_vs_continuous_reference(literal):
     # the continuous law cannot have: the gap halves with h (0.65 leaves room for O(h^2)
     # terms) and is inside 0.5 % at h = 0.5 ms (measured 0.62 % at 1 ms, 0.38 % at 0.5 ms)
     # (without fix 11's head-speed loop, which closes on that error: 0.10 % at both h)
-    sc = plan(paper_scenario("planned", t_end=1.6, gains={"speed_loop": 0, "start_push": 0}),
-              log=lambda *_: None)
+    # (the plan of the model alone, the ladders: the robust planner's open-loop plan
+    # already agrees to 0.05 % at 1 ms, below what halving h can show)
+    sc = paper_scenario("planned", t_end=1.6, gains={"speed_loop": 0, "start_push": 0})
+    sc.uncertainty = ()
+    sc = plan(sc, log=lambda *_: None)
     pm = sc.pm._replace(tau1_rate_max=1e9, tau2_rate_max=1e9)
     pc = sc.pc._replace(alloc_hold_T=0.0)
     g1 = gap(sc, simulate_sampled(pc, pm, sc.setup, h=1e-3, t_end=1.6), pc, pm)
