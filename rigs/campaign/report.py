@@ -289,37 +289,43 @@ def _label(name: str, unit: str) -> str:
     return f"{name} [{unit}]" if unit and unit != "1" else name
 
 
-def margin_figure(path: Path, req: str, axes, rows, unit: str = "") -> Path | None:
-    """One PNG: ``req``'s margin [``unit``] (judged cases) against each main axis (in its
-    unit), each club (``variant``) in its colour, passes as dots and failures as crosses,
-    the zero line dashed: a margin >= 0 passes, a passing case may sit at 0 (at its limit).
-    None when no case judged it."""
+def margin_plot(req: str, axes, rows, unit: str = "", anchors: bool = False):
+    """The figure of ``req``'s margin [``unit``] (judged cases) against each main axis (in
+    its unit), each club (``variant``) in its colour, passes as dots and failures as
+    crosses, the zero line dashed: a margin >= 0 passes, a passing case may sit at 0 (at its
+    limit). ``anchors``: each point links to its case's table row, ``#case-N`` with N the
+    row's index in ``rows`` (kept by an SVG, :mod:`rigs.campaign.report_html`). None when no
+    case judged it; the caller saves and closes the figure."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    judged = [r for r in rows if r.get(f"{req}.verdict") in ("PASS", "FAIL")]
+    judged = [(i, r) for i, r in enumerate(rows)
+              if r.get(f"{req}.verdict") in ("PASS", "FAIL")]
     if not judged:
         return None
-    xs = numeric_axes(axes, judged) or ["case index"]
+    xs = numeric_axes(axes, [r for _, r in judged]) or ["case index"]
     fig, axs = plt.subplots(1, len(xs), figsize=(max(5.5, 4.2 * len(xs)), 3.8),
                             squeeze=False)
-    unit_less = [r for r in judged if not math.isfinite(_float(r[f"{req}.margin"]))]
-    variants = sorted({r.get("variant", "") for r in judged},
+    unit_less = [r for _, r in judged if not math.isfinite(_float(r[f"{req}.margin"]))]
+    variants = sorted({r.get("variant", "") for _, r in judged},
                       key=lambda v: (v not in VARIANT_COLOURS, v))
     for ax, a in zip(axs.flat, xs):
         for k, variant in enumerate(variants):
             colour = VARIANT_COLOURS.get(variant, f"C{2 + k}")
             for verdict, marker in (("PASS", "o"), ("FAIL", "x")):
-                pts = [(i if a == "case index" else _float(r[a]), _float(r[f"{req}.margin"]))
-                       for i, r in enumerate(judged) if r[f"{req}.verdict"] == verdict
+                pts = [(n if a == "case index" else _float(r[a]), _float(r[f"{req}.margin"]),
+                        i) for n, (i, r) in enumerate(judged) if r[f"{req}.verdict"] == verdict
                        and r.get("variant", "") == variant]
-                pts = [(x, y) for x, y in pts if math.isfinite(y)]
+                pts = [p for p in pts if math.isfinite(p[1])]
                 if pts:
                     label = f"{variant} club, {verdict}" if variant else verdict
-                    ax.scatter(*zip(*pts), s=18 if marker == "o" else 28, color=colour,
-                               marker=marker, label=label, alpha=0.8)
+                    dots = ax.scatter([p[0] for p in pts], [p[1] for p in pts],
+                                      s=18 if marker == "o" else 28, color=colour,
+                                      marker=marker, label=label, alpha=0.8)
+                    if anchors:
+                        dots.set_urls([f"#case-{p[2]}" for p in pts])
         ax.axhline(0.0, color="k", ls="--", lw=0.8)
         ax.set_xlabel("case (index in the file)" if a == "case index"
                       else _label(a, axis_unit(a)))
@@ -332,6 +338,16 @@ def margin_figure(path: Path, req: str, axes, rows, unit: str = "") -> Path | No
         title += f"\n{len(unit_less)} case(s) with an infinite margin not drawn"
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    return fig
+
+
+def margin_figure(path: Path, req: str, axes, rows, unit: str = "") -> Path | None:
+    """One PNG of :func:`margin_plot`; None when no case judged ``req``."""
+    import matplotlib.pyplot as plt
+
+    fig = margin_plot(req, axes, rows, unit)
+    if fig is None:
+        return None
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
     plt.close(fig)

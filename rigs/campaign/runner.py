@@ -10,8 +10,9 @@ swing``'s pre-check, :func:`rigs.plants.check_plant.swing_precheck`) once
 worker processes, or a Dask scheduler), appends one row per finished case to ``results.csv``
 (so an interrupted campaign resumes: a re-run skips the cases already in it, keyed by
 their axis values, and says so), writes its columns' types and units to
-``results.schema.json`` and ``junit.xml`` and ``report.md`` with its figures from the whole
-table (:mod:`rigs.campaign.report`). The verdicts are
+``results.schema.json`` and ``junit.xml``, ``report.md`` and ``report.html`` with its
+figures from the whole table (:mod:`rigs.campaign.report`,
+:mod:`rigs.campaign.report_html`). The verdicts are
 :func:`rigs.verify.requirements.evaluate`'s: the same mechanism as ``golfrig swing``'s.
 
 The campaign's names (the file's schema of :mod:`rigs.campaign.spec`, the table of
@@ -47,6 +48,7 @@ from rigs.campaign.report import (
     write_report,
     write_schema,
 )
+from rigs.campaign.report_html import REPORT_HTML, write_report_html
 from rigs.campaign.spec import (
     FORMAT_VERSION,
     REQUIREMENTS,
@@ -57,7 +59,8 @@ from rigs.campaign.spec import (
     load_campaign,
 )
 
-__all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "SCHEMA", "JUNIT", "REPORT", "FIGURES",
+__all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "SCHEMA", "JUNIT", "REPORT",
+           "REPORT_HTML", "FIGURES",
            "CampaignError", "Case", "Campaign", "load_campaign", "run_campaign", "columns",
            "read_results", "result_row", "num", "fmt_value", "requirement_columns",
            "verdict_cells", "clean_margin"]
@@ -145,7 +148,7 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
                  controller_fmu=None, fmus: dict | None = None, scheduler: str | None = None,
                  log=print, stream=None, figures: bool = True) -> dict:
     """Run the cases not yet in ``out/results.csv``, append each as it finishes, then write
-    ``junit.xml``, ``report.md`` and the figures from the whole table.
+    ``junit.xml``, ``report.md``, ``report.html`` and the figures from the whole table.
 
     ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``, ``hil_stub``; the
     campaign file's own FMU files, e.g. ``vendor``, take precedence);
@@ -216,6 +219,7 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     write_csv(path, cols, rows)
     write_junit(out / JUNIT, camp.name, rows, camp.axes, units)
     write_report(out, camp.name, camp.axes, camp.requirements, rows, units=units)
+    write_report_html(out, camp.name, camp.axes, camp.requirements, rows, units=units)
     return dict(cases=len(rows), ran=len(todo), skipped=len(rows) - len(todo),
                 passed=sum(r["verdict"] == "PASS" for r in rows),
                 failed=sum(r["verdict"] != "PASS" for r in rows), seconds=wall, **info)

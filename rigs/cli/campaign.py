@@ -20,6 +20,7 @@ def cmd_campaign(args) -> int:
         EXIT_USAGE,
         JUNIT,
         REPORT,
+        REPORT_HTML,
         RESULTS,
         CampaignError,
         load_campaign,
@@ -68,7 +69,7 @@ def cmd_campaign(args) -> int:
     rate = s["ran"] / s["seconds"] if s["seconds"] > 0 and s["ran"] else math.nan
     print(f"golfrig campaign: {s['passed']}/{s['cases']} cases pass ({s['ran']} run, "
           f"{s['skipped']} skipped as already done; {rate:.3g} cases/s); "
-          f"{out / RESULTS}, {out / JUNIT}, {out / REPORT}")
+          f"{out / RESULTS}, {out / JUNIT}, {out / REPORT}, {out / REPORT_HTML}")
     print(json.dumps({k: v for k, v in s.items() if k != "executions"}))
     return EXIT_OK if s["failed"] == 0 else EXIT_FAILED
 
@@ -82,10 +83,10 @@ def register_cli(sub) -> None:
         "(--processes) or on a Dask scheduler (--scheduler) with a progress bar (cases "
         "done, failures so far, ETA) and write "
         "results.csv (one row per case: axis values, every requirement's verdict, value, "
-        "limit and margin), junit.xml and report.md with figures to --out. A case that "
-        "errors becomes an ERROR verdict; the campaign goes on. Re-running into the same "
-        "--out skips the cases already in results.csv (keyed by their parameters) and says "
-        "so. Format: docs/campaign.md.",
+        "limit and margin), junit.xml, report.md and report.html with figures to --out. "
+        "A case that errors becomes an ERROR verdict; the campaign goes on. Re-running into "
+        "the same --out skips the cases already in results.csv (keyed by their parameters) "
+        "and says so. Format: docs/campaign.md.",
         epilog="Exit status: 0 every case passed; 2 a bad campaign file (the message names "
         "the key and the line), an unreadable FMU or mapping, a vendor plant that fails "
         "golfrig swing's pre-check (contract check and probe, run once before any case), a "
