@@ -27,11 +27,13 @@ link's latency verdict counts too); 130 SIGINT, 143 SIGTERM. ``swing`` stops an 
 co-simulation at its next step and keeps the rows so far (:mod:`rigs.cosim.interrupts`).
 
 One module per command, each with a ``register_cli(subparsers)`` that adds its subcommand:
-:mod:`rigs.cli.swing`, :mod:`rigs.cli.build`, ``stability`` and ``check-plant`` (their
-modules in the tuple of :func:`build_parser`), :mod:`rigs.cli.hw_emulator`,
-:mod:`rigs.cli.hw_faults`, :mod:`rigs.cli.experiment` (``plan`` and ``experiment``) and
-:mod:`rigs.cli.campaign`; shared option parsing in :mod:`rigs.cli.options`.
-:func:`build_parser` asks each module in that order; :func:`main` runs the chosen command.
+:mod:`rigs.cli.swing`, :mod:`rigs.cli.build`, :mod:`rigs.cli.stability`,
+:mod:`rigs.cli.check_plant`, :mod:`rigs.cli.hw_emulator`, :mod:`rigs.cli.hw_faults`,
+:mod:`rigs.cli.experiment` (``plan`` and ``experiment``), :mod:`rigs.cli.campaign`,
+:mod:`rigs.cli.learn` and :mod:`rigs.cli.limits` (:data:`COMMANDS`); shared option parsing
+in :mod:`rigs.cli.options`. :func:`build_parser` asks each module in that order (a module
+that fails to import is a broken install: its error is raised, the command does not
+silently vanish); :func:`main` runs the chosen command.
 Registering is cheap: a command module imports at its top only what its options need
 (parameter tables, defaults), and the machinery of its command (fmpy, python-control,
 scipy, matplotlib, dask) inside the command function, so ``golfrig --help`` and ``golfrig
@@ -42,6 +44,7 @@ benchmarks/cli_startup.py).
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 from fmu_src.model.params import ParameterError
@@ -74,6 +77,11 @@ class _Version(argparse.Action):
         parser.exit()
 
 
+#: The command modules, in --help's order; each has ``register_cli(subparsers)``.
+COMMANDS = ("cli.swing", "cli.build", "cli.stability", "cli.check_plant", "cli.hw_emulator",
+            "cli.hw_faults", "cli.experiment", "cli.campaign", "cli.learn", "cli.limits")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="golfrig",
@@ -85,15 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action=_Version)
     sub = ap.add_subparsers(dest="command", required=True)
 
-    for mod in ("cli.swing", "cli.build", "cli.stability", "cli.check_plant",
-                "cli.hw_emulator", "cli.hw_faults", "cli.experiment", "cli.campaign",
-                "cli.learn", "cli.limits"):
-        try:
-            m = __import__(f"rigs.{mod}", fromlist=["register_cli"])
-        except ImportError:
-            continue
-        if hasattr(m, "register_cli"):
-            m.register_cli(sub)
+    # Every command module is the project's own: one that fails to import is a broken
+    # install and must say so (a traceback naming the module), not vanish from --help.
+    for mod in COMMANDS:
+        importlib.import_module(f"rigs.{mod}").register_cli(sub)
     for parser in sub.choices.values():  # every command: --quiet, --verbose
         console.add_options(parser)
     return ap
