@@ -52,6 +52,7 @@ tr.FAIL td.v{background:#fbd5d5} tr.PASS td.v{background:#d7f2d7}
 tr.ERROR td.v{background:#f7e3b5} tr:target td{outline:2px solid #36c}
 .fig svg,.fig img{max-width:100%;height:auto} .fail{margin-bottom:2em}
 .note{color:#555;font-size:13px}
+.map{display:inline-block;width:49%;min-width:420px;vertical-align:top}
 """
 
 # Sorting: numbers as numbers, text as text, blanks last either way; a header click flips
@@ -212,7 +213,7 @@ def write_report_html(out: Path, name: str, axes, requirements, rows, failures: 
     for q in requirements:
         svg = margin_svg(q, axes, rows, units.get(q, ""))
         if svg is not None:
-            maps.append(f'<h3>{_esc(q)}</h3><div class="fig">{svg}</div>')
+            maps.append(f'<div class="map"><h3>{_esc(q)}</h3><div class="fig">{svg}</div></div>')
     shown = len(ids)
     total_bad = counts["FAIL"] + counts["ERROR"]
     page = [
