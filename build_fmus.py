@@ -10,7 +10,9 @@ Output: ``<out>/GolfrigPlant.fmu``, ``<out>/GolfrigController.fmu``,
 ``<out>/GolfrigTracking.fmu`` and ``<out>/GolfrigHilStub.fmu`` (default ``build/fmus/``,
 gitignored); with ``--native`` also ``GolfrigPlantNative.fmu`` and
 ``GolfrigControllerNative.fmu``, the plant and controller as native source-code FMUs
-(``native/README.md``). The plant and controller FMUs also ship the compiled core
+(``native/README.md``); with ``--fmi-version 3`` also ``GolfrigPlantNative3.fmu`` and
+``GolfrigControllerNative3.fmu``, the same native C core as FMI 3.0 co-simulation FMUs
+(``native/fmi3_fmu.py``). The plant and controller FMUs also ship the compiled core
 ``resources/golfrig_ccore/linux64/golfrig_ccore.so`` (C generated from ``fmu_src``,
 loaded by :mod:`fmu_src.runtime.ccore`; left out when no C compiler is found). The tracking
 FMU carries the default plan (the planned 27 m/s swing on the default model,
@@ -476,13 +478,45 @@ def build_stub(dest, shim: bool = False) -> Path:
     return build_one("hil_stub", Path(dest), source_hash(), shim=shim)
 
 
+def build_fmi3_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
+                    verbose: bool = False) -> dict[str, Path]:
+    """The FMI 3.0 FMUs (``native/fmi3_fmu.py``) from the built pythonfmu plant and
+    controller: ``{"plant_fmi3": Path, "controller_fmi3": Path}``, rebuilt when missing,
+    older than a source (or the pythonfmu FMUs) or ``force``, then validated."""
+    from native.build_native import NativeBuildError
+    from native.codegen import CodegenError
+    from native.fmi3_fmu import FMI3, build_fmi3
+
+    paths = {f"{k}_fmi3": out_dir / f"{mid}.fmu" for k, (mid, _) in FMI3.items()}
+    newest = max(p.stat().st_mtime for p in [*native_sources(), ROOT / "native" / "fmi3_fmu.py",
+                                             fmus["plant"], fmus["controller"]])
+    if force or any(not p.exists() or p.stat().st_mtime < newest for p in paths.values()):
+        t0 = time.perf_counter()
+        try:
+            built = build_fmi3(out_dir, {"plant": fmus["plant"], "controller": fmus["controller"]})
+        except (NativeBuildError, CodegenError) as exc:
+            raise BuildError(f"FMI 3.0 FMUs: {exc}") from exc
+        for fmu in built.values():
+            problems = validate(fmu)
+            if problems:
+                raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
+            log.info("built %s (FMI 3.0) in %.2f s", fmu, time.perf_counter() - t0)
+    else:
+        for p in paths.values():
+            log.log(logging.INFO if verbose else logging.DEBUG, "up to date: %s", p)
+    return paths
+
+
 def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True,
-          native: bool = False, verbose: bool = False) -> dict[str, Path]:
+          native: bool = False, verbose: bool = False, fmi_version: int = 2
+          ) -> dict[str, Path]:
     """Build the FMUs of :data:`FMUS` into ``out_dir`` (only the stale ones unless ``force``).
 
     Returns ``{"plant": Path, "controller": Path, "tracking": Path, "hil_stub": Path}``,
     with ``native`` also ``"plant_native"`` and ``"controller_native"``: the same plant and
-    controller as native source-code FMUs (no Python at run time; :func:`build_native_fmus`).
+    controller as native source-code FMUs (no Python at run time; :func:`build_native_fmus`),
+    with ``fmi_version=3`` also ``"plant_fmi3"`` and ``"controller_fmi3"``: the native C
+    core as FMI 3.0 co-simulation FMUs (:func:`build_fmi3_fmus`).
     Raises
     :class:`HashMismatchError` if the FMUs bundle different ``fmu_src``,
     :class:`BuildError` for invalid FMUs.
@@ -512,6 +546,8 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
         check_hashes(fmus)
         if native:
             fmus.update(build_native_fmus(out_dir, fmus, force, verbose))
+        if fmi_version == 3:
+            fmus.update(build_fmi3_fmus(out_dir, fmus, force, verbose))
     return fmus
 
 
@@ -638,6 +674,10 @@ def main(argv=None) -> int:
                         help="also build GolfrigPlantNative.fmu and GolfrigControllerNative.fmu: "
                              "source-code FMUs with C generated from fmu_src (native/), no "
                              "Python at run time")
+    parser.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                        help="3: also build GolfrigPlantNative3.fmu and "
+                             "GolfrigControllerNative3.fmu, the native C core as FMI 3.0 "
+                             "co-simulation FMUs (native/fmi3_fmu.py); default 2")
     parser.add_argument("--crosscheck", type=Path, metavar="DIR",
                         help="write the cross-check reference set into DIR and exit")
     args = parser.parse_args(argv)
@@ -655,7 +695,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     try:
         fmus = build(args.out, args.force, shim=not args.no_shim, native=args.native,
-                     verbose=True)
+                     verbose=True, fmi_version=args.fmi_version)
     except BuildError as exc:
         print(f"build_fmus: FAILED: {exc}", file=sys.stderr)
         return 1

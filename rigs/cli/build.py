@@ -1,5 +1,6 @@
-"""``golfrig build``: build the plant and controller FMUs (build_fmus.py), and with
-``--ssp`` the planned swing as an SSP package."""
+"""``golfrig build``: build the plant and controller FMUs (build_fmus.py; with
+``--fmi-version 3`` also their FMI 3.0 twins from the native C core), and with ``--ssp`` the
+planned swing as an SSP package (of the FMI 2.0 FMUs)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import sys
 
 from fmu_src.model.params import BY_NAME, ParameterError
 from rigs.cli.console import console_of
-from rigs.cli.options import DEFAULT_FMU_DIR
+from rigs.cli.options import DEFAULT_FMU_DIR, add_fmi_version
 from rigs.outputs.atomic import OutputError, writable_dir
 
 log = logging.getLogger(__name__)
@@ -29,7 +30,8 @@ def cmd_build(args) -> int:
 
     con = console_of(args)
     with con.step("building the FMUs"):
-        paths = build_fmus.build(out_dir=out, force=args.force, native=args.native)
+        paths = build_fmus.build(out_dir=out, force=args.force, native=args.native,
+                                 fmi_version=args.fmi_version)
     for name, p in paths.items():
         print(f"{name}: {p}")
     if args.ssp:  # the plan travels with the FMUs (issue 12)
@@ -51,6 +53,7 @@ def register_cli(sub) -> None:
     b.add_argument("--native", action="store_true",
                    help="also build GolfrigPlantNative.fmu and GolfrigControllerNative.fmu "
                         "(C generated from fmu_src, no Python at run time; native/README.md)")
+    add_fmi_version(b, "in addition to the FMI 2.0 ones")
     b.add_argument("--ssp", metavar="FILE", default=None, help="also plan the planned swing "
                    "(--v-x, --variant) and write it as an SSP 1.0 package (both FMUs, the "
                    "connections, every parameter with the plan), as 'golfrig swing --ssp' does")

@@ -58,3 +58,19 @@ def param_help() -> str:
     return ("plant parameter NAME=VALUE (repeatable) for the plant FMU (or the emulated robot "
             "with --plant hil) and the controller's model alike; on top of --variant. "
             "Light-club defaults and ranges: " + "; ".join(rows))
+
+
+def add_fmi_version(parser, what: str) -> None:
+    """``--fmi-version {2,3}`` on ``parser``; ``what`` ends the help text."""
+    parser.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                        help="FMI version of golfrig's plant and controller FMUs (default 2); "
+                             "3: the native C core as FMI 3.0 co-simulation FMUs "
+                             f"(GolfrigPlantNative3.fmu, GolfrigControllerNative3.fmu) {what}")
+
+
+def fmus_of_version(fmus: dict, fmi_version: int) -> dict:
+    """``build_fmus.build``'s FMUs with the FMI 3.0 plant and controller as ``plant`` and
+    ``controller`` when ``fmi_version`` is 3 (built with ``fmi_version=3``)."""
+    if fmi_version != 3:
+        return fmus
+    return {**fmus, "plant": fmus["plant_fmi3"], "controller": fmus["controller_fmi3"]}

@@ -21,6 +21,8 @@ from fmu_src.model.params import BY_NAME, ParameterError
 from rigs.cli.console import console_of
 from rigs.cli.options import (
     DEFAULT_FMU_DIR,
+    add_fmi_version,
+    fmus_of_version,
     gain_help,
     param_help,
     parse_gain,
@@ -186,7 +188,9 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
 
     con = console_of(args)
     with con.step("building the FMUs"):
-        fmus = build_fmus.build(out_dir=fmu_dir, force=args.rebuild)
+        fmus = fmus_of_version(build_fmus.build(out_dir=fmu_dir, force=args.rebuild,
+                                                fmi_version=args.fmi_version),
+                               args.fmi_version)
     realtime = False
     plant = fmus["plant"]
     stub_params = None
@@ -483,6 +487,7 @@ def register_cli(sub) -> None:
                    help=f"where the FMUs are built (default {DEFAULT_FMU_DIR}); checked "
                    "writable first")
     _plant_options(s)
+    add_fmi_version(s, "are built into --fmu-dir and swung")
     s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress line; only warnings "
