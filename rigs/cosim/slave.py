@@ -8,7 +8,9 @@ steps per macro step for a plant that cannot vary its step), records its log mes
 ``"[role] STATUS category: msg"`` lines, remembers a failed call (FMI 2.0's state machine:
 what may still be called) and frees it.
 
-FMI 2.0 log messages of every instance go through one dispatcher (:class:`_LogDispatch`),
+FMI 3.0 instances go through :mod:`rigs.cosim.slave3` (fmpy's ``FMU3Slave`` bound once,
+raw calls for the stepping loop). FMI 2.0 log messages of every instance go through one
+dispatcher (:class:`_LogDispatch`),
 registered once per process, that routes them by instance name; fmpy's ``FMU2Slave`` is
 subclassed once (:func:`_fmu2_slave_class`) so its fmi2* functions are bound without
 ``inspect`` for every instance after the first.
@@ -23,6 +25,7 @@ from pathlib import Path
 from fmpy.fmi1 import FMICallException
 
 from rigs.cosim.fmu_cache import default_cache
+from rigs.cosim.slave3 import Fmi3Calls, fmu3_slave_class
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
@@ -162,8 +165,7 @@ class Slave:
         kw = dict(guid=self.md.guid, unzipDirectory=self.dir,
                   modelIdentifier=cs.modelIdentifier, instanceName=role)
         if self.fmi3:
-            from fmpy.fmi3 import FMU3Slave
-            self.fmu = FMU3Slave(**kw)
+            self.fmu = fmu3_slave_class()(**kw)
             instantiate = dict(loggingOn=logging_on, logMessage=self._log3)
         else:
             dispatch = _log_dispatch()
@@ -179,6 +181,8 @@ class Slave:
                 pass
             raise
         self.alive = True
+        self.calls3 = Fmi3Calls(self.fmu) if self.fmi3 else None
+        self._step3 = self.calls3.stepper() if self.fmi3 else None
         variable = getattr(cs, "canHandleVariableCommunicationStepSize", True)
         de = self.md.defaultExperiment
         # a plant that cannot vary its step: FMI 3.0 states it as fixedInternalStepSize,
@@ -264,9 +268,10 @@ class Slave:
                 bools.append(v.valueReference)
             else:
                 raise MasterError(f"{self.role}.{n} has unsupported type {v.type}")
-        f = self.fmu
         if self.fmi3:
-            gr, gi, gb = f.getFloat64, f.getInt32, f.getBoolean
+            gr, gi, gb = (self.calls3.getter("Float64", reals),
+                          self.calls3.getter("Int32", ints),
+                          self.calls3.getter("Boolean", bools))
         else:
             gr, gi, gb = (self._raw_get("Real", reals), self._raw_get("Integer", ints),
                           self._raw_get("Boolean", bools))
@@ -321,8 +326,10 @@ class Slave:
             if v.type not in ("Real", "Float64", "Float32"):
                 raise MasterError(f"{self.role}.{n} must be Real, is {v.type}")
             vrs.append(v.valueReference)
-        s = self.fmu.setFloat64 if self.fmi3 else self.fmu.setReal
-        fn = None if self.fmi3 else self._raw("fmi2SetReal")
+        if self.fmi3:
+            return self.calls3.setter(vrs)
+        s = self.fmu.setReal
+        fn = self._raw("fmi2SetReal")
         if fn is None or not vrs:
             return lambda values: s(vrs, values)
         from fmpy.fmi2 import fmi2Real, fmi2ValueReference
@@ -355,7 +362,10 @@ class Slave:
             self._step(t + j * self.fixed_step, self.fixed_step)
 
     def _step(self, t, h):
-        fn = None if self.fmi3 else self._raw("fmi2DoStep")
+        if self.fmi3:
+            self._step3(t, h)
+            return
+        fn = self._raw("fmi2DoStep")
         if fn is None:
             self.fmu.doStep(t, h)
             return
