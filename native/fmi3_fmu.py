@@ -206,12 +206,25 @@ def _sources(src: Path, py_xml: bytes, model_identifier: str, token: str, plant:
     return xml3
 
 
-def compile_fmi3(sources: Path, out: Path, cc: str | None = None) -> Path:
-    """Compile an FMI 3.0 FMU's ``sources/`` into the shared library ``out`` (Linux)."""
+def compile_gen(sources: Path, out: Path, cc: str | None = None) -> Path:
+    """Compile ``golfrig_gen.c`` (the same for the plant and the controller) to the object
+    file ``out``, linked into both FMUs: one compile of the equations per build."""
+    _run([cc or find_compiler(), *CFLAGS, "-fPIC", "-c", f"-I{sources}",
+          sources / "golfrig_gen.c", "-o", out])
+    return out
+
+
+def compile_fmi3(sources: Path, out: Path, cc: str | None = None,
+                 gen_object: Path | None = None) -> Path:
+    """Compile an FMI 3.0 FMU's ``sources/`` into the shared library ``out`` (Linux);
+    ``gen_object``: ``golfrig_gen.c`` already compiled by :func:`compile_gen`."""
     script = out.with_suffix(".map")
     script.write_text(VERSION_SCRIPT)
+    units = [sources / f for f in C_FILES]
+    if gen_object is not None:
+        units[C_FILES.index("golfrig_gen.c")] = gen_object
     _run([cc or find_compiler(), *CFLAGS, *LINUX_FLAGS, f"-Wl,--version-script={script}",
-          f"-I{sources}", *(sources / f for f in C_FILES), "-o", out, "-lm"])
+          f"-I{sources}", *units, "-o", out, "-lm"])
     return out
 
 
@@ -221,20 +234,23 @@ def build_fmi3(out_dir: Path, python_fmus: dict[str, Path]) -> dict[str, Path]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     built = {}
-    for kind, (model_identifier, plant) in FMI3.items():
-        with zipfile.ZipFile(python_fmus[kind]) as z:
-            py_xml = z.read("modelDescription.xml")
-        with tempfile.TemporaryDirectory(prefix="golfrig_fmi3_") as tmp:
-            tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="golfrig_fmi3_") as top:
+        gen_object = None
+        for kind, (model_identifier, plant) in FMI3.items():
+            with zipfile.ZipFile(python_fmus[kind]) as z:
+                py_xml = z.read("modelDescription.xml")
+            tmp = Path(top) / kind
             src = tmp / "sources"
-            src.mkdir()
+            src.mkdir(parents=True)
             _sources(src, py_xml, model_identifier, "{pending}", plant)
             digest = "".join((src / f).read_text() for f in sorted(
                 p.name for p in src.iterdir() if p.name != "golfrig_model.h"))
             token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"golfrig:{model_identifier}:"
                                          + py_xml.decode("utf-8") + digest)) + "}"
             xml3 = _sources(src, py_xml, model_identifier, token, plant)
-            lib = compile_fmi3(src, tmp / f"{model_identifier}.so")
+            if gen_object is None:
+                gen_object = compile_gen(src, Path(top) / "golfrig_gen.o")
+            lib = compile_fmi3(src, tmp / f"{model_identifier}.so", gen_object=gen_object)
             fmu = out_dir / f"{model_identifier}.fmu"
             part = out_dir / f".{model_identifier}.fmu.part"
             with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
