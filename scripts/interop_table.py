@@ -1,16 +1,19 @@
-"""Regenerate the host table of docs/interop.md: golfrig's FMI 2.0 FMUs and its ``.ssp``
-package run in each host that is present (fmpy, libcosim, OMSimulator), every run compared
+"""Regenerate the host table of docs/interop.md: golfrig's FMI 2.0 and 3.0 FMUs and its
+``.ssp`` package run in each host that is present (fmpy, libcosim, OMSimulator), every run compared
 with golfrig's own master on the same swing (finish angle theta_end and impact speed).
 
     PYTHONPATH=. python scripts/interop_table.py [--fmu-dir DIR] [--t-end 6] [--out FILE]
                                                  [--print]
 
-* the FMUs: ``golfrig build --native``'s (``build_fmus.build(DIR, native=True)``, only the
-  stale ones rebuilt; default build/fmus), and the vendor plant ZenithArm compiled from
-  tests/fixtures (its mapping needs linear transformations);
+* the FMUs: ``golfrig build --native --fmi-version 3``'s (``build_fmus.build(DIR,
+  native=True, fmi_version=3)``, only the stale ones rebuilt; default build/fmus), and the
+  vendor plant ZenithArm compiled from tests/fixtures (its mapping needs linear
+  transformations);
 * the reference: ``golfrig swing --ssp`` in both couplings (the package is the same; the
   Gauss-Seidel run is the default, the Jacobi run is the timing of hosts that step every
   FMU and then copy outputs);
+* FMI 3.0: ``golfrig swing --fmi-version 3 --ssp`` against the Gauss-Seidel reference, and
+  its package offered to libcosim and OMSimulator (a refusal gets the host's message);
 * each host runs the package (or the FMUs) and the table gives the largest differences;
   a host that is not installed gets a row saying so. The table replaces the lines between
   the ``interop-table`` markers of ``--out`` (default docs/interop.md); ``--print`` only
@@ -216,6 +219,61 @@ def _oms_vendor_row(exe, ver, vendor_gs: Swing, work: Path) -> str:
                "`golfrig swing --plant ... --mapping ...`", dv, dth)
 
 
+def _host_error(e: Exception) -> str:
+    """The host's own words for a refusal: its error lines, else the exception's text."""
+    lines = [ln.split("error:", 1)[1].strip() for ln in str(e).splitlines() if "error:" in ln]
+    text = lines[0] if lines else str(e).strip().splitlines()[0]
+    return text.replace("|", "/").replace("`", "'")
+
+
+def fmi3_rows(fmus, gs: Swing, s3: Swing, work: Path) -> list[str]:
+    """FMI 3.0 (issue 24 item 3): the native C core as FMI 3.0 FMUs in every host."""
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    ver = f"fmpy {fmpy.__version__}"
+    problems = sum(len(validate_fmu(str(fmus[k]))) for k in ("plant_fmi3", "controller_fmi3"))
+    rows = [row("fmpy", ver, "FMI 3.0 native", "`fmpy.validation.validate_fmu` of the two "
+                f"FMI 3.0 FMUs: {problems} problems", "-", "-", "-"),
+            row("fmpy `FMU3Slave` (golfrig's master)", ver, "FMI 3.0 native",
+                "`golfrig swing --fmi-version 3`", "`golfrig swing` (pythonfmu, FMI 2.0)",
+                *gs.diff(s3.metrics["v_impact"], s3.metrics["theta_end"]))]
+    try:
+        ver = f"libcosimpy {importlib.metadata.version('libcosimpy')}"
+        import libcosimpy  # noqa: F401
+        try:
+            got = s3.diff(*_libcosim_run(s3.ssp, s3.t_end))
+            what = "the `--fmi-version 3` package, unedited"
+        except Exception as e:  # noqa: BLE001 - a host refusing FMI 3.0 is the finding
+            got = ("not loaded", "-")
+            what = (f"the `--fmi-version 3` package: refused ({_host_error(e)}); libcosim "
+                    "imports FMI 1.0/2.0 only (its FMI Library has no FMI 3.0 import)")
+        rows.append(row("libcosim", ver, "FMI 3.0 native", what,
+                        "`golfrig swing --fmi-version 3` (Jacobi: any Δ is the coupling)",
+                        *got))
+    except (ImportError, importlib.metadata.PackageNotFoundError):
+        rows.append(row("libcosim", "not installed", "FMI 3.0 native", "skipped", "-", "-",
+                        "-"))
+    exe = omsimulator.find_omsimulator()
+    if exe is None:
+        rows.append(row("OMSimulator", "not installed", "FMI 3.0 native", "skipped", "-", "-",
+                        "-"))
+        return rows
+    ver = omsimulator.version(exe).replace("|", "/")
+    try:
+        got = s3.diff(*_oms(exe, s3.ssp, s3.t_end, work / "oms_fmi3",
+                            python="/nonexistent/python3"))
+        what = "the `--fmi-version 3` package, unedited"
+    except (omsimulator.OmsError, TypeError) as e:
+        got = ("not loaded", "-")
+        what = (f"the `--fmi-version 3` package: refused (`{_host_error(e)}`): its "
+                "co-simulation component (`ComponentFMUCS::NewComponent`) accepts FMI 2.0 "
+                "only, though its fmi4c library reads FMI 3.0")
+    rows.append(row("OMSimulator", ver, "FMI 3.0 native", what,
+                    "`golfrig swing --fmi-version 3`", *got))
+    return rows
+
+
 def _vendor(work: Path):
     """ZenithArm.fmu from tests/fixtures (a C compiler needed), or None."""
     path = ROOT / "tests" / "fixtures" / "build_vendor.py"
@@ -230,8 +288,10 @@ def _vendor(work: Path):
 
 
 def table(fmu_dir: Path, t_end: float, work: Path) -> str:
-    fmus = build_fmus.build(fmu_dir, native=True)
+    fmus = build_fmus.build(fmu_dir, native=True, fmi_version=3)
     gs = Swing(work, fmu_dir, t_end, "gauss-seidel")
+    (work / "fmi3").mkdir()
+    s3 = Swing(work / "fmi3", fmu_dir, t_end, "gauss-seidel", "--fmi-version", "3")
     jac = Swing(work, fmu_dir, t_end, "jacobi")
     zen = _vendor(work)
     vendor = {}
@@ -243,8 +303,10 @@ def table(fmu_dir: Path, t_end: float, work: Path) -> str:
                                      "--mapping", ZENITH)
     lines = [HEADER, *fmpy_rows(fmus, gs, jac),
              *libcosim_rows(fmus, jac, vendor.get("jacobi")),
-             *oms_rows(fmus, gs, vendor.get("gauss-seidel"), work)]
-    return "\n".join(lines) + (f"\n\nFMI 2.0 co-simulation, the {t_end:g} s planned swing at "
+             *oms_rows(fmus, gs, vendor.get("gauss-seidel"), work),
+             *fmi3_rows(fmus, gs, s3, work)]
+    return "\n".join(lines) + (f"\n\nFMI 2.0 and 3.0 co-simulation, the {t_end:g} s planned "
+                               f"swing at "
                                f"h = {H:g} s; Δ: largest absolute difference. Regenerate: "
                                "`PYTHONPATH=. python scripts/interop_table.py`.")
 
