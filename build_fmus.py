@@ -12,7 +12,9 @@ gitignored); with ``--native`` also ``GolfrigPlantNative.fmu`` and
 ``GolfrigControllerNative.fmu``, the plant and controller as native source-code FMUs
 (``native/README.md``); with ``--fmi-version 3`` also ``GolfrigPlantNative3.fmu`` and
 ``GolfrigControllerNative3.fmu``, the same native C core as FMI 3.0 co-simulation FMUs
-(``native/fmi3_fmu.py``). The plant and controller FMUs also ship the compiled core
+(``native/fmi3_fmu.py``), and where pythonfmu3 is installed ``GolfrigPlant3.fmu`` and
+``GolfrigController3.fmu``, the pythonfmu classes as FMI 3.0 (``native/fmi3_pythonfmu3.py``).
+The plant and controller FMUs also ship the compiled core
 ``resources/golfrig_ccore/linux64/golfrig_ccore.so`` (C generated from ``fmu_src``,
 loaded by :mod:`fmu_src.runtime.ccore`; left out when no C compiler is found). The tracking
 FMU carries the default plan (the planned 27 m/s swing on the default model,
@@ -480,20 +482,37 @@ def build_stub(dest, shim: bool = False) -> Path:
 
 def build_fmi3_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
                     verbose: bool = False) -> dict[str, Path]:
-    """The FMI 3.0 FMUs (``native/fmi3_fmu.py``) from the built pythonfmu plant and
-    controller: ``{"plant_fmi3": Path, "controller_fmi3": Path}``, rebuilt when missing,
-    older than a source (or the pythonfmu FMUs) or ``force``, then validated."""
+    """The FMI 3.0 FMUs from the built pythonfmu plant and controller: the native C core
+    (``native/fmi3_fmu.py``) as ``{"plant_fmi3": Path, "controller_fmi3": Path}`` and, when
+    pythonfmu3 is installed, the pythonfmu classes behind pythonfmu3
+    (``native/fmi3_pythonfmu3.py``) as ``"plant_pythonfmu3"``, ``"controller_pythonfmu3"``;
+    each pair rebuilt when missing, older than a source (or the pythonfmu FMUs) or
+    ``force``, then validated."""
+    from native import fmi3_fmu, fmi3_pythonfmu3
+
+    kinds = [("fmi3", fmi3_fmu.FMI3, fmi3_fmu.build_fmi3)]
+    if fmi3_pythonfmu3.available():
+        kinds.append(("pythonfmu3", fmi3_pythonfmu3.PYTHONFMU3, fmi3_pythonfmu3.build_pythonfmu3))
+    else:
+        log.log(logging.INFO if verbose else logging.DEBUG, "pythonfmu3 is not installed: "
+                "only the native FMI 3.0 FMUs are built (pip install pythonfmu3 for the others)")
+    paths = {}
+    for suffix, table, builder in kinds:
+        paths.update(_build_pair(out_dir, fmus, force, verbose, suffix, table, builder))
+    return paths
+
+
+def _build_pair(out_dir, fmus, force, verbose, suffix, table, builder) -> dict[str, Path]:
     from native.build_native import NativeBuildError
     from native.codegen import CodegenError
-    from native.fmi3_fmu import FMI3, build_fmi3
 
-    paths = {f"{k}_fmi3": out_dir / f"{mid}.fmu" for k, (mid, _) in FMI3.items()}
-    newest = max(p.stat().st_mtime for p in [*native_sources(), ROOT / "native" / "fmi3_fmu.py",
+    paths = {f"{k}_{suffix}": out_dir / f"{row[0]}.fmu" for k, row in table.items()}
+    newest = max(p.stat().st_mtime for p in [*native_sources(), *ROOT.glob("native/fmi3_*.py"),
                                              fmus["plant"], fmus["controller"]])
     if force or any(not p.exists() or p.stat().st_mtime < newest for p in paths.values()):
         t0 = time.perf_counter()
         try:
-            built = build_fmi3(out_dir, {"plant": fmus["plant"], "controller": fmus["controller"]})
+            built = builder(out_dir, {"plant": fmus["plant"], "controller": fmus["controller"]})
         except (NativeBuildError, CodegenError) as exc:
             raise BuildError(f"FMI 3.0 FMUs: {exc}") from exc
         for fmu in built.values():
@@ -516,7 +535,8 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
     with ``native`` also ``"plant_native"`` and ``"controller_native"``: the same plant and
     controller as native source-code FMUs (no Python at run time; :func:`build_native_fmus`),
     with ``fmi_version=3`` also ``"plant_fmi3"`` and ``"controller_fmi3"``: the native C
-    core as FMI 3.0 co-simulation FMUs (:func:`build_fmi3_fmus`).
+    core as FMI 3.0 co-simulation FMUs, and with pythonfmu3 installed
+    ``"plant_pythonfmu3"``/``"controller_pythonfmu3"`` (:func:`build_fmi3_fmus`).
     Raises
     :class:`HashMismatchError` if the FMUs bundle different ``fmu_src``,
     :class:`BuildError` for invalid FMUs.

@@ -232,12 +232,30 @@ def fmi3_rows(fmus, gs: Swing, s3: Swing, work: Path) -> list[str]:
     from fmpy.validation import validate_fmu
 
     ver = f"fmpy {fmpy.__version__}"
-    problems = sum(len(validate_fmu(str(fmus[k]))) for k in ("plant_fmi3", "controller_fmi3"))
-    rows = [row("fmpy", ver, "FMI 3.0 native", "`fmpy.validation.validate_fmu` of the two "
-                f"FMI 3.0 FMUs: {problems} problems", "-", "-", "-"),
+    keys = [k for k in fmus if k.endswith(("_fmi3", "_pythonfmu3"))]
+    problems = sum(len(validate_fmu(str(fmus[k]))) for k in keys)
+    kinds = "native, pythonfmu3" if "plant_pythonfmu3" in fmus else "native"
+    rows = [row("fmpy", ver, f"FMI 3.0 {kinds}", "`fmpy.validation.validate_fmu` of the "
+                f"{len(keys)} FMI 3.0 FMUs: {problems} problems", "-", "-", "-"),
             row("fmpy `FMU3Slave` (golfrig's master)", ver, "FMI 3.0 native",
                 "`golfrig swing --fmi-version 3`", "`golfrig swing` (pythonfmu, FMI 2.0)",
                 *gs.diff(s3.metrics["v_impact"], s3.metrics["theta_end"]))]
+    if "plant_pythonfmu3" in fmus:
+        from native.fmi3_pythonfmu3 import available
+
+        res = cosimulate(fmus["plant_pythonfmu3"], fmus["controller_pythonfmu3"],
+                         t_end=gs.t_end, h=H, plant_params=gs.parameters("plant"),
+                         controller_params=gs.parameters("controller"), logging_on=False)
+        d = res.data
+        rows.append(row("fmpy `FMU3Slave` (golfrig's master)", ver,
+                        f"FMI 3.0 pythonfmu3 {available()}", "the package's parameters, "
+                        "Gauss-Seidel", "`golfrig swing` (pythonfmu, FMI 2.0)",
+                        *gs.diff(_impact_speed(d["time"], d["theta"], d["v_head"]),
+                                 d["theta"][-1])))
+    else:
+        rows.append(row("fmpy `FMU3Slave` (golfrig's master)", ver, "FMI 3.0 pythonfmu3",
+                        "skipped: pythonfmu3 is not installed (`pip install pythonfmu3`)",
+                        "-", "-", "-"))
     try:
         ver = f"libcosimpy {importlib.metadata.version('libcosimpy')}"
         import libcosimpy  # noqa: F401
