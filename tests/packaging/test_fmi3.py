@@ -1,6 +1,7 @@
-"""golfrig's FMI 3.0 co-simulation FMUs (native/fmi3_fmu.py, issue 24 item 3): built once per
-session from the session's pythonfmu FMUs, valid for fmpy, the same interface as the FMI 2.0
-FMUs, and the same swing through golfrig's master."""
+"""golfrig's FMI 3.0 co-simulation FMUs (native/fmi3_fmu.py, and native/fmi3_pythonfmu3.py
+where pythonfmu3 is installed; issue 24 item 3): built once per session from the session's
+pythonfmu FMUs, valid for fmpy, the same interface as the FMI 2.0 FMUs, and the same swing
+through golfrig's master."""
 
 from __future__ import annotations
 
@@ -25,9 +26,24 @@ V_TOL = 1e-9  # m/s: issue 24's bound (the same C maths: equal to round-off)
 
 
 @pytest.fixture(scope="session")
-def fmi3_fmus(built_fmus, tmp_path_factory) -> dict[str, Path]:
-    fmus = build_fmus.build_fmi3_fmus(tmp_path_factory.mktemp("fmi3"), built_fmus)
-    return {"plant": fmus["plant_fmi3"], "controller": fmus["controller_fmi3"]}
+def all_fmi3(built_fmus, tmp_path_factory) -> dict[str, Path]:
+    """Every FMI 3.0 FMU build_fmus makes here: the native pair, and the pythonfmu3 pair
+    where pythonfmu3 is installed."""
+    return build_fmus.build_fmi3_fmus(tmp_path_factory.mktemp("fmi3"), built_fmus)
+
+
+@pytest.fixture(scope="session")
+def fmi3_fmus(all_fmi3) -> dict[str, Path]:
+    return {"plant": all_fmi3["plant_fmi3"], "controller": all_fmi3["controller_fmi3"]}
+
+
+@pytest.fixture(scope="session")
+def pythonfmu3_fmus(all_fmi3) -> dict[str, Path]:
+    if "plant_pythonfmu3" not in all_fmi3:
+        pytest.skip("pythonfmu3 is not installed (pip install pythonfmu3): the pythonfmu "
+                    "FMUs are not built as FMI 3.0 here")
+    return {"plant": all_fmi3["plant_pythonfmu3"],
+            "controller": all_fmi3["controller_pythonfmu3"]}
 
 
 def _md(fmu: Path) -> ET.Element:
@@ -42,12 +58,14 @@ def _vx_impact(data) -> float:
 
 
 @pytest.mark.parametrize("kind", ["plant", "controller"])
-def test_fmi3_fmus_validate_with_the_fmi2_interface(built_fmus, fmi3_fmus, kind):
+@pytest.mark.parametrize("build", ["fmi3_fmus", "pythonfmu3_fmus"])
+def test_fmi3_fmus_validate_with_the_fmi2_interface(request, built_fmus, build, kind):
     # fmpy validate accepts them (build_fmi3_fmus checked it too: re-checked on the file)
     from fmpy.validation import validate_fmu
 
-    assert validate_fmu(str(fmi3_fmus[kind])) == []
-    md3, md2 = _md(fmi3_fmus[kind]), _md(built_fmus[kind])
+    fmu = request.getfixturevalue(build)[kind]
+    assert validate_fmu(str(fmu)) == []
+    md3, md2 = _md(fmu), _md(built_fmus[kind])
     assert md3.get("fmiVersion") == "3.0" and md3.get("instantiationToken")
     # every FMI 2.0 variable, same value reference, causality, unit and start: a master
     # that looks variables up by name sees one interface (plus the independent time)
@@ -63,11 +81,14 @@ def test_fmi3_fmus_validate_with_the_fmi2_interface(built_fmus, fmi3_fmus, kind)
             assert float(v3[name][3]) == float(start), name
 
 
-def test_fmi3_swing_equals_the_fmi2_swing(built_fmus, fmi3_fmus):
-    # the same generated C maths behind an FMI 3.0 API: impact speed within 1e-9 m/s of the
-    # pythonfmu FMI 2.0 pair through the same master (issue 24's acceptance bound)
+@pytest.mark.parametrize("build", ["fmi3_fmus", "pythonfmu3_fmus"])
+def test_fmi3_swing_equals_the_fmi2_swing(request, built_fmus, build):
+    # the same maths behind an FMI 3.0 API (the generated C, or the FMI 2.0 class behind
+    # pythonfmu3): impact speed within 1e-9 m/s of the pythonfmu FMI 2.0 pair through the
+    # same master (issue 24's acceptance bound)
+    fmi3 = request.getfixturevalue(build)
     r2 = cosimulate(built_fmus["plant"], built_fmus["controller"], t_end=T_END)
-    r3 = cosimulate(fmi3_fmus["plant"], fmi3_fmus["controller"], t_end=T_END)
+    r3 = cosimulate(fmi3["plant"], fmi3["controller"], t_end=T_END)
     assert r2.error is None and r3.error is None, (r2.error, r3.error)
     assert abs(_vx_impact(r3.data) - _vx_impact(r2.data)) <= V_TOL
     assert np.max(np.abs(r3.data["theta"] - r2.data["theta"])) <= 1e-9  # rad, whole run
