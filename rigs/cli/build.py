@@ -53,7 +53,9 @@ def register_cli(sub) -> None:
     b.add_argument("--native", action="store_true",
                    help="also build GolfrigPlantNative.fmu and GolfrigControllerNative.fmu "
                         "(C generated from fmu_src, no Python at run time; native/README.md)")
-    add_fmi_version(b, "in addition to the FMI 2.0 ones")
+    add_fmi_version(b, "in addition to the FMI 2.0 ones, and where pythonfmu3 is installed "
+                       "GolfrigPlant3.fmu and GolfrigController3.fmu (the pythonfmu FMUs as "
+                       "FMI 3.0; docs/interop.md)")
     b.add_argument("--ssp", metavar="FILE", default=None, help="also plan the planned swing "
                    "(--v-x, --variant) and write it as an SSP 1.0 package (both FMUs, the "
                    "connections, every parameter with the plan), as 'golfrig swing --ssp' does")
