@@ -134,3 +134,38 @@ def test_fmi3_refusal_reaches_the_fmi3_logger(fmi3_fmus, tmp_path):
     finally:
         slave.freeInstance()
         slave.freeLibrary()
+
+
+@pytest.mark.parametrize("build", ["fmi3_fmus", "pythonfmu3_fmus"])
+def test_fmi3_fmu_state_replays_bit_for_bit(request, build, tmp_path):
+    # canGetAndSetFMUState/canSerializeFMUState are declared: a saved (and a serialized and
+    # restored) state replays the same step to the same outputs, bit for bit
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    fmu = request.getfixturevalue(build)["plant"]
+    md = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    out = [v.valueReference for v in md.modelVariables
+           if v.causality == "output" and v.type == "Float64"]
+    slave = FMU3Slave(guid=md.guid, unzipDirectory=extract(fmu, str(tmp_path)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="p")
+    slave.instantiate()
+    try:
+        slave.setFloat64([vr["dtheta1_0"]], [0.4])
+        slave.enterInitializationMode(startTime=0.0, stopTime=1.0)
+        slave.exitInitializationMode()
+        slave.setFloat64([vr["tau1"], vr["tau2"]], [5.0, 1.0])
+        slave.doStep(0.0, 1e-3)
+        state = slave.getFMUState()
+        blob = slave.serializeFMUState(state)
+        replays = []
+        for restore in (None, state, slave.deserializeFMUState(blob)):
+            if restore is not None:
+                slave.setFMUState(restore)
+            slave.doStep(1e-3, 1e-3)
+            replays.append(slave.getFloat64(out))
+        assert replays[0] == replays[1] == replays[2]
+    finally:
+        slave.terminate()
+        slave.freeInstance()
