@@ -17,6 +17,9 @@ native FMI 2.0 FMUs (:mod:`native.native_fmu`), made of the same code:
 * ``binaries/x86_64-linux/<id>.so``, compiled here with the native FMUs' flags and a version
   script that exports only the ``fmi3*`` functions.
 
+``native/fmi3_host.c`` (:func:`compile_fmi3_host`) is a plain-C FMI 3.0 host, the FMI 3.0
+twin of ``native/c_host.c``: the tests run the FMI 3.0 plant in it with no Python.
+
 Command line: ``python -m native.fmi3_fmu OUT_DIR PLANT.fmu CONTROLLER.fmu``
 (``build_fmus.py --fmi-version 3`` calls :func:`build_fmi3`).
 """
@@ -37,7 +40,12 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from native import codegen  # noqa: E402
-from native.build_native import NativeBuildError, _exec_info, find_compiler  # noqa: E402
+from native.build_native import (  # noqa: E402
+    HOST_FLAGS,
+    NativeBuildError,
+    _exec_info,
+    find_compiler,
+)
 from native.native_fmu import (  # noqa: E402
     CFLAGS,
     LINUX_FLAGS,
@@ -226,6 +234,14 @@ def compile_fmi3(sources: Path, out: Path, cc: str | None = None,
     _run([cc or find_compiler(), *CFLAGS, *LINUX_FLAGS, f"-Wl,--version-script={script}",
           f"-I{sources}", *units, "-o", out, "-lm"])
     return out
+
+
+def compile_fmi3_host(out: Path) -> Path:
+    """Compile ``native/fmi3_host.c`` (the plain-C FMI 3.0 CS test host, no Python) into
+    ``out``."""
+    _run([find_compiler(), *HOST_FLAGS, f"-I{NATIVE_DIR}", NATIVE_DIR / "fmi3_host.c", "-o",
+          out, "-ldl"])
+    return Path(out)
 
 
 def build_fmi3(out_dir: Path, python_fmus: dict[str, Path]) -> dict[str, Path]:

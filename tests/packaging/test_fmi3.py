@@ -169,3 +169,36 @@ def test_fmi3_fmu_state_replays_bit_for_bit(request, build, tmp_path):
     finally:
         slave.terminate()
         slave.freeInstance()
+
+
+def test_fmi3_plant_runs_in_a_plain_c_host(built_fmus, fmi3_fmus, fmu_slave, tmp_path):
+    # no Python in the host process (native/fmi3_host.c, empty environment): the FMI 3.0
+    # plant's trajectory under a held torque equals the pythonfmu FMI 2.0 plant's in fmpy
+    # (the same generated maths; 1e-12: v_head's hypot may differ by an ulp)
+    import subprocess
+
+    from native.fmi3_fmu import compile_fmi3_host
+
+    host = compile_fmi3_host(tmp_path / "fmi3_host")
+    folder = tmp_path / "plant3"
+    with zipfile.ZipFile(fmi3_fmus["plant"]) as z:
+        z.extractall(folder)
+    md = _md(fmi3_fmus["plant"])
+    vr = {v.get("name"): v.get("valueReference") for v in md.find("ModelVariables")}
+    names, n, h = ("theta1", "theta2", "dtheta1", "dtheta2", "v_head"), 200, 1e-3
+    lib = folder / "binaries" / "x86_64-linux" / "GolfrigPlantNative3.so"
+    proc = subprocess.run(
+        [str(host), str(folder), str(lib), md.get("instantiationToken"), repr(h), str(n),
+         f"{vr['tau1']},{vr['tau2']}", ",".join(vr[k] for k in names)],
+        input="5.0,1.0\n" * n, capture_output=True, text=True, timeout=60, env={})
+    assert proc.returncode == 0, proc.stderr
+    rows = [list(map(float, line.split(","))) for line in proc.stdout.splitlines()[1:]]
+    slave, vr2 = fmu_slave(built_fmus["plant"])
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    for k in range(n):
+        slave.setReal([vr2["tau1"], vr2["tau2"]], [5.0, 1.0])
+        slave.doStep(k * h, h)
+        ref = slave.getReal([vr2[x] for x in names])
+        assert max(abs(a - b) for a, b in zip(rows[k][1:], ref)) <= 1e-12, k
