@@ -50,6 +50,7 @@ def scenario_from_args(args):
                         t_end=args.t_end, plant=dict(args.param or []),
                         model=dict(args.model_param or []))
     sc.uncertainty = uncertainty_of(getattr(args, "uncertainty", None) or [], sc.model)
+    sc.style = getattr(args, "plan_style", "free")
     return sc
 
 
@@ -472,6 +473,12 @@ def register_cli(sub) -> None:
                    "d1, d2 x0.5:2, motor_lag 0:0.004 s); 'none' empties the set (no robust "
                    "selection). E.g. --uncertainty m2=0.7:1.3 --uncertainty "
                    "motor_lag=0:0.004:abs")
+    s.add_argument("--plan-style", choices=("free", "stops"), default="free",
+                   help="planned mode: 'free' (default) keeps the wrist out of its magnetic "
+                   "stops; 'stops' is the paper's swing, the wrist cocked into the clockwise "
+                   "stop at the top of the backswing and braked in the counter-clockwise "
+                   "one after impact, searched from the free plan and judged by the same "
+                   "requirements (docs/stop-style.md)")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",

@@ -49,6 +49,7 @@ from fmu_src.model.params import BY_NAME
 from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
+from rigs.plan.stop_style import plan_stops, stop_plan_of
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
@@ -350,7 +351,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
                t_end=None, fig10=FIG10_MAX, fit_polynomial=True,
-               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS) -> SwingPlan:
+               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS, style="free") -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -385,8 +386,25 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
     knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
     impact) and the verdicts. ``pc`` gives every other parameter.
+    ``style = "stops"`` (issue 21 item 8): the free plan, then the stop style of
+    :func:`rigs.plan.stop_style.plan_stops` from its knobs, judged on the corners too.
     """
     t0 = time.perf_counter()
+    if style == "stops":  # issue 21 item 8: the paper's swing, from the free plan's knobs
+        kw = dict(h=h, spec=spec, t_end=t_end)
+        free = plan_swing(pc, pm, setup, ladder=ladder, omegas=omegas, kefs=kefs,
+                          backswings=backswings, follows=follows, pump=pump, fig10=fig10,
+                          fit_polynomial=fit_polynomial, uncertainty=uncertainty,
+                          search=search, **kw)
+        s = plan_stops(free.plan.overrides(), pc, pm, setup, solve_margin=plan_energy_margin,
+                       **kw)
+        r = _make_robust(s.params, pc, pm, setup, s.data, uncertainty, **kw, search=())
+        rob, n = (None, 0) if r is None else (r.robustness, r.runs)
+        found = stop_plan_of(s, pc, runs=free.plan.runs + s.runs + n,
+                             seconds=time.perf_counter() - t0, **_robust_outcome(rob))
+        return SwingPlan(found, s.verdicts, free.tried + s.tried, rob)
+    if style != "free":
+        raise ValueError(f"plan style {style!r}: choose 'free' or 'stops'")
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
                                                     if k != pc.K_ef]

@@ -62,6 +62,8 @@ class Scenario:
     given: tuple = ()     # controller parameters the user set: the planner keeps them
     uncertainty: tuple = DEFAULT_UNCERTAINTY  # rigs.robots.uncertainty.Uncertain: the set
     #                     the plan is made robust against (() : judged on the model only)
+    style: str = "free"   # the plan style: "free" (no stop contact) or "stops" (issue 21
+    #                     item 8, rigs.plan.stop_style: the paper's swing through the stops)
 
     def __post_init__(self):
         if self.model is None:
@@ -147,13 +149,14 @@ def plan(sc: Scenario, log=print) -> Scenario:
                    pump="K_e" not in given,
                    fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
                    uncertainty=sc.uncertainty,
-                   search=tuple(k for k in ROBUST_KNOBS if k not in given))
+                   search=tuple(k for k in ROBUST_KNOBS if k not in given), style=sc.style)
     sc.plan = p = replace(r.plan, given=sc.given)
     sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
     back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
+    back += ", plan style 'stops'" if sc.style == "stops" else ""
     if "K_v" in p.planned:
         back += f", head-speed loop gain K_v = {sc.pc.K_v:.4g} s/rad2"
     if "a" in p.planned or "c" in p.planned:
