@@ -165,20 +165,22 @@ def knob_bounds(pm, spec=DEFAULT_SPEC) -> dict:
             "theta_top": (2.0, 3.6)}
 
 
-def stop_params(x) -> dict:
+def stop_params(x, back: bool = False) -> dict:
     """Controller parameters of a knob vector ``x`` (in :data:`STOP_KNOBS` order): the
-    postures' stiffness ``K = w^2`` and damping ``D = 2 w`` (critical damping)."""
+    postures' stiffness ``K = w^2`` and damping ``D = 2 w`` (critical damping). With
+    ``back`` (a plan with fix 7's backswing top ``theta_back`` set, which overrides
+    ``theta_top``) the top knob sets ``theta_back``."""
     th2_pre, th1_m, w_pre, th2_post, w_post, omega, top = (float(v) for v in x)
     return {"theta2_pre": th2_pre, "theta1_margin": th1_m, "K_pre": w_pre * w_pre,
             "D_pre": 2.0 * w_pre, "theta2_post": th2_post, "K_post": w_post * w_post,
-            "D_post": 2.0 * w_post, "omega": omega, "theta_top": top}
+            "D_post": 2.0 * w_post, "omega": omega, ("theta_back" if back else "theta_top"): top}
 
 
-def knob_vector(pc) -> tuple:
+def knob_vector(pc, back: bool = False) -> tuple:
     """The :data:`STOP_KNOBS` vector of controller parameters ``pc`` (inverse of
     :func:`stop_params`)."""
     return (pc.theta2_pre, pc.theta1_margin, math.sqrt(pc.K_pre), pc.theta2_post,
-            math.sqrt(pc.K_post), pc.omega, pc.theta_top)
+            math.sqrt(pc.K_post), pc.omega, pc.theta_back if back else pc.theta_top)
 
 
 def stop_score(verdicts, use: StopUse, pm, spec=DEFAULT_SPEC, brake=True) -> float:
@@ -207,7 +209,10 @@ class StopPlan:
     """Outcome of :func:`plan_stops`: the chosen controller ``params`` (the stop knobs
     and ``E_margin`` on top of the base), their ``verdicts`` and sampled ``data`` on the
     model, the :class:`StopUse`, the ``score``, the sampled ``runs`` used, the candidates
-    ``evaluated`` and ``tried`` (``[(params, failed names)]`` in order)."""
+    ``evaluated`` and ``tried`` (``[(params, failed names)]`` in order); ``touching``:
+    ``(score, failed names, StopUse)`` of the best candidate that entered the clockwise
+    stop before impact (None: none did), what a robot whose chosen plan stays out of the
+    stop was offered."""
 
     params: dict
     verdicts: list
@@ -217,6 +222,7 @@ class StopPlan:
     runs: int
     evaluated: int
     tried: list
+    touching: tuple | None = None
 
     @property
     def passed(self) -> bool:
@@ -231,34 +237,36 @@ def _sampled(c, pm, setup, h, t_end):
 
 
 def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_SPEC,
-               t_end=None, maxfev=MAXFEV, brake=True) -> StopPlan:
+               t_end=None, grid=GRID, maxfev=MAXFEV, brake=True) -> StopPlan:
     """The stop-style plan for the model ``pm``: ``pc`` with the free plan's parameters
     ``base`` (e.g. ``SwingPlan.plan.overrides()``), the five :data:`STOP_KNOBS` searched
     (see the module docstring) and ``E_margin`` solved for each candidate by
     ``solve_margin(c, pm, setup, h=h)`` (:func:`rigs.plan.planner.plan_energy_margin`:
     returns ``.E_margin``, ``.iterations``). Each candidate runs to ``t_end`` (default
     ``spec.settle_by + 0.5``), is judged by :func:`rigs.verify.requirements.evaluate` and
-    scored by :func:`stop_score`. The grid :data:`GRID`, then a bounded Nelder-Mead from
+    scored by :func:`stop_score` (``brake``: the brake's use counts too). The ``grid``
+    (:data:`GRID`: every combination of its fractions), then a bounded Nelder-Mead from
     its best (at most ``maxfev`` evaluations); the best score wins, the earliest on a
     tie."""
     from scipy.optimize import minimize
 
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     c0 = pc._replace(mode=1.0, **base)
+    back = c0.theta_back > 0.0
     bounds = knob_bounds(pm, spec)
     lo = np.array([bounds[k][0] for k in STOP_KNOBS])
     hi = np.array([bounds[k][1] for k in STOP_KNOBS])
     seen, tried = {}, []
     runs = 0
-    best = None  # (score, params, verdicts, data, use)
+    best = touching = None  # (score, params, verdicts, data, use); (score, failed, use)
 
     def cost(x):
-        nonlocal runs, best
+        nonlocal runs, best, touching
         x = np.clip(np.asarray(x, dtype=float), lo, hi)
         key = tuple(round(float(v), 4) for v in x)
         if key in seen:
             return seen[key]
-        knobs = stop_params(key)
+        knobs = stop_params(key, back)
         c = c0._replace(**knobs)
         r = solve_margin(c, pm, setup, h=h)
         c = c._replace(E_margin=r.E_margin)
@@ -271,12 +279,14 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
         tried.append((params, failures(v)))
         if best is None or score > best[0] + 1e-9:
             best = (score, params, v, d, use)
+        if use.touched and (touching is None or score > touching[0] + 1e-9):
+            touching = (score, failures(v), use)
         seen[key] = -score
         return -score
 
-    for f in product(*(GRID[k] for k in STOP_KNOBS)):
+    for f in product(*(grid[k] for k in STOP_KNOBS)):
         cost(lo + np.array(f) * (hi - lo))
-    x0 = np.clip(np.array(knob_vector(c0._replace(**best[1]))), lo, hi)
+    x0 = np.clip(np.array(knob_vector(c0._replace(**best[1]), back)), lo, hi)
     simplex = [x0]
     for i in range(len(STOP_KNOBS)):
         step = np.zeros(len(STOP_KNOBS))
@@ -287,7 +297,7 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
              options=dict(initial_simplex=np.array(simplex), maxfev=maxfev, xatol=1e-4,
                           fatol=1e-4))
     score, params, v, d, use = best
-    return StopPlan(params, v, d, use, score, runs, len(seen), tried)
+    return StopPlan(params, v, d, use, score, runs, len(seen), tried, touching)
 
 
 def stop_plan_of(s: StopPlan, pc, *, runs: int, seconds: float, **outcome) -> Plan:
