@@ -33,9 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 
 from fmu_src.model.stops import stop_energy_phys  # noqa: E402
-from rigs.plan.planner import plan_energy_margin  # noqa: E402
 from rigs.plan.scenarios import paper_scenario, plan, run_swing  # noqa: E402
-from rigs.plan.stop_style import plan_stops, stop_use  # noqa: E402
+from rigs.plan.stop_style import stop_use  # noqa: E402
 from rigs.verify.metrics import impact  # noqa: E402
 
 MARGINS = ("speed", "finish", "tau1_smoothness", "shoulder_range", "stop_peak")
@@ -50,7 +49,8 @@ def swing(variant: str, v_x: float, style: str, fmus) -> dict:
     sc = paper_scenario(variant=variant, v_x=v_x)
     sc.style = style
     t0 = time.perf_counter()
-    plan(sc, log=_log)
+    notes = []
+    plan(sc, log=lambda m: (notes.append(m), _log(m)))
     t_plan = time.perf_counter() - t0
     rep = run_swing(sc, fmus["plant"], fmus["controller"], None, plots=False, log=_log)
     d, pm = rep.result.data, sc.pm
@@ -69,13 +69,8 @@ def swing(variant: str, v_x: float, style: str, fmus) -> dict:
                margins={n: v[n].margin for n in MARGINS}, robust=sc.plan.robust,
                corner_failures=len(sc.plan.corner_failures), t_plan=t_plan,
                runs=sc.plan.runs, pc=sc.pc, pm=pm, data=d)
-    if style == "stops" and not use.touched:  # what the search offered that did touch
-        free = paper_scenario(variant=variant, v_x=v_x)
-        plan(free, log=lambda m: None)
-        s = plan_stops(free.plan.overrides(), free.pc, free.model, free.setup,
-                       solve_margin=plan_energy_margin, h=free.h)
-        row["touching"] = (None if s.touching is None else
-                           (s.touching[1], s.touching[2].top_energy, s.touching[2].top_torque))
+    row["note"] = next((m[len("planner: "):] for m in notes if m.startswith("planner: stops:")),
+                       "")
     return row
 
 
@@ -94,14 +89,8 @@ def print_table(rows) -> None:
               f"{r['tau1_tv']:.0f} | {marg} | {', '.join(r['failed']) or '-'} | "
               f"{r['corner_failures']} | {r['t_plan']:.0f} |")
     for r in rows:
-        if "touching" in r:
-            t = r["touching"]
-            what = ("no candidate entered the clockwise stop" if t is None else
-                    f"best candidate in the clockwise stop ({t[1]:.3f} J, {t[2]:.1f} N.m) "
-                    f"fails {', '.join(t[0]) or 'nothing'}")
-            print(f"\n{r['variant']} {r['v_x']:g} m/s, stops: the chosen plan does not touch "
-                  f"the clockwise stop; {what}")
-
+        if r["note"]:
+            print(f"\n{r['variant']} {r['v_x']:g} m/s: {r['note']}")
 
 def figure(rows, path: Path) -> None:
     import matplotlib

@@ -49,7 +49,7 @@ from fmu_src.model.params import BY_NAME
 from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
-from rigs.plan.stop_style import plan_stops, stop_plan_of
+from rigs.plan.stop_style import describe, plan_stops, stop_plan_of
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
@@ -169,6 +169,7 @@ class SwingPlan:
     verdicts: list         # rigs.verify.requirements.Verdict of the planned swing (sampled ref.)
     tried: list            # [(params, failed names)] per candidate, in order
     robustness: Robustness | None = None  # rigs.plan.robust: the plan on the corner robots
+    note: str = ""         # the plan style's one line (stops: rigs.plan.stop_style.describe)
 
 
 def _sampled(pc, pm, setup, h, t_end):
@@ -402,7 +403,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
         rob, n = (None, 0) if r is None else (r.robustness, r.runs)
         found = stop_plan_of(s, pc, runs=free.plan.runs + s.runs + n,
                              seconds=time.perf_counter() - t0, **_robust_outcome(rob))
-        return SwingPlan(found, s.verdicts, free.tried + s.tried, rob)
+        return SwingPlan(found, s.verdicts, free.tried + s.tried, rob, describe(s))
     if style != "free":
         raise ValueError(f"plan style {style!r}: choose 'free' or 'stops'")
     t_end = spec.settle_by + 0.5 if t_end is None else t_end

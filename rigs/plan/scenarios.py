@@ -169,6 +169,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
         + ("meets every requirement)" if p.passed else f"fails: {', '.join(p.failed)})"))
     if r.robustness is not None:
         log(f"planner: {format_robustness(r.robustness)}")
+    if r.note:
+        log(f"planner: {r.note}")
     return sc
 
 

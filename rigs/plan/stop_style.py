@@ -30,7 +30,9 @@ included. The score it maximises (:func:`stop_score`) is the smallest normalised
 over the requirements and the stop's use (the energy at the top against
 :func:`reference_energy`, the energy the stop holds where its torque equals the wrist
 motor's), each capped at 1; a candidate failing a requirement scores its most negative
-margin. Deterministic: knobs rounded to 1e-4 and memoised, the earliest best wins.
+margin. The free plan itself is the first candidate, so where no plan through the stops
+meets every requirement the style returns the free plan (:func:`describe` says so).
+Deterministic: knobs rounded to 1e-4 and memoised, the earliest best wins.
 
 What it buys and what it does not: docs/stop-style.md (measured through the FMUs).
 """
@@ -244,10 +246,12 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
     ``solve_margin(c, pm, setup, h=h)`` (:func:`rigs.plan.planner.plan_energy_margin`:
     returns ``.E_margin``, ``.iterations``). Each candidate runs to ``t_end`` (default
     ``spec.settle_by + 0.5``), is judged by :func:`rigs.verify.requirements.evaluate` and
-    scored by :func:`stop_score` (``brake``: the brake's use counts too). The ``grid``
-    (:data:`GRID`: every combination of its fractions), then a bounded Nelder-Mead from
-    its best (at most ``maxfev`` evaluations); the best score wins, the earliest on a
-    tie."""
+    scored by :func:`stop_score` (``brake``: the brake's use counts too). First the free
+    plan itself (its score is at most 0: it does not use the stops, so any passing plan
+    that does beats it, and no failing one does: the style never returns a plan failing
+    where the free plan passes), then the ``grid`` (:data:`GRID`: every combination of
+    its fractions), then a bounded Nelder-Mead from the best (at most ``maxfev``
+    evaluations); the best score wins, the earliest on a tie."""
     from scipy.optimize import minimize
 
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
@@ -260,13 +264,8 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
     runs = 0
     best = touching = None  # (score, params, verdicts, data, use); (score, failed, use)
 
-    def cost(x):
+    def judge(knobs):
         nonlocal runs, best, touching
-        x = np.clip(np.asarray(x, dtype=float), lo, hi)
-        key = tuple(round(float(v), 4) for v in x)
-        if key in seen:
-            return seen[key]
-        knobs = stop_params(key, back)
         c = c0._replace(**knobs)
         r = solve_margin(c, pm, setup, h=h)
         c = c._replace(E_margin=r.E_margin)
@@ -281,9 +280,16 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
             best = (score, params, v, d, use)
         if use.touched and (touching is None or score > touching[0] + 1e-9):
             touching = (score, failures(v), use)
-        seen[key] = -score
-        return -score
+        return score
 
+    def cost(x):
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        key = tuple(round(float(v), 4) for v in x)
+        if key not in seen:
+            seen[key] = -judge(stop_params(key, back))
+        return seen[key]
+
+    judge({})  # the free plan itself first: the style never fails more than it does
     for f in product(*(grid[k] for k in STOP_KNOBS)):
         cost(lo + np.array(f) * (hi - lo))
     x0 = np.clip(np.array(knob_vector(c0._replace(**best[1]), back)), lo, hi)
@@ -297,7 +303,7 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
              options=dict(initial_simplex=np.array(simplex), maxfev=maxfev, xatol=1e-4,
                           fatol=1e-4))
     score, params, v, d, use = best
-    return StopPlan(params, v, d, use, score, runs, len(seen), tried, touching)
+    return StopPlan(params, v, d, use, score, runs, len(seen) + 1, tried, touching)
 
 
 def stop_plan_of(s: StopPlan, pc, *, runs: int, seconds: float, **outcome) -> Plan:
@@ -310,3 +316,18 @@ def stop_plan_of(s: StopPlan, pc, *, runs: int, seconds: float, **outcome) -> Pl
     return Plan.of(pc._replace(**s.params), planned=tuple(s.params), vx_planned=vx,
                    runs=runs, converged=bool(speed.passed), failed=tuple(failures(s.verdicts)),
                    fig10=energy_tracking(s.data), seconds=seconds, **outcome)
+
+
+def describe(s: StopPlan) -> str:
+    """One line on how the chosen plan uses the stops, or why it does not."""
+    u = s.use
+    if u.touched:
+        return (f"stops: the clockwise stop holds {u.top_energy:.3f} J ({u.top_torque:.1f} "
+                f"N.m) at the top at {u.t_top:.3f} s; the brake {u.brake_torque:.1f} N.m, "
+                f"{u.brake_energy:.3f} J after impact")
+    if s.touching is None:
+        return "stops: no candidate entered the clockwise stop; the plan stays out of it"
+    fails = ", ".join(s.touching[1]) or "nothing"
+    return (f"stops: no plan through the clockwise stop beat the free plan (the best one, "
+            f"{s.touching[2].top_torque:.2f} N.m at the top, fails {fails}); the plan "
+            f"stays out of it")
