@@ -35,12 +35,16 @@ Python):
   (:func:`rigs.plan.robust.corner_robots`, :func:`rigs.plan.robust.judge_corners`), and
   :func:`plan_swing` returns the best worst case among those meeting every requirement
   on the model, with ``Plan.robust`` and ``Plan.corner_failures``;
+* ``plan_swing(..., style="stops")`` (issue 21 item 8, :func:`_styled`): the plan style
+  through the magnetic stops (:mod:`rigs.plan.stop_style`, docs/stop-style.md);
 * :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
   every requirement, shoulder range included (issue 10 item 3).
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import time
 from dataclasses import dataclass
@@ -348,11 +352,40 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
     return best, runs, tried
 
 
+def _styled(free_plan):
+    """The ``style`` argument of :func:`plan_swing` (issue 21 item 8, docs/stop-style.md):
+    ``"free"`` (default) is the plan of the function itself; ``"stops"`` is that free plan,
+    then :func:`rigs.plan.stop_style.plan_stops` from its knobs (``E_margin`` by
+    :func:`plan_energy_margin`), judged on the corners of ``uncertainty`` like the free
+    plan (:func:`_make_robust`, no search); ``SwingPlan.note`` says how it uses the stops."""
+    @functools.wraps(free_plan)
+    def plan(pc, pm, setup, *, style="free", **kw):
+        if style == "free":
+            return free_plan(pc, pm, setup, **kw)
+        if style != "stops":
+            raise ValueError(f"plan style {style!r}: choose 'free' or 'stops'")
+        t0 = time.perf_counter()
+        a = inspect.signature(free_plan).bind(pc, pm, setup, **kw)
+        a.apply_defaults()
+        k = {n: a.arguments[n] for n in ("h", "spec", "t_end")}
+        free = free_plan(pc, pm, setup, **kw)
+        s = plan_stops(free.plan.overrides(), pc, pm, setup, solve_margin=plan_energy_margin,
+                       **k)
+        r = _make_robust(s.params, pc, pm, setup, s.data, a.arguments["uncertainty"], **k,
+                         search=())
+        rob, n = (None, 0) if r is None else (r.robustness, r.runs)
+        found = stop_plan_of(s, pc, runs=free.plan.runs + s.runs + n,
+                             seconds=time.perf_counter() - t0, **_robust_outcome(rob))
+        return SwingPlan(found, s.verdicts, free.tried + s.tried, rob, describe(s))
+    return plan
+
+
+@_styled
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
                t_end=None, fig10=FIG10_MAX, fit_polynomial=True,
-               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS, style="free") -> SwingPlan:
+               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -387,25 +420,8 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
     knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
     impact) and the verdicts. ``pc`` gives every other parameter.
-    ``style = "stops"`` (issue 21 item 8): the free plan, then the stop style of
-    :func:`rigs.plan.stop_style.plan_stops` from its knobs, judged on the corners too.
     """
     t0 = time.perf_counter()
-    if style == "stops":  # issue 21 item 8: the paper's swing, from the free plan's knobs
-        kw = dict(h=h, spec=spec, t_end=t_end)
-        free = plan_swing(pc, pm, setup, ladder=ladder, omegas=omegas, kefs=kefs,
-                          backswings=backswings, follows=follows, pump=pump, fig10=fig10,
-                          fit_polynomial=fit_polynomial, uncertainty=uncertainty,
-                          search=search, **kw)
-        s = plan_stops(free.plan.overrides(), pc, pm, setup, solve_margin=plan_energy_margin,
-                       **kw)
-        r = _make_robust(s.params, pc, pm, setup, s.data, uncertainty, **kw, search=())
-        rob, n = (None, 0) if r is None else (r.robustness, r.runs)
-        found = stop_plan_of(s, pc, runs=free.plan.runs + s.runs + n,
-                             seconds=time.perf_counter() - t0, **_robust_outcome(rob))
-        return SwingPlan(found, s.verdicts, free.tried + s.tried, rob, describe(s))
-    if style != "free":
-        raise ValueError(f"plan style {style!r}: choose 'free' or 'stops'")
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
                                                     if k != pc.K_ef]
