@@ -18,8 +18,9 @@ of both stops; this style drives the wrist into them, with the planned law's own
   ``K_post = w_post^2``, ``D_post = 2 w_post``; in the stop the club is braked by the
   stop's torque and the wrist's motor together.
 
-:func:`plan_stops` searches these five continuous knobs (:data:`STOP_KNOBS`, bounds from
-the robot's own stop law, :func:`knob_bounds`) from a free plan's parameters: a small
+:func:`plan_stops` searches these postures' five continuous knobs and the backswing's
+omega and top (:data:`STOP_KNOBS`, bounds from the robot's own stop law,
+:func:`knob_bounds`) from a free plan's parameters: the free plan first, then a small
 designed grid (:data:`GRID`), then scipy's bounded Nelder-Mead, ``E_margin`` solved for
 every candidate by the planner's own solver (the ``solve_margin`` argument:
 :func:`rigs.plan.planner.plan_energy_margin`, passed in so this module does not import
@@ -27,9 +28,9 @@ the planner that calls it). Every candidate runs on the sampled reference and is
 by :func:`rigs.verify.requirements.evaluate` with the planner's spec: the SAME
 requirements as any plan, the stop peak of ``SwingSpec.stop_limit`` (5 x tau2_max)
 included. The score it maximises (:func:`stop_score`) is the smallest normalised margin
-over the requirements and the stop's use (the energy at the top against
-:func:`reference_energy`, the energy the stop holds where its torque equals the wrist
-motor's), each capped at 1; a candidate failing a requirement scores its most negative
+over the requirements and the stops' use (the energy at the top and in the brake, each
+against :func:`reference_energy`, the energy the stop holds where its torque equals the
+wrist motor's), each capped at 1; a candidate failing a requirement scores its most negative
 margin. The free plan itself is the first candidate, so where no plan through the stops
 meets every requirement the style returns the free plan (:func:`describe` says so).
 Deterministic: knobs rounded to 1e-4 and memoised, the earliest best wins.
@@ -187,8 +188,9 @@ def knob_vector(pc, back: bool = False) -> tuple:
 
 def stop_score(verdicts, use: StopUse, pm, spec=DEFAULT_SPEC, brake=True) -> float:
     """The score :func:`plan_stops` maximises: the smallest of the normalised margins
-    (:data:`SCALES`; the stop peak by ``spec.stop_limit(pm)``) and the stop's use
-    ``use.top_energy / reference_energy(pm)``, each capped at 1. A failed requirement
+    (:data:`SCALES`; the stop peak by ``spec.stop_limit(pm)``) and the stops' use
+    ``use.top_energy / reference_energy(pm)`` (and, with ``brake``, ``use.brake_energy /
+    reference_energy(pm, "ccw")``), each capped at 1. A failed requirement
     scores its normalised margin (< 0; :data:`FAILED` when not finite), the worst first."""
     vals = []
     for v in verdicts:
