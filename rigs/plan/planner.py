@@ -35,12 +35,16 @@ Python):
   (:func:`rigs.plan.robust.corner_robots`, :func:`rigs.plan.robust.judge_corners`), and
   :func:`plan_swing` returns the best worst case among those meeting every requirement
   on the model, with ``Plan.robust`` and ``Plan.corner_failures``;
+* ``plan_swing(..., style="stops")`` (issue 21 item 8, :func:`_styled`): the plan style
+  through the magnetic stops (:mod:`rigs.plan.stop_style`, docs/stop-style.md);
 * :func:`speed_frontier` scans and bisects v_x for the highest speed whose plan meets
   every requirement, shoulder range included (issue 10 item 3).
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 import time
 from dataclasses import dataclass
@@ -49,6 +53,7 @@ from fmu_src.model.params import BY_NAME
 from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
+from rigs.plan.stop_style import describe, plan_stops, stop_plan_of
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
@@ -168,6 +173,7 @@ class SwingPlan:
     verdicts: list         # rigs.verify.requirements.Verdict of the planned swing (sampled ref.)
     tried: list            # [(params, failed names)] per candidate, in order
     robustness: Robustness | None = None  # rigs.plan.robust: the plan on the corner robots
+    note: str = ""         # the plan style's one line (stops: rigs.plan.stop_style.describe)
 
 
 def _sampled(pc, pm, setup, h, t_end):
@@ -346,6 +352,35 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
     return best, runs, tried
 
 
+def _styled(free_plan):
+    """The ``style`` argument of :func:`plan_swing` (issue 21 item 8, docs/stop-style.md):
+    ``"free"`` (default) is the plan of the function itself; ``"stops"`` is that free plan,
+    then :func:`rigs.plan.stop_style.plan_stops` from its knobs (``E_margin`` by
+    :func:`plan_energy_margin`), judged on the corners of ``uncertainty`` like the free
+    plan (:func:`_make_robust`, no search); ``SwingPlan.note`` says how it uses the stops."""
+    @functools.wraps(free_plan)
+    def plan(pc, pm, setup, *, style="free", **kw):
+        if style == "free":
+            return free_plan(pc, pm, setup, **kw)
+        if style != "stops":
+            raise ValueError(f"plan style {style!r}: choose 'free' or 'stops'")
+        t0 = time.perf_counter()
+        a = inspect.signature(free_plan).bind(pc, pm, setup, **kw)
+        a.apply_defaults()
+        k = {n: a.arguments[n] for n in ("h", "spec", "t_end")}
+        free = free_plan(pc, pm, setup, **kw)
+        s = plan_stops(free.plan.overrides(), pc, pm, setup, solve_margin=plan_energy_margin,
+                       **k)
+        r = _make_robust(s.params, pc, pm, setup, s.data, a.arguments["uncertainty"], **k,
+                         search=())
+        rob, n = (None, 0) if r is None else (r.robustness, r.runs)
+        found = stop_plan_of(s, pc, runs=free.plan.runs + s.runs + n,
+                             seconds=time.perf_counter() - t0, **_robust_outcome(rob))
+        return SwingPlan(found, s.verdicts, free.tried + s.tried, rob, describe(s))
+    return plan
+
+
+@_styled
 def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
