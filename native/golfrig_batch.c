@@ -17,8 +17,8 @@
  *           or j = k - 1, 0 at k = 0 (Jacobi); the new state's physical bounds and
  *           finite outputs (the plant FMU's checks); the controller commits u_k.
  *
- * Column v_head of each row holds the head's v_y, not |v|: the caller takes the norm with
- * Python's math.hypot, as the plant FMU does (C's hypot differs by an ulp at times).
+ * Column v_head is |v| as Python's math.hypot takes it (gb_py_hypot), as the plant FMU does
+ * (C's hypot differs by an ulp at times).
  * The applied torques of row k are the plant's of step k; those of the last row written
  * are the command clipped to the controller model's limits (as the master fills them).
  *
@@ -103,7 +103,85 @@ static int gb_finite(const double *v, int n) {
     return 1;
 }
 
-/* The plant's outputs of state x: 7 values, v_y of the head in place of |v|.  0: raised. */
+/*
+ * Python's math.hypot(x, y) (CPython 3.10/3.11's vector_norm: scaled, Dekker-split squares
+ * summed with compensation, one correction step), not libm's hypot, which differs by an
+ * ulp at times: the plant FMU takes |v_head| with Python's.  Needs -ffp-contract=off (no
+ * fused multiply-add in the split).  tests/cosim/test_batch.py checks it bit for bit
+ * against math.hypot (golfrig_batch_hypot).
+ */
+static double gb_vector_norm(int n, const double *vec, double max, int found_nan) {
+    const double T27 = 134217729.0; /* 2**27 + 1 */
+    double x, scale, oldcsum, csum = 1.0, frac1 = 0.0, frac2 = 0.0, frac3 = 0.0;
+    double t, hi, lo, h;
+    int max_e;
+    if (isinf(max)) return max;
+    if (found_nan) return NAN;
+    if (max == 0.0 || n <= 1) return max;
+    frexp(max, &max_e);
+    if (max_e >= -1023) {
+        scale = ldexp(1.0, -max_e);
+        for (int i = 0; i < n; i++) {
+            x = vec[i] * scale;
+            t = x * T27;
+            hi = t - (t - x);
+            lo = x - hi;
+            x = hi * hi;
+            oldcsum = csum;
+            csum += x;
+            frac1 += (oldcsum - csum) + x;
+            x = 2.0 * hi * lo;
+            oldcsum = csum;
+            csum += x;
+            frac2 += (oldcsum - csum) + x;
+            frac3 += lo * lo;
+        }
+        h = sqrt(csum - 1.0 + (frac1 + frac2 + frac3));
+        x = h;
+        t = x * T27;
+        hi = t - (t - x);
+        lo = x - hi;
+        x = -hi * hi;
+        oldcsum = csum;
+        csum += x;
+        frac1 += (oldcsum - csum) + x;
+        x = -2.0 * hi * lo;
+        oldcsum = csum;
+        csum += x;
+        frac2 += (oldcsum - csum) + x;
+        x = -lo * lo;
+        oldcsum = csum;
+        csum += x;
+        frac3 += (oldcsum - csum) + x;
+        x = csum - 1.0 + (frac1 + frac2 + frac3);
+        return (h + x / (2.0 * h)) / scale;
+    }
+    for (int i = 0; i < n; i++) { /* max_e < -1023: divide by max instead of scaling */
+        x = vec[i] / max;
+        x = x * x;
+        oldcsum = csum;
+        csum += x;
+        frac1 += (oldcsum - csum) + x;
+    }
+    return max * sqrt(csum - 1.0 + frac1);
+}
+
+static double gb_py_hypot(double x, double y) {
+    double v[2];
+    double max = 0.0;
+    v[0] = fabs(x);
+    v[1] = fabs(y);
+    if (v[0] > max) max = v[0];
+    if (v[1] > max) max = v[1];
+    return gb_vector_norm(2, v, max, isnan(v[0]) || isnan(v[1]));
+}
+
+/* math.hypot(x[i], y[i]) into out[i], i < n (for the tests) */
+GB_EXPORT void golfrig_batch_hypot(const double *x, const double *y, double *out, long n) {
+    for (long i = 0; i < n; i++) out[i] = gb_py_hypot(x[i], y[i]);
+}
+
+/* The plant's outputs of state x: 7 values, |v_head| with Python's hypot.  0: raised. */
 static int gb_outputs(golfrig_Tdddd_ x, const golfrig_PlantParams *p, double y[7],
                       golfrig_err *e) {
     golfrig_Tddddddd_ o = golfrig_plant_outputs(x, p, e);
@@ -115,7 +193,7 @@ static int gb_outputs(golfrig_Tdddd_ x, const golfrig_PlantParams *p, double y[7
     y[2] = o.f2;
     y[3] = o.f3;
     y[4] = o.f4;
-    y[5] = head.f3; /* v_y: the caller's hypot(v_x, v_y) is v_head */
+    y[5] = gb_py_hypot(o.f6, head.f3); /* math.hypot(v_x, v_y), as plant_outputs */
     y[6] = o.f6;
     return 1;
 }

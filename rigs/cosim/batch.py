@@ -45,7 +45,6 @@ from rigs.cosim.results import DTYPE, NAMES, step_count
 
 #: swings per C call: bounds the row buffers (a 4.5 s swing at 1 ms is 0.72 MB)
 CHUNK = 32
-_VX, _VY = NAMES.index("v_head_x"), NAMES.index("v_head")
 if _native.ROW != len(NAMES):
     raise ImportError(f"native/golfrig_batch.c writes {_native.ROW} columns, the result "
                       f"table has {len(NAMES)}")
@@ -132,8 +131,10 @@ def run_batch(swings, *, coupling: str = "gauss-seidel", stop_at_impact: bool = 
     t = 0 (:class:`rigs.plan.reference.CrossingStop`'s test; status "stopped"): the rows
     an impact-speed search needs; ``summarise(data, swing)``: called per swing on its
     table (e.g. a metric), its result in ``summary``; ``keep_tables=False`` drops the
-    tables after it; ``threads``: POSIX threads the C shares each chunk among (1: this
-    thread; the generated code keeps no global state); ``chunk``: swings per C call.
+    tables after it (``summarise`` then gets a view into the chunk's row buffer, no
+    copy: keep what it computes, not the table); ``threads``: POSIX threads the C shares
+    each chunk among (1: this thread; the generated code keeps no global state);
+    ``chunk``: swings per C call.
     Raises ``ValueError`` for a swing the batch does not cover (module docstring) and
     :class:`native.batch.BatchUnavailable` when the library cannot be built here."""
     if coupling not in COUPLINGS:
@@ -187,14 +188,12 @@ def _run_chunk(lib, part, jacobi, stop, summarise, keep_tables, threads) -> list
         w.rows = base + i * stride
     lib.golfrig_batch_run(ctypes.addressof(arr), n, int(threads))
     del keep
-    hypot = math.hypot
     results = []
     for i, (s, _) in enumerate(part):
         w = arr[i]
         k = int(w.n_rows)
-        table = rows[i, :k].copy()
-        # |v| with Python's hypot from (v_x, v_y), as the plant FMU takes it
-        table[:, _VY] = list(map(hypot, table[:, _VX].tolist(), table[:, _VY].tolist()))
+        # a copy to keep; a view into the chunk's buffer for summarise alone
+        table = rows[i, :k].copy() if keep_tables else rows[i, :k]
         data = table.view(DTYPE).reshape(k)
         status = _native.STATUS_NAMES[w.status]
         error = None

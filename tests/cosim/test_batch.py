@@ -96,3 +96,23 @@ def test_refuses_what_it_does_not_model(scenario):
         run_batch([BatchSwing.of(scenario, plant=scenario.pm._replace(sensor_delay=0.002))])
     with pytest.raises(ValueError, match="coupling"):
         run_batch([BatchSwing.of(scenario)], coupling="newton")
+
+
+def test_head_speed_is_pythons_hypot():
+    import ctypes
+    import math
+
+    from native import batch as native_batch
+
+    rng = np.random.default_rng(26)
+    x = np.concatenate((rng.normal(0.0, 30.0, 20000), rng.normal(0.0, 1e-3, 2000),
+                        [0.0, -0.0, 3.0, 1e-310, 1e300, math.inf, math.nan, 5e-324]))
+    y = np.concatenate((rng.normal(0.0, 30.0, 20000), rng.normal(0.0, 1e3, 2000),
+                        [0.0, 4.0, -4.0, 1e-310, 1e300, 1.0, 1.0, 5e-324]))
+    out = np.empty_like(x)
+    P = ctypes.POINTER(ctypes.c_double)
+    native_batch.load().golfrig_batch_hypot(x.ctypes.data_as(P), y.ctypes.data_as(P),
+                                            out.ctypes.data_as(P), ctypes.c_long(len(x)))
+    want = np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist())])
+    # v_head is the plant FMU's math.hypot(v_x, v_y) bit for bit, not libm's hypot
+    assert np.array_equal(out, want, equal_nan=True)
