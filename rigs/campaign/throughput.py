@@ -180,6 +180,33 @@ def _run_task(args) -> dict:
     return run_one(*args)
 
 
+def _plan_task(sc):
+    """A worker's plan of one scenario: ``(pc, plan, None)``, or ``(None, None, message)``."""
+    from rigs.plan.scenarios import plan
+
+    try:
+        plan(sc, log=_quiet)
+    except Exception as exc:  # noqa: BLE001 - one failed plan must not end the others
+        return None, None, f"planner: {type(exc).__name__}: {exc}"
+    return sc.pc, sc.plan, None
+
+
+def plan_many(scenarios, processes: int = 2) -> list:
+    """Plan every scenario (:func:`rigs.plan.scenarios.plan`) on ``processes`` processes
+    (:func:`share`), each planned scenario updated in place (``pc`` and ``plan``, as
+    ``plan`` leaves them); returns one error message or None per scenario. For runs that
+    judge the same plans more than once (``benchmarks/throughput.py``: the judged swings
+    without the planning)."""
+    scenarios = list(scenarios)
+    out = share(_plan_task, scenarios, processes, warm=warm_up)
+    errors = []
+    for sc, (pc, p, err) in zip(scenarios, out):
+        if err is None:
+            sc.pc, sc.plan = pc, p
+        errors.append(err)
+    return errors
+
+
 def warm_up(plant_fmu=None, controller_fmu=None) -> None:
     """What a fresh worker process would otherwise do in its first swing: import the
     planner, the master and scipy.optimize, load the compiled core, and (given both FMU
