@@ -165,6 +165,7 @@ class CCore:
             raise ValueError(f"golfrig_ccore ABI {abi} with tables {[i.value for i in n]}; "
                              f"this fmu_src needs ABI {ABI} with {list(want)}")
         self._lib = lib
+        self._pylib = None  # the same handle as a PyDLL (function): made at first use
         self._substeps = lib.golfrig_ccore_substeps
         self._step = lib.golfrig_ccore_plant_step
         self._outputs = lib.golfrig_ccore_plant_outputs
@@ -195,8 +196,15 @@ class CCore:
     def function(self, name: str):
         """The library's C function ``name`` (``restype`` int, no ``argtypes``), or
         ``None`` if this library has none: for callers that call the core on buffers of
-        their own (the FMUs' direct plant step, the controller's law handed to the shim)."""
-        fn = getattr(self._lib, name, None)
+        their own (the FMUs' direct plant step, the controller's law handed to the shim).
+
+        Called with the GIL held (the library's handle as a :class:`ctypes.PyDLL`): these
+        functions only compute, for a microsecond at most, and a :class:`ctypes.CDLL`
+        function releases and takes the GIL around every call (~70 ns of the plant's
+        ~400 ns direct-step call, measured; issue 26 item 3)."""
+        if self._pylib is None:
+            self._pylib = ctypes.PyDLL(self._lib._name, handle=self._lib._handle)
+        fn = getattr(self._pylib, name, None)
         if fn is not None:
             fn.restype = ctypes.c_int
         return fn

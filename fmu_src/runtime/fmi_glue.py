@@ -117,6 +117,7 @@ from __future__ import annotations
 import math
 from abc import abstractmethod
 from importlib import import_module
+from itertools import repeat
 
 from pythonfmu import Boolean, Fmi2Slave, Integer, Real
 from pythonfmu.enums import Fmi2Status
@@ -225,6 +226,10 @@ class GlueSlave(Variables, SharedIO, SavedState, Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        # pythonfmu's C++ side asks for the log queue after every call it forwards (2 per
+        # step): the same list each time (it empties it in place), returned without a
+        # Python frame (issue 26 item 3)
+        self._get_log_queue = repeat(self.log_queue).__next__
         self.author = "golfrig"
         self.license = "MIT"
         self._values: dict[str, object] = {}   # every parameter and input, by FMI name
