@@ -23,18 +23,21 @@ on (``lscpu``, the load average before and after) and:
    FMU load, planning, report); the planning alone
    (:func:`rigs.campaign.throughput.plan_many`); the judged swings through the pythonfmu
    FMUs with those plans made beforehand (the campaign runner, the plans carried in the
-   cases: issue 26 item 3's >= 30/s, without planning); and the same judged swings on the
+   cases, each case judged ``--repeat`` times so that a worker's start-up is not the
+   measurement: issue 26 item 3's >= 30/s, without planning); and the same judged swings on the
    batch core in this one process (``run_batch`` + ``rigs.verify.requirements.evaluate``)
    with whether its verdicts equal the FMUs'.
 
 The machine is shared by other jobs: only the ratios measured in one run mean anything.
 
-Usage: python benchmarks/throughput.py [--rounds 3] [--members 10] [--processes 2] [--no-doc]
+Usage: python benchmarks/throughput.py [--rounds 3] [--members 10] [--processes 2]
+       [--repeat 10] [--no-doc]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import platform
@@ -210,7 +213,7 @@ def _run(camp, out, fmus, processes):
     return s, wall, cpu, {r["case"]: r["verdict"] for r in rows}
 
 
-def campaign_rows(fmus, members: int, processes: int) -> dict:
+def campaign_rows(fmus, members: int, processes: int, repeat: int) -> dict:
     fm = {"plant": fmus["plant"], "controller": fmus["controller"]}
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -228,9 +231,18 @@ def campaign_rows(fmus, members: int, processes: int) -> dict:
         errors = plan_many(scs, processes)
         res["plan"] = (n, time.perf_counter() - t0, _cpu_all() - c0)
         res["plan_errors"] = sum(e is not None for e in errors)
+        planned = list(camp.cases)
+        # the planned cases, judged `repeat` times (each a case of its own): enough swings
+        # that a worker's start-up (~1-2 s: imports, FMU load) is not the measurement
+        camp.cases = [dataclasses.replace(c, key=f"{c.key};repeat={r}",
+                                          index=r * len(planned) + c.index)
+                      for r in range(repeat) for c in planned]
         s, wall, cpu, judged = _run(camp, tmp / "judged", fm, processes)
-        res["judged"] = (n, wall, cpu)
-        res["same_as_full"] = judged == full
+        res["judged"] = (len(camp.cases), wall, cpu)
+        res["same_as_full"] = all(v == full[k.rsplit(";repeat=", 1)[0]]
+                                  for k, v in judged.items())
+        judged = {c.key: judged[f"{c.key};repeat=0"] for c in planned}
+        camp.cases = planned
         # the same judged swings on the batch core, this process alone
         c0, t0 = _cpu(), time.perf_counter()
         ok = [c for c, e in zip(camp.cases, errors) if e is None]
@@ -266,7 +278,8 @@ def machine() -> str:
 def report(steps, corner, camp, args, loads) -> str:
     md = ["# Throughput (issue 26): measured together in one run", "",
           "Written by `python benchmarks/throughput.py "
-          f"--rounds {args.rounds} --members {args.members} --processes {args.processes}` "
+          f"--rounds {args.rounds} --members {args.members} --processes {args.processes} "
+          f"--repeat {args.repeat}` "
           f"on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; load average "
           f"{loads[0]:.2f} before, {loads[1]:.2f} after (the machine is shared: only the "
           "ratios of one run mean anything; each row's definition is in the script's "
@@ -292,7 +305,8 @@ def report(steps, corner, camp, args, loads) -> str:
                f"{n / wall:.2f} | {cpu / n:.2f} |",
                f"| planning alone (`plan_many`) | {pn} | {pwall:.1f} | {pn / pwall:.2f} | "
                f"{pcpu / pn:.2f} |",
-               f"| judged through the pythonfmu FMUs, plans made beforehand | {jn} | "
+               f"| judged through the pythonfmu FMUs, plans made beforehand (each case "
+               f"{args.repeat} times) | {jn} | "
                f"{jwall:.2f} | {jn / jwall:.1f} | {jcpu / jn:.3f} |",
                f"| judged on the batch core, 1 process (run_batch + evaluate) | {bn} | "
                f"{bwall:.2f} | {bn / bwall:.1f} | {bcpu / bn:.3f} |", "",
@@ -311,6 +325,8 @@ def main(argv=None) -> int:
     ap.add_argument("--members", type=int, default=10,
                     help="family members of the campaign (x 2 speeds; 0: no campaign)")
     ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=10,
+                    help="times the planned cases are judged in the judged-only run")
     ap.add_argument("--no-doc", action="store_true", help=f"do not write {DOC.name}")
     a = ap.parse_args(argv)
     fmus = build_fmus.build(native=True)
@@ -321,7 +337,7 @@ def main(argv=None) -> int:
               flush=True)
     corner = corners(a.rounds)
     print(f"corners: {corner}", flush=True)
-    camp = campaign_rows(fmus, a.members, a.processes) if a.members > 0 else None
+    camp = campaign_rows(fmus, a.members, a.processes, a.repeat) if a.members > 0 else None
     if camp:
         print(f"campaign: {camp}", flush=True)
     loads.append(os.getloadavg()[0])

@@ -111,7 +111,8 @@ def share(fn, items, processes: int, on_result=None, warm=None) -> list:
     not forked: a forked child of a process that already runs pythonfmu FMUs would
     inherit their interpreter state and threads mid-flight. A worker that ends without
     the result of an item it took raises :class:`RuntimeError` here (it is not
-    respawned); one that never starts leaves its share to the others. On an exception
+    respawned); one that never starts leaves its share to the others. When every result
+    is in, a worker still starting is terminated (it holds no item); on an exception
     here (e.g. SIGINT) the workers are terminated at once."""
     import multiprocessing
     import queue
@@ -168,8 +169,10 @@ def share(fn, items, processes: int, on_result=None, warm=None) -> list:
         with counter.get_lock():
             counter.value = n  # a worker still starting takes nothing
         for w in workers:
-            if ok:
-                w.join(timeout=5.0)
+            if ok:  # every result is in: a worker still alive holds no item (it is still
+                # starting, or leaving): a moment to leave, not the 5 s this waited for
+                # one still importing (issue 26: 5 s of a 500-case campaign's ~5 s)
+                w.join(timeout=0.1)
             if w.is_alive():
                 w.terminate()
             w.join()

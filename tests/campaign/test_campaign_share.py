@@ -57,3 +57,17 @@ def test_a_failing_worker_is_reported_not_waited_for(mode, message):
 def test_one_process_runs_here():
     out = share(_where, [(3, os.getpid(), "die")], 2)  # one item: no worker at all
     assert out == [(9, os.getpid())]
+
+
+def _slow_warm():
+    time.sleep(5.0)
+
+
+def test_a_worker_still_starting_is_not_waited_for():
+    # three quick items are done here before the worker's start-up ends: it holds none,
+    # so share returns at once instead of waiting for it (it waited 5 s before issue 26)
+    items = [(x, os.getpid(), "") for x in range(3)]
+    t0 = time.perf_counter()
+    out = share(_where, items, 2, warm=_slow_warm)
+    assert [r for r, _ in out] == [0, 1, 4]
+    assert time.perf_counter() - t0 < 2.5  # 3 x 0.04 s of items and a spawn, not 5 s
