@@ -275,12 +275,47 @@ def machine() -> str:
     return "\n".join(lines) or f"(no lscpu) {platform.processor()} {os.cpu_count()} CPUs"
 
 
-def report(steps, corner, camp, args, loads) -> str:
+#: how the planner calls the batch core (docs/throughput.md, after the tables)
+PLANNER = """## Calling the batch core from the planner
+
+`rigs.cosim.batch.run_batch` takes a list of `BatchSwing(plant, controller, model, setup,
+t_end, h)` and returns one `BatchResult` each (`status`, `error`, `steps`, and `data` or
+the `summary` of the caller's `summarise(data, swing)`): the metric stays the planner's.
+
+```python
+from rigs.cosim.batch import BatchSwing, run_batch
+from rigs.plan.robust import corner_margins
+
+swings = [BatchSwing(c.robot, pc, model, setup, t_end, h) for c in corners]
+res = run_batch(swings, keep_tables=False,
+                summarise=lambda d, s: corner_margins(d, pc, s.plant, spec))
+margins = {c.name: r.summary[0] for c, r in zip(corners, res)}
+```
+
+* One call for every (candidate, corner) pair of a search step (e.g. 8 E_margin values x
+  12 corners = 96 swings; one C call per `chunk` of 32), `threads=2` when the planner runs
+  alone (`golfrig swing`), `threads=1` in campaign workers (they already fill the cores).
+* Impact-speed searches: `stop_at_impact=True` (the rows up to theta's upward crossing,
+  `CrossingStop("theta")`'s test) with `summarise` taking `v_head_x` interpolated at
+  `rigs.verify.metrics.impact(d)`.
+* The semantics are the FMU path's (the law on the plant's outputs, encoder counts, motor
+  lag, the plant's bound checks); they equal the sampled reference's where the two
+  coincide (no lag, no encoder counts: the default corners, margin difference 0 above).
+  The final swing stays judged through the FMUs.
+* What it gains: the generated C costs the same per step in both (batch and sampled
+  reference rows above); a batch saves the Python around each run and shares the runs
+  among threads. On a loaded machine the second thread gave little (table above); on two
+  free cores it is up to 2x.
+"""
+
+
+def report(steps, corner, camp, args, loads, when=None) -> str:
+    when = when or time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
     md = ["# Throughput (issue 26): measured together in one run", "",
           "Written by `python benchmarks/throughput.py "
           f"--rounds {args.rounds} --members {args.members} --processes {args.processes} "
           f"--repeat {args.repeat}` "
-          f"on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; load average "
+          f"on {when}; load average "
           f"{loads[0]:.2f} before, {loads[1]:.2f} after (the machine is shared: only the "
           "ratios of one run mean anything; each row's definition is in the script's "
           "docstring).", "", "## Per step (4.5 s planned swing, h = 1 ms, CPU time)", "",
@@ -300,22 +335,28 @@ def report(steps, corner, camp, args, loads) -> str:
         bn, bwall, bcpu = camp["batch"]
         md += ["", f"## The issue's campaign ({args.members} family members x 2 speeds = "
                f"{n} cases, {args.processes} processes)", "",
-               "| run | cases | wall s | swings/s | CPU s per case |", "|---|---|---|---|---|",
+               "CPU s per case: every process's CPU (workers' start-up included) over the "
+               "cases; the last column is what that CPU would give on free cores "
+               f"({args.processes} processes; 1 for the batch row), the machine's load "
+               "aside.", "",
+               "| run | cases | wall s | swings/s | CPU s per case | swings/s from CPU |",
+               "|---|---|---|---|---|---|",
                f"| everything included (plans, FMUs, verdicts, report) | {n} | {wall:.1f} | "
-               f"{n / wall:.2f} | {cpu / n:.2f} |",
+               f"{n / wall:.2f} | {cpu / n:.2f} | {args.processes * n / cpu:.2f} |",
                f"| planning alone (`plan_many`) | {pn} | {pwall:.1f} | {pn / pwall:.2f} | "
-               f"{pcpu / pn:.2f} |",
+               f"{pcpu / pn:.2f} | {args.processes * pn / pcpu:.2f} |",
                f"| judged through the pythonfmu FMUs, plans made beforehand (each case "
                f"{args.repeat} times) | {jn} | "
-               f"{jwall:.2f} | {jn / jwall:.1f} | {jcpu / jn:.3f} |",
+               f"{jwall:.2f} | {jn / jwall:.1f} | {jcpu / jn:.3f} | "
+               f"{args.processes * jn / jcpu:.0f} |",
                f"| judged on the batch core, 1 process (run_batch + evaluate) | {bn} | "
-               f"{bwall:.2f} | {bn / bwall:.1f} | {bcpu / bn:.3f} |", "",
+               f"{bwall:.2f} | {bn / bwall:.1f} | {bcpu / bn:.3f} | {bn / bcpu:.0f} |", "",
                f"Cases passing: {camp['pass']} of {n}; plan errors {camp['plan_errors']}; "
                f"the judged run's verdicts equal the full run's: {camp['same_as_full']}; "
                f"the batch core's PASS/FAIL equals the FMUs' on {camp['batch_same'][0]} of "
                f"{camp['batch_same'][1]} cases."]
-    md += ["", "## Machine", "", "```", machine(), f"Python {platform.python_version()}",
-           "```", ""]
+    md += ["", PLANNER, "## Machine", "", "```", machine(),
+           f"Python {platform.python_version()}", "```", ""]
     return "\n".join(md)
 
 

@@ -10,12 +10,14 @@ one at a time, each the next one left when it is done (a forked child of a proce
 already runs pythonfmu FMUs would inherit their interpreter state and threads
 mid-flight).
 
-Where a planned swing's time goes (``benchmarks/campaign_bench.py``, the campaign rows of
-``benchmarks/benchmark_swing.py``): the planner's sampled-reference runs (:mod:`rigs.plan.planner`,
-38-48 runs per swing between 24 and 30 m/s, each one C call on the compiled core:
-~0.1 s per plan), then the 6 s co-simulation (~0.1-0.2 s); set-up (FMU load,
-instantiate) is a few ms. A worker process costs ~1 s of start-up (imports, first FMU
-load: :func:`warm_up`) before its first swing.
+Where a planned swing's time goes (``benchmarks/throughput.py``, ``docs/throughput.md``):
+the planner's sampled-reference runs (:mod:`rigs.plan.planner`; the robust search judges
+each candidate on ~12 corner robots: hundreds of runs, ~2.6 CPU s per plan), then the
+co-simulation and its verdicts (~30 ms CPU for a 4.5 s swing through the pythonfmu FMUs;
+set-up, FMU load and instantiate, a few ms of it). A worker process costs ~1-2 s of
+start-up (imports, first FMU load: :func:`warm_up`) before its first swing.
+:func:`plan_many` plans scenarios on several processes (for runs that judge the same
+plans more than once).
 """
 
 from __future__ import annotations
