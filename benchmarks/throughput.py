@@ -1,6 +1,6 @@
 """Benchmark (not a test): issue 26's throughput figures, measured together in one run.
 
-Writes ``docs/throughput.md`` (``--doc``; ``--no-doc`` prints only) with the machine it ran
+Writes ``docs/throughput.md`` (``--no-doc``: prints only) with the machine it ran
 on (``lscpu``, the load average before and after) and:
 
 1. **Per-step cost against a plain-Python baseline** measured in the same run (medians
