@@ -471,3 +471,31 @@ def test_a_restored_controller_state_with_a_bad_previous_command_is_refused():
     ctrl.s._set_fmu_state(bad)
     assert "_prev" in ctrl.last_log().msg  # refused, naming the attribute
     assert ctrl.s._get_fmu_state() == good  # and the instance left unchanged
+
+
+@pytest.mark.parametrize("cls", [GolfrigPlant, GolfrigController])
+def test_the_log_queue_pythonfmu_asks_for_is_the_one_logged_to(cls):
+    # pythonfmu's C++ side fetches the queue by calling _get_log_queue after every call it
+    # forwards and empties it in place: the shortcut (no Python frame) must hand it the
+    # very list log() appends to, also after an in-place clear
+    h = Handle(cls)
+    q = h.s._get_log_queue()
+    assert q is h.s.log_queue
+    h.s.log("one", Fmi2Status.warning)
+    del q[:]
+    h.s.log("two", Fmi2Status.warning)
+    assert [m.msg for m in h.s._get_log_queue()] == ["two"]
+
+
+def test_the_cores_per_call_functions_hold_the_gil():
+    import ctypes
+
+    from rigs.cosim.core import compiled_core
+
+    core, why = compiled_core()
+    if core is None:
+        pytest.skip(why)
+    fn = core.function("golfrig_ccore_plant_step_direct")
+    # a PyDLL function: no GIL release and re-take around a sub-microsecond C call
+    assert fn._flags_ & ctypes._FUNCFLAG_PYTHONAPI
+    assert core.function("no_such_function") is None
