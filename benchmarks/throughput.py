@@ -304,8 +304,8 @@ margins = {c.name: r.summary[0] for c, r in zip(corners, res)}
   The final swing stays judged through the FMUs.
 * What it gains: the generated C costs the same per step in both (batch and sampled
   reference rows above); a batch saves the Python around each run and shares the runs
-  among threads. On a loaded machine the second thread gave little (table above); on two
-  free cores it is up to 2x.
+  among threads. On this loaded machine the second thread gave little (table above); what
+  it gives on two free cores was not measured here.
 """
 
 
