@@ -10,12 +10,14 @@ one at a time, each the next one left when it is done (a forked child of a proce
 already runs pythonfmu FMUs would inherit their interpreter state and threads
 mid-flight).
 
-Where a planned swing's time goes (``benchmarks/campaign_bench.py``, the campaign rows of
-``benchmarks/benchmark_swing.py``): the planner's sampled-reference runs (:mod:`rigs.plan.planner`,
-38-48 runs per swing between 24 and 30 m/s, each one C call on the compiled core:
-~0.1 s per plan), then the 6 s co-simulation (~0.1-0.2 s); set-up (FMU load,
-instantiate) is a few ms. A worker process costs ~1 s of start-up (imports, first FMU
-load: :func:`warm_up`) before its first swing.
+Where a planned swing's time goes (``benchmarks/throughput.py``, ``docs/throughput.md``):
+the planner's sampled-reference runs (:mod:`rigs.plan.planner`; the robust search judges
+each candidate on ~12 corner robots: hundreds of runs, ~2.6 CPU s per plan), then the
+co-simulation and its verdicts (~30 ms CPU for a 4.5 s swing through the pythonfmu FMUs;
+set-up, FMU load and instantiate, a few ms of it). A worker process costs ~1-2 s of
+start-up (imports, first FMU load: :func:`warm_up`) before its first swing.
+:func:`plan_many` plans scenarios on several processes (for runs that judge the same
+plans more than once).
 """
 
 from __future__ import annotations
@@ -111,7 +113,8 @@ def share(fn, items, processes: int, on_result=None, warm=None) -> list:
     not forked: a forked child of a process that already runs pythonfmu FMUs would
     inherit their interpreter state and threads mid-flight. A worker that ends without
     the result of an item it took raises :class:`RuntimeError` here (it is not
-    respawned); one that never starts leaves its share to the others. On an exception
+    respawned); one that never starts leaves its share to the others. When every result
+    is in, a worker still starting is terminated (it holds no item); on an exception
     here (e.g. SIGINT) the workers are terminated at once."""
     import multiprocessing
     import queue
@@ -168,8 +171,10 @@ def share(fn, items, processes: int, on_result=None, warm=None) -> list:
         with counter.get_lock():
             counter.value = n  # a worker still starting takes nothing
         for w in workers:
-            if ok:
-                w.join(timeout=5.0)
+            if ok:  # every result is in: a worker still alive holds no item (it is still
+                # starting, or leaving): a moment to leave, not the 5 s this waited for
+                # one still importing (issue 26: 5 s of a 500-case campaign's ~5 s)
+                w.join(timeout=0.1)
             if w.is_alive():
                 w.terminate()
             w.join()
@@ -178,6 +183,33 @@ def share(fn, items, processes: int, on_result=None, warm=None) -> list:
 
 def _run_task(args) -> dict:
     return run_one(*args)
+
+
+def _plan_task(sc):
+    """A worker's plan of one scenario: ``(pc, plan, None)``, or ``(None, None, message)``."""
+    from rigs.plan.scenarios import plan
+
+    try:
+        plan(sc, log=_quiet)
+    except Exception as exc:  # noqa: BLE001 - one failed plan must not end the others
+        return None, None, f"planner: {type(exc).__name__}: {exc}"
+    return sc.pc, sc.plan, None
+
+
+def plan_many(scenarios, processes: int = 2) -> list:
+    """Plan every scenario (:func:`rigs.plan.scenarios.plan`) on ``processes`` processes
+    (:func:`share`), each planned scenario updated in place (``pc`` and ``plan``, as
+    ``plan`` leaves them); returns one error message or None per scenario. For runs that
+    judge the same plans more than once (``benchmarks/throughput.py``: the judged swings
+    without the planning)."""
+    scenarios = list(scenarios)
+    out = share(_plan_task, scenarios, processes, warm=warm_up)
+    errors = []
+    for sc, (pc, p, err) in zip(scenarios, out):
+        if err is None:
+            sc.pc, sc.plan = pc, p
+        errors.append(err)
+    return errors
 
 
 def warm_up(plant_fmu=None, controller_fmu=None) -> None:
