@@ -141,6 +141,10 @@ def cmd_experiment(args) -> int:
         gains = _pairs(args.gain, TRACKING_TABLE, "--gain")
         tracking_params(**gains)
         reserve = _reserve_from_args(args)
+        from rigs.experiment.run import DEFAULT_LEARN_TRIALS
+        args.learn = DEFAULT_LEARN_TRIALS if args.learn is None else args.learn
+        if not 0 <= args.learn <= 50:
+            raise ValueError(f"--learn {args.learn}: the allowed range is [0, 50] trials")
         mapping = None
         if args.plant == "hil" and args.mapping:
             raise ValueError("--mapping is for a vendor plant (--plant FILE)")
@@ -185,7 +189,7 @@ def cmd_experiment(args) -> int:
                                          plan_path=args.plan, plant=plant, mapping=mapping,
                                          plots=not args.no_plots, plant_params=stub,
                                          realtime=args.plant == "hil", log=log.info,
-                                         reserve=reserve)
+                                         reserve=reserve, learn=args.learn)
                 if args.plant == "hil":
                     rep.robot = robot_overrides(sc.model, mm)
             except PlanError as e:
@@ -201,11 +205,14 @@ def cmd_experiment(args) -> int:
                 print(f"golfrig experiment: the run failed: {rep.result.error}",
                       file=sys.stderr)
                 return 1
+            for tr in rep.trials:
+                print(f"trial {tr.index}: v_x = {tr.vx_impact:.3f} m/s, RMS PD torque "
+                      f"{tr.pd_rms1:.2f} / {tr.pd_rms2:.2f} N.m ({tr.note})")
             print(format_metrics(rep.metrics))
             atomic_write_text(out / "experiment.json", json.dumps(dict(
                 metrics=rep.metrics.as_dict(), robot=rep.robot, mismatch=mismatch_record(mm),
-                gains=rep.gains, plan=plan_json(sc.plan)), indent=2,
-                default=float))
+                gains=rep.gains, plan=plan_json(sc.plan), learn=args.learn,
+                trials=[tr.as_dict() for tr in rep.trials]), indent=2, default=float))
             print(f"results: {rep.result.csv}; plan: {out / 'plan.csv'}")
             for p in rep.figures:
                 print(f"figure:  {p}")
@@ -252,8 +259,9 @@ def register_cli(subparsers) -> None:
         "experiment", help="the paper's experiment: plan as feedforward + PD on a "
         "mismatched robot",
         description="Plan on the model, run the tracking FMU (feedforward + PD) against a "
-        "robot that differs from the model, print the table and write experiment.csv, "
-        "plan.csv, experiment.json and Figs. 13-15 to --out.",
+        "robot that differs from the model (with --learn trials first), print the table "
+        "and write experiment.csv, plan.csv, plan_sent.csv, experiment.json, Fig. 12 (the "
+        "block diagram of the run's wiring, PNG and Mermaid) and Figs. 13-15 to --out.",
         epilog="Exit status: 0 success; 1 the run failed; 2 bad usage or input.")
     _scenario_args(e)
     e.add_argument("--mass-error", type=float, default=None, metavar="REL",
@@ -282,7 +290,12 @@ def register_cli(subparsers) -> None:
                    "0.03 -0.03)")
     e.add_argument("--torque-reserve", type=float, nargs=2, default=None,
                    metavar=("SHOULDER", "WRIST"), help="share of each motor's limit the "
-                   "plan's feedforward leaves to the PD (default 0.1 0.2)")
+                   "plan's feedforward leaves to the PD (default 0.1 0.3)")
+    e.add_argument("--learn", type=int, default=None, metavar="N",
+                   help="learning trials before the reported swing: the first re-plans the "
+                   "plan's final push on the robot identified from the plan's swing, the "
+                   "others learn the feedforward from the last trial's PD effort (default "
+                   "3; 0 reports the plan's own first swing)")
     e.add_argument("--no-mismatch", action="store_true",
                    help="the robot equals the model (other mismatch options still apply)")
     e.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",

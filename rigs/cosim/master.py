@@ -85,7 +85,7 @@ from pathlib import Path
 import numpy as np
 
 from fmu_src.model.params import PlantParams, make_params
-from fmu_src.model.signals import MODEL_PREFIX
+from fmu_src.model.signals import CONTROLLER_INPUTS, MODEL_PREFIX
 from native.master_loop import LoopUnavailable
 from rigs.cosim.algorithm import ALGORITHMS, COUPLINGS, RunState
 from rigs.cosim.execution import run_steps
@@ -127,9 +127,23 @@ class CosimResult:
                                      # C or in the Python loop) or "general" (the Python
                                      # loop on the general link; ``cosimulate(loop=...)``)
     loop_note: str = ""              # why loop="auto" did not run the compiled loop, if so
+    wiring: list = field(default_factory=list)  # the connections the master made:
+                                     # (from FMU, variable, to FMU, variable), :func:`wiring`
     seconds: dict = field(default_factory=dict)  # wall time [s]: setup (load, instantiate,
                                      # parameters, initialization), loop (the steps), finish
                                      # (result table, terminate, free), csv (writing it)
+
+
+def wiring(names: PlantNames) -> list:
+    """The connections of one run, ``(from, variable, to, variable)`` with from/to
+    "plant", "controller" or "master" (the recorder): the plant's joint-state outputs into
+    the controller's inputs, the controller's torques into the plant's inputs (a vendor's
+    variable names through its mapping) and the optional outputs the master records."""
+    out = [("plant", n, "controller", s.name) for n, s in zip(names.out_names,
+                                                             CONTROLLER_INPUTS)]
+    out += [("controller", s, "plant", lk.name) for s, lk in zip(("tau1", "tau2"), names.ins)]
+    out += [("plant", lk.name, "master", n) for n, lk in names.optional.items()]
+    return out
 
 
 def _last_error(log, role, exc) -> str:
@@ -321,12 +335,14 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     failed = None
     chosen = pacer = health = None
     gc_was_enabled = False
+    wired: list = []
     try:
         P, C, hil = _open(plant, controller, h, state, slaves, log, logging_on, fmu_cache)
         health_names = [n for n in HEALTH_NAMES if P.has(n)] if hil else []
         if health_names:
             health = HealthRecorder(P, health_names, n_steps + 1, t0, h)
         names, pm = _set_up(P, C, state, plant_params, controller_params, mapping, t0, t_end)
+        wired = wiring(names)
         if realtime:
             pacer = Pacer(h)
             # a full garbage collection can stall the loop for tens of ms (a hardware
@@ -363,6 +379,7 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     res = _result(data, state, failed, log, chosen, pacer, health,
                   meta=dict(plant=str(plant), controller=str(controller), h=h, t0=t0,
                             t_end=t_end, steps_done=state.done, error=state.error or ""))
+    res.wiring = wired
     w_fin = time.perf_counter()
     if out_csv is not None:
         res.csv = write_csv(out_csv, res.data, res.meta)

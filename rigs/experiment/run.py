@@ -28,10 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_src.model.kinematics import pseudo_link
 from fmu_src.model.params import tracking_params
 from fmu_src.model.signals import MODEL_PREFIX
 from fmu_src.model.tracking import ZETA, pd_gains, reference, tracking_law
+from rigs.cosim.master import cosimulate
+from rigs.experiment.figures import experiment_figures
+from rigs.experiment.ilc import LEARN_AFTER_IMPACT, learn_step, trial_record
 from rigs.experiment.latency import compensate_latency, robot_latency
+from rigs.experiment.replan import final_push, identify_robot
+from rigs.plan.learn import impact_vx
+from rigs.plan.plan_file import header_value
 from rigs.robots.mismatch import mismatch, robot_overrides
 from rigs.verify.metrics import swing_metrics
 
@@ -78,6 +85,10 @@ DEFAULT_RESERVE = (0.1, 0.3)
 #: robot's latencies (2 x 1 ms delay, 2 ms lag, 2 ms speed estimate, h/2) omega * latency
 #: is still 0.26 rad
 EXPERIMENT_BANDWIDTH = 40.0
+#: learning trials before the reported swing (:func:`learned_trials`): the first re-plans
+#: the final push on the robot identified from the plan's swing, the others learn the
+#: feedforward (rigs.experiment.ilc); each trial is one co-simulation (~0.6 s)
+DEFAULT_LEARN_TRIALS = 3
 
 
 def experiment_metrics(data, plan, plan_data, tp, pm_model, theta_f: float) -> ExperimentMetrics:
@@ -96,7 +107,6 @@ def experiment_metrics(data, plan, plan_data, tp, pm_model, theta_f: float) -> E
     sat1 = np.array([abs(r.tau1_ff + r.tau1_pd) > tp.tau1_max for r in rows], dtype=bool)
     sat2 = np.array([abs(r.tau2_ff + r.tau2_pd) > tp.tau2_max for r in rows], dtype=bool)
     end = reference(plan, float(t[-1]))
-    from fmu_src.model.kinematics import pseudo_link
     theta_plan_end = pseudo_link(end.th1, end.th2, 0.0, 0.0, pm_model)[0]
     last = data[-1]
     finish = float(last["theta"] - theta_plan_end)
@@ -154,6 +164,13 @@ class ExperimentReport:
     robot: dict                # plant parameter overrides of the robot
     figures: list
     gains: dict = field(default_factory=dict)  # the TrackingParams the FMU ran with
+    trials: list = field(default_factory=list)  # rigs.experiment.ilc.Trial, one per swing
+
+
+def start_state(setup) -> dict:
+    """The plant FMU's start-state parameters of a PlantSetup (the address posture and the
+    push): the same start for the plan, the robot and every controller compared."""
+    return {k: getattr(setup, k) for k in ("theta1_0", "theta2_0", "dtheta1_0", "dtheta2_0")}
 
 
 def tuned_gains(sc, bandwidth: float = EXPERIMENT_BANDWIDTH) -> dict:
@@ -180,8 +197,9 @@ def tracking_fmu_parameters(sc, plan_path, gains: dict | None = None) -> dict:
 def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=None,
                    plan_path=None, plant=None, mapping=None, plots=True, log=print,
                    should_stop=None, plant_params=None, realtime=False,
-                   reserve=DEFAULT_RESERVE, compensate=True) -> ExperimentReport:
-    """Plan, build the robot, co-simulate the tracking FMU against it, measure, draw.
+                   reserve=DEFAULT_RESERVE, compensate=True,
+                   learn: int = DEFAULT_LEARN_TRIALS) -> ExperimentReport:
+    """Plan, build the robot, co-simulate the tracking FMU against it, learn, measure, draw.
 
     ``fmus``: :func:`build_fmus.build`'s dict; ``mm``: :func:`mismatch` (default: the
     issue's); ``gains``: tracking parameter overrides on top of :func:`tuned_gains`;
@@ -193,9 +211,11 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
     reserve (shoulder, wrist) for the PD (:func:`rigs.plan.plan_file.make_plan`; a given
     plan has its own); ``compensate``: on golfrig's plant, send the plan shifted by the
     robot's known latencies (:func:`rigs.experiment.latency.compensate_latency`, written as
-    ``plan_sent.csv``; the metrics judge the run against it, the speed against the plan).
+    ``plan_sent.csv``; the metrics judge the run against it, the speed against the plan);
+    ``learn``: learning trials before the reported swing (:func:`learned_trials`: the
+    robot identified from the first and the plan's final push re-planned on it, then
+    iterative learning of the feedforward); 0 reports the first swing.
     """
-    from rigs.cosim.master import cosimulate
     from rigs.plan.plan_file import make_plan, plan_from_result, read_plan, write_plan
     from rigs.plan.reference import simulate_sampled
     from rigs.plan.scenarios import plan as plan_scenario
@@ -215,66 +235,76 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
             log("experiment: the given plan's time grid differs from the scenario's run; "
                 "the plan's own impact is taken from the scenario's run")
     robot = robot_overrides(sc.model, mm) if plant is None else {}
-    if compensate and plant is None:
-        sent = compensate_latency(plan, sc.h, *robot_latency(robot, sc.h))
-        if sent is not plan:
-            plan, plan_path = sent, write_plan(out / "plan_sent.csv", sent)
-    pp = {**sc.model._asdict(), **robot} if plant is None else dict(plant_params or {})
-    cp = tracking_fmu_parameters(sc, plan_path, gains)
-    res = cosimulate(plant or fmus["plant"], fmus["tracking"], t_end=sc.t_end, h=sc.h,
-                     plant_params=pp, controller_params=cp, mapping=mapping,
-                     out_csv=out / "experiment.csv", should_stop=should_stop,
-                     realtime=realtime)
+    latency = robot_latency(robot, sc.h) if compensate and plant is None else (0.0, 0.0, 0.0)
+    # golfrig's robot starts where the plan starts (the scenario's start state)
+    pp = ({**sc.model._asdict(), **robot, **start_state(sc.setup)} if plant is None
+          else dict(plant_params or {}))
+    tp = tracking_params(**gains)
+
+    def trial(sent):
+        """One swing of the robot with the sent plan ``sent`` (a CosimResult)."""
+        path = plan_path if sent is plan else write_plan(out / "plan_sent.csv", sent)
+        return cosimulate(plant or fmus["plant"], fmus["tracking"], t_end=sc.t_end, h=sc.h,
+                          plant_params=pp,
+                          controller_params=tracking_fmu_parameters(sc, path, gains),
+                          mapping=mapping, out_csv=out / "experiment.csv",
+                          should_stop=should_stop, realtime=realtime)
+
+    sent = compensate_latency(plan, sc.h, *latency)
+    res = trial(sent)
     if len(res.data) < 2 or res.error:
         return ExperimentReport(plan, plan_data, res, None, robot, [], gains)
-    tp = tracking_params(**gains)
-    m = experiment_metrics(res.data, plan, plan_data, tp, sc.model, sc.pc.theta_f)
-    figs = experiment_figures(res.data, plan, out, tp, m) if plots else []
-    return ExperimentReport(plan, plan_data, res, m, robot, figs, tp._asdict())
+    mp = swing_metrics(plan_data, sc.pc.theta_f, tp.tau1_max, tp.tau2_max)
+    trials = []
+    if learn > 0:
+        res, sent, trials = learned_trials(
+            trial, res, plan, sent, sc, tp, mp, learn, latency, robot, log,
+            reserve1=float(header_value(plan, "plan.torque_reserve1", 0.0)))
+        if len(res.data) < 2 or res.error:
+            return ExperimentReport(sent, plan_data, res, None, robot, [], gains,
+                                    trials=trials)
+    m = experiment_metrics(res.data, sent, plan_data, tp, sc.model, sc.pc.theta_f)
+    used = plan_path if sent is plan else out / "plan_sent.csv"
+    figs = experiment_figures(res, sent, out, m, trials, plan_file=used) if plots else []
+    return ExperimentReport(sent, plan_data, res, m, robot, figs, tp._asdict(), trials=trials)
 
 
-def experiment_figures(data, plan, out_dir, tp, m) -> list[Path]:
-    """Figs. 13-15: input torques, joint angles, joint speeds, reference against measured."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from rigs.outputs.atomic import atomic_path
-
-    t = data["time"]
-    refs = [reference(plan, float(tk)) for tk in t]
-    deg = 180.0 / math.pi
-    figs = [
-        ("fig13_input_torques", "Input torques (Fig. 13)", "torque [N·m]",
-         [("τ1", [r.tau1_ff for r in refs], data["tau1"]),
-          ("τ2", [r.tau2_ff for r in refs], data["tau2"])], "plan (feedforward)", "applied"),
-        ("fig14_joint_angles", "Joint angles (Fig. 14)", "angle [deg]",
-         [("θ1", [r.th1 * deg for r in refs], data["theta1"] * deg),
-          ("θ2", [r.th2 * deg for r in refs], data["theta2"] * deg)], "reference",
-         "measured"),
-        ("fig15_joint_speeds", "Angular velocities (Fig. 15)", "speed [rad/s]",
-         [("dθ1/dt", [r.dth1 for r in refs], data["dtheta1"]),
-          ("dθ2/dt", [r.dth2 for r in refs], data["dtheta2"])], "reference", "measured"),
-    ]
-    paths = []
-    for name, title, ylabel, curves, ref_label, meas_label in figs:
-        fig, ax = plt.subplots(figsize=(7, 4))
-        for i, (sym, ref, meas) in enumerate(curves):
-            ax.plot(t, ref, color=f"C{i}", ls="--", lw=1.0, label=f"{sym} {ref_label}")
-            ax.plot(t, meas, color=f"C{i}", lw=1.2, alpha=0.8, label=f"{sym} {meas_label}")
-        if math.isfinite(m.t_impact_plan):
-            ax.axvline(m.t_impact_plan, color="k", ls=":", lw=0.8, label="planned impact")
-        ax.set_title(title, fontsize=10)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-        fig.tight_layout()
-        p = Path(out_dir) / f"{name}.png"
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, dpi=110)
-        plt.close(fig)
-        paths.append(p)
-    return paths
-
+def learned_trials(trial, res, plan, sent, sc, tp, mp, learn, latency, robot, log,
+                   reserve1=0.0):
+    """``learn`` more trials after the first (``res``, with ``sent``): after the first, the
+    robot is identified from it (:func:`rigs.experiment.replan.identify_robot`) and, when
+    the plan ends in a shoulder bang, its final push is re-planned on the identified robot
+    (:func:`rigs.experiment.replan.final_push`) and sent; every other trial learns the
+    feedforward from the last (:func:`rigs.experiment.ilc.learn_step`). Returns the last
+    ``(result, sent plan, [Trial])``."""
+    h = sc.h
+    t_learn = mp.t_impact + LEARN_AFTER_IMPACT
+    vx = impact_vx(res.data)
+    trials = [trial_record(1, res.data, sent, tp, mp.t_impact, vx, "the plan as sent")]
+    log(f"experiment: trial 1: v_x = {vx:.3f} m/s")
+    pushed = False
+    for j in range(2, learn + 2):
+        note = "feedforward learned from the last trial"
+        if not pushed:
+            pushed = True
+            p_id, _ = identify_robot(res.data, sc.model, round(latency[1] / h),
+                                     round(robot.get("command_delay", 0.0) / h),
+                                     robot.get("motor_lag", 0.0),
+                                     t_until=mp.t_impact + 0.05)
+            new = final_push(plan, p_id, sc.model, reserve1, mp.vx_impact, h)
+            if new is not plan:
+                t_s = header_value(new, "plan.final_push_from")
+                note = (f"final push from {t_s:.3f} s re-planned on the identified robot "
+                        f"(predicted v_x {header_value(new, 'plan.final_push_vx'):.3f} m/s)")
+                sent = compensate_latency(new, h, *latency)
+            else:
+                sent = learn_step(sent, res.data, tp, t_learn)
+        else:
+            sent = learn_step(sent, res.data, tp, t_learn)
+        res = trial(sent)
+        if len(res.data) < 2 or res.error:
+            break
+        vx = impact_vx(res.data)
+        trials.append(trial_record(j, res.data, sent, tp, mp.t_impact, vx, note))
+        log(f"experiment: trial {j}: v_x = {vx:.3f} m/s ({note})")
+    return res, sent, trials
