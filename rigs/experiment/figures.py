@@ -111,16 +111,15 @@ def block_diagram_figure(res, out_dir: Path, plan_file=None) -> Path:
                 fontsize=8, bbox=dict(boxstyle="round,pad=0.5", fc="#eef", ec="k"))
     for s, d, labels in arrows:
         (x0, y0), (x1, y1) = _PLACES[s], _PLACES[d]
-        bend = 0.25 if {s, d} == {"plant", "controller"} else 0.0
-        if (s, d) == ("controller", "plant"):
-            bend = -bend
+        loop = {s, d} == {"plant", "controller"}  # the feedback loop: two arcs, one each side
         ax.annotate("", xy=(x1, y1), xytext=(x0, y0),
-                    arrowprops=dict(arrowstyle="->", lw=1.2, shrinkA=32, shrinkB=32,
-                                    connectionstyle=f"arc3,rad={bend}"))
-        xm = 0.5 * (x0 + x1) + (0.17 if (s, d) == ("plant", "controller") else
-                                -0.17 if (s, d) == ("controller", "plant") else 0.0)
-        ax.text(xm, 0.5 * (y0 + y1) + (0.06 if y0 == y1 else 0.0), "\n".join(labels),
-                ha="center", va="center", fontsize=6.5, family="monospace")
+                    arrowprops=dict(arrowstyle="->", lw=1.2, shrinkA=22 if loop else 60,
+                                    shrinkB=22 if loop else 60,
+                                    connectionstyle=f"arc3,rad={0.45 if loop else 0.0}"))
+        side = (1.0 if s == "plant" else -1.0) if loop else 0.0
+        ax.text(0.5 * (x0 + x1) + 0.11 * side, 0.5 * (y0 + y1) + (0.09 if y0 == y1 else 0.0),
+                "\n".join(labels), ha="center", va="center", fontsize=6.5,
+                family="monospace")
     ax.set_title("Experiment block diagram (Fig. 12), from the run's wiring", fontsize=10)
     p = out_dir / "fig12_block_diagram.png"
     with atomic_path(p) as tmp:

@@ -34,7 +34,7 @@ from fmu_src.model.signals import MODEL_PREFIX
 from fmu_src.model.tracking import ZETA, pd_gains, reference, tracking_law
 from rigs.cosim.master import cosimulate
 from rigs.experiment.figures import experiment_figures
-from rigs.experiment.ilc import LEARN_AFTER_IMPACT, learn_step, trial_record
+from rigs.experiment.ilc import LEAD, LEARN_AFTER_IMPACT, learn_step, trial_record
 from rigs.experiment.latency import compensate_latency, robot_latency
 from rigs.experiment.replan import final_push, identify_robot
 from rigs.plan.learn import impact_vx
@@ -89,6 +89,9 @@ EXPERIMENT_BANDWIDTH = 40.0
 #: the final push on the robot identified from the plan's swing, the others learn the
 #: feedforward (rigs.experiment.ilc); each trial is one co-simulation (~0.6 s)
 DEFAULT_LEARN_TRIALS = 3
+#: the learning stops at the first trial this close [1] to the plan's hitting speed (the
+#: target of the run-to-run learning of rigs.plan.learn, issue 21: 0.5 %)
+LEARN_TARGET = 5e-3
 
 
 def experiment_metrics(data, plan, plan_data, tp, pm_model, theta_f: float) -> ExperimentMetrics:
@@ -167,6 +170,18 @@ class ExperimentReport:
     trials: list = field(default_factory=list)  # rigs.experiment.ilc.Trial, one per swing
 
 
+def planned_on(plan, sc):
+    """``(controller params, model)`` a plan file's header says it was made with (its
+    ``controller.*`` and ``model.*`` keys, e.g. the limits a torque reserve reduced) on top
+    of ``sc``'s: the plan's own run is that swing."""
+    head = {k: v for k, v, _ in plan.header}
+
+    def pick(prefix, nt):
+        return nt._replace(**{k: float(head[prefix + k]) for k in nt._fields
+                              if prefix + k in head})
+    return pick("controller.", sc.pc), pick(MODEL_PREFIX, sc.model)
+
+
 def start_state(setup) -> dict:
     """The plant FMU's start-state parameters of a PlantSetup (the address posture and the
     push): the same start for the plan, the robot and every controller compared."""
@@ -230,7 +245,8 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
     else:
         plan = read_plan(plan_path)
         plan_scenario(sc, log)
-        plan_data = simulate_sampled(sc.pc, sc.model, sc.setup, h=sc.h, t_end=sc.t_end)
+        pc, model = planned_on(plan, sc)
+        plan_data = simulate_sampled(pc, model, sc.setup, h=sc.h, t_end=sc.t_end)
         if plan_from_result(plan_data).t != plan.t:
             log("experiment: the given plan's time grid differs from the scenario's run; "
                 "the plan's own impact is taken from the scenario's run")
@@ -271,20 +287,26 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
 
 def learned_trials(trial, res, plan, sent, sc, tp, mp, learn, latency, robot, log,
                    reserve1=0.0):
-    """``learn`` more trials after the first (``res``, with ``sent``): after the first, the
+    """Up to ``learn`` more trials after the first (``res``, with ``sent``), until a trial's
+    hitting speed is within :data:`LEARN_TARGET` of the plan's: after the first, the
     robot is identified from it (:func:`rigs.experiment.replan.identify_robot`) and, when
     the plan ends in a shoulder bang, its final push is re-planned on the identified robot
     (:func:`rigs.experiment.replan.final_push`) and sent; every other trial learns the
-    feedforward from the last (:func:`rigs.experiment.ilc.learn_step`). Returns the last
+    feedforward from the last (:func:`rigs.experiment.ilc.learn_step`, its lead the loop's
+    latency: the command delay, the motor lag, the sensor delay and the speed estimate's
+    lag; :data:`rigs.experiment.ilc.LEAD` without latencies). Returns the last
     ``(result, sent plan, [Trial])``."""
     h = sc.h
     t_learn = mp.t_impact + LEARN_AFTER_IMPACT
+    lead = latency[0] + latency[2] or LEAD  # the loop's latency: command + lag + sensing
     vx = impact_vx(res.data)
     trials = [trial_record(1, res.data, sent, tp, mp.t_impact, vx, "the plan as sent")]
     log(f"experiment: trial 1: v_x = {vx:.3f} m/s")
     pushed = False
     for j in range(2, learn + 2):
         note = "feedforward learned from the last trial"
+        if abs(vx / mp.vx_impact - 1.0) <= LEARN_TARGET:
+            break  # the last trial met the target: it is the reported swing
         if not pushed:
             pushed = True
             p_id, _ = identify_robot(res.data, sc.model, round(latency[1] / h),
@@ -298,9 +320,9 @@ def learned_trials(trial, res, plan, sent, sc, tp, mp, learn, latency, robot, lo
                         f"(predicted v_x {header_value(new, 'plan.final_push_vx'):.3f} m/s)")
                 sent = compensate_latency(new, h, *latency)
             else:
-                sent = learn_step(sent, res.data, tp, t_learn)
+                sent = learn_step(sent, res.data, tp, t_learn, lead=lead)
         else:
-            sent = learn_step(sent, res.data, tp, t_learn)
+            sent = learn_step(sent, res.data, tp, t_learn, lead=lead)
         res = trial(sent)
         if len(res.data) < 2 or res.error:
             break

@@ -163,13 +163,17 @@ def test_default_mismatch_hitting_speed(built_fmus, tmp_path, scenario):
 
 
 def test_heavy_club_default_mismatch(built_fmus, tmp_path):
-    # issue 23's done-when asks 1 %: not met. The heavy club's 27 m/s plan needs ~90 % of
-    # the shoulder's limit, so its reserve is 0.1 and its PD is clipped ~20 % of the
-    # downswing (-2.0 %); a reserve of 0.2/0.4 tracks within 0.8 % but plans 24.8 m/s only.
+    # issue 23's done-when: within 1 % and settled. The plan's first swing falls > 1 % short
+    # (measured -2.04 %: along the plan the robot's heavier club needs up to 118 N.m of the
+    # shoulder's 103 over the last 57 ms before impact); the learning re-plans that final
+    # push on the robot identified from the swing (measured +0.25 % on the next trial)
     rep = _run(built_fmus, tmp_path, paper_scenario(variant="heavy"))
     m = rep.metrics
-    assert abs(m.vx_error) <= 0.025 and m.settled
+    assert abs(m.vx_error) <= 0.01 and m.settled
     assert abs(m.vx_impact_plan / 27.0 - 1.0) <= 0.01  # the plan itself reaches 27 m/s
+    first = rep.trials[0].vx_impact / m.vx_impact_plan - 1.0
+    assert first < -0.01 and len(rep.trials) >= 2  # the first swing alone misses
+    assert "final push" in rep.trials[1].note
 
 
 def test_encoders_add_tracking_noise_of_a_few_counts(built_fmus, tmp_path, scenario):
@@ -184,7 +188,7 @@ def test_encoders_add_tracking_noise_of_a_few_counts(built_fmus, tmp_path, scena
 
 def test_lag_puts_the_impact_later(built_fmus, tmp_path, scenario):
     ff_only = dict(Kp1=0.0, Kd1=0.0, Kp2=0.0, Kd2=0.0)  # the lag alone, no PD correcting it
-    m = _run(built_fmus, tmp_path, scenario, gains=ff_only, compensate=False,
+    m = _run(built_fmus, tmp_path, scenario, gains=ff_only, compensate=False, learn=0,
              mm=mismatch(**{**NO_MISMATCH, "motor_lag": 2e-3})).metrics
     # every torque arrives ~T late: the swing runs behind the plan (here > 1 ms)
     assert m.t_impact > m.t_impact_plan + 1e-3
@@ -221,8 +225,14 @@ def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "downswing angle error RMS" in r.stdout and "settled" in r.stdout
     for name in ("plan.csv", "plan_sent.csv", "experiment.csv", "experiment.json",
+                 "fig12_block_diagram.png", "fig12_block_diagram.mmd",
                  "fig13_input_torques.png", "fig14_joint_angles.png", "fig15_joint_speeds.png"):
         assert (tmp_path / "e" / name).is_file(), name
+    # Fig. 12 is the run's wiring: the joint state into the tracking FMU, the torques back
+    mmd = (tmp_path / "e" / "fig12_block_diagram.mmd").read_text()
+    assert "theta1, theta2, dtheta1, dtheta2" in mmd and '"tau1, tau2" --> plant' in mmd
+    rec = json.loads((tmp_path / "e" / "experiment.json").read_text())
+    assert rec["learn"] == 3 and rec["trials"][0]["index"] == 1
     assert "downswing with the PD saturated" in r.stdout
     # the robot's sensing and drives, as options and in experiment.json (issue 23)
     r = golfrig("experiment", "--t-end", "2", "--out", str(tmp_path / "e2"), "--fmu-dir",
@@ -244,7 +254,8 @@ def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
                         (("--delay", "0.0015"), ("--delay", "0.0015", "whole number")),
                         (("--motor-constant-error", "0.9", "0"),
                          ("--motor-constant-error", "0.9")),
-                        (("--plant", "hil", "--mapping", "x.ssd"), ("--mapping",))):
+                        (("--plant", "hil", "--mapping", "x.ssd"), ("--mapping",)),
+                        (("--learn", "-1"), ("--learn", "-1", "[0, 50]"))):
         bad = golfrig("experiment", "--out", str(tmp_path / "bad"), "--fmu-dir", fmu_dir,
                       *args)
         assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
