@@ -142,7 +142,8 @@ def cmd_experiment(args) -> int:
         tracking_params(**gains)
         reserve = _reserve_from_args(args)
         from rigs.experiment.run import DEFAULT_LEARN_TRIALS
-        args.learn = DEFAULT_LEARN_TRIALS if args.learn is None else args.learn
+        if args.learn is None:  # one real-time session with the emulator: no trials
+            args.learn = 0 if args.plant == "hil" else DEFAULT_LEARN_TRIALS
         if not 0 <= args.learn <= 50:
             raise ValueError(f"--learn {args.learn}: the allowed range is [0, 50] trials")
         mapping = None
@@ -207,7 +208,8 @@ def cmd_experiment(args) -> int:
                 return 1
             for tr in rep.trials:
                 print(f"trial {tr.index}: v_x = {tr.vx_impact:.3f} m/s, RMS PD torque "
-                      f"{tr.pd_rms1:.2f} / {tr.pd_rms2:.2f} N.m ({tr.note})")
+                      f"{tr.pd_rms1:.2f} / {tr.pd_rms2:.2f} N.m ({tr.note})"
+                      + (", reported" if tr.reported else ""))
             print(format_metrics(rep.metrics))
             atomic_write_text(out / "experiment.json", json.dumps(dict(
                 metrics=rep.metrics.as_dict(), robot=rep.robot, mismatch=mismatch_record(mm),
@@ -295,7 +297,7 @@ def register_cli(subparsers) -> None:
                    help="learning trials before the reported swing: the first re-plans the "
                    "plan's final push on the robot identified from the plan's swing, the "
                    "others learn the feedforward from the last trial's PD effort (default "
-                   "3; 0 reports the plan's own first swing)")
+                   "3, with --plant hil 0; 0 reports the plan's own first swing)")
     e.add_argument("--no-mismatch", action="store_true",
                    help="the robot equals the model (other mismatch options still apply)")
     e.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",

@@ -44,7 +44,8 @@ def numbers_text(m, trials=()) -> str:
              f"  {100 * m.pd_sat_down1:.1f} / {100 * m.pd_sat_down2:.1f} %"]
     if trials:
         lines.append(f"trials: {len(trials)}")
-        lines += [f"  {t.index}: {t.vx_impact:.3f} m/s" for t in trials]
+        lines += [f"  {t.index}: {t.vx_impact:.3f} m/s" + (" (shown)" if t.reported else "")
+                  for t in trials]
     return "\n".join(lines)
 
 

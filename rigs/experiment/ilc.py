@@ -54,10 +54,11 @@ class Trial:
     pd_rms1: float        # N.m, RMS PD torque of the shoulder up to the plan's impact
     pd_rms2: float        # N.m, same for the wrist
     note: str = ""        # what changed before this trial
+    reported: bool = False  # the experiment reports this trial (the closest to the plan)
 
     def as_dict(self) -> dict:
         return dict(index=self.index, vx_impact=self.vx_impact, pd_rms1=self.pd_rms1,
-                    pd_rms2=self.pd_rms2, note=self.note)
+                    pd_rms2=self.pd_rms2, note=self.note, reported=self.reported)
 
 
 def pd_effort(data, plan: Plan, tp) -> tuple[np.ndarray, np.ndarray]:

@@ -14,8 +14,14 @@ Steps of :func:`run_experiment`:
    (:func:`rigs.experiment.latency.compensate_latency`) and co-simulate the plant FMU (or
    a vendor plant through its mapping) against the tracking FMU (``GolfrigTracking.fmu``)
    reading that plan (``experiment.csv``);
-4. measure against the plan (:func:`experiment_metrics`) and draw Figs. 13-15 (input
-   torques, joint angles, joint speeds: reference against measured).
+4. learn over trial swings (:func:`learned_trials`, ``learn`` of them at most): the robot
+   identified from the plan's swing and the plan's final push re-planned on it
+   (:mod:`rigs.experiment.replan`), then the feedforward learned from each trial's PD
+   effort (:mod:`rigs.experiment.ilc`), until a trial is within :data:`LEARN_TARGET` of
+   the plan's speed; the trial closest to it is reported;
+5. measure against the plan (:func:`experiment_metrics`) and draw Figs. 12-15
+   (:mod:`rigs.experiment.figures`: the block diagram of the run's wiring; input torques,
+   joint angles, joint speeds, reference against measured, with the run's numbers).
 
 CLI: ``golfrig plan`` and ``golfrig experiment`` (:mod:`rigs.cli.experiment`).
 """
@@ -23,7 +29,7 @@ CLI: ``golfrig plan`` and ``golfrig experiment`` (:mod:`rigs.cli.experiment`).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,12 +39,13 @@ from fmu_src.model.params import tracking_params
 from fmu_src.model.signals import MODEL_PREFIX
 from fmu_src.model.tracking import ZETA, pd_gains, reference, tracking_law
 from rigs.cosim.master import cosimulate
+from rigs.cosim.results import write_csv
 from rigs.experiment.figures import experiment_figures
 from rigs.experiment.ilc import LEAD, LEARN_AFTER_IMPACT, learn_step, trial_record
 from rigs.experiment.latency import compensate_latency, robot_latency
 from rigs.experiment.replan import final_push, identify_robot
 from rigs.plan.learn import impact_vx
-from rigs.plan.plan_file import header_value
+from rigs.plan.plan_file import header_value, write_plan
 from rigs.robots.mismatch import mismatch, robot_overrides
 from rigs.verify.metrics import swing_metrics
 
@@ -231,7 +238,7 @@ def run_experiment(sc, fmus: dict, out_dir, *, mm: dict | None = None, gains=Non
     robot identified from the first and the plan's final push re-planned on it, then
     iterative learning of the feedforward); 0 reports the first swing.
     """
-    from rigs.plan.plan_file import make_plan, plan_from_result, read_plan, write_plan
+    from rigs.plan.plan_file import make_plan, plan_from_result, read_plan
     from rigs.plan.reference import simulate_sampled
     from rigs.plan.scenarios import plan as plan_scenario
 
@@ -294,8 +301,10 @@ def learned_trials(trial, res, plan, sent, sc, tp, mp, learn, latency, robot, lo
     (:func:`rigs.experiment.replan.final_push`) and sent; every other trial learns the
     feedforward from the last (:func:`rigs.experiment.ilc.learn_step`, its lead the loop's
     latency: the command delay, the motor lag, the sensor delay and the speed estimate's
-    lag; :data:`rigs.experiment.ilc.LEAD` without latencies). Returns the last
-    ``(result, sent plan, [Trial])``."""
+    lag; :data:`rigs.experiment.ilc.LEAD` without latencies). The trial closest to the
+    plan's speed is the reported swing (a learning trial may overshoot: the operator keeps
+    the best feedforward; its CSV and sent plan are written back). Returns its
+    ``(result, sent plan)`` and every ``Trial``."""
     h = sc.h
     t_learn = mp.t_impact + LEARN_AFTER_IMPACT
     lead = latency[0] + latency[2] or LEAD  # the loop's latency: command + lag + sensing
@@ -303,10 +312,11 @@ def learned_trials(trial, res, plan, sent, sc, tp, mp, learn, latency, robot, lo
     trials = [trial_record(1, res.data, sent, tp, mp.t_impact, vx, "the plan as sent")]
     log(f"experiment: trial 1: v_x = {vx:.3f} m/s")
     pushed = False
+    best = (abs(vx / mp.vx_impact - 1.0), res, sent, 1)
     for j in range(2, learn + 2):
         note = "feedforward learned from the last trial"
         if abs(vx / mp.vx_impact - 1.0) <= LEARN_TARGET:
-            break  # the last trial met the target: it is the reported swing
+            break  # the last trial met the target
         if not pushed:
             pushed = True
             p_id, _ = identify_robot(res.data, sc.model, round(latency[1] / h),
@@ -329,4 +339,12 @@ def learned_trials(trial, res, plan, sent, sc, tp, mp, learn, latency, robot, lo
         vx = impact_vx(res.data)
         trials.append(trial_record(j, res.data, sent, tp, mp.t_impact, vx, note))
         log(f"experiment: trial {j}: v_x = {vx:.3f} m/s ({note})")
-    return res, sent, trials
+        if abs(vx / mp.vx_impact - 1.0) < best[0]:
+            best = (abs(vx / mp.vx_impact - 1.0), res, sent, j)
+    _, res_b, sent_b, j_b = best
+    if res_b is not res:  # the best trial is the reported swing: its files back in place
+        log(f"experiment: trial {j_b} came closest to the plan's speed: reported")
+        res_b.csv = write_csv(res_b.csv or res.csv, res_b.data, res_b.meta)
+        write_plan(Path(res_b.csv).parent / "plan_sent.csv", sent_b)
+    trials = [replace(t, reported=t.index == j_b) for t in trials]
+    return res_b, sent_b, trials
