@@ -5,7 +5,7 @@
 * ``energy literal``: the same law with the paper's own gains (no planner);
 * ``FF+PD``: the plan (made on the model, with the torque reserve) as feedforward + PD, the
   paper's experiment (``golfrig experiment --learn 0``);
-* ``FF+PD learned``: the same after three learning trials (``golfrig experiment``: the
+* ``FF+PD learned``: the same after up to three learning trials (``golfrig experiment``: the
   robot identified from the plan's swing and the final push re-planned on it, then
   iterative learning of the feedforward, :mod:`rigs.experiment.ilc`).
 

@@ -7,23 +7,25 @@ compensation misses) is, to first order, what it will have to add on the next. T
 (feedback-error learning, the PD as the learning operator) on the sent plan's torque
 columns, per joint ``i`` and sample ``k``:
 
-    tau_ff,i[k] <- clip(tau_ff,i[k] + GAIN * Q(tau_pd,i)[k + LEAD], +-tau_i_max)
+    tau_ff,i[k] <- clip(tau_ff,i[k] + GAIN * Q(tau_pd,i)[k + lead], +-tau_i_max)
 
 - ``tau_pd`` is the PD part of the measured trial's commands, recomputed by the tracking
   law on the recorded measurements (:func:`pd_effort`, the FMU's own
   :func:`fmu_src.model.tracking.tracking_law`);
-- ``LEAD`` (:data:`LEAD`, 5 ms): the PD reacts to an error the feedforward should have
-  prevented one loop latency earlier (1 ms command + 2 ms lag + 1 ms sensor delay + the
-  speed estimate's lag); without the lead the learning grew the PD's effort from trial to
-  trial (on the heavy club, 2 ms: the wrist's RMS PD torque 2.7 -> 50 N.m in 8 trials);
+- the lead: the PD reacts to an error the feedforward should have prevented one loop
+  latency earlier; the experiment passes the robot's (1 ms command delay + 2 ms lag + 1 ms
+  sensor delay + 2.04 ms speed estimate: 6 ms), :data:`LEAD` (5 ms) is the default. With a
+  2 ms lead the learning grew the PD's effort from trial to trial (heavy club on a 130 N.m
+  shoulder: the wrist's RMS PD torque 2.7 -> 50 N.m in 8 trials); with 5 ms and ``Q``
+  it stayed within 2.7-3.9 N.m over 6 trials;
 - ``Q`` a zero-phase moving average over :data:`WINDOW` samples (21 ms): the noise of the
   encoders and the speed estimate does not repeat and is not learned;
-- ``GAIN`` (:data:`GAIN`, 0.5): half of the effort per trial, a monotone approach;
+- ``GAIN`` (:data:`GAIN`, 0.5): half of the effort per trial;
 - learned only up to the plan's impact plus :data:`LEARN_AFTER_IMPACT`: the impact and the
   stops after it are not a motion the feedforward should copy.
 
-:func:`learn_feedforward` runs the trials (any rig: a function from a sent plan to a
-measured results array) and returns the last plan and the trials' record.
+:func:`rigs.experiment.run.learned_trials` runs the trials (:func:`learn_step` between
+them) and :func:`trial_record` keeps each one's record (:class:`Trial`).
 """
 
 from __future__ import annotations

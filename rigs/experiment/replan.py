@@ -58,14 +58,14 @@ def _impact_index(plan: Plan, pm) -> int | None:
     return None
 
 
-def _push(plan: Plan, k_s: int, p, tau1_full: float, h: float):
+def _push(plan: Plan, k_s: int, p, tau1_full: float, h: float, h_int_max: float = 1e-3):
     """The robot model ``p`` from the plan's state at sample ``k_s`` under ``tau1_full`` and
     the plan's wrist torque: ``(rows, vx)`` with one ``(th1, th2, dth1, dth2, tau1, tau2)``
     per step up to the sample after impact (vx interpolated there); ``(rows, nan)`` if it
     does not hit within :data:`PUSH_STEPS_MAX` steps."""
     x = (plan.th1[k_s], plan.th2[k_s], plan.dth1[k_s], plan.dth2[k_s])
     lag = (plan.tau1[k_s], plan.tau2[k_s])
-    n = substeps(h, p.h_int_max) if hasattr(p, "h_int_max") else max(1, round(h / 1e-3))
+    n = substeps(h, h_int_max)  # the plant FMU's own RK4 substeps (PlantSetup.h_int_max)
     rows = []
     th_prev = pseudo_link(x[0], x[1], 0.0, 0.0, p)[0]
     vx_prev = club_head(*x, p)[2]
