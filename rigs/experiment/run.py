@@ -319,7 +319,8 @@ def learned_trials(trial, res, plan, sent, sc, tp, mp, learn, latency, robot, lo
             break  # the last trial met the target
         if not pushed:
             pushed = True
-            p_id, _ = identify_robot(res.data, sc.model, round(latency[1] / h),
+            p_id, _ = identify_robot(res.data, sc.model,
+                                     round(robot.get("sensor_delay", 0.0) / h),
                                      round(robot.get("command_delay", 0.0) / h),
                                      robot.get("motor_lag", 0.0),
                                      t_until=mp.t_impact + 0.05)
