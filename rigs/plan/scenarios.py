@@ -33,6 +33,7 @@ from rigs.plan.planner import (
     FOLLOW_LADDER,
     KEF_LADDER,
     OMEGA_LADDER,
+    ROBUST_KNOBS,
     plan_swing,
 )
 from rigs.plan.robust import format_robustness
@@ -63,6 +64,8 @@ class Scenario:
     given: tuple = ()     # controller parameters the user set: the planner keeps them
     uncertainty: tuple = DEFAULT_UNCERTAINTY  # rigs.robots.uncertainty.Uncertain: the set
     #                     the plan is made robust against (() : judged on the model only)
+    style: str = "free"   # the plan style: "free" (no stop contact) or "stops" (issue 21
+    #                     item 8, rigs.plan.stop_style: the paper's swing through the stops)
 
     def __post_init__(self):
         if self.model is None:
@@ -128,7 +131,9 @@ def plan(sc: Scenario, log=print) -> Scenario:
     (``--uncertainty none``): :func:`rigs.plan.planner.plan_swing`, the ladders on the
     model alone, as before issue 21 (``E_margin``, the finish, ``omega``, the
     controlled backswing and follow-through, each unless given, and the Fig. 10
-    preference :func:`rigs.plan.planner.prefer_fig10`).
+    preference :func:`rigs.plan.planner.prefer_fig10`). The plan style ``"stops"``
+    (``sc.style``, :mod:`rigs.plan.stop_style`) is built on the ladders' free plan and
+    judged on the corners of ``sc.uncertainty`` (``plan_swing(style="stops")``).
 
     Sets ``sc.plan``, the planner's :class:`rigs.plan.plan.Plan` (with the names the user
     gave), and bakes its overrides into ``sc.pc`` (:meth:`rigs.plan.plan.Plan.apply`): what
@@ -143,21 +148,25 @@ def plan(sc: Scenario, log=print) -> Scenario:
     backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
     follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first",
                               "K_rel", "D_rel"} else FOLLOW_LADDER)
-    if sc.uncertainty:  # the robust search over the plan's knobs (no ladders)
+    if sc.uncertainty and sc.style == "free":  # the robust search over the plan's knobs
         r = plan_robust(sc.pc, sc.model, sc.setup, sc.uncertainty, h=sc.h,
                         spec=swing_spec(sc), given=given)
-    else:  # the model alone (--uncertainty none): the ladders, as before issue 21
+    else:  # the model alone (--uncertainty none), or the stop style built on the ladders'
+        #    free plan (rigs.plan.stop_style), judged on the corners of sc.uncertainty
         r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc),
                        ladder=ladder, omegas=omegas, kefs=kefs, backswings=backswings,
                        follows=follows, pump="K_e" not in given,
                        fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
-                       uncertainty=())
+                       uncertainty=sc.uncertainty if sc.style == "stops" else (),
+                       search=tuple(k for k in ROBUST_KNOBS if k not in given),
+                       style=sc.style)
     sc.plan = p = replace(r.plan, given=sc.given)
     sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
     back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
+    back += ", plan style 'stops'" if sc.style == "stops" else ""
     if "K_v" in p.planned:
         back += f", head-speed loop gain K_v = {sc.pc.K_v:.4g} s/rad2"
     if "theta_top" in p.planned:
@@ -172,6 +181,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
         + ("meets every requirement)" if p.passed else f"fails: {', '.join(p.failed)})"))
     if r.robustness is not None:
         log(f"planner: {format_robustness(r.robustness)}")
+    if r.note:
+        log(f"planner: {r.note}")
     return sc
 
 
