@@ -28,6 +28,11 @@ Python):
   with its verdicts. A plan meeting everything whose Fig. 10 tracking (issue 10 item 7)
   is above :data:`FIG10_MAX` goes through :func:`prefer_fig10`, which may swap it for
   another plan meeting everything that tracks E_f* better;
+* the default path of ``golfrig swing`` no longer runs these ladders: with an uncertainty
+  set, :func:`rigs.plan.scenarios.plan` calls the robust planner
+  :func:`rigs.plan.knob_search.plan_robust` (one constrained search over the plan's
+  knobs); :func:`plan_swing` plans on the model alone (``--uncertainty none``), and its
+  ``uncertainty`` argument keeps the older selection below for callers that pass one;
 * :func:`robust_search` (issue 21 item 1), on top of the ladders: the ladders' plan and
   the plans of a search over the continuous knobs :data:`ROBUST_KNOBS` (omega and the
   head-speed loop's K_v; a grid, then scipy's bounded Nelder-Mead, E_margin solved inside)
@@ -80,7 +85,7 @@ def _stop_at_impact():
 
 
 def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
-                       max_iter=30) -> PlanResult:
+                       max_iter=30, start=1.0) -> PlanResult:
     """Find ``E_margin`` so the simulated impact speed is ``pc.v_x`` within ``rel_tol``.
 
     The impact speed is not monotonic in the margin (more energy can mean a different
@@ -107,14 +112,14 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
     def done(m, v):
         return PlanResult(m, v, len(hist), True, hist)
 
-    m0, v0 = 1.0, f(1.0)
+    m0, v0 = start, f(start)
     if math.isfinite(v0) and abs(v0 / target - 1.0) < rel_tol:
         return done(m0, v0)
     sign = 1.0 if not math.isfinite(v0) or v0 < target else -1.0
     bracket = None
     k = 1
     while True:
-        m1 = 1.0 + sign * k * scan_step
+        m1 = start + sign * k * scan_step
         if not spec.min <= m1 <= spec.max:
             break
         v1 = f(m1)
@@ -138,7 +143,7 @@ def plan_energy_margin(pc, pm, setup, *, h=1e-3, rel_tol=2e-3, scan_step=0.05,
         except (_Close, ValueError, RuntimeError):
             pass
     finite = [(m, v) for m, v in hist if math.isfinite(v)]
-    best = min(finite, key=lambda mv: abs(mv[1] - target)) if finite else (1.0, math.nan)
+    best = min(finite, key=lambda mv: abs(mv[1] - target)) if finite else (start, math.nan)
     ok = math.isfinite(best[1]) and abs(best[1] / target - 1.0) < rel_tol
     return PlanResult(best[0], best[1], len(hist), ok, hist)
 

@@ -4,10 +4,13 @@ uncertainty set, not only on the controller's model.
 :func:`corner_robots` makes a small designed set of robots from an uncertainty set
 (:mod:`rigs.robots.uncertainty`, default :data:`rigs.robots.uncertainty.DEFAULT_UNCERTAINTY`):
 each parameter the sampled reference models at the low and at the high end of its range,
-the others at the model's values (one at a time), plus the club's all-low and all-high
-corners of m2, lc2 and I2 together (the mass, centre of mass and inertia an identification
-gets wrong together). The default set gives 12 robots; the motor lag is not in the
-sampled reference (:data:`rigs.plan.sensitivity.NOT_IN_REFERENCE`) and has no corner.
+the others at the model's values (one at a time); for the club parameters :data:`CLUB`
+also the midpoints between the model and each end (``midpoints``: the club's response is
+not monotonic, measured: a plan smooth on lc2 x1.2 reversed tau1 three times on lc2
+x1.1); and the club's all-low and all-high corners of m2, lc2 and I2 together (the mass,
+centre of mass and inertia an identification gets wrong together). The default set gives
+18 robots (12 without the midpoints); the motor lag is not in the sampled reference
+(:data:`rigs.plan.sensitivity.NOT_IN_REFERENCE`) and has no corner.
 
 :func:`judge_corners` swings one plan (the controller with its model) on each corner robot
 (:func:`rigs.plan.reference.simulate_sampled` with ``plant=robot``, 3-30 ms a run on the
@@ -22,16 +25,14 @@ margin              value                                            normalised 
 ``settle``          the finish verdict's margin (settled 0.5 s       ``settle_margin``
                     before the 4 s deadline)                          (0.5 s)
 ``shoulder_range``  the shoulder range verdict's margin [deg]        10 deg
+``smoothness``      the tau1 smoothness verdict's margin [N.m]       200 N.m (one full
+                    (variation and full reversals left, top to       reversal)
+                    the settled finish)
 ==================  ===============================================  ==================
-
-tau1's smoothness is not a corner margin: scored with the others (one full reversal as
-the scale) the search kept the smoothness on more corners but lost the finish on the
-club's mass (m2 x1.3 through the FMUs: 0.069 rad against 0.048), and the first-swing
-criterion is the speed and the finish; docs/model.md has the numbers.
 
 Each margin is divided by its scale, so 0 is the limit and 1 is "one scale to spare";
 :attr:`Robustness.worst` is the smallest over the corners and the margins, and a plan is
-robust when it is >= 0. The planner's robust search (:func:`rigs.plan.planner.robust_search`)
+robust when it is >= 0. The robust planner (:func:`rigs.plan.knob_search.plan_robust`)
 maximises :attr:`Robustness.score`: the worst margin of a robust plan, else the sum of the
 margins below 0 (each capped at :data:`SHORTFALL_CAP`): a plain max-min would let one
 corner no plan can hold (measured: the light robot's all-high club corner) decide alone,
@@ -46,23 +47,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from rigs.plan.reference import SimulationError, simulate_sampled
 from rigs.plan.sensitivity import NOT_IN_REFERENCE
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
-from rigs.verify.metrics import impact, settle_time
+from rigs.verify.metrics import impact, settle_time, torque_smoothness
 from rigs.verify.requirements import DEFAULT_SPEC
 
 #: The club parameters whose all-low and all-high corner :func:`corner_robots` adds.
 CLUB = ("m2", "lc2", "I2")
 
 #: The margins judged on each corner (module docstring), in the order reported.
-ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range")
+ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range", "smoothness")
 
 #: Corner tolerances: the issue's first-swing criterion.
 CORNER_SPEED = 0.01    # 1, |v_x error| at impact on a corner robot
 CORNER_FINISH = 0.05   # rad, |theta - theta_f| at the run's end on a corner robot
 RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
 SHORTFALL_CAP = 50.0   # 1, the most one corner's margin counts in Robustness.shortfall
+SMOOTH_SCALE = 200.0   # N.m, the smoothness margin's scale: the variation of one full
+#                        +-100 N.m reversal of tau1
 
 
 @dataclass(frozen=True)
@@ -87,6 +92,7 @@ class Robustness:
     failures: tuple
     vx: dict
     runs: int
+    complete: bool = True  # False: judge_corners stopped early (its ``bound``)
 
     @property
     def robust(self) -> bool:
@@ -115,7 +121,12 @@ def _label(u, end: str, model) -> str:
     return f"{u.name} x{v / getattr(model, u.name):.3g}"
 
 
-def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY) -> tuple:
+def _mid_label(u, v, model) -> str:
+    p = getattr(model, u.name)
+    return f"{u.name} {v:g} {u.unit}" if p == 0.0 else f"{u.name} x{v / p:.3g}"
+
+
+def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY, midpoints=True) -> tuple:
     """The designed set of corner robots around the model ``model`` (PlantParams): each
     parameter of ``uncertainty`` the sampled reference models at its low and its high
     bound (one at a time), then the all-low and all-high corners of the club parameters
@@ -131,6 +142,12 @@ def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY) -> tuple:
                 out.append(Corner(_label(u, end, model), robot_at(model, {u.name: v})))
         if u.name in CLUB:
             club.append(u)
+            if midpoints:
+                p = getattr(model, u.name)
+                for v in (0.5 * (p + lo), 0.5 * (p + hi)):
+                    if v != p:
+                        out.append(Corner(_mid_label(u, v, model),
+                                          robot_at(model, {u.name: v})))
     if len(club) >= 2:
         for end, k in (("low", 0), ("high", 1)):
             vals = {u.name: u.bounds(model)[k] for u in club}
@@ -163,26 +180,46 @@ def corner_margins(data, pc, robot, spec=DEFAULT_SPEC) -> tuple[dict, float]:
     lo, hi = float(data["theta1"].min()), float(data["theta1"].max())
     rng = min(lo - robot.theta1_min, robot.theta1_max - hi) * 180.0 / math.pi
     m["shoulder_range"] = rng / RANGE_SCALE if math.isfinite(rng) else -math.inf
+    k_end = (int(np.searchsorted(data["time"], t_s)) if t_s <= float(data["time"][-1])
+             else len(data) - 1)
+    s = torque_smoothness(data, robot.tau1_max, "tau1", k_end=k_end)
+    sm = min(spec.smooth_tv_max - s["total_variation"],
+             (spec.smooth_full_max - s["full_reversals"]) * 2.0 * robot.tau1_max)
+    m["smoothness"] = sm / SMOOTH_SCALE
     return m, vx
 
 
 def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
-                  t_end=None) -> Robustness:
+                  t_end=None, bound=-math.inf) -> Robustness:
     """The :class:`Robustness` of controller ``pc`` (its plan applied) with model
     ``model`` on each :class:`Corner` of ``corners``, on the sampled reference to
-    ``t_end`` (default ``spec.settle_by + 0.5``)."""
+    ``t_end`` (default ``spec.settle_by + 0.5``).
+
+    ``bound``: a score the caller already has (the best so far of a search). The corners
+    are swung in the order given and the judging stops as soon as the score is known to
+    stay below ``bound`` (a margin below 0 when ``bound >= 0``; the shortfall so far below
+    ``bound`` otherwise: each further corner can only lower it), so a search pays full
+    price only for candidates that may win. A stopped judging has ``complete = False``
+    and the margins of the corners swung so far."""
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     margins, vx, fails = {}, {}, []
     worst, worst_at = math.inf, ""
-    for c in corners:
+    short = 0.0
+    complete = True
+    for i, c in enumerate(corners):
         m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end), pc, c.robot, spec)
         margins[c.name], vx[c.name] = m, v
         for n in m:
             if m[n] < 0.0:
                 fails.append(f"{c.name}: {n}")
+                short += max(m[n], -SHORTFALL_CAP)
             if m[n] < worst:
                 worst, worst_at = m[n], f"{c.name}: {n}"
-    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(corners))
+        if i + 1 < len(corners) and ((bound >= 0.0 and worst < 0.0)
+                                     or (bound < 0.0 and short < bound)):
+            complete = False
+            break
+    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(margins), complete)
 
 
 def format_robustness(r: Robustness) -> str:
