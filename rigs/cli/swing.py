@@ -60,7 +60,8 @@ def uncertainty_of(items, model) -> tuple:
     """The uncertainty set of ``--uncertainty`` items: issue 21's default set
     (:data:`rigs.robots.uncertainty.DEFAULT_UNCERTAINTY`) with each ``NAME=LO:HI[:abs]``
     replacing the default's range of that parameter (or adding one); ``none`` empties the
-    set first (``--uncertainty none``: no robust selection; ``--uncertainty none
+    set first (``--uncertainty none``: the plan is made on the model alone, by
+    :func:`rigs.plan.planner.plan_swing`'s ladders; ``--uncertainty none
     --uncertainty m2=0.7:1.3``: m2 alone). Each bound is checked against the parameter's
     range for the model ``model`` (ValueError/ParameterError name it)."""
     from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty
@@ -474,9 +475,9 @@ def register_cli(sub) -> None:
                    "the plan is made robust against (repeatable): factors LO..HI on the "
                    "model's value, or with :abs a range in the parameter's unit; each "
                    "replaces the default's range of NAME (default: m2, lc2, I2 x0.8:1.2, "
-                   "d1, d2 x0.5:2, motor_lag 0:0.004 s); 'none' empties the set (no robust "
-                   "selection). E.g. --uncertainty m2=0.7:1.3 --uncertainty "
-                   "motor_lag=0:0.004:abs")
+                   "d1, d2 x0.5:2, motor_lag 0:0.004 s); 'none' empties the set (the plan is "
+                   "made on the model alone, by the ladder planner). E.g. --uncertainty "
+                   "m2=0.7:1.3 --uncertainty motor_lag=0:0.004:abs")
     s.add_argument("--plan-style", choices=("free", "stops"), default="free",
                    help="planned mode: 'free' (default) keeps the wrist out of its magnetic "
                    "stops; 'stops' is the paper's swing, the wrist cocked into the clockwise "
