@@ -10,7 +10,11 @@ Output: ``<out>/GolfrigPlant.fmu``, ``<out>/GolfrigController.fmu``,
 ``<out>/GolfrigTracking.fmu`` and ``<out>/GolfrigHilStub.fmu`` (default ``build/fmus/``,
 gitignored); with ``--native`` also ``GolfrigPlantNative.fmu`` and
 ``GolfrigControllerNative.fmu``, the plant and controller as native source-code FMUs
-(``native/README.md``). The plant and controller FMUs also ship the compiled core
+(``native/README.md``); with ``--fmi-version 3`` also ``GolfrigPlantNative3.fmu`` and
+``GolfrigControllerNative3.fmu``, the same native C core as FMI 3.0 co-simulation FMUs
+(``native/fmi3_fmu.py``), and where pythonfmu3 is installed ``GolfrigPlant3.fmu`` and
+``GolfrigController3.fmu``, the pythonfmu classes as FMI 3.0 (``native/fmi3_pythonfmu3.py``).
+The plant and controller FMUs also ship the compiled core
 ``resources/golfrig_ccore/linux64/golfrig_ccore.so`` (C generated from ``fmu_src``,
 loaded by :mod:`fmu_src.runtime.ccore`; left out when no C compiler is found). The tracking
 FMU carries the default plan (the planned 27 m/s swing on the default model,
@@ -476,13 +480,63 @@ def build_stub(dest, shim: bool = False) -> Path:
     return build_one("hil_stub", Path(dest), source_hash(), shim=shim)
 
 
+def build_fmi3_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
+                    verbose: bool = False) -> dict[str, Path]:
+    """The FMI 3.0 FMUs from the built pythonfmu plant and controller: the native C core
+    (``native/fmi3_fmu.py``) as ``{"plant_fmi3": Path, "controller_fmi3": Path}`` and, when
+    pythonfmu3 is installed, the pythonfmu classes behind pythonfmu3
+    (``native/fmi3_pythonfmu3.py``) as ``"plant_pythonfmu3"``, ``"controller_pythonfmu3"``;
+    each pair rebuilt when missing, older than a source (or the pythonfmu FMUs) or
+    ``force``, then validated."""
+    from native import fmi3_fmu, fmi3_pythonfmu3
+
+    kinds = [("fmi3", fmi3_fmu.FMI3, fmi3_fmu.build_fmi3)]
+    if fmi3_pythonfmu3.available():
+        kinds.append(("pythonfmu3", fmi3_pythonfmu3.PYTHONFMU3, fmi3_pythonfmu3.build_pythonfmu3))
+    else:
+        log.log(logging.INFO if verbose else logging.DEBUG, "pythonfmu3 is not installed: "
+                "only the native FMI 3.0 FMUs are built (pip install pythonfmu3 for the others)")
+    paths = {}
+    for suffix, table, builder in kinds:
+        paths.update(_build_pair(out_dir, fmus, force, verbose, suffix, table, builder))
+    return paths
+
+
+def _build_pair(out_dir, fmus, force, verbose, suffix, table, builder) -> dict[str, Path]:
+    from native.build_native import NativeBuildError
+    from native.codegen import CodegenError
+
+    paths = {f"{k}_{suffix}": out_dir / f"{row[0]}.fmu" for k, row in table.items()}
+    newest = max(p.stat().st_mtime for p in [*native_sources(), *ROOT.glob("native/fmi3_*.py"),
+                                             fmus["plant"], fmus["controller"]])
+    if force or any(not p.exists() or p.stat().st_mtime < newest for p in paths.values()):
+        t0 = time.perf_counter()
+        try:
+            built = builder(out_dir, {"plant": fmus["plant"], "controller": fmus["controller"]})
+        except (NativeBuildError, CodegenError) as exc:
+            raise BuildError(f"FMI 3.0 FMUs: {exc}") from exc
+        for fmu in built.values():
+            problems = validate(fmu)
+            if problems:
+                raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
+            log.info("built %s (FMI 3.0) in %.2f s", fmu, time.perf_counter() - t0)
+    else:
+        for p in paths.values():
+            log.log(logging.INFO if verbose else logging.DEBUG, "up to date: %s", p)
+    return paths
+
+
 def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True,
-          native: bool = False, verbose: bool = False) -> dict[str, Path]:
+          native: bool = False, verbose: bool = False, fmi_version: int = 2
+          ) -> dict[str, Path]:
     """Build the FMUs of :data:`FMUS` into ``out_dir`` (only the stale ones unless ``force``).
 
     Returns ``{"plant": Path, "controller": Path, "tracking": Path, "hil_stub": Path}``,
     with ``native`` also ``"plant_native"`` and ``"controller_native"``: the same plant and
-    controller as native source-code FMUs (no Python at run time; :func:`build_native_fmus`).
+    controller as native source-code FMUs (no Python at run time; :func:`build_native_fmus`),
+    with ``fmi_version=3`` also ``"plant_fmi3"`` and ``"controller_fmi3"``: the native C
+    core as FMI 3.0 co-simulation FMUs, and with pythonfmu3 installed
+    ``"plant_pythonfmu3"``/``"controller_pythonfmu3"`` (:func:`build_fmi3_fmus`).
     Raises
     :class:`HashMismatchError` if the FMUs bundle different ``fmu_src``,
     :class:`BuildError` for invalid FMUs.
@@ -512,6 +566,8 @@ def build(out_dir: Path = DEFAULT_OUT, force: bool = False, *, shim: bool = True
         check_hashes(fmus)
         if native:
             fmus.update(build_native_fmus(out_dir, fmus, force, verbose))
+        if fmi_version == 3:
+            fmus.update(build_fmi3_fmus(out_dir, fmus, force, verbose))
     return fmus
 
 
@@ -638,6 +694,10 @@ def main(argv=None) -> int:
                         help="also build GolfrigPlantNative.fmu and GolfrigControllerNative.fmu: "
                              "source-code FMUs with C generated from fmu_src (native/), no "
                              "Python at run time")
+    parser.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                        help="3: also build GolfrigPlantNative3.fmu and "
+                             "GolfrigControllerNative3.fmu, the native C core as FMI 3.0 "
+                             "co-simulation FMUs (native/fmi3_fmu.py); default 2")
     parser.add_argument("--crosscheck", type=Path, metavar="DIR",
                         help="write the cross-check reference set into DIR and exit")
     args = parser.parse_args(argv)
@@ -655,7 +715,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     try:
         fmus = build(args.out, args.force, shim=not args.no_shim, native=args.native,
-                     verbose=True)
+                     verbose=True, fmi_version=args.fmi_version)
     except BuildError as exc:
         print(f"build_fmus: FAILED: {exc}", file=sys.stderr)
         return 1

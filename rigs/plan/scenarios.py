@@ -4,8 +4,9 @@
 ``planned`` (default): ``mode=1`` with golfrig's fixes — the wrist posture terms and the
 finish damping (parameter defaults in :mod:`fmu_src.model.params`), the torque allocation within
 the slew limits, and the plan found offline by :func:`rigs.plan.planner.plan_swing` for the
-requested v_x and the model (energy margin, finish level and gain, target frequency and,
-where the paper's backswing fails, the controlled backswing of fixes 7-8). Every run is
+requested v_x and the model, robust against an uncertainty set
+(:func:`rigs.plan.knob_search.plan_robust`; the ladders of
+:func:`rigs.plan.planner.plan_swing` with ``--uncertainty none``). Every run is
 judged by the requirements of :mod:`rigs.verify.requirements` (``SwingReport.verdicts``).
 
 Two plant parameter sets: ``Scenario.pm`` is the plant FMU's (the robot), ``Scenario.model``
@@ -24,6 +25,7 @@ from pathlib import Path
 from fmu_src.model.params import Param, controller_params, plant_params, plant_setup
 from fmu_src.model.signals import MODEL_PREFIX
 from rigs.cosim.master import cosimulate
+from rigs.plan.knob_search import plan_robust
 from rigs.plan.plan import Plan
 from rigs.plan.planner import (
     BACKSWING_LADDER,
@@ -35,7 +37,7 @@ from rigs.plan.planner import (
     plan_swing,
 )
 from rigs.plan.robust import format_robustness
-from rigs.plan.timing import plan_for_timing
+from rigs.plan.timing import plan_for_timing, robust_for_timing
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import format_table, swing_metrics
 
@@ -63,6 +65,8 @@ class Scenario:
     given: tuple = ()     # controller parameters the user set: the planner keeps them
     uncertainty: tuple = DEFAULT_UNCERTAINTY  # rigs.robots.uncertainty.Uncertain: the set
     #                     the plan is made robust against (() : judged on the model only)
+    style: str = "free"   # the plan style: "free" (no stop contact) or "stops" (issue 21
+    #                     item 8, rigs.plan.stop_style: the paper's swing through the stops)
     timing: object = None  # rigs.plan.timing.Timing the plan runs under (None: Gauss-Seidel)
 
     def __post_init__(self):
@@ -116,20 +120,22 @@ def swing_spec(sc: Scenario):
 
 def plan(sc: Scenario, log=print) -> Scenario:
     """Planned mode's offline step on the controller's model ``sc.model`` (what the
-    controller knows of the robot), at the rig's macro step: :func:`rigs.plan.planner.plan_swing`
-    finds ``E_margin``, the finish (``dE_finish``, ``K_ef``) and the backswing (``omega``;
-    if the paper's backswing fails, the controlled one: ``pre_posture_first``,
-    ``theta_back``; then the controlled follow-through ``post_posture_first``), each
-    unless given as a gain, and judges the planned swing by the run's
-    requirements (:func:`swing_spec`) plus the downswing smoothness of tau1. A plan that
-    meets everything but tracks E_f* worse than 5 % in the first 0.5 s after impact (the
-    paper's Fig. 10) may be swapped for another passing plan that tracks it better
-    (:func:`rigs.plan.planner.prefer_fig10`: the wrist's posture first after impact, the finish
-    polynomial's ``a`` and ``c`` fitted to the follow-through unless ``a``, ``b``, ``c`` or
-    ``abc_given`` is given); the log line reports the plan's Fig. 10 figure. The plan is
-    chosen robust against ``sc.uncertainty`` (:func:`rigs.plan.planner.robust_search` on
-    its corner robots, the knobs of :data:`rigs.plan.planner.ROBUST_KNOBS` the user did not
-    give); a second log line says whether it is robust and names each failing corner.
+    controller knows of the robot), at the rig's macro step.
+
+    With an uncertainty set (``sc.uncertainty``, the default): the robust planner
+    :func:`rigs.plan.knob_search.plan_robust` chooses the structure (the backswing free
+    or controlled, the release) and the continuous knobs (``omega``, ``K_v``, the
+    backswing's top ``theta_top`` or ``theta_back``, ``K_ef`` with ``dE_finish``
+    matched; ``E_margin`` solved for the speed) that maximise the worst-case margin over
+    the set's corner robots, subject to every requirement of the run
+    (:func:`swing_spec`) on the model; a knob the user gave is kept. A second log line
+    says whether the plan is robust and names each failing corner. With none
+    (``--uncertainty none``): :func:`rigs.plan.planner.plan_swing`, the ladders on the
+    model alone, as before issue 21 (``E_margin``, the finish, ``omega``, the
+    controlled backswing and follow-through, each unless given, and the Fig. 10
+    preference :func:`rigs.plan.planner.prefer_fig10`). The plan style ``"stops"``
+    (``sc.style``, :mod:`rigs.plan.stop_style`) is built on the ladders' free plan and
+    judged on the corners of ``sc.uncertainty`` (``plan_swing(style="stops")``).
 
     Sets ``sc.plan``, the planner's :class:`rigs.plan.plan.Plan` (with the names the user
     gave), and bakes its overrides into ``sc.pc`` (:meth:`rigs.plan.plan.Plan.apply`): what
@@ -144,22 +150,30 @@ def plan(sc: Scenario, log=print) -> Scenario:
     backswings = () if given & {"theta_back", "pre_posture_first"} else BACKSWING_LADDER
     follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first",
                               "K_rel", "D_rel"} else FOLLOW_LADDER)
-    r = plan_for_timing(plan_swing, sc.pc, sc.model, sc.setup, h=sc.h,  # issue 21 item 4
-                   spec=swing_spec(sc), ladder=ladder,
-                   omegas=omegas, kefs=kefs, backswings=backswings, follows=follows,
-                   pump="K_e" not in given,
-                   fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
-                   uncertainty=sc.uncertainty,
-                   search=tuple(k for k in ROBUST_KNOBS if k not in given),
-                   timing=sc.timing)
+    if sc.uncertainty and sc.style == "free":  # the robust search over the plan's knobs
+        r = robust_for_timing(plan_robust, sc.pc, sc.model, sc.setup, sc.uncertainty,
+                              h=sc.h, spec=swing_spec(sc), given=given, timing=sc.timing)
+    else:  # the model alone (--uncertainty none), or the stop style built on the ladders'
+        #    free plan (rigs.plan.stop_style), judged on the corners of sc.uncertainty
+        r = plan_for_timing(plan_swing, sc.pc, sc.model, sc.setup, h=sc.h,  # issue 21 item 4
+                            spec=swing_spec(sc),
+                            ladder=ladder, omegas=omegas, kefs=kefs, backswings=backswings,
+                            follows=follows, pump="K_e" not in given,
+                            fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
+                            uncertainty=sc.uncertainty if sc.style == "stops" else (),
+                            search=tuple(k for k in ROBUST_KNOBS if k not in given),
+                            style=sc.style, timing=sc.timing)
     sc.plan = p = replace(r.plan, given=sc.given)
     sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
     back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""
     back += ", controlled follow-through" if sc.pc.post_posture_first >= 0.5 else ""
+    back += ", plan style 'stops'" if sc.style == "stops" else ""
     if "K_v" in p.planned:
         back += f", head-speed loop gain K_v = {sc.pc.K_v:.4g} s/rad2"
+    if "theta_top" in p.planned:
+        back += f", backswing top theta_top = {sc.pc.theta_top:.4g} rad"
     if "a" in p.planned or "c" in p.planned:
         back += f", finish polynomial fitted: a = {sc.pc.a:.4g}, c = {sc.pc.c:.4g}"
     log(f"planner: E_margin = {sc.pc.E_margin:.5f}, dE_finish = {sc.pc.dE_finish:g} rad2/s2, "
@@ -170,6 +184,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
         + ("meets every requirement)" if p.passed else f"fails: {', '.join(p.failed)})"))
     if r.robustness is not None:
         log(f"planner: {format_robustness(r.robustness)}")
+    if r.note:
+        log(f"planner: {r.note}")
     return sc
 
 

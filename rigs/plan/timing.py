@@ -27,7 +27,8 @@ the loop ``v_{k+1} = v_k - a v_{k-n}`` with ``a = h K_ef dtheta^2`` is stable on
 period, 0.618 with two). The default plan's K_ef = 4 at the impact's 25.7 rad/s gives
 a = 2.6: beyond even the Gauss-Seidel limit while dtheta is above 22.4 rad/s (~80 ms after
 impact), and beyond the one-period limit until it falls below 15.8 rad/s (~0.15 s), in
-which tau1 rings at a period of four steps between the slew limits. :func:`energy_loop_gain` is that ``a``.
+which tau1 rings at a period of four steps between the slew limits.
+:func:`energy_loop_gain` is that ``a``.
 
 So :func:`plan_for_timing` plans a delayed loop first with the K_ef rungs whose ``a``
 stays inside the limit (:func:`stable_kefs`), and with the whole ladder only when that
@@ -307,3 +308,25 @@ def timed(setup, spec, timing: Timing | None, pm) -> tuple:
     candidate judged with the smoothness margin (:func:`timed_spec`); both unchanged for
     the nominal timing."""
     return timed_setup(setup, timing), timed_spec(spec, timing, pm)
+
+
+def robust_for_timing(plan_robust, pc, pm, setup, uncertainty, *, timing: Timing | None,
+                      spec, given=(), h=1e-3, **kw):
+    """``plan_robust(pc, pm, setup, uncertainty, h=h, spec=spec, given=given, **kw)``
+    (:func:`rigs.plan.knob_search.plan_robust`, handed in) for a loop of ``timing``: every
+    run delayed and the candidates judged with the smoothness margin (:func:`timed`).
+    Under a delay and unless the user gave K_ef, the search first keeps ``pc.K_ef`` (the
+    table's 0.7604: inside the delayed energy loop's limit, :func:`stable_kefs`) and
+    searches K_ef too only when that plan fails a requirement, as :func:`plan_for_timing`
+    does with the ladders' rungs; the better of the two is returned. The nominal timing
+    searches once, as before."""
+    setup, spec = timed(setup, spec, timing, pm)
+    given = set(given)
+    if (timing is None or timing.nominal or "K_ef" in given
+            or not stable_kefs((pc.K_ef,), pc, pm, h, timing)):
+        return plan_robust(pc, pm, setup, uncertainty, h=h, spec=spec, given=given, **kw)
+    r = plan_robust(pc, pm, setup, uncertainty, h=h, spec=spec, given=given | {"K_ef"}, **kw)
+    if r.plan.passed:
+        return r
+    full = plan_robust(pc, pm, setup, uncertainty, h=h, spec=spec, given=given, **kw)
+    return full if len(full.plan.failed) < len(r.plan.failed) else r
