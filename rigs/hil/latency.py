@@ -20,16 +20,15 @@ rig's sampled loop (law on ``x_k``, zero-order hold, the equations of ``fmu_src`
    speed within :data:`SPEC_SPEED` of the undelayed swing, finish within
    :data:`SPEC_FINISH` rad of theta_f at ``t_end``).
 
-The finish tolerates far more delay than the swing (72 against 14 periods for the default
-plan made for the link's one period, :mod:`rigs.plan.timing`, as ``golfrig swing --plant
-hil`` plans it): the finish margin says why a 121 ms loop never settles,
+The finish tolerates far more delay than the swing (72 against 13 periods for the planned
+defaults of the robust planner): the finish margin says why a 121 ms loop never settles,
 the swing phases decide the limit. :func:`derive_max_rtt` takes the largest delay inside
 the spec, ``(edge - 1)`` periods, as ``max_rtt`` (the edge itself divided by the safety
 factor edge/(edge-1); the frozen-time margins of (2) are of the same order and are printed
 as a cross-check).
 ``max_late_steps`` (20) is checked the same way (:func:`burst_effect`): one burst of that
-many steps at twice the limit (26 periods) keeps the swing in its spec wherever it starts
-(worst +2.2 % at 0.725 s).
+many steps at twice the limit (24 periods) keeps the swing in its spec wherever it starts
+(worst +0.7 % at 0.600 s).
 ``python -m rigs.hil.latency`` prints the derivation; ``rigs.hil.link.DEFAULT_MAX_RTT``
 holds its result and ``tests/hil/test_hil_latency.py`` recomputes it.
 """
@@ -49,7 +48,6 @@ from fmu_src.model.integrate import rk4, substeps
 from rigs.cosim.results import to_array
 from rigs.hil.link import DEFAULT_MAX_LATE_STEPS
 from rigs.plan.reference import record, start_state
-from rigs.plan.timing import run_timing, simulate_delayed
 from rigs.verify import stability
 from rigs.verify.metrics import swing_metrics
 
@@ -166,8 +164,8 @@ def swing_delay_edge(pc, pm, setup, h: float, t_end: float, n_max: int = 30):
     """Smallest delay ``n`` [periods] at which the simulated swing leaves its spec, and the
     table ``[(n, v_impact, speed change [1], finish error [rad])]`` up to it."""
     table, v0 = [], None
-    for n in range(n_max + 1):  # the delayed loop on the compiled core (same states)
-        m = swing_metrics(simulate_delayed(pc, pm, setup, n, h=h, t_end=t_end), pc.theta_f,
+    for n in range(n_max + 1):
+        m = swing_metrics(simulate_with_delay(pc, pm, setup, h, t_end, n), pc.theta_f,
                           pm.tau1_max, pm.tau2_max)
         v0 = m.v_impact if v0 is None else v0
         dv = m.v_impact / v0 - 1.0
@@ -239,16 +237,13 @@ class LatencyBudget:
 
 def derive_max_rtt(sc=None, t_end: float | None = None, frozen: bool = True,
                    bursts=()) -> LatencyBudget:
-    """The :class:`LatencyBudget` of scenario ``sc`` (default: the planned paper scenario
-    as ``golfrig swing --plant hil`` runs it, planned for the link's one period of delay:
-    :func:`rigs.plan.timing.run_timing`); ``bursts``: burst lengths [steps] to try at
-    twice the derived limit (:func:`burst_effect`)."""
+    """The :class:`LatencyBudget` of scenario ``sc`` (default: the planned paper scenario,
+    as ``golfrig swing`` runs it); ``bursts``: burst lengths [steps] to try at twice the
+    derived limit (:func:`burst_effect`)."""
     from rigs.plan.scenarios import paper_scenario, plan
 
     if sc is None:
-        sc = paper_scenario("planned")
-        sc.timing = run_timing("gauss-seidel", hil=True)
-        sc = plan(sc, log=lambda s: None)
+        sc = plan(paper_scenario("planned"), log=lambda s: None)
     T = sc.t_end if t_end is None else t_end
     edge, table = swing_delay_edge(sc.pc, sc.pm, sc.setup, sc.h, T)
     fr = frozen_delay_margins(sc.pc, sc.pm, sc.setup, sc.h) if frozen else []

@@ -64,20 +64,8 @@ def test_undelayed_swing_is_the_sampled_reference():
     assert all(np.array_equal(a[c], b[c]) for c in ("theta1", "theta2", "dtheta1", "tau1"))
 
 
-@pytest.fixture(scope="module")
-def hil_scenario():
-    """The default swing as golfrig swing --plant hil plans it: for the link's one period
-    of delay (rigs.plan.timing), what derive_max_rtt derives the limit on by default."""
-    from rigs.plan.scenarios import paper_scenario, plan
-    from rigs.plan.timing import run_timing
-
-    sc = paper_scenario("planned")
-    sc.timing = run_timing("gauss-seidel", hil=True)
-    return plan(sc, log=lambda s: None)
-
-
-def test_default_limit_is_the_derived_latency_budget(hil_scenario):
-    budget = latency.derive_max_rtt(hil_scenario, frozen=False)
+def test_default_limit_is_the_derived_latency_budget():
+    budget = latency.derive_max_rtt(frozen=False)
     # the documented default is this derivation's result (a model change must update both)
     assert budget.max_rtt == pytest.approx(DEFAULT_MAX_RTT, rel=1e-12)
     assert LinkConfig().max_rtt == DEFAULT_MAX_RTT
@@ -92,10 +80,11 @@ def test_default_limit_is_the_derived_latency_budget(hil_scenario):
     assert abs(last[2]) > latency.SPEC_SPEED or last[3] > latency.SPEC_FINISH
 
 
-def test_a_burst_of_max_late_steps_at_twice_the_limit_keeps_the_swing_in_spec(hil_scenario):
+def test_a_burst_of_max_late_steps_at_twice_the_limit_keeps_the_swing_in_spec():
+    from rigs.plan.scenarios import paper_scenario, plan
     from rigs.verify.metrics import swing_metrics
 
-    sc = hil_scenario
+    sc = plan(paper_scenario("planned"), log=lambda s: None)
     n_burst = round(2 * DEFAULT_MAX_RTT / H)
 
     def v_impact(n, burst=None):
