@@ -31,7 +31,13 @@ from rigs.cli.options import (
 from rigs.cosim.algorithm import COUPLINGS
 from rigs.cosim.interrupts import StopRequest, exit_code, signal_name
 from rigs.hil.link import DEFAULT_MAX_LATE_STEPS, DEFAULT_MAX_RTT
-from rigs.hil.loopback import link_limits, start_emulator
+from rigs.hil.loopback import (
+    RT_PRIORITY_MAX,
+    enter_realtime,
+    leave_realtime,
+    link_limits,
+    start_emulator,
+)
 from rigs.outputs.atomic import OutputBusy, atomic_write_text, folder_lock, writable_dir
 
 log = logging.getLogger(__name__)
@@ -53,7 +59,24 @@ def scenario_from_args(args):
                         model=dict(args.model_param or []))
     sc.uncertainty = uncertainty_of(getattr(args, "uncertainty", None) or [], sc.model)
     sc.style = getattr(args, "plan_style", "free")
+    sc.timing = timing_of(args)
     return sc
+
+
+def timing_of(args):
+    """The :class:`rigs.plan.timing.Timing` the planner plans for (issue 21 item 4): the
+    master's ``--coupling`` and ``--loop-delay`` periods on top of it (default: the HIL
+    link's one period with ``--plant hil``, else none). ValueError names a bad delay."""
+    from rigs.plan.timing import Timing, run_timing
+
+    coupling = getattr(args, "coupling", "gauss-seidel")
+    delay = getattr(args, "loop_delay", None)
+    if delay is None:
+        return run_timing(coupling, hil=getattr(args, "plant", "golfrig") == "hil")
+    try:
+        return Timing(coupling, delay)
+    except ValueError as e:
+        raise ValueError(f"--loop-delay {delay}: {e}") from None
 
 
 def uncertainty_of(items, model) -> tuple:
@@ -84,6 +107,9 @@ def _check_plant_options(args) -> None:
     if args.plant == "hil" and args.coupling != "gauss-seidel":
         raise ValueError(f"--coupling {args.coupling}: a hardware link steps at the robot's "
                          f"tick with the command of the state it returned (gauss-seidel)")
+    if not 0 <= getattr(args, "hil_rt_priority", 0) <= RT_PRIORITY_MAX:
+        raise ValueError(f"--hil-rt-priority {args.hil_rt_priority}: 0 (off) or 1 .. "
+                         f"{RT_PRIORITY_MAX} (SCHED_FIFO)")
     if args.plant == "hil":
         unmodelled = [n for n, v in args.param or [] if n in ("motor_lag", "encoder_counts")
                       and v != 0.0]
@@ -220,6 +246,7 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
             vendor_scenario,
         )
         sc, note = vendor_scenario(sc, args, mapping)
+        sc.timing = timing_of(args)  # the mapping's scenario is planned for the coupling too
         if note:
             print(f"golfrig swing: {note}")
         links = describe_links(mapping)
@@ -263,6 +290,11 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
               f"parameters with E_margin = {sc.pc.E_margin:.6g}; an SSP tool steps it at "
               f"h = {sc.h:g} s)")
     try:
+        prior = enter_realtime(args.hil_rt_priority if args.plant == "hil" else 0)
+    except OSError as e:  # PermissionError included
+        print(f"golfrig swing: --hil-rt-priority {args.hil_rt_priority}: {e}", file=sys.stderr)
+        return 2
+    try:
         if args.plant == "hil" and not args.hil_endpoint:
             emulator, stub_params = start_emulator(args, sc)
             if emulator is None:
@@ -282,6 +314,7 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
                       f"'golfrig check-plant {args.plant}' lists what to map", file=sys.stderr)
             return 2
     finally:
+        leave_realtime(prior)
         if emulator is not None:
             from rigs.hil.procs import stop_process
             summary = stop_process(emulator)
@@ -305,6 +338,8 @@ def _plan(args, sc) -> bool:
     from rigs.plan.scenarios import plan
 
     try:
+        if sc.timing is not None and not sc.timing.nominal and sc.mode == "planned":
+            log.info(f"planner: planning for {sc.timing.describe()}")
         plan(sc, log=log.info)
     except (ModelError, ArithmeticError) as e:
         given = [f"--param {n}={v:g}" for n, v in args.param or []]
@@ -519,7 +554,12 @@ def _plant_options(s) -> None:
                    "the command of the state it just output) or jacobi (every FMU steps on "
                    "the others' last outputs, one step of input delay: what SSP tools and "
                    "libcosim run, so a --ssp package reproduces a jacobi run's numbers); "
-                   "the planner plans for gauss-seidel")
+                   "the planner plans for the coupling given (docs/model.md, 'Timing')")
+    s.add_argument("--loop-delay", type=int, default=None, metavar="PERIODS",
+                   help="planned mode: the loop delay the planner plans for, in macro steps "
+                   "on top of the coupling's (default: 1 with --plant hil, where the robot "
+                   "applies each command at its next tick; else 0); every candidate is "
+                   "simulated with the coupling and this delay (0 .. 100)")
     s.add_argument("--ssp", metavar="FILE", default=None, help="also write the run as an "
                    "SSP 1.0 package (.ssp: both FMUs, the connections, the run's parameters "
                    "with the planned E_margin) that other SSP tools open; written after "
@@ -536,6 +576,12 @@ def _plant_options(s) -> None:
     s.add_argument("--hil-watchdog", type=float, default=0.05, metavar="S",
                    help="with --plant hil and no --hil-endpoint: the emulator's command "
                    "watchdog (default 0.05 s, allowed [0.0001, 60] s)")
+    s.add_argument("--hil-rt-priority", type=int, default=0, metavar="N",
+                   help="golfrig swing with --plant hil: run the co-simulation and the "
+                   "robot emulator at real-time scheduling priority N (SCHED_FIFO 1 .. 99; "
+                   "default 0: the normal priority), as a HIL host runs its loop; needs "
+                   "CAP_SYS_NICE (or root). On a loaded host the 1 kHz loop otherwise "
+                   "misses deadlines")
     s.add_argument("--hil-local-port", type=int, default=47001, metavar="PORT",
                    help="with --hil-endpoint: the stub's local UDP port, the robot's "
                    "configured peer (default 47001)")

@@ -59,6 +59,7 @@ from rigs.plan.plan import Plan
 from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
 from rigs.plan.stop_style import describe, plan_stops, stop_plan_of
+from rigs.plan.timing import timed
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate, failures
@@ -390,7 +391,7 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
                ladder=FINISH_LADDER, omegas=OMEGA_LADDER, kefs=KEF_LADDER,
                backswings=BACKSWING_LADDER, follows=FOLLOW_LADDER, pump=True,
                t_end=None, fig10=FIG10_MAX, fit_polynomial=True,
-               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS) -> SwingPlan:
+               uncertainty=DEFAULT_UNCERTAINTY, search=ROBUST_KNOBS, timing=None) -> SwingPlan:
     """Plan the swing's parameters for plant model ``pm``: ``E_margin``, the finish
     (``dE_finish``, ``K_ef``) and the backswing (``omega``; if that fails, the controlled
     backswing ``pre_posture_first = 1`` with its top ``theta_back`` and the pumping gain
@@ -424,9 +425,9 @@ def plan_swing(pc, pm, setup, *, h=1e-3, spec: SwingSpec = DEFAULT_SPEC,
     Then, unless ``uncertainty`` is empty, :func:`_make_robust` (issue 21 item 1).
     Returns a :class:`SwingPlan`: the :class:`rigs.plan.plan.Plan` (``pc`` with the planned
     knobs; its ``fig10`` is the plan's tracking, ``vx_planned`` the simulated speed at
-    impact) and the verdicts. ``pc`` gives every other parameter.
+    impact) and the verdicts. ``pc`` gives every other parameter, ``timing`` the loop's.
     """
-    t0 = time.perf_counter()
+    t0, (setup, spec) = time.perf_counter(), timed(setup, spec, timing, pm)  # issue 21 item 4
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     finishes = [(dE, pc.K_ef) for dE in ladder] + [(ladder[0], k) for k in kefs
                                                     if k != pc.K_ef]

@@ -37,6 +37,7 @@ from rigs.plan.planner import (
     plan_swing,
 )
 from rigs.plan.robust import format_robustness
+from rigs.plan.timing import plan_for_timing, robust_for_timing
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY
 from rigs.verify.metrics import format_table, swing_metrics
 
@@ -66,6 +67,7 @@ class Scenario:
     #                     the plan is made robust against (() : judged on the model only)
     style: str = "free"   # the plan style: "free" (no stop contact) or "stops" (issue 21
     #                     item 8, rigs.plan.stop_style: the paper's swing through the stops)
+    timing: object = None  # rigs.plan.timing.Timing the plan runs under (None: Gauss-Seidel)
 
     def __post_init__(self):
         if self.model is None:
@@ -149,17 +151,18 @@ def plan(sc: Scenario, log=print) -> Scenario:
     follows = (() if given & {"theta_back", "pre_posture_first", "post_posture_first",
                               "K_rel", "D_rel"} else FOLLOW_LADDER)
     if sc.uncertainty and sc.style == "free":  # the robust search over the plan's knobs
-        r = plan_robust(sc.pc, sc.model, sc.setup, sc.uncertainty, h=sc.h,
-                        spec=swing_spec(sc), given=given)
+        r = robust_for_timing(plan_robust, sc.pc, sc.model, sc.setup, sc.uncertainty,
+                              h=sc.h, spec=swing_spec(sc), given=given, timing=sc.timing)
     else:  # the model alone (--uncertainty none), or the stop style built on the ladders'
         #    free plan (rigs.plan.stop_style), judged on the corners of sc.uncertainty
-        r = plan_swing(sc.pc, sc.model, sc.setup, h=sc.h, spec=swing_spec(sc),
-                       ladder=ladder, omegas=omegas, kefs=kefs, backswings=backswings,
-                       follows=follows, pump="K_e" not in given,
-                       fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
-                       uncertainty=sc.uncertainty if sc.style == "stops" else (),
-                       search=tuple(k for k in ROBUST_KNOBS if k not in given),
-                       style=sc.style)
+        r = plan_for_timing(plan_swing, sc.pc, sc.model, sc.setup, h=sc.h,  # issue 21 item 4
+                            spec=swing_spec(sc),
+                            ladder=ladder, omegas=omegas, kefs=kefs, backswings=backswings,
+                            follows=follows, pump="K_e" not in given,
+                            fit_polynomial=not (given & {"a", "b", "c", "abc_given"}),
+                            uncertainty=sc.uncertainty if sc.style == "stops" else (),
+                            search=tuple(k for k in ROBUST_KNOBS if k not in given),
+                            style=sc.style, timing=sc.timing)
     sc.plan = p = replace(r.plan, given=sc.given)
     sc.pc = p.apply(sc.pc)
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
