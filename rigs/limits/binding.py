@@ -13,7 +13,7 @@ name                      the optimum touches
 ``theta1_min``/``_max``   an end of the shoulder range (``shoulder_range``)
 ``stop_peak``             |tau_st| = stop_peak_max (``stop_peak``)
 ``t_impact_max``          the latest impact time of the grid (a bound of the transcription)
-``settle_by``             the finish deadline (``finish``)
+``settle_by``             the finish deadline settle_by - settle_margin (``finish``)
 ========================  ==============================================================
 """
 
@@ -61,6 +61,6 @@ def binding_constraints(problem, opt) -> tuple[list, dict]:
         mark(hi_name, np.any(path[i] >= hi - tol_hi, axis=0), pre_iv)
     if opt.t_impact >= g.t_impact_max - TIME:
         found["t_impact_max"] = ["before impact"]
-    if opt.finish and opt.t_settled >= spec.settle_by - TIME:
+    if opt.finish and opt.t_settled >= spec.settle_by - spec.settle_margin - TIME:
         found["settle_by"] = ["finish"]
     return list(found), found

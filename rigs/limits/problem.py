@@ -21,7 +21,8 @@ theta1_min <= theta1 <= theta1_max and |tau_st| <= ``stop_peak_max`` at every RK
 of both phases; theta <= 0 before the impact node, theta = 0 and dtheta >= 0 at it (the
 first upward crossing, eq. 5's pseudo link with the club's geometry); with the finish:
 at the last node theta = theta_f, the robot at rest and held there by its last command
-(zero speeds and zero accelerations: it stays settled), by ``settle_by`` after the start.
+(zero speeds and zero accelerations: it stays settled), by the finish requirement's deadline
+``settle_by - settle_margin`` (3.5 s) after the start (:func:`deadline`).
 
 Objective: the largest horizontal club-head speed v_x at the impact node.
 
@@ -110,6 +111,12 @@ class Optimum:
         return self.x, self.u, self.t_impact, (self.t_settled or self.t_impact) - self.t_impact
 
 
+def deadline(spec) -> float:
+    """The finish's deadline [s] the swings are judged by (``finish`` of
+    :mod:`rigs.verify.requirements`): settled ``settle_margin`` before ``settle_by``."""
+    return spec.settle_by - spec.settle_margin
+
+
 def _rk4(model, x, tau_a, tau_m, tau_b, h):
     k1 = model.rhs(x, tau_a)
     k2 = model.rhs(x + 0.5 * h * k1, tau_m)
@@ -159,7 +166,7 @@ def initial_guess(model, grid: Grid):
     t, xs, us, k_hit = rollout(model.p, model.start[1][:4])
     t1 = t[k_hit] if k_hit is not None else 0.6 * grid.t_impact_max
     t1 = min(max(t1, grid.t_impact_min), grid.t_impact_max)
-    t2 = max(min(1.5, DEFAULT_SPEC.settle_by - t1 - 0.1), grid.t_post_min)
+    t2 = max(min(1.5, deadline(DEFAULT_SPEC) - t1 - 0.1), grid.t_post_min)
     tq = grid.node_times(t1, t2)
     X, U = _resample(t, xs, tq), _resample(t, us, tq)
     if model.lag:
@@ -186,7 +193,7 @@ class SwingProblem:
     :meth:`solve`.
 
     ``theta_f`` [rad]: the finish angle (with ``grid.n_post > 0``); ``spec``: a
-    :class:`rigs.verify.requirements.SwingSpec` for ``settle_by``.
+    :class:`rigs.verify.requirements.SwingSpec` for the finish deadline (:func:`deadline`).
     """
 
     def __init__(self, model, *, theta_f: float, grid: Grid = Grid(), spec=DEFAULT_SPEC):
@@ -220,7 +227,7 @@ class SwingProblem:
         xlo[:, 0], xhi[:, 0] = m.start
         slo, shi = -np.ones((m.nu, n + 1)), np.ones((m.nu, n + 1))
         tlo = [g.t_impact_min, g.t_post_min if self.finish else 0.0]
-        thi = [g.t_impact_max, self.spec.settle_by if self.finish else 0.0]
+        thi = [g.t_impact_max, deadline(self.spec) if self.finish else 0.0]
         lo = np.concatenate([xlo.ravel(order="F"), slo.ravel(order="F"), tlo])
         hi = np.concatenate([xhi.ravel(order="F"), shi.ravel(order="F"), thi])
         return lo, hi
@@ -251,7 +258,7 @@ class SwingProblem:
             xf = X[:, -1]
             cons.append(("finish_theta", m.theta(xf) - self.theta_f, 0.0, 0.0))
             cons.append(("finish_rest", m.rest(xf, U[:, -1]), 0.0, 0.0))
-            cons.append(("settle_by", T[0] + T[1], -np.inf, self.spec.settle_by))
+            cons.append(("settle_by", T[0] + T[1], -np.inf, deadline(self.spec)))
         return cons, m.v_x(xi)
 
     # -- solving ------------------------------------------------------------------------
