@@ -26,6 +26,8 @@ import sys
 import time
 from pathlib import Path
 
+from rigs.campaign.oracle import finish as finish_oracle
+from rigs.campaign.oracle import oracle_columns, read_done
 from rigs.campaign.report import (
     FIGURES,
     JUNIT,
@@ -143,7 +145,7 @@ class Progress:
 
 def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=None,
                  controller_fmu=None, fmus: dict | None = None, scheduler: str | None = None,
-                 log=print, stream=None, figures: bool = True) -> dict:
+                 log=print, stream=None, figures: bool = True, oracle: bool = False) -> dict:
     """Run the cases not yet in ``out/results.csv``, append each as it finishes, then write
     ``junit.xml``, ``report.md`` and the figures from the whole table.
 
@@ -152,6 +154,7 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     ``plant_fmu``/``controller_fmu`` are the first slice's shorthand. ``scheduler``: a
     Dask scheduler address (then ``processes`` is not used). Every needed FMU is checked
     readable, and a vendor plant passes :func:`precheck_vendor`, before any case runs.
+    ``oracle``: the oracle's verdict on each failed case (:mod:`rigs.campaign.oracle`).
     Returns counts and timings (and, with a scheduler, ``workers`` and ``executions``)."""
     from rigs.campaign.executors import run_dask, run_local
 
@@ -170,9 +173,9 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     check_fmus(fmus)
     if "vendor" in fmus:
         precheck_vendor(camp, fmus["vendor"], log=log)
-    cols = columns(camp.axes, camp.requirements)
+    cols = oracle_columns(columns(camp.axes, camp.requirements), oracle)
     path = out / RESULTS
-    done = read_results(path, cols)
+    done = read_done(path, cols)
     if done is None:
         raise CampaignError(f"{path}: its columns are not this campaign's; use another --out")
     by_key = {r["case"]: r for r in done}
@@ -216,6 +219,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     write_csv(path, cols, rows)
     write_junit(out / JUNIT, camp.name, rows, camp.axes, units)
     write_report(out, camp.name, camp.axes, camp.requirements, rows, units=units)
+    if oracle:  # issue 22 item 3: impossible, or the planner short?
+        finish_oracle(camp, out, rows, cols, log)
     return dict(cases=len(rows), ran=len(todo), skipped=len(rows) - len(todo),
                 passed=sum(r["verdict"] == "PASS" for r in rows),
                 failed=sum(r["verdict"] != "PASS" for r in rows), seconds=wall, **info)

@@ -54,7 +54,7 @@ def cmd_campaign(args) -> int:
                   f"{', '.join(camp.axes) or 'no axes'}; {where}; results in {out}",
                   flush=True)
             s = run_campaign(camp, out, args.processes, fmus=fmus, scheduler=args.scheduler,
-                             figures=not args.no_figures, stream=bar)
+                             figures=not args.no_figures, stream=bar, oracle=args.oracle)
     except KeyboardInterrupt:
         print(f"golfrig campaign: interrupted (SIGINT); the finished cases are kept in "
               f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)
@@ -103,4 +103,8 @@ def register_cli(sub) -> None:
                    "(default build/fmus)")
     p.add_argument("--no-figures", action="store_true", help="no swing figure per failed "
                    "case (the report's margin plots are still drawn)")
+    p.add_argument("--oracle", action="store_true", help="ask the optimal-control oracle "
+                   "('golfrig limits', 20-60 s per distinct robot) on every failed case: "
+                   "infeasible for that robot, or a planner shortfall; an 'oracle' column "
+                   "in results.csv and a section in report.md")
     p.set_defaults(func=cmd_campaign)

@@ -15,7 +15,13 @@ import sys
 
 from fmu_src.model.params import BY_NAME, ParameterError, plant_params
 from rigs.cli.options import plant_param_parser
-from rigs.outputs.atomic import OutputBusy, OutputError, folder_lock, writable_dir
+from rigs.outputs.atomic import (
+    OutputBusy,
+    OutputError,
+    folder_lock,
+    writable_dir,
+    writable_file,
+)
 
 EXIT_INFEASIBLE = 3
 EXIT_NOT_CONVERGED = 1
@@ -48,6 +54,10 @@ def cmd_limits(args) -> int:
     try:
         p, v_x, theta_f, grid = _inputs(args)
         out = writable_dir(args.out, "--out") if args.out else None
+        if args.plan_out:
+            if args.pre_impact:
+                raise ValueError("--plan-out: a plan needs the finish; drop --pre-impact")
+            writable_file(args.plan_out, "--plan-out")
         import casadi  # noqa: F401  (the `limits` extra)
     except (ParameterError, ValueError, OutputError) as e:
         print(f"golfrig limits: {e}", file=sys.stderr)
@@ -95,15 +105,65 @@ def _solve(args, p, v_x, theta_f, grid, out) -> dict:
     if out is not None:
         write_outputs(out, opt, p, ans, spec.stop_limit(p), plots=not args.no_plots,
                       witness=witness)
+    plan_path = _plan_out(args, opt, p)
+    if plan_path is not None:
+        ans["plan_out"] = str(plan_path)
+    plan_note = ("" if plan_path is None else f"wrote the optimal swing as a plan file: "
+                 f"{plan_path} (swing it: golfrig experiment --plan {plan_path})")
     if args.json:
         print(json.dumps(ans))
         return ans
-    print("\n".join(text_lines(ans)))
+    print("\n".join(text_lines(ans) + ([plan_note] if plan_note else [])))
     if out is not None:
         names = ["limits.csv", "limits.json"] + ([] if args.no_plots else ["limits.png"])
         names += ["witness.csv"] if witness is not None and witness.converged else []
         print("wrote " + ", ".join(str(out / n) for n in names))
     return ans
+
+
+def _plan_out(args, opt, p):
+    """``--plan-out FILE``: the converged optimum written as a plan file
+    (:mod:`rigs.limits.plan_out`); its path, or None."""
+    if not args.plan_out:
+        return None
+    if not opt.converged:
+        print(f"golfrig limits: --plan-out {args.plan_out}: not written (IPOPT did not "
+              f"converge)", file=sys.stderr)
+        return None
+    from rigs.limits.plan_out import write_optimum_plan
+
+    return write_optimum_plan(args.plan_out, opt, p)
+
+
+def add_oracle_options(s) -> None:
+    """``golfrig swing``'s ``--oracle``/``--no-oracle`` (issue 22 item 3)."""
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--oracle", action="store_true",
+                   help="also ask the optimal-control oracle ('golfrig limits') whether the "
+                   "requested v_x is feasible for this robot when the swing passes (it is "
+                   "asked by default when a planned swing fails a requirement: 20-60 s)")
+    g.add_argument("--no-oracle", action="store_true",
+                   help="do not ask the oracle, not even when the swing fails")
+
+
+def swing_oracle(args, sc, verdicts) -> dict | None:
+    """The oracle's verdict on a ``golfrig swing`` run (metrics.json's ``oracle``), or None
+    when it is not asked: it is asked when a planned swing on golfrig's own robot (its
+    plant, or the HIL emulator of it) failed a requirement, or with ``--oracle``; never
+    with ``--no-oracle``. Prints one line while it solves (:mod:`rigs.limits.verdict`)."""
+    from rigs.limits.verdict import oracle_verdict
+    from rigs.plan.scenarios import swing_spec
+    from rigs.verify.requirements import failures
+
+    own = args.plant == "golfrig" or (args.plant == "hil" and not args.hil_endpoint)
+    failed = failures(verdicts)
+    if getattr(args, "no_oracle", False) or not own or not (
+            getattr(args, "oracle", False) or (failed and sc.mode == "planned")):
+        return None
+    print("oracle: solving for this robot's v_max (golfrig limits; --no-oracle skips it)",
+          flush=True)
+    return oracle_verdict(sc.pm, v_x=sc.pc.v_x, theta_f=sc.pc.theta_f, failed=failed,
+                          spec=swing_spec(sc))
 
 
 def register_cli(subparsers) -> None:
@@ -150,4 +210,9 @@ def register_cli(subparsers) -> None:
                    help="also write limits.csv (the optimal trajectory at the grid's "
                    "nodes), limits.json and limits.png to DIR (checked writable first)")
     s.add_argument("--no-plots", action="store_true", help="with --out: skip limits.png")
+    s.add_argument("--plan-out", default=None, metavar="FILE",
+                   help="also write the optimal swing as a plan file (feedforward torques "
+                   "and the reference they give on the model, per 1 ms step) that 'golfrig "
+                   "experiment --plan FILE' swings by feedforward + PD (not with "
+                   "--pre-impact)")
     s.set_defaults(func=cmd_limits)

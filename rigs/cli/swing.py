@@ -19,6 +19,7 @@ from pathlib import Path
 
 from fmu_src.model.params import BY_NAME, ParameterError
 from rigs.cli.console import console_of
+from rigs.cli.limits import add_oracle_options, swing_oracle
 from rigs.cli.options import (
     DEFAULT_FMU_DIR,
     gain_help,
@@ -368,7 +369,9 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         print(f"results: {res.csv}")
     for p in rep.figures:
         print(f"figure:  {p}")
-    _write_metrics(out, sc, rep, args, sensitivity=sens)
+    oracle = None if res.error else swing_oracle(args, sc, rep.verdicts)  # issue 22 item 3
+    _write_metrics(out, sc, rep, args, sensitivity=sens,
+                   **({"oracle": oracle} if oracle is not None else {}))
     if res.error:
         print(f"golfrig swing: the {res.failed} FMU failed: {res.error}", file=sys.stderr)
         print(f"  the {len(res.data)} rows computed so far are in {res.csv}", file=sys.stderr)
@@ -376,6 +379,8 @@ def _report(args, sc, out: Path, rep, stop) -> int:
     print()
     print("requirements (rigs.verify.requirements; N/A: the run cannot judge it):")
     print(format_verdicts(rep.verdicts))
+    if oracle is not None:
+        print(f"oracle: {oracle['text']}")
     failed = failures(rep.verdicts) + ([] if link_passed else ["hil_link"])
     if sc.mode == "planned" and sc.plan is not None and not sc.plan.converged:
         print(f"golfrig swing: the planner did not reach v_x = {sc.pc.v_x} m/s (best "
@@ -485,6 +490,7 @@ def register_cli(sub) -> None:
     _plant_options(s)
     s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    add_oracle_options(s)
     s.add_argument("--quiet", action="store_true", help="no progress line; only warnings "
                    "and errors on stderr")
     s.set_defaults(func=cmd_swing)

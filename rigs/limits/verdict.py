@@ -41,21 +41,35 @@ def _grid(grid):
 
 
 def solve_summary(pm, *, theta_f: float, spec=DEFAULT_SPEC, grid=None) -> dict:
-    """The oracle's optimum for robot ``pm`` finishing at ``theta_f`` [rad], as plain data:
-    ``v_max`` (m/s, None unless converged), ``converged``, ``status``, ``iterations``,
-    ``seconds``, ``binding`` (names), ``t_impact``, ``t_settled`` and ``smoothness_passed``
-    (the unenforced tau1 smoothness of the optimum). ``{"error": ...}`` without CasADi."""
+    """The oracle's optimum for robot ``pm`` finishing at ``theta_f`` [rad], as plain data
+    (:func:`summarize`); ``{"error": ...}`` without CasADi."""
+    return solve_optimum(pm, theta_f=theta_f, spec=spec, grid=grid)[0]
+
+
+def solve_optimum(pm, *, theta_f: float, spec=DEFAULT_SPEC, grid=None) -> tuple:
+    """``(summary, optimum)``: :func:`summarize` and the
+    :class:`rigs.limits.problem.Optimum` itself (None without CasADi)."""
     try:
         import casadi  # noqa: F401  (the `limits` extra)
     except ImportError:
         return {"v_max": None, "converged": False, "status": "casadi not installed",
-                "error": "needs CasADi: pip install 'golfrig[limits]'"}
+                "error": "needs CasADi: pip install 'golfrig[limits]'"}, None
     from rigs.limits.problem import SwingProblem, two_link
-    from rigs.limits.report import smoothness
 
     g = _grid(grid)
     problem = SwingProblem(two_link(pm, spec), theta_f=theta_f, grid=g, spec=spec)
     opt = problem.solve()
+    return summarize(opt, pm, spec, g), opt
+
+
+def summarize(opt, pm, spec, grid) -> dict:
+    """``opt`` as plain data: ``v_max`` (m/s, None unless converged), ``converged``,
+    ``status``, ``iterations``, ``seconds``, ``binding`` (names), ``t_impact``,
+    ``t_settled``, ``smoothness_passed`` (the unenforced tau1 smoothness of the optimum)
+    and ``grid``."""
+    from rigs.limits.report import smoothness
+
+    g = grid
     ok = opt.converged and math.isfinite(opt.v_max)
     return {"v_max": float(opt.v_max) if ok else None, "converged": bool(opt.converged),
             "status": opt.status, "iterations": opt.iterations,
@@ -110,12 +124,19 @@ class OracleCache:
     def __init__(self, spec=DEFAULT_SPEC, grid=None):
         self.spec, self.grid, self.solved = spec, grid, {}
 
-    def verdict(self, pm, v_x: float, theta_f: float, failed=()) -> dict:
-        key = (tuple(float(v) for v in pm), float(theta_f))
+    def solve(self, pm, theta_f: float, spec=None) -> tuple:
+        """``(summary, optimum)`` of :func:`solve_optimum`, solved on the first request of
+        ``pm``, ``theta_f`` and ``spec`` (default the cache's)."""
+        spec = self.spec if spec is None else spec
+        key = (tuple(float(v) for v in pm), float(theta_f), repr(spec))
         if key not in self.solved:
-            self.solved[key] = solve_summary(pm, theta_f=theta_f, spec=self.spec,
-                                             grid=self.grid)
-        return judge(self.solved[key], v_x, failed, self.spec)
+            self.solved[key] = solve_optimum(pm, theta_f=theta_f, spec=spec, grid=self.grid)
+        return self.solved[key]
+
+    def verdict(self, pm, v_x: float, theta_f: float, failed=(), spec=None) -> dict:
+        """:func:`judge` of ``pm``'s optimum (:meth:`solve`) for the request ``v_x``."""
+        spec = self.spec if spec is None else spec
+        return judge(self.solve(pm, theta_f, spec)[0], v_x, failed, spec)
 
 
 def oracle_verdict(pm, *, v_x: float, theta_f: float, failed=(), spec=DEFAULT_SPEC,
