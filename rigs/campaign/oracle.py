@@ -7,8 +7,9 @@ plant or the HIL emulator of it) under the energy controller in planned mode, th
 range`` (no swing of that robot meets the request: the planner is not to blame) or
 ``feasible up to 29.3 m/s: planner shortfall`` -- or ``n/a: ...`` naming why the oracle
 does not speak to the case (a vendor plant, a real robot, the tracking controller, literal
-mode); empty for a passing case. Each distinct (robot, theta_f) is solved once per run
-(:class:`rigs.limits.verdict.OracleCache`: v_max does not depend on the requested speed);
+mode, a run shorter than the finish's deadline); empty for a passing case. Each distinct
+(robot, theta_f) is solved once per run (:class:`rigs.limits.verdict.OracleCache`: v_max
+does not depend on the requested speed);
 a solve takes 20-60 s, which is why the campaign asks only on ``--oracle``, while ``golfrig
 swing`` asks by default when it fails. ``report.md`` gets a section listing the verdicts.
 
@@ -55,6 +56,9 @@ def applies(case) -> str:
         return "n/a: a vendor plant (the oracle knows golfrig's robot only)"
     if case.scenario.mode != "planned":
         return "n/a: literal mode (the paper's law as it is, not planned)"
+    if case.scenario.t_end < case.spec.settle_by:
+        return (f"n/a: the run ends at {case.scenario.t_end:g} s, before the finish's "
+                f"deadline: it fails by its length")
     return ""
 
 

@@ -149,16 +149,19 @@ def add_oracle_options(s) -> None:
 def swing_oracle(args, sc, verdicts) -> dict | None:
     """The oracle's verdict on a ``golfrig swing`` run (metrics.json's ``oracle``), or None
     when it is not asked: it is asked when a planned swing on golfrig's own robot (its
-    plant, or the HIL emulator of it) failed a requirement, or with ``--oracle``; never
-    with ``--no-oracle``. Prints one line while it solves (:mod:`rigs.limits.verdict`)."""
+    plant, or the HIL emulator of it) that ran to the finish's deadline (``--t-end`` >=
+    settle_by: a shorter run fails by its length, not the robot's) failed a requirement,
+    or with ``--oracle``; never with ``--no-oracle``. Prints one line while it solves
+    (:mod:`rigs.limits.verdict`)."""
     from rigs.limits.verdict import oracle_verdict
     from rigs.plan.scenarios import swing_spec
     from rigs.verify.requirements import failures
 
     own = args.plant == "golfrig" or (args.plant == "hil" and not args.hil_endpoint)
     failed = failures(verdicts)
+    judged = sc.t_end >= swing_spec(sc).settle_by  # a shorter run fails by its length
     if getattr(args, "no_oracle", False) or not own or not (
-            getattr(args, "oracle", False) or (failed and sc.mode == "planned")):
+            getattr(args, "oracle", False) or (failed and sc.mode == "planned" and judged)):
         return None
     print("oracle: solving for this robot's v_max (golfrig limits; --no-oracle skips it)",
           flush=True)

@@ -73,7 +73,7 @@ def test_swing_asks_only_for_a_failed_planned_swing_on_its_own_robot():
     add_oracle_options(ap)
     with pytest.raises(SystemExit):  # one or the other
         ap.parse_args(["--oracle", "--no-oracle"])
-    sc = paper_scenario("planned", v_x=27.0)
+    sc = paper_scenario("planned", v_x=27.0, t_end=6.0)
     ok = [Verdict("speed", True, 0.0, 0.5, 0.5, "%", "")]
     bad = [Verdict("shoulder_range", False, 0.0, 0.0, -1.0, "deg", "")]
     ns = ap.parse_args(["--no-oracle"])
@@ -85,11 +85,14 @@ def test_swing_asks_only_for_a_failed_planned_swing_on_its_own_robot():
     assert swing_oracle(ns, sc, ok) is None
     ns.plant = "vendor.fmu"
     assert swing_oracle(ns, sc, bad) is None
+    ns.plant = "golfrig"
+    sc.t_end = 2.0  # a run cut before the finish's deadline fails by its length
+    assert swing_oracle(ns, sc, bad) is None
 
 
 def test_campaign_column_fills_failed_cases_and_resumes_either_layout(cache, tmp_path):
     f = tmp_path / "c.toml"
-    f.write_text('format_version = 1\nname = "o"\n[base]\nmode = "planned"\n'
+    f.write_text('format_version = 1\nname = "o"\n[base]\nmode = "planned"\nt_end = 6.0\n'
                  '[axes]\nv_x = [27.0, 99.0]\nmode = ["planned", "literal"]\n')
     camp = load_campaign(f)
     assert spec_of(camp.cases[0].scenario) == camp.cases[0].spec == DEFAULT_SPEC
