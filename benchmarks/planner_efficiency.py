@@ -163,16 +163,26 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="processes (default 1)")
     ap.add_argument("--lo", type=float, default=20.0, help="bisection's low end [m/s]")
     ap.add_argument("--tol", type=float, default=0.005, help="bisection's width / v_max")
-    ap.add_argument("--json", default=None, metavar="FILE", help="also write the rows")
+    ap.add_argument("--json", default=None, metavar="FILE", help="also write the rows (and "
+                    "read them back: a robot already in FILE is not measured again)")
     ap.add_argument("--no-docs", action="store_true", help="print only")
     a = ap.parse_args(argv)
     items = robots(a.members)
     t0 = time.perf_counter()
+    done = {}
+    if a.json and Path(a.json).is_file():  # resume: the robots measured before are kept
+        done = {r["robot"]: r for r in json.loads(Path(a.json).read_text())}
+    todo = [it for it in items if it[0] not in done]
     if a.jobs > 1:
         with multiprocessing.get_context("spawn").Pool(a.jobs) as pool:
-            rows = pool.starmap(measure, [(it, a.lo, a.tol) for it in items])
+            for r in pool.starmap(measure, [(it, a.lo, a.tol) for it in todo]):
+                done[r["robot"]] = r
     else:
-        rows = [measure(it, a.lo, a.tol) for it in items]
+        for it in todo:
+            done[it[0]] = measure(it, a.lo, a.tol)
+            if a.json:
+                Path(a.json).write_text(json.dumps(list(done.values()), indent=1, default=str))
+    rows = [done[name] for name, _ in items]
     wall = time.perf_counter() - t0
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1, default=str))

@@ -3,8 +3,9 @@
 Decision variables (docs/limits.md has the reasoning):
 
 * the state at every node of two phases, before impact (``n_pre`` intervals sharing
-  ``T1``) and the finish (``n_post`` intervals sharing ``T2``), the intervals graded
-  geometrically to be shortest at the impact (:meth:`Grid.shares`);
+  ``T1``) and the finish (``n_post`` intervals sharing ``T2``), the intervals before impact
+  graded geometrically to be shortest at the impact, the finish's uniform
+  (:meth:`Grid.shares`);
 * the motor commands ``u = (tau1, tau2)`` at every node, linear between nodes (first-order
   hold): the slew limit is then ``|u_k+1 - u_k| <= rate_max * dt``, and the profile resampled
   at the 1 ms macro step meets the requirement's per-step slew check exactly;
@@ -62,11 +63,13 @@ class Grid:
     max_iter: int = 1500        # IPOPT iterations
     tol: float = 1e-7           # IPOPT's tolerance
     grade_pre: float = 3.0      # first / last interval length before impact (finer at impact)
-    grade_post: float = 8.0     # last / first interval length of the finish (finer at impact)
+    grade_post: float = 1.0     # last / first interval length of the finish (uniform: the
+                                # wrist may meet its stop late in the braking, docs/limits.md)
 
     def shares(self) -> tuple[np.ndarray, np.ndarray]:
         """Each interval's share of its phase's duration, ``(before impact, finish)``:
-        geometric, so the intervals are shortest at the impact, where the swing is fastest."""
+        geometric (``grade_pre``, ``grade_post``), so the intervals before impact are
+        shortest at the impact, where the swing is fastest."""
         return (_geometric(self.n_pre, self.grade_pre)[::-1],
                 _geometric(self.n_post, self.grade_post))
 
