@@ -6,6 +6,8 @@
     binding   which constraints bind at the optimum, by the requirements' names
     replay    the optimum's commands replayed on fmu_src's plant step at 1 ms
     report    the answer as JSON, text, CSV and a figure
+    verdict   a failed swing's verdict: infeasible for the robot, or a planner shortfall
+    plan_out  the optimum as a plan file for the feedforward + PD (golfrig experiment)
 
 May import fmu_src.model, rigs.outputs and rigs.verify (the requirements' thresholds), and
 CasADi (the optional ``limits`` extra); nothing above (plan, plants, campaign, cli).
