@@ -140,8 +140,10 @@ def add_oracle_options(s) -> None:
     g = s.add_mutually_exclusive_group()
     g.add_argument("--oracle", action="store_true",
                    help="also ask the optimal-control oracle ('golfrig limits') whether the "
-                   "requested v_x is feasible for this robot when the swing passes (it is "
-                   "asked by default when a planned swing fails a requirement: 20-60 s)")
+                   "requested v_x is feasible for this robot when it is not asked by "
+                   "default: by default it is asked (20-60 s) when a planned swing on "
+                   "golfrig's own robot that ran to the finish's deadline (--t-end >= 4 s) "
+                   "fails a requirement; metrics.json's 'oracle'")
     g.add_argument("--no-oracle", action="store_true",
                    help="do not ask the oracle, not even when the swing fails")
 
