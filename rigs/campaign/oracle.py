@@ -10,7 +10,7 @@ does not speak to the case (a vendor plant, a real robot, the tracking controlle
 mode, a run shorter than the finish's deadline); empty for a passing case. Each distinct
 (robot, theta_f) is solved once per run (:class:`rigs.limits.verdict.OracleCache`: v_max
 does not depend on the requested speed);
-a solve takes 20-60 s, which is why the campaign asks only on ``--oracle``, while ``golfrig
+a solve takes 1-2 min, which is why the campaign asks only on ``--oracle``, while ``golfrig
 swing`` asks by default when it fails. ``report.md`` gets a section listing the verdicts.
 
 The column is absent without ``--oracle``; a results file of either layout resumes

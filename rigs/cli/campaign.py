@@ -104,7 +104,7 @@ def register_cli(sub) -> None:
     p.add_argument("--no-figures", action="store_true", help="no swing figure per failed "
                    "case (the report's margin plots are still drawn)")
     p.add_argument("--oracle", action="store_true", help="ask the optimal-control oracle "
-                   "('golfrig limits', 20-60 s per distinct robot) on every failed case: "
+                   "('golfrig limits', 1-2 min per distinct robot) on every failed case: "
                    "infeasible for that robot, or a planner shortfall; an 'oracle' column "
                    "in results.csv and a section in report.md")
     p.set_defaults(func=cmd_campaign)

@@ -141,7 +141,7 @@ def add_oracle_options(s) -> None:
     g.add_argument("--oracle", action="store_true",
                    help="also ask the optimal-control oracle ('golfrig limits') whether the "
                    "requested v_x is feasible for this robot when it is not asked by "
-                   "default: by default it is asked (20-60 s) when a planned swing on "
+                   "default: by default it is asked (1-2 min) when a planned swing on "
                    "golfrig's own robot that ran to the finish's deadline (--t-end >= 4 s) "
                    "fails a requirement; metrics.json's 'oracle'")
     g.add_argument("--no-oracle", action="store_true",

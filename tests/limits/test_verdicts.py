@@ -78,7 +78,7 @@ def test_swing_asks_only_for_a_failed_planned_swing_on_its_own_robot():
     bad = [Verdict("shoulder_range", False, 0.0, 0.0, -1.0, "deg", "")]
     ns = ap.parse_args(["--no-oracle"])
     ns.plant, ns.hil_endpoint = "golfrig", None
-    # --no-oracle, a passing swing, a vendor plant: none asks (each would cost 20-60 s)
+    # --no-oracle, a passing swing, a vendor plant: none asks (each would cost 1-2 min)
     assert swing_oracle(ns, sc, bad) is None
     ns = ap.parse_args([])
     ns.plant, ns.hil_endpoint = "golfrig", None
