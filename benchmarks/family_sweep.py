@@ -1,7 +1,9 @@
 """Benchmark (not a test): planned mode on the documented family of robots (issue 10).
 
 For each robot of ``rigs.robots.family.draw_family(members, seed)`` and each requested v_x, the
-offline planner (:func:`rigs.plan.planner.plan_swing`, on the sampled reference) finds the plan
+offline planner (``--planner robust``, the default: :func:`rigs.plan.knob_search.plan_robust`,
+the planner ``golfrig swing`` uses; ``--planner ladder``: :func:`rigs.plan.planner.plan_swing`,
+the ladders with the robust selection on top; both on the sampled reference) finds the plan
 parameters; the plan is then confirmed through the built FMUs (``rigs.cosim.master.cosimulate``
 at a 1 ms macro step) and judged with :func:`rigs.verify.requirements.evaluate`, the one
 mechanism that decides success. Prints
@@ -46,8 +48,10 @@ import build_fmus  # noqa: E402
 from fmu_src.model.params import controller_params, plant_params, plant_setup  # noqa: E402
 from fmu_src.model.signals import MODEL_PREFIX  # noqa: E402
 from rigs.cosim.master import cosimulate  # noqa: E402
+from rigs.plan.knob_search import plan_robust  # noqa: E402
 from rigs.plan.planner import judge, plan_swing, speed_frontier  # noqa: E402
 from rigs.robots.family import draw_family  # noqa: E402
+from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY  # noqa: E402
 from rigs.verify.metrics import energy_tracking, torque_smoothness  # noqa: E402
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate  # noqa: E402
 
@@ -72,12 +76,15 @@ def fmu_swing(fmus, pc, pm, setup, t_end, h=1e-3):
 def one_swing(job):
     """Plan and judge one (robot, v_x): the unit of work of :func:`sweep` (a process each
     with ``--jobs``). Returns the row dict."""
-    i, mem, v_x, fmus, spec, use_fmu = job
+    i, mem, v_x, fmus, spec, use_fmu, planner = job
     t0 = time.perf_counter()
     setup = plant_setup()
     pm = plant_params(**mem)
     pc = controller_params(v_x=v_x)
-    found = plan_swing(pc, pm, setup, spec=spec)
+    if planner == "robust":
+        found = plan_robust(pc, pm, setup, DEFAULT_UNCERTAINTY, spec=spec)
+    else:
+        found = plan_swing(pc, pm, setup, spec=spec)
     plan = found.plan
     pc = plan.apply(pc)
     if use_fmu:
@@ -96,9 +103,10 @@ def one_swing(job):
                 seconds=time.perf_counter() - t0)
 
 
-def sweep(fmus, members, speeds, spec, use_fmu, jobs=1):
+def sweep(fmus, members, speeds, spec, use_fmu, jobs=1, planner="robust"):
     """Every (robot, v_x) through :func:`one_swing`, on ``jobs`` processes."""
-    work = [(i, mem, v, fmus, spec, use_fmu) for i, mem in enumerate(members) for v in speeds]
+    work = [(i, mem, v, fmus, spec, use_fmu, planner) for i, mem in enumerate(members)
+            for v in speeds]
     rows, t0 = [], time.perf_counter()
     pool = multiprocessing.get_context("spawn").Pool(jobs) if jobs > 1 else None
     try:
@@ -266,6 +274,9 @@ def main(argv=None):
     ap.add_argument("--frontier-scan", type=float, nargs=2, default=[15.0, 1.0],
                     metavar=("LO", "STEP"), help="frontier scan from LO to 30 m/s by STEP "
                     "(default 15 1)")
+    ap.add_argument("--planner", choices=("robust", "ladder"), default="robust",
+                    help="robust: the knob search golfrig swing uses (default); ladder: "
+                    "plan_swing's ladders with the robust selection on top")
     ap.add_argument("--jobs", type=int, default=1,
                     help="processes for the sweep (default 1; 2 uses both cores of CI)")
     args = ap.parse_args(argv)
@@ -280,7 +291,9 @@ def main(argv=None):
         fmus = build_fmus.build(Path(tmp))
         members = draw_family(args.members, seed=args.seed)
         log(f"family: {len(members)} robots, seed {args.seed}; speeds {args.speeds}")
-        rows = sweep(fmus, members, args.speeds, spec, not args.no_fmu, jobs=args.jobs)
+        log(f"planner: {args.planner}")
+        rows = sweep(fmus, members, args.speeds, spec, not args.no_fmu, jobs=args.jobs,
+                     planner=args.planner)
         print_table(rows, args.speeds, len(members), not args.no_fmu)
         smoothness(fmus, spec)
     if not args.no_frontier:
