@@ -45,6 +45,11 @@ from rigs.plan.learn import _regressors, identify
 SMOOTH_SAMPLES = 21
 #: steps the final push may run before it must hit (0.4 s at 1 ms)
 PUSH_STEPS_MAX = 400
+#: the longest dip below the bang level that still counts as one bang [steps]: the
+#: head-speed loop (fix 11) trims the shoulder for a step or a few inside the last push
+#: (e.g. 67 N.m for 10 ms in the heavy club's 90 N.m bang), which is still the planner's
+#: "as much as you can" (20 ms at 1 ms)
+BANG_DIP_STEPS = 20
 
 
 def _impact_index(plan: Plan, pm) -> int | None:
@@ -95,9 +100,14 @@ def final_push(plan: Plan, p_robot, pm_model, reserve1: float, v_target: float,
     if k_imp is None:
         return plan
     level = (1.0 - reserve1) * pm_model.tau1_max - 1e-9
-    k_b = k_imp
-    while k_b > 0 and abs(plan.tau1[k_b - 1]) >= level:
-        k_b -= 1
+    k_b, k, dip = k_imp, k_imp, 0
+    while k > 0 and dip <= BANG_DIP_STEPS:  # back over the bang, across short dips
+        k -= 1
+        at = abs(plan.tau1[k]) >= level and (k_b == k_imp or
+                                              plan.tau1[k] * plan.tau1[k_b] > 0.0)
+        dip = 0 if at else dip + 1
+        if at:
+            k_b = k
     if k_b >= k_imp - 1:
         return plan  # no bang up to the impact: the plan keeps its own push
     full = math.copysign(pm_model.tau1_max, plan.tau1[k_b])  # the command's own limit
