@@ -126,6 +126,9 @@ def _check_plant_options(args) -> None:
                              "robot behind a UDP link); use --plant golfrig or --plant FILE")
         from rigs.outputs.atomic import writable_file
         writable_file(args.ssp, "--ssp")  # OutputError is a ValueError naming the option
+    if getattr(args, "isolate", False) and args.plant == "hil":
+        raise ValueError("--isolate: the HIL stub is golfrig's own link; isolate --plant "
+                         "golfrig or a vendor plant FILE")
     if args.mapping and args.plant in ("golfrig", "hil"):
         raise ValueError(f"--mapping {args.mapping}: a mapping is for a vendor plant "
                          f"(--plant FILE), not for --plant {args.plant}")
@@ -225,7 +228,13 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         else:
             ref = ("the mapping's golfrig parameters" if mapping is not None and mapping.model
                    else f"--variant {args.variant}")
-            check = swing_precheck(plant, mapping, sc, ref)
+            from rigs.plants.isolate import PlantCrashed, call_isolated
+            try:  # --isolate: the pre-check loads and probes the plant in a child too
+                check = (call_isolated if args.isolate else _call)(swing_precheck, plant,
+                                                                  mapping, sc, ref)
+            except PlantCrashed as e:
+                print(f"golfrig swing: {e}; nothing was co-simulated", file=sys.stderr)
+                return 1
             if not check.ok:
                 print(check.format(show_info=False), file=sys.stderr)
                 print(f"golfrig swing: the plant {plant} fails the contract check (above); "
@@ -268,7 +277,8 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
                                 mapping=mapping, realtime=realtime,
                                 plant_params_override=stub_params,
                                 progress=step.callback(), log=log.info,
-                                should_stop=stop, coupling=args.coupling)
+                                should_stop=stop, coupling=args.coupling,
+                                plant_slave=_isolated(args))
         except MasterError as e:
             print(f"golfrig swing: {e}", file=sys.stderr)
             if args.plant not in ("golfrig", "hil") and not args.mapping:
@@ -290,6 +300,18 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         meta["plant_links"] = links
         atomic_write_text(out / "metrics.json", json.dumps(meta, indent=2, default=float))
     return status
+
+
+def _call(fn, *args):
+    return fn(*args)
+
+
+def _isolated(args):
+    """``--isolate``: the plant FMU in a child process (:mod:`rigs.plants.isolate`)."""
+    if not args.isolate:
+        return None
+    from rigs.plants.isolate import IsolatedSlave
+    return IsolatedSlave
 
 
 def _plan(args, sc) -> bool:
@@ -501,6 +523,11 @@ def _plant_options(s) -> None:
                    "check and the short open-loop probe run before the co-simulation (by "
                    "default a plant that fails `golfrig check-plant --probe` stops the run, "
                    "exit 1)")
+    s.add_argument("--isolate", action="store_true", help="run the plant FMU (and a "
+                   "vendor plant's pre-check) in a child process: a crash in its native "
+                   "code (a segfault, an abort) fails the run with the signal and the time "
+                   "instead of killing golfrig (costs a pipe round trip per macro step: "
+                   "docs/safety.md)")
     s.add_argument("--coupling", choices=COUPLINGS, default="gauss-seidel",
                    help="the master's coupling order: gauss-seidel (default: the plant gets "
                    "the command of the state it just output) or jacobi (every FMU steps on "

@@ -152,10 +152,10 @@ def _check_choices(coupling, loop, h, t0, t_end) -> None:
         raise MasterError(f"t_end = {t_end!r} s must be finite and > t0 = {t0!r} s")
 
 
-def _open(plant, controller, h, state, slaves, log, logging_on, fmu_cache):
+def _open(plant, controller, h, state, slaves, log, logging_on, fmu_cache, plant_slave=None):
     """The two slaves, and whether the plant is a hardware link; ``MasterError`` for a
     macro step the plant cannot take."""
-    slaves["plant"] = P = Slave(plant, "plant", log, logging_on, fmu_cache)
+    slaves["plant"] = P = (plant_slave or Slave)(plant, "plant", log, logging_on, fmu_cache)
     state.role = "controller"
     slaves["controller"] = C = Slave(controller, "controller", log, logging_on, fmu_cache)
     state.role = "plant"
@@ -270,7 +270,8 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                controller_params=None, mapping=None, realtime=False, out_csv=None,
                progress=None, logging_on=True, coupling="gauss-seidel",
                should_stop: Callable[[], bool] | None = None,
-               fmu_cache: FmuCache | None = None, loop: str = "auto") -> CosimResult:
+               fmu_cache: FmuCache | None = None, loop: str = "auto",
+               plant_slave=None) -> CosimResult:
     """Co-simulate ``plant`` and ``controller`` FMUs (paths) and return the result.
 
     Parameters
@@ -306,6 +307,11 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
                                        loop on the general link. Every choice gives the
                                        same table bit for bit; ``CosimResult.loop`` is the
                                        one that ran
+    plant_slave : class, optional      what opens the plant instead of
+                                       :class:`~rigs.cosim.slave.Slave` (same arguments
+                                       and interface), e.g.
+                                       :class:`rigs.plants.isolate.IsolatedSlave`: the
+                                       plant in a child process (the general link)
     """
     _check_choices(coupling, loop, h, t0, t_end)
     n_steps = step_count(t0, t_end, h)
@@ -322,7 +328,8 @@ def cosimulate(plant, controller, *, t_end=6.0, h=1e-3, t0=0.0, plant_params=Non
     chosen = pacer = health = None
     gc_was_enabled = False
     try:
-        P, C, hil = _open(plant, controller, h, state, slaves, log, logging_on, fmu_cache)
+        P, C, hil = _open(plant, controller, h, state, slaves, log, logging_on, fmu_cache,
+                          plant_slave)
         health_names = [n for n in HEALTH_NAMES if P.has(n)] if hil else []
         if health_names:
             health = HealthRecorder(P, health_names, n_steps + 1, t0, h)

@@ -193,8 +193,12 @@ class SwingReport:
 
 def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=True,
               mapping=None, plant_params_override=None, realtime=False, progress=None,
-              log=print, should_stop=None, coupling="gauss-seidel") -> SwingReport:
+              log=print, should_stop=None, coupling="gauss-seidel",
+              plant_slave=None) -> SwingReport:
     """Plan (planned mode), co-simulate, measure, write CSV and figures.
+
+    ``plant_slave``: :func:`rigs.cosim.master.cosimulate`'s (e.g. the plant in a child
+    process, :class:`rigs.plants.isolate.IsolatedSlave`).
 
     ``coupling``: the master's coupling order (:data:`rigs.cosim.master.COUPLINGS`; "jacobi" is
     what SSP tools and libcosim run: one step of input delay).
@@ -216,7 +220,7 @@ def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=Tr
         res = cosimulate(plant_fmu, controller_fmu, t_end=sc.t_end, h=sc.h, plant_params=pp,
                          controller_params=cp, mapping=mapping, realtime=realtime,
                          out_csv=(out / "swing.csv") if out else None, progress=progress,
-                         should_stop=should_stop, coupling=coupling)
+                         should_stop=should_stop, coupling=coupling, plant_slave=plant_slave)
     wall = time.perf_counter() - t0
     io = getattr(res, "seconds", {}).get("csv", 0.0)
     wall -= io  # the co-simulation's own time; the CSV write is reported as I/O

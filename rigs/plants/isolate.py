@@ -1,0 +1,386 @@
+"""A plant FMU in a child process (issue 27 item 2): a crash in its native code (a
+segfault or an abort in ``fmi2DoStep``) ends that process, not the rig or the campaign.
+
+:class:`IsolatedSlave` is a :class:`rigs.cosim.slave.Slave` as the master sees it (the same
+methods and attributes: ``vars``, ``has``, ``vr``, ``set``, ``set_all``, ``getter``,
+``setter``, ``initialize``, ``do_step``, ``failed``, ``close``), whose FMU instance lives
+in a child process that runs a real :class:`~rigs.cosim.slave.Slave`. The master takes one
+through ``cosimulate(plant_slave=IsolatedSlave)`` (``golfrig swing --isolate``, a
+campaign's ``isolate = true``).
+
+One round trip per macro step: a setter's call is not sent at once but queued, and sent
+with the next message, normally the step's. The step's reply carries, besides the status,
+the values of every reader (:meth:`IsolatedSlave.getter`) read right after the step in
+the child, so the master's read of the plant's outputs that follows costs no message (a
+reader called after a write that was not flushed yet, or twice, goes to the child). The
+FMU's log lines travel back with each reply. So the order and the arguments of the FMI
+calls are the in-process ones, and the result table is the same bit for bit; only a
+failure of a queued write is reported by the call that flushed it (the step), with the
+FMU's own status and message.
+
+The child is forked from a fork server (``multiprocessing``'s ``forkserver`` context,
+started once per process, which preloads this module and fmpy: ~10 ms per child after
+the first, instead of ~1 s of imports for a spawned interpreter; not forked from the rig
+itself, whose pythonfmu FMUs' interpreter state and threads a fork would copy
+mid-flight). It loads the FMU from the rig's own unzipped folder
+(:mod:`rigs.cosim.fmu_cache`), read only. When the child dies in a call, the call raises
+:class:`PlantCrashed`: "plant FMU crashed: signal 11 (SIGSEGV) in fmi2DoStep at t =
+0.31 s"; the master keeps the rows computed before and reports it as the plant's failure.
+
+What it costs per macro step (docs/safety.md, "What isolation costs"): a pipe round trip
+with two small pickled messages, tens of microseconds, against ~1-10 us for golfrig's own
+plant in process; a vendor FMU also loses the master's lean link (it never had it).
+
+:func:`call_isolated` runs any picklable function in such a child (the pre-check of a
+vendor plant, which loads and probes it), with the same crash report.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+from pathlib import Path
+
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+
+from rigs.cosim.fmu_cache import ExtractedFmu, default_cache
+from rigs.cosim.slave import MasterError, Slave
+
+#: modules the fork server imports once, so that a child starts with them loaded
+PRELOAD = ["rigs.plants.isolate"]
+#: seconds a child is given to close its FMU and exit before it is killed
+CLOSE_TIMEOUT = 5.0
+
+
+class PlantCrashed(RuntimeError):
+    """The plant FMU's child process died (a signal or an exit) during an FMI call."""
+
+
+def _context():
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)  # read when the server starts (once per process)
+    return ctx
+
+
+def exit_reason(code) -> str:
+    """A child's exit code in words: "signal 11 (SIGSEGV)", "exit status 3"."""
+    if code is None:
+        return "no exit status (still running)"
+    if code < 0:
+        try:
+            name = f" ({signal.Signals(-code).name})"
+        except ValueError:
+            name = ""
+        return f"signal {-code}{name}"
+    return f"exit status {code}"
+
+
+def _exc_info(exc) -> tuple:
+    """What the parent needs to raise the child's exception again."""
+    return (type(exc).__name__, str(exc), getattr(exc, "function", None),
+            getattr(exc, "status", None))
+
+
+def _raise_again(info):
+    name, text, function, status = info
+    if name == "FMICallException":
+        raise FMICallException(function=function, status=status)
+    if name == "FloatingPointError":
+        raise FloatingPointError(text)
+    if name == "MasterError":
+        raise MasterError(text)
+    raise RuntimeError(f"{name}: {text}" if text else name)
+
+
+class _Folder:
+    """The one-entry FMU cache of the child: the rig's own unzipped folder."""
+
+    def __init__(self, path, folder):
+        md = read_model_description(str(Path(folder) / "modelDescription.xml"))
+        self.entry = ExtractedFmu(fmu=Path(path), dir=str(folder), md=md, sha256="")
+
+    def get(self, _path):
+        return self.entry
+
+
+class _Server:
+    """The child's side: one :class:`Slave` and the readers and writers made on it."""
+
+    def __init__(self, conn, path, folder, role, logging_on):
+        self.conn, self.log, self.sent = conn, [], 0
+        self.getters, self.setters = [], []
+        self.slave = Slave(path, role, self.log, logging_on, cache=_Folder(path, folder))
+
+    def news(self) -> list:
+        new = self.log[self.sent:]
+        self.sent = len(self.log)
+        return new
+
+    def op(self, name, args):
+        s = self.slave
+        if name == "set":
+            return self.setters[args[0]](args[1])
+        if name == "get":
+            return self.getters[args[0]]()
+        if name == "step":
+            return s.do_step(*args)
+        if name == "getter":
+            self.getters.append(s.getter(args[0]))
+            return len(self.getters) - 1
+        if name == "setter":
+            self.setters.append(s.setter(args[0]))
+            return len(self.setters) - 1
+        if name == "set_all":
+            return s.set_all(args[0])
+        if name == "set1":
+            return s.set(*args)
+        if name == "init":
+            return s.initialize(*args)
+        if name == "failed":
+            s.alive, s.terminate_ok = args
+            return None
+        raise ValueError(f"unknown operation {name!r}")
+
+    def prefetch(self) -> dict:
+        """Every reader's values right after a step (or the exception it raised)."""
+        out = {}
+        for i, get in enumerate(self.getters):
+            try:
+                out[i] = (True, get())
+            except Exception as exc:  # noqa: BLE001 - raised again when the reader is called
+                out[i] = (False, _exc_info(exc))
+        return out
+
+    def serve(self) -> None:
+        while True:
+            try:
+                ops = self.conn.recv()
+            except (EOFError, OSError):  # the rig is gone: free the FMU and leave
+                self.slave.close()
+                return
+            results, fresh = [], None
+            try:
+                for name, *args in ops:
+                    if name == "close":
+                        self.slave.close(*args)
+                        self.conn.send(("ok", results, self.news(), None))
+                        return
+                    results.append(self.op(name, args))
+                    if name == "step":
+                        fresh = self.prefetch()
+            except Exception as exc:  # noqa: BLE001 - the parent raises it again
+                self.conn.send(("err", _exc_info(exc), self.news(), None))
+                continue
+            self.conn.send(("ok", results, self.news(), fresh))
+
+
+def _serve(conn, path, folder, role, logging_on) -> None:
+    """The child process: open the FMU, say what it is, then answer messages."""
+    try:
+        server = _Server(conn, path, folder, role, logging_on)
+    except Exception as exc:  # noqa: BLE001 - e.g. fmi2Instantiate failed: the parent says
+        conn.send(("err", _exc_info(exc), [], None))
+        return
+    s = server.slave
+    conn.send(("ok", [(s.fixed_step, s.fmi3, s.alive)], server.news(), None))
+    server.serve()
+
+
+class IsolatedSlave:
+    """A plant FMU instance in a child process, with :class:`rigs.cosim.slave.Slave`'s
+    interface (the arguments of its constructor too: ``IsolatedSlave`` is a
+    ``plant_slave`` for :func:`rigs.cosim.master.cosimulate`). The model description is
+    read here (from the process's FMU cache); every FMI call is made in the child."""
+
+    def __init__(self, path, role, log, logging_on=True, cache=None):
+        self.path, self.role, self.log = Path(path), role, log
+        self.alive, self.terminate_ok = False, True
+        extracted = (cache if cache is not None else default_cache()).get(self.path)
+        self.md, self.dir = extracted.md, extracted.dir
+        if self.md.coSimulation is None:
+            raise MasterError(f"{role} FMU {self.path.name} has no co-simulation interface")
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.pending: list = []   # queued writes, sent with the next message
+        self.fresh: dict = {}     # reader id -> (ok, values) read right after the last step
+        self.last = ("open",)
+        ctx = _context()
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_serve, args=(child, str(self.path), self.dir, role,
+                                                     logging_on), daemon=True,
+                                name=f"golfrig-{role}-fmu")
+        self.proc.start()
+        child.close()  # the child's end lives in the child only: its death is our EOF
+        self.pid = self.proc.pid
+        try:
+            (self.fixed_step, self.fmi3, self.alive), = self._recv()
+        except BaseException:
+            self._reap()
+            raise
+
+    # -- the messages -------------------------------------------------------------------
+    def _send(self, ops) -> list:
+        """Send the queued writes and ``ops`` as one message; the results of ``ops``."""
+        ops = self.pending + ops
+        self.pending, self.fresh = [], {}
+        self.last = ops[-1]
+        try:
+            self.conn.send(ops)
+        except OSError:
+            raise self._crashed() from None
+        return self._recv()
+
+    def _recv(self) -> list:
+        """The child's reply: its log lines appended, its exception raised again, the
+        readers' values after a step kept; the results of the message's operations."""
+        try:
+            kind, payload, news, fresh = self.conn.recv()
+        except (EOFError, OSError):
+            raise self._crashed() from None
+        self.log.extend(news)
+        if kind == "err":
+            _raise_again(payload)
+        if fresh:
+            self.fresh = fresh
+        return payload
+
+    def _crashed(self) -> PlantCrashed:
+        self.alive = False
+        self.proc.join(CLOSE_TIMEOUT)
+        name, *args = self.last
+        where = {"step": "fmi2DoStep", "set": "fmi2SetReal", "get": "fmi2GetReal",
+                 "init": "the initialization", "open": "fmi2Instantiate",
+                 "close": "fmi2Terminate/fmi2FreeInstance"}.get(name, name)
+        at = f" at t = {args[0]:.6g} s" if name == "step" else ""
+        return PlantCrashed(f"{self.role} FMU crashed: {exit_reason(self.proc.exitcode)} in "
+                            f"{where}{at} (it ran in a child process, pid {self.pid})")
+
+    def _reap(self) -> None:
+        self.conn.close()
+        self.proc.join(CLOSE_TIMEOUT)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.proc.close()
+
+    # -- Slave's interface ----------------------------------------------------------------
+    def has(self, name) -> bool:
+        return name in self.vars
+
+    def vr(self, name) -> int:
+        try:
+            return self.vars[name].valueReference
+        except KeyError:
+            raise MasterError(f"{self.role} FMU {self.path.name} has no variable '{name}'; "
+                              f"it has: {sorted(self.vars)[:40]}") from None
+
+    def _raw(self, _fname):
+        return None  # no library in this process: the master's lean link does not apply
+
+    def set(self, name, value):
+        self._send([("set1", name, value)])
+
+    def set_all(self, values) -> None:
+        self._send([("set_all", dict(values))])
+
+    def getter(self, names):
+        """A reader of ``names`` (a list of floats): the values the child read right after
+        the last step when nothing was written since, else one round trip."""
+        gid, = self._send([("getter", list(names))])
+        send = self._send
+
+        def get():
+            if not self.pending and gid in self.fresh:
+                ok, values = self.fresh[gid]
+                if not ok:
+                    self.fresh = {}
+                    _raise_again(values)
+                return values
+            return send([("get", gid)])[-1]
+        return get
+
+    def setter(self, names):
+        """A writer of Real ``names``: the call is queued and sent with the next message."""
+        sid, = self._send([("setter", list(names))])
+
+        def set_(values):
+            self.pending.append(("set", sid, list(values)))
+        return set_
+
+    def initialize(self, t0, t_end):
+        self._send([("init", t0, t_end)])
+
+    def do_step(self, t, h):
+        self._send([("step", t, h)])
+
+    def failed(self, exc) -> None:
+        """:meth:`rigs.cosim.slave.Slave.failed`, here and in the child."""
+        if isinstance(exc, PlantCrashed):
+            self.alive = False
+            return
+        status = getattr(exc, "status", None)
+        if status == 3:
+            self.terminate_ok = False
+        elif status == 4 or (status is None and not isinstance(exc, FloatingPointError)):
+            self.alive = False
+        self.pending = []
+        try:
+            self._send([("failed", self.alive, self.terminate_ok)])
+        except Exception:  # noqa: BLE001 - the first failure is the one reported
+            self.alive = False
+
+    def close(self, terminate=True):
+        """Terminate and free the instance in the child (as :meth:`Slave.close` would),
+        let the child exit and reap it; never raises."""
+        try:
+            if self.proc.exitcode is None:
+                self.pending = []
+                self._send([("close", terminate)])
+        except Exception:  # noqa: BLE001 - a failing FMU must not hide the first error
+            pass
+        finally:
+            self.alive = False
+            try:
+                self._reap()
+            except ValueError:  # closed already
+                pass
+
+
+def _call(conn, fn, args, kwargs) -> None:
+    try:
+        conn.send((True, fn(*args, **kwargs)))
+    except BaseException as exc:  # noqa: BLE001 - raised again in the parent
+        try:
+            conn.send((False, exc))  # the exception itself, when it pickles
+        except Exception:  # noqa: BLE001 - else what it said
+            conn.send((False, _exc_info(exc)))
+
+
+def call_isolated(fn, *args, what="the plant FMU", **kwargs):
+    """``fn(*args, **kwargs)`` in a child process of the fork server (``fn`` a
+    module-level function, its arguments and result picklable); its exception raised
+    again here (the exception itself when it pickles), :class:`PlantCrashed` if the child
+    dies ("the plant FMU crashed in ... : signal 11 (SIGSEGV)")."""
+    ctx = _context()
+    conn, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_call, args=(child, fn, args, kwargs), daemon=True)
+    proc.start()
+    child.close()
+    try:
+        ok, value = conn.recv()
+    except (EOFError, OSError):
+        proc.join(CLOSE_TIMEOUT)
+        raise PlantCrashed(f"{what} crashed in {getattr(fn, '__name__', fn)}: "
+                           f"{exit_reason(proc.exitcode)} (it ran in a child process, pid "
+                           f"{proc.pid})") from None
+    finally:
+        conn.close()
+        proc.join(CLOSE_TIMEOUT)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+    if not ok:
+        if isinstance(value, BaseException):
+            raise value
+        _raise_again(value)
+    return value
