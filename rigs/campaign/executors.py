@@ -88,13 +88,27 @@ def _run_hil(sc, case, fmus):
     return res, limits
 
 
+def _plant_slave(case):
+    """The case's plant in a child process when it says ``isolate``
+    (:class:`rigs.plants.isolate.IsolatedSlave`: a crash there is the case's error, not the
+    worker's death), else in this one (None)."""
+    if not case.run.get("isolate"):
+        return None
+    from rigs.plants.isolate import IsolatedSlave
+
+    return IsolatedSlave
+
+
 def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
     """Plan and co-simulate one case and judge it; never raises: an error becomes the
     case's verdict. ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``,
     ``hil_stub``, ``vendor`` as the case needs); ``mapping``: a vendor plant's
     :class:`rigs.plants.mapping.Mapping` (None: the plant uses golfrig's names). A vendor case
     runs :func:`rigs.plan.scenarios.run_swing` with the mapping, as ``golfrig swing --plant
-    FILE --mapping SSD`` does (its pre-check ran once before the campaign). Returns
+    FILE --mapping SSD`` does (its pre-check ran once before the campaign). A case with
+    ``run["isolate"]`` runs its plant FMU in a child process (:mod:`rigs.plants.isolate`):
+    a segfault there is this case's error ("co-simulation: [plant] plant FMU crashed:
+    signal 11 (SIGSEGV) in fmi2DoStep at t = ... s ..."). Returns
     ``key``, ``index``, ``values``, ``error``, ``seconds``, ``verdicts``
     (``Verdict._asdict()`` each) and, for a case that failed a requirement and
     ``keep_data``, its result array as ``data`` (for the report's figure).
@@ -128,7 +142,8 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
 
             res = cosimulate(fmus["plant"], fmus["controller"], t_end=sc.t_end, h=sc.h,
                              plant_params=pp, controller_params=cp,
-                             coupling=case.run.get("coupling", "gauss-seidel"))
+                             coupling=case.run.get("coupling", "gauss-seidel"),
+                             plant_slave=_plant_slave(case))
         elif kind == ("energy", "vendor"):
             from rigs.plan.scenarios import run_swing
 
@@ -137,7 +152,8 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
             rep = run_swing(sc, fmus["vendor"], fmus["controller"], None, plots=False,
                             mapping=mapping, plant_params_override=None if mapping
                             is not None else {}, log=_quiet,
-                            coupling=case.run.get("coupling", "gauss-seidel"))
+                            coupling=case.run.get("coupling", "gauss-seidel"),
+                            plant_slave=_plant_slave(case))
             res = rep.result
         else:
             raise ValueError(f"controller {kind[0]!r} on plant {kind[1]!r} is not supported")

@@ -83,6 +83,7 @@ def precheck_vendor(camp: Campaign, plant, log=print) -> int:
     compare the plant with, usually once. Raises :class:`CampaignError` with the checker's
     findings when the plant fails it. Returns the number of checks run."""
     from rigs.plants.check_plant import PlantFileError, swing_precheck
+    from rigs.plants.isolate import PlantCrashed, call_isolated
 
     mapping = camp.mapping
     seen = {}
@@ -92,10 +93,13 @@ def precheck_vendor(camp: Campaign, plant, log=print) -> int:
         sc = c.scenario
         ref = ("the mapping's golfrig parameters" if mapping is not None and mapping.model
                else f"variant = {c.run['variant']}")
-        try:
-            check = swing_precheck(plant, mapping, sc, ref)
+        try:  # isolated: the pre-check loads and probes the plant in a child process
+            check = (call_isolated(swing_precheck, plant, mapping, sc, ref) if camp.isolate
+                     else swing_precheck(plant, mapping, sc, ref))
         except (PlantFileError, ValueError) as e:  # MappingError is a ValueError
             raise CampaignError(f"the vendor plant {plant}: {e}") from None
+        except PlantCrashed as e:
+            raise CampaignError(f"{e}; no case was run") from None
         if not check.ok:
             raise CampaignError(
                 f"the vendor plant {plant} fails golfrig swing's contract check (for case "

@@ -43,7 +43,9 @@ _GROUPS = ("gains", "plant", "model", "mismatch", "hil")
 _TOP_KEYS = {"format_version", "name", "fmus", "base", "axes", "draws", "family",
              "requirements", "funnel"}
 _FMU_KEYS = {"plant", "controller", "plant_fmu", "controller_fmu", "tracking_fmu",
-             "hil_stub_fmu", "vendor_fmu", "mapping"}
+             "hil_stub_fmu", "vendor_fmu", "mapping", "isolate"}
+#: the (controller, plant) kinds whose plant FMU ``isolate = true`` runs in a child process
+ISOLATABLE = (("energy", "golfrig"), ("energy", "vendor"))
 CONTROLLERS = ("energy", "tracking")
 PLANTS = ("golfrig", "hil", "vendor")
 #: HIL settings (group ``hil``): fault proxy rates and times, its seed, the link limits.
@@ -78,6 +80,31 @@ class Campaign:
     needs: tuple = ("plant", "controller")  # the FMUs the cases run
     mapping: object = None  # plant = "vendor": its rigs.plants.mapping.Mapping (None: ours)
     plant: str = "golfrig"  # [fmus] plant
+    isolate: bool = False  # [fmus] isolate: each case's plant FMU in a child process
+
+
+def isolation_problem(camp: Campaign) -> str | None:
+    """Why the cases of ``camp`` cannot run their plant FMU in a child process (None:
+    they can): only the energy controller's golfrig and vendor plant cases do."""
+    bad = sorted({(c.run["controller"], c.run["plant"]) for c in camp.cases} -
+                 set(ISOLATABLE))
+    if bad:
+        return (f"controller {bad[0][0]!r} on plant {bad[0][1]!r}: isolation runs the "
+                f"plant FMU of the energy controller's golfrig or vendor plant cases only")
+    return None
+
+
+def isolate(camp: Campaign) -> Campaign:
+    """``camp`` with every case's plant FMU in a child process (``golfrig campaign
+    --isolate``, ``[fmus] isolate = true``); :class:`CampaignError` when a case cannot
+    (:func:`isolation_problem`). Isolation changes no result: it is not in the case keys."""
+    msg = isolation_problem(camp)
+    if msg:
+        raise CampaignError(f"{camp.path}: isolate: {msg}")
+    for c in camp.cases:
+        c.run["isolate"] = True
+    camp.isolate = True
+    return camp
 
 
 def _line_of(text: str, table: str | None, key: str) -> int | None:
@@ -456,8 +483,14 @@ def load_campaign(path) -> Campaign:
              ("energy", "vendor"): ("vendor", "controller")}
     kinds = {(c.run["controller"], c.run["plant"]) for c in cases}
     need = tuple(sorted({n for k in kinds for n in needs[k]}))
-    return Campaign(path, str(doc.get("name", path.stem)), tuple(names), cases, reqs, files,
+    camp = Campaign(path, str(doc.get("name", path.stem)), tuple(names), cases, reqs, files,
                     need, mapping, plant_kind)
+    iso = doc.get("fmus", {}).get("isolate", False)
+    if not isinstance(iso, bool):
+        raise _err(path, text, "fmus", "isolate", f"{iso!r}: allowed true or false")
+    if iso and isolation_problem(camp):
+        raise _err(path, text, "fmus", "isolate", isolation_problem(camp))
+    return isolate(camp) if iso else camp
 
 
 def _read_file(path: Path) -> tuple[str, dict]:

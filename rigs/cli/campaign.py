@@ -35,6 +35,9 @@ def cmd_campaign(args) -> int:
             raise CampaignError(f"--scheduler {args.scheduler!r}: a Dask scheduler address, "
                                 "e.g. tcp://10.0.0.5:8786")
         camp = load_campaign(args.file)
+        if args.isolate:
+            from rigs.campaign.spec import isolate
+            camp = isolate(camp)
         out = writable_dir(args.out, "--out")
         fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
     except (CampaignError, OutputError) as e:
@@ -49,7 +52,8 @@ def cmd_campaign(args) -> int:
             with console_of(args).step("building the FMUs"):
                 fmus = build_fmus.build(out_dir=fmu_dir)
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
-                     f"{args.processes} local process(es)")
+                     f"{args.processes} local process(es)") + (
+                         "; each case's plant FMU in a child process" if camp.isolate else "")
             print(f"golfrig campaign: {camp.name}: {len(camp.cases)} cases over "
                   f"{', '.join(camp.axes) or 'no axes'}; {where}; results in {out}",
                   flush=True)
@@ -99,6 +103,11 @@ def register_cli(sub) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on this Dask distributed scheduler (e.g. tcp://host:8786); the "
                    "FMUs are shipped to its workers, which need golfrig installed")
+    p.add_argument("--isolate", action="store_true", help="run each case's plant FMU "
+                   "(and a vendor plant's pre-check) in a child process, as the file's "
+                   "[fmus] isolate = true: a crash in the FMU's native code (a segfault, "
+                   "an abort) becomes that case's ERROR with the signal and the time, and "
+                   "the campaign goes on (energy controller, golfrig or vendor plant)")
     p.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built "
                    "(default build/fmus)")
     p.add_argument("--no-figures", action="store_true", help="no swing figure per failed "

@@ -25,7 +25,8 @@ itself, whose pythonfmu FMUs' interpreter state and threads a fork would copy
 mid-flight). It loads the FMU from the rig's own unzipped folder
 (:mod:`rigs.cosim.fmu_cache`), read only. When the child dies in a call, the call raises
 :class:`PlantCrashed`: "plant FMU crashed: signal 11 (SIGSEGV) in fmi2DoStep at t =
-0.31 s"; the master keeps the rows computed before and reports it as the plant's failure.
+0.31 s (it ran in a child process)"; the master keeps the rows computed before and
+reports it as the plant's failure.
 
 What it costs per macro step (docs/safety.md, "What isolation costs"): a pipe round trip
 with two small pickled messages, tens of microseconds, against ~1-10 us for golfrig's own
@@ -37,8 +38,10 @@ vendor plant, which loads and probes it), with the same crash report.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import signal
+import sys
 from pathlib import Path
 
 from fmpy import read_model_description
@@ -61,6 +64,27 @@ def _context():
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(PRELOAD)  # read when the server starts (once per process)
     return ctx
+
+
+@contextlib.contextmanager
+def _without_main_script():
+    """While a child is started: the rig's main script out of sight of multiprocessing,
+    whose child would otherwise import it again (as ``__mp_main__``: ~0.5 s of the rig's
+    imports per child, and a script without a ``__main__`` guard would run again). The
+    child runs this module's functions only; a ``python -m`` main is never re-imported."""
+    main = sys.modules.get("__main__")
+    hidden = getattr(main, "__spec__", None) is None and "__file__" in vars(main or ())
+    path = vars(main).pop("__file__") if hidden else None
+    try:
+        yield
+    finally:
+        if hidden:
+            main.__file__ = path
+
+
+def _start(proc) -> None:
+    with _without_main_script():
+        proc.start()
 
 
 def exit_reason(code) -> str:
@@ -209,7 +233,7 @@ class IsolatedSlave:
         self.proc = ctx.Process(target=_serve, args=(child, str(self.path), self.dir, role,
                                                      logging_on), daemon=True,
                                 name=f"golfrig-{role}-fmu")
-        self.proc.start()
+        _start(self.proc)
         child.close()  # the child's end lives in the child only: its death is our EOF
         self.pid = self.proc.pid
         try:
@@ -253,7 +277,7 @@ class IsolatedSlave:
                  "close": "fmi2Terminate/fmi2FreeInstance"}.get(name, name)
         at = f" at t = {args[0]:.6g} s" if name == "step" else ""
         return PlantCrashed(f"{self.role} FMU crashed: {exit_reason(self.proc.exitcode)} in "
-                            f"{where}{at} (it ran in a child process, pid {self.pid})")
+                            f"{where}{at} (it ran in a child process)")
 
     def _reap(self) -> None:
         self.conn.close()
@@ -364,15 +388,15 @@ def call_isolated(fn, *args, what="the plant FMU", **kwargs):
     ctx = _context()
     conn, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_call, args=(child, fn, args, kwargs), daemon=True)
-    proc.start()
+    _start(proc)
     child.close()
     try:
         ok, value = conn.recv()
     except (EOFError, OSError):
         proc.join(CLOSE_TIMEOUT)
         raise PlantCrashed(f"{what} crashed in {getattr(fn, '__name__', fn)}: "
-                           f"{exit_reason(proc.exitcode)} (it ran in a child process, pid "
-                           f"{proc.pid})") from None
+                           f"{exit_reason(proc.exitcode)} (it ran in a child process)"
+                           ) from None
     finally:
         conn.close()
         proc.join(CLOSE_TIMEOUT)
