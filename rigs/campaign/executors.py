@@ -5,7 +5,8 @@
 The executors hand cases out and give their results back as they finish:
 
 * :func:`run_local`: this process, or this process and N - 1 spawned worker processes
-  taking the next case left (:func:`rigs.campaign.throughput.share`);
+  taking the next case left (:func:`rigs.campaign.pool.run_pool`: a worker killed
+  mid-case loses nothing, its cases run again on a fresh worker);
 * :func:`run_dask`: an existing Dask distributed scheduler (``--scheduler ADDRESS``; a
   ``distributed.LocalCluster`` is the same code path). The FMUs are shipped to the
   workers as bytes (``Client.scatter``, broadcast once) and written into each worker's
@@ -18,6 +19,7 @@ The executors hand cases out and give their results back as they finish:
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -99,7 +101,24 @@ def _plant_slave(case):
     return IsolatedSlave
 
 
-def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
+def _honour(should_stop) -> None:
+    """After a co-simulation that ``should_stop`` may have stopped: end the campaign as
+    the signal asks (SIGINT: KeyboardInterrupt, SIGTERM: interrupts.Terminated); the
+    interrupted case is not recorded, a re-run runs it."""
+    if should_stop is None or not should_stop():
+        return
+    import signal
+
+    from rigs.cosim.interrupts import Terminated
+
+    signum = getattr(should_stop, "signum", None) or signal.SIGINT
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Terminated(signum)
+
+
+def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
+             should_stop=None) -> dict:
     """Plan and co-simulate one case and judge it; never raises: an error becomes the
     case's verdict. ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``,
     ``hil_stub``, ``vendor`` as the case needs); ``mapping``: a vendor plant's
@@ -109,6 +128,10 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
     ``run["isolate"]`` runs its plant FMU in a child process (:mod:`rigs.plants.isolate`):
     a segfault there is this case's error ("co-simulation: [plant] plant FMU crashed:
     signal 11 (SIGSEGV) in fmi2DoStep at t = ... s ..."). Returns
+    ``should_stop`` (this process's :class:`rigs.cosim.interrupts.StopRequest`): a golfrig
+    or vendor plant's co-simulation runs with it deferred (a signal inside an FMU's
+    Python ``doStep`` would be the FMU's error, not a stop) and a stop it asked for ends
+    the campaign (:func:`_honour`). Returns
     ``key``, ``index``, ``values``, ``error``, ``seconds``, ``verdicts``
     (``Verdict._asdict()`` each) and, for a case that failed a requirement and
     ``keep_data``, its result array as ``data`` (for the report's figure).
@@ -140,10 +163,12 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
             pp, cp = fmu_parameters(sc)
             from rigs.cosim.master import cosimulate
 
-            res = cosimulate(fmus["plant"], fmus["controller"], t_end=sc.t_end, h=sc.h,
-                             plant_params=pp, controller_params=cp,
-                             coupling=case.run.get("coupling", "gauss-seidel"),
-                             plant_slave=_plant_slave(case))
+            with getattr(should_stop, "deferred", contextlib.nullcontext)():
+                res = cosimulate(fmus["plant"], fmus["controller"], t_end=sc.t_end, h=sc.h,
+                                 plant_params=pp, controller_params=cp,
+                                 coupling=case.run.get("coupling", "gauss-seidel"),
+                                 plant_slave=_plant_slave(case), should_stop=should_stop)
+            _honour(should_stop)
         elif kind == ("energy", "vendor"):
             from rigs.plan.scenarios import run_swing
 
@@ -153,7 +178,8 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
                             mapping=mapping, plant_params_override=None if mapping
                             is not None else {}, log=_quiet,
                             coupling=case.run.get("coupling", "gauss-seidel"),
-                            plant_slave=_plant_slave(case))
+                            plant_slave=_plant_slave(case), should_stop=should_stop)
+            _honour(should_stop)
             res = rep.result
         else:
             raise ValueError(f"controller {kind[0]!r} on plant {kind[1]!r} is not supported")
@@ -174,25 +200,43 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None) -> dict:
     return out
 
 
-def _local_task(args):
+def _local_task(args, should_stop=None):
     case, fmus, mapping = args
-    return run_case(case, fmus, mapping=mapping)
+    return run_case(case, fmus, mapping=mapping, should_stop=should_stop)
 
 
-def run_local(cases, fmus: dict, processes: int, record, mapping=None) -> None:
+def lost_case(task, reason) -> dict:
+    """The result of a case whose worker process died each time it ran it (a crash that
+    takes its process down: run it with ``isolate``): an error, not a verdict."""
+    case = task[0]
+    return dict(key=case.key, index=case.index, values=case.values, verdicts=[], pid=None,
+                error=f"the worker process running this case {reason} (twice: the case "
+                "kills its process; isolate = true runs its plant FMU in a child)",
+                seconds=math.nan)
+
+
+def run_local(cases, fmus: dict, processes: int, record, mapping=None, log=None,
+              should_stop=None) -> None:
     """Run ``cases`` on ``processes`` processes, this one included (``processes == 1``:
     here alone; else this process and ``processes - 1`` spawned workers, each taking the
-    next case left: :func:`rigs.campaign.throughput.share`), calling ``record(result)`` in this
-    process as each finishes (``mapping``: a vendor plant's, passed to each case). SIGINT
-    drops the cases not yet started and terminates the workers."""
+    next case left: :func:`rigs.campaign.pool.run_pool`), calling ``record(result)`` in this
+    process once per case as each finishes (``mapping``: a vendor plant's, passed to each
+    case). A worker that dies (``kill -9``) loses nothing: its cases run again on a fresh
+    worker; a case that kills its worker twice is recorded as an error
+    (:func:`lost_case`); ``log(line)`` is told of each death. SIGINT or SIGTERM drops the
+    cases not yet started and terminates the workers; ``should_stop``: this process's
+    stop request, for its own cases (:func:`run_case`)."""
     import functools
 
-    from rigs.campaign.throughput import share, warm_up
+    from rigs.campaign.pool import run_pool
+    from rigs.campaign.throughput import warm_up
 
     fmus = {k: str(v) for k, v in fmus.items()}
     warm = functools.partial(warm_up, fmus.get("plant"), fmus.get("controller"))
-    share(_local_task, [(c, fmus, mapping) for c in cases], processes, on_result=record,
-          warm=warm)
+    run_pool(_local_task, [(c, fmus, mapping) for c in cases], processes, on_result=record,
+             warm=warm, on_lost=lost_case,
+             here=functools.partial(_local_task, should_stop=should_stop),
+             log=None if log is None else (lambda m: log(f"golfrig campaign: {m}")))
 
 
 def fmu_blobs(fmus: dict) -> dict:

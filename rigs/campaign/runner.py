@@ -22,6 +22,9 @@ The campaign's names (the file's schema of :mod:`rigs.campaign.spec`, the table 
 from __future__ import annotations
 
 import csv
+import errno
+import io
+import os
 import sys
 import time
 from pathlib import Path
@@ -112,6 +115,68 @@ def precheck_vendor(camp: Campaign, plant, log=print) -> int:
     return len(seen)
 
 
+def drop_partial_row(path: Path) -> int:
+    """Cut ``path`` back to its last complete line (a row ends in a newline; one cut short
+    by a full disk or a power cut does not) and return the bytes dropped (0: none)."""
+    try:
+        with open(path, "rb+") as f:
+            size = f.seek(0, os.SEEK_END)
+            if size == 0:
+                return 0
+            f.seek(size - 1)
+            if f.read(1) == b"\n":
+                return 0
+            keep = 0
+            for back in range(size, 0, -65536):  # the last newline, from the end
+                start = max(0, back - 65536)
+                f.seek(start)
+                k = f.read(back - start).rfind(b"\n")
+                if k >= 0:
+                    keep = start + k + 1
+                    break
+            f.truncate(keep)
+            return size - keep
+    except FileNotFoundError:
+        return 0
+
+
+class RowAppender:
+    """``results.csv`` open for appending, one finished case's row at a time: each row is
+    one ``write`` of the whole line, and a write that fails or falls short (a full disk)
+    cuts the file back to its last complete row before it raises :class:`OSError` (so
+    the file never ends in half a row, and a resumed campaign re-runs just the cases not
+    in it). Rows reach the kernel at once (an unbuffered descriptor): a ``kill -9`` of
+    the campaign loses no finished case."""
+
+    def __init__(self, path: Path, cols):
+        self.path, self.cols = Path(path), cols
+        self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        os.close(self.fd)
+
+    def append(self, row: dict, kept: int) -> None:
+        buf = io.StringIO()
+        csv.DictWriter(buf, fieldnames=self.cols, lineterminator="\n").writerow(row)
+        data = buf.getvalue().encode("utf-8")
+        size = os.fstat(self.fd).st_size
+        try:
+            view = memoryview(data)
+            while view:  # a short write (the disk filled mid-row): the next one says why
+                n = os.write(self.fd, view)
+                if n <= 0:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                view = view[n:]
+        except OSError as e:
+            os.ftruncate(self.fd, size)
+            raise OSError(e.errno, f"cannot append to {self.path}: {e.strerror}; the {kept} "
+                          f"cases finished before are kept there: free space and run the "
+                          f"same command again to resume") from None
+
+
 def requirement_units(camp: Campaign) -> dict:
     """Each requirement's unit: the built-in ones' (:data:`rigs.campaign.report.UNITS`) and
     the funnels' (their signal's unit)."""
@@ -147,16 +212,26 @@ class Progress:
 
 def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=None,
                  controller_fmu=None, fmus: dict | None = None, scheduler: str | None = None,
-                 log=print, stream=None, figures: bool = True) -> dict:
+                 log=print, stream=None, figures: bool = True, should_stop=None) -> dict:
     """Run the cases not yet in ``out/results.csv``, append each as it finishes, then write
     ``junit.xml``, ``report.md`` and the figures from the whole table.
+
+    Nothing is lost: each finished case's row is appended whole (:class:`RowAppender`),
+    once; a file that ends in a row cut short is cut back to its last complete row first
+    (:func:`drop_partial_row`), so a re-run after a ``kill -9``, a SIGTERM or a full disk
+    runs exactly the cases missing, and the final table (rewritten atomically in the
+    file's case order) is an uninterrupted run's. A write that fails raises ``OSError``
+    saying what is kept and how to resume.
 
     ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``, ``hil_stub``; the
     campaign file's own FMU files, e.g. ``vendor``, take precedence);
     ``plant_fmu``/``controller_fmu`` are the first slice's shorthand. ``scheduler``: a
     Dask scheduler address (then ``processes`` is not used). Every needed FMU is checked
     readable, and a vendor plant passes :func:`precheck_vendor`, before any case runs.
-    Returns counts and timings (and, with a scheduler, ``workers`` and ``executions``)."""
+    ``should_stop``: the CLI's :class:`rigs.cosim.interrupts.StopRequest` (SIGINT, SIGTERM
+    stop this process's case at its next macro step and end the campaign; the case runs
+    again on the next run). Returns counts and timings (and, with a scheduler,
+    ``workers`` and ``executions``)."""
     from rigs.campaign.executors import run_dask, run_local
 
     out = Path(out)
@@ -176,6 +251,10 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
         precheck_vendor(camp, fmus["vendor"], log=log)
     cols = columns(camp.axes, camp.requirements)
     path = out / RESULTS
+    cut = drop_partial_row(path)
+    if cut:
+        log(f"golfrig campaign: {path} ended in a row cut short ({cut} bytes, e.g. by a full "
+            f"disk): dropped, its case runs again")
     done = read_results(path, cols)
     if done is None:
         raise CampaignError(f"{path}: its columns are not this campaign's; use another --out")
@@ -193,10 +272,11 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     bar = Progress(len(todo), stream)
     t0 = time.perf_counter()
     info = {}
-    with path.open("a", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=cols, lineterminator="\n")
+    with RowAppender(path, cols) as appender:
 
         def record(r):
+            if r["key"] in by_key:
+                return  # once per case, whatever reported it twice
             data = r.pop("data", None)
             fig = ""
             if figures and data is not None:
@@ -205,8 +285,7 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
                 except Exception as e:  # noqa: BLE001 - a figure must not lose the row
                     log(f"golfrig campaign: no figure for {r['key']}: {e}")
             row = result_row(r, fig)
-            w.writerow(row)
-            f.flush()
+            appender.append(row, len(by_key))
             by_key[row["case"]] = row
             bar.update(row["verdict"] != "PASS")
 
@@ -214,12 +293,17 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
             info = run_dask(todo, fmus, scheduler, record, log=log, mapping=camp.mapping)
         elif todo:
             run_local(todo, fmus, max(1, min(processes, len(todo))), record,
-                      mapping=camp.mapping)
+                      mapping=camp.mapping, log=log, should_stop=should_stop)
     wall = time.perf_counter() - t0
     rows = [by_key[c.key] for c in camp.cases]  # file order, whatever the finishing order
-    write_csv(path, cols, rows)
-    write_junit(out / JUNIT, camp.name, rows, camp.axes, units)
-    write_report(out, camp.name, camp.axes, camp.requirements, rows, units=units)
+    try:  # each atomically: a failed write leaves the appended rows as they are
+        write_csv(path, cols, rows)
+        write_junit(out / JUNIT, camp.name, rows, camp.axes, units)
+        write_report(out, camp.name, camp.axes, camp.requirements, rows, units=units)
+    except OSError as e:
+        raise OSError(e.errno, f"cannot write the campaign's reports to {out}: {e.strerror}; "
+                      f"all {len(rows)} cases are in {path}: free space and run the same "
+                      f"command again (nothing is re-run)") from None
     return dict(cases=len(rows), ran=len(todo), skipped=len(rows) - len(todo),
                 passed=sum(r["verdict"] == "PASS" for r in rows),
                 failed=sum(r["verdict"] != "PASS" for r in rows), seconds=wall, **info)

@@ -11,6 +11,7 @@ import re
 import sys
 
 from rigs.cli.console import console_of
+from rigs.cosim.interrupts import StopRequest, Terminated
 
 
 def cmd_campaign(args) -> int:
@@ -46,7 +47,8 @@ def cmd_campaign(args) -> int:
     import build_fmus
 
     try:
-        with folder_lock(out, "--out"), contextlib.ExitStack() as stack:
+        with StopRequest().installed() as stop, folder_lock(out, "--out"), \
+                contextlib.ExitStack() as stack:
             # --quiet: no progress bar either (the runner draws its own, one line per case)
             bar = stack.enter_context(open(os.devnull, "w")) if args.quiet else None
             with console_of(args).step("building the FMUs"):
@@ -58,11 +60,12 @@ def cmd_campaign(args) -> int:
                   f"{', '.join(camp.axes) or 'no axes'}; {where}; results in {out}",
                   flush=True)
             s = run_campaign(camp, out, args.processes, fmus=fmus, scheduler=args.scheduler,
-                             figures=not args.no_figures, stream=bar)
-    except KeyboardInterrupt:
-        print(f"golfrig campaign: interrupted (SIGINT); the finished cases are kept in "
+                             figures=not args.no_figures, stream=bar, should_stop=stop)
+    except (KeyboardInterrupt, Terminated) as e:
+        name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
+        print(f"golfrig campaign: interrupted ({name}); the finished cases are kept in "
               f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)
-        return 130
+        return 143 if name == "SIGTERM" else 130
     except (OutputBusy, CampaignError) as e:
         print(f"golfrig campaign: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -94,7 +97,10 @@ def register_cli(sub) -> None:
         "the key and the line), an unreadable FMU or mapping, a vendor plant that fails "
         "golfrig swing's pre-check (contract check and probe, run once before any case), a "
         "bad option/--out or no scheduler at --scheduler; 3 some case failed a "
-        "requirement or errored; 130 SIGINT (finished cases are kept in results.csv).")
+        "requirement or errored; 130 SIGINT, 143 SIGTERM (finished cases are kept in "
+        "results.csv; a case cut short runs again on the next run, as does a case whose "
+        "worker process was killed, on a fresh worker). A full disk stops the campaign "
+        "(exit 2) with every finished case kept whole in results.csv.")
     p.add_argument("file", help="campaign file (TOML, format_version = 1)")
     p.add_argument("--out", required=True, help="output folder (checked writable first)")
     p.add_argument("--processes", type=int, default=1, metavar="N",
