@@ -1,4 +1,5 @@
 """Plants that are not golfrig's: the plant contract, SSP mappings of vendor FMUs, the
-plant checker and the SSP export of a swing.
+plant checker, the SSP export of a swing and a plant FMU run in a child process
+(``isolate``).
 
 May import: :mod:`rigs.plan` and everything below it."""
