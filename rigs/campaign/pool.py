@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import collections
 import multiprocessing
+import os
 from multiprocessing.connection import wait
 
 from rigs.campaign.throughput import _take
@@ -43,16 +44,17 @@ def _run(conn, fn, items, i) -> bool:
 
 def _worker(conn, fn, items, counter, warm) -> None:
     """A spawned worker: ``warm()`` (its failure only costs time), the items it takes
-    from ``counter``, then "idle" and the item numbers it is sent; ``None`` or a closed
-    pipe ends it."""
+    from ``counter`` while its parent lives, then "idle" and the item numbers it is sent;
+    ``None`` or a closed pipe ends it."""
     if warm is not None:
         try:
             warm()
         except Exception:  # noqa: BLE001, S110 - a cold start only costs time
             pass
+    parent = os.getppid()
     for i in _take(counter, len(items)):
-        if not _run(conn, fn, items, i):
-            return
+        if os.getppid() != parent or not _run(conn, fn, items, i):
+            return  # the campaign's process is gone (kill -9): take nothing more
     while True:
         conn.send(("idle", None, None, None))
         try:
