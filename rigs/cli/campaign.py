@@ -98,8 +98,8 @@ def register_cli(sub) -> None:
         "golfrig swing's pre-check (contract check and probe, run once before any case), a "
         "bad option/--out or no scheduler at --scheduler; 3 some case failed a "
         "requirement or errored; 130 SIGINT, 143 SIGTERM (finished cases are kept in "
-        "results.csv; a case cut short runs again on the next run, as does a case whose "
-        "worker process was killed, on a fresh worker). A full disk stops the campaign "
+        "results.csv; a case cut short runs again on the next run). A case whose worker "
+        "process is killed runs again on a fresh worker. A full disk stops the campaign "
         "(exit 2) with every finished case kept whole in results.csv.")
     p.add_argument("file", help="campaign file (TOML, format_version = 1)")
     p.add_argument("--out", required=True, help="output folder (checked writable first)")

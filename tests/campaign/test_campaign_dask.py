@@ -76,6 +76,8 @@ def test_dask_localcluster_equals_local_run_and_survives_a_killed_worker(tmp_pat
     # same planner, FMUs and master on the workers: identical numbers, not close ones
     assert _table(tmp_path / "dask" / campaign.RESULTS) == _table(
         tmp_path / "local" / campaign.RESULTS)
+    raw = (tmp_path / "dask" / campaign.RESULTS).read_text()
+    assert raw.endswith("\n") and len(raw.splitlines()) == 4  # the header, 3 whole rows once
     assert "[3/3] cases done" in "".join(killer.lines)  # the campaign finished
 
 
