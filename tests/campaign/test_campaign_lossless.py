@@ -194,6 +194,9 @@ def test_sigterm_mid_campaign_keeps_whole_rows_and_resume_equals_uninterrupted(
     rest = p.communicate(timeout=120)[1]
     assert p.returncode == 143, "".join(err) + rest  # SIGTERM's status
     assert "interrupted (SIGTERM)" in rest and "run the same command again" in rest, rest
+    t0 = time.monotonic()  # the worker is terminated; multiprocessing's resource tracker
+    while any(_alive(w) for w in workers) and time.monotonic() - t0 < 10.0:  # leaves on EOF
+        time.sleep(0.05)
     assert workers and not any(_alive(w) for w in workers), workers  # none left running
     kept = _whole_rows_once(out / campaign.RESULTS)
     assert 1 <= len(kept) < N, kept
