@@ -91,6 +91,21 @@ def test_golfrig_swing_isolate_reports_the_crash_in_one_line(crashing, built_fmu
     assert sum(not r.startswith("#") for r in rows) == round(CRASH_AT / 1e-3) + 2  # + header
 
 
+def test_a_crash_in_the_pre_checks_probe_is_one_line_too(built_fmus, capsys, tmp_path):
+    # crashes at 0.05 s: inside the pre-check's 0.1 s open-loop probe, run in a child too
+    spec = importlib.util.spec_from_file_location("golfrig_build_crashing_p",
+                                                  FIX / "build_crashing.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    early = mod.build_crashing(tmp_path / "early", 0.05, "segv")
+    rc, _, err = run_main(capsys, "swing", "--plant", early, "--mapping", ACME, "--v-x", "22",
+                          "--t-end", T_END, *GAINS, "--isolate", "--out", tmp_path / "sw",
+                          "--fmu-dir", built_fmus["plant"].parent, "--quiet", "--no-plots")
+    assert rc == 1 and "Traceback" not in err, err
+    assert "golfrig swing: the plant FMU crashed in swing_precheck: signal 11 (SIGSEGV)" in err
+    assert "nothing was co-simulated" in err, err
+
+
 def test_isolate_refuses_the_hil_stub(capsys, tmp_path):
     rc, _, err = run_main(capsys, "swing", "--plant", "hil", "--isolate", "--out", tmp_path)
     assert rc == 2 and "--isolate" in err and len(err.strip().splitlines()) == 1, err
