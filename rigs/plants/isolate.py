@@ -13,14 +13,17 @@ with the next message, normally the step's. The step's reply carries, besides th
 the values of every reader (:meth:`IsolatedSlave.getter`) read right after the step in
 the child, so the master's read of the plant's outputs that follows costs no message (a
 reader called after a write that was not flushed yet, or twice, goes to the child). The
-FMU's log lines travel back with each reply. So the order and the arguments of the FMI
-calls are the in-process ones, and the result table is the same bit for bit; only a
-failure of a queued write is reported by the call that flushed it (the step), with the
-FMU's own status and message.
+FMU's log lines travel back with each reply. A step's message and its reply are packed
+bytes (``struct``: the write's values, t, h; the readers' values), every other message is
+pickled (a pickled step costs about twice the round trip). So the order and the arguments
+of the FMI calls are the in-process ones, and the result table is the same bit for bit;
+only a failure of a queued write is reported by the call that flushed it (the step), with
+the FMU's own status and message.
 
 The child is forked from a fork server (``multiprocessing``'s ``forkserver`` context,
-started once per process, which preloads this module and fmpy: ~10 ms per child after
-the first, instead of ~1 s of imports for a spawned interpreter; not forked from the rig
+started once per process, which preloads this module and fmpy: a child and its C FMU
+are ready in ~40 ms after the first, instead of ~1 s of imports for a spawned
+interpreter; not forked from the rig
 itself, whose pythonfmu FMUs' interpreter state and threads a fork would copy
 mid-flight). It loads the FMU from the rig's own unzipped folder
 (:mod:`rigs.cosim.fmu_cache`), read only. When the child dies in a call, the call raises
@@ -40,7 +43,9 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import pickle
 import signal
+import struct
 import sys
 from pathlib import Path
 
@@ -117,6 +122,53 @@ def _raise_again(info):
     raise RuntimeError(f"{name}: {text}" if text else name)
 
 
+_STEP = struct.Struct("<iidd")  # a step message: setter id (-1: none), values, t, h
+_COUNT, _ENTRY = struct.Struct("<i"), struct.Struct("<ii")  # a step reply: readers, (id, n)
+
+
+def _put(conn, obj) -> None:
+    """A message in the general form: ``P`` and the pickled object."""
+    conn.send_bytes(b"P" + pickle.dumps(obj, pickle.HIGHEST_PROTOCOL))
+
+
+def _step_message(pending, t, h):
+    """The bytes of a macro step's message (the queued write of one setter and the
+    ``doStep``), or None when the queue holds more than that (then the general form)."""
+    if len(pending) > 1 or (pending and pending[0][0] != "set"):
+        return None
+    sid, values = (pending[0][1], pending[0][2]) if pending else (-1, ())
+    return (b"S" + _STEP.pack(sid, len(values), t, h)
+            + struct.pack(f"<{len(values)}d", *values))
+
+
+def _step_ops(raw) -> list:
+    sid, n, t, h = _STEP.unpack_from(raw, 1)
+    ops = [("set", sid, list(struct.unpack_from(f"<{n}d", raw, 1 + _STEP.size)))] \
+        if sid >= 0 else []
+    return ops + [("step", t, h)]
+
+
+def _fast_reply(fresh):
+    """A successful step's reply as bytes (``F``, each reader's id and values), or None
+    when a reader failed (then the general form carries its exception)."""
+    parts = [b"F", _COUNT.pack(len(fresh))]
+    for gid, (ok, values) in fresh.items():
+        if not ok:
+            return None
+        parts += [_ENTRY.pack(gid, len(values)), struct.pack(f"<{len(values)}d", *values)]
+    return b"".join(parts)
+
+
+def _read_fast(raw) -> dict:
+    (count,), at, fresh = _COUNT.unpack_from(raw, 1), 1 + _COUNT.size, {}
+    for _ in range(count):
+        gid, n = _ENTRY.unpack_from(raw, at)
+        at += _ENTRY.size
+        fresh[gid] = (True, list(struct.unpack_from(f"<{n}d", raw, at)))
+        at += 8 * n
+    return fresh
+
+
 class _Folder:
     """The one-entry FMU cache of the child: the rig's own unzipped folder."""
 
@@ -179,24 +231,31 @@ class _Server:
     def serve(self) -> None:
         while True:
             try:
-                ops = self.conn.recv()
+                raw = self.conn.recv_bytes()
             except (EOFError, OSError):  # the rig is gone: free the FMU and leave
                 self.slave.close()
                 return
+            fast = raw[:1] == b"S"
+            ops = _step_ops(raw) if fast else pickle.loads(raw[1:])
             results, fresh = [], None
             try:
                 for name, *args in ops:
                     if name == "close":
                         self.slave.close(*args)
-                        self.conn.send(("ok", results, self.news(), None))
+                        _put(self.conn, ("ok", results, self.news(), None))
                         return
                     results.append(self.op(name, args))
                     if name == "step":
                         fresh = self.prefetch()
             except Exception as exc:  # noqa: BLE001 - the parent raises it again
-                self.conn.send(("err", _exc_info(exc), self.news(), None))
+                _put(self.conn, ("err", _exc_info(exc), self.news(), None))
                 continue
-            self.conn.send(("ok", results, self.news(), fresh))
+            news = self.news()
+            reply = _fast_reply(fresh) if fast and not news and fresh is not None else None
+            if reply is not None:
+                self.conn.send_bytes(reply)
+            else:
+                _put(self.conn, ("ok", results, news, fresh))
 
 
 def _serve(conn, path, folder, role, logging_on) -> None:
@@ -204,10 +263,10 @@ def _serve(conn, path, folder, role, logging_on) -> None:
     try:
         server = _Server(conn, path, folder, role, logging_on)
     except Exception as exc:  # noqa: BLE001 - e.g. fmi2Instantiate failed: the parent says
-        conn.send(("err", _exc_info(exc), [], None))
+        _put(conn, ("err", _exc_info(exc), [], None))
         return
     s = server.slave
-    conn.send(("ok", [(s.fixed_step, s.fmi3, s.alive)], server.news(), None))
+    _put(conn, ("ok", [(s.fixed_step, s.fmi3, s.alive)], server.news(), None))
     server.serve()
 
 
@@ -249,7 +308,7 @@ class IsolatedSlave:
         self.pending, self.fresh = [], {}
         self.last = ops[-1]
         try:
-            self.conn.send(ops)
+            self.conn.send_bytes(b"P" + pickle.dumps(ops, pickle.HIGHEST_PROTOCOL))
         except OSError:
             raise self._crashed() from None
         return self._recv()
@@ -258,9 +317,13 @@ class IsolatedSlave:
         """The child's reply: its log lines appended, its exception raised again, the
         readers' values after a step kept; the results of the message's operations."""
         try:
-            kind, payload, news, fresh = self.conn.recv()
+            raw = self.conn.recv_bytes()
         except (EOFError, OSError):
             raise self._crashed() from None
+        if raw[:1] == b"F":  # a step's reply in bytes: the readers' values
+            self.fresh = _read_fast(raw)
+            return []
+        kind, payload, news, fresh = pickle.loads(raw[1:])
         self.log.extend(news)
         if kind == "err":
             _raise_again(payload)
@@ -335,7 +398,16 @@ class IsolatedSlave:
         self._send([("init", t0, t_end)])
 
     def do_step(self, t, h):
-        self._send([("step", t, h)])
+        msg = _step_message(self.pending, t, h)
+        if msg is None:
+            self._send([("step", t, h)])
+            return
+        self.pending, self.fresh, self.last = [], {}, ("step", t, h)
+        try:
+            self.conn.send_bytes(msg)
+        except OSError:
+            raise self._crashed() from None
+        self._recv()
 
     def failed(self, exc) -> None:
         """:meth:`rigs.cosim.slave.Slave.failed`, here and in the child."""
