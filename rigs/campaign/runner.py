@@ -10,8 +10,9 @@ swing``'s pre-check, :func:`rigs.plants.check_plant.swing_precheck`) once
 worker processes, or a Dask scheduler), appends one row per finished case to ``results.csv``
 (so an interrupted campaign resumes: a re-run skips the cases already in it, keyed by
 their axis values, and says so), writes its columns' types and units to
-``results.schema.json`` and ``junit.xml`` and ``report.md`` with its figures from the whole
-table (:mod:`rigs.campaign.report`). The verdicts are
+``results.schema.json`` and ``junit.xml``, ``report.md`` and ``report.html`` with its
+figures from the whole table (:mod:`rigs.campaign.report`,
+:mod:`rigs.campaign.report_html`). The verdicts are
 :func:`rigs.verify.requirements.evaluate`'s: the same mechanism as ``golfrig swing``'s.
 
 The campaign's names (the file's schema of :mod:`rigs.campaign.spec`, the table of
@@ -50,6 +51,7 @@ from rigs.campaign.report import (
     write_report,
     write_schema,
 )
+from rigs.campaign.report_html import REPORT_HTML, write_report_html
 from rigs.campaign.spec import (
     FORMAT_VERSION,
     REQUIREMENTS,
@@ -60,7 +62,8 @@ from rigs.campaign.spec import (
     load_campaign,
 )
 
-__all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "SCHEMA", "JUNIT", "REPORT", "FIGURES",
+__all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "SCHEMA", "JUNIT", "REPORT",
+           "REPORT_HTML", "FIGURES",
            "CampaignError", "Case", "Campaign", "load_campaign", "run_campaign", "columns",
            "read_results", "result_row", "num", "fmt_value", "requirement_columns",
            "verdict_cells", "clean_margin"]
@@ -214,7 +217,7 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
                  controller_fmu=None, fmus: dict | None = None, scheduler: str | None = None,
                  log=print, stream=None, figures: bool = True, should_stop=None) -> dict:
     """Run the cases not yet in ``out/results.csv``, append each as it finishes, then write
-    ``junit.xml``, ``report.md`` and the figures from the whole table.
+    ``junit.xml``, ``report.md``, ``report.html`` and the figures from the whole table.
 
     Nothing is lost: each finished case's row is appended whole (:class:`RowAppender`),
     once; a file that ends in a row cut short is cut back to its last complete row first
@@ -300,6 +303,7 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
         write_csv(path, cols, rows)
         write_junit(out / JUNIT, camp.name, rows, camp.axes, units)
         write_report(out, camp.name, camp.axes, camp.requirements, rows, units=units)
+        write_report_html(out, camp.name, camp.axes, camp.requirements, rows, units=units)
     except OSError as e:
         raise OSError(e.errno, f"cannot write the campaign's reports to {out}: {e.strerror}; "
                       f"all {len(rows)} cases are in {path}: free space and run the same "

@@ -21,6 +21,8 @@ from fmu_src.model.params import BY_NAME, ParameterError
 from rigs.cli.console import console_of
 from rigs.cli.options import (
     DEFAULT_FMU_DIR,
+    add_fmi_version,
+    fmus_of_version,
     gain_help,
     param_help,
     parse_gain,
@@ -50,6 +52,7 @@ def scenario_from_args(args):
                         t_end=args.t_end, plant=dict(args.param or []),
                         model=dict(args.model_param or []))
     sc.uncertainty = uncertainty_of(getattr(args, "uncertainty", None) or [], sc.model)
+    sc.style = getattr(args, "plan_style", "free")
     return sc
 
 
@@ -57,7 +60,8 @@ def uncertainty_of(items, model) -> tuple:
     """The uncertainty set of ``--uncertainty`` items: issue 21's default set
     (:data:`rigs.robots.uncertainty.DEFAULT_UNCERTAINTY`) with each ``NAME=LO:HI[:abs]``
     replacing the default's range of that parameter (or adding one); ``none`` empties the
-    set first (``--uncertainty none``: no robust selection; ``--uncertainty none
+    set first (``--uncertainty none``: the plan is made on the model alone, by
+    :func:`rigs.plan.planner.plan_swing`'s ladders; ``--uncertainty none
     --uncertainty m2=0.7:1.3``: m2 alone). Each bound is checked against the parameter's
     range for the model ``model`` (ValueError/ParameterError name it)."""
     from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty
@@ -189,7 +193,9 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
 
     con = console_of(args)
     with con.step("building the FMUs"):
-        fmus = build_fmus.build(out_dir=fmu_dir, force=args.rebuild)
+        fmus = fmus_of_version(build_fmus.build(out_dir=fmu_dir, force=args.rebuild,
+                                                fmi_version=args.fmi_version),
+                               args.fmi_version)
     realtime = False
     plant = fmus["plant"]
     stub_params = None
@@ -491,9 +497,15 @@ def register_cli(sub) -> None:
                    "the plan is made robust against (repeatable): factors LO..HI on the "
                    "model's value, or with :abs a range in the parameter's unit; each "
                    "replaces the default's range of NAME (default: m2, lc2, I2 x0.8:1.2, "
-                   "d1, d2 x0.5:2, motor_lag 0:0.004 s); 'none' empties the set (no robust "
-                   "selection). E.g. --uncertainty m2=0.7:1.3 --uncertainty "
-                   "motor_lag=0:0.004:abs")
+                   "d1, d2 x0.5:2, motor_lag 0:0.004 s); 'none' empties the set (the plan is "
+                   "made on the model alone, by the ladder planner). E.g. --uncertainty "
+                   "m2=0.7:1.3 --uncertainty motor_lag=0:0.004:abs")
+    s.add_argument("--plan-style", choices=("free", "stops"), default="free",
+                   help="planned mode: 'free' (default) keeps the wrist out of its magnetic "
+                   "stops; 'stops' is the paper's swing, the wrist cocked into the clockwise "
+                   "stop at the top of the backswing and braked in the counter-clockwise "
+                   "one after impact, searched from the free plan and judged by the same "
+                   "requirements (docs/stop-style.md)")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",
@@ -505,6 +517,7 @@ def register_cli(sub) -> None:
                    help=f"where the FMUs are built (default {DEFAULT_FMU_DIR}); checked "
                    "writable first")
     _plant_options(s)
+    add_fmi_version(s, "are built into --fmu-dir and swung")
     s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress line; only warnings "
