@@ -10,7 +10,8 @@ times (it kills any process that runs it) becomes ``on_lost(item, reason)``'s re
 handed to ``on_result`` exactly once, whatever died when.
 
 How: every worker has its own pipe. It says "took i" before it runs an item it took from
-the counter and "done i" with the result after; when the counter is exhausted it says
+the counter (shared memory without a lock: no lock a killed worker could leave held) and
+"done i" with the result after; when the counter is exhausted it says
 "idle" and waits on its pipe for items to run again (those of dead workers). A worker's
 death shows on its process sentinel; what it sent before it died is read first, and the
 item it had said "took" for is lost. An item taken by a worker that died before it could
@@ -24,11 +25,24 @@ import multiprocessing
 import os
 from multiprocessing.connection import wait
 
-from rigs.campaign.throughput import _take
 from rigs.plants.isolate import exit_reason
 
 #: seconds the workers are given to leave after the last item before they are terminated
 JOIN_TIMEOUT = 5.0
+
+
+def _take(counter, n: int):
+    """The next item numbers left on the shared ``counter`` (a ``Value`` without a lock:
+    a worker killed while it held a lock would leave it held, and every other process
+    waiting on it for ever). Two processes reading the same number run that item twice,
+    which costs time only (its first result is kept); no number is skipped, since each
+    write is a number read plus one."""
+    while True:
+        i = counter.value
+        counter.value = i + 1
+        if i >= n:
+            return
+        yield i
 
 
 def _run(conn, fn, items, i) -> bool:
@@ -87,7 +101,7 @@ class _Pool:
         self.again = collections.deque()  # their worker died: run by a worker again
         self.last_death = "died"
         self.ctx = multiprocessing.get_context("spawn")
-        self.counter = self.ctx.Value("q", 0)
+        self.counter = self.ctx.Value("q", 0, lock=False)
         self.workers = []
         for _ in range(min(processes, n) - 1):
             self.spawn()
@@ -183,8 +197,7 @@ class _Pool:
         self.dispatch()
 
     def close(self, ok) -> None:
-        with self.counter.get_lock():
-            self.counter.value = len(self.items)  # a worker still starting takes nothing
+        self.counter.value = len(self.items)  # a worker still starting takes nothing
         for w in self.workers:
             try:
                 w.conn.send(None)
