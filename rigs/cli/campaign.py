@@ -11,6 +11,7 @@ import re
 import sys
 
 from rigs.cli.console import console_of
+from rigs.cosim.interrupts import StopRequest, Terminated
 
 
 def cmd_campaign(args) -> int:
@@ -36,6 +37,9 @@ def cmd_campaign(args) -> int:
             raise CampaignError(f"--scheduler {args.scheduler!r}: a Dask scheduler address, "
                                 "e.g. tcp://10.0.0.5:8786")
         camp = load_campaign(args.file)
+        if args.isolate:
+            from rigs.campaign.spec import isolate
+            camp = isolate(camp)
         out = writable_dir(args.out, "--out")
         fmu_dir = writable_dir(args.fmu_dir, "--fmu-dir")
     except (CampaignError, OutputError) as e:
@@ -44,22 +48,26 @@ def cmd_campaign(args) -> int:
     import build_fmus
 
     try:
-        with folder_lock(out, "--out"), contextlib.ExitStack() as stack:
+        with StopRequest().installed() as stop, folder_lock(out, "--out"), \
+                contextlib.ExitStack() as stack:
             # --quiet: no progress bar either (the runner draws its own, one line per case)
             bar = stack.enter_context(open(os.devnull, "w")) if args.quiet else None
             with console_of(args).step("building the FMUs"):
                 fmus = build_fmus.build(out_dir=fmu_dir)
             where = (f"Dask scheduler {args.scheduler}" if args.scheduler else
-                     f"{args.processes} local process(es)")
+                     f"{args.processes} local process(es)") + (
+                         "; each case's plant FMU in a child process" if camp.isolate else "")
             print(f"golfrig campaign: {camp.name}: {len(camp.cases)} cases over "
                   f"{', '.join(camp.axes) or 'no axes'}; {where}; results in {out}",
                   flush=True)
             s = run_campaign(camp, out, args.processes, fmus=fmus, scheduler=args.scheduler,
-                             figures=not args.no_figures, stream=bar, oracle=args.oracle)
-    except KeyboardInterrupt:
-        print(f"golfrig campaign: interrupted (SIGINT); the finished cases are kept in "
+                             figures=not args.no_figures, stream=bar, oracle=args.oracle,
+                             should_stop=stop)
+    except (KeyboardInterrupt, Terminated) as e:
+        name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
+        print(f"golfrig campaign: interrupted ({name}); the finished cases are kept in "
               f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)
-        return 130
+        return 143 if name == "SIGTERM" else 130
     except (OutputBusy, CampaignError) as e:
         print(f"golfrig campaign: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -91,7 +99,10 @@ def register_cli(sub) -> None:
         "the key and the line), an unreadable FMU or mapping, a vendor plant that fails "
         "golfrig swing's pre-check (contract check and probe, run once before any case), a "
         "bad option/--out or no scheduler at --scheduler; 3 some case failed a "
-        "requirement or errored; 130 SIGINT (finished cases are kept in results.csv).")
+        "requirement or errored; 130 SIGINT, 143 SIGTERM (finished cases are kept in "
+        "results.csv; a case cut short runs again on the next run). A case whose worker "
+        "process is killed runs again on a fresh worker. A full disk stops the campaign "
+        "(exit 2) with every finished case kept whole in results.csv.")
     p.add_argument("file", help="campaign file (TOML, format_version = 1)")
     p.add_argument("--out", required=True, help="output folder (checked writable first)")
     p.add_argument("--processes", type=int, default=1, metavar="N",
@@ -100,6 +111,11 @@ def register_cli(sub) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on this Dask distributed scheduler (e.g. tcp://host:8786); the "
                    "FMUs are shipped to its workers, which need golfrig installed")
+    p.add_argument("--isolate", action="store_true", help="run each case's plant FMU "
+                   "(and a vendor plant's pre-check) in a child process, as the file's "
+                   "[fmus] isolate = true: a crash in the FMU's native code (a segfault, "
+                   "an abort) becomes that case's ERROR with the signal and the time, and "
+                   "the campaign goes on (energy controller, golfrig or vendor plant)")
     p.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built "
                    "(default build/fmus)")
     p.add_argument("--no-figures", action="store_true", help="no swing figure per failed "
