@@ -213,6 +213,50 @@ def run_checked(args, command: str, body, extra_checks=None) -> int:
         return 2
 
 
+def _vendor_plant(args, sc, mapping):
+    """A vendor plant FMU (``--plant FILE``): its scenario (the mapping's golfrig
+    parameters), the links to print and record, and its contract pre-check (in a child
+    process with ``--isolate``). Returns ``(sc, plant, stub_params, links)``, or the exit
+    status when the check fails or the plant crashes."""
+    from rigs.plants.check_plant import (
+        describe_links,
+        format_links,
+        swing_precheck,
+        vendor_scenario,
+    )
+    from rigs.plants.isolate import PlantCrashed, call_isolated
+
+    plant = Path(args.plant)
+    stub_params = {} if mapping is None else None  # a foreign plant under its own names
+    sc, note = vendor_scenario(sc, args, mapping)
+    sc.timing = timing_of(args)  # the mapping's scenario is planned for the coupling too
+    if note:
+        print(f"golfrig swing: {note}")
+    links = describe_links(mapping)
+    if args.show_mapping:
+        print(format_links(links))
+    if args.no_check:
+        print("golfrig swing: --no-check: the plant is not checked against the contract")
+        links["check"] = "skipped (--no-check)"
+        return sc, plant, stub_params, links
+    ref = ("the mapping's golfrig parameters" if mapping is not None and mapping.model
+           else f"--variant {args.variant}")
+    try:  # --isolate: the pre-check loads and probes the plant in a child too
+        check = (call_isolated if args.isolate else _call)(swing_precheck, plant, mapping,
+                                                           sc, ref)
+    except PlantCrashed as e:
+        print(f"golfrig swing: {e}; nothing was co-simulated", file=sys.stderr)
+        return 1
+    if not check.ok:
+        print(check.format(show_info=False), file=sys.stderr)
+        print(f"golfrig swing: the plant {plant} fails the contract check (above); "
+              "nothing was co-simulated. Fix the mapping (golfrig check-plant "
+              "--write-mapping drafts one) or run with --no-check", file=sys.stderr)
+        return 1
+    links["check"] = {"errors": 0, "warnings": [f.message for f in check.of("warning")]}
+    return sc, plant, stub_params, links
+
+
 def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     import build_fmus
     from rigs.cosim.master import MasterError
@@ -240,43 +284,10 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
                                local_port=args.hil_local_port, key_file=args.hil_key or "",
                                **link_limits(args))
     elif args.plant != "golfrig":
-        plant = Path(args.plant)
-        if mapping is None:  # a foreign plant is used under its own names: set none of ours
-            stub_params = {}
-        from rigs.plants.check_plant import (
-            describe_links,
-            format_links,
-            swing_precheck,
-            vendor_scenario,
-        )
-        sc, note = vendor_scenario(sc, args, mapping)
-        sc.timing = timing_of(args)  # the mapping's scenario is planned for the coupling too
-        if note:
-            print(f"golfrig swing: {note}")
-        links = describe_links(mapping)
-        if args.show_mapping:
-            print(format_links(links))
-        if args.no_check:
-            print("golfrig swing: --no-check: the plant is not checked against the contract")
-            links["check"] = "skipped (--no-check)"
-        else:
-            ref = ("the mapping's golfrig parameters" if mapping is not None and mapping.model
-                   else f"--variant {args.variant}")
-            from rigs.plants.isolate import PlantCrashed, call_isolated
-            try:  # --isolate: the pre-check loads and probes the plant in a child too
-                check = (call_isolated if args.isolate else _call)(swing_precheck, plant,
-                                                                  mapping, sc, ref)
-            except PlantCrashed as e:
-                print(f"golfrig swing: {e}; nothing was co-simulated", file=sys.stderr)
-                return 1
-            if not check.ok:
-                print(check.format(show_info=False), file=sys.stderr)
-                print(f"golfrig swing: the plant {plant} fails the contract check (above); "
-                      "nothing was co-simulated. Fix the mapping (golfrig check-plant "
-                      "--write-mapping drafts one) or run with --no-check", file=sys.stderr)
-                return 1
-            links["check"] = {"errors": 0, "warnings": [f.message for f in
-                                                        check.of("warning")]}
+        vendor = _vendor_plant(args, sc, mapping)
+        if isinstance(vendor, int):
+            return vendor
+        sc, plant, stub_params, links = vendor
     print(f"golfrig swing: {sc.mode} mode, v_x = {sc.pc.v_x} m/s, theta_f = "
           f"{sc.pc.theta_f} rad, h = {sc.h * 1e3:g} ms, t_end = {sc.t_end} s, "
           f"plant = {plant}", flush=True)
