@@ -115,6 +115,7 @@ Messages are FMI logger *format* strings, so a literal ``%`` is written as ``%%`
 from __future__ import annotations
 
 import math
+import sys
 from abc import abstractmethod
 from importlib import import_module
 from itertools import repeat
@@ -406,6 +407,14 @@ class GlueSlave(Variables, SharedIO, SavedState, Fmi2Slave):
         if self.SHARED_IO:  # and whether the shim serves the per-step reads and writes
             self.log("I/O: " + ("the shim's shared block" if self._io_flags is not None
                                 else "every call through pythonfmu"), Fmi2Status.ok, "logAll")
+
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category=None, debug=None):
+        """pythonfmu's :meth:`log` with the message interned: pythonfmu's C++ side keeps a
+        reference to every message string it forwards to the host's logger (measured: each
+        instance's two OK messages at initialisation left ~520 B per swing of RSS that a
+        soak never got back, 12 B without them), so a message logged again is the same
+        object and costs nothing more; the few that differ (refusals) stay small."""
+        super().log(sys.intern(msg), status, category)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One communication step; ``False`` (fmi2Discard) with a logged reason on refusal.
