@@ -43,6 +43,7 @@ from rigs.cosim.master import cosimulate  # noqa: E402
 from rigs.experiment.run import DEFAULT_RESERVE, run_experiment, start_state  # noqa: E402
 from rigs.plan.plan_file import make_plan, write_plan  # noqa: E402
 from rigs.plan.scenarios import fmu_parameters, paper_scenario, plan  # noqa: E402
+from rigs.plan.timing import Timing  # noqa: E402
 from rigs.robots.mismatch import NO_MISMATCH, mismatch, robot_overrides  # noqa: E402
 from rigs.verify.metrics import swing_metrics  # noqa: E402
 
@@ -98,6 +99,11 @@ def club_rows(variant, fmus, push, tmp):
     setup = plant_setup(dtheta1_0=-abs(push))
     quiet = lambda *a: None  # noqa: E731
     sc_e = dataclasses.replace(paper_scenario(variant=variant), setup=setup)
+    # the energy loop is planned for the emulated robot's loop delay (the default
+    # mismatch's sensor + command delay, in macro steps), as `golfrig swing --loop-delay`
+    # plans for a declared one (issue 21 item 4): the robot's engineer knows it
+    d = mismatch()["delay"]
+    sc_e.timing = Timing(delay=round(2 * d / sc_e.h))
     plan(sc_e, log=quiet)
     sc_l = dataclasses.replace(paper_scenario("literal", variant=variant), setup=setup)
     sc_t = dataclasses.replace(paper_scenario(variant=variant), setup=setup)

@@ -95,7 +95,11 @@ def main(argv=None) -> int:
     ap.add_argument("--plan", action="store_true", help="plan every swing (planned mode)")
     ap.add_argument("--minutes", type=float, default=None,
                     help="stop after this wall time [min] (default: all --swings)")
+    ap.add_argument("--figure", type=Path, default=None, metavar="PNG",
+                    help="draw RSS, file descriptors and maps against the swings into PNG "
+                    "(docs/figures/soak.png in docs/safety.md)")
     a = ap.parse_args(argv)
+    trace = []  # (swings, RSS growth [MB], fds, maps) at each printed line
     with tempfile.TemporaryDirectory(prefix="golfrig_soak_") as tmp:
         fmus = build_fmus.build(Path(tmp), force=True)
         swing = _swinger(a, fmus)
@@ -122,6 +126,7 @@ def main(argv=None) -> int:
                       f"{(rss - last_rss) / 1e3:>12.0f} {fd_count():>5} {map_count():>6} "
                       f"{1e3 * (time.perf_counter() - t0) / i:>9.2f}", flush=True)
                 last_rss = rss
+                trace.append((i, (rss - rss0) / 1e6, fd_count(), map_count()))
             if out_of_time:
                 break
         growth = (rss_bytes() - rss0) / 1e6
@@ -131,7 +136,34 @@ def main(argv=None) -> int:
           f"{TARGET_MB} MB), map count change {dmaps:+d}, file descriptors {dfds:+d} (target "
           f"<= 0 each): {'meets' if ok else 'MISSES'} the target; every sampled swing "
           f"{'equals' if same else 'DIFFERS FROM'} the first of its v_x, bit for bit")
+    if a.figure is not None and trace:
+        _figure(a, trace, fds0, maps0)
     return 0
+
+
+def _figure(a, trace, fds0, maps0) -> None:
+    """RSS growth, and the changes of file descriptors and maps, against the swings."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = [t[0] for t in trace]
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.plot(n, [t[1] for t in trace], "o-", label="RSS growth [MB]")
+    ax.plot(n, [t[2] - fds0 for t in trace], "s--", label="file descriptors (change)")
+    ax.plot(n, [t[3] - maps0 for t in trace], "^:", label="memory maps (change)")
+    ax.axhline(TARGET_MB, color="r", lw=0.8, label=f"RSS bound {TARGET_MB:g} MB")
+    ax.set_xlabel("swings after the warm-up")
+    ax.set_ylabel("MB (RSS), count (fds, maps)")
+    kind = "planned" if a.plan else "fixed-plan"
+    ax.set_title(f"soak: {n[-1]} {kind} swings of {a.t_end:g} s in one process", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(a.figure, dpi=90)
+    plt.close(fig)
+    print(f"figure: {a.figure}")
 
 
 if __name__ == "__main__":

@@ -108,6 +108,7 @@ def final_push(plan: Plan, p_robot, pm_model, reserve1: float, v_target: float,
         dip = 0 if at else dip + 1
         if at:
             k_b = k
+    k_b = max(k_b, k_imp - PUSH_STEPS_MAX + 2)  # a push must hit within PUSH_STEPS_MAX
     if k_b >= k_imp - 1:
         return plan  # no bang up to the impact: the plan keeps its own push
     full = math.copysign(pm_model.tau1_max, plan.tau1[k_b])  # the command's own limit
