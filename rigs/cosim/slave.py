@@ -25,7 +25,7 @@ from pathlib import Path
 from fmpy.fmi1 import FMICallException
 
 from rigs.cosim.fmu_cache import default_cache
-from rigs.cosim.slave3 import Fmi3Calls, fmu3_slave_class
+from rigs.cosim.slave3 import Fmi3Calls, bound_slave_class, fmu3_slave_class
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
@@ -115,30 +115,30 @@ def _fmu2_slave_class():
     whole loop is ~10 ms). The signatures are the class's, the same for every FMU, so
     this subclass lets fmpy derive them once, keeps (name, argnames, argtypes, restype)
     and binds the next instances' functions from that list: the same function objects
-    with the same attributes, in ``_functions`` as fmpy keeps them. The name starts with
-    "FMU2" because fmpy picks the function prefix from it."""
+    with the same attributes, in ``_functions`` as fmpy keeps them
+    (:func:`rigs.cosim.slave3.bound_slave_class`)."""
     from fmpy.fmi2 import FMU2Slave
 
-    class FMU2SlaveBound(FMU2Slave):
-        _bindings: list = []  # [(name, argnames, argtypes, restype)], filled by the first
-
-        def _loadFunctions(self) -> None:
-            cls = type(self)
-            if not cls._bindings:
-                super()._loadFunctions()
-                cls._bindings = [(n, f.argnames, f.argtypes, f.restype)
-                                 for n, f in self._functions.items()]
-                return
-            dll, functions = self.dll, self._functions
-            for name, argnames, argtypes, restype in cls._bindings:
-                c_fun = getattr(dll, name)
-                c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
-                functions[name] = c_fun
-
-    return FMU2SlaveBound
+    return bound_slave_class(FMU2Slave)
 
 
-class Slave:
+class VariableLookup:
+    """Look-up of an FMU's variables by name, for :class:`Slave` and the slaves that stand
+    in for it (:class:`rigs.plants.isolate.IsolatedSlave`): needs ``vars`` (name ->
+    model variable), ``role`` and ``path``."""
+
+    def has(self, name) -> bool:
+        return name in self.vars
+
+    def vr(self, name) -> int:
+        try:
+            return self.vars[name].valueReference
+        except KeyError:
+            raise MasterError(f"{self.role} FMU {self.path.name} has no variable '{name}'; "
+                              f"it has: {sorted(self.vars)[:40]}") from None
+
+
+class Slave(VariableLookup):
     """One FMU instance (FMI 2.0 or 3.0 co-simulation) with name-based access.
 
     The FMU is loaded from its folder in ``cache`` (a :class:`~rigs.cosim.fmu_cache.FmuCache`;
@@ -200,16 +200,6 @@ class Slave:
 
     def _log3(self, env, status, category, message):
         self._record(status, category, message)
-
-    def has(self, name) -> bool:
-        return name in self.vars
-
-    def vr(self, name) -> int:
-        try:
-            return self.vars[name].valueReference
-        except KeyError:
-            raise MasterError(f"{self.role} FMU {self.path.name} has no variable '{name}'; "
-                              f"it has: {sorted(self.vars)[:40]}") from None
 
     def set(self, name, value):
         v = self.vars.get(name)

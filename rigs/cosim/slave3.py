@@ -8,7 +8,8 @@ fmpy's public ``FMU3Slave`` methods build new ctypes arrays on every ``getFloat6
 fixed value references, so :class:`Fmi3Calls` makes them through the same ctypes
 functions fmpy bound from the FMU's library, with every array allocated once, and raises
 fmpy's own ``FMICallException`` on a status above fmi3Warning, exactly as fmpy does.
-:func:`fmu3_slave_class` keeps the bindings of the first instance for the next ones.
+:func:`fmu3_slave_class` keeps the bindings of the first instance for the next ones
+(:func:`bound_slave_class`, which :mod:`rigs.cosim.slave` uses for ``FMU2Slave`` too).
 """
 
 from __future__ import annotations
@@ -19,14 +20,19 @@ from ctypes import byref
 from fmpy.fmi1 import FMICallException
 
 
-@functools.lru_cache(maxsize=1)
-def fmu3_slave_class():
-    """fmpy's ``FMU3Slave`` that binds its fmi3* functions without ``inspect`` for every
-    instance after the first (the same function objects and attributes as fmpy's own; the
-    name starts with "FMU3" as fmpy's prefix choice needs)."""
-    from fmpy.fmi3 import FMU3Slave
+def bound_slave_class(base):
+    """A subclass of fmpy's ``base`` (``FMU2Slave`` or ``FMU3Slave``) that binds its fmi*
+    functions without :mod:`inspect` for every instance after the first.
 
-    class FMU3SlaveBound(FMU3Slave):
+    fmpy's ``_loadFunctions`` derives each function's ctypes ``argtypes`` and ``restype``
+    from the signatures of its own Python methods, again for every instance. The
+    signatures are the class's, so the subclass lets fmpy derive them once, keeps
+    (name, argnames, argtypes, restype) and binds the next instances' functions from that
+    list: the same function objects with the same attributes, in ``_functions`` as fmpy
+    keeps them. Its name is ``base``'s + "Bound": fmpy picks the function prefix from the
+    class name's start ("FMU2", "FMU3"). Each call makes a new class with its own list."""
+
+    class Bound(base):
         _bindings: list = []  # [(name, argnames, argtypes, restype)], filled by the first
 
         def _loadFunctions(self) -> None:
@@ -42,7 +48,16 @@ def fmu3_slave_class():
                 c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
                 functions[name] = c_fun
 
-    return FMU3SlaveBound
+    Bound.__name__ = Bound.__qualname__ = f"{base.__name__}Bound"
+    return Bound
+
+
+@functools.lru_cache(maxsize=1)
+def fmu3_slave_class():
+    """fmpy's ``FMU3Slave`` bound once per process (:func:`bound_slave_class`)."""
+    from fmpy.fmi3 import FMU3Slave
+
+    return bound_slave_class(FMU3Slave)
 
 
 class Fmi3Calls:

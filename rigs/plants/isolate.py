@@ -53,7 +53,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
 from rigs.cosim.fmu_cache import ExtractedFmu, default_cache
-from rigs.cosim.slave import MasterError, Slave
+from rigs.cosim.slave import MasterError, Slave, VariableLookup
 
 #: modules the fork server imports once, so that a child starts with them loaded
 PRELOAD = ["rigs.plants.isolate"]
@@ -270,7 +270,7 @@ def _serve(conn, path, folder, role, logging_on) -> None:
     server.serve()
 
 
-class IsolatedSlave:
+class IsolatedSlave(VariableLookup):
     """A plant FMU instance in a child process, with :class:`rigs.cosim.slave.Slave`'s
     interface (the arguments of its constructor too: ``IsolatedSlave`` is a
     ``plant_slave`` for :func:`rigs.cosim.master.cosimulate`). The model description is
@@ -351,16 +351,6 @@ class IsolatedSlave:
         self.proc.close()
 
     # -- Slave's interface ----------------------------------------------------------------
-    def has(self, name) -> bool:
-        return name in self.vars
-
-    def vr(self, name) -> int:
-        try:
-            return self.vars[name].valueReference
-        except KeyError:
-            raise MasterError(f"{self.role} FMU {self.path.name} has no variable '{name}'; "
-                              f"it has: {sorted(self.vars)[:40]}") from None
-
     def _raw(self, _fname):
         return None  # no library in this process: the master's lean link does not apply
 
