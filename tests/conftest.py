@@ -122,15 +122,19 @@ def fmu_slave():
         shutil.rmtree(slave.unzipDirectory, ignore_errors=True)
 
 
-def _vendor_builder():
-    """tests/fixtures/build_vendor.py, imported by path (it is not a package module)."""
+def fixture_module(name: str):
+    """tests/fixtures/<name>.py, imported by path (it is not a package module)."""
     import importlib.util
 
-    path = Path(__file__).resolve().parent / "fixtures" / "build_vendor.py"
-    spec = importlib.util.spec_from_file_location("golfrig_build_vendor", path)
+    path = Path(__file__).resolve().parent / "fixtures" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"golfrig_{name}", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def _vendor_builder():
+    return fixture_module("build_vendor")
 
 
 @pytest.fixture(scope="session")
@@ -139,6 +143,16 @@ def vendor(tmp_path_factory):
     once per session."""
     out = tmp_path_factory.getbasetemp() / "vendor_fmus"
     return {v: _vendor_builder().build_vendor(out, v) for v in (2, 3)}
+
+
+@pytest.fixture(scope="session")
+def crashing(tmp_path_factory):
+    """AcmeArm whose doStep crashes at t = build_crashing.CRASH_AT (0.31 s):
+    {"segv": .fmu, "abort": .fmu} (tests/fixtures/build_crashing.py), compiled once per
+    session."""
+    mod = fixture_module("build_crashing")
+    out = tmp_path_factory.mktemp("crashing")
+    return {k: mod.build_crashing(out, mod.CRASH_AT, k) for k in mod.KINDS}
 
 
 def run_main(capsys, *argv):

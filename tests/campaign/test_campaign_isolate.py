@@ -9,7 +9,6 @@ t_end = 0.2 s ends before, the one with 0.5 s does not. E_margin given: no plann
 from __future__ import annotations
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -37,15 +36,6 @@ t_end = [0.5, 0.2]
 """
 
 
-@pytest.fixture(scope="module")
-def crashing(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location("golfrig_build_crashing_c",
-                                                  FIX / "build_crashing.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.build_crashing(tmp_path_factory.mktemp("crashing"), 0.31, "segv")
-
-
 def _write(tmp_path, fmu, isolate="isolate = true"):
     p = tmp_path / "c.toml"
     p.write_text(TEXT.format(fmu=fmu, ssd=FIX / "vendor_plant" / "acme_arm.ssd",
@@ -56,7 +46,7 @@ def _write(tmp_path, fmu, isolate="isolate = true"):
 @pytest.mark.parametrize("how", ["file", "option"])
 def test_a_segfaulting_case_is_an_error_and_the_campaign_goes_on(tmp_path, crashing,
                                                                 built_fmus, capsys, how):
-    src = _write(tmp_path, crashing, "isolate = true" if how == "file" else "")
+    src = _write(tmp_path, crashing["segv"], "isolate = true" if how == "file" else "")
     out = tmp_path / "out"
     rc, stdout, err = run_main(capsys, "campaign", src, "--out", out, "--fmu-dir",
                                built_fmus["plant"].parent, "--no-figures",

@@ -9,14 +9,13 @@ for step. Short runs (0.5 s), no planner (E_margin given).
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_main
+from conftest import fixture_module, run_main
 
 from rigs.cosim.master import cosimulate
 from rigs.plan.scenarios import fmu_parameters, paper_scenario
@@ -25,18 +24,8 @@ from rigs.plants.mapping import load_mapping
 
 FIX = Path(__file__).resolve().parents[1] / "fixtures"
 ACME = FIX / "vendor_plant" / "acme_arm.ssd"
-CRASH_AT, T_END = 0.31, 0.5
+CRASH_AT, T_END = fixture_module("build_crashing").CRASH_AT, 0.5
 GAINS = ("--gain", "E_margin=1.011", "--gain", "omega=7", "--gain", "dE_finish=10")
-
-
-@pytest.fixture(scope="module")
-def crashing(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location("golfrig_build_crashing",
-                                                  FIX / "build_crashing.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    out = tmp_path_factory.mktemp("crashing")
-    return {k: mod.build_crashing(out, CRASH_AT, k) for k in mod.KINDS}
 
 
 @pytest.fixture(scope="module")
@@ -93,11 +82,7 @@ def test_golfrig_swing_isolate_reports_the_crash_in_one_line(crashing, built_fmu
 
 def test_a_crash_in_the_pre_checks_probe_is_one_line_too(built_fmus, capsys, tmp_path):
     # crashes at 0.05 s: inside the pre-check's 0.1 s open-loop probe, run in a child too
-    spec = importlib.util.spec_from_file_location("golfrig_build_crashing_p",
-                                                  FIX / "build_crashing.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    early = mod.build_crashing(tmp_path / "early", 0.05, "segv")
+    early = fixture_module("build_crashing").build_crashing(tmp_path / "early", 0.05, "segv")
     rc, _, err = run_main(capsys, "swing", "--plant", early, "--mapping", ACME, "--v-x", "22",
                           "--t-end", T_END, *GAINS, "--isolate", "--out", tmp_path / "sw",
                           "--fmu-dir", built_fmus["plant"].parent, "--quiet", "--no-plots")
