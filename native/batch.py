@@ -23,10 +23,11 @@ import ctypes
 import functools
 import hashlib
 import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from native import cache_build
 
 NATIVE_DIR = Path(__file__).resolve().parent
 ROOT = NATIVE_DIR.parent
@@ -64,11 +65,8 @@ class Swing(ctypes.Structure):
 
 
 def cache_dir() -> Path:
-    base = os.environ.get("GOLFRIG_CACHE_DIR")
-    if base:
-        return Path(base) / "batch"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "golfrig" / "batch"
+    """Where the batch library is kept (see the module docstring)."""
+    return cache_build.cache_dir("batch")
 
 
 def _flags() -> tuple:
@@ -91,45 +89,18 @@ def library_path(cc: str) -> Path:
 def build(cc: str | None = None) -> Path:
     """Compile the batch library into the cache (if not there yet) and return its path."""
     from native import codegen
-    from native.build_native import NativeBuildError, find_compiler
 
-    if not sys.platform.startswith(("linux", "darwin")):
-        raise BatchUnavailable(f"the batch library is built on Linux/macOS only, not "
-                               f"{sys.platform}")
-    try:
-        cc = cc or find_compiler()
-    except NativeBuildError as exc:
-        raise BatchUnavailable(str(exc)) from None
+    cc = cache_build.find_cc(cc, BatchUnavailable, "the batch library")
     out = library_path(cc)
     if out.exists():
         return out
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=out.stem + ".", suffix=".tmp", dir=out.parent)
-        os.close(fd)
-    except OSError as exc:
-        raise BatchUnavailable(f"cannot write the batch library into {out.parent}: {exc}") \
-            from None
-    try:
-        with tempfile.TemporaryDirectory(prefix="golfrig_batch_") as src:
-            h, c = codegen.generate()
-            Path(src, "golfrig_gen.h").write_text(h, encoding="utf-8")
-            Path(src, "golfrig_gen.c").write_text(c, encoding="utf-8")
-            args = [cc, *_flags(), f"-I{src}", str(Path(src, "golfrig_gen.c")),
-                    str(BATCH_SOURCE), "-o", tmp, "-lm"]
-            try:
-                proc = subprocess.run(args, capture_output=True, text=True, timeout=300)
-            except (OSError, subprocess.SubprocessError) as exc:
-                raise BatchUnavailable(f"C compiler failed to run: {' '.join(args)}: "
-                                       f"{exc}") from None
-        if proc.returncode != 0:
-            raise BatchUnavailable(f"C compiler failed (exit {proc.returncode}): "
-                                   f"{' '.join(args)}\n{proc.stderr}")
-        os.chmod(tmp, 0o755)
-        os.replace(tmp, out)  # atomic: a concurrent build renames an identical file
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with cache_build.atomic_library(out, BatchUnavailable, "the batch library") as tmp, \
+            tempfile.TemporaryDirectory(prefix="golfrig_batch_") as src:
+        h, c = codegen.generate()
+        Path(src, "golfrig_gen.h").write_text(h, encoding="utf-8")
+        Path(src, "golfrig_gen.c").write_text(c, encoding="utf-8")
+        cache_build.run_compiler([cc, *_flags(), f"-I{src}", str(Path(src, "golfrig_gen.c")),
+                                  str(BATCH_SOURCE), "-o", tmp, "-lm"], BatchUnavailable, 300)
     return out
 
 
@@ -138,10 +109,7 @@ def _load_cached(env_cc: str | None):
     """(library, None) or (None, reason), once per ``$CC`` (a failure is not retried)."""
     try:
         path = build()
-        try:
-            lib = ctypes.CDLL(str(path))
-        except OSError as exc:
-            raise BatchUnavailable(f"cannot load {path}: {exc}") from None
+        lib = cache_build.open_library(path, BatchUnavailable)
         lib.golfrig_batch_run.restype = ctypes.c_int
         lib.golfrig_batch_run.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int]
         lib.golfrig_batch_abi.restype = ctypes.c_int
@@ -168,17 +136,7 @@ def load() -> ctypes.CDLL:
 
 
 def main(argv=None) -> int:
-    import argparse
-
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.parse_args(argv)
-    try:
-        print(build())
-    except BatchUnavailable as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return cache_build.build_main(__doc__, build, BatchUnavailable, argv)
 
 
 if __name__ == "__main__":

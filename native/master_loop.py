@@ -24,8 +24,9 @@ import functools
 import hashlib
 import os
 import sys
-import tempfile
 from pathlib import Path
+
+from native import cache_build
 
 NATIVE_DIR = Path(__file__).resolve().parent
 LOOP_SOURCE = NATIVE_DIR / "golfrig_master_loop.c"
@@ -41,12 +42,7 @@ class LoopUnavailable(RuntimeError):
 
 def cache_dir() -> Path:
     """Where the compiled loop is kept (see the module docstring)."""
-    base = os.environ.get("GOLFRIG_CACHE_DIR")
-    if base:
-        return Path(base) / "master_loop"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    root = Path(xdg) if xdg else Path.home() / ".cache"
-    return root / "golfrig" / "master_loop"
+    return cache_build.cache_dir("master_loop")
 
 
 def library_path(cc: str) -> Path:
@@ -61,42 +57,13 @@ def library_path(cc: str) -> Path:
 
 def build(cc: str | None = None) -> Path:
     """Compile the loop library into the cache (if not there yet) and return its path."""
-    import subprocess
-
-    from native.build_native import NativeBuildError, find_compiler
-
-    if not sys.platform.startswith(("linux", "darwin")):
-        raise LoopUnavailable(f"the compiled master loop is built on Linux/macOS only, "
-                              f"not {sys.platform}")
-    try:
-        cc = cc or find_compiler()
-    except NativeBuildError as exc:
-        raise LoopUnavailable(str(exc)) from None
+    cc = cache_build.find_cc(cc, LoopUnavailable, "the compiled master loop")
     out = library_path(cc)
     if out.exists():
         return out
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=out.stem + ".", suffix=".tmp", dir=out.parent)
-        os.close(fd)
-    except OSError as exc:
-        raise LoopUnavailable(f"cannot write the loop library into {out.parent}: {exc}") \
-            from None
-    try:
-        args = [cc, *FLAGS, f"-I{NATIVE_DIR}", str(LOOP_SOURCE), "-o", tmp]
-        try:
-            proc = subprocess.run(args, capture_output=True, text=True, timeout=120)
-        except (OSError, subprocess.SubprocessError) as exc:
-            raise LoopUnavailable(f"C compiler failed to run: {' '.join(args)}: {exc}") \
-                from None
-        if proc.returncode != 0:
-            raise LoopUnavailable(f"C compiler failed (exit {proc.returncode}): "
-                                  f"{' '.join(args)}\n{proc.stderr}")
-        os.chmod(tmp, 0o755)
-        os.replace(tmp, out)  # atomic: a concurrent build renames an identical file
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with cache_build.atomic_library(out, LoopUnavailable, "the loop library") as tmp:
+        cache_build.run_compiler([cc, *FLAGS, f"-I{NATIVE_DIR}", str(LOOP_SOURCE), "-o", tmp],
+                                 LoopUnavailable, 120)
     return out
 
 
@@ -138,10 +105,7 @@ def _load_cached(env_cc: str | None):
     process, so a missing compiler costs one attempt, not one per co-simulation."""
     try:
         path = build()
-        try:
-            lib = ctypes.CDLL(str(path))
-        except OSError as exc:
-            raise LoopUnavailable(f"cannot load {path}: {exc}") from None
+        lib = cache_build.open_library(path, LoopUnavailable)
         lib.golfrig_loop_run.restype = ctypes.c_int
         lib.golfrig_loop_run.argtypes = [ctypes.c_void_p, ctypes.c_long]
         lib.golfrig_loop_abi.restype = ctypes.c_int
@@ -166,17 +130,7 @@ def load() -> ctypes.CDLL:
 
 
 def main(argv=None) -> int:
-    import argparse
-
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.parse_args(argv)
-    try:
-        print(build())
-    except LoopUnavailable as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return cache_build.build_main(__doc__, build, LoopUnavailable, argv)
 
 
 if __name__ == "__main__":
