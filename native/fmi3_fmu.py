@@ -26,11 +26,9 @@ Command line: ``python -m native.fmi3_fmu OUT_DIR PLANT.fmu CONTROLLER.fmu``
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import sys
 import tempfile
-import uuid
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -39,20 +37,21 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from native import codegen  # noqa: E402
 from native.build_native import (  # noqa: E402
     HOST_FLAGS,
     NativeBuildError,
-    _exec_info,
     find_compiler,
 )
 from native.native_fmu import (  # noqa: E402
     CFLAGS,
     LINUX_FLAGS,
     _run,
+    content_uuid,
+    fmu_main,
     model_description,
     model_header,
     write_sources,
+    zip_fmu,
 )
 
 NATIVE_DIR = Path(__file__).resolve().parent
@@ -259,42 +258,18 @@ def build_fmi3(out_dir: Path, python_fmus: dict[str, Path]) -> dict[str, Path]:
             src = tmp / "sources"
             src.mkdir(parents=True)
             _sources(src, py_xml, model_identifier, "{pending}", plant)
-            digest = "".join((src / f).read_text() for f in sorted(
-                p.name for p in src.iterdir() if p.name != "golfrig_model.h"))
-            token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"golfrig:{model_identifier}:"
-                                         + py_xml.decode("utf-8") + digest)) + "}"
+            token = "{" + content_uuid(model_identifier, py_xml, src) + "}"
             xml3 = _sources(src, py_xml, model_identifier, token, plant)
             if gen_object is None:
                 gen_object = compile_gen(src, Path(top) / "golfrig_gen.o")
             lib = compile_fmi3(src, tmp / f"{model_identifier}.so", gen_object=gen_object)
-            fmu = out_dir / f"{model_identifier}.fmu"
-            part = out_dir / f".{model_identifier}.fmu.part"
-            with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-                z.writestr("modelDescription.xml", xml3)
-                for f in sorted(src.iterdir()):
-                    z.write(f, f"sources/{f.name}")
-                z.writestr(_exec_info(f"binaries/{PLATFORM}/{model_identifier}.so"),
-                           lib.read_bytes())
-            part.replace(fmu)
-            built[kind] = fmu
+            built[kind] = zip_fmu(out_dir, model_identifier, xml3, src,
+                                  {f"binaries/{PLATFORM}/{model_identifier}.so": lib})
     return built
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m native.fmi3_fmu", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("out", type=Path)
-    ap.add_argument("plant", type=Path, help="the built pythonfmu GolfrigPlant.fmu")
-    ap.add_argument("controller", type=Path, help="the built pythonfmu GolfrigController.fmu")
-    args = ap.parse_args(argv)
-    try:
-        for p in build_fmi3(args.out, {"plant": args.plant,
-                                       "controller": args.controller}).values():
-            print(p)
-    except (NativeBuildError, codegen.CodegenError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    return 0
+    return fmu_main("python -m native.fmi3_fmu", __doc__, build_fmi3, argv)
 
 
 if __name__ == "__main__":

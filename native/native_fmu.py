@@ -225,6 +225,32 @@ def build_ccore(out: Path, cc: str | None = None) -> Path:
     return out
 
 
+def content_uuid(model_identifier: str, py_xml: bytes, src: Path) -> str:
+    """A UUID that changes with the variables (the pythonfmu ``py_xml``) and the generated
+    code (every file in ``src`` but ``golfrig_model.h``, which carries the UUID)."""
+    digest = "".join((src / f).read_text() for f in sorted(
+        p.name for p in src.iterdir() if p.name != "golfrig_model.h"))
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"golfrig:{model_identifier}:"
+                          + py_xml.decode("utf-8") + digest))
+
+
+def zip_fmu(out_dir: Path, model_identifier: str, xml: str | bytes, src: Path,
+            binaries: dict[str, Path]) -> Path:
+    """Write ``out_dir/<model_identifier>.fmu``: ``xml`` as ``modelDescription.xml``,
+    ``src``'s files under ``sources/`` and ``binaries`` (archive name: built file, made
+    executable), through a ``.part`` file renamed into place; returns the FMU's path."""
+    fmu = out_dir / f"{model_identifier}.fmu"
+    part = out_dir / f".{model_identifier}.fmu.part"
+    with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", xml)
+        for f in sorted(src.iterdir()):
+            z.write(f, f"sources/{f.name}")
+        for name, built in binaries.items():
+            z.writestr(_exec_info(name), built.read_bytes())
+    part.replace(fmu)
+    return fmu
+
+
 def build_native(out_dir: Path, python_fmus: dict[str, Path], *, win64: bool | None = None,
                  ) -> dict[str, Path]:
     """Build the native FMUs into ``out_dir`` from the pythonfmu FMUs ``{"plant": Path,
@@ -245,10 +271,7 @@ def build_native(out_dir: Path, python_fmus: dict[str, Path], *, win64: bool | N
             tmp = Path(tmp)
             src = tmp / "sources"
             write_sources(src, py_xml, model_identifier, "{pending}", plant)
-            digest = "".join((src / f).read_text() for f in sorted(
-                p.name for p in src.iterdir() if p.name != "golfrig_model.h"))
-            guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"golfrig:{model_identifier}:"
-                                  + py_xml.decode("utf-8") + digest))
+            guid = content_uuid(model_identifier, py_xml, src)
             xml = model_description(py_xml, model_identifier, guid)
             (src / "golfrig_model.h").write_text(model_header(xml, model_identifier, guid,
                                                               plant), encoding="utf-8")
@@ -256,37 +279,33 @@ def build_native(out_dir: Path, python_fmus: dict[str, Path], *, win64: bool | N
             dll = None
             if win64:
                 dll = compile_sources(src, tmp / f"{model_identifier}.dll", win64=True)
-            fmu = out_dir / f"{model_identifier}.fmu"
-            part = out_dir / f".{model_identifier}.fmu.part"
-            with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as z:
-                z.writestr("modelDescription.xml", xml)
-                for f in sorted(src.iterdir()):
-                    z.write(f, f"sources/{f.name}")
-                z.writestr(_exec_info(f"binaries/linux64/{model_identifier}.so"),
-                           lib.read_bytes())
-                if dll is not None:
-                    z.writestr(_exec_info(f"binaries/win64/{model_identifier}.dll"),
-                               dll.read_bytes())
-            part.replace(fmu)
-            built[kind] = fmu
+            binaries = {f"binaries/linux64/{model_identifier}.so": lib}
+            if dll is not None:
+                binaries[f"binaries/win64/{model_identifier}.dll"] = dll
+            built[kind] = zip_fmu(out_dir, model_identifier, xml, src, binaries)
     return built
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m native.native_fmu", description=__doc__,
+def fmu_main(prog: str, doc: str, build, argv=None) -> int:
+    """The command line ``prog OUT PLANT.fmu CONTROLLER.fmu`` of the FMU builders:
+    ``build(out, {"plant": Path, "controller": Path})``, printing each FMU built."""
+    ap = argparse.ArgumentParser(prog=prog, description=doc,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("out", type=Path)
     ap.add_argument("plant", type=Path, help="the built pythonfmu GolfrigPlant.fmu")
     ap.add_argument("controller", type=Path, help="the built pythonfmu GolfrigController.fmu")
     args = ap.parse_args(argv)
     try:
-        for p in build_native(args.out, {"plant": args.plant,
-                                         "controller": args.controller}).values():
+        for p in build(args.out, {"plant": args.plant, "controller": args.controller}).values():
             print(p)
     except (NativeBuildError, codegen.CodegenError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     return 0
+
+
+def main(argv=None) -> int:
+    return fmu_main("python -m native.native_fmu", __doc__, build_native, argv)
 
 
 if __name__ == "__main__":
