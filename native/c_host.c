@@ -18,18 +18,19 @@
  * Output (stdout): a CSV line "time,<vr>,..." then, after each step, t_{k+1} and the outputs,
  * all with %.17g (exact round trip).  FMU log messages go to stderr.  Exit status: 0 ok,
  * 2 usage, 3 library not loadable, 4 fmi2Instantiate returned NULL, 5 an FMI call failed.
+ * The command line, inputs and output are golfrig_host.h's, shared by both hosts.
  */
 #define _GNU_SOURCE
-#include <dlfcn.h>
-#include <limits.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
 #include "golfrig_fmi2.h"
 
-#define MAXV 64
+#define HOST_NAME "c_host"
+#define HOST_VR fmi2ValueReference
+#define HOST_WARNING fmi2Warning
+#include "golfrig_host.h"
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                    fmi2String category, fmi2String message, ...) {
@@ -44,54 +45,11 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     fputc('\n', stderr);
 }
 
-static int parse_vrs(const char *s, fmi2ValueReference *vr) {
-    int n = 0;
-    if (strcmp(s, "-") == 0) return 0;
-    for (char *end; *s != '\0' && n < MAXV; s = (*end == ',') ? end + 1 : end) {
-        vr[n++] = (fmi2ValueReference)strtoul(s, &end, 10);
-        if (end == s) return -1;
-    }
-    return n;
-}
-
-static void *sym(void *lib, const char *name) {
-    void *f = dlsym(lib, name);
-    if (f == NULL) {
-        fprintf(stderr, "c_host: %s not exported\n", name);
-        exit(3);
-    }
-    return f;
-}
-
-#define CHECK(call, what)                                                                      \
-    do {                                                                                       \
-        fmi2Status s_ = (call);                                                                \
-        if (s_ > fmi2Warning) {                                                                \
-            fprintf(stderr, "c_host: %s returned status %d\n", (what), (int)s_);               \
-            return 5;                                                                          \
-        }                                                                                      \
-    } while (0)
-
 int main(int argc, char **argv) {
-    if (argc != 8) {
-        fprintf(stderr, "usage: %s UNZIP_DIR LIBRARY GUID STEP N INPUT_VRS OUTPUT_VRS "
-                        "< inputs.csv\n", argv[0]);
-        return 2;
-    }
-    const double h = strtod(argv[4], NULL);
-    const long n = strtol(argv[5], NULL, 10);
-    fmi2ValueReference in_vr[MAXV], out_vr[MAXV];
-    const int nin = parse_vrs(argv[6], in_vr), nout = parse_vrs(argv[7], out_vr);
-    if (nin < 0 || nout < 0 || n < 0) {
-        fprintf(stderr, "c_host: bad value reference list or step count\n");
-        return 2;
-    }
-
-    void *lib = dlopen(argv[2], RTLD_LOCAL | RTLD_NOW);
-    if (lib == NULL) {
-        fprintf(stderr, "c_host: dlopen failed: %s\n", dlerror());
-        return 3;
-    }
+    host_run r;
+    const int bad = host_open(argc, argv, "GUID", &r);
+    if (bad) return bad;
+    void *lib = r.lib;
     fmi2Component (*instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String,
                                  const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean) =
         sym(lib, "fmi2Instantiate");
@@ -108,12 +66,8 @@ int main(int argc, char **argv) {
     fmi2Status (*terminate)(fmi2Component) = sym(lib, "fmi2Terminate");
     void (*free_instance)(fmi2Component) = sym(lib, "fmi2FreeInstance");
 
-    char dir[PATH_MAX], uri[PATH_MAX + 32];
-    if (realpath(argv[1], dir) == NULL) {
-        fprintf(stderr, "c_host: no such directory %s\n", argv[1]);
-        return 2;
-    }
-    snprintf(uri, sizeof uri, "file://%s/resources", dir);
+    char uri[PATH_MAX + 32];
+    if (host_resources(argv[1], "file://%s/resources", uri, sizeof uri)) return 2;
 
     fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
     fmi2Component c = instantiate("c_host", fmi2CoSimulation, argv[3], uri, &cb, fmi2False,
@@ -126,27 +80,18 @@ int main(int argc, char **argv) {
     CHECK(enter_init(c), "fmi2EnterInitializationMode");
     CHECK(exit_init(c), "fmi2ExitInitializationMode");
 
-    printf("time");
-    for (int j = 0; j < nout; j++) printf(",%u", out_vr[j]);
-    printf("\n");
-    char line[4096];
-    fmi2Real u[MAXV], y[MAXV];
-    for (long k = 0; k < n; k++) {
+    host_header(&r);
+    double u[MAXV], y[MAXV];
+    const double h = r.h;
+    for (long k = 0; k < r.n; k++) {
         const double t = (double)k * h; /* count steps: t_k = k h */
-        if (nin > 0) {
-            if (fgets(line, sizeof line, stdin) == NULL) {
-                fprintf(stderr, "c_host: inputs.csv has %ld lines, %ld needed\n", k, n);
-                return 2;
-            }
-            char *p = line;
-            for (int j = 0; j < nin; j++, p = (*p == ',') ? p + 1 : p) u[j] = strtod(p, &p);
-            CHECK(set_real(c, in_vr, (size_t)nin, u), "fmi2SetReal");
+        if (r.nin > 0) {
+            if (host_inputs(&r, k, u)) return 2;
+            CHECK(set_real(c, r.in_vr, (size_t)r.nin, u), "fmi2SetReal");
         }
         CHECK(do_step(c, t, h, fmi2True), "fmi2DoStep");
-        CHECK(get_real(c, out_vr, (size_t)nout, y), "fmi2GetReal");
-        printf("%.17g", (double)(k + 1) * h);
-        for (int j = 0; j < nout; j++) printf(",%.17g", y[j]);
-        printf("\n");
+        CHECK(get_real(c, r.out_vr, (size_t)r.nout, y), "fmi2GetReal");
+        host_row(&r, k, y);
     }
     CHECK(terminate(c), "fmi2Terminate");
     free_instance(c);

@@ -21,18 +21,18 @@
  * all with %.17g (exact round trip).  FMU log messages go to stderr.  Exit status: 0 ok,
  * 2 usage, 3 library not loadable, 4 fmi3InstantiateCoSimulation returned NULL, 5 an FMI call
  * failed.
+ * The command line, inputs and output are golfrig_host.h's, shared by both hosts.
  */
 #define _GNU_SOURCE
-#include <dlfcn.h>
-#include <limits.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi3_types.h"
 
-#define MAXV 64
+#define HOST_NAME "fmi3_host"
+#define HOST_VR fmi3ValueReference
+#define HOST_WARNING fmi3Warning
+#include "golfrig_host.h"
 
 static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
                    fmi3String message) {
@@ -42,54 +42,11 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
             category ? category : "", message ? message : "");
 }
 
-static int parse_vrs(const char *s, fmi3ValueReference *vr) {
-    int n = 0;
-    if (strcmp(s, "-") == 0) return 0;
-    for (char *end; *s != '\0' && n < MAXV; s = (*end == ',') ? end + 1 : end) {
-        vr[n++] = (fmi3ValueReference)strtoul(s, &end, 10);
-        if (end == s) return -1;
-    }
-    return n;
-}
-
-static void *sym(void *lib, const char *name) {
-    void *f = dlsym(lib, name);
-    if (f == NULL) {
-        fprintf(stderr, "fmi3_host: %s not exported\n", name);
-        exit(3);
-    }
-    return f;
-}
-
-#define CHECK(call, what)                                                                      \
-    do {                                                                                       \
-        fmi3Status s_ = (call);                                                                \
-        if (s_ > fmi3Warning) {                                                                \
-            fprintf(stderr, "fmi3_host: %s returned status %d\n", (what), (int)s_);            \
-            return 5;                                                                          \
-        }                                                                                      \
-    } while (0)
-
 int main(int argc, char **argv) {
-    if (argc != 8) {
-        fprintf(stderr, "usage: %s UNZIP_DIR LIBRARY GUID STEP N INPUT_VRS OUTPUT_VRS "
-                        "< inputs.csv\n", argv[0]);
-        return 2;
-    }
-    const double h = strtod(argv[4], NULL);
-    const long n = strtol(argv[5], NULL, 10);
-    fmi3ValueReference in_vr[MAXV], out_vr[MAXV];
-    const int nin = parse_vrs(argv[6], in_vr), nout = parse_vrs(argv[7], out_vr);
-    if (nin < 0 || nout < 0 || n < 0) {
-        fprintf(stderr, "fmi3_host: bad value reference list or step count\n");
-        return 2;
-    }
-
-    void *lib = dlopen(argv[2], RTLD_LOCAL | RTLD_NOW);
-    if (lib == NULL) {
-        fprintf(stderr, "fmi3_host: dlopen failed: %s\n", dlerror());
-        return 3;
-    }
+    host_run r;
+    const int bad = host_open(argc, argv, "TOKEN", &r);
+    if (bad) return bad;
+    void *lib = r.lib;
     fmi3Instance (*instantiate)(fmi3String, fmi3String, fmi3String, fmi3Boolean, fmi3Boolean,
                                 fmi3Boolean, fmi3Boolean, const fmi3ValueReference[], size_t,
                                 fmi3InstanceEnvironment, fmi3LogMessageCallback,
@@ -107,12 +64,8 @@ int main(int argc, char **argv) {
     fmi3Status (*terminate)(fmi3Instance) = sym(lib, "fmi3Terminate");
     void (*free_instance)(fmi3Instance) = sym(lib, "fmi3FreeInstance");
 
-    char dir[PATH_MAX], uri[PATH_MAX + 32];
-    if (realpath(argv[1], dir) == NULL) {
-        fprintf(stderr, "fmi3_host: no such directory %s\n", argv[1]);
-        return 2;
-    }
-    snprintf(uri, sizeof uri, "%s/resources/", dir);
+    char uri[PATH_MAX + 32];
+    if (host_resources(argv[1], "%s/resources/", uri, sizeof uri)) return 2;
 
     fmi3Instance c = instantiate("fmi3_host", argv[3], uri, fmi3False, fmi3False, fmi3False,
                                  fmi3False, NULL, 0, NULL, logger, NULL);
@@ -123,29 +76,20 @@ int main(int argc, char **argv) {
     CHECK(enter_init(c, fmi3False, 0.0, 0.0, fmi3False, 0.0), "fmi3EnterInitializationMode");
     CHECK(exit_init(c), "fmi3ExitInitializationMode");
 
-    printf("time");
-    for (int j = 0; j < nout; j++) printf(",%u", out_vr[j]);
-    printf("\n");
-    char line[4096];
-    fmi3Float64 u[MAXV], y[MAXV];
-    for (long k = 0; k < n; k++) {
+    host_header(&r);
+    double u[MAXV], y[MAXV];
+    const double h = r.h;
+    for (long k = 0; k < r.n; k++) {
         const double t = (double)k * h; /* count steps: t_k = k h */
-        if (nin > 0) {
-            if (fgets(line, sizeof line, stdin) == NULL) {
-                fprintf(stderr, "fmi3_host: inputs.csv has %ld lines, %ld needed\n", k, n);
-                return 2;
-            }
-            char *p = line;
-            for (int j = 0; j < nin; j++, p = (*p == ',') ? p + 1 : p) u[j] = strtod(p, &p);
-            CHECK(set_real(c, in_vr, (size_t)nin, u, (size_t)nin), "fmi3SetFloat64");
+        if (r.nin > 0) {
+            if (host_inputs(&r, k, u)) return 2;
+            CHECK(set_real(c, r.in_vr, (size_t)r.nin, u, (size_t)r.nin), "fmi3SetFloat64");
         }
         fmi3Boolean event, stop, early;
         fmi3Float64 last;
         CHECK(do_step(c, t, h, fmi3True, &event, &stop, &early, &last), "fmi3DoStep");
-        CHECK(get_real(c, out_vr, (size_t)nout, y, (size_t)nout), "fmi3GetFloat64");
-        printf("%.17g", (double)(k + 1) * h);
-        for (int j = 0; j < nout; j++) printf(",%.17g", y[j]);
-        printf("\n");
+        CHECK(get_real(c, r.out_vr, (size_t)r.nout, y, (size_t)r.nout), "fmi3GetFloat64");
+        host_row(&r, k, y);
     }
     CHECK(terminate(c), "fmi3Terminate");
     free_instance(c);
