@@ -38,6 +38,7 @@
 #include <string.h>
 
 #include "golfrig_gen.h"
+#include "golfrig_row.h"
 
 #if !defined(_WIN32)
 #include <pthread.h>
@@ -260,12 +261,7 @@ static void gb_swing_run(gb_swing *s) {
         r[7] = gb_clip(c1, pm.tau1_max); /* the last row's; step k's applied below */
         r[8] = gb_clip(c2, pm.tau2_max);
         r[9] = y[4];
-        r[10] = o.theta;
-        r[11] = o.dtheta;
-        r[12] = o.E;
-        r[13] = o.E_star;
-        r[14] = e_st;
-        r[15] = o.phase;
+        golfrig_row_energy(r, &o, e_st);
         r[16] = o.comp_active != 0.0 ? 1.0 : 0.0;
         r[17] = o.tau2_over;
         r[18] = y[5];

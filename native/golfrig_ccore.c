@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "golfrig_gen.h"
+#include "golfrig_row.h"
 
 #if defined(_WIN32)
 #define GC_EXPORT __declspec(dllexport)
@@ -306,12 +307,7 @@ GC_EXPORT int golfrig_ccore_sampled(const double pc[], const double pm[], const 
         r[7] = sat.f0;
         r[8] = sat.f1;
         r[9] = tau_st;
-        r[10] = o.theta;
-        r[11] = o.dtheta;
-        r[12] = o.E;
-        r[13] = o.E_star;
-        r[14] = e_st;
-        r[15] = o.phase;
+        golfrig_row_energy(r, &o, e_st);
         r[16] = o.comp_active;
         r[17] = o.tau2_over;
         r[GC_VHEAD] = head.f3;

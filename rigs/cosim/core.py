@@ -23,7 +23,7 @@ from rigs.outputs.atomic import atomic_path
 _ROOT = Path(__file__).resolve().parents[2]
 _CORE_SOURCES = ("native/codegen.py", "native/c_types.py", "native/c_expressions.py",
                  "native/c_statements.py", "native/c_runtime.py", "native/golfrig_ccore.c",
-                 "native/native_fmu.py", "native/build_native.py")
+                 "native/golfrig_row.h", "native/native_fmu.py", "native/build_native.py")
 
 
 def _core_key() -> str:
