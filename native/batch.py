@@ -22,7 +22,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -32,6 +31,7 @@ from native import cache_build
 NATIVE_DIR = Path(__file__).resolve().parent
 ROOT = NATIVE_DIR.parent
 BATCH_SOURCE = NATIVE_DIR / "golfrig_batch.c"
+ROW_HEADER = NATIVE_DIR / "golfrig_row.h"
 #: the generator's modules (a change of any, or of fmu_src, makes a new library)
 GENERATOR = ("codegen.py", "c_types.py", "c_expressions.py", "c_statements.py",
              "c_runtime.py")
@@ -80,7 +80,7 @@ def library_path(cc: str) -> Path:
     source, the compiler and the flags."""
     key = hashlib.sha256()
     files = sorted((ROOT / "fmu_src").rglob("*.py")) + [NATIVE_DIR / f for f in GENERATOR]
-    for f in files + [BATCH_SOURCE]:
+    for f in files + [BATCH_SOURCE, ROW_HEADER]:
         key.update(f.relative_to(ROOT).as_posix().encode() + b"\0" + f.read_bytes())
     key.update(cc.encode() + b"\0" + " ".join(_flags()).encode())
     return cache_dir() / f"golfrig_batch-{key.hexdigest()[:16]}.so"
@@ -107,32 +107,28 @@ def build(cc: str | None = None) -> Path:
 @functools.lru_cache(maxsize=None)
 def _load_cached(env_cc: str | None):
     """(library, None) or (None, reason), once per ``$CC`` (a failure is not retried)."""
-    try:
-        path = build()
-        lib = cache_build.open_library(path, BatchUnavailable)
-        lib.golfrig_batch_run.restype = ctypes.c_int
-        lib.golfrig_batch_run.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int]
-        lib.golfrig_batch_abi.restype = ctypes.c_int
-        n = [ctypes.c_int() for _ in range(4)]
-        abi = lib.golfrig_batch_abi(*(ctypes.byref(i) for i in n))
-        from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE
+    return cache_build.load_or_reason(build, _declare, BatchUnavailable)
 
-        want = (len(PLANT_TABLE), len(CONTROLLER_TABLE), ROW, ctypes.sizeof(Swing))
-        if abi != 1 or tuple(i.value for i in n) != want:
-            raise BatchUnavailable(f"{path}: ABI {abi}, sizes {[i.value for i in n]}; "
-                                   f"this tree needs ABI 1, {list(want)}")
-    except BatchUnavailable as exc:
-        return None, str(exc)
-    return lib, None
+
+def _declare(lib: ctypes.CDLL, path: Path) -> None:
+    """Declare the library's functions and check its ABI against this tree's."""
+    lib.golfrig_batch_run.restype = ctypes.c_int
+    lib.golfrig_batch_run.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int]
+    lib.golfrig_batch_abi.restype = ctypes.c_int
+    n = [ctypes.c_int() for _ in range(4)]
+    abi = lib.golfrig_batch_abi(*(ctypes.byref(i) for i in n))
+    from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE
+
+    want = (len(PLANT_TABLE), len(CONTROLLER_TABLE), ROW, ctypes.sizeof(Swing))
+    if abi != 1 or tuple(i.value for i in n) != want:
+        raise BatchUnavailable(f"{path}: ABI {abi}, sizes {[i.value for i in n]}; "
+                               f"this tree needs ABI 1, {list(want)}")
 
 
 def load() -> ctypes.CDLL:
     """The loaded batch library (built at first use, loaded once per process and
     compiler); :class:`BatchUnavailable` with the reason when it cannot be had."""
-    lib, reason = _load_cached(os.environ.get("CC") or None)
-    if lib is None:
-        raise BatchUnavailable(reason)
-    return lib
+    return cache_build.loaded(_load_cached, BatchUnavailable)
 
 
 def main(argv=None) -> int:

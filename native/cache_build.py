@@ -95,3 +95,25 @@ def build_main(doc: str, build, error: type[Exception], argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     return 0
+
+
+def load_or_reason(build, declare, error: type[Exception]) -> tuple:
+    """``(library, None)`` or ``(None, reason)``: ``build()`` the library, open it and
+    ``declare(lib, path)`` its functions (which raises ``error`` on an ABI mismatch). The
+    callers keep the answer once per ``$CC``, so a failure costs one attempt per process."""
+    try:
+        path = build()
+        lib = open_library(path, error)
+        declare(lib, path)
+    except error as exc:
+        return None, str(exc)
+    return lib, None
+
+
+def loaded(cached, error: type[Exception]) -> ctypes.CDLL:
+    """The library ``cached(os.environ["CC"] or None)`` answered, or ``error`` with its
+    reason."""
+    lib, reason = cached(os.environ.get("CC") or None)
+    if lib is None:
+        raise error(reason)
+    return lib

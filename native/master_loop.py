@@ -22,7 +22,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
-import os
 import sys
 from pathlib import Path
 
@@ -103,19 +102,18 @@ class LoopContext(ctypes.Structure):
 def _load_cached(env_cc: str | None):
     """(library, None) or (None, reason), once per ``$CC``: a failure is remembered for the
     process, so a missing compiler costs one attempt, not one per co-simulation."""
-    try:
-        path = build()
-        lib = cache_build.open_library(path, LoopUnavailable)
-        lib.golfrig_loop_run.restype = ctypes.c_int
-        lib.golfrig_loop_run.argtypes = [ctypes.c_void_p, ctypes.c_long]
-        lib.golfrig_loop_abi.restype = ctypes.c_int
-        lib.golfrig_loop_abi.argtypes = []
-        if lib.golfrig_loop_abi() != ctypes.sizeof(LoopContext):
-            raise LoopUnavailable(f"{path}: its context has {lib.golfrig_loop_abi()} bytes, "
-                                  f"LoopContext {ctypes.sizeof(LoopContext)}")
-    except LoopUnavailable as exc:
-        return None, str(exc)
-    return lib, None
+    return cache_build.load_or_reason(build, _declare, LoopUnavailable)
+
+
+def _declare(lib: ctypes.CDLL, path: Path) -> None:
+    """Declare the library's functions and check its ABI against this tree's."""
+    lib.golfrig_loop_run.restype = ctypes.c_int
+    lib.golfrig_loop_run.argtypes = [ctypes.c_void_p, ctypes.c_long]
+    lib.golfrig_loop_abi.restype = ctypes.c_int
+    lib.golfrig_loop_abi.argtypes = []
+    if lib.golfrig_loop_abi() != ctypes.sizeof(LoopContext):
+        raise LoopUnavailable(f"{path}: its context has {lib.golfrig_loop_abi()} bytes, "
+                              f"LoopContext {ctypes.sizeof(LoopContext)}")
 
 
 def load() -> ctypes.CDLL:
@@ -123,10 +121,7 @@ def load() -> ctypes.CDLL:
 
     Raises :class:`LoopUnavailable` with the reason when it cannot be had (remembered for
     the process: the build is not retried)."""
-    lib, reason = _load_cached(os.environ.get("CC") or None)
-    if lib is None:
-        raise LoopUnavailable(reason)
-    return lib
+    return cache_build.loaded(_load_cached, LoopUnavailable)
 
 
 def main(argv=None) -> int:
