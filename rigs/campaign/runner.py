@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import errno
 import io
+import json
 import os
 import sys
 import time
@@ -32,6 +33,7 @@ from pathlib import Path
 
 from rigs.campaign.oracle import finish as finish_oracle
 from rigs.campaign.oracle import oracle_columns, read_done
+from rigs.campaign.parquet import PARQUET, require_parquet, write_parquet
 from rigs.campaign.report import (
     FIGURES,
     JUNIT,
@@ -65,7 +67,7 @@ from rigs.campaign.spec import (
 )
 
 __all__ = ["FORMAT_VERSION", "REQUIREMENTS", "RESULTS", "SCHEMA", "JUNIT", "REPORT",
-           "REPORT_HTML", "FIGURES",
+           "REPORT_HTML", "PARQUET", "FIGURES",
            "CampaignError", "Case", "Campaign", "load_campaign", "run_campaign", "columns",
            "read_results", "result_row", "num", "fmt_value", "requirement_columns",
            "verdict_cells", "clean_margin"]
@@ -218,7 +220,7 @@ class Progress:
 def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=None,
                  controller_fmu=None, fmus: dict | None = None, scheduler: str | None = None,
                  log=print, stream=None, figures: bool = True, oracle: bool = False,
-                 should_stop=None) -> dict:
+                 should_stop=None, parquet: bool = False) -> dict:
     """Run the cases not yet in ``out/results.csv``, append each as it finishes, then write
     ``junit.xml``, ``report.md``, ``report.html`` and the figures from the whole table.
 
@@ -235,6 +237,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     Dask scheduler address (then ``processes`` is not used). Every needed FMU is checked
     readable, and a vendor plant passes :func:`precheck_vendor`, before any case runs.
     ``oracle``: the oracle's verdict on each failed case (:mod:`rigs.campaign.oracle`).
+    ``parquet``: also ``results.parquet``, the table typed (:mod:`rigs.campaign.parquet`;
+    pyarrow is checked before any case runs).
     ``should_stop``: the CLI's :class:`rigs.cosim.interrupts.StopRequest` (SIGINT, SIGTERM
     stop this process's case at its next macro step and end the campaign; the case runs
     again on the next run). Returns counts and timings (and, with a scheduler,
@@ -254,6 +258,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
         raise CampaignError(f"no {', '.join(missing)} FMU given for this campaign")
     fmus = {n: Path(fmus[n]) for n in camp.needs}
     check_fmus(fmus)
+    if parquet:
+        require_parquet()
     if "vendor" in fmus:
         precheck_vendor(camp, fmus["vendor"], log=log)
     cols = oracle_columns(columns(camp.axes, camp.requirements), oracle)
@@ -311,6 +317,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
             finish_oracle(camp, out, rows, cols, log)
         # after the oracle: its verdicts (the rows' "oracle" cells) go into the page too
         write_report_html(out, camp.name, camp.axes, camp.requirements, rows, units=units)
+        if parquet:  # typed by the schema as written (the oracle's column included)
+            write_parquet(out / PARQUET, rows, json.loads((out / SCHEMA).read_text()))
     except OSError as e:
         raise OSError(e.errno, f"cannot write the campaign's reports to {out}: {e.strerror}; "
                       f"all {len(rows)} cases are in {path}: free space and run the same "

@@ -15,11 +15,13 @@ from rigs.cosim.interrupts import StopRequest, Terminated
 
 
 def cmd_campaign(args) -> int:
+    from rigs.campaign.parquet import ParquetUnavailable
     from rigs.campaign.runner import (
         EXIT_FAILED,
         EXIT_OK,
         EXIT_USAGE,
         JUNIT,
+        PARQUET,
         REPORT,
         REPORT_HTML,
         RESULTS,
@@ -62,13 +64,13 @@ def cmd_campaign(args) -> int:
                   flush=True)
             s = run_campaign(camp, out, args.processes, fmus=fmus, scheduler=args.scheduler,
                              figures=not args.no_figures, stream=bar, oracle=args.oracle,
-                             should_stop=stop)
+                             should_stop=stop, parquet=args.parquet)
     except (KeyboardInterrupt, Terminated) as e:
         name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
         print(f"golfrig campaign: interrupted ({name}); the finished cases are kept in "
               f"{out / RESULTS}: run the same command again to resume", file=sys.stderr)
         return 143 if name == "SIGTERM" else 130
-    except (OutputBusy, CampaignError) as e:
+    except (OutputBusy, CampaignError, ParquetUnavailable) as e:
         print(f"golfrig campaign: {e}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as e:  # e.g. no scheduler at that address
@@ -77,7 +79,8 @@ def cmd_campaign(args) -> int:
     rate = s["ran"] / s["seconds"] if s["seconds"] > 0 and s["ran"] else math.nan
     print(f"golfrig campaign: {s['passed']}/{s['cases']} cases pass ({s['ran']} run, "
           f"{s['skipped']} skipped as already done; {rate:.3g} cases/s); "
-          f"{out / RESULTS}, {out / JUNIT}, {out / REPORT}, {out / REPORT_HTML}")
+          f"{out / RESULTS}, {out / JUNIT}, {out / REPORT}, {out / REPORT_HTML}"
+          + (f", {out / PARQUET}" if args.parquet else ""))
     print(json.dumps({k: v for k, v in s.items() if k != "executions"}))
     return EXIT_OK if s["failed"] == 0 else EXIT_FAILED
 
@@ -120,6 +123,9 @@ def register_cli(sub) -> None:
                    "(default build/fmus)")
     p.add_argument("--no-figures", action="store_true", help="no swing figure per failed "
                    "case (the report's margin plots are still drawn)")
+    p.add_argument("--parquet", action="store_true", help="also write results.parquet: the "
+                   "table with typed columns (floats, nulls for blanks) and each column's unit "
+                   "in its metadata; needs pyarrow (pip install 'golfrig[parquet]')")
     p.add_argument("--oracle", action="store_true", help="ask the optimal-control oracle "
                    "('golfrig limits', 1-2 min per distinct robot) on every failed case: "
                    "infeasible for that robot, or a planner shortfall; an 'oracle' column "

@@ -1,9 +1,11 @@
 """report.html (rigs.campaign.report_html) of a real campaign through the real FMUs: one
 self-contained file whose links all land, rendered by headless Chromium with no script
-error, sorted by its address's fragment, with a screenshot kept."""
+error, sorted by its address's fragment, with a screenshot kept; and the same campaign's
+results.parquet (--parquet, rigs.campaign.parquet) against its results.csv."""
 
 from __future__ import annotations
 
+import math
 import shutil
 import subprocess
 from html.parser import HTMLParser
@@ -90,7 +92,7 @@ def report(tmp_path_factory, built_fmus):
     src = tmp / "c.toml"
     src.write_text(CAMPAIGN)
     out = tmp / "out"
-    rc = main(["campaign", str(src), "--out", str(out), "--fmu-dir",
+    rc = main(["campaign", str(src), "--out", str(out), "--parquet", "--fmu-dir",
                str(built_fmus["plant"].parent)])
     assert rc == campaign.EXIT_FAILED  # the speed requirement fails (see CAMPAIGN)
     return out
@@ -140,3 +142,32 @@ def test_chromium_renders_it_without_errors_sorted_and_keeps_a_screenshot(report
     assert run.returncode == 0, run.stderr[-2000:]
     data = shot.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000  # a real picture
+
+
+def test_parquet_holds_the_csv_typed_with_units(report):
+    import csv
+    import json
+
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow (the parquet extra) missing")
+    table = pq.read_table(report / campaign.PARQUET)
+    with (report / campaign.RESULTS).open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    schema = json.loads((report / campaign.SCHEMA).read_text())
+    # the same columns in the same order as results.csv and its sidecar schema
+    assert table.column_names == list(rows[0]) == [f["name"] for f in schema["fields"]]
+    got = table.to_pylist()
+    for f in schema["fields"]:
+        field = table.schema.field(f["name"])
+        meta = {k.decode(): v.decode() for k, v in (field.metadata or {}).items()}
+        assert meta.get("unit", "") == f.get("unit", ""), f["name"]  # units travel along
+        for r, g in zip(rows, got):
+            if f["type"] == "number":  # typed: the CSV's repr read back exactly; blank: null
+                assert str(field.type) == "double"
+                want = float(r[f["name"]]) if r[f["name"]] else None
+                if want is not None and math.isnan(want):  # a swing with no samples: NaN
+                    assert math.isnan(g[f["name"]]), f["name"]
+                else:
+                    assert g[f["name"]] == want, f["name"]
+            elif f["type"] == "string":
+                assert g[f["name"]] == (r[f["name"]] or None)
+    assert table.schema.field("speed.margin").metadata[b"unit"] == b"%"
