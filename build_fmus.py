@@ -445,29 +445,11 @@ def build_native_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
     plant and controller: ``{"plant_native": Path, "controller_native": Path}``, rebuilt
     when missing, older than a source (or the pythonfmu FMUs) or ``force``, then
     validated (``fmpy validate``)."""
-    from native.build_native import NativeBuildError
-    from native.codegen import CodegenError
     from native.native_fmu import NATIVE, build_native
 
     paths = {f"{k}_native": out_dir / f"{mid}.fmu" for k, (mid, _) in NATIVE.items()}
-    newest = max(p.stat().st_mtime for p in
-                 [*native_sources(), fmus["plant"], fmus["controller"]])
-    if force or any(not p.exists() or p.stat().st_mtime < newest for p in paths.values()):
-        t0 = time.perf_counter()
-        try:
-            built = build_native(out_dir, {"plant": fmus["plant"],
-                                           "controller": fmus["controller"]})
-        except (NativeBuildError, CodegenError) as exc:
-            raise BuildError(f"native FMUs: {exc}") from exc
-        for fmu in built.values():
-            problems = validate(fmu)
-            if problems:
-                raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
-            log.info("built %s (native) in %.2f s", fmu, time.perf_counter() - t0)
-    else:
-        for p in paths.values():
-            log.log(logging.INFO if verbose else logging.DEBUG, "up to date: %s", p)
-    return paths
+    return _build_stale(out_dir, paths, fmus, force, verbose, build_native, "native",
+                        native_sources())
 
 
 def build_stub(dest, shim: bool = False) -> Path:
@@ -503,23 +485,31 @@ def build_fmi3_fmus(out_dir: Path, fmus: dict[str, Path], force: bool = False,
 
 
 def _build_pair(out_dir, fmus, force, verbose, suffix, table, builder) -> dict[str, Path]:
+    paths = {f"{k}_{suffix}": out_dir / f"{row[0]}.fmu" for k, row in table.items()}
+    return _build_stale(out_dir, paths, fmus, force, verbose, builder, "FMI 3.0",
+                        [*native_sources(), *ROOT.glob("native/fmi3_*.py")])
+
+
+def _build_stale(out_dir, paths, fmus, force, verbose, builder, kind, sources) -> dict[str, Path]:
+    """The FMUs ``paths`` (in ``out_dir``) that ``builder`` makes from the built pythonfmu
+    plant and controller of ``fmus``: rebuilt (all of them) when one is missing, older than
+    one of ``sources`` or the pythonfmu FMUs, or ``force``; then validated. ``kind`` names
+    them in the log and in a :class:`BuildError`."""
     from native.build_native import NativeBuildError
     from native.codegen import CodegenError
 
-    paths = {f"{k}_{suffix}": out_dir / f"{row[0]}.fmu" for k, row in table.items()}
-    newest = max(p.stat().st_mtime for p in [*native_sources(), *ROOT.glob("native/fmi3_*.py"),
-                                             fmus["plant"], fmus["controller"]])
+    newest = max(p.stat().st_mtime for p in [*sources, fmus["plant"], fmus["controller"]])
     if force or any(not p.exists() or p.stat().st_mtime < newest for p in paths.values()):
         t0 = time.perf_counter()
         try:
             built = builder(out_dir, {"plant": fmus["plant"], "controller": fmus["controller"]})
         except (NativeBuildError, CodegenError) as exc:
-            raise BuildError(f"FMI 3.0 FMUs: {exc}") from exc
+            raise BuildError(f"{kind} FMUs: {exc}") from exc
         for fmu in built.values():
             problems = validate(fmu)
             if problems:
                 raise BuildError(f"fmpy validate {fmu}:\n  " + "\n  ".join(problems))
-            log.info("built %s (FMI 3.0) in %.2f s", fmu, time.perf_counter() - t0)
+            log.info("built %s (%s) in %.2f s", fmu, kind, time.perf_counter() - t0)
     else:
         for p in paths.values():
             log.log(logging.INFO if verbose else logging.DEBUG, "up to date: %s", p)
