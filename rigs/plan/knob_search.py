@@ -43,12 +43,12 @@ import math
 import time
 from itertools import product
 
+from rigs.plan.candidates import polish, sampled
 from rigs.plan.plan import Plan
 from rigs.plan.planner import (
     NOMINAL_FAIL,
     RELEASE,
     SwingPlan,
-    _sampled,
     judge,
     matched_finish,
     plan_energy_margin,
@@ -163,7 +163,6 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
     a :class:`rigs.plan.planner.SwingPlan` whose plan records ``robust`` and the failing
     corners; ``given`` names the knobs kept as ``pc`` has them."""
     import numpy as np
-    from scipy.optimize import minimize
 
     t0 = time.perf_counter()
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
@@ -198,7 +197,7 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
         margin, vx = margins[pre]
         c = c._replace(E_margin=margin)
         params["E_margin"] = margin
-        d = _sampled(c, pm, setup, h, t_end)
+        d = sampled(c, pm, setup, h, t_end)
         runs += 1
         v = judge(d, c, pm, spec)
         bad = failures(v)
@@ -233,16 +232,8 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
             x[poll] = np.clip(y, lo, hi)
             return x
 
-        simplex = [x0]
-        for i, j in enumerate(poll):
-            step = np.zeros(len(poll))
-            k = names[j]
-            step[i] = STEP[k] if x0[i] + STEP[k] <= hi[i] else -STEP[k]
-            simplex.append(x0 + step)
-        minimize(lambda y: -evaluate(sw, names, full(y)), x0, method="Nelder-Mead",
-                 bounds=list(zip(lo, hi)),
-                 options=dict(initial_simplex=np.array(simplex), maxfev=maxfev,
-                              xatol=1e-3, fatol=1e-3))
+        polish(lambda y: -evaluate(sw, names, full(y)), x0, lo, hi,
+               [STEP[names[j]] for j in poll], maxfev=maxfev, tol=1e-3)
     if "K_ef" in names:  # the finish stage on the best backswing
         sw, names, x_best = best[6], best[7], np.array(best[8])
         j = names.index("K_ef")

@@ -55,8 +55,9 @@ import time
 from dataclasses import dataclass
 
 from fmu_src.model.params import BY_NAME
+from rigs.plan.candidates import polish, sampled, solved_run
 from rigs.plan.plan import Plan
-from rigs.plan.reference import CrossingStop, SimulationError, impact_speed, simulate_sampled
+from rigs.plan.reference import CrossingStop, impact_speed
 from rigs.plan.robust import Robustness, corner_robots, judge_corners
 from rigs.plan.stop_style import describe, plan_stops, stop_plan_of
 from rigs.plan.timing import timed
@@ -180,13 +181,6 @@ class SwingPlan:
     tried: list            # [(params, failed names)] per candidate, in order
     robustness: Robustness | None = None  # rigs.plan.robust: the plan on the corner robots
     note: str = ""         # the plan style's one line (stops: rigs.plan.stop_style.describe)
-
-
-def _sampled(pc, pm, setup, h, t_end):
-    try:
-        return simulate_sampled(pc, pm, setup, h=h, t_end=t_end)
-    except SimulationError as e:
-        return e.partial
 
 
 def _short_below(verdicts, pm) -> bool:
@@ -339,7 +333,7 @@ def _plan_backswing(pc, pm, setup, h, spec, finishes, t_end, scan_step=0.05):
             "K_rel", "D_rel")
     for dE, kef in finishes:
         c = c0._replace(E_margin=r.E_margin, dE_finish=dE, K_ef=kef)
-        d = _sampled(c, pm, setup, h, t_end)
+        d = sampled(c, pm, setup, h, t_end)
         runs += 1
         v = judge(d, c, pm, spec)
         bad = failures(v)
@@ -549,7 +543,6 @@ def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_
     from itertools import product
 
     import numpy as np
-    from scipy.optimize import minimize
 
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     base = pc._replace(mode=1.0, **params)
@@ -573,11 +566,8 @@ def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_
         if key in seen:
             return seen[key]
         vals = dict(zip(knobs, key))
-        c = base._replace(**vals)
-        r = plan_energy_margin(c, pm, setup, h=h)
-        c = c._replace(E_margin=r.E_margin)
-        d = _sampled(c, pm, setup, h, t_end)
-        runs += r.iterations + 1
+        c, d, n = solved_run(base._replace(**vals), pm, setup, plan_energy_margin, h, t_end)
+        runs += n
         v = judge(d, c, pm, spec)
         bad = failures(v)
         rob = None
@@ -588,7 +578,7 @@ def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_
             runs += rob.runs
             score = max(rob.score, NOMINAL_FAIL + 1.0)  # finite: no impact is -inf
         if rob is not None and score > best[0] + 1e-9:
-            best[:] = [score, {**params, **vals, "E_margin": r.E_margin}, v, d, rob]
+            best[:] = [score, {**params, **vals, "E_margin": c.E_margin}, v, d, rob]
         seen[key] = -score
         return -score
 
@@ -598,14 +588,7 @@ def robust_search(params, pc, pm, setup, corners, data, *, h=1e-3, spec=DEFAULT_
     for x in product(*grid):
         cost(x)
     x0 = np.clip(np.array([best[1].get(k, getattr(base, k)) for k in knobs]), lo, hi)
-    simplex = [x0]
-    for i, k in enumerate(knobs):
-        step = np.zeros(len(knobs))
-        step[i] = KNOB_STEP[k] if x0[i] + KNOB_STEP[k] <= hi[i] else -KNOB_STEP[k]
-        simplex.append(x0 + step)
-    minimize(cost, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
-             options=dict(initial_simplex=np.array(simplex), maxfev=maxfev, xatol=1e-3,
-                          fatol=1e-3))
+    polish(cost, x0, lo, hi, [KNOB_STEP[k] for k in knobs], maxfev=maxfev, tol=1e-3)
     _, p, v, d, rob = best
     return RobustResult(p, v, d, rob, runs, len(seen) + 1)
 
@@ -724,7 +707,7 @@ def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
             c = base._replace(post_posture_first=1.0, dE_finish=dE, K_ef=kef)
             runs += 1
             p = {**plan_params, "post_posture_first": 1.0, "dE_finish": dE, "K_ef": kef}
-            if consider(c, p, _sampled(c, pm, setup, h, t_end)):
+            if consider(c, p, sampled(c, pm, setup, h, t_end)):
                 return best[1], best[2], best[0], runs
     if fit and base.abc_given < 0.5:
         last = best[3]
@@ -737,7 +720,7 @@ def prefer_fig10(plan_params, pc, pm, setup, data, *, h=1e-3, spec=DEFAULT_SPEC,
             p = {**p0, "a": ac[0], "c": ac[1]}
             c = c._replace(a=ac[0], c=ac[1])
             runs += 1
-            last = _sampled(c, pm, setup, h, t_end)
+            last = sampled(c, pm, setup, h, t_end)
             if consider(c, p, last):
                 return best[1], best[2], best[0], runs
             if best[1] is not p:  # no better passing plan: the next fit would repeat it

@@ -47,8 +47,8 @@ from itertools import product
 import numpy as np
 
 from fmu_src.model.stops import stop_energy_phys, stop_torque_elastic
+from rigs.plan.candidates import polish, solved_run
 from rigs.plan.plan import Plan
-from rigs.plan.reference import SimulationError, simulate_sampled
 from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, evaluate, failures
 
@@ -233,13 +233,6 @@ class StopPlan:
         return not failures(self.verdicts)
 
 
-def _sampled(c, pm, setup, h, t_end):
-    try:
-        return simulate_sampled(c, pm, setup, h=h, t_end=t_end)
-    except SimulationError as e:
-        return e.partial
-
-
 def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_SPEC,
                t_end=None, grid=GRID, maxfev=MAXFEV, brake=True) -> StopPlan:
     """The stop-style plan for the model ``pm``: ``pc`` with the free plan's parameters
@@ -254,8 +247,6 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
     where the free plan passes), then the ``grid`` (:data:`GRID`: every combination of
     its fractions), then a bounded Nelder-Mead from the best (at most ``maxfev``
     evaluations); the best score wins, the earliest on a tie."""
-    from scipy.optimize import minimize
-
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
     c0 = pc._replace(mode=1.0, **base)
     back = c0.theta_back > 0.0
@@ -268,15 +259,12 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
 
     def judge(knobs):
         nonlocal runs, best, touching
-        c = c0._replace(**knobs)
-        r = solve_margin(c, pm, setup, h=h)
-        c = c._replace(E_margin=r.E_margin)
-        d = _sampled(c, pm, setup, h, t_end)
-        runs += r.iterations + 1
+        c, d, n = solved_run(c0._replace(**knobs), pm, setup, solve_margin, h, t_end)
+        runs += n
         v = evaluate(d, c, pm, spec)
         use = stop_use(d, pm)
         score = stop_score(v, use, pm, spec, brake)
-        params = {**base, **knobs, "E_margin": r.E_margin}
+        params = {**base, **knobs, "E_margin": c.E_margin}
         tried.append((params, failures(v)))
         if best is None or score > best[0] + 1e-9:
             best = (score, params, v, d, use)
@@ -295,15 +283,8 @@ def plan_stops(base: dict, pc, pm, setup, *, solve_margin, h=1e-3, spec=DEFAULT_
     for f in product(*(grid[k] for k in STOP_KNOBS)):
         cost(lo + np.array(f) * (hi - lo))
     x0 = np.clip(np.array(knob_vector(c0._replace(**best[1]), back)), lo, hi)
-    simplex = [x0]
-    for i in range(len(STOP_KNOBS)):
-        step = np.zeros(len(STOP_KNOBS))
-        step[i] = STEP * (hi[i] - lo[i])
-        step[i] = step[i] if x0[i] + step[i] <= hi[i] else -step[i]
-        simplex.append(x0 + step)
-    minimize(cost, x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
-             options=dict(initial_simplex=np.array(simplex), maxfev=maxfev, xatol=1e-4,
-                          fatol=1e-4))
+    polish(cost, x0, lo, hi, [STEP * (hi[i] - lo[i]) for i in range(len(STOP_KNOBS))],
+           maxfev=maxfev, tol=1e-4)
     score, params, v, d, use = best
     return StopPlan(params, v, d, use, score, runs, len(seen) + 1, tried, touching)
 
