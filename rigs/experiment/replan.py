@@ -37,7 +37,7 @@ from fmu_src.model.integrate import plant_step, substeps
 from fmu_src.model.kinematics import club_head, pseudo_link
 from fmu_src.model.stops import stop_torque
 from fmu_src.model.tracking import Plan
-from rigs.plan.learn import _regressors, identify
+from rigs.plan.learn import eq1_regressors, identify
 
 #: samples of the zero-phase Savitzky-Golay fit (cubic) the measured angles are
 #: differentiated through: a 2^16-count encoder's step over 1 ms is 0.1 rad/s of speed and
@@ -187,10 +187,11 @@ def aligned_trial(data, model, n_sensor: int, n_command: int, motor_lag: float):
 
 def coulomb_levels(trial, model, h: float) -> tuple[float, float]:
     """The Coulomb friction levels ``(c1, c2)`` [N.m] of the joints, fitted with eq. (1)'s
-    base parameters (the rows of :func:`rigs.plan.learn.identify`, plus ``tanh(dtheta_i /
-    w_stick)`` per joint): a dry friction the regression does not know would otherwise bend
+    base parameters (the rows of :func:`rigs.plan.learn.eq1_regressors`, as
+    :func:`rigs.plan.learn.identify` fits them, plus ``tanh(dtheta_i / w_stick)`` per
+    joint): a dry friction the regression does not know would otherwise bend
     every inertia it fits."""
-    A1, b1, A2, b2 = _regressors(trial, h)
+    A1, b1, A2, b2 = eq1_regressors(trial, h)
     t = trial["time"]
     ok = ((np.diff(t) > 0.5 * h) & (trial["tau_st"][1:] == 0.0)
           & (trial["tau_st"][:-1] == 0.0))

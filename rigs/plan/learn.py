@@ -119,7 +119,7 @@ class Iteration:
 BASE = ("J1", "m2l1lc2", "J2", "g1", "m2lc2", "d1", "d2")
 
 
-def _regressors(data, h_default):
+def eq1_regressors(data, h_default):
     """The least-squares rows of eq. (1) over each step [t_k, t_k+1] of one swing: the
     torque the plant held over the step, the mean acceleration (the speed change over h)
     and the state at the step's middle; steps with a joint-stop torque left out (the stop
@@ -150,7 +150,7 @@ def identify(swings, model, h=1e-3):
     parameters :data:`BASE`; ``model`` gives everything not identified (the geometry, the
     arm's mass and centre of mass, the stops, the limits) and the fallback of a parameter
     whose estimate leaves its range. Rows are scaled by the motors' limits."""
-    rows = [_regressors(d, h) for d in swings if len(d) > 10]
+    rows = [eq1_regressors(d, h) for d in swings if len(d) > 10]
     if not rows:
         return model
     s1, s2 = max(model.tau1_max, 1e-9), max(model.tau2_max, 1e-9)
