@@ -289,13 +289,13 @@ def _label(name: str, unit: str) -> str:
     return f"{name} [{unit}]" if unit and unit != "1" else name
 
 
-def margin_plot(req: str, axes, rows, unit: str = "", anchors: bool = False):
+def margin_plot(req: str, axes, rows, unit: str = ""):
     """The figure of ``req``'s margin [``unit``] (judged cases) against each main axis (in
     its unit), each club (``variant``) in its colour, passes as dots and failures as
     crosses, the zero line dashed: a margin >= 0 passes, a passing case may sit at 0 (at its
-    limit). ``anchors``: each point links to its case's table row, ``#case-N`` with N the
-    row's index in ``rows`` (kept by an SVG, :mod:`rigs.campaign.report_html`). None when no
-    case judged it; the caller saves and closes the figure."""
+    limit). Each point links to its case's table row, ``#case-N`` with N the row's index in
+    ``rows`` (an SVG keeps the links, :mod:`rigs.campaign.report_html`; a PNG drops them).
+    None when no case judged it; the caller saves and closes the figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -324,8 +324,7 @@ def margin_plot(req: str, axes, rows, unit: str = "", anchors: bool = False):
                     dots = ax.scatter([p[0] for p in pts], [p[1] for p in pts],
                                       s=18 if marker == "o" else 28, color=colour,
                                       marker=marker, label=label, alpha=0.8)
-                    if anchors:
-                        dots.set_urls([f"#case-{p[2]}" for p in pts])
+                    dots.set_urls([f"#case-{p[2]}" for p in pts])
         ax.axhline(0.0, color="k", ls="--", lw=0.8)
         ax.set_xlabel("case (index in the file)" if a == "case index"
                       else _label(a, axis_unit(a)))
@@ -342,7 +341,9 @@ def margin_plot(req: str, axes, rows, unit: str = "", anchors: bool = False):
 
 
 def margin_figure(path: Path, req: str, axes, rows, unit: str = "") -> Path | None:
-    """One PNG of :func:`margin_plot`; None when no case judged ``req``."""
+    """:func:`margin_plot` drawn once and saved twice: the PNG ``path`` (report.md) and
+    the SVG beside it (``path`` with ``.svg``: report.html inlines it, its points linked);
+    returns the PNG's path, None when no case judged ``req``."""
     import matplotlib.pyplot as plt
 
     fig = margin_plot(req, axes, rows, unit)
@@ -350,6 +351,8 @@ def margin_figure(path: Path, req: str, axes, rows, unit: str = "") -> Path | No
         return None
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
+    with atomic_path(path.with_suffix(".svg")) as tmp:
+        fig.savefig(tmp, format="svg")
     plt.close(fig)
     return path
 

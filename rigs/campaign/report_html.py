@@ -13,8 +13,9 @@ What it holds:
   header (numbers as numbers, blanks last), or on load by the address's fragment
   ``#sort=COLUMN`` (``#sort=-COLUMN`` descending), so a link can share a view;
 - a robustness map per requirement: its margin against each swept numeric axis, each club
-  (``variant``) in its colour (:func:`rigs.campaign.report.margin_plot`); every point is a
-  link to its case's row;
+  (``variant``) in its colour (:func:`rigs.campaign.report.margin_plot`, the SVG that
+  :func:`rigs.campaign.report.write_report` saved beside its PNG, so each map is drawn
+  once); every point is a link to its case's row;
 - each failed case (the first ``failures``), its failed requirements and its swing figure;
   its row's case cell links there;
 - the optimal-control oracle's verdict where results.csv has it (an ``oracle`` column).
@@ -28,11 +29,10 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import math
 from pathlib import Path
 
-from rigs.campaign.report import UNITS, axis_unit, margin_plot
+from rigs.campaign.report import FIGURES, UNITS, axis_unit
 from rigs.outputs.atomic import atomic_write_text
 
 REPORT_HTML = "report.html"
@@ -159,18 +159,14 @@ def pass_rates(requirements, rows, units: dict) -> str:
     return "".join(out)
 
 
-def margin_svg(req: str, axes, rows, unit: str) -> str | None:
-    """``req``'s robustness map as inline SVG, its points linked to their rows; None when
-    no case judged it."""
-    import matplotlib.pyplot as plt
-
-    fig = margin_plot(req, axes, rows, unit, anchors=True)
-    if fig is None:
+def margin_svg(out: Path, req: str) -> str | None:
+    """``req``'s robustness map as inline SVG: the SVG :func:`rigs.campaign.report.
+    margin_figure` wrote beside report.md's PNG (its points linked to their rows); None
+    when there is none (no case judged ``req``)."""
+    path = out / FIGURES / f"margin_{req}.svg"
+    if not path.is_file():
         return None
-    buf = io.StringIO()
-    fig.savefig(buf, format="svg")
-    plt.close(fig)
-    text = buf.getvalue()
+    text = path.read_text(encoding="utf-8")
     return text[text.index("<svg"):]  # inline: no XML declaration or doctype
 
 
@@ -211,7 +207,7 @@ def write_report_html(out: Path, name: str, axes, requirements, rows, failures: 
     fails, ids = failed_sections(out, rows, failures)
     maps = []
     for q in requirements:
-        svg = margin_svg(q, axes, rows, units.get(q, ""))
+        svg = margin_svg(out, q)
         if svg is not None:
             maps.append(f'<div class="map"><h3>{_esc(q)}</h3><div class="fig">{svg}</div></div>')
     shown = len(ids)
