@@ -5,6 +5,7 @@ through golfrig's master."""
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 import xml.etree.ElementTree as ET
 import zipfile
@@ -40,6 +41,9 @@ def fmi3_fmus(all_fmi3) -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def pythonfmu3_fmus(all_fmi3) -> dict[str, Path]:
     if "plant_pythonfmu3" not in all_fmi3:
+        # installed (the test extra has it) but not built is a build failure, not a skip
+        assert importlib.util.find_spec("pythonfmu3") is None, "pythonfmu3 is importable " \
+            "but build_fmus built no FMI 3.0 pythonfmu FMUs"
         pytest.skip("pythonfmu3 is not installed (pip install pythonfmu3): the pythonfmu "
                     "FMUs are not built as FMI 3.0 here")
     return {"plant": all_fmi3["plant_pythonfmu3"],

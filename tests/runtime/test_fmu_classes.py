@@ -493,8 +493,9 @@ def test_the_cores_per_call_functions_hold_the_gil():
     from rigs.cosim.core import compiled_core
 
     core, why = compiled_core()
-    if core is None:
-        pytest.skip(why)
+    # golfrig needs a C compiler (README), so the core builds wherever the suite runs: a
+    # missing core is a failure to report, not a reason to skip
+    assert core is not None, why
     fn = core.function("golfrig_ccore_plant_step_direct")
     # a PyDLL function: no GIL release and re-take around a sub-microsecond C call
     assert fn._flags_ & ctypes._FUNCFLAG_PYTHONAPI
