@@ -54,9 +54,15 @@ def step_count(t0: float, t_end: float, h: float) -> int:
 
 
 def to_array(rows) -> np.ndarray:
-    """Structured array from a list of row tuples in :data:`NAMES` order."""
+    """Structured array from a list of row tuples in :data:`NAMES` order. Every column is
+    float64, so a full list converts in one go to a float array viewed as the table (the
+    same values bit for bit as a record-by-record conversion: a Python int or float
+    becomes the same float64 either way); rows of another width go the record way, which
+    names the mismatch."""
     if not rows:
         return np.zeros(0, dtype=DTYPE)
+    if len(rows[0]) == len(DTYPE.names):
+        return np.array(rows, dtype=np.float64).view(DTYPE).reshape(len(rows))
     return np.rec.fromrecords(rows, dtype=DTYPE).view(np.ndarray)
 
 

@@ -217,7 +217,7 @@ def simulate_sampled(pc, pm, setup, *, h=1e-3, t_end=6.0, t0=0.0, x0=None, plant
             raise SimulationError(_not_finite(t + h, x), to_array(rows))
         if progress is not None:
             progress(k + 1, n_steps)
-    return _table(rows)
+    return to_array(rows)
 
 
 #: rows per C call of the compiled sampled run when a ``stop`` hook or ``progress`` asks
@@ -307,17 +307,6 @@ def _table_of(buf, n) -> np.ndarray:
     if n < len(buf):
         part = part.copy()
     return part.view(DTYPE).reshape(n)
-
-
-def _table(rows) -> np.ndarray:
-    """:func:`rigs.cosim.results.to_array` of ``rows`` (tuples of floats and ints in
-    :data:`rigs.cosim.results.NAMES` order, every column float64): one conversion of the whole
-    list to a float array, viewed as the structured table; the same values bit for bit
-    (a Python int or float becomes the same float64 either way)."""
-    n = len(rows)
-    if n == 0 or len(rows[0]) != len(DTYPE.names):
-        return to_array(rows)
-    return np.array(rows, dtype=np.float64).view(DTYPE).reshape(n)
 
 
 def simulate_continuous(pc, pm, setup, *, t_end=6.0, rtol=1e-10, atol=1e-10, x0=None,

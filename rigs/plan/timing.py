@@ -53,7 +53,7 @@ from fmu_src.model.kinematics import club_head
 from fmu_src.model.params import PlantSetup
 from fmu_src.model.stops import stop_energy, stop_torque
 from rigs.cosim.core import compiled_core
-from rigs.cosim.results import DTYPE, step_count, to_array
+from rigs.cosim.results import step_count, to_array
 from rigs.plan.reference import SimulationError
 
 #: The master's coupling orders (:data:`rigs.cosim.master.COUPLINGS`'s names) and the
@@ -163,7 +163,6 @@ def simulate_delayed(pc, pm, setup, delay: int, *, h=1e-3, t_end=6.0, t0=0.0, x0
     pp = pm if plant is None else plant
     p_step = pp if pp.motor_lag == 0.0 else pp._replace(motor_lag=0.0)
     n_steps, nsub = step_count(t0, t_end, h), substeps(h, setup.h_int_max)
-    poly = polynomial(pc, pm)
     if core is not None:
         poly = core.polynomial(pc, pm)
         law, plant_step = core.control_values, core.plant_step
@@ -171,6 +170,8 @@ def simulate_delayed(pc, pm, setup, delay: int, *, h=1e-3, t_end=6.0, t0=0.0, x0
         def step(x, t1, t2):
             return plant_step(x, (0.0, 0.0), t1, t2, p_step, h, nsub)[0]
     else:
+        poly = polynomial(pc, pm)
+
         def law(th1, th2, dth1, dth2, pc, pm, poly, prev):
             return tuple(control_law(th1, th2, dth1, dth2, pc, pm, poly, prev))
 
@@ -211,15 +212,7 @@ def simulate_delayed(pc, pm, setup, delay: int, *, h=1e-3, t_end=6.0, t0=0.0, x0
                 progress(k + 1, n_steps)
     except _Stopped:
         pass
-    return _table(rows)
-
-
-def _table(rows) -> np.ndarray:
-    """``rows`` (tuples of floats in :data:`rigs.cosim.results.NAMES` order) as the result
-    table, in one float conversion (what :func:`rigs.cosim.results.to_array` gives)."""
-    if not rows:
-        return to_array(rows)
-    return np.array(rows, dtype=np.float64).view(DTYPE).reshape(len(rows))
+    return to_array(rows)
 
 
 def energy_gain_limit(periods: int) -> float:
