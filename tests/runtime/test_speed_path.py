@@ -137,19 +137,18 @@ def test_reference_stop_gives_the_full_runs_first_rows():
 
 
 def test_reference_table_is_to_array_bit_for_bit():
-    # simulate_sampled builds its table in one float conversion instead of
-    # rigs.cosim.results.to_array: ints (phase) and floats must come out as the same float64
+    # to_array (the reference's and the delayed loop's table) converts the rows in one float
+    # conversion: ints (phase) and floats must come out as a record-by-record conversion's
     from rigs.cosim.results import DTYPE, to_array
-    from rigs.plan.reference import _table
 
     rng = np.random.default_rng(3)
     rows = [tuple(float(v) for v in rng.normal(size=len(DTYPE.names) - 1)) + (int(k % 2),)
             for k in range(50)]
     rows = [r[:15] + (r[-1],) + r[15:-1] for r in rows]  # phase (an int) in its column
-    a, b = _table(rows), to_array(rows)
+    a, b = to_array(rows), np.rec.fromrecords(rows, dtype=DTYPE).view(np.ndarray)
     assert a.dtype == b.dtype == DTYPE and a.shape == b.shape == (50,)
     assert a.tobytes() == b.tobytes()
-    assert _table([]).shape == (0,) and _table([]).dtype == DTYPE
+    assert to_array([]).shape == (0,) and to_array([]).dtype == DTYPE
 
 
 # ------------------------------------------------------------ the shim's I/O block
