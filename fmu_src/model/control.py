@@ -271,7 +271,9 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, E_star: float, ga
     L_sq = (pm.l1 + pm.l2) * (pm.l1 + pm.l2)
     w = max(0.0, 1.0 + theta / pc.theta_w) if pc.theta_w > 0.0 else 0.0
     l_sq = L_sq + w * (pseudo_length_sq(th2, pm) - L_sq)
-    E_v = E_pre * L_sq / l_sq + stop_energy(th2, pm)
+    E_i = impact_energy(pc.v_x, pm)
+    wm = max(0.0, 1.0 + theta / pc.theta_m) if pc.theta_m > 0.0 else 0.0
+    E_v = (E_i + (E_pre - E_i) * (1.0 - wm)) * L_sq / l_sq + stop_energy(th2, pm)
     return E_v, pc.K_v / pc.K_e if pc.K_e > 0.0 else 1.0
 
 

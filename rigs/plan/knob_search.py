@@ -76,11 +76,11 @@ FINISH = {"post_posture_first": 1.0}
 #: ``dE_finish`` matched (:func:`rigs.plan.planner.matched_finish`: K_ef dE_finish kept at
 #: the table's 7.604 1/s, so the linearised finish stays).
 BOUNDS = {"omega": (5.0, 10.0), "K_v": (0.02, 0.5), "theta_top": (2.0, 3.4),
-          "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0)}
+          "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0), "theta_m": (0.0, 2.5)}
 
 #: The coarse grid per structure (the top's values by its knob): 3 x 2 x 1 x 2 = 12.
 GRID = {"omega": (5.5, 7.0, 8.5), "K_v": (0.15, 0.4), "theta_top": (2.4,),
-        "theta_back": (3.4,), "K_ef": (2.0, 4.0)}
+        "theta_back": (3.4,), "K_ef": (2.0, 4.0), "theta_m": (1.0,)}
 
 #: The pre-impact knobs the Nelder-Mead polish moves, and its first simplex steps.
 POLISH = ("omega", "K_v", "theta_top", "theta_back")
@@ -99,6 +99,11 @@ POST_IMPACT = ("K_ef", "dE_finish", "post_posture_first")
 #: ladders' 0.05.
 SCAN = 0.1
 
+#: The trim stage after the polish: these windows ``theta_m`` [rad] of the head-speed
+#: loop's margin fade (fix 11, docs/model.md) on the polished backswing, each with its
+#: E_margin solved (the fade acts before impact). 0 is the margined target to impact.
+TRIM_STAGE = (0.0, 0.5, 1.5)
+
 #: Evaluations of the Nelder-Mead polish at most.
 MAXFEV = 20
 
@@ -115,8 +120,8 @@ def _candidates(pc, given):
             continue
         if "theta_back" in given and (pc.theta_back > 0.0) != (top == "theta_back"):
             continue
-        names = tuple(k for k in ("omega", "K_v", top, "K_ef") if k not in given
-                      and not (k == "K_v" and pc.speed_loop < 0.5)
+        names = tuple(k for k in ("omega", "K_v", top, "theta_m", "K_ef") if k not in given
+                      and not (k in ("K_v", "theta_m") and pc.speed_loop < 0.5)
                       and not (k == "K_ef" and "dE_finish" in given))
         out.append(({k: v for k, v in {**FINISH, **sw}.items() if k not in given}, names,
                     fallback))
@@ -234,6 +239,13 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
 
         polish(lambda y: -evaluate(sw, names, full(y)), x0, lo, hi,
                [STEP[names[j]] for j in poll], maxfev=maxfev, tol=1e-3)
+    if "theta_m" in names:  # the trim stage on the best backswing
+        sw, names, x_best = best[6], best[7], np.array(best[8])
+        j = names.index("theta_m")
+        for tm in TRIM_STAGE:
+            x = x_best.copy()
+            x[j] = tm
+            evaluate(sw, names, x)
     if "K_ef" in names:  # the finish stage on the best backswing
         sw, names, x_best = best[6], best[7], np.array(best[8])
         j = names.index("K_ef")
