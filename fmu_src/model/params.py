@@ -265,7 +265,7 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "planned mode, speed_loop: over the last theta_w of the downswing the loop's "
        "target blends in the measured pseudo-link length l (0 = l1 + l2 throughout)",
        "golfrig, issue 21"),
-    _P("theta_m", "rad", 0.5, 0.0, 10.0,
+    _P("theta_m", "rad", 0.0, 0.0, 10.0,
        "planned mode, speed_loop: over the last theta_m of the downswing the loop's "
        "target fades from E_margin E_i* to the E_i* v_x needs, so a robot ahead of the "
        "model's swing brakes before impact (0 = the margined target throughout)",

@@ -10,21 +10,25 @@ every requirement on the controller's model:
   its top ``theta_back``; and, only when neither meets every requirement on the model,
   the controlled backswing with the controlled release (fix 10). All keep the wrist's
   posture first after impact (fix 9);
-* the **continuous knobs**: ``omega``, the head-speed loop's ``K_v``, the structure's top
-  and ``K_ef`` (with ``dE_finish`` matched, :func:`rigs.plan.planner.matched_finish`),
-  within :data:`BOUNDS`; ``E_margin`` is not a knob but the equality constraint "v_x at
-  impact on the model = the asked speed", solved once per backswing
-  (:func:`rigs.plan.planner.plan_energy_margin`, warm-started from the best plan's);
+* the **continuous knobs**: ``omega``, the head-speed loop's ``K_v``, the structure's top,
+  the loop's margin fade ``theta_m`` (fix 11) and ``K_ef`` (with ``dE_finish`` matched,
+  :func:`rigs.plan.planner.matched_finish`), within :data:`BOUNDS`; ``E_margin`` is not
+  a knob but the equality constraint "v_x at impact on the model = the asked speed",
+  solved once per backswing (:func:`rigs.plan.planner.plan_energy_margin`, warm-started
+  from the best plan's);
 * the **objective** is :attr:`rigs.plan.robust.Robustness.score` (a robust plan's smallest
-  normalised margin, else minus its total shortfall over the corners); a candidate that
-  fails a requirement on the model scores below any corner score (``_nominal_penalty``:
+  normalised margin, else minus its total shortfall over the corners; a corner the oracle
+  proves infeasible, ``proven``, does not count); a candidate that fails a requirement on
+  the model scores below any corner score (``_nominal_penalty``:
   :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures and their normalised
   shortfalls) and is not judged on corners (the constraint, as a penalty);
 * the **search**: a coarse grid over structure x knobs (:data:`GRID`, 12 points per
-  structure), a bounded Nelder-Mead polish (``scipy.optimize.minimize``, at most
-  :data:`MAXFEV` evaluations) of the pre-impact knobs from the best grid point, in its
-  structure, then the finish stage (:data:`FINISH_STAGE`: ``K_ef`` on the polished
-  backswing). Each candidate's corners are judged with the best score so far as a bound
+  structure, the margin fade ``theta_m`` at 1 rad), a bounded Nelder-Mead polish
+  (``scipy.optimize.minimize``, at most :data:`MAXFEV` evaluations) of the pre-impact
+  knobs from the best grid point, in its structure, then the trim stage
+  (:data:`TRIM_STAGE`: ``theta_m`` on the polished backswing, E_margin solved for each)
+  and the finish stage (:data:`FINISH_STAGE`: ``K_ef`` on that backswing). Each
+  candidate's corners are judged with the best score so far as a bound
   (:func:`rigs.plan.robust.judge_corners`: the judging stops once the candidate cannot
   win; the club's joint corners first). Every evaluation is memoised on the knobs rounded
   to 1e-4 and ties go to the earliest, so the search is deterministic.
@@ -78,7 +82,7 @@ FINISH = {"post_posture_first": 1.0}
 BOUNDS = {"omega": (5.0, 10.0), "K_v": (0.02, 0.5), "theta_top": (2.0, 3.4),
           "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0), "theta_m": (0.0, 2.5)}
 
-#: The coarse grid per structure (the top's values by its knob): 3 x 2 x 1 x 2 = 12.
+#: The coarse grid per structure (the top's values by its knob): 3 x 2 x 1 x 1 x 2 = 12.
 GRID = {"omega": (5.5, 7.0, 8.5), "K_v": (0.15, 0.4), "theta_top": (2.4,),
         "theta_back": (3.4,), "K_ef": (2.0, 4.0), "theta_m": (1.0,)}
 
@@ -163,10 +167,12 @@ def _values(names, x) -> dict:
 
 
 def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=None,
-                given=(), maxfev=MAXFEV) -> SwingPlan:
+                given=(), maxfev=MAXFEV, proven=None) -> SwingPlan:
     """The robust plan for the controller ``pc`` on the model ``pm`` (module docstring):
     a :class:`rigs.plan.planner.SwingPlan` whose plan records ``robust`` and the failing
-    corners; ``given`` names the knobs kept as ``pc`` has them."""
+    corners; ``given`` names the knobs kept as ``pc`` has them. ``proven``: ``{corner
+    name: v_max [m/s]}`` from the oracle; the corners it proves infeasible are left out
+    of the objective and the robust verdict (:func:`rigs.plan.robust.judge_corners`)."""
     import numpy as np
 
     t0 = time.perf_counter()
@@ -211,7 +217,7 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
             score = _nominal_penalty(v)
         else:
             rob = judge_corners(c, pm, setup, corners, h=h, spec=spec, t_end=t_end,
-                               bound=best[0])
+                               bound=best[0], proven=proven)
             runs += rob.runs
             score = max(rob.score, NOMINAL_FAIL + 1.0)
         tried.append((params, bad))
@@ -257,7 +263,7 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
     bad = failures(v)
     if rob is None:  # no candidate met every requirement on the model: judged all the same
         rob = judge_corners(pc._replace(mode=1.0, **params), pm, setup, corners, h=h,
-                            spec=spec, t_end=t_end)
+                            spec=spec, t_end=t_end, proven=proven)
         runs += rob.runs
     keys = tuple(params)
     found = Plan.of(pc._replace(**params), planned=keys, vx_planned=vx, runs=runs,

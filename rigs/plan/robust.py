@@ -40,6 +40,17 @@ and every other corner fail with it. ``corner_failures`` names each corner and m
 (e.g. ``"m2 x1.2: finish"``). The corner tolerances are the issue's first-swing criterion
 (1 % and 0.05 rad), looser than the nominal requirements (0.5 %, settled within 0.05 rad),
 which the plan must still meet on the model.
+
+**Infeasible corners** (``proven``): a corner robot that no swing can take to the asked
+speed with every requirement is no plan's failure. :func:`judge_corners` takes
+``proven = {corner name: v_max}``, the highest impact speed [m/s] of that robot meeting
+every requirement as the optimal-control oracle proves it (:func:`rigs.limits.verdict.
+solve_summary`, ``golfrig limits --param ...``; :func:`infeasible_corners` keeps those
+below the corner's speed tolerance). Such a corner is not swung; it is listed in
+:attr:`Robustness.infeasible` and counts neither in the margins nor in the robust
+verdict, so the search maximises the margin on the corners a plan can hold. No cheaper
+bound is used: on the heavy robot at 27 m/s the oracle finds every row of issue 21's table
+feasible (v_max 28.8-30.9 m/s, docs/model.md), so no cheap bound could excuse them.
 """
 
 from __future__ import annotations
@@ -93,6 +104,7 @@ class Robustness:
     vx: dict
     runs: int
     complete: bool = True  # False: judge_corners stopped early (its ``bound``)
+    infeasible: tuple = ()  # "corner (v_max = ... m/s)": proven infeasible, not judged
 
     @property
     def robust(self) -> bool:
@@ -189,8 +201,14 @@ def corner_margins(data, pc, robot, spec=DEFAULT_SPEC) -> tuple[dict, float]:
     return m, vx
 
 
+def infeasible_corners(proven, v_x: float) -> dict:
+    """The corners of ``proven`` (``{corner name: v_max [m/s]}``) no swing can hold:
+    v_max below the corner speed tolerance under ``v_x`` (v_x (1 - :data:`CORNER_SPEED`))."""
+    return {n: v for n, v in (proven or {}).items() if v < v_x * (1.0 - CORNER_SPEED)}
+
+
 def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
-                  t_end=None, bound=-math.inf) -> Robustness:
+                  t_end=None, bound=-math.inf, proven=None) -> Robustness:
     """The :class:`Robustness` of controller ``pc`` (its plan applied) with model
     ``model`` on each :class:`Corner` of ``corners``, on the sampled reference to
     ``t_end`` (default ``spec.settle_by + 0.5``).
@@ -200,12 +218,21 @@ def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
     stay below ``bound`` (a margin below 0 when ``bound >= 0``; the shortfall so far below
     ``bound`` otherwise: each further corner can only lower it), so a search pays full
     price only for candidates that may win. A stopped judging has ``complete = False``
-    and the margins of the corners swung so far."""
+    and the margins of the corners swung so far.
+
+    ``proven``: ``{corner name: v_max [m/s]}`` (module docstring); the corners
+    :func:`infeasible_corners` keeps are not swung and are listed in ``infeasible``."""
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    out = infeasible_corners(proven, pc.v_x)
+    skipped = tuple(f"{c.name} (v_max = {out[c.name]:.2f} m/s)" for c in corners
+                    if c.name in out)
+    corners = tuple(c for c in corners if c.name not in out)
     margins, vx, fails = {}, {}, []
     worst, worst_at = math.inf, ""
     short = 0.0
     complete = True
+    if not corners:
+        return Robustness({}, math.inf, "", (), {}, 0, True, skipped)
     for i, c in enumerate(corners):
         m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end), pc, c.robot, spec)
         margins[c.name], vx[c.name] = m, v
@@ -219,13 +246,17 @@ def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
                                      or (bound < 0.0 and short < bound)):
             complete = False
             break
-    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(margins), complete)
+    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(margins), complete,
+                      skipped)
 
 
 def format_robustness(r: Robustness) -> str:
-    """One line: robust or not, the worst margin and where, the failing corners."""
+    """One line: robust or not, the worst margin and where, the failing corners and the
+    corners proven infeasible."""
+    out = (f"; infeasible corner(s), not judged: {', '.join(r.infeasible)}"
+           if r.infeasible else "")
     if r.robust:
         return (f"robust on {len(r.margins)} corner robots (worst margin {r.worst:+.2f} "
-                f"at {r.worst_at})")
+                f"at {r.worst_at}){out}")
     return (f"NOT robust: {len(r.failures)} corner failure(s), worst {r.worst:+.2f} at "
-            f"{r.worst_at}; fails {', '.join(r.failures)}")
+            f"{r.worst_at}; fails {', '.join(r.failures)}{out}")

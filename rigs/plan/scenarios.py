@@ -68,6 +68,9 @@ class Scenario:
     style: str = "free"   # the plan style: "free" (no stop contact) or "stops" (issue 21
     #                     item 8, rigs.plan.stop_style: the paper's swing through the stops)
     timing: object = None  # rigs.plan.timing.Timing the plan runs under (None: Gauss-Seidel)
+    proven: dict = field(default_factory=dict)  # {corner name: v_max [m/s]} the oracle
+    #                     proved (rigs.limits.verdict.solve_summary): a corner below the
+    #                     asked speed is an "infeasible corner", not a failure of the plan
 
     def __post_init__(self):
         if self.model is None:
@@ -128,7 +131,9 @@ def plan(sc: Scenario, log=print) -> Scenario:
     backswing's top ``theta_top`` or ``theta_back``, ``K_ef`` with ``dE_finish``
     matched; ``E_margin`` solved for the speed) that maximise the worst-case margin over
     the set's corner robots, subject to every requirement of the run
-    (:func:`swing_spec`) on the model; a knob the user gave is kept. A second log line
+    (:func:`swing_spec`) on the model; a knob the user gave is kept, and a corner
+    ``sc.proven`` proves infeasible (the oracle's v_max below the asked speed) is
+    reported as an infeasible corner, not counted. A second log line
     says whether the plan is robust and names each failing corner. With none
     (``--uncertainty none``): :func:`rigs.plan.planner.plan_swing`, the ladders on the
     model alone, as before issue 21 (``E_margin``, the finish, ``omega``, the
@@ -152,7 +157,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
                               "K_rel", "D_rel"} else FOLLOW_LADDER)
     if sc.uncertainty and sc.style == "free":  # the robust search over the plan's knobs
         r = robust_for_timing(plan_robust, sc.pc, sc.model, sc.setup, sc.uncertainty,
-                              h=sc.h, spec=swing_spec(sc), given=given, timing=sc.timing)
+                              h=sc.h, spec=swing_spec(sc), given=given, timing=sc.timing,
+                              proven=sc.proven or None)
     else:  # the model alone (--uncertainty none), or the stop style built on the ladders'
         #    free plan (rigs.plan.stop_style), judged on the corners of sc.uncertainty
         r = plan_for_timing(plan_swing, sc.pc, sc.model, sc.setup, h=sc.h,  # issue 21 item 4
