@@ -16,12 +16,19 @@ carries (its "Robust plan selection" section), with the plan each was swung with
 (``speed_loop = start_push = 0``: the law and planner as before issue 21), for the
 before/after of docs/model.md.
 
+``--oracle`` also asks the optimal-control oracle (:func:`rigs.limits.verdict.solve_summary`,
+what ``golfrig limits --param ... --json`` prints; needs CasADi, ~60-95 s a row, one after
+another) for each mismatched plant that misses the speed: its v_max with every
+requirement, so a row below the asked speed is proven impossible for any plan
+("infeasible") and a row above it is the law's or the plan's shortfall ("feasible").
+
 Usage:
     python benchmarks/robustness_table.py                      # light and heavy, 27 m/s
     python benchmarks/robustness_table.py --markdown           # + docs/model.md's table
     python benchmarks/robustness_table.py --variant light --v-x 20 25 27 30
     python benchmarks/robustness_table.py --variant light --compare
     python benchmarks/robustness_table.py --variant light --gain omega=8
+    python benchmarks/robustness_table.py --variant heavy --oracle   # + the proofs
 Progress (the planner's line) goes to stderr; the tables to stdout.
 """
 
@@ -76,6 +83,24 @@ def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
     return rows, base.pc
 
 
+def oracle_rows(variant: str, v_x: float, rows, log=_log) -> None:
+    """Add ``v_max`` [m/s] and ``binding`` (the oracle's optimum on the row's plant, the
+    swing's requirements and finish) to each row of ``rows`` missing the speed by more
+    than 0.5 % (None where the oracle did not converge)."""
+    from rigs.limits.verdict import solve_summary
+    from rigs.verify.requirements import DEFAULT_SPEC
+
+    theta_f = paper_scenario(v_x=v_x, variant=variant).pc.theta_f
+    for r in rows:
+        if abs(r["err"]) <= 0.5:
+            continue
+        log(f"oracle: {variant} {r['name']} ...")
+        out = solve_summary(plant_params(variant=variant, **r["plant"]), theta_f=theta_f,
+                            spec=DEFAULT_SPEC)
+        r["v_max"], r["binding"] = out.get("v_max"), out.get("binding", [])
+        r["oracle_s"] = out.get("seconds")
+
+
 def print_table(variant, v_x, rows, loop, plan_pc):
     law = "fixes 11, 12 on" if loop >= 0.5 else "speed_loop = start_push = 0, as before"
     print(f"\n{variant} robot, v_x = {v_x:g} m/s, {law} (plan: omega = "
@@ -88,6 +113,15 @@ def print_table(variant, v_x, rows, loop, plan_pc):
     for r in rows:
         print(f"| {r['name']:30s} | {r['vx']:16.3f} | {r['err']:+5.2f} % | "
               f"{r['finish']:+18.4f} | {', '.join(r['failed']) or 'none (exit 0)'} |")
+    for r in rows:
+        if "v_max" in r:
+            v = r["v_max"]
+            verdict = ("not decided" if v is None else
+                       "infeasible: no plan can" if v < v_x * 0.995 else
+                       "feasible: the law's or the plan's shortfall")
+            print(f"oracle, {r['name']}: v_max = "
+                  f"{'n/a' if v is None else f'{v:.3f}'} m/s, binding "
+                  f"{', '.join(r['binding']) or '-'} ({r.get('oracle_s')} s): {verdict}")
     worst = max(abs(r["err"]) for r in rows)
     fin = max(abs(r["finish"]) for r in rows)
     ok = sum(not r["failed"] for r in rows)
@@ -131,6 +165,9 @@ def main(argv=None) -> int:
                     help="also the tables with fixes 11 and 12 off (speed_loop = start_push = 0)")
     ap.add_argument("--markdown", action="store_true",
                     help="also print the variants side by side as docs/model.md's table")
+    ap.add_argument("--oracle", action="store_true",
+                    help="also the oracle's v_max on each plant that misses the speed "
+                         "(CasADi, ~60-95 s a row)")
     ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                     help="a controller parameter the planner keeps (as golfrig swing --gain)")
     args = ap.parse_args(argv)
@@ -146,6 +183,8 @@ def main(argv=None) -> int:
             by_variant = {}
             for variant in variants:
                 rows, pc = table(variant, v_x, fmus, loop=loop, gains=gains)
+                if args.oracle:
+                    oracle_rows(variant, v_x, rows)
                 print_table(variant, v_x, rows, loop, pc)
                 by_variant[variant] = (rows, pc)
             if args.markdown:

@@ -14,8 +14,8 @@ from rigs.plan.robust import corner_robots, judge_corners
 from rigs.robots.uncertainty import robot_at
 from rigs.verify.metrics import impact
 
-#: the robust planner's 27 m/s plan for the heavy robot (the controlled backswing): the
-#: best worst case it finds, and still not robust
+#: the robust planner's 27 m/s plan for the heavy robot before fix 11's margin fade (the
+#: controlled backswing): the best worst case it found then, and not robust
 HEAVY_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=6.548, K_v=0.4601,
                   theta_back=3.5569, K_ef=2.0, dE_finish=3.802, E_margin=1.26993)
 #: the ladders' light plan before issue 21's robust search (not robust)
@@ -45,14 +45,14 @@ def test_the_search_keeps_what_the_user_gives():
     pc = controller_params()
     all_ = _candidates(pc, set())
     assert [sw.get("pre_posture_first") for sw, _, _ in all_] == [0.0, 1.0, 1.0]
-    assert all_[0][1] == ("omega", "K_v", "theta_top", "K_ef")
+    assert all_[0][1] == ("omega", "K_v", "theta_top", "theta_m", "K_ef")
     assert [fb for _, _, fb in all_] == [s[3] for s in STRUCTURES]
     # a structural knob fixes the structure; a given knob is not searched
     ctl = _candidates(pc._replace(pre_posture_first=1.0), {"pre_posture_first", "omega"})
     assert all(sw.get("pre_posture_first", 1.0) == 1.0 and "omega" not in names
                for sw, names, _ in ctl)
     assert all("K_ef" not in names for _, names, _ in _candidates(pc, {"dE_finish"}))
-    assert all("K_v" not in names for _, names, _ in
+    assert all("K_v" not in names and "theta_m" not in names for _, names, _ in
                _candidates(pc._replace(speed_loop=0.0), set()))
     # K_ef moves with dE_finish matched: the linearised finish's damping kept
     v = _values(("omega", "K_ef"), (7.00004, 2.0))
