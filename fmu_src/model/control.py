@@ -239,8 +239,8 @@ def posture_acceleration(theta: float, th2: float, dth2: float, phase: int, dthe
     return -pc.K_post * (th2 - pc.theta2_post) - pc.D_post * dth2
 
 
-def speed_loop_target(theta: float, th2: float, dtheta: float, E_star: float, gain: float,
-                      E_pre: float, pc, pm) -> tuple[float, float]:
+def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_star: float,
+                      gain: float, E_pre: float, pc, pm) -> tuple[float, float]:
     """Fix 11, the head-speed loop (planned mode, ``speed_loop``): the pre-impact target
     and the factor on its energy error, ``(E_star, gain)``, from fix 7's.
 
@@ -282,9 +282,14 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, E_star: float, ga
     L_sq = (pm.l1 + pm.l2) * (pm.l1 + pm.l2)
     w = max(0.0, 1.0 + theta / pc.theta_w) if pc.theta_w > 0.0 else 0.0
     l_sq = L_sq + w * (pseudo_length_sq(th2, pm) - L_sq)
-    E_i = impact_energy(pc.v_x, pm)
+    E_v = E_pre * L_sq / l_sq + stop_energy(th2, pm)
     wm = max(0.0, 1.0 + theta / pc.theta_m) if pc.theta_m > 0.0 else 0.0
-    E_v = (E_i + (E_pre - E_i) * (1.0 - wm)) * L_sq / l_sq + stop_energy(th2, pm)
+    if wm > 0.0:
+        t_left = min(-theta / dtheta, 0.1) if dtheta > 0.0 else 0.1
+        th2_p = th2 + dth2 * t_left
+        E_p = (impact_energy(pc.v_x, pm) * L_sq / pseudo_length_sq(th2_p, pm)
+               + stop_energy(th2, pm) + 0.5 * pc.omega * pc.omega * theta * theta)
+        E_v += wm * (E_p - E_v)
     return E_v, pc.K_v / pc.K_e if pc.K_e > 0.0 else 1.0
 
 
@@ -418,8 +423,8 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
             if E_back < E_star:
                 gain, E_star = E_star / E_back, E_back
         if planned and pc.speed_loop >= 0.5:  # fix 11: the head-speed loop
-            E_star, gain = speed_loop_target(theta, th2, dtheta, E_star, gain, poly[5], pc,
-                                             pm)
+            E_star, gain = speed_loop_target(theta, th2, dtheta, dth2, E_star, gain, poly[5],
+                                             pc, pm)
         err = gain * (E - E_star)
         v = target_acceleration(theta, dtheta, E_star + err, E_star, 0, pc)
         if planned and pc.start_push > 0.0 and dtheta <= 0.0 \

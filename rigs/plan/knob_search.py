@@ -80,11 +80,11 @@ FINISH = {"post_posture_first": 1.0}
 #: ``dE_finish`` matched (:func:`rigs.plan.planner.matched_finish`: K_ef dE_finish kept at
 #: the table's 7.604 1/s, so the linearised finish stays).
 BOUNDS = {"omega": (5.0, 10.0), "K_v": (0.02, 0.5), "theta_top": (2.0, 3.4),
-          "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0), "theta_m": (0.0, 2.5)}
+          "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0), "theta_m": (0.0, 3.5)}
 
 #: The coarse grid per structure (the top's values by its knob): 3 x 2 x 1 x 1 x 2 = 12.
 GRID = {"omega": (5.5, 7.0, 8.5), "K_v": (0.15, 0.4), "theta_top": (2.4,),
-        "theta_back": (3.4,), "K_ef": (2.0, 4.0), "theta_m": (1.0,)}
+        "theta_back": (3.4,), "K_ef": (2.0, 4.0), "theta_m": (2.0,)}
 
 #: The pre-impact knobs the Nelder-Mead polish moves, and its first simplex steps.
 POLISH = ("omega", "K_v", "theta_top", "theta_back")
@@ -106,7 +106,7 @@ SCAN = 0.1
 #: The trim stage after the polish: these windows ``theta_m`` [rad] of the head-speed
 #: loop's margin fade (fix 11, docs/model.md) on the polished backswing, each with its
 #: E_margin solved (the fade acts before impact). 0 is the margined target to impact.
-TRIM_STAGE = (0.0, 0.5, 1.5)
+TRIM_STAGE = (0.0, 1.0, 3.0)
 
 #: Evaluations of the Nelder-Mead polish at most.
 MAXFEV = 20
