@@ -18,8 +18,8 @@ every requirement on the controller's model:
   from the best plan's);
 * the **objective** is :attr:`rigs.plan.robust.Robustness.score` (a robust plan's smallest
   normalised margin, else minus its total shortfall over the corners; a corner the oracle
-  proves infeasible, ``proven``, does not count); a candidate that fails a requirement on
-  the model scores below any corner score (``_nominal_penalty``:
+  proves infeasible, :mod:`rigs.plan.proofs` or ``proven``, does not count); a candidate
+  that fails a requirement on the model scores below any corner score (``_nominal_penalty``:
   :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures and their normalised
   shortfalls) and is not judged on corners (the constraint, as a penalty);
 * the **search**: a coarse grid over structure x knobs (:data:`GRID`, 12 points per
@@ -57,6 +57,7 @@ from rigs.plan.planner import (
     matched_finish,
     plan_energy_margin,
 )
+from rigs.plan.proofs import proven_for
 from rigs.plan.robust import corner_robots, judge_corners
 from rigs.verify.metrics import energy_tracking
 from rigs.verify.requirements import DEFAULT_SPEC, failures
@@ -171,8 +172,9 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
     """The robust plan for the controller ``pc`` on the model ``pm`` (module docstring):
     a :class:`rigs.plan.planner.SwingPlan` whose plan records ``robust`` and the failing
     corners; ``given`` names the knobs kept as ``pc`` has them. ``proven``: ``{corner
-    name: v_max [m/s]}`` from the oracle; the corners it proves infeasible are left out
-    of the objective and the robust verdict (:func:`rigs.plan.robust.judge_corners`)."""
+    name: v_max [m/s]}`` from the oracle, on top of the proofs of
+    :data:`rigs.plan.proofs.PROOFS`; the corners proven infeasible are left out of the
+    objective and the robust verdict (:func:`rigs.plan.robust.judge_corners`)."""
     import numpy as np
 
     t0 = time.perf_counter()
@@ -182,6 +184,8 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
     # score so far (judge_corners' bound) stops soonest
     corners = (tuple(c for c in corners if c.name.startswith("club"))
                + tuple(c for c in corners if not c.name.startswith("club")))
+    # the oracle's proofs of rigs.plan.proofs, then the caller's
+    proven = {**proven_for(corners, pc.theta_f, spec), **(proven or {})}
     given = set(given)
     runs = 0
     seen = {}

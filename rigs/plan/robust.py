@@ -28,6 +28,8 @@ margin              value                                            normalised 
 ``smoothness``      the tau1 smoothness verdict's margin [N.m]       200 N.m (one full
                     (variation and full reversals left, top to       reversal)
                     the settled finish)
+``stop_peak``       the stop peak verdict's margin [N.m] (its limit  50 N.m
+                    minus the largest joint-stop torque)
 ==================  ===============================================  ==================
 
 Each margin is divided by its scale, so 0 is the limit and 1 is "one scale to spare";
@@ -70,7 +72,7 @@ from rigs.verify.requirements import DEFAULT_SPEC
 CLUB = ("m2", "lc2", "I2")
 
 #: The margins judged on each corner (module docstring), in the order reported.
-ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range", "smoothness")
+ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range", "smoothness", "stop_peak")
 
 #: Corner tolerances: the issue's first-swing criterion.
 CORNER_SPEED = 0.01    # 1, |v_x error| at impact on a corner robot
@@ -79,6 +81,7 @@ RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
 SHORTFALL_CAP = 50.0   # 1, the most one corner's margin counts in Robustness.shortfall
 SMOOTH_SCALE = 200.0   # N.m, the smoothness margin's scale: the variation of one full
 #                        +-100 N.m reversal of tau1
+STOP_SCALE = 50.0      # N.m, the stop peak margin's scale (the default limit, 5 x 10 N.m)
 
 
 @dataclass(frozen=True)
@@ -198,6 +201,8 @@ def corner_margins(data, pc, robot, spec=DEFAULT_SPEC) -> tuple[dict, float]:
     sm = min(spec.smooth_tv_max - s["total_variation"],
              (spec.smooth_full_max - s["full_reversals"]) * 2.0 * robot.tau1_max)
     m["smoothness"] = sm / SMOOTH_SCALE
+    peak = float(np.max(np.abs(data["tau_st"])))
+    m["stop_peak"] = (spec.stop_limit(robot) - peak) / STOP_SCALE
     return m, vx
 
 
