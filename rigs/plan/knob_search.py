@@ -59,7 +59,7 @@ from rigs.plan.planner import (
 )
 from rigs.plan.proofs import proven_for
 from rigs.plan.robust import corner_robots, judge_corners
-from rigs.verify.metrics import energy_tracking
+from rigs.verify.metrics import energy_tracking, impact
 from rigs.verify.requirements import DEFAULT_SPEC, failures
 
 #: The discrete structures, in the order the grid visits them: ``(name, switches, top
@@ -108,6 +108,13 @@ SCAN = 0.1
 #: loop's margin fade (fix 11, docs/model.md) on the polished backswing, each with its
 #: E_margin solved (the fade acts before impact). 0 is the margined target to impact.
 TRIM_STAGE = (0.0, 1.0, 3.0)
+
+#: The centring stage, last: the best plan with its solved E_margin times 1 + each of
+#: these. The model's speed is an equality only to the speed requirement's 0.5 %; the
+#: corners' speed errors are not centred on it (the light robot at 27 m/s: -0.5 % on
+#: I2 x0.8 against +0.3 % on m2 x0.8), and a plan a little fast on the model (still
+#: within 0.5 %) can hold more of them.
+CENTRE_STAGE = (0.01, 0.02, 0.03, -0.01)
 
 #: Evaluations of the Nelder-Mead polish at most.
 MAXFEV = 20
@@ -159,6 +166,15 @@ def _nominal_penalty(verdicts) -> float:
     return NOMINAL_FAIL - pen
 
 
+def impact_speed(d) -> float:
+    """The club head's horizontal speed at the impact of the run ``d`` [m/s] (nan: none)."""
+    hit = impact(d) if len(d) > 1 else None
+    if hit is None:
+        return math.nan
+    k, w = hit
+    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))
+
+
 def _values(names, x) -> dict:
     """The knobs ``names`` at ``x`` (rounded to 1e-4), with dE_finish matched to K_ef."""
     vals = {k: round(float(v), 4) for k, v in zip(names, x)}
@@ -194,11 +210,12 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
     #      verdicts, data, robustness, v_x at impact, switches, knob names, knob values
     tried = []
 
-    def evaluate(sw, names, x):
-        """The score of the structure ``sw`` with the knobs ``names`` at ``x``."""
+    def evaluate(sw, names, x, scale=1.0):
+        """The score of the structure ``sw`` with the knobs ``names`` at ``x`` and the
+        solved E_margin times ``scale``."""
         nonlocal runs
         vals = _values(names, x)
-        key = (tuple(sorted(sw.items())), tuple(sorted(vals.items())))
+        key = (tuple(sorted(sw.items())), tuple(sorted(vals.items())), scale)
         if key in seen:
             return seen[key]
         params = {**sw, **vals}
@@ -210,10 +227,12 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
             margins[pre] = (r.E_margin, r.vx_impact)
             runs += r.iterations
         margin, vx = margins[pre]
-        c = c._replace(E_margin=margin)
-        params["E_margin"] = margin
+        c = c._replace(E_margin=margin * scale)
+        params["E_margin"] = c.E_margin
         d = sampled(c, pm, setup, h, t_end)
         runs += 1
+        if scale != 1.0:
+            vx = impact_speed(d)
         v = judge(d, c, pm, spec)
         bad = failures(v)
         rob = None
@@ -249,20 +268,16 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
 
         polish(lambda y: -evaluate(sw, names, full(y)), x0, lo, hi,
                [STEP[names[j]] for j in poll], maxfev=maxfev, tol=1e-3)
-    if "theta_m" in names:  # the trim stage on the best backswing
-        sw, names, x_best = best[6], best[7], np.array(best[8])
-        j = names.index("theta_m")
-        for tm in TRIM_STAGE:
-            x = x_best.copy()
-            x[j] = tm
-            evaluate(sw, names, x)
-    if "K_ef" in names:  # the finish stage on the best backswing
-        sw, names, x_best = best[6], best[7], np.array(best[8])
-        j = names.index("K_ef")
-        for kef in FINISH_STAGE:
-            x = x_best.copy()
-            x[j] = kef
-            evaluate(sw, names, x)
+    for knob, stage in (("theta_m", TRIM_STAGE), ("K_ef", FINISH_STAGE)):
+        if knob in best[7]:  # the trim, then the finish stage on the best backswing
+            sw, names, x_best = best[6], best[7], np.array(best[8])
+            for value in stage:
+                x = x_best.copy()
+                x[names.index(knob)] = value
+                evaluate(sw, names, x)
+    if "E_margin" not in given:  # the centring stage: the solved E_margin moved
+        for s in CENTRE_STAGE:
+            evaluate(best[6], best[7], np.array(best[8]), scale=1.0 + s)
     params, v, d, rob, vx = best[1:6]
     bad = failures(v)
     if rob is None:  # no candidate met every requirement on the model: judged all the same

@@ -81,6 +81,7 @@ RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
 SHORTFALL_CAP = 50.0   # 1, the most one corner's margin counts in Robustness.shortfall
 SMOOTH_SCALE = 200.0   # N.m, the smoothness margin's scale: the variation of one full
 #                        +-100 N.m reversal of tau1
+SPEED_BONUS = 1.0     # 1, weight of the smallest speed margin in a robust plan's score
 STOP_SCALE = 50.0      # N.m, the stop peak margin's scale (the default limit, 5 x 10 N.m)
 
 
@@ -125,7 +126,10 @@ class Robustness:
         """What the robust search maximises: :attr:`worst` for a robust plan (the margin it
         keeps), else :attr:`shortfall` (<= 0: how far it is from robust in all, so a plan
         failing one corner beats one failing five by as much)."""
-        return self.worst if self.robust else self.shortfall
+        if not self.robust:
+            return self.shortfall
+        speed = min((m["speed"] for m in self.margins.values()), default=0.0)
+        return self.worst + SPEED_BONUS * speed
 
 
 def _label(u, end: str, model) -> str:
