@@ -63,8 +63,9 @@ Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/model.md):
   at least ``pump_ratio`` times the critical rate 2 omega, so the top is where E reaches
   it on any robot; in the downswing the target is the energy v_x needs at impact with the
   measured pseudo-link length, E_pre (l1 + l2)^2 / l_w^2 + E_st, with the gain ``K_v``;
-  over the last ``theta_m`` of the downswing E_pre fades from E_margin E_i* to E_i*, so
-  a robot ahead of the model's swing brakes before impact (``theta_m = 0``: off).
+  over the last ``theta_m`` of the downswing the target blends into the energy v_x needs
+  with the wrist extrapolated to impact, compared with the kinetic part of E (the trim),
+  so a robot ahead of the model's swing brakes before impact (``theta_m = 0``: off).
 
 * fix 12, a start the law defines (planned mode, ``start_push``; issue 21 item 7): while
   theta falls or rests and E < start_push^2, the target acceleration of (6) is at most
@@ -260,14 +261,19 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_st
     over the last ``theta_w`` of the downswing, w = max(0, 1 + theta / theta_w) (earlier
     the wrist is still cocked: its l says nothing of the impact's).
 
-    The margin fade (``theta_m > 0``): E_pre is replaced by E_i* + (E_pre - E_i*)(1 - w_m),
-    w_m = max(0, 1 + theta / theta_m), E_i* of (10) without fix 1's margin. E_margin > 1
-    lifts the target above what the impact needs where the saturated motors never reach
-    it (the heavy club's 1.27): the loop then pumps to impact whatever the robot, open
-    loop. Faded to E_i* at theta = 0, a robot that arrives with more energy than the
-    model's (a lighter club) meets E > E* in the window and brakes (measured: heavy club,
-    m2 x0.8, +5.3 % -> +0.3 %). At theta = 0 the target is E_i* (l1 + l2)^2 / l^2 + E_st,
-    the energy v_x needs there.
+    The trim (``theta_m > 0``, issue 21): over the last ``theta_m`` of the downswing the
+    target blends, with w_m = max(0, 1 + theta / theta_m), into the predicted impact's:
+    E_i* (l1 + l2)^2 / l(th2_p)^2 + E_st + omega^2 theta^2 / 2, E_i* of (10) without fix
+    1's margin and th2_p = th2 + dth2 t_left the wrist extrapolated to impact
+    (t_left = -theta / dtheta, at most 0.1 s). E - E* is then the kinetic part
+    dtheta^2 / 2 + E_st less the energy v_x needs at the predicted wrist angle: in the
+    last radian of a saturated downswing dtheta is nearly constant (its potential
+    omega^2 theta^2 / 2 is the target oscillator's, which the motors never follow) and
+    the impact speed is l dtheta at theta = 0. Without the trim E_margin > 1 lifts the
+    target above what the impact needs where the saturated motors never reach it (the
+    heavy club's 1.2-1.3): the loop pumps to impact whatever the robot, open loop, and a
+    lighter club overshoots (heavy, m2 x0.8: +5.2 %); with it a robot ahead of the
+    model's swing meets E > E* and brakes (+0.3 %, docs/model.md).
     """
     if dtheta < 0.0:
         if pc.theta_back <= 0.0 and pc.theta_top > 0.0:

@@ -267,8 +267,8 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "golfrig, issue 21"),
     _P("theta_m", "rad", 0.0, 0.0, 10.0,
        "planned mode, speed_loop: over the last theta_m of the downswing the loop's "
-       "target fades from E_margin E_i* to the E_i* v_x needs, so a robot ahead of the "
-       "model's swing brakes before impact (0 = the margined target throughout)",
+       "target blends into the energy v_x needs with the wrist extrapolated to impact "
+       "(the trim), so a robot ahead of the model's swing brakes before impact (0 = off)",
        "golfrig, issue 21"),
     _P("start_push", "rad/s", 0.5, 0.0, 100.0,
        "planned mode: the backswing starts itself: while E < start_push^2 and theta falls "

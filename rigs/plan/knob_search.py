@@ -11,7 +11,7 @@ every requirement on the controller's model:
   the controlled backswing with the controlled release (fix 10). All keep the wrist's
   posture first after impact (fix 9);
 * the **continuous knobs**: ``omega``, the head-speed loop's ``K_v``, the structure's top,
-  the loop's margin fade ``theta_m`` (fix 11) and ``K_ef`` (with ``dE_finish`` matched,
+  the loop's trim window ``theta_m`` (fix 11) and ``K_ef`` (with ``dE_finish`` matched,
   :func:`rigs.plan.planner.matched_finish`), within :data:`BOUNDS`; ``E_margin`` is not
   a knob but the equality constraint "v_x at impact on the model = the asked speed",
   solved once per backswing (:func:`rigs.plan.planner.plan_energy_margin`, warm-started
@@ -23,7 +23,7 @@ every requirement on the controller's model:
   :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures and their normalised
   shortfalls) and is not judged on corners (the constraint, as a penalty);
 * the **search**: a coarse grid over structure x knobs (:data:`GRID`, 12 points per
-  structure, the margin fade ``theta_m`` at 1 rad), a bounded Nelder-Mead polish
+  structure, the trim window ``theta_m`` at 2 rad), a bounded Nelder-Mead polish
   (``scipy.optimize.minimize``, at most :data:`MAXFEV` evaluations) of the pre-impact
   knobs from the best grid point, in its structure, then the trim stage
   (:data:`TRIM_STAGE`: ``theta_m`` on the polished backswing, E_margin solved for each)
@@ -59,7 +59,7 @@ from rigs.plan.planner import (
 )
 from rigs.plan.proofs import proven_for
 from rigs.plan.robust import corner_robots, judge_corners
-from rigs.verify.metrics import energy_tracking, impact
+from rigs.verify.metrics import energy_tracking
 from rigs.verify.requirements import DEFAULT_SPEC, failures
 
 #: The discrete structures, in the order the grid visits them: ``(name, switches, top
@@ -105,16 +105,9 @@ POST_IMPACT = ("K_ef", "dE_finish", "post_posture_first")
 SCAN = 0.1
 
 #: The trim stage after the polish: these windows ``theta_m`` [rad] of the head-speed
-#: loop's margin fade (fix 11, docs/model.md) on the polished backswing, each with its
-#: E_margin solved (the fade acts before impact). 0 is the margined target to impact.
+#: loop's trim (fix 11, docs/model.md) on the polished backswing, each with its E_margin
+#: solved (the trim acts before impact). 0 is the margined target to impact (no trim).
 TRIM_STAGE = (0.0, 1.0, 3.0)
-
-#: The centring stage, last: the best plan with its solved E_margin times 1 + each of
-#: these. The model's speed is an equality only to the speed requirement's 0.5 %; the
-#: corners' speed errors are not centred on it (the light robot at 27 m/s: -0.5 % on
-#: I2 x0.8 against +0.3 % on m2 x0.8), and a plan a little fast on the model (still
-#: within 0.5 %) can hold more of them.
-CENTRE_STAGE = (0.01, 0.02, 0.03, -0.01)
 
 #: Evaluations of the Nelder-Mead polish at most.
 MAXFEV = 20
@@ -166,15 +159,6 @@ def _nominal_penalty(verdicts) -> float:
     return NOMINAL_FAIL - pen
 
 
-def impact_speed(d) -> float:
-    """The club head's horizontal speed at the impact of the run ``d`` [m/s] (nan: none)."""
-    hit = impact(d) if len(d) > 1 else None
-    if hit is None:
-        return math.nan
-    k, w = hit
-    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))
-
-
 def _values(names, x) -> dict:
     """The knobs ``names`` at ``x`` (rounded to 1e-4), with dE_finish matched to K_ef."""
     vals = {k: round(float(v), 4) for k, v in zip(names, x)}
@@ -210,12 +194,11 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
     #      verdicts, data, robustness, v_x at impact, switches, knob names, knob values
     tried = []
 
-    def evaluate(sw, names, x, scale=1.0):
-        """The score of the structure ``sw`` with the knobs ``names`` at ``x`` and the
-        solved E_margin times ``scale``."""
+    def evaluate(sw, names, x):
+        """The score of the structure ``sw`` with the knobs ``names`` at ``x``."""
         nonlocal runs
         vals = _values(names, x)
-        key = (tuple(sorted(sw.items())), tuple(sorted(vals.items())), scale)
+        key = (tuple(sorted(sw.items())), tuple(sorted(vals.items())))
         if key in seen:
             return seen[key]
         params = {**sw, **vals}
@@ -227,12 +210,10 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
             margins[pre] = (r.E_margin, r.vx_impact)
             runs += r.iterations
         margin, vx = margins[pre]
-        c = c._replace(E_margin=margin * scale)
-        params["E_margin"] = c.E_margin
+        c = c._replace(E_margin=margin)
+        params["E_margin"] = margin
         d = sampled(c, pm, setup, h, t_end)
         runs += 1
-        if scale != 1.0:
-            vx = impact_speed(d)
         v = judge(d, c, pm, spec)
         bad = failures(v)
         rob = None
@@ -275,9 +256,6 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
                 x = x_best.copy()
                 x[names.index(knob)] = value
                 evaluate(sw, names, x)
-    if "E_margin" not in given:  # the centring stage: the solved E_margin moved
-        for s in CENTRE_STAGE:
-            evaluate(best[6], best[7], np.array(best[8]), scale=1.0 + s)
     params, v, d, rob, vx = best[1:6]
     bad = failures(v)
     if rob is None:  # no candidate met every requirement on the model: judged all the same

@@ -35,10 +35,16 @@ margin              value                                            normalised 
 Each margin is divided by its scale, so 0 is the limit and 1 is "one scale to spare";
 :attr:`Robustness.worst` is the smallest over the corners and the margins, and a plan is
 robust when it is >= 0. The robust planner (:func:`rigs.plan.knob_search.plan_robust`)
-maximises :attr:`Robustness.score`: the worst margin of a robust plan, else the sum of the
-margins below 0 (each capped at :data:`SHORTFALL_CAP`): a plain max-min would let one
-corner no plan can hold (measured: the light robot's all-high club corner) decide alone,
-and every other corner fail with it. ``corner_failures`` names each corner and margin below 0
+maximises :attr:`Robustness.score`: for a robust plan its worst margin plus
+:data:`SPEED_BONUS` times its smallest speed margin (the speed is the requirement the
+mismatch moves most, and held with room inside the set it holds a little outside it:
+the light robot's m2 x1.3 at 25 m/s, -0.57 % -> -0.44 %); else the sum of the margins
+below 0 (each capped at :data:`SHORTFALL_CAP`) minus :data:`CORNER_PENALTY` per failing
+corner, so the corners held count first and the depth of each failure second (measured,
+heavy robot at 27 m/s: without the penalty the search traded m2 x0.8's speed and shoulder
+range, +1.8 % and -1 deg, for a few tenths of a per cent on corners it cannot hold
+anyway). A plain max-min would let one corner no plan can hold decide alone, and every
+other corner fail with it. ``corner_failures`` names each corner and margin below 0
 (e.g. ``"m2 x1.2: finish"``). The corner tolerances are the issue's first-swing criterion
 (1 % and 0.05 rad), looser than the nominal requirements (0.5 %, settled within 0.05 rad),
 which the plan must still meet on the model.
@@ -79,6 +85,7 @@ CORNER_SPEED = 0.01    # 1, |v_x error| at impact on a corner robot
 CORNER_FINISH = 0.05   # rad, |theta - theta_f| at the run's end on a corner robot
 RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
 SHORTFALL_CAP = 50.0   # 1, the most one corner's margin counts in Robustness.shortfall
+CORNER_PENALTY = 5.0   # 1, what each failing corner costs in Robustness.shortfall
 SMOOTH_SCALE = 200.0   # N.m, the smoothness margin's scale: the variation of one full
 #                        +-100 N.m reversal of tau1
 SPEED_BONUS = 1.0     # 1, weight of the smallest speed margin in a robust plan's score
@@ -117,19 +124,26 @@ class Robustness:
     @property
     def shortfall(self) -> float:
         """The sum over the corners and margins of each margin below 0 (each at most
-        :data:`SHORTFALL_CAP` counted): 0 for a robust plan."""
-        return sum(max(min(m, 0.0), -SHORTFALL_CAP)
-                   for ms in self.margins.values() for m in ms.values())
+        :data:`SHORTFALL_CAP` counted), minus :data:`CORNER_PENALTY` per corner with a
+        margin below 0: 0 for a robust plan."""
+        return sum(_corner_shortfall(ms) for ms in self.margins.values())
 
     @property
     def score(self) -> float:
-        """What the robust search maximises: :attr:`worst` for a robust plan (the margin it
-        keeps), else :attr:`shortfall` (<= 0: how far it is from robust in all, so a plan
+        """What the robust search maximises: :attr:`worst` plus :data:`SPEED_BONUS` times
+        the smallest speed margin for a robust plan (the margin it keeps), else
+        :attr:`shortfall` (<= 0: how far it is from robust in all, so a plan
         failing one corner beats one failing five by as much)."""
         if not self.robust:
             return self.shortfall
         speed = min((m["speed"] for m in self.margins.values()), default=0.0)
         return self.worst + SPEED_BONUS * speed
+
+
+def _corner_shortfall(ms: dict) -> float:
+    """One corner's part of :attr:`Robustness.shortfall` (its margins ``ms``)."""
+    short = sum(max(min(m, 0.0), -SHORTFALL_CAP) for m in ms.values())
+    return short - CORNER_PENALTY if short < 0.0 else 0.0
 
 
 def _label(u, end: str, model) -> str:
@@ -245,10 +259,10 @@ def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
     for i, c in enumerate(corners):
         m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end), pc, c.robot, spec)
         margins[c.name], vx[c.name] = m, v
+        short += _corner_shortfall(m)
         for n in m:
             if m[n] < 0.0:
                 fails.append(f"{c.name}: {n}")
-                short += max(m[n], -SHORTFALL_CAP)
             if m[n] < worst:
                 worst, worst_at = m[n], f"{c.name}: {n}"
         if i + 1 < len(corners) and ((bound >= 0.0 and worst < 0.0)
