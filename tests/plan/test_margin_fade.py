@@ -1,4 +1,4 @@
-"""Issue 21: the heavy club's overshoot taken out by fix 11's margin fade (``theta_m``), and
+"""Issue 21: the heavy club's overshoot taken out by fix 11's trim (``theta_m``), and
 corners the oracle proves infeasible left out of the robust verdict; pinned on the sampled
 reference (the plans written out, no planner run). The tables through the FMUs are
 ``benchmarks/robustness_table.py``; the oracle's proofs are docs/model.md's."""
@@ -12,15 +12,23 @@ import pytest
 
 from fmu_src.model.control import control_law
 from fmu_src.model.params import controller_params, plant_params, plant_setup
+from rigs.plan.proofs import proven_for
 from rigs.plan.reference import simulate_sampled
-from rigs.plan.robust import Corner, format_robustness, infeasible_corners, judge_corners
+from rigs.plan.robust import (
+    Corner,
+    corner_robots,
+    format_robustness,
+    infeasible_corners,
+    judge_corners,
+)
 from rigs.robots.uncertainty import robot_at
 from rigs.verify.metrics import impact
+from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec
 
-#: the robust planner's 27 m/s plan for the heavy robot with the margin fade (the
-#: controlled backswing; theta_m = 1 rad chosen by the trim stage)
-FADE_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=7.0, K_v=0.15,
-                 theta_back=3.4, theta_m=1.0, K_ef=2.0, dE_finish=3.802, E_margin=1.22161)
+#: the robust planner's 27 m/s plan for the heavy robot with the trim (the controlled
+#: backswing; the trim window theta_m = 2 rad)
+FADE_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=7.0, K_v=0.48,
+                 theta_back=3.4, theta_m=2.0, K_ef=4.0, dE_finish=1.901, E_margin=1.16649)
 
 
 def _swing(pc, pm, robot):
@@ -32,26 +40,27 @@ def _swing(pc, pm, robot):
     return vx, math.degrees(rng)
 
 
-def test_the_margin_fade_brakes_a_lighter_club_to_the_asked_speed():
-    # heavy club, m2 x0.8: without the fade the loop's target (E_margin = 1.22 above what
-    # impact needs) is never reached and both motors pump to impact, +5.3 % (measured);
-    # faded to E_i* over the last rad the lighter club meets E > E* and brakes: +0.28 %,
-    # inside the 1 % first-swing criterion, and the shoulder inside its range. On the model
-    # the fade keeps the plan's speed (0.5 % requirement).
+def test_the_trim_brakes_a_lighter_club_to_the_asked_speed():
+    # heavy club, m2 x0.8: without the trim the loop's target (E_margin = 1.17 above what
+    # impact needs) is never reached and both motors pump to impact (measured +2.7 %);
+    # with it the lighter club's predicted impact energy is above the need over the last
+    # 2 rad and it brakes: +0.26 %, inside the 1 % first-swing criterion, the shoulder
+    # inside its range. On the model the plan's speed holds (0.5 % requirement).
     pm = plant_params(variant="heavy")
     pc = controller_params(**FADE_PLAN)
     light = robot_at(pm, {"m2": 0.8 * pm.m2})
     v_fade, rng = _swing(pc, pm, light)
     v_open, _ = _swing(pc._replace(theta_m=0.0), pm, light)
     assert abs(v_fade / pc.v_x - 1.0) < 0.01 and rng > 0.0, (v_fade, rng)
-    assert v_open / pc.v_x - 1.0 > 0.03, v_open  # the surplus the fade takes out
+    assert v_open / pc.v_x - 1.0 > 0.02, v_open  # the surplus the trim takes out
     v_model, _ = _swing(pc, pm, pm)
     assert abs(v_model / pc.v_x - 1.0) < 0.005, v_model
 
 
-def test_the_fade_leaves_the_literal_law_and_the_backswing_alone():
-    # theta_m acts in planned mode's downswing only: literal mode (the paper's law) and a
-    # backswing state give the same torques bit for bit whatever theta_m
+def test_the_trim_leaves_the_literal_law_and_the_backswing_alone():
+    # theta_m acts in planned mode's downswing only, inside its window: literal mode (the
+    # paper's law), a backswing state and a state past the window give the same torques
+    # bit for bit whatever theta_m
     pm = plant_params(variant="heavy")
     states = [(-0.4, -0.3, -6.0, 2.0), (-2.5, -1.5, 3.0, -8.0), (0.3, 0.5, 20.0, 30.0)]
     for mode in (0.0, 1.0):
@@ -82,3 +91,15 @@ def test_a_corner_the_oracle_proves_infeasible_is_not_a_failure_of_the_plan():
     same = judge_corners(pc, pm, plant_setup(), corners, proven={"m2 x1.3": 28.78})
     assert same.failures == full.failures and not same.infeasible
     assert np.isfinite(same.score)
+
+
+def test_the_oracle_proofs_match_their_corner_only():
+    # rigs.plan.proofs: a proof holds for the robot, finish and limits it was solved on;
+    # the heavy robot's all-high club corner is 24.55 m/s (golfrig limits, exit 3 at 27)
+    spec = DEFAULT_SPEC
+    heavy = plant_params(variant="heavy")
+    found = proven_for(corner_robots(heavy), 4.1061, spec)
+    assert found == {"club high (m2, lc2, I2)": pytest.approx(24.551)}
+    assert proven_for(corner_robots(plant_params()), 4.1061, spec) == {}
+    assert proven_for(corner_robots(heavy), 4.0, spec) == {}
+    assert proven_for(corner_robots(heavy), 4.1061, SwingSpec(stop_peak_factor=6.0)) == {}
