@@ -269,7 +269,10 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_st
     dtheta^2 / 2 + E_st less the energy v_x needs at the predicted wrist angle: in the
     last radian of a saturated downswing dtheta is nearly constant (its potential
     omega^2 theta^2 / 2 is the target oscillator's, which the motors never follow) and
-    the impact speed is l dtheta at theta = 0. Without the trim E_margin > 1 lifts the
+    the impact speed is l dtheta at theta = 0. The gain K_v rises over the window to
+    ``trim_gain`` K_v at impact (1 + (trim_gain - 1) w_m): the error left at impact is
+    what the loop could not close (light club, m2 x1.3: E 0.7 % short at K_v = 0.21).
+    Without the trim E_margin > 1 lifts the
     target above what the impact needs where the saturated motors never reach it (the
     heavy club's 1.2-1.3): the loop pumps to impact whatever the robot, open loop, and a
     lighter club overshoots (heavy, m2 x0.8: +5.2 %); with it a robot ahead of the
@@ -296,7 +299,7 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_st
         E_p = (impact_energy(pc.v_x, pm) * L_sq / pseudo_length_sq(th2_p, pm)
                + stop_energy(th2, pm) + 0.5 * pc.omega * pc.omega * theta * theta)
         E_v += wm * (E_p - E_v)
-    return E_v, pc.K_v / pc.K_e if pc.K_e > 0.0 else 1.0
+    return E_v, (pc.K_v / pc.K_e if pc.K_e > 0.0 else 1.0) * (1.0 + (pc.trim_gain - 1.0) * wm)
 
 
 def polynomial(pc, pm) -> tuple[float, float, float, float, float, float, float]:

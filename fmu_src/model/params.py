@@ -270,6 +270,9 @@ CONTROLLER_TABLE: tuple[Param, ...] = (
        "target blends into the energy v_x needs with the wrist extrapolated to impact "
        "(the trim), so a robot ahead of the model's swing brakes before impact (0 = off)",
        "golfrig, issue 21"),
+    _P("trim_gain", "1", 3.0, 1.0, 100.0,
+       "planned mode, speed_loop, theta_m > 0: the downswing gain K_v rises over the trim "
+       "window to trim_gain K_v at impact", "golfrig, issue 21"),
     _P("start_push", "rad/s", 0.5, 0.0, 100.0,
        "planned mode: the backswing starts itself: while E < start_push^2 and theta falls "
        "(or rests) the target acceleration is at most -start_rate (start_push + dtheta), "

@@ -15,10 +15,13 @@ from rigs.plan.robust import Corner, corner_robots, format_robustness, judge_cor
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty, robot_at
 
 #: the planner's robust 27 m/s plan for the light robot (rigs.plan.knob_search.plan_robust
-#: on the default model and uncertainty set): the free backswing, omega, K_v, theta_top
-#: and K_ef (dE_finish matched) searched
-ROBUST_PLAN = dict(omega=6.956, K_v=0.2719, theta_top=2.3886, E_margin=0.99523, K_ef=1.0,
-                   dE_finish=7.604, post_posture_first=1.0)
+#: on the default model and uncertainty set): the controlled backswing, omega, K_v,
+#: theta_back, the trim window theta_m and K_ef (dE_finish matched) searched
+ROBUST_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=8.7681, K_v=0.1035,
+                   theta_back=3.4459, theta_m=2.0, K_ef=2.0, dE_finish=3.802, E_margin=1.0)
+#: its plan before the trim and the stop peak margin (the free backswing, no trim)
+FREE_PLAN = dict(omega=6.956, K_v=0.2719, theta_top=2.3886, E_margin=0.99523, K_ef=1.0,
+                 dE_finish=7.604, post_posture_first=1.0)
 #: the ladders' plan before the robust search (the paper's omega, K_v the table's 0.1)
 LADDER_PLAN = dict(E_margin=1.00838, K_ef=4.0, dE_finish=1.901, post_posture_first=1.0)
 
@@ -50,8 +53,8 @@ def test_the_default_set_gives_eighteen_corners_in_a_fixed_order():
 
 def test_the_robust_plan_holds_the_first_swing_table():
     # speed within 1 % and the finish within 0.05 rad, settled and tau1 smooth, on every
-    # row of issue 21's table (measured on the sampled reference: worst 0.34 % and
-    # 0.047 rad, m2 x1.3)
+    # row of issue 21's table (measured on the sampled reference: worst 0.47 % and
+    # 0.030 rad, m2 x1.3)
     pm = plant_params()
     pc = controller_params(**ROBUST_PLAN)
     r = judge_corners(pc, pm, plant_setup(), _table_corners(pm))
@@ -71,11 +74,16 @@ def test_a_plan_that_is_not_robust_names_its_failing_corner():
     assert r.worst_at in r.failures
     line = format_robustness(r)
     assert line.startswith("NOT robust") and "m2 x0.8: finish" in line
-    # the robust search's plan fails only the club's all-low and all-high corners
+    # the plan before the trim failed the club's all-low and all-high corners and, with
+    # the stop peak a corner margin, the 50 N.m stop limit on I2 x0.8 and d2 x0.5 (112
+    # and 171 N.m, measured); the robust search's plan holds all 18 corners
+    r1 = judge_corners(controller_params(**FREE_PLAN), pm, plant_setup(), corner_robots(pm))
+    assert {f.split(":")[0] for f in r1.failures} == {
+        "club low (m2, lc2, I2)", "club high (m2, lc2, I2)", "I2 x0.8", "d2 x0.5"}
+    assert "I2 x0.8: stop_peak" in r1.failures
     r2 = judge_corners(controller_params(**ROBUST_PLAN), pm, plant_setup(), corner_robots(pm))
-    assert {f.split(":")[0] for f in r2.failures} <= {"club low (m2, lc2, I2)",
-                                                      "club high (m2, lc2, I2)"}
-    assert r2.score > r.score
+    assert r2.robust and not r2.failures, format_robustness(r2)
+    assert r2.score > 0.0 > r1.score > r.score
 
 
 def test_the_plan_records_its_robustness():
