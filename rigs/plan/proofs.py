@@ -4,8 +4,9 @@ to the asked speed, solved once by the optimal-control oracle and written down h
 An oracle solve (:mod:`rigs.limits`, ``golfrig limits``) takes 50-100 s, so the planner
 (~2 s) cannot ask it about its 18 corner robots; yet a corner that no swing can hold is
 no failure of a plan, and counting it lets it decide the search alone (the heavy robot's
-all-high club corner is 28 % short under any plan: the shortfall sum then trades every
-other corner's margin for a few tenths of a m/s there). :data:`PROOFS` lists converged
+all-high club corner: no swing exceeds 24.55 m/s and the law's plans fall 28-30 % short,
+so the shortfall sum trades every other corner's margin for a few tenths of a m/s
+there). :data:`PROOFS` lists converged
 oracle optima; :func:`proven_for` returns, for the corners of a search, the v_max of each
 that matches a proof exactly (every plant parameter, the finish angle and the two
 requirements the optimum depends on: the stop limit and the finish deadline), and

@@ -37,8 +37,8 @@ Each margin is divided by its scale, so 0 is the limit and 1 is "one scale to sp
 robust when it is >= 0. The robust planner (:func:`rigs.plan.knob_search.plan_robust`)
 maximises :attr:`Robustness.score`: for a robust plan its worst margin plus
 :data:`SPEED_BONUS` times its smallest speed margin (the speed is the requirement the
-mismatch moves most, and held with room inside the set it holds a little outside it:
-the light robot's m2 x1.3 at 25 m/s, -0.57 % -> -0.44 %); else the sum of the margins
+mismatch moves most, and held with room inside the set it holds a little outside it,
+measured on the light robot's m2 x1.3); else the sum of the margins
 below 0 (each capped at :data:`SHORTFALL_CAP`) minus :data:`CORNER_PENALTY` per failing
 corner, so the corners held count first and the depth of each failure second (measured,
 heavy robot at 27 m/s: without the penalty the search traded m2 x0.8's speed and shoulder
