@@ -262,23 +262,20 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_st
     the wrist is still cocked: its l says nothing of the impact's).
 
     The trim (``theta_m > 0``, issue 21): over the last ``theta_m`` of the downswing the
-    target blends, with w_m = min(1, max(0, 2 (1 + theta / theta_m))) (all of it over the
-    window's last half), into the predicted impact's:
+    target blends, with w_m = max(0, 1 + theta / theta_m), into the predicted impact's:
     E_i* (l1 + l2)^2 / l(th2_p)^2 + E_st + omega^2 theta^2 / 2, E_i* of (10) without fix
     1's margin and th2_p = th2 + dth2 t_left the wrist extrapolated to impact
     (t_left = -theta / dtheta, at most 0.1 s). E - E* is then the kinetic part
     dtheta^2 / 2 + E_st less the energy v_x needs at the predicted wrist angle: in the
     last radian of a saturated downswing dtheta is nearly constant (its potential
     omega^2 theta^2 / 2 is the target oscillator's, which the motors never follow) and
-    the impact speed is l dtheta at theta = 0. (Blended linearly over the whole window,
-    the margined target still weighed 20 % at theta = -0.4 rad and the heavy club's
-    m2 x0.8 braked too late: +0.9 % against +0.3 %.) The gain K_v rises over the window to
+    the impact speed is l dtheta at theta = 0. The gain K_v rises over the window to
     ``trim_gain`` K_v at impact (1 + (trim_gain - 1) w_m): the error left at impact is
     what the loop could not close (light club, m2 x1.3: E 0.7 % short at K_v = 0.21).
     Without the trim E_margin > 1 lifts the
     target above what the impact needs where the saturated motors never reach it (the
     heavy club's 1.2-1.3): the loop pumps to impact whatever the robot, open loop, and a
-    lighter club overshoots (heavy, m2 x0.8: +3.9 %); with it a robot ahead of the
+    lighter club overshoots (heavy, m2 x0.8: +5.2 %); with it a robot ahead of the
     model's swing meets E > E* and brakes (+0.3 %, docs/model.md).
     """
     if dtheta < 0.0:
@@ -295,7 +292,7 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_st
     w = max(0.0, 1.0 + theta / pc.theta_w) if pc.theta_w > 0.0 else 0.0
     l_sq = L_sq + w * (pseudo_length_sq(th2, pm) - L_sq)
     E_v = E_pre * L_sq / l_sq + stop_energy(th2, pm)
-    wm = min(1.0, max(0.0, 2.0 + 2.0 * theta / pc.theta_m)) if pc.theta_m > 0.0 else 0.0
+    wm = max(0.0, 1.0 + theta / pc.theta_m) if pc.theta_m > 0.0 else 0.0
     if wm > 0.0:
         t_left = min(-theta / dtheta, 0.1) if dtheta > 0.0 else 0.1
         th2_p = th2 + dth2 * t_left

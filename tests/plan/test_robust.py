@@ -17,8 +17,8 @@ from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty, robo
 #: the planner's robust 27 m/s plan for the light robot (rigs.plan.knob_search.plan_robust
 #: on the default model and uncertainty set): the controlled backswing, omega, K_v,
 #: theta_back, the trim window theta_m and K_ef (dE_finish matched) searched
-ROBUST_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=8.142, K_v=0.1017,
-                   theta_back=3.642, theta_m=2.0, K_ef=1.0, dE_finish=7.604, E_margin=0.7)
+ROBUST_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=8.7681, K_v=0.1035,
+                   theta_back=3.4459, theta_m=2.0, K_ef=2.0, dE_finish=3.802, E_margin=1.0)
 #: its plan before the trim and the stop peak margin (the free backswing, no trim)
 FREE_PLAN = dict(omega=6.956, K_v=0.2719, theta_top=2.3886, E_margin=0.99523, K_ef=1.0,
                  dE_finish=7.604, post_posture_first=1.0)
@@ -53,8 +53,8 @@ def test_the_default_set_gives_eighteen_corners_in_a_fixed_order():
 
 def test_the_robust_plan_holds_the_first_swing_table():
     # speed within 1 % and the finish within 0.05 rad, settled and tau1 smooth, on every
-    # row of issue 21's table (measured on the sampled reference: worst 0.39 % and
-    # 0.034 rad, m2 x1.3)
+    # row of issue 21's table (measured on the sampled reference: worst 0.47 % and
+    # 0.030 rad, m2 x1.3)
     pm = plant_params()
     pc = controller_params(**ROBUST_PLAN)
     r = judge_corners(pc, pm, plant_setup(), _table_corners(pm))
