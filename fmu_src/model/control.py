@@ -272,11 +272,11 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_st
     the impact speed is l dtheta at theta = 0. The gain K_v rises over the window to
     ``trim_gain`` K_v at impact (1 + (trim_gain - 1) w_m): the error left at impact is
     what the loop could not close (light club, m2 x1.3: E 0.7 % short at K_v = 0.21).
-    Without the trim E_margin > 1 lifts the
-    target above what the impact needs where the saturated motors never reach it (the
-    heavy club's 1.2-1.3): the loop pumps to impact whatever the robot, open loop, and a
-    lighter club overshoots (heavy, m2 x0.8: +3.4 %); with it a robot ahead of the
-    model's swing meets E > E* and brakes (+0.9 %, docs/model.md).
+    Without the trim E_margin > 1 lifts the target above what the impact needs where the
+    saturated motors never reach it (the heavy club's 1.2-1.3): the loop pumps to impact
+    whatever the robot, open loop, and a lighter club overshoots (heavy, m2 x0.8:
+    +3.4 %); with it a robot ahead of the model's swing meets E > E* and brakes (+0.9 %,
+    docs/model.md).
     """
     if dtheta < 0.0:
         if pc.theta_back <= 0.0 and pc.theta_top > 0.0:

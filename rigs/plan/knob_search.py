@@ -17,8 +17,9 @@ every requirement on the controller's model:
   solved once per backswing (:func:`rigs.plan.planner.plan_energy_margin`, warm-started
   from the best plan's);
 * the **objective** is :attr:`rigs.plan.robust.Robustness.score` (a robust plan's smallest
-  normalised margin, else minus its total shortfall over the corners; a corner the oracle
-  proves infeasible, :mod:`rigs.plan.proofs` or ``proven``, does not count); a candidate
+  normalised margin plus its smallest speed margin, else minus its total shortfall over
+  the corners and a penalty per failing corner; a corner the oracle proves infeasible,
+  :mod:`rigs.plan.proofs` or ``proven``, does not count); a candidate
   that fails a requirement on the model scores below any corner score (``_nominal_penalty``:
   :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures and their normalised
   shortfalls) and is not judged on corners (the constraint, as a penalty);
