@@ -62,7 +62,10 @@ Planned mode (``mode = 1``) adds golfrig's documented fixes (docs/model.md):
   omega^2 theta_top^2 / 2 (unless fix 7's ``theta_back`` is set) and the pump from rest is
   at least ``pump_ratio`` times the critical rate 2 omega, so the top is where E reaches
   it on any robot; in the downswing the target is the energy v_x needs at impact with the
-  measured pseudo-link length, E_pre (l1 + l2)^2 / l_w^2 + E_st, with the gain ``K_v``.
+  measured pseudo-link length, E_pre (l1 + l2)^2 / l_w^2 + E_st, with the gain ``K_v``;
+  over the last ``theta_m`` of the downswing the target blends into the energy v_x needs
+  with the wrist extrapolated to impact, compared with the kinetic part of E (the trim),
+  so a robot ahead of the model's swing brakes before impact (``theta_m = 0``: off).
 
 * fix 12, a start the law defines (planned mode, ``start_push``; issue 21 item 7): while
   theta falls or rests and E < start_push^2, the target acceleration of (6) is at most
@@ -237,8 +240,8 @@ def posture_acceleration(theta: float, th2: float, dth2: float, phase: int, dthe
     return -pc.K_post * (th2 - pc.theta2_post) - pc.D_post * dth2
 
 
-def speed_loop_target(theta: float, th2: float, dtheta: float, E_star: float, gain: float,
-                      E_pre: float, pc, pm) -> tuple[float, float]:
+def speed_loop_target(theta: float, th2: float, dtheta: float, dth2: float, E_star: float,
+                      gain: float, E_pre: float, pc, pm) -> tuple[float, float]:
     """Fix 11, the head-speed loop (planned mode, ``speed_loop``): the pre-impact target
     and the factor on its energy error, ``(E_star, gain)``, from fix 7's.
 
@@ -257,6 +260,23 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, E_star: float, ga
     l_w^2 = (l1 + l2)^2 + w (l^2 - (l1 + l2)^2) blends in the measured pseudo-link length
     over the last ``theta_w`` of the downswing, w = max(0, 1 + theta / theta_w) (earlier
     the wrist is still cocked: its l says nothing of the impact's).
+
+    The trim (``theta_m > 0``, issue 21): over the last ``theta_m`` of the downswing the
+    target blends, with w_m = max(0, 1 + theta / theta_m), into the predicted impact's:
+    E_i* (l1 + l2)^2 / l(th2_p)^2 + E_st + omega^2 theta^2 / 2, E_i* of (10) without fix
+    1's margin and th2_p = th2 + dth2 t_left the wrist extrapolated to impact
+    (t_left = -theta / dtheta, at most 0.1 s). E - E* is then the kinetic part
+    dtheta^2 / 2 + E_st less the energy v_x needs at the predicted wrist angle: in the
+    last radian of a saturated downswing dtheta is nearly constant (its potential
+    omega^2 theta^2 / 2 is the target oscillator's, which the motors never follow) and
+    the impact speed is l dtheta at theta = 0. The gain K_v rises over the window to
+    ``trim_gain`` K_v at impact (1 + (trim_gain - 1) w_m): the error left at impact is
+    what the loop could not close (light club, m2 x1.3: E 0.7 % short at K_v = 0.21).
+    Without the trim E_margin > 1 lifts the target above what the impact needs where the
+    saturated motors never reach it (the heavy club's 1.2-1.3): the loop pumps to impact
+    whatever the robot, open loop, and a lighter club overshoots (heavy, m2 x0.8:
+    +3.4 %); with it a robot ahead of the model's swing meets E > E* and brakes (+0.9 %,
+    docs/model.md).
     """
     if dtheta < 0.0:
         if pc.theta_back <= 0.0 and pc.theta_top > 0.0:
@@ -272,7 +292,14 @@ def speed_loop_target(theta: float, th2: float, dtheta: float, E_star: float, ga
     w = max(0.0, 1.0 + theta / pc.theta_w) if pc.theta_w > 0.0 else 0.0
     l_sq = L_sq + w * (pseudo_length_sq(th2, pm) - L_sq)
     E_v = E_pre * L_sq / l_sq + stop_energy(th2, pm)
-    return E_v, pc.K_v / pc.K_e if pc.K_e > 0.0 else 1.0
+    wm = max(0.0, 1.0 + theta / pc.theta_m) if pc.theta_m > 0.0 else 0.0
+    if wm > 0.0:
+        t_left = min(-theta / dtheta, 0.1) if dtheta > 0.0 else 0.1
+        th2_p = th2 + dth2 * t_left
+        E_p = (impact_energy(pc.v_x, pm) * L_sq / pseudo_length_sq(th2_p, pm)
+               + stop_energy(th2, pm) + 0.5 * pc.omega * pc.omega * theta * theta)
+        E_v += wm * (E_p - E_v)
+    return E_v, (pc.K_v / pc.K_e if pc.K_e > 0.0 else 1.0) * (1.0 + (pc.trim_gain - 1.0) * wm)
 
 
 def polynomial(pc, pm) -> tuple[float, float, float, float, float, float, float]:
@@ -405,8 +432,8 @@ def control_law(th1: float, th2: float, dth1: float, dth2: float, pc, pm,
             if E_back < E_star:
                 gain, E_star = E_star / E_back, E_back
         if planned and pc.speed_loop >= 0.5:  # fix 11: the head-speed loop
-            E_star, gain = speed_loop_target(theta, th2, dtheta, E_star, gain, poly[5], pc,
-                                             pm)
+            E_star, gain = speed_loop_target(theta, th2, dtheta, dth2, E_star, gain, poly[5],
+                                             pc, pm)
         err = gain * (E - E_star)
         v = target_acceleration(theta, dtheta, E_star + err, E_star, 0, pc)
         if planned and pc.start_push > 0.0 and dtheta <= 0.0 \

@@ -10,21 +10,26 @@ every requirement on the controller's model:
   its top ``theta_back``; and, only when neither meets every requirement on the model,
   the controlled backswing with the controlled release (fix 10). All keep the wrist's
   posture first after impact (fix 9);
-* the **continuous knobs**: ``omega``, the head-speed loop's ``K_v``, the structure's top
-  and ``K_ef`` (with ``dE_finish`` matched, :func:`rigs.plan.planner.matched_finish`),
-  within :data:`BOUNDS`; ``E_margin`` is not a knob but the equality constraint "v_x at
-  impact on the model = the asked speed", solved once per backswing
-  (:func:`rigs.plan.planner.plan_energy_margin`, warm-started from the best plan's);
+* the **continuous knobs**: ``omega``, the head-speed loop's ``K_v``, the structure's top,
+  the loop's trim window ``theta_m`` (fix 11) and ``K_ef`` (with ``dE_finish`` matched,
+  :func:`rigs.plan.planner.matched_finish`), within :data:`BOUNDS`; ``E_margin`` is not
+  a knob but the equality constraint "v_x at impact on the model = the asked speed",
+  solved once per backswing (:func:`rigs.plan.planner.plan_energy_margin`, warm-started
+  from the best plan's);
 * the **objective** is :attr:`rigs.plan.robust.Robustness.score` (a robust plan's smallest
-  normalised margin, else minus its total shortfall over the corners); a candidate that
-  fails a requirement on the model scores below any corner score (``_nominal_penalty``:
+  normalised margin plus its smallest speed margin, else minus its total shortfall over
+  the corners and a penalty per failing corner; a corner the oracle proves infeasible,
+  :mod:`rigs.plan.proofs` or ``proven``, does not count); a candidate
+  that fails a requirement on the model scores below any corner score (``_nominal_penalty``:
   :data:`rigs.plan.planner.NOMINAL_FAIL` minus its failures and their normalised
   shortfalls) and is not judged on corners (the constraint, as a penalty);
 * the **search**: a coarse grid over structure x knobs (:data:`GRID`, 12 points per
-  structure), a bounded Nelder-Mead polish (``scipy.optimize.minimize``, at most
-  :data:`MAXFEV` evaluations) of the pre-impact knobs from the best grid point, in its
-  structure, then the finish stage (:data:`FINISH_STAGE`: ``K_ef`` on the polished
-  backswing). Each candidate's corners are judged with the best score so far as a bound
+  structure, the trim window ``theta_m`` at 2 rad), a bounded Nelder-Mead polish
+  (``scipy.optimize.minimize``, at most :data:`MAXFEV` evaluations) of the pre-impact
+  knobs from the best grid point, in its structure, then the trim stage
+  (:data:`TRIM_STAGE`: ``theta_m`` on the polished backswing, E_margin solved for each)
+  and the finish stage (:data:`FINISH_STAGE`: ``K_ef`` on that backswing). Each
+  candidate's corners are judged with the best score so far as a bound
   (:func:`rigs.plan.robust.judge_corners`: the judging stops once the candidate cannot
   win; the club's joint corners first). Every evaluation is memoised on the knobs rounded
   to 1e-4 and ties go to the earliest, so the search is deterministic.
@@ -53,6 +58,7 @@ from rigs.plan.planner import (
     matched_finish,
     plan_energy_margin,
 )
+from rigs.plan.proofs import proven_for
 from rigs.plan.robust import corner_robots, judge_corners
 from rigs.verify.metrics import energy_tracking
 from rigs.verify.requirements import DEFAULT_SPEC, failures
@@ -76,11 +82,11 @@ FINISH = {"post_posture_first": 1.0}
 #: ``dE_finish`` matched (:func:`rigs.plan.planner.matched_finish`: K_ef dE_finish kept at
 #: the table's 7.604 1/s, so the linearised finish stays).
 BOUNDS = {"omega": (5.0, 10.0), "K_v": (0.02, 0.5), "theta_top": (2.0, 3.4),
-          "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0)}
+          "theta_back": (3.0, 4.2), "K_ef": (0.7604, 8.0), "theta_m": (0.0, 3.5)}
 
-#: The coarse grid per structure (the top's values by its knob): 3 x 2 x 1 x 2 = 12.
+#: The coarse grid per structure (the top's values by its knob): 3 x 2 x 1 x 1 x 2 = 12.
 GRID = {"omega": (5.5, 7.0, 8.5), "K_v": (0.15, 0.4), "theta_top": (2.4,),
-        "theta_back": (3.4,), "K_ef": (2.0, 4.0)}
+        "theta_back": (3.4,), "K_ef": (2.0, 4.0), "theta_m": (2.0,)}
 
 #: The pre-impact knobs the Nelder-Mead polish moves, and its first simplex steps.
 POLISH = ("omega", "K_v", "theta_top", "theta_back")
@@ -99,6 +105,11 @@ POST_IMPACT = ("K_ef", "dE_finish", "post_posture_first")
 #: ladders' 0.05.
 SCAN = 0.1
 
+#: The trim stage after the polish: these windows ``theta_m`` [rad] of the head-speed
+#: loop's trim (fix 11, docs/model.md) on the polished backswing, each with its E_margin
+#: solved (the trim acts before impact). 0 is the margined target to impact (no trim).
+TRIM_STAGE = (0.0, 1.0, 3.0)
+
 #: Evaluations of the Nelder-Mead polish at most.
 MAXFEV = 20
 
@@ -115,8 +126,8 @@ def _candidates(pc, given):
             continue
         if "theta_back" in given and (pc.theta_back > 0.0) != (top == "theta_back"):
             continue
-        names = tuple(k for k in ("omega", "K_v", top, "K_ef") if k not in given
-                      and not (k == "K_v" and pc.speed_loop < 0.5)
+        names = tuple(k for k in ("omega", "K_v", top, "theta_m", "K_ef") if k not in given
+                      and not (k in ("K_v", "theta_m") and pc.speed_loop < 0.5)
                       and not (k == "K_ef" and "dE_finish" in given))
         out.append(({k: v for k, v in {**FINISH, **sw}.items() if k not in given}, names,
                     fallback))
@@ -158,10 +169,13 @@ def _values(names, x) -> dict:
 
 
 def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=None,
-                given=(), maxfev=MAXFEV) -> SwingPlan:
+                given=(), maxfev=MAXFEV, proven=None) -> SwingPlan:
     """The robust plan for the controller ``pc`` on the model ``pm`` (module docstring):
     a :class:`rigs.plan.planner.SwingPlan` whose plan records ``robust`` and the failing
-    corners; ``given`` names the knobs kept as ``pc`` has them."""
+    corners; ``given`` names the knobs kept as ``pc`` has them. ``proven``: ``{corner
+    name: v_max [m/s]}`` from the oracle, on top of the proofs of
+    :data:`rigs.plan.proofs.PROOFS`; the corners proven infeasible are left out of the
+    objective and the robust verdict (:func:`rigs.plan.robust.judge_corners`)."""
     import numpy as np
 
     t0 = time.perf_counter()
@@ -171,6 +185,8 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
     # score so far (judge_corners' bound) stops soonest
     corners = (tuple(c for c in corners if c.name.startswith("club"))
                + tuple(c for c in corners if not c.name.startswith("club")))
+    # the oracle's proofs of rigs.plan.proofs, then the caller's
+    proven = {**proven_for(corners, pc.theta_f, spec), **(proven or {})}
     given = set(given)
     runs = 0
     seen = {}
@@ -206,7 +222,7 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
             score = _nominal_penalty(v)
         else:
             rob = judge_corners(c, pm, setup, corners, h=h, spec=spec, t_end=t_end,
-                               bound=best[0])
+                               bound=best[0], proven=proven)
             runs += rob.runs
             score = max(rob.score, NOMINAL_FAIL + 1.0)
         tried.append((params, bad))
@@ -234,18 +250,18 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
 
         polish(lambda y: -evaluate(sw, names, full(y)), x0, lo, hi,
                [STEP[names[j]] for j in poll], maxfev=maxfev, tol=1e-3)
-    if "K_ef" in names:  # the finish stage on the best backswing
-        sw, names, x_best = best[6], best[7], np.array(best[8])
-        j = names.index("K_ef")
-        for kef in FINISH_STAGE:
-            x = x_best.copy()
-            x[j] = kef
-            evaluate(sw, names, x)
+    for knob, stage in (("theta_m", TRIM_STAGE), ("K_ef", FINISH_STAGE)):
+        if knob in best[7]:  # the trim, then the finish stage on the best backswing
+            sw, names, x_best = best[6], best[7], np.array(best[8])
+            for value in stage:
+                x = x_best.copy()
+                x[names.index(knob)] = value
+                evaluate(sw, names, x)
     params, v, d, rob, vx = best[1:6]
     bad = failures(v)
     if rob is None:  # no candidate met every requirement on the model: judged all the same
         rob = judge_corners(pc._replace(mode=1.0, **params), pm, setup, corners, h=h,
-                            spec=spec, t_end=t_end)
+                            spec=spec, t_end=t_end, proven=proven)
         runs += rob.runs
     keys = tuple(params)
     found = Plan.of(pc._replace(**params), planned=keys, vx_planned=vx, runs=runs,

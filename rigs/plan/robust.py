@@ -28,18 +28,37 @@ margin              value                                            normalised 
 ``smoothness``      the tau1 smoothness verdict's margin [N.m]       200 N.m (one full
                     (variation and full reversals left, top to       reversal)
                     the settled finish)
+``stop_peak``       the stop peak verdict's margin [N.m] (its limit  50 N.m
+                    minus the largest joint-stop torque)
 ==================  ===============================================  ==================
 
 Each margin is divided by its scale, so 0 is the limit and 1 is "one scale to spare";
 :attr:`Robustness.worst` is the smallest over the corners and the margins, and a plan is
 robust when it is >= 0. The robust planner (:func:`rigs.plan.knob_search.plan_robust`)
-maximises :attr:`Robustness.score`: the worst margin of a robust plan, else the sum of the
-margins below 0 (each capped at :data:`SHORTFALL_CAP`): a plain max-min would let one
-corner no plan can hold (measured: the light robot's all-high club corner) decide alone,
-and every other corner fail with it. ``corner_failures`` names each corner and margin below 0
+maximises :attr:`Robustness.score`: for a robust plan its worst margin plus
+:data:`SPEED_BONUS` times its smallest speed margin (the speed is the requirement the
+mismatch moves most, and held with room inside the set it holds a little outside it,
+measured on the light robot's m2 x1.3); else the sum of the margins
+below 0 (each capped at :data:`SHORTFALL_CAP`) minus :data:`CORNER_PENALTY` per failing
+corner, so the corners held count first and the depth of each failure second (measured,
+heavy robot at 27 m/s: without the penalty the search traded m2 x0.8's speed and shoulder
+range, +1.8 % and -1 deg, for a few tenths of a per cent on corners it cannot hold
+anyway). A plain max-min would let one corner no plan can hold decide alone, and every
+other corner fail with it. ``corner_failures`` names each corner and margin below 0
 (e.g. ``"m2 x1.2: finish"``). The corner tolerances are the issue's first-swing criterion
 (1 % and 0.05 rad), looser than the nominal requirements (0.5 %, settled within 0.05 rad),
 which the plan must still meet on the model.
+
+**Infeasible corners** (``proven``): a corner robot that no swing can take to the asked
+speed with every requirement is no plan's failure. :func:`judge_corners` takes
+``proven = {corner name: v_max}``, the highest impact speed [m/s] of that robot meeting
+every requirement as the optimal-control oracle proves it (:func:`rigs.limits.verdict.
+solve_summary`, ``golfrig limits --param ...``; :func:`infeasible_corners` keeps those
+below the corner's speed tolerance). Such a corner is not swung; it is listed in
+:attr:`Robustness.infeasible` and counts neither in the margins nor in the robust
+verdict, so the search maximises the margin on the corners a plan can hold. No cheaper
+bound is used: on the heavy robot at 27 m/s the oracle finds every row of issue 21's table
+feasible (v_max 28.8-30.9 m/s, docs/model.md), so no cheap bound could excuse them.
 """
 
 from __future__ import annotations
@@ -59,15 +78,18 @@ from rigs.verify.requirements import DEFAULT_SPEC
 CLUB = ("m2", "lc2", "I2")
 
 #: The margins judged on each corner (module docstring), in the order reported.
-ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range", "smoothness")
+ROBUST_MARGINS = ("speed", "finish", "settle", "shoulder_range", "smoothness", "stop_peak")
 
 #: Corner tolerances: the issue's first-swing criterion.
 CORNER_SPEED = 0.01    # 1, |v_x error| at impact on a corner robot
 CORNER_FINISH = 0.05   # rad, |theta - theta_f| at the run's end on a corner robot
 RANGE_SCALE = 10.0     # deg, the shoulder range margin's scale
 SHORTFALL_CAP = 50.0   # 1, the most one corner's margin counts in Robustness.shortfall
+CORNER_PENALTY = 5.0   # 1, what each failing corner costs in Robustness.shortfall
 SMOOTH_SCALE = 200.0   # N.m, the smoothness margin's scale: the variation of one full
 #                        +-100 N.m reversal of tau1
+SPEED_BONUS = 1.0     # 1, weight of the smallest speed margin in a robust plan's score
+STOP_SCALE = 50.0      # N.m, the stop peak margin's scale (the default limit, 5 x 10 N.m)
 
 
 @dataclass(frozen=True)
@@ -93,6 +115,7 @@ class Robustness:
     vx: dict
     runs: int
     complete: bool = True  # False: judge_corners stopped early (its ``bound``)
+    infeasible: tuple = ()  # "corner (v_max = ... m/s)": proven infeasible, not judged
 
     @property
     def robust(self) -> bool:
@@ -101,16 +124,26 @@ class Robustness:
     @property
     def shortfall(self) -> float:
         """The sum over the corners and margins of each margin below 0 (each at most
-        :data:`SHORTFALL_CAP` counted): 0 for a robust plan."""
-        return sum(max(min(m, 0.0), -SHORTFALL_CAP)
-                   for ms in self.margins.values() for m in ms.values())
+        :data:`SHORTFALL_CAP` counted), minus :data:`CORNER_PENALTY` per corner with a
+        margin below 0: 0 for a robust plan."""
+        return sum(_corner_shortfall(ms) for ms in self.margins.values())
 
     @property
     def score(self) -> float:
-        """What the robust search maximises: :attr:`worst` for a robust plan (the margin it
-        keeps), else :attr:`shortfall` (<= 0: how far it is from robust in all, so a plan
+        """What the robust search maximises: :attr:`worst` plus :data:`SPEED_BONUS` times
+        the smallest speed margin for a robust plan (the margin it keeps), else
+        :attr:`shortfall` (<= 0: how far it is from robust in all, so a plan
         failing one corner beats one failing five by as much)."""
-        return self.worst if self.robust else self.shortfall
+        if not self.robust:
+            return self.shortfall
+        speed = min((m["speed"] for m in self.margins.values()), default=0.0)
+        return self.worst + SPEED_BONUS * speed
+
+
+def _corner_shortfall(ms: dict) -> float:
+    """One corner's part of :attr:`Robustness.shortfall` (its margins ``ms``)."""
+    short = sum(max(min(m, 0.0), -SHORTFALL_CAP) for m in ms.values())
+    return short - CORNER_PENALTY if short < 0.0 else 0.0
 
 
 def _label(u, end: str, model) -> str:
@@ -186,11 +219,19 @@ def corner_margins(data, pc, robot, spec=DEFAULT_SPEC) -> tuple[dict, float]:
     sm = min(spec.smooth_tv_max - s["total_variation"],
              (spec.smooth_full_max - s["full_reversals"]) * 2.0 * robot.tau1_max)
     m["smoothness"] = sm / SMOOTH_SCALE
+    peak = float(np.max(np.abs(data["tau_st"])))
+    m["stop_peak"] = (spec.stop_limit(robot) - peak) / STOP_SCALE
     return m, vx
 
 
+def infeasible_corners(proven, v_x: float) -> dict:
+    """The corners of ``proven`` (``{corner name: v_max [m/s]}``) no swing can hold:
+    v_max below the corner speed tolerance under ``v_x`` (v_x (1 - :data:`CORNER_SPEED`))."""
+    return {n: v for n, v in (proven or {}).items() if v < v_x * (1.0 - CORNER_SPEED)}
+
+
 def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
-                  t_end=None, bound=-math.inf) -> Robustness:
+                  t_end=None, bound=-math.inf, proven=None) -> Robustness:
     """The :class:`Robustness` of controller ``pc`` (its plan applied) with model
     ``model`` on each :class:`Corner` of ``corners``, on the sampled reference to
     ``t_end`` (default ``spec.settle_by + 0.5``).
@@ -200,32 +241,45 @@ def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
     stay below ``bound`` (a margin below 0 when ``bound >= 0``; the shortfall so far below
     ``bound`` otherwise: each further corner can only lower it), so a search pays full
     price only for candidates that may win. A stopped judging has ``complete = False``
-    and the margins of the corners swung so far."""
+    and the margins of the corners swung so far.
+
+    ``proven``: ``{corner name: v_max [m/s]}`` (module docstring); the corners
+    :func:`infeasible_corners` keeps are not swung and are listed in ``infeasible``."""
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
+    out = infeasible_corners(proven, pc.v_x)
+    skipped = tuple(f"{c.name} (v_max = {out[c.name]:.2f} m/s)" for c in corners
+                    if c.name in out)
+    corners = tuple(c for c in corners if c.name not in out)
     margins, vx, fails = {}, {}, []
     worst, worst_at = math.inf, ""
     short = 0.0
     complete = True
+    if not corners:
+        return Robustness({}, math.inf, "", (), {}, 0, True, skipped)
     for i, c in enumerate(corners):
         m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end), pc, c.robot, spec)
         margins[c.name], vx[c.name] = m, v
+        short += _corner_shortfall(m)
         for n in m:
             if m[n] < 0.0:
                 fails.append(f"{c.name}: {n}")
-                short += max(m[n], -SHORTFALL_CAP)
             if m[n] < worst:
                 worst, worst_at = m[n], f"{c.name}: {n}"
         if i + 1 < len(corners) and ((bound >= 0.0 and worst < 0.0)
                                      or (bound < 0.0 and short < bound)):
             complete = False
             break
-    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(margins), complete)
+    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(margins), complete,
+                      skipped)
 
 
 def format_robustness(r: Robustness) -> str:
-    """One line: robust or not, the worst margin and where, the failing corners."""
+    """One line: robust or not, the worst margin and where, the failing corners and the
+    corners proven infeasible."""
+    out = (f"; infeasible corner(s), not judged: {', '.join(r.infeasible)}"
+           if r.infeasible else "")
     if r.robust:
         return (f"robust on {len(r.margins)} corner robots (worst margin {r.worst:+.2f} "
-                f"at {r.worst_at})")
+                f"at {r.worst_at}){out}")
     return (f"NOT robust: {len(r.failures)} corner failure(s), worst {r.worst:+.2f} at "
-            f"{r.worst_at}; fails {', '.join(r.failures)}")
+            f"{r.worst_at}; fails {', '.join(r.failures)}{out}")
