@@ -228,8 +228,7 @@ def _vendor_plant(args, sc, mapping):
 
     plant = Path(args.plant)
     stub_params = {} if mapping is None else None  # a foreign plant under its own names
-    sc, note = vendor_scenario(sc, args, mapping)
-    sc.timing = timing_of(args)  # the mapping's scenario is planned for the coupling too
+    sc, note = vendor_scenario(sc, args, mapping)  # keeps the uncertainty, style, timing
     if note:
         print(f"golfrig swing: {note}")
     links = describe_links(mapping)
@@ -503,7 +502,11 @@ def link_health(extra) -> str:
             v = extra[name][1:] * 1e3
             rows.append((label, f"{np.median(v):.3f} / {np.max(v):.3f}", "ms"))
     if "safe_state" in extra.dtype.names:
-        rows.append(("robot in its safe state at the end", str(bool(last["safe_state"])), ""))
+        # the link disarms the robot after the last step (HilLink.close); what matters here
+        # is whether it dropped to its safe state (brakes) while the swing ran
+        safe = np.flatnonzero(extra["safe_state"])
+        when = "never" if safe.size == 0 else f"yes, from step {int(safe[0])}"
+        rows.append(("robot dropped to its safe state during the swing", when, ""))
     w = max(len(r[0]) for r in rows)
     return "HIL link health:\n" + "\n".join(f"  {a:<{w}}  {b} {c}" for a, b, c in rows)
 
@@ -621,7 +624,7 @@ def _plant_options(s) -> None:
                    help="with --plant hil and no --hil-endpoint: the emulator's command "
                    "watchdog (default 0.05 s, allowed [0.0001, 60] s)")
     s.add_argument("--hil-rt-priority", type=int, default=0, metavar="N",
-                   help="golfrig swing with --plant hil: run the co-simulation and the "
+                   help="with --plant hil: run the co-simulation and the "
                    "robot emulator at real-time scheduling priority N (SCHED_FIFO 1 .. 99; "
                    "default 0: the normal priority), as a HIL host runs its loop; needs "
                    "CAP_SYS_NICE (or root). On a loaded host the 1 kHz loop otherwise "

@@ -235,3 +235,19 @@ def test_literal_mode_is_not_judged_on_slew(literal):
     assert "slew" not in names and "speed" in names
     # and it does reverse faster than the drive could follow (why fix 5 exists)
     assert np.max(np.abs(np.diff(d["tau1"]))) > sc.pm.tau1_rate_max * sc.h
+
+
+def test_link_health_names_when_the_robot_dropped_to_its_safe_state():
+    """The HIL table reports a trip into the safe state during the swing (not the disarm
+    that follows the last step), and 'never' when the robot stayed armed."""
+    import numpy as np
+
+    from rigs.cli.swing import link_health
+
+    dt = [("link_ok", bool), ("safe_state", bool), ("frames_lost", int)]
+    ok = np.zeros(5, dtype=dt)
+    ok["link_ok"] = True
+    assert "during the swing  never" in link_health(ok)
+    tripped = ok.copy()
+    tripped["safe_state"][3:] = True
+    assert "yes, from step 3" in link_health(tripped)
