@@ -204,6 +204,10 @@ def vendor_scenario(sc, args, mapping):
     new = paper_scenario(args.mode, v_x=args.v_x, theta_f=args.theta_f,
                          gains=dict(args.gain or []), variant=args.variant, h=args.h,
                          t_end=args.t_end, plant=dict(mapping.model), model=model_param)
+    # what the options set beyond the parameters stays: the uncertainty set the plan is
+    # made robust against (relative to the model, so it carries over), the plan style and
+    # the timing
+    new.uncertainty, new.style, new.timing = sc.uncertainty, sc.style, sc.timing
     changed = param_diff(new.model, sc.model)
     note = ("the controller's model takes the golfrig parameters of the mapping: "
             + ", ".join(f"{n} = {getattr(new.model, n):.6g} (--variant {args.variant}: "

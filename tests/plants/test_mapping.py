@@ -264,3 +264,22 @@ def test_entity_declarations_are_refused(tmp_path):
                     + BASE.split("\n", 1)[1])
     with pytest.raises(MappingError, match="entity declarations"):
         load_mapping(path)
+
+
+def test_vendor_scenario_keeps_the_uncertainty_style_and_timing():
+    """A mapping that binds golfrig parameters re-makes the scenario from them; what the
+    options set beyond the parameters (the uncertainty set, the plan style, the timing)
+    must survive it, or a vendor plant's plan would silently ignore --uncertainty."""
+    from rigs.cli.main import build_parser
+    from rigs.cli.swing import scenario_from_args
+    from rigs.plants.check_plant import vendor_scenario
+
+    zenith = FIX / "zenith_arm.ssd"
+    args = build_parser().parse_args(
+        ["swing", "--plant", str(zenith), "--uncertainty", "none", "--uncertainty",
+         "m2=0.7:1.3", "--plan-style", "stops", "--coupling", "jacobi"])
+    sc = scenario_from_args(args)
+    new, note = vendor_scenario(sc, args, load_mapping(zenith))
+    assert "m2 = 0.855" in note  # the mapping's parameters did replace the model's
+    assert [(u.name, u.lo, u.hi) for u in new.uncertainty] == [("m2", 0.7, 1.3)]
+    assert new.style == "stops" and new.timing == sc.timing
