@@ -127,7 +127,16 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         ok = rep.metrics is not None and not rep.result.error and not stop()
         return rep.result.data if ok else None
 
-    records = learn(sc, swing, args.iterations, log=print)
+    from rigs.hil.loopback import enter_realtime, leave_realtime
+    try:  # as golfrig swing: the HIL loop (and the emulator it starts) at SCHED_FIFO
+        prior = enter_realtime(args.hil_rt_priority if args.plant == "hil" else 0)
+    except OSError as e:  # PermissionError included
+        print(f"golfrig learn: --hil-rt-priority {args.hil_rt_priority}: {e}", file=sys.stderr)
+        return 2
+    try:
+        records = learn(sc, swing, args.iterations, log=print)
+    finally:
+        leave_realtime(prior)
     if "error" in last:
         _write_learning(out, records, args.no_plots)
         print(f"golfrig learn: {last['error']}", file=sys.stderr)
