@@ -136,7 +136,7 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
     (``Verdict._asdict()`` each) and, for a case that failed a requirement and
     ``keep_data``, its result array as ``data`` (for the report's figure).
     """
-    from rigs.plan.scenarios import fmu_parameters, plan
+    from rigs.plan.scenarios import fmu_parameters, plan, robot_ticks
     from rigs.verify.requirements import evaluate
 
     t0 = time.perf_counter()
@@ -188,8 +188,8 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
         if len(res.data) < 2:
             out["error"] = out["error"] or "co-simulation: stopped before its first step"
         elif not res.error or extra is not None:
-            out["verdicts"] = [_verdict_dict(v) for v in evaluate(res.data, sc.pc, sc.pm,
-                                                                  case.spec)]
+            out["verdicts"] = [_verdict_dict(v) for v in evaluate(
+                res.data, sc.pc, sc.pm, case.spec, ticks=robot_ticks(res))]
             if extra is not None:
                 out["verdicts"].append(extra)
             if keep_data and any(v["passed"] is False for v in out["verdicts"]):

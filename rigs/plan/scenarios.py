@@ -262,4 +262,13 @@ def run_swing(sc: Scenario, plant_fmu, controller_fmu, out_dir=None, *, plots=Tr
     from rigs.verify.requirements import evaluate
 
     return SwingReport(sc, res, m, table, figs, wall, io,
-                       evaluate(res.data, sc.pc, sc.pm, swing_spec(sc)))
+                       evaluate(res.data, sc.pc, sc.pm, swing_spec(sc), ticks=robot_ticks(res)))
+
+
+def robot_ticks(res):
+    """The robot step of each row's sample on a HIL link (the stub's state sequence
+    numbers, ``CosimResult.plant_extra["seq"]``), for the slew verdict; None elsewhere."""
+    extra = getattr(res, "plant_extra", None)
+    if extra is None or "seq" not in (extra.dtype.names or ()) or len(extra) != len(res.data):
+        return None
+    return extra["seq"]

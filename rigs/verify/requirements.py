@@ -13,6 +13,7 @@ name                    passes when
                         (4 s - 0.5 s) and until the end
 ``torque_limits``       every applied |tau1| <= tau1_max, |tau2| <= tau2_max (pm's)
 ``slew``                every step's change of each applied torque <= tau*_rate_max * h
+                        (on a HIL link per robot step between fresh samples: ``ticks``)
 ``shoulder_range``      theta1_min <= theta1 <= theta1_max every sample (pm's range)
 ``stop_peak``           the largest |joint-stop torque| <= ``stop_peak_factor`` times the
                         wrist's tau2_max (5 x 10 N.m), or ``stop_peak_max`` if given
@@ -192,12 +193,21 @@ def _torque(data, pm, spec):
                    f"peak |tau1| - tau1_max = {r1:+.3g}, peak |tau2| - tau2_max = {r2:+.3g}")
 
 
-def _slew(data, pm, spec):
+def _slew(data, pm, spec, ticks=None):
     h = float(np.median(np.diff(data["time"]))) if len(data) > 1 else math.nan
     if len(data) < 2:
         return Verdict("slew", True, 0.0, 0.0, 0.0, "N.m/s", "fewer than two samples")
-    d1 = float(np.max(np.abs(np.diff(data["tau1"]))))
-    d2 = float(np.max(np.abs(np.diff(data["tau2"]))))
+    if ticks is None:  # one robot step per row
+        d1 = float(np.max(np.abs(np.diff(data["tau1"]))))
+        d2 = float(np.max(np.abs(np.diff(data["tau2"]))))
+    else:  # per robot step between successive fresh samples (a repeated one is skipped)
+        t = np.asarray(ticks, dtype=float)
+        rows = np.concatenate(([0], np.flatnonzero(np.diff(t) > 0.0) + 1))  # fresh ones
+        gap = np.diff(t[rows])
+        if len(rows) < 2:
+            return Verdict("slew", True, 0.0, 0.0, 0.0, "N.m/s", "fewer than two samples")
+        d1 = float(np.max(np.abs(np.diff(data["tau1"][rows])) / gap))
+        d2 = float(np.max(np.abs(np.diff(data["tau2"][rows])) / gap))
     ok = (d1 <= pm.tau1_rate_max * h + spec.slew_tol
           and d2 <= pm.tau2_rate_max * h + spec.slew_tol)
     # value, limit and margin of the joint nearer its limit, in N.m/s (a margin within the
@@ -291,12 +301,16 @@ def funnel_verdict(data, f: Funnel) -> Verdict:
                    f"edge ({m:.4g} {f.unit}) at t = {x[j]:.4g} s")
 
 
-def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC) -> list:
+def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC, ticks=None) -> list:
     """One :data:`Verdict` per requirement, in the order of the module's table.
 
     ``data``: a :mod:`rigs.cosim.results` array; ``pc``: ControllerParams (v_x, theta_f);
     ``pm``: PlantParams with the limits and the shoulder range; ``spec.funnels`` adds one
     tube verdict each, after the others. An empty array fails every requirement.
+    ``ticks``: the robot step each row's sample was taken at (a HIL link's state sequence
+    numbers; None: one step per row). The slew is then judged per robot step between
+    fresh samples: a row that repeats a late state (a deadline overrun) is not a torque
+    held for a step and then moved twice as far in the next.
     """
     if len(data) == 0:
         return [Verdict(n, False, math.nan, math.nan, -math.inf, "", "no samples")
@@ -304,7 +318,7 @@ def evaluate(data, pc, pm, spec: SwingSpec = DEFAULT_SPEC) -> list:
                           "shoulder_range", "stop_peak") + tuple(f.name for f in spec.funnels)]
     out = [_speed(data, pc, spec), _finish(data, pc, spec), _torque(data, pm, spec)]
     if spec.check_slew:
-        out += [_slew(data, pm, spec), _smoothness(data, pc, pm, spec)]
+        out += [_slew(data, pm, spec, ticks), _smoothness(data, pc, pm, spec)]
     return (out + [_range(data, pm), _stop(data, pm, spec)]
             + [funnel_verdict(data, f) for f in spec.funnels])
 

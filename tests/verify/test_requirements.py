@@ -135,3 +135,25 @@ def test_funnel_bad_settings_name_the_setting(kw, words):
     base = dict(name="tube", signal="theta", time=(0.0, 1.0), values=(0.0, 1.0), atol=0.1)
     with pytest.raises(ValueError, match=words):
         Funnel(**{**base, **kw})
+
+
+def test_slew_on_a_hil_link_is_judged_per_robot_step_between_fresh_samples(setup):
+    """A late state repeats the previous sample (a deadline overrun); the robot moved its
+    torque at its slew limit on each of its own steps, so the jump to the next fresh
+    sample spans two steps and is no violation, while a real two-step jump between
+    consecutive robot steps still is."""
+    pc, pm = setup
+    d = good_swing(pc, pm)
+    step = pm.tau1_rate_max * H  # the most one robot step may move tau1 [N.m]
+    # a ramp at the limit through row 100, flat at +-tau1_max before and after
+    d["tau1"] = np.clip((np.arange(len(d)) - 100.0) * step, -pm.tau1_max, pm.tau1_max)
+    ticks = np.arange(len(d))
+    d["tau1"][100] = d["tau1"][99]  # row 100 repeats the state of row 99
+    ticks[100] = ticks[99]
+    by_row = {v.name: v for v in evaluate(d, pc, pm)}["slew"]
+    by_tick = {v.name: v for v in evaluate(d, pc, pm, ticks=ticks)}["slew"]
+    assert not by_row.passed and by_row.value == pytest.approx(2 * step / H)
+    assert by_tick.passed and by_tick.value == pytest.approx(step / H)
+    d["tau1"][300:] -= 2 * step  # a fresh sample one robot step on, two steps' worth away
+    worse = {v.name: v for v in evaluate(d, pc, pm, ticks=ticks)}["slew"]
+    assert not worse.passed and worse.value == pytest.approx(2 * step / H)
