@@ -9,7 +9,7 @@ its parked instances whatever their name. This script measures it (issue 9; issu
 item 5: planned swings, file descriptors):
 
     python benchmarks/soak.py [--swings 10000] [--plan] [--t-end 0.05] [--warmup 100]
-                              [--minutes M]
+                              [--robust-every N] [--minutes M]
 
 It builds the FMUs into a temp folder, runs ``--warmup`` swings, reads RSS
 (/proc/self/statm), the open file descriptors (/proc/self/fd) and the number of lines of
@@ -17,7 +17,9 @@ It builds the FMUs into a temp folder, runs ``--warmup`` swings, reads RSS
 over the last ``--every`` swings (the trend), and at the end. ``--plan``: every swing is a
 fresh planned-mode scenario planned by the planner (``rigs.plan.scenarios.plan``: its
 sampled-reference runs on the compiled core), v_x cycling over 24, 26, 28 and 30 m/s,
-then co-simulated, what ``golfrig swing`` and a campaign case do; without it the plan is
+then co-simulated, what ``golfrig swing`` and a campaign case do (``--robust-every N``:
+only every N-th plan by the robust search, the others by the ladders, ``--uncertainty
+none``: 10,000 robust plans take ~6 h of one core); without it the plan is
 fixed (E_margin = 1.011) and only the co-simulation is measured. ``--minutes``: stop
 after this wall time even if fewer swings ran (the count is printed). Target (issue 9,
 issue 27): RSS growth < 20 MB after the warm-up, no growth of the map count or of the
@@ -71,8 +73,11 @@ def _swinger(a, fmus):
     fixed_params = fmu_parameters(fixed)
 
     def swing(i):
+        robust = a.plan and i % a.robust_every == 0
         if a.plan:
             sc = paper_scenario("planned", v_x=SPEEDS[i % len(SPEEDS)], h=a.h, t_end=a.t_end)
+            if not robust:
+                sc.uncertainty = ()  # golfrig swing --uncertainty none: the ladders
             plan(sc, log=_quiet)
             pp, cp = fmu_parameters(sc)
         else:
@@ -81,7 +86,7 @@ def _swinger(a, fmus):
                        plant_params=pp, controller_params=cp)
         if r.error is not None:
             raise SystemExit(f"swing {i} failed: {r.error}")
-        return sc.pc.v_x, r.data
+        return (sc.pc.v_x, robust), r.data
     return swing
 
 
@@ -93,12 +98,18 @@ def main(argv=None) -> int:
     ap.add_argument("--h", type=float, default=1e-3, help="macro step [s]")
     ap.add_argument("--every", type=int, default=1000, help="print every N swings")
     ap.add_argument("--plan", action="store_true", help="plan every swing (planned mode)")
+    ap.add_argument("--robust-every", type=int, default=1, metavar="N",
+                    help="with --plan: every N-th swing is planned by the robust search "
+                    "(the default planner, ~2 s of CPU a plan), the others by the ladders "
+                    "on the model alone (--uncertainty none, ~15 ms); default 1: all robust")
     ap.add_argument("--minutes", type=float, default=None,
                     help="stop after this wall time [min] (default: all --swings)")
     ap.add_argument("--figure", type=Path, default=None, metavar="PNG",
                     help="draw RSS, file descriptors and maps against the swings into PNG "
                     "(docs/figures/soak.png in docs/safety.md)")
     a = ap.parse_args(argv)
+    if a.robust_every < 1:
+        ap.error(f"--robust-every {a.robust_every}: allowed an integer >= 1")
     trace = []  # (swings, RSS growth [MB], fds, maps) at each printed line
     with tempfile.TemporaryDirectory(prefix="golfrig_soak_") as tmp:
         fmus = build_fmus.build(Path(tmp), force=True)
@@ -108,7 +119,10 @@ def main(argv=None) -> int:
             v, data = swing(i)
             first.setdefault(v, data.tobytes())
         rss0, maps0, fds0, t0 = rss_bytes(), map_count(), fd_count(), time.perf_counter()
-        print(f"up to {a.swings} {'planned ' if a.plan else ''}swings of {a.t_end} s "
+        kind = (f"planned (every {a.robust_every}. by the robust search, the others by "
+                f"the ladders) " if a.plan and a.robust_every > 1
+                else "planned " if a.plan else "")
+        print(f"up to {a.swings} {kind}swings of {a.t_end} s "
               f"(h = {a.h} s) after {a.warmup} warm-up swings; baseline RSS "
               f"{rss0 / 1e6:.1f} MB, {fds0} fds, {maps0} maps (limit {map_limit()})")
         print(f"{'swings':>8} {'RSS [MB]':>9} {'growth [MB]':>12} {'last N [kB]':>12} "
@@ -156,7 +170,7 @@ def _figure(a, trace, fds0, maps0) -> None:
     ax.axhline(TARGET_MB, color="r", lw=0.8, label=f"RSS bound {TARGET_MB:g} MB")
     ax.set_xlabel("swings after the warm-up")
     ax.set_ylabel("MB (RSS), count (fds, maps)")
-    kind = "planned" if a.plan else "fixed-plan"
+    kind = ("freshly planned" if a.plan else "fixed-plan")
     ax.set_title(f"soak: {n[-1]} {kind} swings of {a.t_end:g} s in one process", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
