@@ -148,7 +148,8 @@ def vendor(tmp_path_factory):
 @pytest.fixture(scope="session")
 def crashing(tmp_path_factory):
     """AcmeArm whose doStep crashes at t = build_crashing.CRASH_AT (0.31 s):
-    {"segv": .fmu, "abort": .fmu} (tests/fixtures/build_crashing.py), compiled once per
+    {"segv": .fmu, "abort": .fmu, "hang": .fmu} (tests/fixtures/build_crashing.py; "hang"
+    never returns from that doStep: run it isolated only), compiled once per
     session."""
     mod = fixture_module("build_crashing")
     out = tmp_path_factory.mktemp("crashing")

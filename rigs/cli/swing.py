@@ -40,6 +40,7 @@ from rigs.hil.loopback import (
     start_emulator,
 )
 from rigs.outputs.atomic import OutputBusy, atomic_write_text, folder_lock, writable_dir
+from rigs.plants.timeouts import CALL_TIMEOUT
 
 log = logging.getLogger(__name__)
 
@@ -157,6 +158,9 @@ def _check_plant_options(args) -> None:
                              "robot behind a UDP link); use --plant golfrig or --plant FILE")
         from rigs.outputs.atomic import writable_file
         writable_file(args.ssp, "--ssp")  # OutputError is a ValueError naming the option
+    timeout = getattr(args, "isolate_timeout", CALL_TIMEOUT)
+    if not 0.0 < timeout <= 3600.0:  # nan fails too
+        raise ValueError(f"--isolate-timeout {timeout}: allowed (0, 3600] s")
     if getattr(args, "isolate", False) and args.plant == "hil":
         raise ValueError("--isolate: the HIL stub is golfrig's own link; isolate --plant "
                          "golfrig or a vendor plant FILE")
@@ -360,8 +364,10 @@ def _isolated(args):
     """``--isolate``: the plant FMU in a child process (:mod:`rigs.plants.isolate`)."""
     if not args.isolate:
         return None
+    import functools
+
     from rigs.plants.isolate import IsolatedSlave
-    return IsolatedSlave
+    return functools.partial(IsolatedSlave, timeout=args.isolate_timeout)
 
 
 def _plan(args, sc) -> bool:
@@ -594,8 +600,13 @@ def _plant_options(s) -> None:
     s.add_argument("--isolate", action="store_true", help="run the plant FMU (and a "
                    "vendor plant's pre-check) in a child process: a crash in its native "
                    "code (a segfault, an abort) fails the run with the signal and the time "
-                   "instead of killing golfrig (costs a pipe round trip per macro step: "
+                   "instead of killing golfrig, and one that hangs is killed after "
+                   "--isolate-timeout (costs a pipe round trip per macro step: "
                    "docs/safety.md)")
+    s.add_argument("--isolate-timeout", type=float, default=CALL_TIMEOUT, metavar="S",
+                   help=f"with --isolate: the longest one FMI call of the plant may take "
+                   f"before it counts as hung and its process is killed (default "
+                   f"{CALL_TIMEOUT:g} s, allowed (0, 3600] s)")
     s.add_argument("--coupling", choices=COUPLINGS, default="gauss-seidel",
                    help="the master's coupling order: gauss-seidel (default: the plant gets "
                    "the command of the state it just output) or jacobi (every FMU steps on "

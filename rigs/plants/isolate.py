@@ -29,7 +29,10 @@ mid-flight). It loads the FMU from the rig's own unzipped folder
 (:mod:`rigs.cosim.fmu_cache`), read only. When the child dies in a call, the call raises
 :class:`PlantCrashed`: "plant FMU crashed: signal 11 (SIGSEGV) in fmi2DoStep at t =
 0.31 s (it ran in a child process)"; the master keeps the rows computed before and
-reports it as the plant's failure.
+reports it as the plant's failure. A child that does not answer a call within
+:data:`CALL_TIMEOUT` (a deadlock or an endless loop in the FMU) is killed and the call
+raises :class:`PlantHung` ("plant FMU hung: no answer from fmi2DoStep at t = 0.31 s
+within 30 s"), the same failure.
 
 What it costs per macro step (docs/safety.md, "What isolation costs"): a pipe round trip
 with two small pickled messages, tens of microseconds, against ~1-10 us for golfrig's own
@@ -54,6 +57,7 @@ from fmpy.fmi1 import FMICallException
 
 from rigs.cosim.fmu_cache import ExtractedFmu, default_cache
 from rigs.cosim.slave import MasterError, Slave, VariableLookup
+from rigs.plants.timeouts import CALL_TIMEOUT, PRECHECK_TIMEOUT
 
 #: modules the fork server imports once, so that a child starts with them loaded
 PRELOAD = ["rigs.plants.isolate"]
@@ -63,6 +67,11 @@ CLOSE_TIMEOUT = 5.0
 
 class PlantCrashed(RuntimeError):
     """The plant FMU's child process died (a signal or an exit) during an FMI call."""
+
+
+class PlantHung(PlantCrashed):
+    """The plant FMU's child process did not answer an FMI call within its timeout (a
+    deadlock or an endless loop in the FMU); the child was killed."""
 
 
 def _context():
@@ -276,8 +285,11 @@ class IsolatedSlave(VariableLookup):
     ``plant_slave`` for :func:`rigs.cosim.master.cosimulate`). The model description is
     read here (from the process's FMU cache); every FMI call is made in the child."""
 
-    def __init__(self, path, role, log, logging_on=True, cache=None):
+    def __init__(self, path, role, log, logging_on=True, cache=None, timeout=CALL_TIMEOUT):
+        if not (isinstance(timeout, (int, float)) and timeout > 0.0):
+            raise ValueError(f"isolate timeout = {timeout!r} s: allowed a number > 0")
         self.path, self.role, self.log = Path(path), role, log
+        self.timeout = float(timeout)
         self.alive, self.terminate_ok = False, True
         extracted = (cache if cache is not None else default_cache()).get(self.path)
         self.md, self.dir = extracted.md, extracted.dir
@@ -317,6 +329,8 @@ class IsolatedSlave(VariableLookup):
         """The child's reply: its log lines appended, its exception raised again, the
         readers' values after a step kept; the results of the message's operations."""
         try:
+            if not self.conn.poll(self.timeout):  # an answer, or the child's EOF
+                raise self._hung()
             raw = self.conn.recv_bytes()
         except (EOFError, OSError):
             raise self._crashed() from None
@@ -331,16 +345,28 @@ class IsolatedSlave(VariableLookup):
             self.fresh = fresh
         return payload
 
-    def _crashed(self) -> PlantCrashed:
-        self.alive = False
-        self.proc.join(CLOSE_TIMEOUT)
+    def _where(self) -> str:
+        """The FMI call the child was last sent, with its time for a step."""
         name, *args = self.last
         where = {"step": "fmi2DoStep", "set": "fmi2SetReal", "get": "fmi2GetReal",
                  "init": "the initialization", "open": "fmi2Instantiate",
                  "close": "fmi2Terminate/fmi2FreeInstance"}.get(name, name)
-        at = f" at t = {args[0]:.6g} s" if name == "step" else ""
+        return where + (f" at t = {args[0]:.6g} s" if name == "step" else "")
+
+    def _crashed(self) -> PlantCrashed:
+        self.alive = False
+        self.proc.join(CLOSE_TIMEOUT)
         return PlantCrashed(f"{self.role} FMU crashed: {exit_reason(self.proc.exitcode)} in "
-                            f"{where}{at} (it ran in a child process)")
+                            f"{self._where()} (it ran in a child process)")
+
+    def _hung(self) -> PlantHung:
+        """Kill the child that did not answer within :attr:`timeout`."""
+        self.alive = False
+        self.proc.kill()
+        self.proc.join(CLOSE_TIMEOUT)
+        return PlantHung(f"{self.role} FMU hung: no answer from {self._where()} within "
+                         f"{self.timeout:g} s (it ran in a child process, now killed; "
+                         f"--isolate-timeout sets the limit)")
 
     def _reap(self) -> None:
         self.conn.close()
@@ -453,6 +479,11 @@ def call_isolated(fn, *args, what="the plant FMU", **kwargs):
     _start(proc)
     child.close()
     try:
+        if not conn.poll(PRECHECK_TIMEOUT):
+            proc.kill()
+            raise PlantHung(f"{what} hung in {getattr(fn, '__name__', fn)}: no answer "
+                            f"within {PRECHECK_TIMEOUT:g} s (it ran in a child process, now "
+                            f"killed)")
         ok, value = conn.recv()
     except (EOFError, OSError):
         proc.join(CLOSE_TIMEOUT)

@@ -80,6 +80,26 @@ def test_golfrig_swing_isolate_reports_the_crash_in_one_line(crashing, built_fmu
     assert sum(not r.startswith("#") for r in rows) == round(CRASH_AT / 1e-3) + 2  # + header
 
 
+def test_golfrig_swing_isolate_kills_a_plant_that_hangs(crashing, built_fmus, capsys,
+                                                        tmp_path):
+    """A doStep that never returns (a deadlock in the vendor's code) must not hang the rig:
+    after --isolate-timeout the child is killed, the run fails in one line naming the call
+    and the time, and the rows before it are written."""
+    import time
+
+    t0 = time.perf_counter()
+    rc, _, err = run_main(capsys, "swing", "--plant", crashing["hang"], "--mapping", ACME,
+                          "--v-x", "22", "--t-end", T_END, *GAINS, "--isolate",
+                          "--isolate-timeout", "1", "--out", tmp_path / "sw", "--fmu-dir",
+                          built_fmus["plant"].parent, "--quiet", "--no-plots")
+    assert rc == 1 and "Traceback" not in err, err
+    assert "plant FMU hung: no answer from fmi2DoStep at t = " f"{CRASH_AT:g} s within 1 s" \
+        in err, err
+    assert time.perf_counter() - t0 < 60.0  # the 1 s limit, not the default 30 s, nor ever
+    rows = (tmp_path / "sw" / "swing.csv").read_text().splitlines()
+    assert sum(not r.startswith("#") for r in rows) == round(CRASH_AT / 1e-3) + 2  # + header
+
+
 def test_a_crash_in_the_pre_checks_probe_is_one_line_too(built_fmus, capsys, tmp_path):
     # crashes at 0.05 s: inside the pre-check's 0.1 s open-loop probe, run in a child too
     early = fixture_module("build_crashing").build_crashing(tmp_path / "early", 0.05, "segv")
