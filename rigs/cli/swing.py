@@ -40,6 +40,7 @@ from rigs.hil.loopback import (
     start_emulator,
 )
 from rigs.outputs.atomic import OutputBusy, atomic_write_text, folder_lock, writable_dir
+from rigs.plants.timeouts import CALL_TIMEOUT
 
 log = logging.getLogger(__name__)
 
@@ -157,6 +158,9 @@ def _check_plant_options(args) -> None:
                              "robot behind a UDP link); use --plant golfrig or --plant FILE")
         from rigs.outputs.atomic import writable_file
         writable_file(args.ssp, "--ssp")  # OutputError is a ValueError naming the option
+    timeout = getattr(args, "isolate_timeout", CALL_TIMEOUT)
+    if not 0.0 < timeout <= 3600.0:  # nan fails too
+        raise ValueError(f"--isolate-timeout {timeout}: allowed (0, 3600] s")
     if getattr(args, "isolate", False) and args.plant == "hil":
         raise ValueError("--isolate: the HIL stub is golfrig's own link; isolate --plant "
                          "golfrig or a vendor plant FILE")
@@ -228,8 +232,7 @@ def _vendor_plant(args, sc, mapping):
 
     plant = Path(args.plant)
     stub_params = {} if mapping is None else None  # a foreign plant under its own names
-    sc, note = vendor_scenario(sc, args, mapping)
-    sc.timing = timing_of(args)  # the mapping's scenario is planned for the coupling too
+    sc, note = vendor_scenario(sc, args, mapping)  # keeps the uncertainty, style, timing
     if note:
         print(f"golfrig swing: {note}")
     links = describe_links(mapping)
@@ -361,8 +364,10 @@ def _isolated(args):
     """``--isolate``: the plant FMU in a child process (:mod:`rigs.plants.isolate`)."""
     if not args.isolate:
         return None
+    import functools
+
     from rigs.plants.isolate import IsolatedSlave
-    return IsolatedSlave
+    return functools.partial(IsolatedSlave, timeout=args.isolate_timeout)
 
 
 def _plan(args, sc) -> bool:
@@ -503,7 +508,11 @@ def link_health(extra) -> str:
             v = extra[name][1:] * 1e3
             rows.append((label, f"{np.median(v):.3f} / {np.max(v):.3f}", "ms"))
     if "safe_state" in extra.dtype.names:
-        rows.append(("robot in its safe state at the end", str(bool(last["safe_state"])), ""))
+        # the link disarms the robot after the last step (HilLink.close); what matters here
+        # is whether it dropped to its safe state (brakes) while the swing ran
+        safe = np.flatnonzero(extra["safe_state"])
+        when = "never" if safe.size == 0 else f"yes, from step {int(safe[0])}"
+        rows.append(("robot dropped to its safe state during the swing", when, ""))
     w = max(len(r[0]) for r in rows)
     return "HIL link health:\n" + "\n".join(f"  {a:<{w}}  {b} {c}" for a, b, c in rows)
 
@@ -591,8 +600,13 @@ def _plant_options(s) -> None:
     s.add_argument("--isolate", action="store_true", help="run the plant FMU (and a "
                    "vendor plant's pre-check) in a child process: a crash in its native "
                    "code (a segfault, an abort) fails the run with the signal and the time "
-                   "instead of killing golfrig (costs a pipe round trip per macro step: "
+                   "instead of killing golfrig, and one that hangs is killed after "
+                   "--isolate-timeout (costs a pipe round trip per macro step: "
                    "docs/safety.md)")
+    s.add_argument("--isolate-timeout", type=float, default=CALL_TIMEOUT, metavar="S",
+                   help=f"with --isolate: the longest one FMI call of the plant may take "
+                   f"before it counts as hung and its process is killed (default "
+                   f"{CALL_TIMEOUT:g} s, allowed (0, 3600] s)")
     s.add_argument("--coupling", choices=COUPLINGS, default="gauss-seidel",
                    help="the master's coupling order: gauss-seidel (default: the plant gets "
                    "the command of the state it just output) or jacobi (every FMU steps on "
@@ -621,7 +635,7 @@ def _plant_options(s) -> None:
                    help="with --plant hil and no --hil-endpoint: the emulator's command "
                    "watchdog (default 0.05 s, allowed [0.0001, 60] s)")
     s.add_argument("--hil-rt-priority", type=int, default=0, metavar="N",
-                   help="golfrig swing with --plant hil: run the co-simulation and the "
+                   help="with --plant hil: run the co-simulation and the "
                    "robot emulator at real-time scheduling priority N (SCHED_FIFO 1 .. 99; "
                    "default 0: the normal priority), as a HIL host runs its loop; needs "
                    "CAP_SYS_NICE (or root). On a loaded host the 1 kHz loop otherwise "
