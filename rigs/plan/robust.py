@@ -8,9 +8,11 @@ the others at the model's values (one at a time); for the club parameters :data:
 also the midpoints between the model and each end (``midpoints``: the club's response is
 not monotonic, measured: a plan smooth on lc2 x1.2 reversed tau1 three times on lc2
 x1.1); and the club's all-low and all-high corners of m2, lc2 and I2 together (the mass,
-centre of mass and inertia an identification gets wrong together). The default set gives
-18 robots (12 without the midpoints); the motor lag is not in the sampled reference
-(:data:`rigs.plan.sensitivity.NOT_IN_REFERENCE`) and has no corner.
+centre of mass and inertia an identification gets wrong together), then the drive's
+corners (:mod:`rigs.plan.drive_corners`: the motor lag at each end of its range and the
+command delay, which the sampled reference does not model, swung on the batch core). The
+default set gives 20 robots (14 without the midpoints): 18 of the club and friction, a 4 ms
+motor lag and one macro step of command delay.
 
 :func:`judge_corners` swings one plan (the controller with its model) on each corner robot
 (:func:`rigs.plan.reference.simulate_sampled` with ``plant=robot``, 3-30 ms a run on the
@@ -49,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rigs.plan.drive_corners import drive_corners, run_drive_corner
 from rigs.plan.reference import SimulationError, simulate_sampled
 from rigs.plan.sensitivity import NOT_IN_REFERENCE
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
@@ -72,11 +75,13 @@ SMOOTH_SCALE = 200.0   # N.m, the smoothness margin's scale: the variation of on
 
 @dataclass(frozen=True)
 class Corner:
-    """One robot of the designed set: a name (``"m2 x0.8"``, ``"club low"``) and its
-    PlantParams."""
+    """One robot of the designed set: a name (``"m2 x0.8"``, ``"club low"``), its
+    PlantParams and a command delay [s] on top of the plan's timing (a drive corner,
+    :mod:`rigs.plan.drive_corners`)."""
 
     name: str
     robot: object
+    delay: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -153,10 +158,13 @@ def corner_robots(model, uncertainty=DEFAULT_UNCERTAINTY, midpoints=True) -> tup
             vals = {u.name: u.bounds(model)[k] for u in club}
             out.append(Corner(f"club {end} ({', '.join(u.name for u in club)})",
                               robot_at(model, vals)))
+    out += [Corner(*c) for c in drive_corners(model, uncertainty)]
     return tuple(out)
 
 
-def _run(pc, model, setup, robot, h, t_end):
+def _run(pc, model, setup, robot, h, t_end, delay=0.0):
+    if delay > 0.0 or robot.motor_lag > 0.0:  # the drive's corners: the batch core
+        return run_drive_corner(pc, model, setup, robot, delay, h, t_end)
     try:
         return simulate_sampled(pc, model, setup, h=h, t_end=t_end, plant=robot)
     except SimulationError as e:
@@ -207,7 +215,8 @@ def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
     short = 0.0
     complete = True
     for i, c in enumerate(corners):
-        m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end), pc, c.robot, spec)
+        m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end, c.delay), pc,
+                              c.robot, spec)
         margins[c.name], vx[c.name] = m, v
         for n in m:
             if m[n] < 0.0:

@@ -16,8 +16,8 @@ parameter:
 
 It simulates up to impact only (the run stops there): the default set's table costs 20
 short runs, under 0.1 s on the compiled core. The sampled reference steps ideal motors
-(its docstring), so a parameter of :data:`NOT_IN_REFERENCE` (the motor lag, the encoders)
-gets no row: :func:`format_sensitivity` says so.
+(its docstring), so a parameter of :data:`NOT_IN_REFERENCE` (the motor lag, the encoders,
+the command delay) gets no row: :func:`format_sensitivity` says so.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
 
 #: Plant parameters the sampled reference does not model (it steps ideal motors and exact
 #: angles): their effect needs the co-simulation.
-NOT_IN_REFERENCE = ("motor_lag", "encoder_counts")
+NOT_IN_REFERENCE = ("motor_lag", "encoder_counts", "command_delay")
 
 
 @dataclass(frozen=True)
@@ -102,6 +102,7 @@ def format_sensitivity(rows, v_x: float, uncertainty=DEFAULT_UNCERTAINTY) -> str
             f"{s.vx_high:.3f} m/s at {s.high:.4g} {s.unit} "
             f"({100 * (s.vx_high / v_x - 1):+.2f} %)")
     if skipped:
-        lines.append(f"  {', '.join(skipped)}: not in the sampled reference (ideal motors); "
-                     f"their effect needs a co-simulation")
+        lines.append(f"  {', '.join(skipped)}: not in the sampled reference (ideal motors, "
+                     f"no command delay); their effect needs a co-simulation (the "
+                     f"planner's drive corners)")
     return "\n".join(lines)

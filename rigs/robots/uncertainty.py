@@ -7,15 +7,17 @@ relative to the model's: a factor range ``lo .. hi`` on the model's value, or, f
 parameter whose model value is 0 (the motor lag of the default model), an absolute range in
 the parameter's unit. :data:`DEFAULT_UNCERTAINTY` is issue 21's default set:
 
-=============  ============  ====================================================
-parameter      range         why
-=============  ============  ====================================================
-``m2``         x0.8 .. x1.2  club + gripper mass: what a scale or CAD gets wrong
-``lc2``        x0.8 .. x1.2  its centre of mass
-``I2``         x0.8 .. x1.2  its inertia (a pendulum test's typical error)
-``d1``, ``d2`` x0.5 .. x2     viscous friction: temperature and wear move it by 2x
-``motor_lag``  x0.5 .. x2     the torque loop's lag; 0 .. 4 ms when the model has none
-=============  ============  ====================================================
+=================  ============  ====================================================
+parameter          range         why
+=================  ============  ====================================================
+``m2``             x0.8 .. x1.2  club + gripper mass: what a scale or CAD gets wrong
+``lc2``            x0.8 .. x1.2  its centre of mass
+``I2``             x0.8 .. x1.2  its inertia (a pendulum test's typical error)
+``d1``, ``d2``     x0.5 .. x2    viscous friction: temperature and wear move it by 2x
+``motor_lag``      x0.5 .. x2    the torque loop's lag; 0 .. 4 ms when the model has none
+``command_delay``  0 .. 1 ms     one macro step (at the default h) of command delay: the
+                                fieldbus hands the command over a cycle late
+=================  ============  ====================================================
 
 :func:`parse_uncertainty` reads ``NAME=LO:HI`` (factors) or ``NAME=LO:HI:abs`` (absolute,
 in the parameter's unit), the form the command line and campaign files use, each checked
@@ -89,6 +91,7 @@ _ZERO_NOMINAL = {"motor_lag": 4e-3, "d1": 0.128, "d2": 0.164, "tau_s1": 1.0, "ta
 DEFAULT_UNCERTAINTY = (
     Uncertain("m2", 0.8, 1.2), Uncertain("lc2", 0.8, 1.2), Uncertain("I2", 0.8, 1.2),
     Uncertain("d1", 0.5, 2.0), Uncertain("d2", 0.5, 2.0), Uncertain("motor_lag", 0.5, 2.0),
+    Uncertain("command_delay", 0.0, 1e-3, absolute=True),
 )
 
 
