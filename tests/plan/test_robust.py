@@ -32,20 +32,22 @@ def _table_corners(pm):
                  for n, fs in TABLE)
 
 
-def test_the_default_set_gives_eighteen_corners_in_a_fixed_order():
+def test_the_default_set_gives_twenty_corners_in_a_fixed_order():
     cs = corner_robots(plant_params())
     names = [c.name for c in cs]
     assert names == ["m2 x0.8", "m2 x1.2", "m2 x0.9", "m2 x1.1", "lc2 x0.8", "lc2 x1.2",
                      "lc2 x0.9", "lc2 x1.1", "I2 x0.8", "I2 x1.2", "I2 x0.9", "I2 x1.1",
                      "d1 x0.5", "d1 x2", "d2 x0.5", "d2 x2", "club low (m2, lc2, I2)",
-                     "club high (m2, lc2, I2)"]  # the motor lag: not in the reference
-    assert len(corner_robots(plant_params(), midpoints=False)) == 12
+                     "club high (m2, lc2, I2)",  # then the drive's, on the batch core
+                     "motor_lag 4 ms", "command delay +1 ms"]
+    assert len(corner_robots(plant_params(), midpoints=False)) == 14
     assert names == [c.name for c in corner_robots(plant_params())]
-    hi = cs[-1].robot
+    hi = cs[-3].robot
     pm = plant_params()
     assert hi.m2 == pytest.approx(1.2 * pm.m2) and hi.I2 == pytest.approx(1.2 * pm.I2)
     own = corner_robots(pm, parse_uncertainty(["m2=0.7:1.3", "motor_lag=0:0.004:abs"]))
-    assert [c.name for c in own] == ["m2 x0.7", "m2 x1.3", "m2 x0.85", "m2 x1.15"]
+    assert [c.name for c in own] == ["m2 x0.7", "m2 x1.3", "m2 x0.85", "m2 x1.15",
+                                     "motor_lag 4 ms"]
 
 
 def test_the_robust_plan_holds_the_first_swing_table():
@@ -96,7 +98,7 @@ def test_the_plan_records_its_robustness():
 def test_the_default_uncertainty_is_issue_21s():
     assert [u.text() for u in DEFAULT_UNCERTAINTY] == [
         "m2 x0.8 .. x1.2", "lc2 x0.8 .. x1.2", "I2 x0.8 .. x1.2", "d1 x0.5 .. x2",
-        "d2 x0.5 .. x2", "motor_lag x0.5 .. x2"]
+        "d2 x0.5 .. x2", "motor_lag x0.5 .. x2", "command_delay 0 .. 0.001 s"]
 
 
 def test_golfrig_swing_uncertainty_option_builds_the_set():
@@ -106,8 +108,9 @@ def test_golfrig_swing_uncertainty_option_builds_the_set():
     pm = plant_params()
     assert uncertainty_of([], pm) == DEFAULT_UNCERTAINTY
     u = uncertainty_of(["m2=0.7:1.3", "motor_lag=0:0.004:abs"], pm)
-    assert [x.text() for x in u][:1] == ["m2 x0.7 .. x1.3"] and len(u) == 6
-    assert u[-1].absolute and u[-1].hi == 0.004
+    assert [x.text() for x in u][:1] == ["m2 x0.7 .. x1.3"] and len(u) == 7
+    lag = next(x for x in u if x.name == "motor_lag")
+    assert lag.absolute and lag.hi == 0.004
     assert [x.name for x in uncertainty_of(["none", "d1=0.5:3"], pm)] == ["d1"]
     assert uncertainty_of(["none"], pm) == ()
     with pytest.raises(ValueError, match="NAME=LO:HI"):
