@@ -68,22 +68,39 @@ def drive_corners(model, uncertainty) -> list[tuple[str, object, float]]:
     return out
 
 
-def run_drive_corner(pc, model, setup, robot, delay: float, h: float, t_end: float):
+def run_drive_corner(pc, model, setup, robot, delay: float, h: float, t_end: float, *,
+                     to_impact: bool = False):
     """The rows of the controller ``pc`` with model ``model`` on the drive corner ``robot``
     with ``delay`` [s] of command delay on top of the plan's timing (module docstring), to
-    ``t_end``; a run that fails or diverges gives the rows it ran (a search judges what
-    ran). A lag corner under a plan timed for two or more periods in all runs with ideal
-    motors (:func:`rigs.plan.timing.simulate_delayed` has no lag): judged on its delay."""
+    ``t_end`` (``to_impact``: only up to the row where theta crosses 0 upward, as
+    :func:`rigs.plan.reference.impact_speed`'s run); a run that fails or diverges gives
+    the rows it ran (a search judges what ran). A lag corner under a plan timed for two
+    or more periods in all runs with ideal motors (:func:`rigs.plan.timing.simulate_delayed`
+    has no lag): judged on its delay."""
     from rigs.cosim.batch import BatchSwing, run_batch
-    from rigs.plan.reference import SimulationError
+    from rigs.plan.reference import CrossingStop, SimulationError
     from rigs.plan.timing import simulate_delayed
 
     n = int(getattr(setup, "delay", 0)) + periods_of(delay, h)
     if n <= 1:
         r = run_batch([BatchSwing(robot, pc, model, setup, t_end, h)],
-                      coupling="jacobi" if n else "gauss-seidel")[0]
+                      coupling="jacobi" if n else "gauss-seidel", stop_at_impact=to_impact)[0]
         return r.data if r.data is not None else np.zeros(0, dtype=[("time", float)])
     try:
-        return simulate_delayed(pc, model, setup, n, h=h, t_end=t_end, plant=robot)
+        return simulate_delayed(pc, model, setup, n, h=h, t_end=t_end, plant=robot,
+                                stop=CrossingStop("theta", 0.0, 0.0) if to_impact else None)
     except SimulationError as e:
         return e.partial
+
+
+def drive_impact_vx(pc, model, setup, robot, delay: float, h: float, t_end: float) -> float:
+    """Horizontal head speed at impact [m/s] of :func:`run_drive_corner`'s run (nan: no
+    impact), for the speed sensitivities (:mod:`rigs.plan.sensitivity`)."""
+    from rigs.verify.metrics import impact
+
+    d = run_drive_corner(pc, model, setup, robot, delay, h, t_end, to_impact=True)
+    hit = impact(d) if len(d) > 1 else None
+    if hit is None:
+        return math.nan
+    k, w = hit
+    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))

@@ -14,10 +14,15 @@ parameter:
   its uncertainty range, the others at the plant's values: the one-at-a-time corners,
   what a plan that is not robust fails first.
 
-It simulates up to impact only (the run stops there): the default set's table costs 20
-short runs, under 0.1 s on the compiled core. The sampled reference steps ideal motors
-(its docstring), so a parameter of :data:`NOT_IN_REFERENCE` (the motor lag, the encoders,
-the command delay) gets no row: :func:`format_sensitivity` says so.
+It simulates up to impact only (the run stops there): the default set's table costs 24
+short runs, about 0.1 s on the compiled core. The sampled reference steps ideal motors and
+applies each command on its own step (its docstring), so the drive's parameters
+(:data:`rigs.plan.drive_corners.DRIVE`: the motor lag, the command delay) run on the batch
+core as the planner's drive corners do (:func:`rigs.plan.drive_corners.drive_impact_vx`);
+the command delay is whole macro steps, so its ``dvx_dp`` is the secant over its range
+(v_x at the high end minus v_x without delay, over the range). A parameter of
+:data:`NOT_IN_REFERENCE` that neither models (the encoders) gets no row:
+:func:`format_sensitivity` says so.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from rigs.plan.drive_corners import DRIVE, drive_impact_vx
 from rigs.plan.reference import impact_speed
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
 
@@ -53,8 +59,12 @@ class Sensitivity:
 
 def impact_vx(pc, model, robot, setup, h: float, t_end: float = 2.5) -> float:
     """Horizontal head speed at impact [m/s] of the controller ``pc`` with model ``model``
-    on the robot ``robot`` (:func:`rigs.plan.reference.impact_speed`; nan when theta never
-    crosses 0 upward)."""
+    on the robot ``robot`` (:func:`rigs.plan.reference.impact_speed`; a robot with a
+    motor lag or a command delay: :func:`rigs.plan.drive_corners.drive_impact_vx`; nan when
+    theta never crosses 0 upward)."""
+    if robot.motor_lag > 0.0 or robot.command_delay > 0.0:
+        return drive_impact_vx(pc, model, setup, robot._replace(command_delay=0.0),
+                               robot.command_delay, h, t_end)
     return impact_speed(pc, model, setup, h, t_end, plant=robot)
 
 
@@ -64,13 +74,20 @@ def speed_sensitivity(pc, model, plant, setup, *, h: float = 1e-3,
     """One :class:`Sensitivity` per parameter of ``uncertainty`` for the controller ``pc``
     (planned parameters applied) with model ``model`` around the robot ``plant`` (both
     PlantParams), at the macro step ``h`` [s]; the parameters of :data:`NOT_IN_REFERENCE`
-    are left out."""
+    but not of :data:`rigs.plan.drive_corners.DRIVE` are left out."""
     v0 = impact_vx(pc, model, plant, setup, h, t_end)
     out = []
     for u in uncertainty:
-        if u.name in NOT_IN_REFERENCE:
+        if u.name in NOT_IN_REFERENCE and u.name not in DRIVE:
             continue
         p = getattr(plant, u.name)
+        if u.name == "command_delay":  # whole steps: the secant over the range
+            b_lo, b_hi = u.bounds(plant)
+            v_lo, v_hi = (impact_vx(pc, model, robot_at(plant, {u.name: b}), setup, h, t_end)
+                          for b in (b_lo, b_hi))
+            d = (v_hi - v_lo) / (b_hi - b_lo) if b_hi > b_lo else math.nan
+            out.append(Sensitivity(u.name, u.unit, p, d, math.nan, b_lo, b_hi, v_lo, v_hi))
+            continue
         if p != 0.0:
             lo, hi = p * (1.0 - rel_step), p * (1.0 + rel_step)
             v_lo = impact_vx(pc, model, robot_at(plant, {u.name: lo}), setup, h, t_end)
@@ -91,9 +108,10 @@ def speed_sensitivity(pc, model, plant, setup, *, h: float = 1e-3,
 def format_sensitivity(rows, v_x: float, uncertainty=DEFAULT_UNCERTAINTY) -> str:
     """The table ``golfrig swing`` prints: per parameter dv_x/dp, the elasticity and v_x at
     each end of the uncertainty range (with its error to the requested ``v_x`` [m/s])."""
-    lines = ["speed sensitivity (sampled reference; the controller's model as it is, the "
-             "robot's parameter moved):"]
-    skipped = [u.name for u in uncertainty if u.name in NOT_IN_REFERENCE]
+    lines = ["speed sensitivity (sampled reference, the drive's parameters on the batch "
+             "core; the controller's model as it is, the robot's parameter moved):"]
+    skipped = [u.name for u in uncertainty if u.name in NOT_IN_REFERENCE
+               and u.name not in DRIVE]
     for s in rows:
         el = "n/a" if not math.isfinite(s.elasticity) else f"{s.elasticity:+.3f}"
         lines.append(
@@ -102,7 +120,6 @@ def format_sensitivity(rows, v_x: float, uncertainty=DEFAULT_UNCERTAINTY) -> str
             f"{s.vx_high:.3f} m/s at {s.high:.4g} {s.unit} "
             f"({100 * (s.vx_high / v_x - 1):+.2f} %)")
     if skipped:
-        lines.append(f"  {', '.join(skipped)}: not in the sampled reference (ideal motors, "
-                     f"no command delay); their effect needs a co-simulation (the "
-                     f"planner's drive corners)")
+        lines.append(f"  {', '.join(skipped)}: not in the sampled reference nor the batch "
+                     f"core; their effect needs a co-simulation")
     return "\n".join(lines)

@@ -8,6 +8,7 @@ import math
 import pytest
 
 from fmu_src.model.params import ParameterError, plant_params
+from rigs.plan.drive_corners import DRIVE, drive_impact_vx
 from rigs.plan.scenarios import paper_scenario, plan
 from rigs.plan.sensitivity import NOT_IN_REFERENCE, impact_vx, speed_sensitivity
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, Uncertain, parse_uncertainty, robot_at
@@ -56,16 +57,34 @@ def test_sensitivities_predict_a_small_change_to_first_order(light):
     sc = light
     rows = speed_sensitivity(sc.pc, sc.model, sc.pm, sc.setup, h=sc.h)
     assert [r.name for r in rows] == [u.name for u in DEFAULT_UNCERTAINTY
-                                      if u.name not in NOT_IN_REFERENCE]
+                                      if u.name not in NOT_IN_REFERENCE or u.name in DRIVE]
     v0 = impact_vx(sc.pc, sc.model, sc.pm, sc.setup, sc.h)
     for r in rows:
         p = getattr(sc.pm, r.name)
+        if r.name in DRIVE:  # 0 on the model: test_the_drive_rows_run_the_batch_core
+            continue
         dv = impact_vx(sc.pc, sc.model, robot_at(sc.pm, {r.name: 1.03 * p}), sc.setup,
                        sc.h) - v0
         pred = r.dvx_dp * 0.03 * p
         assert abs(pred - dv) <= 0.3 * abs(dv) + 4e-2, (r.name, pred, dv)
         assert r.elasticity == pytest.approx(r.dvx_dp * p / v0, rel=1e-12)
         assert r.low < r.value < r.high and math.isfinite(r.vx_low) and math.isfinite(r.vx_high)
+
+
+def test_the_drive_rows_run_the_batch_core(light):
+    """The motor lag and the command delay are not in the sampled reference: their rows
+    must be the batch core's impact speeds (the planner's drive corners), the delay's
+    derivative the secant over its whole steps."""
+    sc = light
+    rows = {r.name: r for r in speed_sensitivity(sc.pc, sc.model, sc.pm, sc.setup, h=sc.h)}
+    lag, delay = rows["motor_lag"], rows["command_delay"]
+    assert lag.vx_high == drive_impact_vx(sc.pc, sc.model, sc.setup,
+                                          robot_at(sc.pm, {"motor_lag": 4e-3}), 0.0, sc.h, 2.5)
+    v_late = drive_impact_vx(sc.pc, sc.model, sc.setup, sc.pm, 1e-3, sc.h, 2.5)
+    assert delay.vx_high == v_late and delay.vx_low == impact_vx(sc.pc, sc.model, sc.pm,
+                                                                 sc.setup, sc.h)
+    assert delay.dvx_dp == pytest.approx((v_late - delay.vx_low) / 1e-3, rel=1e-12)
+    assert math.isnan(delay.elasticity) and math.isfinite(lag.dvx_dp)
 
 
 def test_swing_prints_and_records_the_sensitivities(built_fmus, tmp_path, capsys):
@@ -81,6 +100,6 @@ def test_swing_prints_and_records_the_sensitivities(built_fmus, tmp_path, capsys
     assert rc == 0
     rows = json.loads((out / "metrics.json").read_text())["sensitivity"]
     assert [r["name"] for r in rows] == [u.name for u in DEFAULT_UNCERTAINTY
-                                         if u.name not in NOT_IN_REFERENCE]
+                                         if u.name not in NOT_IN_REFERENCE or u.name in DRIVE]
     assert all(math.isfinite(r["dvx_dp"]) and math.isfinite(r["vx_high"]) for r in rows)
     assert "speed sensitivity" in stdout and "dv_x/dp" in stdout and "m/s per kg" in stdout
