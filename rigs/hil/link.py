@@ -61,12 +61,12 @@ ON_TIMEOUT_NAMES = {HOLD: "hold last sample", ZERO: "zero torque", ERROR: "error
 ARM_RESEND = 0.02
 #: Most datagrams read per wait (bounds one exchange under a flood).
 MAX_DRAIN = 256
-#: Default loop-latency limit [s]: the largest loop delay (12 periods of 1 ms, for the
-#: default robust plan with planned mode's head-speed loop, fix 11) the sampled swing tolerates
-#: within its spec; the finish alone would tolerate 72 (derivation and figures:
+#: Default loop-latency limit [s]: the largest loop delay (13 periods of 1 ms, for the
+#: default robust plan with planned mode's head-speed loop and its trim, fix 11) the sampled
+#: swing tolerates within its spec; the finish alone would tolerate 64 (derivation and figures:
 #: rigs/hil/latency.py, docs/hil-wire-format.md; tests/hil/test_hil_latency.py
 #: recomputes it).
-DEFAULT_MAX_RTT = 12e-3
+DEFAULT_MAX_RTT = 13e-3
 #: Default number of consecutive steps over ``max_rtt`` tolerated before the link trips.
 DEFAULT_MAX_LATE_STEPS = 20
 
