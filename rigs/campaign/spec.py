@@ -36,7 +36,7 @@ REQUIREMENTS = ("speed", "finish", "torque_limits", "slew", "tau1_smoothness",
                 "shoulder_range", "stop_peak")
 
 _BASE_KEYS = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller", "coupling",
-              "gains", "plant", "model", "mismatch", "hil"}
+              "gains", "plant", "model", "mismatch", "hil", "uncertainty"}
 _SCALAR_AXES = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller",
                 "coupling"}
 _GROUPS = ("gains", "plant", "model", "mismatch", "hil")
@@ -387,6 +387,7 @@ def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str,
     from rigs.robots.mismatch import NO_MISMATCH, mismatch, robot_overrides
 
     kw, groups = _groups_of(base, values)
+    uncertain = kw.pop("uncertainty", None)
     controller = kw.pop("controller")
     if controller not in CONTROLLERS:
         raise ValueError(f"controller = {controller!r}; allowed {list(CONTROLLERS)}")
@@ -455,6 +456,10 @@ def _scenario(base: dict, values: dict, member: dict | None, plant_kind: str,
                                model_param=list(groups["model"].items()))
         sc, _ = vendor_scenario(sc, args, mapping)
     sc.timing = run_timing(coupling, hil=plant_kind == "hil")  # planned as golfrig swing
+    if uncertain is not None:  # [base] uncertainty: the set the plans are robust against
+        from rigs.robots.uncertainty import uncertainty_set
+
+        sc.uncertainty = uncertainty_set(uncertain, sc.model)
     return sc, dict(plant=plant_kind, controller=controller, coupling=coupling,
                     mismatch=mm, hil=hil, variant=kw.get("variant", "light"))
 
@@ -533,6 +538,11 @@ def _base(path, text, doc, known, controller) -> dict:
                     raise _err(path, text, f"base.{k}", p, f"unknown {k} parameter; known: "
                                f"{sorted(known[k])}")
     base.setdefault("controller", controller)
+    u = base.get("uncertainty", [])
+    if not (isinstance(u, list) and all(isinstance(x, str) for x in u)):
+        raise _err(path, text, "base", "uncertainty", f"{u!r}: allowed a list of "
+                   f"\"NAME=LO:HI\" or \"NAME=LO:HI:abs\" strings or \"none\" (as golfrig "
+                   f"swing --uncertainty)")
     if base.get("coupling", COUPLINGS[0]) not in COUPLINGS:
         raise _err(path, text, "base", "coupling", f"{base['coupling']!r}: allowed "
                    f"{list(COUPLINGS)}")

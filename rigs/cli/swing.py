@@ -82,24 +82,14 @@ def timing_of(args):
 
 
 def uncertainty_of(items, model) -> tuple:
-    """The uncertainty set of ``--uncertainty`` items: issue 21's default set
-    (:data:`rigs.robots.uncertainty.DEFAULT_UNCERTAINTY`) with each ``NAME=LO:HI[:abs]``
-    replacing the default's range of that parameter (or adding one); ``none`` empties the
-    set first (``--uncertainty none``: the plan is made on the model alone, by
-    :func:`rigs.plan.planner.plan_swing`'s ladders; ``--uncertainty none
-    --uncertainty m2=0.7:1.3``: m2 alone). Each bound is checked against the parameter's
-    range for the model ``model`` (ValueError/ParameterError name it)."""
-    from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty
+    """The uncertainty set of ``--uncertainty`` items
+    (:func:`rigs.robots.uncertainty.uncertainty_set`: issue 21's default set with each
+    ``NAME=LO:HI[:abs]`` replacing the default's range of that parameter, ``none``
+    emptying it first: ``--uncertainty none`` plans on the model alone by
+    :func:`rigs.plan.planner.plan_swing`'s ladders)."""
+    from rigs.robots.uncertainty import uncertainty_set
 
-    out = {u.name: u for u in DEFAULT_UNCERTAINTY}
-    for item in items:
-        if str(item).strip().lower() == "none":
-            out.clear()
-            continue
-        for u in parse_uncertainty([item]):
-            u.bounds(model)
-            out[u.name] = u
-    return tuple(out.values())
+    return uncertainty_set(items, model)
 
 
 def _check_plant_options(args) -> None:

@@ -114,6 +114,24 @@ def parse_uncertainty(items) -> tuple:
     return tuple(out.values())
 
 
+def uncertainty_set(items, model) -> tuple:
+    """The uncertainty set of ``NAME=LO:HI[:abs]`` items (``golfrig swing --uncertainty``,
+    a campaign's ``[base] uncertainty``): :data:`DEFAULT_UNCERTAINTY` with each item
+    replacing the default's range of that parameter (or adding one); ``none`` empties the
+    set first (``["none"]``: the plan is made on the model alone; ``["none",
+    "m2=0.7:1.3"]``: m2 alone). Each bound is checked against the parameter's range for
+    the model ``model`` (ValueError/ParameterError name it)."""
+    out = {u.name: u for u in DEFAULT_UNCERTAINTY}
+    for item in items:
+        if str(item).strip().lower() == "none":
+            out.clear()
+            continue
+        for u in parse_uncertainty([item]):
+            u.bounds(model)
+            out[u.name] = u
+    return tuple(out.values())
+
+
 def robot_at(model, values: dict):
     """The model ``model`` (PlantParams) with ``values`` (name -> robot value) on top,
     checked (:class:`fmu_src.model.params.ParameterError` names a value outside its

@@ -393,3 +393,18 @@ def test_cells_are_typed_ranges_split_and_round_off_is_zero():
     assert list(campaign.verdict_cells(v)) == campaign.requirement_columns("shoulder_range")
     w = Verdict("torque_limits", True, -4e-16, 0.0, 4e-16, "N.m", "")
     assert campaign.verdict_cells(w)["torque_limits.margin"] == "0.0"
+
+
+def test_base_uncertainty_sets_the_set_each_case_is_planned_against(tmp_path):
+    """Issue 21 item 1: a campaign file gives its own uncertainty set as golfrig swing
+    --uncertainty does; a bad item is refused while loading, naming the key."""
+    src = _write(tmp_path, TINY.format(speed_rel=5e-3).replace(
+        "t_end = 2.0", 't_end = 2.0\nuncertainty = ["none", "m2=0.7:1.3"]'))
+    camp = campaign.load_campaign(src)
+    assert [[(u.name, u.lo, u.hi) for u in c.scenario.uncertainty] for c in camp.cases] \
+        == [[("m2", 0.7, 1.3)]] * 2
+    for bad, what in (('"m2=1.3"', "uncertainty"), ('["m2=2:1"]', "lo = 2.0 > hi = 1.0")):
+        src = _write(tmp_path, TINY.format(speed_rel=5e-3).replace(
+            "t_end = 2.0", f"t_end = 2.0\nuncertainty = {bad}"), "bad.toml")
+        with pytest.raises(campaign.CampaignError, match=what):
+            campaign.load_campaign(src)
