@@ -17,8 +17,11 @@ from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, parse_uncertainty, robo
 #: the planner's robust 27 m/s plan for the light robot (rigs.plan.knob_search.plan_robust
 #: on the default model and uncertainty set): the controlled backswing, omega, K_v,
 #: theta_back, the trim window theta_m and K_ef (dE_finish matched) searched
-ROBUST_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=8.7681, K_v=0.1035,
-                   theta_back=3.4459, theta_m=2.0, K_ef=2.0, dE_finish=3.802, E_margin=1.0)
+ROBUST_PLAN = dict(pre_posture_first=1.0, post_posture_first=1.0, omega=8.7986, K_v=0.0926,
+                   theta_back=3.412, theta_m=2.0, K_ef=2.0, dE_finish=3.802, E_margin=1.0)
+#: the trim's first robust plan, on the 18 corners before the drive's: a 4 ms motor lag
+#: takes tau1 past its smoothness margin
+TRIM_PLAN = dict(ROBUST_PLAN, omega=8.7681, K_v=0.1035, theta_back=3.4459)
 #: its plan before the trim and the stop peak margin (the free backswing, no trim)
 FREE_PLAN = dict(omega=6.956, K_v=0.2719, theta_top=2.3886, E_margin=0.99523, K_ef=1.0,
                  dE_finish=7.604, post_posture_first=1.0)
@@ -86,6 +89,9 @@ def test_a_plan_that_is_not_robust_names_its_failing_corner():
     r2 = judge_corners(controller_params(**ROBUST_PLAN), pm, plant_setup(), corner_robots(pm))
     assert r2.robust and not r2.failures, format_robustness(r2)
     assert r2.score > 0.0 > r1.score > r.score
+    # the drive's corners are judged: the trim's first plan fails the motor lag's alone
+    r3 = judge_corners(controller_params(**TRIM_PLAN), pm, plant_setup(), corner_robots(pm))
+    assert r3.failures == ("motor_lag 4 ms: smoothness",), format_robustness(r3)
 
 
 def test_the_plan_records_its_robustness():

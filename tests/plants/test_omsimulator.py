@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from fmpy.ssp.ssd import read_ssv
 
+from fmu_src.model.params import controller_params
 from rigs.cli.main import EXIT_REQUIREMENTS, main
 from rigs.cosim.results import read_csv
 from rigs.plants.omsimulator import find_omsimulator, run_ssp, swing_rows
@@ -79,8 +80,11 @@ def test_omsimulator_runs_the_swing_package_to_golfrigs_numbers(swing, tmp_path)
     ssp, meta, table = swing
     cols = run_ssp(ssp, T_END, tmp_path, exe=OMS)
     system = next(c for c in cols if c.endswith(".controller.E_margin"))[:-len("E_margin")]
-    # the package's parameter sets were applied: the planned E_margin, exact
-    assert cols[system + "E_margin"][0] == meta["plan"]["E_margin"] != 1.0
+    # the package's parameter sets were applied: the planned E_margin and omega, exact
+    # (the planned omega is not the FMU's default; E_margin may be: the trim's plans
+    # often solve to its start value 1.0)
+    assert cols[system + "E_margin"][0] == meta["plan"]["E_margin"]
+    assert cols[system + "omega"][0] == meta["plan"]["omega"] != controller_params().omega
     _check(cols, meta, table)
 
 

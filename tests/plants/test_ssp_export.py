@@ -28,7 +28,7 @@ import numpy as np
 from fmpy.ssp.ssd import read_ssd, read_ssv
 from lxml import etree
 
-from fmu_src.model.params import ControllerParams
+from fmu_src.model.params import ControllerParams, controller_params
 from rigs.cli.main import EXIT_REQUIREMENTS, main
 from rigs.cosim.master import cosimulate
 from rigs.cosim.results import read_csv
@@ -137,7 +137,8 @@ def test_package_is_valid_and_carries_the_plan(built_fmus, tmp_path, capsys):
     assert [c.name for c in ssd.system.elements] == ["plant", "controller"]
     ctrl, plant = _ssv(ssp, "controller"), _ssv(ssp, "plant")
     assert ctrl["E_margin"] == meta["plan"]["E_margin"]  # the planned value, exact
-    assert ctrl["E_margin"] != 1.0  # not the FMU's default
+    # the planned omega, not the FMU's default (E_margin may equal its default 1.0)
+    assert ctrl["omega"] == meta["plan"]["omega"] != controller_params().omega
     sc = paper_scenario("planned", t_end=T_END)
     sc.pc = sc.pc._replace(**_planned(meta))
     pp, cp = fmu_parameters(sc)
@@ -239,4 +240,4 @@ def test_build_writes_the_planned_package(built_fmus, tmp_path, capsys):
     ctrl = _ssv(ssp, "controller")
     pp, cp = fmu_parameters(sc)
     assert _ssv(ssp, "plant") == pp and ctrl == cp  # every parameter of the planned run
-    assert ctrl["E_margin"] != 1.0  # planned, not the FMU's default
+    assert ctrl["omega"] != controller_params().omega  # planned, not the FMU's default
