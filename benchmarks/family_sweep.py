@@ -21,7 +21,16 @@ mechanism that decides success. Prints
 * the Fig. 10 figure: mean |E - E*|/E* over the first 0.5 s after impact;
 * the share of robust plans (issue 21 item 1, :mod:`rigs.plan.robust`: the plan holds on
   every corner robot of the default uncertainty set), the corners that fail and the
-  planning time per swing.
+  planning time per swing;
+* with ``--oracle`` (issue 22): the oracle's v_max for every robot of the sweep
+  (:func:`rigs.limits.verdict.solve_summary`, default grid) and its verdict on every swing
+  (a passing swing called infeasible would be a contradiction, and is flagged); for every
+  failing swing the oracle says "infeasible" (proven) or "planner shortfall", and a
+  shortfall is tried again with the plan style ``optimal``
+  (:func:`rigs.cli.optimal_style.swing_optimal`: the oracle with headroom, swung by
+  feedforward + PD through the tracking FMU, judged by the same requirements). A table
+  gives each failing swing's outcome: closed by the optimal style, proven infeasible, or
+  a shortfall neither planner closes (with its numbers).
 
 Usage:
     python benchmarks/family_sweep.py --fast            # 6 robots, 2 speeds, ~3 min
@@ -29,6 +38,7 @@ Usage:
                                                         # two processes: ~2.5 min
     python benchmarks/family_sweep.py --frontier-only --jobs 2 --frontier-scan 18 2
     python benchmarks/family_sweep.py --members 48 --seed 7 --no-frontier
+    python benchmarks/family_sweep.py --fast --jobs 2 --no-frontier --oracle  # + ~10 min
 Progress goes to stderr; the tables to stdout.
 """
 
@@ -54,6 +64,8 @@ from rigs.robots.family import draw_family  # noqa: E402
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY  # noqa: E402
 from rigs.verify.metrics import energy_tracking, torque_smoothness  # noqa: E402
 from rigs.verify.requirements import DEFAULT_SPEC, SwingSpec, evaluate  # noqa: E402
+
+THETA_F = controller_params().theta_f  # the finish every swing of the sweep is asked for
 
 ITEM2 = ("speed", "finish", "torque_limits", "slew", "stop_peak")
 ITEM3 = ("shoulder_range",)
@@ -259,6 +271,111 @@ def frontier(spec, tol, jobs=1, lo=15.0, scan=1.0):
                   f"{_plan_text(p.plan)}]")
 
 
+def _oracle_one(job):
+    """The oracle's optimum of one robot (``(member index, overrides)``), as plain data."""
+    from rigs.limits.verdict import solve_summary
+
+    i, mem = job
+    over = {k: v for k, v in mem.items() if k != "variant"}
+    return i, solve_summary(plant_params(variant=mem["variant"], **over), theta_f=THETA_F)
+
+
+def _optimal_one(job):
+    """One shortfall swung again in the plan style ``optimal``: a row dict."""
+    from rigs.cli.optimal_style import swing_optimal
+    from rigs.plan.scenarios import paper_scenario
+
+    i, mem, v_x, fmus, out = job
+    over = {k: v for k, v in mem.items() if k != "variant"}
+    sc = paper_scenario(v_x=v_x, variant=mem["variant"], plant=over, t_end=4.5)
+    t0 = time.perf_counter()
+    sw = swing_optimal(sc, fmus, Path(out), log=lambda _m: None)
+    s = sw.planned.summary()
+    bad = [v.name for v in sw.verdicts if v.passed is False]
+    return dict(member=i, v_x=v_x, converged=sw.planned.converged, status=s["status"],
+                v_plan=s["v_plan"], v_fmu=sw.v_x, failed=bad,
+                passed=sw.planned.converged and bool(sw.verdicts) and not bad,
+                margins={v.name: v.margin for v in sw.verdicts}, solve_s=s["seconds"],
+                seconds=time.perf_counter() - t0)
+
+
+def oracle_table(rows, members, fmus, jobs, tmp):
+    """``--oracle``: every robot's v_max, the verdict on every swing, the optimal style on
+    the shortfalls; prints the table and returns the outcome per failing swing."""
+    from rigs.limits.verdict import judge
+
+    t0 = time.perf_counter()
+    pool = multiprocessing.get_context("spawn").Pool(jobs) if jobs > 1 else None
+    try:
+        mapper = pool.imap_unordered if pool else map
+        summ = dict(mapper(_oracle_one, list(enumerate(members))))
+        log(f"oracle: {len(summ)} robots solved ({time.perf_counter() - t0:.0f} s)")
+        verdicts = {(r["member"], r["v_x"]): judge(summ[r["member"]], r["v_x"],
+                                                   [v.name for v in r["verdicts"]
+                                                    if v.passed is False]) for r in rows}
+        short = [r for r in rows if not (r["all"] and r["smooth"])
+                 and verdicts[(r["member"], r["v_x"])]["feasible"]]
+        work = [(r["member"], members[r["member"]], r["v_x"], fmus,
+                 str(Path(tmp) / f"optimal_{r['member']}_{r['v_x']:g}")) for r in short]
+        t1 = time.perf_counter()
+        opt = {(o["member"], o["v_x"]): o for o in mapper(_optimal_one, work)}
+        log(f"optimal style: {len(opt)} shortfalls swung ({time.perf_counter() - t1:.0f} s)")
+    finally:
+        if pool:
+            pool.close()
+            pool.join()
+    print("\nThe oracle (issue 22; default grid) on every robot of the sweep:")
+    print(f"{'robot':>5} {'base':>5} {'v_max [m/s]':>11} {'IPOPT':>22} {'iter':>5} "
+          f"{'[s]':>5}  binding")
+    for i in sorted(summ):
+        s = summ[i]
+        v = f"{s['v_max']:.3f}" if s["v_max"] is not None else "--"
+        print(f"{i:>5} {members[i]['variant']:>5} {v:>11} {s['status']:>22} "
+              f"{s['iterations']:>5} {s['seconds']:>5.0f}  {', '.join(s['binding'])}")
+    contra = [r for r in rows if r["all"] and r["smooth"]
+              and verdicts[(r["member"], r["v_x"])]["feasible"] is False]
+    print(f"passing swings the oracle calls infeasible (a contradiction): {len(contra)}"
+          + "".join(f"\n  robot {r['member']} at {r['v_x']:g} m/s" for r in contra))
+    print("\nFailing swings (energy law) and what became of them:")
+    print(f"{'robot':>5} {'base':>5} {'v_x':>5}  {'energy law fails':<24} {'oracle':<44} "
+          f"outcome")
+    outcome = {}
+    for r in rows:
+        if r["all"] and r["smooth"]:
+            continue
+        key = (r["member"], r["v_x"])
+        vd = verdicts[key]
+        bad = ",".join(v.name for v in r["verdicts"] if v.passed is False)
+        if vd["feasible"] is False:
+            out = f"proven infeasible (v_max {vd['v_max']:.2f} < {r['v_x']:g} m/s)"
+        elif vd["feasible"] is None:
+            out = "unexplained: the oracle did not converge"
+        else:
+            o = opt[key]
+            if o["passed"]:
+                out = (f"closed by the optimal style: {o['v_fmu']:.3f} m/s through the FMUs, "
+                       f"every requirement (solve {o['solve_s']:.0f} s)")
+            elif not o["converged"]:
+                out = f"shortfall not closed: the optimal style did not converge ({o['status']})"
+            else:
+                out = (f"shortfall not closed: optimal style {o['v_fmu']:.3f} m/s (plan "
+                       f"{o['v_plan']:.3f}) fails {', '.join(o['failed'])}")
+        outcome[key] = out
+        print(f"{r['member']:>5} {r['base']:>5} {r['v_x']:>5g}  {bad:<24} {vd['text']:<44} "
+              f"{out}")
+        if key in opt and opt[key]["margins"]:
+            m = opt[key]["margins"]
+            print("      optimal style margins: " + ", ".join(
+                f"{k} {v:.4g}" for k, v in m.items() if v is not None))
+    n_fail = len(outcome)
+    n_closed = sum(o.startswith("closed") for o in outcome.values())
+    n_inf = sum(o.startswith("proven") for o in outcome.values())
+    print(f"{len(rows) - n_fail} passing swings; of {n_fail} failing: {n_closed} closed by the "
+          f"optimal style, {n_inf} proven infeasible, {n_fail - n_closed - n_inf} not closed "
+          f"(oracle and optimal style {time.perf_counter() - t0:.0f} s)")
+    return outcome
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", type=int, default=40, help="robots drawn (default 40)")
@@ -279,6 +396,10 @@ def main(argv=None):
                     "plan_swing's ladders with the robust selection on top")
     ap.add_argument("--jobs", type=int, default=1,
                     help="processes for the sweep (default 1; 2 uses both cores of CI)")
+    ap.add_argument("--oracle", action="store_true",
+                    help="ask the optimal-control oracle about every robot (v_max, the "
+                    "verdict on each swing) and swing each planner shortfall again in the "
+                    "plan style 'optimal' (issue 22; ~1-2 min per robot and shortfall)")
     args = ap.parse_args(argv)
     if args.fast:
         args.members, args.speeds = 6, [20.0, 27.0]
@@ -296,6 +417,8 @@ def main(argv=None):
                      planner=args.planner)
         print_table(rows, args.speeds, len(members), not args.no_fmu)
         smoothness(fmus, spec)
+        if args.oracle:
+            oracle_table(rows, members, fmus, args.jobs, tmp)
     if not args.no_frontier:
         frontier(spec, args.frontier_tol, args.jobs, *args.frontier_scan)
     print(f"\nwall time {time.perf_counter() - t0:.0f} s")

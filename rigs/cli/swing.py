@@ -178,6 +178,9 @@ def check_plant_file(args) -> None:
 
 
 def cmd_swing(args) -> int:
+    if getattr(args, "plan_style", "free") == "optimal":  # issue 22: rigs/cli/optimal_style
+        from rigs.cli.optimal_style import check_optimal_options, cmd_optimal
+        return run_checked(args, "golfrig swing", cmd_optimal, check_optimal_options)
     return run_checked(args, "golfrig swing", _swing)
 
 
@@ -551,12 +554,16 @@ def register_cli(sub) -> None:
                    "d1, d2 x0.5:2, motor_lag 0:0.004 s); 'none' empties the set (the plan is "
                    "made on the model alone, by the ladder planner). E.g. --uncertainty "
                    "m2=0.7:1.3 --uncertainty motor_lag=0:0.004:abs")
-    s.add_argument("--plan-style", choices=("free", "stops"), default="free",
+    s.add_argument("--plan-style", choices=("free", "stops", "optimal"), default="free",
                    help="planned mode: 'free' (default) keeps the wrist out of its magnetic "
                    "stops; 'stops' is the paper's swing, the wrist cocked into the clockwise "
                    "stop at the top of the backswing and braked in the counter-clockwise "
                    "one after impact, searched from the free plan and judged by the same "
-                   "requirements (docs/stop-style.md)")
+                   "requirements (docs/stop-style.md); 'optimal' is not the paper's law but "
+                   "direct optimal control: the oracle of 'golfrig limits' solved for --v-x "
+                   "with headroom on every limit for the PD, swung by feedforward + PD "
+                   "through the tracking FMU (golfrig's plant only; one solve, 1-2 min; "
+                   "docs/limits.md)")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",

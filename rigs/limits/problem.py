@@ -266,7 +266,8 @@ class SwingProblem:
 
     # -- solving ------------------------------------------------------------------------
 
-    def solve(self, guess=None, *, v_target: float | None = None) -> Optimum:
+    def solve(self, guess=None, *, v_target: float | None = None, v_cap: float | None = None,
+              smooth: float = 0.0) -> Optimum:
         """Solve the NLP (IPOPT); ``guess``: ``(X, U, T1, T2)`` as :func:`initial_guess`
         returns (default: that guess; :meth:`Optimum.as_guess` for a warm start).
 
@@ -274,7 +275,12 @@ class SwingProblem:
         this v_x (a witness that the speed is reachable) with commands as close as can be
         to the guess's (least mean squared difference, in units of each limit). From the
         default guess this converges (light club, default grid, 27 m/s: 615 iterations);
-        warm-started from a 58 m/s optimum it did not within 1500."""
+        warm-started from a 58 m/s optimum it did not within 1500.
+
+        ``v_cap`` [m/s]: the fastest swing with v_x at most this (the plan style
+        ``optimal``, :mod:`rigs.limits.optimal_style`); ``smooth``: the weight of a penalty
+        on the commands' steps between nodes (mean square, in units of each limit), which
+        picks the smoothest swing once the cap binds."""
         m, g = self.model, self.grid
         X, S, T, n = self._variables()
         cons, vx = self._constraints(X, S, T, n)
@@ -293,6 +299,11 @@ class SwingProblem:
         w0 = np.clip(w0, lo, hi)
         if v_target is None:
             f = -vx / 30.0
+            if v_cap is not None:
+                gexpr = ca.vertcat(gexpr, vx)
+                glo, ghi = np.append(glo, -np.inf), np.append(ghi, v_cap)
+            if smooth:
+                f = f + smooth * ca.sumsqr(S[:, 1:] - S[:, :-1]) / S.numel()
         else:
             gexpr = ca.vertcat(gexpr, vx - v_target)
             glo, ghi = np.append(glo, 0.0), np.append(ghi, 0.0)

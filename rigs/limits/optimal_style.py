@@ -1,0 +1,154 @@
+"""The plan style ``optimal`` (issue 22): the oracle's swing with headroom, as a plan.
+
+Not the paper's energy law: direct optimal control. :func:`optimal_plan` solves the
+oracle's problem (:class:`rigs.limits.problem.SwingProblem`) on the controller's model
+with every limit tightened by a documented :class:`Headroom` -- the share of each motor's
+torque and slew, of the stop limit, a margin inside each end of the shoulder range and
+before the finish's deadline, that the plan leaves to the PD feedback of the tracking
+law (:func:`fmu_src.model.tracking.tracking_law`) and to what happens between the
+transcription's substeps -- and with the impact speed capped at the requested v_x: the
+fastest swing of the tightened robot if that is below the request, else one that hits at
+exactly the request (the cap binds; a small penalty on the command's steps picks the
+smoothest of those swings). The optimum is then written as a plan file
+(:func:`rigs.limits.plan_out.optimum_plan`: its command profile as the feedforward, the
+model's open-loop run of it as the reference), which the tracking FMU swings by
+feedforward + PD (``golfrig swing --plan-style optimal``, :mod:`rigs.cli.optimal_style`).
+
+A solve that does not converge is reported as such (:attr:`OptimalPlan.converged`);
+there is no fallback to another planner. Costs one oracle solve (default grid: ~1-2 min
+on this machine, docs/limits.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from rigs.limits.plan_out import optimum_plan
+from rigs.limits.plant import TwoLink
+from rigs.limits.problem import Grid, SwingProblem, start_set
+from rigs.verify.requirements import DEFAULT_SPEC
+
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class Headroom:
+    """What the optimal plan leaves free of each limit (defaults: docs/limits.md).
+
+    ``torque``, ``slew``, ``stop``: shares [1] of the torque limits, the slew limits and the
+    stop limit ``SwingSpec.stop_limit``; ``shoulder`` [rad]: margin inside each end of the
+    shoulder range; ``settle`` [s]: the plan settles this long before the finish deadline.
+    """
+
+    torque: float = 0.02
+    slew: float = 0.10
+    stop: float = 0.10
+    shoulder: float = 1.0 * DEG
+    settle: float = 0.1
+
+    def __post_init__(self):
+        for name in ("torque", "slew", "stop"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise ValueError(f"headroom {name} = {v!r}: a share in [0, 1)")
+        if not 0.0 <= self.shoulder < 0.5 or not 0.0 <= self.settle < 1.0:
+            raise ValueError(f"headroom shoulder = {self.shoulder!r} rad, settle = "
+                             f"{self.settle!r} s: in [0, 0.5) rad and [0, 1) s")
+
+    def as_dict(self) -> dict:
+        return {"torque": self.torque, "slew": self.slew, "stop": self.stop,
+                "shoulder_deg": self.shoulder / DEG, "settle_s": self.settle}
+
+
+#: no headroom: the oracle's own limits (the optimum rides them)
+NO_HEADROOM = Headroom(0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def tightened(p, headroom: Headroom, spec=DEFAULT_SPEC) -> tuple:
+    """``(model, spec)``: the :class:`rigs.limits.plant.TwoLink` of robot ``p`` with its
+    limits tightened by ``headroom``, and ``spec`` with the finish deadline moved earlier
+    by ``headroom.settle`` (the dynamics are ``p``'s own)."""
+    r = headroom
+    pt = p._replace(tau1_max=p.tau1_max * (1 - r.torque), tau2_max=p.tau2_max * (1 - r.torque),
+                    tau1_rate_max=p.tau1_rate_max * (1 - r.slew),
+                    tau2_rate_max=p.tau2_rate_max * (1 - r.slew),
+                    theta1_min=p.theta1_min + r.shoulder, theta1_max=p.theta1_max - r.shoulder)
+    model = TwoLink(pt, stop_peak_max=spec.stop_limit(p) * (1 - r.stop), start=start_set())
+    return model, replace(spec, settle_margin=spec.settle_margin + r.settle)
+
+
+@dataclass
+class OptimalPlan:
+    """The answer of :func:`optimal_plan`: ``fastest`` the tightened robot's fastest swing
+    (an :class:`rigs.limits.problem.Optimum`: its ``v_max`` is the style's reach),
+    ``optimum`` the swing planned (``fastest`` itself when the request is at or above the
+    reach, else the capped solve), ``plan`` its :class:`fmu_src.model.tracking.Plan` (None
+    unless converged); ``v_plan`` [m/s] the plan's impact speed."""
+
+    fastest: object
+    optimum: object
+    plan: object
+    v_requested: float
+    headroom: Headroom
+    grid: Grid
+
+    @property
+    def converged(self) -> bool:
+        return bool(self.optimum.converged)
+
+    @property
+    def v_plan(self) -> float:
+        return float(self.optimum.v_max)
+
+    @property
+    def v_reach(self) -> float:
+        """[m/s] the tightened robot's fastest swing (NaN unless that solve converged)."""
+        return float(self.fastest.v_max)
+
+    def summary(self) -> dict:
+        """Plain data for metrics.json and the benchmarks."""
+        o, f = self.optimum, self.fastest
+
+        def num(v):
+            return float(v) if v is not None and math.isfinite(v) else None
+
+        return {"style": "optimal (direct optimal control, not the paper's energy law)",
+                "converged": self.converged, "status": o.status,
+                "iterations": f.iterations + (o.iterations if o is not f else 0),
+                "seconds": round(f.seconds + (o.seconds if o is not f else 0.0), 3),
+                "solves": [{"objective": "fastest" if s is f else f"capped at "
+                            f"{self.v_requested:g} m/s", "status": s.status,
+                            "iterations": s.iterations, "seconds": round(s.seconds, 3)}
+                           for s in ((f,) if o is f else (f, o))],
+                "v_requested": self.v_requested, "v_reach": num(f.v_max),
+                "v_plan": num(o.v_max) if self.converged else None,
+                "t_impact": float(o.t_impact),
+                "t_settled": None if o.t_settled is None else float(o.t_settled),
+                "binding": list(o.binding), "headroom": self.headroom.as_dict(),
+                "grid": {"n_pre": self.grid.n_pre, "n_post": self.grid.n_post,
+                         "substeps": self.grid.substeps}}
+
+
+#: weight of the command-step penalty of the capped solve (per scaled step squared)
+SMOOTH_WEIGHT = 1e-3
+
+
+def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom(),
+                 grid: Grid | None = None, spec=DEFAULT_SPEC, h: float = 1e-3) -> OptimalPlan:
+    """The optimal plan of robot ``p`` (the controller's model) for the request ``v_x``
+    [m/s] finishing at ``theta_f`` [rad], at the macro step ``h`` [s]. Two solves: the
+    tightened robot's fastest swing from the oracle's first guess, then, when that is
+    faster than the request, the swing capped at it warm-started from the fastest (from
+    the first guess the capped problem ended "Infeasible_Problem_Detected" on the light
+    club at 56 m/s; warm-started it converged, docs/limits.md)."""
+    grid = grid or Grid()
+    if grid.n_post == 0:
+        raise ValueError("the optimal plan needs the finish (n_post > 0)")
+    model, spec_t = tightened(p, headroom, spec)
+    problem = SwingProblem(model, theta_f=theta_f, grid=grid, spec=spec_t)
+    fastest = opt = problem.solve()
+    if fastest.converged and fastest.v_max > v_x:
+        opt = problem.solve(fastest.as_guess(), v_cap=v_x, smooth=SMOOTH_WEIGHT)
+    plan = optimum_plan(opt, p, h=h) if opt.converged else None
+    return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid)
