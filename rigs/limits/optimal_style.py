@@ -22,7 +22,7 @@ on this machine, docs/limits.md).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from rigs.limits.plan_out import optimum_plan
 from rigs.limits.plant import TwoLink
@@ -92,6 +92,7 @@ class OptimalPlan:
     v_requested: float
     headroom: Headroom
     grid: Grid
+    failed: list = field(default_factory=list)  # capped solves that did not converge
 
     @property
     def converged(self) -> bool:
@@ -109,18 +110,19 @@ class OptimalPlan:
     def summary(self) -> dict:
         """Plain data for metrics.json and the benchmarks."""
         o, f = self.optimum, self.fastest
+        solves = [f, *self.failed] + ([] if o is f else [o])
 
         def num(v):
             return float(v) if v is not None and math.isfinite(v) else None
 
         return {"style": "optimal (direct optimal control, not the paper's energy law)",
                 "converged": self.converged, "status": o.status,
-                "iterations": f.iterations + (o.iterations if o is not f else 0),
-                "seconds": round(f.seconds + (o.seconds if o is not f else 0.0), 3),
+                "iterations": sum(s.iterations for s in solves),
+                "seconds": round(sum(s.seconds for s in solves), 3),
                 "solves": [{"objective": "fastest" if s is f else f"capped at "
                             f"{self.v_requested:g} m/s", "status": s.status,
                             "iterations": s.iterations, "seconds": round(s.seconds, 3)}
-                           for s in ((f,) if o is f else (f, o))],
+                           for s in solves],
                 "v_requested": self.v_requested, "v_reach": num(f.v_max),
                 "v_plan": num(o.v_max) if self.converged else None,
                 "t_impact": float(o.t_impact),
@@ -141,14 +143,19 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
     tightened robot's fastest swing from the oracle's first guess, then, when that is
     faster than the request, the swing capped at it warm-started from the fastest (from
     the first guess the capped problem ended "Infeasible_Problem_Detected" on the light
-    club at 56 m/s; warm-started it converged, docs/limits.md)."""
+    club at 56 m/s; warm-started it converged, docs/limits.md), and if that does not
+    converge (a request far below the reach), capped from the first guess."""
     grid = grid or Grid()
     if grid.n_post == 0:
         raise ValueError("the optimal plan needs the finish (n_post > 0)")
     model, spec_t = tightened(p, headroom, spec)
     problem = SwingProblem(model, theta_f=theta_f, grid=grid, spec=spec_t)
     fastest = opt = problem.solve()
+    tried = []
     if fastest.converged and fastest.v_max > v_x:
         opt = problem.solve(fastest.as_guess(), v_cap=v_x, smooth=SMOOTH_WEIGHT)
+        if not opt.converged:  # far below the reach the warm start can fail: the first guess
+            tried.append(opt)
+            opt = problem.solve(v_cap=v_x, smooth=SMOOTH_WEIGHT)
     plan = optimum_plan(opt, p, h=h) if opt.converged else None
-    return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid)
+    return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid, tried)

@@ -1,0 +1,76 @@
+"""The plan style ``optimal`` (issue 22 done-when 1): the oracle with headroom as a plan.
+
+One coarse solve (heavy club, 20 + 15 intervals x 4 substeps, ~10 s; on the light club
+such grids do not converge) checks the plumbing and the direction of every headroom: the
+capped plan hits the request, keeps the share of each limit it promises to the PD, and the
+plan file is the one ``golfrig experiment --plan`` reads. The default grid's numbers (the
+light club at 98 % of v_max through the FMUs) are in docs/limits.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import run_main
+
+pytest.importorskip("casadi")  # the `limits` extra (pyproject.toml)
+
+from fmu_src.model.params import BY_NAME, plant_params  # noqa: E402
+from fmu_src.model.tracking import format_plan, parse_plan  # noqa: E402
+from rigs.limits.optimal_style import Headroom, optimal_plan  # noqa: E402
+from rigs.limits.problem import Grid  # noqa: E402
+from rigs.verify.requirements import DEFAULT_SPEC  # noqa: E402
+
+COARSE = Grid(n_pre=20, n_post=15, substeps=4, max_iter=600)
+V_X = 20.0
+
+
+@pytest.fixture(scope="module")
+def heavy():
+    p = plant_params(variant="heavy")
+    return p, optimal_plan(p, v_x=V_X, theta_f=BY_NAME["theta_f"].default, grid=COARSE)
+
+
+def test_capped_plan_hits_the_request_inside_the_headroom(heavy):
+    p, r = heavy
+    hr = Headroom()
+    assert r.converged, r.summary()["solves"]
+    # the reach (the tightened robot's fastest swing) is above 20 m/s, so the cap binds
+    assert r.v_reach > V_X and r.v_plan == pytest.approx(V_X, abs=1e-5)
+    u, t = r.optimum.u, r.optimum.time
+    # the commands leave the promised share of each motor and of its slew to the PD
+    assert np.abs(u[:, 0]).max() <= p.tau1_max * (1 - hr.torque) * (1 + 1e-6)
+    assert np.abs(u[:, 1]).max() <= p.tau2_max * (1 - hr.torque) * (1 + 1e-6)
+    rate = np.abs(np.diff(u, axis=0)) / np.diff(t)[:, None]
+    assert rate[:, 0].max() <= p.tau1_rate_max * (1 - hr.slew) * (1 + 1e-6)
+    # the shoulder stays a margin inside its range at the nodes; settled before the
+    # deadline by the settle headroom
+    th1 = r.optimum.x[:, 0]
+    assert p.theta1_min + hr.shoulder - 1e-6 <= th1.min() <= th1.max() \
+        <= p.theta1_max - hr.shoulder + 1e-6
+    deadline = DEFAULT_SPEC.settle_by - DEFAULT_SPEC.settle_margin - hr.settle
+    assert r.optimum.t_settled <= deadline + 1e-6
+
+
+def test_plan_file_round_trips_with_the_robot_and_the_style(heavy):
+    p, r = heavy
+    plan = parse_plan(format_plan(r.plan))
+    head = {k: v for k, v, _ in plan.header}
+    assert head["scenario.mode"] == "oracle"
+    # the model in the header is the robot's own limits, not the tightened ones
+    assert float(head["model.tau1_max"]) == p.tau1_max
+    assert float(head["oracle.v_max"]) == pytest.approx(V_X, abs=1e-5)
+    # the feedforward is the capped optimum's command, within the tightened torque limit
+    assert max(abs(v) for v in plan.tau1) <= p.tau1_max * (1 - Headroom().torque) + 1e-6
+
+
+def test_headroom_is_checked():
+    with pytest.raises(ValueError, match="headroom torque"):
+        Headroom(torque=1.0)
+
+
+def test_swing_style_refuses_other_plants_before_any_work(capsys, tmp_path):
+    rc, out, err = run_main(capsys, "swing", "--plan-style", "optimal", "--plant", "hil",
+                            "--out", tmp_path / "o", "--fmu-dir", tmp_path / "f")
+    assert rc == 2 and "golfrig's own plant FMU only" in err.strip().splitlines()[-1]
+    assert not (tmp_path / "o" / "plan.csv").exists()
