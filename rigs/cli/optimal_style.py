@@ -55,16 +55,19 @@ class OptimalSwing:
 
 
 def swing_optimal(sc, fmus: dict, out: Path, *, headroom: Headroom | None = None,
-                  grid: Grid | None = None, should_stop=None, log=print) -> OptimalSwing:
+                  grid: Grid | None = None, should_stop=None, log=print,
+                  planned=None) -> OptimalSwing:
     """Solve, write ``out/plan.csv``, swing it through ``fmus`` (``plant``, ``tracking``)
     into ``out/swing.csv`` and judge it, for the scenario ``sc`` (planned mode: its v_x,
-    theta_f, robot ``sc.pm``, model ``sc.model``, h, t_end)."""
+    theta_f, robot ``sc.pm``, model ``sc.model``, h, t_end). ``planned``: an
+    :class:`rigs.limits.optimal_style.OptimalPlan` solved before (then no solve here)."""
     out = Path(out)
     spec = swing_spec(sc)
     t0 = time.perf_counter()
-    planned = optimal_plan(sc.model, v_x=sc.pc.v_x, theta_f=sc.pc.theta_f,
-                           headroom=headroom or Headroom(), grid=grid or Grid(), spec=spec,
-                           h=sc.h)
+    if planned is None:
+        planned = optimal_plan(sc.model, v_x=sc.pc.v_x, theta_f=sc.pc.theta_f,
+                               headroom=headroom or Headroom(), grid=grid or Grid(),
+                               spec=spec, h=sc.h)
     sw = OptimalSwing(planned, seconds={"solve": time.perf_counter() - t0})
     s = planned.summary()
     log(f"optimal plan: {s['status']}, {s['iterations']} iterations, {s['seconds']:.1f} s; "
