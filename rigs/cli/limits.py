@@ -180,7 +180,8 @@ def register_cli(subparsers) -> None:
         "v_max, the highest horizontal club-head speed at impact that meets the torque, "
         "slew, shoulder-range and stop-peak limits and (unless --pre-impact) the finish, "
         "the constraints that bind at the optimum, and whether the requested --v-x is "
-        "feasible. docs/limits.md has the formulation.",
+        "feasible. 'golfrig swing --plan-style optimal' swings this optimum, with headroom "
+        "on every limit for the PD, through the FMUs. docs/limits.md has the formulation.",
         epilog="Exit status: 0 the requested v_x is feasible; 3 infeasible (a converged "
         "optimum below the request: v_max is the proof); 1 IPOPT did not converge "
         "(feasible: null); 2 bad usage or input.")

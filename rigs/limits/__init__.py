@@ -8,6 +8,8 @@
     report    the answer as JSON, text, CSV and a figure
     verdict   a failed swing's verdict: infeasible for the robot, or a planner shortfall
     plan_out  the optimum as a plan file for the feedforward + PD (golfrig experiment)
+    optimal_style  the plan style 'optimal': the oracle with headroom for the PD, capped at
+              the request, as a plan (golfrig swing --plan-style optimal, rigs.cli.optimal_style)
 
 May import fmu_src.model, rigs.outputs and rigs.verify (the requirements' thresholds), and
 CasADi (the optional ``limits`` extra); nothing above (plan, plants, campaign, cli).
