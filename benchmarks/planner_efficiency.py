@@ -92,8 +92,9 @@ def _reach(name, pm, theta_f, v_max, lo, tol, planner):
     return a, above
 
 
-def _optimal(name, over, theta_f, fmus):
-    """The plan style ``optimal``'s reach on robot ``over``, swung through the FMUs."""
+def _optimal(name, over, theta_f, fmus, keep=None):
+    """The plan style ``optimal``'s reach on robot ``over``, swung through the FMUs;
+    ``keep``: a folder for the tightened optimum (``<robot>.npz``) and its plan."""
     from rigs.cli.optimal_style import swing_optimal
     from rigs.limits.optimal_style import optimal_plan
     from rigs.plan.scenarios import paper_scenario
@@ -108,6 +109,13 @@ def _optimal(name, over, theta_f, fmus):
     if not planned.converged:
         return out
     planned.v_requested = planned.v_reach
+    if keep is not None:
+        import numpy as np
+
+        o = planned.fastest
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        np.savez(Path(keep) / f"{name.replace(' ', '_')}.npz", time=o.time, x=o.x, u=o.u,
+                 t_impact=o.t_impact, t_settled=o.t_settled, v_max=o.v_max)
     sc = paper_scenario(v_x=round(planned.v_reach, 6), theta_f=theta_f,
                         variant=over.get("variant", "light"), plant=rest, t_end=4.5)
     with tempfile.TemporaryDirectory(prefix="golfrig-opt-") as tmp:
@@ -120,9 +128,15 @@ def _optimal(name, over, theta_f, fmus):
     return out
 
 
-def measure(item, lo=20.0, tol=0.005, planner="robust", fmus=None) -> dict:
+def measure(item, lo=20.0, tol=0.005, planner="robust", fmus=None, keep=None,
+            row=None) -> dict:
+    """One robot's row; ``row``: a row measured before, of which only the optimal style
+    is measured again."""
     name, over = item
     t0 = time.perf_counter()
+    if row is not None:
+        row.update(_optimal(name, over, BY_NAME["theta_f"].default, fmus, keep))
+        return row
     pm = plant_params(**over)
     theta_f = BY_NAME["theta_f"].default
     orc = solve_summary(pm, theta_f=theta_f)
@@ -137,7 +151,7 @@ def measure(item, lo=20.0, tol=0.005, planner="robust", fmus=None) -> dict:
     row["reach"], row["planner_fails"] = _reach(name, pm, theta_f, v_max, lo, tol, planner)
     row["at98"], row["at98_fails"] = _plan(pm, 0.98 * v_max, theta_f, planner)
     if fmus is not None:
-        row.update(_optimal(name, over, theta_f, fmus))
+        row.update(_optimal(name, over, theta_f, fmus, keep))
     row["seconds"] = time.perf_counter() - t0
     log(f"{name}: v_max {v_max:.2f}, reach {row['reach']:.2f} ({row['seconds']:.0f} s)")
     return row
@@ -252,20 +266,26 @@ def main(argv=None) -> int:
                     "uses, default) or ladder (plan_swing)")
     ap.add_argument("--no-optimal", action="store_true",
                     help="skip the plan style 'optimal' (one more solve and a swing each)")
+    ap.add_argument("--redo-optimal", action="store_true",
+                    help="with --json: measure the optimal style again on the robots "
+                    "already in FILE (their energy-law rows kept)")
+    ap.add_argument("--keep", default=None, metavar="DIR",
+                    help="keep each tightened optimum as DIR/<robot>.npz")
     a = ap.parse_args(argv)
     items = robots(a.members)
     t0 = time.perf_counter()
     done = {}
     if a.json and Path(a.json).is_file():  # resume: the robots measured before are kept
         done = {r["robot"]: r for r in json.loads(Path(a.json).read_text())}
-    todo = [it for it in items if it[0] not in done]
+    todo = [it for it in items if it[0] not in done or a.redo_optimal]
     with tempfile.TemporaryDirectory(prefix="golfrig-eff-") as tmp:
         fmus = None
         if not a.no_optimal:
             import build_fmus
 
             fmus = build_fmus.build(Path(tmp))
-        work = [(it, a.lo, a.tol, a.planner, fmus) for it in todo]
+        work = [(it, a.lo, a.tol, a.planner, fmus, a.keep,
+                 done.get(it[0]) if a.redo_optimal else None) for it in todo]
         if a.jobs > 1:
             with multiprocessing.get_context("spawn").Pool(a.jobs) as pool:
                 for r in pool.imap_unordered(_measure_job, work):

@@ -23,10 +23,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fmu_src.model.tracking import format_plan
 from rigs.cosim.master import cosimulate
 from rigs.experiment.run import start_state, tracking_fmu_parameters, tuned_gains
 from rigs.limits.optimal_style import Headroom, optimal_plan
-from rigs.limits.plan_out import write_optimum_plan
 from rigs.limits.problem import Grid
 from rigs.outputs.atomic import atomic_write_text
 from rigs.plan.scenarios import swing_spec
@@ -75,7 +75,8 @@ def swing_optimal(sc, fmus: dict, out: Path, *, headroom: Headroom | None = None
            f"{s['t_settled']:.3f} s" if planned.converged else "IPOPT did not converge"))
     if not planned.converged:
         return sw
-    path = write_optimum_plan(out / "plan.csv", planned.optimum, sc.model, h=sc.h)
+    path = out / "plan.csv"
+    atomic_write_text(path, format_plan(planned.plan))
     gains = {**tuned_gains(sc), "tau1_max": sc.model.tau1_max, "tau2_max": sc.model.tau2_max}
     t1 = time.perf_counter()
     res = cosimulate(fmus["plant"], fmus["tracking"], t_end=sc.t_end, h=sc.h,

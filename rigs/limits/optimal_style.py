@@ -11,7 +11,8 @@ fastest swing of the tightened robot if that is below the request, else one that
 exactly the request (the cap binds; a small penalty on the command's steps picks the
 smoothest of those swings). The optimum is then written as a plan file
 (:func:`rigs.limits.plan_out.optimum_plan`: its command profile as the feedforward, the
-model's open-loop run of it as the reference), which the tracking FMU swings by
+optimum's own swing as the reference, the model's run of the commands restarted from
+every node: open loop the finish held near upright drifts), which the tracking FMU swings by
 feedforward + PD (``golfrig swing --plan-style optimal``, :mod:`rigs.cli.optimal_style`).
 
 A solve that does not converge is reported as such (:attr:`OptimalPlan.converged`);
@@ -157,5 +158,5 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
         if not opt.converged:  # far below the reach the warm start can fail: the first guess
             tried.append(opt)
             opt = problem.solve(v_cap=v_x, smooth=SMOOTH_WEIGHT)
-    plan = optimum_plan(opt, p, h=h) if opt.converged else None
+    plan = optimum_plan(opt, p, h=h, restart=True) if opt.converged else None
     return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid, tried)

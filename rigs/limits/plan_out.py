@@ -27,10 +27,12 @@ from rigs.limits.replay import replay
 from rigs.outputs.atomic import atomic_write_text
 
 
-def optimum_plan(opt, p, *, h: float = 1e-3) -> Plan:
+def optimum_plan(opt, p, *, h: float = 1e-3, restart: bool = False) -> Plan:
     """The :class:`fmu_src.model.tracking.Plan` of ``opt`` (a converged
-    :class:`rigs.limits.problem.Optimum` of robot ``p``) at the macro step ``h`` [s]."""
-    table, vx = replay(opt, p, h=h)
+    :class:`rigs.limits.problem.Optimum` of robot ``p``) at the macro step ``h`` [s].
+    ``restart``: the reference is the optimum's own swing, restarted from every node
+    (:func:`rigs.limits.replay.replay`; the plan style ``optimal``), not the open-loop run."""
+    table, vx = replay(opt, p, h=h, restart=restart)
     cols = [tuple(float(v) for v in table[:, i]) for i in (0, 5, 6, 1, 2, 3, 4)]
     units = {r.name: r.unit for r in PLANT_TABLE}
     head = [("format_version", str(PLAN_FORMAT_VERSION), ""),
@@ -42,7 +44,8 @@ def optimum_plan(opt, p, *, h: float = 1e-3) -> Plan:
             ("oracle.replay_v_x", repr(float(vx)), "m/s"),
             ("oracle.t_impact", repr(float(opt.t_impact)), "s"),
             ("oracle.t_settled", repr(float(opt.t_settled or opt.time[-1])), "s"),
-            ("oracle.status", opt.status, "")]
+            ("oracle.status", opt.status, ""),
+            ("oracle.reference", "restarted at the nodes" if restart else "open loop", "")]
     head += [(f"model.{k}", repr(float(v)), units[k]) for k, v in p._asdict().items()]
     return Plan(*cols, tuple(head))
 

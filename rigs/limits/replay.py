@@ -38,10 +38,17 @@ def command_at(opt, t: float) -> tuple[float, float]:
             float(np.interp(t, opt.time, opt.u[:, 1])))
 
 
-def replay(opt, p, *, h: float = 1e-3, t_end: float | None = None):
+def replay(opt, p, *, h: float = 1e-3, t_end: float | None = None, restart: bool = False):
     """Replay ``opt`` on plant ``p`` from its start state: ``(table, v_x at impact)``;
     ``table`` is a float array with :data:`COLUMNS`, the impact speed linearly interpolated
-    at the first upward crossing of theta = 0 (NaN when there is none)."""
+    at the first upward crossing of theta = 0 (NaN when there is none).
+
+    ``restart``: the optimum's own swing instead of the open-loop run: in a step that
+    holds a node of the grid, the state (and the motor lag) is taken from that node and
+    advanced by the rest of the step. Open loop, a swing that ends held near upright
+    drifts off its finish (the heavy club's: 0.12 rad short and still moving at the
+    plan's end); restarted, the table ends at the optimum's resting finish and departs
+    from the nodes by the transcription's defect only (:func:`defects`)."""
     t_end = opt.time[-1] if t_end is None else t_end
     n_sub = substeps(h, plant_setup().h_int_max)
     x, lag = tuple(float(v) for v in opt.x[0, :4]), (0.0, 0.0)
@@ -56,8 +63,22 @@ def replay(opt, p, *, h: float = 1e-3, t_end: float | None = None):
             prev = rows[-2]
             w = -prev[8] / (theta - prev[8])
             vx_hit = prev[10] + w * (vx - prev[10])
-        x, lag, _ = plant_step(x, lag, c1, c2, p, h, n_sub)
+        j = _last_node(opt.time, t, t + h) if restart else None
+        if j is None:
+            x, lag, _ = plant_step(x, lag, c1, c2, p, h, n_sub)
+            continue
+        x = tuple(float(v) for v in opt.x[j, :4])
+        lag = (float(opt.x[j, 4]), float(opt.x[j, 5])) if opt.x.shape[1] > 4 else (0.0, 0.0)
+        rest = t + h - float(opt.time[j])
+        if rest > 1e-12:
+            x, lag, _ = plant_step(x, lag, c1, c2, p, rest, max(1, math.ceil(n_sub * rest / h)))
     return np.array(rows), vx_hit
+
+
+def _last_node(times, t0: float, t1: float):
+    """Index of the last node time in ``(t0, t1]``, or None (the start node excluded)."""
+    j = int(np.searchsorted(times, t1, side="right")) - 1
+    return j if j > 0 and times[j] > t0 else None
 
 
 def defects(opt, problem) -> dict:

@@ -64,6 +64,17 @@ def test_plan_file_round_trips_with_the_robot_and_the_style(heavy):
     assert max(abs(v) for v in plan.tau1) <= p.tau1_max * (1 - Headroom().torque) + 1e-6
 
 
+def test_reference_is_the_optimum_restarted_at_its_nodes(heavy):
+    # open loop, a finish held near upright drifts off (the heavy club's default grid: 0.12
+    # rad short, still moving at the plan's end); the style's reference ends at rest
+    p, r = heavy
+    plan, x_end = r.plan, r.optimum.x[-1]
+    assert abs(plan.th1[-1] - x_end[0]) < 1e-3 and abs(plan.th2[-1] - x_end[1]) < 1e-3
+    assert abs(plan.dth1[-1]) < 1e-2 and abs(plan.dth2[-1]) < 1e-2
+    head = {k: v for k, v, _ in plan.header}
+    assert head["oracle.reference"] == "restarted at the nodes"
+
+
 def test_headroom_is_checked():
     with pytest.raises(ValueError, match="headroom torque"):
         Headroom(torque=1.0)
