@@ -25,9 +25,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
+from fmu_src.model.kinematics import pseudo_link
 from rigs.limits.plan_out import optimum_plan
 from rigs.limits.plant import TwoLink
 from rigs.limits.problem import Grid, SwingProblem, start_set
+from rigs.limits.report import smoothness
 from rigs.verify.requirements import DEFAULT_SPEC
 
 DEG = math.pi / 180.0
@@ -39,7 +43,9 @@ class Headroom:
 
     ``torque``, ``slew``, ``stop``: shares [1] of the torque limits, the slew limits and the
     stop limit ``SwingSpec.stop_limit``; ``shoulder`` [rad]: margin inside each end of the
-    shoulder range; ``settle`` [s]: the plan settles this long before the finish deadline.
+    shoulder range; ``settle`` [s]: the plan settles this long before the finish deadline;
+    ``smooth``: share of the shoulder torque's total variation allowed from the top of the
+    backswing (``SwingSpec.smooth_tv_max``), imposed when the fastest swing exceeds the rest.
     """
 
     torque: float = 0.02
@@ -47,9 +53,10 @@ class Headroom:
     stop: float = 0.10
     shoulder: float = 1.0 * DEG
     settle: float = 0.1
+    smooth: float = 0.10
 
     def __post_init__(self):
-        for name in ("torque", "slew", "stop"):
+        for name in ("torque", "slew", "stop", "smooth"):
             v = getattr(self, name)
             if not 0.0 <= v < 1.0:
                 raise ValueError(f"headroom {name} = {v!r}: a share in [0, 1)")
@@ -59,11 +66,12 @@ class Headroom:
 
     def as_dict(self) -> dict:
         return {"torque": self.torque, "slew": self.slew, "stop": self.stop,
-                "shoulder_deg": self.shoulder / DEG, "settle_s": self.settle}
+                "shoulder_deg": self.shoulder / DEG, "settle_s": self.settle,
+                "smooth": self.smooth}
 
 
 #: no headroom: the oracle's own limits (the optimum rides them)
-NO_HEADROOM = Headroom(0.0, 0.0, 0.0, 0.0, 0.0)
+NO_HEADROOM = Headroom(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def tightened(p, headroom: Headroom, spec=DEFAULT_SPEC) -> tuple:
@@ -93,7 +101,8 @@ class OptimalPlan:
     v_requested: float
     headroom: Headroom
     grid: Grid
-    failed: list = field(default_factory=list)  # capped solves that did not converge
+    failed: list = field(default_factory=list)  # solves before ``fastest``/``optimum``
+    tv1: tuple | None = None  # (first node, N.m): the total-variation bound, if imposed
 
     @property
     def converged(self) -> bool:
@@ -111,7 +120,7 @@ class OptimalPlan:
     def summary(self) -> dict:
         """Plain data for metrics.json and the benchmarks."""
         o, f = self.optimum, self.fastest
-        solves = [f, *self.failed] + ([] if o is f else [o])
+        solves = [*self.failed, f] + ([] if o is f else [o])
 
         def num(v):
             return float(v) if v is not None and math.isfinite(v) else None
@@ -120,10 +129,12 @@ class OptimalPlan:
                 "converged": self.converged, "status": o.status,
                 "iterations": sum(s.iterations for s in solves),
                 "seconds": round(sum(s.seconds for s in solves), 3),
-                "solves": [{"objective": "fastest" if s is f else f"capped at "
-                            f"{self.v_requested:g} m/s", "status": s.status,
+                "solves": [{"objective": "capped" if s.details.get("capped") else
+                            "fastest", "status": s.status, "v_x": num(s.v_max),
                             "iterations": s.iterations, "seconds": round(s.seconds, 3)}
                            for s in solves],
+                "tv_bound": None if self.tv1 is None else {"from_node": self.tv1[0],
+                                                           "N.m": self.tv1[1]},
                 "v_requested": self.v_requested, "v_reach": num(f.v_max),
                 "v_plan": num(o.v_max) if self.converged else None,
                 "t_impact": float(o.t_impact),
@@ -152,11 +163,34 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
     model, spec_t = tightened(p, headroom, spec)
     problem = SwingProblem(model, theta_f=theta_f, grid=grid, spec=spec_t)
     fastest = opt = problem.solve()
-    tried = []
+    tried, tv1 = [], None
+    if fastest.converged and not _smooth_enough(fastest, p, spec, headroom):
+        tried.append(fastest)  # too rough from the top on: bound its total variation
+        tv1 = (max(top_node(fastest, p) - TOP_MARGIN, 0),
+               (1.0 - headroom.smooth) * spec.smooth_tv_max)
+        fastest = opt = problem.solve(fastest.as_guess(), tv1=tv1)
     if fastest.converged and fastest.v_max > v_x:
-        opt = problem.solve(fastest.as_guess(), v_cap=v_x, smooth=SMOOTH_WEIGHT)
+        opt = problem.solve(fastest.as_guess(), v_cap=v_x, smooth=SMOOTH_WEIGHT, tv1=tv1)
         if not opt.converged:  # far below the reach the warm start can fail: the first guess
             tried.append(opt)
-            opt = problem.solve(v_cap=v_x, smooth=SMOOTH_WEIGHT)
+            opt = problem.solve(v_cap=v_x, smooth=SMOOTH_WEIGHT, tv1=tv1)
     plan = optimum_plan(opt, p, h=h, restart=True) if opt.converged else None
-    return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid, tried)
+    return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid, tried, tv1)
+
+
+#: nodes before the fastest swing's top from which its total variation is bounded (the
+#: top may move a little in the re-solve)
+TOP_MARGIN = 3
+
+
+def top_node(opt, p) -> int:
+    """The node of the top of the backswing (the lowest pseudo-link angle before the
+    impact), as the requirement tau1_smoothness finds it."""
+    th = [pseudo_link(*x[:4], p)[0] for x in opt.x[:opt.k_impact + 1]]
+    return int(np.argmin(th))
+
+
+def _smooth_enough(opt, p, spec, headroom) -> bool:
+    s = smoothness(opt, p, spec)
+    return (s["full_reversals"] <= spec.smooth_full_max
+            and s["total_variation"] <= (1.0 - headroom.smooth) * spec.smooth_tv_max)

@@ -48,6 +48,8 @@ from rigs.verify.requirements import DEFAULT_SPEC
 
 #: R8's push: the start's shoulder speed may be anywhere in [-PUSH, 0] rad/s.
 PUSH = 0.01
+#: smoothing of |du| in the total-variation constraint (units of tau1_max)
+TV_EPS = 1e-3
 
 
 @dataclass(frozen=True)
@@ -267,7 +269,7 @@ class SwingProblem:
     # -- solving ------------------------------------------------------------------------
 
     def solve(self, guess=None, *, v_target: float | None = None, v_cap: float | None = None,
-              smooth: float = 0.0) -> Optimum:
+              smooth: float = 0.0, tv1: tuple | None = None) -> Optimum:
         """Solve the NLP (IPOPT); ``guess``: ``(X, U, T1, T2)`` as :func:`initial_guess`
         returns (default: that guess; :meth:`Optimum.as_guess` for a warm start).
 
@@ -280,7 +282,10 @@ class SwingProblem:
         ``v_cap`` [m/s]: the fastest swing with v_x at most this (the plan style
         ``optimal``, :mod:`rigs.limits.optimal_style`); ``smooth``: the weight of a penalty
         on the commands' steps between nodes (mean square, in units of each limit), which
-        picks the smoothest swing once the cap binds."""
+        picks the smoothest swing once the cap binds; ``tv1 = (k, bound)``: the shoulder
+        command's total variation from node ``k`` to the end at most ``bound`` [N.m]
+        (smoothed, sqrt(du^2 + eps^2) per interval with eps = 1e-3 tau1_max: a little
+        stricter than the bound; the requirement tau1_smoothness from the top)."""
         m, g = self.model, self.grid
         X, S, T, n = self._variables()
         cons, vx = self._constraints(X, S, T, n)
@@ -308,6 +313,11 @@ class SwingProblem:
             gexpr = ca.vertcat(gexpr, vx - v_target)
             glo, ghi = np.append(glo, 0.0), np.append(ghi, 0.0)
             f = ca.sumsqr(S - Sg0) / S.numel()
+        if tv1 is not None:
+            k0, nn = int(tv1[0]), S.shape[1]
+            d1 = S[0, k0 + 1:nn] - S[0, k0:nn - 1]
+            gexpr = ca.vertcat(gexpr, ca.sum2(ca.sqrt(d1 ** 2 + TV_EPS ** 2)))
+            glo, ghi = np.append(glo, -np.inf), np.append(ghi, tv1[1] / m.u_max[0])
         nlp = {"x": w, "f": f, "g": gexpr}
         opts = {"ipopt.max_iter": g.max_iter, "ipopt.tol": g.tol, "ipopt.print_level": 0,
                 "ipopt.sb": "yes", "print_time": False,
@@ -318,7 +328,9 @@ class SwingProblem:
         sol = solver(x0=w0, lbx=lo, ubx=hi, lbg=glo, ubg=ghi)
         seconds = time.perf_counter() - t0
         st = solver.stats()
-        return self._optimum(sol, st, seconds, n)
+        opt = self._optimum(sol, st, seconds, n)
+        opt.details["capped"] = v_cap is not None
+        return opt
 
     def _optimum(self, sol, st, seconds, n) -> Optimum:
         m, g = self.model, self.grid
