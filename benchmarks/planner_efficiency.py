@@ -268,7 +268,8 @@ def main(argv=None) -> int:
                     help="skip the plan style 'optimal' (one more solve and a swing each)")
     ap.add_argument("--redo-optimal", action="store_true",
                     help="with --json: measure the optimal style again on the robots "
-                    "already in FILE (their energy-law rows kept)")
+                    "in FILE where it failed or did not converge (their energy-law rows "
+                    "kept)")
     ap.add_argument("--keep", default=None, metavar="DIR",
                     help="keep each tightened optimum as DIR/<robot>.npz")
     a = ap.parse_args(argv)
@@ -277,7 +278,9 @@ def main(argv=None) -> int:
     done = {}
     if a.json and Path(a.json).is_file():  # resume: the robots measured before are kept
         done = {r["robot"]: r for r in json.loads(Path(a.json).read_text())}
-    todo = [it for it in items if it[0] not in done or a.redo_optimal]
+    todo = [it for it in items if it[0] not in done
+            or (a.redo_optimal and (done[it[0]].get("opt_failed") or
+                                    done[it[0]].get("opt_reach") is None))]
     with tempfile.TemporaryDirectory(prefix="golfrig-eff-") as tmp:
         fmus = None
         if not a.no_optimal:

@@ -31,7 +31,7 @@ from fmu_src.model.kinematics import pseudo_link
 from rigs.limits.plan_out import optimum_plan
 from rigs.limits.plant import TwoLink
 from rigs.limits.problem import Grid, SwingProblem, start_set
-from rigs.verify.metrics import torque_smoothness
+from rigs.limits.report import smoothness
 from rigs.verify.requirements import DEFAULT_SPEC
 
 DEG = math.pi / 180.0
@@ -190,14 +190,9 @@ def top_node(opt, p) -> int:
     return int(np.argmin(th))
 
 
-def _smooth_enough(opt, p, spec, headroom, h: float = 1e-3) -> bool:
-    """Whether ``opt``'s shoulder command, sampled at ``h``, keeps the headroom of
-    tau1_smoothness from the top of the backswing to its settled end (the requirement's
-    window with the follow-through, ``SwingSpec.smooth_follow``)."""
-    t = np.arange(0.0, opt.time[-1] + 0.5 * h, h)
-    data = np.zeros(len(t), dtype=[("time", float), ("theta", float), ("tau1", float)])
-    data["time"], data["tau1"] = t, np.interp(t, opt.time, opt.u[:, 0])
-    data["theta"] = np.interp(t, opt.time, [pseudo_link(*x[:4], p)[0] for x in opt.x])
-    s = torque_smoothness(data, p.tau1_max, "tau1", k_end=len(t) - 1)
+def _smooth_enough(opt, p, spec, headroom) -> bool:
+    """Whether ``opt``'s shoulder command keeps the headroom of tau1_smoothness
+    (:func:`rigs.limits.report.smoothness`: from the top to the settled finish)."""
+    s = smoothness(opt, p, spec)
     return (s["full_reversals"] <= spec.smooth_full_max
             and s["total_variation"] <= (1.0 - headroom.smooth) * spec.smooth_tv_max)

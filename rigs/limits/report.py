@@ -42,14 +42,17 @@ def feasible(opt, v_requested: float, speed_rel: float):
 
 
 def smoothness(opt, p, spec, h: float = 1e-3) -> dict:
-    """The planner's downswing requirement ``tau1_smoothness`` measured on the optimum's
-    shoulder command sampled at ``h`` [s] (the oracle does not impose it, see
-    docs/limits.md): ``full_reversals``, ``total_variation`` [N.m] and ``passed``."""
+    """The requirement ``tau1_smoothness`` measured on the optimum's shoulder command
+    sampled at ``h`` [s], from the top of the backswing to the optimum's end (its settled
+    finish: the requirement's window with the follow-through, ``SwingSpec.smooth_follow``;
+    to the impact without the finish) (the oracle does not impose it, see docs/limits.md):
+    ``full_reversals``, ``total_variation`` [N.m] and ``passed``."""
     t = np.arange(0.0, opt.time[-1] + 0.5 * h, h)
     theta = np.interp(t, opt.time, [pseudo_link(*x[:4], p)[0] for x in opt.x])
     data = np.zeros(len(t), dtype=[("time", float), ("theta", float), ("tau1", float)])
     data["time"], data["theta"], data["tau1"] = t, theta, np.interp(t, opt.time, opt.u[:, 0])
-    s = torque_smoothness(data, p.tau1_max, "tau1")
+    k_end = len(t) - 1 if opt.finish and spec.smooth_follow else None
+    s = torque_smoothness(data, p.tau1_max, "tau1", k_end=k_end)
     ok = (s["full_reversals"] <= spec.smooth_full_max
           and s["total_variation"] <= spec.smooth_tv_max)
     return {"full_reversals": s["full_reversals"],
