@@ -49,7 +49,7 @@ from rigs.verify.requirements import DEFAULT_SPEC
 #: R8's push: the start's shoulder speed may be anywhere in [-PUSH, 0] rad/s.
 PUSH = 0.01
 #: smoothing of |du| in the total-variation constraint (units of tau1_max)
-TV_EPS = 1e-3
+TV_EPS = 1e-2
 
 
 @dataclass(frozen=True)
@@ -284,7 +284,7 @@ class SwingProblem:
         on the commands' steps between nodes (mean square, in units of each limit), which
         picks the smoothest swing once the cap binds; ``tv1 = (k, bound)``: the shoulder
         command's total variation from node ``k`` to the end at most ``bound`` [N.m]
-        (smoothed, sqrt(du^2 + eps^2) per interval with eps = 1e-3 tau1_max: a little
+        (smoothed, sqrt(du^2 + eps^2) per interval with eps = 1e-2 tau1_max: a little
         stricter than the bound; the requirement tau1_smoothness from the top)."""
         m, g = self.model, self.grid
         X, S, T, n = self._variables()

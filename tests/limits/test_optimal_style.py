@@ -3,11 +3,16 @@
 One coarse solve (heavy club, 20 + 15 intervals x 4 substeps, ~10 s; on the light club
 such grids do not converge) checks the plumbing and the direction of every headroom: the
 capped plan hits the request, keeps the share of each limit it promises to the PD, and the
-plan file is the one ``golfrig experiment --plan`` reads. The default grid's numbers (the
+plan file is the one ``golfrig experiment --plan`` reads. The coarse heavy swing is rougher
+than tau1_smoothness allows, and its re-solve under the total-variation bound does not
+converge on that grid (600 iterations), so the fixture relaxes that requirement; the bound
+itself is checked on the single link (a second of solving). The default grid's numbers (the
 light club at 98 % of v_max through the FMUs) are in docs/limits.md.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,7 +23,8 @@ pytest.importorskip("casadi")  # the `limits` extra (pyproject.toml)
 from fmu_src.model.params import BY_NAME, plant_params  # noqa: E402
 from fmu_src.model.tracking import format_plan, parse_plan  # noqa: E402
 from rigs.limits.optimal_style import Headroom, optimal_plan  # noqa: E402
-from rigs.limits.problem import Grid  # noqa: E402
+from rigs.limits.plant import SingleLink  # noqa: E402
+from rigs.limits.problem import Grid, SwingProblem  # noqa: E402
 from rigs.verify.requirements import DEFAULT_SPEC  # noqa: E402
 
 COARSE = Grid(n_pre=20, n_post=15, substeps=4, max_iter=600)
@@ -28,7 +34,9 @@ V_X = 20.0
 @pytest.fixture(scope="module")
 def heavy():
     p = plant_params(variant="heavy")
-    return p, optimal_plan(p, v_x=V_X, theta_f=BY_NAME["theta_f"].default, grid=COARSE)
+    spec = replace(DEFAULT_SPEC, smooth_tv_max=1e9)  # the docstring: not on this grid
+    return p, optimal_plan(p, v_x=V_X, theta_f=BY_NAME["theta_f"].default, grid=COARSE,
+                           spec=spec)
 
 
 def test_capped_plan_hits_the_request_inside_the_headroom(heavy):
@@ -73,6 +81,20 @@ def test_reference_is_the_optimum_restarted_at_its_nodes(heavy):
     assert abs(plan.dth1[-1]) < 1e-2 and abs(plan.dth2[-1]) < 1e-2
     head = {k: v for k, v, _ in plan.header}
     assert head["oracle.reference"] == "restarted at the nodes"
+
+
+def test_total_variation_bound_holds_and_costs_speed():
+    # the single link's best swing ends at +tau_max from a backswing: at least tau_max of
+    # variation; bounded below that, the forward push is weaker
+    m = SingleLink(I=0.8, tau_max=12.0, th_min=-2.5, th_max=3.0, l=0.9)
+    grid = Grid(n_pre=30, n_post=0, substeps=2, t_impact_max=4.0)
+    free = SwingProblem(m, theta_f=0.0, grid=grid).solve()
+    bound = 8.0
+    tight = SwingProblem(m, theta_f=0.0, grid=grid).solve(tv1=(0, bound))
+    assert free.converged and tight.converged, (free.status, tight.status)
+    assert np.abs(np.diff(free.u[:, 0])).sum() > 12.0
+    assert np.abs(np.diff(tight.u[:, 0])).sum() <= bound * (1 + 1e-6)
+    assert tight.v_max < free.v_max  # a binding bound: less work, a slower impact
 
 
 def test_headroom_is_checked():
