@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmu_src.model.tracking import format_plan
+from rigs.cosim.interrupts import exit_code, signal_name
 from rigs.cosim.master import cosimulate
 from rigs.experiment.run import start_state, tracking_fmu_parameters, tuned_gains
 from rigs.limits.optimal_style import Headroom, optimal_plan
@@ -119,6 +120,12 @@ def cmd_optimal(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     sw = swing_optimal(sc, fmus, out, should_stop=stop)
     meta = {"mode": sc.mode, "plan_style": "optimal", "optimal": sw.planned.summary(),
             "plant": sc.pm._asdict(), "model": sc.model._asdict()}
+    if stop():  # SIGINT/SIGTERM: IPOPT or the co-simulation was interrupted
+        name = signal_name(stop.signum)
+        atomic_write_text(out / "metrics.json", json.dumps({**meta, "interrupted": name},
+                                                           indent=2, default=float))
+        print(f"golfrig swing: {name}: stopped", file=sys.stderr)
+        return exit_code(stop.signum)
     if not sw.planned.converged:
         atomic_write_text(out / "metrics.json", json.dumps(meta, indent=2, default=float))
         print(f"golfrig swing: the optimal plan did not converge "

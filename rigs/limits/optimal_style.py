@@ -15,9 +15,14 @@ optimum's own swing as the reference, the model's run of the commands restarted 
 every node: open loop the finish held near upright drifts), which the tracking FMU swings by
 feedforward + PD (``golfrig swing --plan-style optimal``, :mod:`rigs.cli.optimal_style`).
 
+The oracle does not impose the requirement tau1_smoothness; when the tightened robot's
+fastest swing is rougher than its headroom allows (the heavy club's: 1446 N.m of
+variation from the top of the backswing to the finish, against 1200), it is solved again
+with the shoulder command's total variation bounded from the top on.
+
 A solve that does not converge is reported as such (:attr:`OptimalPlan.converged`);
-there is no fallback to another planner. Costs one oracle solve (default grid: ~1-2 min
-on this machine, docs/limits.md).
+there is no fallback to another planner. Costs two or three oracle solves (default grid:
+1-2.5 min each on this machine, more under load; docs/limits.md).
 """
 
 from __future__ import annotations
@@ -151,11 +156,13 @@ SMOOTH_WEIGHT = 1e-3
 def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom(),
                  grid: Grid | None = None, spec=DEFAULT_SPEC, h: float = 1e-3) -> OptimalPlan:
     """The optimal plan of robot ``p`` (the controller's model) for the request ``v_x``
-    [m/s] finishing at ``theta_f`` [rad], at the macro step ``h`` [s]. Two solves: the
-    tightened robot's fastest swing from the oracle's first guess, then, when that is
-    faster than the request, the swing capped at it warm-started from the fastest (from
-    the first guess the capped problem ended "Infeasible_Problem_Detected" on the light
-    club at 56 m/s; warm-started it converged, docs/limits.md), and if that does not
+    [m/s] finishing at ``theta_f`` [rad], at the macro step ``h`` [s]. The solves: the
+    tightened robot's fastest swing from the oracle's first guess; if it is rougher than
+    the smoothness headroom (:func:`_smooth_enough`), again with the total variation of
+    tau1 bounded from :data:`TOP_MARGIN` nodes before its top, warm-started; then, when
+    that is faster than the request, the swing capped at it warm-started from the fastest
+    (from the first guess the capped problem ended "Infeasible_Problem_Detected" on the
+    light club at 56 m/s; warm-started it converged, docs/limits.md), and if that does not
     converge (a request far below the reach), capped from the first guess."""
     grid = grid or Grid()
     if grid.n_post == 0:
