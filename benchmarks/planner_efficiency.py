@@ -221,7 +221,7 @@ def plot(rows, path: Path) -> None:
         if math.isfinite(r["reach"]):
             ax.scatter(r["v_max"], r["reach"], color=c, marker="*" if named else "o",
                        s=80 if named else 30)
-        if r.get("opt_reach") is not None:
+        if r.get("opt_reach") is not None and not r.get("opt_failed"):
             ax.scatter(r["v_max"], r["opt_reach"], facecolors="none", edgecolors=c,
                        marker="D" if named else "s", s=60 if named else 30)
     ax.scatter([], [], color="C0", label="light-club base")
