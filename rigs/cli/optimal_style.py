@@ -116,7 +116,7 @@ def cmd_optimal(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     print(f"golfrig swing: plan style 'optimal' (direct optimal control, not the paper's "
           f"energy law), v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} rad, h = "
           f"{sc.h * 1e3:g} ms, t_end = {sc.t_end} s; solving the oracle with headroom "
-          f"(1-2 min)", flush=True)
+          f"(2-5 min)", flush=True)
     sw = swing_optimal(sc, fmus, out, should_stop=stop)
     meta = {"mode": sc.mode, "plan_style": "optimal", "optimal": sw.planned.summary(),
             "plant": sc.pm._asdict(), "model": sc.model._asdict()}

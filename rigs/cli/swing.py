@@ -562,8 +562,8 @@ def register_cli(sub) -> None:
                    "requirements (docs/stop-style.md); 'optimal' is not the paper's law but "
                    "direct optimal control: the oracle of 'golfrig limits' solved for --v-x "
                    "with headroom on every limit for the PD, swung by feedforward + PD "
-                   "through the tracking FMU (golfrig's plant only; one solve, 1-2 min; "
-                   "docs/limits.md)")
+                   "through the tracking FMU (golfrig's plant only; two or three solves, "
+                   "2-5 min; no fallback when one does not converge; docs/limits.md)")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",
