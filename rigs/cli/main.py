@@ -49,7 +49,7 @@ import sys
 
 from fmu_src.model.params import ParameterError
 from rigs.cli import console
-from rigs.cli.swing import EXIT_REQUIREMENTS  # noqa: F401 - the exit status tests compare
+from rigs.cli.options import EXIT_REQUIREMENTS  # noqa: F401 - the exit status tests compare
 from rigs.cosim.interrupts import Terminated, signal_name
 
 

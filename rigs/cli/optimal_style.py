@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmu_src.model.tracking import format_plan
+from rigs.cli.options import requirements_status
 from rigs.cosim.interrupts import exit_code, signal_name
 from rigs.cosim.master import cosimulate
 from rigs.experiment.run import start_state, tracking_fmu_parameters, tuned_gains
@@ -33,8 +34,6 @@ from rigs.outputs.atomic import atomic_write_text
 from rigs.plan.scenarios import swing_spec
 from rigs.verify.metrics import format_table, swing_metrics
 from rigs.verify.requirements import evaluate, failures, format_verdicts
-
-EXIT_REQUIREMENTS = 3
 
 
 @dataclass
@@ -146,10 +145,4 @@ def cmd_optimal(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     print()
     print("requirements (rigs.verify.requirements; N/A: the run cannot judge it):")
     print(format_verdicts(sw.verdicts))
-    failed = failures(sw.verdicts)
-    if failed:
-        print(f"golfrig swing: FAIL: the swing did not meet: {', '.join(failed)} "
-              f"(exit {EXIT_REQUIREMENTS})", file=sys.stderr)
-        return EXIT_REQUIREMENTS
-    print("golfrig swing: PASS: every requirement met")
-    return 0
+    return requirements_status(failures(sw.verdicts))

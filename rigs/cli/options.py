@@ -10,6 +10,22 @@ from fmu_src.model.params import CONTROLLER_TABLE, PLANT_TABLE, ParameterError
 
 DEFAULT_FMU_DIR = Path("build/fmus")
 
+#: Exit status of a swing that ran to its end but failed one or more requirements.
+EXIT_REQUIREMENTS = 3
+
+
+def requirements_status(failed, cmd: str = "golfrig swing") -> int:
+    """The last line of a judged swing and its exit status: ``FAIL`` naming the
+    requirements ``failed`` (stderr, :data:`EXIT_REQUIREMENTS`), else ``PASS`` (stdout, 0)."""
+    import sys
+
+    if failed:
+        print(f"{cmd}: FAIL: the swing did not meet: {', '.join(failed)} "
+              f"(exit {EXIT_REQUIREMENTS})", file=sys.stderr)
+        return EXIT_REQUIREMENTS
+    print(f"{cmd}: PASS: every requirement met")
+    return 0
+
 
 def parse_gain(text: str):
     """Parse ``NAME=VALUE`` for --gain."""

@@ -6,7 +6,8 @@ before any work, then, holding the output folder's lock, builds the FMUs, plans
 its contract pre-check, ``--plant hil`` against a robot emulator started for the run) and
 reports (:func:`_report`: the table, the verdicts of :mod:`rigs.verify.requirements`,
 metrics.json). Exit status: 0 every requirement met; 1 the run failed; 2 bad usage or input;
-3 the swing ran but failed a requirement (:data:`EXIT_REQUIREMENTS`); 130 SIGINT, 143 SIGTERM.
+3 the swing ran but failed a requirement (:data:`rigs.cli.options.EXIT_REQUIREMENTS`);
+130 SIGINT, 143 SIGTERM.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from rigs.cli.options import (
     param_help,
     parse_gain,
     plant_param_parser,
+    requirements_status,
 )
 from rigs.cosim.algorithm import COUPLINGS
 from rigs.cosim.interrupts import StopRequest, exit_code, signal_name
@@ -44,8 +46,6 @@ from rigs.plants.timeouts import CALL_TIMEOUT
 
 log = logging.getLogger(__name__)
 
-#: Exit status of a swing that ran to its end but failed one or more requirements.
-EXIT_REQUIREMENTS = 3
 
 DEFAULT_OUT = Path("out/swing")
 
@@ -458,12 +458,7 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         print(f"golfrig swing: the planner did not reach v_x = {sc.pc.v_x} m/s (best "
               f"{sc.plan.vx_planned:.3f} m/s with E_margin = {sc.pc.E_margin:.4f}); try "
               f"a smaller --h or other gains", file=sys.stderr)
-    if failed:
-        print(f"golfrig swing: FAIL: the swing did not meet: {', '.join(failed)} "
-              f"(exit {EXIT_REQUIREMENTS})", file=sys.stderr)
-        return EXIT_REQUIREMENTS
-    print("golfrig swing: PASS: every requirement met")
-    return 0
+    return requirements_status(failed)
 
 
 def _sensitivity(args, sc) -> list:
