@@ -35,6 +35,8 @@ import math
 
 import numpy as np
 
+from rigs.cosim.results import DTYPE
+
 #: The uncertain parameters whose corners this module makes (the others: the sampled
 #: reference's, :func:`rigs.plan.robust.corner_robots`).
 DRIVE = ("motor_lag", "command_delay")
@@ -85,7 +87,7 @@ def run_drive_corner(pc, model, setup, robot, delay: float, h: float, t_end: flo
     if n <= 1:
         r = run_batch([BatchSwing(robot, pc, model, setup, t_end, h)],
                       coupling="jacobi" if n else "gauss-seidel", stop_at_impact=to_impact)[0]
-        return r.data if r.data is not None else np.zeros(0, dtype=[("time", float)])
+        return r.data if r.data is not None else np.zeros(0, dtype=DTYPE)
     try:
         return simulate_delayed(pc, model, setup, n, h=h, t_end=t_end, plant=robot,
                                 stop=CrossingStop("theta", 0.0, 0.0) if to_impact else None)
@@ -96,11 +98,7 @@ def run_drive_corner(pc, model, setup, robot, delay: float, h: float, t_end: flo
 def drive_impact_vx(pc, model, setup, robot, delay: float, h: float, t_end: float) -> float:
     """Horizontal head speed at impact [m/s] of :func:`run_drive_corner`'s run (nan: no
     impact), for the speed sensitivities (:mod:`rigs.plan.sensitivity`)."""
-    from rigs.verify.metrics import impact
+    from rigs.verify.metrics import impact_vx
 
-    d = run_drive_corner(pc, model, setup, robot, delay, h, t_end, to_impact=True)
-    hit = impact(d) if len(d) > 1 else None
-    if hit is None:
-        return math.nan
-    k, w = hit
-    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))
+    return impact_vx(run_drive_corner(pc, model, setup, robot, delay, h, t_end,
+                                      to_impact=True))

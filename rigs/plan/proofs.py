@@ -2,7 +2,7 @@
 to the asked speed, solved once by the optimal-control oracle and written down here.
 
 An oracle solve (:mod:`rigs.limits`, ``golfrig limits``) takes 50-100 s, so the planner
-(~2 s) cannot ask it about its 18 corner robots; yet a corner that no swing can hold is
+(~2 s) cannot ask it about its 20 corner robots; yet a corner that no swing can hold is
 no failure of a plan, and counting it lets it decide the search alone (the heavy robot's
 all-high club corner: no swing exceeds 24.55 m/s and the law's plans fall 28-30 % short,
 so the shortfall sum trades every other corner's margin for a few tenths of a m/s

@@ -34,7 +34,7 @@ from fmu_src.model.stops import stop_energy, stop_torque
 from fmu_src.runtime import ccore as _ccore
 from rigs.cosim.core import compiled_core
 from rigs.cosim.results import DTYPE, NAMES, step_count, to_array
-from rigs.verify.metrics import impact
+from rigs.verify.metrics import impact_vx
 
 #: the fields of control_law's result simulate_sampled unpacks by position, in its order
 _LAW_FIELDS = ("tau1", "tau2", "theta", "dtheta", "E", "E_star", "phase", "comp_active",
@@ -101,11 +101,7 @@ def impact_speed(pc, pm, setup, h, t_end=2.5, plant=None) -> float:
                              stop=CrossingStop("theta", 0.0, 0.0))
     except SimulationError as e:
         d = e.partial
-    hit = impact(d)
-    if hit is None:
-        return math.nan
-    k, w = hit
-    return float(d["v_head_x"][k] + w * (d["v_head_x"][k + 1] - d["v_head_x"][k]))
+    return impact_vx(d)
 
 
 def start_state(setup):

@@ -74,7 +74,7 @@ from rigs.plan.drive_corners import drive_corners, run_drive_corner
 from rigs.plan.reference import SimulationError, simulate_sampled
 from rigs.plan.sensitivity import NOT_IN_REFERENCE
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
-from rigs.verify.metrics import impact, settle_time, torque_smoothness
+from rigs.verify.metrics import at_crossing, impact, settle_time, torque_smoothness
 from rigs.verify.requirements import DEFAULT_SPEC
 
 #: The club parameters whose all-low and all-high corner :func:`corner_robots` adds.
@@ -209,8 +209,7 @@ def corner_margins(data, pc, robot, spec=DEFAULT_SPEC) -> tuple[dict, float]:
     hit = impact(data) if len(data) > 1 else None
     if hit is None:
         return {n: -math.inf for n in ROBUST_MARGINS}, math.nan
-    k, w = hit
-    vx = float(data["v_head_x"][k] + w * (data["v_head_x"][k + 1] - data["v_head_x"][k]))
+    vx = at_crossing(data, "v_head_x", *hit)
     m = {"speed": (CORNER_SPEED - abs(vx / pc.v_x - 1.0)) / CORNER_SPEED}
     err = abs(float(data["theta"][-1]) - pc.theta_f)
     m["finish"] = (CORNER_FINISH - err) / CORNER_FINISH if math.isfinite(err) else -math.inf

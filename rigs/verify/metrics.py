@@ -60,8 +60,16 @@ def impact(data: np.ndarray):
     return k, (0.0 - th[k]) / d if d > 0 else 1.0
 
 
-def _at(data, name, k, w):
+def at_crossing(data, name: str, k: int, w: float) -> float:
+    """Column ``name`` interpolated at the crossing ``(k, w)`` of :func:`impact`."""
     return float(data[name][k] + w * (data[name][k + 1] - data[name][k]))
+
+
+def impact_vx(data) -> float:
+    """Horizontal head speed at impact [m/s], interpolated at :func:`impact`'s crossing;
+    nan without one (or with fewer than two rows)."""
+    hit = impact(data) if len(data) > 1 else None
+    return math.nan if hit is None else at_crossing(data, "v_head_x", *hit)
 
 
 def settle_time(data, theta_f, tol_theta=0.05, tol_w=0.05) -> float:
@@ -85,7 +93,7 @@ def energy_tracking(data: np.ndarray, window: float = 0.5) -> float:
     if hit is None:
         return math.nan
     k, w = hit
-    t_i = _at(data, "time", k, w)
+    t_i = at_crossing(data, "time", k, w)
     t = data["time"]
     sel = (t >= t_i) & (t <= t_i + window)
     if not np.any(sel):
@@ -132,7 +140,7 @@ def swing_metrics(data: np.ndarray, theta_f: float, tau1_max: float, tau2_max: f
         k_imp = len(data) - 1
     else:
         k, w = hit
-        t_i, v_i, vx_i, th2_i = (_at(data, n, k, w)
+        t_i, v_i, vx_i, th2_i = (at_crossing(data, n, k, w)
                                  for n in ("time", "v_head", "v_head_x", "theta2"))
         k_imp = k + 1
     k_top = int(np.argmin(data["theta"][:k_imp + 1])) if k_imp > 0 else 0

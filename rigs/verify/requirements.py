@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rigs.verify.metrics import impact, settle_time, torque_smoothness
+from rigs.verify.metrics import at_crossing, impact, settle_time, torque_smoothness
 
 Verdict = namedtuple("Verdict", "name passed value limit margin unit text")
 Verdict.__doc__ = """One requirement's outcome: ``passed`` (True, False, or None when the
@@ -153,8 +153,7 @@ def _speed(data, pc, spec):
     if hit is None:
         return Verdict("speed", False, math.nan, spec.speed_rel * 100.0, -math.inf, "%",
                        "no impact: theta never crossed 0 upward")
-    k, w = hit
-    vx = float(data["v_head_x"][k] + w * (data["v_head_x"][k + 1] - data["v_head_x"][k]))
+    vx = at_crossing(data, "v_head_x", *hit)
     err = 100.0 * (vx / pc.v_x - 1.0)
     lim = 100.0 * spec.speed_rel
     return Verdict("speed", abs(err) <= lim, err, lim, lim - abs(err), "%",
