@@ -58,8 +58,7 @@ from rigs.plan.planner import (
     matched_finish,
     plan_energy_margin,
 )
-from rigs.plan.proofs import proven_for
-from rigs.plan.robust import corner_robots, judge_corners
+from rigs.plan.robust import judge_corners, search_corners
 from rigs.verify.metrics import energy_tracking
 from rigs.verify.requirements import DEFAULT_SPEC, failures
 
@@ -180,13 +179,7 @@ def plan_robust(pc, pm, setup, uncertainty, *, h=1e-3, spec=DEFAULT_SPEC, t_end=
 
     t0 = time.perf_counter()
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
-    corners = corner_robots(pm, uncertainty)
-    # the club's joint corners first: they fail most, so a judging stopped at the best
-    # score so far (judge_corners' bound) stops soonest
-    corners = (tuple(c for c in corners if c.name.startswith("club"))
-               + tuple(c for c in corners if not c.name.startswith("club")))
-    # the oracle's proofs of rigs.plan.proofs, then the caller's
-    proven = {**proven_for(corners, pc.theta_f, spec), **(proven or {})}
+    corners, proven = search_corners(pm, uncertainty, pc.theta_f, spec, proven)
     given = set(given)
     runs = 0
     seen = {}

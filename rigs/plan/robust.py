@@ -71,6 +71,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigs.plan.drive_corners import drive_corners, run_drive_corner
+from rigs.plan.proofs import proven_for
 from rigs.plan.reference import SimulationError, simulate_sampled
 from rigs.plan.sensitivity import NOT_IN_REFERENCE
 from rigs.robots.uncertainty import DEFAULT_UNCERTAINTY, robot_at
@@ -237,6 +238,44 @@ def infeasible_corners(proven, v_x: float) -> dict:
     return {n: v for n, v in (proven or {}).items() if v < v_x * (1.0 - CORNER_SPEED)}
 
 
+def search_corners(model, uncertainty, theta_f: float, spec, proven=None) -> tuple:
+    """``(corners, proven)``: the corner robots of ``uncertainty`` around ``model``
+    (:func:`corner_robots`) in the order a robust search judges them, the club's joint
+    corners first (they fail most, so a judging stopped at the best score so far,
+    :func:`judge_corners`' ``bound``, stops soonest), and ``{corner name: v_max}`` of
+    the oracle's proofs (:func:`rigs.plan.proofs.proven_for`) with the caller's
+    ``proven`` on top."""
+    corners = corner_robots(model, uncertainty)
+    corners = (tuple(c for c in corners if c.name.startswith("club"))
+               + tuple(c for c in corners if not c.name.startswith("club")))
+    return corners, {**proven_for(corners, theta_f, spec), **(proven or {})}
+
+
+def feasible_corners(corners, proven, v_x: float) -> tuple:
+    """``(corners to judge, names of those left out)``: the corners
+    :func:`infeasible_corners` keeps are left out, each named with its v_max."""
+    out = infeasible_corners(proven, v_x)
+    skipped = tuple(f"{c.name} (v_max = {out[c.name]:.2f} m/s)" for c in corners
+                    if c.name in out)
+    return tuple(c for c in corners if c.name not in out), skipped
+
+
+def robustness_of(margins: dict, vx: dict, runs: int, *, complete=True,
+                  infeasible=()) -> Robustness:
+    """The :class:`Robustness` of the corners' ``margins`` (``{corner: {margin: value}}``,
+    in judging order) and impact speeds ``vx``: the worst margin (the first of equals)
+    and every margin below 0."""
+    fails, worst, worst_at = [], math.inf, ""
+    for name, ms in margins.items():
+        for n, m in ms.items():
+            if m < 0.0:
+                fails.append(f"{name}: {n}")
+            if m < worst:
+                worst, worst_at = m, f"{name}: {n}"
+    return Robustness(margins, worst, worst_at, tuple(fails), vx, runs, complete,
+                      infeasible)
+
+
 def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
                   t_end=None, bound=-math.inf, proven=None) -> Robustness:
     """The :class:`Robustness` of controller ``pc`` (its plan applied) with model
@@ -253,32 +292,21 @@ def judge_corners(pc, model, setup, corners, *, h=1e-3, spec=DEFAULT_SPEC,
     ``proven``: ``{corner name: v_max [m/s]}`` (module docstring); the corners
     :func:`infeasible_corners` keeps are not swung and are listed in ``infeasible``."""
     t_end = spec.settle_by + 0.5 if t_end is None else t_end
-    out = infeasible_corners(proven, pc.v_x)
-    skipped = tuple(f"{c.name} (v_max = {out[c.name]:.2f} m/s)" for c in corners
-                    if c.name in out)
-    corners = tuple(c for c in corners if c.name not in out)
-    margins, vx, fails = {}, {}, []
-    worst, worst_at = math.inf, ""
-    short = 0.0
+    corners, skipped = feasible_corners(corners, proven, pc.v_x)
+    margins, vx = {}, {}
+    failed, short = False, 0.0
     complete = True
-    if not corners:
-        return Robustness({}, math.inf, "", (), {}, 0, True, skipped)
     for i, c in enumerate(corners):
         m, v = corner_margins(_run(pc, model, setup, c.robot, h, t_end, c.delay), pc,
                               c.robot, spec)
         margins[c.name], vx[c.name] = m, v
         short += _corner_shortfall(m)
-        for n in m:
-            if m[n] < 0.0:
-                fails.append(f"{c.name}: {n}")
-            if m[n] < worst:
-                worst, worst_at = m[n], f"{c.name}: {n}"
-        if i + 1 < len(corners) and ((bound >= 0.0 and worst < 0.0)
+        failed = failed or any(x < 0.0 for x in m.values())
+        if i + 1 < len(corners) and ((bound >= 0.0 and failed)
                                      or (bound < 0.0 and short < bound)):
             complete = False
             break
-    return Robustness(margins, worst, worst_at, tuple(fails), vx, len(margins), complete,
-                      skipped)
+    return robustness_of(margins, vx, len(margins), complete=complete, infeasible=skipped)
 
 
 def format_robustness(r: Robustness) -> str:
