@@ -2,9 +2,13 @@
 
 ``built_fmus``  -> {"plant": Path, "controller": Path}, built by ``build_fmus.build`` into a
                    session temp dir (with the native shim if ``native/`` provides one).
-``plain_fmus``  -> the same FMUs without the shim (plain pythonfmu binaries).
+``plain_fmus``  -> the plant, controller and HIL stub without the shim (plain pythonfmu
+                   binaries; no tracking FMU: no test runs a plain one, and its build
+                   plans its default swing, ~4 s).
 ``run_main(capsys, *argv)`` -> ``(exit status, stdout, stderr)`` of the ``golfrig`` CLI
                    (argparse's own exits count too; a plain function, not a fixture).
+``project_sys_path`` -> ``sys.path`` without the FMU resources folders, for the test's
+                   spawned workers (see the fixture).
 ``fmu_slave``   -> factory ``fmu_slave(path, log=None) -> (FMU2Slave, {name: vr})``; the
                    slave is instantiated with ``loggingOn=True`` and a logger appending
                    ``(status, message)`` to ``log``; it is terminated and freed at teardown.
@@ -70,9 +74,15 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
     return build_fmus.build(tmp_path_factory.mktemp("fmus"), force=True)
 
 
+PLAIN_FMUS = ("plant", "controller", "hil_stub")
+
+
 @pytest.fixture(scope="session")
 def plain_fmus(tmp_path_factory) -> dict[str, Path]:
-    return build_fmus.build(tmp_path_factory.mktemp("fmus_plain"), force=True, shim=False)
+    out, src_hash = tmp_path_factory.mktemp("fmus_plain"), build_fmus.source_hash()
+    fmus = {name: build_fmus.build_one(name, out, src_hash, shim=False) for name in PLAIN_FMUS}
+    build_fmus.check_hashes(fmus)
+    return fmus
 
 
 @pytest.fixture
@@ -120,6 +130,19 @@ def fmu_slave():
             except Exception:  # an instance that already failed: keep tearing down
                 pass
         shutil.rmtree(slave.unzipDirectory, ignore_errors=True)
+
+
+@pytest.fixture
+def project_sys_path(monkeypatch):
+    """``sys.path`` without the FMU ``resources`` folders, for a test whose Dask worker
+    processes do real work (golfrig's own pools clean the path they spawn with,
+    :func:`rigs.campaign.pool.spawn_path`; a Dask ``LocalCluster`` does not). pythonfmu
+    prepends an instance's resources folder to ``sys.path`` (and never takes it off); a
+    spawned worker inherits ``sys.path`` and then imports project modules
+    (``native.native_fmu``) from an earlier test's unzipped FMU, a partial copy that
+    cannot build the compiled core: the Python maths, ~25x slower planning (measured in
+    the whole suite: a worker's plan 26 s, in this process 1 s)."""
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if Path(p).name != "resources"])
 
 
 def fixture_module(name: str):

@@ -21,14 +21,41 @@ say so is found once every live worker is idle: taken, not done, held by nobody.
 from __future__ import annotations
 
 import collections
+import contextlib
 import multiprocessing
 import os
+import sys
 from multiprocessing.connection import wait
+from pathlib import Path
 
 from rigs.plants.isolate import exit_reason
 
 #: seconds the workers are given to leave after the last item before they are terminated
 JOIN_TIMEOUT = 5.0
+
+
+def _fmu_resources(entry: str) -> bool:
+    """Whether the ``sys.path`` entry is an unzipped FMU's ``resources`` folder."""
+    p = Path(entry)
+    return p.name == "resources" and (p.parent / "modelDescription.xml").is_file()
+
+
+@contextlib.contextmanager
+def spawn_path():
+    """``sys.path`` without unzipped FMUs' ``resources`` folders while a ``spawn`` worker
+    starts (it inherits ``sys.path``, read when ``Process.start`` runs), then the caller's
+    own list back. pythonfmu prepends each instance's resources folder to ``sys.path`` and
+    never takes it off; a worker started after an FMU ran in this process then imported
+    ``fmu_src`` and ``native`` from that FMU's copy first: no compiled core could be built
+    from it and the worker planned on the Python maths, ~25x slower, silently (found in
+    the test suite: a worker's plan 26 s against 1 s here), and an FMU built from other
+    sources would have given it other maths."""
+    saved = sys.path
+    sys.path = [p for p in saved if not _fmu_resources(p)]
+    try:
+        yield
+    finally:
+        sys.path = saved
 
 
 def _take(counter, n: int):
@@ -84,7 +111,8 @@ class _Worker:
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker, args=(child, fn, items, counter, warm),
                                 daemon=True)
-        self.proc.start()
+        with spawn_path():
+            self.proc.start()
         child.close()
         self.held = None   # the item it said "took" for and has not answered
         self.idle = False

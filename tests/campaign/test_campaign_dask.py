@@ -54,8 +54,8 @@ class KillOnFirstCase:
         pass
 
 
-def test_dask_localcluster_equals_local_run_and_survives_a_killed_worker(tmp_path,
-                                                                          built_fmus):
+def test_dask_localcluster_equals_local_run_and_survives_a_killed_worker(tmp_path, built_fmus,
+                                                                          project_sys_path):
     src = tmp_path / "c.toml"
     src.write_text(TEXT)
     fmus = dict(plant=built_fmus["plant"], controller=built_fmus["controller"])
@@ -81,14 +81,20 @@ def test_dask_localcluster_equals_local_run_and_survives_a_killed_worker(tmp_pat
     assert "[3/3] cases done" in "".join(killer.lines)  # the campaign finished
 
 
-def test_dask_ships_the_vendor_plant_and_its_mapping(tmp_path, built_fmus, vendor):
+def test_dask_ships_the_vendor_plant_and_its_mapping(tmp_path, built_fmus, vendor,
+                                                    project_sys_path):
     from pathlib import Path
 
     ssd = Path(__file__).resolve().parents[1] / "fixtures" / "vendor_plant" / "acme_arm.ssd"
     src = tmp_path / "v.toml"
+    # uncertainty none: the ladders plan the jacobi case; the robust search would run its
+    # corners through the delayed loop's Python steps (~11 s a plan, once here and once on
+    # the worker) and is not what this test is about
     src.write_text(f'format_version = 1\n[fmus]\nplant = "vendor"\nvendor_fmu = '
                    f'"{vendor[2]}"\nmapping = "{ssd}"\n' + TEXT.split("\n", 2)[2]
-                   .replace("[22.0, 25.0, 28.0]", "[22.0]") + 'coupling = ["jacobi"]\n')
+                   .replace("[22.0, 25.0, 28.0]", "[22.0]")
+                   .replace("t_end = 1.0\n", 't_end = 1.0\nuncertainty = ["none"]\n')
+                   + 'coupling = ["jacobi"]\n')
     fmus = dict(controller=built_fmus["controller"])
     local = campaign.run_campaign(campaign.load_campaign(src), tmp_path / "local", 1,
                                   fmus=fmus, log=lambda *_: None, figures=False)
