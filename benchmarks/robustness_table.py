@@ -16,6 +16,10 @@ carries (its "Robust plan selection" section), with the plan each was swung with
 (``speed_loop = start_push = 0``: the law and planner as before issue 21), for the
 before/after of docs/model.md.
 
+``--plan-style optimal`` swings the robust optimal plan instead
+(:func:`optimal_table`: ``golfrig swing --plan-style optimal``, solved once per robot and
+speed on the model against the default uncertainty set, feedforward + PD).
+
 ``--oracle`` also asks the optimal-control oracle (:func:`rigs.limits.verdict.solve_summary`,
 what ``golfrig limits --param ... --json`` prints; needs CasADi, ~60-95 s a row, one after
 another) for each mismatched plant that misses the speed: its v_max with every
@@ -29,6 +33,10 @@ Usage:
     python benchmarks/robustness_table.py --variant light --compare
     python benchmarks/robustness_table.py --variant light --gain omega=8
     python benchmarks/robustness_table.py --variant heavy --oracle   # + the proofs
+    python benchmarks/robustness_table.py --plan-style optimal --markdown
+    python benchmarks/robustness_table.py --plan-style optimal --variant heavy \
+        --uncertainty m2=0.8:1.3 --uncertainty lc2=0.9:1.1 --bandwidth 40 60 100 150
+    python benchmarks/robustness_table.py --plan-style optimal --member 3 --variant heavy
 Progress (the planner's line) goes to stderr; the tables to stdout.
 """
 
@@ -61,9 +69,9 @@ def _log(msg):
 
 
 def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
-          mismatches=MISMATCHES) -> tuple[list[dict], object]:
-    """``(rows, planned ControllerParams)``: one row per mismatch, the plan made once on
-    the model and swung on each plant."""
+          mismatches=MISMATCHES) -> tuple[list[dict], str]:
+    """``(rows, the plan in words)``: one row per mismatch, the plan made once on the model
+    and swung on each plant."""
     model = plant_params(variant=variant)
     gains = dict(gains or {}, **({} if loop >= 0.5 else {"speed_loop": 0.0, "start_push": 0.0}))
     base = plan(paper_scenario(v_x=v_x, variant=variant, gains=gains), _log)
@@ -80,7 +88,65 @@ def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
                          err=100.0 * (m.vx_impact / v_x - 1.0),
                          finish=float(rep.result.data["theta"][-1]) - sc.pc.theta_f,
                          failed=failed))
-    return rows, base.pc
+    pc = base.pc
+    return rows, (f"omega = {pc.omega:.4g}, K_v = {pc.K_v:.4g}, theta_top = "
+                  f"{pc.theta_top:.4g}, theta_back = {pc.theta_back:.4g}, K_ef = "
+                  f"{pc.K_ef:.4g}, E_margin = {pc.E_margin:.4f}")
+
+
+def optimal_table(variant: str, v_x: float, fmus, *, mismatches=MISMATCHES,
+                  out: Path | None = None, uncertainty=(), member: int | None = None,
+                  bandwidths=None) -> tuple[list[dict], str]:
+    """The same rows for the plan style ``optimal`` (``golfrig swing --plan-style
+    optimal``): the robust optimal plan solved once on the model against the robots
+    (:func:`rigs.limits.optimal_style.robust_robots`) of the uncertainty set
+    (``uncertainty``: ``NAME=LO:HI`` items on top of the default set, as ``golfrig swing
+    --uncertainty``), swung by feedforward + PD through the plant and tracking FMUs on
+    each plant, at each PD bandwidth of ``bandwidths`` [rad/s] (default
+    :data:`rigs.limits.optimal_style.BANDWIDTH`; more than one: a row per bandwidth).
+    ``member``: the robot is ``rigs.robots.family.draw_family``'s member of that index
+    (seed 2026) instead of the variant's defaults. ``out``: where the swings are written
+    (default a temporary folder)."""
+    import tempfile
+
+    from rigs.cli.optimal_style import swing_optimal
+    from rigs.limits.optimal_style import BANDWIDTH
+    from rigs.robots.family import draw_family
+    from rigs.robots.uncertainty import uncertainty_set
+
+    base = {}
+    if member is not None:
+        base = dict(draw_family(member + 1, seed=2026)[member])
+        variant = base.pop("variant")
+    model = plant_params(variant=variant, **base)
+    root = Path(out or tempfile.mkdtemp(prefix="golfrig-robust-optimal-"))
+    sc0 = paper_scenario(v_x=v_x, variant=variant, plant=base, t_end=6.0)
+    sc0.uncertainty = uncertainty_set(uncertainty, sc0.model)
+    (root / "model").mkdir(parents=True, exist_ok=True)
+    planned = swing_optimal(sc0, fmus, root / "model", log=_log).planned
+    if not planned.converged:
+        raise SystemExit(f"{variant} {v_x:g} m/s: the optimal plan did not converge")
+    bandwidths = list(bandwidths or [BANDWIDTH])
+    rows = []
+    for bw in bandwidths:
+        for name, factors in mismatches:
+            plant = {**base, **{k: f * getattr(model, k) for k, f in factors.items()}}
+            sc = paper_scenario(v_x=v_x, variant=variant, plant=plant, t_end=6.0,
+                                model={k: getattr(model, k) for k in factors})
+            label = name if len(bandwidths) == 1 else f"{name} @ {bw:g} rad/s"
+            d = root / "".join(c if c.isalnum() else "_" for c in label)
+            d.mkdir(exist_ok=True)
+            sw = swing_optimal(sc, fmus, d, planned=planned, log=lambda *_: None,
+                               bandwidth=bw)
+            rows.append(dict(name=label, plant=plant, vx=sw.v_x,
+                             err=100.0 * (sw.v_x / v_x - 1.0),
+                             finish=float(sw.metrics.theta_err),
+                             failed=[v.name for v in sw.verdicts if not v.passed]))
+    s = planned.summary()
+    who = f"family member {member}" if member is not None else variant
+    return rows, (f"{who}, plan style optimal, solved in {s['seconds']:.0f} s, robust "
+                  f"against {', '.join(planned.robust) or 'no other robot'}"
+                  + (f", not against {', '.join(planned.dropped)}" if planned.dropped else ""))
 
 
 def oracle_rows(variant: str, v_x: float, rows, log=_log) -> None:
@@ -101,11 +167,9 @@ def oracle_rows(variant: str, v_x: float, rows, log=_log) -> None:
         r["oracle_s"] = out.get("seconds")
 
 
-def print_table(variant, v_x, rows, loop, plan_pc):
+def print_table(variant, v_x, rows, loop, plan_text):
     law = "fixes 11, 12 on" if loop >= 0.5 else "speed_loop = start_push = 0, as before"
-    print(f"\n{variant} robot, v_x = {v_x:g} m/s, {law} (plan: omega = "
-          f"{plan_pc.omega:g} rad/s, E_margin = {plan_pc.E_margin:.4f}, theta_back = "
-          f"{plan_pc.theta_back:g} rad)")
+    print(f"\n{variant} robot, v_x = {v_x:g} m/s, {law} (plan: {plan_text})")
     print(f"| {'plant vs model':30s} | impact v_x [m/s] | error | finish error [rad] | "
           f"failed requirements |")
     print(f"|{'-' * 32}|------------------|-------|--------------------|"
@@ -131,7 +195,7 @@ def print_table(variant, v_x, rows, loop, plan_pc):
 
 def markdown_table(v_x, by_variant) -> str:
     """The light and heavy tables side by side, as docs/model.md prints them:
-    ``by_variant = {variant: (rows, plan ControllerParams)}``."""
+    ``by_variant = {variant: (rows, the plan in words)}``."""
     names = list(by_variant)
     head = " | ".join(f"{n}: v_x, finish error | fails" for n in names)
     lines = [f"| plant vs model | {head} |", "|---|" + "---|---|" * len(names)]
@@ -144,16 +208,14 @@ def markdown_table(v_x, by_variant) -> str:
                          f"{', '.join(r['failed']) or '–'}")
         lines.append(f"| {r0['name']} | " + " | ".join(cells) + " |")
     for n in names:
-        rows, pc = by_variant[n]
+        rows, plan_text = by_variant[n]
         ok = sum(not r["failed"] for r in rows)
         first = sum(abs(r["err"]) <= 1.0 and abs(r["finish"]) <= 0.05 for r in rows)
         lines.append(f"\n{n}, {v_x:g} m/s: worst speed error "
                      f"{max(abs(r['err']) for r in rows):.2f} %, worst finish error "
                      f"{max(abs(r['finish']) for r in rows):.4f} rad; {first}/{len(rows)} "
                      f"within 1 % and 0.05 rad, {ok}/{len(rows)} meet every requirement "
-                     f"(plan: omega = {pc.omega:.4g}, K_v = {pc.K_v:.4g}, theta_top = "
-                     f"{pc.theta_top:.4g}, theta_back = {pc.theta_back:.4g}, K_ef = "
-                     f"{pc.K_ef:.4g}, E_margin = {pc.E_margin:.4f})")
+                     f"(plan: {plan_text})")
     return "\n".join(lines)
 
 
@@ -168,6 +230,19 @@ def main(argv=None) -> int:
     ap.add_argument("--oracle", action="store_true",
                     help="also the oracle's v_max on each plant that misses the speed "
                          "(CasADi, ~60-95 s a row)")
+    ap.add_argument("--plan-style", choices=("free", "optimal"), default="free",
+                    help="free: the energy law's robust plan (default); optimal: the robust "
+                         "optimal plan swung by feedforward + PD (golfrig swing "
+                         "--plan-style optimal; CasADi, 2-8 min a robot)")
+    ap.add_argument("--uncertainty", action="append", default=[], metavar="NAME=LO:HI",
+                    help="--plan-style optimal: the set its plan is robust against, as "
+                         "golfrig swing --uncertainty (default: issue 21's set)")
+    ap.add_argument("--member", type=int, default=None, metavar="K",
+                    help="--plan-style optimal: the robot is family member K "
+                         "(rigs.robots.family.draw_family, seed 2026) instead of --variant's")
+    ap.add_argument("--bandwidth", type=float, nargs="+", default=None, metavar="RAD_S",
+                    help="--plan-style optimal: the PD bandwidths to swing the plan with "
+                         "(default rigs.limits.optimal_style.BANDWIDTH, 150 rad/s)")
     ap.add_argument("--gain", action="append", default=[], metavar="NAME=VALUE",
                     help="a controller parameter the planner keeps (as golfrig swing --gain)")
     args = ap.parse_args(argv)
@@ -176,17 +251,23 @@ def main(argv=None) -> int:
 
     fmus = build_fmus.build(out_dir=Path("build/fmus"))
     variants = ("light", "heavy") if args.variant == "both" else (args.variant,)
+    if args.member is not None:  # the member's own base: one table
+        variants = variants[:1]
     loops = (1.0, 0.0) if args.compare else (1.0,)
     t0 = time.perf_counter()
     for v_x in args.v_x:
         for loop in loops:
             by_variant = {}
             for variant in variants:
-                rows, pc = table(variant, v_x, fmus, loop=loop, gains=gains)
+                rows, text = (optimal_table(variant, v_x, fmus,
+                                            uncertainty=args.uncertainty,
+                                            member=args.member, bandwidths=args.bandwidth)
+                              if args.plan_style == "optimal" else
+                              table(variant, v_x, fmus, loop=loop, gains=gains))
                 if args.oracle:
                     oracle_rows(variant, v_x, rows)
-                print_table(variant, v_x, rows, loop, pc)
-                by_variant[variant] = (rows, pc)
+                print_table(variant, v_x, rows, loop, text)
+                by_variant[variant] = (rows, text)
             if args.markdown:
                 print(f"\nmarkdown ({'fixes 11, 12 on' if loop >= 0.5 else 'loop off'}):")
                 print(markdown_table(v_x, by_variant))

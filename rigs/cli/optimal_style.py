@@ -2,10 +2,13 @@
 
 Direct optimal control, not the paper's energy law (:mod:`rigs.limits.optimal_style`):
 the oracle is solved on the controller's model for the requested v_x with every limit
-tightened by the :class:`rigs.limits.optimal_style.Headroom` the PD feedback uses, the
-optimum written as ``plan.csv`` (feedforward torques and the model's reference), swung
+tightened by the :class:`rigs.limits.optimal_style.Headroom` the PD feedback uses and the
+trajectory kept feasible for the robots of the scenario's uncertainty set
+(:func:`rigs.limits.optimal_style.robust_robots`; ``--uncertainty none``: the model
+alone), the optimum written as ``plan.csv`` (feedforward torques and the model's reference), swung
 through the plant FMU and the tracking FMU (``GolfrigTracking.fmu``, feedforward + PD,
-the path of ``golfrig experiment --plan``) and judged by the requirements of ``golfrig
+the path of ``golfrig experiment --plan``, with the PD at
+:data:`rigs.limits.optimal_style.BANDWIDTH`) and judged by the requirements of ``golfrig
 swing`` (:func:`rigs.verify.requirements.evaluate` with the run's
 :func:`rigs.plan.scenarios.swing_spec`). The robot is ``--param``'s, the model
 ``--model-param``'s, as for the energy law. When IPOPT does not converge nothing is swung
@@ -28,7 +31,7 @@ from rigs.cli.options import requirements_status
 from rigs.cosim.interrupts import exit_code, signal_name
 from rigs.cosim.master import cosimulate
 from rigs.experiment.run import start_state, tracking_fmu_parameters, tuned_gains
-from rigs.limits.optimal_style import Headroom, optimal_plan
+from rigs.limits.optimal_style import BANDWIDTH, Headroom, optimal_plan, robust_robots
 from rigs.limits.problem import Grid
 from rigs.outputs.atomic import atomic_write_text
 from rigs.plan.scenarios import swing_spec
@@ -56,28 +59,37 @@ class OptimalSwing:
 
 def swing_optimal(sc, fmus: dict, out: Path, *, headroom: Headroom | None = None,
                   grid: Grid | None = None, should_stop=None, log=print,
-                  planned=None) -> OptimalSwing:
+                  planned=None, bandwidth: float = BANDWIDTH) -> OptimalSwing:
     """Solve, write ``out/plan.csv``, swing it through ``fmus`` (``plant``, ``tracking``)
     into ``out/swing.csv`` and judge it, for the scenario ``sc`` (planned mode: its v_x,
     theta_f, robot ``sc.pm``, model ``sc.model``, h, t_end). ``planned``: an
-    :class:`rigs.limits.optimal_style.OptimalPlan` solved before (then no solve here)."""
+    :class:`rigs.limits.optimal_style.OptimalPlan` solved before (then no solve here);
+    ``bandwidth`` [rad/s]: the PD's (the tuning rule on the model)."""
     out = Path(out)
     spec = swing_spec(sc)
     t0 = time.perf_counter()
     if planned is None:
         planned = optimal_plan(sc.model, v_x=sc.pc.v_x, theta_f=sc.pc.theta_f,
                                headroom=headroom or Headroom(), grid=grid or Grid(),
-                               spec=spec, h=sc.h)
+                               spec=spec, h=sc.h,
+                               others=robust_robots(sc.model, sc.uncertainty))
     sw = OptimalSwing(planned, seconds={"solve": time.perf_counter() - t0})
     s = planned.summary()
     log(f"optimal plan: {s['status']}, {s['iterations']} iterations, {s['seconds']:.1f} s; "
         + (f"v_x at impact {planned.v_plan:.3f} m/s at {s['t_impact']:.3f} s, settled at "
            f"{s['t_settled']:.3f} s" if planned.converged else "IPOPT did not converge"))
+    if planned.robust or planned.dropped:
+        log("optimal plan: feasible for the model and "
+            + (f"{len(planned.robust)} robots of the uncertainty set "
+               f"({', '.join(planned.robust)})" if planned.robust else "no other robot")
+            + (f"; not robust against {', '.join(planned.dropped)} (their torques bound a "
+               f"swing below the request)" if planned.dropped else ""))
     if not planned.converged:
         return sw
     path = out / "plan.csv"
     atomic_write_text(path, format_plan(planned.plan))
-    gains = {**tuned_gains(sc), "tau1_max": sc.model.tau1_max, "tau2_max": sc.model.tau2_max}
+    gains = {**tuned_gains(sc, bandwidth), "tau1_max": sc.model.tau1_max,
+             "tau2_max": sc.model.tau2_max}
     t1 = time.perf_counter()
     res = cosimulate(fmus["plant"], fmus["tracking"], t_end=sc.t_end, h=sc.h,
                      plant_params={**sc.pm._asdict(), **start_state(sc.setup)},
@@ -114,10 +126,11 @@ def cmd_optimal(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     fmus = build_fmus.build(out_dir=fmu_dir, force=args.rebuild)
     print(f"golfrig swing: plan style 'optimal' (direct optimal control, not the paper's "
           f"energy law), v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} rad, h = "
-          f"{sc.h * 1e3:g} ms, t_end = {sc.t_end} s; solving the oracle with headroom "
-          f"(2-5 min)", flush=True)
+          f"{sc.h * 1e3:g} ms, t_end = {sc.t_end} s; solving the oracle with headroom, "
+          f"robust against the uncertainty set (2-10 min)", flush=True)
     sw = swing_optimal(sc, fmus, out, should_stop=stop)
     meta = {"mode": sc.mode, "plan_style": "optimal", "optimal": sw.planned.summary(),
+            "pd_bandwidth_rad_s": BANDWIDTH,
             "plant": sc.pm._asdict(), "model": sc.model._asdict()}
     if stop():  # SIGINT/SIGTERM: IPOPT or the co-simulation was interrupted
         name = signal_name(stop.signum)

@@ -555,9 +555,12 @@ def register_cli(sub) -> None:
                    "one after impact, searched from the free plan and judged by the same "
                    "requirements (docs/stop-style.md); 'optimal' is not the paper's law but "
                    "direct optimal control: the oracle of 'golfrig limits' solved for --v-x "
-                   "with headroom on every limit for the PD, swung by feedforward + PD "
-                   "through the tracking FMU (golfrig's plant only; two or three solves, "
-                   "2-5 min; no fallback when one does not converge; docs/limits.md)")
+                   "with headroom on every limit for the PD and the trajectory kept "
+                   "feasible for each end of --uncertainty's mass, geometry and friction "
+                   "ranges (robust; the ends that make the request unreachable are dropped "
+                   "and named), swung by feedforward + a stiff PD (150 rad/s) through the "
+                   "tracking FMU (golfrig's plant only; two to four solves, 2-10 min; no "
+                   "fallback when one does not converge; docs/limits.md)")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")
     s.add_argument("--t-end", type=float, default=6.0, metavar="S",

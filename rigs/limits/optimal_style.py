@@ -15,14 +15,22 @@ optimum's own swing as the reference, the model's run of the commands restarted 
 every node: open loop the finish held near upright drifts), which the tracking FMU swings by
 feedforward + PD (``golfrig swing --plan-style optimal``, :mod:`rigs.cli.optimal_style`).
 
+Robust (issue 21, the heavy club): a plan for a robot the model gets wrong. With
+``others`` (:func:`robust_robots`: each end of the uncertainty set's mass, geometry and
+friction ranges) the trajectory must stay feasible for each of those robots too: at every
+node the torques each needs for the model's accelerations keep the tightened limits. A
+stiff PD (:data:`BANDWIDTH`) then makes the real robot run the model's kinematics, and the
+impact speed is kinematics. The energy law cannot do this on the heavy club: even planned
+on the true robot its frontier there is below 27 m/s (docs/model.md).
+
 The oracle does not impose the requirement tau1_smoothness; when the tightened robot's
 fastest swing is rougher than its headroom allows (the heavy club's: 1446 N.m of
 variation from the top of the backswing to the finish, against 1200), it is solved again
 with the shoulder command's total variation bounded from the top on.
 
 A solve that does not converge is reported as such (:attr:`OptimalPlan.converged`);
-there is no fallback to another planner. Costs two or three oracle solves (default grid:
-1-2.5 min each on this machine, more under load; docs/limits.md).
+there is no fallback to another planner. Costs two to four oracle solves (default grid:
+1-2.5 min each on this machine, more under load and with the robust set; docs/limits.md).
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from rigs.limits.plan_out import optimum_plan
 from rigs.limits.plant import TwoLink
 from rigs.limits.problem import Grid, SwingProblem, start_set
 from rigs.limits.report import smoothness
+from rigs.robots.uncertainty import robot_at
 from rigs.verify.requirements import DEFAULT_SPEC
 
 DEG = math.pi / 180.0
@@ -108,6 +117,8 @@ class OptimalPlan:
     grid: Grid
     failed: list = field(default_factory=list)  # solves before ``fastest``/``optimum``
     tv1: tuple | None = None  # (first node, N.m): the total-variation bound, if imposed
+    robust: tuple = ()   # labels of the robots the trajectory is kept feasible for
+    dropped: tuple = ()  # labels dropped: their torques bound a swing below the request
 
     @property
     def converged(self) -> bool:
@@ -140,6 +151,7 @@ class OptimalPlan:
                            for s in solves],
                 "tv_bound": None if self.tv1 is None else {"from_node": self.tv1[0],
                                                            "N.m": self.tv1[1]},
+                "robust_against": list(self.robust), "not_robust_against": list(self.dropped),
                 "v_requested": self.v_requested, "v_reach": num(f.v_max),
                 "v_plan": num(o.v_max) if self.converged else None,
                 "t_impact": float(o.t_impact),
@@ -154,23 +166,58 @@ SMOOTH_WEIGHT = 1e-3
 
 
 def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom(),
-                 grid: Grid | None = None, spec=DEFAULT_SPEC, h: float = 1e-3) -> OptimalPlan:
+                 grid: Grid | None = None, spec=DEFAULT_SPEC, h: float = 1e-3,
+                 others=()) -> OptimalPlan:
     """The optimal plan of robot ``p`` (the controller's model) for the request ``v_x``
-    [m/s] finishing at ``theta_f`` [rad], at the macro step ``h`` [s]. The solves: the
-    tightened robot's fastest swing from the oracle's first guess; if it is rougher than
-    the smoothness headroom (:func:`_smooth_enough`), again with the total variation of
-    tau1 bounded from :data:`TOP_MARGIN` nodes before its top, warm-started; then, when
-    that is faster than the request, the swing capped at it warm-started from the fastest
-    (from the first guess the capped problem ended "Infeasible_Problem_Detected" on the
-    light club at 56 m/s; warm-started it converged, docs/limits.md), and if that does not
-    converge (a request far below the reach), capped from the first guess."""
+    [m/s] finishing at ``theta_f`` [rad], at the macro step ``h`` [s]; ``others``:
+    ``(label, PlantParams)`` of the robots the real one may be (:func:`robust_robots`),
+    for which the model's trajectory must stay feasible: at every node the torques each
+    needs for the model's accelerations keep the tightened torque and slew limits
+    (:class:`rigs.limits.problem.SwingProblem`'s ``others``). Followed by a stiff PD
+    (:data:`BANDWIDTH`), the real robot then runs the model's kinematics, and the head
+    speed is kinematics.
+
+    The solves: the tightened robot's fastest swing from the oracle's first guess; if
+    that is below the request with ``others``, the robots whose torques bind it
+    (:func:`binding_robots`) are moved halfway to the model (:func:`_shrunk`) and it is
+    solved again, warm-started; :data:`SHRINK_ROUNDS` such rounds, then robots still
+    binding are dropped, for at most :data:`ROBUST_ROUNDS` re-solves in all, until the
+    reach meets the request or no robot binds (``OptimalPlan.robust`` names the robots
+    kept, with their values, ``OptimalPlan.dropped`` those dropped: the plan is not
+    robust against them);
+    if it is rougher than the smoothness headroom (:func:`_smooth_enough`), again with the
+    total variation of tau1 bounded from :data:`TOP_MARGIN` nodes before its top,
+    warm-started; then, when that is faster than the request, the swing capped at it
+    warm-started from the fastest (from the first guess the capped problem ended
+    "Infeasible_Problem_Detected" on the light club at 56 m/s; warm-started it converged,
+    docs/limits.md), and if that does not converge (a request far below the reach),
+    capped from the first guess."""
     grid = grid or Grid()
     if grid.n_post == 0:
         raise ValueError("the optimal plan needs the finish (n_post > 0)")
     model, spec_t = tightened(p, headroom, spec)
-    problem = SwingProblem(model, theta_f=theta_f, grid=grid, spec=spec_t)
+    kept, dropped, tried = list(others), [], []
+
+    def problem_of(robots):
+        return SwingProblem(model, theta_f=theta_f, grid=grid, spec=spec_t,
+                            others=[r for _, r in robots])
+
+    problem = problem_of(kept)
     fastest = opt = problem.solve()
-    tried, tv1 = [], None
+    for rnd in range(ROBUST_ROUNDS):
+        if not kept or not fastest.converged or fastest.v_max >= v_x:
+            break
+        bind = set(binding_robots(problem, fastest, kept))
+        if not bind:
+            break
+        tried.append(fastest)
+        shrink = rnd < SHRINK_ROUNDS
+        dropped += [] if shrink else sorted(bind)
+        kept = [r if r[0] not in bind else _shrunk(p, r[1]) for r in kept
+                if r[0] not in bind or shrink]
+        problem = problem_of(kept)
+        fastest = opt = problem.solve(fastest.as_guess())
+    tv1 = None
     if fastest.converged and not _smooth_enough(fastest, p, spec, headroom):
         tried.append(fastest)  # too rough from the top on: bound its total variation
         tv1 = (max(top_node(fastest, p) - TOP_MARGIN, 0),
@@ -182,7 +229,65 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
             tried.append(opt)
             opt = problem.solve(v_cap=v_x, smooth=SMOOTH_WEIGHT, tv1=tv1)
     plan = optimum_plan(opt, p, h=h, restart=True) if opt.converged else None
-    return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid, tried, tv1)
+    return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid, tried, tv1,
+                       tuple(label for label, _ in kept), tuple(dropped))
+
+
+#: rounds of halving the deviation of the robots that bind a robust swing below the
+#: request (from the model's value); after them a robot still binding is dropped
+SHRINK_ROUNDS = 1
+#: at most this many re-solves for the robust set (shrink, then drop, ...): the last
+#: leaves the robots that no longer bind, at worst none (the model's own swing)
+ROBUST_ROUNDS = 3
+#: share of a torque limit at which a robot's needed torque counts as binding
+BIND_SHARE = 1.0 - 1e-3
+#: the style's PD bandwidth [rad/s] (critically damped, :func:`fmu_src.model.tracking.pd_gains`
+#: on the model): tight enough that a robot of the robust set runs the model's kinematics
+#: (docs/limits.md: heavy club at 27 m/s, m2 x1.3 -0.95 % at 60 rad/s, +0.24 % at 150); the
+#: sampled loop at the finish stays stable with 1 ms steps and a 4 ms motor lag (spectral
+#: radius 0.946 on the heavy club, 0.944 on the light, rigs.verify.tracking_stability)
+BANDWIDTH = 150.0
+#: plant parameters the robust set takes from an uncertainty set: the robot's inertia,
+#: geometry and friction. The motor lag and the command delay are the drive's: a trajectory
+#: needs no other torques for them, the PD's bandwidth margin takes them
+ROBUST_PARAMS = frozenset(("m1", "lc1", "I1", "m2", "lc2", "I2", "d1", "d2", "tau_c1",
+                           "tau_c2", "tau_s1", "tau_s2"))
+
+
+def robust_robots(model, uncertainty) -> tuple:
+    """``(label, PlantParams)`` of each end of each :data:`ROBUST_PARAMS` range of the
+    uncertainty set (a tuple of :class:`rigs.robots.uncertainty.Uncertain`), the others at
+    the model's values: the axis corners (the joint corners, e.g. the heavy club's
+    all-high club, are beyond reach: docs/limits.md). Ends equal to the model's are left
+    out."""
+    return tuple(_robot(model, u.name, end) for u in uncertainty if u.name in ROBUST_PARAMS
+                 for end in u.bounds(model) if end != getattr(model, u.name))
+
+
+def _robot(model, name: str, value: float) -> tuple:
+    """``(label, PlantParams)``: ``model`` with ``name`` at ``value``."""
+    return f"{name}={value:.6g}", robot_at(model, {name: value})
+
+
+def _shrunk(model, robot) -> tuple:
+    """``(label, PlantParams)``: ``robot`` (one parameter off ``model``'s) with that
+    deviation halved."""
+    name = next(k for k in model._fields if getattr(robot, k) != getattr(model, k))
+    p = getattr(model, name)
+    return _robot(model, name, p + 0.5 * (getattr(robot, name) - p))
+
+
+def binding_robots(problem, opt, robots) -> list:
+    """Labels of ``robots`` whose needed torque reaches :data:`BIND_SHARE` of a limit at
+    some node of ``opt`` (a solve of ``problem`` with those robots as ``others``)."""
+    need = np.asarray(problem.required().map(len(opt.time))(opt.x.T, opt.u.T))
+    umax = np.asarray(problem.model.u_max, float)
+    out = []
+    for j, (label, _) in enumerate(robots):
+        share = np.abs(need[2 * j:2 * j + 2, :]) / umax[:, None]
+        if share.max() >= BIND_SHARE:
+            out.append(label)
+    return out
 
 
 #: nodes before the fastest swing's top from which its total variation is bounded (the

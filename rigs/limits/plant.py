@@ -9,7 +9,8 @@ equations, term by term and in the same order:
 * :func:`stop_torque` -- eq. (2) plus the optional absorber, :mod:`fmu_src.model.stops`, with
   the same exponent cap;
 * :func:`accelerations` -- ``ddq = M^-1 (tau - N)`` of eq. (4) with the same explicit 2x2
-  inverse; :func:`motor_lag` -- the exact first-order lag of one substep;
+  inverse, and :func:`required_torques` its inverse; :func:`motor_lag` -- the exact
+  first-order lag of one substep;
 * :func:`pseudo_theta`, :func:`pseudo_dtheta`, :func:`club_head` --
   :mod:`fmu_src.model.kinematics` (eq. 5).
 
@@ -95,6 +96,21 @@ def accelerations(th1, th2, dth1, dth2, tau1, tau2, p):
     det = m11 * m22 - m12 * m12
     i11, i12, i22 = m22 / det, -m12 / det, m11 / det
     return i11 * r1 + i12 * r2, i12 * r1 + i22 * r2
+
+
+def required_torques(th1, th2, dth1, dth2, ddth1, ddth2, p):
+    """``(tau1, tau2)`` [N.m]: the motor torques robot ``p`` needs for the joint
+    accelerations ``(ddth1, ddth2)`` at the state -- :func:`accelerations` solved for the
+    torques (``tau = M ddq + N - (0, tau_st)``, the same terms). The robust optimal plan
+    (:mod:`rigs.limits.optimal_style`) asks it of each uncertain robot along the
+    model's trajectory."""
+    n1, n2 = bias(th1, th2, dth1, dth2, p)
+    if has_dry_friction(p):
+        f1, f2 = dry_friction(dth1, dth2, p)
+        n1, n2 = n1 + f1, n2 + f2
+    m11, m12, m22 = mass_matrix(th2, p)
+    return (m11 * ddth1 + m12 * ddth2 + n1,
+            m12 * ddth1 + m22 * ddth2 + n2 - stop_torque(th2, dth2, p))
 
 
 def motor_lag(tau_a, tau_cmd, dt, T):

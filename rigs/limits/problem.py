@@ -43,7 +43,7 @@ import numpy as np
 from fmu_src.model.params import plant_setup
 from rigs.limits.binding import binding_constraints
 from rigs.limits.guess import rollout
-from rigs.limits.plant import TwoLink, motor_lag
+from rigs.limits.plant import TwoLink, accelerations, motor_lag, required_torques
 from rigs.verify.requirements import DEFAULT_SPEC
 
 #: R8's push: the start's shoulder speed may be anywhere in [-PUSH, 0] rad/s.
@@ -201,15 +201,34 @@ class SwingProblem:
     :class:`rigs.verify.requirements.SwingSpec` for the finish deadline (:func:`deadline`).
     """
 
-    def __init__(self, model, *, theta_f: float, grid: Grid = Grid(), spec=DEFAULT_SPEC):
+    def __init__(self, model, *, theta_f: float, grid: Grid = Grid(), spec=DEFAULT_SPEC,
+                 others=()):
         self.model, self.grid, self.spec, self.theta_f = model, grid, spec, theta_f
         self.finish = grid.n_post > 0
+        #: robots (PlantParams) the trajectory must stay feasible for: at every node the
+        #: torques each needs for the model's accelerations (:func:`required_torques`) keep
+        #: the model's torque limits, and their steps its slew limits (``robust_torque``,
+        #: ``robust_slew``; the robust optimal plan, :mod:`rigs.limits.optimal_style`)
+        self.others = tuple(others)
 
     # -- the transcription --------------------------------------------------------------
 
     def interval(self):
         """The interval function ``F(x, u0, u1, dt) -> (x_end, path)`` (:func:`_interval`)."""
         return _interval(self.model, self.grid.substeps)
+
+    def required(self):
+        """``R(x, u) -> need`` (2 per robot of :attr:`others`, stacked) [N.m]: the torques
+        each of those robots needs at the node state ``x`` for the accelerations the
+        model has there under its applied torques (the command ``u``; with the lag, the
+        lag states)."""
+        m = self.model
+        x, u = ca.SX.sym("x", m.nx), ca.SX.sym("u", m.nu)
+        tau = x[4:6] if m.lag else u
+        dd = accelerations(x[0], x[1], x[2], x[3], tau[0], tau[1], m.p)
+        need = [t for p in self.others
+                for t in required_torques(x[0], x[1], x[2], x[3], dd[0], dd[1], p)]
+        return ca.Function("R", [x, u], [ca.vertcat(*need)])
 
     def durations(self, t1: float, t2: float) -> np.ndarray:
         """Length [s] of every interval for the phase durations ``t1``, ``t2``."""
@@ -254,6 +273,14 @@ class SwingProblem:
         du = U[:, 1:] - U[:, :-1]
         lim = rmax @ dts
         cons.append(("slew", ca.vec(ca.vertcat(du - lim, -du - lim)), -np.inf, 0.0))
+        if self.others:
+            scale = ca.diag(ca.repmat(1.0 / umax, len(self.others), 1))
+            need = scale @ self.required().map(n + 1)(X, U)  # in units of each limit
+            cons.append(("robust_torque", ca.vec(need), -1.0, 1.0))
+            dn = need[:, 1:] - need[:, :-1]
+            lim_n = ca.repmat(ca.diag(1.0 / umax) @ rmax, len(self.others), 1) @ dts
+            cons.append(("robust_slew", ca.vec(ca.vertcat(dn - lim_n, -dn - lim_n)),
+                         -np.inf, 0.0))
         theta = ca.horzcat(*[m.theta(X[:, k]) for k in range(1, g.n_pre)])
         cons.append(("before_impact", ca.vec(theta), -np.inf, 0.0))
         xi = X[:, g.n_pre]
