@@ -1,6 +1,7 @@
 """Benchmark (not a test): issue 26's throughput figures, measured together in one run.
 
-Writes ``docs/throughput.md`` (``--no-doc``: prints only) with the machine it ran
+Writes ``docs/throughput.md`` (``--no-doc``: prints only; the sections of
+``benchmarks/campaign_throughput.py`` in it are kept) with the machine it ran
 on (``lscpu``, the load average before and after) and:
 
 1. **Per-step cost against a plain-Python baseline** measured in the same run (medians
@@ -360,6 +361,23 @@ def report(steps, corner, camp, args, loads, when=None) -> str:
     return "\n".join(md)
 
 
+def keep_sections(md: str) -> str:
+    """``md`` with the sections ``benchmarks/campaign_throughput.py`` wrote into the doc
+    (between its ``<!-- campaign_throughput ...: begin/end -->`` markers) kept, before
+    the batch core's section."""
+    import re
+
+    old = DOC.read_text(encoding="utf-8") if DOC.exists() else ""
+    blocks = [m.group(0) for m in re.finditer(
+        r"<!-- campaign_throughput (\S+): begin -->.*?<!-- campaign_throughput \1: end -->",
+        old, flags=re.S)]
+    if not blocks:
+        return md
+    at = md.find("\n## Calling the batch core")
+    at = at if at >= 0 else len(md)
+    return md[:at] + "\n" + "\n\n".join(blocks) + "\n" + md[at:]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=3)
@@ -385,7 +403,7 @@ def main(argv=None) -> int:
     md = report(steps, corner, camp, a, loads)
     print(md)
     if not a.no_doc:
-        DOC.write_text(md, encoding="utf-8")
+        DOC.write_text(keep_sections(md), encoding="utf-8")
         print(f"wrote {DOC}")
     return 0 if (camp is None or camp["same_as_full"]) and math.isfinite(corner["diff"]) \
         else 1

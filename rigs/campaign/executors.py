@@ -118,7 +118,7 @@ def _honour(should_stop) -> None:
 
 
 def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
-             should_stop=None) -> dict:
+             should_stop=None, warm=None) -> dict:
     """Plan and co-simulate one case and judge it; never raises: an error becomes the
     case's verdict. ``fmus``: name -> FMU path (``plant``, ``controller``, ``tracking``,
     ``hil_stub``, ``vendor`` as the case needs); ``mapping``: a vendor plant's
@@ -135,6 +135,13 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
     ``key``, ``index``, ``values``, ``error``, ``seconds``, ``verdicts``
     (``Verdict._asdict()`` each) and, for a case that failed a requirement and
     ``keep_data``, its result array as ``data`` (for the report's figure).
+
+    ``warm`` (a campaign with ``[planning] warm = true``, :mod:`rigs.campaign.warm`): the
+    solved plans of the case's nearest anchors (nearest first; ``()``: an anchor, planned
+    in full) an energy case on golfrig's plant is warm-started from
+    (:func:`rigs.plan.warm.plan_warm`); the result then has ``plan_path`` ("warm" or
+    "full"; "" for a case the planner does not plan), ``plan_runs`` and ``plan`` (the
+    case's :class:`rigs.plan.plan.Plan`, for the warm starts of others).
     """
     from rigs.plan.scenarios import fmu_parameters, plan, robot_ticks
     from rigs.verify.requirements import evaluate
@@ -143,6 +150,8 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
     sc = case.scenario
     out = dict(key=case.key, index=case.index, values=case.values, error=None, verdicts=[],
                pid=os.getpid())
+    if warm is not None:
+        out.update(plan_path="", plan_runs="", plan=None)
     try:
         kind = case.run["controller"], case.run["plant"]
         extra = None
@@ -159,7 +168,13 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
             if len(res.data) >= 2:
                 extra = _hil_link(res, limits)
         elif kind == ("energy", "golfrig"):
-            plan(sc, log=_quiet)
+            if warm is None:
+                plan(sc, log=_quiet)
+            elif sc.mode == "planned" and sc.plan is None:
+                from rigs.plan.warm import plan_warm
+
+                out["plan_path"], out["plan_runs"] = plan_warm(sc, warm)
+                out["plan"] = sc.plan
             pp, cp = fmu_parameters(sc)
             from rigs.cosim.master import cosimulate
 
@@ -201,8 +216,9 @@ def run_case(case, fmus: dict, keep_data: bool = True, mapping=None,
 
 
 def _local_task(args, should_stop=None):
-    case, fmus, mapping = args
-    return run_case(case, fmus, mapping=mapping, should_stop=should_stop)
+    case, fmus, mapping, *warm = args  # warm: the anchors' plans (rigs.campaign.warm)
+    return run_case(case, fmus, mapping=mapping, should_stop=should_stop,
+                    warm=warm[0] if warm else None)
 
 
 def lost_case(task, reason) -> dict:
@@ -216,7 +232,7 @@ def lost_case(task, reason) -> dict:
 
 
 def run_local(cases, fmus: dict, processes: int, record, mapping=None, log=None,
-              should_stop=None) -> None:
+              should_stop=None, warm=None, batch=False) -> None:
     """Run ``cases`` on ``processes`` processes, this one included (``processes == 1``:
     here alone; else this process and ``processes - 1`` spawned workers, each taking the
     next case left: :func:`rigs.campaign.pool.run_pool`), calling ``record(result)`` in this
@@ -225,16 +241,20 @@ def run_local(cases, fmus: dict, processes: int, record, mapping=None, log=None,
     worker; a case that kills its worker twice is recorded as an error
     (:func:`lost_case`); ``log(line)`` is told of each death. SIGINT or SIGTERM drops the
     cases not yet started and terminates the workers; ``should_stop``: this process's
-    stop request, for its own cases (:func:`run_case`)."""
+    stop request, for its own cases (:func:`run_case`). ``warm``: case index -> its
+    anchors' plans (:func:`run_case`'s ``warm``; None: not a warm-planned campaign);
+    ``batch``: the workers load the batch core before their first case."""
     import functools
 
     from rigs.campaign.pool import run_pool
     from rigs.campaign.throughput import warm_up
 
     fmus = {k: str(v) for k, v in fmus.items()}
-    warm = functools.partial(warm_up, fmus.get("plant"), fmus.get("controller"))
-    run_pool(_local_task, [(c, fmus, mapping) for c in cases], processes, on_result=record,
-             warm=warm, on_lost=lost_case,
+    tasks = [(c, fmus, mapping) if warm is None else (c, fmus, mapping, warm[c.index])
+             for c in cases]
+    start = functools.partial(warm_up, fmus.get("plant"), fmus.get("controller"),
+                              batch=batch)
+    run_pool(_local_task, tasks, processes, on_result=record, warm=start, on_lost=lost_case,
              here=functools.partial(_local_task, should_stop=should_stop),
              log=None if log is None else (lambda m: log(f"golfrig campaign: {m}")))
 

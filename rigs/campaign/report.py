@@ -133,6 +133,8 @@ def result_row(r: dict, figure: str = "") -> dict:
                verdict=verdict, error=r["error"] or "", seconds=f"{r['seconds']:.3f}",
                figure=figure,
                failed=" | ".join(f"{v['name']}: {v['text']}" for v in bad))
+    if "plan_path" in r:  # a warm-planned campaign (rigs.campaign.warm)
+        row.update(plan_path=r["plan_path"], plan_runs=str(r["plan_runs"]))
     for v in vs:
         row.update(verdict_cells(v))
     return row
@@ -154,10 +156,11 @@ def axis_unit(axis: str) -> str:
     return row.unit if row is not None and axis not in ("mode",) else ""
 
 
-def table_schema(axes, requirements, units: dict) -> dict:
+def table_schema(axes, requirements, units: dict, extra=()) -> dict:
     """results.csv's sidecar schema (a Frictionless Table Schema, ``results.schema.json``):
     each column's name, type (string, number) and, where it has one, unit. ``units``:
-    requirement name -> unit (:data:`UNITS` plus the funnels')."""
+    requirement name -> unit (:data:`UNITS` plus the funnels'); ``extra``: fields after
+    ``figure`` (a warm-planned campaign's, :func:`rigs.campaign.warm.plan_fields`)."""
     def field(name, kind, description, unit=""):
         f = {"name": name, "type": kind, "description": description}
         if unit:
@@ -173,7 +176,8 @@ def table_schema(axes, requirements, units: dict) -> dict:
                field("error", "string", "the planner's or the co-simulation's message"),
                field("failed", "string", "the failed requirements' texts"),
                field("seconds", "number", "the case's plan + co-simulation time", "s"),
-               field("figure", "string", "a failed case's swing figure (relative path)")]
+               field("figure", "string", "a failed case's swing figure (relative path)"),
+               *extra]
     for r in requirements:
         u = units.get(r, "")
         for col in requirement_columns(r):
@@ -187,9 +191,9 @@ def table_schema(axes, requirements, units: dict) -> dict:
     return {"fields": fields, "primaryKey": "case", "missingValues": [""]}
 
 
-def write_schema(path: Path, axes, requirements, units: dict) -> None:
-    atomic_write_text(path, json.dumps(table_schema(axes, requirements, units), indent=2)
-                      + "\n")
+def write_schema(path: Path, axes, requirements, units: dict, extra=()) -> None:
+    atomic_write_text(path, json.dumps(table_schema(axes, requirements, units, extra),
+                                       indent=2) + "\n")
 
 
 def read_results(path: Path, cols):

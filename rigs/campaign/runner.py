@@ -86,6 +86,36 @@ def check_fmus(fmus: dict) -> None:
             raise CampaignError(f"the {name} FMU: {msg}")
 
 
+def campaign_fmus(camp: Campaign, fmus, plant_fmu=None, controller_fmu=None) -> dict:
+    """name -> Path of the FMUs ``camp`` runs: ``fmus``, the first slice's shorthands,
+    the file's own (they take precedence), the native ones with ``[fmus] native``;
+    :class:`CampaignError` when one it needs is missing."""
+    fmus = dict(fmus or {})
+    if plant_fmu is not None:
+        fmus["plant"] = plant_fmu
+    if controller_fmu is not None:
+        fmus["controller"] = controller_fmu
+    fmus.update(camp.fmus)
+    missing = [n for n in camp.needs if n not in fmus]
+    if missing:
+        raise CampaignError(f"no {', '.join(missing)} FMU given for this campaign")
+    fmus = {n: Path(fmus[n]) for n in camp.needs}
+    return native_fmus(fmus) if camp.native else fmus
+
+
+def native_fmus(fmus: dict) -> dict:
+    """``fmus`` with the plant and controller replaced by their native FMUs
+    (``[fmus] native = true``): ``build_fmus.build_native_fmus`` next to the pythonfmu ones
+    (built or rebuilt when missing or stale)."""
+    import build_fmus
+
+    try:
+        built = build_fmus.build_native_fmus(Path(fmus["plant"]).parent, fmus)
+    except build_fmus.BuildError as e:
+        raise CampaignError(f"[fmus] native = true: {e}") from None
+    return {**fmus, "plant": built["plant_native"], "controller": built["controller_native"]}
+
+
 def precheck_vendor(camp: Campaign, plant, log=print) -> int:
     """``golfrig swing --plant FILE --mapping SSD``'s pre-check of a vendor plant (the
     contract check and the open-loop probe, :func:`rigs.plants.check_plant.swing_precheck`), run
@@ -237,6 +267,10 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     Dask scheduler address (then ``processes`` is not used). Every needed FMU is checked
     readable, and a vendor plant passes :func:`precheck_vendor`, before any case runs.
     ``oracle``: the oracle's verdict on each failed case (:mod:`rigs.campaign.oracle`).
+    A campaign with ``[planning] warm = true`` runs in the two phases of
+    :func:`rigs.campaign.warm.run_warm` (local processes only; results.csv gets
+    ``plan_path`` and ``plan_runs``); with ``[fmus] native = true`` the native FMUs judge
+    (:func:`campaign_fmus`).
     ``parquet``: also ``results.parquet``, the table typed (:mod:`rigs.campaign.parquet`;
     pyarrow is checked before any case runs).
     ``should_stop``: the CLI's :class:`rigs.cosim.interrupts.StopRequest` (SIGINT, SIGTERM
@@ -244,25 +278,21 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
     again on the next run). Returns counts and timings (and, with a scheduler,
     ``workers`` and ``executions``)."""
     from rigs.campaign.executors import run_dask, run_local
+    from rigs.campaign.warm import plan_fields, run_warm, with_plan_columns
 
     out = Path(out)
     stream = stream or sys.stderr  # looked up per call: the progress follows a redirection
-    fmus = dict(fmus or {})
-    if plant_fmu is not None:
-        fmus["plant"] = plant_fmu
-    if controller_fmu is not None:
-        fmus["controller"] = controller_fmu
-    fmus.update(camp.fmus)
-    missing = [n for n in camp.needs if n not in fmus]
-    if missing:
-        raise CampaignError(f"no {', '.join(missing)} FMU given for this campaign")
-    fmus = {n: Path(fmus[n]) for n in camp.needs}
+    fmus = campaign_fmus(camp, fmus, plant_fmu, controller_fmu)
+    if camp.planning and scheduler:
+        raise CampaignError("[planning] warm = true runs on local processes (--processes), "
+                            "not on a Dask scheduler")
     check_fmus(fmus)
     if parquet:
         require_parquet()
     if "vendor" in fmus:
         precheck_vendor(camp, fmus["vendor"], log=log)
-    cols = oracle_columns(columns(camp.axes, camp.requirements), oracle)
+    cols = oracle_columns(with_plan_columns(columns(camp.axes, camp.requirements),
+                                            camp.planning is not None), oracle)
     path = out / RESULTS
     cut = drop_partial_row(path)
     if cut:
@@ -280,7 +310,8 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
             f"in {path}, skipped (not recomputed: {shown}); {len(todo)} to run")
     write_csv(path, cols, [by_key[c.key] for c in camp.cases if c.key in by_key])
     units = requirement_units(camp)
-    write_schema(out / SCHEMA, camp.axes, camp.requirements, units)
+    write_schema(out / SCHEMA, camp.axes, camp.requirements, units,
+                 extra=plan_fields() if camp.planning else ())
     by_index = {c.index: c for c in camp.cases}
     bar = Progress(len(todo), stream)
     t0 = time.perf_counter()
@@ -302,7 +333,10 @@ def run_campaign(camp: Campaign, out: Path, processes: int = 1, *, plant_fmu=Non
             by_key[row["case"]] = row
             bar.update(row["verdict"] != "PASS")
 
-        if todo and scheduler:
+        if todo and camp.planning:
+            info = run_warm(camp, todo, fmus, processes, record, mapping=camp.mapping,
+                            log=log, should_stop=should_stop)
+        elif todo and scheduler:
             info = run_dask(todo, fmus, scheduler, record, log=log, mapping=camp.mapping)
         elif todo:
             run_local(todo, fmus, max(1, min(processes, len(todo))), record,

@@ -41,9 +41,11 @@ _SCALAR_AXES = {"mode", "v_x", "theta_f", "variant", "h", "t_end", "controller",
                 "coupling"}
 _GROUPS = ("gains", "plant", "model", "mismatch", "hil")
 _TOP_KEYS = {"format_version", "name", "fmus", "base", "axes", "draws", "family",
-             "requirements", "funnel"}
+             "requirements", "funnel", "planning"}
 _FMU_KEYS = {"plant", "controller", "plant_fmu", "controller_fmu", "tracking_fmu",
-             "hil_stub_fmu", "vendor_fmu", "mapping", "isolate"}
+             "hil_stub_fmu", "vendor_fmu", "mapping", "isolate", "native"}
+#: ``[planning]`` (issue 26, :mod:`rigs.campaign.warm`): its keys and their defaults
+PLANNING = {"warm": False, "anchors": 8, "tries": 3}
 #: the (controller, plant) kinds whose plant FMU ``isolate = true`` runs in a child process
 ISOLATABLE = (("energy", "golfrig"), ("energy", "vendor"))
 CONTROLLERS = ("energy", "tracking")
@@ -81,6 +83,8 @@ class Campaign:
     mapping: object = None  # plant = "vendor": its rigs.plants.mapping.Mapping (None: ours)
     plant: str = "golfrig"  # [fmus] plant
     isolate: bool = False  # [fmus] isolate: each case's plant FMU in a child process
+    native: bool = False  # [fmus] native: the native FMUs judge (GolfrigPlantNative.fmu, ...)
+    planning: dict | None = None  # [planning] with warm = true (rigs.campaign.warm); None: off
 
 
 def isolation_problem(camp: Campaign) -> str | None:
@@ -492,12 +496,51 @@ def load_campaign(path) -> Campaign:
     need = tuple(sorted({n for k in kinds for n in needs[k]}))
     camp = Campaign(path, str(doc.get("name", path.stem)), tuple(names), cases, reqs, files,
                     need, mapping, plant_kind)
+    camp.native = _native(path, text, doc, plant_kind, controller, files)
+    camp.planning = _planning(path, text, doc)
     iso = doc.get("fmus", {}).get("isolate", False)
     if not isinstance(iso, bool):
         raise _err(path, text, "fmus", "isolate", f"{iso!r}: allowed true or false")
     if iso and isolation_problem(camp):
         raise _err(path, text, "fmus", "isolate", isolation_problem(camp))
     return isolate(camp) if iso else camp
+
+
+def _native(path, text, doc, plant_kind, controller, files) -> bool:
+    """``[fmus] native``: the cases judged through the native FMUs (``build_fmus.py
+    --native``'s GolfrigPlantNative.fmu and GolfrigControllerNative.fmu, the same
+    ``fmu_src`` maths generated to C) in place of the pythonfmu ones: golfrig's plant and
+    the energy controller only, not with plant_fmu / controller_fmu given."""
+    native = doc.get("fmus", {}).get("native", False)
+    if not isinstance(native, bool):
+        raise _err(path, text, "fmus", "native", f"{native!r}: allowed true or false")
+    if native and (plant_kind, controller) != ("golfrig", "energy"):
+        raise _err(path, text, "fmus", "native", "the native FMUs are golfrig's plant and "
+                   "the energy controller: plant = \"golfrig\", controller = \"energy\"")
+    given = sorted(k for k in ("plant", "controller") if k in files)
+    if native and given:
+        raise _err(path, text, "fmus", "native", f"native = true uses golfrig's native FMUs; "
+                   f"{given[0]}_fmu gives another file")
+    return native
+
+
+def _planning(path, text, doc) -> dict | None:
+    """``[planning]``: ``warm`` (true: anchors planned in full, every other case
+    warm-started from its nearest, :mod:`rigs.campaign.warm`), ``anchors`` (per group of
+    cases sharing speed, style, coupling, uncertainty set and given knobs) and ``tries``
+    (the nearest anchors a case is warm-started from before its full plan). None: off."""
+    d = doc.get("planning", {})
+    if not isinstance(d, dict):
+        raise _err(path, text, None, "planning", "must be a table")
+    for k, v in d.items():
+        if k not in PLANNING:
+            raise _err(path, text, "planning", k, f"unknown key; allowed: {sorted(PLANNING)}")
+        if k == "warm" and not isinstance(v, bool):
+            raise _err(path, text, "planning", k, f"{v!r}: allowed true or false")
+        if k != "warm" and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+            raise _err(path, text, "planning", k, f"{v!r}: allowed an integer >= 1")
+    out = {**PLANNING, **d}
+    return out if out["warm"] else None
 
 
 def _read_file(path: Path) -> tuple[str, dict]:

@@ -26,6 +26,8 @@ import functools
 import time
 from pathlib import Path
 
+from rigs.campaign.pool import spawn_path
+
 
 def _quiet(*_args, **_kw):
     return None
@@ -133,8 +135,9 @@ def share(fn, items, processes: int, on_result=None, warm=None) -> list:
     counter, results = ctx.Value("q", 0), ctx.Queue()
     workers = [ctx.Process(target=_share_worker, args=(fn, items, counter, results, warm),
                            daemon=True) for _ in range(min(processes, n) - 1)]
-    for w in workers:
-        w.start()
+    with spawn_path():  # not an FMU's copy of fmu_src in the workers
+        for w in workers:
+            w.start()
 
     def got(i, r, err):
         if err is not None:
@@ -212,9 +215,10 @@ def plan_many(scenarios, processes: int = 2) -> list:
     return errors
 
 
-def warm_up(plant_fmu=None, controller_fmu=None) -> None:
+def warm_up(plant_fmu=None, controller_fmu=None, batch=False) -> None:
     """What a fresh worker process would otherwise do in its first swing: import the
-    planner, the master and scipy.optimize, load the compiled core, and (given both FMU
+    planner, the master and scipy.optimize, load the compiled core (``batch``: and the
+    batch core, :mod:`rigs.cosim.batch`, the warm starts' runs), and (given both FMU
     paths) unzip and instantiate the FMUs with a 10 ms co-simulation, whose instances the
     shim then keeps for the first real swing."""
     import scipy.optimize  # noqa: F401 - the planner's brentq imports it on first use
@@ -224,6 +228,10 @@ def warm_up(plant_fmu=None, controller_fmu=None) -> None:
     from rigs.plan import planner, scenarios  # noqa: F401
 
     compiled_core()
+    if batch:
+        from native.batch import load
+
+        load()
     if plant_fmu is not None and controller_fmu is not None:
         cosimulate(plant_fmu, controller_fmu, t_end=0.01)
 

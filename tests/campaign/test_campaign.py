@@ -23,6 +23,10 @@ mode = "planned"
 h = 0.001
 t_end = 2.0
 
+[base.gains]
+omega = 7.0        # given: the planner searches E_margin and the backswing only (cheaper)
+dE_finish = 10.0
+
 [axes]
 v_x = [20.0, 22.0]
 
@@ -30,6 +34,7 @@ v_x = [20.0, 22.0]
 stop_peak_max = 300.0
 speed_rel = {speed_rel}
 """
+GAINS = {"omega": 7.0, "dE_finish": 10.0}  # TINY's [base.gains], for the scenario API's runs
 
 
 def _write(tmp_path, text, name="c.toml"):
@@ -52,13 +57,15 @@ def test_tiny_campaign_matches_one_by_one_and_resumes(tmp_path, built_fmus, caps
     # the campaign must report that failure as exit 3 with the requirement's text
     src = _write(tmp_path, TINY.format(speed_rel=1e-6))
     out = tmp_path / "out"
-    argv = ["campaign", str(src), "--out", str(out), "--processes", "2",
+    # --no-figures: matplotlib was ~70 % of this test (the figures and their links:
+    # test_funnel_from_the_file_judges_the_swing_against_its_reference)
+    argv = ["campaign", str(src), "--out", str(out), "--no-figures", "--processes", "2",
             "--fmu-dir", str(built_fmus["plant"].parent)]
     assert main(argv) == campaign.EXIT_FAILED  # ran, and a requirement failed
     rows = _rows(out / campaign.RESULTS)
     assert [r["v_x"] for r in rows] == ["20.0", "22.0"]  # file order, one row per case
     for r in rows:
-        sc = paper_scenario("planned", v_x=float(r["v_x"]), h=1e-3, t_end=2.0)
+        sc = paper_scenario("planned", v_x=float(r["v_x"]), h=1e-3, t_end=2.0, gains=GAINS)
         rep = run_swing(sc, built_fmus["plant"], built_fmus["controller"], None, plots=False,
                         log=_quiet)
         assert rep.verdicts, rep.table
@@ -132,7 +139,7 @@ def test_passing_campaign_exits_0(tmp_path, built_fmus):
     # a 50 % speed band is met by any planned swing that hits at all
     src = _write(tmp_path, TINY.format(speed_rel=0.5).replace("[20.0, 22.0]", "[20.0]"))
     out = tmp_path / "out"
-    assert main(["campaign", str(src), "--out", str(out), "--fmu-dir",
+    assert main(["campaign", str(src), "--out", str(out), "--no-figures", "--fmu-dir",
                  str(built_fmus["plant"].parent)]) == campaign.EXIT_OK
     (row,) = _rows(out / campaign.RESULTS)
     assert row["verdict"] == "PASS" and abs(float(row["speed.value"])) <= 50.0
@@ -207,9 +214,25 @@ def test_grid_and_draws_expand_reproducibly(tmp_path):
     assert math.isclose(a.cases[-1].scenario.pc.v_x, 21.0)  # range stop included
 
 
+SIGINT_CAMPAIGN = TINY.format(speed_rel=5e-3).replace("[20.0, 22.0]",
+                                                      "[20.0, 21.0, 22.0, 23.0]")
+
+
+@pytest.fixture(scope="module")
+def sigint_whole(tmp_path_factory, built_fmus):
+    """The uninterrupted run of SIGINT_CAMPAIGN (one process: its cases are deterministic,
+    the table is the same on any number of processes), made once for both SIGINT tests:
+    (exit status, results.csv)."""
+    tmp = tmp_path_factory.mktemp("sigint_whole")
+    rc = main(["campaign", str(_write(tmp, SIGINT_CAMPAIGN)), "--out", str(tmp / "whole"),
+               "--fmu-dir", str(built_fmus["plant"].parent), "--processes", "1", "--quiet",
+               "--no-figures"])
+    return rc, tmp / "whole" / campaign.RESULTS
+
+
 @pytest.mark.parametrize("processes", [1, 2])
 def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fmus,
-                                                             processes):
+                                                             processes, sigint_whole):
     # on 2 processes this process runs cases beside a spawned worker: SIGINT here must
     # still stop both at once and keep only finished cases
     import signal
@@ -217,14 +240,13 @@ def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fm
     import sys
     from pathlib import Path
 
-    src = _write(tmp_path, TINY.format(speed_rel=5e-3).replace(
-        "[20.0, 22.0]", "[20.0, 21.0, 22.0, 23.0]"))
+    src = _write(tmp_path, SIGINT_CAMPAIGN)
     fmu_dir = str(built_fmus["plant"].parent)
     root = Path(__file__).resolve().parents[2]
 
     def cmd(out):
         return [sys.executable, "-m", "rigs.cli.main", "campaign", str(src), "--out", str(out),
-                "--fmu-dir", fmu_dir, "--processes", str(processes)]
+                "--fmu-dir", fmu_dir, "--processes", str(processes), "--no-figures"]
 
     p = subprocess.Popen(cmd(tmp_path / "cut"), cwd=root, stderr=subprocess.PIPE, text=True)
     err = []
@@ -242,14 +264,13 @@ def test_sigint_mid_campaign_then_resume_equals_uninterrupted(tmp_path, built_fm
                            timeout=300)
     assert f"resuming: {len(kept)} of 4 cases already" in again.stdout, again.stdout
     assert f"[{4 - len(kept)}/{4 - len(kept)}] cases done" in again.stderr  # only the rest ran
-    whole = subprocess.run(cmd(tmp_path / "whole"), cwd=root, capture_output=True, text=True,
-                           timeout=300)
-    assert again.returncode == whole.returncode
+    whole_rc, whole_csv = sigint_whole
+    assert again.returncode == whole_rc
     keep = ("case", "verdict", "failed") + tuple(
         c for q in campaign.REQUIREMENTS for c in campaign.requirement_columns(q)
         if not c.rpartition(".")[2].startswith("limit"))
     cut = [{k: r[k] for k in keep} for r in _rows(tmp_path / "cut" / campaign.RESULTS)]
-    full = [{k: r[k] for k in keep} for r in _rows(tmp_path / "whole" / campaign.RESULTS)]
+    full = [{k: r[k] for k in keep} for r in _rows(whole_csv)]
     assert cut == full  # deterministic cases: the resumed table is the uninterrupted one
 
 
@@ -279,7 +300,7 @@ def test_a_case_that_cannot_run_becomes_an_error_verdict_and_the_campaign_goes_o
     # a readable co-simulation FMU that is not a controller (the plant itself): it passes
     # the check before the run, and every case then fails in the master
     s = campaign.run_campaign(camp, tmp_path / "out", 1, plant_fmu=built_fmus["plant"],
-                              controller_fmu=built_fmus["plant"], log=_quiet)
+                              controller_fmu=built_fmus["plant"], log=_quiet, figures=False)
     assert (s["cases"], s["failed"], s["passed"]) == (2, 2, 0)  # both ran, neither passed
     rows = _rows(tmp_path / "out" / campaign.RESULTS)
     assert [r["verdict"] for r in rows] == ["ERROR", "ERROR"]  # the second ran after the first
@@ -313,7 +334,7 @@ def test_funnel_from_the_file_judges_the_swing_against_its_reference(tmp_path, b
     from rigs.cosim.results import write_csv
 
     # the reference: the same planned swing run once by the scenario API, its theta
-    sc = paper_scenario("planned", v_x=22.0, h=1e-3, t_end=1.0)
+    sc = paper_scenario("planned", v_x=22.0, h=1e-3, t_end=1.0, gains=GAINS)
     rep = run_swing(sc, built_fmus["plant"], built_fmus["controller"], None, plots=False,
                     log=_quiet)
     write_csv(tmp_path / "ref.csv", rep.result.data)

@@ -54,7 +54,13 @@ def _rows(path):
 def test_vendor_campaign_equals_golfrig_swing_and_varies_the_coupling(tmp_path, vendor,
                                                                       built_fmus, capsys):
     fmu_dir = built_fmus["plant"].parent
+    # uncertainty none (here and in the swing): the ladders on the model plan each case for
+    # its coupling; the robust search's corner runs of the jacobi case go through the
+    # delayed loop's Python steps (~11 s a plan, ~20 s of this test) and robust plans are
+    # not what this test is about (tests/plan/test_robust.py, test_timing.py)
     src = _write(tmp_path, vendor[2])
+    src.write_text(src.read_text().replace("t_end = 1.6\n",
+                                           't_end = 1.6\nuncertainty = ["none"]\n'))
     out = tmp_path / "out"
     rc, stdout, err = run_main(capsys, "campaign", src, "--out", out, "--fmu-dir", fmu_dir,
                            "--no-figures")
@@ -70,8 +76,8 @@ def test_vendor_campaign_equals_golfrig_swing_and_varies_the_coupling(tmp_path, 
     sw = tmp_path / "swing"
     rc_sw, _, err = run_main(capsys, "swing", "--plant", vendor[2], "--mapping", ACME, "--v-x",
                          "22", "--t-end", "1.6", "--gain", "omega=7", "--gain",
-                         "dE_finish=10", "--coupling", "jacobi", "--out", sw, "--fmu-dir",
-                         fmu_dir, "--quiet", "--no-plots")
+                         "dE_finish=10", "--uncertainty", "none", "--coupling", "jacobi",
+                         "--out", sw, "--fmu-dir", fmu_dir, "--quiet", "--no-plots")
     assert rc_sw in (0, 3), err  # ran to its end (3: a requirement failed)
     meta = json.loads((sw / "metrics.json").read_text())
     assert meta["plant_links"]["check"]["errors"] == 0  # swing's own pre-check passed

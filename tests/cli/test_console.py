@@ -105,7 +105,9 @@ def test_quiet_draws_no_line_even_on_a_terminal():
 
 
 def test_swing_progress_and_chatter_on_stderr(built_fmus, capsys, tmp_path):
-    common = ["--t-end", "0.5", "--no-plots", "--fmu-dir", built_fmus["plant"].parent]
+    # --uncertainty none: the ladders' plan (its log line is the robust one's), ~10x cheaper
+    common = ["--t-end", "0.5", "--no-plots", "--fmu-dir", built_fmus["plant"].parent,
+              "--uncertainty", "none"]
     rc, out, err = run_main(capsys, "swing", *common, "--out", tmp_path / "a")
     assert rc in (0, 3), err
     # piped: the table and verdicts on stdout as before, the planner's line on stderr, and
@@ -124,7 +126,8 @@ def test_swing_progress_and_chatter_on_stderr(built_fmus, capsys, tmp_path):
 def test_campaign_quiet_draws_no_bar(built_fmus, capsys, tmp_path):
     src = tmp_path / "c.toml"
     src.write_text('format_version = 1\nname = "one"\n\n[base]\nmode = "planned"\n'
-                   't_end = 1.5\n\n[axes]\nv_x = [25.0]\n')
+                   't_end = 1.5\nuncertainty = ["none"]  # a cheap plan: the bar is asked about\n'
+                   '\n[axes]\nv_x = [25.0]\n')
     common = ["campaign", src, "--fmu-dir", built_fmus["plant"].parent, "--no-figures"]
     rc, out, err = run_main(capsys, *common, "--out", tmp_path / "a", "--quiet")
     # the summary on stdout as always; the runner's bar (one line per case when piped) not

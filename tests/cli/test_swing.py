@@ -13,6 +13,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import run_main
 
 from fmu_src.model.params import DEG
 from rigs.cosim.master import cosimulate
@@ -168,7 +169,7 @@ def test_planner_converges_for_heavy_variant():
     assert sc.plan.converged and abs(sc.plan.vx_planned / 27.0 - 1) < 0.01
 
 
-def test_cli_swing_subprocess(built_fmus, tmp_path):
+def test_cli_swing_subprocess(built_fmus, tmp_path, capsys):
     fmu_dir = built_fmus["plant"].parent
     out = tmp_path / "swing"
     r = subprocess.run([sys.executable, "-m", "rigs.cli.main", "swing", "--t-end", "1.5",
@@ -178,21 +179,22 @@ def test_cli_swing_subprocess(built_fmus, tmp_path):
     assert "club-head speed at impact" in r.stdout and "error to theta_f" in r.stdout
     for name in ("swing.csv", "metrics.json", "fig6_torques.png", "fig10_energy.png"):
         assert (out / name).is_file(), name
-    bad = subprocess.run([sys.executable, "-m", "rigs.cli.main", "swing", "--v-x", "-3",
-                          "--fmu-dir", str(fmu_dir)], capture_output=True, text=True,
-                         timeout=120)
     # a bad value gives exit 2 and a message naming the variable, the value and the range
-    assert bad.returncode == 2 and "v_x" in bad.stderr and "-3" in bad.stderr
+    # (in this process: the same parser and check, without a second interpreter start-up)
+    rc, _, err = run_main(capsys, "swing", "--v-x", "-3", "--fmu-dir", fmu_dir)
+    assert rc == 2 and "v_x" in err and "-3" in err
 
 
 def test_cli_swing_against_the_robot_emulator(built_fmus, tmp_path):
     # issue 6: the same swing table plus the link's health, end to end on loopback; the
     # emulator's watchdog and the link's latency limit are relaxed to 0.5 s so a loaded
     # machine's stalls cannot trip them (measured: an 85 ms stall at a load of 5; the limits
-    # have their own tests)
+    # have their own tests); --uncertainty none: the ladders plan for the link's one-period
+    # delay (the robust search's corners would run the delayed loop's Python steps, ~10 s)
     fmu_dir = built_fmus["plant"].parent
     r = subprocess.run([sys.executable, "-m", "rigs.cli.main", "swing", "--plant", "hil",
                         "--t-end", "1.6", "--hil-watchdog", "0.5", "--hil-max-rtt", "0.5",
+                        "--uncertainty", "none",
                         "--out", str(tmp_path),
                         "--fmu-dir", str(fmu_dir), "--quiet", "--no-plots"],
                        capture_output=True, text=True, timeout=300)

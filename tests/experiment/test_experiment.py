@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 import pytest
+from conftest import run_main
 
 import build_fmus
 from fmu_src.model.dynamics import dry_friction, total_energy
@@ -206,7 +207,7 @@ def test_experiment_on_a_vendor_plant(built_fmus, vendor, tmp_path, scenario):
     assert rep.robot == {}  # no golfrig mismatch is applied to a vendor plant
 
 
-def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
+def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path, capsys):
     import subprocess
     import sys
 
@@ -216,8 +217,11 @@ def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
         return subprocess.run([sys.executable, "-m", "rigs.cli.main", *args], capture_output=True,
                               text=True, timeout=300)
 
-    r = golfrig("plan", "--t-end", "1.5", "--out", str(tmp_path / "p.csv"))
-    assert r.returncode == 0, r.stderr
+    # the first experiment runs the console script in its own interpreter; the other
+    # commands run main() in this process (the same parser and commands, without an
+    # interpreter start-up each)
+    rc, _, err = run_main(capsys, "plan", "--t-end", "1.5", "--out", tmp_path / "p.csv")
+    assert rc == 0, err
     assert len(read_plan(tmp_path / "p.csv").t) == 1501  # 1.5 s at 1 ms, both ends
     fmu_dir = str(built_fmus["plant"].parent)
     r = golfrig("experiment", "--t-end", "2", "--out", str(tmp_path / "e"), "--fmu-dir",
@@ -235,16 +239,19 @@ def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
     assert rec["learn"] == 3 and rec["trials"][0]["index"] == 1
     assert "downswing with the PD saturated" in r.stdout
     # the robot's sensing and drives, as options and in experiment.json (issue 23)
-    r = golfrig("experiment", "--t-end", "2", "--out", str(tmp_path / "e2"), "--fmu-dir",
-                fmu_dir, "--no-plots", "--delay", "0.002", "--velocity-estimate", "observer",
-                "--motor-constant-error", "0.05", "-0.05", "--torque-reserve", "0.1", "0.3")
-    assert r.returncode == 0, r.stderr
+    rc, _, err = run_main(capsys, "experiment", "--t-end", "2", "--out", tmp_path / "e2",
+                          "--fmu-dir", fmu_dir, "--no-plots", "--delay", "0.002",
+                          "--velocity-estimate", "observer", "--motor-constant-error", "0.05",
+                          "-0.05", "--torque-reserve", "0.1", "0.3", "--learn", "0")
+    assert rc == 0, err  # (no learning trials: only the options' record is asserted here)
     rec = json.loads((tmp_path / "e2" / "experiment.json").read_text())
     assert rec["mismatch"]["delay"] == 0.002
     assert rec["mismatch"]["velocity_estimate"] == "observer"
     assert rec["mismatch"]["motor_constant_error"] == [0.05, -0.05]
     assert "pd_sat_down2" in rec["metrics"]
     # usage errors: exit 2, the option, the value and the range named, no traceback
+    # (in this process: the same argument checks as the console script's, without one
+    # interpreter start-up per case; an exception here fails the test as a traceback would)
     (tmp_path / "bad.csv").write_text("time,tau1\n")
     for args, words in ((("--mass-error", "20"), ("--mass-error", "20", "[-0.9, 10.0]")),
                         (("--static-friction", "-1", "0"),
@@ -256,12 +263,12 @@ def test_cli_plan_experiment_and_tracking_stability(built_fmus, tmp_path):
                          ("--motor-constant-error", "0.9")),
                         (("--plant", "hil", "--mapping", "x.ssd"), ("--mapping",)),
                         (("--learn", "-1"), ("--learn", "-1", "[0, 50]"))):
-        bad = golfrig("experiment", "--out", str(tmp_path / "bad"), "--fmu-dir", fmu_dir,
-                      *args)
-        assert bad.returncode == 2 and "Traceback" not in bad.stderr, bad.stderr
-        assert all(w in bad.stderr for w in words), (args, bad.stderr)
-    r = golfrig("stability", "--controller", "tracking", "--no-check")
-    assert r.returncode == 0, r.stderr
-    assert "largest stable macro step" in r.stdout and "spectral radius" in r.stdout
-    bad = golfrig("stability", "--controller", "tracking", "--gains", "K_ef=1")
-    assert bad.returncode == 2 and "K_ef" in bad.stderr  # not a tracking gain
+        rc, _, err = run_main(capsys, "experiment", "--out", tmp_path / "bad", "--fmu-dir",
+                              fmu_dir, *args)
+        assert rc == 2 and "Traceback" not in err, err
+        assert all(w in err for w in words), (args, err)
+    rc, out, err = run_main(capsys, "stability", "--controller", "tracking", "--no-check")
+    assert rc == 0, err
+    assert "largest stable macro step" in out and "spectral radius" in out
+    rc, _, err = run_main(capsys, "stability", "--controller", "tracking", "--gains", "K_ef=1")
+    assert rc == 2 and "K_ef" in err  # not a tracking gain

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import FrozenInstanceError, fields
+from dataclasses import FrozenInstanceError, fields, replace
 
 import pytest
 
@@ -134,8 +134,9 @@ def test_old_metrics_json_reads_back():
 
 
 def test_plan_file_round_trip(planned, tmp_path):
-    variant, _ = planned
-    sc = plan(paper_scenario(variant=variant, t_end=1.0), log=lambda *_: None)  # short run
+    # the module's plan (a planned scenario is not planned again), on a short run
+    _, sc = planned
+    sc = replace(sc, t_end=1.0)
     traj, _ = make_plan(sc, log=lambda *_: None)
     back = read_plan(write_plan(tmp_path / "plan.csv", traj))
     got = plan_of(back)

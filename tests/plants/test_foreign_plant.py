@@ -214,8 +214,10 @@ def test_swing_refuses_each_mistake_before_cosimulating(zenith, built_fmus, tmp_
 
 def test_swing_on_the_heavy_vendor_plant_uses_its_parameters(zenith, built_fmus, tmp_path,
                                                              capsys):
+    # --uncertainty none in both swings: one plan of the ladders on the same model serves
+    # the comparison of the two plants (two robust heavy-club searches cost ~5 s)
     rc, stdout, err, out = _swing(capsys, built_fmus, tmp_path, zenith, ZENITH,
-                                  "--show-mapping")
+                                  "--show-mapping", "--uncertainty", "none")
     # the heavy club fails only its shoulder range (docs/model.md): exit 3, a verdict
     assert rc in (0, EXIT_REQUIREMENTS), err
     assert "controller's model takes the golfrig parameters of the mapping: m1 = 6.98" in stdout
@@ -226,7 +228,8 @@ def test_swing_on_the_heavy_vendor_plant_uses_its_parameters(zenith, built_fmus,
     assert meta["plant_links"]["links"]["theta2"]["vendor"] == "wrist.angle"
     assert meta["plant_links"]["check"]["errors"] == 0
     rc, _, err = run_main(capsys, "swing", "--variant", "heavy", "--out", tmp_path / "own",
-                           "--fmu-dir", built_fmus["plant"].parent, "--quiet", "--no-plots")
+                           "--fmu-dir", built_fmus["plant"].parent, "--quiet", "--no-plots",
+                           "--uncertainty", "none")
     # the heavy club fails only its shoulder range (docs/model.md): exit 3, a verdict
     assert rc in (0, EXIT_REQUIREMENTS), err
     own = json.loads((tmp_path / "own" / "metrics.json").read_text())
@@ -237,7 +240,8 @@ def test_swing_on_the_heavy_vendor_plant_uses_its_parameters(zenith, built_fmus,
 
 def test_swing_no_check_runs_a_failing_mapping(zenith, built_fmus, tmp_path, capsys):
     path = _write(tmp_path, "flip", MISTAKES["wrist sign"][0])
-    rc, stdout, err, out = _swing(capsys, built_fmus, tmp_path, zenith, path, "--no-check")
+    rc, stdout, err, out = _swing(capsys, built_fmus, tmp_path, zenith, path, "--no-check",
+                                  "--uncertainty", "none")  # any plan: the check is asked
     assert "--no-check" in stdout and "ERROR" not in err
     assert (out / "swing.csv").is_file()  # it co-simulated (and swung wrongly)
     meta = json.loads((out / "metrics.json").read_text())

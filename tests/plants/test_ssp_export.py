@@ -25,6 +25,7 @@ from pathlib import Path
 
 import fmpy
 import numpy as np
+import pytest
 from fmpy.ssp.ssd import read_ssd, read_ssv
 from lxml import etree
 
@@ -70,16 +71,35 @@ def _master(sc, fmus, plant, mapping=None):
 
 
 def _swing_ssp(capsys, built_fmus, tmp_path, *extra):
+    """`golfrig swing --ssp` into ``tmp_path``: (package, metrics.json). ``capsys`` None:
+    the output is captured here (for a module fixture, which cannot take capsys)."""
+    import contextlib
+    import io
+
     ssp, out = tmp_path / "run.ssp", tmp_path / "out"
-    rc = main([str(a) for a in ("swing", "--t-end", T_END, "--ssp", ssp, "--out", out,
-                                "--fmu-dir", built_fmus["plant"].parent, "--quiet",
-                                "--no-plots", *extra)])
-    stdout, err = capsys.readouterr()
+    argv = [str(a) for a in ("swing", "--t-end", T_END, "--ssp", ssp, "--out", out,
+                             "--fmu-dir", built_fmus["plant"].parent, "--quiet",
+                             "--no-plots", *extra)]
+    if capsys is None:
+        o, e = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(o), contextlib.redirect_stderr(e):
+            rc = main(argv)
+        stdout, err = o.getvalue(), e.getvalue()
+    else:
+        rc = main(argv)
+        stdout, err = capsys.readouterr()
     # the package is written whatever the swing's verdict (the heavy club fails its
     # shoulder range: exit 3, rigs.cli.main.EXIT_REQUIREMENTS)
     assert rc in (0, EXIT_REQUIREMENTS), err
     assert f"SSP package {ssp}" in stdout
     return ssp, json.loads((out / "metrics.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def package(built_fmus, tmp_path_factory):
+    """The default planned swing's package, made once for the tests that only read it (the
+    planner is deterministic: each test made the same package): (package, metrics.json)."""
+    return _swing_ssp(None, built_fmus, tmp_path_factory.mktemp("ssp_default"))
 
 
 def _planned(meta) -> dict:
@@ -119,8 +139,8 @@ def _validate(ssp):
     return ssd
 
 
-def test_package_validates_against_the_ssp_1_0_schemas(built_fmus, tmp_path, capsys):
-    ssp, _ = _swing_ssp(capsys, built_fmus, tmp_path)
+def test_package_validates_against_the_ssp_1_0_schemas(built_fmus, package):
+    ssp, _ = package
     ssd = _validate(ssp)
     # the hosts' step annotations, all at the run's step: OpenModelica's fixed-step master
     # (what OMSimulator builds the system from), OSP's (libcosim) and golfrig's own
@@ -131,8 +151,8 @@ def test_package_validates_against_the_ssp_1_0_schemas(built_fmus, tmp_path, cap
     assert [float(a.get("baseStepSize")) for a in osp] == [H]
 
 
-def test_package_is_valid_and_carries_the_plan(built_fmus, tmp_path, capsys):
-    ssp, meta = _swing_ssp(capsys, built_fmus, tmp_path)
+def test_package_is_valid_and_carries_the_plan(built_fmus, package):
+    ssp, meta = package
     ssd = read_ssd(str(ssp))  # validates against the SSP 1.0 schema fmpy ships
     assert [c.name for c in ssd.system.elements] == ["plant", "controller"]
     ctrl, plant = _ssv(ssp, "controller"), _ssv(ssp, "plant")
@@ -145,8 +165,8 @@ def test_package_is_valid_and_carries_the_plan(built_fmus, tmp_path, capsys):
     assert plant == pp and ctrl == cp  # every parameter of the run, nothing else
 
 
-def test_libcosim_runs_the_package_to_golfrigs_jacobi_numbers(built_fmus, tmp_path, capsys):
-    ssp, meta = _swing_ssp(capsys, built_fmus, tmp_path)
+def test_libcosim_runs_the_package_to_golfrigs_jacobi_numbers(built_fmus, package):
+    ssp, meta = package
     v, em, m2 = _libcosim(ssp)
     assert em == meta["plan"]["E_margin"] and m2 == 0.329  # the bindings were applied
     sc = paper_scenario("planned", t_end=T_END)
@@ -174,14 +194,14 @@ def test_libcosim_runs_the_vendor_package_through_the_mapping(built_fmus, tmp_pa
     assert abs(v - _master(sc, built_fmus, zen, load_mapping(ZENITH))) < 1e-9
 
 
-def test_fmpy_runs_the_package_within_its_zero_start(built_fmus, tmp_path, capsys):
+def test_fmpy_runs_the_package_within_its_zero_start(built_fmus, tmp_path, package):
     """fmpy's runner starts every connector at 0 (the controller sees a resting arm at step
     0, the plant gets no torque over it) and ignores the package's bindings: given them,
     it lands near golfrig's Jacobi swing; without them (E_margin = 1) far off."""
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import ParameterSet
 
-    ssp, meta = _swing_ssp(capsys, built_fmus, tmp_path)
+    ssp, meta = package
     params = []
     for comp in ("plant", "controller"):
         with zipfile.ZipFile(ssp) as z:
@@ -219,7 +239,10 @@ def test_ssp_option_errors(built_fmus, tmp_path, capsys):
 def test_libcosim_runs_the_package_to_the_swings_own_numbers(built_fmus, tmp_path, capsys):
     # issue 12: `golfrig swing --coupling jacobi --ssp` writes the package of the very run
     # it makes; an SSP tool (libcosim) steps all FMUs side by side, as that run does
-    ssp, meta = _swing_ssp(capsys, built_fmus, tmp_path, "--coupling", "jacobi")
+    # --uncertainty none: any plan will do (the robust search's corners of a jacobi run go
+    # through the delayed loop's Python steps, ~10 s)
+    ssp, meta = _swing_ssp(capsys, built_fmus, tmp_path, "--coupling", "jacobi",
+                           "--uncertainty", "none")
     d = read_csv(tmp_path / "out" / "swing.csv")
     v_swing = _impact(d["time"], d["theta"], d["v_head"])
     v, em, _ = _libcosim(ssp)

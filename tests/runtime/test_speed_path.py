@@ -97,7 +97,13 @@ def test_run_many_same_swings_on_two_processes(built_fmus):
     from rigs.campaign.throughput import run_many
 
     def scenarios():
-        return [paper_scenario("planned", v_x=v, t_end=1.5) for v in (25.0, 27.0)]
+        # this process takes the first scenario at once: its full robust search (~2 s) lasts
+        # longer than the worker's start-up (~1.5 s), so the worker takes the second one;
+        # that one has omega and dE_finish given (its search, E_margin for the speed and the
+        # backswing, is ~2x cheaper than the full one)
+        return [paper_scenario("planned", v_x=25.0, t_end=1.5),
+                paper_scenario("planned", v_x=27.0, t_end=1.5,
+                               gains={"omega": 7.0, "dE_finish": 10.0})]
 
     kw = dict(plant_fmu=built_fmus["plant"], controller_fmu=built_fmus["controller"])
     one = run_many(scenarios(), 1, **kw)
