@@ -37,6 +37,7 @@ Usage:
     python benchmarks/robustness_table.py --plan-style optimal --variant heavy \
         --uncertainty m2=0.8:1.3 --uncertainty lc2=0.9:1.1 --bandwidth 40 60 100 150
     python benchmarks/robustness_table.py --plan-style optimal --member 3 --variant heavy
+    python benchmarks/robustness_table.py --members 6 --oracle   # the family, the proofs
 Progress (the planner's line) goes to stderr; the tables to stdout.
 """
 
@@ -62,29 +63,52 @@ MISMATCHES = (
     ("club inertia I2 x1.2", {"I2": 1.2}),
     ("shoulder friction d1 x2", {"d1": 2.0}),
 )
+#: the family's seed (rigs.robots.family.draw_family) for --member and --members
+FAMILY_SEED = 2026
 
 
 def _log(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
+def robot_of(variant: str, member: int | None) -> tuple[str, dict, object]:
+    """``(variant, base, model)``: the robot the table is about, ``--variant``'s defaults
+    or (``member``) ``rigs.robots.family.draw_family``'s member of that index (seed 2026)
+    with its base variant; ``base`` the parameters set on top of the variant's, ``model``
+    the :class:`PlantParams` (what the controller's model is: the robot's own)."""
+    base = {}
+    if member is not None:
+        from rigs.robots.family import draw_family
+
+        base = dict(draw_family(member + 1, seed=FAMILY_SEED)[member])
+        variant = base.pop("variant")
+    return variant, base, plant_params(variant=variant, **base)
+
+
+def mismatched(variant, v_x, base, model, factors, **kw):
+    """The scenario of one row: the plant is the robot with ``factors`` applied, the
+    controller's model keeps the robot's own values of those parameters."""
+    plant = {**base, **{k: f * getattr(model, k) for k, f in factors.items()}}
+    return plant, paper_scenario(v_x=v_x, variant=variant, plant=plant,
+                                 model={k: getattr(model, k) for k in factors}, **kw)
+
+
 def table(variant: str, v_x: float, fmus, *, loop: float = 1.0, gains=None,
-          mismatches=MISMATCHES) -> tuple[list[dict], str]:
+          mismatches=MISMATCHES, member: int | None = None) -> tuple[list[dict], str]:
     """``(rows, the plan in words)``: one row per mismatch, the plan made once on the model
-    and swung on each plant."""
-    model = plant_params(variant=variant)
+    and swung on each plant. ``member``: the robot is that family member (:func:`robot_of`)."""
+    variant, base_params, model = robot_of(variant, member)
     gains = dict(gains or {}, **({} if loop >= 0.5 else {"speed_loop": 0.0, "start_push": 0.0}))
-    base = plan(paper_scenario(v_x=v_x, variant=variant, gains=gains), _log)
+    base = plan(paper_scenario(v_x=v_x, variant=variant, gains=gains, plant=base_params),
+                _log)
     rows = []
     for name, factors in mismatches:
-        plant = {k: f * getattr(model, k) for k, f in factors.items()}
-        sc = paper_scenario(v_x=v_x, variant=variant, gains=gains, plant=plant,
-                            model={k: getattr(model, k) for k in plant})
+        plant, sc = mismatched(variant, v_x, base_params, model, factors, gains=gains)
         sc.pc, sc.plan = base.pc, base.plan  # the plan of the model, kept as it is
         rep = run_swing(sc, fmus["plant"], fmus["controller"], None, plots=False, log=_log)
         m = rep.metrics
         failed = [v.name for v in rep.verdicts if not v.passed]
-        rows.append(dict(name=name, plant=plant, vx=m.vx_impact,
+        rows.append(dict(name=name, variant=variant, plant=plant, vx=m.vx_impact,
                          err=100.0 * (m.vx_impact / v_x - 1.0),
                          finish=float(rep.result.data["theta"][-1]) - sc.pc.theta_f,
                          failed=failed))
@@ -111,14 +135,9 @@ def optimal_table(variant: str, v_x: float, fmus, *, mismatches=MISMATCHES,
 
     from rigs.cli.optimal_style import swing_optimal
     from rigs.limits.optimal_style import BANDWIDTH
-    from rigs.robots.family import draw_family
     from rigs.robots.uncertainty import uncertainty_set
 
-    base = {}
-    if member is not None:
-        base = dict(draw_family(member + 1, seed=2026)[member])
-        variant = base.pop("variant")
-    model = plant_params(variant=variant, **base)
+    variant, base, model = robot_of(variant, member)
     root = Path(out or tempfile.mkdtemp(prefix="golfrig-robust-optimal-"))
     sc0 = paper_scenario(v_x=v_x, variant=variant, plant=base, t_end=6.0)
     sc0.uncertainty = uncertainty_set(uncertainty, sc0.model)
@@ -130,15 +149,13 @@ def optimal_table(variant: str, v_x: float, fmus, *, mismatches=MISMATCHES,
     rows = []
     for bw in bandwidths:
         for name, factors in mismatches:
-            plant = {**base, **{k: f * getattr(model, k) for k, f in factors.items()}}
-            sc = paper_scenario(v_x=v_x, variant=variant, plant=plant, t_end=6.0,
-                                model={k: getattr(model, k) for k in factors})
+            plant, sc = mismatched(variant, v_x, base, model, factors, t_end=6.0)
             label = name if len(bandwidths) == 1 else f"{name} @ {bw:g} rad/s"
             d = root / "".join(c if c.isalnum() else "_" for c in label)
             d.mkdir(exist_ok=True)
             sw = swing_optimal(sc, fmus, d, planned=planned, log=lambda *_: None,
                                bandwidth=bw)
-            rows.append(dict(name=label, plant=plant, vx=sw.v_x,
+            rows.append(dict(name=label, variant=variant, plant=plant, vx=sw.v_x,
                              err=100.0 * (sw.v_x / v_x - 1.0),
                              finish=float(sw.metrics.theta_err),
                              failed=[v.name for v in sw.verdicts if not v.passed]))
@@ -156,10 +173,11 @@ def oracle_rows(variant: str, v_x: float, rows, log=_log) -> None:
     from rigs.limits.verdict import solve_summary
     from rigs.verify.requirements import DEFAULT_SPEC
 
-    theta_f = paper_scenario(v_x=v_x, variant=variant).pc.theta_f
     for r in rows:
         if abs(r["err"]) <= 0.5:
             continue
+        variant = r.get("variant", variant)
+        theta_f = paper_scenario(v_x=v_x, variant=variant, plant=r["plant"]).pc.theta_f
         log(f"oracle: {variant} {r['name']} ...")
         out = solve_summary(plant_params(variant=variant, **r["plant"]), theta_f=theta_f,
                             spec=DEFAULT_SPEC)
@@ -169,7 +187,8 @@ def oracle_rows(variant: str, v_x: float, rows, log=_log) -> None:
 
 def print_table(variant, v_x, rows, loop, plan_text):
     law = "fixes 11, 12 on" if loop >= 0.5 else "speed_loop = start_push = 0, as before"
-    print(f"\n{variant} robot, v_x = {v_x:g} m/s, {law} (plan: {plan_text})")
+    who = variant if variant.startswith("family") else f"{variant} robot"
+    print(f"\n{who}, v_x = {v_x:g} m/s, {law} (plan: {plan_text})")
     print(f"| {'plant vs model':30s} | impact v_x [m/s] | error | finish error [rad] | "
           f"failed requirements |")
     print(f"|{'-' * 32}|------------------|-------|--------------------|"
@@ -219,6 +238,32 @@ def markdown_table(v_x, by_variant) -> str:
     return "\n".join(lines)
 
 
+def first_swing(r) -> bool:
+    """Issue 21's first-swing criterion: within 1 % of the asked speed, the finish within
+    0.05 rad."""
+    return abs(r["err"]) <= 1.0 and abs(r["finish"]) <= 0.05
+
+
+def family_summary(v_x, by_robot) -> str:
+    """Per robot and over the family: rows meeting the first-swing criterion and every
+    requirement (``by_robot = {label: (rows, plan text) or None}``, None: no plan)."""
+    lines = [f"\nfamily summary, {v_x:g} m/s (first swing: within 1 % and 0.05 rad):"]
+    first = every = n = whole = 0
+    for label, got in by_robot.items():
+        if got is None:
+            lines.append(f"  {label}: no plan")
+            continue
+        rows = got[0]
+        f, e = sum(map(first_swing, rows)), sum(not r["failed"] for r in rows)
+        worst = max(rows, key=lambda r: abs(r["err"]))
+        lines.append(f"  {label}: {f}/{len(rows)} first swing, {e}/{len(rows)} every "
+                     f"requirement (worst {worst['name']} {worst['err']:+.2f} %)")
+        first, every, n, whole = first + f, every + e, n + len(rows), whole + (f == len(rows))
+    lines.append(f"  all: {first}/{n} rows first swing, {every}/{n} every requirement; "
+                 f"{whole}/{len(by_robot)} robots with every row a first swing")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--variant", choices=("light", "heavy", "both"), default="both")
@@ -238,8 +283,11 @@ def main(argv=None) -> int:
                     help="--plan-style optimal: the set its plan is robust against, as "
                          "golfrig swing --uncertainty (default: issue 21's set)")
     ap.add_argument("--member", type=int, default=None, metavar="K",
-                    help="--plan-style optimal: the robot is family member K "
-                         "(rigs.robots.family.draw_family, seed 2026) instead of --variant's")
+                    help="the robot is family member K (rigs.robots.family.draw_family, "
+                         "seed 2026) instead of --variant's")
+    ap.add_argument("--members", type=int, default=None, metavar="N",
+                    help="the first N family members (seed 2026), one table each, then the "
+                         "family's first-swing summary")
     ap.add_argument("--bandwidth", type=float, nargs="+", default=None, metavar="RAD_S",
                     help="--plan-style optimal: the PD bandwidths to swing the plan with "
                          "(default rigs.limits.optimal_style.BANDWIDTH, 150 rad/s)")
@@ -251,26 +299,38 @@ def main(argv=None) -> int:
 
     fmus = build_fmus.build(out_dir=Path("build/fmus"))
     variants = ("light", "heavy") if args.variant == "both" else (args.variant,)
-    if args.member is not None:  # the member's own base: one table
-        variants = variants[:1]
+    robots = [(v, None) for v in variants]
+    if args.members is not None:
+        robots = [(f"family member {k}", k) for k in range(args.members)]
+    elif args.member is not None:  # the member's own base: one table
+        robots = [(f"family member {args.member}", args.member)]
     loops = (1.0, 0.0) if args.compare else (1.0,)
     t0 = time.perf_counter()
     for v_x in args.v_x:
         for loop in loops:
-            by_variant = {}
-            for variant in variants:
-                rows, text = (optimal_table(variant, v_x, fmus,
-                                            uncertainty=args.uncertainty,
-                                            member=args.member, bandwidths=args.bandwidth)
-                              if args.plan_style == "optimal" else
-                              table(variant, v_x, fmus, loop=loop, gains=gains))
+            by_robot = {}
+            for label, member in robots:
+                variant = label if member is None else "light"
+                try:
+                    rows, text = (optimal_table(variant, v_x, fmus,
+                                                uncertainty=args.uncertainty, member=member,
+                                                bandwidths=args.bandwidth)
+                                  if args.plan_style == "optimal" else
+                                  table(variant, v_x, fmus, loop=loop, gains=gains,
+                                        member=member))
+                except (SystemExit, ArithmeticError, ValueError) as e:  # said, not hidden
+                    print(f"\n{label}, v_x = {v_x:g} m/s: no plan ({e})")
+                    by_robot[label] = None
+                    continue
                 if args.oracle:
                     oracle_rows(variant, v_x, rows)
-                print_table(variant, v_x, rows, loop, text)
-                by_variant[variant] = (rows, text)
+                print_table(label, v_x, rows, loop, text)
+                by_robot[label] = (rows, text)
             if args.markdown:
                 print(f"\nmarkdown ({'fixes 11, 12 on' if loop >= 0.5 else 'loop off'}):")
-                print(markdown_table(v_x, by_variant))
+                print(markdown_table(v_x, {k: v for k, v in by_robot.items() if v}))
+            if len(robots) > 1:
+                print(family_summary(v_x, by_robot))
     _log(f"robustness_table: {time.perf_counter() - t0:.0f} s")
     return 0
 
