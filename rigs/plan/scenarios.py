@@ -113,6 +113,14 @@ def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, varian
     return sc
 
 
+#: What the planner's log adds to a free plan that is not robust (issue 21): where the
+#: energy law saturates (the heavy-base robots of rigs.robots.family), the robust optimal
+#: plan keeps the corners' kinematics (docs/limits.md, "The robust optimal plan")
+NOT_ROBUST_HINT = ("the energy law's plan may miss on a robot that differs from the model; "
+                   "--plan-style optimal plans a trajectory every corner robot can run "
+                   "(CasADi, 2-10 min; docs/limits.md)")
+
+
 def swing_spec(sc: Scenario):
     """The requirements a swing of ``sc`` is judged by (:class:`rigs.verify.requirements.SwingSpec`
     defaults; the slew limits only in planned mode: the paper's law has none)."""
@@ -190,6 +198,8 @@ def plan(sc: Scenario, log=print) -> Scenario:
         + ("meets every requirement)" if p.passed else f"fails: {', '.join(p.failed)})"))
     if r.robustness is not None:
         log(f"planner: {format_robustness(r.robustness)}")
+        if not r.robustness.robust and sc.style == "free":
+            log(f"planner: {NOT_ROBUST_HINT}")
     if r.note:
         log(f"planner: {r.note}")
     return sc
