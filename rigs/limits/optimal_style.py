@@ -178,10 +178,11 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
     speed is kinematics.
 
     The solves: the tightened robot's fastest swing from the oracle's first guess; if
-    that is below the request with ``others``, the robots whose torques bind it
-    (:func:`binding_robots`) are moved halfway to the model (:func:`_shrunk`) and it is
-    solved again, warm-started; :data:`SHRINK_ROUNDS` such rounds, then robots still
-    binding are dropped, for at most :data:`ROBUST_ROUNDS` re-solves in all, until the
+    that is below the request with ``others``, the costliest of the robots whose torques
+    bind it (:func:`binding_robots`, :func:`costliest`: by their constraints'
+    multipliers) are moved halfway to the model (:func:`_shrunk`), or dropped if they
+    were moved already, and it is solved again, warm-started, for at most
+    :data:`ROBUST_ROUNDS` re-solves, until the
     reach meets the request or no robot binds (``OptimalPlan.robust`` names the robots
     kept, with their values, ``OptimalPlan.dropped`` those dropped: the plan is not
     robust against them);
@@ -197,6 +198,7 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
         raise ValueError("the optimal plan needs the finish (n_post > 0)")
     model, spec_t = tightened(p, headroom, spec)
     kept, dropped, tried = list(others), [], []
+    halved = set()  # labels of the robots moved halfway to the model already
 
     def problem_of(robots):
         return SwingProblem(model, theta_f=theta_f, grid=grid, spec=spec_t,
@@ -204,17 +206,17 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
 
     problem = problem_of(kept)
     fastest = opt = problem.solve()
-    for rnd in range(ROBUST_ROUNDS):
+    for _ in range(ROBUST_ROUNDS):
         if not kept or not fastest.converged or fastest.v_max >= v_x:
             break
-        bind = set(binding_robots(problem, fastest, kept))
-        if not bind:
+        act = costliest(binding_robots(problem, fastest, kept), kept, fastest)
+        if not act:
             break
         tried.append(fastest)
-        shrink = rnd < SHRINK_ROUNDS
-        dropped += [] if shrink else sorted(bind)
-        kept = [r if r[0] not in bind else _shrunk(p, r[1]) for r in kept
-                if r[0] not in bind or shrink]
+        dropped += sorted(act & halved)
+        kept = [r if r[0] not in act else _shrunk(p, r[1]) for r in kept
+                if r[0] not in act or r[0] not in halved]
+        halved |= {r[0] for r in kept} - {label for label, _ in others}
         problem = problem_of(kept)
         fastest = opt = problem.solve(fastest.as_guess())
     tv1 = None
@@ -233,12 +235,14 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
                        tuple(label for label, _ in kept), tuple(dropped))
 
 
-#: rounds of halving the deviation of the robots that bind a robust swing below the
-#: request (from the model's value); after them a robot still binding is dropped
-SHRINK_ROUNDS = 1
-#: at most this many re-solves for the robust set (shrink, then drop, ...): the last
-#: leaves the robots that no longer bind, at worst none (the model's own swing)
-ROBUST_ROUNDS = 3
+#: at most this many re-solves for the robust set: each halves the deviation (from the
+#: model's value) of the costliest binding robots (:func:`costliest`) or, for one halved
+#: already, drops it; the last leaves the robots that no longer bind, at worst none (the
+#: model's own swing)
+ROBUST_ROUNDS = 6
+#: a binding robot is acted on in a round when its constraints' price is at least this
+#: share of the costliest one's (``Optimum.details["robust_price"]``)
+PRICE_SHARE = 0.25
 #: share of a torque limit at which a robot's needed torque counts as binding
 BIND_SHARE = 1.0 - 1e-3
 #: the style's PD bandwidth [rad/s] (critically damped, :func:`fmu_src.model.tracking.pd_gains`
@@ -288,6 +292,21 @@ def binding_robots(problem, opt, robots) -> list:
         if share.max() >= BIND_SHARE:
             out.append(label)
     return out
+
+
+def costliest(bind, robots, opt) -> set:
+    """The labels of ``bind`` (binding robots of ``robots``, :func:`binding_robots`) whose
+    constraints cost the reach of ``opt`` at least :data:`PRICE_SHARE` of what the
+    costliest one's do (the multipliers' price, :meth:`SwingProblem._robust_prices`).
+    Acting on every binding robot at once gave up more than needed: in a bang-bang
+    optimum most robots' needed torques touch a limit somewhere (family robot 5, heavy
+    base: 10 of 10 bound and all were dropped at 27 m/s, docs/limits.md), while a few carry
+    the price."""
+    price = dict(zip((label for label, _ in robots), opt.details.get("robust_price", ())))
+    if not bind or not price:
+        return set(bind)
+    top = max(price.get(b, 0.0) for b in bind)
+    return {b for b in bind if price.get(b, 0.0) >= PRICE_SHARE * top}
 
 
 #: nodes before the fastest swing's top from which its total variation is bounded (the

@@ -357,7 +357,32 @@ class SwingProblem:
         st = solver.stats()
         opt = self._optimum(sol, st, seconds, n)
         opt.details["capped"] = v_cap is not None
+        if self.others:
+            opt.details["robust_price"] = self._robust_prices(cons, sol, n)
         return opt
+
+    def _robust_prices(self, cons, sol, n) -> list:
+        """Per robot of :attr:`others`: what its constraints cost the objective, the sum of
+        the magnitudes of the multipliers of its ``robust_torque`` and ``robust_slew`` rows
+        times 30 (the objective is -v_x/30): the reach [m/s] one unit of relaxation of all
+        of them (in units of each limit) would give to first order. Which robot of a set
+        binds the swing most (:func:`rigs.limits.optimal_style.optimal_plan` shrinks those
+        first); a robot whose torques only touch a limit where the model's do too costs
+        nothing."""
+        lam = np.abs(np.asarray(sol["lam_g"]).ravel())
+        k, no = 0, len(self.others)
+        price = np.zeros(no)
+        for name, expr, _, _ in cons:
+            size = expr.numel()
+            if name == "robust_torque":    # vec of (2 no, n + 1): robot j rows 2j, 2j + 1
+                rows = lam[k:k + size].reshape((2 * no, n + 1), order="F")
+                price += rows.reshape(no, 2, n + 1).sum(axis=(1, 2))
+            elif name == "robust_slew":    # vec of (4 no, n): (dn - lim) over (-dn - lim)
+                rows = lam[k:k + size].reshape((4 * no, n), order="F")
+                price += (rows[:2 * no].reshape(no, 2, n).sum(axis=(1, 2))
+                          + rows[2 * no:].reshape(no, 2, n).sum(axis=(1, 2)))
+            k += size
+        return [30.0 * float(v) for v in price]
 
     def _optimum(self, sol, st, seconds, n) -> Optimum:
         m, g = self.model, self.grid

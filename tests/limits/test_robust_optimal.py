@@ -22,6 +22,7 @@ from rigs.limits import plant as cp  # noqa: E402
 from rigs.limits.optimal_style import (  # noqa: E402
     Headroom,
     binding_robots,
+    costliest,
     robust_robots,
     tightened,
 )
@@ -105,3 +106,31 @@ def test_robust_swing_is_feasible_for_the_heavier_club(solves):
     # the heavier club's torques are what bind it (what optimal_plan drops when the
     # robust reach is below the request)
     assert binding_robots(problem, robust, heavier) == [label]
+
+
+def test_prices_name_the_robot_that_costs_the_reach():
+    # two robots in the set: a 30 % heavier club (its needed torques exceed the limits on the
+    # model's fastest swing: it binds) and a shoulder with half the friction (it needs less
+    # torque than the model everywhere the model is at a limit). The multipliers' price must
+    # put the reach's cost on the club, and costliest() must act on the club alone
+    model, spec = tightened(HEAVY, Headroom())
+    robots = robust_robots(HEAVY, uncertainty_set(["none", "m2=1:1.3", "d1=0.5:1"], HEAVY))
+    labels = [label for label, _ in robots]
+    assert [lab.split("=")[0] for lab in labels] == ["m2", "d1"]
+    problem = SwingProblem(model, theta_f=0.0, grid=PRE, spec=spec,
+                           others=[r for _, r in robots])
+    nominal = SwingProblem(model, theta_f=0.0, grid=PRE, spec=spec).solve()
+    robust = problem.solve(nominal.as_guess())
+    assert robust.converged, robust.status
+    club, friction = robust.details["robust_price"]
+    # relaxing the club's limits by one unit gives reach to first order; the lighter-friction
+    # robot's constraints cost a small share of that (measured 12.5 and 0.45 m/s: the
+    # friction robot's rows touch a limit only where the model's do; 10 % leaves room for IPOPT's
+    # complementarity tolerance)
+    assert club > 0.1, club
+    assert friction <= 0.1 * club, (club, friction)
+    # both robots' needed torques touch a limit somewhere (what binding_robots sees, and why
+    # acting on every binding robot gave up too much); only the club is acted on
+    bind = binding_robots(problem, robust, robots)
+    assert sorted(bind) == sorted(labels), bind
+    assert costliest(bind, robots, robust) == {labels[0]}
