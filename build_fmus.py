@@ -55,7 +55,6 @@ records the hash and whether the shim was applied.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import importlib.util
 import logging
 import math
@@ -137,11 +136,11 @@ class HashMismatchError(BuildError):
 
 # ---------------------------------------------------------------------------- hashing
 def _digest(files) -> str:
-    """sha256 over ``(relative posix path, content)`` pairs, sorted by path."""
-    h = hashlib.sha256()
-    for rel, data in sorted(files):
-        h.update(rel.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
-    return h.hexdigest()
+    """sha256 over ``(relative posix path, content)`` pairs, sorted by path (the one
+    digest of source files, :func:`rigs.outputs.store.file_digest`)."""
+    from rigs.outputs.store import file_digest
+
+    return file_digest(files)
 
 
 def source_hash(src: Path = FMU_SRC) -> str:

@@ -20,11 +20,12 @@ import tempfile
 from pathlib import Path
 
 from native.build_native import NativeBuildError, find_compiler
+from rigs.outputs.store import CACHE_ENV
 
 
 def cache_dir(name: str) -> Path:
     """The cache folder ``name`` (see the module docstring)."""
-    base = os.environ.get("GOLFRIG_CACHE_DIR")
+    base = os.environ.get(CACHE_ENV)
     if base:
         return Path(base) / name
     xdg = os.environ.get("XDG_CACHE_HOME")

@@ -96,7 +96,8 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     sc, plant, stub, realtime = got
     print(f"golfrig learn: up to {args.iterations} swings, v_x = {sc.pc.v_x} m/s, theta_f "
           f"= {sc.pc.theta_f} rad, plant = {plant}", flush=True)
-    if not swing_cli._plan(args, sc):
+    caches = swing_cli._caches(args, fmu_dir)
+    if not swing_cli._plan(args, sc, caches):
         return 1
     last = {}
 
@@ -149,7 +150,7 @@ def _learn(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         rep.figures = _figures(rep, out)
     print()
     print(format_learning(records))
-    status = swing_cli._report(args, rep.scenario, out, rep, stop)
+    status = swing_cli._report(args, rep.scenario, out, rep, stop, caches)
     links = None
     if args.plant not in ("golfrig", "hil"):
         from rigs.plants.check_plant import describe_links

@@ -84,6 +84,21 @@ def add_fmi_version(parser, what: str) -> None:
                              f"(GolfrigPlantNative3.fmu, GolfrigControllerNative3.fmu) {what}")
 
 
+def add_cache_options(parser) -> None:
+    """``--no-cache`` and ``--cache-dir`` on a swing-like command's ``parser``: the plan and
+    the post-impact stability line cached on disk (:mod:`rigs.plan.plan_cache`,
+    :mod:`rigs.verify.stability_cache`; docs/throughput.md, "Warm swing")."""
+    parser.add_argument("--no-cache", action="store_true",
+                        help="plan again and recompute the post-impact stability line "
+                        "instead of taking them from the cache (nothing is read or written "
+                        "there). By default both are cached under a key hashing every "
+                        "input and the planner's and the analysis' source code, so a "
+                        "repeated swing does not plan again")
+    parser.add_argument("--cache-dir", default=None, metavar="DIR",
+                        help="the cache folder (plans/ and stability/ in it; default "
+                        "$GOLFRIG_CACHE_DIR if set, else --fmu-dir)")
+
+
 def fmus_of_version(fmus: dict, fmi_version: int) -> dict:
     """``build_fmus.build``'s FMUs with the FMI 3.0 plant and controller as ``plant`` and
     ``controller`` when ``fmi_version`` is 3 (built with ``fmi_version=3``)."""

@@ -23,6 +23,7 @@ from rigs.cli.console import console_of
 from rigs.cli.limits import add_oracle_options, swing_oracle
 from rigs.cli.options import (
     DEFAULT_FMU_DIR,
+    add_cache_options,
     add_fmi_version,
     fmus_of_version,
     gain_help,
@@ -292,8 +293,9 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
         print("golfrig swing: the controller's model differs from the plant in "
               + ", ".join(f"{k} = {v:g} (plant {getattr(sc.pm, k):g})"
                           for k, v in diff.items()))
+    caches = _caches(args, fmu_dir)
     with con.step("planning"):
-        if not _plan(args, sc):
+        if not _plan(args, sc, caches):
             return 1
     if args.ssp:
         from rigs.plants.ssp_export import SspError, swing_ssp
@@ -341,7 +343,7 @@ def _swing(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     if args.plant not in ("golfrig", "hil") and rep.metrics is not None:
         from rigs.plants.check_plant import torque_row
         rep.table = torque_row(rep.table, mapping)
-    status = _report(args, sc, out, rep, stop)
+    status = _report(args, sc, out, rep, stop, caches)
     if args.plant not in ("golfrig", "hil") and (out / "metrics.json").is_file():
         meta = json.loads((out / "metrics.json").read_text())
         meta["plant_links"] = links
@@ -363,16 +365,27 @@ def _isolated(args):
     return functools.partial(IsolatedSlave, timeout=args.isolate_timeout)
 
 
-def _plan(args, sc) -> bool:
+def _caches(args, fmu_dir: Path) -> Path | None:
+    """The run's cache folder (:func:`rigs.outputs.store.cache_root`: ``--cache-dir``, else
+    ``$GOLFRIG_CACHE_DIR``, else ``--fmu-dir``), None with ``--no-cache``."""
+    from rigs.outputs.store import cache_root
+
+    if getattr(args, "no_cache", False):
+        return None
+    return cache_root(getattr(args, "cache_dir", None), fmu_dir)
+
+
+def _plan(args, sc, caches: Path | None = None) -> bool:
     """Planned mode's offline step, before any helper process starts (an emulator would
-    sit waiting meanwhile). False (message printed) when the law cannot run on the model."""
+    sit waiting meanwhile), from the plan cache in ``caches`` (:mod:`rigs.plan.plan_cache`)
+    when it has this plan. False (message printed) when the law cannot run on the model."""
     from fmu_src.model.control import ModelError
-    from rigs.plan.scenarios import plan
+    from rigs.plan.plan_cache import SUBFOLDER, plan_cached
 
     try:
         if sc.timing is not None and not sc.timing.nominal and sc.mode == "planned":
             log.info(f"planner: planning for {sc.timing.describe()}")
-        plan(sc, log=log.info)
+        plan_cached(sc, log=log.info, folder=None if caches is None else caches / SUBFOLDER)
     except (ModelError, ArithmeticError) as e:
         given = [f"--param {n}={v:g}" for n, v in args.param or []]
         given += [f"--model-param {n}={v:g}" for n, v in args.model_param or []]
@@ -394,8 +407,10 @@ def _write_metrics(out: Path, sc, rep, args, **extra) -> None:
         requirements=[v._asdict() for v in rep.verdicts], **extra), indent=2, default=float))
 
 
-def _report(args, sc, out: Path, rep, stop) -> int:
-    """Print the swing's table and verdicts, write metrics.json; return the exit status."""
+def _report(args, sc, out: Path, rep, stop, caches: Path | None = None) -> int:
+    """Print the swing's table and verdicts, write metrics.json; return the exit status.
+    The post-impact stability line comes from the cache in ``caches`` when it has it
+    (:mod:`rigs.verify.stability_cache`)."""
     from rigs.verify.requirements import failures, format_verdicts
 
     res = rep.result
@@ -413,8 +428,9 @@ def _report(args, sc, out: Path, rep, stop) -> int:
         print(f"golfrig swing: no swing to measure: {why}", file=sys.stderr)
         return 1
     try:
-        from rigs.verify.stability import post_impact_verdict
-        line = post_impact_verdict(sc.pc, sc.pm)
+        from rigs.verify.stability_cache import SUBFOLDER, post_impact_line
+        line = post_impact_line(sc.pc, sc.pm, folder=None if caches is None
+                                else caches / SUBFOLDER, log=log.warning)
         if sc.model != sc.pm:
             line += " [analysed with the plant's parameters in the law; the model mismatch " \
                     "is not linearised]"
@@ -574,6 +590,7 @@ def register_cli(sub) -> None:
     _plant_options(s)
     add_fmi_version(s, "are built into --fmu-dir and swung")
     s.add_argument("--rebuild", action="store_true", help="rebuild the FMUs first")
+    add_cache_options(s)
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     add_oracle_options(s)
     s.add_argument("--quiet", action="store_true", help="no progress line; only warnings "
