@@ -56,7 +56,8 @@ def swing(*, variant: str = "light", v_x: float | None = None, theta_f: float | 
           mode: str = "planned", gains: dict | None = None, plant: dict | None = None,
           model: dict | None = None, h: float = 1e-3, t_end: float = 6.0,
           coupling: str = "gauss-seidel", out=None, plots: bool = False,
-          fmu_dir=DEFAULT_FMU_DIR, rebuild: bool = False, log=None):
+          fmu_dir=DEFAULT_FMU_DIR, rebuild: bool = False, cache: bool = True,
+          cache_dir=None, log=None):
     """One swing, as ``golfrig swing`` runs it on golfrig's own plant: build (or reuse) the
     FMUs in ``fmu_dir``, plan (``mode="planned"``), co-simulate, measure and judge.
 
@@ -67,6 +68,10 @@ def swing(*, variant: str = "light", v_x: float | None = None, theta_f: float | 
     deliberate mismatch); ``h``, ``t_end`` [s]: macro step and stop time; ``coupling``:
     "gauss-seidel" or "jacobi". ``out``: a folder for swing.csv and (``plots=True``) the
     figures of Figs. 6-11, created and locked for the run (None: nothing is written).
+    ``cache``: take the plan from ``golfrig swing``'s plan cache when it holds this
+    scenario planned by this code, else plan and store it (:mod:`rigs.plan.plan_cache`;
+    False: plan, read and write nothing, as ``--no-cache``); ``cache_dir``: its folder
+    (``--cache-dir``; default ``$GOLFRIG_CACHE_DIR``, else ``fmu_dir``).
 
     Returns the :class:`rigs.plan.scenarios.SwingReport`: ``.scenario`` (with ``.plan``),
     ``.result.data`` (the result table), ``.metrics``, ``.verdicts`` (one
@@ -81,32 +86,39 @@ def swing(*, variant: str = "light", v_x: float | None = None, theta_f: float | 
                    plant=plant, model=model, h=h, t_end=t_end)
     import build_fmus
     from rigs.outputs.atomic import folder_lock, writable_dir
+    from rigs.outputs.store import cache_root
+    from rigs.plan.plan_cache import SUBFOLDER, plan_cached
     from rigs.plan.scenarios import run_swing
 
     log = log or _quiet
-    fmus = build_fmus.build(out_dir=writable_dir(fmu_dir, "fmu_dir"), force=rebuild)
+    fmu_dir = writable_dir(fmu_dir, "fmu_dir")
+    fmus = build_fmus.build(out_dir=fmu_dir, force=rebuild)
     folder = writable_dir(out, "out") if out is not None else None
     lock = folder_lock(folder, "out") if folder is not None else contextlib.nullcontext()
     with lock:
+        plan_cached(sc, log, cache_root(cache_dir, fmu_dir) / SUBFOLDER if cache else None)
         return run_swing(sc, fmus["plant"], fmus["controller"], folder, plots=plots,
                          log=log, coupling=coupling)
 
 
 def plan(*, variant: str = "light", v_x: float | None = None, theta_f: float | None = None,
          gains: dict | None = None, plant: dict | None = None, model: dict | None = None,
-         h: float = 1e-3, t_end: float = 6.0, log=None):
+         h: float = 1e-3, t_end: float = 6.0, cache_dir=None, log=None):
     """Planned mode's offline step (``golfrig plan``'s search, no FMU): the knobs the
     planner chooses for the requested ``v_x`` on the controller's model (``plant`` then
     ``model`` on top of ``variant``), judged by the swing's requirements on the sampled
-    reference. Arguments as :func:`swing`'s. Returns the frozen
+    reference. Arguments as :func:`swing`'s; ``cache_dir``: a cache root
+    (:func:`swing`'s, ``golfrig swing --cache-dir``) to take the plan from and store it
+    in (:mod:`rigs.plan.plan_cache`; None, the default: plan, write nothing). Returns the frozen
     :class:`rigs.plan.plan.Plan` (``.E_margin`` and every other knob, ``.vx_planned``,
     ``.passed``, ``.failed``, ``.runs``, ``.to_json()``). Raises
     :class:`fmu_src.model.control.ModelError` for a robot the law cannot run on."""
-    from rigs.plan.scenarios import plan as plan_scenario
+    from rigs.plan.plan_cache import SUBFOLDER, plan_cached
 
     sc = _scenario(mode="planned", variant=variant, v_x=v_x, theta_f=theta_f, gains=gains,
                    plant=plant, model=model, h=h, t_end=t_end)
-    return plan_scenario(sc, log=log or _quiet).plan
+    folder = None if cache_dir is None else Path(cache_dir) / SUBFOLDER
+    return plan_cached(sc, log=log or _quiet, folder=folder).plan
 
 
 def limits(*, variant: str = "light", theta_f: float | None = None, plant: dict | None = None,

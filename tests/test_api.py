@@ -80,6 +80,17 @@ def test_plan_is_typed_and_silent(capsys):
     assert capsys.readouterr() == ("", "")
 
 
+def test_plan_with_a_cache_dir_plans_once(tmp_path):
+    first, second = [], []
+    p1 = golfrig.plan(v_x=25.0, t_end=1.0, cache_dir=tmp_path, log=first.append)
+    p2 = golfrig.plan(v_x=25.0, t_end=1.0, cache_dir=tmp_path, log=second.append)
+    # the second call takes the stored plan (one line says so, then the planner's lines as
+    # they were) and it is the planned one, every field equal
+    assert second[0].startswith("planner: cached plan ") and second[1:] == first
+    assert p2 == p1 and p2.seconds == p1.seconds and p2.robust_margin == p1.robust_margin
+    assert len(list((tmp_path / "plans").glob("*.json"))) == 1
+
+
 def test_swing_matches_run_swing_and_prints_nothing(built_fmus, capsys):
     from rigs.plan.scenarios import paper_scenario, run_swing
 
