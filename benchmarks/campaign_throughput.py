@@ -168,9 +168,13 @@ def section(a, res, loads) -> str:
     return "\n".join(md)
 
 
-def write_section(text: str, which: str) -> None:
+def write_section(text: str, which: str, tool: str = "campaign_throughput") -> None:
+    """``text`` as the section ``which`` of benchmark ``tool`` in docs/throughput.md: in
+    place of the one between its markers, else before the batch core's section
+    (``benchmarks/throughput.py`` keeps these sections when it rewrites the file)."""
     doc = DOC.read_text(encoding="utf-8") if DOC.exists() else ""
-    b, e = BEGIN.format(which=which), END.format(which=which)
+    b = BEGIN.replace("campaign_throughput", tool).format(which=which)
+    e = END.replace("campaign_throughput", tool).format(which=which)
     if b in doc and e in doc:
         doc = doc[:doc.index(b)] + text + doc[doc.index(e) + len(e):]
     else:

@@ -362,14 +362,15 @@ def report(steps, corner, camp, args, loads, when=None) -> str:
 
 
 def keep_sections(md: str) -> str:
-    """``md`` with the sections ``benchmarks/campaign_throughput.py`` wrote into the doc
-    (between its ``<!-- campaign_throughput ...: begin/end -->`` markers) kept, before
+    """``md`` with the sections ``benchmarks/campaign_throughput.py`` and
+    ``benchmarks/warm_swing.py`` wrote into the doc (between their ``<!-- campaign_throughput
+    ...: begin/end -->`` and ``<!-- warm_swing ...: begin/end -->`` markers) kept, before
     the batch core's section."""
     import re
 
     old = DOC.read_text(encoding="utf-8") if DOC.exists() else ""
     blocks = [m.group(0) for m in re.finditer(
-        r"<!-- campaign_throughput (\S+): begin -->.*?<!-- campaign_throughput \1: end -->",
+        r"<!-- (campaign_throughput|warm_swing) (\S+): begin -->.*?<!-- \1 \2: end -->",
         old, flags=re.S)]
     if not blocks:
         return md
