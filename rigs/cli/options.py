@@ -93,7 +93,8 @@ def add_cache_options(parser) -> None:
                         "instead of taking them from the cache (nothing is read or written "
                         "there). By default both are cached under a key hashing every "
                         "input and the planner's and the analysis' source code, so a "
-                        "repeated swing does not plan again")
+                        "repeated swing does not plan again (--plan-style optimal's plan "
+                        "is the oracle's and is not cached)")
     parser.add_argument("--cache-dir", default=None, metavar="DIR",
                         help="the cache folder (plans/ and stability/ in it; default "
                         "$GOLFRIG_CACHE_DIR if set, else --fmu-dir)")

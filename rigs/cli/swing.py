@@ -385,7 +385,8 @@ def _plan(args, sc, caches: Path | None = None) -> bool:
     try:
         if sc.timing is not None and not sc.timing.nominal and sc.mode == "planned":
             log.info(f"planner: planning for {sc.timing.describe()}")
-        plan_cached(sc, log=log.info, folder=None if caches is None else caches / SUBFOLDER)
+        plan_cached(sc, log=log.info, folder=None if caches is None else caches / SUBFOLDER,
+                    warn=log.warning)
     except (ModelError, ArithmeticError) as e:
         given = [f"--param {n}={v:g}" for n, v in args.param or []]
         given += [f"--model-param {n}={v:g}" for n, v in args.model_param or []]

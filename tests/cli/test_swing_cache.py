@@ -49,6 +49,11 @@ def _planner_lines(err: str) -> list[str]:
     return [ln for ln in err.splitlines() if ln.startswith("planner:") and CACHED not in ln]
 
 
+def _stability_line(stdout: str) -> str:
+    return "".join(ln for ln in stdout.splitlines()
+                   if ln.startswith("post-impact target dynamics"))
+
+
 def _entries(tmp_path, sub: str) -> list[Path]:
     return sorted((tmp_path / "cache" / sub).glob("*.json"))
 
@@ -68,8 +73,7 @@ def test_a_second_swing_loads_the_cache_and_writes_the_same_metrics(swing, tmp_p
     assert abs(m1["metrics"]["vx_impact"] - m2["metrics"]["vx_impact"]) <= 1e-12
     assert math.isfinite(m1["metrics"]["vx_impact"]) and rc1 == rc2
     # the cached stability line is the computed one
-    line = [ln for ln in out1.splitlines() if ln.startswith("post-impact target dynamics")]
-    assert len(line) == 1 and line[0] in out2.splitlines()
+    assert _stability_line(out2) == _stability_line(out1) != ""
 
 
 def test_a_changed_input_misses_and_no_cache_plans_again(swing, tmp_path):
@@ -86,19 +90,20 @@ def test_a_changed_input_misses_and_no_cache_plans_again(swing, tmp_path):
 
 
 def test_a_corrupt_entry_is_reported_and_planned_again(swing, tmp_path):
-    _, out1, err1, a = swing("a")
+    _, out1, _, a = swing("a")
     (plan_file,), (line_file,) = _entries(tmp_path, "plans"), _entries(tmp_path, "stability")
     plan_file.write_text('{"format": 1, "kind": "plan", "key": "trunc')  # a torn write
     line_file.write_bytes(b"\xff\xfe not text")
-    _, out2, err2, b = swing("b")
-    # both are named in one line each, recomputed (no crash) and the results unchanged
+    _, out2, err2, b = swing("b", "--quiet")
+    # both are named in a warning each (shown even with --quiet), recomputed (no crash)
+    # and the results unchanged
     assert f"ignoring corrupt plan entry {plan_file}" in err2
     assert f"ignoring unreadable stability entry {line_file}" in err2
-    assert CACHED not in err2 and _planner_lines(err2) == _planner_lines(err1)
     m1, m2 = (json.loads((d / "metrics.json").read_text()) for d in (a, b))
     # planned twice: the same plan and verdicts; only the planning's wall time differs
     assert m1["plan"].pop("seconds") > 0 and m2["plan"].pop("seconds") > 0
     assert json.dumps(m1) == json.dumps(m2)
+    assert _stability_line(out2) == _stability_line(out1) != ""
     # ... and rewritten whole: the next run takes them from the cache again
     _, _, err3, _ = swing("c")
     assert err3.count(CACHED) == 1 and "ignoring" not in err3
