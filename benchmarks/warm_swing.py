@@ -82,6 +82,20 @@ def top_imports(argv, env, n: int = 8) -> list[tuple[str, float]]:
     return sorted(rows, key=lambda r: -r[1])[:n]
 
 
+def bytecode() -> str:
+    """Whether the project's modules start from cached byte-code: how many of its .py files
+    have a current ``__pycache__`` file (with ``PYTHONDONTWRITEBYTECODE`` set and none, each
+    run compiles every module it imports: about 0.2 s for a warm swing's 107)."""
+    import importlib.util
+
+    files = [f for d in ("rigs", "fmu_src", "native") for f in (ROOT / d).rglob("*.py")
+             if "__pycache__" not in f.parts]
+    cached = sum(Path(importlib.util.cache_from_source(str(f))).is_file() for f in files)
+    flag = os.environ.get("PYTHONDONTWRITEBYTECODE", "")
+    return (f"project byte-code cached for {cached} of {len(files)} modules"
+            + (f", PYTHONDONTWRITEBYTECODE={flag}" if flag else ""))
+
+
 def section(med, heavy, imports, rounds, loads) -> str:
     (nw, nc), (cw, cc), (ww, wc) = med["numpy"], med["no-cache"], med["warm"]
     when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
@@ -90,7 +104,7 @@ def section(med, heavy, imports, rounds, loads) -> str:
         "## Warm swing (issue 26 item 4): `golfrig swing --no-plots --quiet`, FMUs built", "",
         f"Written by `python benchmarks/warm_swing.py --rounds {rounds}` on {when}; load "
         f"average {loads[0]:.2f} before, {loads[1]:.2f} after; medians of {rounds} "
-        f"interleaved rounds, each a fresh interpreter; {machine()}.", "",
+        f"interleaved rounds, each a fresh interpreter; {bytecode()}; {machine()}.", "",
         "| run | wall s | CPU s | wall / numpy import |",
         "|---|---|---|---|",
         f"| `python -c \"import numpy\"` | {nw:.3f} | {nc:.3f} | 1.00 |",
