@@ -180,9 +180,9 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
     The solves: the tightened robot's fastest swing from the oracle's first guess; if
     that is below the request with ``others``, the costliest of the robots whose torques
     bind it (:func:`binding_robots`, :func:`costliest`: by their constraints'
-    multipliers) are moved halfway to the model (:func:`_shrunk`), or dropped if they
-    were moved already, and it is solved again, warm-started, for at most
-    :data:`ROBUST_ROUNDS` re-solves, until the
+    multipliers) are moved halfway to the model (:func:`_shrunk`) if they were not
+    already, else (all of them moved already) dropped, and it is solved again,
+    warm-started, for at most :data:`ROBUST_ROUNDS` re-solves, until the
     reach meets the request or no robot binds (``OptimalPlan.robust`` names the robots
     kept, with their values, ``OptimalPlan.dropped`` those dropped: the plan is not
     robust against them);
@@ -213,9 +213,11 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
         if not act:
             break
         tried.append(fastest)
-        dropped += sorted(act & halved)
-        kept = [r if r[0] not in act else _shrunk(p, r[1]) for r in kept
-                if r[0] not in act or r[0] not in halved]
+        halve = act - halved  # halve what was not halved; drop only when all of it was
+        if not halve:
+            dropped += sorted(act)
+        kept = [_shrunk(p, r[1]) if r[0] in halve else r for r in kept
+                if halve or r[0] not in act]
         halved |= {r[0] for r in kept} - {label for label, _ in others}
         problem = problem_of(kept)
         fastest = opt = problem.solve(fastest.as_guess())
@@ -236,9 +238,9 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
 
 
 #: at most this many re-solves for the robust set: each halves the deviation (from the
-#: model's value) of the costliest binding robots (:func:`costliest`) or, for one halved
-#: already, drops it; the last leaves the robots that no longer bind, at worst none (the
-#: model's own swing)
+#: model's value) of those of the costliest binding robots (:func:`costliest`) not halved
+#: yet or, when all of them were, drops them; the last leaves the robots that no longer
+#: bind, at worst none (the model's own swing)
 ROBUST_ROUNDS = 6
 #: a binding robot is acted on in a round when its constraints' price is at least this
 #: share of the costliest one's (``Optimum.details["robust_price"]``)
