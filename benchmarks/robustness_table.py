@@ -278,7 +278,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plan-style", choices=("free", "optimal"), default="free",
                     help="free: the energy law's robust plan (default); optimal: the robust "
                          "optimal plan swung by feedforward + PD (golfrig swing "
-                         "--plan-style optimal; CasADi, 2-8 min a robot)")
+                         "--plan-style optimal; CasADi, 2-20 min a robot)")
     ap.add_argument("--uncertainty", action="append", default=[], metavar="NAME=LO:HI",
                     help="--plan-style optimal: the set its plan is robust against, as "
                          "golfrig swing --uncertainty (default: issue 21's set)")

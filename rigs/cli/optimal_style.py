@@ -127,7 +127,7 @@ def cmd_optimal(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
     print(f"golfrig swing: plan style 'optimal' (direct optimal control, not the paper's "
           f"energy law), v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} rad, h = "
           f"{sc.h * 1e3:g} ms, t_end = {sc.t_end} s; solving the oracle with headroom, "
-          f"robust against the uncertainty set (2-10 min)", flush=True)
+          f"robust against the uncertainty set (2-20 min)", flush=True)
     sw = swing_optimal(sc, fmus, out, should_stop=stop)
     meta = {"mode": sc.mode, "plan_style": "optimal", "optimal": sw.planned.summary(),
             "pd_bandwidth_rad_s": BANDWIDTH,

@@ -118,7 +118,7 @@ def paper_scenario(mode="planned", *, v_x=None, theta_f=None, gains=None, varian
 #: plan keeps the corners' kinematics (docs/limits.md, "The robust optimal plan")
 NOT_ROBUST_HINT = ("the energy law's plan may miss on a robot that differs from the model; "
                    "--plan-style optimal plans a trajectory every corner robot can run "
-                   "(CasADi, 2-10 min; docs/limits.md)")
+                   "(CasADi, 2-20 min; docs/limits.md)")
 
 
 def swing_spec(sc: Scenario):
