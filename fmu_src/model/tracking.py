@@ -209,8 +209,8 @@ def _check_columns(line: str, source: str, n: int) -> None:
             raise PlanError(source, n, f"column {name} has no unit; expected "
                                        f"'{name} [{unit}]'")
         if cunit[:-1] != unit:
-            raise PlanError(source, n, f"column {name} is in [{cunit[:-1]}]; the format "
-                                       f"requires [{unit}]")
+            raise PlanError(source, n, f"column {name} is in {'[' + cunit!r} (quoted: the "
+                                       f"file's own text); the format requires [{unit}]")
 
 
 def format_plan(plan: Plan) -> str:

@@ -22,7 +22,7 @@ from pathlib import Path
 import fmpy
 import pytest
 from conftest import run_main
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from fmu_src.model.tracking import PlanError
@@ -67,8 +67,10 @@ v_x = [20.0, 22.0]
 stop_peak_max = 300.0
 """
 
+# no deadline: an example runs the CLI, and the first one in a process pays its imports
+# (588 ms measured against hypothesis's 200 ms default: a flaky failure outside CI's profile)
 SETTINGS = settings(suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                           HealthCheck.too_slow])
+                                           HealthCheck.too_slow], deadline=None)
 
 
 def _zip(members: dict) -> bytes:
@@ -182,6 +184,9 @@ def test_bad_mapping_one_line(place, capsys, data):
 
 @SETTINGS
 @given(data=mutated(PLAN))
+# a vertical tab in a unit: echoed raw, str.splitlines() made the message two lines
+@example(data=b"# golfrig plan\n#format_version=1\ntime [s],tau1 [N.m],tau2 [N.m],"
+              b"theta1 [rad],theta2 [\x0b],,")
 def test_bad_plan_file_one_line(place, capsys, data):
     f = place / "plan.csv"
     f.write_bytes(data)
