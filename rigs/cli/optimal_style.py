@@ -72,7 +72,7 @@ def swing_optimal(sc, fmus: dict, out: Path, *, headroom: Headroom | None = None
         planned = optimal_plan(sc.model, v_x=sc.pc.v_x, theta_f=sc.pc.theta_f,
                                headroom=headroom or Headroom(), grid=grid or Grid(),
                                spec=spec, h=sc.h,
-                               others=robust_robots(sc.model, sc.uncertainty))
+                               others=robust_robots(sc.model, sc.uncertainty), log=log)
     sw = OptimalSwing(planned, seconds={"solve": time.perf_counter() - t0})
     s = planned.summary()
     log(f"optimal plan: {s['status']}, {s['iterations']} iterations, {s['seconds']:.1f} s; "

@@ -167,7 +167,7 @@ SMOOTH_WEIGHT = 1e-3
 
 def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom(),
                  grid: Grid | None = None, spec=DEFAULT_SPEC, h: float = 1e-3,
-                 others=()) -> OptimalPlan:
+                 others=(), log=None) -> OptimalPlan:
     """The optimal plan of robot ``p`` (the controller's model) for the request ``v_x``
     [m/s] finishing at ``theta_f`` [rad], at the macro step ``h`` [s]; ``others``:
     ``(label, PlantParams)`` of the robots the real one may be (:func:`robust_robots`),
@@ -192,8 +192,12 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
     warm-started from the fastest (from the first guess the capped problem ended
     "Infeasible_Problem_Detected" on the light club at 56 m/s; warm-started it converged,
     docs/limits.md), and if that does not converge (a request far below the reach),
-    capped from the first guess."""
+    capped from the first guess.
+
+    ``log``: called with one line after each solve (what it reached, in how long, and what
+    the next round does with which robots), the progress of a run that can take 20 min."""
     grid = grid or Grid()
+    say = log or (lambda _msg: None)
     if grid.n_post == 0:
         raise ValueError("the optimal plan needs the finish (n_post > 0)")
     model, spec_t = tightened(p, headroom, spec)
@@ -206,7 +210,9 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
 
     problem = problem_of(kept)
     fastest = opt = problem.solve()
-    for _ in range(ROBUST_ROUNDS):
+    say(f"optimal plan: fastest swing {_reached(fastest)}"
+        + (f" with {len(kept)} robots of the uncertainty set" if kept else ""))
+    for rnd in range(ROBUST_ROUNDS):
         if not kept or not fastest.converged or fastest.v_max >= v_x:
             break
         act = costliest(binding_robots(problem, fastest, kept), kept, fastest)
@@ -216,18 +222,24 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
         halve = act - halved  # halve what was not halved; drop only when all of it was
         if not halve:
             dropped += sorted(act)
+        say(f"optimal plan: below {v_x:g} m/s; round {rnd + 1} of at most {ROBUST_ROUNDS}: "
+            f"{'halving' if halve else 'dropping'} {', '.join(sorted(halve or act))} "
+            f"(the costliest by their multipliers)")
         kept = [_shrunk(p, r[1]) if r[0] in halve else r for r in kept
                 if halve or r[0] not in act]
         halved |= {r[0] for r in kept} - {label for label, _ in others}
         problem = problem_of(kept)
         fastest = opt = problem.solve(fastest.as_guess())
+        say(f"optimal plan: fastest swing {_reached(fastest)} with {len(kept)} robots")
     tv1 = None
     if fastest.converged and not _smooth_enough(fastest, p, spec, headroom):
         tried.append(fastest)  # too rough from the top on: bound its total variation
         tv1 = (max(top_node(fastest, p) - TOP_MARGIN, 0),
                (1.0 - headroom.smooth) * spec.smooth_tv_max)
         fastest = opt = problem.solve(fastest.as_guess(), tv1=tv1)
+        say(f"optimal plan: smoothness bounded from the top: {_reached(fastest)}")
     if fastest.converged and fastest.v_max > v_x:
+        say(f"optimal plan: capping at {v_x:g} m/s (the smoothest swing that reaches it)")
         opt = problem.solve(fastest.as_guess(), v_cap=v_x, smooth=SMOOTH_WEIGHT, tv1=tv1)
         if not opt.converged:  # far below the reach the warm start can fail: the first guess
             tried.append(opt)
@@ -235,6 +247,12 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
     plan = optimum_plan(opt, p, h=h, restart=True) if opt.converged else None
     return OptimalPlan(fastest, opt, plan, float(v_x), headroom, grid, tried, tv1,
                        tuple(label for label, _ in kept), tuple(dropped))
+
+
+def _reached(opt) -> str:
+    """A solve in words: its v_x and time, or IPOPT's status."""
+    what = f"{opt.v_max:.3f} m/s" if opt.converged else f"not converged ({opt.status})"
+    return f"{what} ({opt.seconds:.0f} s)"
 
 
 #: at most this many re-solves for the robust set: each halves the deviation (from the

@@ -35,8 +35,11 @@ V_X = 20.0
 def heavy():
     p = plant_params(variant="heavy")
     spec = replace(DEFAULT_SPEC, smooth_tv_max=1e9)  # the docstring: not on this grid
-    return p, optimal_plan(p, v_x=V_X, theta_f=BY_NAME["theta_f"].default, grid=COARSE,
-                           spec=spec)
+    lines = []
+    plan = optimal_plan(p, v_x=V_X, theta_f=BY_NAME["theta_f"].default, grid=COARSE,
+                        spec=spec, log=lines.append)
+    plan.lines = lines  # the progress it logged (test_progress_is_one_line_per_solve)
+    return p, plan
 
 
 def test_capped_plan_hits_the_request_inside_the_headroom(heavy):
@@ -58,6 +61,14 @@ def test_capped_plan_hits_the_request_inside_the_headroom(heavy):
         <= p.theta1_max - hr.shoulder + 1e-6
     deadline = DEFAULT_SPEC.settle_by - DEFAULT_SPEC.settle_margin - hr.settle
     assert r.optimum.t_settled <= deadline + 1e-6
+
+
+def test_progress_is_one_line_per_solve(heavy):
+    # a robust plan can take 20 min: the log says what each solve reached, then the cap
+    _, r = heavy
+    assert r.lines[0].startswith("optimal plan: fastest swing ") and " m/s (" in r.lines[0]
+    assert r.lines[-1] == f"optimal plan: capping at {V_X:g} m/s (the smoothest swing that " \
+                          f"reaches it)"
 
 
 def test_plan_file_round_trips_with_the_robot_and_the_style(heavy):
