@@ -35,6 +35,26 @@ PROPERTY_TESTS = (
     "tests/hil/test_hil_wire.py",
     "tests/plants/test_contract.py::test_conversion_is_invertible",
     "tests/plants/test_mapping.py::test_round_trip_property",
+    "tests/plan/test_plan_backswing.py::test_posture_first_meets_the_wrist_target_whenever_the_box_allows",
+    "tests/plan/test_plan_backswing.py::"
+    "test_follow_through_posture_first_meets_the_wrist_target_whenever_the_box_allows",
+    "tests/plan/test_plan_backswing.py::"
+    "test_controlled_release_meets_the_wrist_target_in_the_downswing",
+    "tests/plan/test_plan_backswing.py::"
+    "test_backswing_cap_lowers_the_target_and_keeps_ddtheta_continuous",
+    "tests/plan/test_plan_file.py::test_round_trip_any_floats",
+    "tests/plan/test_planner.py::test_allocation_keeps_ddtheta_on_target_when_the_box_allows",
+    "tests/plan/test_planner.py::test_allocation_stays_in_its_box_and_is_best_inside_it",
+    "tests/experiment/test_tracking.py::test_hermite_is_exact_for_a_cubic",
+    "tests/experiment/test_tracking.py::test_feedforward_is_held_and_speeds_linear",
+    "tests/experiment/test_tracking.py::test_pd_sign_and_saturation",
+    # the bad-file tests run the CLI on mutated files (a vertical tab in a plan's unit
+    # made a two-line error: found by a random draw, not by CI's fixed examples)
+    "tests/cli/test_bad_files.py::test_bad_plan_file_one_line",
+    "tests/cli/test_bad_files.py::test_bad_plant_fmu_one_line",
+    "tests/cli/test_bad_files.py::test_bad_mapping_one_line",
+    "tests/cli/test_bad_files.py::test_bad_campaign_file_one_line",
+    "tests/cli/test_bad_files.py::test_bad_hil_endpoint_one_line",
 )
 
 
