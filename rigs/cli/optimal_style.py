@@ -128,7 +128,8 @@ def cmd_optimal(args, sc, out: Path, fmu_dir: Path, mapping, stop) -> int:
           f"energy law), v_x = {sc.pc.v_x} m/s, theta_f = {sc.pc.theta_f} rad, h = "
           f"{sc.h * 1e3:g} ms, t_end = {sc.t_end} s; solving the oracle with headroom, "
           f"robust against the uncertainty set (2-20 min)", flush=True)
-    sw = swing_optimal(sc, fmus, out, should_stop=stop)
+    sw = swing_optimal(sc, fmus, out, should_stop=stop,
+                       log=lambda msg: print(msg, flush=True))  # progress through a pipe
     meta = {"mode": sc.mode, "plan_style": "optimal", "optimal": sw.planned.summary(),
             "pd_bandwidth_rad_s": BANDWIDTH,
             "plant": sc.pm._asdict(), "model": sc.model._asdict()}

@@ -576,7 +576,7 @@ def register_cli(sub) -> None:
                    "feasible for each end of --uncertainty's mass, geometry and friction "
                    "ranges (robust; the ends that cost the reach most are halved, then dropped "
                    "and named), swung by feedforward + a stiff PD (150 rad/s) through the "
-                   "tracking FMU (golfrig's plant only; two to nine solves, 2-20 min; no "
+                   "tracking FMU (golfrig's plant only; one to ten solves, 2-20 min; no "
                    "fallback when one does not converge; docs/limits.md)")
     s.add_argument("--h", type=float, default=1e-3, metavar="S",
                    help="macro (communication) step (default 0.001 s)")

@@ -29,8 +29,10 @@ variation from the top of the backswing to the finish, against 1200), it is solv
 with the shoulder command's total variation bounded from the top on.
 
 A solve that does not converge is reported as such (:attr:`OptimalPlan.converged`);
-there is no fallback to another planner. Costs two to four oracle solves (default grid:
-1-2.5 min each on this machine, more under load and with the robust set; docs/limits.md).
+there is no fallback to another planner. Costs one to ten oracle solves (the fastest, up
+to :data:`ROBUST_ROUNDS` re-solves for the robust set, the smoothness bound, the cap and
+its retry; default grid: 1-2.5 min each on this machine, more under load and with the
+robust set; 2-20 min in all, docs/limits.md).
 """
 
 from __future__ import annotations
@@ -257,12 +259,18 @@ def _reached(opt) -> str:
 
 #: at most this many re-solves for the robust set: each halves the deviation (from the
 #: model's value) of those of the costliest binding robots (:func:`costliest`) not halved
-#: yet or, when all of them were, drops them; the last leaves the robots that no longer
-#: bind, at worst none (the model's own swing)
+#: yet or, when all of them were, drops them; the rounds stop when the reach meets the
+#: request, when no robot costs it (:data:`PRICE_FLOOR`) or after this many, the request
+#: then unmet with the robots kept (family robot 1, docs/limits.md)
 ROBUST_ROUNDS = 6
 #: a binding robot is acted on in a round when its constraints' price is at least this
 #: share of the costliest one's (``Optimum.details["robust_price"]``)
 PRICE_SHARE = 0.25
+#: [m/s] a robot whose price is below this costs the reach nothing that the solve can
+#: tell from IPOPT's tolerance (robots that do not bind measured <= 2e-4, binding ones
+#: 0.45-12.5, docs/limits.md): when even the costliest is below it, the model's own limits
+#: bind the swing and no shrinking helps
+PRICE_FLOOR = 1e-2
 #: share of a torque limit at which a robot's needed torque counts as binding
 BIND_SHARE = 1.0 - 1e-3
 #: the style's PD bandwidth [rad/s] (critically damped, :func:`fmu_src.model.tracking.pd_gains`
@@ -317,7 +325,10 @@ def binding_robots(problem, opt, robots) -> list:
 def costliest(bind, robots, opt) -> set:
     """The labels of ``bind`` (binding robots of ``robots``, :func:`binding_robots`) whose
     constraints cost the reach of ``opt`` at least :data:`PRICE_SHARE` of what the
-    costliest one's do (the multipliers' price, :meth:`SwingProblem._robust_prices`).
+    costliest one's do and at least :data:`PRICE_FLOOR` (none: the model's own limits bind
+    it); the price is the multipliers', :meth:`SwingProblem._robust_prices`. Only robots
+    whose needed torque touches a limit are candidates; one that costs the reach through
+    its slew rows alone is not acted on (not seen in the measured robots).
     Acting on every binding robot at once gave up more than needed: in a bang-bang
     optimum most robots' needed torques touch a limit somewhere (family robot 5, heavy
     base: 10 of 10 bound and all were dropped at 27 m/s, docs/limits.md), while a few carry
@@ -326,7 +337,8 @@ def costliest(bind, robots, opt) -> set:
     if not bind or not price:
         return set(bind)
     top = max(price.get(b, 0.0) for b in bind)
-    return {b for b in bind if price.get(b, 0.0) >= PRICE_SHARE * top}
+    least = max(PRICE_SHARE * top, PRICE_FLOOR)
+    return {b for b in bind if price.get(b, 0.0) >= least}
 
 
 #: nodes before the fastest swing's top from which its total variation is bounded (the

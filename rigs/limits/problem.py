@@ -365,7 +365,8 @@ class SwingProblem:
         """Per robot of :attr:`others`: what its constraints cost the objective, the sum of
         the magnitudes of the multipliers of its ``robust_torque`` and ``robust_slew`` rows
         times 30 (the objective is -v_x/30): the reach [m/s] one unit of relaxation of all
-        of them (in units of each limit) would give to first order. Which robot of a set
+        of them (torque rows in units of each torque limit, slew rows in those units per
+        interval) would give to first order. Which robot of a set
         binds the swing most (:func:`rigs.limits.optimal_style.optimal_plan` shrinks those
         first); a robot whose torques only touch a limit where the model's do too costs
         nothing."""

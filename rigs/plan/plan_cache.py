@@ -84,7 +84,7 @@ def plan_cached(sc, log=print, folder=None, warn=None):
         return plan(sc, log)
     try:
         key = plan_key(sc)
-    except TypeError as e:
+    except (TypeError, OSError) as e:  # OSError: a source file unreadable while hashed
         warn(f"planner: the plan is not cached ({e})")
         return plan(sc, log)
     store = ResultStore(folder, "plan", warn)

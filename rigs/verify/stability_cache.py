@@ -43,7 +43,12 @@ def post_impact_line(pc, pm, h=None, folder=None, log=print) -> str:
     ``folder`` None: no cache (``--no-cache``). ``log`` receives a message about an entry
     that cannot be used (it is computed again)."""
     if folder is not None:
-        key = stability_key(pc, pm, h)
+        try:
+            key = stability_key(pc, pm, h)
+        except (TypeError, OSError) as e:  # as the plan's key: computed, not cached
+            log(f"cache: the stability line is not cached ({e})")
+            folder = None
+    if folder is not None:
         store = ResultStore(folder, "stability", log)
         hit = store.get(key)
         if isinstance(hit, str):

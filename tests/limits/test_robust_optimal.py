@@ -134,3 +134,17 @@ def test_prices_name_the_robot_that_costs_the_reach():
     bind = binding_robots(problem, robust, robots)
     assert sorted(bind) == sorted(labels), bind
     assert costliest(bind, robots, robust) == {labels[0]}
+
+
+def test_no_robot_is_acted_on_when_none_costs_the_reach():
+    # prices at IPOPT's noise (<= 2e-4 m/s measured on robots that do not bind): the
+    # model's own limits bind the swing, and shrinking the set would give up robustness
+    # for nothing, so costliest() acts on no robot; above the floor, the share rule
+    from types import SimpleNamespace
+
+    robots = [("a", None), ("b", None), ("c", None)]
+    noise = SimpleNamespace(details={"robust_price": [2e-4, 1e-4, 5e-5]})
+    assert costliest(["a", "b", "c"], robots, noise) == set()
+    priced = SimpleNamespace(details={"robust_price": [8.0, 1.9, 1e-4]})
+    assert costliest(["a", "b", "c"], robots, priced) == {"a"}
+    assert costliest(["b", "c"], robots, priced) == {"b"}
