@@ -193,6 +193,9 @@ def _parse_xml(data: bytes, path) -> _Node:
     except expat.ExpatError as e:
         raise MappingError(f"not well-formed XML: {expat.errors.messages[e.code]} "
                            f"(column {e.offset + 1})", path, line=e.lineno) from None
+    except LookupError as e:  # the XML declaration names an encoding Python does not know
+        raise MappingError(f"the XML declaration's encoding cannot be read ({e}); SSP "
+                           f"files are UTF-8", path, line=1) from None
     return root[0]
 
 

@@ -173,6 +173,10 @@ def test_bad_plant_fmu_one_line(place, capsys, command, data):
 
 @SETTINGS
 @given(data=mutated((FIXTURES / "acme_arm.ssd").read_bytes()))
+# an unknown encoding in the XML declaration: expat's LookupError ended the run with a
+# traceback (found by hypothesis_seeds.py, seed 8)
+@example(data=(FIXTURES / "acme_arm.ssd").read_bytes().replace(b'encoding="UTF-8"',
+                                                                b'encoding="TTF-8"', 1))
 def test_bad_mapping_one_line(place, capsys, data):
     f = place / "mapping.ssd"
     f.write_bytes(data)
