@@ -48,7 +48,7 @@ def _read_fmu(fmu_path: Path):
             damaged = zf.testzip()  # every member's CRC-32: a flipped or cut byte shows here
         if damaged is not None:
             raise PlantFileError(f"{fmu_path}: damaged FMU (zip) file: the member "
-                                 f"{damaged} fails its CRC-32 check")
+                                 f"{damaged!r} fails its CRC-32 check")
         if "modelDescription.xml" not in names:
             raise PlantFileError(f"{fmu_path}: not an FMU: the zip has no "
                                  "modelDescription.xml")

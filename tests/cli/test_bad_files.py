@@ -162,6 +162,9 @@ def test_the_good_files_pass_their_readers(place):
 @pytest.mark.parametrize("command", ["swing", "learn", "experiment"])
 @SETTINGS
 @given(data=mutated(GOOD_FMU, MEMBERS))
+# a member name with a control character (a flipped byte): echoed raw, the message was two
+# lines (found by hypothesis_seeds.py, seed 10)
+@example(data=_flip(GOOD_FMU, [(850, 98)]))
 def test_bad_plant_fmu_one_line(place, capsys, command, data):
     f = place / "plant.fmu"
     f.write_bytes(data)
