@@ -239,9 +239,12 @@ def markdown_table(v_x, by_variant) -> str:
 
 
 def first_swing(r) -> bool:
-    """Issue 21's first-swing criterion: within 1 % of the asked speed, the finish within
-    0.05 rad."""
-    return abs(r["err"]) <= 1.0 and abs(r["finish"]) <= 0.05
+    """Issue 21's first-swing criterion, the robust planner's corner tolerances
+    (:data:`rigs.plan.robust.CORNER_SPEED`, 1 % of the asked speed, and
+    :data:`~rigs.plan.robust.CORNER_FINISH`, the finish within 0.05 rad)."""
+    from rigs.plan.robust import CORNER_FINISH, CORNER_SPEED
+
+    return abs(r["err"]) <= 100.0 * CORNER_SPEED and abs(r["finish"]) <= CORNER_FINISH
 
 
 def family_summary(v_x, by_robot) -> str:

@@ -227,9 +227,9 @@ def optimal_plan(p, *, v_x: float, theta_f: float, headroom: Headroom = Headroom
         say(f"optimal plan: below {v_x:g} m/s; round {rnd + 1} of at most {ROBUST_ROUNDS}: "
             f"{'halving' if halve else 'dropping'} {', '.join(sorted(halve or act))} "
             f"(the costliest by their multipliers)")
-        kept = [_shrunk(p, r[1]) if r[0] in halve else r for r in kept
-                if halve or r[0] not in act]
-        halved |= {r[0] for r in kept} - {label for label, _ in others}
+        shrunk = {label: _shrunk(p, robot) for label, robot in kept if label in halve}
+        halved |= {label for label, _ in shrunk.values()}
+        kept = [shrunk.get(r[0], r) for r in kept if halve or r[0] not in act]
         problem = problem_of(kept)
         fastest = opt = problem.solve(fastest.as_guess())
         say(f"optimal plan: fastest swing {_reached(fastest)} with {len(kept)} robots")
@@ -333,12 +333,11 @@ def costliest(bind, robots, opt) -> set:
     optimum most robots' needed torques touch a limit somewhere (family robot 5, heavy
     base: 10 of 10 bound and all were dropped at 27 m/s, docs/limits.md), while a few carry
     the price."""
-    price = dict(zip((label for label, _ in robots), opt.details.get("robust_price", ())))
-    if not bind or not price:
-        return set(bind)
-    top = max(price.get(b, 0.0) for b in bind)
-    least = max(PRICE_SHARE * top, PRICE_FLOOR)
-    return {b for b in bind if price.get(b, 0.0) >= least}
+    if not bind:
+        return set()
+    price = dict(zip((label for label, _ in robots), opt.details["robust_price"]))
+    least = max(PRICE_SHARE * max(price[b] for b in bind), PRICE_FLOOR)
+    return {b for b in bind if price[b] >= least}
 
 
 #: nodes before the fastest swing's top from which its total variation is bounded (the

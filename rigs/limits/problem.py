@@ -377,11 +377,10 @@ class SwingProblem:
             size = expr.numel()
             if name == "robust_torque":    # vec of (2 no, n + 1): robot j rows 2j, 2j + 1
                 rows = lam[k:k + size].reshape((2 * no, n + 1), order="F")
-                price += rows.reshape(no, 2, n + 1).sum(axis=(1, 2))
+                price += rows.reshape(no, -1).sum(axis=1)
             elif name == "robust_slew":    # vec of (4 no, n): (dn - lim) over (-dn - lim)
                 rows = lam[k:k + size].reshape((4 * no, n), order="F")
-                price += (rows[:2 * no].reshape(no, 2, n).sum(axis=(1, 2))
-                          + rows[2 * no:].reshape(no, 2, n).sum(axis=(1, 2)))
+                price += rows.reshape(2, no, -1).sum(axis=(0, 2))
             k += size
         return [30.0 * float(v) for v in price]
 
