@@ -39,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from campaign_throughput import machine, write_section  # noqa: E402
+from cli_startup import _env  # noqa: E402  (this tree first on PYTHONPATH)
 
 import build_fmus  # noqa: E402
 
@@ -49,11 +50,6 @@ HEAVY = ("control", "scipy", "matplotlib", "dask", "distributed", "casadi")
 _PROBE = ("import sys\nfrom rigs.cli.main import main\nrc = main(sys.argv[1:])\n"
           "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})), file=sys.stderr)\n"
           "sys.exit(rc)\n")
-
-
-def _env() -> dict:
-    path = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
-    return dict(os.environ, PYTHONPATH=path)
 
 
 def timed(argv, env) -> tuple[float, float]:

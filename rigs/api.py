@@ -87,7 +87,7 @@ def swing(*, variant: str = "light", v_x: float | None = None, theta_f: float | 
     import build_fmus
     from rigs.outputs.atomic import folder_lock, writable_dir
     from rigs.outputs.store import cache_root
-    from rigs.plan.plan_cache import SUBFOLDER, plan_cached
+    from rigs.plan.plan_cache import plan_cached
     from rigs.plan.scenarios import run_swing
 
     log = log or _quiet
@@ -96,7 +96,7 @@ def swing(*, variant: str = "light", v_x: float | None = None, theta_f: float | 
     folder = writable_dir(out, "out") if out is not None else None
     lock = folder_lock(folder, "out") if folder is not None else contextlib.nullcontext()
     with lock:
-        plan_cached(sc, log, cache_root(cache_dir, fmu_dir) / SUBFOLDER if cache else None)
+        plan_cached(sc, log, cache_root(cache_dir, fmu_dir) if cache else None)
         return run_swing(sc, fmus["plant"], fmus["controller"], folder, plots=plots,
                          log=log, coupling=coupling)
 
@@ -113,12 +113,11 @@ def plan(*, variant: str = "light", v_x: float | None = None, theta_f: float | N
     :class:`rigs.plan.plan.Plan` (``.E_margin`` and every other knob, ``.vx_planned``,
     ``.passed``, ``.failed``, ``.runs``, ``.to_json()``). Raises
     :class:`fmu_src.model.control.ModelError` for a robot the law cannot run on."""
-    from rigs.plan.plan_cache import SUBFOLDER, plan_cached
+    from rigs.plan.plan_cache import plan_cached
 
     sc = _scenario(mode="planned", variant=variant, v_x=v_x, theta_f=theta_f, gains=gains,
                    plant=plant, model=model, h=h, t_end=t_end)
-    folder = None if cache_dir is None else Path(cache_dir) / SUBFOLDER
-    return plan_cached(sc, log=log or _quiet, folder=folder).plan
+    return plan_cached(sc, log=log or _quiet, root=cache_dir).plan
 
 
 def limits(*, variant: str = "light", theta_f: float | None = None, plant: dict | None = None,

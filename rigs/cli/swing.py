@@ -380,13 +380,12 @@ def _plan(args, sc, caches: Path | None = None) -> bool:
     sit waiting meanwhile), from the plan cache in ``caches`` (:mod:`rigs.plan.plan_cache`)
     when it has this plan. False (message printed) when the law cannot run on the model."""
     from fmu_src.model.control import ModelError
-    from rigs.plan.plan_cache import SUBFOLDER, plan_cached
+    from rigs.plan.plan_cache import plan_cached
 
     try:
         if sc.timing is not None and not sc.timing.nominal and sc.mode == "planned":
             log.info(f"planner: planning for {sc.timing.describe()}")
-        plan_cached(sc, log=log.info, folder=None if caches is None else caches / SUBFOLDER,
-                    warn=log.warning)
+        plan_cached(sc, log=log.info, root=caches, warn=log.warning)
     except (ModelError, ArithmeticError) as e:
         given = [f"--param {n}={v:g}" for n, v in args.param or []]
         given += [f"--model-param {n}={v:g}" for n, v in args.model_param or []]
@@ -429,9 +428,8 @@ def _report(args, sc, out: Path, rep, stop, caches: Path | None = None) -> int:
         print(f"golfrig swing: no swing to measure: {why}", file=sys.stderr)
         return 1
     try:
-        from rigs.verify.stability_cache import SUBFOLDER, post_impact_line
-        line = post_impact_line(sc.pc, sc.pm, folder=None if caches is None
-                                else caches / SUBFOLDER, log=log.warning)
+        from rigs.verify.stability_cache import post_impact_line
+        line = post_impact_line(sc.pc, sc.pm, root=caches, log=log.warning)
         if sc.model != sc.pm:
             line += " [analysed with the plant's parameters in the law; the model mismatch " \
                     "is not linearised]"

@@ -116,9 +116,10 @@ class ResultStore:
         """The file of entry ``key``."""
         return self.folder / f"{key}.json"
 
-    def get(self, key: str):
-        """The value stored under ``key``, or None (no entry, or one that cannot be
-        used: then a message says which file and why)."""
+    def get(self, key: str, decode=None):
+        """The value stored under ``key`` (``decode(value)`` if given), or None (no entry,
+        or one that cannot be used, including one ``decode`` rejects with ValueError,
+        KeyError or TypeError: then a message says which file and why)."""
         path = self.path(key)
         try:
             text = path.read_text(encoding="utf-8")
@@ -135,8 +136,8 @@ class ResultStore:
             if found != (FORMAT, self.kind, key):
                 raise ValueError(f"(format, kind, key) = {found}, expected "
                                  f"({FORMAT}, {self.kind!r}, {key[:12]}...)")
-            return entry["value"]
-        except (ValueError, KeyError) as e:  # json.JSONDecodeError is a ValueError
+            return entry["value"] if decode is None else decode(entry["value"])
+        except (ValueError, KeyError, TypeError) as e:  # JSONDecodeError is a ValueError
             self.log(f"cache: ignoring corrupt {self.kind} entry {path} ({e})")
             return None
 
@@ -144,7 +145,7 @@ class ResultStore:
         """Store ``value`` (JSON data) under ``key`` atomically; the entry's path, or None
         when it cannot be written (a message says why; the run goes on)."""
         text = json.dumps({"format": FORMAT, "kind": self.kind, "key": key, "value": value},
-                          indent=1, allow_nan=True)
+                          indent=1)
         try:
             return atomic_write_text(self.path(key), text)
         except OSError as e:

@@ -71,37 +71,39 @@ def plan_record(plan: Plan) -> dict:
     return {f.name: getattr(plan, f.name) for f in dataclasses.fields(plan)}
 
 
-def plan_cached(sc, log=print, folder=None, warn=None):
-    """:func:`rigs.plan.scenarios.plan` of ``sc``, taken from the cache in ``folder`` when
-    the same scenario was planned by the same code before (module docstring), else planned
-    and stored. ``folder`` None: no cache (``--no-cache``). ``log`` receives the planner's
+def _decode(value) -> tuple:
+    """``(Plan, the planner's lines)`` of a stored entry (TypeError, ValueError or KeyError
+    for one that does not make them: :meth:`ResultStore.get` reports it)."""
+    return Plan(**value["plan"]), [str(line) for line in value["log"]]
+
+
+def plan_cached(sc, log=print, root=None, warn=None):
+    """:func:`rigs.plan.scenarios.plan` of ``sc``, taken from the cache under the cache
+    root ``root`` (its :data:`SUBFOLDER`) when the same scenario was planned by the same
+    code before (module docstring), else planned and stored. ``root`` None: no cache
+    (``--no-cache``). ``log`` receives the planner's
     lines, ``warn`` (default ``log``) a message about an entry that cannot be used or
     written. Returns ``sc``."""
     from rigs.plan.scenarios import plan
 
     warn = warn or log
-    if folder is None or sc.mode != "planned" or sc.plan is not None:
+    if root is None or sc.mode != "planned" or sc.plan is not None:
         return plan(sc, log)
     try:
         key = plan_key(sc)
     except (TypeError, OSError) as e:  # OSError: a source file unreadable while hashed
         warn(f"planner: the plan is not cached ({e})")
         return plan(sc, log)
-    store = ResultStore(folder, "plan", warn)
-    hit = store.get(key)
+    store = ResultStore(Path(root) / SUBFOLDER, "plan", warn)
+    hit = store.get(key, _decode)  # ParameterError (a ValueError): a corrupt entry
     if hit is not None:
-        try:
-            p = Plan(**hit["plan"])
-            lines = [str(line) for line in hit["log"]]
-        except (TypeError, ValueError, KeyError) as e:  # ParameterError is a ValueError
-            warn(f"cache: ignoring corrupt plan entry {store.path(key)} ({e})")
-        else:
-            log(f"planner: cached plan {key[:12]} (--no-cache to plan again)")
-            for line in lines:
-                log(line)
-            sc.plan = p
-            sc.pc = p.apply(sc.pc)
-            return sc
+        p, lines = hit
+        log(f"planner: cached plan {key[:12]} (--no-cache to plan again)")
+        for line in lines:
+            log(line)
+        sc.plan = p
+        sc.pc = p.apply(sc.pc)
+        return sc
     lines = []
 
     def tee(msg) -> None:

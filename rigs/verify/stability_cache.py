@@ -37,27 +37,34 @@ def stability_key(pc, pm, h=None) -> str:
                        tree_digest(ROOT, STABILITY_SOURCES), env)
 
 
-def post_impact_line(pc, pm, h=None, folder=None, log=print) -> str:
-    """The post-impact stability line of the swing report, from the cache in ``folder``
-    when it was computed for the same inputs by the same code, else computed and stored.
-    ``folder`` None: no cache (``--no-cache``). ``log`` receives a message about an entry
-    that cannot be used (it is computed again)."""
-    if folder is not None:
+def _line(value) -> str:
+    """A stored entry's line (ValueError if it is not one: :meth:`ResultStore.get`
+    reports it)."""
+    if not isinstance(value, str):
+        raise ValueError("not a line")
+    return value
+
+
+def post_impact_line(pc, pm, h=None, root=None, log=print) -> str:
+    """The post-impact stability line of the swing report, from the cache under the cache
+    root ``root`` (its :data:`SUBFOLDER`) when it was computed for the same inputs by the
+    same code, else computed and stored. ``root`` None: no cache (``--no-cache``).
+    ``log`` receives a message about an entry that cannot be used (it is computed
+    again)."""
+    store = None
+    if root is not None:
         try:
             key = stability_key(pc, pm, h)
         except (TypeError, OSError) as e:  # as the plan's key: computed, not cached
             log(f"cache: the stability line is not cached ({e})")
-            folder = None
-    if folder is not None:
-        store = ResultStore(folder, "stability", log)
-        hit = store.get(key)
-        if isinstance(hit, str):
-            return hit
-        if hit is not None:
-            log(f"cache: ignoring corrupt stability entry {store.path(key)} (not a line)")
+        else:
+            store = ResultStore(Path(root) / SUBFOLDER, "stability", log)
+            hit = store.get(key, _line)
+            if hit is not None:
+                return hit
     from rigs.verify.stability import post_impact_verdict
 
     line = post_impact_verdict(pc, pm, h)
-    if folder is not None:
+    if store is not None:
         store.put(key, line)
     return line
