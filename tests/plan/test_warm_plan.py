@@ -52,15 +52,14 @@ def test_a_kept_warm_plan_meets_every_requirement_on_its_model(light):
     assert w.runs <= 1 + 8  # a few swings, not a search: the solve's and the check's
 
 
-def test_a_far_anchor_falls_back_to_the_full_plan():
+def test_a_far_anchor_falls_back_to_the_full_plan(light):
     heavy = _planned("heavy")
     sc = _scenario()
     w = warm_plan(sc, heavy.plan)  # the heavy club's plan on the light robot: fails
     assert w.plan is None and w.why
     path, runs = plan_warm(sc, (heavy.plan,))
     assert path == "full"
-    full = _scenario()
-    plan(full, log=lambda *_a, **_k: None)
+    full = light  # the same robot planned in full (the planner is deterministic)
     # never a worse verdict silently: the fallback is the full planner's plan itself
     assert sc.plan.overrides() == full.plan.overrides() and sc.plan.passed
     assert runs == w.runs + full.plan.runs  # the warm try is counted in the row's runs
