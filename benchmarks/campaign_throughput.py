@@ -48,6 +48,7 @@ sys.path.insert(0, str(ROOT))
 
 import build_fmus  # noqa: E402
 from rigs.campaign.executors import run_local  # noqa: E402
+from rigs.campaign.report import result_row  # noqa: E402
 from rigs.campaign.runner import load_campaign  # noqa: E402
 
 DOC = ROOT / "docs" / "throughput.md"
@@ -105,8 +106,7 @@ def check_full(path: Path, rows, n: int, fmus: dict, processes: int) -> tuple:
     got = []
     run_local(cases, fmus, processes, got.append)
     by = {r["case"]: r["verdict"] for r in rows}
-    verdict = {r["key"]: "FAIL" if any(v["passed"] is False for v in r["verdicts"]) else
-               ("ERROR" if r["error"] else "PASS") for r in got}
+    verdict = {r["key"]: result_row(r)["verdict"] for r in got}
     bad = sorted(k for k in verdict if verdict[k] != by[k])
     return len(verdict) - len(bad), len(verdict), bad
 

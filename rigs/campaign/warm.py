@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 
 from rigs.campaign.executors import run_local
-from rigs.plan.warm import not_warmable
 
 #: Lloyd rounds that move the farthest-point anchors to their clusters' medoids.
 MEDOID_ROUNDS = 5
@@ -64,6 +63,8 @@ def plan_fields() -> list:
 
 def warmable(case) -> bool:
     """Whether the warm path covers ``case`` (module docstring)."""
+    from rigs.plan.warm import not_warmable  # the planner's modules: only when used
+
     return ((case.run["controller"], case.run["plant"]) == ("energy", "golfrig")
             and not_warmable(case.scenario) is None)
 

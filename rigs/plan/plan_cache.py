@@ -84,7 +84,7 @@ def plan_cached(sc, log=print, root=None, warn=None):
     (``--no-cache``). ``log`` receives the planner's
     lines, ``warn`` (default ``log``) a message about an entry that cannot be used or
     written. Returns ``sc``."""
-    from rigs.plan.scenarios import plan
+    from rigs.plan.scenarios import apply_plan, plan
 
     warn = warn or log
     if root is None or sc.mode != "planned" or sc.plan is not None:
@@ -101,9 +101,7 @@ def plan_cached(sc, log=print, root=None, warn=None):
         log(f"planner: cached plan {key[:12]} (--no-cache to plan again)")
         for line in lines:
             log(line)
-        sc.plan = p
-        sc.pc = p.apply(sc.pc)
-        return sc
+        return apply_plan(sc, p)
     lines = []
 
     def tee(msg) -> None:

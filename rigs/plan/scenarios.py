@@ -121,6 +121,16 @@ NOT_ROBUST_HINT = ("the energy law's plan may miss on a robot that differs from 
                    "(CasADi, 2-20 min; docs/limits.md)")
 
 
+def apply_plan(sc: Scenario, plan):
+    """Bake ``plan`` (a :class:`rigs.plan.plan.Plan`) into ``sc``: ``sc.plan`` with the
+    user's given names, ``sc.pc`` with its overrides (what :func:`plan` does with the
+    planner's, and :mod:`rigs.plan.warm` and :mod:`rigs.plan.plan_cache` with theirs);
+    returns ``sc``."""
+    sc.plan = replace(plan, given=sc.given)
+    sc.pc = sc.plan.apply(sc.pc)
+    return sc
+
+
 def swing_spec(sc: Scenario):
     """The requirements a swing of ``sc`` is judged by (:class:`rigs.verify.requirements.SwingSpec`
     defaults; the slew limits only in planned mode: the paper's law has none)."""
@@ -177,8 +187,7 @@ def plan(sc: Scenario, log=print) -> Scenario:
                             uncertainty=sc.uncertainty if sc.style == "stops" else (),
                             search=tuple(k for k in ROBUST_KNOBS if k not in given),
                             style=sc.style, timing=sc.timing)
-    sc.plan = p = replace(r.plan, given=sc.given)
-    sc.pc = p.apply(sc.pc)
+    p = apply_plan(sc, r.plan).plan
     back = (f", controlled backswing to theta_back = {sc.pc.theta_back:g} rad"
             if sc.pc.pre_posture_first >= 0.5 else "")
     back += ", controlled release" if sc.pc.K_rel or sc.pc.D_rel else ""

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from fmu_src.model.params import BY_NAME
 from rigs.cosim.batch import BatchSwing, run_batch
@@ -45,7 +45,7 @@ from rigs.plan.robust import (
     robustness_of,
     search_corners,
 )
-from rigs.plan.scenarios import plan, swing_spec
+from rigs.plan.scenarios import apply_plan, plan, swing_spec
 from rigs.plan.timing import timed
 from rigs.verify.metrics import energy_tracking, impact_vx
 from rigs.verify.requirements import failures
@@ -63,16 +63,12 @@ FIRST_STEP = 0.05
 
 @dataclass(frozen=True)
 class WarmOutcome:
-    """A warm start's result: ``plan`` (None: not kept, ``why`` says why), the model's
-    ``verdicts``, the corners' :class:`rigs.plan.robust.Robustness` (None without a set),
-    ``runs`` (batch-core swings: the solve's impact runs and the check's) and ``seconds``."""
+    """A warm start's result: ``plan`` (None: not kept, ``why`` says why) and ``runs``
+    (batch-core swings: the solve's impact runs and the check's)."""
 
     plan: Plan | None
     why: str
-    verdicts: tuple = ()
-    robustness: Robustness | None = None
     runs: int = 0
-    seconds: float = 0.0
 
 
 def not_warmable(sc) -> str | None:
@@ -94,11 +90,11 @@ def _coupling(periods: int) -> str:
     return "jacobi" if periods == 1 else "gauss-seidel"
 
 
-def _impact_speeds(cands, model, setup, h, t_end, coupling) -> list[float]:
-    res = run_batch([BatchSwing(model, c, model, setup, t_end, h) for c in cands],
-                    coupling=coupling, stop_at_impact=True, keep_tables=False,
-                    summarise=lambda d, s: impact_vx(d))
-    return [r.summary for r in res]
+def _impact_speed(c, model, setup, h, t_end, coupling) -> float:
+    """v_x at impact [m/s] of ``c`` on ``model`` (one batch-core run, to the impact)."""
+    return run_batch([BatchSwing(model, c, model, setup, t_end, h)], coupling=coupling,
+                     stop_at_impact=True, keep_tables=False,
+                     summarise=lambda d, s: impact_vx(d))[0].summary
 
 
 def solve_margin(c, model, setup, *, h, t_end, coupling, rel_tol=REL_TOL,
@@ -112,7 +108,7 @@ def solve_margin(c, model, setup, *, h, t_end, coupling, rel_tol=REL_TOL,
     hist = []
 
     def f(m):
-        v = _impact_speeds([c._replace(E_margin=m)], model, setup, h, t_end, coupling)[0]
+        v = _impact_speed(c._replace(E_margin=m), model, setup, h, t_end, coupling)
         hist.append((m, v))
         return v
 
@@ -182,7 +178,7 @@ def _robustness(c, sc, setup, spec, t_end, periods) -> Robustness:
 
 def warm_plan(sc, anchor: Plan) -> WarmOutcome:
     """The warm start of scenario ``sc`` (unplanned) from ``anchor`` (module docstring);
-    ``sc`` is not changed (:func:`apply_plan` bakes a kept plan in)."""
+    ``sc`` is not changed (:func:`rigs.plan.scenarios.apply_plan` bakes a kept plan in)."""
     t0 = time.perf_counter()
     why = not_warmable(sc)
     if why:
@@ -195,7 +191,7 @@ def warm_plan(sc, anchor: Plan) -> WarmOutcome:
                                    coupling=_coupling(periods))
     if not ok:
         return WarmOutcome(None, f"E_margin not solved in {runs} runs (v_x at impact "
-                           f"{vx:.4g} m/s)", runs=runs, seconds=time.perf_counter() - t0)
+                           f"{vx:.4g} m/s)", runs)
     c = c._replace(E_margin=m)
     verdicts, data = _model_run(c, sc, setup, spec, t_end, periods)
     runs += 1
@@ -208,22 +204,13 @@ def warm_plan(sc, anchor: Plan) -> WarmOutcome:
            f"not robust ({len(rob.failures)} corner margin(s) below 0, worst "
            f"{rob.worst_at})" if rob is not None and not rob.robust else "")
     if why:
-        return WarmOutcome(None, why, tuple(verdicts), rob, runs,
-                           time.perf_counter() - t0)
+        return WarmOutcome(None, why, runs)
     keys = tuple(dict.fromkeys((*planned, "E_margin")))
     robust = {} if rob is None else dict(robust=rob.robust, corner_failures=rob.failures,
                                          robust_margin=rob.worst)
     p = Plan.of(c, planned=keys, vx_planned=vx, runs=runs, converged=True, failed=(),
                 fig10=energy_tracking(data), seconds=time.perf_counter() - t0, **robust)
-    return WarmOutcome(p, "", tuple(verdicts), rob, runs, p.seconds)
-
-
-def apply_plan(sc, plan: Plan):
-    """Bake ``plan`` into ``sc`` as :func:`rigs.plan.scenarios.plan` does (``sc.plan``
-    with the user's given names, ``sc.pc`` with its overrides); returns ``sc``."""
-    sc.plan = replace(plan, given=sc.given)
-    sc.pc = sc.plan.apply(sc.pc)
-    return sc
+    return WarmOutcome(p, "", runs)
 
 
 def plan_warm(sc, anchors, log=None) -> tuple[str, int]:
